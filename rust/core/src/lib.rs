@@ -1,0 +1,24 @@
+//! phaserkit-core: the per-sample loops of phaserkit, in pure Rust (no Python here).
+//!
+//! * [`preisach`]: the Preisach hysteresis operator (stack of dominant extrema, Everett function).
+//! * [`plant`]: a transducer model y = L[u] + Gamma[u]: a discretised linear filter in parallel
+//!   with a Preisach operator, with saturation and dead-band.
+//! * [`sos`] and [`phaser`]: streaming second-order-section cascades and the phasers built on them
+//!   (fixed, variable with per-sample interpolation, FIR-Hilbert and PD forms).
+//!
+//! Conventions shared by every module:
+//! * Units: seconds and Hz at the interfaces; continuous transfer functions in s with s in rad/s.
+//! * Filter coefficients use scipy's sign: y = b0 x0 + b1 x1 + b2 x2 - a1 y1 - a2 y2.
+//! * A positive phase phi is a phase *lead* of the output over the input.
+//! * Streaming contract: every processor has `new(..) -> Result<Self, Error>` (validation happens
+//!   there), `process(x) -> y` for one sample (never fails, never allocates), `process_block`,
+//!   `reset()`, `state()` / `set_state()`. State is carried across calls, so any chunking of the
+//!   input gives the same output.
+
+pub mod error;
+pub mod phaser;
+pub mod plant;
+pub mod preisach;
+pub mod sos;
+
+pub use error::Error;

@@ -1,0 +1,21 @@
+//! phaserkit-py: the only crate that knows Python. It exposes `phaserkit._native`, a private
+//! module; the public classes, their docs and pickling live in `python/phaserkit`.
+//!
+//! Every heavy call borrows the numpy buffer read-only, validates it (so a bad block leaves the
+//! object untouched), releases the GIL and runs the core loop over the slice.
+
+use pyo3::prelude::*;
+
+mod convert;
+mod filters;
+mod plant;
+mod preisach;
+
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    preisach::register(m)?;
+    plant::register(m)?;
+    filters::register(m)?;
+    Ok(())
+}
