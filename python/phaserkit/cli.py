@@ -1,22 +1,63 @@
-"""Command line: ``phaserkit demo`` and the subcommands on user data (filled in by later issues)."""
+"""Command line interface: ``phaserkit demo`` and the subcommands on user data.
+
+Each subcommand lives in its own private module ``phaserkit._cli_<name>`` exposing
+``add_parser(subparsers)`` and ``run(args) -> int``; this module only dispatches. Subcommands call
+the library and nothing else.
+
+Exit codes: 0 on success, 2 on bad usage or bad data (one line on stderr, never a traceback),
+1 on an unexpected internal error.
+"""
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 from typing import Optional, Sequence
 
+_SUBCOMMANDS = ("demo", "identify", "design", "evaluate", "fit")
+
+
+class UserError(Exception):
+    """A mistake of the caller (bad file, bad option value): reported in one line, exit 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # argparse's own usage errors: one line, exit 2
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="phaserkit",
+        description="Hysteresis reduction by phase control: identify, design, compensate, prove.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for name in _SUBCOMMANDS:
+        try:
+            mod = importlib.import_module(f"phaserkit._cli_{name}")
+        except ModuleNotFoundError as exc:  # a subcommand not built yet
+            if exc.name != f"phaserkit._cli_{name}":
+                raise
+            continue
+        p = mod.add_parser(sub)
+        p.set_defaults(_run=mod.run)
+    return parser
+
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    parser = argparse.ArgumentParser(prog="phaserkit", description="Hysteresis reduction by phase control.")
-    sub = parser.add_subparsers(dest="command")
-    sub.add_parser("demo", help="simulate the preset plants")
+    parser = build_parser()
     args = parser.parse_args(argv)
-    if args.command is None:
-        parser.print_help()
+    if getattr(args, "_run", None) is None:
+        parser.print_help(sys.stderr)
         return 2
-    print("phaserkit demo: not yet built")
-    return 0
+    try:
+        return int(args._run(args) or 0)
+    except (UserError, ValueError, TypeError, OSError, KeyError) as exc:
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        print(f"phaserkit {args.command}: error: {msg}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -1,0 +1,7 @@
+//! Criterion benchmark of the streaming phasers (samples/s). Filled in by the phaser issue.
+use criterion::{criterion_group, criterion_main, Criterion};
+
+fn bench(_c: &mut Criterion) {}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
