@@ -1,54 +1,730 @@
-//! The Preisach operator. INTERFACE SKETCH: a naive relay-by-relay implementation so that the
-//! rest of the workspace can build against the final method names. The foundation issue replaces
-//! the internals with the stack of dominant extrema and the Everett function.
+//! The Preisach hysteresis operator: a stack of alternating dominant extrema with wiping-out,
+//! evaluated through the Everett function.
+//!
+//! # Model
+//! A relay with thresholds `alpha >= beta` is +1 once `u >= alpha` and -1 once `u <= beta`; the
+//! output is `y = sum_k w_k r_k = 2 mu(S+) - W`, where `S+` is the set of relays that are up,
+//! `mu` the (discrete or continuous) weight and `W` the total weight.
+//!
+//! # Memory
+//! After any input history, `S+` is a staircase in the (alpha, beta) half-plane:
+//! `S+ = union_k {alpha <= M_k, beta < m_k}` where `M_1 > M_2 > ...` are the dominant maxima and
+//! `m_1 < m_2 < ...` the dominant minima that followed them (the last one is the current input;
+//! while rising the last maximum has no minimum after it, i.e. `m = +inf`). We keep exactly that
+//! sequence on a stack, oldest first, above a sentinel minimum at -inf (negative saturation):
+//! `s = [-inf, M_1, m_1, M_2, m_2, ...]`; the top is the live extremum (the current input).
+//! * Same direction as the top: the top moves with the input.
+//! * A reversal: the input is pushed as a new extremum.
+//! * Wiping-out: a rising input that reaches the previous maximum (`u >= M_k`) removes the pair
+//!   `(M_k, m_k)`; a falling input that reaches the previous minimum (`u <= m_k`) removes the pair
+//!   `(m_k, M_{k+1})`. Equality wipes: the region is then the same, and the stack stays minimal.
+//!
+//! With `G(a, b) = mu{alpha <= a, beta < b}` (the Everett function in this threshold convention)
+//! and `H(a) = mu{alpha <= a}`, inclusion-exclusion over the staircase gives
+//! `mu(S+) = sum_k G(M_k, m_k) - sum_k G(M_{k+1}, m_k)`. Each stack entry stores the running sum
+//! up to itself, so a sample costs one or two Everett evaluations plus the amortised pops: O(1)
+//! amortised, the output updated incrementally, and no allocation (the stack is preallocated).
+//!
+//! # Everett evaluation
+//! * Relays: a relay's state depends on a maximum only through the number of distinct `alpha`
+//!   values `<= M` (its *class*), and on a minimum through the number of distinct `beta` values
+//!   `< m`. The stack stores those classes, `G` is a lookup in a prefix-sum table over
+//!   (alpha class, beta class), and the live input costs one binary search. Wiping compares
+//!   classes, so extrema that no relay tells apart are merged *exactly*: the stack never holds
+//!   more than `2 min(n_alpha, n_beta) + 3` entries. When the full table would exceed
+//!   [`RELAY_TABLE_LIMIT`] entries, only every `B`-th row is tabulated and the remainder is summed
+//!   relay by relay (still exact, slower).
+//! * Densities on an `N x N` grid: cell `(i, j)` (i along alpha, j along beta, `i >= j`) spreads
+//!   its mass uniformly over its part with `alpha >= beta` (diagonal cells are triangles). `G` is
+//!   the exact integral: a 2-D prefix sum of whole cells, a row prefix and a column prefix for
+//!   the partial cells, and a closed form for the corner cell: O(1) per evaluation, continuous in
+//!   the input. An optional reversible part (mass on `alpha = beta`, uniform along each cell's
+//!   diagonal) enters `G` as `R(min(a, b))`; it is single-valued and has no memory.
+//!
+//! # Saturation of the input
+//! Inputs are clamped to `[u_min, u_max]` before they reach the memory. For a density these are
+//! the grid limits (outside them the operator is saturated); for relays they are
+//! `[min(beta), max(alpha)]`, outside which no relay changes, so the clamp is exact. NaN inputs
+//! are ignored by the core (the Python layer refuses them before any state changes).
+//!
+//! # Chatter tolerance and the stack bound (densities)
+//! A density can tell every extremum apart, so a decaying oscillation could grow the stack
+//! without bound. Two rules keep it bounded:
+//! * `chatter_tol` (default 0): a new extremum within `chatter_tol` of the previous extremum of
+//!   the same kind wipes it as if it had reached it. This merges near-equal extrema; the error is
+//!   at most the density mass in a strip of width `chatter_tol`, and with `tol > 0` the stack
+//!   holds at most `2 (u_max - u_min) / tol + 3` entries.
+//! * `capacity` (default `4 N + 64`): if a reversal arrives when the stack is full, the innermost
+//!   stored loop (the two entries just below the top, the closest pair of extrema) is dropped
+//!   first. The error is bounded by the mass of that innermost loop's region. Ordinary signals
+//!   never reach the default bound.
+
+use std::sync::Arc;
 
 use crate::error::{check_finite, Error};
 
-#[derive(Debug, Clone)]
+/// Above this many (alpha class x beta class) entries, the relay table keeps only every B-th
+/// alpha row (and sums the remaining relays one by one) so memory stays bounded.
+pub const RELAY_TABLE_LIMIT: usize = 1 << 22;
+
+/// How the operator starts (and where `reset` returns to).
+#[derive(Clone, Debug, PartialEq)]
+pub enum Initial {
+    /// Every relay -1 (the default).
+    Negative,
+    /// Every relay +1 (as after the input reached `u_max`).
+    Positive,
+    /// AC-demagnetised: the input history `c + A_k (-1)^k` with amplitudes `A_k` decreasing
+    /// linearly from the half range to 0 in `steps` turning points around the centre `c` of
+    /// `[u_min, u_max]`. The staircase then approximates the line `alpha + beta = 2 c`.
+    Demagnetised { steps: usize },
+    /// An input history, applied from negative saturation (its dominant extrema are kept).
+    Points(Vec<f64>),
+}
+
+/// A full copy of the memory: the turning points, oldest first (the first is a maximum, they
+/// alternate, the last is the current input).
+#[derive(Clone, Debug, PartialEq)]
+pub struct PreisachState {
+    pub points: Vec<f64>,
+}
+
+#[derive(Debug)]
+struct RelayKernel {
+    /// Distinct alpha values, ascending.
+    au: Vec<f64>,
+    /// Distinct beta values, ascending.
+    bu: Vec<f64>,
+    /// Every `block`-th alpha class row of the prefix table, each `bu.len() + 1` wide:
+    /// `table[r * stride + j] = sum w_k [alpha class of k < r * block] [beta class of k < j]`.
+    table: Vec<f64>,
+    stride: usize,
+    block: usize,
+    /// Relays sorted by alpha class (CSR by alpha class), for the rows between tabulated ones.
+    start: Vec<usize>,
+    rel_beta: Vec<usize>,
+    rel_w: Vec<f64>,
+    /// Relays with alpha == beta are memoryless (+1 iff u >= alpha: the up rule wins at
+    /// equality), kept apart: distinct thresholds ascending and the cumulative weight
+    /// `diag_cum[k] = sum of weights with threshold < diag_t[k]` (length + 1).
+    diag_t: Vec<f64>,
+    diag_cum: Vec<f64>,
+}
+
+impl RelayKernel {
+    #[inline(always)]
+    fn key_max(&self, v: f64) -> f64 {
+        self.au.partition_point(|&a| a <= v) as f64
+    }
+    #[inline(always)]
+    fn key_min(&self, v: f64) -> f64 {
+        self.bu.partition_point(|&b| b < v) as f64
+    }
+    /// mu{alpha class < ia, beta class < jb}.
+    #[inline(always)]
+    fn g(&self, ia: f64, jb: f64) -> f64 {
+        let ia = ia as usize;
+        let jb = jb as usize;
+        if self.block == 1 {
+            return self.table[ia * self.stride + jb];
+        }
+        let r = ia / self.block;
+        let mut s = self.table[r * self.stride + jb];
+        for k in self.start[r * self.block]..self.start[ia] {
+            if self.rel_beta[k] < jb {
+                s += self.rel_w[k];
+            }
+        }
+        s
+    }
+}
+
+#[derive(Debug)]
+struct GridKernel {
+    n: usize,
+    lo: f64,
+    inv_h: f64,
+    /// `c[i * (n+1) + j]`: mass of whole cells i' < i, j' < j.
+    c: Vec<f64>,
+    /// `row[i * (n+1) + j]`: sum_{j' < j} w[i][j'], off-diagonal only (j' < i).
+    row: Vec<f64>,
+    /// `col[j * (n+1) + i]`: sum_{j < i' < i} w[i'][j] (off-diagonal part of column j).
+    col: Vec<f64>,
+    diag: Vec<f64>,
+    /// The raw cell masses (row-major), for the corner cell.
+    w: Vec<f64>,
+    /// Reversible part: per-cell mass and its prefix (length n + 1); empty when absent.
+    rev: Vec<f64>,
+    rev_pre: Vec<f64>,
+}
+
+impl GridKernel {
+    #[inline(always)]
+    fn cell(&self, v: f64) -> (usize, f64) {
+        let x = (v - self.lo) * self.inv_h;
+        // x is in [0, n] after the clamp; the top edge belongs to the last cell (frac 1).
+        let i = (x as usize).min(self.n - 1);
+        (i, x - i as f64)
+    }
+
+    /// mu{alpha <= a, beta < b} for a, b in [u_min, u_max], exact for piecewise-uniform mass.
+    #[inline(always)]
+    fn g(&self, a: f64, b: f64) -> f64 {
+        let (ia, fa) = self.cell(a);
+        let (jb, fb) = self.cell(b);
+        let s = self.n + 1;
+        let mut m = self.c[ia * s + jb];
+        if ia > jb {
+            m += fa * self.row[ia * s + jb];
+            m += fb * self.col[jb * s + ia] + (2.0 * fb - fb * fb) * self.diag[jb];
+            // The corner cell (ia, jb) is below the diagonal: a whole square.
+            m += fa * fb * self.w[ia * self.n + jb];
+        } else if ia == jb {
+            m += fa * self.row[ia * s + ia];
+            // Diagonal triangle {q <= p}, p <= fa, q < fb (unit cell coordinates), area doubled.
+            let frac = if fb >= fa { fa * fa } else { 2.0 * fa * fb - fb * fb };
+            m += frac * self.diag[ia];
+        } else {
+            m += fa * self.row[ia * s + ia] + fa * fa * self.diag[ia];
+        }
+        if !self.rev.is_empty() {
+            let (k, f) = self.cell(a.min(b));
+            m += self.rev_pre[k] + f * self.rev[k];
+        }
+        m
+    }
+
+}
+
+#[derive(Debug)]
+enum Kernel {
+    Relays(RelayKernel),
+    Grid(GridKernel),
+}
+
+/// The streaming Preisach operator. Cloning shares the (immutable) Everett tables.
+#[derive(Clone, Debug)]
 pub struct Preisach {
-    alpha: Vec<f64>,
-    beta: Vec<f64>,
-    weight: Vec<f64>,
-    relay: Vec<f64>,
+    kern: Arc<Kernel>,
+    lo: f64,
+    hi: f64,
+    total: f64,
+    tol: f64,
+    /// Stack of extrema (fixed length `cap`, live part `len`): values, keys (relay classes, or
+    /// the value itself for a grid) and running sums of the staircase terms.
+    val: Vec<f64>,
+    key: Vec<f64>,
+    pre: Vec<f64>,
+    len: usize,
     y: f64,
+    /// The memory `reset` returns to.
+    init: Vec<f64>,
+}
+
+/// Per-kernel operations used by the generic sample loop (monomorphised per kernel, so the
+/// match on the kernel happens once per block, not once per sample).
+trait Ops {
+    fn kmax(&self, v: f64) -> f64;
+    fn kmin(&self, v: f64) -> f64;
+    fn g(&self, kmax: f64, kmin: f64) -> f64;
+    fn h(&self, kmax: f64) -> f64;
+    /// Weight of the memoryless relays that are up at the (clamped) input v.
+    fn memoryless(&self, v: f64) -> f64;
+}
+
+struct RelayOps<'a>(&'a RelayKernel);
+struct GridOps<'a> {
+    k: &'a GridKernel,
+    hi: f64,
+}
+
+impl Ops for RelayOps<'_> {
+    #[inline(always)]
+    fn kmax(&self, v: f64) -> f64 {
+        self.0.key_max(v)
+    }
+    #[inline(always)]
+    fn kmin(&self, v: f64) -> f64 {
+        self.0.key_min(v)
+    }
+    #[inline(always)]
+    fn g(&self, a: f64, b: f64) -> f64 {
+        self.0.g(a, b)
+    }
+    #[inline(always)]
+    fn h(&self, a: f64) -> f64 {
+        self.0.g(a, self.0.bu.len() as f64)
+    }
+    #[inline(always)]
+    fn memoryless(&self, v: f64) -> f64 {
+        let k = &self.0;
+        if k.diag_t.is_empty() {
+            0.0
+        } else {
+            k.diag_cum[k.diag_t.partition_point(|&t| t <= v)]
+        }
+    }
+}
+
+impl Ops for GridOps<'_> {
+    #[inline(always)]
+    fn kmax(&self, v: f64) -> f64 {
+        v
+    }
+    #[inline(always)]
+    fn kmin(&self, v: f64) -> f64 {
+        v
+    }
+    #[inline(always)]
+    fn g(&self, a: f64, b: f64) -> f64 {
+        self.k.g(a, b)
+    }
+    #[inline(always)]
+    fn h(&self, a: f64) -> f64 {
+        self.k.g(a, self.hi)
+    }
+    #[inline(always)]
+    fn memoryless(&self, _v: f64) -> f64 {
+        0.0
+    }
+}
+
+struct Stack<'a> {
+    val: &'a mut [f64],
+    key: &'a mut [f64],
+    pre: &'a mut [f64],
+    len: usize,
+    lo: f64,
+    hi: f64,
+    /// Wipe slack: 0 for relays (classes are compared exactly), `chatter_tol` for a grid.
+    tol: f64,
+    two_mu_minus_w: f64,
+    total: f64,
+}
+
+impl Stack<'_> {
+    /// One input sample. Returns the output.
+    #[inline(always)]
+    fn step<O: Ops>(&mut self, ops: &O, u: f64) -> f64 {
+        if u.is_nan() {
+            return self.two_mu_minus_w;
+        }
+        let v = if u < self.lo { self.lo } else if u > self.hi { self.hi } else { u };
+        let mut n = self.len;
+        let top = self.val[n - 1];
+        if v == top {
+            return self.two_mu_minus_w;
+        }
+        let top_is_max = n % 2 == 0;
+        let rising = v > top;
+        if rising == top_is_max {
+            // The live extremum moves on.
+            self.val[n - 1] = v;
+            self.key[n - 1] = if rising { ops.kmax(v) } else { ops.kmin(v) };
+        } else {
+            if n == self.val.len() {
+                // Full: drop the innermost stored loop (see the module docs). n >= 4 here
+                // because the capacity is at least 8.
+                self.val[n - 3] = self.val[n - 1];
+                self.key[n - 3] = self.key[n - 1];
+                n -= 2;
+            }
+            self.val[n] = v;
+            self.key[n] = if rising { ops.kmax(v) } else { ops.kmin(v) };
+            n += 1;
+        }
+        // Wiping-out: the top (index n-1) against the previous extremum of its kind (n-3).
+        let is_max = n % 2 == 0;
+        while n >= 3 {
+            let kt = self.key[n - 1];
+            let kp = self.key[n - 3];
+            let wipe = if is_max { kt >= kp - self.tol } else { kt <= kp + self.tol };
+            if !wipe {
+                break;
+            }
+            self.val[n - 3] = self.val[n - 1];
+            self.key[n - 3] = kt;
+            n -= 2;
+        }
+        self.len = n;
+        let t = n - 1;
+        let mu = if is_max {
+            if t == 1 {
+                self.pre[1] = 0.0;
+                ops.h(self.key[1])
+            } else {
+                self.pre[t] = self.pre[t - 1] - ops.g(self.key[t], self.key[t - 1]);
+                self.pre[t] + ops.h(self.key[t])
+            }
+        } else {
+            self.pre[t] = self.pre[t - 1] + ops.g(self.key[t - 1], self.key[t]);
+            self.pre[t]
+        };
+        let mu = mu + ops.memoryless(v);
+        self.two_mu_minus_w = 2.0 * mu - self.total;
+        self.two_mu_minus_w
+    }
+}
+
+fn check_len(arg: &'static str, x: &[f64], n: usize, like: &str) -> Result<(), Error> {
+    if x.len() != n {
+        return Err(Error::shape(arg, format!("({n},) like {like}"), format!("({},)", x.len())));
+    }
+    Ok(())
 }
 
 impl Preisach {
-    /// Relay k is +1 once u >= alpha[k] and -1 once u <= beta[k]; output sum_k weight[k] r_k.
-    /// Starts in negative saturation.
+    /// The discrete model: relay k is +1 once `u >= alpha[k]` and -1 once `u <= beta[k]`
+    /// (`alpha[k] >= beta[k]`, `weight[k] >= 0`); output `sum_k weight[k] r_k`. Starts in
+    /// negative saturation.
     pub fn from_relays(alpha: &[f64], beta: &[f64], weight: &[f64]) -> Result<Self, Error> {
-        if beta.len() != alpha.len() {
-            return Err(Error::shape("beta", format!("({},) like alpha", alpha.len()), format!("({},)", beta.len())));
-        }
-        if weight.len() != alpha.len() {
-            return Err(Error::shape("weight", format!("({},) like alpha", alpha.len()), format!("({},)", weight.len())));
-        }
+        check_len("beta", beta, alpha.len(), "alpha")?;
+        check_len("weight", weight, alpha.len(), "alpha")?;
         check_finite("alpha", alpha)?;
         check_finite("beta", beta)?;
         check_finite("weight", weight)?;
         for k in 0..alpha.len() {
             if alpha[k] < beta[k] {
-                return Err(Error::invalid_at("alpha", k, format!("must be >= beta[{k}] ({} < {})", alpha[k], beta[k])));
+                return Err(Error::invalid_at(
+                    "alpha",
+                    k,
+                    format!("must be >= beta[{k}] ({} < {})", alpha[k], beta[k]),
+                ));
             }
             if weight[k] < 0.0 {
                 return Err(Error::invalid_at("weight", k, format!("must be >= 0, got {}", weight[k])));
             }
         }
-        let mut p = Preisach {
-            alpha: alpha.to_vec(),
-            beta: beta.to_vec(),
-            weight: weight.to_vec(),
-            relay: vec![-1.0; alpha.len()],
-            y: 0.0,
-        };
-        p.reset();
-        Ok(p)
+        // Memoryless relays (alpha == beta) apart; the staircase holds the others.
+        let mut dg: Vec<(f64, f64)> =
+            (0..alpha.len()).filter(|&k| alpha[k] == beta[k]).map(|k| (alpha[k], weight[k])).collect();
+        dg.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut diag_t: Vec<f64> = Vec::new();
+        let mut diag_cum = vec![0.0];
+        for &(t, w) in &dg {
+            if diag_t.last() != Some(&t) {
+                diag_t.push(t);
+                let last = *diag_cum.last().unwrap_or(&0.0);
+                diag_cum.push(last);
+            }
+            *diag_cum.last_mut().expect("non-empty") += w;
+        }
+        let lo_all = beta.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi_all = alpha.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let keep: Vec<usize> = (0..alpha.len()).filter(|&k| alpha[k] != beta[k]).collect();
+        let alpha: Vec<f64> = keep.iter().map(|&k| alpha[k]).collect();
+        let beta: Vec<f64> = keep.iter().map(|&k| beta[k]).collect();
+        let weight_all = weight;
+        let weight: Vec<f64> = keep.iter().map(|&k| weight[k]).collect();
+        let mut au: Vec<f64> = alpha.to_vec();
+        au.sort_by(|a, b| a.total_cmp(b));
+        au.dedup();
+        let mut bu: Vec<f64> = beta.to_vec();
+        bu.sort_by(|a, b| a.total_cmp(b));
+        bu.dedup();
+        // -0.0 and 0.0 compare equal but total_cmp keeps both; merge them.
+        au.dedup_by(|a, b| a == b);
+        bu.dedup_by(|a, b| a == b);
+        let na = au.len();
+        let nb = bu.len();
+        let ra: Vec<usize> = alpha.iter().map(|&a| au.partition_point(|&x| x < a)).collect();
+        let rb: Vec<usize> = beta.iter().map(|&b| bu.partition_point(|&x| x < b)).collect();
+        let stride = nb + 1;
+        let mut block = 1usize;
+        while (na / block + 1) * stride > RELAY_TABLE_LIMIT && block < na.max(1) {
+            block *= 2;
+        }
+        // CSR of the relays by alpha class.
+        let mut start = vec![0usize; na + 1];
+        for &r in &ra {
+            start[r + 1] += 1;
+        }
+        for i in 0..na {
+            start[i + 1] += start[i];
+        }
+        let mut fill = start.clone();
+        let mut rel_beta = vec![0usize; alpha.len()];
+        let mut rel_w = vec![0.0; alpha.len()];
+        for k in 0..alpha.len() {
+            let p = fill[ra[k]];
+            fill[ra[k]] += 1;
+            rel_beta[p] = rb[k];
+            rel_w[p] = weight[k];
+        }
+        // Tabulated rows r * block, r = 0..=na / block: a running per-beta-class histogram.
+        let rows = na / block + 1;
+        let mut table = vec![0.0; rows * stride];
+        let mut hist = vec![0.0; nb];
+        for r in 1..rows {
+            for k in start[(r - 1) * block]..start[r * block] {
+                hist[rel_beta[k]] += rel_w[k];
+            }
+            let mut acc = 0.0;
+            for j in 0..nb {
+                acc += hist[j];
+                table[r * stride + j + 1] = acc;
+            }
+        }
+        let (mut lo, hi) = if lo_all <= hi_all { (lo_all, hi_all) } else { (0.0, 0.0) };
+        // A memoryless relay at the lowest threshold is up at u == lo but down below it, so the
+        // lower clamp must then sit strictly below lo (any such value acts the same).
+        if diag_t.first() == Some(&lo) {
+            lo -= 1.0 + lo.abs();
+        }
+        let total: f64 = weight_all.iter().sum();
+        let kern = RelayKernel { au, bu, table, stride, block, start, rel_beta, rel_w, diag_t, diag_cum };
+        let cap = 2 * na.min(nb) + 8;
+        Ok(Self::build(Kernel::Relays(kern), lo, hi, total, cap))
     }
 
-    /// Back to negative saturation.
-    pub fn reset(&mut self) {
-        self.relay.iter_mut().for_each(|r| *r = -1.0);
-        self.y = -self.weight.iter().sum::<f64>();
+    /// A density on a uniform `n x n` grid over `[u_min, u_max]^2`: `weights[i * n + j]` is the
+    /// mass of cell i along alpha, j along beta (only `i >= j` may be non-zero), spread uniformly
+    /// over the cell's part with `alpha >= beta`. Starts in negative saturation.
+    pub fn from_density(weights: &[f64], n: usize, u_min: f64, u_max: f64) -> Result<Self, Error> {
+        Self::from_density_with(weights, None, n, u_min, u_max)
+    }
+
+    /// [`from_density`](Self::from_density) with an optional reversible part: `reversible[i]` is
+    /// mass on `alpha = beta`, spread uniformly along cell i's diagonal (a single-valued curve).
+    pub fn from_density_with(
+        weights: &[f64],
+        reversible: Option<&[f64]>,
+        n: usize,
+        u_min: f64,
+        u_max: f64,
+    ) -> Result<Self, Error> {
+        if n == 0 {
+            return Err(Error::invalid("n", "must be >= 1"));
+        }
+        if !u_min.is_finite() {
+            return Err(Error::invalid("u_min", format!("must be finite, got {u_min}")));
+        }
+        if !u_max.is_finite() {
+            return Err(Error::invalid("u_max", format!("must be finite, got {u_max}")));
+        }
+        if !(u_min < u_max) {
+            return Err(Error::invalid("u_max", format!("must be > u_min ({u_max} <= {u_min})")));
+        }
+        let nn = n.checked_mul(n).ok_or_else(|| Error::invalid("n", "too large"))?;
+        if weights.len() != nn {
+            return Err(Error::shape("weights", format!("({n}, {n})"), format!("{} values", weights.len())));
+        }
+        check_finite("weights", weights)?;
+        for (k, &w) in weights.iter().enumerate() {
+            let (i, j) = (k / n, k % n);
+            if w < 0.0 {
+                return Err(Error::invalid_at("weights", k, format!("cell ({i}, {j}) must be >= 0, got {w}")));
+            }
+            if j > i && w != 0.0 {
+                return Err(Error::invalid_at(
+                    "weights",
+                    k,
+                    format!("cell ({i}, {j}) is above the diagonal (i < j) and must be 0, got {w}"),
+                ));
+            }
+        }
+        let (rev, rev_pre) = match reversible {
+            None => (Vec::new(), Vec::new()),
+            Some(r) => {
+                check_len("reversible", r, n, "the grid size n")?;
+                check_finite("reversible", r)?;
+                if let Some(k) = r.iter().position(|&x| x < 0.0) {
+                    return Err(Error::invalid_at("reversible", k, format!("must be >= 0, got {}", r[k])));
+                }
+                let mut pre = vec![0.0; n + 1];
+                for i in 0..n {
+                    pre[i + 1] = pre[i] + r[i];
+                }
+                (r.to_vec(), pre)
+            }
+        };
+        let s = n + 1;
+        let mut c = vec![0.0; s * s];
+        let mut row = vec![0.0; n * s];
+        let mut col = vec![0.0; n * s];
+        let mut diag = vec![0.0; n];
+        for i in 0..n {
+            diag[i] = weights[i * n + i];
+            let mut acc = 0.0;
+            for j in 0..n {
+                if j < i {
+                    acc += weights[i * n + j];
+                }
+                row[i * s + j + 1] = acc;
+            }
+        }
+        for j in 0..n {
+            let mut acc = 0.0;
+            for i in 0..n {
+                if i > j {
+                    acc += weights[i * n + j];
+                }
+                col[j * s + i + 1] = acc;
+            }
+        }
+        for i in 0..n {
+            for j in 0..n {
+                c[(i + 1) * s + j + 1] = c[i * s + j + 1] + c[(i + 1) * s + j] - c[i * s + j] + weights[i * n + j];
+            }
+        }
+        let total = weights.iter().sum::<f64>() + rev.iter().sum::<f64>();
+        let kern = GridKernel { n, lo: u_min, inv_h: n as f64 / (u_max - u_min), c, row, col, diag, w: weights.to_vec(), rev, rev_pre };
+        Ok(Self::build(Kernel::Grid(kern), u_min, u_max, total, 4 * n + 64))
+    }
+
+    fn build(kern: Kernel, lo: f64, hi: f64, total: f64, cap: usize) -> Self {
+        let cap = cap.max(8);
+        let mut p = Preisach {
+            kern: Arc::new(kern),
+            lo,
+            hi,
+            total,
+            tol: 0.0,
+            val: vec![0.0; cap],
+            key: vec![0.0; cap],
+            pre: vec![0.0; cap],
+            len: 1,
+            y: -total,
+            init: Vec::new(),
+        };
+        p.reset();
+        p
+    }
+
+    /// Stack capacity (entries, including the sentinel).
+    pub fn capacity(&self) -> usize {
+        self.val.len()
+    }
+
+    /// Change the stack capacity (at least 8); resets to the initial state, whose memory must fit.
+    pub fn with_capacity(mut self, cap: usize) -> Result<Self, Error> {
+        if cap < 8 {
+            return Err(Error::invalid("capacity", format!("must be >= 8, got {cap}")));
+        }
+        if self.init.len() + 1 > cap {
+            return Err(Error::invalid(
+                "capacity",
+                format!("the initial memory needs {} entries, got {cap}", self.init.len() + 1),
+            ));
+        }
+        self.val = vec![0.0; cap];
+        self.key = vec![0.0; cap];
+        self.pre = vec![0.0; cap];
+        self.reset();
+        Ok(self)
+    }
+
+    /// Merge extrema closer than `tol` to the previous extremum of the same kind (densities
+    /// only; relays already merge exactly by class). Resets to the initial state.
+    pub fn with_chatter_tolerance(mut self, tol: f64) -> Result<Self, Error> {
+        if !(tol >= 0.0 && tol.is_finite()) {
+            return Err(Error::invalid("chatter_tol", format!("must be finite and >= 0, got {tol}")));
+        }
+        if matches!(*self.kern, Kernel::Grid(_)) {
+            self.tol = tol;
+        }
+        self.init = self.replay_memory(&self.init.clone());
+        self.reset();
+        Ok(self)
+    }
+
+    /// Set the initial state (and go there).
+    pub fn with_initial(mut self, initial: &Initial) -> Result<Self, Error> {
+        let pts: Vec<f64> = match initial {
+            Initial::Negative => Vec::new(),
+            Initial::Positive => vec![self.hi],
+            Initial::Demagnetised { steps } => {
+                let c = 0.5 * (self.lo + self.hi);
+                let a = 0.5 * (self.hi - self.lo);
+                let k = (*steps).max(1);
+                (0..k)
+                    .map(|i| {
+                        let amp = a * (1.0 - i as f64 / k as f64);
+                        if i % 2 == 0 {
+                            c + amp
+                        } else {
+                            c - amp
+                        }
+                    })
+                    .collect()
+            }
+            Initial::Points(p) => {
+                check_finite("initial", p)?;
+                p.clone()
+            }
+        };
+        let mem = self.replay_memory(&pts);
+        if mem.len() + 1 > self.capacity() {
+            // Grow the stack so the initial memory fits exactly (with room to move).
+            let cap = mem.len() + 8;
+            self.val = vec![0.0; cap];
+            self.key = vec![0.0; cap];
+            self.pre = vec![0.0; cap];
+        }
+        self.init = mem;
+        self.reset();
+        Ok(self)
+    }
+
+    /// The dominant extrema left by an input history (from negative saturation), without
+    /// touching `self`. Uses a scratch stack large enough for any history.
+    fn replay_memory(&self, pts: &[f64]) -> Vec<f64> {
+        let cap = (pts.len() + 2).max(self.capacity());
+        let mut tmp = Preisach {
+            kern: Arc::clone(&self.kern),
+            lo: self.lo,
+            hi: self.hi,
+            total: self.total,
+            tol: self.tol,
+            val: vec![0.0; cap],
+            key: vec![0.0; cap],
+            pre: vec![0.0; cap],
+            len: 1,
+            y: -self.total,
+            init: Vec::new(),
+        };
+        tmp.go_negative();
+        for &u in pts {
+            tmp.process(u);
+        }
+        tmp.memory().to_vec()
+    }
+
+    fn go_negative(&mut self) {
+        self.val[0] = f64::NEG_INFINITY;
+        self.key[0] = f64::NEG_INFINITY;
+        self.pre[0] = 0.0;
+        self.len = 1;
+        self.y = -self.total;
+    }
+
+    /// Lower and upper input limits (inputs are clamped to them).
+    pub fn input_range(&self) -> (f64, f64) {
+        (self.lo, self.hi)
+    }
+
+    /// Total weight W (the output lies in [-W, W]).
+    pub fn total_weight(&self) -> f64 {
+        self.total
+    }
+
+    /// Grid size N of a density model, or None for relays.
+    pub fn grid_size(&self) -> Option<usize> {
+        match &*self.kern {
+            Kernel::Grid(g) => Some(g.n),
+            Kernel::Relays(_) => None,
+        }
+    }
+
+    /// The current turning points, oldest first (first a maximum, alternating, the last is the
+    /// current clamped input). Empty in negative saturation.
+    pub fn memory(&self) -> &[f64] {
+        &self.val[1..self.len]
+    }
+
+    /// The memory `reset` returns to.
+    pub fn initial_memory(&self) -> &[f64] {
+        &self.init
     }
 
     /// Current output.
@@ -56,25 +732,352 @@ impl Preisach {
         self.y
     }
 
-    /// One sample.
-    pub fn process(&mut self, u: f64) -> f64 {
-        let mut y = 0.0;
-        for k in 0..self.relay.len() {
-            if u >= self.alpha[k] {
-                self.relay[k] = 1.0;
-            } else if u <= self.beta[k] {
-                self.relay[k] = -1.0;
-            }
-            y += self.weight[k] * self.relay[k];
+    /// Back to the initial state (negative saturation unless set otherwise). No allocation.
+    pub fn reset(&mut self) {
+        self.go_negative();
+        // The initial memory always fits (checked when it was set), so no entry is dropped.
+        for k in 0..self.init.len() {
+            let u = self.init[k];
+            self.process(u);
         }
+    }
+
+    #[inline(always)]
+    fn stack(&mut self) -> (Stack<'_>, &Kernel) {
+        (
+            Stack {
+                val: &mut self.val,
+                key: &mut self.key,
+                pre: &mut self.pre,
+                len: self.len,
+                lo: self.lo,
+                hi: self.hi,
+                tol: self.tol,
+                two_mu_minus_w: self.y,
+                total: self.total,
+            },
+            &self.kern,
+        )
+    }
+
+    /// One sample: never fails, never allocates. NaN is ignored; other inputs are clamped.
+    #[inline]
+    pub fn process(&mut self, u: f64) -> f64 {
+        let (mut st, kern) = self.stack();
+        let y = match kern {
+            Kernel::Relays(k) => st.step(&RelayOps(k), u),
+            Kernel::Grid(k) => st.step(&GridOps { k, hi: st.hi }, u),
+        };
+        let len = st.len;
+        self.len = len;
         self.y = y;
         y
     }
 
-    /// A block; `y.len()` must equal `u.len()`.
+    /// A block; `y.len()` must equal `u.len()` (extra elements of the longer one are ignored).
     pub fn process_block(&mut self, u: &[f64], y: &mut [f64]) {
-        for (yi, &ui) in y.iter_mut().zip(u) {
-            *yi = self.process(ui);
+        let (mut st, kern) = self.stack();
+        match kern {
+            Kernel::Relays(k) => {
+                let ops = RelayOps(k);
+                for (yi, &ui) in y.iter_mut().zip(u) {
+                    *yi = st.step(&ops, ui);
+                }
+            }
+            Kernel::Grid(k) => {
+                let ops = GridOps { k, hi: st.hi };
+                for (yi, &ui) in y.iter_mut().zip(u) {
+                    *yi = st.step(&ops, ui);
+                }
+            }
+        }
+        let (len, yv) = (st.len, st.two_mu_minus_w);
+        self.len = len;
+        self.y = yv;
+    }
+
+    /// A full copy of the memory.
+    pub fn state(&self) -> PreisachState {
+        PreisachState { points: self.memory().to_vec() }
+    }
+
+    /// Restore a memory from [`state`](Self::state). The points must be finite, inside the input
+    /// range and form a stack this operator would hold (alternating dominant extrema); otherwise
+    /// an error names `state` and `self` is unchanged.
+    pub fn set_state(&mut self, s: &PreisachState) -> Result<(), Error> {
+        check_finite("state", &s.points)?;
+        if let Some(k) = s.points.iter().position(|&p| p < self.lo || p > self.hi) {
+            return Err(Error::invalid_at(
+                "state",
+                k,
+                format!("turning point {} is outside the input range [{}, {}]", s.points[k], self.lo, self.hi),
+            ));
+        }
+        if s.points.len() + 1 > self.capacity() {
+            return Err(Error::invalid(
+                "state",
+                format!("{} turning points exceed the stack capacity {}", s.points.len(), self.capacity() - 1),
+            ));
+        }
+        let mem = self.replay_memory(&s.points);
+        if mem != s.points {
+            return Err(Error::invalid(
+                "state",
+                "not a memory of this operator: turning points must alternate (max, min, ...) with \
+                 strictly decreasing maxima and strictly increasing minima",
+            ));
+        }
+        self.go_negative();
+        for &u in &s.points {
+            self.process(u);
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Relay by relay, the obvious way.
+    struct Naive {
+        a: Vec<f64>,
+        b: Vec<f64>,
+        w: Vec<f64>,
+        r: Vec<f64>,
+    }
+    impl Naive {
+        fn new(a: &[f64], b: &[f64], w: &[f64]) -> Self {
+            Naive { a: a.to_vec(), b: b.to_vec(), w: w.to_vec(), r: vec![-1.0; a.len()] }
+        }
+        fn step(&mut self, u: f64) -> f64 {
+            let mut y = 0.0;
+            for k in 0..self.r.len() {
+                if u >= self.a[k] {
+                    self.r[k] = 1.0;
+                } else if u <= self.b[k] {
+                    self.r[k] = -1.0;
+                }
+                y += self.w[k] * self.r[k];
+            }
+            y
+        }
+    }
+
+    /// A small deterministic generator (no dependencies).
+    struct Lcg(u64);
+    impl Lcg {
+        fn next(&mut self) -> f64 {
+            self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (self.0 >> 11) as f64 / (1u64 << 53) as f64
+        }
+        fn grid(&mut self, k: u32) -> f64 {
+            // Values on a coarse grid so that ties with thresholds are frequent.
+            (self.next() * k as f64).floor() / k as f64 * 2.0 - 1.0
+        }
+    }
+
+    fn random_relays(g: &mut Lcg, n: usize) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+        let mut a = Vec::new();
+        let mut b = Vec::new();
+        let mut w = Vec::new();
+        for _ in 0..n {
+            let x = g.grid(16);
+            let y = g.grid(16);
+            a.push(x.max(y));
+            b.push(x.min(y));
+            w.push(g.next());
+        }
+        (a, b, w)
+    }
+
+    #[test]
+    fn relays_match_naive_with_ties() {
+        let mut g = Lcg(7);
+        for trial in 0..40 {
+            let (a, b, w) = random_relays(&mut g, 1 + trial * 3);
+            let mut p = Preisach::from_relays(&a, &b, &w).unwrap();
+            let mut q = Naive::new(&a, &b, &w);
+            let tot: f64 = w.iter().sum();
+            let mut u = 0.0;
+            for _ in 0..2000 {
+                if g.next() < 0.7 {
+                    u = g.grid(16) * 1.2;
+                }
+                let y1 = p.process(u);
+                let y2 = q.step(u);
+                assert!((y1 - y2).abs() <= 1e-12 * tot.max(1e-300), "{y1} vs {y2} at trial {trial}");
+            }
+            assert!(p.len <= p.capacity());
+        }
+    }
+
+    #[test]
+    fn block_equals_samples_and_state_round_trip() {
+        let mut g = Lcg(11);
+        let (a, b, w) = random_relays(&mut g, 50);
+        let u: Vec<f64> = (0..500).map(|_| g.grid(10)).collect();
+        let mut p = Preisach::from_relays(&a, &b, &w).unwrap();
+        let mut y1 = vec![0.0; u.len()];
+        p.process_block(&u, &mut y1);
+        let mut q = Preisach::from_relays(&a, &b, &w).unwrap();
+        q.process_block(&u[..200], &mut vec![0.0; 200]);
+        let s = q.state();
+        let mut r = Preisach::from_relays(&a, &b, &w).unwrap();
+        r.set_state(&s).unwrap();
+        let mut y2 = vec![0.0; 300];
+        r.process_block(&u[200..], &mut y2);
+        assert_eq!(&y1[200..], &y2[..]);
+        p.reset();
+        let mut y3 = vec![0.0; u.len()];
+        p.process_block(&u, &mut y3);
+        assert_eq!(y1, y3);
+    }
+
+    #[test]
+    fn bad_state_is_refused_and_leaves_state() {
+        let mut p = Preisach::from_density(&[1.0, 0.0, 1.0, 1.0], 2, -1.0, 1.0).unwrap();
+        p.process(0.5);
+        let before = p.state();
+        assert!(p.set_state(&PreisachState { points: vec![0.5, 0.6] }).is_err());
+        assert!(p.set_state(&PreisachState { points: vec![2.0] }).is_err());
+        assert!(p.set_state(&PreisachState { points: vec![f64::NAN] }).is_err());
+        assert_eq!(p.state(), before);
+    }
+
+    #[test]
+    fn bad_relays_and_densities_are_refused() {
+        assert!(Preisach::from_relays(&[0.0], &[1.0], &[1.0]).is_err());
+        assert!(Preisach::from_relays(&[1.0], &[0.0], &[-1.0]).is_err());
+        assert!(Preisach::from_relays(&[1.0], &[0.0, 0.0], &[1.0]).is_err());
+        assert!(Preisach::from_density(&[0.0, 1.0, 0.0, 0.0], 2, 0.0, 1.0).is_err());
+        assert!(Preisach::from_density(&[1.0; 3], 2, 0.0, 1.0).is_err());
+        assert!(Preisach::from_density(&[1.0], 1, 1.0, 1.0).is_err());
+    }
+
+    /// Subdivide every cell into m x m relays at sub-cell centres (diagonal cells: the sub-cells
+    /// on or below the diagonal, the diagonal sub-cells counted half).
+    fn subdivided(w: &[f64], n: usize, lo: f64, hi: f64, m: usize) -> Preisach {
+        let h = (hi - lo) / n as f64;
+        let (mut a, mut b, mut ww) = (Vec::new(), Vec::new(), Vec::new());
+        for i in 0..n {
+            for j in 0..=i {
+                let mass = w[i * n + j];
+                for p in 0..m {
+                    for q in 0..m {
+                        let al = lo + h * (i as f64 + (p as f64 + 0.5) / m as f64);
+                        let be = lo + h * (j as f64 + (q as f64 + 0.5) / m as f64);
+                        let share = if i > j {
+                            1.0 / (m * m) as f64
+                        } else if p > q {
+                            2.0 / (m * m) as f64
+                        } else if p == q {
+                            1.0 / (m * m) as f64
+                        } else {
+                            0.0
+                        };
+                        if share > 0.0 {
+                            a.push(al);
+                            b.push(be);
+                            ww.push(mass * share);
+                        }
+                    }
+                }
+            }
+        }
+        Preisach::from_relays(&a, &b, &ww).unwrap()
+    }
+
+    #[test]
+    fn density_converges_to_subdivided_relays() {
+        let n = 4;
+        let mut g = Lcg(3);
+        let mut w = vec![0.0; n * n];
+        for i in 0..n {
+            for j in 0..=i {
+                w[i * n + j] = g.next();
+            }
+        }
+        let u: Vec<f64> = (0..400).map(|k| (k as f64 * 0.05).sin() * (1.0 - k as f64 / 500.0) * 1.1).collect();
+        let mut p = Preisach::from_density(&w, n, -1.0, 1.0).unwrap();
+        let mut y = vec![0.0; u.len()];
+        p.process_block(&u, &mut y);
+        let mut errs = Vec::new();
+        for m in [8, 32] {
+            let mut q = subdivided(&w, n, -1.0, 1.0, m);
+            let mut z = vec![0.0; u.len()];
+            q.process_block(&u, &mut z);
+            errs.push(y.iter().zip(&z).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max));
+        }
+        let tot = p.total_weight();
+        assert!(errs[1] < errs[0] * 0.5, "{errs:?}");
+        assert!(errs[1] < 0.05 * tot, "{errs:?}");
+    }
+
+    #[test]
+    fn saturation_and_initial_states() {
+        let w = [1.0, 0.0, 2.0, 3.0];
+        let p = Preisach::from_density(&w, 2, -1.0, 1.0).unwrap();
+        assert_eq!(p.output(), -6.0);
+        let mut q = p.clone().with_initial(&Initial::Positive).unwrap();
+        assert!((q.output() - 6.0).abs() < 1e-12);
+        q.process(-5.0);
+        assert!((q.output() + 6.0).abs() < 1e-12);
+        let d = p.clone().with_initial(&Initial::Demagnetised { steps: 40 }).unwrap();
+        assert!(d.output().abs() < 6.0);
+        assert_eq!(d.memory().len(), 40);
+    }
+
+    #[test]
+    fn big_relay_sets_use_the_blocked_table() {
+        let mut g = Lcg(5);
+        let n = 3000;
+        let mut a = Vec::new();
+        let mut b = Vec::new();
+        for _ in 0..n {
+            let x = g.next() * 2.0 - 1.0;
+            let y = g.next() * 2.0 - 1.0;
+            a.push(x.max(y));
+            b.push(x.min(y));
+        }
+        let w = vec![1.0; n];
+        let mut p = Preisach::from_relays(&a, &b, &w).unwrap();
+        if let Kernel::Relays(k) = &*p.kern {
+            assert!(k.block > 1);
+        }
+        let mut q = Naive::new(&a, &b, &w);
+        for _ in 0..300 {
+            let u = g.next() * 2.2 - 1.1;
+            assert!((p.process(u) - q.step(u)).abs() < 1e-9);
+        }
+    }
+}
+#[cfg(test)]
+mod tiny {
+    use super::*;
+
+    /// Many tiny models with thresholds and inputs on 5 levels: every tie case shows up.
+    #[test]
+    fn tiny_models_match_relay_by_relay() {
+        let mut seed = 1u64;
+        let mut rnd = || { seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407); ((seed >> 33) % 5) as f64 };
+        for _trial in 0..50000 {
+            let nr = 1 + (rnd() as usize) % 5;
+            let mut a = vec![]; let mut b = vec![]; let mut w = vec![];
+            for _ in 0..nr { let x = rnd(); let y = rnd(); a.push(x.max(y)); b.push(x.min(y)); w.push(1.0); }
+            let mut p = Preisach::from_relays(&a, &b, &w).unwrap();
+            let mut r = vec![-1.0; nr];
+            let mut us = vec![];
+            for _ in 0..30 {
+                let u = rnd() - 0.0;
+                us.push(u);
+                let y1 = p.process(u);
+                let mut y2 = 0.0;
+                for k in 0..nr { if u >= a[k] { r[k] = 1.0 } else if u <= b[k] { r[k] = -1.0 } y2 += r[k]; }
+                if (y1 - y2).abs() > 1e-9 {
+                    panic!("a={a:?} b={b:?} u={us:?} y1={y1} y2={y2} mem={:?} keys={:?}", p.memory(), &p.key[..p.len]);
+                }
+            }
         }
     }
 }
