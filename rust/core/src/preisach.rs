@@ -54,10 +54,12 @@
 //!   the same kind wipes it as if it had reached it. This merges near-equal extrema; the error is
 //!   at most the density mass in a strip of width `chatter_tol`, and with `tol > 0` the stack
 //!   holds at most `2 (u_max - u_min) / tol + 3` entries.
-//! * `capacity` (default `4 N + 64`): if a reversal arrives when the stack is full, the innermost
-//!   stored loop (the two entries just below the top, the closest pair of extrema) is dropped
-//!   first. The error is bounded by the mass of that innermost loop's region. Ordinary signals
-//!   never reach the default bound.
+//! * `capacity` (default `4 N + 64` entries): if a reversal arrives when the stack is full, the
+//!   innermost loop is forgotten first: the two most recent extrema (the one being left, `c`, and
+//!   the one before it, `b`) are dropped and the input continues from the extremum `a` below
+//!   them. The error is the mass of the rectangle between those extrema (`{c < alpha <= a,
+//!   b <= beta < u}` for a falling input), the smallest loop on the stack. Ordinary signals never
+//!   reach the default bound; relays never need this rule (their bound is exact).
 
 use std::sync::Arc;
 
@@ -144,56 +146,112 @@ struct GridKernel {
     n: usize,
     lo: f64,
     inv_h: f64,
-    /// `c[i * (n+1) + j]`: mass of whole cells i' < i, j' < j.
-    c: Vec<f64>,
-    /// `row[i * (n+1) + j]`: sum_{j' < j} w[i][j'], off-diagonal only (j' < i).
-    row: Vec<f64>,
-    /// `col[j * (n+1) + i]`: sum_{j < i' < i} w[i'][j] (off-diagonal part of column j).
-    col: Vec<f64>,
+    /// Packed per node (i, j), index `i * (n + 1) + j`, so one evaluation touches one cache line:
+    /// `[C, R, K, w]` with `C` the mass of whole cells i' < i, j' < j; `R = sum_{j' < min(j, i)}
+    /// w[i][j']` (row i, off-diagonal part left of j); `K = sum_{j < i' < i} w[i'][j] + 2 w[j][j]`
+    /// (column j below row i, plus the diagonal cell's linear term); `w = w[i][j]` (row i < n).
+    node: Vec<[f64; 4]>,
+    /// Diagonal cell masses w[j][j] (length n).
     diag: Vec<f64>,
-    /// The raw cell masses (row-major), for the corner cell.
-    w: Vec<f64>,
+    /// H(a) = mu{alpha <= a} per row i: `[mass of rows < i (+ reversible prefix), off-diagonal
+    /// mass of row i (+ reversible mass of cell i), w[i][i]]`.
+    hrow: Vec<[f64; 3]>,
     /// Reversible part: per-cell mass and its prefix (length n + 1); empty when absent.
     rev: Vec<f64>,
     rev_pre: Vec<f64>,
 }
 
 impl GridKernel {
+    /// Grid coordinate of a clamped input: x in [0, n].
     #[inline(always)]
-    fn cell(&self, v: f64) -> (usize, f64) {
-        let x = (v - self.lo) * self.inv_h;
-        // x is in [0, n] after the clamp; the top edge belongs to the last cell (frac 1).
-        let i = (x as usize).min(self.n - 1);
-        (i, x - i as f64)
+    fn coord(&self, v: f64) -> f64 {
+        (v - self.lo) * self.inv_h
     }
 
-    /// mu{alpha <= a, beta < b} for a, b in [u_min, u_max], exact for piecewise-uniform mass.
+    /// Cell index and position inside it; the top edge belongs to the last cell (frac 1).
     #[inline(always)]
-    fn g(&self, a: f64, b: f64) -> f64 {
-        let (ia, fa) = self.cell(a);
-        let (jb, fb) = self.cell(b);
-        let s = self.n + 1;
-        let mut m = self.c[ia * s + jb];
+    fn cell(&self, x: f64) -> (usize, f64) {
+        // i32 conversions are single instructions (u64 ones are not); x is in [0, n].
+        let i = (x as i32).min(self.n as i32 - 1).max(0);
+        (i as usize, x - i as f64)
+    }
+
+    /// H(a) = mu{alpha <= a} (including the reversible part), a given as a grid coordinate.
+    #[inline(always)]
+    fn h(&self, xa: f64) -> f64 {
+        let (i, f) = self.cell(xa);
+        let r = &self.hrow[i];
+        r[0] + f * r[1] + f * f * r[2]
+    }
+
+    /// See [`Ops::poly`]; mu as a quadratic in the top's position inside its cell, folded into
+    /// y = 2 mu - W by the caller. None when the top shares its cell with the entry below (the
+    /// triangle makes the formula piecewise there).
+    #[inline(always)]
+    fn poly(&self, is_max: bool, k: f64, kb: f64, pre_below: f64, first: bool) -> Option<[f64; 5]> {
+        let (i, _) = self.cell(k);
+        let fi = i as f64;
+        let r = &self.hrow[i];
+        if is_max {
+            if first {
+                return Some([fi, r[0], r[1], r[2], fi + 1.0]);
+            }
+            // mu = pre_below - G(x, m) + H(x), m fixed in cell jb < i.
+            let (jb, fb) = self.cell(kb);
+            if jb >= i {
+                return None;
+            }
+            let nd = &self.node[i * (self.n + 1) + jb];
+            let mut g0 = nd[0] + fb * nd[2] - fb * fb * self.diag[jb];
+            if !self.rev.is_empty() {
+                g0 += self.rev_pre[jb] + fb * self.rev[jb];
+            }
+            let g1 = nd[1] + fb * nd[3];
+            Some([fi, pre_below - g0 + r[0], r[1] - g1, r[2], fi + 1.0])
+        } else {
+            // mu = pre_below + G(M, x), M fixed in cell ia > i.
+            let (ia, fa) = self.cell(kb);
+            if ia <= i {
+                return None;
+            }
+            let nd = &self.node[ia * (self.n + 1) + i];
+            let mut c0 = pre_below + nd[0] + fa * nd[1];
+            let mut c1 = nd[2] + fa * nd[3];
+            if !self.rev.is_empty() {
+                c0 += self.rev_pre[i];
+                c1 += self.rev[i];
+            }
+            Some([fi, c0, c1, -self.diag[i], fi])
+        }
+    }
+
+    /// G(a, b) = mu{alpha <= a, beta < b} for grid coordinates xa, xb: exact for
+    /// piecewise-uniform mass (the closed form of the partial cells, see the module docs).
+    #[inline(always)]
+    fn g(&self, xa: f64, xb: f64) -> f64 {
+        let (ia, fa) = self.cell(xa);
+        let (jb, fb) = self.cell(xb);
+        let mut m;
         if ia > jb {
-            m += fa * self.row[ia * s + jb];
-            m += fb * self.col[jb * s + ia] + (2.0 * fb - fb * fb) * self.diag[jb];
-            // The corner cell (ia, jb) is below the diagonal: a whole square.
-            m += fa * fb * self.w[ia * self.n + jb];
+            let nd = &self.node[ia * (self.n + 1) + jb];
+            // whole cells + row ia (fraction fa) + column jb (fraction fb; its diagonal cell is
+            // a triangle: 2 fb - fb^2 of its mass) + the corner square (fa fb).
+            m = nd[0] + fa * nd[1] + fb * nd[2] - fb * fb * self.diag[jb] + fa * fb * nd[3];
         } else if ia == jb {
-            m += fa * self.row[ia * s + ia];
+            let nd = &self.node[ia * (self.n + 1) + ia];
             // Diagonal triangle {q <= p}, p <= fa, q < fb (unit cell coordinates), area doubled.
             let frac = if fb >= fa { fa * fa } else { 2.0 * fa * fb - fb * fb };
-            m += frac * self.diag[ia];
+            m = nd[0] + fa * nd[1] + frac * nd[3];
         } else {
-            m += fa * self.row[ia * s + ia] + fa * fa * self.diag[ia];
+            // b lies in a later cell: every cell with alpha <= a has beta < b.
+            return self.h(xa);
         }
         if !self.rev.is_empty() {
-            let (k, f) = self.cell(a.min(b));
-            m += self.rev_pre[k] + f * self.rev[k];
+            // alpha = beta = t is counted when t <= a and t < b: t < min(a, b) = b here.
+            m += self.rev_pre[jb] + fb * self.rev[jb];
         }
         m
     }
-
 }
 
 #[derive(Debug)]
@@ -219,6 +277,7 @@ pub struct Preisach {
     y: f64,
     /// The memory `reset` returns to.
     init: Vec<f64>,
+    fc: FastCache,
 }
 
 /// Per-kernel operations used by the generic sample loop (monomorphised per kernel, so the
@@ -230,15 +289,24 @@ trait Ops {
     fn h(&self, kmax: f64) -> f64;
     /// Weight of the memoryless relays that are up at the (clamped) input v.
     fn memoryless(&self, v: f64) -> f64;
+    /// Whether `poly` may return a polynomial (and keys are affine in the input).
+    const FAST: bool;
+    /// The output as a quadratic in the top's position `f = k - base` while the top stays in
+    /// its cell: `Some((base, y0, y1, y2, edge))` with `edge` the cell boundary the top moves
+    /// towards (upper for a maximum, lower for a minimum). `kb` and `pre_below` are the key and
+    /// running sum of the entry below the top; `first` when the top is the first maximum.
+    fn poly(&self, _is_max: bool, _k: f64, _kb: f64, _pre_below: f64, _first: bool) -> Option<[f64; 5]> {
+        None
+    }
 }
 
 struct RelayOps<'a>(&'a RelayKernel);
 struct GridOps<'a> {
     k: &'a GridKernel,
-    hi: f64,
 }
 
 impl Ops for RelayOps<'_> {
+    const FAST: bool = false;
     #[inline(always)]
     fn kmax(&self, v: f64) -> f64 {
         self.0.key_max(v)
@@ -267,13 +335,18 @@ impl Ops for RelayOps<'_> {
 }
 
 impl Ops for GridOps<'_> {
+    const FAST: bool = true;
+    #[inline(always)]
+    fn poly(&self, is_max: bool, k: f64, kb: f64, pre_below: f64, first: bool) -> Option<[f64; 5]> {
+        self.k.poly(is_max, k, kb, pre_below, first)
+    }
     #[inline(always)]
     fn kmax(&self, v: f64) -> f64 {
-        v
+        self.k.coord(v)
     }
     #[inline(always)]
     fn kmin(&self, v: f64) -> f64 {
-        v
+        self.k.coord(v)
     }
     #[inline(always)]
     fn g(&self, a: f64, b: f64) -> f64 {
@@ -281,7 +354,7 @@ impl Ops for GridOps<'_> {
     }
     #[inline(always)]
     fn h(&self, a: f64) -> f64 {
-        self.k.g(a, self.hi)
+        self.k.h(a)
     }
     #[inline(always)]
     fn memoryless(&self, _v: f64) -> f64 {
@@ -289,80 +362,175 @@ impl Ops for GridOps<'_> {
     }
 }
 
+/// The stack during a block. The top (live extremum) is kept in registers (`tv`, `tk`, `tp`)
+/// and written to the arrays only when a reversal buries it or the block ends: reloading a
+/// value stored by the previous sample would stall on store-to-load forwarding every sample.
 struct Stack<'a> {
     val: &'a mut [f64],
     key: &'a mut [f64],
     pre: &'a mut [f64],
-    len: usize,
+    /// Index of the top (0 = the sentinel alone: negative saturation).
+    t: usize,
+    tv: f64,
+    tk: f64,
+    tp: f64,
     lo: f64,
     hi: f64,
-    /// Wipe slack: 0 for relays (classes are compared exactly), `chatter_tol` for a grid.
+    /// Wipe slack in key units: 0 for relays (classes are compared exactly), `chatter_tol`
+    /// in grid coordinates for a density.
     tol: f64,
-    two_mu_minus_w: f64,
+    y: f64,
     total: f64,
+    fc: FastCache,
+}
+
+/// Between reversals a slowly moving input stays in one grid cell for many samples, and there
+/// the output is a fixed quadratic in the input. `FastCache` holds it; a sample that continues
+/// the top's direction, stays in the cell and cannot wipe costs one affine map, two compares and
+/// a quadratic. The coefficients depend only on the memory, so the cache is part of the state
+/// (outputs do not depend on how the input is chunked).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct FastCache {
+    /// Base of the top's cell (grid coordinate) and y = y0 + f (y1 + f y2), f = k - base.
+    base: f64,
+    y0: f64,
+    y1: f64,
+    y2: f64,
+    /// A maximum takes the fast path while tk < k < hi; a minimum while lo < k < tk.
+    lo: f64,
+    hi: f64,
+    /// The top's running sum `tp` was not updated by fast samples.
+    tp_stale: bool,
+    /// Slow samples since the last reversal (the polynomial is built from the second on).
+    run: u32,
+}
+
+impl FastCache {
+    const OFF: FastCache = FastCache {
+        base: 0.0,
+        y0: 0.0,
+        y1: 0.0,
+        y2: 0.0,
+        lo: f64::INFINITY,
+        hi: f64::NEG_INFINITY,
+        tp_stale: false,
+        run: 0,
+    };
 }
 
 impl Stack<'_> {
+    /// The running sum of the top, from the entry below it.
+    #[inline(always)]
+    fn top_pre<O: Ops>(&self, ops: &O) -> f64 {
+        let t = self.t;
+        if t == 0 || t == 1 {
+            0.0
+        } else if t % 2 == 1 {
+            self.pre[t - 1] - ops.g(self.tk, self.key[t - 1])
+        } else {
+            self.pre[t - 1] + ops.g(self.key[t - 1], self.tk)
+        }
+    }
+
     /// One input sample. Returns the output.
     #[inline(always)]
     fn step<O: Ops>(&mut self, ops: &O, u: f64) -> f64 {
-        if u.is_nan() {
-            return self.two_mu_minus_w;
+        if O::FAST {
+            // Keys are affine in u, so out-of-range and NaN inputs fail these compares and take
+            // the slow path (which clamps or skips them).
+            let x = ops.kmax(u);
+            let fast = if self.t % 2 == 1 { x > self.tk && x < self.fc.hi } else { x < self.tk && x > self.fc.lo };
+            if fast {
+                self.tk = x;
+                self.tv = u;
+                self.fc.tp_stale = true;
+                let f = x - self.fc.base;
+                self.y = self.fc.y0 + f * (self.fc.y1 + f * self.fc.y2);
+                return self.y;
+            }
+        }
+        // NaN fails both comparisons and would be clamped to lo by min/max: skip it.
+        if u.is_nan() || u == self.tv {
+            return self.y;
         }
         let v = if u < self.lo { self.lo } else if u > self.hi { self.hi } else { u };
-        let mut n = self.len;
-        let top = self.val[n - 1];
-        if v == top {
-            return self.two_mu_minus_w;
+        if v == self.tv {
+            return self.y;
         }
-        let top_is_max = n % 2 == 0;
-        let rising = v > top;
-        if rising == top_is_max {
-            // The live extremum moves on.
-            self.val[n - 1] = v;
-            self.key[n - 1] = if rising { ops.kmax(v) } else { ops.kmin(v) };
-        } else {
-            if n == self.val.len() {
-                // Full: drop the innermost stored loop (see the module docs). n >= 4 here
-                // because the capacity is at least 8.
-                self.val[n - 3] = self.val[n - 1];
-                self.key[n - 3] = self.key[n - 1];
-                n -= 2;
+        let mut t = self.t;
+        let top_is_max = t % 2 == 1;
+        let rising = v > self.tv;
+        let k = if rising { ops.kmax(v) } else { ops.kmin(v) };
+        let reversal = rising != top_is_max;
+        if reversal {
+            // A reversal: bury the top, the input becomes the new top.
+            if self.fc.tp_stale {
+                self.tp = self.top_pre(ops);
             }
-            self.val[n] = v;
-            self.key[n] = if rising { ops.kmax(v) } else { ops.kmin(v) };
-            n += 1;
+            if t + 1 == self.val.len() {
+                // Full: forget the innermost loop, i.e. the top and the extremum below it; the
+                // new reversal continues from the extremum below them (its running sum is
+                // intact). t >= 7 here since the capacity is at least 8.
+                t -= 2;
+                self.tv = self.val[t];
+                self.tk = self.key[t];
+                self.tp = self.pre[t];
+            }
+            self.val[t] = self.tv;
+            self.key[t] = self.tk;
+            self.pre[t] = self.tp;
+            t += 1;
         }
-        // Wiping-out: the top (index n-1) against the previous extremum of its kind (n-3).
-        let is_max = n % 2 == 0;
-        while n >= 3 {
-            let kt = self.key[n - 1];
-            let kp = self.key[n - 3];
-            let wipe = if is_max { kt >= kp - self.tol } else { kt <= kp + self.tol };
+        self.tv = v;
+        self.tk = k;
+        // Wiping-out: the top against the previous extremum of its kind (t - 2).
+        let is_max = t % 2 == 1;
+        while t >= 2 {
+            let kp = self.key[t - 2];
+            let wipe = if is_max { k >= kp - self.tol } else { k <= kp + self.tol };
             if !wipe {
                 break;
             }
-            self.val[n - 3] = self.val[n - 1];
-            self.key[n - 3] = kt;
-            n -= 2;
+            t -= 2;
         }
-        self.len = n;
-        let t = n - 1;
+        self.t = t;
         let mu = if is_max {
             if t == 1 {
-                self.pre[1] = 0.0;
-                ops.h(self.key[1])
+                self.tp = 0.0;
+                ops.h(k)
             } else {
-                self.pre[t] = self.pre[t - 1] - ops.g(self.key[t], self.key[t - 1]);
-                self.pre[t] + ops.h(self.key[t])
+                self.tp = self.pre[t - 1] - ops.g(k, self.key[t - 1]);
+                self.tp + ops.h(k)
             }
         } else {
-            self.pre[t] = self.pre[t - 1] + ops.g(self.key[t - 1], self.key[t]);
-            self.pre[t]
+            self.tp = self.pre[t - 1] + ops.g(self.key[t - 1], k);
+            self.tp
         };
         let mu = mu + ops.memoryless(v);
-        self.two_mu_minus_w = 2.0 * mu - self.total;
-        self.two_mu_minus_w
+        self.y = 2.0 * mu - self.total;
+        let run = if reversal { 0 } else { self.fc.run.saturating_add(1) };
+        self.fc = FastCache::OFF;
+        self.fc.run = run;
+        // Only a top that keeps moving is worth a polynomial: right after a reversal (nearly
+        // every sample for noise) it would cost more than it saves.
+        if O::FAST && run >= 2 {
+            let kb = if t >= 1 { self.key[t - 1] } else { f64::NAN };
+            let pb = if t >= 1 { self.pre[t - 1] } else { 0.0 };
+            if let Some([base, p, q, r, edge]) = ops.poly(is_max, k, kb, pb, t == 1) {
+                self.fc.base = base;
+                self.fc.y0 = 2.0 * p - self.total;
+                self.fc.y1 = 2.0 * q;
+                self.fc.y2 = 2.0 * r;
+                self.fc.run = run;
+                if is_max {
+                    // Stay in the cell and below the wiping threshold.
+                    self.fc.hi = if t >= 3 { edge.min(self.key[t - 2] - self.tol) } else { edge };
+                } else {
+                    self.fc.lo = edge.max(self.key[t - 2] + self.tol);
+                }
+            }
+        }
+        self.y
     }
 }
 
@@ -539,36 +707,48 @@ impl Preisach {
             }
         };
         let s = n + 1;
+        let wt = |i: usize, j: usize| if i < n && j < n { weights[i * n + j] } else { 0.0 };
+        // C: 2-D prefix of whole cells.
         let mut c = vec![0.0; s * s];
-        let mut row = vec![0.0; n * s];
-        let mut col = vec![0.0; n * s];
-        let mut diag = vec![0.0; n];
         for i in 0..n {
-            diag[i] = weights[i * n + i];
-            let mut acc = 0.0;
             for j in 0..n {
+                c[(i + 1) * s + j + 1] = c[i * s + j + 1] + c[(i + 1) * s + j] - c[i * s + j] + wt(i, j);
+            }
+        }
+        let diag: Vec<f64> = (0..n).map(|i| wt(i, i)).collect();
+        let mut node = vec![[0.0; 4]; s * s];
+        for i in 0..s {
+            // R: running off-diagonal row sum.
+            let mut r = 0.0;
+            for j in 0..s {
+                node[i * s + j][0] = c[i * s + j];
+                node[i * s + j][1] = r;
+                node[i * s + j][3] = wt(i, j);
                 if j < i {
-                    acc += weights[i * n + j];
+                    r += wt(i, j);
                 }
-                row[i * s + j + 1] = acc;
             }
         }
         for j in 0..n {
-            let mut acc = 0.0;
-            for i in 0..n {
+            // K: running column sum below the diagonal, plus twice the diagonal cell.
+            let mut k = 0.0;
+            for i in 0..s {
+                node[i * s + j][2] = k + 2.0 * diag[j];
                 if i > j {
-                    acc += weights[i * n + j];
+                    k += wt(i, j);
                 }
-                col[j * s + i + 1] = acc;
             }
         }
+        let mut hrow = vec![[0.0; 3]; n];
+        let mut rows_below = 0.0;
         for i in 0..n {
-            for j in 0..n {
-                c[(i + 1) * s + j + 1] = c[i * s + j + 1] + c[(i + 1) * s + j] - c[i * s + j] + weights[i * n + j];
-            }
+            let off: f64 = (0..i).map(|j| wt(i, j)).sum();
+            let (rp, rc) = if rev.is_empty() { (0.0, 0.0) } else { (rev_pre[i], rev[i]) };
+            hrow[i] = [rows_below + rp, off + rc, diag[i]];
+            rows_below += off + diag[i];
         }
         let total = weights.iter().sum::<f64>() + rev.iter().sum::<f64>();
-        let kern = GridKernel { n, lo: u_min, inv_h: n as f64 / (u_max - u_min), c, row, col, diag, w: weights.to_vec(), rev, rev_pre };
+        let kern = GridKernel { n, lo: u_min, inv_h: n as f64 / (u_max - u_min), node, diag, hrow, rev, rev_pre };
         Ok(Self::build(Kernel::Grid(kern), u_min, u_max, total, 4 * n + 64))
     }
 
@@ -586,6 +766,7 @@ impl Preisach {
             len: 1,
             y: -total,
             init: Vec::new(),
+            fc: FastCache::OFF,
         };
         p.reset();
         p
@@ -682,6 +863,7 @@ impl Preisach {
             len: 1,
             y: -self.total,
             init: Vec::new(),
+            fc: FastCache::OFF,
         };
         tmp.go_negative();
         for &u in pts {
@@ -696,6 +878,22 @@ impl Preisach {
         self.pre[0] = 0.0;
         self.len = 1;
         self.y = -self.total;
+        self.fc = FastCache::OFF;
+    }
+
+    /// Chatter tolerance in input units (always 0 for relays).
+    pub fn chatter_tol(&self) -> f64 {
+        self.tol
+    }
+
+    /// Turning points used by `Initial::Demagnetised` when none is given: `2 N + 2` for a grid
+    /// (amplitude steps of about a quarter cell), `2 (n_alpha + n_beta) + 2` (at most 4096) for
+    /// relays.
+    pub fn default_demag_steps(&self) -> usize {
+        match &*self.kern {
+            Kernel::Grid(g) => 2 * g.n + 2,
+            Kernel::Relays(r) => (2 * (r.au.len() + r.bu.len() + r.diag_t.len()) + 2).min(4096),
+        }
     }
 
     /// Lower and upper input limits (inputs are clamped to them).
@@ -744,33 +942,53 @@ impl Preisach {
 
     #[inline(always)]
     fn stack(&mut self) -> (Stack<'_>, &Kernel) {
+        let t = self.len - 1;
         (
             Stack {
+                tv: self.val[t],
+                tk: self.key[t],
+                tp: self.pre[t],
+                t,
                 val: &mut self.val,
                 key: &mut self.key,
                 pre: &mut self.pre,
-                len: self.len,
                 lo: self.lo,
                 hi: self.hi,
-                tol: self.tol,
-                two_mu_minus_w: self.y,
+                // Keys of a grid are grid coordinates: the tolerance in those units.
+                tol: match &*self.kern {
+                    Kernel::Grid(g) => self.tol * g.inv_h,
+                    Kernel::Relays(_) => 0.0,
+                },
+                y: self.y,
                 total: self.total,
+                fc: self.fc,
             },
             &self.kern,
         )
+    }
+
+    /// Write the top back and take the stack's scalars.
+    #[inline(always)]
+    fn finish(st: Stack<'_>) -> (usize, f64, FastCache) {
+        let Stack { val, key, pre, t, tv, tk, tp, y, fc, .. } = st;
+        val[t] = tv;
+        key[t] = tk;
+        pre[t] = tp;
+        (t + 1, y, fc)
     }
 
     /// One sample: never fails, never allocates. NaN is ignored; other inputs are clamped.
     #[inline]
     pub fn process(&mut self, u: f64) -> f64 {
         let (mut st, kern) = self.stack();
-        let y = match kern {
+        match kern {
             Kernel::Relays(k) => st.step(&RelayOps(k), u),
-            Kernel::Grid(k) => st.step(&GridOps { k, hi: st.hi }, u),
+            Kernel::Grid(k) => st.step(&GridOps { k }, u),
         };
-        let len = st.len;
+        let (len, y, fc) = Self::finish(st);
         self.len = len;
         self.y = y;
+        self.fc = fc;
         y
     }
 
@@ -785,15 +1003,16 @@ impl Preisach {
                 }
             }
             Kernel::Grid(k) => {
-                let ops = GridOps { k, hi: st.hi };
+                let ops = GridOps { k };
                 for (yi, &ui) in y.iter_mut().zip(u) {
                     *yi = st.step(&ops, ui);
                 }
             }
         }
-        let (len, yv) = (st.len, st.two_mu_minus_w);
+        let (len, yv, fc) = Self::finish(st);
         self.len = len;
         self.y = yv;
+        self.fc = fc;
     }
 
     /// A full copy of the memory.
@@ -833,6 +1052,115 @@ impl Preisach {
         }
         Ok(())
     }
+}
+
+/// Fraction of the mass of cell (i, j) (unit mass, uniform over its part with alpha >= beta)
+/// inside {alpha <= a, beta < b}, given the positions `pa = (a - lo)/h - i` and
+/// `qb = (b - lo)/h - j` clamped to [0, 1] by the caller.
+#[inline(always)]
+fn cell_fraction(diagonal: bool, p: f64, q: f64) -> f64 {
+    if diagonal {
+        if q >= p {
+            p * p
+        } else {
+            2.0 * p * q - q * q
+        }
+    } else {
+        p * q
+    }
+}
+
+/// Output of every unit-mass cell of an `n x n` density grid along the input `u`: row t of
+/// `out` (length `u.len() * n (n + 1) / 2`, row-major) holds cells (i, j), i >= j, in row-major
+/// order of the lower triangle. `basis @ w_tri` equals `from_density(W).process_block(u)` (same
+/// memory rules, same defaults for the stack), up to rounding. Non-finite inputs must be
+/// refused by the caller (NaN would be skipped, as in `process`).
+pub fn relay_basis(
+    u: &[f64],
+    n: usize,
+    u_min: f64,
+    u_max: f64,
+    initial: &Initial,
+    out: &mut [f64],
+) -> Result<(), Error> {
+    let cells = n.checked_mul(n + 1).map(|x| x / 2).ok_or_else(|| Error::invalid("n", "too large"))?;
+    if out.len() != u.len().saturating_mul(cells) || u.len().checked_mul(cells).is_none() {
+        return Err(Error::shape("out", format!("({}, {cells})", u.len()), format!("{} values", out.len())));
+    }
+    // The memory does not depend on the weights: run the operator on a zero density and read
+    // its stack after every sample.
+    let mut mem = Preisach::from_density(&vec![0.0; n * n], n, u_min, u_max)?.with_initial(initial)?;
+    let inv_h = n as f64 / (u_max - u_min);
+    let cap = mem.capacity();
+    // cp[k * cells + c]: running staircase sum of stack entry k for cell c.
+    let mut cp = vec![0.0; cap * cells];
+    let mut fa = vec![0.0; n];
+    let mut fb = vec![0.0; n];
+    let pos = |v: f64, i: usize, inv: f64| ((v - u_min) * inv - i as f64).clamp(0.0, 1.0);
+    // Fill cp for entries 1..len of the current stack, bottom up (used at start and after
+    // every sample for the top entry only).
+    let fill = |cp: &mut [f64], fa: &mut [f64], fb: &mut [f64], val: &[f64], t: usize| {
+        let (lower, upper) = cp.split_at_mut(t * cells);
+        let dst = &mut upper[..cells];
+        if t == 1 {
+            dst.iter_mut().for_each(|x| *x = 0.0);
+            return;
+        }
+        let src = &lower[(t - 1) * cells..t * cells];
+        // Even t: a minimum, + G(val[t-1], val[t]); odd t: a maximum, - G(val[t], val[t-1]).
+        let (a, b, sign) = if t % 2 == 0 { (val[t - 1], val[t], 1.0) } else { (val[t], val[t - 1], -1.0) };
+        for i in 0..n {
+            fa[i] = pos(a, i, inv_h);
+            fb[i] = pos(b, i, inv_h);
+        }
+        let mut c = 0;
+        for i in 0..n {
+            for j in 0..=i {
+                dst[c] = src[c] + sign * cell_fraction(i == j, fa[i], fb[j]);
+                c += 1;
+            }
+        }
+    };
+    let mut init_filled = 0usize;
+    for (t, &x) in u.iter().enumerate() {
+        if init_filled == 0 {
+            // The initial memory (entries 1..len) before the first sample.
+            for k in 1..mem.len {
+                fill(&mut cp, &mut fa, &mut fb, &mem.val, k);
+            }
+            init_filled = 1;
+        }
+        mem.process(x);
+        let top = mem.len - 1;
+        if top >= 1 {
+            fill(&mut cp, &mut fa, &mut fb, &mem.val, top);
+        }
+        let row = &mut out[t * cells..(t + 1) * cells];
+        if top == 0 {
+            row.iter_mut().for_each(|y| *y = -1.0);
+            continue;
+        }
+        let base = &cp[top * cells..(top + 1) * cells];
+        if top % 2 == 1 {
+            // A live maximum adds H(val[top]) = G(val[top], u_max).
+            let a = mem.val[top];
+            for i in 0..n {
+                fa[i] = pos(a, i, inv_h);
+            }
+            let mut c = 0;
+            for i in 0..n {
+                for j in 0..=i {
+                    row[c] = 2.0 * (base[c] + cell_fraction(i == j, fa[i], 1.0)) - 1.0;
+                    c += 1;
+                }
+            }
+        } else {
+            for c in 0..cells {
+                row[c] = 2.0 * base[c] - 1.0;
+            }
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -1029,6 +1357,36 @@ mod tests {
     }
 
     #[test]
+    fn relay_basis_matches_density() {
+        let n = 5;
+        let mut g = Lcg(9);
+        let mut w = vec![0.0; n * n];
+        let mut tri = Vec::new();
+        for i in 0..n {
+            for j in 0..=i {
+                w[i * n + j] = g.next();
+                tri.push(w[i * n + j]);
+            }
+        }
+        let mut u: Vec<f64> = (0..300).map(|_| g.next() * 2.4 - 1.2).collect();
+        // Slow decaying oscillations and ramps (the fast in-cell path), then noise again.
+        u.extend((0..3000).map(|k| (k as f64 * 0.01).sin() * (1.3 - k as f64 / 3000.0)));
+        u.extend((0..300).map(|_| g.next() * 2.4 - 1.2));
+        for init in [Initial::Negative, Initial::Positive, Initial::Demagnetised { steps: 12 }] {
+            let mut p = Preisach::from_density(&w, n, -1.0, 1.0).unwrap().with_initial(&init).unwrap();
+            let mut y = vec![0.0; u.len()];
+            p.process_block(&u, &mut y);
+            let cells = tri.len();
+            let mut basis = vec![0.0; u.len() * cells];
+            relay_basis(&u, n, -1.0, 1.0, &init, &mut basis).unwrap();
+            for t in 0..u.len() {
+                let z: f64 = (0..cells).map(|c| basis[t * cells + c] * tri[c]).sum();
+                assert!((z - y[t]).abs() < 1e-12 * p.total_weight(), "{t}: {z} vs {}", y[t]);
+            }
+        }
+    }
+
+    #[test]
     fn big_relay_sets_use_the_blocked_table() {
         let mut g = Lcg(5);
         let n = 3000;
@@ -1078,6 +1436,47 @@ mod tiny {
                     panic!("a={a:?} b={b:?} u={us:?} y1={y1} y2={y2} mem={:?} keys={:?}", p.memory(), &p.key[..p.len]);
                 }
             }
+        }
+    }
+}
+#[cfg(test)]
+mod speed_probe {
+    use super::*;
+    fn cpu_ns() -> f64 {
+        let s = std::fs::read_to_string("/proc/thread-self/schedstat").unwrap();
+        s.split_whitespace().next().unwrap().parse::<f64>().unwrap()
+    }
+    fn biquads(u: &[f64], y: &mut [f64]) {
+        let c = [[0.1, 0.2, 0.1, -1.1, 0.4], [0.3, 0.1, 0.3, -0.9, 0.3]];
+        let mut z = [[0.0f64; 2]; 2];
+        for (yi, &x) in y.iter_mut().zip(u) {
+            let mut v = x;
+            for s in 0..2 {
+                let out = c[s][0] * v + z[s][0];
+                z[s][0] = c[s][1] * v - c[s][3] * out + z[s][1];
+                z[s][1] = c[s][2] * v - c[s][4] * out;
+                v = out;
+            }
+            *yi = v;
+        }
+    }
+    #[test]
+    #[ignore]
+    fn speed() {
+        let n = 100;
+        let mut w = vec![0.0; n * n];
+        for i in 0..n { for j in 0..=i { w[i*n+j] = 1.0; } }
+        let mut p = Preisach::from_density(&w, n, -1.0, 1.0).unwrap();
+        let t = 2_000_000;
+        let u: Vec<f64> = (0..t).map(|k| (k as f64 * 2.0 * std::f64::consts::PI / 20000.0).sin()).collect();
+        let mut s = 1u64;
+        let u2: Vec<f64> = (0..t).map(|_| { s = s.wrapping_mul(6364136223846793005).wrapping_add(1); (s >> 11) as f64 / (1u64<<53) as f64 * 2.0 - 1.0 }).collect();
+        let mut y = vec![0.0; t];
+        for _ in 0..3 {
+            let t0 = cpu_ns(); biquads(&u, &mut y); let tb = cpu_ns() - t0;
+            let t0 = cpu_ns(); p.process_block(&u, &mut y); let ts = cpu_ns() - t0;
+            let t0 = cpu_ns(); p.process_block(&u2, &mut y); let tn = cpu_ns() - t0;
+            eprintln!("cpu ns/sample: biquads {:.2} sine {:.2} noise {:.2}", tb / t as f64, ts / t as f64, tn / t as f64);
         }
     }
 }

@@ -1,14 +1,56 @@
-//! Bindings of the Preisach operator. INTERFACE SKETCH, completed by the foundation issue.
+//! Bindings of the Preisach operator (`phaserkit._native.Preisach`, `_native.relay_basis`).
+//!
+//! Thin on purpose: the Python class `phaserkit.Preisach` carries the docs, argument coercion and
+//! pickling. Here every entry point validates before it touches state, borrows numpy memory
+//! without copying and releases the GIL for long blocks. Arrays of the wrong type or layout raise
+//! `TypeError` so that the Python wrapper can coerce them and call again (its fast path for the
+//! common case costs one call).
 
-use crate::convert::{check_finite, run_block, slice, to_py};
-use numpy::{PyArray1, PyReadonlyArray1, PyReadwriteArray1};
-use phaserkit_core::preisach::Preisach;
+use crate::convert::{check_finite, to_py};
+use numpy::ndarray::Array2;
+use numpy::{
+    PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
+};
+use phaserkit_core::preisach::{relay_basis as core_relay_basis, Initial, Preisach, PreisachState};
+use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
+
+/// Blocks shorter than this run with the GIL held: releasing it costs more than the work.
+const GIL_RELEASE_MIN: usize = 2048;
 
 #[pyclass(module = "phaserkit._native", name = "Preisach")]
 #[derive(Clone)]
 pub struct PyPreisach {
     pub inner: Preisach,
+}
+
+fn contiguous<'a>(a: &'a PyReadonlyArray1<'_, f64>, arg: &str) -> PyResult<&'a [f64]> {
+    a.as_slice().map_err(|_| PyTypeError::new_err(format!("{arg}: expected a C-contiguous float64 array")))
+}
+
+fn parse_initial(kind: &str, points: Option<PyReadonlyArray1<'_, f64>>, steps: Option<usize>, p: &Preisach) -> PyResult<Initial> {
+    Ok(match kind {
+        "negative" => Initial::Negative,
+        "positive" => Initial::Positive,
+        "demagnetised" | "demagnetized" => {
+            let k = steps.unwrap_or_else(|| p.default_demag_steps());
+            if k == 0 {
+                return Err(PyValueError::new_err("demag_steps: must be >= 1, got 0"));
+            }
+            Initial::Demagnetised { steps: k }
+        }
+        "points" => {
+            let a = points.ok_or_else(|| PyValueError::new_err("initial: turning points missing"))?;
+            let x = contiguous(&a, "initial")?;
+            check_finite(x, "initial")?;
+            Initial::Points(x.to_vec())
+        }
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "initial: expected 'negative', 'positive', 'demagnetised' or an array of turning points, got {other:?}"
+            )))
+        }
+    })
 }
 
 #[pymethods]
@@ -19,22 +61,129 @@ impl PyPreisach {
         beta: PyReadonlyArray1<'_, f64>,
         weight: PyReadonlyArray1<'_, f64>,
     ) -> PyResult<Self> {
-        let inner = Preisach::from_relays(slice(&alpha, "alpha")?, slice(&beta, "beta")?, slice(&weight, "weight")?)
+        let inner = Preisach::from_relays(contiguous(&alpha, "alpha")?, contiguous(&beta, "beta")?, contiguous(&weight, "weight")?)
             .map_err(to_py)?;
         Ok(PyPreisach { inner })
     }
 
+    #[staticmethod]
+    #[pyo3(signature = (weights, u_min, u_max, reversible=None))]
+    fn from_density(
+        weights: PyReadonlyArray2<'_, f64>,
+        u_min: f64,
+        u_max: f64,
+        reversible: Option<PyReadonlyArray1<'_, f64>>,
+    ) -> PyResult<Self> {
+        let shape = weights.shape();
+        if shape[0] != shape[1] {
+            return Err(PyValueError::new_err(format!(
+                "weights: expected a square (N, N) array, got shape ({}, {})",
+                shape[0], shape[1]
+            )));
+        }
+        let n = shape[0];
+        let w = weights
+            .as_slice()
+            .map_err(|_| PyTypeError::new_err("weights: expected a C-contiguous float64 array"))?;
+        let r = match &reversible {
+            Some(a) => Some(contiguous(a, "reversible")?),
+            None => None,
+        };
+        let inner = Preisach::from_density_with(w, r, n, u_min, u_max).map_err(to_py)?;
+        Ok(PyPreisach { inner })
+    }
+
+    /// Set the initial state (and go there). `kind` in negative/positive/demagnetised/points.
+    #[pyo3(signature = (kind, points=None, steps=None))]
+    fn set_initial(&mut self, kind: &str, points: Option<PyReadonlyArray1<'_, f64>>, steps: Option<usize>) -> PyResult<()> {
+        let init = parse_initial(kind, points, steps, &self.inner)?;
+        self.inner = self.inner.clone().with_initial(&init).map_err(to_py)?;
+        Ok(())
+    }
+
+    fn set_capacity(&mut self, capacity: usize) -> PyResult<()> {
+        self.inner = self.inner.clone().with_capacity(capacity).map_err(to_py)?;
+        Ok(())
+    }
+
+    fn set_chatter_tol(&mut self, tol: f64) -> PyResult<()> {
+        self.inner = self.inner.clone().with_chatter_tolerance(tol).map_err(to_py)?;
+        Ok(())
+    }
+
+    /// Process a C-contiguous float64 1-D array; `out` (same length, writeable) is filled and
+    /// returned when given. Non-finite input raises before any state changes.
     #[pyo3(signature = (u, out=None))]
     fn process<'py>(
         &mut self,
         py: Python<'py>,
-        u: PyReadonlyArray1<'py, f64>,
-        out: Option<PyReadwriteArray1<'py, f64>>,
-    ) -> PyResult<Option<Bound<'py, PyArray1<f64>>>> {
-        let x = slice(&u, "u")?;
-        check_finite(x, "u")?;
+        u: &Bound<'py, PyAny>,
+        out: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let ua = u
+            .downcast::<PyArray1<f64>>()
+            .map_err(|_| PyTypeError::new_err("u: expected a 1-D float64 numpy array"))?;
+        let ro = ua.try_readonly().map_err(|e| PyValueError::new_err(format!("u: {e}")))?;
+        let oa = match out {
+            None => None,
+            Some(o) => {
+                let oa = o
+                    .downcast::<PyArray1<f64>>()
+                    .map_err(|_| PyTypeError::new_err("out: expected a 1-D float64 numpy array"))?;
+                if oa.len() != ua.len() {
+                    return Err(PyValueError::new_err(format!(
+                        "out: expected shape ({},) like u, got ({},)",
+                        ua.len(),
+                        oa.len()
+                    )));
+                }
+                if !oa.is_contiguous() {
+                    return Err(PyTypeError::new_err("out: expected a C-contiguous float64 array"));
+                }
+                Some(oa.clone())
+            }
+        };
+        let oa = oa.unwrap_or_else(|| PyArray1::<f64>::zeros(py, ua.len(), false));
         let inner = &mut self.inner;
-        run_block(py, x, out, |x, y| inner.process_block(x, y))
+        let mut run = |x: &[f64], ys: &mut [f64]| {
+            if ys.len() >= GIL_RELEASE_MIN {
+                py.allow_threads(|| inner.process_block(x, ys));
+            } else {
+                inner.process_block(x, ys);
+            }
+        };
+        match oa.try_readwrite() {
+            Ok(mut rw) => {
+                let x = contiguous(&ro, "u")?;
+                check_finite(x, "u")?;
+                let ys = rw
+                    .as_slice_mut()
+                    .map_err(|_| PyTypeError::new_err("out: expected a writeable C-contiguous float64 array"))?;
+                run(x, ys);
+            }
+            Err(_) => {
+                // `out` overlaps `u` (in-place use) or is read-only: work from a copy of `u`.
+                let xv = contiguous(&ro, "u")?.to_vec();
+                check_finite(&xv, "u")?;
+                drop(ro);
+                let mut rw = oa
+                    .try_readwrite()
+                    .map_err(|e| PyValueError::new_err(format!("out: not writeable ({e})")))?;
+                let ys = rw
+                    .as_slice_mut()
+                    .map_err(|_| PyTypeError::new_err("out: expected a writeable C-contiguous float64 array"))?;
+                run(&xv, ys);
+            }
+        }
+        Ok(oa)
+    }
+
+    /// One sample as a Python float (the cheapest call); non-finite raises ValueError.
+    fn step(&mut self, u: f64) -> PyResult<f64> {
+        if !u.is_finite() {
+            return Err(PyValueError::new_err(format!("u is {u}; only finite values are allowed")));
+        }
+        Ok(self.inner.process(u))
     }
 
     fn reset(&mut self) {
@@ -44,9 +193,94 @@ impl PyPreisach {
     fn output(&self) -> f64 {
         self.inner.output()
     }
+
+    fn total_weight(&self) -> f64 {
+        self.inner.total_weight()
+    }
+
+    fn input_range(&self) -> (f64, f64) {
+        self.inner.input_range()
+    }
+
+    fn capacity(&self) -> usize {
+        self.inner.capacity()
+    }
+
+    fn chatter_tol(&self) -> f64 {
+        self.inner.chatter_tol()
+    }
+
+    fn grid_size(&self) -> Option<usize> {
+        self.inner.grid_size()
+    }
+
+    fn memory<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, self.inner.memory())
+    }
+
+    fn initial_memory<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, self.inner.initial_memory())
+    }
+
+    fn state<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_vec(py, self.inner.state().points)
+    }
+
+    fn set_state(&mut self, points: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
+        let s = PreisachState { points: contiguous(&points, "state")?.to_vec() };
+        self.inner.set_state(&s).map_err(to_py)
+    }
+
+    fn copy(&self) -> Self {
+        self.clone()
+    }
+
+    fn __repr__(&self) -> String {
+        let (lo, hi) = self.inner.input_range();
+        match self.inner.grid_size() {
+            Some(n) => format!("Preisach(grid {n}x{n} on [{lo}, {hi}], total_weight={})", self.inner.total_weight()),
+            None => format!("Preisach(relays on [{lo}, {hi}], total_weight={})", self.inner.total_weight()),
+        }
+    }
+}
+
+/// Cell-by-cell outputs of a unit-mass n x n density grid along `u` (see the Python docs).
+#[pyfunction]
+#[pyo3(signature = (u, n, u_min, u_max, kind="negative", points=None, steps=None))]
+#[allow(clippy::too_many_arguments)]
+fn relay_basis<'py>(
+    py: Python<'py>,
+    u: PyReadonlyArray1<'py, f64>,
+    n: usize,
+    u_min: f64,
+    u_max: f64,
+    kind: &str,
+    points: Option<PyReadonlyArray1<'py, f64>>,
+    steps: Option<usize>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let x = contiguous(&u, "u")?;
+    check_finite(x, "u")?;
+    if n == 0 {
+        return Err(PyValueError::new_err("n: must be >= 1, got 0"));
+    }
+    let cells = n
+        .checked_mul(n + 1)
+        .map(|c| c / 2)
+        .filter(|&c| x.len().checked_mul(c).map_or(false, |t| t <= (1usize << 31)))
+        .ok_or_else(|| PyValueError::new_err(format!("n: the basis ({} x n(n+1)/2) is too large for n = {n}", x.len())))?;
+    // Build the operator once to validate the range and the initial state before the long run.
+    let probe = Preisach::from_density(&vec![0.0; n * n], n, u_min, u_max).map_err(to_py)?;
+    let init = parse_initial(kind, points, steps, &probe)?;
+    probe.with_initial(&init).map_err(to_py)?;
+    let mut buf = vec![0.0; x.len() * cells];
+    let res = py.allow_threads(|| core_relay_basis(x, n, u_min, u_max, &init, &mut buf));
+    res.map_err(to_py)?;
+    let arr = Array2::from_shape_vec((x.len(), cells), buf).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    Ok(PyArray2::from_owned_array(py, arr))
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyPreisach>()?;
+    m.add_function(wrap_pyfunction!(relay_basis, m)?)?;
     Ok(())
 }
