@@ -1,30 +1,684 @@
-"""The Preisach hysteresis operator (INTERFACE SKETCH; completed by the foundation issue)."""
+"""The Preisach hysteresis operator (a streaming object backed by Rust) and its relay basis.
+
+A Preisach operator is a weighted sum of relays. Relay ``(alpha, beta)`` with ``alpha >= beta``
+is +1 once the input ``u >= alpha`` and -1 once ``u <= beta``; in between it keeps its state.
+The output is ``y = sum_k w_k r_k``, in ``[-W, W]`` with ``W`` the total weight.
+
+The memory is the stack of alternating dominant input extrema (with wiping-out); the output is
+evaluated through the Everett function, in O(1) amortised time per sample and without
+allocation. See ``docs/preisach.md`` for the conventions (threshold ties, saturation, the stack
+bound and the chatter tolerance).
+
+Examples
+--------
+>>> import numpy as np
+>>> from phaserkit import Preisach
+>>> p = Preisach.uniform(-1.0, 1.0, n=20)
+>>> y = p.process(np.sin(np.linspace(0, 4 * np.pi, 400)))
+>>> bool(y.min() >= -1.0 and y.max() <= 1.0)
+True
+"""
 
 from __future__ import annotations
 
-from typing import Any, Optional
+import math
+from typing import Any, Optional, Tuple, Union
 
 import numpy as np
 
 from . import _native
-from ._validate import as_1d, out_buffer
+from ._validate import as_1d, as_2d, integer, out_buffer, real
+
+__all__ = ["Preisach", "relay_basis", "gaussian_weights", "uniform_weights"]
+
+InitialLike = Union[str, Any]
+
+_KINDS = ("negative", "positive", "demagnetised", "demagnetized")
+
+
+def _initial_args(initial: InitialLike, demag_steps: Optional[int]) -> Tuple[str, Optional[np.ndarray], Optional[int]]:
+    """Split `initial` into the native (kind, points, steps) triple, validating it."""
+    steps = None if demag_steps is None else integer(demag_steps, "demag_steps", minimum=1)
+    if isinstance(initial, str):
+        if initial not in _KINDS:
+            raise ValueError(
+                f"initial: expected 'negative', 'positive', 'demagnetised' or an array of turning points, got {initial!r}"
+            )
+        return ("demagnetised" if initial.startswith("demagneti") else initial), None, steps
+    return "points", as_1d(initial, "initial"), steps
 
 
 class Preisach:
-    """Streaming Preisach operator."""
+    """Streaming Preisach hysteresis operator.
 
-    def __init__(self, native: Any) -> None:
+    Build one with :meth:`from_relays`, :meth:`from_density`, :meth:`gaussian` or
+    :meth:`uniform`; then :meth:`process` input blocks (the memory is carried across calls, so
+    any chunking gives the same output).
+
+    Inputs are clamped to :attr:`input_range` before they reach the memory: for a density the
+    grid limits ``[u_min, u_max]`` (outside them the operator is saturated), for relays
+    ``[min(beta), max(alpha)]``, outside which no relay changes.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from phaserkit import Preisach
+    >>> p = Preisach.from_relays([0.5, 0.0], [-0.5, 0.0], [1.0, 2.0])
+    >>> p.process(np.array([1.0, 0.2, -1.0, 0.2])).tolist()
+    [3.0, 3.0, -3.0, 1.0]
+    """
+
+    __slots__ = ("_native", "_spec")
+
+    def __init__(self, native: Any, spec: Optional[dict] = None) -> None:
+        # Private: use the constructors below. `spec` is what pickling needs to rebuild.
+        if not isinstance(native, _native.Preisach):
+            raise TypeError("Preisach: use Preisach.from_relays, from_density, gaussian or uniform")
         self._native = native
+        self._spec = spec
+
+    # ------------------------------------------------------------------ constructors
+    @classmethod
+    def from_relays(
+        cls,
+        alpha: Any,
+        beta: Any,
+        weight: Any,
+        *,
+        initial: InitialLike = "negative",
+        demag_steps: Optional[int] = None,
+    ) -> "Preisach":
+        """The discrete model: relays with thresholds ``alpha >= beta`` and weights ``>= 0``.
+
+        Parameters
+        ----------
+        alpha, beta, weight : array_like, shape (K,)
+            Up and down thresholds and weights of the K relays. Relay k is +1 once
+            ``u >= alpha[k]`` and -1 once ``u <= beta[k]``. A relay with ``alpha == beta`` has
+            no memory: it is +1 exactly when ``u >= alpha`` (the up rule wins at equality).
+        initial : {"negative", "positive", "demagnetised"} or array_like, optional
+            Initial state (also where :meth:`reset` returns): every relay -1 (default), every
+            relay +1, AC-demagnetised (see ``docs/preisach.md``) or an input history applied
+            from negative saturation (its dominant extrema are kept).
+        demag_steps : int, optional
+            Turning points of the demagnetising history (default ``2 (n_alpha + n_beta) + 2``).
+
+        Returns
+        -------
+        Preisach
+
+        Raises
+        ------
+        ValueError
+            Shapes that differ, NaN/Inf, ``alpha < beta`` or negative weights (naming the
+            argument and index).
+
+        Examples
+        --------
+        >>> p = Preisach.from_relays([1.0], [-1.0], [1.0])
+        >>> p.process([2.0, 0.0, -2.0]).tolist()
+        [1.0, 1.0, -1.0]
+        """
+        a = as_1d(alpha, "alpha")
+        b = as_1d(beta, "beta")
+        w = as_1d(weight, "weight")
+        nat = _native.Preisach.from_relays(a, b, w)
+        spec = {"kind": "relays", "alpha": a.copy(), "beta": b.copy(), "weight": w.copy()}
+        return cls._finish(nat, spec, initial, demag_steps, None, None)
 
     @classmethod
-    def from_relays(cls, alpha: Any, beta: Any, weight: Any) -> "Preisach":
-        return cls(_native.Preisach.from_relays(as_1d(alpha, "alpha"), as_1d(beta, "beta"), as_1d(weight, "weight")))
+    def from_density(
+        cls,
+        weights: Any,
+        u_min: float,
+        u_max: float,
+        *,
+        reversible: Any = None,
+        initial: InitialLike = "negative",
+        demag_steps: Optional[int] = None,
+        chatter_tol: float = 0.0,
+        capacity: Optional[int] = None,
+    ) -> "Preisach":
+        """A piecewise-uniform density on a uniform N x N grid over ``[u_min, u_max]^2``.
 
+        Parameters
+        ----------
+        weights : array_like, shape (N, N)
+            ``weights[i, j]`` is the mass of cell i along alpha, j along beta; only the lower
+            triangle ``i >= j`` may be non-zero. Each cell's mass is spread uniformly over its
+            part with ``alpha >= beta`` (diagonal cells are triangles), so the output is
+            continuous in the input.
+        u_min, u_max : float
+            Grid limits; inputs outside are clamped (the operator saturates).
+        reversible : array_like, shape (N,), optional
+            Mass on the line ``alpha = beta`` (uniform along each cell's diagonal): a
+            single-valued part without memory.
+        initial, demag_steps
+            As in :meth:`from_relays` (default demagnetising history: ``2 N + 2`` points).
+        chatter_tol : float, optional
+            Extrema closer than this (input units) to the previous extremum of the same kind
+            are merged (default 0: exact). Bounds the stack for endless decaying oscillations.
+        capacity : int, optional
+            Stack capacity in entries (default ``4 N + 64``); see ``docs/preisach.md`` for what
+            happens when it is reached.
+
+        Returns
+        -------
+        Preisach
+
+        Raises
+        ------
+        ValueError
+            Non-square weights, mass above the diagonal, negative or non-finite values,
+            ``u_min >= u_max`` (naming the argument).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> p = Preisach.from_density(np.tril(np.ones((10, 10))), -1.0, 1.0)
+        >>> p.total_weight
+        55.0
+        """
+        w = as_2d(weights, "weights")
+        lo = real(u_min, "u_min")
+        hi = real(u_max, "u_max")
+        rev = None if reversible is None else as_1d(reversible, "reversible")
+        nat = _native.Preisach.from_density(w, lo, hi, rev)
+        spec = {
+            "kind": "density",
+            "weights": w.copy(),
+            "u_min": lo,
+            "u_max": hi,
+            "reversible": None if rev is None else rev.copy(),
+        }
+        return cls._finish(nat, spec, initial, demag_steps, chatter_tol, capacity)
+
+    @classmethod
+    def gaussian(
+        cls,
+        u_min: float,
+        u_max: float,
+        n: int = 50,
+        coercive_mean: Optional[float] = None,
+        coercive_std: Optional[float] = None,
+        interaction_std: Optional[float] = None,
+        reversible: float = 0.0,
+        total: float = 1.0,
+        *,
+        interaction_mean: Optional[float] = None,
+        coercive_dist: str = "lognormal",
+        initial: InitialLike = "negative",
+        demag_steps: Optional[int] = None,
+        chatter_tol: float = 0.0,
+    ) -> "Preisach":
+        """A Gaussian-type density in coercive/interaction coordinates (piezo, magnetic cores).
+
+        With the coercive field ``c = (alpha - beta) / 2 >= 0`` and the interaction field
+        ``m = (alpha + beta) / 2``, the density is ``f_c(c) * f_m(m)``: ``f_m`` normal,
+        ``f_c`` lognormal (default) or a normal truncated to ``c >= 0`` (``"normal"``; with
+        mean 0 it is half-normal). It is integrated over each grid cell and cut to the limiting
+        triangle; see :func:`gaussian_weights`.
+
+        Parameters
+        ----------
+        u_min, u_max : float
+            Input range (grid limits). Defaults below use ``R = u_max - u_min``.
+        n : int
+            Grid size N.
+        coercive_mean, coercive_std : float, optional
+            Mean and standard deviation of c (defaults ``0.1 R`` and ``0.05 R``).
+        interaction_std : float, optional
+            Standard deviation of m (default ``0.15 R``).
+        reversible : float
+            Fraction of the total weight on ``alpha = beta`` (distributed like ``f_m``), in
+            ``[0, 1]``.
+        total : float
+            Total weight W (the output spans ``[-W, W]``).
+        interaction_mean : float, optional
+            Mean of m (default: the centre of the range).
+        coercive_dist : {"lognormal", "normal"}
+        initial, demag_steps, chatter_tol
+            As in :meth:`from_density`.
+
+        Examples
+        --------
+        >>> p = Preisach.gaussian(-1.0, 1.0, n=30)
+        >>> round(p.total_weight, 12)
+        1.0
+        """
+        w, rev = gaussian_weights(
+            u_min,
+            u_max,
+            n,
+            coercive_mean=coercive_mean,
+            coercive_std=coercive_std,
+            interaction_mean=interaction_mean,
+            interaction_std=interaction_std,
+            reversible=reversible,
+            total=total,
+            coercive_dist=coercive_dist,
+        )
+        return cls.from_density(
+            w,
+            u_min,
+            u_max,
+            reversible=rev if rev.any() else None,
+            initial=initial,
+            demag_steps=demag_steps,
+            chatter_tol=chatter_tol,
+        )
+
+    @classmethod
+    def uniform(
+        cls,
+        u_min: float,
+        u_max: float,
+        n: int = 50,
+        *,
+        total: float = 1.0,
+        reversible: float = 0.0,
+        initial: InitialLike = "negative",
+        demag_steps: Optional[int] = None,
+    ) -> "Preisach":
+        """A uniform density over the limiting triangle (total weight ``total``).
+
+        ``reversible`` is the fraction of the weight put uniformly on ``alpha = beta``. The
+        major loop of a uniform density is made of two parabolas.
+
+        Examples
+        --------
+        >>> p = Preisach.uniform(0.0, 1.0, n=10, total=2.0)
+        >>> round(float(p.process([1.0])[0]), 12)
+        2.0
+        """
+        w, rev = uniform_weights(u_min, u_max, n, total=total, reversible=reversible)
+        return cls.from_density(
+            w, u_min, u_max, reversible=rev if rev.any() else None, initial=initial, demag_steps=demag_steps
+        )
+
+    @classmethod
+    def _finish(
+        cls,
+        nat: Any,
+        spec: dict,
+        initial: InitialLike,
+        demag_steps: Optional[int],
+        chatter_tol: Optional[float],
+        capacity: Optional[int],
+    ) -> "Preisach":
+        if capacity is not None:
+            nat.set_capacity(integer(capacity, "capacity", minimum=8))
+        if chatter_tol is not None:
+            tol = real(chatter_tol, "chatter_tol")
+            if tol < 0:
+                raise ValueError(f"chatter_tol: must be >= 0, got {tol!r}")
+            if tol > 0:
+                nat.set_chatter_tol(tol)
+        kind, points, steps = _initial_args(initial, demag_steps)
+        if kind != "negative":
+            nat.set_initial(kind, points, steps)
+        return cls(nat, spec)
+
+    # ------------------------------------------------------------------ streaming
     def process(self, u: Any, out: Optional[np.ndarray] = None) -> np.ndarray:
+        """Run the operator over a block of inputs; the memory is carried to the next call.
+
+        Parameters
+        ----------
+        u : array_like, shape (T,)
+            Inputs (finite). Values outside :attr:`input_range` are clamped.
+        out : ndarray, shape (T,), float64, optional
+            Buffer for the output (may be ``u`` itself); returned.
+
+        Returns
+        -------
+        ndarray, shape (T,)
+
+        Raises
+        ------
+        ValueError
+            NaN or Inf in ``u`` (naming the first bad index); the state is left as it was.
+
+        Examples
+        --------
+        >>> p = Preisach.uniform(-1.0, 1.0, n=8)
+        >>> y1 = p.process([0.5, -0.5]); y2 = p.process([0.25])
+        >>> y1.shape, y2.shape
+        ((2,), (1,))
+        """
+        try:
+            # Fast path: a contiguous float64 1-D array goes straight to Rust, which checks
+            # finiteness and the `out` buffer before touching the state.
+            return self._native.process(u, out)  # type: ignore[no-any-return]
+        except TypeError:
+            pass
         x = as_1d(u, "u")
         buf = out_buffer(out, x.shape[0])
-        r = self._native.process(x, buf)
-        return buf if buf is not None else r
+        return self._native.process(x, buf)  # type: ignore[no-any-return]
+
+    def step(self, u: float) -> float:
+        """One sample as a Python float (the cheapest call for sample-by-sample loops).
+
+        Examples
+        --------
+        >>> Preisach.from_relays([0.0], [0.0], [1.0]).step(0.5)
+        1.0
+        """
+        return float(self._native.step(real(u, "u")))
 
     def reset(self) -> None:
+        """Return to the initial state.
+
+        Examples
+        --------
+        >>> p = Preisach.uniform(-1.0, 1.0, n=4); _ = p.process([1.0]); p.reset(); p.output
+        -1.0
+        """
         self._native.reset()
+
+    def state(self) -> np.ndarray:
+        """A copy of the memory: the turning points, oldest first (see :meth:`memory`).
+
+        Examples
+        --------
+        >>> p = Preisach.uniform(-1.0, 1.0, n=4); _ = p.process([0.8, -0.3])
+        >>> q = Preisach.uniform(-1.0, 1.0, n=4); q.set_state(p.state()); q.output == p.output
+        True
+        """
+        return np.asarray(self._native.state())
+
+    def set_state(self, s: Any) -> None:
+        """Restore a memory returned by :meth:`state` (copied; validated first).
+
+        Raises
+        ------
+        ValueError
+            If ``s`` is not a memory this operator can hold (turning points must alternate,
+            maxima strictly decreasing and minima strictly increasing, inside the input range);
+            the state is then unchanged.
+        """
+        self._native.set_state(as_1d(s, "state"))
+
+    def memory(self) -> np.ndarray:
+        """The current turning points (a copy), oldest first.
+
+        The first is a maximum; they alternate; maxima strictly decrease and minima strictly
+        increase; the last is the current (clamped) input. Empty in negative saturation.
+
+        Examples
+        --------
+        >>> p = Preisach.uniform(-1.0, 1.0, n=4)
+        >>> _ = p.process([0.9, -0.6, 0.4, 0.1]); p.memory().tolist()
+        [0.9, -0.6, 0.4, 0.1]
+        """
+        return np.asarray(self._native.memory())
+
+    @property
+    def output(self) -> float:
+        """The current output (before any input: ``-W``, or the initial state's output)."""
+        return float(self._native.output())
+
+    @property
+    def total_weight(self) -> float:
+        """Total weight W; the output lies in ``[-W, W]``."""
+        return float(self._native.total_weight())
+
+    @property
+    def input_range(self) -> Tuple[float, float]:
+        """Inputs are clamped to this ``(lo, hi)`` before they reach the memory."""
+        lo, hi = self._native.input_range()
+        return float(lo), float(hi)
+
+    @property
+    def grid_size(self) -> Optional[int]:
+        """N for a density model, None for relays."""
+        g = self._native.grid_size()
+        return None if g is None else int(g)
+
+    @property
+    def capacity(self) -> int:
+        """Stack capacity in entries (the bound on the memory length plus one)."""
+        return int(self._native.capacity())
+
+    @property
+    def chatter_tol(self) -> float:
+        """Chatter tolerance (input units); always 0 for relays."""
+        return float(self._native.chatter_tol())
+
+    # ------------------------------------------------------------------ copies and pickling
+    def copy(self) -> "Preisach":
+        """An independent copy (same model, same memory)."""
+        return Preisach(self._native.copy(), self._spec)
+
+    def __copy__(self) -> "Preisach":
+        return self.copy()
+
+    def __deepcopy__(self, memo: dict) -> "Preisach":
+        return self.copy()
+
+    def __reduce__(self) -> Tuple[Any, Tuple[Any, ...]]:
+        if self._spec is None:
+            raise TypeError("this Preisach object was built without a spec and cannot be pickled")
+        nat = self._native
+        extra = {
+            "capacity": int(nat.capacity()),
+            "chatter_tol": float(nat.chatter_tol()),
+            "initial_memory": np.asarray(nat.initial_memory()),
+        }
+        return (_rebuild, (self._spec, extra, self.state()))
+
+    def __repr__(self) -> str:
+        lo, hi = self.input_range
+        n = self.grid_size
+        kind = "relays" if n is None else f"density {n}x{n}"
+        return f"Preisach({kind} on [{lo:g}, {hi:g}], total_weight={self.total_weight:g}, memory={len(self.memory())})"
+
+
+def _rebuild(spec: dict, extra: dict, state: np.ndarray) -> Preisach:
+    """Unpickle: rebuild the model, its settings, its initial state, then its memory."""
+    if spec["kind"] == "relays":
+        nat = _native.Preisach.from_relays(spec["alpha"], spec["beta"], spec["weight"])
+    else:
+        nat = _native.Preisach.from_density(spec["weights"], spec["u_min"], spec["u_max"], spec["reversible"])
+    nat.set_capacity(int(extra["capacity"]))
+    if extra["chatter_tol"] > 0:
+        nat.set_chatter_tol(float(extra["chatter_tol"]))
+    init = np.ascontiguousarray(extra["initial_memory"], dtype=np.float64)
+    if init.size:
+        nat.set_initial("points", init, None)
+    nat.set_state(np.ascontiguousarray(state, dtype=np.float64))
+    return Preisach(nat, spec)
+
+
+# ---------------------------------------------------------------------- densities
+def _check_range(u_min: float, u_max: float) -> Tuple[float, float]:
+    lo = real(u_min, "u_min")
+    hi = real(u_max, "u_max")
+    if not lo < hi:
+        raise ValueError(f"u_max: must be > u_min, got u_min={lo!r}, u_max={hi!r}")
+    return lo, hi
+
+
+def _fraction(x: float, name: str) -> float:
+    v = real(x, name)
+    if not 0.0 <= v <= 1.0:
+        raise ValueError(f"{name}: must lie in [0, 1] (a fraction of the total weight), got {v!r}")
+    return v
+
+
+def _sub_points(n: int, lo: float, hi: float, s: int) -> np.ndarray:
+    """Sub-cell midpoints along one axis: shape (n, s)."""
+    h = (hi - lo) / n
+    return lo + h * (np.arange(n)[:, None] + (np.arange(s)[None, :] + 0.5) / s)
+
+
+def _normal_pdf(x: np.ndarray, mu: float, sd: float) -> np.ndarray:
+    return np.exp(-0.5 * ((x - mu) / sd) ** 2)
+
+
+def gaussian_weights(
+    u_min: float,
+    u_max: float,
+    n: int = 50,
+    *,
+    coercive_mean: Optional[float] = None,
+    coercive_std: Optional[float] = None,
+    interaction_mean: Optional[float] = None,
+    interaction_std: Optional[float] = None,
+    reversible: float = 0.0,
+    total: float = 1.0,
+    coercive_dist: str = "lognormal",
+    subdivisions: int = 8,
+) -> Tuple[np.ndarray, np.ndarray]:
+    """Cell masses of the Gaussian-type density of :meth:`Preisach.gaussian`.
+
+    Each cell's mass is the density integrated over its part with ``alpha >= beta`` (midpoint
+    rule on ``subdivisions``^2 sub-cells; diagonal sub-cells count half), normalised so the
+    grid holds ``total * (1 - reversible)`` and the diagonal ``total * reversible``.
+
+    Returns
+    -------
+    weights : ndarray, shape (n, n)
+        Lower-triangular cell masses.
+    reversible : ndarray, shape (n,)
+        Mass on ``alpha = beta`` per cell.
+
+    Examples
+    --------
+    >>> w, r = gaussian_weights(-1.0, 1.0, 10, reversible=0.2)
+    >>> round(float(w.sum()), 12), round(float(r.sum()), 12)
+    (0.8, 0.2)
+    """
+    lo, hi = _check_range(u_min, u_max)
+    n = integer(n, "n", minimum=1)
+    s = integer(subdivisions, "subdivisions", minimum=1)
+    rng = hi - lo
+    cm = 0.1 * rng if coercive_mean is None else real(coercive_mean, "coercive_mean")
+    cs = 0.05 * rng if coercive_std is None else real(coercive_std, "coercive_std")
+    mm = 0.5 * (lo + hi) if interaction_mean is None else real(interaction_mean, "interaction_mean")
+    ms = 0.15 * rng if interaction_std is None else real(interaction_std, "interaction_std")
+    if cs <= 0:
+        raise ValueError(f"coercive_std: must be > 0, got {cs!r}")
+    if ms <= 0:
+        raise ValueError(f"interaction_std: must be > 0, got {ms!r}")
+    rev_frac = _fraction(reversible, "reversible")
+    tot = real(total, "total")
+    if tot <= 0:
+        raise ValueError(f"total: must be > 0, got {tot!r}")
+    if coercive_dist == "lognormal":
+        if cm <= 0:
+            raise ValueError(f"coercive_mean: must be > 0 for a lognormal, got {cm!r}")
+        sig2 = math.log1p((cs / cm) ** 2)
+        mu_ln = math.log(cm) - 0.5 * sig2
+
+        def f_c(c: np.ndarray) -> np.ndarray:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                v = np.exp(-((np.log(c) - mu_ln) ** 2) / (2 * sig2)) / c
+            return np.where(c > 0, v, 0.0)
+
+    elif coercive_dist == "normal":
+        if cm < 0:
+            raise ValueError(f"coercive_mean: must be >= 0, got {cm!r}")
+
+        def f_c(c: np.ndarray) -> np.ndarray:
+            return np.where(c >= 0, _normal_pdf(c, cm, cs), 0.0)
+
+    else:
+        raise ValueError(f"coercive_dist: expected 'lognormal' or 'normal', got {coercive_dist!r}")
+
+    pts = _sub_points(n, lo, hi, s)  # (n, s)
+    # a[i, p], b[j, q] -> density on (i, p, j, q)
+    a = pts[:, :, None, None]
+    b = pts[None, None, :, :]
+    c = (a - b) / 2.0
+    m = (a + b) / 2.0
+    dens = f_c(np.maximum(c, 0.0)) * _normal_pdf(m, mm, ms)
+    share = np.where(c > 0, 1.0, np.where(c == 0, 0.5, 0.0))
+    w = (dens * share).sum(axis=(1, 3))
+    w = np.tril(w)
+    grid_total = tot * (1.0 - rev_frac)
+    if w.sum() <= 0 and grid_total > 0:
+        raise ValueError("gaussian: the density has no mass on the grid; widen the parameters or the range")
+    w = w * (grid_total / w.sum()) if w.sum() > 0 else w
+    rev = np.zeros(n)
+    if rev_frac > 0:
+        rv = _normal_pdf(pts, mm, ms).sum(axis=1)
+        rev = rv * (tot * rev_frac / rv.sum())
+    return w, rev
+
+
+def uniform_weights(
+    u_min: float, u_max: float, n: int = 50, *, total: float = 1.0, reversible: float = 0.0
+) -> Tuple[np.ndarray, np.ndarray]:
+    """Cell masses of a uniform density over the limiting triangle (and a uniform diagonal).
+
+    Examples
+    --------
+    >>> w, r = uniform_weights(0.0, 1.0, 3)
+    >>> w * 4.5
+    array([[0.5, 0. , 0. ],
+           [1. , 0.5, 0. ],
+           [1. , 1. , 0.5]])
+    """
+    _check_range(u_min, u_max)
+    n = integer(n, "n", minimum=1)
+    rev_frac = _fraction(reversible, "reversible")
+    tot = real(total, "total")
+    if tot <= 0:
+        raise ValueError(f"total: must be > 0, got {tot!r}")
+    w = np.tril(np.ones((n, n))) - 0.5 * np.eye(n)
+    w *= tot * (1.0 - rev_frac) / w.sum()
+    rev = np.full(n, tot * rev_frac / n)
+    return w, rev
+
+
+# ---------------------------------------------------------------------- basis
+def relay_basis(
+    u: Any,
+    n: int,
+    u_min: float,
+    u_max: float,
+    *,
+    initial: InitialLike = "negative",
+    demag_steps: Optional[int] = None,
+) -> np.ndarray:
+    """Outputs of every unit-mass cell of an n x n density grid along the input ``u``.
+
+    Column c is the output of cell (i, j), ``i >= j``, taken in row-major order of the lower
+    triangle (``np.tril_indices(n)``), with unit mass spread as in
+    :meth:`Preisach.from_density`. Hence
+    ``relay_basis(u, n, lo, hi) @ W[np.tril_indices(n)]`` equals
+    ``Preisach.from_density(W, lo, hi).process(u)`` (up to rounding) for any lower-triangular
+    ``W``: a linear model for fitting densities (e.g. NNLS).
+
+    Parameters
+    ----------
+    u : array_like, shape (T,)
+        Inputs (finite); clamped to ``[u_min, u_max]``.
+    n : int
+        Grid size.
+    u_min, u_max : float
+        Grid limits.
+    initial, demag_steps
+        Initial state, as in :meth:`Preisach.from_density`.
+
+    Returns
+    -------
+    ndarray, shape (T, n (n + 1) / 2)
+        Entries in ``[-1, 1]``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> u = np.sin(np.linspace(0, 6, 50))
+    >>> B = relay_basis(u, 4, -1.0, 1.0)
+    >>> W = np.tril(np.ones((4, 4)))
+    >>> y = Preisach.from_density(W, -1.0, 1.0).process(u)
+    >>> bool(np.allclose(B @ W[np.tril_indices(4)], y))
+    True
+    """
+    x = as_1d(u, "u")
+    n = integer(n, "n", minimum=1)
+    lo, hi = _check_range(u_min, u_max)
+    kind, points, steps = _initial_args(initial, demag_steps)
+    return np.asarray(_native.relay_basis(x, n, lo, hi, kind, points, steps))

@@ -49,17 +49,21 @@
 //!
 //! # Chatter tolerance and the stack bound (densities)
 //! A density can tell every extremum apart, so a decaying oscillation could grow the stack
-//! without bound. Two rules keep it bounded:
-//! * `chatter_tol` (default 0): a new extremum within `chatter_tol` of the previous extremum of
-//!   the same kind wipes it as if it had reached it. This merges near-equal extrema; the error is
-//!   at most the density mass in a strip of width `chatter_tol`, and with `tol > 0` the stack
-//!   holds at most `2 (u_max - u_min) / tol + 3` entries.
-//! * `capacity` (default `4 N + 64` entries): if a reversal arrives when the stack is full, the
-//!   innermost loop is forgotten first: the two most recent extrema (the one being left, `c`, and
-//!   the one before it, `b`) are dropped and the input continues from the extremum `a` below
-//!   them. The error is the mass of the rectangle between those extrema (`{c < alpha <= a,
-//!   b <= beta < u}` for a falling input), the smallest loop on the stack. Ordinary signals never
-//!   reach the default bound; relays never need this rule (their bound is exact).
+//! without bound. Two rules keep it bounded. Both merge a loop into the one around it: removing
+//! two consecutive entries of the stack keeps it alternating and changes the state only inside
+//! the rectangle spanned by the removed extrema and their neighbours of the same kind.
+//! * `chatter_tol` (default 0: exact): when a reversal arrives and the extremum being left, `c`,
+//!   lies within `chatter_tol` of the previous extremum of its kind, `a` (near-equal extrema),
+//!   `c` and the extremum before it, `b`, are dropped and the input continues from `a`. The
+//!   error is the mass of `{c < alpha <= a, b <= beta < u}` (falling input; mirrored when
+//!   rising), inside a strip of width `chatter_tol` beside the dominant `a`, which is kept, so
+//!   repeated merges do not drift. Stored maxima then differ by more than the tolerance, and so
+//!   do minima: the stack holds at most `2 (u_max - u_min) / chatter_tol + 3` entries.
+//! * `capacity` (default `4 N + 64` entries): when a reversal arrives and the stack is full, the
+//!   consecutive pair of entries spanning the smallest rectangle (the tightest loop anywhere in
+//!   the memory) is merged, and the running sums above it are refreshed: O(capacity), rare.
+//!   Ordinary signals never reach the default bound; relays never need it (their bound is
+//!   exact).
 
 use std::sync::Arc;
 
@@ -146,20 +150,45 @@ struct GridKernel {
     n: usize,
     lo: f64,
     inv_h: f64,
-    /// Packed per node (i, j), index `i * (n + 1) + j`, so one evaluation touches one cache line:
-    /// `[C, R, K, w]` with `C` the mass of whole cells i' < i, j' < j; `R = sum_{j' < min(j, i)}
-    /// w[i][j']` (row i, off-diagonal part left of j); `K = sum_{j < i' < i} w[i'][j] + 2 w[j][j]`
-    /// (column j below row i, plus the diagonal cell's linear term); `w = w[i][j]` (row i < n).
+    /// Packed per cell pair (i, j), i > j, at the triangular index `i (i - 1) / 2 + j`, so one
+    /// evaluation touches one half cache line and the table stays small (noisy inputs read it at
+    /// random): `[C, R, K, w]` with `C` the mass of whole cells i' < i, j' < j;
+    /// `R = sum_{j' < j} w[i][j']` (row i left of j); `K = sum_{j < i' < i} w[i'][j] + 2 w[j][j]`
+    /// (column j below row i, plus the diagonal cell's linear term); `w = w[i][j]`.
     node: Vec<[f64; 4]>,
+    /// The same for i == j: `[C[i][i], R[i][i], 0, w[i][i]]`.
+    dnode: Vec<[f64; 4]>,
     /// Diagonal cell masses w[j][j] (length n).
     diag: Vec<f64>,
     /// H(a) = mu{alpha <= a} per row i: `[mass of rows < i (+ reversible prefix), off-diagonal
     /// mass of row i (+ reversible mass of cell i), w[i][i]]`.
     hrow: Vec<[f64; 3]>,
-    /// Reversible part: per-cell mass and its prefix (length n + 1); empty when absent.
+    /// Reversible part: per-cell mass and its prefix (zeros when absent: no branch needed).
     rev: Vec<f64>,
     rev_pre: Vec<f64>,
 }
+
+#[inline(always)]
+fn tri(i: usize, j: usize) -> usize {
+    i * (i - 1) / 2 + j
+}
+
+/// `if c { a } else { b }` for finite a, b, as arithmetic: the kind of top is random for noisy
+/// inputs and a mispredicted branch costs more than computing both sides; the compiler turns
+/// bit-mask selects back into branches, but not this (exact: one term is multiplied by 0).
+/// `m` is 1.0 or 0.0, made from an integer (`(t & 1) as f64`): a bool converted to f64 would
+/// be turned into a branch again.
+#[inline(always)]
+fn sel(m: f64, a: f64, b: f64) -> f64 {
+    if m != 0.0 {
+        a
+    } else {
+        b
+    }
+}
+
+/// Large finite stand-ins for +-inf in blended values.
+const BIG: f64 = 1e300;
 
 impl GridKernel {
     /// Grid coordinate of a clamped input: x in [0, n].
@@ -171,7 +200,8 @@ impl GridKernel {
     /// Cell index and position inside it; the top edge belongs to the last cell (frac 1).
     #[inline(always)]
     fn cell(&self, x: f64) -> (usize, f64) {
-        // i32 conversions are single instructions (u64 ones are not); x is in [0, n].
+        // i32 conversions are single instructions (u64 ones are not); x is in [0, n]
+        // (-inf for the sentinel saturates to 0, and its fraction is never used).
         let i = (x as i32).min(self.n as i32 - 1).max(0);
         (i as usize, x - i as f64)
     }
@@ -184,45 +214,51 @@ impl GridKernel {
         r[0] + f * r[1] + f * f * r[2]
     }
 
-    /// See [`Ops::poly`]; mu as a quadratic in the top's position inside its cell, folded into
-    /// y = 2 mu - W by the caller. None when the top shares its cell with the entry below (the
-    /// triangle makes the formula piecewise there).
+    /// See [`Ops::poly`]. None when the top shares its cell with the entry below (the triangle
+    /// makes the formula piecewise there). Both kinds of top read the same cell pair (I, J) =
+    /// (cell of the maximum, cell of the minimum), so the kind is resolved by selects, not by a
+    /// branch (it is random for noise).
     #[inline(always)]
-    fn poly(&self, is_max: bool, k: f64, kb: f64, pre_below: f64, first: bool) -> Option<[f64; 5]> {
-        let (i, _) = self.cell(k);
-        let fi = i as f64;
-        let r = &self.hrow[i];
-        if is_max {
-            if first {
-                return Some([fi, r[0], r[1], r[2], fi + 1.0]);
-            }
-            // mu = pre_below - G(x, m) + H(x), m fixed in cell jb < i.
-            let (jb, fb) = self.cell(kb);
-            if jb >= i {
-                return None;
-            }
-            let nd = &self.node[i * (self.n + 1) + jb];
-            let mut g0 = nd[0] + fb * nd[2] - fb * fb * self.diag[jb];
-            if !self.rev.is_empty() {
-                g0 += self.rev_pre[jb] + fb * self.rev[jb];
-            }
-            let g1 = nd[1] + fb * nd[3];
-            Some([fi, pre_below - g0 + r[0], r[1] - g1, r[2], fi + 1.0])
-        } else {
-            // mu = pre_below + G(M, x), M fixed in cell ia > i.
-            let (ia, fa) = self.cell(kb);
-            if ia <= i {
-                return None;
-            }
-            let nd = &self.node[ia * (self.n + 1) + i];
-            let mut c0 = pre_below + nd[0] + fa * nd[1];
-            let mut c1 = nd[2] + fa * nd[3];
-            if !self.rev.is_empty() {
-                c0 += self.rev_pre[i];
-                c1 += self.rev[i];
-            }
-            Some([fi, c0, c1, -self.diag[i], fi])
+    fn poly(&self, is_max: f64, k: f64, kb: f64, pre_below: f64, first: bool) -> Option<[f64; 8]> {
+        let (ik, fk) = self.cell(k);
+        if first {
+            // The first maximum: mu = H(x).
+            let r = &self.hrow[ik];
+            let fi = ik as f64;
+            return Some([fi, r[0], r[1], r[2], 0.0, 0.0, 0.0, fi + 1.0]);
         }
+        let (ib, fb) = self.cell(kb);
+        // A maximum lies above the minimum below it and vice versa, so the cell of the maximum
+        // is the larger index either way.
+        let (ci, cj) = (ik.max(ib), ik.min(ib));
+        if ci == cj {
+            return None;
+        }
+        let (fi_, fj) = (sel(is_max, fk, fb), sel(is_max, fb, fk));
+        let nd = &self.node[tri(ci, cj)];
+        let d = self.diag[cj];
+        let r = &self.hrow[ci];
+        let (rp, rv) = (self.rev_pre[cj], self.rev[cj]);
+        // Top is a maximum in cell ci: mu = pre_below - G(x, m) + H(x), m at fj in cell cj.
+        let g0 = nd[0] + fj * nd[2] - fj * fj * d + rp + fj * rv;
+        let g1 = nd[1] + fj * nd[3];
+        let t0 = pre_below - g0;
+        // Top is a minimum in cell cj: mu = pre_below + G(M, x), M at fi_ in cell ci.
+        let c0 = pre_below + nd[0] + fi_ * nd[1] + rp;
+        let c1 = nd[2] + fi_ * nd[3] + rv;
+        let c2 = -d;
+        let bi = ci as f64;
+        let bj = cj as f64;
+        Some([
+            sel(is_max, bi, bj),
+            sel(is_max, t0 + r[0], c0),
+            sel(is_max, r[1] - g1, c1),
+            sel(is_max, r[2], c2),
+            sel(is_max, t0, c0),
+            sel(is_max, -g1, c1),
+            sel(is_max, 0.0, c2),
+            sel(is_max, bi + 1.0, bj),
+        ])
     }
 
     /// G(a, b) = mu{alpha <= a, beta < b} for grid coordinates xa, xb: exact for
@@ -231,26 +267,22 @@ impl GridKernel {
     fn g(&self, xa: f64, xb: f64) -> f64 {
         let (ia, fa) = self.cell(xa);
         let (jb, fb) = self.cell(xb);
-        let mut m;
-        if ia > jb {
-            let nd = &self.node[ia * (self.n + 1) + jb];
+        let m = if ia > jb {
+            let nd = &self.node[tri(ia, jb)];
             // whole cells + row ia (fraction fa) + column jb (fraction fb; its diagonal cell is
             // a triangle: 2 fb - fb^2 of its mass) + the corner square (fa fb).
-            m = nd[0] + fa * nd[1] + fb * nd[2] - fb * fb * self.diag[jb] + fa * fb * nd[3];
+            nd[0] + fa * nd[1] + fb * nd[2] - fb * fb * self.diag[jb] + fa * fb * nd[3]
         } else if ia == jb {
-            let nd = &self.node[ia * (self.n + 1) + ia];
+            let nd = &self.dnode[ia];
             // Diagonal triangle {q <= p}, p <= fa, q < fb (unit cell coordinates), area doubled.
             let frac = if fb >= fa { fa * fa } else { 2.0 * fa * fb - fb * fb };
-            m = nd[0] + fa * nd[1] + frac * nd[3];
+            nd[0] + fa * nd[1] + frac * nd[3]
         } else {
             // b lies in a later cell: every cell with alpha <= a has beta < b.
             return self.h(xa);
-        }
-        if !self.rev.is_empty() {
-            // alpha = beta = t is counted when t <= a and t < b: t < min(a, b) = b here.
-            m += self.rev_pre[jb] + fb * self.rev[jb];
-        }
-        m
+        };
+        // alpha = beta = t is counted when t <= a and t < b: t < min(a, b) = b here.
+        m + self.rev_pre[jb] + fb * self.rev[jb]
     }
 }
 
@@ -291,11 +323,11 @@ trait Ops {
     fn memoryless(&self, v: f64) -> f64;
     /// Whether `poly` may return a polynomial (and keys are affine in the input).
     const FAST: bool;
-    /// The output as a quadratic in the top's position `f = k - base` while the top stays in
-    /// its cell: `Some((base, y0, y1, y2, edge))` with `edge` the cell boundary the top moves
-    /// towards (upper for a maximum, lower for a minimum). `kb` and `pre_below` are the key and
+    /// mu and the top's running sum as quadratics in the top's position `f = k - base` while
+    /// the top stays in its cell: `Some([base, m0, m1, m2, t0, t1, t2, edge])` with `edge` the
+    /// cell boundary the top moves towards (upper for a maximum, lower for a minimum). `kb` and `pre_below` are the key and
     /// running sum of the entry below the top; `first` when the top is the first maximum.
-    fn poly(&self, _is_max: bool, _k: f64, _kb: f64, _pre_below: f64, _first: bool) -> Option<[f64; 5]> {
+    fn poly(&self, _is_max: f64, _k: f64, _kb: f64, _pre_below: f64, _first: bool) -> Option<[f64; 8]> {
         None
     }
 }
@@ -337,7 +369,7 @@ impl Ops for RelayOps<'_> {
 impl Ops for GridOps<'_> {
     const FAST: bool = true;
     #[inline(always)]
-    fn poly(&self, is_max: bool, k: f64, kb: f64, pre_below: f64, first: bool) -> Option<[f64; 5]> {
+    fn poly(&self, is_max: f64, k: f64, kb: f64, pre_below: f64, first: bool) -> Option<[f64; 8]> {
         self.k.poly(is_max, k, kb, pre_below, first)
     }
     #[inline(always)]
@@ -387,49 +419,81 @@ struct Stack<'a> {
 /// Between reversals a slowly moving input stays in one grid cell for many samples, and there
 /// the output is a fixed quadratic in the input. `FastCache` holds it; a sample that continues
 /// the top's direction, stays in the cell and cannot wipe costs one affine map, two compares and
-/// a quadratic. The coefficients depend only on the memory, so the cache is part of the state
-/// (outputs do not depend on how the input is chunked).
+/// a quadratic. The slow path evaluates the output through the same quadratic whenever one
+/// exists, so both paths give bitwise the same result, and the cache is a function of the
+/// memory alone: outputs do not depend on chunking, copies or state round trips.
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct FastCache {
-    /// Base of the top's cell (grid coordinate) and y = y0 + f (y1 + f y2), f = k - base.
+    /// Base of the top's cell (grid coordinate); with f = k - base the output is
+    /// y0 + f (y1 + f y2) and the top's running sum t0 + f (t1 + f t2).
     base: f64,
-    y0: f64,
-    y1: f64,
-    y2: f64,
+    y: [f64; 3],
+    tp: [f64; 3],
     /// A maximum takes the fast path while tk < k < hi; a minimum while lo < k < tk.
     lo: f64,
     hi: f64,
-    /// The top's running sum `tp` was not updated by fast samples.
-    tp_stale: bool,
-    /// Slow samples since the last reversal (the polynomial is built from the second on).
-    run: u32,
+    valid: bool,
 }
 
 impl FastCache {
-    const OFF: FastCache = FastCache {
-        base: 0.0,
-        y0: 0.0,
-        y1: 0.0,
-        y2: 0.0,
-        lo: f64::INFINITY,
-        hi: f64::NEG_INFINITY,
-        tp_stale: false,
-        run: 0,
-    };
+    const OFF: FastCache =
+        FastCache { base: 0.0, y: [0.0; 3], tp: [0.0; 3], lo: f64::INFINITY, hi: f64::NEG_INFINITY, valid: false };
+}
+
+#[inline(always)]
+fn quad(c: &[f64; 3], f: f64) -> f64 {
+    c[0] + f * (c[1] + f * c[2])
 }
 
 impl Stack<'_> {
-    /// The running sum of the top, from the entry below it.
-    #[inline(always)]
-    fn top_pre<O: Ops>(&self, ops: &O) -> f64 {
-        let t = self.t;
-        if t == 0 || t == 1 {
+    /// Running sum of entry i from entry i - 1 (i >= 1).
+    fn pre_of<O: Ops>(&self, ops: &O, i: usize) -> f64 {
+        if i == 1 {
             0.0
-        } else if t % 2 == 1 {
-            self.pre[t - 1] - ops.g(self.tk, self.key[t - 1])
+        } else if i % 2 == 0 {
+            self.pre[i - 1] + ops.g(self.key[i - 1], self.key[i])
         } else {
-            self.pre[t - 1] + ops.g(self.key[t - 1], self.tk)
+            self.pre[i - 1] - ops.g(self.key[i], self.key[i - 1])
         }
+    }
+
+    /// The stack is full and a reversal to key `kv` arrives: merge the consecutive pair of
+    /// entries whose loop is the smallest (the rectangle it spans between its neighbours, in
+    /// input units; that rectangle is the error), shift the entries above it down and refresh
+    /// their running sums. Rare and O(capacity).
+    #[cold]
+    #[inline(never)]
+    fn compact<O: Ops>(&mut self, ops: &O, kv: f64) {
+        let t = self.t;
+        // Bring the top into the arrays, followed by the pending reversal as index t + 1.
+        let key_at = |i: usize, key: &[f64], tk: f64| if i == t { tk } else if i == t + 1 { kv } else { key[i] };
+        let mut best = (f64::INFINITY, 0usize);
+        for j in 1..t {
+            // Removing (j, j + 1) joins j - 1 to j + 2; the error is the rectangle between
+            // the levels of j and j + 2 (same kind) and of j - 1 and j + 1 (same kind).
+            let a = (key_at(j, self.key, self.tk) - key_at(j + 2, self.key, self.tk)).abs();
+            let b = (key_at(j + 1, self.key, self.tk) - key_at(j - 1, self.key, self.tk)).abs();
+            let area = a * b;
+            if area < best.0 {
+                best = (area, j);
+            }
+        }
+        let j = best.1.max(1);
+        self.val[t] = self.tv;
+        self.key[t] = self.tk;
+        for i in j..=t - 2 {
+            self.val[i] = self.val[i + 2];
+            self.key[i] = self.key[i + 2];
+        }
+        let t = t - 2;
+        for i in j.max(1)..t {
+            self.pre[i] = self.pre_of(ops, i);
+        }
+        self.t = t;
+        self.tv = self.val[t];
+        self.tk = self.key[t];
+        self.tp = self.pre_of(ops, t);
+        self.fc = FastCache::OFF;
     }
 
     /// One input sample. Returns the output.
@@ -439,13 +503,15 @@ impl Stack<'_> {
             // Keys are affine in u, so out-of-range and NaN inputs fail these compares and take
             // the slow path (which clamps or skips them).
             let x = ops.kmax(u);
-            let fast = if self.t % 2 == 1 { x > self.tk && x < self.fc.hi } else { x < self.tk && x > self.fc.lo };
+            // Branch-free on the top's kind (random for noisy inputs): non-short-circuit ops.
+            let odd = self.t % 2 == 1;
+            let up = (x > self.tk) & (x < self.fc.hi);
+            let down = (x < self.tk) & (x > self.fc.lo);
+            let fast = (odd & up) | (!odd & down);
             if fast {
                 self.tk = x;
                 self.tv = u;
-                self.fc.tp_stale = true;
-                let f = x - self.fc.base;
-                self.y = self.fc.y0 + f * (self.fc.y1 + f * self.fc.y2);
+                self.y = quad(&self.fc.y, x - self.fc.base);
                 return self.y;
             }
         }
@@ -462,74 +528,80 @@ impl Stack<'_> {
         let rising = v > self.tv;
         let k = if rising { ops.kmax(v) } else { ops.kmin(v) };
         let reversal = rising != top_is_max;
-        if reversal {
-            // A reversal: bury the top, the input becomes the new top.
-            if self.fc.tp_stale {
-                self.tp = self.top_pre(ops);
-            }
-            if t + 1 == self.val.len() {
-                // Full: forget the innermost loop, i.e. the top and the extremum below it; the
-                // new reversal continues from the extremum below them (its running sum is
-                // intact). t >= 7 here since the capacity is at least 8.
-                t -= 2;
-                self.tv = self.val[t];
-                self.tk = self.key[t];
-                self.tp = self.pre[t];
-            }
-            self.val[t] = self.tv;
-            self.key[t] = self.tk;
-            self.pre[t] = self.tp;
-            t += 1;
+        // Chatter: the top about to be buried lies within `tol` of the previous extremum of its
+        // kind (never true for tol = 0, the stack being strictly dominant).
+        let chatter = (t >= 2) & (self.tol > 0.0) && {
+            let a = self.key[t - 2];
+            if top_is_max { a - self.tk <= self.tol } else { self.tk - a <= self.tol }
+        };
+        if reversal & chatter {
+            // Chatter: forget the innermost loop, i.e. the top and the extremum below it; the
+            // new reversal continues from the dominant extremum below them (its running sum is
+            // intact).
+            t -= 2;
+            self.tv = self.val[t];
+            self.tk = self.key[t];
+            self.tp = self.pre[t];
+            self.fc = FastCache::OFF;
+        } else if reversal & (t + 1 == self.val.len()) {
+            self.t = t;
+            self.compact(ops, k);
+            t = self.t;
         }
+        // On a reversal the top is buried and the input becomes the new top. Written without a
+        // branch (the direction of noise is random): when the top just moves on, the entry is
+        // the top itself and is overwritten below or when the block ends.
+        let tp = if self.fc.valid { quad(&self.fc.tp, self.tk - self.fc.base) } else { self.tp };
+        self.val[t] = self.tv;
+        self.key[t] = self.tk;
+        self.pre[t] = tp;
+        t += reversal as usize;
         self.tv = v;
         self.tk = k;
-        // Wiping-out: the top against the previous extremum of its kind (t - 2).
+        // Wiping-out: the top against the previous extremum of its kind (t - 2). The first test
+        // is branch-free (its outcome is random for noise); further wipes are rarer.
         let is_max = t % 2 == 1;
-        while t >= 2 {
-            let kp = self.key[t - 2];
-            let wipe = if is_max { k >= kp - self.tol } else { k <= kp + self.tol };
-            if !wipe {
-                break;
-            }
+        let mf = (t & 1) as f64;
+        let sign = 2.0 * mf - 1.0;
+        let wipes = |t: usize, key: &[f64]| (t >= 2) & (sign * (k - key[t.saturating_sub(2)]) >= 0.0);
+        while wipes(t, self.key) {
             t -= 2;
         }
         self.t = t;
+        self.fc = FastCache::OFF;
+        let kb = if t >= 1 { self.key[t - 1] } else { f64::NAN };
+        let pb = if t >= 1 { self.pre[t - 1] } else { 0.0 };
+        if O::FAST {
+            if let Some([base, p, q, r, t0, t1, t2, edge]) = ops.poly(mf, k, kb, pb, t == 1) {
+                let fc = &mut self.fc;
+                fc.valid = true;
+                fc.base = base;
+                fc.y = [2.0 * p - self.total, 2.0 * q, 2.0 * r];
+                fc.tp = [t0, t1, t2];
+                // Stay in the cell and short of the wiping threshold (none for the first maximum).
+                // key[0] is the sentinel -inf: clamp it so the blend stays finite.
+                let kp = self.key[t.saturating_sub(2)].max(-BIG);
+                let hi = if t >= 3 { edge.min(kp) } else { edge };
+                fc.hi = sel(mf, hi, -BIG);
+                fc.lo = sel(mf, BIG, edge.max(kp));
+                self.y = quad(&fc.y, k - base);
+                return self.y;
+            }
+        }
         let mu = if is_max {
             if t == 1 {
                 self.tp = 0.0;
                 ops.h(k)
             } else {
-                self.tp = self.pre[t - 1] - ops.g(k, self.key[t - 1]);
+                self.tp = pb - ops.g(k, kb);
                 self.tp + ops.h(k)
             }
         } else {
-            self.tp = self.pre[t - 1] + ops.g(self.key[t - 1], k);
+            self.tp = pb + ops.g(kb, k);
             self.tp
         };
         let mu = mu + ops.memoryless(v);
         self.y = 2.0 * mu - self.total;
-        let run = if reversal { 0 } else { self.fc.run.saturating_add(1) };
-        self.fc = FastCache::OFF;
-        self.fc.run = run;
-        // Only a top that keeps moving is worth a polynomial: right after a reversal (nearly
-        // every sample for noise) it would cost more than it saves.
-        if O::FAST && run >= 2 {
-            let kb = if t >= 1 { self.key[t - 1] } else { f64::NAN };
-            let pb = if t >= 1 { self.pre[t - 1] } else { 0.0 };
-            if let Some([base, p, q, r, edge]) = ops.poly(is_max, k, kb, pb, t == 1) {
-                self.fc.base = base;
-                self.fc.y0 = 2.0 * p - self.total;
-                self.fc.y1 = 2.0 * q;
-                self.fc.y2 = 2.0 * r;
-                self.fc.run = run;
-                if is_max {
-                    // Stay in the cell and below the wiping threshold.
-                    self.fc.hi = if t >= 3 { edge.min(self.key[t - 2] - self.tol) } else { edge };
-                } else {
-                    self.fc.lo = edge.max(self.key[t - 2] + self.tol);
-                }
-            }
-        }
         self.y
     }
 }
@@ -716,39 +788,40 @@ impl Preisach {
             }
         }
         let diag: Vec<f64> = (0..n).map(|i| wt(i, i)).collect();
-        let mut node = vec![[0.0; 4]; s * s];
-        for i in 0..s {
-            // R: running off-diagonal row sum.
+        let mut node = vec![[0.0; 4]; n * n.saturating_sub(1) / 2];
+        let mut dnode = vec![[0.0; 4]; n];
+        for i in 0..n {
+            // R: running row sum left of j.
             let mut r = 0.0;
-            for j in 0..s {
-                node[i * s + j][0] = c[i * s + j];
-                node[i * s + j][1] = r;
-                node[i * s + j][3] = wt(i, j);
+            for j in 0..=i {
+                let e = [c[i * s + j], r, 0.0, wt(i, j)];
                 if j < i {
-                    r += wt(i, j);
+                    node[tri(i, j)] = e;
+                } else {
+                    dnode[i] = e;
                 }
+                r += wt(i, j);
             }
         }
         for j in 0..n {
             // K: running column sum below the diagonal, plus twice the diagonal cell.
             let mut k = 0.0;
-            for i in 0..s {
-                node[i * s + j][2] = k + 2.0 * diag[j];
-                if i > j {
-                    k += wt(i, j);
-                }
+            for i in j + 1..n {
+                node[tri(i, j)][2] = k + 2.0 * diag[j];
+                k += wt(i, j);
             }
         }
+        let (rev, rev_pre) = if rev.is_empty() { (vec![0.0; n], vec![0.0; n + 1]) } else { (rev, rev_pre) };
         let mut hrow = vec![[0.0; 3]; n];
         let mut rows_below = 0.0;
         for i in 0..n {
             let off: f64 = (0..i).map(|j| wt(i, j)).sum();
-            let (rp, rc) = if rev.is_empty() { (0.0, 0.0) } else { (rev_pre[i], rev[i]) };
+            let (rp, rc) = (rev_pre[i], rev[i]);
             hrow[i] = [rows_below + rp, off + rc, diag[i]];
             rows_below += off + diag[i];
         }
         let total = weights.iter().sum::<f64>() + rev.iter().sum::<f64>();
-        let kern = GridKernel { n, lo: u_min, inv_h: n as f64 / (u_max - u_min), node, diag, hrow, rev, rev_pre };
+        let kern = GridKernel { n, lo: u_min, inv_h: n as f64 / (u_max - u_min), node, dnode, diag, hrow, rev, rev_pre };
         Ok(Self::build(Kernel::Grid(kern), u_min, u_max, total, 4 * n + 64))
     }
 
@@ -836,11 +909,14 @@ impl Preisach {
         };
         let mem = self.replay_memory(&pts);
         if mem.len() + 1 > self.capacity() {
-            // Grow the stack so the initial memory fits exactly (with room to move).
-            let cap = mem.len() + 8;
-            self.val = vec![0.0; cap];
-            self.key = vec![0.0; cap];
-            self.pre = vec![0.0; cap];
+            return Err(Error::invalid(
+                "initial",
+                format!(
+                    "the initial memory needs {} stack entries but the capacity is {}",
+                    mem.len() + 1,
+                    self.capacity()
+                ),
+            ));
         }
         self.init = mem;
         self.reset();
@@ -1472,11 +1548,30 @@ mod speed_probe {
         let mut s = 1u64;
         let u2: Vec<f64> = (0..t).map(|_| { s = s.wrapping_mul(6364136223846793005).wrapping_add(1); (s >> 11) as f64 / (1u64<<53) as f64 * 2.0 - 1.0 }).collect();
         let mut y = vec![0.0; t];
+        let (mut bb, mut bs, mut bn) = (f64::MAX, f64::MAX, f64::MAX);
         for _ in 0..3 {
-            let t0 = cpu_ns(); biquads(&u, &mut y); let tb = cpu_ns() - t0;
-            let t0 = cpu_ns(); p.process_block(&u, &mut y); let ts = cpu_ns() - t0;
-            let t0 = cpu_ns(); p.process_block(&u2, &mut y); let tn = cpu_ns() - t0;
-            eprintln!("cpu ns/sample: biquads {:.2} sine {:.2} noise {:.2}", tb / t as f64, ts / t as f64, tn / t as f64);
+            let t0 = cpu_ns(); for _ in 0..10 { biquads(&u, &mut y); } bb = bb.min((cpu_ns() - t0) / 10.0);
+            let t0 = cpu_ns(); for _ in 0..10 { p.process_block(&u, &mut y); } bs = bs.min((cpu_ns() - t0) / 10.0);
+            let t0 = cpu_ns(); for _ in 0..10 { p.process_block(&u2, &mut y); } bn = bn.min((cpu_ns() - t0) / 10.0);
         }
+        eprintln!("cpu ns/sample (min of 7): biquads {:.2} sine {:.2} noise {:.2}", bb / t as f64, bs / t as f64, bn / t as f64);
+    }
+}
+#[cfg(test)]
+mod noise_probe {
+    use super::*;
+    #[test]
+    #[ignore]
+    fn noise_only() {
+        let n = 100;
+        let mut w = vec![0.0; n * n];
+        for i in 0..n { for j in 0..=i { w[i*n+j] = 1.0; } }
+        let mut p = Preisach::from_density(&w, n, -1.0, 1.0).unwrap();
+        let t = 2_000_000;
+        let mut s = 1u64;
+        let u2: Vec<f64> = (0..t).map(|_| { s = s.wrapping_mul(6364136223846793005).wrapping_add(1); (s >> 11) as f64 / (1u64<<53) as f64 * 2.0 - 1.0 }).collect();
+        let mut y = vec![0.0; t];
+        let reps: usize = std::env::var("PK_REPS").ok().and_then(|s| s.parse().ok()).unwrap_or(20);
+        for _ in 0..reps { p.process_block(&u2, &mut y); }
     }
 }

@@ -1,0 +1,73 @@
+"""Slow, obviously correct oracles for the tests (never the code under test).
+
+`RelayGrid` runs a Preisach model relay by relay, exactly as the definition reads: relay k goes to
++1 when u >= alpha[k], to -1 when u <= beta[k] (the up rule is checked first, which only matters
+for alpha[k] == beta[k] == u), and keeps its state otherwise; y = sum_k weight[k] * r[k].
+"""
+
+from __future__ import annotations
+
+from typing import Optional, Tuple
+
+import numpy as np
+
+
+class RelayGrid:
+    """A relay-by-relay Preisach model in NumPy (O(K) per sample)."""
+
+    def __init__(self, alpha, beta, weight, r0: Optional[np.ndarray] = None) -> None:
+        self.alpha = np.asarray(alpha, dtype=float)
+        self.beta = np.asarray(beta, dtype=float)
+        self.weight = np.asarray(weight, dtype=float)
+        self.r = -np.ones(self.alpha.shape) if r0 is None else np.array(r0, dtype=float)
+
+    def process(self, u) -> np.ndarray:
+        u = np.asarray(u, dtype=float)
+        y = np.empty(u.shape)
+        for t, x in enumerate(u):
+            up = x >= self.alpha
+            down = (x <= self.beta) & ~up
+            self.r[up] = 1.0
+            self.r[down] = -1.0
+            y[t] = self.weight @ self.r
+        return y
+
+
+def subdivided_relays(weights, u_min: float, u_max: float, m: int) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Relays at the centres of an m x m subdivision of every cell of a density grid.
+
+    Off-diagonal cells give their mass equally to m*m relays; a diagonal cell (a triangle) gives
+    it to the sub-cells below its diagonal (weight 2/m^2) and on it (weight 1/m^2, half inside).
+    As m grows the relay model converges to the piecewise-uniform density.
+    """
+    w = np.asarray(weights, dtype=float)
+    n = w.shape[0]
+    h = (u_max - u_min) / n
+    off = (np.arange(m) + 0.5) / m
+    p, q = np.meshgrid(off, off, indexing="ij")
+    share_diag = np.where(p > q, 2.0, np.where(p == q, 1.0, 0.0)) / (m * m)
+    share_off = np.full((m, m), 1.0 / (m * m))
+    A, B, W = [], [], []
+    for i in range(n):
+        for j in range(i + 1):
+            if w[i, j] == 0.0:
+                continue
+            share = share_diag if i == j else share_off
+            keep = share > 0
+            A.append((u_min + h * (i + p))[keep])
+            B.append((u_min + h * (j + q))[keep])
+            W.append((w[i, j] * share)[keep])
+    if not A:
+        return np.zeros(0), np.zeros(0), np.zeros(0)
+    return np.concatenate(A), np.concatenate(B), np.concatenate(W)
+
+
+def cell_relays(n: int, u_min: float, u_max: float, m: int):
+    """For each grid cell (i >= j, row-major lower triangle) its subdivided unit-mass relays."""
+    out = []
+    for i in range(n):
+        for j in range(i + 1):
+            w = np.zeros((n, n))
+            w[i, j] = 1.0
+            out.append(subdivided_relays(w, u_min, u_max, m))
+    return out
