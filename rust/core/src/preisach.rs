@@ -503,11 +503,7 @@ impl Stack<'_> {
             // Keys are affine in u, so out-of-range and NaN inputs fail these compares and take
             // the slow path (which clamps or skips them).
             let x = ops.kmax(u);
-            // Branch-free on the top's kind (random for noisy inputs): non-short-circuit ops.
-            let odd = self.t % 2 == 1;
-            let up = (x > self.tk) & (x < self.fc.hi);
-            let down = (x < self.tk) & (x > self.fc.lo);
-            let fast = (odd & up) | (!odd & down);
+            let fast = if self.t % 2 == 1 { x > self.tk && x < self.fc.hi } else { x < self.tk && x > self.fc.lo };
             if fast {
                 self.tk = x;
                 self.tv = u;
@@ -515,6 +511,12 @@ impl Stack<'_> {
                 return self.y;
             }
         }
+        self.step_slow(ops, u)
+    }
+
+    /// `step` past its fast path.
+    #[inline(always)]
+    fn step_slow<O: Ops>(&mut self, ops: &O, u: f64) -> f64 {
         // NaN fails both comparisons and would be clamped to lo by min/max: skip it.
         if u.is_nan() || u == self.tv {
             return self.y;
@@ -1080,8 +1082,36 @@ impl Preisach {
             }
             Kernel::Grid(k) => {
                 let ops = GridOps { k };
-                for (yi, &ui) in y.iter_mut().zip(u) {
-                    *yi = st.step(&ops, ui);
+                let n = u.len().min(y.len());
+                let (u, y) = (&u[..n], &mut y[..n]);
+                let (lo, inv_h) = (k.lo, k.inv_h);
+                let mut i = 0;
+                while i < n {
+                    // A run of in-cell samples with the quadratic in registers (same arithmetic as
+                    // `step`'s fast path, so the result does not depend on where runs start).
+                    let fc = st.fc;
+                    let odd = st.t % 2 == 1;
+                    let mut tk = st.tk;
+                    let start = i;
+                    while i < n {
+                        let x = (u[i] - lo) * inv_h;
+                        let ok = if odd { x > tk && x < fc.hi } else { x < tk && x > fc.lo };
+                        if !ok {
+                            break;
+                        }
+                        tk = x;
+                        y[i] = quad(&fc.y, x - fc.base);
+                        i += 1;
+                    }
+                    if i > start {
+                        st.tk = tk;
+                        st.tv = u[i - 1];
+                        st.y = y[i - 1];
+                    }
+                    if i < n {
+                        y[i] = st.step_slow(&ops, u[i]);
+                        i += 1;
+                    }
                 }
             }
         }
@@ -1573,5 +1603,21 @@ mod noise_probe {
         let mut y = vec![0.0; t];
         let reps: usize = std::env::var("PK_REPS").ok().and_then(|s| s.parse().ok()).unwrap_or(20);
         for _ in 0..reps { p.process_block(&u2, &mut y); }
+    }
+}
+#[cfg(test)]
+mod sine_probe {
+    use super::*;
+    #[test]
+    #[ignore]
+    fn sine_only() {
+        let n = 100;
+        let mut w = vec![0.0; n * n];
+        for i in 0..n { for j in 0..=i { w[i*n+j] = 1.0; } }
+        let mut p = Preisach::from_density(&w, n, -1.0, 1.0).unwrap();
+        let t = 2_000_000;
+        let u: Vec<f64> = (0..t).map(|k| (k as f64 * 2.0 * std::f64::consts::PI / 20000.0).sin()).collect();
+        let mut y = vec![0.0; t];
+        for _ in 0..30 { p.process_block(&u, &mut y); }
     }
 }
