@@ -1,18 +1,71 @@
-//! Criterion benchmark of the Preisach operator (samples/s). Filled in by the foundation issue.
-use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+//! Criterion benchmarks of the Preisach operator, reported as samples/s.
+//!
+//! A 100 x 100 density (the issue's size) on a slow sine (long monotone runs: the in-cell fast
+//! path) and on white noise (a reversal nearly every sample), and a relay model with 5050 relays
+//! (one per cell, the discrete counterpart) on the same inputs. `benches/bench_preisach.py`
+//! prints the ratios against scipy's sosfilt and a NumPy relay grid.
+use criterion::{black_box, criterion_group, criterion_main, Criterion, Throughput};
 use phaserkit_core::preisach::Preisach;
 
+const N: usize = 100;
+const T: usize = 200_000;
+
+fn density() -> Vec<f64> {
+    // a smooth bump in (coercive, interaction) coordinates, lower triangle only
+    let mut w = vec![0.0; N * N];
+    for i in 0..N {
+        for j in 0..=i {
+            let c = (i - j) as f64 / N as f64;
+            let m = (i + j) as f64 / (2 * N) as f64 - 0.5;
+            w[i * N + j] = (-(c - 0.1).powi(2) / 0.005 - m * m / 0.05).exp();
+        }
+    }
+    w
+}
+
+fn inputs() -> (Vec<f64>, Vec<f64>) {
+    let sine = (0..T).map(|k| 0.9 * (2.0 * std::f64::consts::PI * k as f64 / 20_000.0).sin()).collect();
+    let mut s = 12345u64;
+    let noise = (0..T)
+        .map(|_| {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        })
+        .collect();
+    (sine, noise)
+}
+
 fn bench(c: &mut Criterion) {
-    let n = 100;
-    let alpha: Vec<f64> = (0..n).map(|k| k as f64 / n as f64).collect();
-    let beta: Vec<f64> = alpha.iter().map(|a| -a).collect();
-    let w = vec![1.0; n];
-    let mut p = Preisach::from_relays(&alpha, &beta, &w).unwrap();
-    let u: Vec<f64> = (0..10_000).map(|k| (k as f64 * 1e-3).sin()).collect();
-    let mut y = vec![0.0; u.len()];
+    let w = density();
+    let (sine, noise) = inputs();
+    let mut grid = Preisach::from_density(&w, N, -1.0, 1.0).unwrap();
+    let (mut a, mut b, mut wt) = (Vec::new(), Vec::new(), Vec::new());
+    let h = 2.0 / N as f64;
+    for i in 0..N {
+        for j in 0..=i {
+            a.push(-1.0 + h * (i as f64 + 0.5));
+            b.push(-1.0 + h * (j as f64 + 0.5));
+            wt.push(w[i * N + j]);
+        }
+    }
+    let mut relays = Preisach::from_relays(&a, &b, &wt).unwrap();
+    let mut y = vec![0.0; T];
     let mut g = c.benchmark_group("preisach");
-    g.throughput(Throughput::Elements(u.len() as u64));
-    g.bench_function("slow_sine_naive", |b| b.iter(|| p.process_block(&u, &mut y)));
+    g.throughput(Throughput::Elements(T as u64));
+    g.bench_function("density100_slow_sine", |bch| bch.iter(|| grid.process_block(black_box(&sine), &mut y)));
+    g.bench_function("density100_white_noise", |bch| bch.iter(|| grid.process_block(black_box(&noise), &mut y)));
+    g.bench_function("relays5050_slow_sine", |bch| bch.iter(|| relays.process_block(black_box(&sine), &mut y)));
+    g.bench_function("relays5050_white_noise", |bch| bch.iter(|| relays.process_block(black_box(&noise), &mut y)));
+    g.finish();
+    let mut g = c.benchmark_group("preisach_one_sample");
+    g.throughput(Throughput::Elements(1));
+    g.bench_function("density100_process", |bch| {
+        let mut k = 0usize;
+        bch.iter(|| {
+            k = (k + 1) % T;
+            black_box(grid.process(noise[k]))
+        })
+    });
     g.finish();
 }
 
