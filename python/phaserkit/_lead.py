@@ -172,6 +172,14 @@ def _split(x: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
     return x[0::2], x[1::2]
 
 
+def valid(c: Corners) -> Optional[np.ndarray]:
+    """Interlaced log-corners of a lead design, or None (non-positive, non-finite, not interlaced)."""
+    z, p = np.asarray(c[0], dtype=float), np.asarray(c[1], dtype=float)
+    if len(z) != len(p) or not (np.all(np.isfinite(z)) and np.all(np.isfinite(p)) and np.all(z > 0) and np.all(p > 0)):
+        return None
+    return _canonical(_interleave(z, p))
+
+
 def _canonical(x: np.ndarray) -> Optional[np.ndarray]:
     """Sort zeros and poles separately; None unless they interlace z1 < p1 < z2 < ... (a lead).
 
@@ -214,16 +222,21 @@ def minimax(
     gain cap) takes over. The best valid candidate, measured on a dense grid, is returned.
     """
     l1, l2 = np.log(w1), np.log(w2)
-    x0 = _canonical(_interleave(*start))
+    x0 = valid(start)
     if x0 is None:
         raise RuntimeError("minimax: the starting design is not an interlaced lead")
     cap = None if max_gain_range_db is None else max_gain_range_db * np.log(10) / 20
     cands = [x0]
-    xr = _remez(x0, phi, l1, l2, n)
-    if xr is not None:
-        cands.append(xr)
+    # Newton can wander off from a start whose corners lie far outside the band: try the
+    # plain Oustaloup distribution over the band itself next
+    for st in (x0, valid(oustaloup_corners(phi / (np.pi / 2), w1, w2, n))):
+        xr = _remez(st, phi, l1, l2, n) if st is not None else None
+        if xr is not None:
+            cands.append(xr)
+            if _true_err(xr, phi, l1, l2) < 0.5 * _true_err(x0, phi, l1, l2):
+                break
     best = min(cands, key=lambda x: _true_err(x, phi, l1, l2))
-    if best is x0 or (cap is not None and _gain_range(best, l1, l2) > cap):
+    if _true_err(best, phi, l1, l2) > 0.5 * _true_err(x0, phi, l1, l2) or (cap is not None and _gain_range(best, l1, l2) > cap):
         for st in {id(c): c for c in (x0, best)}.values():
             xs = _slsqp(st, phi, l1, l2, n, cap)
             if xs is not None:
@@ -260,10 +273,21 @@ def _levelled(x: np.ndarray, pts: np.ndarray, sgn: np.ndarray, phi: float, n: in
         m = np.max(np.abs(step[:-1]))
         if m > 0.3:
             step *= 0.3 / m
-        x = x + step[:-1]
+        # backtrack while the step would break the interlacing (poles and zeros crossing)
+        for _ in range(30):
+            xn = _canonical(x + step[:-1])
+            if xn is not None:
+                break
+            step *= 0.5
+        else:
+            return None, E
+        x = xn
         E = E + step[-1]
         if np.max(np.abs(F)) < 1e-15:
             break
+    F = pair_phase(pts, *_split(x)) - phi - sgn * E
+    if np.max(np.abs(F)) > 1e-3 * abs(E) + 1e-14:
+        return None, E  # not converged: let the caller try another start
     return x, E
 
 
@@ -383,6 +407,6 @@ def _slsqp(x0: np.ndarray, phi: float, l1: float, l2: float, n: int, cap: Option
         jac=lambda y: np.r_[np.zeros(2 * n), 1.0],
         constraints=[{"type": "ineq", "fun": cons, "jac": cons_jac}],
         method="SLSQP",
-        options={"maxiter": 300, "ftol": 1e-12},
+        options={"maxiter": 150, "ftol": 1e-12},
     )
     return _canonical(res.x[:-1])

@@ -304,9 +304,10 @@ class Phaser:
 
     def stream(self, fs: float) -> Any:
         """The streaming filter (`phaserkit.filters.SosFilter`) of :meth:`sos` at `fs`."""
+        sos = self.sos(fs)
         from . import filters
 
-        return filters.SosFilter(self.sos(fs))
+        return filters.SosFilter(sos)
 
     def inverse(self) -> "Phaser":
         """The reciprocal filter (zeros and poles swapped): phase -phi, gain inverted."""
@@ -404,7 +405,7 @@ def _corners_for(phi: float, w1: float, w2: float, n: int, method: str, max_gain
     cands = [_lead.oustaloup(phi, w1, w2, n), _lead.matsuda(phi, w1, w2, n)]
     if start is not None:
         cands.append(start)
-    ok = [c for c in cands if _lead._canonical(_lead._interleave(*c)) is not None]
+    ok = [c for c in cands if _lead.valid(c) is not None]
     st = min(ok, key=lambda c: _lead.max_phase_error(c, phi, w1, w2, 801))
     return _lead.minimax(phi, w1, w2, n, st, max_gain_range_db)
 

@@ -1,0 +1,295 @@
+"""Lead (rational) phaser design: targets against the paper's filters, forms, interop, bad input.
+
+Oracles are independent of the code under test: phases come from scipy.signal.freqs on the
+polynomial form (or freqz on the sections), the discretisation from scipy.signal.bilinear_zpk
+with a prewarped rate, filtering from scipy.signal.sosfilt.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy import signal
+
+from phaserkit import design as D
+
+SMA = dict(phi_deg=38.0, band_hz=(0.01, 0.1))  # paper eq. (23)
+PIEZO = dict(phi_deg=3.0, band_hz=(0.05, 5.0))  # paper eq. (24)
+
+
+def phase_gain(b, a, band, n=6001):
+    """Phase (deg, unwrapped) and gain (dB) of b/a over a log grid of the band, via scipy."""
+    f = np.geomspace(band[0], band[1], n)
+    _, h = signal.freqs(b, a, worN=2 * np.pi * f)
+    return np.degrees(np.unwrap(np.angle(h))), 20 * np.log10(np.abs(h))
+
+
+def scores(b, a, phi, band, n=6001):
+    ph, g = phase_gain(b, a, band, n)
+    return float(np.max(np.abs(ph - phi))), float(g.max() - g.min())
+
+
+# ---------------------------------------------------------------------------------------------
+# the paper's own filters (checked by hand from the printed coefficients)
+
+
+def test_paper_numbers_reproduce():
+    e23, g23 = scores([1, 1.9373, 0.9641, 0.1405, 0.0047], [1, 3.5034, 3.2466, 0.7243, 0.0560], 38.0, (0.01, 0.1))
+    e24, g24 = scores([1, 39.87, 277.65, 373.28, 73.05], [1, 42.88, 314.89, 447.95, 94.81], 3.0, (0.05, 5.0))
+    assert e23 == pytest.approx(2.71, abs=0.005) and g23 == pytest.approx(9.25, abs=0.005)
+    assert e24 == pytest.approx(0.108, abs=0.001) and g24 == pytest.approx(1.415, abs=0.001)
+    # eq. (23) read with its band in rad/s is far off: the band must be Hz
+    ph, _ = phase_gain([1, 1.9373, 0.9641, 0.1405, 0.0047], [1, 3.5034, 3.2466, 0.7243, 0.0560], (0.01 / 6.2832, 0.1 / 6.2832))
+    assert np.max(np.abs(ph - 38.0)) > 20
+    r = D.paper_phaser(23).report()
+    assert r.max_phase_error_deg == pytest.approx(e23, abs=1e-3)
+    assert r.gain_range_db == pytest.approx(g23, abs=1e-3)
+
+
+# ---------------------------------------------------------------------------------------------
+# targets
+
+
+@pytest.mark.parametrize("case,err_max,paper_gain", [(SMA, 0.01, 9.25), (PIEZO, 0.03, 1.415)])
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_minimax_targets(case, err_max, paper_gain, sign):
+    phi = sign * case["phi_deg"]
+    ph = D.lead_phaser(phi, case["band_hz"], order=4)
+    b, a = ph.ba
+    err, gr = scores(b, a, phi, case["band_hz"])
+    assert err <= err_max
+    assert gr <= paper_gain
+    # Bode: a phase held this close to phi costs at least about 20*phi/90 dB per decade
+    assert gr >= 0.99 * 20 * abs(phi) / 90 * np.log10(case["band_hz"][1] / case["band_hz"][0])
+    rep = ph.report()
+    assert rep.max_phase_error_deg == pytest.approx(err, rel=0.02, abs=1e-6)
+    assert rep.gain_range_db == pytest.approx(gr, rel=1e-3)
+    assert rep.max_phase_error == pytest.approx(np.radians(rep.max_phase_error_deg))
+
+
+def test_lead_structure_real_interlaced_unit_centre():
+    ph = D.lead_phaser(**SMA, order=5)
+    z, p, k = ph.zpk
+    assert np.all(np.isreal(z)) and np.all(np.isreal(p)) and np.all(z.real < 0) and np.all(p.real < 0)
+    corners = np.sort(np.r_[-z.real, -p.real])
+    kinds = ["z" if c in -z.real else "p" for c in corners]
+    assert kinds == ["z", "p"] * 5  # zeros below poles, interlaced
+    wc = 2 * np.pi * np.sqrt(0.01 * 0.1)
+    _, h = signal.freqs_zpk(z, p, k, worN=[wc])
+    assert abs(h[0]) == pytest.approx(1.0, abs=1e-12)
+    lag = D.lead_phaser(-38.0, (0.01, 0.1), order=5)
+    assert np.allclose(np.sort(lag.zeros), np.sort(ph.poles)) and np.allclose(np.sort(lag.poles), np.sort(ph.zeros))
+
+
+def test_minimax_is_equiripple():
+    phi, band, n = 38.0, (0.01, 0.1), 4
+    ph = D.lead_phaser(phi, band, order=n)
+    e, _ = phase_gain(*ph.ba, band, n=20001)
+    e = e - phi
+    # local extrema including the ends: 2n+1 alternating, all of about the same size
+    d = np.diff(e)
+    idx = np.r_[0, np.nonzero(d[:-1] * d[1:] < 0)[0] + 1, len(e) - 1]
+    ext = e[idx]
+    assert len(ext) == 2 * n + 1
+    assert np.all(np.sign(ext[1:]) != np.sign(ext[:-1]))
+    assert np.ptp(np.abs(ext)) < 0.01 * np.max(np.abs(ext))
+
+
+@pytest.mark.parametrize("case", [SMA, PIEZO])
+def test_minimax_beats_every_other_method(case):
+    errs = {m: D.lead_phaser(**case, order=4, method=m).report().max_phase_error_deg for m in D.METHODS}
+    assert errs["minimax"] == min(errs.values())
+    assert all(np.isfinite(v) for v in errs.values())
+
+
+@pytest.mark.parametrize("method", ["paper", "oustaloup", "matsuda"])
+@pytest.mark.parametrize("order", [2, 4, 7])
+def test_other_methods_are_reasonable_leads(method, order):
+    ph = D.lead_phaser(**PIEZO, order=order, method=method)
+    err, _ = scores(*ph.ba, 3.0, PIEZO["band_hz"])
+    assert err < 1.5  # each is a usable approximation of a 3 deg lead
+    assert np.all(ph.poles.real < 0) and np.all(ph.zeros.real < 0)
+
+
+def test_error_falls_with_order():
+    errs = [D.lead_phaser(**SMA, order=n).report().max_phase_error_deg for n in (2, 3, 4, 5, 6)]
+    assert all(b < a / 3 for a, b in zip(errs, errs[1:]))
+
+
+def test_gain_cap():
+    free = D.lead_phaser(**SMA, order=4).report()
+    capped = D.lead_phaser(**SMA, order=4, max_gain_range_db=8.5).report()
+    assert free.gain_range_db > 8.5
+    assert capped.gain_range_db <= 8.5 + 1e-6
+    assert free.max_phase_error_deg < capped.max_phase_error_deg < 0.1
+    # far below Bode's estimate the cap holds, at the price of the phase
+    tight = D.lead_phaser(**SMA, order=2, max_gain_range_db=2.0).report()
+    assert tight.gain_range_db <= 2.0 + 1e-6 and tight.max_phase_error_deg > 10
+    with pytest.raises(ValueError, match="max_gain_range_db"):
+        D.lead_phaser(**SMA, method="paper", max_gain_range_db=9.0)
+
+
+@settings(max_examples=15, deadline=None)
+@given(
+    phi=st.floats(-85, 85).filter(lambda v: abs(v) > 0.05),
+    f1=st.floats(1e-3, 1e3),
+    decades=st.floats(0.3, 3.0),
+    order=st.integers(1, 6),
+)
+def test_minimax_general(phi, f1, decades, order):
+    band = (f1, f1 * 10**decades)
+    ph = D.lead_phaser(phi, band, order=order)
+    err, _ = scores(*ph.ba, phi, band, n=2001)
+    # never worse than Oustaloup's distribution, and a real lead/lag
+    ref = D.lead_phaser(phi, band, order=order, method="oustaloup")
+    assert err <= scores(*ref.ba, phi, band, n=2001)[0] + 1e-9
+    assert np.all(ph.poles.real < 0) and np.all(ph.zeros.real < 0)
+    assert abs(ph.freqresp(ph.centre_hz)[0]) == pytest.approx(1.0, rel=1e-9)
+
+
+def test_zero_phase_is_identity_with_structure():
+    ph = D.lead_phaser(0.0, (1.0, 10.0), order=3)
+    assert ph.order == 3
+    h = ph.freqresp(np.geomspace(0.1, 100, 50))
+    assert np.allclose(h, 1.0)
+
+
+# ---------------------------------------------------------------------------------------------
+# forms: ba, freqresp, sos, stream
+
+
+def test_ba_and_freqresp_agree_with_scipy():
+    ph = D.lead_phaser(**PIEZO, order=4)
+    f = np.geomspace(0.01, 50, 40)
+    _, h = signal.freqs(*ph.ba, worN=2 * np.pi * f)
+    assert np.allclose(ph.freqresp(f), h, rtol=1e-9)
+    z, p, k = ph.zpk
+    b2, a2 = signal.zpk2tf(z, p, k)
+    assert np.allclose(ph.ba[0], b2) and np.allclose(ph.ba[1], a2)
+
+
+@pytest.mark.parametrize("case,fs", [(SMA, 10.0), (PIEZO, 200.0), (PIEZO, 12.0)])
+def test_sos_is_prewarped_bilinear(case, fs):
+    ph = D.lead_phaser(**case, order=4)
+    sos = ph.sos(fs)
+    assert sos.shape == (2, 6) and np.all(sos[:, 3] == 1.0)
+    fc = ph.centre_hz
+    wc = 2 * np.pi * fc
+    fs_warp = wc / (2 * np.tan(wc / (2 * fs)))  # scipy's bilinear uses s = 2 fs_warp (z-1)/(z+1)
+    zd, pd, kd = signal.bilinear_zpk(*ph.zpk, fs_warp)
+    f = np.geomspace(case["band_hz"][0], case["band_hz"][1], 30)
+    _, h_ref = signal.freqz_zpk(zd, pd, kd, worN=f, fs=fs)
+    _, h = signal.sosfreqz(sos, worN=f, fs=fs)
+    assert np.allclose(h, h_ref, rtol=1e-8)
+    # exact at the warping frequency
+    _, hc = signal.sosfreqz(sos, worN=[fc], fs=fs)
+    assert hc[0] == pytest.approx(ph.freqresp(fc)[0], rel=1e-9)
+    assert np.all(np.abs(signal.sos2zpk(sos)[1]) < 1)
+
+
+def test_sos_odd_order_and_stream_matches_sosfilt():
+    ph = D.lead_phaser(**PIEZO, order=3)
+    sos = ph.sos(100.0)
+    assert sos.shape == (2, 6) and sos[1, 2] == 0 and sos[1, 5] == 0
+    x = np.random.default_rng(1).standard_normal(2000)
+    y_ref = signal.sosfilt(sos, x)
+    filters = pytest.importorskip("phaserkit.filters", reason="phaserkit.filters not merged into this branch yet")
+    s = ph.stream(100.0)
+    assert isinstance(s, filters.SosFilter)
+    y = np.concatenate([s.process(x[:777]), s.process(x[777:])])
+    assert np.allclose(y, y_ref, rtol=1e-10, atol=1e-12)
+
+
+def test_sos_steady_state_phase_in_time():
+    # a sine through the sections leads by phi once settled (time-domain check, no frequency code)
+    ph = D.lead_phaser(**PIEZO, order=4)
+    fs, f0 = 200.0, 0.5
+    t = np.arange(int(60 * fs)) / fs
+    y = signal.sosfilt(ph.sos(fs), np.sin(2 * np.pi * f0 * t))
+    tail = slice(len(t) // 2, None)
+    # least-squares first harmonic of the tail
+    M = np.column_stack([np.sin(2 * np.pi * f0 * t[tail]), np.cos(2 * np.pi * f0 * t[tail])])
+    c, *_ = np.linalg.lstsq(M, y[tail], rcond=None)
+    assert np.degrees(np.arctan2(c[1], c[0])) == pytest.approx(3.0, abs=0.05)
+
+
+# ---------------------------------------------------------------------------------------------
+# interop
+
+
+def test_scipy_round_trips():
+    ph = D.lead_phaser(**SMA, order=4)
+    back = D.from_zpk(*ph.zpk, ph.band_hz, phi_deg=38.0)
+    assert np.allclose(back.freqresp([0.03]), ph.freqresp([0.03]))
+    ba = D.from_ba(*ph.ba, ph.band_hz)
+    assert ba.phi_deg == pytest.approx(np.degrees(np.angle(ph.freqresp(ph.centre_hz)[0])))
+    assert np.allclose(ba.freqresp([0.01, 0.1]), ph.freqresp([0.01, 0.1]), rtol=1e-8)
+    fs = 5.0
+    s = D.from_sos(ph.sos(fs), fs, ph.band_hz)
+    assert np.allclose(np.sort(s.poles.real), np.sort(ph.poles.real), rtol=1e-8)
+    assert np.allclose(s.freqresp([0.02, 0.07]), ph.freqresp([0.02, 0.07]), rtol=1e-8)
+    lti = ph.to_lti()
+    _, h = signal.freqresp(lti, w=[2 * np.pi * 0.05])
+    assert h[0] == pytest.approx(ph.freqresp([0.05])[0])
+    # odd order: a first-order section survives the trip
+    ph3 = D.lead_phaser(**PIEZO, order=3)
+    assert D.from_sos(ph3.sos(100.0), 100.0, PIEZO["band_hz"]).order == 3
+
+
+def test_python_control_round_trip():
+    control = pytest.importorskip("control", reason="python-control is an optional dependency")
+    ph = D.lead_phaser(**PIEZO, order=4)
+    tf = ph.to_control()
+    assert isinstance(tf, control.TransferFunction)
+    w = 2 * np.pi * 0.5
+    assert complex(tf(1j * w)) == pytest.approx(ph.freqresp([0.5])[0], rel=1e-9)
+    back = D.from_control(tf, PIEZO["band_hz"])
+    assert np.allclose(back.freqresp([0.1, 1.0]), ph.freqresp([0.1, 1.0]), rtol=1e-8)
+
+
+def test_json_round_trip_is_identical(tmp_path):
+    for ph in (D.lead_phaser(**SMA), D.lead_phaser(-3.0, (0.05, 5.0), order=3, method="matsuda"), D.paper_phaser(24)):
+        path = tmp_path / "d.json"
+        D.save(ph, path)
+        back = D.load(path)
+        assert back == ph
+        assert np.array_equal(back.sos(50.0), ph.sos(50.0))
+    text = D.to_json(D.lead_phaser(**SMA)).replace('"version": 1', '"version": 99')
+    with pytest.raises(ValueError, match="version"):
+        D.from_json(text)
+    with pytest.raises(ValueError, match="format"):
+        D.from_json('{"kind": "lead"}')
+
+
+# ---------------------------------------------------------------------------------------------
+# bad input
+
+
+@pytest.mark.parametrize("phi", [90.0, -90.0, 120.0, float("nan")])
+def test_bad_phi(phi):
+    with pytest.raises(ValueError, match=r"phi_deg.*\(-90, 90\)|phi_deg.*finite"):
+        D.lead_phaser(phi, (1.0, 10.0))
+
+
+@pytest.mark.parametrize("band", [(10.0, 1.0), (1.0, 1.0), (0.0, 1.0), (-1.0, 1.0)])
+def test_bad_band(band):
+    with pytest.raises(ValueError, match=r"band_hz.*0 < f1 < f2"):
+        D.lead_phaser(10.0, band)
+
+
+def test_bad_order_method_fs():
+    with pytest.raises(ValueError, match="order.*>= 1"):
+        D.lead_phaser(10.0, (1.0, 10.0), order=0)
+    with pytest.raises(TypeError, match="order"):
+        D.lead_phaser(10.0, (1.0, 10.0), order=2.5)
+    with pytest.raises(ValueError, match="method.*minimax"):
+        D.lead_phaser(10.0, (1.0, 10.0), method="best")
+    ph = D.lead_phaser(10.0, (1.0, 10.0))
+    with pytest.raises(ValueError, match=r"fs.*Nyquist"):
+        ph.sos(20.0)
+    with pytest.raises(ValueError, match=r"fs.*Nyquist"):
+        ph.stream(15.0)
+    with pytest.raises(TypeError, match="band_hz"):
+        D.lead_phaser(10.0, 5.0)
