@@ -319,9 +319,9 @@ class PDDesign:
 
     def stream(self, fs: float) -> Any:
         """The streaming `phaserkit.filters.PDPhaser` at sample rate `fs`."""
+        fs = _fs_for_band(fs, (self.f0_hz * 0.5, self.f0_hz))
         from . import filters
 
-        fs = _fs_for_band(fs, (self.f0_hz * 0.5, self.f0_hz))
         return filters.PDPhaser(self.phi_deg, self.f0_hz, fs, rolloff_hz=self.rolloff_hz)
 
 
@@ -441,10 +441,10 @@ class VariableDesign:
 
     def stream(self, fs: float, **kw: Any) -> Any:
         """The streaming `phaserkit.filters.VariablePhaser` at `fs` (extra keywords passed on)."""
+        table = self.sos_table(fs)
         from . import filters
 
-        return filters.VariablePhaser(self.amplitudes, self.sos_table(fs), estimator=self.estimator,
-                                      interp=self.interp, fs=fs, **kw)
+        return filters.VariablePhaser(self.amplitudes, table, estimator=self.estimator, interp=self.interp, fs=fs, **kw)
 
     def report(self, fs: float, n: int = 201, *, poly_degree: int = 2) -> VariableReport:
         """Phase versus amplitude and pole radii of the interpolated sections on a dense grid."""
@@ -612,7 +612,7 @@ def fit_paper_form(
     deg = V.integer(degree, "degree", minimum=0)
     w1, w2 = 2 * np.pi * band[0], 2 * np.pi * band[1]
     phi_mid = float(np.mean(phis))
-    base = _normalised(phi_mid, band, *_corners_for(np.radians(abs(phi_mid)), w1, w2, n, "minimax", None))
+    base = _normalised(phi_mid, band, *_corners_for(np.radians(abs(phi_mid)), w1, w2, n, "minimax", None), "minimax")
     zc = np.sort(-base.zeros.real)
     lw = np.linspace(np.log(w1), np.log(w2), 200)
     dens = []
@@ -722,8 +722,9 @@ def _margins(k: float, f: np.ndarray, G: np.ndarray):
         i = int(c)
         t = c - i
         p = ph[i] + t * (ph[min(i + 1, len(ph) - 1)] - ph[i])
-        m = (p + 180.0) % 360.0
-        m = m if m <= 180 else m - 360.0
+        # the phase is unwrapped from the principal value at the lowest frequency, so that a
+        # phase beyond -180 deg (an unstable crossing) gives a negative margin
+        m = p + 180.0
         if m < pm:
             pm, fc = m, float(np.exp(lf[i] + t * (lf[min(i + 1, len(lf) - 1)] - lf[i])))
     gm, fp = np.inf, np.nan

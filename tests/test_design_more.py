@@ -1,0 +1,391 @@
+"""Hilbert and PD phasers, variable phaser, the paper's eq. (25) form, loop gain, JSON and C export.
+
+Oracles: time-domain first harmonics of filtered sines, closed forms (PD, third-order lag plant),
+numpy root finding on hand-interpolated coefficients, a direct-form-I loop written out here, and
+the system C compiler.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import types
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from phaserkit import design as D
+
+
+def harmonic_phase_deg(y, n, spc):
+    """Phase (deg) of the first harmonic of y at spc samples per cycle, over the samples n."""
+    w = 2 * np.pi / spc
+    M = np.column_stack([np.cos(w * n), -np.sin(w * n)])
+    c, *_ = np.linalg.lstsq(M, y, rcond=None)
+    return np.degrees(np.arctan2(c[1], c[0])), np.hypot(c[0], c[1])
+
+
+# ---------------------------------------------------------------------------------------------
+# Hilbert FIR phaser
+
+
+@pytest.mark.parametrize("phi", [30.0, -12.0, 60.0])
+def test_hilbert_phase_in_time_domain(phi):
+    L = 63
+    h = D.hilbert_phaser(phi, L)
+    assert h.delay_samples == (L - 1) / 2
+    rep = h.report(bound_deg=1.0)
+    assert rep.spc_min < 4 < rep.spc_max
+    n = np.arange(4000)
+    for spc, inside in [(8.0, True), (0.9 * rep.spc_max, True), (1.3 * rep.spc_max, False)]:
+        x = np.cos(2 * np.pi * n / spc)
+        y = np.convolve(x, h.taps)[: len(n)]
+        tail = n[L:]
+        ph, _ = harmonic_phase_deg(y[tail], tail, spc)
+        # remove the causal delay (paper: compensated by delaying the reference)
+        err = (ph + 360 * h.delay_samples / spc - phi + 180) % 360 - 180
+        assert (abs(err) <= 1.0) == inside, (spc, err)
+
+
+def test_hilbert_longer_is_wider_and_bad_input():
+    r1 = D.hilbert_phaser(30.0, 31).report()
+    r2 = D.hilbert_phaser(30.0, 127).report()
+    assert r2.spc_max > 3 * r1.spc_max
+    with pytest.raises(ValueError, match="numtaps.*odd"):
+        D.hilbert_phaser(30.0, 32)
+    with pytest.raises(ValueError, match="numtaps.*>= 3"):
+        D.hilbert_phaser(30.0, 1)
+    with pytest.raises(ValueError, match="window"):
+        D.hilbert_phaser(30.0, 31, window="no-such-window")
+    with pytest.raises(ValueError, match=r"phi_deg.*\(-90, 90\)"):
+        D.hilbert_phaser(95.0, 31)
+
+
+def test_hilbert_stream_matches_convolution():
+    filters = pytest.importorskip("phaserkit.filters", reason="phaserkit.filters not merged into this branch yet")
+    h = D.hilbert_phaser(30.0, 31)
+    s = h.stream()
+    assert isinstance(s, filters.HilbertPhaser)
+    x = np.random.default_rng(3).standard_normal(500)
+    assert np.allclose(s.process(x), np.convolve(x, h.taps)[:500], atol=1e-12)
+
+
+# ---------------------------------------------------------------------------------------------
+# PD phaser
+
+
+@pytest.mark.parametrize("phi", [30.0, -20.0])
+def test_pd_closed_form(phi):
+    f0 = 2.0
+    pd = D.pd_phaser(phi, f0)
+    f = np.array([0.2, 1.0, 2.0, 4.0, 20.0])
+    r = pd.report(f_hz=f, bound_deg=1.0)
+    t = np.tan(np.radians(phi))
+    assert np.allclose(r.phase_error_deg, np.degrees(np.arctan(t * f / f0)) - phi, atol=1e-9)
+    assert np.allclose(r.gain_db, 10 * np.log10(np.cos(np.radians(phi)) ** 2 + (np.sin(np.radians(phi)) * f / f0) ** 2))
+    assert r.phase_error_deg[2] == pytest.approx(0.0, abs=1e-9)
+    # band edges: atan(tan(phi) r) = phi -/+ 1 deg
+    lo, hi = sorted(np.tan(np.radians([phi - np.sign(phi), phi + np.sign(phi)])) / t)
+    assert r.f_lo_hz == pytest.approx(lo * f0, rel=1e-6)
+    assert r.f_hi_hz == pytest.approx(hi * f0, rel=1e-6)
+
+
+def test_pd_rolloff_and_bad_input():
+    pd = D.pd_phaser(30.0, 1.0, rolloff_hz=50.0)
+    z, p, k = pd.zpk
+    assert len(p) == 1 and p[0] == pytest.approx(-2 * np.pi * 50)
+    _, h = signal.freqs_zpk(z, p, k, worN=[2 * np.pi])
+    assert h[0] == pytest.approx(pd.freqresp([1.0])[0])
+    with pytest.raises(ValueError, match="f0_hz"):
+        D.pd_phaser(30.0, 0.0)
+    with pytest.raises(ValueError, match=r"phi_deg.*\(-90, 90\)"):
+        D.pd_phaser(-90.0, 1.0)
+    with pytest.raises(ValueError, match=r"fs.*Nyquist"):
+        pd.stream(1.5)
+
+
+# ---------------------------------------------------------------------------------------------
+# variable phaser
+
+
+AMPS = [1.0, 3.0, 7.0]
+PHIS = [1.5, 3.0, 4.0]
+PIEZO_BAND = (0.05, 5.0)
+
+
+@pytest.fixture(scope="module")
+def vdesign():
+    return D.variable_phaser(AMPS, PHIS, PIEZO_BAND, order=4)
+
+
+def test_variable_designs_hit_each_phase(vdesign):
+    assert len(vdesign.designs) == 3
+    for d, phi in zip(vdesign.designs, PHIS):
+        _, h = signal.freqs(*d.ba, worN=2 * np.pi * np.geomspace(*PIEZO_BAND, 2001))
+        assert np.max(np.abs(np.degrees(np.angle(h)) - phi)) < 0.03
+    rep = vdesign.report(200.0, n=101)
+    at_table = np.searchsorted(rep.amplitudes, AMPS)
+    assert np.allclose(rep.phase_centre_deg[at_table], PHIS, atol=0.03)
+    assert rep.stable and np.all(rep.max_pole_radius < 1)
+    # between designs the phase moves monotonically with the amplitude here
+    assert np.all(np.diff(rep.phase_centre_deg) > -1e-9)
+
+
+def test_variable_sections_matched_and_stable_when_interpolated(vdesign):
+    fs = 200.0
+    tab = vdesign.sos_table(fs)
+    assert tab.shape == (3, 2, 6)
+    # matched ordering: section i of neighbouring designs holds nearby poles
+    for j in range(2):
+        for i in range(2):
+            pa = np.sort(np.roots(tab[j, i, 3:]).real)
+            pb = np.sort(np.roots(tab[j + 1, i, 3:]).real)
+            assert np.allclose(pa, pb, atol=0.02)
+    # dense-grid stability of hand-interpolated denominators
+    grid = np.linspace(AMPS[0], AMPS[-1], 301)
+    for a in grid:
+        for i in range(2):
+            den = [1.0] + [np.interp(a, AMPS, tab[:, i, 3 + c]) for c in (1, 2)]
+            assert np.max(np.abs(np.roots(den))) < 1
+    mid = vdesign.sections_at(2.0, fs)
+    assert np.allclose(mid, 0.5 * (tab[0] + tab[1]))
+    assert np.allclose(vdesign.sections_at(100.0, fs), tab[-1])
+
+
+def test_variable_mixed_signs_and_poly_interp():
+    v = D.variable_phaser([1.0, 3.0, 7.0], [2.0, 0.0, -3.0], PIEZO_BAND, interp="poly")
+    rep = v.report(100.0, n=61)
+    assert rep.stable
+    assert rep.phase_centre_deg[0] == pytest.approx(2.0, abs=0.03)
+    assert rep.phase_centre_deg[-1] == pytest.approx(-3.0, abs=0.03)
+
+
+def test_variable_stream():
+    filters = pytest.importorskip("phaserkit.filters", reason="phaserkit.filters not merged into this branch yet")
+    v = D.variable_phaser(AMPS, PHIS, PIEZO_BAND)
+    s = v.stream(200.0)
+    assert isinstance(s, filters.VariablePhaser)
+    # a steady sine of amplitude 3 is phased like the amplitude-3 design once the estimate settles
+    t = np.arange(int(200 * 40)) / 200.0
+    x = 3.0 * np.sin(2 * np.pi * 0.5 * t)
+    y = s.process(x)
+    y_ref = signal.sosfilt(v.sos_table(200.0)[1], x)
+    tail = slice(len(t) // 2, None)
+    assert np.max(np.abs(y[tail] - y_ref[tail])) < 0.01 * 3.0
+
+
+@pytest.mark.parametrize(
+    "amps,phis,match",
+    [
+        ([1.0, 1.0, 2.0], [1, 2, 3], r"amplitudes\[1\].*strictly increasing"),
+        ([3.0, 2.0], [1, 2], r"amplitudes\[1\].*strictly increasing"),
+        ([1.0, 2.0], [1, 2, 3], r"phi_deg.*one phase per amplitude"),
+        ([1.0, 2.0], [1, 95], r"phi_deg\[1\].*\(-90, 90\)"),
+        ([-1.0, 2.0], [1, 2], r"amplitudes\[0\].*>= 0"),
+    ],
+)
+def test_variable_bad_input(amps, phis, match):
+    with pytest.raises(ValueError, match=match):
+        D.variable_phaser(amps, phis, PIEZO_BAND)
+
+
+def test_variable_bad_options():
+    with pytest.raises(ValueError, match="interp"):
+        D.variable_phaser(AMPS, PHIS, PIEZO_BAND, interp="cubic")
+    with pytest.raises(ValueError, match="estimator"):
+        D.variable_phaser(AMPS, PHIS, PIEZO_BAND, estimator="rms")
+    with pytest.raises(ValueError, match=r"band_hz.*0 < f1 < f2"):
+        D.variable_phaser(AMPS, PHIS, (5.0, 0.05))
+
+
+# ---------------------------------------------------------------------------------------------
+# the paper's form, eq. (25)
+
+
+def test_eq25_peaks_near_seven_and_clamps():
+    eq = D.paper_eq25()
+    num = [1, 39.87, 277.65, 373.28, 73.05]
+    xs = np.linspace(0, 14, 141)
+    fc = np.sqrt(0.05 * 5.0)
+    raw = []
+    for x in xs:
+        den = [1, -0.046 * x**2 + 0.60 * x + 41.5, -0.56 * x**2 + 7.5 * x + 298, -1.09 * x**2 + 14.9 * x + 414, -0.31 * x**2 + 4.36 * x + 84.7]
+        _, h = signal.freqs(num, den, worN=[2 * np.pi * fc])
+        raw.append(np.degrees(np.angle(h[0])))
+    raw = np.array(raw)
+    x_peak = xs[int(np.argmax(raw))]
+    assert 6.3 <= x_peak <= 7.5  # the quadratics' vertices lie at 6.5 to 7.0
+    assert raw[-1] < raw.max() - 1.0  # unclamped, the phase falls again
+    clamped = eq.phase_centre_deg(xs)
+    assert np.allclose(clamped[xs <= 7.0], raw[xs <= 7.0], atol=1e-9)
+    assert np.all(clamped[xs > 7.0] == clamped[xs == 7.0][0])
+    assert np.all(eq.max_pole_real(xs) < 0)
+
+
+def test_fit_paper_form_reproduces_phases():
+    form = D.fit_paper_form(AMPS, PHIS, PIEZO_BAND, order=4, degree=2)
+    assert form.numerator.shape == (5,) and form.den_poly.shape == (4, 3)
+    assert np.allclose(form.phase_centre_deg(AMPS), PHIS, atol=0.05)
+    # clamped beyond the fitted range, stable over it
+    assert form.phase_centre_deg([20.0])[0] == pytest.approx(form.phase_centre_deg([7.0])[0])
+    assert np.all(form.max_pole_real(np.linspace(0, 10, 41)) < 0)
+
+
+# ---------------------------------------------------------------------------------------------
+# loop gain
+
+
+def third_order(f, fp=1.0):
+    return 1.0 / (1 + 1j * f / fp) ** 3
+
+
+def test_loop_gain_margin_closed_form():
+    f = np.geomspace(0.01, 100, 2000)
+    lg = D.loop_gain((f, third_order(f)), None, margin_deg=45.0)
+    # -3 atan(w/wp) = -135 deg at w = wp, where |P| = 2**-1.5
+    assert lg.gain == pytest.approx(2**1.5, rel=1e-3)
+    assert lg.limited_by == "margin"
+    assert lg.phase_margin_deg == pytest.approx(45.0, abs=0.1)
+    assert lg.crossover_hz == pytest.approx(1.0, rel=1e-3)
+    # gain margin: phase -180 at w = wp tan(60 deg); GM = |1/(k P)| there
+    gm = 20 * np.log10(abs(1 / (lg.gain * third_order(np.tan(np.radians(60))))))
+    assert lg.gain_margin_db == pytest.approx(gm, abs=0.05)
+    # other ways to pass the plant
+    obj = types.SimpleNamespace(f_hz=f, response=third_order(f))
+    assert D.loop_gain(obj, None, 45.0).gain == pytest.approx(lg.gain)
+    assert D.loop_gain(third_order, None, 45.0, f_hz=f).gain == pytest.approx(lg.gain)
+
+
+def test_loop_gain_with_phaser_and_authority():
+    f = np.geomspace(0.01, 100, 2000)
+    P = third_order(f)
+    ph = D.lead_phaser(30.0, (0.1, 1.0), order=3)
+    free = D.loop_gain((f, P), None, 45.0)
+    lead = D.loop_gain((f, P), ph, 45.0)
+    assert lead.gain > free.gain  # the lead buys loop gain at the same margin
+    L = ph.freqresp(f)
+    cap = 3.0
+    lg = D.loop_gain((f, P), ph, 45.0, authority=cap)
+    assert lg.limited_by == "authority"
+
+    def peak(k):
+        return np.max(np.abs(k * L / (1 + k * L * P)))
+
+    assert peak(lg.gain) == pytest.approx(cap, rel=1e-6)
+    assert peak(1.01 * lg.gain) > cap
+    assert lg.command_peak == pytest.approx(cap, rel=1e-6)
+
+
+def test_loop_gain_bad_input():
+    f = np.geomspace(0.01, 100, 50)
+    with pytest.raises(ValueError, match=r"margin_deg.*\(0, 180\)"):
+        D.loop_gain((f, third_order(f)), None, margin_deg=0.0)
+    with pytest.raises(ValueError, match="authority"):
+        D.loop_gain((f, third_order(f)), None, authority=-1.0)
+    with pytest.raises(ValueError, match="shape"):
+        D.loop_gain((f, third_order(f)[:-1]), None)
+    with pytest.raises(ValueError, match="f_hz"):
+        D.loop_gain(third_order, None)
+    with pytest.raises(TypeError, match="plant_response"):
+        D.loop_gain(42, None)
+
+
+# ---------------------------------------------------------------------------------------------
+# JSON
+
+
+def test_json_round_trips_every_kind(tmp_path, vdesign):
+    for d in (vdesign, D.hilbert_phaser(20.0, 41, window="blackman"), D.pd_phaser(15.0, 3.0, rolloff_hz=40.0)):
+        p = tmp_path / "x.json"
+        D.save(d, p)
+        assert D.load(p) == d
+    with pytest.raises(TypeError, match="design"):
+        D.to_json(object())
+
+
+# ---------------------------------------------------------------------------------------------
+# C header, compiled by the system compiler
+
+GCC = shutil.which("gcc") or shutil.which("cc")
+needs_cc = pytest.mark.skipif(GCC is None, reason="no system C compiler (gcc/cc) on PATH")
+
+FIXED_MAIN = r"""
+#include <stdio.h>
+#include "phaser_gen.h"
+int main(void) {
+    gen_state s; double x;
+    gen_reset(&s);
+    while (scanf("%lf", &x) == 1) printf("%.17g\n", gen_step(&s, x));
+    return 0;
+}
+"""
+
+VARIABLE_MAIN = r"""
+#include <stdio.h>
+#include "phaser_gen.h"
+int main(void) {
+    gen_state s; double a, x;
+    gen_reset(&s);
+    while (scanf("%lf %lf", &a, &x) == 2) printf("%.17g\n", gen_step_at(&s, a, x));
+    return 0;
+}
+"""
+
+
+def compile_and_run(tmp_path, header, main, stdin):
+    (tmp_path / "phaser_gen.h").write_text(header)
+    (tmp_path / "main.c").write_text(main)
+    exe = tmp_path / "prog"
+    subprocess.run([GCC, "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic", "-o", str(exe), str(tmp_path / "main.c")],
+                   check=True, capture_output=True, text=True)
+    out = subprocess.run([str(exe)], input=stdin, check=True, capture_output=True, text=True).stdout
+    return np.array([float(v) for v in out.split()])
+
+
+@needs_cc
+def test_c_header_fixed_matches_python(tmp_path):
+    ph = D.lead_phaser(38.0, (0.01, 0.1), order=5)
+    fs = 20.0
+    x = np.random.default_rng(7).standard_normal(3000)
+    y_c = compile_and_run(tmp_path, D.c_header(ph, fs, name="gen"), FIXED_MAIN, "\n".join(repr(float(v)) for v in x))
+    y_ref = signal.sosfilt(ph.sos(fs), x)
+    assert np.allclose(y_c, y_ref, rtol=1e-11, atol=1e-12)
+    try:
+        from phaserkit import filters  # noqa: F401
+    except ImportError:
+        return  # the stream is checked against sosfilt in test_design.py once filters lands
+    assert np.allclose(y_c, ph.stream(fs).process(x), rtol=1e-11, atol=1e-12)
+
+
+@needs_cc
+def test_c_header_variable_matches_reference(tmp_path, vdesign):
+    fs = 200.0
+    rng = np.random.default_rng(11)
+    n = 2000
+    x = rng.standard_normal(n)
+    amp = np.clip(np.cumsum(rng.normal(0, 0.2, n)) + 4.0, 0.0, 9.0)  # wanders past both table ends
+    stdin = "\n".join(f"{float(a)!r} {float(v)!r}" for a, v in zip(amp, x))
+    y_c = compile_and_run(tmp_path, D.c_header(vdesign, fs, name="gen"), VARIABLE_MAIN, stdin)
+    # reference: per-sample linear interpolation of every coefficient, direct form I, written out
+    tab = vdesign.sos_table(fs)
+    ns = tab.shape[1]
+    st = np.zeros((ns, 4))
+    y_ref = np.empty(n)
+    for t in range(n):
+        c = np.array([[np.interp(amp[t], AMPS, tab[:, i, k]) for k in range(6)] for i in range(ns)])
+        v = x[t]
+        for i in range(ns):
+            b0, b1, b2, a0, a1, a2 = c[i]
+            out = (b0 * v + b1 * st[i, 0] + b2 * st[i, 1] - a1 * st[i, 2] - a2 * st[i, 3]) / a0
+            st[i] = [v, st[i, 0], out, st[i, 2]]
+            v = out
+        y_ref[t] = v
+    assert np.allclose(y_c, y_ref, rtol=1e-11, atol=1e-12)
+
+
+def test_c_header_bad_name():
+    with pytest.raises(ValueError, match="name"):
+        D.c_header(D.lead_phaser(10.0, (1.0, 10.0)), 100.0, name="my phaser")
+    with pytest.raises(ValueError, match=r"fs.*Nyquist"):
+        D.c_header(D.lead_phaser(10.0, (1.0, 10.0)), 15.0)
