@@ -612,7 +612,8 @@ def fit_paper_form(
     deg = V.integer(degree, "degree", minimum=0)
     w1, w2 = 2 * np.pi * band[0], 2 * np.pi * band[1]
     phi_mid = float(np.mean(phis))
-    base = _normalised(phi_mid, band, *_corners_for(np.radians(abs(phi_mid)), w1, w2, n, "minimax", None), "minimax")
+    zc0, pc0 = _corners_for(np.radians(abs(phi_mid)), w1, w2, n, "minimax", None)
+    base = _normalised(phi_mid, band, zc0, pc0, "minimax")
     zc = np.sort(-base.zeros.real)
     lw = np.linspace(np.log(w1), np.log(w2), 200)
     dens = []
@@ -903,7 +904,7 @@ def from_json(text: str) -> Any:
     if kind == "lead":
         return _lead_from(d)
     if kind == "variable":
-        return VariableDesign(_ro(d["amplitudes"]), _ro(d["phi_deg"]), tuple(float(v) for v in d["band_hz"]),
+        return VariableDesign(_ro(d["amplitudes"]), _ro(d["phi_deg"]), (float(d["band_hz"][0]), float(d["band_hz"][1])),
                               int(d["order"]), str(d["method"]), str(d["estimator"]), str(d["interp"]),
                               tuple(_lead_from(p) for p in d["designs"]))
     if kind == "hilbert":

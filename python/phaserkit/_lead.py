@@ -156,6 +156,9 @@ def matsuda(phi: float, w1: float, w2: float, n: int) -> Corners:
     for k in range(2 * n - 1, -1, -1):
         num, den = np.polyadd(a[k] * num, np.polymul([1.0, -x[k]], den)), num
     zr, pr = np.roots(num), np.roots(den)
+    if np.any(np.abs(zr.imag) > 1e-9 * np.abs(zr)) or np.any(np.abs(pr.imag) > 1e-9 * np.abs(pr)):
+        nan = np.full(n, np.nan)
+        return nan, nan  # not a real lead: callers check with valid()
     zr, pr = np.sort(-zr.real), np.sort(-pr.real)
     return zr * wc, pr * wc
 

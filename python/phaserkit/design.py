@@ -399,7 +399,13 @@ def _corners_for(phi: float, w1: float, w2: float, n: int, method: str, max_gain
     if method == "oustaloup":
         return _lead.oustaloup(phi, w1, w2, n)
     if method == "matsuda":
-        return _lead.matsuda(phi, w1, w2, n)
+        c = _lead.matsuda(phi, w1, w2, n)
+        if _lead.valid(c) is None:
+            raise ValueError(
+                f"method: Matsuda's continued fraction has non-real or right-half-plane roots for phi = "
+                f"{np.degrees(phi):.4g} deg over this band at order {n}; use 'minimax' or 'oustaloup'"
+            )
+        return c
     if method == "paper":
         return _lead.paper_like(phi, w1, w2, n)
     cands = [_lead.oustaloup(phi, w1, w2, n), _lead.matsuda(phi, w1, w2, n)]
@@ -478,7 +484,7 @@ def lead_phaser(
 # ---------------------------------------------------------------------------------------------
 # the paper's own filters, for comparison
 
-_PAPER = {
+_PAPER: dict = {
     23: dict(b=[1, 1.9373, 0.9641, 0.1405, 0.0047], a=[1, 3.5034, 3.2466, 0.7243, 0.0560], phi_deg=38.0, band_hz=(0.01, 0.1)),
     24: dict(b=[1, 39.87, 277.65, 373.28, 73.05], a=[1, 42.88, 314.89, 447.95, 94.81], phi_deg=3.0, band_hz=(0.05, 5.0)),
 }
