@@ -293,3 +293,9 @@ def test_bad_order_method_fs():
         ph.stream(15.0)
     with pytest.raises(TypeError, match="band_hz"):
         D.lead_phaser(10.0, 5.0)
+    with pytest.raises(ValueError, match=r"band_hz.*0 < f1 < f2"):
+        D.Phaser(10.0, (2.0, 1.0), [-1.0], [-2.0], 1.0)
+    with pytest.raises(ValueError, match="gain"):
+        D.from_zpk([-1.0], [-2.0], 0.0, (1.0, 2.0))
+    with pytest.raises(ValueError, match="zeros"):
+        D.from_zpk([np.nan], [-2.0], 1.0, (1.0, 2.0))

@@ -275,6 +275,12 @@ def test_loop_gain_with_phaser_and_authority():
     assert peak(lg.gain) == pytest.approx(cap, rel=1e-6)
     assert peak(1.01 * lg.gain) > cap
     assert lg.command_peak == pytest.approx(cap, rel=1e-6)
+    # a saturation (lo, hi) limits at the nearer side
+    sat = D.loop_gain((f, P), ph, 45.0, authority=(-cap, 5.0))
+    assert sat.gain == pytest.approx(lg.gain, rel=1e-9)
+    # a modelled plant without f_hz: evaluated around the phaser's band
+    modelled = D.loop_gain(third_order, ph, 45.0)
+    assert modelled.gain == pytest.approx(lead.gain, rel=2e-3)
 
 
 def test_loop_gain_bad_input():
@@ -289,6 +295,8 @@ def test_loop_gain_bad_input():
         D.loop_gain(third_order, None)
     with pytest.raises(TypeError, match="plant_response"):
         D.loop_gain(42, None)
+    with pytest.raises(ValueError, match=r"authority.*lo < 0 < hi"):
+        D.loop_gain((f, third_order(f)), None, authority=(1.0, 2.0))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -296,7 +304,7 @@ def test_loop_gain_bad_input():
 
 
 def test_json_round_trips_every_kind(tmp_path, vdesign):
-    for d in (vdesign, D.hilbert_phaser(20.0, 41, window="blackman"), D.pd_phaser(15.0, 3.0, rolloff_hz=40.0)):
+    for d in (vdesign, D.hilbert_phaser(20.0, 41, window="blackman"), D.pd_phaser(15.0, 3.0, rolloff_hz=40.0), D.paper_phaser(23)):
         p = tmp_path / "x.json"
         D.save(d, p)
         assert D.load(p) == d

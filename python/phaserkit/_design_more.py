@@ -141,12 +141,15 @@ class HilbertDesign:
         """Range of samples per cycle over which |phase error| <= `bound_deg` (delay removed)."""
         b = V.positive(bound_deg, "bound_deg")
 
+        def errs(log_spc: np.ndarray) -> np.ndarray:
+            h = self.freqresp_spc(np.exp(log_spc))
+            return np.abs(np.degrees(np.angle(h * np.exp(-1j * np.radians(self.phi_deg))))) - b
+
         def err(log_spc: float) -> float:
-            h = self.freqresp_spc(np.exp(log_spc))[0]
-            return abs(np.degrees(np.angle(h * np.exp(-1j * np.radians(self.phi_deg))))) - b
+            return float(errs(np.array([log_spc]))[0])
 
         grid = np.linspace(np.log(2.0), np.log(1e6), 4000)
-        e = np.array([err(u) for u in grid])
+        e = errs(grid)
         i0 = int(np.argmin(np.abs(grid - np.log(4.0))))
         if e[i0] > 0:
             return HilbertReport(self.phi_deg, self.numtaps, self.window, b, np.nan, np.nan, np.nan, self.delay_samples)
@@ -743,6 +746,21 @@ def _margins(k: float, f: np.ndarray, G: np.ndarray):
     return pm, fc, gm, fp, top_ok
 
 
+def _authority(authority: Any) -> Optional[float]:
+    """The command amplitude allowed: a number, or a saturation (lo, hi) around zero."""
+    if authority is None:
+        return None
+    if isinstance(authority, (tuple, list, np.ndarray)):
+        if len(authority) != 2:
+            raise ValueError(f"authority: expected a number or a saturation (lo, hi), got {len(authority)} values")
+        lo, hi = V.real(authority[0], "authority[0]"), V.real(authority[1], "authority[1]")
+        if not lo < 0 < hi:
+            raise ValueError(f"authority: a saturation (lo, hi) must satisfy lo < 0 < hi, got ({lo!r}, {hi!r})")
+        # a command symmetric about zero saturates at the nearer limit
+        return min(-lo, hi)
+    return V.positive(authority, "authority")
+
+
 def loop_gain(
     plant_response: Any,
     phaser: Any = None,
@@ -770,7 +788,10 @@ def loop_gain(
         tuple, a callable ``H(f_hz)`` or a `Plant` (its ``linear_freqresp``) with `f_hz`.
     phaser : anything with ``freqresp(f_hz)`` (a `Phaser`, `PDDesign`), a callable, or None (1).
     margin_deg : required phase margin, in (0, 180) degrees.
-    authority : the largest command amplitude the actuator allows (same units as u), or None.
+    authority : the largest command amplitude the actuator allows (same units as u), a
+        saturation (lo, hi) with lo < 0 < hi (the nearer limit counts), or None.
+    f_hz : frequencies for a modelled plant; by default three decades either side of the
+        phaser's band (below the plant's Nyquist frequency when it has an ``fs``).
 
     Example
     -------
@@ -781,11 +802,20 @@ def loop_gain(
     >>> bool(abs(lg.phase_margin_deg - 45) < 0.5)
     True
     """
+    if f_hz is None and not hasattr(plant_response, "f_hz") and not isinstance(plant_response, tuple):
+        band = getattr(phaser, "band_hz", None)
+        if band is not None:
+            # a modelled plant: three decades either side of the phaser's band, below Nyquist
+            hi = band[1] * 1e3
+            fs = getattr(plant_response, "fs", None)
+            if isinstance(fs, numbers.Real) and float(fs) > 0:
+                hi = min(hi, 0.49 * float(fs))
+            f_hz = np.geomspace(band[0] * 1e-3, hi, 3000)
     f, P = _plant_arrays(plant_response, f_hz)
     md = V.real(margin_deg, "margin_deg")
     if not 0 < md < 180:
         raise ValueError(f"margin_deg: must lie in (0, 180) degrees, got {md!r}")
-    ua = None if authority is None else V.positive(authority, "authority")
+    ua = _authority(authority)
     ra = V.positive(reference_amplitude, "reference_amplitude")
     L = _phaser_resp(phaser, f)
     G = L * P

@@ -215,12 +215,22 @@ class Phaser:
     order: int = field(default=0)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "zeros", _freeze(self.zeros))
-        object.__setattr__(self, "poles", _freeze(self.poles))
-        object.__setattr__(self, "gain", float(self.gain))
-        object.__setattr__(self, "phi_deg", float(self.phi_deg))
-        object.__setattr__(self, "band_hz", (float(self.band_hz[0]), float(self.band_hz[1])))
-        object.__setattr__(self, "order", int(len(self.poles)))
+        zeros = np.atleast_1d(np.asarray(self.zeros, dtype=complex))
+        poles = np.atleast_1d(np.asarray(self.poles, dtype=complex))
+        for name, r in (("zeros", zeros), ("poles", poles)):
+            if r.ndim != 1:
+                raise ValueError(f"{name}: expected a 1-D array of roots, got shape {r.shape}")
+            V.check_finite(np.abs(r), name)
+        gain = V.real(self.gain, "gain")
+        if gain == 0:
+            raise ValueError("gain: must be non-zero")
+        object.__setattr__(self, "zeros", _freeze(zeros))
+        object.__setattr__(self, "poles", _freeze(poles))
+        object.__setattr__(self, "gain", gain)
+        object.__setattr__(self, "phi_deg", V.real(self.phi_deg, "phi_deg"))
+        object.__setattr__(self, "band_hz", _band(self.band_hz))
+        object.__setattr__(self, "method", str(self.method))
+        object.__setattr__(self, "order", int(len(poles)))
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Phaser):
@@ -527,8 +537,11 @@ def from_zpk(
     1
     """
     band = _band(band_hz)
-    z = np.atleast_1d(np.asarray(zeros, dtype=complex))
-    p = np.atleast_1d(np.asarray(poles, dtype=complex))
+    try:
+        z = np.atleast_1d(np.asarray(zeros, dtype=complex))
+        p = np.atleast_1d(np.asarray(poles, dtype=complex))
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"zeros, poles: expected arrays of numbers ({exc})") from None
     for name, r in (("zeros", z), ("poles", p)):
         if r.ndim != 1:
             raise ValueError(f"{name}: expected a 1-D array of roots, got shape {r.shape}")
