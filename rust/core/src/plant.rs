@@ -1,1 +1,551 @@
-//! (placeholder: filled in by its own issue)
+//! A transducer model y = L[u] + Gamma[u] (eq. 3 and Fig. 6 of Cruz-Hernandez & Hayward 2001):
+//! a linear time-invariant filter L in parallel with a rate-independent Preisach operator Gamma,
+//! with optional static nonlinearities around the pair.
+//!
+//! Order of operations for one sample u:
+//!
+//! ```text
+//! u -> input saturation -> input dead-band -> v
+//! v -> L[v] + Gamma[v] -> w
+//! w -> output dead-band -> output saturation -> y
+//! ```
+//!
+//! The linear part is given in continuous time as num/den polynomials in s (s in rad/s, highest
+//! power first, as scipy), realised in controllable canonical form (the realisation of
+//! `scipy.signal.tf2ss`) and discretised at `fs` with nalgebra, either
+//! * [`Method::Bilinear`] (Tustin, the default): H_d(z) = H(2 fs (z - 1)/(z + 1)). It keeps the
+//!   direct feedthrough of L, so the linear branch adds no delay relative to the instantaneous
+//!   Preisach branch, it maps stable to stable, and its frequency response is exactly the
+//!   continuous one at the warped frequency 2 fs tan(pi f / fs) (relative error (pi f / fs)^2 / 3);
+//! * [`Method::Zoh`] (zero-order hold): exact at the sample instants for an input held constant
+//!   between samples (a DAC driving the device), but a strictly proper L then has no feedthrough:
+//!   the linear branch lags the hysteretic one by about half a sample.
+//!
+//! The discrete filter runs in state space (x[k+1] = A x[k] + B v[k], w = C x[k] + D v[k]);
+//! its state x is what `state()` returns next to the Preisach memory.
+
+use crate::error::{check_finite, Error};
+use crate::preisach::{Preisach, PreisachState};
+use nalgebra::{DMatrix, DVector};
+
+/// Discretisation of the continuous linear part.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Method {
+    /// Tustin's bilinear transform, s = 2 fs (z - 1) / (z + 1), without pre-warping.
+    Bilinear,
+    /// Zero-order hold on the input (matrix exponential of the augmented system).
+    Zoh,
+}
+
+impl Method {
+    /// `"bilinear"` (also `"tustin"`) or `"zoh"`.
+    pub fn parse(name: &str) -> Result<Self, Error> {
+        match name {
+            "bilinear" | "tustin" => Ok(Method::Bilinear),
+            "zoh" => Ok(Method::Zoh),
+            other => Err(Error::invalid("method", format!("must be 'bilinear' or 'zoh', got {other:?}"))),
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Bilinear => "bilinear",
+            Method::Zoh => "zoh",
+        }
+    }
+}
+
+/// A discretised single-input single-output LTI filter in state space, with its state.
+#[derive(Clone, Debug)]
+pub struct Linear {
+    n: usize,
+    /// n x n, row-major.
+    a: Vec<f64>,
+    b: Vec<f64>,
+    c: Vec<f64>,
+    d: f64,
+    x: Vec<f64>,
+    /// Scratch for the state update, so that `process` never allocates.
+    scratch: Vec<f64>,
+}
+
+/// Drop leading (highest-power) zeros; an all-zero polynomial becomes empty.
+fn trim_leading_zeros(p: &[f64]) -> &[f64] {
+    let first = p.iter().position(|&v| v != 0.0).unwrap_or(p.len());
+    &p[first..]
+}
+
+impl Linear {
+    /// Discretise num(s)/den(s) at `fs` Hz. `num` may be shorter than `den`; a numerator of
+    /// higher degree than the denominator (an improper, non-causal L) is refused.
+    pub fn new(num: &[f64], den: &[f64], fs: f64, method: Method) -> Result<Self, Error> {
+        check_finite("linear num", num)?;
+        check_finite("linear den", den)?;
+        if !(fs.is_finite() && fs > 0.0) {
+            return Err(Error::invalid("fs", format!("must be > 0 and finite, got {fs}")));
+        }
+        let den = trim_leading_zeros(den);
+        if den.is_empty() {
+            return Err(Error::invalid("linear den", "must have a non-zero coefficient"));
+        }
+        let num = trim_leading_zeros(num);
+        let n = den.len() - 1;
+        if num.len() > den.len() {
+            return Err(Error::invalid(
+                "linear",
+                format!(
+                    "improper transfer function: numerator degree {} exceeds denominator degree {n}; \
+                     L must be proper (at most as many zeros as poles)",
+                    num.len() - 1
+                ),
+            ));
+        }
+        let a0 = den[0];
+        let den_n: Vec<f64> = den.iter().map(|v| v / a0).collect();
+        // Numerator padded to the denominator's length, normalised the same way.
+        let mut num_n = vec![0.0; n + 1];
+        for (k, v) in num.iter().enumerate() {
+            num_n[n + 1 - num.len() + k] = v / a0;
+        }
+        // Controllable canonical form: the feedthrough is the leading numerator coefficient and
+        // the strictly proper remainder num - D den gives C.
+        let d_c = num_n[0];
+        let mut a = DMatrix::<f64>::zeros(n, n);
+        let mut b = DVector::<f64>::zeros(n);
+        let mut c = DMatrix::<f64>::zeros(1, n);
+        if n > 0 {
+            for j in 0..n {
+                a[(0, j)] = -den_n[j + 1];
+                c[(0, j)] = num_n[j + 1] - d_c * den_n[j + 1];
+            }
+            for i in 1..n {
+                a[(i, i - 1)] = 1.0;
+            }
+            b[0] = 1.0;
+        }
+        let t = 1.0 / fs;
+        let (ad, bd, cd, dd) = match method {
+            Method::Bilinear => {
+                // With M = I - A T/2: A_d = M^-1 (I + A T/2), B_d = M^-1 B T, C_d = C M^-1,
+                // D_d = D + C M^-1 B T/2. Its transfer function is H(2/T (z-1)/(z+1)).
+                let eye = DMatrix::<f64>::identity(n, n);
+                let m = &eye - &a * (t / 2.0);
+                let minv = m.clone().lu().try_inverse().ok_or_else(|| {
+                    Error::invalid(
+                        "linear",
+                        format!("has a pole at s = 2 fs = {} rad/s, where the bilinear transform is singular; use method='zoh'", 2.0 * fs),
+                    )
+                })?;
+                let ad = &minv * (&eye + &a * (t / 2.0));
+                let bd = &minv * &b * t;
+                let cd = &c * &minv;
+                let dd = d_c + (&cd * &b)[(0, 0)] * (t / 2.0);
+                (ad, bd, cd, dd)
+            }
+            Method::Zoh => {
+                // exp([[A, B], [0, 0]] T) = [[A_d, B_d], [0, I]].
+                let mut aug = DMatrix::<f64>::zeros(n + 1, n + 1);
+                for i in 0..n {
+                    for j in 0..n {
+                        aug[(i, j)] = a[(i, j)] * t;
+                    }
+                    aug[(i, n)] = b[i] * t;
+                }
+                let e = aug.exp();
+                let ad = e.view((0, 0), (n, n)).into_owned();
+                let bd = e.view((0, n), (n, 1)).column(0).into_owned();
+                (ad, bd, c.clone(), d_c)
+            }
+        };
+        let mut av = Vec::with_capacity(n * n);
+        for i in 0..n {
+            for j in 0..n {
+                av.push(ad[(i, j)]);
+            }
+        }
+        let lin = Linear {
+            n,
+            a: av,
+            b: bd.iter().copied().collect(),
+            c: cd.iter().copied().collect(),
+            d: dd,
+            x: vec![0.0; n],
+            scratch: vec![0.0; n],
+        };
+        let all_finite = lin.a.iter().chain(&lin.b).chain(&lin.c).all(|v| v.is_finite()) && lin.d.is_finite();
+        if !all_finite {
+            return Err(Error::invalid("linear", "discretisation overflowed (poles too fast for fs?)"));
+        }
+        Ok(lin)
+    }
+
+    /// Order of the filter (number of states).
+    pub fn order(&self) -> usize {
+        self.n
+    }
+
+    /// The discrete matrices (A row-major n*n, B, C, D).
+    pub fn matrices(&self) -> (&[f64], &[f64], &[f64], f64) {
+        (&self.a, &self.b, &self.c, self.d)
+    }
+
+    #[inline]
+    pub fn process(&mut self, v: f64) -> f64 {
+        let n = self.n;
+        let mut w = self.d * v;
+        for i in 0..n {
+            w += self.c[i] * self.x[i];
+        }
+        for i in 0..n {
+            let row = &self.a[i * n..(i + 1) * n];
+            let mut acc = self.b[i] * v;
+            for j in 0..n {
+                acc += row[j] * self.x[j];
+            }
+            self.scratch[i] = acc;
+        }
+        std::mem::swap(&mut self.x, &mut self.scratch);
+        w
+    }
+
+    pub fn reset(&mut self) {
+        self.x.iter_mut().for_each(|v| *v = 0.0);
+    }
+
+    pub fn state(&self) -> &[f64] {
+        &self.x
+    }
+
+    pub fn set_state(&mut self, x: &[f64]) -> Result<(), Error> {
+        if x.len() != self.n {
+            return Err(Error::shape("state linear", format!("({},)", self.n), format!("({},)", x.len())));
+        }
+        check_finite("state linear", x)?;
+        self.x.copy_from_slice(x);
+        Ok(())
+    }
+}
+
+/// A static stage: clip to [lo, hi] (saturation) or remove [lo, hi] (dead-band).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Interval {
+    pub lo: f64,
+    pub hi: f64,
+}
+
+impl Interval {
+    fn new(arg: &'static str, lo: f64, hi: f64, strict: bool) -> Result<Self, Error> {
+        if !(lo.is_finite() && hi.is_finite()) {
+            return Err(Error::invalid(arg, format!("bounds must be finite, got ({lo}, {hi})")));
+        }
+        if lo > hi || (strict && lo == hi) {
+            let rel = if strict { "<" } else { "<=" };
+            return Err(Error::invalid(arg, format!("needs lo {rel} hi, got ({lo}, {hi})")));
+        }
+        Ok(Interval { lo, hi })
+    }
+
+    /// Saturation: the value clipped to [lo, hi].
+    #[inline]
+    fn clip(&self, v: f64) -> f64 {
+        v.max(self.lo).min(self.hi)
+    }
+
+    /// Dead-band: 0 inside [lo, hi], otherwise the distance past the nearer edge (continuous,
+    /// unit slope outside).
+    #[inline]
+    fn dead(&self, v: f64) -> f64 {
+        if v > self.hi {
+            v - self.hi
+        } else if v < self.lo {
+            v - self.lo
+        } else {
+            0.0
+        }
+    }
+}
+
+/// The optional static stages around the two branches; `None` means the stage is absent.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Stages {
+    pub input_saturation: Option<(f64, f64)>,
+    pub input_deadband: Option<(f64, f64)>,
+    pub output_deadband: Option<(f64, f64)>,
+    pub output_saturation: Option<(f64, f64)>,
+}
+
+/// A full copy of a plant's memory: the linear state and the Preisach memory.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlantState {
+    pub linear: Vec<f64>,
+    pub hysteresis: Option<PreisachState>,
+}
+
+/// y = L[u] + Gamma[u] with saturation and dead-band (see the module docs for the order).
+#[derive(Clone, Debug)]
+pub struct Plant {
+    fs: f64,
+    method: Method,
+    linear: Option<Linear>,
+    hysteresis: Option<Preisach>,
+    /// The operator as it was handed in: `reset()` returns to this memory.
+    hysteresis_initial: Option<PreisachState>,
+    in_sat: Option<Interval>,
+    in_db: Option<Interval>,
+    out_db: Option<Interval>,
+    out_sat: Option<Interval>,
+}
+
+impl Plant {
+    /// `linear` is `(num, den)` in s (rad/s), highest power first; at least one of `linear` and
+    /// `hysteresis` must be given. The operator's current memory becomes the plant's initial
+    /// hysteresis state (what `reset()` returns to).
+    pub fn new(
+        fs: f64,
+        hysteresis: Option<Preisach>,
+        linear: Option<(&[f64], &[f64])>,
+        method: Method,
+        stages: Stages,
+    ) -> Result<Self, Error> {
+        if !(fs.is_finite() && fs > 0.0) {
+            return Err(Error::invalid("fs", format!("must be > 0 and finite, got {fs}")));
+        }
+        if hysteresis.is_none() && linear.is_none() {
+            return Err(Error::invalid(
+                "hysteresis",
+                "a plant needs a linear part, a hysteresis operator or both (both are None)",
+            ));
+        }
+        let linear = match linear {
+            Some((num, den)) => Some(Linear::new(num, den, fs, method)?),
+            None => None,
+        };
+        let iv = |arg, v: Option<(f64, f64)>, strict| v.map(|(lo, hi)| Interval::new(arg, lo, hi, strict)).transpose();
+        let in_sat = iv("input_saturation", stages.input_saturation, true)?;
+        let in_db = iv("input_deadband", stages.input_deadband, false)?;
+        let out_db = iv("output_deadband", stages.output_deadband, false)?;
+        let out_sat = iv("output_saturation", stages.output_saturation, true)?;
+        let hysteresis_initial = hysteresis.as_ref().map(|h| h.state());
+        Ok(Plant { fs, method, linear, hysteresis, hysteresis_initial, in_sat, in_db, out_db, out_sat })
+    }
+
+    pub fn fs(&self) -> f64 {
+        self.fs
+    }
+
+    pub fn method(&self) -> Method {
+        self.method
+    }
+
+    pub fn linear(&self) -> Option<&Linear> {
+        self.linear.as_ref()
+    }
+
+    pub fn hysteresis(&self) -> Option<&Preisach> {
+        self.hysteresis.as_ref()
+    }
+
+    /// One sample (never fails, never allocates).
+    #[inline]
+    pub fn process(&mut self, u: f64) -> f64 {
+        let mut v = u;
+        if let Some(s) = &self.in_sat {
+            v = s.clip(v);
+        }
+        if let Some(d) = &self.in_db {
+            v = d.dead(v);
+        }
+        let mut w = 0.0;
+        if let Some(l) = &mut self.linear {
+            w += l.process(v);
+        }
+        if let Some(h) = &mut self.hysteresis {
+            w += h.process(v);
+        }
+        if let Some(d) = &self.out_db {
+            w = d.dead(w);
+        }
+        if let Some(s) = &self.out_sat {
+            w = s.clip(w);
+        }
+        w
+    }
+
+    /// A block; `y.len()` must equal `u.len()` (the shorter length is processed otherwise).
+    pub fn process_block(&mut self, u: &[f64], y: &mut [f64]) {
+        for (yi, &ui) in y.iter_mut().zip(u) {
+            *yi = self.process(ui);
+        }
+    }
+
+    /// Back to the initial state: linear state zero, Preisach memory as handed in.
+    pub fn reset(&mut self) {
+        if let Some(l) = &mut self.linear {
+            l.reset();
+        }
+        if let (Some(h), Some(s0)) = (&mut self.hysteresis, &self.hysteresis_initial) {
+            // The initial state came from this very operator, so it is always accepted.
+            let _ = h.set_state(s0);
+        }
+    }
+
+    pub fn state(&self) -> PlantState {
+        PlantState {
+            linear: self.linear.as_ref().map(|l| l.state().to_vec()).unwrap_or_default(),
+            hysteresis: self.hysteresis.as_ref().map(|h| h.state()),
+        }
+    }
+
+    /// Restore a state taken from a plant of the same structure. Everything is checked before
+    /// anything changes, so a refused state leaves the plant as it was.
+    pub fn set_state(&mut self, s: &PlantState) -> Result<(), Error> {
+        let n = self.linear.as_ref().map_or(0, |l| l.order());
+        if s.linear.len() != n {
+            return Err(Error::shape("state linear", format!("({n},)"), format!("({},)", s.linear.len())));
+        }
+        check_finite("state linear", &s.linear)?;
+        match (&mut self.hysteresis, &s.hysteresis) {
+            (Some(h), Some(hs)) => {
+                // Validate on a copy first: a Preisach set_state that failed half-way must not
+                // leave this plant altered.
+                let mut trial = h.clone();
+                trial.set_state(hs)?;
+                *h = trial;
+            }
+            (None, None) => {}
+            (Some(_), None) => return Err(Error::invalid("state", "has no hysteresis memory but this plant has a Preisach operator")),
+            (None, Some(_)) => return Err(Error::invalid("state", "has a hysteresis memory but this plant has no Preisach operator")),
+        }
+        if let Some(l) = &mut self.linear {
+            l.set_state(&s.linear)?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn relays() -> Preisach {
+        Preisach::from_relays(&[0.5, 0.2, -0.1], &[-0.5, 0.0, -0.3], &[1.0, 0.5, 0.25]).unwrap()
+    }
+
+    #[test]
+    fn first_order_bilinear_matches_hand_formula() {
+        // H(s) = 1/(s + 1) at fs = 10: Tustin gives b = T/(2+T) (1 + z^-1), a1 = (T-2)/(T+2).
+        let t = 0.1;
+        let mut l = Linear::new(&[1.0], &[1.0, 1.0], 10.0, Method::Bilinear).unwrap();
+        let (b0, a1) = (t / (2.0 + t), (t - 2.0) / (t + 2.0));
+        let u = [1.0, 0.0, -2.0, 3.0, 0.5, 0.5, 0.5];
+        let (mut um1, mut ym1) = (0.0, 0.0);
+        for &x in &u {
+            let yref = b0 * (x + um1) - a1 * ym1;
+            let y = l.process(x);
+            assert!((y - yref).abs() < 1e-14, "{y} vs {yref}");
+            um1 = x;
+            ym1 = yref;
+        }
+    }
+
+    #[test]
+    fn first_order_zoh_matches_hand_formula() {
+        // H(s) = 1/(s + 1), ZOH: y[k+1] = e^-T y[k] + (1 - e^-T) u[k].
+        let t: f64 = 0.1;
+        let mut l = Linear::new(&[1.0], &[1.0, 1.0], 1.0 / t, Method::Zoh).unwrap();
+        let p = (-t).exp();
+        let mut yref = 0.0;
+        for &x in &[1.0, 0.0, -2.0, 3.0, 0.5] {
+            let y = l.process(x);
+            assert!((y - yref).abs() < 1e-14);
+            yref = p * yref + (1.0 - p) * x;
+        }
+    }
+
+    #[test]
+    fn pure_gain_and_improper() {
+        let mut l = Linear::new(&[2.5], &[1.0], 100.0, Method::Bilinear).unwrap();
+        assert_eq!(l.order(), 0);
+        assert_eq!(l.process(2.0), 5.0);
+        let e = Linear::new(&[1.0, 0.0], &[1.0], 100.0, Method::Bilinear).unwrap_err();
+        assert!(e.to_string().contains("improper"), "{e}");
+        // Leading zeros in the numerator do not make it improper.
+        assert!(Linear::new(&[0.0, 0.0, 1.0], &[1.0, 1.0], 100.0, Method::Zoh).is_ok());
+        assert!(Linear::new(&[1.0], &[0.0], 100.0, Method::Zoh).is_err());
+    }
+
+    #[test]
+    fn stages_in_documented_order() {
+        let stages = Stages {
+            input_saturation: Some((-1.0, 2.0)),
+            input_deadband: Some((-0.5, 0.5)),
+            output_deadband: Some((-0.25, 0.25)),
+            output_saturation: Some((-0.6, 0.6)),
+        };
+        let mut p = Plant::new(1.0, None, Some((&[1.0], &[1.0])), Method::Bilinear, stages).unwrap();
+        // 3 -> 2 (sat) -> 1.5 (dead) -> 1.5 (gain) -> 1.25 (out dead) -> 0.6 (out sat)
+        assert_eq!(p.process(3.0), 0.6);
+        // 0.8 -> 0.8 -> 0.3 -> 0.3 -> 0.05 -> 0.05
+        assert!((p.process(0.8) - 0.05).abs() < 1e-15);
+        // -5 -> -1 -> -0.5 -> -0.5 -> -0.25 -> -0.25
+        assert_eq!(p.process(-5.0), -0.25);
+        assert_eq!(p.process(0.4), 0.0);
+    }
+
+    #[test]
+    fn parallel_sum_and_state_round_trip() {
+        let num = [1.0, 3.0];
+        let den = [1.0, 2.0, 5.0];
+        let mut p = Plant::new(50.0, Some(relays()), Some((&num, &den)), Method::Bilinear, Stages::default()).unwrap();
+        let mut l = Linear::new(&num, &den, 50.0, Method::Bilinear).unwrap();
+        let mut h = relays();
+        let u: Vec<f64> = (0..200).map(|k| (k as f64 * 0.37).sin() * 0.8).collect();
+        let mut s_mid = None;
+        let mut tail = Vec::new();
+        for (k, &x) in u.iter().enumerate() {
+            if k == 100 {
+                s_mid = Some(p.state());
+            }
+            let y = p.process(x);
+            assert!((y - (l.process(x) + h.process(x))).abs() < 1e-13);
+            if k >= 100 {
+                tail.push(y);
+            }
+        }
+        p.set_state(s_mid.as_ref().unwrap()).unwrap();
+        for (k, &x) in u[100..].iter().enumerate() {
+            assert_eq!(p.process(x), tail[k]);
+        }
+        p.reset();
+        let mut fresh = Plant::new(50.0, Some(relays()), Some((&num, &den)), Method::Bilinear, Stages::default()).unwrap();
+        for &x in &u {
+            assert_eq!(p.process(x), fresh.process(x));
+        }
+    }
+
+    #[test]
+    fn refused_state_leaves_plant_untouched() {
+        let mut p = Plant::new(10.0, Some(relays()), Some((&[1.0], &[1.0, 1.0])), Method::Zoh, Stages::default()).unwrap();
+        p.process(0.7);
+        let before = p.state();
+        let bad = PlantState { linear: vec![f64::NAN], hysteresis: before.hysteresis.clone() };
+        assert!(p.set_state(&bad).is_err());
+        let bad = PlantState { linear: vec![0.0, 0.0], hysteresis: before.hysteresis.clone() };
+        assert!(p.set_state(&bad).is_err());
+        let bad = PlantState { linear: vec![0.0], hysteresis: None };
+        assert!(p.set_state(&bad).is_err());
+        assert_eq!(p.state(), before);
+    }
+
+    #[test]
+    fn constructor_errors_name_the_argument() {
+        let e = Plant::new(10.0, None, None, Method::Zoh, Stages::default()).unwrap_err();
+        assert!(e.to_string().starts_with("hysteresis"));
+        let st = Stages { output_saturation: Some((1.0, -1.0)), ..Stages::default() };
+        let e = Plant::new(10.0, Some(relays()), None, Method::Zoh, st).unwrap_err();
+        assert!(e.to_string().starts_with("output_saturation"), "{e}");
+        let e = Plant::new(-1.0, Some(relays()), None, Method::Zoh, Stages::default()).unwrap_err();
+        assert!(e.to_string().starts_with("fs"));
+        assert!(Method::parse("euler").is_err());
+    }
+}

@@ -1,6 +1,126 @@
-//! (placeholder: filled in by its own issue)
+//! Bindings of the plant y = L[u] + Gamma[u]. The Python class `phaserkit.Plant` owns one of
+//! these and carries the docs, the zpk -> num/den conversion and pickling.
+
+use crate::convert::{check_finite, run_block, slice, to_py};
+use crate::preisach::PyPreisach;
+use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadwriteArray1};
+use phaserkit_core::plant::{Method, Plant, PlantState, Stages};
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
-pub fn register(_m: &Bound<'_, PyModule>) -> PyResult<()> {
+#[pyclass(module = "phaserkit._native", name = "Plant")]
+#[derive(Clone)]
+pub struct PyPlant {
+    pub inner: Plant,
+}
+
+#[pymethods]
+impl PyPlant {
+    #[new]
+    #[pyo3(signature = (fs, hysteresis=None, num=None, den=None, method="bilinear",
+                        input_saturation=None, input_deadband=None,
+                        output_deadband=None, output_saturation=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        fs: f64,
+        hysteresis: Option<PyRef<'_, PyPreisach>>,
+        num: Option<Vec<f64>>,
+        den: Option<Vec<f64>>,
+        method: &str,
+        input_saturation: Option<(f64, f64)>,
+        input_deadband: Option<(f64, f64)>,
+        output_deadband: Option<(f64, f64)>,
+        output_saturation: Option<(f64, f64)>,
+    ) -> PyResult<Self> {
+        let method = Method::parse(method).map_err(to_py)?;
+        let linear = match (&num, &den) {
+            (Some(n), Some(d)) => Some((n.as_slice(), d.as_slice())),
+            (None, None) => None,
+            _ => return Err(PyValueError::new_err("linear: give both num and den, or neither")),
+        };
+        let stages = Stages { input_saturation, input_deadband, output_deadband, output_saturation };
+        // The plant takes its own copy of the operator, memory included.
+        let h = hysteresis.map(|p| p.inner.clone());
+        let inner = Plant::new(fs, h, linear, method, stages).map_err(to_py)?;
+        Ok(PyPlant { inner })
+    }
+
+    #[pyo3(signature = (u, out=None))]
+    fn process<'py>(
+        &mut self,
+        py: Python<'py>,
+        u: PyReadonlyArray1<'py, f64>,
+        out: Option<PyReadwriteArray1<'py, f64>>,
+    ) -> PyResult<Option<Bound<'py, PyArray1<f64>>>> {
+        let x = slice(&u, "u")?;
+        check_finite(x, "u")?;
+        let inner = &mut self.inner;
+        run_block(py, x, out, |x, y| inner.process_block(x, y))
+    }
+
+    fn reset(&mut self) {
+        self.inner.reset();
+    }
+
+    /// A copy of the linear filter's state vector (length `order`).
+    fn linear_state<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        let s = self.inner.state();
+        PyArray1::from_vec(py, s.linear)
+    }
+
+    /// A copy of the plant's Preisach operator with its current memory, or None.
+    fn hysteresis_snapshot(&self) -> Option<PyPreisach> {
+        self.inner.hysteresis().map(|h| PyPreisach { inner: h.clone() })
+    }
+
+    /// Restore the linear state and, when the plant has hysteresis, the memory of `hysteresis`
+    /// (an operator of the same structure). Checked in full before anything changes.
+    #[pyo3(signature = (linear, hysteresis=None))]
+    fn set_state(&mut self, linear: PyReadonlyArray1<'_, f64>, hysteresis: Option<PyRef<'_, PyPreisach>>) -> PyResult<()> {
+        let x = slice(&linear, "state linear")?.to_vec();
+        let s = PlantState { linear: x, hysteresis: hysteresis.map(|p| p.inner.state()) };
+        self.inner.set_state(&s).map_err(to_py)
+    }
+
+    /// The discretised linear part as (A (n, n), B (n,), C (n,), D), or None.
+    fn discrete_linear<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<Option<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>, f64)>> {
+        let Some(l) = self.inner.linear() else { return Ok(None) };
+        let (a, b, c, d) = l.matrices();
+        let n = l.order();
+        let rows: Vec<Vec<f64>> = (0..n).map(|i| a[i * n..(i + 1) * n].to_vec()).collect();
+        let a2 = if n == 0 {
+            PyArray2::zeros(py, [0, 0], false)
+        } else {
+            PyArray2::from_vec2(py, &rows).map_err(|e| PyValueError::new_err(e.to_string()))?
+        };
+        Ok(Some((a2, PyArray1::from_slice(py, b), PyArray1::from_slice(py, c), d)))
+    }
+
+    #[getter]
+    fn fs(&self) -> f64 {
+        self.inner.fs()
+    }
+
+    #[getter]
+    fn method(&self) -> &'static str {
+        self.inner.method().name()
+    }
+
+    #[getter]
+    fn order(&self) -> usize {
+        self.inner.linear().map_or(0, |l| l.order())
+    }
+
+    #[getter]
+    fn has_hysteresis(&self) -> bool {
+        self.inner.hysteresis().is_some()
+    }
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyPlant>()?;
     Ok(())
 }
