@@ -99,6 +99,12 @@ impl PyPlant {
         Ok(Some((a2, PyArray1::from_slice(py, b), PyArray1::from_slice(py, c), d)))
     }
 
+    /// An independent copy of a Preisach operator (memory included).
+    #[staticmethod]
+    fn copy_hysteresis(p: PyRef<'_, PyPreisach>) -> PyPreisach {
+        PyPreisach { inner: p.inner.clone() }
+    }
+
     #[getter]
     fn fs(&self) -> f64 {
         self.inner.fs()
