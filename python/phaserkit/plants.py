@@ -55,7 +55,8 @@ def _gaussian_operator(
 ) -> Preisach:
     w = _gaussian_cell_masses(u_min, u_max, n, c0, sc, sm, m0, total)
     if hasattr(Preisach, "from_density"):
-        return Preisach.from_density(w, u_min, u_max)
+        # Demagnetised: the device at rest, so that loops and the output at rest are centred.
+        return Preisach.from_density(w, u_min, u_max, initial="demagnetised")
     # Fallback while only relays exist: one relay at each cell's centre.
     h = (u_max - u_min) / n
     cen = u_min + (np.arange(n) + 0.5) * h
@@ -87,11 +88,11 @@ def _first_harmonic_lag_deg(
 
 # --- SMA ---------------------------------------------------------------------------------------
 _SMA = dict(
-    u_min=-0.8, u_max=0.8, n=64,  # Preisach grid over the dead-banded drive
-    c0=0.41, sc=0.15, sm=0.1, m0=0.03, total=1.0,  # density (drive units), total in mm
+    u_min=-0.9, u_max=0.9, n=80,  # Preisach grid over the dead-banded drive
+    c0=0.49, sc=0.2, sm=0.15, m0=0.03, total=1.0,  # density (drive units), total in mm
     deadband=0.1,  # input dead-band half-width (drive units)
     input_saturation=(-1.0, 1.0),
-    output_saturation=(-0.9, 0.95),  # mm; unequal stops make the loop asymmetric
+    output_saturation=(-0.95, 0.9),  # mm; unequal stops make the loop asymmetric
     gain=0.1, corner_hz=0.05,  # linear part: gain (mm per drive unit) and first-order corner
 )
 
@@ -161,7 +162,7 @@ def sma(fs: float = 20.0, *, method: str = "bilinear") -> Plant:
 # --- piezo -------------------------------------------------------------------------------------
 _PIEZO = dict(
     u_min=-10.0, u_max=10.0, n=100,  # Preisach grid (V)
-    c0=6.0, sc=8.0, sm=0.5, m0=0.0, total=1.4,  # density (V), total in um
+    c0=8.0, sc=6.0, sm=0.3, m0=0.0, total=1.25,  # density (V), total in um
     gain=1.0,  # static gain of the linear (reversible) path, um per V
     resonance_hz=100.0, damping=0.02,
 )
