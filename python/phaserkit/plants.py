@@ -113,12 +113,21 @@ def sma(fs: float = 20.0, *, method: str = "bilinear") -> Plant:
     * output saturation to [-0.9, 0.95] mm (the mechanical stops).
 
     The quasi-static lag is mostly hysteretic: about 38 deg at the nominal amplitude 0.8 and
-    0.01 Hz. Measured first-harmonic lag (deg) with the defaults (fs = 20 Hz):
+    0.01 Hz, within 38-40 deg from amplitude 0.5 to 0.9. Measured first-harmonic lag (deg) with
+    the defaults (fs = 20 Hz):
 
-    ==========  =====  =====  =====  =====  =====  =====
-    amplitude    0.5    0.6    0.7    0.8    0.9    1.0
-    0.01 Hz     (filled in by docs/plant.md's table)
-    ==========  =====  =====  =====  =====  =====  =====
+    ================  =====  =====  =====  =====  =====  =====  =====  =====
+    amplitude          0.3    0.4    0.5    0.6    0.7    0.8    0.9    1.0
+    lag at 0.01 Hz     29.0   34.8   38.1   39.6   39.5   38.4   36.8   34.6
+    ================  =====  =====  =====  =====  =====  =====  =====  =====
+
+    ================  =====  =====  =====  =====  =====  =====  =====
+    f (Hz)            0.001  0.005  0.01   0.02   0.05   0.1    0.2
+    lag at A = 0.8     37.7   38.0   38.4   39.1   40.6   41.1   40.9
+    ================  =====  =====  =====  =====  =====  =====  =====
+
+    The output stops are reached from amplitude about 0.9; at 0.8 the output spans about
+    -0.85 to +0.75 mm, so a closed loop should ask for less than about 0.7 mm.
 
     Parameters
     ----------
@@ -182,7 +191,23 @@ def piezo(fs: float = 2000.0, *, method: str = "bilinear", resonance_hz: Optiona
       lag grows with amplitude (small loops are nearly reversible);
     * no saturation or dead-band within the input range.
 
-    Measured first-harmonic lag (deg) at 1 Hz with the defaults: see docs/plant.md.
+    The lag grows roughly as the square root of the amplitude: about 1.5 deg at 1 V and 4 deg
+    at 7 V (the paper's 1:7 inputs), flat in frequency over the operating band. Measured
+    first-harmonic lag (deg) with the defaults (fs = 2000 Hz):
+
+    ================  =====  =====  =====  =====  =====  =====  =====  =====
+    amplitude (V)      0.25   0.5    1      2      3      4.5    6.5    7
+    lag at 1 Hz        0.54   0.96   1.57   2.24   2.71   3.29   3.91   4.04
+    ================  =====  =====  =====  =====  =====  =====  =====  =====
+
+    ================  =====  =====  =====  =====  =====  =====  =====  =====
+    f (Hz)             0.05   0.1    0.5    1      2      5      10     20
+    lag at A = 3 V     2.69   2.69   2.70   2.71   2.73   2.79   2.90   3.18
+    ================  =====  =====  =====  =====  =====  =====  =====  =====
+
+    At the paper's Table II conditions (0.05 Hz, 6.5), (0.1, 4.5), (0.5, 3), (1.0, 1.0) the lag
+    is 3.89, 3.27, 2.70, 1.57 deg reading A as amplitude, or 2.79, 2.34, 1.93, 0.96 deg reading
+    it as peak-to-peak; both readings lie inside the input range.
 
     Parameters
     ----------
