@@ -30,6 +30,7 @@ from .preisach import Preisach
 __all__ = ["Plant", "PlantState"]
 
 _METHODS = ("bilinear", "zoh")
+_F64 = np.dtype(np.float64)
 
 
 @dataclass(frozen=True)
@@ -298,10 +299,17 @@ class Plant:
         >>> p.process([0.25, 1.0]).tolist()
         [0.5, 1.0]
         """
-        x = as_1d(u, "u")
+        if type(u) is np.ndarray and u.dtype is _F64 and u.ndim == 1 and u.flags.c_contiguous:
+            x = u  # already what the native side borrows (a fast path for one-sample calls)
+        else:
+            x = as_1d(u, "u", finite=False)
+        # The native call checks every sample before touching the state and names the first
+        # non-finite index, so a bad block leaves the plant as it was.
+        if out is None:
+            return self._native.process(x)  # type: ignore[no-any-return]
         buf = out_buffer(out, x.shape[0])
-        r = self._native.process(x, buf)
-        return buf if buf is not None else r
+        self._native.process(x, buf)
+        return buf
 
     def reset(self) -> None:
         """Back to the initial state: linear state zero, Preisach memory as handed in."""

@@ -189,18 +189,52 @@ impl Linear {
         (&self.a, &self.b, &self.c, self.d)
     }
 
+    /// One sample. Orders up to 4 run through a fixed-size kernel (bounds checks and the
+    /// state copy vanish at compile time); higher orders use the general loop.
     #[inline]
     pub fn process(&mut self, v: f64) -> f64 {
+        match self.n {
+            0 => self.d * v,
+            1 => self.step_fixed::<1>(v),
+            2 => self.step_fixed::<2>(v),
+            3 => self.step_fixed::<3>(v),
+            4 => self.step_fixed::<4>(v),
+            _ => self.step_general(v),
+        }
+    }
+
+    #[inline(always)]
+    fn step_fixed<const N: usize>(&mut self, v: f64) -> f64 {
+        let a = &self.a[..N * N];
+        let b = &self.b[..N];
+        let c = &self.c[..N];
+        let x = &mut self.x[..N];
+        let mut w = self.d * v;
+        for i in 0..N {
+            w += c[i] * x[i];
+        }
+        let mut xn = [0.0; N];
+        for i in 0..N {
+            let mut acc = b[i] * v;
+            for j in 0..N {
+                acc += a[i * N + j] * x[j];
+            }
+            xn[i] = acc;
+        }
+        x.copy_from_slice(&xn);
+        w
+    }
+
+    fn step_general(&mut self, v: f64) -> f64 {
         let n = self.n;
         let mut w = self.d * v;
-        for i in 0..n {
-            w += self.c[i] * self.x[i];
+        for (ci, xi) in self.c.iter().zip(&self.x) {
+            w += ci * xi;
         }
-        for i in 0..n {
-            let row = &self.a[i * n..(i + 1) * n];
+        for (i, row) in self.a.chunks_exact(n).enumerate() {
             let mut acc = self.b[i] * v;
-            for j in 0..n {
-                acc += row[j] * self.x[j];
+            for (aij, xj) in row.iter().zip(&self.x) {
+                acc += aij * xj;
             }
             self.scratch[i] = acc;
         }
@@ -459,6 +493,38 @@ mod tests {
             let y = l.process(x);
             assert!((y - yref).abs() < 1e-14);
             yref = p * yref + (1.0 - p) * x;
+        }
+    }
+
+    #[test]
+    fn general_and_fixed_kernels_agree() {
+        // Order 6 runs the general loop; the same filter as two order-3 halves in cascade runs
+        // the fixed one. Both must give the product's response.
+        let (n1, d1) = ([1.0, 2.0], [1.0, 3.0, 5.0, 2.0]);
+        let (n2, d2) = ([0.5, 0.0, 4.0], [1.0, 1.5, 7.0, 3.0]);
+        let conv = |p: &[f64], q: &[f64]| {
+            let mut r = vec![0.0; p.len() + q.len() - 1];
+            for (i, a) in p.iter().enumerate() {
+                for (j, b) in q.iter().enumerate() {
+                    r[i + j] += a * b;
+                }
+            }
+            r
+        };
+        let (n, d) = (conv(&n1, &n2), conv(&d1, &d2));
+        // Bilinear commutes with the product (ZOH does not), so the cascade is an exact oracle.
+        {
+            let m = Method::Bilinear;
+            let mut big = Linear::new(&n, &d, 100.0, m).unwrap();
+            let mut h1 = Linear::new(&n1, &d1, 100.0, m).unwrap();
+            let mut h2 = Linear::new(&n2, &d2, 100.0, m).unwrap();
+            assert_eq!(big.order(), 6);
+            for k in 0..300 {
+                let x = ((k * 7919) % 13) as f64 - 6.0;
+                let y = big.process(x);
+                let yr = h2.process(h1.process(x));
+                assert!((y - yr).abs() < 1e-10 * (1.0 + yr.abs()), "{k}: {y} vs {yr}");
+            }
         }
     }
 
