@@ -291,6 +291,8 @@ def test_pickling_mid_stream():
     assert q.input_deadband == (-0.05, 0.05) and q.fs == FS
     s = pickle.loads(pickle.dumps(p.state()))
     assert isinstance(s, PlantState)
+    np.testing.assert_array_equal(s.linear, p.state().linear)
+    np.testing.assert_array_equal(s.hysteresis, p.state().hysteresis)
 
 
 def test_linear_only_and_hysteresis_only_state():
@@ -389,6 +391,10 @@ def test_bad_state_changes_nothing():
         p.set_state(PlantState(linear=np.array([np.nan, 0.0]), hysteresis=good.hysteresis))
     with pytest.raises(ValueError, match="hysteresis"):
         p.set_state(PlantState(linear=good.linear, hysteresis=None))
+    with pytest.raises(ValueError, match="state"):
+        p.set_state(PlantState(linear=good.linear, hysteresis=np.array([0.1, 0.5])))  # not a memory
+    with pytest.raises(ValueError, match="state hysteresis"):
+        p.set_state(PlantState(linear=good.linear, hysteresis=np.array([np.nan])))
     with pytest.raises(TypeError):
         p.set_state("state")
     np.testing.assert_array_equal(p.process(u[50:]), twin.process(u[50:]))

@@ -41,9 +41,9 @@ class PlantState:
     ----------
     linear : ndarray
         State vector of the discretised linear part (length = its order; empty without L).
-    hysteresis : object or None
-        The Preisach operator's own state (what :meth:`Preisach.state` returns), or None when
-        the plant has no hysteresis.
+    hysteresis : ndarray or None
+        The Preisach memory as its turning points, oldest first (alternating dominant extrema,
+        the last being the current input), or None when the plant has no hysteresis.
     """
 
     linear: np.ndarray
@@ -316,16 +316,28 @@ class Plant:
         self._native.reset()
 
     def state(self) -> PlantState:
-        """A copy of the plant's memory (see :class:`PlantState`)."""
-        x = np.array(self._native.linear_state(), dtype=np.float64)
-        snap = self._native.hysteresis_snapshot()
-        hs = None if snap is None else _wrap_preisach(snap).state()
-        return PlantState(linear=x, hysteresis=hs)
+        """A copy of the plant's memory (see :class:`PlantState`).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from phaserkit import Plant, Preisach
+        >>> p = Plant(100.0, Preisach.from_relays([0.5], [-0.5], [1.0]), ([1.0], [1.0, 1.0]))
+        >>> s = p.state()
+        >>> y1 = p.process(np.linspace(0, 1, 5))
+        >>> p.set_state(s)
+        >>> bool(np.array_equal(p.process(np.linspace(0, 1, 5)), y1))
+        True
+        """
+        x, h = self._native.state()
+        return PlantState(linear=x, hysteresis=h)
 
     def set_state(self, s: PlantState) -> None:
         """Restore a state from :meth:`state` of a plant of the same structure (a copy is taken).
 
-        Raises ValueError (and changes nothing) when the state does not fit this plant.
+        Raises ValueError (and changes nothing) when the state does not fit this plant: wrong
+        linear length, non-finite values, turning points that are not a memory of this operator,
+        or hysteresis present on one side only.
         """
         if not isinstance(s, PlantState):
             raise TypeError(f"s: expected a PlantState, got {type(s).__name__}")
@@ -336,13 +348,8 @@ class Plant:
             has = "has no" if s.hysteresis is None else "has a"
             mine = "has a" if self._h0 is not None else "has no"
             raise ValueError(f"state: {has} hysteresis memory but this plant {mine} Preisach operator")
-        carrier = None
-        if s.hysteresis is not None:
-            # Let the operator validate its own state on a scratch copy, then hand the copy in.
-            carrier = _wrap_preisach(_native.Plant.copy_hysteresis(self._h0))
-            carrier.set_state(s.hysteresis)
-            carrier = carrier._native
-        self._native.set_state(x, carrier)
+        h = None if s.hysteresis is None else as_1d(s.hysteresis, "state hysteresis")
+        self._native.set_state(x, h)
 
     # --- analysis ----------------------------------------------------------------------------
     def linear_freqresp(self, f_hz: Any, *, discrete: bool = False) -> np.ndarray:

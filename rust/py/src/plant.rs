@@ -5,6 +5,7 @@ use crate::convert::{check_finite, run_block, slice, to_py};
 use crate::preisach::PyPreisach;
 use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadwriteArray1};
 use phaserkit_core::plant::{Method, Plant, PlantState, Stages};
+use phaserkit_core::preisach::PreisachState;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
@@ -62,10 +63,12 @@ impl PyPlant {
         self.inner.reset();
     }
 
-    /// A copy of the linear filter's state vector (length `order`).
-    fn linear_state<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+    /// A copy of the state: the linear state vector (length `order`) and the Preisach memory
+    /// as its turning points (None without hysteresis).
+    fn state<'py>(&self, py: Python<'py>) -> (Bound<'py, PyArray1<f64>>, Option<Bound<'py, PyArray1<f64>>>) {
         let s = self.inner.state();
-        PyArray1::from_vec(py, s.linear)
+        let h = s.hysteresis.map(|h| PyArray1::from_vec(py, h.points));
+        (PyArray1::from_vec(py, s.linear), h)
     }
 
     /// A copy of the plant's Preisach operator with its current memory, or None.
@@ -73,13 +76,16 @@ impl PyPlant {
         self.inner.hysteresis().map(|h| PyPreisach { inner: h.clone() })
     }
 
-    /// Restore the linear state and, when the plant has hysteresis, the memory of `hysteresis`
-    /// (an operator of the same structure). Checked in full before anything changes.
+    /// Restore the linear state and the Preisach turning points (None without hysteresis).
+    /// Checked in full before anything changes.
     #[pyo3(signature = (linear, hysteresis=None))]
-    fn set_state(&mut self, linear: PyReadonlyArray1<'_, f64>, hysteresis: Option<PyRef<'_, PyPreisach>>) -> PyResult<()> {
+    fn set_state(&mut self, linear: PyReadonlyArray1<'_, f64>, hysteresis: Option<PyReadonlyArray1<'_, f64>>) -> PyResult<()> {
         let x = slice(&linear, "state linear")?.to_vec();
-        let s = PlantState { linear: x, hysteresis: hysteresis.map(|p| p.inner.state()) };
-        self.inner.set_state(&s).map_err(to_py)
+        let h = match &hysteresis {
+            Some(a) => Some(PreisachState { points: slice(a, "state hysteresis")?.to_vec() }),
+            None => None,
+        };
+        self.inner.set_state(&PlantState { linear: x, hysteresis: h }).map_err(to_py)
     }
 
     /// The discretised linear part as (A (n, n), B (n,), C (n,), D), or None.
