@@ -16,6 +16,7 @@
 //!   input gives the same output.
 
 pub mod error;
+pub mod estimator;
 pub mod phaser;
 pub mod plant;
 pub mod preisach;

@@ -1,6 +1,362 @@
-//! (placeholder: filled in by its own issue)
+//! Bindings of the streaming filters (`phaserkit._native.SosFilter`, `VariablePhaser`,
+//! `HilbertPhaser`, `PDPhaser`). Thin on purpose: the Python classes in `phaserkit.filters`
+//! carry the documentation, the argument handling and pickling, and pass flat float64 arrays.
+
+use crate::convert::{check_finite, run_block, slice, to_py};
+use numpy::{PyArray1, PyReadonlyArray1, PyReadwriteArray1};
+use phaserkit_core::estimator::Estimator;
+use phaserkit_core::phaser::{
+    estimator_kind, HilbertPhaser, Interp, PdPhaser, PhaseSchedule, Structure, VariablePhaser, VariableTable,
+};
+use phaserkit_core::sos::{SosCascade, SosState};
+use phaserkit_core::Error;
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
-pub fn register(_m: &Bound<'_, PyModule>) -> PyResult<()> {
+/// Reject non-finite single samples the same way as blocks (index 0).
+fn check_sample(u: f64, arg: &'static str) -> PyResult<()> {
+    if u.is_finite() {
+        Ok(())
+    } else {
+        Err(to_py(Error::NonFinite { arg, index: 0 }))
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn make_estimator(
+    name: Option<&str>,
+    fs: Option<f64>,
+    attack_s: f64,
+    release_s: f64,
+    hysteresis: f64,
+    initial_amplitude: f64,
+) -> PyResult<Option<Estimator>> {
+    match name {
+        None => Ok(None),
+        Some(n) => {
+            let kind = estimator_kind(n, fs, attack_s, release_s, hysteresis).map_err(to_py)?;
+            Ok(Some(Estimator::new(kind, initial_amplitude).map_err(to_py)?))
+        }
+    }
+}
+
+#[pyclass(module = "phaserkit._native", name = "SosFilter")]
+#[derive(Clone)]
+pub struct PySosFilter {
+    inner: SosCascade,
+}
+
+#[pymethods]
+impl PySosFilter {
+    /// `sos` is the flat row-major (n, 6) array.
+    #[new]
+    fn new(sos: PyReadonlyArray1<'_, f64>) -> PyResult<Self> {
+        Ok(PySosFilter { inner: SosCascade::new(slice(&sos, "sos")?).map_err(to_py)? })
+    }
+
+    #[pyo3(signature = (x, out=None))]
+    fn process<'py>(
+        &mut self,
+        py: Python<'py>,
+        x: PyReadonlyArray1<'py, f64>,
+        out: Option<PyReadwriteArray1<'py, f64>>,
+    ) -> PyResult<Option<Bound<'py, PyArray1<f64>>>> {
+        let xs = slice(&x, "x")?;
+        check_finite(xs, "x")?;
+        let inner = &mut self.inner;
+        run_block(py, xs, out, |a, b| inner.process_block(a, b))
+    }
+
+    fn process_sample(&mut self, x: f64) -> PyResult<f64> {
+        check_sample(x, "x")?;
+        Ok(self.inner.process(x))
+    }
+
+    fn reset(&mut self) {
+        self.inner.reset();
+    }
+
+    /// Flat (n * 2) copy of scipy's zi.
+    fn state<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        let v: Vec<f64> = self.inner.state().zi.iter().flatten().copied().collect();
+        PyArray1::from_vec(py, v)
+    }
+
+    fn set_state(&mut self, s: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
+        let v = slice(&s, "state")?;
+        let n = self.inner.n_sections();
+        if v.len() != 2 * n {
+            return Err(PyValueError::new_err(format!("state: expected shape ({n}, 2), got {} values", v.len())));
+        }
+        let zi = v.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
+        self.inner.set_state(&SosState { zi }).map_err(to_py)
+    }
+
+    /// Flat (n * 6) normalised coefficients.
+    fn sos<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        let v: Vec<f64> = self.inner.coefficients().iter().flat_map(|q| q.to_row()).collect();
+        PyArray1::from_vec(py, v)
+    }
+
+    #[getter]
+    fn n_sections(&self) -> usize {
+        self.inner.n_sections()
+    }
+}
+
+#[pyclass(module = "phaserkit._native", name = "VariablePhaser")]
+#[derive(Clone)]
+pub struct PyVariablePhaser {
+    inner: VariablePhaser,
+}
+
+#[pymethods]
+impl PyVariablePhaser {
+    /// `table` is the flat row-major (m, n_sections, 6) array.
+    #[new]
+    #[pyo3(signature = (amplitudes, table, n_sections, interp, poly_degree, estimator, fs, attack_s,
+                        release_s, hysteresis, initial_amplitude, structure))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        amplitudes: PyReadonlyArray1<'_, f64>,
+        table: PyReadonlyArray1<'_, f64>,
+        n_sections: usize,
+        interp: &str,
+        poly_degree: usize,
+        estimator: &str,
+        fs: Option<f64>,
+        attack_s: f64,
+        release_s: f64,
+        hysteresis: f64,
+        initial_amplitude: f64,
+        structure: &str,
+    ) -> PyResult<Self> {
+        let interp = match interp {
+            "linear" => Interp::Linear,
+            "poly" => Interp::Poly { degree: poly_degree },
+            "step" => Interp::Step,
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "interp: must be one of \"linear\", \"poly\", \"step\", got {other:?}"
+                )))
+            }
+        };
+        let structure = match structure {
+            "df1" => Structure::DirectForm1,
+            "tdf2" => Structure::TransposedDirectForm2,
+            other => {
+                return Err(PyValueError::new_err(format!("structure: must be \"df1\" or \"tdf2\", got {other:?}")))
+            }
+        };
+        let tab = VariableTable::new(slice(&amplitudes, "amplitudes")?, slice(&table, "sos_table")?, n_sections, interp)
+            .map_err(to_py)?;
+        let est = make_estimator(Some(estimator), fs, attack_s, release_s, hysteresis, initial_amplitude)?
+            .ok_or_else(|| PyValueError::new_err("estimator: required"))?;
+        Ok(PyVariablePhaser { inner: VariablePhaser::new(tab, est, structure) })
+    }
+
+    #[pyo3(signature = (x, out=None))]
+    fn process<'py>(
+        &mut self,
+        py: Python<'py>,
+        x: PyReadonlyArray1<'py, f64>,
+        out: Option<PyReadwriteArray1<'py, f64>>,
+    ) -> PyResult<Option<Bound<'py, PyArray1<f64>>>> {
+        let xs = slice(&x, "x")?;
+        check_finite(xs, "x")?;
+        let inner = &mut self.inner;
+        run_block(py, xs, out, |a, b| inner.process_block(a, b))
+    }
+
+    fn process_sample(&mut self, x: f64) -> PyResult<f64> {
+        check_sample(x, "x")?;
+        Ok(self.inner.process(x))
+    }
+
+    fn reset(&mut self) {
+        self.inner.reset();
+    }
+
+    fn state<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_vec(py, self.inner.state().to_vec())
+    }
+
+    fn set_state(&mut self, s: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
+        self.inner.set_state_vec(slice(&s, "state")?).map_err(to_py)
+    }
+
+    #[getter]
+    fn amplitude(&self) -> f64 {
+        self.inner.amplitude()
+    }
+
+    /// Flat (n * 6) normalised coefficients of design j.
+    fn design<'py>(&self, py: Python<'py>, j: usize) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let m = self.inner.table().amplitudes().len();
+        if j >= m {
+            return Err(PyValueError::new_err(format!("j: must be < {m}, got {j}")));
+        }
+        let v: Vec<f64> = self.inner.table().design(j).iter().flat_map(|q| q.to_row()).collect();
+        Ok(PyArray1::from_vec(py, v))
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn schedule(amplitudes: &[f64], phi_deg: &[f64]) -> PyResult<PhaseSchedule> {
+    PhaseSchedule::new(amplitudes, phi_deg).map_err(to_py)
+}
+
+#[pyclass(module = "phaserkit._native", name = "HilbertPhaser")]
+#[derive(Clone)]
+pub struct PyHilbertPhaser {
+    inner: HilbertPhaser,
+}
+
+#[pymethods]
+impl PyHilbertPhaser {
+    /// `amplitudes` empty means a fixed phase (one value in `phi_deg`); `estimator` None then.
+    #[new]
+    #[pyo3(signature = (window, amplitudes, phi_deg, estimator, fs, attack_s, release_s, hysteresis,
+                        initial_amplitude))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        window: PyReadonlyArray1<'_, f64>,
+        amplitudes: PyReadonlyArray1<'_, f64>,
+        phi_deg: PyReadonlyArray1<'_, f64>,
+        estimator: Option<&str>,
+        fs: Option<f64>,
+        attack_s: f64,
+        release_s: f64,
+        hysteresis: f64,
+        initial_amplitude: f64,
+    ) -> PyResult<Self> {
+        let sched = schedule(slice(&amplitudes, "amplitudes")?, slice(&phi_deg, "phi_deg")?)?;
+        let est = make_estimator(estimator, fs, attack_s, release_s, hysteresis, initial_amplitude)?;
+        let inner = HilbertPhaser::new(slice(&window, "window")?, sched, est).map_err(to_py)?;
+        Ok(PyHilbertPhaser { inner })
+    }
+
+    #[pyo3(signature = (x, out=None))]
+    fn process<'py>(
+        &mut self,
+        py: Python<'py>,
+        x: PyReadonlyArray1<'py, f64>,
+        out: Option<PyReadwriteArray1<'py, f64>>,
+    ) -> PyResult<Option<Bound<'py, PyArray1<f64>>>> {
+        let xs = slice(&x, "x")?;
+        check_finite(xs, "x")?;
+        let inner = &mut self.inner;
+        run_block(py, xs, out, |a, b| inner.process_block(a, b))
+    }
+
+    fn process_sample(&mut self, x: f64) -> PyResult<f64> {
+        check_sample(x, "x")?;
+        Ok(self.inner.process(x))
+    }
+
+    fn reset(&mut self) {
+        self.inner.reset();
+    }
+
+    fn state<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_vec(py, self.inner.state_vec())
+    }
+
+    fn set_state(&mut self, s: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
+        self.inner.set_state_vec(slice(&s, "state")?).map_err(to_py)
+    }
+
+    #[getter]
+    fn amplitude(&self) -> f64 {
+        self.inner.amplitude()
+    }
+
+    #[getter]
+    fn delay(&self) -> usize {
+        self.inner.delay()
+    }
+
+    fn quadrature_taps<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_vec(py, self.inner.quadrature_taps())
+    }
+}
+
+#[pyclass(module = "phaserkit._native", name = "PDPhaser")]
+#[derive(Clone)]
+pub struct PyPdPhaser {
+    inner: PdPhaser,
+}
+
+#[pymethods]
+impl PyPdPhaser {
+    #[new]
+    #[pyo3(signature = (f0_hz, fs, rolloff_hz, exact, amplitudes, phi_deg, estimator, attack_s, release_s,
+                        hysteresis, initial_amplitude))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        f0_hz: f64,
+        fs: f64,
+        rolloff_hz: f64,
+        exact: bool,
+        amplitudes: PyReadonlyArray1<'_, f64>,
+        phi_deg: PyReadonlyArray1<'_, f64>,
+        estimator: Option<&str>,
+        attack_s: f64,
+        release_s: f64,
+        hysteresis: f64,
+        initial_amplitude: f64,
+    ) -> PyResult<Self> {
+        let sched = schedule(slice(&amplitudes, "amplitudes")?, slice(&phi_deg, "phi_deg")?)?;
+        let est = make_estimator(estimator, Some(fs), attack_s, release_s, hysteresis, initial_amplitude)?;
+        let inner = PdPhaser::new(f0_hz, fs, rolloff_hz, exact, sched, est).map_err(to_py)?;
+        Ok(PyPdPhaser { inner })
+    }
+
+    #[pyo3(signature = (x, out=None))]
+    fn process<'py>(
+        &mut self,
+        py: Python<'py>,
+        x: PyReadonlyArray1<'py, f64>,
+        out: Option<PyReadwriteArray1<'py, f64>>,
+    ) -> PyResult<Option<Bound<'py, PyArray1<f64>>>> {
+        let xs = slice(&x, "x")?;
+        check_finite(xs, "x")?;
+        let inner = &mut self.inner;
+        run_block(py, xs, out, |a, b| inner.process_block(a, b))
+    }
+
+    fn process_sample(&mut self, x: f64) -> PyResult<f64> {
+        check_sample(x, "x")?;
+        Ok(self.inner.process(x))
+    }
+
+    fn reset(&mut self) {
+        self.inner.reset();
+    }
+
+    fn state<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_vec(py, self.inner.state_vec())
+    }
+
+    fn set_state(&mut self, s: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
+        self.inner.set_state_vec(slice(&s, "state")?).map_err(to_py)
+    }
+
+    #[getter]
+    fn amplitude(&self) -> f64 {
+        self.inner.amplitude()
+    }
+
+    /// (alpha, beta) output weights for a phase in degrees.
+    fn weights(&self, phi_deg: f64) -> (f64, f64) {
+        self.inner.weights(phi_deg.to_radians())
+    }
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PySosFilter>()?;
+    m.add_class::<PyVariablePhaser>()?;
+    m.add_class::<PyHilbertPhaser>()?;
+    m.add_class::<PyPdPhaser>()?;
     Ok(())
 }

@@ -1,0 +1,247 @@
+//! Amplitude estimators: from the input samples of a phaser, a running estimate of the input's
+//! amplitude (half of peak-to-peak), which selects the phase the variable phasers apply.
+//!
+//! * [`EstimatorKind::Instantaneous`]: |u[n]|, as the paper's eq. (25) reads (x = |u(t)|). Fast
+//!   but it sweeps the whole range within every cycle.
+//! * [`EstimatorKind::Peak`]: an upper and a lower envelope of u, each following u at once (or
+//!   with the attack time constant) when u goes beyond it, and relaxing towards u with the release
+//!   time constant otherwise; the estimate is half their distance, so an offset does not count.
+//! * [`EstimatorKind::Reversal`]: half the distance between the last two reversals of u, the
+//!   quantity that sets the size of a Preisach minor loop. A reversal is confirmed only once u has
+//!   come back from its running extreme by more than `hysteresis`, so noise riding on a slow
+//!   signal does not register as a train of tiny reversals. The first sample counts as a reversal.
+//!
+//! Until an estimator has seen enough input (before the first confirmed reversal, or on the very
+//! first sample of the envelope) it reports `initial`.
+
+use crate::error::Error;
+
+/// Which estimator, with its parameters.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum EstimatorKind {
+    Instantaneous,
+    /// Time constants in samples (0 means follow at once).
+    Peak { attack_samples: f64, release_samples: f64 },
+    /// Reversal detection threshold in input units (>= 0).
+    Reversal { hysteresis: f64 },
+}
+
+/// The running memory of an estimator (a plain copyable value).
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct EstimatorState {
+    /// Current estimate.
+    pub amplitude: f64,
+    /// Peak: upper envelope. Reversal: running extreme since the last reversal.
+    pub hi: f64,
+    /// Peak: lower envelope. Reversal: value of the last confirmed reversal.
+    pub lo: f64,
+    /// Reversal: +1 rising, -1 falling, 0 not yet known.
+    pub direction: f64,
+    /// 0 before the first sample, 1 after.
+    pub started: f64,
+}
+
+impl EstimatorState {
+    pub const LEN: usize = 5;
+
+    pub fn to_array(&self) -> [f64; Self::LEN] {
+        [self.amplitude, self.hi, self.lo, self.direction, self.started]
+    }
+
+    pub fn from_slice(v: &[f64], arg: &'static str, offset: usize) -> Result<Self, Error> {
+        if v.len() < Self::LEN {
+            return Err(Error::shape(arg, format!("{} estimator values", Self::LEN), format!("{}", v.len())));
+        }
+        if let Some(i) = v[..Self::LEN].iter().position(|x| !x.is_finite()) {
+            return Err(Error::NonFinite { arg, index: offset + i });
+        }
+        let s = EstimatorState { amplitude: v[0], hi: v[1], lo: v[2], direction: v[3], started: v[4] };
+        if s.amplitude < 0.0 {
+            return Err(Error::invalid_at(arg, offset, "the amplitude estimate must be >= 0"));
+        }
+        if ![-1.0, 0.0, 1.0].contains(&s.direction) {
+            return Err(Error::invalid_at(arg, offset + 3, "direction must be -1, 0 or 1"));
+        }
+        if ![0.0, 1.0].contains(&s.started) {
+            return Err(Error::invalid_at(arg, offset + 4, "started flag must be 0 or 1"));
+        }
+        Ok(s)
+    }
+}
+
+/// An amplitude estimator: parameters plus state.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Estimator {
+    kind: EstimatorKind,
+    initial: f64,
+    // Peak: per-sample smoothing factors (1 - exp(-1/tau)); 1 means follow at once.
+    k_attack: f64,
+    k_release: f64,
+    state: EstimatorState,
+}
+
+impl Estimator {
+    /// `initial` is the estimate reported before the input has shown an amplitude (>= 0).
+    pub fn new(kind: EstimatorKind, initial: f64) -> Result<Self, Error> {
+        if !(initial.is_finite() && initial >= 0.0) {
+            return Err(Error::invalid("initial_amplitude", format!("must be >= 0 and finite, got {initial}")));
+        }
+        let smoothing = |tau: f64, arg: &'static str| -> Result<f64, Error> {
+            if !(tau.is_finite() && tau >= 0.0) {
+                return Err(Error::invalid(arg, format!("must be >= 0 and finite, got {tau} samples")));
+            }
+            Ok(if tau == 0.0 { 1.0 } else { 1.0 - (-1.0 / tau).exp() })
+        };
+        let (k_attack, k_release) = match kind {
+            EstimatorKind::Peak { attack_samples, release_samples } => {
+                let ka = smoothing(attack_samples, "attack_s")?;
+                let kr = smoothing(release_samples, "release_s")?;
+                (ka, kr)
+            }
+            EstimatorKind::Reversal { hysteresis } => {
+                if !(hysteresis.is_finite() && hysteresis >= 0.0) {
+                    return Err(Error::invalid("hysteresis", format!("must be >= 0 and finite, got {hysteresis}")));
+                }
+                (1.0, 1.0)
+            }
+            EstimatorKind::Instantaneous => (1.0, 1.0),
+        };
+        let mut e = Estimator { kind, initial, k_attack, k_release, state: EstimatorState::default() };
+        e.reset();
+        Ok(e)
+    }
+
+    pub fn kind(&self) -> EstimatorKind {
+        self.kind
+    }
+
+    /// Feed one input sample, return the new estimate.
+    #[inline(always)]
+    pub fn update(&mut self, u: f64) -> f64 {
+        match self.kind {
+            EstimatorKind::Instantaneous => {
+                self.state.amplitude = u.abs();
+            }
+            EstimatorKind::Peak { .. } => self.update_peak(u),
+            EstimatorKind::Reversal { hysteresis } => self.update_reversal(u, hysteresis),
+        }
+        self.state.amplitude
+    }
+
+    #[inline(always)]
+    fn update_peak(&mut self, u: f64) {
+        let s = &mut self.state;
+        if s.started == 0.0 {
+            s.hi = u + self.initial;
+            s.lo = u - self.initial;
+            s.started = 1.0;
+        } else {
+            let kh = if u > s.hi { self.k_attack } else { self.k_release };
+            let kl = if u < s.lo { self.k_attack } else { self.k_release };
+            s.hi += kh * (u - s.hi);
+            s.lo += kl * (u - s.lo);
+        }
+        s.amplitude = (0.5 * (s.hi - s.lo)).max(0.0);
+    }
+
+    #[inline(always)]
+    fn update_reversal(&mut self, u: f64, h: f64) {
+        let s = &mut self.state;
+        if s.started == 0.0 {
+            // The starting point acts as the first reversal.
+            s.hi = u;
+            s.lo = u;
+            s.direction = 0.0;
+            s.started = 1.0;
+            return;
+        }
+        if s.direction > 0.0 {
+            if u > s.hi {
+                s.hi = u;
+            } else if s.hi - u > h {
+                // A maximum at s.hi is confirmed.
+                s.amplitude = 0.5 * (s.hi - s.lo).abs();
+                s.lo = s.hi;
+                s.hi = u;
+                s.direction = -1.0;
+            }
+        } else if s.direction < 0.0 {
+            if u < s.hi {
+                s.hi = u;
+            } else if u - s.hi > h {
+                s.amplitude = 0.5 * (s.hi - s.lo).abs();
+                s.lo = s.hi;
+                s.hi = u;
+                s.direction = 1.0;
+            }
+        } else {
+            // Direction still unknown: wait until u has left the start by more than h.
+            if u - s.lo > h {
+                s.direction = 1.0;
+                s.hi = u;
+            } else if s.lo - u > h {
+                s.direction = -1.0;
+                s.hi = u;
+            }
+        }
+    }
+
+    pub fn amplitude(&self) -> f64 {
+        self.state.amplitude
+    }
+
+    pub fn reset(&mut self) {
+        self.state = EstimatorState { amplitude: self.initial, ..EstimatorState::default() };
+    }
+
+    pub fn state(&self) -> EstimatorState {
+        self.state
+    }
+
+    pub fn set_state(&mut self, s: EstimatorState) {
+        self.state = s;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sine(n: usize, a: f64, off: f64, per: f64) -> Vec<f64> {
+        (0..n).map(|i| off + a * (2.0 * std::f64::consts::PI * i as f64 / per).sin()).collect()
+    }
+
+    #[test]
+    fn reversal_reads_half_peak_to_peak_with_offset() {
+        let mut e = Estimator::new(EstimatorKind::Reversal { hysteresis: 0.01 }, 0.0).unwrap();
+        let mut a = 0.0;
+        for u in sine(1000, 0.7, 3.0, 100.0) {
+            a = e.update(u);
+        }
+        assert!((a - 0.7).abs() < 1e-3, "{a}");
+    }
+
+    #[test]
+    fn reversal_ignores_chatter_below_hysteresis() {
+        let mut e = Estimator::new(EstimatorKind::Reversal { hysteresis: 0.05 }, 0.2).unwrap();
+        for i in 0..1000 {
+            e.update(if i % 2 == 0 { 0.0 } else { 0.04 });
+        }
+        assert_eq!(e.amplitude(), 0.2);
+    }
+
+    #[test]
+    fn peak_follows_at_once_and_releases() {
+        let mut e =
+            Estimator::new(EstimatorKind::Peak { attack_samples: 0.0, release_samples: 1e6 }, 0.0).unwrap();
+        let mut a = 0.0;
+        for u in sine(400, 1.5, -2.0, 100.0) {
+            a = e.update(u);
+        }
+        assert!((a - 1.5).abs() < 1e-2, "{a}");
+        for _ in 0..100 {
+            a = e.update(-2.0);
+        }
+        assert!(a > 1.4 && a < 1.5, "{a}");
+    }
+}
