@@ -279,7 +279,7 @@ class VariablePhaser(_Streaming):
     >>> hi = [[0.8, -0.7, 0.0, 1.0, -0.75, 0.0]]
     >>> vp = VariablePhaser([0.5, 2.0], [lo, hi], estimator="instantaneous")
     >>> y = vp.process(np.sin(np.linspace(0, 20, 200)))
-    >>> round(vp.amplitude, 3) == round(abs(np.sin(20.0)), 3)
+    >>> bool(abs(vp.amplitude - abs(np.sin(20.0))) < 1e-12)
     True
     """
 
@@ -531,7 +531,7 @@ class PDPhaser(_Streaming):
     >>> import numpy as np
     >>> p = PDPhaser(20.0, 1.0, 1000.0)
     >>> y = p.process(np.sin(2 * np.pi * np.arange(3000) / 1000.0))
-    >>> abs(np.max(y[2000:]) - 1.0) < 1e-3
+    >>> bool(abs(np.max(y[2000:]) - 1.0) < 1e-3)
     True
     """
 

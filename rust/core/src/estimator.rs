@@ -128,6 +128,32 @@ impl Estimator {
         self.state.amplitude
     }
 
+    /// Estimates for a block (the kind is matched once, not per sample).
+    pub fn update_block(&mut self, u: &[f64], a: &mut [f64]) {
+        match self.kind {
+            EstimatorKind::Instantaneous => {
+                for (ui, ai) in u.iter().zip(a.iter_mut()) {
+                    *ai = ui.abs();
+                }
+                if let Some(last) = u.last() {
+                    self.state.amplitude = last.abs();
+                }
+            }
+            EstimatorKind::Peak { .. } => {
+                for (ui, ai) in u.iter().zip(a.iter_mut()) {
+                    self.update_peak(*ui);
+                    *ai = self.state.amplitude;
+                }
+            }
+            EstimatorKind::Reversal { hysteresis } => {
+                for (ui, ai) in u.iter().zip(a.iter_mut()) {
+                    self.update_reversal(*ui, hysteresis);
+                    *ai = self.state.amplitude;
+                }
+            }
+        }
+    }
+
     #[inline(always)]
     fn update_peak(&mut self, u: f64) {
         let s = &mut self.state;

@@ -10,7 +10,7 @@
 
 use crate::error::Error;
 use crate::estimator::{Estimator, EstimatorKind, EstimatorState};
-use crate::sos::{flush, Biquad, ROW};
+use crate::sos::{flush, Biquad, DenormalGuard, CHUNK, ROW};
 use std::f64::consts::PI;
 
 /// How section coefficients are obtained between the designed amplitudes.
@@ -344,32 +344,67 @@ impl VariablePhaser {
     }
 
     pub fn process_block(&mut self, x: &[f64], y: &mut [f64]) {
-        // Fixed-size copies for the common orders keep coefficients and states in registers.
-        match (self.structure, self.table.n_sections()) {
-            (Structure::DirectForm1, 1) => self.block_df1::<1>(x, y),
-            (Structure::DirectForm1, 2) => self.block_df1::<2>(x, y),
-            (Structure::DirectForm1, 3) => self.block_df1::<3>(x, y),
-            (Structure::DirectForm1, 4) => self.block_df1::<4>(x, y),
-            _ => {
-                for (xi, yi) in x.iter().zip(y.iter_mut()) {
-                    *yi = self.process(*xi);
+        let _guard = DenormalGuard::new();
+        let mut amp = [0.0; CHUNK];
+        for (xc, yc) in x.chunks(CHUNK).zip(y.chunks_mut(CHUNK)) {
+            // Two passes per chunk: the estimator (branchy) first, then coefficients and filter
+            // (a tight loop with the interpolation mode and the order fixed at compile time).
+            let a = &mut amp[..xc.len()];
+            self.estimator.update_block(xc, a);
+            match (self.structure, self.table.n_sections()) {
+                (Structure::DirectForm1, 1) => self.chunk_df1::<1>(xc, a, yc),
+                (Structure::DirectForm1, 2) => self.chunk_df1::<2>(xc, a, yc),
+                (Structure::DirectForm1, 3) => self.chunk_df1::<3>(xc, a, yc),
+                (Structure::DirectForm1, 4) => self.chunk_df1::<4>(xc, a, yc),
+                (Structure::DirectForm1, 5) => self.chunk_df1::<5>(xc, a, yc),
+                (Structure::DirectForm1, 6) => self.chunk_df1::<6>(xc, a, yc),
+                _ => {
+                    for ((xi, ai), yi) in xc.iter().zip(a.iter()).zip(yc.iter_mut()) {
+                        self.table.eval(*ai, &mut self.hint, &mut self.cur);
+                        *yi = match self.structure {
+                            Structure::DirectForm1 => df1_step(&self.cur, &mut self.sections, *xi),
+                            Structure::TransposedDirectForm2 => tdf2_step(&self.cur, &mut self.sections, *xi),
+                        };
+                    }
                 }
             }
+            self.sections.iter_mut().flatten().for_each(|v| *v = flush(*v));
         }
     }
 
-    fn block_df1<const N: usize>(&mut self, x: &[f64], y: &mut [f64]) {
+    fn chunk_df1<const N: usize>(&mut self, x: &[f64], amp: &[f64], y: &mut [f64]) {
         let mut st = [[0.0; 4]; N];
         st.copy_from_slice(&self.sections);
-        let mut cur = [[0.0; 5]; N];
+        let t = &self.table;
+        let xs = &t.amplitudes;
+        let (lo, hi) = (xs[0], xs[xs.len() - 1]);
         let mut hint = self.hint;
-        let mut est = self.estimator.clone();
-        for (xi, yi) in x.iter().zip(y.iter_mut()) {
-            let a = est.update(*xi);
-            self.table.eval(a, &mut hint, &mut cur);
-            *yi = df1_step(&cur, &mut st, *xi);
+        match t.interp {
+            Interp::Linear if xs.len() >= 2 => {
+                for ((xi, ai), yi) in x.iter().zip(amp).zip(y.iter_mut()) {
+                    let a = ai.max(lo).min(hi);
+                    let j = segment(xs, a, hint);
+                    hint = j;
+                    let dx = a - xs[j];
+                    let d: &[[f64; 5]; N] = t.designs[j * N..(j + 1) * N].try_into().unwrap_or_else(|_| unreachable!());
+                    let s: &[[f64; 5]; N] = t.slopes[j * N..(j + 1) * N].try_into().unwrap_or_else(|_| unreachable!());
+                    let mut c = [[0.0; 5]; N];
+                    for k in 0..N {
+                        for m in 0..5 {
+                            c[k][m] = d[k][m] + dx * s[k][m];
+                        }
+                    }
+                    *yi = df1_kernel(&c, &mut st, *xi);
+                }
+            }
+            _ => {
+                let mut c = [[0.0; 5]; N];
+                for ((xi, ai), yi) in x.iter().zip(amp).zip(y.iter_mut()) {
+                    t.eval(*ai, &mut hint, &mut c);
+                    *yi = df1_kernel(&c, &mut st, *xi);
+                }
+            }
         }
-        self.estimator = est;
         self.hint = hint;
         self.sections.copy_from_slice(&st);
     }
@@ -421,6 +456,22 @@ fn df1_step(c: &[[f64; 5]], st: &mut [[f64; 4]], u: f64) -> f64 {
     let mut v = u;
     for (q, s) in c.iter().zip(st.iter_mut()) {
         let y = flush(q[0] * v + q[1] * s[0] + q[2] * s[1] - q[3] * s[2] - q[4] * s[3]);
+        *s = [v, s[0], y, s[2]];
+        v = y;
+    }
+    v
+}
+
+/// As [`df1_step`] without the per-sample flush, for the block path (which runs under a
+/// [`DenormalGuard`] and flushes per chunk). The feedforward sum does not depend on the last
+/// output, so only `- a1 y1` sits on the sample-to-sample recursion.
+#[inline(always)]
+fn df1_kernel<const N: usize>(c: &[[f64; 5]; N], st: &mut [[f64; 4]; N], u: f64) -> f64 {
+    let mut v = u;
+    for k in 0..N {
+        let (q, s) = (&c[k], &mut st[k]);
+        let ff = q[0] * v + q[1] * s[0] + q[2] * s[1] - q[4] * s[3];
+        let y = ff - q[3] * s[2];
         *s = [v, s[0], y, s[2]];
         v = y;
     }

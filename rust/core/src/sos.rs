@@ -21,14 +21,61 @@ pub const ROW: usize = 6;
 /// (below 2.2e-308) slows most CPUs by one to two orders of magnitude.
 pub const FLUSH: f64 = 1e-280;
 
-/// Flush a state value to zero when it is tiny (see [`FLUSH`]). Written as a select so that the
-/// compiler emits a compare-and-mask, not a branch.
+/// Flush a state value to zero when it is tiny (see [`FLUSH`]). Used per sample on the
+/// one-sample path and once per chunk of [`CHUNK`] samples on the block path.
 #[inline(always)]
 pub fn flush(v: f64) -> f64 {
     if v.abs() < FLUSH {
         0.0
     } else {
         v
+    }
+}
+
+/// Block loops work in chunks of this many samples and flush tiny states between chunks: from
+/// 1e-280 a state needs a pole radius below ~1e-4 to reach the subnormal range within a chunk.
+pub const CHUNK: usize = 256;
+
+/// While alive, the current thread runs with flush-to-zero and denormals-are-zero (x86-64
+/// MXCSR bits 15 and 6), so that no arithmetic of a block, not even on a decaying *input*, takes
+/// the slow subnormal path; the previous mode is restored on drop. Elsewhere it does nothing and
+/// the per-chunk state flush is what keeps states out of the subnormal range.
+pub struct DenormalGuard {
+    #[cfg(target_arch = "x86_64")]
+    saved: u32,
+}
+
+impl DenormalGuard {
+    #[inline]
+    #[allow(clippy::new_without_default)]
+    pub fn new() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let mut saved: u32 = 0;
+            // SAFETY: stmxcsr/ldmxcsr read and write the SSE control register of this thread
+            // only; the mode is restored in Drop.
+            unsafe {
+                core::arch::asm!("stmxcsr [{}]", in(reg) &mut saved as *mut u32, options(nostack, preserves_flags));
+                let mode = saved | 0x8040;
+                core::arch::asm!("ldmxcsr [{}]", in(reg) &mode as *const u32, options(nostack, preserves_flags, readonly));
+            }
+            DenormalGuard { saved }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            DenormalGuard {}
+        }
+    }
+}
+
+impl Drop for DenormalGuard {
+    #[inline]
+    fn drop(&mut self) {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: restores the mode saved in `new` on the same thread.
+        unsafe {
+            core::arch::asm!("ldmxcsr [{}]", in(reg) &self.saved as *const u32, options(nostack, preserves_flags, readonly));
+        }
     }
 }
 
@@ -169,17 +216,32 @@ impl SosCascade {
     }
 
     pub fn process_block(&mut self, x: &[f64], y: &mut [f64]) {
-        // Specialise the common orders so the section loop is unrolled with states in registers.
-        match self.coeffs.len() {
-            1 => self.block_n::<1>(x, y),
-            2 => self.block_n::<2>(x, y),
-            3 => self.block_n::<3>(x, y),
-            4 => self.block_n::<4>(x, y),
-            _ => {
-                for (xi, yi) in x.iter().zip(y.iter_mut()) {
-                    *yi = self.process(*xi);
-                }
+        let _guard = DenormalGuard::new();
+        for (xc, yc) in x.chunks(CHUNK).zip(y.chunks_mut(CHUNK)) {
+            // Specialise the common orders so the section loop is unrolled, states in registers.
+            match self.coeffs.len() {
+                1 => self.block_n::<1>(xc, yc),
+                2 => self.block_n::<2>(xc, yc),
+                3 => self.block_n::<3>(xc, yc),
+                4 => self.block_n::<4>(xc, yc),
+                5 => self.block_n::<5>(xc, yc),
+                6 => self.block_n::<6>(xc, yc),
+                _ => self.block_any(xc, yc),
             }
+            self.state.zi.iter_mut().flatten().for_each(|v| *v = flush(*v));
+        }
+    }
+
+    fn block_any(&mut self, x: &[f64], y: &mut [f64]) {
+        for (xi, yi) in x.iter().zip(y.iter_mut()) {
+            let mut v = *xi;
+            for (c, z) in self.coeffs.iter().zip(self.state.zi.iter_mut()) {
+                let out = c.b0 * v + z[0];
+                z[0] = c.b1 * v - c.a1 * out + z[1];
+                z[1] = c.b2 * v - c.a2 * out;
+                v = out;
+            }
+            *yi = v;
         }
     }
 
@@ -192,8 +254,8 @@ impl SosCascade {
             let mut v = *xi;
             for k in 0..N {
                 let out = c[k].b0 * v + z[k][0];
-                z[k][0] = flush(c[k].b1 * v - c[k].a1 * out + z[k][1]);
-                z[k][1] = flush(c[k].b2 * v - c[k].a2 * out);
+                z[k][0] = c[k].b1 * v - c[k].a1 * out + z[k][1];
+                z[k][1] = c[k].b2 * v - c[k].a2 * out;
                 v = out;
             }
             *yi = v;
