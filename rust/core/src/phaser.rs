@@ -312,12 +312,18 @@ pub struct VariablePhaser {
     // Scratch, not state: current coefficients and the segment hint (outputs never depend on them).
     cur: Vec<[f64; 5]>,
     hint: usize,
+    // The CPU has FMA: the block kernels use the fused build.
+    fma: bool,
 }
 
 impl VariablePhaser {
     pub fn new(table: VariableTable, estimator: Estimator, structure: Structure) -> Self {
         let n = table.n_sections();
-        VariablePhaser { table, structure, estimator, sections: vec![[0.0; 4]; n], cur: vec![[0.0; 5]; n], hint: 0 }
+        #[cfg(target_arch = "x86_64")]
+        let fma = std::arch::is_x86_feature_detected!("fma") && std::arch::is_x86_feature_detected!("avx2");
+        #[cfg(not(target_arch = "x86_64"))]
+        let fma = false;
+        VariablePhaser { table, structure, estimator, sections: vec![[0.0; 4]; n], cur: vec![[0.0; 5]; n], hint: 0, fma }
     }
 
     pub fn table(&self) -> &VariableTable {
@@ -375,36 +381,18 @@ impl VariablePhaser {
     fn chunk_df1<const N: usize>(&mut self, x: &[f64], amp: &[f64], y: &mut [f64]) {
         let mut st = [[0.0; 4]; N];
         st.copy_from_slice(&self.sections);
-        let t = &self.table;
-        let xs = &t.amplitudes;
-        let (lo, hi) = (xs[0], xs[xs.len() - 1]);
         let mut hint = self.hint;
-        match t.interp {
-            Interp::Linear if xs.len() >= 2 => {
-                for ((xi, ai), yi) in x.iter().zip(amp).zip(y.iter_mut()) {
-                    let a = ai.max(lo).min(hi);
-                    let j = segment(xs, a, hint);
-                    hint = j;
-                    let dx = a - xs[j];
-                    let d: &[[f64; 5]; N] = t.designs[j * N..(j + 1) * N].try_into().unwrap_or_else(|_| unreachable!());
-                    let s: &[[f64; 5]; N] = t.slopes[j * N..(j + 1) * N].try_into().unwrap_or_else(|_| unreachable!());
-                    let mut c = [[0.0; 5]; N];
-                    for k in 0..N {
-                        for m in 0..5 {
-                            c[k][m] = d[k][m] + dx * s[k][m];
-                        }
-                    }
-                    *yi = df1_kernel(&c, &mut st, *xi);
-                }
-            }
-            _ => {
-                let mut c = [[0.0; 5]; N];
-                for ((xi, ai), yi) in x.iter().zip(amp).zip(y.iter_mut()) {
-                    t.eval(*ai, &mut hint, &mut c);
-                    *yi = df1_kernel(&c, &mut st, *xi);
-                }
+        #[cfg(target_arch = "x86_64")]
+        {
+            if self.fma {
+                // SAFETY: the CPU supports FMA (checked at construction).
+                unsafe { chunk_df1_fma::<N>(&self.table, &mut st, &mut hint, x, amp, y) };
+            } else {
+                chunk_df1_generic::<N, Plain>(&self.table, &mut st, &mut hint, x, amp, y);
             }
         }
+        #[cfg(not(target_arch = "x86_64"))]
+        chunk_df1_generic::<N, Plain>(&self.table, &mut st, &mut hint, x, amp, y);
         self.hint = hint;
         self.sections.copy_from_slice(&st);
     }
@@ -466,16 +454,143 @@ fn df1_step(c: &[[f64; 5]], st: &mut [[f64; 4]], u: f64) -> f64 {
 /// [`DenormalGuard`] and flushes per chunk). The feedforward sum does not depend on the last
 /// output, so only `- a1 y1` sits on the sample-to-sample recursion.
 #[inline(always)]
-fn df1_kernel<const N: usize>(c: &[[f64; 5]; N], st: &mut [[f64; 4]; N], u: f64) -> f64 {
+fn df1_kernel<const N: usize, M: Madd>(c: &[[f64; 5]; N], st: &mut [[f64; 4]; N], u: f64) -> f64 {
     let mut v = u;
     for k in 0..N {
         let (q, s) = (&c[k], &mut st[k]);
-        let ff = q[0] * v + q[1] * s[0] + q[2] * s[1] - q[4] * s[3];
-        let y = ff - q[3] * s[2];
+        let ff = M::madd(q[0], v, M::madd(q[1], s[0], M::madd(q[2], s[1], -q[4] * s[3])));
+        let y = M::madd(-q[3], s[2], ff);
         *s = [v, s[0], y, s[2]];
         v = y;
     }
     v
+}
+
+/// Multiply-add, fused (one rounding, one instruction) where the CPU has FMA, plain otherwise.
+/// The block kernels are compiled for both and chosen at run time (see [`VariablePhaser`]).
+trait Madd {
+    fn madd(a: f64, b: f64, c: f64) -> f64;
+}
+
+struct Plain;
+impl Madd for Plain {
+    #[inline(always)]
+    fn madd(a: f64, b: f64, c: f64) -> f64 {
+        a * b + c
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+struct Fused;
+#[cfg(target_arch = "x86_64")]
+impl Madd for Fused {
+    #[inline(always)]
+    fn madd(a: f64, b: f64, c: f64) -> f64 {
+        a.mul_add(b, c)
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "fma,avx2")]
+unsafe fn chunk_df1_fma<const N: usize>(
+    t: &VariableTable,
+    st: &mut [[f64; 4]; N],
+    hint: &mut usize,
+    x: &[f64],
+    amp: &[f64],
+    y: &mut [f64],
+) {
+    chunk_df1_generic::<N, Fused>(t, st, hint, x, amp, y)
+}
+
+/// Coefficients at each sample's amplitude, then one direct-form-I step, for a chunk.
+#[inline(always)]
+fn chunk_df1_generic<const N: usize, M: Madd>(
+    t: &VariableTable,
+    st: &mut [[f64; 4]; N],
+    hint: &mut usize,
+    x: &[f64],
+    amp: &[f64],
+    y: &mut [f64],
+) {
+    let xs = &t.amplitudes[..];
+    let (lo, hi) = (xs[0], xs[xs.len() - 1]);
+    let arr = |v: &[[f64; 5]], j: usize| -> [[f64; 5]; N] {
+        let mut c = [[0.0; 5]; N];
+        c.copy_from_slice(&v[j * N..(j + 1) * N]);
+        c
+    };
+    match t.interp {
+        Interp::Linear if xs.len() == 2 => {
+            // The common two-design case: one segment, no search.
+            let (d, s) = (arr(&t.designs, 0), arr(&t.slopes, 0));
+            for ((xi, ai), yi) in x.iter().zip(amp).zip(y.iter_mut()) {
+                let dx = ai.max(lo).min(hi) - lo;
+                let mut c = [[0.0; 5]; N];
+                for k in 0..N {
+                    for m in 0..5 {
+                        c[k][m] = M::madd(dx, s[k][m], d[k][m]);
+                    }
+                }
+                *yi = df1_kernel::<N, M>(&c, st, *xi);
+            }
+        }
+        Interp::Linear if xs.len() > 2 => {
+            for ((xi, ai), yi) in x.iter().zip(amp).zip(y.iter_mut()) {
+                let a = ai.max(lo).min(hi);
+                let j = segment(xs, a, *hint);
+                *hint = j;
+                let dx = a - xs[j];
+                let (d, s) = (arr(&t.designs, j), arr(&t.slopes, j));
+                let mut c = [[0.0; 5]; N];
+                for k in 0..N {
+                    for m in 0..5 {
+                        c[k][m] = M::madd(dx, s[k][m], d[k][m]);
+                    }
+                }
+                *yi = df1_kernel::<N, M>(&c, st, *xi);
+            }
+        }
+        Interp::Step if xs.len() >= 2 => {
+            let last = xs.len() - 1;
+            for ((xi, ai), yi) in x.iter().zip(amp).zip(y.iter_mut()) {
+                let a = ai.max(lo).min(hi);
+                let mut j = segment(xs, a, *hint);
+                *hint = j;
+                if a >= hi {
+                    j = last;
+                }
+                let c = arr(&t.designs, j);
+                *yi = df1_kernel::<N, M>(&c, st, *xi);
+            }
+        }
+        Interp::Poly { .. } if t.poly_len == 3 => {
+            let mut p = [[[0.0; 3]; 5]; N];
+            for k in 0..N {
+                for m in 0..5 {
+                    p[k][m].copy_from_slice(&t.poly[(k * 5 + m) * 3..(k * 5 + m + 1) * 3]);
+                }
+            }
+            let (c0, sc) = (t.center, 1.0 / t.scale);
+            for ((xi, ai), yi) in x.iter().zip(amp).zip(y.iter_mut()) {
+                let tt = (ai.max(lo).min(hi) - c0) * sc;
+                let mut c = [[0.0; 5]; N];
+                for k in 0..N {
+                    for m in 0..5 {
+                        c[k][m] = M::madd(M::madd(p[k][m][0], tt, p[k][m][1]), tt, p[k][m][2]);
+                    }
+                }
+                *yi = df1_kernel::<N, M>(&c, st, *xi);
+            }
+        }
+        _ => {
+            let mut c = [[0.0; 5]; N];
+            for ((xi, ai), yi) in x.iter().zip(amp).zip(y.iter_mut()) {
+                t.eval(*ai, hint, &mut c);
+                *yi = df1_kernel::<N, M>(&c, st, *xi);
+            }
+        }
+    }
 }
 
 /// One sample through a transposed-direct-form-II cascade (states in s[0], s[1]).
