@@ -1,0 +1,215 @@
+"""SosFilter: equals scipy.signal.sosfilt, and the streaming contract."""
+
+from __future__ import annotations
+
+import pickle
+import threading
+import time
+
+import numpy as np
+import pytest
+import scipy.signal as ss
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from phaserkit.filters import SosFilter
+from test_filters_oracles import lead_sos, normalise, phase_gain, random_stable_sos
+
+
+def rel_err(y, ref):
+    return float(np.max(np.abs(y - ref)) / np.max(np.abs(ref)))
+
+
+@pytest.mark.parametrize("seed", range(5))
+@pytest.mark.parametrize("n_sections", [1, 2, 4, 7])
+def test_equals_scipy_sosfilt(seed, n_sections):
+    rng = np.random.default_rng(seed)
+    sos = random_stable_sos(rng, n_sections)
+    u = rng.normal(size=5000)
+    assert rel_err(SosFilter(sos).process(u), ss.sosfilt(sos, u)) <= 1e-12
+
+
+def test_normalises_by_a0():
+    rng = np.random.default_rng(3)
+    sos = random_stable_sos(rng, 3)
+    scaled = sos * np.array([2.0, -0.5, 4.0])[:, None]  # a0 = 2, -0.5, 4
+    u = rng.normal(size=1000)
+    f = SosFilter(scaled)
+    assert rel_err(f.process(u), ss.sosfilt(normalise(scaled), u)) <= 1e-12
+    assert np.allclose(f.sos[:, 3], 1.0)
+
+
+def test_butterworth_designs():
+    u = np.random.default_rng(0).normal(size=20000)
+    for order, wn in [(4, 0.1), (8, 0.02), (6, [0.05, 0.2])]:
+        sos = ss.butter(order, wn, btype="band" if isinstance(wn, list) else "low", output="sos")
+        assert rel_err(SosFilter(sos).process(u), ss.sosfilt(sos, u)) <= 1e-12
+
+
+def test_state_is_scipys_zf_and_zi():
+    rng = np.random.default_rng(5)
+    sos = random_stable_sos(rng, 3)
+    u = rng.normal(size=400)
+    f = SosFilter(sos)
+    f.process(u[:250])
+    _, zf = ss.sosfilt(sos, u[:250], zi=np.zeros((3, 2)))
+    assert np.allclose(f.state(), zf, rtol=1e-12, atol=1e-14)
+    zi = ss.sosfilt_zi(sos) * 0.7
+    g = SosFilter(sos)
+    g.set_state(zi)
+    y_ref, _ = ss.sosfilt(sos, u, zi=zi)
+    assert rel_err(g.process(u), y_ref) <= 1e-12
+
+
+@settings(max_examples=30, deadline=None)
+@given(cuts=st.lists(st.integers(0, 300), max_size=6), seed=st.integers(0, 1000))
+def test_chunking_invariance(cuts, seed):
+    rng = np.random.default_rng(seed)
+    sos = random_stable_sos(rng, 2)
+    u = rng.normal(size=300)
+    whole = SosFilter(sos).process(u)
+    f = SosFilter(sos)
+    edges = [0, *sorted(cuts), 300]
+    parts = [f.process(u[a:b]) for a, b in zip(edges[:-1], edges[1:])]
+    assert np.array_equal(np.concatenate(parts), whole)
+
+
+def test_one_sample_path_matches_blocks():
+    rng = np.random.default_rng(8)
+    sos = random_stable_sos(rng, 3)
+    u = rng.normal(size=200)
+    f = SosFilter(sos)
+    y = np.array([f.process_sample(v) for v in u])
+    assert rel_err(y, ss.sosfilt(sos, u)) <= 1e-12
+
+
+def test_state_round_trip_reset_and_copies():
+    rng = np.random.default_rng(9)
+    sos = random_stable_sos(rng, 2)
+    u = rng.normal(size=500)
+    f = SosFilter(sos)
+    f.process(u[:200])
+    s = f.state()
+    s_copy = s.copy()
+    tail = f.process(u[200:])
+    assert np.array_equal(s, s_copy), "state() must be a copy"
+    g = SosFilter(sos)
+    g.set_state(s)
+    assert np.array_equal(g.process(u[200:]), tail)
+    f.reset()
+    assert np.array_equal(f.state(), np.zeros((2, 2)))
+    assert np.array_equal(f.process(u), SosFilter(sos).process(u))
+
+
+def test_pickle_keeps_coefficients_and_state():
+    rng = np.random.default_rng(10)
+    sos = random_stable_sos(rng, 2)
+    u = rng.normal(size=300)
+    f = SosFilter(sos)
+    f.process(u[:100])
+    g = pickle.loads(pickle.dumps(f))
+    assert np.array_equal(g.process(u[100:]), f.process(u[100:]))
+
+
+def test_out_buffer():
+    rng = np.random.default_rng(11)
+    sos = random_stable_sos(rng, 2)
+    u = rng.normal(size=100)
+    out = np.full(100, np.nan)
+    r = SosFilter(sos).process(u, out=out)
+    assert r is out
+    assert np.array_equal(out, SosFilter(sos).process(u))
+    with pytest.raises(ValueError, match="out"):
+        SosFilter(sos).process(u, out=np.empty(99))
+    with pytest.raises(ValueError, match="out"):
+        SosFilter(sos).process(u, out=np.empty(100, dtype=np.float32))
+    with pytest.raises(TypeError, match="out"):
+        SosFilter(sos).process(u, out=[0.0] * 100)
+
+
+def test_empty_and_list_input():
+    f = SosFilter([[1.0, 0.5, 0.0, 1.0, -0.5, 0.0]])
+    assert f.process([]).shape == (0,)
+    assert np.allclose(f.process([1.0, 0.0]), ss.sosfilt([[1.0, 0.5, 0.0, 1.0, -0.5, 0.0]], [1.0, 0.0]))
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite_input_names_index_and_keeps_state(bad):
+    rng = np.random.default_rng(12)
+    sos = random_stable_sos(rng, 2)
+    f = SosFilter(sos)
+    f.process(rng.normal(size=50))
+    before = f.state()
+    u = rng.normal(size=20)
+    u[13] = bad
+    with pytest.raises(ValueError, match=r"x\[13\]"):
+        f.process(u)
+    assert np.array_equal(f.state(), before)
+    with pytest.raises(ValueError, match=r"x\[0\]"):
+        f.process_sample(bad)
+    assert np.array_equal(f.state(), before)
+
+
+def test_bad_coefficients():
+    with pytest.raises(ValueError, match=r"sos\[1\].*a0"):
+        SosFilter([[1, 0, 0, 1, 0, 0], [1, 0, 0, 0, 0.5, 0]])
+    with pytest.raises(ValueError, match="sos"):
+        SosFilter([[1, 0, 0, 1, 0]])
+    with pytest.raises(ValueError, match="sos"):
+        SosFilter([[1, 0, np.nan, 1, 0, 0]])
+    with pytest.raises(ValueError, match="sos"):
+        SosFilter(np.zeros((0, 6)))
+    f = SosFilter([[1, 0, 0, 1, 0, 0]])
+    with pytest.raises(ValueError, match="state"):
+        f.set_state(np.zeros((2, 2)))
+    with pytest.raises(ValueError, match="state"):
+        f.set_state([[np.nan, 0.0]])
+
+
+def test_sign_lead_filter_leads():
+    fs, f0 = 200.0, 1.0
+    sos = lead_sos(40.0, f0, fs)
+    _, h = ss.sosfreqz(sos, worN=[f0], fs=fs)
+    expected = np.degrees(np.angle(h[0]))
+    n = np.arange(4000)
+    w = 2 * np.pi * f0 / fs
+    y = SosFilter(sos).process(np.sin(w * n))
+    ph, g = phase_gain(y, w, 2000, 4000)
+    assert ph > 30.0, "a lead network must lead"
+    assert abs(ph - expected) < 1e-6 and abs(g - 1.0) < 1e-6
+
+
+def test_decaying_input_reaches_exact_zero():
+    # Poles near z = 1: without flushing, the states would spend a long time as subnormals.
+    sos = ss.butter(2, 0.001, output="sos")
+    u = np.zeros(400_000)
+    u[:100] = 1.0
+    f = SosFilter(sos)
+    y = f.process(u)
+    assert np.all(f.state() == 0.0)
+    tiny = y[(y != 0.0)]
+    assert np.all(np.abs(tiny) >= np.finfo(float).tiny), "no subnormal outputs"
+
+
+def test_gil_released_during_process():
+    sos = ss.butter(8, 0.1, output="sos")
+    u = np.random.default_rng(0).normal(size=4_000_000)
+    f = SosFilter(sos)
+    window = {}
+
+    def work():
+        t0 = time.perf_counter()
+        f.process(u)
+        window["t"] = (t0, time.perf_counter())
+
+    stamps = []
+    th = threading.Thread(target=work)
+    th.start()
+    while th.is_alive():
+        stamps.append(time.perf_counter())
+    th.join()
+    t0, t1 = window["t"]
+    margin = 0.1 * (t1 - t0)
+    inside = sum(1 for s in stamps if t0 + margin < s < t1 - margin)
+    # With the GIL held for the whole call, the main thread could not run inside the window.
+    assert inside > 100, f"main thread ran {inside} times during a {t1 - t0:.3f} s call"
