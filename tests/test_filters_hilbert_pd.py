@@ -1,0 +1,257 @@
+"""HilbertPhaser (Section VI-A) and PDPhaser (eqs. 13-15): taps, sign, angle, contract, errors."""
+
+from __future__ import annotations
+
+import pickle
+
+import numpy as np
+import pytest
+import scipy.signal as ss
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from phaserkit.filters import HilbertPhaser, PDPhaser
+from test_filters_oracles import phase_gain
+
+# Hilbert ----------------------------------------------------------------------------------
+
+
+def hilbert_oracle_taps(L, window):
+    """Minus the windowed ideal taps of eq. (12), 2/(pi k) for odd k, centred on D."""
+    D = (L - 1) // 2
+    g = np.zeros(L)
+    for i in range(L):
+        k = i - D
+        if k % 2:
+            g[i] = -window[i] * 2.0 / (np.pi * k)
+    return g
+
+
+@pytest.mark.parametrize(
+    "window, w",
+    [
+        ("hamming", lambda L: np.hamming(L)),
+        ("boxcar", lambda L: np.ones(L)),
+        ("hann", lambda L: ss.get_window("hann", L + 2, fftbins=False)[1:-1]),
+        ("blackman", lambda L: ss.get_window("blackman", L + 2, fftbins=False)[1:-1]),
+        (("kaiser", 6.0), lambda L: ss.get_window(("kaiser", 6.0), L, fftbins=False)),
+    ],
+)
+def test_taps_are_the_windowed_ideal_taps(window, w):
+    L = 31
+    h = HilbertPhaser(20.0, L, window=window)
+    assert np.allclose(h.taps, hilbert_oracle_taps(L, w(L)), rtol=1e-12, atol=1e-15)
+    assert h.delay == 15
+
+
+def test_output_is_the_documented_sum():
+    rng = np.random.default_rng(0)
+    L, phi = 21, 35.0
+    u = rng.normal(size=500)
+    h = HilbertPhaser(phi, L)
+    g = hilbert_oracle_taps(L, np.hamming(L))
+    D = (L - 1) // 2
+    up = np.concatenate([np.zeros(L), u])
+    ref = np.array([
+        np.cos(np.radians(phi)) * up[L + n - D] + np.sin(np.radians(phi)) * sum(g[k] * up[L + n - k] for k in range(L))
+        for n in range(len(u))
+    ])
+    assert np.allclose(h.process(u), ref, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("phi", [-60.0, -15.0, 10.0, 45.0, 80.0])
+@pytest.mark.parametrize("window", ["hamming", "blackman"])
+def test_sign_output_leads_the_delayed_input_by_phi(phi, window):
+    L, period = 101, 16.0
+    w = 2 * np.pi / period
+    h = HilbertPhaser(phi, L, window=window)
+    n = np.arange(3200)
+    y = h.process(np.sin(w * n))
+    ph, g = phase_gain(y, w, 400, 3200, delay=h.delay)
+    assert np.sign(ph) == np.sign(phi)
+    assert abs(ph - phi) < 0.2 and abs(g - 1.0) < 0.01
+
+
+def test_eq9_sign_is_a_lag():
+    # y = cos(phi) u + sin(phi) H[u] with the Hilbert transformer (H{cos} = sin) lags by phi:
+    # our taps are -H, so the paper's form is our phaser with -phi.
+    L, w, phi = 101, 2 * np.pi / 16.0, 30.0
+    n = np.arange(3200)
+    u = np.sin(w * n)
+    h_taps = -HilbertPhaser(phi, L).taps  # the Hilbert transformer itself
+    hu = np.convolve(u, h_taps)[: len(u)]
+    D = (L - 1) // 2
+    ud = np.concatenate([np.zeros(D), u[:-D]])
+    paper = np.cos(np.radians(phi)) * ud + np.sin(np.radians(phi)) * hu
+    ph, _ = phase_gain(paper, w, 400, 3200, delay=D)
+    assert abs(ph + phi) < 0.2
+
+
+def test_amplitude_dependent_phi_held_equals_fixed():
+    L = 41
+    amps, phis = [0.5, 1.0, 2.0], [10.0, 30.0, 50.0]
+    u = np.random.default_rng(1).normal(size=800)
+    for a, phi in ((0.5, 10.0), (0.75, 20.0), (1.5, 40.0), (9.0, 50.0), (0.1, 10.0)):
+        h = HilbertPhaser(phis, L, amplitudes=amps, estimator="reversal", hysteresis=1e9, initial_amplitude=a)
+        assert np.allclose(h.process(u), HilbertPhaser(phi, L).process(u), rtol=0, atol=1e-12)
+    law = HilbertPhaser(lambda a: 10.0 + 20.0 * a, L, amplitudes=[0.0, 2.0], hysteresis=1e9, initial_amplitude=1.0)
+    assert np.allclose(law.process(u), HilbertPhaser(30.0, L).process(u), rtol=0, atol=1e-12)
+
+
+def test_amplitude_dependent_phi_follows_the_input():
+    L, period = 61, 20.0
+    w = 2 * np.pi / period
+    n = np.arange(4000)
+    h = HilbertPhaser([10.0, 40.0], L, amplitudes=[0.5, 2.0], estimator="reversal")
+    y = h.process(1.25 * np.sin(w * n))
+    ph, _ = phase_gain(y, w, 1000, 4000, delay=h.delay)
+    assert abs(h.amplitude - 1.25) < 0.01
+    assert abs(ph - 25.0) < 0.5
+
+
+# PD ---------------------------------------------------------------------------------------
+
+
+def pd_oracle(u, phi_deg, f0, fs, fr, exact=True):
+    wr = 2 * np.pi * fr
+    b, a = ss.bilinear([wr, 0.0], [1.0, wr], fs)  # D(s) = wr s / (s + wr)
+    d = ss.lfilter(b, a, u)
+    _, h = ss.freqz(b, a, worN=[f0], fs=fs)
+    phi = np.radians(phi_deg)
+    if exact:
+        beta = np.sin(phi) / h[0].imag
+        alpha = np.cos(phi) - beta * h[0].real
+    else:
+        alpha, beta = np.cos(phi), np.sin(phi) / (2 * np.pi * f0)
+    return alpha * u + beta * d
+
+
+@pytest.mark.parametrize("exact", [True, False])
+def test_pd_equals_its_definition(exact):
+    u = np.random.default_rng(2).normal(size=1000)
+    p = PDPhaser(25.0, 2.0, 500.0, rolloff_hz=30.0, exact=exact)
+    assert np.allclose(p.process(u), pd_oracle(u, 25.0, 2.0, 500.0, 30.0, exact), rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize("phi", [-45.0, -5.0, 5.0, 30.0, 70.0])
+def test_pd_sign_and_exact_angle_at_f0(phi):
+    fs, f0 = 1000.0, 3.0
+    w = 2 * np.pi * f0 / fs
+    n = np.arange(6000)
+    p = PDPhaser(phi, f0, fs)
+    y = p.process(np.sin(w * n))
+    ph, g = phase_gain(y, w, 2000, 6000)
+    assert np.sign(ph) == np.sign(phi)
+    assert abs(ph - phi) < 1e-6 and abs(g - 1.0) < 1e-6
+
+
+def test_pd_paper_weights_are_close_but_not_exact():
+    fs, f0 = 1000.0, 3.0
+    p = PDPhaser(30.0, f0, fs, exact=False)
+    alpha, beta = p.weights(30.0)
+    assert alpha == pytest.approx(np.cos(np.radians(30.0)))
+    assert beta == pytest.approx(np.sin(np.radians(30.0)) / (2 * np.pi * f0))
+    w = 2 * np.pi * f0 / fs
+    n = np.arange(6000)
+    ph, _ = phase_gain(p.process(np.sin(w * n)), w, 2000, 6000)
+    assert 20.0 < ph < 30.0  # the roll-off at 10 f0 costs a few degrees
+
+
+def test_pd_amplitude_dependent_phi():
+    fs, f0 = 1000.0, 3.0
+    w = 2 * np.pi * f0 / fs
+    n = np.arange(6000)
+    p = PDPhaser([5.0, 45.0], f0, fs, amplitudes=[0.2, 1.0], estimator="peak", release_s=100.0)
+    y = p.process(0.6 * np.sin(w * n))
+    ph, g = phase_gain(y, w, 3000, 6000)
+    assert abs(p.amplitude - 0.6) < 0.01
+    assert abs(ph - 25.0) < 0.6 and abs(g - 0.6) < 1e-3
+
+
+# Contract and errors, both ----------------------------------------------------------------
+
+
+def makers():
+    return [
+        lambda: HilbertPhaser(30.0, 31),
+        lambda: HilbertPhaser([5.0, 40.0], 31, amplitudes=[0.2, 1.0], estimator="peak", fs=100.0, release_s=0.5),
+        lambda: PDPhaser(20.0, 1.0, 100.0),
+        lambda: PDPhaser([5.0, 40.0], 1.0, 100.0, amplitudes=[0.2, 1.0], estimator="reversal"),
+    ]
+
+
+@settings(max_examples=20, deadline=None)
+@given(which=st.integers(0, 3), cuts=st.lists(st.integers(0, 400), max_size=5), seed=st.integers(0, 50))
+def test_chunking_invariance(which, cuts, seed):
+    make = makers()[which]
+    u = np.sin(np.arange(400) * 0.1) + 0.2 * np.random.default_rng(seed).normal(size=400)
+    whole = make().process(u)
+    f = make()
+    edges = [0, *sorted(cuts), 400]
+    parts = np.concatenate([f.process(u[a:b]) for a, b in zip(edges[:-1], edges[1:])])
+    assert np.array_equal(parts, whole)
+
+
+@pytest.mark.parametrize("which", range(4))
+def test_state_round_trip_pickle_reset_sample(which):
+    make = makers()[which]
+    u = np.sin(np.arange(300) * 0.1)
+    f = make()
+    f.process(u[:111])
+    s = f.state()
+    tail = f.process(u[111:])
+    g = make()
+    g.set_state(s)
+    assert np.array_equal(g.process(u[111:]), tail)
+    h = make()
+    h.process(u[:111])
+    assert np.array_equal(pickle.loads(pickle.dumps(h)).process(u[111:]), tail)
+    f.reset()
+    assert np.array_equal(f.process(u), make().process(u))
+    one = make()
+    assert np.allclose([one.process_sample(x) for x in u], make().process(u), rtol=0, atol=1e-12)
+    out = np.empty(300)
+    assert make().process(u, out=out) is out
+
+
+@pytest.mark.parametrize("which", range(4))
+def test_non_finite_input_keeps_state(which):
+    f = makers()[which]()
+    f.process(np.sin(np.arange(50) * 0.1))
+    before = f.state()
+    u = np.zeros(9)
+    u[4] = np.inf
+    with pytest.raises(ValueError, match=r"x\[4\]"):
+        f.process(u)
+    assert np.array_equal(f.state(), before)
+
+
+def test_errors_name_the_argument():
+    for bad in (90.0, -90.0, 120.0, np.nan):
+        with pytest.raises(ValueError, match="phi_deg"):
+            HilbertPhaser(bad, 31)
+        with pytest.raises(ValueError, match="phi_deg"):
+            PDPhaser(bad, 1.0, 100.0)
+    with pytest.raises(ValueError, match=r"phi_deg\[1\]"):
+        HilbertPhaser([10.0, 95.0], 31, amplitudes=[0.1, 1.0])
+    with pytest.raises(ValueError, match="phi_deg"):
+        HilbertPhaser([10.0, 20.0], 31)  # an array needs amplitudes
+    with pytest.raises(ValueError, match="phi_deg"):
+        PDPhaser([10.0, 20.0, 30.0], 1.0, 100.0, amplitudes=[0.1, 1.0])
+    with pytest.raises(ValueError, match="amplitudes"):
+        HilbertPhaser([10.0, 20.0], 31, amplitudes=[1.0, 0.5])
+    for L in (30, 1, 2):
+        with pytest.raises(ValueError, match="numtaps"):
+            HilbertPhaser(10.0, L)
+    with pytest.raises(ValueError, match="window"):
+        HilbertPhaser(10.0, 31, window="triangle-ish")
+    with pytest.raises(ValueError, match="window"):
+        HilbertPhaser(10.0, 31, window=np.ones(30))
+    with pytest.raises(ValueError, match="f0_hz"):
+        PDPhaser(10.0, 60.0, 100.0)
+    with pytest.raises(ValueError, match="fs"):
+        PDPhaser(10.0, 1.0, -100.0)
+    with pytest.raises(ValueError, match="rolloff_hz"):
+        PDPhaser(10.0, 1.0, 100.0, rolloff_hz=0.0)
+    with pytest.raises(ValueError, match="estimator"):
+        PDPhaser([10.0, 20.0], 1.0, 100.0, amplitudes=[0.1, 1.0], estimator="magic")
