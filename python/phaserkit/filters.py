@@ -144,8 +144,8 @@ class SosFilter(_Streaming):
     def __init__(self, sos: Any) -> None:
         self._build(sos=sos)
 
-    def _build(self, sos: Any) -> None:
-        a = as_2d(sos, "sos", cols=6, finite=True)
+    def _build(self, **kw: Any) -> None:
+        a = as_2d(kw["sos"], "sos", cols=6, finite=True)
         if a.shape[0] == 0:
             raise ValueError("sos: expected shape (n, 6) with n >= 1, got (0, 6)")
         self._native = _native.SosFilter(np.ascontiguousarray(a.ravel()))
