@@ -1,0 +1,1037 @@
+"""Identification from measured data: first harmonic, Bode per amplitude, phase lag phi(A).
+
+Steps 1 and 2 of the paper's design procedure (Cruz-Hernandez & Hayward 2001, Sec. VIII): measure
+the Bode plot of the transducer at several input amplitudes and read the phase lag in the
+quasi-static range, where a rate-independent hysteresis shifts the whole low-frequency phase plot
+by a constant angle.
+
+Estimators of the first harmonic (`first_harmonic`):
+
+``method="lsq"`` (default)
+    Least squares of u and y on cos/sin at f0 and its first K harmonics plus a Legendre
+    polynomial trend. Unbiased on records that are not a whole number of cycles (the regressors
+    need not be orthogonal), on drift (the trend) and on harmonics (modelled, so the trend cannot
+    absorb them: hysteresis loops of real materials carry 10-30 % of harmonics, and a trend
+    fitted without them leaks harmonic power into the fundamental when the record is not whole
+    cycles). Standard deviations from the residual covariance (white-noise assumption). With
+    white noise this reaches the Cramer-Rao bound: for a sine of amplitude A in noise of
+    standard deviation sigma over N samples, std(phase) = sigma / A * sqrt(2 / N).
+``method="dft"``
+    The plain Fourier coefficient over the largest whole number of cycles in the record (rounded
+    to samples). Exact on periodic, drift-free records of whole cycles; biased by drift and by a
+    non-integer number of samples per cycle. Kept as a baseline.
+``method="bandpass_xcorr"``
+    The paper's estimator: a narrow Butterworth band-pass around f0 applied forwards and
+    backwards to both signals, then the lag of the peak of their cross-correlation (refined by a
+    parabola through the three samples around it) gives the phase, the ratio of RMS values the
+    gain. Its biases (measured in docs/identify.md): the filter's edge transients on short
+    records, sub-sample interpolation of the peak, harmonics and drift that leak through the
+    filter skirt, and amplitude-dependent delay when the band-pass is not exactly centred.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import sys
+from dataclasses import dataclass, field
+from typing import Any, Callable, Iterable, Optional, Sequence, Union
+
+import numpy as np
+
+from ._validate import as_1d
+
+__all__ = [
+    "FirstHarmonic",
+    "FrequencyResponse",
+    "BodeSet",
+    "PhaseLag",
+    "first_harmonic",
+    "bode",
+    "bode_set",
+    "quasistatic_phase",
+]
+
+_METHODS = ("lsq", "dft", "bandpass_xcorr")
+
+
+# ---------------------------------------------------------------------------- results
+
+
+@dataclass(frozen=True)
+class FirstHarmonic:
+    """First-harmonic estimate of y relative to u at one frequency.
+
+    Attributes
+    ----------
+    f_hz : float
+        The analysed frequency.
+    response : complex
+        Y1 / U1, ratio of the first-harmonic phasors.
+    gain : float
+        ``abs(response)``.
+    phase : float
+        ``angle(response)`` in radians, in (-pi, pi]; negative when y lags u.
+    gain_std, phase_std : float
+        Standard deviations (phase in radians); nan when the method gives none.
+    u_amplitude, y_amplitude : float
+        Amplitudes of the first harmonics of u and y.
+    u_phasor, y_phasor : complex
+        First-harmonic phasors, ``x(t) ~ Re(X e^{j 2 pi f t})`` with t = 0 at the first sample.
+    cycles : float
+        Number of cycles of f0 in the record (n * f0 / fs).
+    harmonics : int
+        Harmonics modelled (lsq), else 0.
+    residual_rms : float
+        RMS of the output residual after the fit (lsq), else nan.
+    method : str
+    """
+
+    f_hz: float
+    response: complex
+    gain_std: float
+    phase_std: float
+    u_amplitude: float
+    y_amplitude: float
+    u_phasor: complex
+    y_phasor: complex
+    cycles: float
+    harmonics: int
+    residual_rms: float
+    method: str
+
+    @property
+    def gain(self) -> float:
+        """Magnitude of the response (units of y per unit of u)."""
+        return float(abs(self.response))
+
+    @property
+    def phase(self) -> float:
+        """Phase of y relative to u in radians (a lag is negative)."""
+        return float(np.angle(self.response))
+
+    @property
+    def phase_deg(self) -> float:
+        """Phase in degrees."""
+        return math.degrees(self.phase)
+
+    @property
+    def phase_std_deg(self) -> float:
+        """Phase standard deviation in degrees."""
+        return math.degrees(self.phase_std)
+
+
+@dataclass(frozen=True)
+class FrequencyResponse:
+    """An empirical frequency response (one input amplitude).
+
+    Attributes
+    ----------
+    f_hz : ndarray
+        Frequencies in Hz.
+    response : ndarray of complex
+        Output over input at each frequency.
+    gain_std, phase_std : ndarray
+        Standard deviations of gain and phase (rad); nan where not available.
+    coherence : ndarray or None
+        Magnitude-squared coherence (H1 estimates only).
+    amplitude : ndarray
+        Input amplitude (half of peak-to-peak) at each point: nominal for generated excitations,
+        measured otherwise.
+    u_amplitude : ndarray
+        Measured first-harmonic amplitude of the input at each point.
+    method : str
+    """
+
+    f_hz: np.ndarray
+    response: np.ndarray
+    gain_std: np.ndarray
+    phase_std: np.ndarray
+    amplitude: np.ndarray
+    u_amplitude: np.ndarray
+    coherence: Optional[np.ndarray] = None
+    method: str = "lsq"
+
+    def __len__(self) -> int:
+        return int(self.f_hz.shape[0])
+
+    @property
+    def magnitude(self) -> np.ndarray:
+        """``abs(response)``."""
+        return np.abs(self.response)
+
+    @property
+    def phase(self) -> np.ndarray:
+        """Phase in radians, in (-pi, pi] (negative for a lag)."""
+        return np.angle(self.response)
+
+    @property
+    def phase_deg(self) -> np.ndarray:
+        """Phase in degrees (for plots and reports)."""
+        return np.degrees(self.phase)
+
+    @property
+    def magnitude_db(self) -> np.ndarray:
+        """20 log10 of the magnitude."""
+        with np.errstate(divide="ignore"):
+            return 20.0 * np.log10(self.magnitude)
+
+
+@dataclass(frozen=True)
+class BodeSet:
+    """Empirical frequency responses at several input amplitudes.
+
+    Attributes
+    ----------
+    amplitudes : ndarray
+        One amplitude (half of peak-to-peak) per response, as given or measured.
+    responses : tuple of FrequencyResponse
+    source : str
+        What was measured (plant name, files), for reports.
+    """
+
+    amplitudes: np.ndarray
+    responses: tuple
+    source: str = ""
+
+    def __len__(self) -> int:
+        return len(self.responses)
+
+    def __getitem__(self, i: int) -> FrequencyResponse:
+        return self.responses[i]
+
+    def __iter__(self):
+        return iter(self.responses)
+
+
+@dataclass(frozen=True)
+class PhaseLag:
+    """Quasi-static phase lag per amplitude: the input of ``design.lead_phaser``/``variable_phaser``.
+
+    Attributes
+    ----------
+    amplitudes : ndarray
+        Input amplitudes (half of peak-to-peak), increasing.
+    phi : ndarray
+        Phase lag in radians, positive when the output lags the input: the lead a phaser must
+        provide. ``phase == -phi`` is the measured phase of the plant.
+    phi_std : ndarray
+        Standard deviation of `phi` (rad).
+    gain : ndarray
+        Mean gain over the flat range.
+    f_lo_hz, f_hi_hz : ndarray
+        Frequency range over which the phase is flat (within `tol_deg`) at each amplitude.
+    n_points : ndarray of int
+        Number of frequencies in that range.
+    tol_deg : float
+        Flatness tolerance used.
+
+    Examples
+    --------
+    >>> lag = identify.quasistatic_phase(bs)                                  # doctest: +SKIP
+    >>> design.variable_phaser(lag.amplitudes, lag.phi_deg, band_hz=(lag.f_lo_hz.max(), lag.f_hi_hz.min()))  # doctest: +SKIP
+    """
+
+    amplitudes: np.ndarray
+    phi: np.ndarray
+    phi_std: np.ndarray
+    gain: np.ndarray
+    f_lo_hz: np.ndarray
+    f_hi_hz: np.ndarray
+    n_points: np.ndarray
+    tol_deg: float
+
+    def __len__(self) -> int:
+        return int(self.amplitudes.shape[0])
+
+    @property
+    def phi_deg(self) -> np.ndarray:
+        """Lag in degrees (positive for a lag)."""
+        return np.degrees(self.phi)
+
+    @property
+    def phi_std_deg(self) -> np.ndarray:
+        """Standard deviation of the lag in degrees."""
+        return np.degrees(self.phi_std)
+
+    @property
+    def phase(self) -> np.ndarray:
+        """Measured phase of the plant in radians (negative for a lag), ``-phi``."""
+        return -self.phi
+
+    @property
+    def band_hz(self) -> tuple:
+        """The frequency range flat at every amplitude, ``(max f_lo, min f_hi)``; may be empty."""
+        return (float(np.max(self.f_lo_hz)), float(np.min(self.f_hi_hz)))
+
+
+# ---------------------------------------------------------------------------- validation
+
+
+def _pos(x: Any, name: str) -> float:
+    if isinstance(x, bool) or not isinstance(x, numbers.Real):
+        raise TypeError(f"{name}: expected a real number, got {type(x).__name__}")
+    v = float(x)
+    if not math.isfinite(v) or v <= 0:
+        raise ValueError(f"{name}: must be > 0 and finite, got {v!r}")
+    return v
+
+
+def _int(x: Any, name: str, minimum: int) -> int:
+    if isinstance(x, bool) or not isinstance(x, numbers.Integral):
+        raise TypeError(f"{name}: expected an integer, got {type(x).__name__}")
+    v = int(x)
+    if v < minimum:
+        raise ValueError(f"{name}: must be >= {minimum}, got {v}")
+    return v
+
+
+def _pair(u: Any, y: Any, min_len: int = 4) -> tuple:
+    uu = as_1d(u, "u", min_len=min_len)
+    yy = as_1d(y, "y", min_len=min_len)
+    if uu.shape != yy.shape:
+        raise ValueError(f"u and y: expected the same length, got {uu.shape[0]} and {yy.shape[0]}")
+    return uu, yy
+
+
+# ---------------------------------------------------------------------------- first harmonic
+
+
+def first_harmonic(
+    u: Any,
+    y: Any,
+    fs: float,
+    f0: float,
+    *,
+    method: str = "lsq",
+    harmonics: Optional[int] = None,
+    trend: int = 1,
+    trim: bool = False,
+    bandwidth: float = 0.2,
+    filter_order: int = 2,
+) -> FirstHarmonic:
+    """First-harmonic gain and phase of y relative to u at f0.
+
+    Parameters
+    ----------
+    u, y : array_like
+        Input and output, same length, uniformly sampled at `fs`.
+    fs : float
+        Sample rate in Hz.
+    f0 : float
+        Frequency of the excitation in Hz (at least one cycle in the record, below fs / 2).
+    method : {"lsq", "dft", "bandpass_xcorr"}
+        See the module docstring. ``"lsq"`` is unbiased on non-whole cycles, drift and harmonics.
+    harmonics : int, optional
+        ``lsq``: harmonics of f0 modelled besides the first (default: up to 15, fewer when they
+        would reach fs / 2). An explicit value whose harmonics exceed fs / 2 is an error.
+    trend : int
+        ``lsq``: degree of the polynomial trend (0 = offset only, 1 = linear drift; default 1;
+        -1 for none).
+    trim : bool
+        ``lsq``: analyse only the largest whole number of cycles (from the start).
+    bandwidth : float
+        ``bandpass_xcorr``: relative half-width of the band-pass, edges at f0 / (1 + bandwidth)
+        and f0 * (1 + bandwidth).
+    filter_order : int
+        ``bandpass_xcorr``: order of the Butterworth prototype (the band-pass has twice it).
+
+    Returns
+    -------
+    FirstHarmonic
+        ``.gain``, ``.phase`` (rad; a lag is negative), ``.phase_deg``, ``.phase_std``,
+        ``.gain_std``.
+
+    Examples
+    --------
+    >>> fs, f0 = 1000.0, 2.0
+    >>> t = np.arange(5300) / fs
+    >>> u = np.sin(2 * np.pi * f0 * t)
+    >>> y = 0.5 * np.sin(2 * np.pi * f0 * t - np.radians(30)) + 0.1 * t
+    >>> round(identify.first_harmonic(u, y, fs, f0).phase_deg, 6)
+    -30.0
+    """
+    fs = _pos(fs, "fs")
+    f0 = _pos(f0, "f0")
+    if f0 >= fs / 2:
+        raise ValueError(f"f0: {f0!r} Hz is not below the Nyquist frequency fs/2 = {fs / 2!r} Hz")
+    uu, yy = _pair(u, y)
+    n = uu.shape[0]
+    cycles = n * f0 / fs
+    if cycles < 1.0 - 1e-9:
+        raise ValueError(
+            f"f0: the record holds {cycles:.3f} cycles of {f0!r} Hz ({n} samples at fs={fs!r} Hz); at least one is needed"
+        )
+    if method == "lsq":
+        return _fh_lsq(uu, yy, fs, f0, harmonics, trend, trim)
+    if method == "dft":
+        return _fh_dft(uu, yy, fs, f0)
+    if method == "bandpass_xcorr":
+        return _fh_bandpass_xcorr(uu, yy, fs, f0, bandwidth, filter_order)
+    raise ValueError(f"method: expected one of {_METHODS}, got {method!r}")
+
+
+def _max_harmonics(f0: float, fs: float) -> int:
+    # the highest harmonic index k whose frequency k*f0 stays clearly below Nyquist
+    return max(1, int(math.floor((0.5 * fs - 1e-9 * fs) / f0)))
+
+
+def _lsq_basis(phase: np.ndarray, n_harm: int, trend: int) -> np.ndarray:
+    n = phase.shape[0]
+    cols = []
+    for k in range(1, n_harm + 1):
+        cols.append(np.cos(k * phase))
+        cols.append(np.sin(k * phase))
+    if trend >= 0:
+        # Legendre polynomials on [-1, 1] keep the trend columns well conditioned
+        x = np.linspace(-1.0, 1.0, n) if n > 1 else np.zeros(1)
+        cols.extend(np.polynomial.legendre.legvander(x, trend).T)
+    return np.column_stack(cols)
+
+
+def _phasor_fit(X: np.ndarray, data: np.ndarray) -> tuple:
+    """Least squares of the columns of `data` on X; phasors of the first pair and their covariances."""
+    n, p = X.shape
+    # normal equations: the sine, cosine and Legendre columns are close to orthogonal, so X^T X is
+    # well conditioned, and this is several times faster than a QR of the tall matrix
+    G = X.T @ X
+    d = np.sqrt(np.diag(G))
+    if d.min() <= 0:
+        raise ValueError("the least-squares basis has an all-zero column; lower harmonics or trend")
+    Gs = G / np.outer(d, d)
+    try:
+        L = np.linalg.cholesky(Gs)
+        ok = np.min(np.diag(L)) ** 2 > 1e-10
+    except np.linalg.LinAlgError:
+        ok = False
+    if not ok:
+        raise ValueError(
+            "the least-squares basis is rank deficient (too few samples per cycle for the harmonics "
+            "requested, or a trend degree too high for the record); lower harmonics or trend"
+        )
+    Ginv = np.linalg.inv(Gs) / np.outer(d, d)
+    coef = Ginv @ (X.T @ data)
+    resid = data - X @ coef
+    dof = n - p
+    sigma2 = (resid**2).sum(axis=0) / dof if dof > 0 else np.full(data.shape[1], np.nan)
+    cov_ab = Ginv[:2, :2]  # (X^T X)^-1 for the first harmonic's cos and sin
+    return coef, resid, sigma2, cov_ab
+
+
+def _polar_std(a: float, b: float, cov: np.ndarray) -> tuple:
+    """Std of |Y| and angle(Y) for Y = a - j b with covariance `cov` of (a, b)."""
+    r2 = a * a + b * b
+    if r2 == 0:
+        return math.inf, math.inf
+    r = math.sqrt(r2)
+    g_phase = np.array([b / r2, -a / r2])
+    g_mag = np.array([a / r, b / r])
+    return float(math.sqrt(max(g_mag @ cov @ g_mag, 0.0))), float(math.sqrt(max(g_phase @ cov @ g_phase, 0.0)))
+
+
+def _fh_lsq(u: np.ndarray, y: np.ndarray, fs: float, f0: float, harmonics: Optional[int], trend: Any, trim: bool) -> FirstHarmonic:
+    trend = _int(trend, "trend", -1)
+    kmax = _max_harmonics(f0, fs)
+    if harmonics is None:
+        n_harm = min(16, kmax)
+    else:
+        n_harm = _int(harmonics, "harmonics", 0) + 1
+        if n_harm > kmax:
+            raise ValueError(
+                f"harmonics: {n_harm - 1} harmonics of f0={f0!r} Hz reach {n_harm * f0!r} Hz, above fs/2 = {fs / 2!r} Hz; "
+                f"at most {kmax - 1} fit"
+            )
+    if trim:
+        m = int(math.floor(u.shape[0] * f0 / fs + 1e-9))
+        n_keep = int(round(m * fs / f0))
+        u, y = u[:n_keep], y[:n_keep]
+    n = u.shape[0]
+    # keep the fit determined: at least twice as many samples as parameters
+    while n_harm > 1 and 2 * n_harm + trend + 1 > n // 2:
+        n_harm -= 1
+    if 2 * n_harm + trend + 1 >= n:
+        raise ValueError(f"u, y: {n} samples are too few for a first harmonic with a trend of degree {trend}")
+    phase = 2.0 * np.pi * f0 * np.arange(n) / fs
+    X = _lsq_basis(phase, n_harm, trend)
+    coef, resid, sigma2, cov_ab = _phasor_fit(X, np.column_stack([u, y]))
+    au, bu = coef[0, 0], coef[1, 0]
+    ay, by = coef[0, 1], coef[1, 1]
+    U1 = complex(au, -bu)
+    Y1 = complex(ay, -by)
+    if abs(U1) == 0:
+        raise ValueError(f"u: no component at f0={f0!r} Hz (first-harmonic amplitude 0); check f0 and the input column")
+    su_mag, su_ph = _polar_std(au, bu, sigma2[0] * cov_ab)
+    sy_mag, sy_ph = _polar_std(ay, by, sigma2[1] * cov_ab)
+    H = Y1 / U1
+    g = abs(H)
+    gain_std = g * math.sqrt((sy_mag / abs(Y1)) ** 2 + (su_mag / abs(U1)) ** 2) if abs(Y1) > 0 else math.nan
+    phase_std = math.sqrt(sy_ph**2 + su_ph**2)
+    return FirstHarmonic(
+        f_hz=f0,
+        response=complex(H),
+        gain_std=float(gain_std),
+        phase_std=float(phase_std),
+        u_amplitude=abs(U1),
+        y_amplitude=abs(Y1),
+        u_phasor=U1,
+        y_phasor=Y1,
+        cycles=n * f0 / fs,
+        harmonics=n_harm - 1,
+        residual_rms=float(np.sqrt(np.mean(resid[:, 1] ** 2))),
+        method="lsq",
+    )
+
+
+def _fh_dft(u: np.ndarray, y: np.ndarray, fs: float, f0: float) -> FirstHarmonic:
+    m = int(math.floor(u.shape[0] * f0 / fs + 1e-9))
+    n = int(round(m * fs / f0))
+    n = min(n, u.shape[0])
+    e = np.exp(-2j * np.pi * f0 * np.arange(n) / fs)
+    U1 = complex(2.0 / n * (u[:n] @ e))
+    Y1 = complex(2.0 / n * (y[:n] @ e))
+    if abs(U1) == 0:
+        raise ValueError(f"u: no component at f0={f0!r} Hz (first-harmonic amplitude 0)")
+    return FirstHarmonic(
+        f_hz=f0, response=Y1 / U1, gain_std=math.nan, phase_std=math.nan, u_amplitude=abs(U1), y_amplitude=abs(Y1),
+        u_phasor=U1, y_phasor=Y1, cycles=n * f0 / fs, harmonics=0, residual_rms=math.nan, method="dft",
+    )
+
+
+def _fh_bandpass_xcorr(u: np.ndarray, y: np.ndarray, fs: float, f0: float, bandwidth: Any, order: Any) -> FirstHarmonic:
+    from scipy import signal
+
+    bw = _pos(bandwidth, "bandwidth")
+    order = _int(order, "filter_order", 1)
+    lo, hi = f0 / (1.0 + bw), f0 * (1.0 + bw)
+    if hi >= fs / 2:
+        raise ValueError(f"bandwidth: band-pass upper edge {hi!r} Hz reaches fs/2 = {fs / 2!r} Hz; narrow it")
+    sos = signal.butter(order, [lo, hi], btype="bandpass", fs=fs, output="sos")
+    n = u.shape[0]
+    padlen = min(n - 1, 3 * (2 * sos.shape[0] + 1))
+    # forwards and backwards: zero phase, so the filter itself adds no delay to either signal
+    uf = signal.sosfiltfilt(sos, u - u.mean(), padlen=padlen)
+    yf = signal.sosfiltfilt(sos, y - y.mean(), padlen=padlen)
+    L = int(math.ceil(0.5 * fs / f0))
+    full = signal.correlate(yf, uf, mode="full", method="auto")
+    lags = np.arange(-(n - 1), n)
+    overlap = n - np.abs(lags)
+    sel = np.abs(lags) <= min(L, n - 2)
+    r = full[sel] / overlap[sel]  # unbiased: equal weight per lag despite the shrinking overlap
+    lg = lags[sel]
+    k = int(np.argmax(r))
+    delta = 0.0
+    if 0 < k < r.shape[0] - 1:
+        den = r[k - 1] - 2 * r[k] + r[k + 1]
+        if den != 0:
+            delta = 0.5 * (r[k - 1] - r[k + 1]) / den
+    tau = (lg[k] + delta) / fs
+    ph = -2.0 * np.pi * f0 * tau
+    ph = (ph + np.pi) % (2 * np.pi) - np.pi
+    ru = float(np.sqrt(np.mean(uf**2)))
+    ry = float(np.sqrt(np.mean(yf**2)))
+    if ru == 0:
+        raise ValueError(f"u: no component at f0={f0!r} Hz after the band-pass")
+    g = ry / ru
+    U1 = complex(ru * math.sqrt(2.0), 0.0)
+    return FirstHarmonic(
+        f_hz=f0, response=complex(g * np.exp(1j * ph)), gain_std=math.nan, phase_std=math.nan,
+        u_amplitude=ru * math.sqrt(2.0), y_amplitude=ry * math.sqrt(2.0), u_phasor=U1,
+        y_phasor=complex(U1 * g * np.exp(1j * ph)), cycles=n * f0 / fs, harmonics=0, residual_rms=math.nan,
+        method="bandpass_xcorr",
+    )
+
+
+# ---------------------------------------------------------------------------- Bode
+
+
+def _segments_of(segments: Any, n: int, fs: float) -> list:
+    from .excite import Excitation, Segment
+
+    if isinstance(segments, Excitation):
+        segs = list(segments.segments)
+    else:
+        segs = []
+        for i, s in enumerate(segments):
+            if isinstance(s, Segment):
+                segs.append(s)
+            else:
+                try:
+                    start, stop, f = s
+                except (TypeError, ValueError):
+                    raise TypeError(f"segments[{i}]: expected a Segment or a (start, stop, f_hz) tuple, got {s!r}") from None
+                segs.append(Segment(int(start), int(stop), int(start), math.nan, float(f), float(f), "step"))
+    for i, s in enumerate(segs):
+        if not 0 <= s.start <= s.settle < s.stop <= n:
+            raise ValueError(f"segments[{i}]: samples [{s.settle}, {s.stop}) outside the record of {n} samples")
+    return segs
+
+
+def _half_pp(x: np.ndarray) -> float:
+    return 0.5 * float(np.max(x) - np.min(x))
+
+
+def _pack(points: list, method: str, coherence: Optional[np.ndarray] = None) -> FrequencyResponse:
+    arr = lambda key: np.array([p[key] for p in points], dtype=float)  # noqa: E731
+    return FrequencyResponse(
+        f_hz=arr("f"),
+        response=np.array([p["H"] for p in points], dtype=complex),
+        gain_std=arr("gs"),
+        phase_std=arr("ps"),
+        amplitude=arr("amp"),
+        u_amplitude=arr("ua"),
+        coherence=coherence,
+        method=method,
+    )
+
+
+def bode(
+    u: Any,
+    y: Any,
+    fs: float,
+    *,
+    segments: Any = None,
+    f_hz: Any = None,
+    method: Optional[str] = None,
+    window_cycles: float = 4.0,
+    step_cycles: Optional[float] = None,
+    nperseg: Optional[int] = None,
+    band_hz: Optional[tuple] = None,
+    **fh_kwargs: Any,
+) -> FrequencyResponse:
+    """Empirical frequency response of y over u.
+
+    Four ways, chosen by the arguments:
+
+    - ``segments`` (an `excite.Excitation`, a sequence of `excite.Segment` or of
+      ``(start, stop, f_hz)`` tuples): one first-harmonic estimate per steady step (settling
+      excluded); sweep segments are cut into sliding windows.
+    - ``f_hz`` scalar: the whole record as one step at that frequency.
+    - ``method="sliding"``: a sweep without known segments; the instantaneous phase of u (from
+      its analytic signal) defines windows of `window_cycles` cycles, and u and y are fitted on
+      cos/sin of that phase and its harmonics in each.
+    - ``method="h1"``: Welch H1 estimate ``P_uy / P_uu`` with coherence, at the FFT bins in
+      `band_hz` (``nperseg`` samples per segment).
+
+    Parameters
+    ----------
+    u, y : array_like
+        Input and output.
+    fs : float
+        Sample rate in Hz.
+    segments, f_hz, method, window_cycles, step_cycles, nperseg, band_hz
+        See above. ``method`` otherwise names the first-harmonic estimator (default ``"lsq"``).
+    **fh_kwargs
+        Passed to `first_harmonic` (``harmonics``, ``trend``, ...).
+
+    Returns
+    -------
+    FrequencyResponse
+
+    Examples
+    --------
+    >>> ex = excite.stepped_sine(1.0, [0.1, 1.0, 10.0], fs=200.0)
+    >>> fr = identify.bode(ex.u, 2.0 * ex.u, ex.fs, segments=ex)
+    >>> np.allclose(fr.magnitude, 2.0)
+    True
+    """
+    fs = _pos(fs, "fs")
+    uu, yy = _pair(u, y)
+    if method == "h1":
+        return _bode_h1(uu, yy, fs, nperseg, band_hz)
+    if method == "sliding":
+        return _bode_sliding(uu, yy, fs, None, window_cycles, step_cycles, band_hz, fh_kwargs)
+    fh_method = "lsq" if method is None else method
+    if fh_method not in _METHODS:
+        raise ValueError(f"method: expected 'h1', 'sliding' or one of {_METHODS}, got {method!r}")
+    if segments is None:
+        if f_hz is None:
+            raise ValueError("segments, f_hz: give the excitation's segments, a frequency f_hz, or method='h1'/'sliding'")
+        f = _pos(f_hz, "f_hz")
+        fh = first_harmonic(uu, yy, fs, f, method=fh_method, **fh_kwargs)
+        return _pack([{"f": f, "H": fh.response, "gs": fh.gain_std, "ps": fh.phase_std, "amp": _half_pp(uu), "ua": fh.u_amplitude}], fh_method)
+    points = []
+    for i, s in enumerate(_segments_of(segments, uu.shape[0], fs)):
+        a = s.analysis
+        amp = s.amplitude if math.isfinite(s.amplitude) else _half_pp(uu[a])
+        if s.kind == "sweep":
+            fr = _bode_sliding(uu[a], yy[a], fs, s, window_cycles, step_cycles, band_hz, fh_kwargs)
+            for j in range(len(fr)):
+                points.append({"f": fr.f_hz[j], "H": fr.response[j], "gs": fr.gain_std[j], "ps": fr.phase_std[j], "amp": amp, "ua": fr.u_amplitude[j]})
+            continue
+        try:
+            fh = first_harmonic(uu[a], yy[a], fs, s.f_hz, method=fh_method, **fh_kwargs)
+        except ValueError as exc:
+            raise ValueError(f"segments[{i}] (f={s.f_hz!r} Hz, samples {s.settle}:{s.stop}): {exc}") from None
+        points.append({"f": s.f_hz, "H": fh.response, "gs": fh.gain_std, "ps": fh.phase_std, "amp": amp, "ua": fh.u_amplitude})
+    return _pack(points, fh_method)
+
+
+def _bode_sliding(u, y, fs, seg, window_cycles, step_cycles, band_hz, fh_kwargs) -> FrequencyResponse:
+    wc = _pos(window_cycles, "window_cycles")
+    sc = wc / 2 if step_cycles is None else _pos(step_cycles, "step_cycles")
+    harmonics = fh_kwargs.get("harmonics", None)
+    trend = _int(fh_kwargs.get("trend", 1), "trend", -1)
+    n = u.shape[0]
+    if seg is not None:
+        theta = seg.phase(fs)[:n]
+        edge = 0
+    else:
+        from scipy import signal
+
+        # the analytic signal's phase is the sweep's phase; its first and last cycle are
+        # distorted by the transform's edge effects and are dropped below
+        theta = np.unwrap(np.angle(signal.hilbert(u - u.mean())))
+        if theta[-1] < theta[0]:
+            theta = -theta
+        edge = 1
+    total = (theta[-1] - theta[0]) / (2 * np.pi)
+    if total < wc + 2 * edge:
+        raise ValueError(f"window_cycles: the sweep holds {total:.2f} cycles, fewer than one window of {wc} (+{2 * edge} edge cycles)")
+    points = []
+    c = edge
+    while c + wc <= total - edge + 1e-9:
+        i0 = int(np.searchsorted(theta, theta[0] + 2 * np.pi * c))
+        i1 = int(np.searchsorted(theta, theta[0] + 2 * np.pi * (c + wc)))
+        c += sc
+        if i1 - i0 < 8:
+            continue
+        th = theta[i0:i1] - theta[i0]
+        f_mean = (th[-1] / (2 * np.pi)) * fs / max(i1 - i0 - 1, 1)
+        n_harm = min(16, _max_harmonics(f_mean, fs)) if harmonics is None else int(harmonics) + 1
+        n_harm = max(1, min(n_harm, _max_harmonics(f_mean, fs)))
+        while n_harm > 1 and 2 * n_harm + trend + 1 > (i1 - i0) // 2:
+            n_harm -= 1
+        X = _lsq_basis(th, n_harm, trend)
+        coef, _, sigma2, cov_ab = _phasor_fit(X, np.column_stack([u[i0:i1], y[i0:i1]]))
+        U1 = complex(coef[0, 0], -coef[1, 0])
+        Y1 = complex(coef[0, 1], -coef[1, 1])
+        if abs(U1) == 0:
+            continue
+        su_m, su_p = _polar_std(coef[0, 0], coef[1, 0], sigma2[0] * cov_ab)
+        sy_m, sy_p = _polar_std(coef[0, 1], coef[1, 1], sigma2[1] * cov_ab)
+        H = Y1 / U1
+        gs = abs(H) * math.sqrt((sy_m / abs(Y1)) ** 2 + (su_m / abs(U1)) ** 2) if abs(Y1) > 0 else math.nan
+        points.append({"f": f_mean, "H": H, "gs": gs, "ps": math.hypot(su_p, sy_p), "amp": _half_pp(u[i0:i1]), "ua": abs(U1)})
+    fr = _pack(points, "sliding")
+    if band_hz is not None:
+        lo, hi = band_hz
+        keep = (fr.f_hz >= lo) & (fr.f_hz <= hi)
+        fr = FrequencyResponse(fr.f_hz[keep], fr.response[keep], fr.gain_std[keep], fr.phase_std[keep], fr.amplitude[keep], fr.u_amplitude[keep], None, "sliding")
+    return fr
+
+
+def _bode_h1(u, y, fs, nperseg, band_hz) -> FrequencyResponse:
+    from scipy import signal
+
+    n = u.shape[0]
+    nps = min(n, 1024) if nperseg is None else _int(nperseg, "nperseg", 8)
+    if nps > n:
+        raise ValueError(f"nperseg: {nps} exceeds the record length {n}")
+    f, puu = signal.welch(u, fs=fs, nperseg=nps, detrend="linear")
+    _, puy = signal.csd(u, y, fs=fs, nperseg=nps, detrend="linear")
+    _, pyy = signal.welch(y, fs=fs, nperseg=nps, detrend="linear")
+    lo, hi = (f[1], f[-1]) if band_hz is None else (float(band_hz[0]), float(band_hz[1]))
+    keep = (f >= lo) & (f <= hi) & (puu > 0)
+    if not keep.any():
+        raise ValueError(f"band_hz: no FFT bin with input power in [{lo}, {hi}] Hz (bin spacing {fs / nps!r} Hz)")
+    # scipy's csd(x, y) is conj(X) Y, so H1 = P_uy / P_uu with that convention
+    H = puy[keep] / puu[keep]
+    coh = np.abs(puy[keep]) ** 2 / (puu[keep] * pyy[keep])
+    n_avg = max(1, 2 * n // nps - 1)
+    # Bendat & Piersol: std of the phase of H1 ~ sqrt(1 - coh) / sqrt(2 n_avg coh)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ps = np.sqrt((1 - coh) / (2 * n_avg * coh))
+    amp = np.sqrt(2 * puu[keep] * fs / nps)
+    return FrequencyResponse(f[keep], H, np.abs(H) * ps, ps, np.full(H.shape, _half_pp(u)), amp, coh, "h1")
+
+
+# ---------------------------------------------------------------------------- Bode sets
+
+
+def _progress(it: Iterable, total: int, enabled: Optional[bool], desc: str) -> Iterable:
+    if enabled is None:
+        enabled = bool(getattr(sys.stderr, "isatty", lambda: False)())
+    if not enabled:
+        return it
+    try:
+        from tqdm.auto import tqdm
+    except ImportError:  # tqdm is a dependency, but a progress bar is never worth failing for
+        return it
+    return tqdm(it, total=total, desc=desc, leave=False)
+
+
+def _is_system(x: Any) -> bool:
+    return hasattr(x, "process") or (callable(x) and not isinstance(x, (list, tuple, dict, np.ndarray)))
+
+
+def bode_set(
+    source: Any,
+    amplitudes: Any = None,
+    f_hz: Any = None,
+    fs: Optional[float] = None,
+    *,
+    segments: Any = None,
+    cycles: int = 10,
+    settle_cycles: int = 2,
+    offset: Optional[float] = None,
+    noise_std: float = 0.0,
+    seed: Any = None,
+    progress: Optional[bool] = None,
+    method: str = "lsq",
+    **fh_kwargs: Any,
+) -> BodeSet:
+    """Frequency responses at several input amplitudes, simulated or measured.
+
+    Two uses:
+
+    - ``bode_set(plant, amplitudes, f_hz, fs)``: `plant` has ``process(u)`` (and optionally
+      ``reset()``, ``fs``) or is a callable ``y = plant(u)``. For each amplitude the plant is
+      reset, driven by ``excite.stepped_sine([A], f_hz, fs, cycles, settle_cycles, offset)``
+      (offset: the centre of ``plant.input_range`` when it has one, else 0), optional white noise
+      of `noise_std` is added to the output, and `bode` reads each step.
+    - ``bode_set(records, amplitudes=None, f_hz=..., fs=...)``: measured data, one item per
+      amplitude: an ``io.Record``, a ``(u, y)`` pair, or ``(u, y, segments)`` with the
+      excitation's segments. Items without segments are one step at `f_hz` (a scalar, or one
+      frequency per item). A mapping ``{amplitude: item}`` gives the amplitudes; otherwise they are
+      `amplitudes` or, when omitted, half the peak-to-peak of each measured input.
+
+    Parameters
+    ----------
+    source : plant, callable, sequence or mapping
+        See above.
+    amplitudes : sequence of float, optional
+        Input amplitudes (half of peak-to-peak).
+    f_hz : float or sequence of float
+        Frequencies in Hz.
+    fs : float, optional
+        Sample rate (default ``plant.fs`` or ``Record.fs``).
+    segments : Excitation or sequence, optional
+        Measured data: the segments shared by every item (when not given per item).
+    cycles, settle_cycles, offset, noise_std, seed
+        Simulation only: see `excite.stepped_sine`; `seed` seeds the noise.
+    progress : bool, optional
+        Show a tqdm progress bar over amplitudes (default: only when stderr is a terminal).
+    method : str
+        First-harmonic estimator (see `first_harmonic`).
+    **fh_kwargs
+        Passed to `first_harmonic` (``harmonics``, ``trend``, ...).
+
+    Returns
+    -------
+    BodeSet
+        Sorted by increasing amplitude.
+
+    Examples
+    --------
+    >>> pr = Preisach.from_relays(a, b, w)                                      # doctest: +SKIP
+    >>> bs = identify.bode_set(pr, [0.2, 0.5, 1.0], [0.1, 0.3, 1.0], fs=200.0)   # doctest: +SKIP
+    >>> identify.quasistatic_phase(bs).phi_deg                                   # doctest: +SKIP
+    """
+    if _is_system(source):
+        return _bode_set_sim(source, amplitudes, f_hz, fs, cycles, settle_cycles, offset, noise_std, seed, progress, method, fh_kwargs)
+    return _bode_set_measured(source, amplitudes, f_hz, fs, segments, progress, method, fh_kwargs)
+
+
+def _bode_set_sim(plant, amplitudes, f_hz, fs, cycles, settle_cycles, offset, noise_std, seed, progress, method, fh_kwargs) -> BodeSet:
+    from . import excite
+
+    if amplitudes is None or f_hz is None:
+        raise ValueError("amplitudes, f_hz: both are required to simulate a plant")
+    if fs is None:
+        fs = getattr(plant, "fs", None)
+        if fs is None:
+            raise ValueError("fs: required (the plant has no fs attribute)")
+    fs = _pos(fs, "fs")
+    amps = np.atleast_1d(np.asarray(amplitudes, dtype=float))
+    if offset is None:
+        rng_in = getattr(plant, "input_range", None)
+        offset = 0.5 * (float(rng_in[0]) + float(rng_in[1])) if rng_in is not None else 0.0
+    noise = float(noise_std)
+    if not math.isfinite(noise) or noise < 0:
+        raise ValueError(f"noise_std: must be >= 0 and finite, got {noise_std!r}")
+    rng = np.random.default_rng(seed)
+    run: Callable = plant.process if hasattr(plant, "process") else plant
+    # validate the whole grid before simulating anything
+    excite.stepped_sine(amps, f_hz, fs, cycles=cycles, settle_cycles=settle_cycles, offset=offset)
+    order = np.argsort(amps, kind="stable")
+    responses = []
+    for i in _progress(order, len(order), progress, "bode_set"):
+        ex = excite.stepped_sine(amps[i], f_hz, fs, cycles=cycles, settle_cycles=settle_cycles, offset=offset)
+        if hasattr(plant, "reset"):
+            plant.reset()
+        y = np.asarray(run(ex.u), dtype=float)
+        if y.shape != ex.u.shape:
+            raise ValueError(f"plant: returned shape {y.shape} for an input of shape {ex.u.shape}")
+        if noise > 0:
+            y = y + rng.normal(0.0, noise, y.shape)
+        responses.append(bode(ex.u, y, fs, segments=ex, method=method, **fh_kwargs))
+    return BodeSet(amplitudes=amps[order], responses=tuple(responses), source=type(plant).__name__)
+
+
+def _bode_set_measured(source, amplitudes, f_hz, fs, segments, progress, method, fh_kwargs) -> BodeSet:
+    from .io import Record
+
+    if isinstance(source, dict):
+        keys = list(source.keys())
+        items = [source[k] for k in keys]
+        amps_given: Optional[np.ndarray] = np.asarray(keys, dtype=float)
+        if amplitudes is not None:
+            raise ValueError("amplitudes: not allowed with a mapping {amplitude: record}, whose keys are the amplitudes")
+    else:
+        if isinstance(source, (str, bytes)) or not hasattr(source, "__len__"):
+            raise TypeError(f"source: expected a plant, a callable, a sequence of records or a mapping, got {type(source).__name__}")
+        items = list(source)
+        amps_given = None if amplitudes is None else np.atleast_1d(np.asarray(amplitudes, dtype=float))
+    m = len(items)
+    if m == 0:
+        raise ValueError("source: no records given")
+    if amps_given is not None and amps_given.shape[0] != m:
+        raise ValueError(f"amplitudes: {amps_given.shape[0]} given for {m} records")
+    if f_hz is not None:
+        fa = np.atleast_1d(np.asarray(f_hz, dtype=float))
+        if fa.shape[0] not in (1, m):
+            raise ValueError(f"f_hz: expected one frequency or one per record ({m}), got {fa.shape[0]}")
+        freqs = np.broadcast_to(fa, (m,))
+    else:
+        freqs = None
+    amps = np.zeros(m)
+    responses = []
+    for i in _progress(range(m), m, progress, "bode_set"):
+        it = items[i]
+        segs = segments
+        if isinstance(it, Record):
+            u, y, fs_i = it.u, it.y, it.fs
+        elif isinstance(it, (tuple, list)) and len(it) in (2, 3):
+            if isinstance(it[0], Record):
+                u, y, fs_i = it[0].u, it[0].y, it[0].fs
+                segs = it[1]
+            else:
+                u, y = it[0], it[1]
+                fs_i = fs
+                if len(it) == 3:
+                    segs = it[2]
+        else:
+            raise TypeError(f"source[{i}]: expected a Record, (u, y) or (u, y, segments), got {type(it).__name__}")
+        if fs is not None:
+            fs_i = fs
+        if fs_i is None:
+            raise ValueError(f"fs: required for source[{i}] (a (u, y) pair carries no sample rate)")
+        try:
+            uu, yy = _pair(u, y)
+        except (ValueError, TypeError) as exc:
+            raise type(exc)(f"source[{i}]: {exc}") from None
+        try:
+            if segs is not None:
+                fr = bode(uu, yy, fs_i, segments=segs, method=method, **fh_kwargs)
+            else:
+                if freqs is None:
+                    raise ValueError("f_hz: required for records without segments")
+                fr = bode(uu, yy, fs_i, f_hz=float(freqs[i]), method=method, **fh_kwargs)
+        except ValueError as exc:
+            raise ValueError(f"source[{i}]: {exc}") from None
+        amps[i] = amps_given[i] if amps_given is not None else float(np.median(fr.amplitude))
+        if amps_given is not None:
+            fr = FrequencyResponse(fr.f_hz, fr.response, fr.gain_std, fr.phase_std, np.full(len(fr), amps[i]), fr.u_amplitude, fr.coherence, fr.method)
+        responses.append(fr)
+    order = np.argsort(amps, kind="stable")
+    return BodeSet(amplitudes=amps[order], responses=tuple(responses[j] for j in order), source="measured")
+
+
+# ---------------------------------------------------------------------------- phi(A)
+
+
+def quasistatic_phase(
+    bode_set: Any,
+    *,
+    tol_deg: float = 1.0,
+    f_max_hz: Optional[float] = None,
+) -> PhaseLag:
+    """Quasi-static phase lag per amplitude, with the frequency range where the phase is flat.
+
+    At each amplitude the frequencies are sorted and the longest run of consecutive points whose
+    phases all lie within ``tol_deg + 3 * phase_std`` of their weighted mean is taken as the flat
+    range (on ties the lowest in frequency); `phi` is the inverse-variance weighted mean lag over
+    it, `phi_std` the larger of its formal standard error and the scatter of the run over
+    sqrt(n). A single frequency is its own flat range.
+
+    Parameters
+    ----------
+    bode_set : BodeSet or sequence of FrequencyResponse
+    tol_deg : float
+        Flatness tolerance in degrees (default 1).
+    f_max_hz : float, optional
+        Ignore frequencies above this (e.g. the resonance of the linear part).
+
+    Returns
+    -------
+    PhaseLag
+        ``amplitudes``, ``phi`` (rad, positive = lag), ``phi_deg``, ``phi_std``, ``f_lo_hz``,
+        ``f_hi_hz``: pass ``lag.amplitudes, lag.phi_deg`` to ``design.variable_phaser``.
+
+    Examples
+    --------
+    >>> lag = identify.quasistatic_phase(bs)                                 # doctest: +SKIP
+    >>> float(lag.phi_deg[-1])                                               # doctest: +SKIP
+    """
+    if isinstance(bode_set, BodeSet):
+        amps = np.asarray(bode_set.amplitudes, dtype=float)
+        resps = list(bode_set.responses)
+    elif isinstance(bode_set, FrequencyResponse):
+        resps = [bode_set]
+        amps = np.array([float(np.median(bode_set.amplitude))])
+    else:
+        resps = list(bode_set)
+        if not all(isinstance(r, FrequencyResponse) for r in resps):
+            raise TypeError("bode_set: expected a BodeSet or a sequence of FrequencyResponse")
+        amps = np.array([float(np.median(r.amplitude)) for r in resps])
+    tol = math.radians(_pos(tol_deg, "tol_deg"))
+    out = {k: [] for k in ("phi", "std", "gain", "lo", "hi", "n")}
+    for i, r in enumerate(resps):
+        f = np.asarray(r.f_hz, dtype=float)
+        keep = np.isfinite(f) & np.isfinite(r.response)
+        if f_max_hz is not None:
+            keep &= f <= _pos(f_max_hz, "f_max_hz")
+        if not keep.any():
+            raise ValueError(f"bode_set[{i}] (amplitude {amps[i]!r}): no frequency left" + (f" at or below f_max_hz={f_max_hz!r}" if f_max_hz is not None else ""))
+        idx = np.argsort(f[keep], kind="stable")
+        ff = f[keep][idx]
+        ph = np.unwrap(np.angle(r.response[keep][idx]))
+        sd = np.asarray(r.phase_std, dtype=float)[keep][idx]
+        sd = np.where(np.isfinite(sd), sd, 0.0)
+        g = np.abs(r.response[keep][idx])
+        best = (0, 0, 1)
+        n = ff.shape[0]
+        for a in range(n):
+            for b in range(n, a, -1):
+                if b - a < best[2] - best[1]:
+                    break
+                m, _ = _wmean(ph[a:b], sd[a:b])
+                if np.all(np.abs(ph[a:b] - m) <= tol + 3 * sd[a:b]):
+                    if b - a > best[2] - best[1]:
+                        best = (0, a, b)
+                    break
+        _, a, b = best
+        m, se = _wmean(ph[a:b], sd[a:b])
+        if b - a > 1:
+            se = max(se, float(np.std(ph[a:b], ddof=1)) / math.sqrt(b - a))
+        # lags are reported in (-pi, pi]
+        m = (m + np.pi) % (2 * np.pi) - np.pi
+        out["phi"].append(-m)
+        out["std"].append(se)
+        out["gain"].append(float(np.mean(g[a:b])))
+        out["lo"].append(ff[a])
+        out["hi"].append(ff[b - 1])
+        out["n"].append(b - a)
+    order = np.argsort(amps, kind="stable")
+    pick = lambda k, dt=float: np.asarray(out[k], dtype=dt)[order]  # noqa: E731
+    return PhaseLag(
+        amplitudes=amps[order], phi=pick("phi"), phi_std=pick("std"), gain=pick("gain"),
+        f_lo_hz=pick("lo"), f_hi_hz=pick("hi"), n_points=pick("n", int), tol_deg=float(tol_deg),
+    )
+
+
+def _wmean(x: np.ndarray, sd: np.ndarray) -> tuple:
+    if x.shape[0] and np.all(sd > 0):
+        w = 1.0 / sd**2
+        return float(np.sum(w * x) / np.sum(w)), float(1.0 / math.sqrt(np.sum(w)))
+    return float(np.mean(x)), 0.0 if x.shape[0] == 1 else float(np.std(x, ddof=1) / math.sqrt(x.shape[0]))

@@ -1,0 +1,481 @@
+"""Recordings in, results out.
+
+`load` reads one input/output recording from CSV (header row), NPZ or MAT and checks it the way a
+careful engineer would before trusting a phase estimate to a hundredth of a degree: finite values,
+a strictly increasing and uniform time base, no gaps, enough samples. Every complaint names the
+column and the row. Nothing is ever resampled or interpolated: a record that is not uniformly
+sampled is refused, because silently regridding it would move the phase we are trying to measure.
+
+`save_json` and `save_csv` write any result of `phaserkit.identify` (frozen dataclasses with
+array fields) in a form other tools can read back.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import numbers
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Optional, Sequence, Union
+
+import numpy as np
+
+__all__ = ["Record", "load", "check_time", "save_json", "save_csv", "to_dict"]
+
+PathLike = Union[str, Path]
+
+
+@dataclass(frozen=True)
+class Record:
+    """One uniformly sampled input/output recording.
+
+    Attributes
+    ----------
+    t : ndarray
+        Time in seconds, one per sample (from the file's time column, or ``arange(n) / fs``).
+    u, y : ndarray
+        Input and output samples (float64).
+    fs : float
+        Sample rate in Hz (from ``fs=`` or from the time column: ``(n - 1) / (t[-1] - t[0])``).
+    source : str
+        Where the data came from (file, columns, key), for reports.
+    columns : tuple of str
+        The column names read, in the order (t, u, y) or (u, y).
+    """
+
+    t: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+    fs: float
+    source: str
+    columns: tuple = ()
+
+    def __len__(self) -> int:
+        return int(self.u.shape[0])
+
+    @property
+    def duration(self) -> float:
+        """Length of the record in seconds (n / fs)."""
+        return len(self) / self.fs
+
+
+def load(
+    path: PathLike,
+    *,
+    columns: Sequence[str] = ("t", "u", "y"),
+    fs: Optional[float] = None,
+    key: Any = None,
+    min_samples: int = 8,
+    jitter: float = 0.01,
+    delimiter: Optional[str] = None,
+) -> Record:
+    """Load an input/output recording from a CSV, NPZ or MAT file.
+
+    Parameters
+    ----------
+    path : str or Path
+        ``.csv``/``.txt``/``.dat`` (text with one header row of column names), ``.npz`` (numpy
+        archive, one array per column) or ``.mat`` (MATLAB, one variable per column).
+    columns : sequence of str
+        Names of the (time, input, output) columns, or of (input, output) only, in which case
+        `fs` is required. Default ``("t", "u", "y")``.
+    fs : float, optional
+        Sample rate in Hz. Required without a time column; with one, it must agree with it.
+    key : str or int, optional
+        For MAT files, the name of a struct variable whose fields are the columns. For NPZ and MAT
+        files whose columns are 2-D (one row per recording, e.g. one row per amplitude level),
+        an integer row index selecting one recording. A 2-D column without `key` is an error.
+    min_samples : int
+        Records shorter than this are refused (default 8).
+    jitter : float
+        Largest tolerated deviation of a time step from the nominal step, as a fraction of it
+        (default 0.01). Larger deviations are reported as non-uniform sampling, steps above 1.5
+        nominal steps as gaps.
+    delimiter : str, optional
+        CSV delimiter; guessed from the header line when omitted (comma, semicolon, tab or
+        white space).
+
+    Returns
+    -------
+    Record
+
+    Raises
+    ------
+    ValueError
+        Naming the column and row of a NaN/Inf or unparsable value, a missing column (listing the
+        available ones), a non-increasing or non-uniform time base, a gap, a too-short record, or
+        an `fs` that disagrees with the time column.
+    FileNotFoundError
+        When `path` does not exist.
+
+    Examples
+    --------
+    >>> rec = io.load("rig.csv", columns=("time_s", "volts", "um"))   # doctest: +SKIP
+    >>> rec = io.load("bh.npz", columns=("H_Apm", "B_T"), fs=1280.0, key=15)   # doctest: +SKIP
+    """
+    p = Path(path)
+    if not p.exists():
+        raise FileNotFoundError(f"path: no such file {str(p)!r}")
+    names = tuple(columns)
+    if len(names) not in (2, 3) or not all(isinstance(c, str) for c in names):
+        raise ValueError(f"columns: expected 2 names (u, y) or 3 names (t, u, y), got {columns!r}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"columns: names must be distinct, got {names!r}")
+    if fs is not None:
+        fs = _positive(fs, "fs")
+    if len(names) == 2 and fs is None:
+        raise ValueError(f"fs: required when columns {names!r} name no time column")
+    if isinstance(min_samples, bool) or not isinstance(min_samples, numbers.Integral) or min_samples < 2:
+        raise ValueError(f"min_samples: must be an integer >= 2, got {min_samples!r}")
+    jitter = _positive(jitter, "jitter")
+
+    suffix = p.suffix.lower()
+    if suffix == ".npz":
+        raw = _read_npz(p, names, key)
+    elif suffix == ".mat":
+        raw = _read_mat(p, names, key)
+    else:
+        if key is not None:
+            raise ValueError(f"key: only meaningful for NPZ and MAT files, got {key!r} for {p.name}")
+        raw = _read_csv(p, names, delimiter)
+
+    n = None
+    for name in names:
+        a = raw[name]
+        if n is None:
+            n = a.shape[0]
+        elif a.shape[0] != n:
+            raise ValueError(
+                f"column {name!r} has {a.shape[0]} samples but column {names[0]!r} has {n}; "
+                "all columns must have the same length"
+            )
+        bad = ~np.isfinite(a)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ValueError(f"column {name!r}, row {i}: value {a[i]!r} is not finite ({int(bad.sum())} such rows)")
+    assert n is not None
+    if n < min_samples:
+        raise ValueError(f"record too short: {n} samples in {p.name}, at least min_samples={min_samples} needed")
+
+    if len(names) == 3:
+        t = raw[names[0]]
+        fs_t = check_time(t, name=names[0], jitter=jitter)
+        if fs is not None and abs(fs_t - fs) > 1e-6 * fs + jitter * fs / n:
+            raise ValueError(
+                f"fs: {fs!r} Hz disagrees with time column {names[0]!r}, which implies {fs_t!r} Hz; "
+                "give one or the other"
+            )
+        fs_out = fs_t if fs is None else fs
+        u, y = raw[names[1]], raw[names[2]]
+    else:
+        assert fs is not None
+        fs_out = fs
+        t = np.arange(n, dtype=np.float64) / fs
+        u, y = raw[names[0]], raw[names[1]]
+    src = f"{p} [{', '.join(names)}]" + (f" key={key!r}" if key is not None else "")
+    return Record(t=t, u=u, y=y, fs=float(fs_out), source=src, columns=names)
+
+
+def check_time(t: Any, *, name: str = "t", jitter: float = 0.01) -> float:
+    """Check that a time column is strictly increasing and uniform; return its sample rate in Hz.
+
+    Parameters
+    ----------
+    t : array_like
+        Time stamps in seconds.
+    name : str
+        Column name used in messages.
+    jitter : float
+        Tolerated deviation of a step from the nominal one, as a fraction of it.
+
+    Returns
+    -------
+    float
+        ``(n - 1) / (t[-1] - t[0])``.
+
+    Raises
+    ------
+    ValueError
+        At the first offending row: non-increasing time, a gap (step > 1.5 nominal steps) or
+        non-uniform sampling (deviation above `jitter`).
+
+    Examples
+    --------
+    >>> io.check_time([0.0, 0.1, 0.2, 0.3])
+    10.0
+    """
+    a = np.asarray(t, dtype=np.float64)
+    if a.ndim != 1 or a.shape[0] < 2:
+        raise ValueError(f"column {name!r}: expected at least 2 time stamps, got shape {a.shape}")
+    bad = ~np.isfinite(a)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise ValueError(f"column {name!r}, row {i}: time {a[i]!r} is not finite")
+    d = np.diff(a)
+    nonpos = d <= 0
+    if nonpos.any():
+        i = int(np.argmax(nonpos)) + 1
+        raise ValueError(
+            f"column {name!r}, row {i}: time {a[i]!r} does not increase (previous row {a[i - 1]!r}); "
+            "sort the record or remove duplicated rows"
+        )
+    # the median step is immune to a few gaps, so it names them correctly
+    step = float(np.median(d))
+    gap = d > 1.5 * step
+    if gap.any():
+        i = int(np.argmax(gap)) + 1
+        raise ValueError(
+            f"column {name!r}, row {i}: gap in the time base, step {d[i - 1]!r} s after t={a[i - 1]!r} s "
+            f"where the nominal step is {step!r} s ({int(gap.sum())} gaps); nothing is resampled, "
+            "split the record at the gaps"
+        )
+    dev = np.abs(d - step) > jitter * step
+    if dev.any():
+        i = int(np.argmax(dev)) + 1
+        raise ValueError(
+            f"column {name!r}, row {i}: non-uniform sampling, step {d[i - 1]!r} s deviates from the "
+            f"nominal {step!r} s by more than jitter={jitter} of it ({int(dev.sum())} such steps); "
+            "nothing is resampled"
+        )
+    return float((a.shape[0] - 1) / (a[-1] - a[0]))
+
+
+# ---------------------------------------------------------------------------- readers
+
+
+def _column_1d(a: Any, name: str, key: Any, source: str) -> np.ndarray:
+    try:
+        arr = np.asarray(a, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"column {name!r} in {source}: not numeric (dtype {np.asarray(a).dtype})") from None
+    if arr.ndim == 2 and 1 in arr.shape and key is None:
+        arr = arr.reshape(-1)
+    elif arr.ndim == 2:
+        if isinstance(key, bool) or not isinstance(key, numbers.Integral):
+            raise ValueError(
+                f"column {name!r} in {source} is 2-D with shape {arr.shape} (one row per recording): "
+                "pass key=<row index>"
+            )
+        k = int(key)
+        if not -arr.shape[0] <= k < arr.shape[0]:
+            raise ValueError(f"key: row {k} out of range for column {name!r} with {arr.shape[0]} rows")
+        arr = arr[k]
+    elif arr.ndim != 1:
+        raise ValueError(f"column {name!r} in {source}: expected 1-D data, got shape {arr.shape}")
+    return np.ascontiguousarray(arr, dtype=np.float64)
+
+
+def _missing(name: str, available: Sequence[str], source: str) -> ValueError:
+    avail = ", ".join(repr(a) for a in available) or "none"
+    return ValueError(f"column {name!r} not found in {source}; available: {avail}")
+
+
+def _read_npz(p: Path, names: Sequence[str], key: Any) -> dict:
+    with np.load(p, allow_pickle=False) as z:
+        files = list(z.files)
+        out = {}
+        for name in names:
+            if name not in files:
+                raise _missing(name, files, p.name)
+            out[name] = _column_1d(z[name], name, key, p.name)
+    return out
+
+
+def _read_mat(p: Path, names: Sequence[str], key: Any) -> dict:
+    from scipy.io import loadmat  # scipy only when a MAT file is actually read
+
+    m = loadmat(str(p), squeeze_me=False, struct_as_record=False)
+    row_key = key
+    container: Any = {k: v for k, v in m.items() if not k.startswith("__")}
+    if isinstance(key, str):
+        if key not in container:
+            raise ValueError(f"key: variable {key!r} not found in {p.name}; available: {sorted(container)}")
+        s = container[key]
+        while isinstance(s, np.ndarray) and s.dtype == object and s.size == 1:
+            s = s.reshape(-1)[0]
+        if not hasattr(s, "_fieldnames"):
+            raise ValueError(f"key: variable {key!r} in {p.name} is not a struct (it is {type(s).__name__})")
+        container = {f: getattr(s, f) for f in s._fieldnames}
+        row_key = None
+    out = {}
+    for name in names:
+        if name not in container:
+            raise _missing(name, sorted(container), p.name)
+        out[name] = _column_1d(container[name], name, row_key, p.name)
+    return out
+
+
+def _read_csv(p: Path, names: Sequence[str], delimiter: Optional[str]) -> dict:
+    with open(p, newline="", encoding="utf-8-sig") as fh:
+        header_line = fh.readline()
+        if not header_line.strip():
+            raise ValueError(f"{p.name}: empty file or empty header row; a header row of column names is required")
+        if delimiter is None:
+            delimiter = _guess_delimiter(header_line)
+        if delimiter == " ":
+            header = header_line.split()
+            rows = (line.split() for line in fh)
+        else:
+            header = next(csv.reader([header_line], delimiter=delimiter))
+            rows = csv.reader(fh, delimiter=delimiter)
+        header = [h.strip() for h in header]
+        idx = {}
+        for name in names:
+            if name not in header:
+                raise _missing(name, header, p.name)
+            idx[name] = header.index(name)
+        cols: dict = {name: [] for name in names}
+        for r, row in enumerate(rows):
+            if not row or all(not c.strip() for c in row):
+                continue  # blank lines carry no sample; their absence is caught by the time check
+            for name in names:
+                j = idx[name]
+                if j >= len(row):
+                    raise ValueError(f"column {name!r}, row {r} (line {r + 2}): missing value (row has {len(row)} fields)")
+                cell = row[j].strip()
+                try:
+                    v = float(cell) if cell else math.nan
+                except ValueError:
+                    raise ValueError(f"column {name!r}, row {r} (line {r + 2}): cannot parse {cell!r} as a number") from None
+                cols[name].append(v)
+    return {name: np.asarray(v, dtype=np.float64) for name, v in cols.items()}
+
+
+def _guess_delimiter(line: str) -> str:
+    for d in (",", ";", "\t"):
+        if d in line:
+            return d
+    return " "
+
+
+def _positive(x: Any, name: str) -> float:
+    if isinstance(x, bool) or not isinstance(x, numbers.Real):
+        raise TypeError(f"{name}: expected a real number, got {type(x).__name__}")
+    v = float(x)
+    if not math.isfinite(v) or v <= 0:
+        raise ValueError(f"{name}: must be > 0 and finite, got {v!r}")
+    return v
+
+
+# ---------------------------------------------------------------------------- writers
+
+
+def to_dict(result: Any) -> dict:
+    """A JSON-ready dictionary of a result dataclass.
+
+    Arrays become lists, complex values split into ``<name>_real`` and ``<name>_imag``, nested
+    results (tuples of dataclasses) become lists of dictionaries, properties such as ``phase_deg``
+    are included.
+
+    Examples
+    --------
+    >>> d = io.to_dict(identify.first_harmonic(u, y, fs, f0))   # doctest: +SKIP
+    """
+    if not dataclasses.is_dataclass(result) or isinstance(result, type):
+        raise TypeError(f"result: expected a result dataclass, got {type(result).__name__}")
+    out: dict = {"type": type(result).__name__}
+    items = [(f.name, getattr(result, f.name)) for f in dataclasses.fields(result)]
+    for name in dir(type(result)):
+        if isinstance(getattr(type(result), name, None), property) and not name.startswith("_"):
+            items.append((name, getattr(result, name)))
+    for name, v in items:
+        _put(out, name, v)
+    return out
+
+
+def _put(out: dict, name: str, v: Any) -> None:
+    if dataclasses.is_dataclass(v) and not isinstance(v, type):
+        out[name] = to_dict(v)
+    elif isinstance(v, (tuple, list)) and v and all(dataclasses.is_dataclass(e) for e in v):
+        out[name] = [to_dict(e) for e in v]
+    elif isinstance(v, np.ndarray) or isinstance(v, (complex, np.complexfloating, float, int, np.number)):
+        a = np.asarray(v)
+        if np.iscomplexobj(a):
+            out[f"{name}_real"] = _jsonable(a.real)
+            out[f"{name}_imag"] = _jsonable(a.imag)
+        else:
+            out[name] = _jsonable(a)
+    elif isinstance(v, (str, bool)) or v is None:
+        out[name] = v
+    elif isinstance(v, (tuple, list)):
+        out[name] = [_jsonable(np.asarray(e)) if not isinstance(e, str) else e for e in v]
+    else:
+        out[name] = str(v)
+
+
+def _jsonable(a: np.ndarray) -> Any:
+    # NaN is not JSON; null says "not available" to every reader
+    if a.ndim == 0:
+        x = a.item()
+        if isinstance(x, float) and not math.isfinite(x):
+            return None
+        return x
+    return [_jsonable(e) for e in a]
+
+
+def save_json(result: Any, path: PathLike) -> Path:
+    """Write a result (see `to_dict`) as JSON; NaN becomes null. Returns the path.
+
+    Examples
+    --------
+    >>> io.save_json(identify.quasistatic_phase(bs), "phi.json")   # doctest: +SKIP
+    """
+    p = Path(path)
+    p.write_text(json.dumps(to_dict(result), indent=2) + "\n", encoding="utf-8")
+    return p
+
+
+def save_csv(result: Any, path: PathLike) -> Path:
+    """Write the array fields of a result as CSV columns (scalars as ``# name: value`` lines).
+
+    Complex arrays are split into ``_real`` and ``_imag`` columns. Results holding several
+    responses (a `BodeSet`) are written in long form, one row per (amplitude, frequency), with an
+    ``amplitude`` column. Returns the path.
+
+    Examples
+    --------
+    >>> io.save_csv(identify.bode_set(plant, [0.5, 1.0], [0.1, 1.0], fs=100.0), "bode.csv")   # doctest: +SKIP
+    """
+    p = Path(path)
+    d = to_dict(result)
+    tables = []
+    nested = [k for k, v in d.items() if isinstance(v, list) and v and isinstance(v[0], dict)]
+    if nested:
+        key = nested[0]
+        amps = d.get("amplitudes", [None] * len(d[key]))
+        for a, sub in zip(amps, d[key]):
+            tables.append(({"amplitude": a}, sub))
+    else:
+        tables.append(({}, d))
+    header: list = []
+    rows: list = []
+    scalars: dict = {}
+    for extra, tab in tables:
+        arrays = {
+            k: v for k, v in tab.items()
+            if isinstance(v, list) and k not in extra and not (v and isinstance(v[0], (dict, list, str)))
+        }
+        lengths = {len(v) for v in arrays.values()}
+        if len(lengths) > 1:
+            n = max(lengths, key=lambda m: sum(len(v) == m for v in arrays.values()))
+            arrays = {k: v for k, v in arrays.items() if len(v) == n}
+        n = len(next(iter(arrays.values()))) if arrays else 1
+        cols = list(extra) + list(arrays)
+        if not header:
+            header = cols
+            if not nested:
+                scalars = {k: v for k, v in tab.items() if not isinstance(v, (list, dict))}
+        for i in range(n):
+            row = [extra[c] if c in extra else arrays.get(c, [None] * n)[i] for c in header]
+            rows.append(row)
+    with open(p, "w", newline="", encoding="utf-8") as fh:
+        for k, v in scalars.items():
+            fh.write(f"# {k}: {v}\n")
+        w = csv.writer(fh)
+        w.writerow(header)
+        for row in rows:
+            w.writerow(["" if v is None else repr(float(v)) if isinstance(v, float) else v for v in row])
+    return p
