@@ -161,7 +161,7 @@ def _positive_array(x: Any, name: str) -> np.ndarray:
     bad = ~(np.isfinite(a) & (a > 0))
     if bad.any():
         i = int(np.argmax(bad))
-        raise ValueError(f"{name}[{i}] = {a[i]!r}; must be > 0 and finite")
+        raise ValueError(f"{name}[{i}] = {float(a[i])!r}; must be > 0 and finite")
     return a
 
 
@@ -178,7 +178,7 @@ def _check_nyquist(f: np.ndarray, fs: float, name: str) -> None:
     bad = f >= fs / 2
     if bad.any():
         i = int(np.argmax(bad))
-        raise ValueError(f"{name}[{i}] = {f[i]!r} Hz is not below the Nyquist frequency fs/2 = {fs / 2!r} Hz")
+        raise ValueError(f"{name}[{i}] = {float(f[i])!r} Hz is not below the Nyquist frequency fs/2 = {fs / 2!r} Hz")
 
 
 def _steps(pairs: Sequence[tuple], fs: float, cycles: int, settle_cycles: int, offset: float, kind: str) -> Excitation:
@@ -260,7 +260,7 @@ def stepped_sine(
     per_cycle = fs / freqs
     if (per_cycle < 4).any():
         i = int(np.argmax(per_cycle < 4))
-        raise ValueError(f"frequencies[{i}] = {freqs[i]!r} Hz leaves {per_cycle[i]:.2f} samples per cycle; at least 4 are needed")
+        raise ValueError(f"frequencies[{i}] = {float(freqs[i])!r} Hz leaves {per_cycle[i]:.2f} samples per cycle; at least 4 are needed")
     return _steps(pairs, fs, cycles, settle_cycles, offset, "stepped_sine")
 
 

@@ -512,7 +512,7 @@ def _fh_bandpass_xcorr(u: np.ndarray, y: np.ndarray, fs: float, f0: float, bandw
     uf = signal.sosfiltfilt(sos, u - u.mean(), padlen=padlen)
     yf = signal.sosfiltfilt(sos, y - y.mean(), padlen=padlen)
     L = int(math.ceil(0.5 * fs / f0))
-    full = signal.correlate(yf, uf, mode="full", method="auto")
+    full = signal.correlate(yf, uf, mode="full", method="fft")
     lags = np.arange(-(n - 1), n)
     overlap = n - np.abs(lags)
     sel = np.abs(lags) <= min(L, n - 2)
@@ -992,7 +992,7 @@ def quasistatic_phase(
         if f_max_hz is not None:
             keep &= f <= _pos(f_max_hz, "f_max_hz")
         if not keep.any():
-            raise ValueError(f"bode_set[{i}] (amplitude {amps[i]!r}): no frequency left" + (f" at or below f_max_hz={f_max_hz!r}" if f_max_hz is not None else ""))
+            raise ValueError(f"bode_set[{i}] (amplitude {float(amps[i])!r}): no frequency left" + (f" at or below f_max_hz={f_max_hz!r}" if f_max_hz is not None else ""))
         idx = np.argsort(f[keep], kind="stable")
         ff = f[keep][idx]
         ph = np.unwrap(np.angle(r.response[keep][idx]))

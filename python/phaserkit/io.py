@@ -155,7 +155,7 @@ def load(
         bad = ~np.isfinite(a)
         if bad.any():
             i = int(np.argmax(bad))
-            raise ValueError(f"column {name!r}, row {i}: value {a[i]!r} is not finite ({int(bad.sum())} such rows)")
+            raise ValueError(f"column {name!r}, row {i}: value {float(a[i])!r} is not finite ({int(bad.sum())} such rows)")
     assert n is not None
     if n < min_samples:
         raise ValueError(f"record too short: {n} samples in {p.name}, at least min_samples={min_samples} needed")
@@ -213,13 +213,13 @@ def check_time(t: Any, *, name: str = "t", jitter: float = 0.01) -> float:
     bad = ~np.isfinite(a)
     if bad.any():
         i = int(np.argmax(bad))
-        raise ValueError(f"column {name!r}, row {i}: time {a[i]!r} is not finite")
+        raise ValueError(f"column {name!r}, row {i}: time {float(a[i])!r} is not finite")
     d = np.diff(a)
     nonpos = d <= 0
     if nonpos.any():
         i = int(np.argmax(nonpos)) + 1
         raise ValueError(
-            f"column {name!r}, row {i}: time {a[i]!r} does not increase (previous row {a[i - 1]!r}); "
+            f"column {name!r}, row {i}: time {float(a[i])!r} does not increase (previous row {float(a[i - 1])!r}); "
             "sort the record or remove duplicated rows"
         )
     # the median step is immune to a few gaps, so it names them correctly
@@ -228,7 +228,7 @@ def check_time(t: Any, *, name: str = "t", jitter: float = 0.01) -> float:
     if gap.any():
         i = int(np.argmax(gap)) + 1
         raise ValueError(
-            f"column {name!r}, row {i}: gap in the time base, step {d[i - 1]!r} s after t={a[i - 1]!r} s "
+            f"column {name!r}, row {i}: gap in the time base, step {float(d[i - 1])!r} s after t={float(a[i - 1])!r} s "
             f"where the nominal step is {step!r} s ({int(gap.sum())} gaps); nothing is resampled, "
             "split the record at the gaps"
         )
@@ -236,7 +236,7 @@ def check_time(t: Any, *, name: str = "t", jitter: float = 0.01) -> float:
     if dev.any():
         i = int(np.argmax(dev)) + 1
         raise ValueError(
-            f"column {name!r}, row {i}: non-uniform sampling, step {d[i - 1]!r} s deviates from the "
+            f"column {name!r}, row {i}: non-uniform sampling, step {float(d[i - 1])!r} s deviates from the "
             f"nominal {step!r} s by more than jitter={jitter} of it ({int(dev.sum())} such steps); "
             "nothing is resampled"
         )
