@@ -429,7 +429,7 @@ def save_json(result: Any, path: PathLike) -> Path:
 
 
 def save_csv(result: Any, path: PathLike) -> Path:
-    """Write the array fields of a result as CSV columns (scalars as ``# name: value`` lines).
+    """Write the array fields of a result as CSV columns (scalar fields repeat on every row).
 
     Complex arrays are split into ``_real`` and ``_imag`` columns. Results holding several
     responses (a `BodeSet`) are written in long form, one row per (amplitude, frequency), with an
@@ -452,7 +452,6 @@ def save_csv(result: Any, path: PathLike) -> Path:
         tables.append(({}, d))
     header: list = []
     rows: list = []
-    scalars: dict = {}
     for extra, tab in tables:
         arrays = {
             k: v for k, v in tab.items()
@@ -463,17 +462,14 @@ def save_csv(result: Any, path: PathLike) -> Path:
             n = max(lengths, key=lambda m: sum(len(v) == m for v in arrays.values()))
             arrays = {k: v for k, v in arrays.items() if len(v) == n}
         n = len(next(iter(arrays.values()))) if arrays else 1
-        cols = list(extra) + list(arrays)
+        # scalars (method, tolerances, ...) repeat on every row: plain CSV, no side channel
+        scalars = {k: v for k, v in tab.items() if k != "type" and k not in extra and not isinstance(v, (list, dict))}
+        cols = list(extra) + list(arrays) + list(scalars)
         if not header:
             header = cols
-            if not nested:
-                scalars = {k: v for k, v in tab.items() if not isinstance(v, (list, dict))}
         for i in range(n):
-            row = [extra[c] if c in extra else arrays.get(c, [None] * n)[i] for c in header]
-            rows.append(row)
+            rows.append([extra[c] if c in extra else arrays[c][i] if c in arrays else scalars.get(c) for c in header])
     with open(p, "w", newline="", encoding="utf-8") as fh:
-        for k, v in scalars.items():
-            fh.write(f"# {k}: {v}\n")
         w = csv.writer(fh)
         w.writerow(header)
         for row in rows:

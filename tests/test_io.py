@@ -1,0 +1,191 @@
+"""Loading recordings (CSV, NPZ, MAT) with exact complaints, and writing results."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from phaserkit import identify, io
+
+
+def write_csv(path, header, rows, delimiter=","):
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh, delimiter=delimiter)
+        w.writerow(header)
+        for r in rows:
+            w.writerow(r)
+    return path
+
+
+def uniform(n=50, fs=100.0):
+    t = np.arange(n) / fs
+    return t, np.sin(2 * np.pi * 2 * t), np.cos(2 * np.pi * 2 * t)
+
+
+# ---------------------------------------------------------------------------- CSV
+
+
+def test_csv_default_and_custom_columns(tmp_path):
+    t, u, y = uniform()
+    p = write_csv(tmp_path / "a.csv", ["t", "u", "y"], zip(t, u, y))
+    r = io.load(p)
+    assert isinstance(r, io.Record)
+    assert np.array_equal(r.u, u) and np.array_equal(r.y, y) and np.array_equal(r.t, t)
+    assert r.fs == pytest.approx(100.0)
+    assert "a.csv" in r.source and len(r) == 50
+    q = write_csv(tmp_path / "b.txt", ["extra", "time_s", "volts", "um"], zip(np.zeros(50), t, u, y), delimiter=";")
+    r2 = io.load(q, columns=("time_s", "volts", "um"))
+    assert np.array_equal(r2.y, y) and r2.columns == ("time_s", "volts", "um")
+    r3 = io.load(q, columns=("volts", "um"), fs=100.0)
+    assert np.array_equal(r3.t, np.arange(50) / 100.0)
+    tab = tmp_path / "c.dat"
+    tab.write_text("t\tu\ty\n" + "".join(f"{a}\t{b}\t{c}\n" for a, b, c in zip(t, u, y)))
+    assert np.array_equal(io.load(tab).u, u)
+    ws = tmp_path / "d.dat"
+    ws.write_text("t u y\n" + "".join(f"{a}  {b} {c}\n" for a, b, c in zip(t, u, y)))
+    assert np.array_equal(io.load(ws).y, y)
+
+
+def test_csv_missing_column_lists_available(tmp_path):
+    t, u, y = uniform()
+    p = write_csv(tmp_path / "a.csv", ["t", "u", "out"], zip(t, u, y))
+    with pytest.raises(ValueError, match=r"column 'y' not found in a.csv; available: 't', 'u', 'out'"):
+        io.load(p)
+
+
+def test_csv_nan_and_unparsable_name_column_and_row(tmp_path):
+    t, u, y = uniform()
+    rows = [list(r) for r in zip(t, u, y)]
+    rows[17][2] = "nan"
+    p = write_csv(tmp_path / "a.csv", ["t", "u", "y"], rows)
+    with pytest.raises(ValueError, match=r"column 'y', row 17: value nan is not finite \(1 such rows\)"):
+        io.load(p)
+    rows[17][2] = ""
+    p = write_csv(tmp_path / "b.csv", ["t", "u", "y"], rows)
+    with pytest.raises(ValueError, match=r"column 'y', row 17"):
+        io.load(p)
+    rows[17][2] = "1.2.3"
+    p = write_csv(tmp_path / "c.csv", ["t", "u", "y"], rows)
+    with pytest.raises(ValueError, match=r"column 'y', row 17 \(line 19\): cannot parse '1.2.3'"):
+        io.load(p)
+    short = [r[:2] if i == 5 else r for i, r in enumerate(rows)]
+    p = write_csv(tmp_path / "d.csv", ["t", "u", "y"], short)
+    with pytest.raises(ValueError, match=r"column 'y', row 5 \(line 7\): missing value"):
+        io.load(p)
+
+
+def test_time_base_problems_are_located(tmp_path):
+    t, u, y = uniform()
+    gap = t.copy()
+    gap[30:] += 0.05  # five missing samples
+    with pytest.raises(ValueError, match=r"column 't', row 30: gap in the time base.*nothing is resampled"):
+        io.load(write_csv(tmp_path / "g.csv", ["t", "u", "y"], zip(gap, u, y)))
+    jit = t.copy()
+    jit[12] += 0.003  # 30 % of a step: non-uniform, not a gap
+    with pytest.raises(ValueError, match=r"column 't', row 12: non-uniform sampling"):
+        io.load(write_csv(tmp_path / "j.csv", ["t", "u", "y"], zip(jit, u, y)))
+    back = t.copy()
+    back[20] = back[19]
+    with pytest.raises(ValueError, match=r"column 't', row 20: time 0.19 does not increase"):
+        io.load(write_csv(tmp_path / "b.csv", ["t", "u", "y"], zip(back, u, y)))
+    # small jitter (float32 time stamps, 0.02 % of a step) is accepted, with fs from the span
+    ok = t + np.where(np.arange(50) % 3 == 0, 2e-6, 0.0)
+    r = io.load(write_csv(tmp_path / "ok.csv", ["t", "u", "y"], zip(ok, u, y)))
+    assert r.fs == pytest.approx(49 / (ok[-1] - ok[0]))
+
+
+def test_too_short_and_fs_rules(tmp_path):
+    t, u, y = uniform(5)
+    p = write_csv(tmp_path / "s.csv", ["t", "u", "y"], zip(t, u, y))
+    with pytest.raises(ValueError, match=r"record too short: 5 samples in s.csv, at least min_samples=8"):
+        io.load(p)
+    assert len(io.load(p, min_samples=4)) == 5
+    t, u, y = uniform()
+    p = write_csv(tmp_path / "a.csv", ["t", "u", "y"], zip(t, u, y))
+    with pytest.raises(ValueError, match=r"fs: 50.0 Hz disagrees with time column 't', which implies 100"):
+        io.load(p, fs=50.0)
+    assert io.load(p, fs=100.0).fs == 100.0
+    with pytest.raises(ValueError, match=r"fs: required when columns \('u', 'y'\) name no time column"):
+        io.load(p, columns=("u", "y"))
+    with pytest.raises(ValueError, match=r"columns: expected 2 names"):
+        io.load(p, columns=("u",))
+    with pytest.raises(ValueError, match=r"key: only meaningful for NPZ and MAT"):
+        io.load(p, key=3)
+    with pytest.raises(FileNotFoundError, match=r"path: no such file"):
+        io.load(tmp_path / "nope.csv")
+
+
+# ---------------------------------------------------------------------------- NPZ and MAT
+
+
+def test_npz_1d_and_2d_with_key(tmp_path):
+    t, u, y = uniform()
+    p = tmp_path / "a.npz"
+    np.savez(p, time=t, drive=u.astype(np.float32), resp=y)
+    r = io.load(p, columns=("time", "drive", "resp"))
+    assert r.u.dtype == np.float64 and np.allclose(r.u, u, atol=1e-7)
+    levels = np.vstack([u, 2 * u, 3 * u])
+    q = tmp_path / "levels.npz"
+    np.savez(q, H=levels, B=levels * 0.5)
+    r2 = io.load(q, columns=("H", "B"), fs=100.0, key=2)
+    assert np.allclose(r2.u, 3 * u) and "key=2" in r2.source
+    with pytest.raises(ValueError, match=r"column 'H' in levels.npz is 2-D with shape \(3, 50\).*key=<row index>"):
+        io.load(q, columns=("H", "B"), fs=100.0)
+    with pytest.raises(ValueError, match=r"key: row 5 out of range for column 'H' with 3 rows"):
+        io.load(q, columns=("H", "B"), fs=100.0, key=5)
+    bad = y.copy()
+    bad[44] = np.inf
+    np.savez(p, time=t, drive=u, resp=bad)
+    with pytest.raises(ValueError, match=r"column 'resp', row 44: value inf is not finite"):
+        io.load(p, columns=("time", "drive", "resp"))
+    np.savez(p, time=t, drive=u, resp=y[:-1])
+    with pytest.raises(ValueError, match=r"column 'resp' has 49 samples but column 'time' has 50"):
+        io.load(p, columns=("time", "drive", "resp"))
+
+
+def test_mat_variables_and_struct(tmp_path):
+    from scipy.io import savemat
+
+    t, u, y = uniform()
+    p = tmp_path / "a.mat"
+    savemat(p, {"Vplus": u.reshape(-1, 1), "Disp": y.reshape(-1, 1), "rig": {"time": t, "v": u, "d": y}})
+    r = io.load(p, columns=("Vplus", "Disp"), fs=100.0)
+    assert np.allclose(r.y, y)
+    r2 = io.load(p, columns=("time", "v", "d"), key="rig")
+    assert np.allclose(r2.u, u) and r2.fs == pytest.approx(100.0)
+    with pytest.raises(ValueError, match=r"column 'x' not found in a.mat; available: 'd', 'time', 'v'"):
+        io.load(p, columns=("time", "v", "x"), key="rig")
+    with pytest.raises(ValueError, match=r"key: variable 'nope' not found"):
+        io.load(p, columns=("time", "v", "d"), key="nope")
+
+
+# ---------------------------------------------------------------------------- writers
+
+
+def test_save_json_and_csv_round_trip(tmp_path):
+    fs = 100.0
+    t = np.arange(700) / fs
+    items = [(a * np.sin(2 * np.pi * t), a * 2 * np.sin(2 * np.pi * t - 0.1 * a)) for a in (0.5, 1.0)]
+    bs = identify.bode_set(items, f_hz=1.0, fs=fs)
+    lag = identify.quasistatic_phase(bs)
+    pj = io.save_json(lag, tmp_path / "lag.json")
+    d = json.loads(pj.read_text())
+    assert d["type"] == "PhaseLag"
+    assert np.allclose(d["phi_deg"], lag.phi_deg) and np.allclose(d["amplitudes"], lag.amplitudes)
+    pc = io.save_csv(lag, tmp_path / "lag.csv")
+    back = np.genfromtxt(pc, delimiter=",", names=True, dtype=None, encoding="utf-8")
+    assert np.allclose(back["phi"], lag.phi) and np.allclose(back["f_lo_hz"], lag.f_lo_hz)
+    pb = io.save_csv(bs, tmp_path / "bode.csv")
+    back = np.genfromtxt(pb, delimiter=",", names=True, dtype=None, encoding="utf-8")
+    assert back.shape == (2,)
+    assert np.allclose(back["response_real"] + 1j * back["response_imag"], [fr.response[0] for fr in bs])
+    fh = identify.first_harmonic(items[0][0], items[0][1], fs, 1.0, method="bandpass_xcorr")
+    d = io.to_dict(fh)
+    assert d["phase_std"] is None  # NaN becomes null
+    assert d["phase_deg"] == pytest.approx(fh.phase_deg)
+    json.dumps(d)
+    with pytest.raises(TypeError, match=r"result: expected a result dataclass"):
+        io.to_dict({"a": 1})
