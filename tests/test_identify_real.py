@@ -1,8 +1,8 @@
 """Phase lag of real recordings (../shared/data), checked against an independent least-squares fit.
 
 The oracle below is written from scratch with numpy.linalg.lstsq on the file's own time column:
-cosines and sines of the first 25 harmonics plus an offset and a linear drift. It shares no code
-with phaserkit.identify, and models more harmonics than its default, so agreement within 0.1 deg
+cosines and sines of the first 40 harmonics plus an offset and a linear drift. It shares no code
+with phaserkit.identify, and models more harmonics than its default (30), so agreement within 0.1 deg
 also says the default models enough of them for these loops.
 """
 
@@ -14,7 +14,7 @@ import pytest
 from phaserkit import identify, io
 
 
-def oracle_lag_deg(t: np.ndarray, u: np.ndarray, y: np.ndarray, f0: float, harmonics: int = 25) -> float:
+def oracle_lag_deg(t: np.ndarray, u: np.ndarray, y: np.ndarray, f0: float, harmonics: int = 40) -> float:
     """Lag (deg, positive when y lags u) of the first harmonic of y relative to u."""
     tt = t - t[0]
     cols = [np.ones_like(tt), tt]

@@ -53,6 +53,9 @@ __all__ = [
 ]
 
 _METHODS = ("lsq", "dft", "bandpass_xcorr")
+# harmonics modelled by default besides the first: measured loops (B-H at saturation, PZT under a
+# triangle) carry harmonics that decay like 1/k^2; 15 left a 0.1 deg bias on a 1.0025-cycle record
+_DEFAULT_HARMONICS = 30
 
 
 # ---------------------------------------------------------------------------- results
@@ -323,8 +326,8 @@ def first_harmonic(
     method : {"lsq", "dft", "bandpass_xcorr"}
         See the module docstring. ``"lsq"`` is unbiased on non-whole cycles, drift and harmonics.
     harmonics : int, optional
-        ``lsq``: harmonics of f0 modelled besides the first (default: up to 15, fewer when they
-        would reach fs / 2). An explicit value whose harmonics exceed fs / 2 is an error.
+        ``lsq``: harmonics of f0 modelled besides the first (default: up to 30, fewer when they
+        would reach fs / 2 or leave fewer than two samples per parameter). An explicit value whose harmonics exceed fs / 2 is an error.
     trend : int
         ``lsq``: degree of the polynomial trend (0 = offset only, 1 = linear drift; default 1;
         -1 for none).
@@ -433,7 +436,7 @@ def _fh_lsq(u: np.ndarray, y: np.ndarray, fs: float, f0: float, harmonics: Optio
     trend = _int(trend, "trend", -1)
     kmax = _max_harmonics(f0, fs)
     if harmonics is None:
-        n_harm = min(16, kmax)
+        n_harm = min(_DEFAULT_HARMONICS + 1, kmax)
     else:
         n_harm = _int(harmonics, "harmonics", 0) + 1
         if n_harm > kmax:
@@ -697,7 +700,7 @@ def _bode_sliding(u, y, fs, seg, window_cycles, step_cycles, band_hz, fh_kwargs)
             continue
         th = theta[i0:i1] - theta[i0]
         f_mean = (th[-1] / (2 * np.pi)) * fs / max(i1 - i0 - 1, 1)
-        n_harm = min(16, _max_harmonics(f_mean, fs)) if harmonics is None else int(harmonics) + 1
+        n_harm = min(_DEFAULT_HARMONICS + 1, _max_harmonics(f_mean, fs)) if harmonics is None else int(harmonics) + 1
         n_harm = max(1, min(n_harm, _max_harmonics(f_mean, fs)))
         while n_harm > 1 and 2 * n_harm + trend + 1 > (i1 - i0) // 2:
             n_harm -= 1
