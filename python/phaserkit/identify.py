@@ -379,32 +379,84 @@ def _max_harmonics(f0: float, fs: float) -> int:
     return max(1, int(math.floor((0.5 * fs - 1e-9 * fs) / f0)))
 
 
-def _lsq_basis(phase: np.ndarray, n_harm: int, trend: int) -> np.ndarray:
-    n = phase.shape[0]
-    cols = []
-    for k in range(1, n_harm + 1):
-        cols.append(np.cos(k * phase))
-        cols.append(np.sin(k * phase))
-    if trend >= 0:
-        # Legendre polynomials on [-1, 1] keep the trend columns well conditioned
-        x = np.linspace(-1.0, 1.0, n) if n > 1 else np.zeros(1)
-        cols.extend(np.polynomial.legendre.legvander(x, trend).T)
-    return np.column_stack(cols)
+_CHUNK = 1 << 15  # samples per block: bounds memory at about 1 MB per modelled harmonic
 
 
-def _phasor_fit(X: np.ndarray, data: np.ndarray) -> tuple:
-    """Least squares of the columns of `data` on X; phasors of the first pair and their covariances."""
-    n, p = X.shape
-    # normal equations: the sine, cosine and Legendre columns are close to orthogonal, so X^T X is
-    # well conditioned, and this is several times faster than a QR of the tall matrix
-    G = X.T @ X
-    d = np.sqrt(np.diag(G))
-    if d.min() <= 0:
+def _powers(theta: np.ndarray, m: int) -> np.ndarray:
+    """exp(j k theta) for k = 0..m, by repeated multiplication (far cheaper than m exponentials;
+    the rounding error grows like k * eps, harmless for the few dozen harmonics we model)."""
+    z = np.exp(1j * theta)
+    E = np.empty((theta.shape[0], m + 1), dtype=complex)
+    E[:, 0] = 1.0
+    if m:
+        np.cumprod(np.broadcast_to(z[:, None], (theta.shape[0], m)), axis=1, out=E[:, 1:])
+    return E
+
+
+def _harmonic_fit(theta: np.ndarray, n_harm: int, trend: int, data: np.ndarray) -> tuple:
+    """Least squares of each column of `data` on cos/sin(k theta), k = 1..n_harm, + Legendre trend.
+
+    Returns (coef, rss, sigma2, cov_ab): coefficients ordered (cos 1, sin 1, ..., cos K, sin K,
+    P_0 .. P_trend), residual sums of squares, residual variances, and the (cos 1, sin 1) block of
+    (X^T X)^-1.
+
+    The normal matrix is assembled from sums of complex exponentials instead of from the n x p
+    design matrix: cos(k t) cos(l t) = (cos((k-l) t) + cos((k+l) t)) / 2 and the like reduce every
+    entry to S_m = sum exp(j m theta), m = 0..2K, and to sums of the trend polynomials times
+    exp(j k theta). That is O(n K) work instead of O(n K^2), in blocks, so long records with many
+    harmonics stay cheap.
+    """
+    n = theta.shape[0]
+    K = n_harm
+    d = trend + 1
+    x_full = np.linspace(-1.0, 1.0, n) if n > 1 else np.zeros(1)
+    S = np.zeros(2 * K + 1, dtype=complex)
+    T = np.zeros((d, K), dtype=complex)
+    PP = np.zeros((d, d))
+    Ed = np.zeros((K, data.shape[1]), dtype=complex)
+    Pd = np.zeros((d, data.shape[1]))
+    for i0 in range(0, n, _CHUNK):
+        E = _powers(theta[i0 : i0 + _CHUNK], 2 * K)
+        S += E.sum(axis=0)
+        # real view (re, im interleaved) of harmonics 1..K: real BLAS products, no complex ones,
+        # which are an order of magnitude slower here
+        Ev = E.view(np.float64)[:, 2 : 2 * K + 2]
+        block = data[i0 : i0 + _CHUNK]
+        ed = block.T @ Ev
+        Ed += (ed[:, 0::2] + 1j * ed[:, 1::2]).T
+        if d:
+            P = np.polynomial.legendre.legvander(x_full[i0 : i0 + _CHUNK], trend)
+            tv = P.T @ Ev
+            T += tv[:, 0::2] + 1j * tv[:, 1::2]
+            PP += P.T @ P
+            Pd += P.T @ block
+    k = np.arange(1, K + 1)
+    diff = k[:, None] - k[None, :]
+    S_diff = np.where(diff >= 0, S[np.abs(diff)], np.conj(S[np.abs(diff)]))
+    S_sum = S[k[:, None] + k[None, :]]
+    p = 2 * K + d
+    G = np.zeros((p, p))
+    G[0 : 2 * K : 2, 0 : 2 * K : 2] = 0.5 * (S_diff + S_sum).real  # cos k . cos l
+    G[1 : 2 * K : 2, 1 : 2 * K : 2] = 0.5 * (S_diff - S_sum).real  # sin k . sin l
+    CS = 0.5 * (S_sum - S_diff).imag  # cos k . sin l
+    G[0 : 2 * K : 2, 1 : 2 * K : 2] = CS
+    G[1 : 2 * K : 2, 0 : 2 * K : 2] = CS.T
+    if d:
+        G[2 * K :, 0 : 2 * K : 2] = T.real
+        G[2 * K :, 1 : 2 * K : 2] = T.imag
+        G[0 : 2 * K : 2, 2 * K :] = T.real.T
+        G[1 : 2 * K : 2, 2 * K :] = T.imag.T
+        G[2 * K :, 2 * K :] = PP
+    Xd = np.zeros((p, data.shape[1]))
+    Xd[0 : 2 * K : 2] = Ed.real
+    Xd[1 : 2 * K : 2] = Ed.imag
+    Xd[2 * K :] = Pd
+    dg = np.sqrt(np.diag(G))
+    if dg.min() <= 0:
         raise ValueError("the least-squares basis has an all-zero column; lower harmonics or trend")
-    Gs = G / np.outer(d, d)
+    Gs = G / np.outer(dg, dg)
     try:
-        L = np.linalg.cholesky(Gs)
-        ok = np.min(np.diag(L)) ** 2 > 1e-10
+        ok = float(np.min(np.diag(np.linalg.cholesky(Gs)))) ** 2 > 1e-10
     except np.linalg.LinAlgError:
         ok = False
     if not ok:
@@ -412,13 +464,22 @@ def _phasor_fit(X: np.ndarray, data: np.ndarray) -> tuple:
             "the least-squares basis is rank deficient (too few samples per cycle for the harmonics "
             "requested, or a trend degree too high for the record); lower harmonics or trend"
         )
-    Ginv = np.linalg.inv(Gs) / np.outer(d, d)
-    coef = Ginv @ (X.T @ data)
-    resid = data - X @ coef
+    Ginv = np.linalg.inv(Gs) / np.outer(dg, dg)
+    coef = Ginv @ Xd
+    # residuals in a second pass: exact, where d^T d - coef^T X^T d would cancel on clean data
+    rss = np.zeros(data.shape[1])
+    # Re(sum_k (a_k - j b_k) e^{j k theta}) = sum_k a_k cos + b_k sin, as one real product
+    w = np.empty((2 * K, data.shape[1]))
+    w[0::2] = coef[0 : 2 * K : 2]
+    w[1::2] = coef[1 : 2 * K : 2]
+    for i0 in range(0, n, _CHUNK):
+        fit = _powers(theta[i0 : i0 + _CHUNK], K).view(np.float64)[:, 2:] @ w
+        if d:
+            fit += np.polynomial.legendre.legvander(x_full[i0 : i0 + _CHUNK], trend) @ coef[2 * K :]
+        rss += ((data[i0 : i0 + _CHUNK] - fit) ** 2).sum(axis=0)
     dof = n - p
-    sigma2 = (resid**2).sum(axis=0) / dof if dof > 0 else np.full(data.shape[1], np.nan)
-    cov_ab = Ginv[:2, :2]  # (X^T X)^-1 for the first harmonic's cos and sin
-    return coef, resid, sigma2, cov_ab
+    sigma2 = rss / dof if dof > 0 else np.full(data.shape[1], np.nan)
+    return coef, rss, sigma2, Ginv[:2, :2]
 
 
 def _polar_std(a: float, b: float, cov: np.ndarray) -> tuple:
@@ -455,8 +516,7 @@ def _fh_lsq(u: np.ndarray, y: np.ndarray, fs: float, f0: float, harmonics: Optio
     if 2 * n_harm + trend + 1 >= n:
         raise ValueError(f"u, y: {n} samples are too few for a first harmonic with a trend of degree {trend}")
     phase = 2.0 * np.pi * f0 * np.arange(n) / fs
-    X = _lsq_basis(phase, n_harm, trend)
-    coef, resid, sigma2, cov_ab = _phasor_fit(X, np.column_stack([u, y]))
+    coef, rss, sigma2, cov_ab = _harmonic_fit(phase, n_harm, trend, np.column_stack([u, y]))
     au, bu = coef[0, 0], coef[1, 0]
     ay, by = coef[0, 1], coef[1, 1]
     U1 = complex(au, -bu)
@@ -480,7 +540,7 @@ def _fh_lsq(u: np.ndarray, y: np.ndarray, fs: float, f0: float, harmonics: Optio
         y_phasor=Y1,
         cycles=n * f0 / fs,
         harmonics=n_harm - 1,
-        residual_rms=float(np.sqrt(np.mean(resid[:, 1] ** 2))),
+        residual_rms=float(np.sqrt(rss[1] / n)),
         method="lsq",
     )
 
@@ -704,8 +764,7 @@ def _bode_sliding(u, y, fs, seg, window_cycles, step_cycles, band_hz, fh_kwargs)
         n_harm = max(1, min(n_harm, _max_harmonics(f_mean, fs)))
         while n_harm > 1 and 2 * n_harm + trend + 1 > (i1 - i0) // 2:
             n_harm -= 1
-        X = _lsq_basis(th, n_harm, trend)
-        coef, _, sigma2, cov_ab = _phasor_fit(X, np.column_stack([u[i0:i1], y[i0:i1]]))
+        coef, _, sigma2, cov_ab = _harmonic_fit(th, n_harm, trend, np.column_stack([u[i0:i1], y[i0:i1]]))
         U1 = complex(coef[0, 0], -coef[1, 0])
         Y1 = complex(coef[0, 1], -coef[1, 1])
         if abs(U1) == 0:
