@@ -1,0 +1,411 @@
+"""Loop measures of Section VII: the length M_l, the average distance M_a, and P_C.
+
+A hysteresis loop is the input-output trajectory ``(u(t), y(t))`` traced over one period of an
+oscillating input. Hysteresis shows as two separate paths (ascending and descending); a perfect
+compensator collapses them into one curve. The paper measures this in two ways:
+
+* ``loop_length`` (M_l, eq. 17): the length of the polyline through the samples. It falls when the
+  paths merge (a collapsed loop is a curve travelled twice) but its floor is unknown.
+* ``loop_distance`` (M_a, eq. 21): the sum of distances between time-matched points of the two
+  paths. It is zero exactly when the paths overlap.
+
+``loops`` cuts a long record into single loops at the input's reversals, and ``performance`` is
+eq. (22): the worst measure over a grid of amplitudes and frequencies.
+
+Reference: Cruz-Hernandez and Hayward, IEEE TCST 9(1), 2001, Section VII.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+from typing import Any, Callable, Optional, Sequence
+
+import numpy as np
+
+from ._validate import as_1d, integer, positive
+
+__all__ = ["Loop", "loop_length", "loop_distance", "loops", "performance"]
+
+
+def _pair(u: Any, y: Any, min_len: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    uu = as_1d(u, "u", min_len=min_len)
+    yy = as_1d(y, "y", min_len=min_len)
+    if uu.shape != yy.shape:
+        raise ValueError(f"u and y must have the same length, got {uu.shape[0]} and {yy.shape[0]}")
+    return uu, yy
+
+
+def _apply_filter(filt: Any, x: np.ndarray) -> np.ndarray:
+    """Run `x` through `filt`: an (n, 6) SOS array, a streaming object or a callable."""
+    if hasattr(filt, "process"):
+        # a fresh copy for each signal so both start from the same state
+        f = copy.deepcopy(filt)
+        if hasattr(f, "reset"):
+            f.reset()
+        return np.asarray(f.process(x), dtype=np.float64)
+    if callable(filt):
+        out = np.asarray(filt(x), dtype=np.float64)
+        if out.shape != x.shape:
+            raise ValueError(f"filter: a callable filter must keep the shape {x.shape}, got {out.shape}")
+        return out
+    sos = np.asarray(filt, dtype=np.float64)
+    if sos.ndim != 2 or sos.shape[1] != 6:
+        raise ValueError(
+            "filter: expected an (n, 6) SOS array, an object with process(), or a callable; "
+            f"got an array of shape {sos.shape}"
+        )
+    from scipy.signal import sosfilt
+
+    return np.asarray(sosfilt(sos, x), dtype=np.float64)
+
+
+def loop_length(u: Any, y: Any, *, filter: Any = None, discard: int = 0) -> float:
+    """Arc-length measure M_l (eq. 17): length of the polyline through ``(u[i], y[i])``.
+
+    Parameters
+    ----------
+    u, y : array_like, shape (N,)
+        Input and output samples of one loop (or any arc), in time order.
+    filter : optional
+        Pass ``u`` and ``y`` through the same filter before measuring, the paper's remedy for
+        noise (which lengthens the polyline). Either an (n, 6) SOS array (``scipy.signal.sosfilt``),
+        any object with a streaming ``process`` method (a copy is reset and used for each signal),
+        or a callable ``f(x) -> array``. One filter for both signals delays both equally, so the
+        input-output phase is kept.
+    discard : int, default 0
+        Samples dropped from the start after filtering (the filter's start-up transient).
+
+    Returns
+    -------
+    float
+        The length, in the units of the (u, y) plane.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = np.linspace(0, 2 * np.pi, 1001)
+    >>> round(loop_length(np.cos(t), np.sin(t)), 4)   # unit circle
+    6.2832
+    """
+    uu, yy = _pair(u, y)
+    if filter is not None:
+        uu = _apply_filter(filter, uu)
+        yy = _apply_filter(filter, yy)
+    d = integer(discard, "discard", minimum=0)
+    if uu.shape[0] - d < 2:
+        raise ValueError(f"discard: leaves {uu.shape[0] - d} samples, at least 2 are needed")
+    return float(np.sum(np.hypot(np.diff(uu[d:]), np.diff(yy[d:]))))
+
+
+def _resample(x: np.ndarray, n: int) -> np.ndarray:
+    """n + 1 points of `x` at equal time steps from its first to its last sample."""
+    pos = np.linspace(0.0, x.shape[0] - 1.0, n + 1)
+    return np.interp(pos, np.arange(x.shape[0], dtype=np.float64), x)
+
+
+def loop_distance(u: Any, y: Any, n: int = 100, *, mean: bool = False, pairing: str = "time") -> float:
+    """Average measure M_a (eq. 21): summed distance between the ascending and descending paths.
+
+    The loop is split at its input extremum (the maximum for a loop given from a minimum up and
+    back; the minimum for one given from a maximum down and back). Each path is divided time-wise
+    into ``n`` equal segments, giving points ``p_0 .. p_n`` on the first path and ``q_0 .. q_n`` on
+    the second, and ``M_a = sum_i |p_i - q_(n-i)|``. Points between samples are interpolated
+    linearly. The measure is zero for a loop without hysteresis (both paths on one curve,
+    travelled at mirrored speeds, as with a sine or triangle input).
+
+    Parameters
+    ----------
+    u, y : array_like, shape (N,)
+        One loop, from an input minimum up to the maximum and back (or the mirror image).
+    n : int, default 100
+        Number of segments per path (n + 1 points).
+    mean : bool, default False
+        Return the mean distance ``sum / (n + 1)`` instead of the sum, to compare across ``n``
+        (this is the scale of the values in the paper's Tables I and II).
+    pairing : {"time", "input"}
+        ``"time"`` is eq. (21). ``"input"`` pairs each point of the first path with the point of the
+        second path at the same input value (interpolated); it stays zero for a hysteresis-free
+        loop even when the input rises and falls at different speeds.
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = np.linspace(0, 2 * np.pi, 2001)
+    >>> u = -np.cos(t)
+    >>> loop_distance(u, 0.5 * u) < 1e-9          # a straight line: no hysteresis
+    True
+    >>> round(loop_distance(u, -np.cos(t - 0.3), n=100, mean=True), 3)   # a lagging ellipse
+    0.373
+    """
+    uu, yy = _pair(u, y, min_len=3)
+    nn = integer(n, "n", minimum=1)
+    if pairing not in ("time", "input"):
+        raise ValueError(f"pairing: expected 'time' or 'input', got {pairing!r}")
+    if uu.shape[0] < 3:
+        raise ValueError("u: a loop needs at least 3 samples")
+    span = float(np.max(uu) - np.min(uu))
+    if span == 0.0:
+        raise ValueError("u: the input is constant, there is no loop to measure")
+    # from a minimum the turn is the maximum; from a maximum it is the minimum
+    starts_low = abs(uu[0] - np.min(uu)) <= abs(uu[0] - np.max(uu))
+    k = int(np.argmax(uu) if starts_low else np.argmin(uu))
+    if k == 0 or k == uu.shape[0] - 1:
+        raise ValueError(
+            "u: the input turns at its first or last sample; give one loop from an extremum "
+            "to the opposite extremum and back"
+        )
+    ua, ya = uu[: k + 1], yy[: k + 1]
+    ub, yb = uu[k:], yy[k:]
+    pu, py = _resample(ua, nn), _resample(ya, nn)
+    if pairing == "time":
+        qu, qy = _resample(ub, nn)[::-1], _resample(yb, nn)[::-1]
+    else:
+        # the second path as a function of the input: sort by input for np.interp
+        order = np.argsort(ub, kind="stable")
+        qu = pu
+        qy = np.interp(pu, ub[order], yb[order])
+    d = np.hypot(pu - qu, py - qy)
+    total = float(np.sum(d))
+    return total / (nn + 1) if mean else total
+
+
+@dataclass(frozen=True)
+class Loop:
+    """One loop cut from a record by :func:`loops`.
+
+    Attributes
+    ----------
+    start, stop : int
+        Sample range ``[start, stop]`` (both included: consecutive loops share the end point).
+    turn : int
+        Index of the opposite reversal inside the loop (the maximum for a min-to-min loop).
+    u, y : ndarray
+        The loop's samples (``u[start:stop + 1]``).
+    amplitude : float
+        Half of the input's peak-to-peak over the loop.
+    """
+
+    start: int
+    stop: int
+    turn: int
+    u: np.ndarray
+    y: np.ndarray
+    amplitude: float
+
+    def length(self, **kw: Any) -> float:
+        """M_l of this loop (see :func:`loop_length`)."""
+        return loop_length(self.u, self.y, **kw)
+
+    def distance(self, n: int = 100, **kw: Any) -> float:
+        """M_a of this loop (see :func:`loop_distance`)."""
+        return loop_distance(self.u, self.y, n, **kw)
+
+
+def _median_smooth(u: np.ndarray, width: int) -> np.ndarray:
+    if width <= 1 or u.shape[0] < width:
+        return u
+    h = width // 2
+    padded = np.pad(u, h, mode="edge")
+    win = np.lib.stride_tricks.sliding_window_view(padded, 2 * h + 1)
+    return np.median(win, axis=1)
+
+
+def _reversals(u: np.ndarray, threshold: float) -> list[tuple[int, int]]:
+    """Indices of confirmed extrema as (index, +1 for a maximum / -1 for a minimum).
+
+    A reversal is confirmed only once the input has moved `threshold` away from the running
+    extremum, so noise and small wiggles below the threshold never cut a loop. On a plateau the
+    extremum is placed at the plateau's middle.
+    """
+    out: list[tuple[int, int]] = []
+    direction = 0
+    ext_i = 0
+    ext_v = u[0]
+    ext_last = 0  # last index still at the extremum value (for plateaus)
+    lo_i, lo_v, hi_i, hi_v = 0, u[0], 0, u[0]
+    for i in range(1, u.shape[0]):
+        v = u[i]
+        if direction == 0:
+            if v < lo_v:
+                lo_i, lo_v = i, v
+            if v > hi_v:
+                hi_i, hi_v = i, v
+            if v - lo_v >= threshold and lo_i < i:
+                direction, ext_i, ext_v, ext_last = 1, i, v, i
+                # the first extremum is a reversal only if the input came down to it from
+                # at least `threshold` above (not the record's start or a rest plateau)
+                if np.max(u[: lo_i + 1]) - lo_v >= threshold:
+                    out.append((lo_i, -1))
+                hi_i, hi_v = i, v
+            elif hi_v - v >= threshold and hi_i < i:
+                direction, ext_i, ext_v, ext_last = -1, i, v, i
+                if hi_v - np.min(u[: hi_i + 1]) >= threshold:
+                    out.append((hi_i, 1))
+            continue
+        if direction == 1:
+            if v > ext_v:
+                ext_i, ext_v, ext_last = i, v, i
+            elif v == ext_v:
+                ext_last = i
+            elif ext_v - v >= threshold:
+                out.append(((ext_i + ext_last) // 2, 1))
+                direction, ext_i, ext_v, ext_last = -1, i, v, i
+        else:
+            if v < ext_v:
+                ext_i, ext_v, ext_last = i, v, i
+            elif v == ext_v:
+                ext_last = i
+            elif v - ext_v >= threshold:
+                out.append(((ext_i + ext_last) // 2, -1))
+                direction, ext_i, ext_v, ext_last = 1, i, v, i
+    return out
+
+
+def _refine(u: np.ndarray, rev: list[tuple[int, int]], band: float) -> list[tuple[int, int]]:
+    """Place each reversal at the middle of the samples within `band` of its extremum.
+
+    Near a smooth extremum noise moves the arg-max by many samples; the first and last samples
+    that come within `band` of the extreme value, searched between the neighbouring reversals,
+    bracket the turn symmetrically (and a plateau's ends bracket the plateau).
+    """
+    out: list[tuple[int, int]] = []
+    for j, (i, kind) in enumerate(rev):
+        lo = rev[j - 1][0] + 1 if j > 0 else 0
+        hi = rev[j + 1][0] if j + 1 < len(rev) else u.shape[0]
+        seg = u[lo:hi]
+        near = np.nonzero(seg >= u[i] - band)[0] if kind == 1 else np.nonzero(seg <= u[i] + band)[0]
+        out.append(((lo + int(near[0]) + lo + int(near[-1])) // 2, kind) if near.size else (i, kind))
+    return out
+
+
+def loops(
+    u: Any,
+    y: Any,
+    *,
+    min_excursion: Optional[float] = None,
+    relative: float = 0.1,
+    start: str = "min",
+    median: int = 5,
+) -> list[Loop]:
+    """Cut a long record into loops at the input's reversals.
+
+    A reversal (a maximum or a minimum of the input) counts only when the input then moves away
+    from it by at least ``min_excursion``; noise, plateaus and glitches below that size never cut a
+    loop. Reversals are located on a median-smoothed copy of the input (which removes isolated
+    glitches), and on a plateau at its middle. Each returned loop runs from one reversal of the
+    ``start`` kind to the next, through one reversal of the other kind; partial loops at the ends
+    of the record are dropped.
+
+    Parameters
+    ----------
+    u, y : array_like, shape (N,)
+        Input and output record.
+    min_excursion : float, optional
+        Smallest input excursion that confirms a reversal, in input units. Default: ``relative``
+        times the input's robust range (1st to 99th percentile).
+    relative : float, default 0.1
+        Used when ``min_excursion`` is not given.
+    start : {"min", "max"}
+        Loops from minimum to minimum (up then down, the paper's convention) or max to max.
+    median : int, default 5
+        Width of the median filter used to locate reversals (1 disables it).
+
+    Returns
+    -------
+    list of Loop
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = np.arange(0, 3.0, 0.001)
+    >>> u = -np.cos(2 * np.pi * t) + 0.01 * np.random.default_rng(0).standard_normal(t.size)
+    >>> len(loops(u, u))
+    2
+    """
+    uu, yy = _pair(u, y, min_len=3)
+    if start not in ("min", "max"):
+        raise ValueError(f"start: expected 'min' or 'max', got {start!r}")
+    w = integer(median, "median", minimum=1)
+    if min_excursion is None:
+        lo, hi = np.percentile(uu, [1.0, 99.0])
+        thr = positive(relative, "relative") * float(hi - lo)
+        if thr <= 0.0:
+            return []
+    else:
+        thr = positive(min_excursion, "min_excursion")
+    sm = _median_smooth(uu, w)
+    rev = _refine(sm, _reversals(sm, thr), 0.25 * thr)
+    want = -1 if start == "min" else 1
+    result: list[Loop] = []
+    for j in range(len(rev) - 2):
+        (i0, k0), (i1, k1), (i2, k2) = rev[j], rev[j + 1], rev[j + 2]
+        if k0 != want:
+            continue
+        seg_u = uu[i0 : i2 + 1]
+        result.append(
+            Loop(
+                start=i0,
+                stop=i2,
+                turn=i1,
+                u=seg_u.copy(),
+                y=yy[i0 : i2 + 1].copy(),
+                amplitude=0.5 * float(np.max(seg_u) - np.min(seg_u)),
+            )
+        )
+    return result
+
+
+def performance(
+    measure: Any,
+    amplitudes: Optional[Sequence[float]] = None,
+    freqs_hz: Optional[Sequence[float]] = None,
+) -> float:
+    """P_C of eq. (22): the worst (largest) measure over amplitudes and frequencies.
+
+    Eq. (22) takes the maximum over an amplitude sweep at fixed frequency and over a frequency
+    sweep at fixed amplitude; on a full grid that is the maximum over the grid.
+
+    Parameters
+    ----------
+    measure : array_like or callable
+        Either measures already computed (any shape, e.g. (n_amplitudes, n_frequencies); NaN
+        entries are ignored), or a callable ``measure(amplitude, freq_hz) -> float`` evaluated on
+        the grid ``amplitudes x freqs_hz``.
+    amplitudes, freqs_hz : sequence of float, optional
+        The grid, required with a callable.
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> performance([[0.1, 0.3], [0.2, 0.05]])
+    0.3
+    >>> performance(lambda a, f: a * f, amplitudes=[1, 2], freqs_hz=[0.1, 1.0])
+    2.0
+    """
+    if callable(measure):
+        if amplitudes is None or freqs_hz is None:
+            raise ValueError("amplitudes and freqs_hz are required when measure is a callable")
+        amps = as_1d(amplitudes, "amplitudes", min_len=1)
+        fs = as_1d(freqs_hz, "freqs_hz", min_len=1)
+        grid = np.array([[float(measure(float(a), float(f))) for f in fs] for a in amps])
+    else:
+        grid = np.asarray(measure, dtype=np.float64)
+    if grid.size == 0:
+        raise ValueError("measure: no values to take the worst of")
+    if np.all(np.isnan(grid)):
+        raise ValueError("measure: every value is NaN")
+    if np.any(np.isinf(grid)):
+        idx = tuple(int(i) for i in np.argwhere(np.isinf(grid))[0])
+        raise ValueError(f"measure{list(idx)} is infinite")
+    return float(np.nanmax(grid))
+
+
+MeasureFn = Callable[[float, float], float]
