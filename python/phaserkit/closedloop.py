@@ -1,0 +1,539 @@
+"""Tandem and feedback simulation of a phaser with a plant (the paper's Figs. 7 and 9).
+
+Three connections, all taking a reference ``r`` in the plant's *input* units so that the loop
+``(r, y)`` can be compared with the open-loop loop ``(u, y)`` on the same axes:
+
+* open loop: ``u = r``;
+* tandem (Fig. 7): ``u = bias + phaser(r - bias)``; the phaser's lead cancels the hysteretic lag
+  between ``u`` and ``y``, so ``r`` and ``y`` come out in phase;
+* feedback (Fig. 9): the loop gain closes around the phaser and the plant::
+
+      y*[n] = y_bias + model_gain * (r[n] - bias)        hysteresis-free target (a line)
+      v[n]  = (r[n] - bias) + gain * (y*[n-1] - y[n-1])  feedforward + loop gain on the error
+      u[n]  = bias + phaser(v[n])
+      y[n]  = plant(u[n])
+
+Why this structure. With hysteresis seen as a lag phi(A), the open-loop transfer from ``v`` to
+``y`` is ``P * L_pa``; once the phaser cancels the lag it is (near) real, and then both the
+feedforward path and the closed loop ``K P L_pa / (1 + K P L_pa)`` are in phase with ``r``, for
+any loop gain: the loop ``(r, y)`` closes into a curve. Putting the phaser after the summing
+junction (not on the error alone) keeps its input on the scale of the plant input (``v`` ~ ``r``
+once ``y`` tracks ``y*``), which is what a *variable* phaser's amplitude schedule is indexed by.
+The feedforward term makes ``gain = 0`` exactly the tandem connection and keeps the closed loop's
+quasi-static gain at ``model_gain`` instead of ``K g / (1 + K g)``; the target line
+``y*`` is what the feedback pulls the residual distortion towards. ``bias`` is the operating
+point (the middle of the input range), kept out of the phaser because a band-limited phaser's DC
+gain is not one. The measurement enters one sample late (``y[n-1]``): the plant's output depends
+on its present input, and a digital controller reads the sensor before it writes the actuator;
+the error compares that measurement with the target of the same instant, so a plant that is
+already on the target line gets no correction.
+Pass ``feedforward=False`` for plain error feedback ``v = gain * (y* - y)``.
+
+Every simulation works on copies of the plant and phaser (reset first by default), so the
+caller's objects are untouched, and accepts any phaser with a streaming ``process`` (fixed,
+variable, Hilbert, PD) or a design object with ``.stream(fs)``.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+from dataclasses import dataclass, field
+from typing import Any, Optional, Sequence
+
+import numpy as np
+
+from . import measures as _measures
+from ._validate import as_1d, integer, positive, real
+
+__all__ = [
+    "Controller",
+    "LoopMeasures",
+    "Traces",
+    "GridResult",
+    "sine",
+    "open_loop",
+    "tandem",
+    "feedback",
+    "simulate",
+    "evaluate",
+    "grid",
+]
+
+
+@dataclass(frozen=True)
+class LoopMeasures:
+    """Measures of one loop (see :mod:`phaserkit.measures`).
+
+    ``M_a`` is the sum of eq. (21) over ``n + 1`` points and ``M_a_mean`` that sum over ``n + 1``
+    (the scale of the paper's tables).
+    """
+
+    M_l: float
+    M_a: float
+    M_a_mean: float
+    n: int
+
+
+@dataclass(frozen=True)
+class Traces:
+    """Signals of one simulation.
+
+    Attributes
+    ----------
+    t : ndarray
+        Time in seconds.
+    r, u, y : ndarray
+        Reference (in plant-input units), plant input, plant output.
+    v : ndarray
+        Phaser input (equal to ``r - bias`` in tandem, ``u`` in open loop).
+    structure : str
+        ``"open"``, ``"tandem"`` or ``"feedback"``.
+    loop : slice
+        Samples of the last complete loop of ``r`` (where :attr:`measures` are taken).
+    measures : LoopMeasures or None
+        M_l and M_a of ``(r, y)`` over :attr:`loop`; None when no complete loop was found.
+    """
+
+    t: np.ndarray
+    r: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+    v: np.ndarray
+    fs: float
+    structure: str
+    loop: Optional[slice]
+    measures: Optional[LoopMeasures]
+
+    def loop_ry(self) -> tuple[np.ndarray, np.ndarray]:
+        """The last complete loop as ``(r, y)`` arrays (empty when there is none)."""
+        if self.loop is None:
+            return np.empty(0), np.empty(0)
+        return self.r[self.loop], self.y[self.loop]
+
+
+@dataclass(frozen=True)
+class Controller:
+    """How a plant is driven: open loop, tandem phaser, or phaser with a loop gain.
+
+    Parameters
+    ----------
+    phaser : object, optional
+        Anything with ``process(x, out=None)``, or a design with ``.stream(fs)``. None means an
+        identity (the open loop when ``gain == 0``, plain proportional feedback otherwise).
+    gain : float, default 0.0
+        Loop gain K (0 gives the tandem connection, Fig. 7).
+    bias : float, default 0.0
+        Operating point of the plant input, kept out of the phaser.
+    y_bias, model_gain : float
+        Target line ``y* = y_bias + model_gain * (r - bias)`` the feedback pulls towards.
+    feedforward : bool, default True
+        Include ``r - bias`` in the phaser input (see the module notes).
+    u_limits : (float, float), optional
+        Control authority: the plant input is clipped to this range.
+    """
+
+    phaser: Any = None
+    gain: float = 0.0
+    bias: float = 0.0
+    y_bias: float = 0.0
+    model_gain: float = 1.0
+    feedforward: bool = True
+    u_limits: Optional[tuple[float, float]] = None
+
+    def __post_init__(self) -> None:
+        real(self.gain, "gain")
+        real(self.bias, "bias")
+        real(self.y_bias, "y_bias")
+        real(self.model_gain, "model_gain")
+        if self.gain < 0:
+            raise ValueError(f"gain: must be >= 0, got {self.gain!r}")
+        if self.u_limits is not None:
+            lo, hi = (real(v, "u_limits") for v in self.u_limits)
+            if not lo < hi:
+                raise ValueError(f"u_limits: expected (lo, hi) with lo < hi, got {self.u_limits!r}")
+        if self.phaser is not None and not (hasattr(self.phaser, "process") or hasattr(self.phaser, "stream")):
+            raise TypeError(
+                f"phaser: expected an object with process(x, out=None) or stream(fs), got {type(self.phaser).__name__}"
+            )
+        if not self.feedforward and self.gain == 0:
+            raise ValueError("feedforward=False needs gain > 0 (otherwise the plant gets no input)")
+
+    @property
+    def structure(self) -> str:
+        if self.gain > 0:
+            return "feedback"
+        return "tandem" if self.phaser is not None else "open"
+
+
+def sine(amplitude: float, freq_hz: float, fs: float, *, periods: int = 3, offset: float = 0.0) -> np.ndarray:
+    """A test input ``offset - amplitude * cos(2 pi f t)``: whole periods, starting at the minimum.
+
+    Starting at the input minimum matches a Preisach operator's default (negatively saturated)
+    state and the loop convention of :func:`phaserkit.measures.loop_distance`.
+
+    Examples
+    --------
+    >>> r = sine(1.0, 1.0, 100.0, periods=2)
+    >>> r.shape, float(r[0]), float(r[50])
+    ((201,), -1.0, 1.0)
+    """
+    a = positive(amplitude, "amplitude")
+    f = positive(freq_hz, "freq_hz")
+    rate = positive(fs, "fs")
+    p = integer(periods, "periods", minimum=1)
+    per = int(round(rate / f))
+    if per < 8:
+        raise ValueError(f"freq_hz: {f} Hz leaves {per} samples per period at fs={rate}; at least 8 are needed")
+    k = np.arange(p * per + 1, dtype=np.float64)
+    return real(offset, "offset") - a * np.cos(2.0 * np.pi * k / per)
+
+
+def _fresh(obj: Any, name: str, reset: bool) -> Any:
+    try:
+        c = copy.deepcopy(obj)
+    except Exception as exc:  # an object that cannot be copied cannot be simulated safely
+        raise TypeError(f"{name}: cannot be copied for simulation ({exc})") from None
+    if reset and hasattr(c, "reset"):
+        c.reset()
+    return c
+
+
+def _streaming(phaser: Any, fs: float) -> Any:
+    if phaser is None or hasattr(phaser, "process"):
+        return phaser
+    return phaser.stream(fs)
+
+
+def _plant_fs(plant: Any, fs: Optional[float]) -> float:
+    if fs is not None:
+        return positive(fs, "fs")
+    rate = getattr(plant, "fs", None)
+    if rate is None:
+        raise ValueError("fs: the plant has no 'fs' attribute, pass fs= explicitly")
+    return float(rate)
+
+
+def _check_plant(plant: Any) -> None:
+    if not hasattr(plant, "process"):
+        raise TypeError(f"plant: expected an object with process(u, out=None), got {type(plant).__name__}")
+
+
+def _last_loop(
+    r: np.ndarray, y: np.ndarray, n: int, period: Optional[int]
+) -> tuple[Optional[slice], Optional[LoopMeasures]]:
+    if period is not None:
+        if period + 1 > r.shape[0]:
+            raise ValueError(f"period: {period} samples is longer than the record ({r.shape[0]} samples)")
+        sl = slice(r.shape[0] - period - 1, r.shape[0])
+    else:
+        got = _measures.loops(r, y, median=1)
+        if not got:
+            return None, None
+        sl = slice(got[-1].start, got[-1].stop + 1)
+    lu, ly = r[sl], y[sl]
+    total = _measures.loop_distance(lu, ly, n)
+    return sl, LoopMeasures(M_l=_measures.loop_length(lu, ly), M_a=total, M_a_mean=total / (n + 1), n=n)
+
+
+def simulate(
+    plant: Any,
+    controller: Controller,
+    r: Any,
+    *,
+    fs: Optional[float] = None,
+    reset: bool = True,
+    n: int = 100,
+    period: Optional[int] = None,
+) -> Traces:
+    """Drive `plant` from reference `r` through `controller` and measure the last loop.
+
+    Parameters
+    ----------
+    plant : Plant or any object with ``process(u, out=None)`` (and ``fs``)
+    controller : Controller
+    r : array_like
+        Reference in plant-input units (for example from :func:`sine`).
+    fs : float, optional
+        Sample rate; default ``plant.fs``.
+    reset : bool, default True
+        Reset the copies of the plant and phaser before the run.
+    n : int, default 100
+        Segments per path for M_a.
+    period : int, optional
+        Samples per period of `r`: the measures are taken on the last ``period + 1`` samples
+        (as made by :func:`sine`). Default: the last complete loop found by
+        :func:`phaserkit.measures.loops`.
+
+    Returns
+    -------
+    Traces
+
+    Examples
+    --------
+    >>> from phaserkit import plants                               # doctest: +SKIP
+    >>> p = plants.sma()                                           # doctest: +SKIP
+    >>> tr = simulate(p, Controller(), sine(0.3, 0.05, p.fs, offset=0.5))  # doctest: +SKIP
+    >>> tr.measures.M_a > 0                                        # doctest: +SKIP
+    True
+    """
+    _check_plant(plant)
+    if not isinstance(controller, Controller):
+        raise TypeError(f"controller: expected a Controller, got {type(controller).__name__}")
+    rate = _plant_fs(plant, fs)
+    ref = as_1d(r, "r", min_len=2)
+    nn = integer(n, "n", minimum=1)
+    pl = _fresh(plant, "plant", reset)
+    ph = _streaming(controller.phaser, rate)
+    if ph is not None:
+        ph = _fresh(ph, "phaser", reset)
+    c = controller
+    lo, hi = c.u_limits if c.u_limits is not None else (-np.inf, np.inf)
+    if c.gain == 0:
+        v = ref - c.bias
+        shifted = np.asarray(ph.process(v), dtype=np.float64) if ph is not None else v
+        u = np.clip(c.bias + shifted, lo, hi)
+        y = np.asarray(pl.process(u), dtype=np.float64).copy()
+    else:
+        u, y, v = _feedback_loop(pl, ph, ref, c, lo, hi)
+    if not np.all(np.isfinite(y)):
+        raise ValueError(f"gain: the loop diverged with gain={c.gain} (output not finite); lower the gain")
+    t = np.arange(ref.shape[0]) / rate
+    per = None if period is None else integer(period, "period", minimum=2)
+    loop, meas = _last_loop(ref, y, nn, per)
+    return Traces(t=t, r=ref.copy(), u=u, y=y, v=v, fs=rate, structure=c.structure, loop=loop, measures=meas)
+
+
+def _feedback_loop(
+    pl: Any, ph: Any, ref: np.ndarray, c: Controller, lo: float, hi: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Sample-by-sample loop: one-sample process calls on preallocated buffers.
+
+    The plant output depends on the present input, so the loop cannot be vectorised without
+    solving an algebraic loop; a sample of measurement delay breaks it, as in a digital
+    controller. Each native call is about a microsecond, the Python overhead a few more.
+    """
+    m = ref.shape[0]
+    u = np.empty(m)
+    y = np.empty(m)
+    v = np.empty(m)
+    pin, pout, uin, yout = (np.zeros(1) for _ in range(4))
+    k, b, yb, g = float(c.gain), float(c.bias), float(c.y_bias), float(c.model_gain)
+    ff = 1.0 if c.feedforward else 0.0
+    target = yb + g * (ref - b)
+    y_prev = float(target[0])  # start as if on target: no kick at the first sample
+    t_prev = y_prev
+    process_p = ph.process if ph is not None else None
+    process_y = pl.process
+    bound = 1e6 * (1.0 + float(np.max(np.abs(target))))
+    for i in range(m):
+        vi = ff * (ref[i] - b) + k * (t_prev - y_prev)
+        t_prev = target[i]
+        v[i] = vi
+        if process_p is not None:
+            pin[0] = vi
+            process_p(pin, out=pout)
+            ui = b + pout[0]
+        else:
+            ui = b + vi
+        if ui < lo:
+            ui = lo
+        elif ui > hi:
+            ui = hi
+        uin[0] = ui
+        process_y(uin, out=yout)
+        u[i] = ui
+        y_prev = float(yout[0])
+        y[i] = y_prev
+        if not abs(y_prev) < bound:  # diverging (or NaN): stop early, reported by the caller
+            y[i:] = np.nan
+            u[i:] = np.nan
+            v[i:] = np.nan
+            break
+    return u, y, v
+
+
+def open_loop(
+    plant: Any, r: Any, *, fs: Optional[float] = None, reset: bool = True, n: int = 100,
+    period: Optional[int] = None,
+) -> Traces:
+    """The plant alone, ``u = r``; measures of the loop ``(u, y)``.
+
+    Examples
+    --------
+    >>> tr = open_loop(plant, sine(1.0, 0.1, plant.fs))   # doctest: +SKIP
+    """
+    return simulate(plant, Controller(), r, fs=fs, reset=reset, n=n, period=period)
+
+
+def tandem(
+    plant: Any, phaser: Any, r: Any, *, bias: float = 0.0, fs: Optional[float] = None, reset: bool = True,
+    u_limits: Optional[tuple[float, float]] = None, n: int = 100, period: Optional[int] = None,
+) -> Traces:
+    """Phaser then plant (Fig. 7): ``u = bias + phaser(r - bias)``, ``y = plant(u)``.
+
+    Examples
+    --------
+    >>> tr = tandem(plant, phaser, sine(1.0, 0.1, plant.fs))   # doctest: +SKIP
+    >>> tr.measures.M_a < open_loop(plant, tr.r).measures.M_a  # doctest: +SKIP
+    True
+    """
+    if phaser is None:
+        raise TypeError("phaser: expected a phaser, got None (use open_loop for the plant alone)")
+    ctl = Controller(phaser=phaser, bias=bias, u_limits=u_limits)
+    return simulate(plant, ctl, r, fs=fs, reset=reset, n=n, period=period)
+
+
+def feedback(
+    plant: Any,
+    phaser: Any,
+    r: Any,
+    gain: float,
+    *,
+    bias: float = 0.0,
+    y_bias: float = 0.0,
+    model_gain: float = 1.0,
+    feedforward: bool = True,
+    u_limits: Optional[tuple[float, float]] = None,
+    fs: Optional[float] = None,
+    reset: bool = True,
+    n: int = 100,
+    period: Optional[int] = None,
+) -> Traces:
+    """Phaser and plant inside a feedback loop with loop gain `gain` (Fig. 9).
+
+    See the module notes for the structure; ``phaser=None`` gives proportional feedback alone
+    (the baseline that shows what the phaser adds).
+
+    Examples
+    --------
+    >>> tr = feedback(plant, phaser, sine(1.0, 0.1, plant.fs), gain=2.0)   # doctest: +SKIP
+    """
+    if positive(gain, "gain") <= 0:  # pragma: no cover - positive() raises first
+        raise ValueError("gain: must be > 0")
+    ctl = Controller(
+        phaser=phaser, gain=gain, bias=bias, y_bias=y_bias, model_gain=model_gain, feedforward=feedforward,
+        u_limits=u_limits,
+    )
+    return simulate(plant, ctl, r, fs=fs, reset=reset, n=n, period=period)
+
+
+def evaluate(
+    plant: Any, controller: Controller, amplitude: float, freq_hz: float, *, periods: int = 3,
+    fs: Optional[float] = None, n: int = 100,
+) -> LoopMeasures:
+    """Measures of the last loop for a sine of `amplitude` about ``controller.bias`` at `freq_hz`.
+
+    Examples
+    --------
+    >>> m = evaluate(plant, Controller(), 0.2, 0.05)   # doctest: +SKIP
+    """
+    rate = _plant_fs(plant, fs)
+    r = sine(amplitude, freq_hz, rate, periods=periods, offset=controller.bias)
+    per = int(round(rate / float(freq_hz)))
+    tr = simulate(plant, controller, r, fs=rate, n=n, period=per)
+    if tr.measures is None:  # pragma: no cover - a sine of >= 2 periods always has a loop
+        raise ValueError("no complete loop in the simulation; raise periods")
+    return tr.measures
+
+
+@dataclass(frozen=True)
+class GridResult:
+    """Measures over an amplitude x frequency grid (rows: amplitudes, columns: frequencies).
+
+    ``P_l`` and ``P_a`` are eq. (22)'s worst case of ``M_l`` and ``M_a_mean`` over the grid.
+    """
+
+    amplitudes: np.ndarray
+    freqs_hz: np.ndarray
+    M_l: np.ndarray
+    M_a: np.ndarray
+    M_a_mean: np.ndarray
+    P_l: float
+    P_a: float
+    structure: str = field(default="open")
+
+
+def _grid_case(args: tuple[Any, Controller, float, float, int, Optional[float], int]) -> LoopMeasures:
+    plant, ctl, a, f, periods, fs, n = args
+    return evaluate(plant, ctl, a, f, periods=periods, fs=fs, n=n)
+
+
+def grid(
+    plant: Any,
+    controller: Controller,
+    amplitudes: Sequence[float],
+    freqs_hz: Sequence[float],
+    *,
+    periods: int = 3,
+    fs: Optional[float] = None,
+    n: int = 100,
+    workers: Optional[int] = None,
+    progress: bool = True,
+) -> GridResult:
+    """Evaluate `controller` on every (amplitude, frequency) pair, in parallel processes.
+
+    Parameters
+    ----------
+    plant, controller
+        Must be picklable (they are sent to worker processes).
+    amplitudes, freqs_hz : sequence of float
+        Half peak-to-peak amplitudes about ``controller.bias``, and frequencies in Hz.
+    workers : int, optional
+        Worker processes; default ``min(os.cpu_count(), cases)``. 1 runs in this process.
+    progress : bool, default True
+        Show a tqdm progress bar on stderr.
+
+    Returns
+    -------
+    GridResult
+
+    Examples
+    --------
+    >>> res = grid(plant, Controller(), [0.1, 0.2], [0.01, 0.1], workers=2)   # doctest: +SKIP
+    >>> res.M_a.shape                                                         # doctest: +SKIP
+    (2, 2)
+    """
+    _check_plant(plant)
+    amps = as_1d(amplitudes, "amplitudes", min_len=1)
+    freqs = as_1d(freqs_hz, "freqs_hz", min_len=1)
+    for name, arr in (("amplitudes", amps), ("freqs_hz", freqs)):
+        bad = np.nonzero(arr <= 0)[0]
+        if bad.size:
+            raise ValueError(f"{name}[{int(bad[0])}] is {arr[bad[0]]!r}; must be > 0")
+    cases = [(i, j) for i in range(amps.size) for j in range(freqs.size)]
+    jobs = [(plant, controller, float(amps[i]), float(freqs[j]), periods, fs, n) for i, j in cases]
+    nw = workers if workers is not None else min(os.cpu_count() or 1, len(jobs))
+    nw = integer(nw, "workers", minimum=1)
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(jobs), desc=f"grid ({controller.structure})", leave=False)
+    results: dict[tuple[int, int], LoopMeasures] = {}
+    try:
+        if nw == 1:
+            for key, job in zip(cases, jobs):
+                results[key] = _grid_case(job)
+                if bar is not None:
+                    bar.update(1)
+        else:
+            from concurrent.futures import ProcessPoolExecutor, as_completed
+
+            with ProcessPoolExecutor(max_workers=nw) as pool:
+                futs = {pool.submit(_grid_case, job): key for key, job in zip(cases, jobs)}
+                for fut in as_completed(futs):
+                    results[futs[fut]] = fut.result()
+                    if bar is not None:
+                        bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+    shape = (amps.size, freqs.size)
+    ml, ma, mm = np.empty(shape), np.empty(shape), np.empty(shape)
+    for (i, j), m in results.items():
+        ml[i, j], ma[i, j], mm[i, j] = m.M_l, m.M_a, m.M_a_mean
+    return GridResult(
+        amplitudes=amps, freqs_hz=freqs, M_l=ml, M_a=ma, M_a_mean=mm,
+        P_l=_measures.performance(ml), P_a=_measures.performance(mm), structure=controller.structure,
+    )

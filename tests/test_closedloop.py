@@ -1,0 +1,257 @@
+"""Tandem and feedback simulation: against hand-written loops, and the reduction of M_a."""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import pickle
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _loop_standins import RelayPlant, SosPhaser, VariableGainPhaser, lead_sos  # noqa: E402
+
+from phaserkit import closedloop as cl  # noqa: E402
+from phaserkit import measures  # noqa: E402
+
+FS = 100.0
+F = 0.5
+PER = int(FS / F)
+
+
+@pytest.fixture
+def plant() -> RelayPlant:
+    return RelayPlant(FS, -1.0, 1.0, n=12, linear=0.3)
+
+
+def lag_deg(r: np.ndarray, y: np.ndarray) -> float:
+    k = np.arange(r.size)
+    e = np.exp(-2j * np.pi * k / r.size)
+    return float(np.degrees(np.angle(np.sum(y * e) / np.sum(r * e))))
+
+
+def test_sine_starts_at_minimum_with_whole_periods() -> None:
+    r = cl.sine(2.0, 0.5, 100.0, periods=2, offset=1.0)
+    assert r.shape == (401,)
+    assert r[0] == pytest.approx(-1.0) and r[-1] == pytest.approx(-1.0) and r[100] == pytest.approx(3.0)
+    with pytest.raises(ValueError, match="samples per period"):
+        cl.sine(1.0, 40.0, 100.0)
+    with pytest.raises(ValueError, match="amplitude"):
+        cl.sine(-1.0, 1.0, 100.0)
+
+
+def test_open_loop_is_the_plant_alone(plant: RelayPlant) -> None:
+    r = cl.sine(0.8, F, FS, periods=2)
+    tr = cl.open_loop(plant, r, period=PER)
+    fresh = RelayPlant(FS, -1.0, 1.0, n=12, linear=0.3)
+    np.testing.assert_allclose(tr.y, fresh.process(r), rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(tr.u, r)
+    assert tr.structure == "open"
+    # measures on the last period, by the measures module itself
+    lu, ly = r[-PER - 1 :], tr.y[-PER - 1 :]
+    assert tr.measures.M_a == pytest.approx(measures.loop_distance(lu, ly))
+    assert tr.measures.M_l == pytest.approx(measures.loop_length(lu, ly))
+    assert tr.measures.M_a_mean == pytest.approx(tr.measures.M_a / 101)
+
+
+def test_tandem_equals_phaser_then_plant(plant: RelayPlant) -> None:
+    sos = lead_sos(20.0, 0.05, 5.0, FS)
+    r = cl.sine(0.6, F, FS, periods=2, offset=0.1)
+    tr = cl.tandem(plant, SosPhaser(sos), r, bias=0.1, period=PER)
+    u = 0.1 + SosPhaser(sos).process(r - 0.1)
+    y = RelayPlant(FS, -1.0, 1.0, n=12, linear=0.3).process(u)
+    np.testing.assert_allclose(tr.u, u, atol=1e-12)
+    np.testing.assert_allclose(tr.y, y, atol=1e-12)
+    assert tr.structure == "tandem"
+
+
+def slow_feedback(plant, phaser, r, k, bias, y_bias, g, lim=(-np.inf, np.inf)):
+    """The loop equations, written out: one sample of measurement delay."""
+    y_prev = t_prev = y_bias + g * (r[0] - bias)
+    ys = []
+    for ri in r:
+        v = (ri - bias) + k * (t_prev - y_prev)  # measurement and target of the previous sample
+        t_prev = y_bias + g * (ri - bias)
+        u = min(max(bias + phaser.process(np.array([v]))[0], lim[0]), lim[1])
+        y_prev = plant.process(np.array([u]))[0]
+        ys.append(y_prev)
+    return np.array(ys)
+
+
+@pytest.mark.parametrize("k,bias,y_bias,g", [(1.5, 0.0, 0.0, 1.0), (0.7, 0.2, -0.1, 0.8)])
+def test_feedback_matches_the_written_out_loop(plant: RelayPlant, k, bias, y_bias, g) -> None:
+    sos = lead_sos(20.0, 0.05, 5.0, FS)
+    r = cl.sine(0.5, F, FS, periods=2, offset=bias)
+    tr = cl.feedback(plant, SosPhaser(sos), r, k, bias=bias, y_bias=y_bias, model_gain=g, u_limits=(-0.9, 0.9))
+    ref = slow_feedback(RelayPlant(FS, -1.0, 1.0, n=12, linear=0.3), SosPhaser(sos), r, k, bias, y_bias, g,
+                        (-0.9, 0.9))
+    np.testing.assert_allclose(tr.y, ref, atol=1e-12)
+    assert tr.structure == "feedback"
+    assert np.all(tr.u >= -0.9) and np.all(tr.u <= 0.9)
+
+
+def test_compensation_reduces_hysteresis(plant: RelayPlant) -> None:
+    r = cl.sine(0.8, F, FS, periods=3)
+    open_ = cl.open_loop(plant, r, period=PER)
+    lag = lag_deg(open_.r[open_.loop][:-1], open_.y[open_.loop][:-1])
+    assert lag < -10  # the stand-in plant lags like a hysteretic transducer
+    ph = SosPhaser(lead_sos(-lag, 0.05, 5.0, FS))
+    tand = cl.tandem(plant, ph, r, period=PER)
+    fb = cl.feedback(plant, ph, r, 2.0, period=PER)
+    p_only = cl.feedback(plant, None, r, 2.0, period=PER)
+    a0 = open_.measures.M_a
+    assert tand.measures.M_a < 0.7 * a0
+    assert fb.measures.M_a < 0.1 * a0
+    assert fb.measures.M_a < 0.5 * p_only.measures.M_a  # the phaser does better than the gain alone
+    # the first harmonic of y is brought in phase with r
+    assert abs(lag_deg(fb.r[fb.loop][:-1], fb.y[fb.loop][:-1])) < 0.2 * abs(lag)
+
+
+def test_linear_plant_has_no_loop_open_or_closed() -> None:
+    # a static gain with no hysteresis: M_a is zero open loop and stays zero in feedback
+    class Gain:
+        fs = FS
+
+        def reset(self) -> None:
+            pass
+
+        def process(self, u, out=None):
+            y = 0.5 * np.asarray(u, dtype=float)
+            if out is not None:
+                out[:] = y
+                return out
+            return y
+
+    r = cl.sine(1.0, F, FS, periods=2)
+    assert cl.open_loop(Gain(), r, period=PER).measures.M_a == pytest.approx(0.0, abs=1e-9)
+    tr = cl.feedback(Gain(), None, r, 1.0, model_gain=0.5, period=PER)
+    assert tr.measures.M_a == pytest.approx(0.0, abs=1e-9)
+    np.testing.assert_allclose(tr.y, 0.5 * r, atol=1e-9)  # feedforward: y* reached exactly
+
+
+def test_any_streaming_phaser_works(plant: RelayPlant) -> None:
+    small, large = lead_sos(10.0, 0.05, 5.0, FS), lead_sos(25.0, 0.05, 5.0, FS)
+    ph = VariableGainPhaser(small, large, threshold=0.5)
+    r = cl.sine(0.8, F, FS, periods=3)
+    fb = cl.feedback(plant, ph, r, 1.0, period=PER)
+    assert fb.measures.M_a < cl.open_loop(plant, r, period=PER).measures.M_a
+
+
+def test_design_object_with_stream_is_accepted(plant: RelayPlant) -> None:
+    class Design:  # what design.lead_phaser returns: .stream(fs) -> streaming filter
+        def __init__(self) -> None:
+            self.asked = []
+
+        def stream(self, fs):
+            self.asked.append(fs)
+            return SosPhaser(lead_sos(20.0, 0.05, 5.0, fs))
+
+    d = Design()
+    r = cl.sine(0.8, F, FS, periods=2)
+    tr = cl.tandem(plant, d, r, period=PER)
+    direct = cl.tandem(plant, SosPhaser(lead_sos(20.0, 0.05, 5.0, FS)), r, period=PER)
+    assert d.asked == [FS]
+    np.testing.assert_allclose(tr.y, direct.y)
+
+
+def test_callers_objects_are_untouched(plant: RelayPlant) -> None:
+    ph = SosPhaser(lead_sos(20.0, 0.05, 5.0, FS))
+    before_p, before_f = pickle.dumps(plant), pickle.dumps(ph)
+    cl.feedback(plant, ph, cl.sine(0.8, F, FS, periods=1), 1.0)
+    assert pickle.dumps(plant) == before_p and pickle.dumps(ph) == before_f
+
+
+def test_results_are_frozen(plant: RelayPlant) -> None:
+    tr = cl.open_loop(plant, cl.sine(0.8, F, FS, periods=3))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        tr.fs = 1.0  # type: ignore[misc]
+    # without a period the last complete loop is found by measures.loops
+    assert tr.measures is not None and tr.loop is not None
+    assert tr.loop.stop - tr.loop.start == PER + 1
+
+
+def test_divergence_is_reported() -> None:
+    class Integrator:  # y[n] = y[n-1] + u[n]: proportional feedback with K=3 is unstable
+        fs = FS
+
+        def __init__(self) -> None:
+            self.acc = 0.0
+
+        def reset(self) -> None:
+            self.acc = 0.0
+
+        def process(self, u, out=None):
+            x = np.asarray(u, dtype=float)
+            y = np.empty_like(x) if out is None else out
+            for i, v in enumerate(x):
+                self.acc += v
+                y[i] = self.acc
+            return y
+
+    with pytest.raises(ValueError, match="diverged"):
+        cl.feedback(Integrator(), None, cl.sine(1.0, F, FS, periods=3), 3.0, feedforward=False)
+
+
+def test_bad_arguments() -> None:
+    with pytest.raises(TypeError, match="phaser"):
+        cl.Controller(phaser=42)
+    with pytest.raises(ValueError, match="gain"):
+        cl.Controller(gain=-1.0)
+    with pytest.raises(ValueError, match="u_limits"):
+        cl.Controller(u_limits=(1.0, 0.0))
+    with pytest.raises(TypeError, match="plant"):
+        cl.open_loop(object(), np.zeros(10))
+    class NoRate:
+        def process(self, u, out=None):
+            return np.asarray(u, dtype=float)
+
+    with pytest.raises(ValueError, match="fs"):
+        cl.open_loop(NoRate(), np.zeros(10))
+    with pytest.raises(ValueError, match=r"r\[2\]"):
+        cl.open_loop(RelayPlant(FS), [0.0, 0.1, np.nan])
+    with pytest.raises(ValueError, match="gain"):
+        cl.feedback(RelayPlant(FS), None, np.zeros(10), 0.0)
+
+
+def test_grid_parallel_equals_serial(plant: RelayPlant) -> None:
+    ctl = cl.Controller(phaser=SosPhaser(lead_sos(20.0, 0.05, 5.0, FS)), gain=1.0)
+    amps, freqs = [0.4, 0.8], [0.5, 1.0]
+    serial = cl.grid(plant, ctl, amps, freqs, periods=2, workers=1, progress=False)
+    par = cl.grid(plant, ctl, amps, freqs, periods=2, workers=2, progress=True)
+    np.testing.assert_allclose(par.M_a, serial.M_a)
+    assert serial.M_a.shape == (2, 2)
+    one = cl.evaluate(plant, ctl, 0.8, 1.0, periods=2)
+    assert serial.M_a[1, 1] == pytest.approx(one.M_a)
+    assert serial.P_a == pytest.approx(serial.M_a_mean.max())
+    assert serial.structure == "feedback"
+    with pytest.raises(ValueError, match=r"freqs_hz\[1\]"):
+        cl.grid(plant, ctl, amps, [0.5, -1.0], workers=1, progress=False)
+
+
+def _preset(name: str):
+    try:
+        plants = importlib.import_module("phaserkit.plants")
+    except ModuleNotFoundError:
+        pytest.skip("phaserkit.plants (branch plant) is not merged yet")
+    return getattr(plants, name)()
+
+
+@pytest.mark.parametrize("name", ["sma", "piezo"])
+def test_feedback_reduces_hysteresis_on_presets(name: str) -> None:
+    p = _preset(name)
+    lo, hi = p.input_range
+    bias, amp = 0.5 * (lo + hi), 0.35 * (hi - lo)
+    f = 0.05
+    per = int(round(p.fs / f))
+    r = cl.sine(amp, f, p.fs, periods=2, offset=bias)
+    open_ = cl.open_loop(p, r, period=per)
+    lu, ly = open_.r[open_.loop][:-1], open_.y[open_.loop][:-1]
+    g = float(np.ptp(ly) / np.ptp(lu))
+    lag = lag_deg(lu - lu.mean(), ly - ly.mean())
+    ph = SosPhaser(lead_sos(min(max(-lag, 1.0), 60.0), f / 3, f * 3, p.fs))
+    y0 = float(np.mean(ly))
+    fb = cl.feedback(p, ph, r, 1.0 / max(g, 1e-12), bias=bias, y_bias=y0, model_gain=g, period=per)
+    assert fb.measures.M_a < 0.5 * open_.measures.M_a
