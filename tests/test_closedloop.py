@@ -255,3 +255,20 @@ def test_feedback_reduces_hysteresis_on_presets(name: str) -> None:
     y0 = float(np.mean(ly))
     fb = cl.feedback(p, ph, r, 1.0 / max(g, 1e-12), bias=bias, y_bias=y0, model_gain=g, period=per)
     assert fb.measures.M_a < 0.5 * open_.measures.M_a
+
+
+def test_run_cases_in_order_and_equal_to_simulate(plant: RelayPlant) -> None:
+    ph = SosPhaser(lead_sos(20.0, 0.05, 5.0, FS))
+    cases = [
+        cl.Case(plant, cl.Controller(), 0.8, 0.5, periods=2),
+        cl.Case(plant, cl.Controller(phaser=ph, gain=1.0), 0.6, 1.0, periods=2),
+        cl.Case(plant, cl.Controller(phaser=ph), 0.4, 0.5, periods=2),
+    ]
+    par = cl.run_cases(cases, workers=2, progress=False)
+    for c, tr in zip(cases, par):
+        r = cl.sine(c.amplitude, c.freq_hz, FS, periods=2)
+        ref = cl.simulate(plant, c.controller, r, period=int(FS / c.freq_hz))
+        np.testing.assert_allclose(tr.y, ref.y)
+        assert tr.measures == ref.measures
+    with pytest.raises(TypeError, match=r"cases\[0\]"):
+        cl.run_cases([(plant, cl.Controller())], workers=1)

@@ -58,6 +58,8 @@ __all__ = [
     "simulate",
     "evaluate",
     "grid",
+    "Case",
+    "run_cases",
 ]
 
 
@@ -323,6 +325,9 @@ def _feedback_loop(
     target = yb + g * (ref - b)
     y_prev = float(target[0])  # start as if on target: no kick at the first sample
     t_prev = y_prev
+    # the one-sample fast path when the object has one (filters do), else a 1-element block
+    step_p = getattr(ph, "process_sample", None) if ph is not None else None
+    step_y = getattr(pl, "process_sample", None)
     process_p = ph.process if ph is not None else None
     process_y = pl.process
     bound = 1e6 * (1.0 + float(np.max(np.abs(target))))
@@ -330,20 +335,25 @@ def _feedback_loop(
         vi = ff * (ref[i] - b) + k * (t_prev - y_prev)
         t_prev = target[i]
         v[i] = vi
-        if process_p is not None:
+        if step_p is not None:
+            ui = b + float(step_p(vi))
+        elif process_p is not None:
             pin[0] = vi
             process_p(pin, out=pout)
-            ui = b + pout[0]
+            ui = b + float(pout[0])
         else:
             ui = b + vi
         if ui < lo:
             ui = lo
         elif ui > hi:
             ui = hi
-        uin[0] = ui
-        process_y(uin, out=yout)
         u[i] = ui
-        y_prev = float(yout[0])
+        if step_y is not None:
+            y_prev = float(step_y(ui))
+        else:
+            uin[0] = ui
+            process_y(uin, out=yout)
+            y_prev = float(yout[0])
         y[i] = y_prev
         if not abs(y_prev) < bound:  # diverging (or NaN): stop early, reported by the caller
             y[i:] = np.nan
@@ -459,6 +469,75 @@ def _grid_case(args: tuple[Any, Controller, float, float, int, Optional[float], 
     return evaluate(plant, ctl, a, f, periods=periods, fs=fs, n=n)
 
 
+@dataclass(frozen=True)
+class Case:
+    """One simulation for :func:`run_cases`: a sine of `amplitude` about ``controller.bias``."""
+
+    plant: Any
+    controller: Controller
+    amplitude: float
+    freq_hz: float
+    periods: int = 3
+    fs: Optional[float] = None
+    n: int = 100
+
+
+def _run_case(case: Case) -> Traces:
+    rate = _plant_fs(case.plant, case.fs)
+    r = sine(case.amplitude, case.freq_hz, rate, periods=case.periods, offset=case.controller.bias)
+    per = int(round(rate / float(case.freq_hz)))
+    return simulate(case.plant, case.controller, r, fs=rate, n=case.n, period=per)
+
+
+def _parallel(fn: Any, jobs: list, workers: Optional[int], progress: bool, desc: str) -> list:
+    """Map `fn` over `jobs` in worker processes (in order), with an optional progress bar."""
+    nw = workers if workers is not None else min(os.cpu_count() or 1, max(len(jobs), 1))
+    nw = integer(nw, "workers", minimum=1)
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(jobs), desc=desc, leave=False)
+    out: list = [None] * len(jobs)
+    try:
+        if nw == 1 or len(jobs) <= 1:
+            for i, job in enumerate(jobs):
+                out[i] = fn(job)
+                if bar is not None:
+                    bar.update(1)
+        else:
+            from concurrent.futures import ProcessPoolExecutor, as_completed
+
+            with ProcessPoolExecutor(max_workers=nw) as pool:
+                futs = {pool.submit(fn, job): i for i, job in enumerate(jobs)}
+                for fut in as_completed(futs):
+                    out[futs[fut]] = fut.result()
+                    if bar is not None:
+                        bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+    return out
+
+
+def run_cases(
+    cases: Sequence[Case], *, workers: Optional[int] = None, progress: bool = True, desc: str = "simulating"
+) -> list[Traces]:
+    """Run several simulations in parallel processes; results in the order of `cases`.
+
+    Each case drives its plant with ``sine(amplitude, freq_hz, fs, periods, offset=bias)`` and
+    measures the last period. Plants and controllers must be picklable.
+
+    Examples
+    --------
+    >>> out = run_cases([Case(plant, Controller(), 0.5, 0.1)], workers=1)   # doctest: +SKIP
+    """
+    for i, c in enumerate(cases):
+        if not isinstance(c, Case):
+            raise TypeError(f"cases[{i}]: expected a closedloop.Case, got {type(c).__name__}")
+    return _parallel(_run_case, list(cases), workers, progress, desc)
+
+
 def grid(
     plant: Any,
     controller: Controller,
@@ -503,32 +582,8 @@ def grid(
             raise ValueError(f"{name}[{int(bad[0])}] is {arr[bad[0]]!r}; must be > 0")
     cases = [(i, j) for i in range(amps.size) for j in range(freqs.size)]
     jobs = [(plant, controller, float(amps[i]), float(freqs[j]), periods, fs, n) for i, j in cases]
-    nw = workers if workers is not None else min(os.cpu_count() or 1, len(jobs))
-    nw = integer(nw, "workers", minimum=1)
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=len(jobs), desc=f"grid ({controller.structure})", leave=False)
-    results: dict[tuple[int, int], LoopMeasures] = {}
-    try:
-        if nw == 1:
-            for key, job in zip(cases, jobs):
-                results[key] = _grid_case(job)
-                if bar is not None:
-                    bar.update(1)
-        else:
-            from concurrent.futures import ProcessPoolExecutor, as_completed
-
-            with ProcessPoolExecutor(max_workers=nw) as pool:
-                futs = {pool.submit(_grid_case, job): key for key, job in zip(cases, jobs)}
-                for fut in as_completed(futs):
-                    results[futs[fut]] = fut.result()
-                    if bar is not None:
-                        bar.update(1)
-    finally:
-        if bar is not None:
-            bar.close()
+    got = _parallel(_grid_case, jobs, workers, progress, f"grid ({controller.structure})")
+    results = dict(zip(cases, got))
     shape = (amps.size, freqs.size)
     ml, ma, mm = np.empty(shape), np.empty(shape), np.empty(shape)
     for (i, j), m in results.items():
