@@ -68,26 +68,42 @@ def test_tandem_equals_phaser_then_plant(plant: RelayPlant) -> None:
     assert tr.structure == "tandem"
 
 
-def slow_feedback(plant, phaser, r, k, bias, y_bias, g, lim=(-np.inf, np.inf)):
+def slow_feedback(plant, phaser, r, k, bias, y_bias, g, lim=(-np.inf, np.inf), loop_filter=None, inside=True):
     """The loop equations, written out: one sample of measurement delay."""
     y_prev = t_prev = y_bias + g * (r[0] - bias)
     ys = []
     for ri in r:
-        v = (ri - bias) + k * (t_prev - y_prev)  # measurement and target of the previous sample
+        e = t_prev - y_prev  # measurement and target of the previous sample
         t_prev = y_bias + g * (ri - bias)
-        u = min(max(bias + phaser.process(np.array([v]))[0], lim[0]), lim[1])
+        c = k * (loop_filter.process(np.array([e]))[0] if loop_filter is not None else e)
+        if inside:
+            u = bias + phaser.process(np.array([(ri - bias) + c]))[0]
+        else:
+            u = bias + phaser.process(np.array([ri - bias]))[0] + c
+        u = min(max(u, lim[0]), lim[1])
         y_prev = plant.process(np.array([u]))[0]
         ys.append(y_prev)
     return np.array(ys)
 
 
-@pytest.mark.parametrize("k,bias,y_bias,g", [(1.5, 0.0, 0.0, 1.0), (0.7, 0.2, -0.1, 0.8)])
-def test_feedback_matches_the_written_out_loop(plant: RelayPlant, k, bias, y_bias, g) -> None:
+@pytest.mark.parametrize(
+    "k,bias,y_bias,g,placement,pi",
+    [(1.5, 0.0, 0.0, 1.0, "inside", False), (0.7, 0.2, -0.1, 0.8, "inside", True),
+     (0.7, 0.2, -0.1, 0.8, "outside", True), (2.0, 0.0, 0.0, 1.0, "outside", False)],
+)
+def test_feedback_matches_the_written_out_loop(plant: RelayPlant, k, bias, y_bias, g, placement, pi) -> None:
     sos = lead_sos(20.0, 0.05, 5.0, FS)
+    # a PI with roll-off written as a plain SOS (what pi_filter builds)
+    from scipy import signal
+
+    zd, pd, kd = signal.bilinear_zpk([-2 * np.pi * 0.2], [0.0, -2 * np.pi * 5.0], 2 * np.pi * 5.0, FS)
+    lf_sos = signal.zpk2sos(zd, pd, kd)
+    lf = SosPhaser(lf_sos) if pi else None
     r = cl.sine(0.5, F, FS, periods=2, offset=bias)
-    tr = cl.feedback(plant, SosPhaser(sos), r, k, bias=bias, y_bias=y_bias, model_gain=g, u_limits=(-0.9, 0.9))
+    tr = cl.feedback(plant, SosPhaser(sos), r, k, bias=bias, y_bias=y_bias, model_gain=g, u_limits=(-0.9, 0.9),
+                     loop_filter=lf, placement=placement)
     ref = slow_feedback(RelayPlant(FS, -1.0, 1.0, n=12, linear=0.3), SosPhaser(sos), r, k, bias, y_bias, g,
-                        (-0.9, 0.9))
+                        (-0.9, 0.9), SosPhaser(lf_sos) if pi else None, placement == "inside")
     np.testing.assert_allclose(tr.y, ref, atol=1e-12)
     assert tr.structure == "feedback"
     assert np.all(tr.u >= -0.9) and np.all(tr.u <= 0.9)
@@ -202,6 +218,10 @@ def test_bad_arguments() -> None:
         cl.Controller(gain=-1.0)
     with pytest.raises(ValueError, match="u_limits"):
         cl.Controller(u_limits=(1.0, 0.0))
+    with pytest.raises(ValueError, match="placement"):
+        cl.Controller(placement="beside")
+    with pytest.raises(TypeError, match="loop_filter"):
+        cl.Controller(loop_filter=3.0)
     with pytest.raises(TypeError, match="plant"):
         cl.open_loop(object(), np.zeros(10))
     class NoRate:
@@ -272,3 +292,37 @@ def test_run_cases_in_order_and_equal_to_simulate(plant: RelayPlant) -> None:
         assert tr.measures == ref.measures
     with pytest.raises(TypeError, match=r"cases\[0\]"):
         cl.run_cases([(plant, cl.Controller())], workers=1)
+
+
+def test_uncopyable_plant_is_borrowed_and_restored() -> None:
+    class Sticky(RelayPlant):  # cannot be deep-copied, but has the state vocabulary
+        def __deepcopy__(self, memo):
+            raise TypeError("no copies")
+
+        def state(self):
+            return (self.state_up.copy(), self.zi.copy())
+
+        def set_state(self, s):
+            self.state_up, self.zi = s[0].copy(), s[1].copy()
+
+    p = Sticky(FS, -1.0, 1.0, n=12, linear=0.3)
+    p.process(np.array([0.9, 0.3]))  # some memory the simulation must not lose
+    before = p.state()
+    tr = cl.open_loop(p, cl.sine(0.8, F, FS, periods=2), period=PER)
+    ref = cl.open_loop(RelayPlant(FS, -1.0, 1.0, n=12, linear=0.3), cl.sine(0.8, F, FS, periods=2), period=PER)
+    np.testing.assert_allclose(tr.y, ref.y)  # reset before the run
+    after = p.state()
+    np.testing.assert_array_equal(after[0], before[0])
+    np.testing.assert_array_equal(after[1], before[1])
+
+    class Opaque:
+        fs = FS
+
+        def __deepcopy__(self, memo):
+            raise TypeError("no copies")
+
+        def process(self, u, out=None):
+            return np.asarray(u, dtype=float)
+
+    with pytest.raises(TypeError, match="cannot be copied"):
+        cl.open_loop(Opaque(), np.zeros(10))

@@ -6,28 +6,31 @@ Three connections, all taking a reference ``r`` in the plant's *input* units so 
 * open loop: ``u = r``;
 * tandem (Fig. 7): ``u = bias + phaser(r - bias)``; the phaser's lead cancels the hysteretic lag
   between ``u`` and ``y``, so ``r`` and ``y`` come out in phase;
-* feedback (Fig. 9): the loop gain closes around the phaser and the plant::
+* feedback (Fig. 9): a loop gain closes around the phaser and the plant. With
+  ``y*[n] = y_bias + model_gain * (r[n] - bias)``, the hysteresis-free target (a line), and the
+  error ``e[n] = y*[n-1] - y[n-1]`` (the measurement, one sample old, against the target of the
+  same instant), ``c = gain * loop_filter(e)`` (``loop_filter`` is optional: identity, or a
+  streaming filter such as :func:`pi_filter`), and then either
 
-      y*[n] = y_bias + model_gain * (r[n] - bias)        hysteresis-free target (a line)
-      v[n]  = (r[n] - bias) + gain * (y*[n-1] - y[n-1])  feedforward + loop gain on the error
-      u[n]  = bias + phaser(v[n])
-      y[n]  = plant(u[n])
+  - ``placement="inside"``:  ``u = bias + phaser((r - bias) + c)``   (the phaser in the loop), or
+  - ``placement="outside"``: ``u = bias + phaser(r - bias) + c``     (the phaser as feedforward,
+    the loop gain around the plant alone).
 
-Why this structure. With hysteresis seen as a lag phi(A), the open-loop transfer from ``v`` to
-``y`` is ``P * L_pa``; once the phaser cancels the lag it is (near) real, and then both the
-feedforward path and the closed loop ``K P L_pa / (1 + K P L_pa)`` are in phase with ``r``, for
-any loop gain: the loop ``(r, y)`` closes into a curve. Putting the phaser after the summing
-junction (not on the error alone) keeps its input on the scale of the plant input (``v`` ~ ``r``
-once ``y`` tracks ``y*``), which is what a *variable* phaser's amplitude schedule is indexed by.
-The feedforward term makes ``gain = 0`` exactly the tandem connection and keeps the closed loop's
-quasi-static gain at ``model_gain`` instead of ``K g / (1 + K g)``; the target line
-``y*`` is what the feedback pulls the residual distortion towards. ``bias`` is the operating
-point (the middle of the input range), kept out of the phaser because a band-limited phaser's DC
-gain is not one. The measurement enters one sample late (``y[n-1]``): the plant's output depends
-on its present input, and a digital controller reads the sensor before it writes the actuator;
-the error compares that measurement with the target of the same instant, so a plant that is
-already on the target line gets no correction.
-Pass ``feedforward=False`` for plain error feedback ``v = gain * (y* - y)``.
+Why these structures. Hysteresis seen as a lag phi(A) makes the path from the phaser's input to
+``y`` in phase once the phaser adds phi; the feedforward ``r - bias`` then already brings ``y``
+in phase with ``r`` (``gain = 0`` is exactly the tandem connection), and the loop only has to
+remove what a phase shift cannot: the difference in *shape* of the ascending and descending
+branches (saturation, dead-band, the branch curvature), pulling ``y`` onto the line ``y*``. With
+the phaser inside the loop the loop transfer is ``K C L_pa P`` and the phaser also cancels the
+lag within the loop; but a causal phaser's gain keeps rising above its band (Bode's gain-phase
+relation), which caps the loop gain. Outside, the loop is ``K C P`` and can take a higher gain.
+In both, the phaser's input stays on the scale of the plant input (``r - bias`` plus a small
+correction), which is what a *variable* phaser's amplitude schedule is indexed by. ``bias``
+(the operating point, the middle of the input range) is kept out of the phaser because a
+band-limited phaser's DC gain is not one. The one-sample measurement delay breaks the algebraic
+loop (the plant's output depends on its present input), as in a digital controller that reads
+the sensor before it writes the actuator. Pass ``feedforward=False`` for plain error feedback
+(no ``r - bias`` term).
 
 Every simulation works on copies of the plant and phaser (reset first by default), so the
 caller's objects are untouched, and accepts any phaser with a streaming ``process`` (fixed,
@@ -60,6 +63,7 @@ __all__ = [
     "grid",
     "Case",
     "run_cases",
+    "pi_filter",
 ]
 
 
@@ -133,6 +137,11 @@ class Controller:
         Include ``r - bias`` in the phaser input (see the module notes).
     u_limits : (float, float), optional
         Control authority: the plant input is clipped to this range.
+    loop_filter : object, optional
+        A streaming filter applied to the error before the gain (for example :func:`pi_filter`:
+        integral action and a roll-off); None is the paper's pure loop gain.
+    placement : {"inside", "outside"}
+        Whether the loop correction enters before the phaser or after it (module notes).
     """
 
     phaser: Any = None
@@ -142,6 +151,8 @@ class Controller:
     model_gain: float = 1.0
     feedforward: bool = True
     u_limits: Optional[tuple[float, float]] = None
+    loop_filter: Any = None
+    placement: str = "inside"
 
     def __post_init__(self) -> None:
         real(self.gain, "gain")
@@ -157,6 +168,12 @@ class Controller:
         if self.phaser is not None and not (hasattr(self.phaser, "process") or hasattr(self.phaser, "stream")):
             raise TypeError(
                 f"phaser: expected an object with process(x, out=None) or stream(fs), got {type(self.phaser).__name__}"
+            )
+        if self.placement not in ("inside", "outside"):
+            raise ValueError(f"placement: expected 'inside' or 'outside', got {self.placement!r}")
+        if self.loop_filter is not None and not hasattr(self.loop_filter, "process"):
+            raise TypeError(
+                f"loop_filter: expected an object with process(x, out=None), got {type(self.loop_filter).__name__}"
             )
         if not self.feedforward and self.gain == 0:
             raise ValueError("feedforward=False needs gain > 0 (otherwise the plant gets no input)")
@@ -191,14 +208,29 @@ def sine(amplitude: float, freq_hz: float, fs: float, *, periods: int = 3, offse
     return real(offset, "offset") - a * np.cos(2.0 * np.pi * k / per)
 
 
-def _fresh(obj: Any, name: str, reset: bool) -> Any:
+def _fresh(obj: Any, name: str, reset: bool) -> tuple[Any, Any]:
+    """A private copy of `obj` to simulate with, and a function undoing any use of the original.
+
+    Copies when the object can be copied; otherwise borrows it, saving its state with
+    ``state()`` and restoring it with ``set_state()`` after the run, so the caller's object ends
+    as it began either way.
+    """
     try:
         c = copy.deepcopy(obj)
-    except Exception as exc:  # an object that cannot be copied cannot be simulated safely
-        raise TypeError(f"{name}: cannot be copied for simulation ({exc})") from None
+    except Exception as exc:
+        if not (hasattr(obj, "state") and hasattr(obj, "set_state")):
+            raise TypeError(f"{name}: cannot be copied for simulation ({exc}) and has no state()/set_state()") from None
+        saved = obj.state()
+        if reset and hasattr(obj, "reset"):
+            obj.reset()
+        return obj, lambda: obj.set_state(saved)
     if reset and hasattr(c, "reset"):
         c.reset()
-    return c
+    return c, lambda: None
+
+
+def _noop() -> None:
+    pass
 
 
 def _streaming(phaser: Any, fs: float) -> Any:
@@ -285,19 +317,30 @@ def simulate(
     rate = _plant_fs(plant, fs)
     ref = as_1d(r, "r", min_len=2)
     nn = integer(n, "n", minimum=1)
-    pl = _fresh(plant, "plant", reset)
-    ph = _streaming(controller.phaser, rate)
-    if ph is not None:
-        ph = _fresh(ph, "phaser", reset)
     c = controller
     lo, hi = c.u_limits if c.u_limits is not None else (-np.inf, np.inf)
-    if c.gain == 0:
-        v = ref - c.bias
-        shifted = np.asarray(ph.process(v), dtype=np.float64) if ph is not None else v
-        u = np.clip(c.bias + shifted, lo, hi)
-        y = np.asarray(pl.process(u), dtype=np.float64).copy()
-    else:
-        u, y, v = _feedback_loop(pl, ph, ref, c, lo, hi)
+    pl, restore_plant = _fresh(plant, "plant", reset)
+    restore_phaser = restore_filter = _noop
+    try:
+        ph = _streaming(controller.phaser, rate)
+        if ph is not None:
+            ph, restore_phaser = _fresh(ph, "phaser", reset)
+        if c.gain == 0:
+            v = ref - c.bias
+            shifted = np.array(ph.process(v), dtype=np.float64) if ph is not None else v.copy()
+            u = np.clip(c.bias + shifted, lo, hi)
+            y = np.array(pl.process(u), dtype=np.float64)
+        else:
+            lf = None
+            if c.loop_filter is not None:
+                lf, restore_filter = _fresh(c.loop_filter, "loop_filter", reset)
+            try:
+                u, y, v = _feedback_loop(pl, ph, lf, ref, c, lo, hi)
+            finally:
+                restore_filter()
+    finally:
+        restore_phaser()
+        restore_plant()
     if not np.all(np.isfinite(y)):
         raise ValueError(f"gain: the loop diverged with gain={c.gain} (output not finite); lower the gain")
     t = np.arange(ref.shape[0]) / rate
@@ -307,9 +350,9 @@ def simulate(
 
 
 def _feedback_loop(
-    pl: Any, ph: Any, ref: np.ndarray, c: Controller, lo: float, hi: float
+    pl: Any, ph: Any, lf: Any, ref: np.ndarray, c: Controller, lo: float, hi: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Sample-by-sample loop: one-sample process calls on preallocated buffers.
+    """Sample-by-sample loop: one-sample calls, on preallocated buffers when there is no fast path.
 
     The plant output depends on the present input, so the loop cannot be vectorised without
     solving an algebraic loop; a sample of measurement delay breaks it, as in a digital
@@ -319,41 +362,34 @@ def _feedback_loop(
     u = np.empty(m)
     y = np.empty(m)
     v = np.empty(m)
-    pin, pout, uin, yout = (np.zeros(1) for _ in range(4))
     k, b, yb, g = float(c.gain), float(c.bias), float(c.y_bias), float(c.model_gain)
     ff = 1.0 if c.feedforward else 0.0
+    inside = c.placement == "inside"
     target = yb + g * (ref - b)
     y_prev = float(target[0])  # start as if on target: no kick at the first sample
     t_prev = y_prev
-    # the one-sample fast path when the object has one (filters do), else a 1-element block
-    step_p = getattr(ph, "process_sample", None) if ph is not None else None
-    step_y = getattr(pl, "process_sample", None)
-    process_p = ph.process if ph is not None else None
-    process_y = pl.process
+    step_p = _one_sample(ph)
+    step_y = _one_sample(pl)
+    step_f = _one_sample(lf)
     bound = 1e6 * (1.0 + float(np.max(np.abs(target))))
     for i in range(m):
-        vi = ff * (ref[i] - b) + k * (t_prev - y_prev)
+        e = t_prev - y_prev
         t_prev = target[i]
-        v[i] = vi
-        if step_p is not None:
-            ui = b + float(step_p(vi))
-        elif process_p is not None:
-            pin[0] = vi
-            process_p(pin, out=pout)
-            ui = b + float(pout[0])
+        corr = k * (step_f(e) if step_f is not None else e)
+        x = ff * (ref[i] - b)
+        if inside:
+            vi = x + corr
+            ui = b + (step_p(vi) if step_p is not None else vi)
         else:
-            ui = b + vi
+            vi = x
+            ui = b + (step_p(vi) if step_p is not None else vi) + corr
         if ui < lo:
             ui = lo
         elif ui > hi:
             ui = hi
+        v[i] = vi
         u[i] = ui
-        if step_y is not None:
-            y_prev = float(step_y(ui))
-        else:
-            uin[0] = ui
-            process_y(uin, out=yout)
-            y_prev = float(yout[0])
+        y_prev = step_y(ui)
         y[i] = y_prev
         if not abs(y_prev) < bound:  # diverging (or NaN): stop early, reported by the caller
             y[i:] = np.nan
@@ -361,6 +397,62 @@ def _feedback_loop(
             v[i:] = np.nan
             break
     return u, y, v
+
+
+def _one_sample(obj: Any) -> Any:
+    """A float -> float function running `obj` one sample at a time (None for no object)."""
+    if obj is None:
+        return None
+    fast = getattr(obj, "process_sample", None)
+    if fast is not None:
+        return lambda x: float(fast(x))
+    xin, xout = np.zeros(1), np.zeros(1)
+    proc = obj.process
+
+    def step(x: float) -> float:
+        xin[0] = x
+        r = proc(xin, out=xout)
+        # an object that ignores out= still returns its output
+        return float(xout[0] if r is None or r is xout else np.asarray(r).reshape(-1)[0])
+
+    return step
+
+
+def pi_filter(fs: float, integral_hz: Optional[float] = None, rolloff_hz: Optional[float] = None) -> Any:
+    """A loop filter ``(1 + w_i / s) / (1 + s / w_r)`` as a streaming SOS filter at `fs`.
+
+    Integral action (corner `integral_hz`) removes the slow part of the error the pure loop gain
+    leaves; the first-order roll-off (corner `rolloff_hz`) keeps the loop gain down at high
+    frequency, where the plant's incremental slope and a phaser's rising gain would otherwise
+    make the loop oscillate. Either may be None. Discretised by the bilinear transform.
+
+    Examples
+    --------
+    >>> lf = pi_filter(20.0, integral_hz=0.1, rolloff_hz=1.0)   # doctest: +SKIP
+    """
+    from scipy import signal
+
+    from . import filters
+
+    rate = positive(fs, "fs")
+    z: list[float] = []
+    p: list[float] = []
+    k = 1.0
+    if integral_hz is not None:
+        wi = 2 * np.pi * positive(integral_hz, "integral_hz")
+        z.append(-wi)  # (s + wi) / s
+        p.append(0.0)
+    if rolloff_hz is not None:
+        fr = positive(rolloff_hz, "rolloff_hz")
+        if fr >= rate / 2:
+            raise ValueError(f"rolloff_hz: must be below the Nyquist frequency {rate / 2} Hz, got {fr}")
+        wr = 2 * np.pi * fr
+        p.append(-wr)
+        k *= wr
+    if not z and not p:
+        return filters.SosFilter(np.array([[1.0, 0.0, 0.0, 1.0, 0.0, 0.0]]))
+    zd, pd, kd = signal.bilinear_zpk(z, p, k, rate)
+    return filters.SosFilter(signal.zpk2sos(zd, pd, kd))
 
 
 def open_loop(
@@ -405,6 +497,8 @@ def feedback(
     model_gain: float = 1.0,
     feedforward: bool = True,
     u_limits: Optional[tuple[float, float]] = None,
+    loop_filter: Any = None,
+    placement: str = "inside",
     fs: Optional[float] = None,
     reset: bool = True,
     n: int = 100,
@@ -423,7 +517,7 @@ def feedback(
         raise ValueError("gain: must be > 0")
     ctl = Controller(
         phaser=phaser, gain=gain, bias=bias, y_bias=y_bias, model_gain=model_gain, feedforward=feedforward,
-        u_limits=u_limits,
+        u_limits=u_limits, loop_filter=loop_filter, placement=placement,
     )
     return simulate(plant, ctl, r, fs=fs, reset=reset, n=n, period=period)
 
