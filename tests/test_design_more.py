@@ -62,13 +62,18 @@ def test_hilbert_longer_is_wider_and_bad_input():
         D.hilbert_phaser(95.0, 31)
 
 
-def test_hilbert_stream_matches_convolution():
+@pytest.mark.parametrize("window", ["hamming", "blackman", "hann", ("kaiser", 6.0)])
+def test_hilbert_stream_matches_convolution(window):
     filters = pytest.importorskip("phaserkit.filters", reason="phaserkit.filters not merged into this branch yet")
-    h = D.hilbert_phaser(30.0, 31)
+    h = D.hilbert_phaser(-25.0, 31, window=window)
     s = h.stream()
     assert isinstance(s, filters.HilbertPhaser)
     x = np.random.default_rng(3).standard_normal(500)
     assert np.allclose(s.process(x), np.convolve(x, h.taps)[:500], atol=1e-12)
+    # the window names mean the same as in filters.HilbertPhaser
+    if isinstance(window, str):
+        named = filters.HilbertPhaser(-25.0, 31, window=window)
+        assert np.allclose(named.process(x), np.convolve(x, h.taps)[:500], atol=1e-12)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -304,7 +309,7 @@ def test_loop_gain_bad_input():
 
 
 def test_json_round_trips_every_kind(tmp_path, vdesign):
-    for d in (vdesign, D.hilbert_phaser(20.0, 41, window="blackman"), D.pd_phaser(15.0, 3.0, rolloff_hz=40.0), D.paper_phaser(23)):
+    for d in (vdesign, D.hilbert_phaser(20.0, 41, window="blackman"), D.hilbert_phaser(5.0, 21, window=("kaiser", 5.0)), D.pd_phaser(15.0, 3.0, rolloff_hz=40.0), D.paper_phaser(23)):
         p = tmp_path / "x.json"
         D.save(d, p)
         assert D.load(p) == d
@@ -390,6 +395,17 @@ def test_c_header_variable_matches_reference(tmp_path, vdesign):
             v = out
         y_ref[t] = v
     assert np.allclose(y_c, y_ref, rtol=1e-11, atol=1e-12)
+    try:
+        from phaserkit import filters
+    except ImportError:
+        return
+    # the streaming filter, amplitude = |x| (instantaneous estimator), gives the same samples
+    x2 = 4.0 * x
+    y_c2 = compile_and_run(tmp_path, D.c_header(vdesign, fs, name="gen"), VARIABLE_MAIN,
+                           "\n".join(f"{abs(float(v))!r} {float(v)!r}" for v in x2))
+    s = filters.VariablePhaser(vdesign.amplitudes, tab, estimator="instantaneous", interp="linear")
+    y_s = s.process(x2)
+    assert np.allclose(y_c2, y_s, rtol=1e-10, atol=1e-10 * np.max(np.abs(y_s)))
 
 
 def test_c_header_bad_name():

@@ -83,7 +83,7 @@ class HilbertReport:
 
     phi_deg: float
     numtaps: int
-    window: str
+    window: Union[str, Tuple[Any, ...]]
     bound_deg: float
     spc_min: float
     spc_max: float
@@ -106,8 +106,9 @@ class HilbertDesign:
 
     phi_deg: float
     numtaps: int
-    window: str
+    window: Union[str, Tuple[Any, ...]]
     taps: np.ndarray
+    weights: np.ndarray
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, HilbertDesign):
@@ -181,7 +182,8 @@ class HilbertDesign:
         """The streaming `phaserkit.filters.HilbertPhaser` (an FIR needs no sample rate)."""
         from . import filters
 
-        return filters.HilbertPhaser(self.phi_deg, self.numtaps, window=self.window)
+        # the weights, not the name: the stream then has exactly these taps
+        return filters.HilbertPhaser(self.phi_deg, self.numtaps, window=np.array(self.weights))
 
 
 def hilbert_phaser(phi_deg: float, numtaps: int, window: str = "hamming") -> HilbertDesign:
@@ -191,7 +193,9 @@ def hilbert_phaser(phi_deg: float, numtaps: int, window: str = "hamming") -> Hil
     ----------
     phi_deg : phase in (-90, 90) degrees, positive a lead.
     numtaps : odd length L >= 3; the causal filter lags by (L - 1) / 2 samples.
-    window : a `scipy.signal.get_window` name (symmetric window), e.g. "hamming", "blackman".
+    window : a `scipy.signal.get_window` name or (name, parameter) tuple, symmetric, e.g.
+        "hamming" (default), "blackman", ("kaiser", 8.0). Hann and Blackman use the L interior
+        points of an L + 2 window (no zero end taps), as `filters.HilbertPhaser` does.
 
     Example
     -------
@@ -205,11 +209,18 @@ def hilbert_phaser(phi_deg: float, numtaps: int, window: str = "hamming") -> Hil
     L = V.integer(numtaps, "numtaps", minimum=3)
     if L % 2 == 0:
         raise ValueError(f"numtaps: must be odd (a type III Hilbert transformer), got {L}")
-    if not isinstance(window, str):
-        raise TypeError(f"window: expected a window name, got {type(window).__name__}")
+    if isinstance(window, list):
+        window = tuple(window)  # from JSON
+    if not isinstance(window, (str, tuple)):
+        raise TypeError(f"window: expected a window name or a (name, parameter) tuple, got {type(window).__name__}")
     try:
-        win = signal.get_window(window, L, fftbins=False)
-    except ValueError as exc:
+        if window in ("hann", "hanning", "blackman"):
+            # these are zero at both ends: take the L interior points of L + 2, as
+            # phaserkit.filters.HilbertPhaser does, so that no tap is wasted
+            win = signal.get_window("hann" if window == "hanning" else window, L + 2, fftbins=False)[1:-1]
+        else:
+            win = signal.get_window(window, L, fftbins=False)
+    except (ValueError, TypeError) as exc:
         raise ValueError(f"window: {exc}") from None
     d = (L - 1) // 2
     k = np.arange(L) - d
@@ -219,7 +230,7 @@ def hilbert_phaser(phi_deg: float, numtaps: int, window: str = "hamming") -> Hil
     hil[odd] = 2.0 / (np.pi * k[odd])
     taps = -np.sin(np.radians(phi)) * hil * win
     taps[d] += np.cos(np.radians(phi))
-    return HilbertDesign(phi, L, window, _ro(taps))
+    return HilbertDesign(phi, L, window, _ro(taps), _ro(win))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -938,7 +949,8 @@ def from_json(text: str) -> Any:
                               int(d["order"]), str(d["method"]), str(d["estimator"]), str(d["interp"]),
                               tuple(_lead_from(p) for p in d["designs"]))
     if kind == "hilbert":
-        return hilbert_phaser(float(d["phi_deg"]), int(d["numtaps"]), window=str(d["window"]))
+        w = d["window"]
+        return hilbert_phaser(float(d["phi_deg"]), int(d["numtaps"]), window=tuple(w) if isinstance(w, list) else str(w))
     if kind == "pd":
         return pd_phaser(float(d["phi_deg"]), float(d["f0_hz"]), rolloff_hz=d["rolloff_hz"])
     raise ValueError(f"kind: unknown design kind {kind!r} (lead, variable, hilbert, pd)")
