@@ -186,7 +186,7 @@ class HilbertDesign:
         return filters.HilbertPhaser(self.phi_deg, self.numtaps, window=np.array(self.weights))
 
 
-def hilbert_phaser(phi_deg: float, numtaps: int, window: str = "hamming") -> HilbertDesign:
+def hilbert_phaser(phi_deg: float, numtaps: int, window: Union[str, Tuple[Any, ...]] = "hamming") -> HilbertDesign:
     """FIR Hilbert phaser of odd length `numtaps` with a window (paper, Section VI-A).
 
     Parameters
