@@ -299,3 +299,32 @@ def test_bad_order_method_fs():
         D.from_zpk([-1.0], [-2.0], 0.0, (1.0, 2.0))
     with pytest.raises(ValueError, match="zeros"):
         D.from_zpk([np.nan], [-2.0], 1.0, (1.0, 2.0))
+
+
+# ---------------------------------------------------------------------------------------------
+# real recording: a piezo actuator at 1 Hz (../shared/data/piezo_tue_150V_1Hz, SOURCE.md there)
+
+
+def _h1_phase_deg(x, t, f0):
+    """First-harmonic phase (deg) by least squares with an offset and a drift term."""
+    M = np.column_stack([np.cos(2 * np.pi * f0 * t), -np.sin(2 * np.pi * f0 * t), np.ones_like(t), t - t.mean()])
+    c, *_ = np.linalg.lstsq(M, x, rcond=None)
+    return np.degrees(np.arctan2(c[1], c[0])), np.hypot(c[0], c[1])
+
+
+def test_lead_phaser_removes_measured_lag_of_real_piezo(shared_data):
+    d = np.load(shared_data / "piezo_tue_150V_1Hz" / "piezo_150V_1Hz.npz")
+    t, u, y = d["t_s"], d["u_V"].astype(float), d["y_um"].astype(float)
+    fs = 1.0 / np.median(np.diff(t))
+    tail = t >= 6.0  # cycles after the start-up transient (excitation starts at 3.26 s)
+    pu, _ = _h1_phase_deg(u[tail], t[tail], 1.0)
+    py, ay = _h1_phase_deg(y[tail], t[tail], 1.0)
+    lag = (pu - py + 180) % 360 - 180
+    assert 6.5 < lag < 8.5  # SOURCE.md: 7.45 deg
+    ph = D.lead_phaser(lag, (0.3, 3.0), order=4)
+    # a linear filter after the transducer adds its phase to the first harmonic: the lead cancels the lag
+    yc = signal.sosfilt(ph.sos(fs), y - y[0])
+    pc, ac = _h1_phase_deg(yc[tail], t[tail], 1.0)
+    assert abs((pc - pu + 180) % 360 - 180) < 0.05
+    # unit gain at the band centre (1 Hz); the band edges would be 4% off (0.67 dB range)
+    assert ac == pytest.approx(ay, rel=1e-2)
