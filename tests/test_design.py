@@ -263,6 +263,22 @@ def test_json_round_trip_is_identical(tmp_path):
         D.from_json('{"kind": "lead"}')
 
 
+def test_pickle_and_immutability():
+    import dataclasses
+    import pickle
+
+    ph = D.lead_phaser(**SMA)
+    back = pickle.loads(pickle.dumps(ph))
+    assert back == ph and not back.zeros.flags.writeable
+    with pytest.raises(ValueError):
+        ph.zeros[0] = 1.0  # read-only: a design cannot be changed behind its report
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        ph.gain = 2.0  # type: ignore[misc]
+    z, _, _ = ph.zpk
+    z[0] = 0.0  # .zpk hands out copies
+    assert ph.zeros[0] != 0.0
+
+
 # ---------------------------------------------------------------------------------------------
 # bad input
 

@@ -246,6 +246,10 @@ class Phaser:
 
     __hash__ = None  # type: ignore[assignment]
 
+    def __reduce__(self) -> Any:
+        # rebuild through the constructor: validation and read-only arrays survive pickling
+        return (Phaser, (self.phi_deg, self.band_hz, np.array(self.zeros), np.array(self.poles), self.gain, self.method))
+
     # -- continuous forms
     @property
     def zpk(self) -> Tuple[np.ndarray, np.ndarray, float]:
