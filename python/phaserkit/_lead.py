@@ -240,7 +240,10 @@ def minimax(
                 break
     best = min(cands, key=lambda x: _true_err(x, phi, l1, l2))
     if _true_err(best, phi, l1, l2) > 0.5 * _true_err(x0, phi, l1, l2) or (cap is not None and _gain_range(best, l1, l2) > cap):
-        for st in {id(c): c for c in (x0, best)}.values():
+        # without a cap one start is enough (the best so far); with one, the Remez optimum may be
+        # infeasible while the start is not, so try both
+        starts = (best,) if cap is None else (x0, best)
+        for st in {id(c): c for c in starts}.values():
             xs = _slsqp(st, phi, l1, l2, n, cap)
             if xs is not None:
                 cands.append(xs)
