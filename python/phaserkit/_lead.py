@@ -230,9 +230,13 @@ def minimax(
         raise RuntimeError("minimax: the starting design is not an interlaced lead")
     cap = None if max_gain_range_db is None else max_gain_range_db * np.log(10) / 20
     cands = [x0]
-    # Newton can wander off from a start whose corners lie far outside the band: try the
-    # plain Oustaloup distribution over the band itself next
-    for st in (x0, valid(oustaloup_corners(phi / (np.pi / 2), w1, w2, n))):
+    # Newton on the levelled equations is ill-conditioned (cond ~1e12 at order 8) and may not
+    # find the optimum from every start: Oustaloup distributions over the band widened by a
+    # factor 3, 1 or 1.5 each way are tried next (found the most reliable in a sweep of phi,
+    # band widths and orders up to 10)
+    alpha = phi / (np.pi / 2)
+    starts = [x0] + [valid(oustaloup_corners(alpha, w1 / f, w2 * f, n)) for f in (3.0, 1.0, 1.5)]
+    for st in starts:
         xr = _remez(st, phi, l1, l2, n) if st is not None else None
         if xr is not None:
             cands.append(xr)
@@ -369,7 +373,7 @@ def _slsqp(x0: np.ndarray, phi: float, l1: float, l2: float, n: int, cap: Option
     """min t s.t. |error| <= t on a log grid, interlacing, optional gain cap (natural-log units)."""
     from scipy.optimize import minimize
 
-    lw = np.linspace(l1, l2, max(80, 40 * n))
+    lw = np.linspace(l1, l2, max(60, 20 * n))
     e0 = float(np.max(np.abs(pair_phase(lw, *_split(x0)) - phi)))
     # t is scaled so that SLSQP works with numbers of order one
     scale = max(e0, 1e-12)
@@ -413,6 +417,6 @@ def _slsqp(x0: np.ndarray, phi: float, l1: float, l2: float, n: int, cap: Option
         jac=lambda y: np.r_[np.zeros(2 * n), 1.0],
         constraints=[{"type": "ineq", "fun": cons, "jac": cons_jac}],
         method="SLSQP",
-        options={"maxiter": 150, "ftol": 1e-12},
+        options={"maxiter": 100, "ftol": 1e-12},
     )
     return _canonical(res.x[:-1])
