@@ -180,6 +180,29 @@ def test_variable_stream():
     assert np.max(np.abs(y[tail] - y_ref[tail])) < 0.01 * 3.0
 
 
+@pytest.mark.parametrize("interp", ["linear", "poly", "step"])
+def test_variable_report_reference_matches_stream(interp):
+    # the report's interpolation (sections_at) is the one the streaming filter runs
+    filters = pytest.importorskip("phaserkit.filters", reason="phaserkit.filters not merged into this branch yet")
+    v = D.variable_phaser(AMPS, PHIS, PIEZO_BAND, interp=interp)
+    fs = 200.0
+    x = 4.0 * np.random.default_rng(5).standard_normal(600)
+    s = filters.VariablePhaser(v.amplitudes, v.sos_table(fs), estimator="instantaneous", interp=interp)
+    y = s.process(x)
+    tab = v.sos_table(fs)
+    st = np.zeros((tab.shape[1], 4))
+    y_ref = np.empty(len(x))
+    for t, xv in enumerate(x):
+        c = v.sections_at(abs(xv), fs, table=tab)
+        for i in range(tab.shape[1]):
+            b0, b1, b2, a0, a1, a2 = c[i]
+            out = (b0 * xv + b1 * st[i, 0] + b2 * st[i, 1] - a1 * st[i, 2] - a2 * st[i, 3]) / a0
+            st[i] = [xv, st[i, 0], out, st[i, 2]]
+            xv = out
+        y_ref[t] = xv
+    assert np.allclose(y, y_ref, rtol=1e-9, atol=1e-9 * np.max(np.abs(y_ref)))
+
+
 @pytest.mark.parametrize(
     "amps,phis,match",
     [
