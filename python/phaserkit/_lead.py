@@ -235,8 +235,8 @@ def minimax(
     # factor 3, 1 or 1.5 each way are tried next (found the most reliable in a sweep of phi,
     # band widths and orders up to 10)
     alpha = phi / (np.pi / 2)
-    starts = [x0] + [valid(oustaloup_corners(alpha, w1 / f, w2 * f, n)) for f in (3.0, 1.0, 1.5)]
-    for st in starts:
+    tries = [x0] + [valid(oustaloup_corners(alpha, w1 / f, w2 * f, n)) for f in (3.0, 1.0, 1.5)]
+    for st in tries:
         xr = _remez(st, phi, l1, l2, n) if st is not None else None
         if xr is not None:
             cands.append(xr)
@@ -246,9 +246,9 @@ def minimax(
     if _true_err(best, phi, l1, l2) > 0.5 * _true_err(x0, phi, l1, l2) or (cap is not None and _gain_range(best, l1, l2) > cap):
         # without a cap one start is enough (the best so far); with one, the Remez optimum may be
         # infeasible while the start is not, so try both
-        starts = (best,) if cap is None else (x0, best)
-        for st in {id(c): c for c in starts}.values():
-            xs = _slsqp(st, phi, l1, l2, n, cap)
+        starts = [best] if cap is None else [x0, best]
+        for sx in {id(c): c for c in starts}.values():
+            xs = _slsqp(sx, phi, l1, l2, n, cap)
             if xs is not None:
                 cands.append(xs)
                 if cap is None:

@@ -29,12 +29,8 @@ True
 
 from __future__ import annotations
 
-import dataclasses
-import json
-import numbers
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any, Callable, Optional, Sequence, Tuple, Union
+from typing import Any, Optional, Tuple
 
 import numpy as np
 
