@@ -336,7 +336,7 @@ def test_lead_phaser_removes_measured_lag_of_real_piezo(shared_data):
     pu, _ = _h1_phase_deg(u[tail], t[tail], 1.0)
     py, ay = _h1_phase_deg(y[tail], t[tail], 1.0)
     lag = (pu - py + 180) % 360 - 180
-    assert 6.5 < lag < 8.5  # SOURCE.md: 7.45 deg
+    assert 6.5 < lag < 8.5  # SOURCE.md: 7.45 deg per cycle; 7.73 deg by this fit
     ph = D.lead_phaser(lag, (0.3, 3.0), order=4)
     # a linear filter after the transducer adds its phase to the first harmonic: the lead cancels the lag
     yc = signal.sosfilt(ph.sos(fs), y - y[0])
