@@ -283,6 +283,13 @@ def test_loop_gain_margin_closed_form():
     obj = types.SimpleNamespace(f_hz=f, response=third_order(f))
     assert D.loop_gain(obj, None, 45.0).gain == pytest.approx(lg.gain)
     assert D.loop_gain(third_order, None, 45.0, f_hz=f).gain == pytest.approx(lg.gain)
+    # modelled plants from scipy and python-control (s in rad/s)
+    wp = 2 * np.pi
+    lti = signal.lti([wp**3], np.poly([-wp, -wp, -wp]))
+    assert D.loop_gain(lti, None, 45.0, f_hz=f).gain == pytest.approx(lg.gain, rel=1e-9)
+    control = pytest.importorskip("control", reason="python-control is an optional dependency")
+    tf = control.tf([wp**3], np.poly([-wp, -wp, -wp]))
+    assert D.loop_gain(tf, None, 45.0, f_hz=f).gain == pytest.approx(lg.gain, rel=1e-9)
 
 
 def test_loop_gain_with_phaser_and_authority():

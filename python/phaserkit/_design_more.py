@@ -682,17 +682,36 @@ class LoopGain:
     authority: Optional[float]
 
 
+def _is_model(m: Any) -> bool:
+    return hasattr(m, "linear_freqresp") or hasattr(m, "freqresp") or callable(m)
+
+
+def _model_resp(m: Any, f: np.ndarray) -> np.ndarray:
+    """Complex response at f (Hz) of a modelled system, whatever its library's convention."""
+    mod = type(m).__module__.split(".")[0]
+    if mod == "control":
+        # python-control systems are called with the complex frequency s (rad/s)
+        return np.asarray(m(2j * np.pi * f), dtype=complex).ravel()
+    if mod == "scipy":
+        # scipy.signal.lti.freqresp takes w in rad/s and returns (w, H)
+        return np.asarray(m.freqresp(w=2 * np.pi * f)[1], dtype=complex)
+    if hasattr(m, "linear_freqresp"):
+        return np.asarray(m.linear_freqresp(f), dtype=complex)
+    if hasattr(m, "freqresp"):
+        return np.asarray(m.freqresp(f), dtype=complex)
+    return np.asarray(m(f), dtype=complex)
+
+
 def _plant_arrays(plant_response: Any, f_hz: Any) -> Tuple[np.ndarray, np.ndarray]:
     if isinstance(plant_response, tuple) and len(plant_response) == 2:
         f, h = plant_response
     elif hasattr(plant_response, "f_hz") and hasattr(plant_response, "response"):
         f, h = plant_response.f_hz, plant_response.response
-    elif hasattr(plant_response, "linear_freqresp") or callable(plant_response):
+    elif _is_model(plant_response):
         if f_hz is None:
-            raise ValueError("f_hz: needed to evaluate a modelled plant response (a callable or a Plant)")
+            raise ValueError("f_hz: needed to evaluate a modelled plant response (a callable, a Plant or an LTI model)")
         f = V.as_1d(f_hz, "f_hz")
-        fun = plant_response.linear_freqresp if hasattr(plant_response, "linear_freqresp") else plant_response
-        h = fun(f)
+        h = _model_resp(plant_response, f)
     else:
         raise TypeError(
             "plant_response: expected a FrequencyResponse-like object (f_hz, response), a (f_hz, H) tuple, a callable or a Plant"
@@ -711,10 +730,8 @@ def _plant_arrays(plant_response: Any, f_hz: Any) -> Tuple[np.ndarray, np.ndarra
 def _phaser_resp(phaser: Any, f: np.ndarray) -> np.ndarray:
     if phaser is None:
         return np.ones(len(f), complex)
-    if hasattr(phaser, "freqresp"):
-        return np.asarray(phaser.freqresp(f), dtype=complex)
-    if callable(phaser):
-        return np.asarray(phaser(f), dtype=complex)
+    if _is_model(phaser):
+        return _model_resp(phaser, f)
     arr = np.asarray(phaser, dtype=complex)
     if arr.shape != f.shape:
         raise ValueError(f"phaser: expected an object with freqresp(f_hz), a callable or {f.shape} responses")
@@ -796,8 +813,9 @@ def loop_gain(
     Parameters
     ----------
     plant_response : `identify.FrequencyResponse`-like (``f_hz``, ``response``), a ``(f_hz, H)``
-        tuple, a callable ``H(f_hz)`` or a `Plant` (its ``linear_freqresp``) with `f_hz`.
-    phaser : anything with ``freqresp(f_hz)`` (a `Phaser`, `PDDesign`), a callable, or None (1).
+        tuple, or a model: a callable ``H(f_hz)``, a `Plant` (its ``linear_freqresp``), an object
+        with ``freqresp(f_hz)`` (a `Phaser`), a python-control system or a `scipy.signal.lti`.
+    phaser : a model as above (a `Phaser`, `PDDesign`, a python-control system, ...), or None (1).
     margin_deg : required phase margin, in (0, 180) degrees.
     authority : the largest command amplitude the actuator allows (same units as u), a
         saturation (lo, hi) with lo < 0 < hi (the nearer limit counts), or None.
