@@ -318,6 +318,16 @@ def test_loop_gain_with_phaser_and_authority():
     assert modelled.gain == pytest.approx(lead.gain, rel=2e-3)
 
 
+def test_loop_gain_limited_by_the_data():
+    # a first-order lag never loses its margin: the limit is where the crossover leaves the data
+    f = np.geomspace(0.01, 10, 400)
+    P = 1 / (1 + 1j * f)
+    lg = D.loop_gain((f, P), None, 45.0)
+    assert lg.limited_by == "data"
+    assert abs(lg.gain * P[-1]) == pytest.approx(1.0, rel=1e-6)
+    assert lg.phase_margin_deg > 90
+
+
 def test_loop_gain_bad_input():
     f = np.geomspace(0.01, 100, 50)
     with pytest.raises(ValueError, match=r"margin_deg.*\(0, 180\)"):

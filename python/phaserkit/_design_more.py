@@ -658,7 +658,8 @@ class LoopGain:
     Attributes
     ----------
     gain : min(gain_margin_limit, gain_authority_limit).
-    limited_by : "margin" or "authority".
+    limited_by : "margin", "authority", or "data" when the margins still hold but the gain
+        crossover would leave the frequencies of the response (extend the data to go further).
     gain_margin_limit : largest k (from small gains up) keeping phase margin >= margin_deg and
         gain margin > 1 on the response given.
     gain_authority_limit : largest k keeping reference_amplitude * max |k L / (1 + k L P)| <=
@@ -891,6 +892,11 @@ def loop_gain(
     k_a = np.inf if ua is None else limit(auth_ok)
     k = min(k_m, k_a)
     by = "margin" if k_m <= k_a else "authority"
+    if by == "margin" and k_m > 0:
+        # just above the limit: did a margin fail, or did the crossover leave the data?
+        pm1, _, gm1, _, top1 = _margins(k_m * (1 + 1e-6), f, G)
+        if pm1 >= md and gm1 > 0 and not top1:
+            by = "data"
     pm, fc, gm, fp, _ = _margins(k, f, G) if k > 0 else (np.inf, np.nan, np.inf, np.nan, True)
     return LoopGain(float(k), by, k_m, float(k_a), float(pm), float(fc), float(gm), float(fp),
                     command(k) if k > 0 else 0.0, md, ua)
