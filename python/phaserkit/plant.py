@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numbers
 from dataclasses import dataclass
-from typing import Any, Optional, Tuple
+from typing import Any, Dict, Optional, Tuple
 
 import numpy as np
 
@@ -207,13 +207,10 @@ class Plant:
         ba = _parse_linear(linear)
         if ba is None and hysteresis is None:
             raise ValueError("hysteresis: a plant needs a linear part, a hysteresis operator or both (both are None)")
-        self._config = dict(
-            input_saturation=_interval(input_saturation, "input_saturation"),
-            input_deadband=_deadband(input_deadband, "input_deadband"),
-            output_saturation=_interval(output_saturation, "output_saturation"),
-            output_deadband=_deadband(output_deadband, "output_deadband"),
-            method=method,
-        )
+        self._in_sat = _interval(input_saturation, "input_saturation")
+        self._in_db = _deadband(input_deadband, "input_deadband")
+        self._out_sat = _interval(output_saturation, "output_saturation")
+        self._out_db = _deadband(output_deadband, "output_deadband")
         self.input_range = _interval(input_range, "input_range")
         self.nominal_amplitude = None if nominal_amplitude is None else positive(nominal_amplitude, "nominal_amplitude")
         self._linear = ba
@@ -222,7 +219,11 @@ class Plant:
             None if hysteresis is None else hysteresis._native,
             None if ba is None else ba[0].tolist(),
             None if ba is None else ba[1].tolist(),
-            **self._config,
+            method=method,
+            input_saturation=self._in_sat,
+            input_deadband=self._in_db,
+            output_deadband=self._out_db,
+            output_saturation=self._out_sat,
         )
         # The operator as handed in: the plant's initial hysteresis state, kept for pickling
         # and for the `hysteresis` attribute (copies are handed out, so callers cannot alter it).
@@ -255,19 +256,23 @@ class Plant:
 
     @property
     def input_saturation(self) -> Optional[Tuple[float, float]]:
-        return self._config["input_saturation"]
+        """Input saturation (lo, hi), or None."""
+        return self._in_sat
 
     @property
     def input_deadband(self) -> Optional[Tuple[float, float]]:
-        return self._config["input_deadband"]
+        """Input dead-band as (lo, hi), or None."""
+        return self._in_db
 
     @property
     def output_saturation(self) -> Optional[Tuple[float, float]]:
-        return self._config["output_saturation"]
+        """Output saturation (lo, hi), or None."""
+        return self._out_sat
 
     @property
     def output_deadband(self) -> Optional[Tuple[float, float]]:
-        return self._config["output_deadband"]
+        """Output dead-band as (lo, hi), or None."""
+        return self._out_db
 
     @property
     def order(self) -> int:
@@ -306,8 +311,11 @@ class Plant:
         # The native call checks every sample before touching the state and names the first
         # non-finite index, so a bad block leaves the plant as it was.
         if out is None:
-            return self._native.process(x)  # type: ignore[no-any-return]
+            y = self._native.process(x)
+            assert y is not None
+            return y
         buf = out_buffer(out, x.shape[0])
+        assert buf is not None
         self._native.process(x, buf)
         return buf
 
@@ -372,7 +380,7 @@ class Plant:
         --------
         >>> from phaserkit import Plant
         >>> p = Plant(1000.0, linear=([1.0], [1.0, 1.0]))
-        >>> round(abs(p.linear_freqresp([1 / (2 * 3.141592653589793)])[0]) ** 2, 6)
+        >>> float(round(abs(p.linear_freqresp([1 / (2 * 3.141592653589793)])[0]) ** 2, 6))
         0.5
         """
         f = as_1d(f_hz, "f_hz")
@@ -382,7 +390,9 @@ class Plant:
             s = 2j * np.pi * f
             num, den = self._linear
             return np.polyval(num, s) / np.polyval(den, s)
-        a, b, c, d = self._native.discrete_linear()
+        mats = self._native.discrete_linear()
+        assert mats is not None  # a plant with a linear part always has its matrices
+        a, b, c, d = mats
         z = np.exp(2j * np.pi * f / self.fs)
         n = a.shape[0]
         if n == 0:
@@ -394,7 +404,15 @@ class Plant:
     # --- pickling ----------------------------------------------------------------------------
     def __reduce__(self) -> Any:
         h0 = None if self._h0 is None else _wrap_preisach(_native.Plant.copy_hysteresis(self._h0))
-        kwargs = dict(self._config, input_range=self.input_range, nominal_amplitude=self.nominal_amplitude)
+        kwargs = dict(
+            input_saturation=self._in_sat,
+            input_deadband=self._in_db,
+            output_saturation=self._out_sat,
+            output_deadband=self._out_db,
+            method=self.method,
+            input_range=self.input_range,
+            nominal_amplitude=self.nominal_amplitude,
+        )
         return (_restore, (self.fs, h0, self.linear, kwargs, self.state()))
 
     def __repr__(self) -> str:
@@ -403,7 +421,7 @@ class Plant:
         return f"Plant(fs={self.fs!r}, hysteresis={hyst}, linear={lin}, method={self.method!r})"
 
 
-def _restore(fs: float, h0: Optional[Preisach], linear: Any, kwargs: dict, state: PlantState) -> Plant:
+def _restore(fs: float, h0: Optional[Preisach], linear: Any, kwargs: Dict[str, Any], state: PlantState) -> Plant:
     p = Plant(fs, h0, linear, **kwargs)
     p.set_state(state)
     return p

@@ -17,51 +17,57 @@ in each docstring and in docs/plant.md.
 
 from __future__ import annotations
 
-from typing import Optional
+from dataclasses import dataclass
+from typing import Optional, Tuple
 
 import numpy as np
 
+from ._validate import positive
 from .plant import Plant
 from .preisach import Preisach
 
 __all__ = ["sma", "piezo"]
 
 
-def _gaussian_cell_masses(
-    u_min: float, u_max: float, n: int, c0: float, sc: float, sm: float, m0: float, total: float
-) -> np.ndarray:
-    """Masses of an n x n density grid (i along alpha, j along beta; lower triangle).
+@dataclass(frozen=True)
+class _GaussianDensity:
+    """A Preisach density Gaussian in (coercive, interaction) coordinates on an n x n grid."""
 
-    Each cell's mass is a 4 x 4 midpoint quadrature of the density over the cell (its part with
-    alpha >= beta for the diagonal cells), normalised to `total`.
-    """
-    h = (u_max - u_min) / n
-    q = (np.arange(4) + 0.5) / 4.0
-    w = np.zeros((n, n))
-    for qa in q:
-        for qb in q:
-            a = u_min + (np.arange(n)[:, None] + qa) * h
-            b = u_min + (np.arange(n)[None, :] + qb) * h
-            c = (a - b) / 2.0
-            m = (a + b) / 2.0 - m0
-            dens = np.exp(-0.5 * ((c - c0) / sc) ** 2 - 0.5 * (m / sm) ** 2)
-            w += np.where(a >= b, dens, 0.0)
-    w = np.tril(w)
-    return w * (total / w.sum())
+    u_min: float
+    u_max: float
+    n: int
+    c0: float  # mean coercivity (input units)
+    sc: float  # its spread
+    m0: float  # mean interaction (bias); non-zero gives asymmetric loops
+    sm: float  # its spread
+    total: float  # total weight (output units)
 
+    def cell_masses(self) -> np.ndarray:
+        """Masses of the grid cells (i along alpha, j along beta; lower triangle).
 
-def _gaussian_operator(
-    u_min: float, u_max: float, n: int, c0: float, sc: float, sm: float, m0: float, total: float
-) -> Preisach:
-    w = _gaussian_cell_masses(u_min, u_max, n, c0, sc, sm, m0, total)
-    if hasattr(Preisach, "from_density"):
-        # Demagnetised: the device at rest, so that loops and the output at rest are centred.
-        return Preisach.from_density(w, u_min, u_max, initial="demagnetised")
-    # Fallback while only relays exist: one relay at each cell's centre.
-    h = (u_max - u_min) / n
-    cen = u_min + (np.arange(n) + 0.5) * h
-    i, j = np.tril_indices(n)
-    return Preisach.from_relays(cen[i], cen[j], w[i, j])
+        Each cell's mass is a 4 x 4 midpoint quadrature of the density over the cell (its part
+        with alpha >= beta for the diagonal cells), normalised to `total`.
+        """
+        n, h = self.n, (self.u_max - self.u_min) / self.n
+        q = (np.arange(4) + 0.5) / 4.0
+        w = np.zeros((n, n))
+        for qa in q:
+            for qb in q:
+                a = self.u_min + (np.arange(n)[:, None] + qa) * h
+                b = self.u_min + (np.arange(n)[None, :] + qb) * h
+                c = (a - b) / 2.0
+                m = (a + b) / 2.0 - self.m0
+                dens = np.exp(-0.5 * ((c - self.c0) / self.sc) ** 2 - 0.5 * (m / self.sm) ** 2)
+                w += np.where(a >= b, dens, 0.0)
+        w = np.tril(w)
+        out: np.ndarray = w * (self.total / w.sum())
+        return out
+
+    def operator(self) -> Preisach:
+        """The operator, starting demagnetised (the device at rest: loops and rest output are
+        centred on the grid's middle)."""
+        op: Preisach = Preisach.from_density(self.cell_masses(), self.u_min, self.u_max, initial="demagnetised")
+        return op
 
 
 def _first_harmonic_lag_deg(
@@ -87,14 +93,22 @@ def _first_harmonic_lag_deg(
 
 
 # --- SMA ---------------------------------------------------------------------------------------
-_SMA = dict(
-    u_min=-0.9, u_max=0.9, n=80,  # Preisach grid over the dead-banded drive
-    c0=0.49, sc=0.2, sm=0.15, m0=0.03, total=1.0,  # density (drive units), total in mm
-    deadband=0.1,  # input dead-band half-width (drive units)
-    input_saturation=(-1.0, 1.0),
-    output_saturation=(-0.95, 0.9),  # mm; unequal stops make the loop asymmetric
-    gain=0.1, corner_hz=0.05,  # linear part: gain (mm per drive unit) and first-order corner
-)
+@dataclass(frozen=True)
+class _SmaParams:
+    # Preisach grid over the dead-banded drive (drive units); total weight in mm
+    density: _GaussianDensity = _GaussianDensity(
+        u_min=-0.9, u_max=0.9, n=80, c0=0.49, sc=0.2, m0=0.03, sm=0.15, total=1.0
+    )
+    deadband: float = 0.1  # input dead-band half-width (drive units)
+    input_saturation: Tuple[float, float] = (-1.0, 1.0)
+    output_saturation: Tuple[float, float] = (-0.95, 0.9)  # mm; unequal stops: asymmetric loops
+    gain: float = 0.1  # linear path, mm per drive unit
+    corner_hz: float = 0.05  # its first-order corner
+    input_range: Tuple[float, float] = (-1.0, 1.0)
+    nominal_amplitude: float = 0.8
+
+
+_SMA = _SmaParams()
 
 
 def sma(fs: float = 20.0, *, method: str = "bilinear") -> Plant:
@@ -153,28 +167,35 @@ def sma(fs: float = 20.0, *, method: str = "bilinear") -> Plant:
     True
     """
     c = _SMA
-    h = _gaussian_operator(c["u_min"], c["u_max"], c["n"], c["c0"], c["sc"], c["sm"], c["m0"], c["total"])
-    tau = 1.0 / (2.0 * np.pi * c["corner_hz"])
+    tau = 1.0 / (2.0 * np.pi * c.corner_hz)
     return Plant(
         fs,
-        h,
-        ([c["gain"]], [tau, 1.0]),
-        input_saturation=c["input_saturation"],
-        input_deadband=c["deadband"],
-        output_saturation=c["output_saturation"],
+        c.density.operator(),
+        ([c.gain], [tau, 1.0]),
+        input_saturation=c.input_saturation,
+        input_deadband=c.deadband,
+        output_saturation=c.output_saturation,
         method=method,
-        input_range=(-1.0, 1.0),
-        nominal_amplitude=0.8,
+        input_range=c.input_range,
+        nominal_amplitude=c.nominal_amplitude,
     )
 
 
 # --- piezo -------------------------------------------------------------------------------------
-_PIEZO = dict(
-    u_min=-10.0, u_max=10.0, n=100,  # Preisach grid (V)
-    c0=8.0, sc=6.0, sm=0.3, m0=0.0, total=1.25,  # density (V), total in um
-    gain=1.0,  # static gain of the linear (reversible) path, um per V
-    resonance_hz=100.0, damping=0.02,
-)
+@dataclass(frozen=True)
+class _PiezoParams:
+    # Preisach grid in V; total weight in um
+    density: _GaussianDensity = _GaussianDensity(
+        u_min=-10.0, u_max=10.0, n=100, c0=8.0, sc=6.0, m0=0.0, sm=0.3, total=1.25
+    )
+    gain: float = 1.0  # static gain of the linear (reversible) path, um per V
+    resonance_hz: float = 100.0
+    damping: float = 0.02
+    input_range: Tuple[float, float] = (-7.0, 7.0)
+    nominal_amplitude: float = 3.0
+
+
+_PIEZO = _PiezoParams()
 
 
 def piezo(fs: float = 2000.0, *, method: str = "bilinear", resonance_hz: Optional[float] = None) -> Plant:
@@ -235,10 +256,14 @@ def piezo(fs: float = 2000.0, *, method: str = "bilinear", resonance_hz: Optiona
     True
     """
     c = _PIEZO
-    f_n = c["resonance_hz"] if resonance_hz is None else float(resonance_hz)
-    if not np.isfinite(f_n) or f_n <= 0:
-        raise ValueError(f"resonance_hz: must be > 0 and finite, got {resonance_hz!r}")
+    f_n = c.resonance_hz if resonance_hz is None else positive(resonance_hz, "resonance_hz")
     wn = 2.0 * np.pi * f_n
-    h = _gaussian_operator(c["u_min"], c["u_max"], c["n"], c["c0"], c["sc"], c["sm"], c["m0"], c["total"])
-    lin = ([c["gain"] * wn**2], [1.0, 2.0 * c["damping"] * wn, wn**2])
-    return Plant(fs, h, lin, method=method, input_range=(-7.0, 7.0), nominal_amplitude=3.0)
+    lin = ([c.gain * wn**2], [1.0, 2.0 * c.damping * wn, wn**2])
+    return Plant(
+        fs,
+        c.density.operator(),
+        lin,
+        method=method,
+        input_range=c.input_range,
+        nominal_amplitude=c.nominal_amplitude,
+    )
