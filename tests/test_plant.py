@@ -315,6 +315,14 @@ def test_out_buffer_and_empty():
     assert r is buf
     np.testing.assert_array_equal(buf, ref)
     assert p.process(np.array([])).shape == (0,)
+    # In place: out may be the input itself.
+    q = make_plant()
+    x = u.copy()
+    assert q.process(x, out=x) is x
+    np.testing.assert_array_equal(x, ref)
+    # The native layer refuses aliasing instead of panicking.
+    with pytest.raises(ValueError, match="out"):
+        make_plant()._native.process(x, x)
     with pytest.raises(ValueError, match="out"):
         p.process(u, out=np.zeros(3))
 

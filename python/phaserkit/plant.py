@@ -316,6 +316,8 @@ class Plant:
             return y
         buf = out_buffer(out, x.shape[0])
         assert buf is not None
+        if np.may_share_memory(x, buf):
+            x = x.copy()  # in place (out=u) is allowed: read from a copy
         self._native.process(x, buf)
         return buf
 

@@ -3,7 +3,7 @@
 
 use crate::convert::{check_finite, run_block, slice, to_py};
 use crate::preisach::PyPreisach;
-use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadwriteArray1};
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadwriteArray1};
 use phaserkit_core::plant::{Method, Plant, PlantState, Stages};
 use phaserkit_core::preisach::PreisachState;
 use pyo3::exceptions::PyValueError;
@@ -51,10 +51,17 @@ impl PyPlant {
         &mut self,
         py: Python<'py>,
         u: PyReadonlyArray1<'py, f64>,
-        out: Option<PyReadwriteArray1<'py, f64>>,
+        out: Option<Bound<'py, PyArray1<f64>>>,
     ) -> PyResult<Option<Bound<'py, PyArray1<f64>>>> {
         let x = slice(&u, "u")?;
         check_finite(x, "u")?;
+        // Borrow `out` ourselves: numpy's extractor panics when `out` aliases `u`.
+        let out: Option<PyReadwriteArray1<'py, f64>> = match out {
+            Some(o) => Some(o.try_readwrite().map_err(|_| {
+                PyValueError::new_err("out: must be writeable and must not share memory with u (pass a separate buffer)")
+            })?),
+            None => None,
+        };
         let inner = &mut self.inner;
         run_block(py, x, out, |x, y| inner.process_block(x, y))
     }
