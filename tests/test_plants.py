@@ -148,3 +148,14 @@ def test_presets_take_fs_and_method(make, fs):
     assert p.fs == fs and p.method == "zoh"
     with pytest.raises(ValueError, match="fs"):
         make(fs=-1.0)
+
+
+def test_piezo_options():
+    p = plants.piezo(resonance_hz=200.0, damping=0.1)
+    f = np.linspace(100, 300, 2001)
+    mag = np.abs(p.linear_freqresp(f))
+    assert abs(f[np.argmax(mag)] - 200.0 * np.sqrt(1 - 2 * 0.1**2)) < 0.5
+    assert mag.max() == pytest.approx(1 / (2 * 0.1 * np.sqrt(1 - 0.1**2)), rel=1e-3)
+    for bad in ({"resonance_hz": -1.0}, {"damping": 0.0}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            plants.piezo(**bad)

@@ -198,7 +198,13 @@ class _PiezoParams:
 _PIEZO = _PiezoParams()
 
 
-def piezo(fs: float = 2000.0, *, method: str = "bilinear", resonance_hz: Optional[float] = None) -> Plant:
+def piezo(
+    fs: float = 2000.0,
+    *,
+    method: str = "bilinear",
+    resonance_hz: Optional[float] = None,
+    damping: Optional[float] = None,
+) -> Plant:
     """A piezoceramic bimorph, modelled on the paper's second experiment.
 
     Input u: drive voltage in V (the paper's test amplitudes are 1 to 6.5); output y: tip
@@ -239,6 +245,9 @@ def piezo(fs: float = 2000.0, *, method: str = "bilinear", resonance_hz: Optiona
         Discretisation of the linear part.
     resonance_hz : float, optional
         Move the resonance (default 100 Hz).
+    damping : float, optional
+        Its damping ratio zeta (default 0.02, a peak of 1/(2 zeta) = 25). Feedback around this
+        plant needs a loop roll-off well below the resonance, as on the real device.
 
     Returns
     -------
@@ -257,8 +266,9 @@ def piezo(fs: float = 2000.0, *, method: str = "bilinear", resonance_hz: Optiona
     """
     c = _PIEZO
     f_n = c.resonance_hz if resonance_hz is None else positive(resonance_hz, "resonance_hz")
+    zeta = c.damping if damping is None else positive(damping, "damping")
     wn = 2.0 * np.pi * f_n
-    lin = ([c.gain * wn**2], [1.0, 2.0 * c.damping * wn, wn**2])
+    lin = ([c.gain * wn**2], [1.0, 2.0 * zeta * wn, wn**2])
     return Plant(
         fs,
         c.density.operator(),
