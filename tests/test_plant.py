@@ -111,6 +111,16 @@ def test_zpk_equals_num_den(method):
     np.testing.assert_allclose(y1, ref, rtol=0, atol=1e-10 * np.max(np.abs(ref)))
 
 
+@pytest.mark.parametrize("method", ["bilinear", "zoh"])
+def test_integrator_and_unstable_pole(method):
+    # Marginally stable and unstable L are allowed (an integrator is a common actuator model).
+    u = np.random.default_rng(14).normal(size=400)
+    for num, den in (([2.0], [1.0, 0.0]), ([1.0, 1.0], [1.0, -0.5])):
+        y = Plant(FS, linear=(num, den), method=method).process(u)
+        ref = linear_reference(num, den, FS, method, u)
+        assert np.max(np.abs(y - ref)) <= 1e-10 * np.max(np.abs(ref))
+
+
 def test_pure_gain_in_every_form():
     u = np.linspace(-1, 1, 7)
     for lin in (2.5, ([2.5], [1.0]), ([5.0], [2.0]), ([], [], 2.5), ([0.0, 2.5], [1.0])):
