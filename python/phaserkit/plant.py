@@ -17,6 +17,7 @@ is Tustin's bilinear transform (see :class:`Plant`).
 
 from __future__ import annotations
 
+import copy
 import numbers
 from dataclasses import dataclass
 from typing import Any, Dict, Optional, Tuple
@@ -50,11 +51,12 @@ class PlantState:
     hysteresis: Any = None
 
 
-def _wrap_preisach(native: Any) -> Preisach:
-    """A public Preisach around a native one (the plant's private copies)."""
-    obj = Preisach.__new__(Preisach)
-    obj._native = native
-    return obj
+def _copy_operator(h: Preisach) -> Preisach:
+    """An independent copy of a Preisach (memory and initial state included)."""
+    try:
+        return copy.deepcopy(h)
+    except Exception:  # an operator without copy support: keep the caller's object itself
+        return h
 
 
 def _poly_from_roots(roots: Any, name: str) -> np.ndarray:
@@ -225,9 +227,9 @@ class Plant:
             output_deadband=self._out_db,
             output_saturation=self._out_sat,
         )
-        # The operator as handed in: the plant's initial hysteresis state, kept for pickling
-        # and for the `hysteresis` attribute (copies are handed out, so callers cannot alter it).
-        self._h0 = self._native.hysteresis_snapshot()
+        # The operator as handed in (the plant's initial hysteresis memory), kept as a private
+        # copy for pickling and for the `hysteresis` attribute, which hands out further copies.
+        self._hyst = None if hysteresis is None else _copy_operator(hysteresis)
 
     # --- attributes -------------------------------------------------------------------------
     @property
@@ -243,9 +245,9 @@ class Plant:
     @property
     def hysteresis(self) -> Optional[Preisach]:
         """A copy of the plant's Preisach operator in its initial memory (None without one)."""
-        if self._h0 is None:
+        if self._hyst is None:
             return None
-        return _wrap_preisach(_native.Plant.copy_hysteresis(self._h0))
+        return _copy_operator(self._hyst)
 
     @property
     def linear(self) -> Optional[Tuple[np.ndarray, np.ndarray]]:
@@ -354,9 +356,9 @@ class Plant:
         x = as_1d(s.linear, "state linear")
         if x.shape[0] != self.order:
             raise ValueError(f"state linear: expected shape ({self.order},), got {x.shape}")
-        if (s.hysteresis is None) != (self._h0 is None):
+        if (s.hysteresis is None) != (self._hyst is None):
             has = "has no" if s.hysteresis is None else "has a"
-            mine = "has a" if self._h0 is not None else "has no"
+            mine = "has a" if self._hyst is not None else "has no"
             raise ValueError(f"state: {has} hysteresis memory but this plant {mine} Preisach operator")
         h = None if s.hysteresis is None else as_1d(s.hysteresis, "state hysteresis")
         self._native.set_state(x, h)
@@ -405,7 +407,6 @@ class Plant:
 
     # --- pickling ----------------------------------------------------------------------------
     def __reduce__(self) -> Any:
-        h0 = None if self._h0 is None else _wrap_preisach(_native.Plant.copy_hysteresis(self._h0))
         kwargs = dict(
             input_saturation=self._in_sat,
             input_deadband=self._in_db,
@@ -415,11 +416,11 @@ class Plant:
             input_range=self.input_range,
             nominal_amplitude=self.nominal_amplitude,
         )
-        return (_restore, (self.fs, h0, self.linear, kwargs, self.state()))
+        return (_restore, (self.fs, self._hyst, self.linear, kwargs, self.state()))
 
     def __repr__(self) -> str:
         lin = "None" if self._linear is None else f"order {self.order}"
-        hyst = "None" if self._h0 is None else "Preisach"
+        hyst = "None" if self._hyst is None else "Preisach"
         return f"Plant(fs={self.fs!r}, hysteresis={hyst}, linear={lin}, method={self.method!r})"
 
 

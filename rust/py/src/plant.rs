@@ -78,11 +78,6 @@ impl PyPlant {
         (PyArray1::from_vec(py, s.linear), h)
     }
 
-    /// A copy of the plant's Preisach operator with its current memory, or None.
-    fn hysteresis_snapshot(&self) -> Option<PyPreisach> {
-        self.inner.hysteresis().map(|h| PyPreisach { inner: h.clone() })
-    }
-
     /// Restore the linear state and the Preisach turning points (None without hysteresis).
     /// Checked in full before anything changes.
     #[pyo3(signature = (linear, hysteresis=None))]
@@ -110,12 +105,6 @@ impl PyPlant {
             PyArray2::from_vec2(py, &rows).map_err(|e| PyValueError::new_err(e.to_string()))?
         };
         Ok(Some((a2, PyArray1::from_slice(py, b), PyArray1::from_slice(py, c), d)))
-    }
-
-    /// An independent copy of a Preisach operator (memory included).
-    #[staticmethod]
-    fn copy_hysteresis(p: PyRef<'_, PyPreisach>) -> PyPreisach {
-        PyPreisach { inner: p.inner.clone() }
     }
 
     #[getter]
