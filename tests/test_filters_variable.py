@@ -122,6 +122,42 @@ def test_step_with_two_designs_is_the_two_level_phaser_of_eq6():
     assert np.any(np.abs(r) > s) and np.any(np.abs(r) < s)
 
 
+@pytest.mark.parametrize("structure", ["df1", "df2", "tdf2"])
+def test_every_structure_equals_scipy_for_equal_designs(structure):
+    rng = np.random.default_rng(11)
+    sos = random_stable_sos(rng, 3)
+    u = rng.normal(size=2000)
+    vp = VariablePhaser([0.1, 1.0], [sos, sos], estimator="instantaneous", structure=structure)
+    assert close(vp.process(u), ss.sosfilt(sos, u))
+
+
+def unit_dc_sections(phi):
+    sos = normalise(lead_sos(phi, F0, FS))
+    for row in sos:
+        row[:3] /= (row[0] + row[1] + row[2]) / (1 + row[4] + row[5])
+    return sos
+
+
+@pytest.mark.parametrize("structure", ["df1", "df2", "tdf2"])
+def test_df1_memory_keeps_a_steady_state_across_a_coefficient_change(structure):
+    # Designs whose every section has unit DC gain. At a DC steady state under design A, switch
+    # to design B: the ideal output stays 1. Direct form I stores past inputs and outputs, which
+    # are 1 whatever the design, so it stays exact; the other forms store partial sums that
+    # depend on the coefficients and jump.
+    tab = [unit_dc_sections(p) for p in (10.0, 25.0, 45.0)]
+    mk = lambda a: VariablePhaser(AMPS, tab, structure=structure, hysteresis=1e9, initial_amplitude=a)  # noqa: E731
+    a, b = mk(0.5), mk(2.0)
+    a.process(np.ones(30000))
+    # Keep b's own estimate (the first 5 state values), take a's filter memory.
+    b.set_state(np.concatenate([b.state()[:5], a.state()[5:]]))
+    assert b.amplitude == 2.0
+    dev = np.max(np.abs(b.process(np.ones(200)) - 1.0))
+    if structure == "df1":
+        assert dev < 1e-9
+    else:
+        assert dev > 1e-3
+
+
 # Estimators -------------------------------------------------------------------------------
 
 

@@ -23,12 +23,14 @@ import numpy as np
 from . import _native
 from ._validate import as_1d, as_2d, integer, out_buffer, phi_deg as _phi_deg, positive, real
 
-__all__ = ["SosFilter", "VariablePhaser", "HilbertPhaser", "PDPhaser", "ESTIMATORS", "INTERPS", "WINDOWS"]
+__all__ = ["SosFilter", "VariablePhaser", "HilbertPhaser", "PDPhaser", "ESTIMATORS", "INTERPS", "STRUCTURES", "WINDOWS"]
 
 #: Amplitude estimators accepted by the variable phasers.
 ESTIMATORS = ("instantaneous", "peak", "reversal")
 #: Interpolation modes of `VariablePhaser`.
 INTERPS = ("linear", "poly", "step")
+#: Section structures of `VariablePhaser` (docs/filters.md has the measurement behind the default).
+STRUCTURES = ("df1", "df2", "tdf2")
 #: Named windows of `HilbertPhaser` (also ``("kaiser", beta)`` or an array of length numtaps).
 WINDOWS = ("hamming", "hann", "blackman", "boxcar")
 
@@ -258,9 +260,12 @@ class VariablePhaser(_Streaming):
         Degree of the ``"poly"`` fit (default 2, as in eq. 25).
     hysteresis : float, optional
         Reversal threshold of ``"reversal"`` in input units (default 1% of x_m).
-    structure : {"df1", "tdf2"}
-        Section structure; direct form I (default) tolerates coefficients changing every sample
-        (see docs/filters.md for the measurement). ``"tdf2"`` is kept for comparison.
+    structure : {"df1", "df2", "tdf2"}
+        Section structure. Direct form I (default) adds no transient of its own when the
+        coefficients change (a held steady state stays exact) and is the fastest; direct form II
+        stays closer to the quasi-static output when the coefficients sweep within each period
+        (the instantaneous estimator); transposed direct form II (scipy's) is kept for
+        comparison. docs/filters.md has the measurement.
 
     Attributes
     ----------
@@ -316,7 +321,7 @@ class VariablePhaser(_Streaming):
         amps = as_1d(kw["amplitudes"], "amplitudes", min_len=1)
         table = _sos_table(kw["sos_table"], amps.shape[0])
         interp = _choice(kw["interp"], "interp", INTERPS)
-        structure = _choice(kw["structure"], "structure", ("df1", "tdf2"))
+        structure = _choice(kw["structure"], "structure", STRUCTURES)
         degree = integer(kw["poly_degree"], "poly_degree", minimum=0)
         e = _estimator_args(
             kw["estimator"], amps, kw["fs"], kw["attack_s"], kw["release_s"], kw["hysteresis"], kw["initial_amplitude"]

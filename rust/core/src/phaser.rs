@@ -35,6 +35,9 @@ pub enum Interp {
 pub enum Structure {
     DirectForm1,
     TransposedDirectForm2,
+    /// Direct form II (canonical): closest to the quasi-static output when the coefficients
+    /// sweep fast (instantaneous estimator), but not transient-free on a held steady state.
+    DirectForm2,
 }
 
 /// Validate an amplitude grid: finite, >= 0, strictly increasing, at least one point.
@@ -285,7 +288,7 @@ impl VariableTable {
 }
 
 /// The memory of a variable phaser: the estimator and, per section, (x1, x2, y1, y2) in direct
-/// form I or (z0, z1, 0, 0) in transposed direct form II.
+/// form I, (z0, z1, 0, 0) in transposed direct form II or (w1, w2, 0, 0) in direct form II.
 #[derive(Clone, Debug, PartialEq)]
 pub struct VariableState {
     pub estimator: EstimatorState,
@@ -346,6 +349,7 @@ impl VariablePhaser {
         match self.structure {
             Structure::DirectForm1 => df1_step(&self.cur, &mut self.sections, u),
             Structure::TransposedDirectForm2 => tdf2_step(&self.cur, &mut self.sections, u),
+            Structure::DirectForm2 => df2_step(&self.cur, &mut self.sections, u),
         }
     }
 
@@ -370,6 +374,7 @@ impl VariablePhaser {
                         *yi = match self.structure {
                             Structure::DirectForm1 => df1_step(&self.cur, &mut self.sections, *xi),
                             Structure::TransposedDirectForm2 => tdf2_step(&self.cur, &mut self.sections, *xi),
+                            Structure::DirectForm2 => df2_step(&self.cur, &mut self.sections, *xi),
                         };
                     }
                 }
@@ -591,6 +596,20 @@ fn chunk_df1_generic<const N: usize, M: Madd>(
             }
         }
     }
+}
+
+/// One sample through a direct-form-II cascade (internal signal w[n-1], w[n-2] in s[0], s[1]).
+#[inline(always)]
+fn df2_step(c: &[[f64; 5]], st: &mut [[f64; 4]], u: f64) -> f64 {
+    let mut v = u;
+    for (q, s) in c.iter().zip(st.iter_mut()) {
+        let w = flush(v - q[3] * s[0] - q[4] * s[1]);
+        let y = q[0] * w + q[1] * s[0] + q[2] * s[1];
+        s[1] = s[0];
+        s[0] = w;
+        v = y;
+    }
+    v
 }
 
 /// One sample through a transposed-direct-form-II cascade (states in s[0], s[1]).

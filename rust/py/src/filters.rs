@@ -144,8 +144,11 @@ impl PyVariablePhaser {
         let structure = match structure {
             "df1" => Structure::DirectForm1,
             "tdf2" => Structure::TransposedDirectForm2,
+            "df2" => Structure::DirectForm2,
             other => {
-                return Err(PyValueError::new_err(format!("structure: must be \"df1\" or \"tdf2\", got {other:?}")))
+                return Err(PyValueError::new_err(format!(
+                    "structure: must be \"df1\", \"df2\" or \"tdf2\", got {other:?}"
+                )))
             }
         };
         let tab = VariableTable::new(slice(&amplitudes, "amplitudes")?, slice(&table, "sos_table")?, n_sections, interp)
