@@ -128,7 +128,9 @@ impl Estimator {
         self.state.amplitude
     }
 
-    /// Estimates for a block (the kind is matched once, not per sample).
+    /// Estimates for a block (the kind is matched once, not per sample). Inlined so that it is
+    /// compiled with the caller's target features (the FMA build of the phaser kernels).
+    #[inline(always)]
     pub fn update_block(&mut self, u: &[f64], a: &mut [f64]) {
         match self.kind {
             EstimatorKind::Instantaneous => {
@@ -140,16 +142,69 @@ impl Estimator {
                 }
             }
             EstimatorKind::Peak { .. } => {
-                for (ui, ai) in u.iter().zip(a.iter_mut()) {
-                    self.update_peak(*ui);
-                    *ai = self.state.amplitude;
+                let mut i = 0;
+                while i < u.len() && self.state.started == 0.0 {
+                    self.update_peak(u[i]);
+                    a[i] = self.state.amplitude;
+                    i += 1;
+                }
+                // Locals, so the envelopes stay in registers (same arithmetic as update_peak).
+                let (ka, kr) = (self.k_attack, self.k_release);
+                let (mut hi, mut lo) = (self.state.hi, self.state.lo);
+                let (ra, rr) = (1.0 - ka, 1.0 - kr);
+                for (ui, ai) in u[i..].iter().zip(a[i..].iter_mut()) {
+                    let x = *ui;
+                    // Both candidate updates are computed and one is selected: no branch on
+                    // the recursion.
+                    let (ha, hr) = (ra * hi + ka * x, rr * hi + kr * x);
+                    let (la, lr) = (ra * lo + ka * x, rr * lo + kr * x);
+                    hi = if x > hi { ha } else { hr };
+                    lo = if x < lo { la } else { lr };
+                    let half = 0.5 * (hi - lo);
+                    *ai = if half > 0.0 { half } else { 0.0 };
+                }
+                self.state.hi = hi;
+                self.state.lo = lo;
+                if let Some(last) = a.last() {
+                    self.state.amplitude = *last;
                 }
             }
             EstimatorKind::Reversal { hysteresis } => {
-                for (ui, ai) in u.iter().zip(a.iter_mut()) {
-                    self.update_reversal(*ui, hysteresis);
-                    *ai = self.state.amplitude;
+                let mut i = 0;
+                while i < u.len() && self.state.direction == 0.0 {
+                    self.update_reversal(u[i], hysteresis);
+                    a[i] = self.state.amplitude;
+                    i += 1;
                 }
+                // With a known direction the running extreme is a max (rising) or a min
+                // (falling); a reversal is rare, so both branches are well predicted.
+                let s = &mut self.state;
+                let (mut ext, mut last, mut d, mut amp) = (s.hi, s.lo, s.direction, s.amplitude);
+                for (ui, ai) in u[i..].iter().zip(a[i..].iter_mut()) {
+                    let x = *ui;
+                    if d > 0.0 {
+                        ext = if x > ext { x } else { ext };
+                        if ext - x > hysteresis {
+                            amp = 0.5 * (ext - last).abs();
+                            last = ext;
+                            ext = x;
+                            d = -1.0;
+                        }
+                    } else {
+                        ext = if x < ext { x } else { ext };
+                        if x - ext > hysteresis {
+                            amp = 0.5 * (ext - last).abs();
+                            last = ext;
+                            ext = x;
+                            d = 1.0;
+                        }
+                    }
+                    *ai = amp;
+                }
+                s.hi = ext;
+                s.lo = last;
+                s.direction = d;
+                s.amplitude = amp;
             }
         }
     }
@@ -162,10 +217,11 @@ impl Estimator {
             s.lo = u - self.initial;
             s.started = 1.0;
         } else {
+            // (1 - k) e + k u, the same arithmetic as the block loop of update_block.
             let kh = if u > s.hi { self.k_attack } else { self.k_release };
             let kl = if u < s.lo { self.k_attack } else { self.k_release };
-            s.hi += kh * (u - s.hi);
-            s.lo += kl * (u - s.lo);
+            s.hi = (1.0 - kh) * s.hi + kh * u;
+            s.lo = (1.0 - kl) * s.lo + kl * u;
         }
         s.amplitude = (0.5 * (s.hi - s.lo)).max(0.0);
     }

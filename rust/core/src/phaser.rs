@@ -355,51 +355,46 @@ impl VariablePhaser {
 
     pub fn process_block(&mut self, x: &[f64], y: &mut [f64]) {
         let _guard = DenormalGuard::new();
+        // The order is fixed at compile time for the common cases (coefficients and states in
+        // registers, the interpolation vectorised), each built twice: with and without FMA.
+        match (self.structure, self.table.n_sections()) {
+            (Structure::DirectForm1, 1) => self.run_df1::<1, 5>(x, y),
+            (Structure::DirectForm1, 2) => self.run_df1::<2, 10>(x, y),
+            (Structure::DirectForm1, 3) => self.run_df1::<3, 15>(x, y),
+            (Structure::DirectForm1, 4) => self.run_df1::<4, 20>(x, y),
+            (Structure::DirectForm1, 5) => self.run_df1::<5, 25>(x, y),
+            (Structure::DirectForm1, 6) => self.run_df1::<6, 30>(x, y),
+            _ => self.run_any(x, y),
+        }
+    }
+
+    fn run_any(&mut self, x: &[f64], y: &mut [f64]) {
         let mut amp = [0.0; CHUNK];
         for (xc, yc) in x.chunks(CHUNK).zip(y.chunks_mut(CHUNK)) {
-            // Two passes per chunk: the estimator (branchy) first, then coefficients and filter
-            // (a tight loop with the interpolation mode and the order fixed at compile time).
             let a = &mut amp[..xc.len()];
             self.estimator.update_block(xc, a);
-            match (self.structure, self.table.n_sections()) {
-                (Structure::DirectForm1, 1) => self.chunk_df1::<1>(xc, a, yc),
-                (Structure::DirectForm1, 2) => self.chunk_df1::<2>(xc, a, yc),
-                (Structure::DirectForm1, 3) => self.chunk_df1::<3>(xc, a, yc),
-                (Structure::DirectForm1, 4) => self.chunk_df1::<4>(xc, a, yc),
-                (Structure::DirectForm1, 5) => self.chunk_df1::<5>(xc, a, yc),
-                (Structure::DirectForm1, 6) => self.chunk_df1::<6>(xc, a, yc),
-                _ => {
-                    for ((xi, ai), yi) in xc.iter().zip(a.iter()).zip(yc.iter_mut()) {
-                        self.table.eval(*ai, &mut self.hint, &mut self.cur);
-                        *yi = match self.structure {
-                            Structure::DirectForm1 => df1_step(&self.cur, &mut self.sections, *xi),
-                            Structure::TransposedDirectForm2 => tdf2_step(&self.cur, &mut self.sections, *xi),
-                            Structure::DirectForm2 => df2_step(&self.cur, &mut self.sections, *xi),
-                        };
-                    }
-                }
+            for ((xi, ai), yi) in xc.iter().zip(a.iter()).zip(yc.iter_mut()) {
+                self.table.eval(*ai, &mut self.hint, &mut self.cur);
+                *yi = match self.structure {
+                    Structure::DirectForm1 => df1_step(&self.cur, &mut self.sections, *xi),
+                    Structure::TransposedDirectForm2 => tdf2_step(&self.cur, &mut self.sections, *xi),
+                    Structure::DirectForm2 => df2_step(&self.cur, &mut self.sections, *xi),
+                };
             }
             self.sections.iter_mut().flatten().for_each(|v| *v = flush(*v));
         }
     }
 
-    fn chunk_df1<const N: usize>(&mut self, x: &[f64], amp: &[f64], y: &mut [f64]) {
-        let mut st = [[0.0; 4]; N];
-        st.copy_from_slice(&self.sections);
-        let mut hint = self.hint;
+    fn run_df1<const N: usize, const M5: usize>(&mut self, x: &[f64], y: &mut [f64]) {
         #[cfg(target_arch = "x86_64")]
         {
             if self.fma {
-                // SAFETY: the CPU supports FMA (checked at construction).
-                unsafe { chunk_df1_fma::<N>(&self.table, &mut st, &mut hint, x, amp, y) };
-            } else {
-                chunk_df1_generic::<N, Plain>(&self.table, &mut st, &mut hint, x, amp, y);
+                // SAFETY: the CPU has FMA and AVX2 (checked at construction).
+                unsafe { run_df1_fma::<N, M5>(self, x, y) };
+                return;
             }
         }
-        #[cfg(not(target_arch = "x86_64"))]
-        chunk_df1_generic::<N, Plain>(&self.table, &mut st, &mut hint, x, amp, y);
-        self.hint = hint;
-        self.sections.copy_from_slice(&st);
+        run_df1_generic::<N, M5, Plain>(self, x, y);
     }
 
     pub fn reset(&mut self) {
@@ -455,22 +450,6 @@ fn df1_step(c: &[[f64; 5]], st: &mut [[f64; 4]], u: f64) -> f64 {
     v
 }
 
-/// As [`df1_step`] without the per-sample flush, for the block path (which runs under a
-/// [`DenormalGuard`] and flushes per chunk). The feedforward sum does not depend on the last
-/// output, so only `- a1 y1` sits on the sample-to-sample recursion.
-#[inline(always)]
-fn df1_kernel<const N: usize, M: Madd>(c: &[[f64; 5]; N], st: &mut [[f64; 4]; N], u: f64) -> f64 {
-    let mut v = u;
-    for k in 0..N {
-        let (q, s) = (&c[k], &mut st[k]);
-        let ff = M::madd(q[0], v, M::madd(q[1], s[0], M::madd(q[2], s[1], -q[4] * s[3])));
-        let y = M::madd(-q[3], s[2], ff);
-        *s = [v, s[0], y, s[2]];
-        v = y;
-    }
-    v
-}
-
 /// Multiply-add, fused (one rounding, one instruction) where the CPU has FMA, plain otherwise.
 /// The block kernels are compiled for both and chosen at run time (see [`VariablePhaser`]).
 trait Madd {
@@ -497,105 +476,127 @@ impl Madd for Fused {
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "fma,avx2")]
-unsafe fn chunk_df1_fma<const N: usize>(
-    t: &VariableTable,
-    st: &mut [[f64; 4]; N],
-    hint: &mut usize,
-    x: &[f64],
-    amp: &[f64],
-    y: &mut [f64],
-) {
-    chunk_df1_generic::<N, Fused>(t, st, hint, x, amp, y)
+unsafe fn run_df1_fma<const N: usize, const M5: usize>(p: &mut VariablePhaser, x: &[f64], y: &mut [f64]) {
+    run_df1_generic::<N, M5, Fused>(p, x, y)
 }
 
-/// Coefficients at each sample's amplitude, then one direct-form-I step, for a chunk.
+/// Select-based clamp: the inputs are finite, so no NaN handling is needed (`f64::max` pays
+/// for it with extra instructions on the per-sample path).
 #[inline(always)]
-fn chunk_df1_generic<const N: usize, M: Madd>(
-    t: &VariableTable,
-    st: &mut [[f64; 4]; N],
-    hint: &mut usize,
-    x: &[f64],
-    amp: &[f64],
-    y: &mut [f64],
-) {
+fn clamp_fast(a: f64, lo: f64, hi: f64) -> f64 {
+    let a = if a < lo { lo } else { a };
+    if a > hi {
+        hi
+    } else {
+        a
+    }
+}
+
+/// The block loop of the direct-form-I variable phaser: per chunk, the estimator pass, then per
+/// sample the coefficients at the estimate and one DF1 step; tiny states flushed per chunk.
+#[inline(always)]
+fn run_df1_generic<const N: usize, const M5: usize, M: Madd>(p: &mut VariablePhaser, x: &[f64], y: &mut [f64]) {
+    let mut st = [[0.0; 4]; N];
+    st.copy_from_slice(&p.sections);
+    let mut hint = p.hint;
+    let mut amp = [0.0; CHUNK];
+    let t = &p.table;
     let xs = &t.amplitudes[..];
     let (lo, hi) = (xs[0], xs[xs.len() - 1]);
-    let arr = |v: &[[f64; 5]], j: usize| -> [[f64; 5]; N] {
-        let mut c = [[0.0; 5]; N];
-        c.copy_from_slice(&v[j * N..(j + 1) * N]);
+    let flat = |v: &[[f64; 5]], j: usize| -> [f64; M5] {
+        let mut c = [0.0; M5];
+        c.copy_from_slice(&v.as_flattened()[j * M5..(j + 1) * M5]);
         c
     };
-    match t.interp {
-        Interp::Linear if xs.len() == 2 => {
-            // The common two-design case: one segment, no search.
-            let (d, s) = (arr(&t.designs, 0), arr(&t.slopes, 0));
-            for ((xi, ai), yi) in x.iter().zip(amp).zip(y.iter_mut()) {
-                let dx = ai.max(lo).min(hi) - lo;
-                let mut c = [[0.0; 5]; N];
-                for k in 0..N {
-                    for m in 0..5 {
-                        c[k][m] = M::madd(dx, s[k][m], d[k][m]);
-                    }
-                }
-                *yi = df1_kernel::<N, M>(&c, st, *xi);
-            }
-        }
-        Interp::Linear if xs.len() > 2 => {
-            for ((xi, ai), yi) in x.iter().zip(amp).zip(y.iter_mut()) {
-                let a = ai.max(lo).min(hi);
-                let j = segment(xs, a, *hint);
-                *hint = j;
-                let dx = a - xs[j];
-                let (d, s) = (arr(&t.designs, j), arr(&t.slopes, j));
-                let mut c = [[0.0; 5]; N];
-                for k in 0..N {
-                    for m in 0..5 {
-                        c[k][m] = M::madd(dx, s[k][m], d[k][m]);
-                    }
-                }
-                *yi = df1_kernel::<N, M>(&c, st, *xi);
-            }
-        }
-        Interp::Step if xs.len() >= 2 => {
-            let last = xs.len() - 1;
-            for ((xi, ai), yi) in x.iter().zip(amp).zip(y.iter_mut()) {
-                let a = ai.max(lo).min(hi);
-                let mut j = segment(xs, a, *hint);
-                *hint = j;
-                if a >= hi {
-                    j = last;
-                }
-                let c = arr(&t.designs, j);
-                *yi = df1_kernel::<N, M>(&c, st, *xi);
-            }
-        }
-        Interp::Poly { .. } if t.poly_len == 3 => {
-            let mut p = [[[0.0; 3]; 5]; N];
-            for k in 0..N {
-                for m in 0..5 {
-                    p[k][m].copy_from_slice(&t.poly[(k * 5 + m) * 3..(k * 5 + m + 1) * 3]);
-                }
-            }
-            let (c0, sc) = (t.center, 1.0 / t.scale);
-            for ((xi, ai), yi) in x.iter().zip(amp).zip(y.iter_mut()) {
-                let tt = (ai.max(lo).min(hi) - c0) * sc;
-                let mut c = [[0.0; 5]; N];
-                for k in 0..N {
-                    for m in 0..5 {
-                        c[k][m] = M::madd(M::madd(p[k][m][0], tt, p[k][m][1]), tt, p[k][m][2]);
-                    }
-                }
-                *yi = df1_kernel::<N, M>(&c, st, *xi);
-            }
-        }
-        _ => {
-            let mut c = [[0.0; 5]; N];
-            for ((xi, ai), yi) in x.iter().zip(amp).zip(y.iter_mut()) {
-                t.eval(*ai, hint, &mut c);
-                *yi = df1_kernel::<N, M>(&c, st, *xi);
-            }
+    // Two-design linear (the common case): one segment, loaded once.
+    let two = t.interp == Interp::Linear && xs.len() == 2;
+    let (d0, s0) = if two { (flat(&t.designs, 0), flat(&t.slopes, 0)) } else { ([0.0; M5], [0.0; M5]) };
+    let mut poly = [[0.0; 3]; M5];
+    let quadratic = matches!(t.interp, Interp::Poly { .. }) && t.poly_len == 3;
+    if quadratic {
+        for (i, q) in poly.iter_mut().enumerate() {
+            q.copy_from_slice(&t.poly[i * 3..i * 3 + 3]);
         }
     }
+    let (c0, inv_scale) = (t.center, 1.0 / t.scale);
+    for (xc, yc) in x.chunks(CHUNK).zip(y.chunks_mut(CHUNK)) {
+        let a = &mut amp[..xc.len()];
+        p.estimator.update_block(xc, a);
+        if two {
+            for ((xi, ai), yi) in xc.iter().zip(a.iter()).zip(yc.iter_mut()) {
+                let dx = clamp_fast(*ai, lo, hi) - lo;
+                let mut c = [0.0; M5];
+                for i in 0..M5 {
+                    c[i] = M::madd(dx, s0[i], d0[i]);
+                }
+                *yi = df1_flat::<N, M5, M>(&c, &mut st, *xi);
+            }
+        } else if t.interp == Interp::Linear && xs.len() > 2 {
+            for ((xi, ai), yi) in xc.iter().zip(a.iter()).zip(yc.iter_mut()) {
+                let av = clamp_fast(*ai, lo, hi);
+                let j = segment(xs, av, hint);
+                hint = j;
+                let dx = av - xs[j];
+                let (d, s) = (&t.designs.as_flattened()[j * M5..(j + 1) * M5], &t.slopes.as_flattened()[j * M5..(j + 1) * M5]);
+                let mut c = [0.0; M5];
+                for i in 0..M5 {
+                    c[i] = M::madd(dx, s[i], d[i]);
+                }
+                *yi = df1_flat::<N, M5, M>(&c, &mut st, *xi);
+            }
+        } else if t.interp == Interp::Step && xs.len() >= 2 {
+            let last = xs.len() - 1;
+            for ((xi, ai), yi) in xc.iter().zip(a.iter()).zip(yc.iter_mut()) {
+                let av = clamp_fast(*ai, lo, hi);
+                let mut j = segment(xs, av, hint);
+                hint = j;
+                if av >= hi {
+                    j = last;
+                }
+                let c: &[f64; M5] = t.designs.as_flattened()[j * M5..(j + 1) * M5].try_into().unwrap_or(&[0.0; M5]);
+                *yi = df1_flat::<N, M5, M>(c, &mut st, *xi);
+            }
+        } else if quadratic {
+            for ((xi, ai), yi) in xc.iter().zip(a.iter()).zip(yc.iter_mut()) {
+                let tt = (clamp_fast(*ai, lo, hi) - c0) * inv_scale;
+                let mut c = [0.0; M5];
+                for i in 0..M5 {
+                    c[i] = M::madd(M::madd(poly[i][0], tt, poly[i][1]), tt, poly[i][2]);
+                }
+                *yi = df1_flat::<N, M5, M>(&c, &mut st, *xi);
+            }
+        } else {
+            let mut c = [[0.0; 5]; N];
+            for ((xi, ai), yi) in xc.iter().zip(a.iter()).zip(yc.iter_mut()) {
+                t.eval(*ai, &mut hint, &mut c);
+                let mut cf = [0.0; M5];
+                cf.copy_from_slice(c.as_flattened());
+                *yi = df1_flat::<N, M5, M>(&cf, &mut st, *xi);
+            }
+        }
+        for v in st.iter_mut().flatten() {
+            *v = flush(*v);
+        }
+    }
+    p.hint = hint;
+    p.sections.copy_from_slice(&st);
+}
+
+/// One direct-form-I step with flat coefficients (b0, b1, b2, a1, a2 per section), for the
+/// block path (which runs under a [`DenormalGuard`] and flushes per chunk). The feedforward sum
+/// does not depend on the last output, so only `- a1 y1` sits on the sample-to-sample recursion.
+#[inline(always)]
+fn df1_flat<const N: usize, const M5: usize, M: Madd>(c: &[f64; M5], st: &mut [[f64; 4]; N], u: f64) -> f64 {
+    let mut v = u;
+    for k in 0..N {
+        let s = &mut st[k];
+        let (b0, b1, b2, a1, a2) = (c[5 * k], c[5 * k + 1], c[5 * k + 2], c[5 * k + 3], c[5 * k + 4]);
+        let ff = M::madd(b0, v, M::madd(b1, s[0], M::madd(b2, s[1], -a2 * s[3])));
+        let yk = M::madd(-a1, s[2], ff);
+        *s = [v, s[0], yk, s[2]];
+        v = yk;
+    }
+    v
 }
 
 /// One sample through a direct-form-II cascade (internal signal w[n-1], w[n-2] in s[0], s[1]).
