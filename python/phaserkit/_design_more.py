@@ -9,7 +9,7 @@ import json
 import numbers
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Optional, Sequence, Tuple, Union
+from typing import Any, Callable, Optional, Tuple, Union
 
 import numpy as np
 
@@ -83,7 +83,7 @@ class HilbertReport:
 
     phi_deg: float
     numtaps: int
-    window: str
+    window: Union[str, Tuple[Any, ...]]
     bound_deg: float
     spc_min: float
     spc_max: float
@@ -106,8 +106,9 @@ class HilbertDesign:
 
     phi_deg: float
     numtaps: int
-    window: str
+    window: Union[str, Tuple[Any, ...]]
     taps: np.ndarray
+    weights: np.ndarray
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, HilbertDesign):
@@ -141,12 +142,15 @@ class HilbertDesign:
         """Range of samples per cycle over which |phase error| <= `bound_deg` (delay removed)."""
         b = V.positive(bound_deg, "bound_deg")
 
+        def errs(log_spc: np.ndarray) -> np.ndarray:
+            h = self.freqresp_spc(np.exp(log_spc))
+            return np.abs(np.degrees(np.angle(h * np.exp(-1j * np.radians(self.phi_deg))))) - b
+
         def err(log_spc: float) -> float:
-            h = self.freqresp_spc(np.exp(log_spc))[0]
-            return abs(np.degrees(np.angle(h * np.exp(-1j * np.radians(self.phi_deg))))) - b
+            return float(errs(np.array([log_spc]))[0])
 
         grid = np.linspace(np.log(2.0), np.log(1e6), 4000)
-        e = np.array([err(u) for u in grid])
+        e = errs(grid)
         i0 = int(np.argmin(np.abs(grid - np.log(4.0))))
         if e[i0] > 0:
             return HilbertReport(self.phi_deg, self.numtaps, self.window, b, np.nan, np.nan, np.nan, self.delay_samples)
@@ -178,17 +182,20 @@ class HilbertDesign:
         """The streaming `phaserkit.filters.HilbertPhaser` (an FIR needs no sample rate)."""
         from . import filters
 
-        return filters.HilbertPhaser(self.phi_deg, self.numtaps, window=self.window)
+        # the weights, not the name: the stream then has exactly these taps
+        return filters.HilbertPhaser(self.phi_deg, self.numtaps, window=np.array(self.weights))
 
 
-def hilbert_phaser(phi_deg: float, numtaps: int, window: str = "hamming") -> HilbertDesign:
+def hilbert_phaser(phi_deg: float, numtaps: int, window: Union[str, Tuple[Any, ...]] = "hamming") -> HilbertDesign:
     """FIR Hilbert phaser of odd length `numtaps` with a window (paper, Section VI-A).
 
     Parameters
     ----------
     phi_deg : phase in (-90, 90) degrees, positive a lead.
     numtaps : odd length L >= 3; the causal filter lags by (L - 1) / 2 samples.
-    window : a `scipy.signal.get_window` name (symmetric window), e.g. "hamming", "blackman".
+    window : a `scipy.signal.get_window` name or (name, parameter) tuple, symmetric, e.g.
+        "hamming" (default), "blackman", ("kaiser", 8.0). Hann and Blackman use the L interior
+        points of an L + 2 window (no zero end taps), as `filters.HilbertPhaser` does.
 
     Example
     -------
@@ -202,11 +209,18 @@ def hilbert_phaser(phi_deg: float, numtaps: int, window: str = "hamming") -> Hil
     L = V.integer(numtaps, "numtaps", minimum=3)
     if L % 2 == 0:
         raise ValueError(f"numtaps: must be odd (a type III Hilbert transformer), got {L}")
-    if not isinstance(window, str):
-        raise TypeError(f"window: expected a window name, got {type(window).__name__}")
+    if isinstance(window, list):
+        window = tuple(window)  # from JSON
+    if not isinstance(window, (str, tuple)):
+        raise TypeError(f"window: expected a window name or a (name, parameter) tuple, got {type(window).__name__}")
     try:
-        win = signal.get_window(window, L, fftbins=False)
-    except ValueError as exc:
+        if window in ("hann", "hanning", "blackman"):
+            # these are zero at both ends: take the L interior points of L + 2, as
+            # phaserkit.filters.HilbertPhaser does, so that no tap is wasted
+            win = signal.get_window("hann" if window == "hanning" else window, L + 2, fftbins=False)[1:-1]
+        else:
+            win = signal.get_window(window, L, fftbins=False)
+    except (ValueError, TypeError) as exc:
         raise ValueError(f"window: {exc}") from None
     d = (L - 1) // 2
     k = np.arange(L) - d
@@ -216,7 +230,7 @@ def hilbert_phaser(phi_deg: float, numtaps: int, window: str = "hamming") -> Hil
     hil[odd] = 2.0 / (np.pi * k[odd])
     taps = -np.sin(np.radians(phi)) * hil * win
     taps[d] += np.cos(np.radians(phi))
-    return HilbertDesign(phi, L, window, _ro(taps))
+    return HilbertDesign(phi, L, window, _ro(taps), _ro(win))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -743,6 +757,21 @@ def _margins(k: float, f: np.ndarray, G: np.ndarray):
     return pm, fc, gm, fp, top_ok
 
 
+def _authority(authority: Any) -> Optional[float]:
+    """The command amplitude allowed: a number, or a saturation (lo, hi) around zero."""
+    if authority is None:
+        return None
+    if isinstance(authority, (tuple, list, np.ndarray)):
+        if len(authority) != 2:
+            raise ValueError(f"authority: expected a number or a saturation (lo, hi), got {len(authority)} values")
+        lo, hi = V.real(authority[0], "authority[0]"), V.real(authority[1], "authority[1]")
+        if not lo < 0 < hi:
+            raise ValueError(f"authority: a saturation (lo, hi) must satisfy lo < 0 < hi, got ({lo!r}, {hi!r})")
+        # a command symmetric about zero saturates at the nearer limit
+        return min(-lo, hi)
+    return V.positive(authority, "authority")
+
+
 def loop_gain(
     plant_response: Any,
     phaser: Any = None,
@@ -770,7 +799,10 @@ def loop_gain(
         tuple, a callable ``H(f_hz)`` or a `Plant` (its ``linear_freqresp``) with `f_hz`.
     phaser : anything with ``freqresp(f_hz)`` (a `Phaser`, `PDDesign`), a callable, or None (1).
     margin_deg : required phase margin, in (0, 180) degrees.
-    authority : the largest command amplitude the actuator allows (same units as u), or None.
+    authority : the largest command amplitude the actuator allows (same units as u), a
+        saturation (lo, hi) with lo < 0 < hi (the nearer limit counts), or None.
+    f_hz : frequencies for a modelled plant; by default three decades either side of the
+        phaser's band (below the plant's Nyquist frequency when it has an ``fs``).
 
     Example
     -------
@@ -781,11 +813,20 @@ def loop_gain(
     >>> bool(abs(lg.phase_margin_deg - 45) < 0.5)
     True
     """
+    if f_hz is None and not hasattr(plant_response, "f_hz") and not isinstance(plant_response, tuple):
+        band = getattr(phaser, "band_hz", None)
+        if band is not None:
+            # a modelled plant: three decades either side of the phaser's band, below Nyquist
+            hi = band[1] * 1e3
+            fs = getattr(plant_response, "fs", None)
+            if isinstance(fs, numbers.Real) and float(fs) > 0:
+                hi = min(hi, 0.49 * float(fs))
+            f_hz = np.geomspace(band[0] * 1e-3, hi, 3000)
     f, P = _plant_arrays(plant_response, f_hz)
     md = V.real(margin_deg, "margin_deg")
     if not 0 < md < 180:
         raise ValueError(f"margin_deg: must lie in (0, 180) degrees, got {md!r}")
-    ua = None if authority is None else V.positive(authority, "authority")
+    ua = _authority(authority)
     ra = V.positive(reference_amplitude, "reference_amplitude")
     L = _phaser_resp(phaser, f)
     G = L * P
@@ -908,7 +949,8 @@ def from_json(text: str) -> Any:
                               int(d["order"]), str(d["method"]), str(d["estimator"]), str(d["interp"]),
                               tuple(_lead_from(p) for p in d["designs"]))
     if kind == "hilbert":
-        return hilbert_phaser(float(d["phi_deg"]), int(d["numtaps"]), window=str(d["window"]))
+        w = d["window"]
+        return hilbert_phaser(float(d["phi_deg"]), int(d["numtaps"]), window=tuple(w) if isinstance(w, list) else str(w))
     if kind == "pd":
         return pd_phaser(float(d["phi_deg"]), float(d["f0_hz"]), rolloff_hz=d["rolloff_hz"])
     raise ValueError(f"kind: unknown design kind {kind!r} (lead, variable, hilbert, pd)")
