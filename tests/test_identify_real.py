@@ -21,8 +21,8 @@ def oracle_lag_deg(t: np.ndarray, u: np.ndarray, y: np.ndarray, f0: float, harmo
     for k in range(1, harmonics + 1):
         cols += [np.cos(2 * np.pi * k * f0 * tt), np.sin(2 * np.pi * k * f0 * tt)]
     X = np.column_stack(cols)
-    cu = np.linalg.lstsq(X, u, rcond=None)[0]
-    cy = np.linalg.lstsq(X, y, rcond=None)[0]
+    c = np.linalg.lstsq(X, np.column_stack([u, y]), rcond=None)[0]
+    cu, cy = c[:, 0], c[:, 1]
     # x ~ a cos + b sin = Re((a - j b) e^{j w t})
     pu = complex(cu[2], -cu[3])
     py = complex(cy[2], -cy[3])
