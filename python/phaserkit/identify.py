@@ -379,7 +379,14 @@ def _max_harmonics(f0: float, fs: float) -> int:
     return max(1, int(math.floor((0.5 * fs - 1e-9 * fs) / f0)))
 
 
-_CHUNK = 1 << 15  # samples per block: bounds memory at about 1 MB per modelled harmonic
+def _block_rows(n_harm: int) -> int:
+    """Samples per block of the harmonic fit.
+
+    Small enough that each matrix product stays under OpenBLAS's threading threshold (about
+    2.6e5 multiply-adds): on a loaded machine its threads cost 10-30x more than they save for
+    these thin products. Memory stays bounded for long records as a side effect.
+    """
+    return max(256, 120_000 // (2 * n_harm + 2))
 
 
 def _powers(theta: np.ndarray, m: int) -> np.ndarray:
@@ -415,17 +422,18 @@ def _harmonic_fit(theta: np.ndarray, n_harm: int, trend: int, data: np.ndarray) 
     PP = np.zeros((d, d))
     Ed = np.zeros((K, data.shape[1]), dtype=complex)
     Pd = np.zeros((d, data.shape[1]))
-    for i0 in range(0, n, _CHUNK):
-        E = _powers(theta[i0 : i0 + _CHUNK], 2 * K)
+    rows = _block_rows(K)
+    for i0 in range(0, n, rows):
+        E = _powers(theta[i0 : i0 + rows], 2 * K)
         S += E.sum(axis=0)
         # real view (re, im interleaved) of harmonics 1..K: real BLAS products, no complex ones,
         # which are an order of magnitude slower here
         Ev = E.view(np.float64)[:, 2 : 2 * K + 2]
-        block = data[i0 : i0 + _CHUNK]
+        block = data[i0 : i0 + rows]
         ed = block.T @ Ev
         Ed += (ed[:, 0::2] + 1j * ed[:, 1::2]).T
         if d:
-            P = np.polynomial.legendre.legvander(x_full[i0 : i0 + _CHUNK], trend)
+            P = np.polynomial.legendre.legvander(x_full[i0 : i0 + rows], trend)
             tv = P.T @ Ev
             T += tv[:, 0::2] + 1j * tv[:, 1::2]
             PP += P.T @ P
@@ -472,11 +480,11 @@ def _harmonic_fit(theta: np.ndarray, n_harm: int, trend: int, data: np.ndarray) 
     w = np.empty((2 * K, data.shape[1]))
     w[0::2] = coef[0 : 2 * K : 2]
     w[1::2] = coef[1 : 2 * K : 2]
-    for i0 in range(0, n, _CHUNK):
-        fit = _powers(theta[i0 : i0 + _CHUNK], K).view(np.float64)[:, 2:] @ w
+    for i0 in range(0, n, rows):
+        fit = _powers(theta[i0 : i0 + rows], K).view(np.float64)[:, 2:] @ w
         if d:
-            fit += np.polynomial.legendre.legvander(x_full[i0 : i0 + _CHUNK], trend) @ coef[2 * K :]
-        rss += ((data[i0 : i0 + _CHUNK] - fit) ** 2).sum(axis=0)
+            fit += np.polynomial.legendre.legvander(x_full[i0 : i0 + rows], trend) @ coef[2 * K :]
+        rss += ((data[i0 : i0 + rows] - fit) ** 2).sum(axis=0)
     dof = n - p
     sigma2 = rss / dof if dof > 0 else np.full(data.shape[1], np.nan)
     return coef, rss, sigma2, Ginv[:2, :2]
