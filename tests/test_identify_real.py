@@ -14,19 +14,27 @@ import pytest
 from phaserkit import identify, io
 
 
-def oracle_lag_deg(t: np.ndarray, u: np.ndarray, y: np.ndarray, f0: float, harmonics: int = 40) -> float:
-    """Lag (deg, positive when y lags u) of the first harmonic of y relative to u."""
+def oracle_lags_deg(t: np.ndarray, us: list, ys: list, f0: float, harmonics: int = 40) -> np.ndarray:
+    """Lags (deg, positive when y lags u) of the first harmonic of each y relative to its u.
+
+    All pairs share the time base `t`, so one least-squares solve handles them all.
+    """
     tt = t - t[0]
     cols = [np.ones_like(tt), tt]
     for k in range(1, harmonics + 1):
         cols += [np.cos(2 * np.pi * k * f0 * tt), np.sin(2 * np.pi * k * f0 * tt)]
     X = np.column_stack(cols)
-    c = np.linalg.lstsq(X, np.column_stack([u, y]), rcond=None)[0]
-    cu, cy = c[:, 0], c[:, 1]
+    c = np.linalg.lstsq(X, np.column_stack(list(us) + list(ys)), rcond=None)[0]
+    m = len(us)
     # x ~ a cos + b sin = Re((a - j b) e^{j w t})
-    pu = complex(cu[2], -cu[3])
-    py = complex(cy[2], -cy[3])
-    return float(-np.degrees(np.angle(py / pu)))
+    pu = c[2, :m] - 1j * c[3, :m]
+    py = c[2, m:] - 1j * c[3, m:]
+    return -np.degrees(np.angle(py / pu))
+
+
+def oracle_lag_deg(t: np.ndarray, u: np.ndarray, y: np.ndarray, f0: float, harmonics: int = 40) -> float:
+    """Lag (deg, positive when y lags u) of the first harmonic of y relative to u."""
+    return float(oracle_lags_deg(t, [u], [y], f0, harmonics)[0])
 
 
 def test_piezo_single_loop(shared_data):
@@ -56,9 +64,8 @@ def test_bh_steel_lag_against_amplitude(shared_data, name, levels):
     bs = identify.bode_set(records, f_hz=f0, progress=False)
     lag = identify.quasistatic_phase(bs)
     assert len(lag) == levels >= 30
-    expected = {}
-    for r in records:
-        expected[0.5 * np.ptp(r.u)] = oracle_lag_deg(r.t, r.u, r.y, f0)
+    lags = oracle_lags_deg(records[0].t, [r.u for r in records], [r.y for r in records], f0)
+    expected = dict(zip([0.5 * np.ptp(r.u) for r in records], lags))
     exp = np.array([expected[a] for a in lag.amplitudes])
     assert np.max(np.abs(lag.phi_deg - exp)) < 0.1
     # Rayleigh region, steep switching, saturation: the lag rises then falls
