@@ -1,0 +1,82 @@
+"""Identification through the preset plants (plants.sma, plants.piezo): truth from the exact DFT."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from phaserkit import excite, identify, plants
+
+
+def true_phase(plant, amp, f, settle=3, cycles=6, offset=0.0):
+    """First-harmonic phase (rad) of the noise-free steady-state output, exact DFT over whole cycles."""
+    spc = int(round(plant.fs / f))
+    assert abs(spc - plant.fs / f) < 1e-9, "the oracle needs whole samples per cycle"
+    u = offset + amp * np.sin(2 * np.pi * np.arange((settle + cycles) * spc) / spc)
+    plant.reset()
+    y = plant.process(u)
+    k = np.arange(cycles * spc)
+    e = np.exp(-2j * np.pi * k / spc)
+    return float(np.angle((y[settle * spc :] @ e) / (u[settle * spc :] @ e))), u, y, spc
+
+
+@pytest.mark.parametrize("make, amp, f", [(plants.piezo, 3.0, 1.0), (plants.sma, 0.8, 0.01)])
+def test_phase_rms_under_noise_drift_nonwhole_cycles(make, amp, f):
+    plant = make()
+    settle = 3
+    truth, u, y, spc = true_phase(plant, amp, f, settle=settle, cycles=11)
+    n = int(10.37 * spc)
+    uu, yc = u[settle * spc :][:n], y[settle * spc :][:n]
+    span = np.ptp(yc)
+    rng = np.random.default_rng(11)
+    errs = []
+    for _ in range(25):
+        yy = yc + 0.10 * span * np.linspace(0, 1, n) + 0.01 * span * rng.standard_normal(n)
+        errs.append(identify.first_harmonic(uu, yy, plant.fs, f).phase - truth)
+    rms = math.degrees(math.sqrt(np.mean(np.square(errs))))
+    assert rms <= 0.05, rms
+    assert math.degrees(truth) < -1.0
+
+
+def test_piezo_phi_grows_with_amplitude_and_is_flat_in_frequency():
+    plant = plants.piezo()
+    # off the preset's 0.2 V grid, whose cells make phi(A) a staircase below about 1.5 V
+    amps = [0.45, 1.3, 3.1, 6.3]
+    freqs = [0.5, 1.0, 2.0, 5.0]
+    bs = identify.bode_set(plant, amps, freqs, cycles=4, settle_cycles=2, noise_std=1e-3, seed=1, progress=False)
+    lag = identify.quasistatic_phase(bs, tol_deg=0.3)
+    truth = np.array([-math.degrees(true_phase(plant, a, 1.0)[0]) for a in amps])
+    assert np.all(np.abs(lag.phi_deg - truth) < 0.1), (lag.phi_deg, truth)
+    assert np.all(np.diff(lag.phi_deg) > 0.2)
+    assert np.all(lag.f_lo_hz == 0.5) and np.all(lag.f_hi_hz == 5.0)
+
+
+def test_sma_quasistatic_lag_and_range():
+    plant = plants.sma()
+    amps = [0.5, 0.8]
+    freqs = [0.005, 0.01, 0.02, 0.1]
+    bs = identify.bode_set(plant, amps, freqs, cycles=3, settle_cycles=2, progress=False)
+    assert plant.input_range == (-1.0, 1.0)
+    for fr, a in zip(bs, amps):
+        assert np.allclose(fr.amplitude, a)
+    lag = identify.quasistatic_phase(bs, tol_deg=1.0)
+    truth = np.array([-math.degrees(true_phase(plant, a, 0.01)[0]) for a in amps])
+    assert np.all(np.abs(lag.phi_deg - truth) < 1.0)
+    # the thermal path adds lag at 0.1 Hz: the flat range stops below it
+    assert np.all(lag.f_hi_hz < 0.1)
+    assert np.all(lag.f_lo_hz == 0.005)
+
+
+def test_alternating_signal_on_the_piezo():
+    plant = plants.piezo(fs=400.0)
+    ex = excite.alternating(fs=plant.fs)  # the paper's Table II conditions
+    plant.reset()
+    y = plant.process(ex.u)
+    fr = identify.bode(ex.u, y, plant.fs, segments=ex)
+    lag = -fr.phase_deg
+    truth = [-math.degrees(true_phase(plant, s.amplitude, s.f_hz)[0]) for s in ex.segments]
+    assert np.allclose(lag, truth, atol=0.05)
+    # the largest amplitude lags most on this plant
+    assert lag[0] > lag[-1] + 0.5
