@@ -368,3 +368,22 @@ def test_bode_and_bode_set_errors():
         identify.bode_set(relay_grid(6), [1.0], [1.0, 80.0], 100.0)
     with pytest.raises(ValueError, match=r"tol_deg: must be > 0"):
         identify.quasistatic_phase(identify.bode_set([(u, u)], f_hz=2.0, fs=100.0), tol_deg=0)
+
+
+def test_bode_with_frequency_list_infers_the_stepped_layout_and_settle_s():
+    from scipy import signal
+
+    b, a = _iir()
+    fs = 100.0
+    freqs = [0.5, 2.0, 9.0]
+    ex = excite.stepped_sine([1.0, 0.5], freqs, fs, cycles=5, settle_cycles=1, settle_s=0.5)
+    # settle_s: at 9 Hz, 0.5 s is 5 cycles (more than settle_cycles=1)
+    assert [s.settle - s.start for s in ex.segments[:3]] == [200, 50, 56]
+    y = signal.lfilter(b, a, ex.u)
+    fr = identify.bode(ex.u, y, fs, f_hz=freqs, cycles=5, settle_cycles=1, settle_s=0.5)
+    ref = identify.bode(ex.u, y, fs, excitation=ex)
+    assert np.allclose(fr.response, ref.response) and np.allclose(fr.amplitude, [1, 1, 1, 0.5, 0.5, 0.5], rtol=1e-3)
+    with pytest.raises(ValueError, match=r"f_hz: a stepped sine over these 3 frequencies .* but the record has"):
+        identify.bode(ex.u[:-3], y[:-3], fs, f_hz=freqs, cycles=5, settle_cycles=1, settle_s=0.5)
+    with pytest.raises(ValueError, match=r"segments, excitation: give one"):
+        identify.bode(ex.u, y, fs, segments=ex, excitation=ex)

@@ -65,8 +65,13 @@ def test_bh_steel_lag_against_amplitude(shared_data, name, levels):
     lag = identify.quasistatic_phase(bs)
     assert len(lag) == levels >= 30
     lags = oracle_lags_deg(records[0].t, [r.u for r in records], [r.y for r in records], f0)
-    expected = dict(zip([0.5 * np.ptp(r.u) for r in records], lags))
-    exp = np.array([expected[a] for a in lag.amplitudes])
+    half_pp = np.array([0.5 * np.ptp(r.u) for r in records])
+    order = np.argsort(half_pp)
+    # amplitudes are half peak-to-peak of the input's periodic part; the samples' own half
+    # peak-to-peak is larger by the noise on H (about 0.7 A/m)
+    assert np.all(np.diff(lag.amplitudes) > 0)
+    assert np.allclose(lag.amplitudes, half_pp[order], rtol=0.01, atol=1.5)
+    exp = lags[order]
     assert np.max(np.abs(lag.phi_deg - exp)) < 0.1
     # Rayleigh region, steep switching, saturation: the lag rises then falls
     k = int(np.argmax(lag.phi_deg))

@@ -181,18 +181,25 @@ def _check_nyquist(f: np.ndarray, fs: float, name: str) -> None:
         raise ValueError(f"{name}[{i}] = {float(f[i])!r} Hz is not below the Nyquist frequency fs/2 = {fs / 2!r} Hz")
 
 
-def _steps(pairs: Sequence[tuple], fs: float, cycles: int, settle_cycles: int, offset: float, kind: str) -> Excitation:
+def _settle_count(settle_cycles: int, settle_s: float, f: float) -> int:
+    # whole cycles covering both the requested cycles and the requested time
+    return max(settle_cycles, int(math.ceil(settle_s * f - 1e-9)))
+
+
+def _steps(pairs: Sequence[tuple], fs: float, cycles: int, settle_cycles: int, offset: float, kind: str, settle_s: float = 0.0) -> Excitation:
     pieces = []
     segs = []
     pos = 0
     for amp, f in pairs:
-        n = int(round((cycles + settle_cycles) * fs / f))
-        n_settle = int(round(settle_cycles * fs / f))
-        # phase runs over exactly cycles + settle_cycles periods, so every step ends where the
+        sc = _settle_count(settle_cycles, settle_s, f)
+        n = int(round((cycles + sc) * fs / f))
+        n_settle = int(round(sc * fs / f))
+        # phase runs over exactly cycles + settle cycles periods, so every step ends where the
         # next begins (at the offset) even when fs / f is not an integer
-        ph = np.arange(n) * (2.0 * np.pi * (cycles + settle_cycles) / n)
+        ph = np.arange(n) * (2.0 * np.pi * (cycles + sc) / n)
         pieces.append(offset + amp * np.sin(ph))
-        segs.append(Segment(pos, pos + n, pos + n_settle, float(amp), float(fs * (cycles + settle_cycles) / n), float(fs * (cycles + settle_cycles) / n), "step"))
+        f_step = float(fs * (cycles + sc) / n)
+        segs.append(Segment(pos, pos + n, pos + n_settle, float(amp), f_step, f_step, "step"))
         pos += n
     u = np.concatenate(pieces) if pieces else np.zeros(0)
     return Excitation(t=np.arange(u.shape[0]) / fs, u=u, fs=fs, segments=tuple(segs), kind=kind, offset=offset)
@@ -210,6 +217,7 @@ def stepped_sine(
     settle_cycles: int = 2,
     offset: float = 0.0,
     order: str = "amplitude",
+    settle_s: float = 0.0,
 ) -> Excitation:
     """Stepped sine: a steady sine for every (amplitude, frequency) pair.
 
@@ -230,6 +238,10 @@ def stepped_sine(
         Centre of the oscillation.
     order : {"amplitude", "frequency"}
         Outer loop: ``"amplitude"`` runs every frequency at the first amplitude, then the next.
+    settle_s : float
+        Minimum settling time in seconds (default 0): each step settles for
+        ``max(settle_cycles, ceil(settle_s * f))`` cycles, so that slow linear dynamics (a thermal
+        time constant) decay at high frequencies too.
 
     Returns
     -------
@@ -251,6 +263,9 @@ def stepped_sine(
     cycles = _cycles(cycles, "cycles", minimum=1)
     settle_cycles = _cycles(settle_cycles, "settle_cycles", minimum=0)
     offset = _real(offset, "offset")
+    settle_s = _real(settle_s, "settle_s")
+    if settle_s < 0:
+        raise ValueError(f"settle_s: must be >= 0, got {settle_s!r}")
     if order == "amplitude":
         pairs = [(a, f) for a in amps for f in freqs]
     elif order == "frequency":
@@ -261,7 +276,7 @@ def stepped_sine(
     if (per_cycle < 4).any():
         i = int(np.argmax(per_cycle < 4))
         raise ValueError(f"frequencies[{i}] = {float(freqs[i])!r} Hz leaves {per_cycle[i]:.2f} samples per cycle; at least 4 are needed")
-    return _steps(pairs, fs, cycles, settle_cycles, offset, "stepped_sine")
+    return _steps(pairs, fs, cycles, settle_cycles, offset, "stepped_sine", settle_s)
 
 
 def alternating(

@@ -88,6 +88,9 @@ class FirstHarmonic:
     residual_rms : float
         RMS of the output residual after the fit (lsq), else nan.
     method : str
+    u_half_pp : float
+        Half of the peak-to-peak of the input's periodic part: of its fitted harmonic model on a
+        fine grid (lsq; immune to noise and to peaks falling between samples), else of the samples.
     """
 
     f_hz: float
@@ -102,6 +105,7 @@ class FirstHarmonic:
     harmonics: int
     residual_rms: float
     method: str
+    u_half_pp: float = math.nan
 
     @property
     def gain(self) -> float:
@@ -550,7 +554,15 @@ def _fh_lsq(u: np.ndarray, y: np.ndarray, fs: float, f0: float, harmonics: Optio
         harmonics=n_harm - 1,
         residual_rms=float(np.sqrt(rss[1] / n)),
         method="lsq",
+        u_half_pp=_model_half_pp(coef[0 : 2 * n_harm : 2, 0], coef[1 : 2 * n_harm : 2, 0]),
     )
+
+
+def _model_half_pp(a: np.ndarray, b: np.ndarray) -> float:
+    """Half peak-to-peak over one period of sum_k a_k cos(k t) + b_k sin(k t)."""
+    th = np.linspace(0.0, 2.0 * np.pi, 64 * (a.shape[0] + 1), endpoint=False)
+    x = (np.exp(1j * np.outer(th, np.arange(1, a.shape[0] + 1))) @ (a - 1j * b)).real
+    return 0.5 * float(x.max() - x.min())
 
 
 def _fh_dft(u: np.ndarray, y: np.ndarray, fs: float, f0: float) -> FirstHarmonic:
@@ -565,6 +577,7 @@ def _fh_dft(u: np.ndarray, y: np.ndarray, fs: float, f0: float) -> FirstHarmonic
     return FirstHarmonic(
         f_hz=f0, response=Y1 / U1, gain_std=math.nan, phase_std=math.nan, u_amplitude=abs(U1), y_amplitude=abs(Y1),
         u_phasor=U1, y_phasor=Y1, cycles=n * f0 / fs, harmonics=0, residual_rms=math.nan, method="dft",
+        u_half_pp=_half_pp(u[:n]),
     )
 
 
@@ -608,7 +621,7 @@ def _fh_bandpass_xcorr(u: np.ndarray, y: np.ndarray, fs: float, f0: float, bandw
         f_hz=f0, response=complex(g * np.exp(1j * ph)), gain_std=math.nan, phase_std=math.nan,
         u_amplitude=ru * math.sqrt(2.0), y_amplitude=ry * math.sqrt(2.0), u_phasor=U1,
         y_phasor=complex(U1 * g * np.exp(1j * ph)), cycles=n * f0 / fs, harmonics=0, residual_rms=math.nan,
-        method="bandpass_xcorr",
+        method="bandpass_xcorr", u_half_pp=_half_pp(u),
     )
 
 
@@ -667,6 +680,10 @@ def bode(
     step_cycles: Optional[float] = None,
     nperseg: Optional[int] = None,
     band_hz: Optional[tuple] = None,
+    excitation: Any = None,
+    cycles: int = 10,
+    settle_cycles: int = 2,
+    settle_s: float = 0.0,
     **fh_kwargs: Any,
 ) -> FrequencyResponse:
     """Empirical frequency response of y over u.
@@ -677,6 +694,9 @@ def bode(
       ``(start, stop, f_hz)`` tuples): one first-harmonic estimate per steady step (settling
       excluded); sweep segments are cut into sliding windows.
     - ``f_hz`` scalar: the whole record as one step at that frequency.
+    - ``f_hz`` a sequence: the record is taken to be ``excite.stepped_sine(A, f_hz, fs,
+      cycles=cycles, settle_cycles=settle_cycles, settle_s=settle_s)`` for one or more amplitudes
+      (amplitude order); its length must match that layout exactly.
     - ``method="sliding"``: a sweep without known segments; the instantaneous phase of u (from
       its analytic signal) defines windows of `window_cycles` cycles, and u and y are fitted on
       cos/sin of that phase and its harmonics in each.
@@ -691,6 +711,10 @@ def bode(
         Sample rate in Hz.
     segments, f_hz, method, window_cycles, step_cycles, nperseg, band_hz
         See above. ``method`` otherwise names the first-harmonic estimator (default ``"lsq"``).
+    excitation : excite.Excitation, optional
+        Same as ``segments=excitation``.
+    cycles, settle_cycles, settle_s
+        The stepped-sine layout assumed when `f_hz` is a sequence and no segments are given.
     **fh_kwargs
         Passed to `first_harmonic` (``harmonics``, ``trend``, ...).
 
@@ -715,11 +739,18 @@ def bode(
     if fh_method not in _METHODS:
         raise ValueError(f"method: expected 'h1', 'sliding' or one of {_METHODS}, got {method!r}")
     if segments is None:
+        segments = excitation
+    elif excitation is not None:
+        raise ValueError("segments, excitation: give one of them, not both")
+    if segments is None:
         if f_hz is None:
             raise ValueError("segments, f_hz: give the excitation's segments, a frequency f_hz, or method='h1'/'sliding'")
-        f = _pos(f_hz, "f_hz")
+        if np.ndim(f_hz) > 0 and np.size(f_hz) > 1:
+            segments = _stepped_layout(uu.shape[0], fs, f_hz, cycles, settle_cycles, settle_s)
+            return bode(uu, yy, fs, segments=segments, method=fh_method, **fh_kwargs)
+        f = _pos(float(np.asarray(f_hz, dtype=float).reshape(-1)[0]) if np.ndim(f_hz) else f_hz, "f_hz")
         fh = first_harmonic(uu, yy, fs, f, method=fh_method, **fh_kwargs)
-        return _pack([{"f": f, "H": fh.response, "gs": fh.gain_std, "ps": fh.phase_std, "amp": _half_pp(uu), "ua": fh.u_amplitude}], fh_method)
+        return _pack([{"f": f, "H": fh.response, "gs": fh.gain_std, "ps": fh.phase_std, "amp": fh.u_half_pp, "ua": fh.u_amplitude}], fh_method)
     points = []
     for i, s in enumerate(_segments_of(segments, uu.shape[0], fs)):
         a = s.analysis
@@ -733,8 +764,28 @@ def bode(
             fh = first_harmonic(uu[a], yy[a], fs, s.f_hz, method=fh_method, **fh_kwargs)
         except ValueError as exc:
             raise ValueError(f"segments[{i}] (f={s.f_hz!r} Hz, samples {s.settle}:{s.stop}): {exc}") from None
+        if not math.isfinite(s.amplitude):
+            amp = fh.u_half_pp
         points.append({"f": s.f_hz, "H": fh.response, "gs": fh.gain_std, "ps": fh.phase_std, "amp": amp, "ua": fh.u_amplitude})
     return _pack(points, fh_method)
+
+
+def _stepped_layout(n: int, fs: float, f_hz: Any, cycles: Any, settle_cycles: Any, settle_s: Any) -> list:
+    from . import excite
+
+    one = excite.stepped_sine(1.0, f_hz, fs, cycles=cycles, settle_cycles=settle_cycles, settle_s=settle_s)
+    per = len(one)
+    if n % per:
+        raise ValueError(
+            f"f_hz: a stepped sine over these {len(one.segments)} frequencies with cycles={cycles}, "
+            f"settle_cycles={settle_cycles} has {per} samples per amplitude, but the record has {n} "
+            "(not a multiple); pass the excitation's segments instead"
+        )
+    segs = []
+    for m in range(n // per):
+        for s in one.segments:
+            segs.append(excite.Segment(s.start + m * per, s.stop + m * per, s.settle + m * per, math.nan, s.f_hz, s.f_end_hz, "step"))
+    return segs
 
 
 def _bode_sliding(u, y, fs, seg, window_cycles, step_cycles, band_hz, fh_kwargs) -> FrequencyResponse:
@@ -843,6 +894,7 @@ def bode_set(
     segments: Any = None,
     cycles: int = 10,
     settle_cycles: int = 2,
+    settle_s: float = 0.0,
     offset: Optional[float] = None,
     noise_std: float = 0.0,
     seed: Any = None,
@@ -877,7 +929,7 @@ def bode_set(
         Sample rate (default ``plant.fs`` or ``Record.fs``).
     segments : Excitation or sequence, optional
         Measured data: the segments shared by every item (when not given per item).
-    cycles, settle_cycles, offset, noise_std, seed
+    cycles, settle_cycles, settle_s, offset, noise_std, seed
         Simulation only: see `excite.stepped_sine`; `seed` seeds the noise.
     progress : bool, optional
         Show a tqdm progress bar over amplitudes (default: only when stderr is a terminal).
@@ -898,11 +950,11 @@ def bode_set(
     >>> identify.quasistatic_phase(bs).phi_deg                                   # doctest: +SKIP
     """
     if _is_system(source):
-        return _bode_set_sim(source, amplitudes, f_hz, fs, cycles, settle_cycles, offset, noise_std, seed, progress, method, fh_kwargs)
+        return _bode_set_sim(source, amplitudes, f_hz, fs, cycles, settle_cycles, settle_s, offset, noise_std, seed, progress, method, fh_kwargs)
     return _bode_set_measured(source, amplitudes, f_hz, fs, segments, progress, method, fh_kwargs)
 
 
-def _bode_set_sim(plant, amplitudes, f_hz, fs, cycles, settle_cycles, offset, noise_std, seed, progress, method, fh_kwargs) -> BodeSet:
+def _bode_set_sim(plant, amplitudes, f_hz, fs, cycles, settle_cycles, settle_s, offset, noise_std, seed, progress, method, fh_kwargs) -> BodeSet:
     from . import excite
 
     if amplitudes is None or f_hz is None:
@@ -922,11 +974,11 @@ def _bode_set_sim(plant, amplitudes, f_hz, fs, cycles, settle_cycles, offset, no
     rng = np.random.default_rng(seed)
     run: Callable = plant.process if hasattr(plant, "process") else plant
     # validate the whole grid before simulating anything
-    excite.stepped_sine(amps, f_hz, fs, cycles=cycles, settle_cycles=settle_cycles, offset=offset)
+    excite.stepped_sine(amps, f_hz, fs, cycles=cycles, settle_cycles=settle_cycles, offset=offset, settle_s=settle_s)
     order = np.argsort(amps, kind="stable")
     responses = []
     for i in _progress(order, len(order), progress, "bode_set"):
-        ex = excite.stepped_sine(amps[i], f_hz, fs, cycles=cycles, settle_cycles=settle_cycles, offset=offset)
+        ex = excite.stepped_sine(amps[i], f_hz, fs, cycles=cycles, settle_cycles=settle_cycles, offset=offset, settle_s=settle_s)
         if hasattr(plant, "reset"):
             plant.reset()
         y = np.asarray(run(ex.u), dtype=float)
