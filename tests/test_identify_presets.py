@@ -80,3 +80,8 @@ def test_alternating_signal_on_the_piezo():
     assert np.allclose(lag, truth, atol=0.05)
     # the largest amplitude lags most on this plant
     assert lag[0] > lag[-1] + 0.5
+
+
+def test_bode_set_refuses_an_fs_other_than_the_plants():
+    with pytest.raises(ValueError, match=r"fs: 100.0 Hz differs from the plant's fs = 2000.0 Hz"):
+        identify.bode_set(plants.piezo(), [1.0], [1.0], 100.0)

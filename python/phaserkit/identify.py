@@ -582,7 +582,7 @@ def _fh_dft(u: np.ndarray, y: np.ndarray, fs: float, f0: float) -> FirstHarmonic
 
 
 def _fh_bandpass_xcorr(u: np.ndarray, y: np.ndarray, fs: float, f0: float, bandwidth: Any, order: Any) -> FirstHarmonic:
-    from scipy import signal
+    from scipy import signal  # type: ignore[import-untyped]
 
     bw = _pos(bandwidth, "bandwidth")
     order = _int(order, "filter_order", 1)
@@ -798,7 +798,7 @@ def _bode_sliding(u, y, fs, seg, window_cycles, step_cycles, band_hz, fh_kwargs)
         theta = seg.phase(fs)[:n]
         edge = 0
     else:
-        from scipy import signal
+        from scipy import signal  # type: ignore[import-untyped]
 
         # the analytic signal's phase is the sweep's phase; its first and last cycle are
         # distorted by the transform's edge effects and are dropped below
@@ -810,7 +810,7 @@ def _bode_sliding(u, y, fs, seg, window_cycles, step_cycles, band_hz, fh_kwargs)
     if total < wc + 2 * edge:
         raise ValueError(f"window_cycles: the sweep holds {total:.2f} cycles, fewer than one window of {wc} (+{2 * edge} edge cycles)")
     points = []
-    c = edge
+    c = float(edge)
     while c + wc <= total - edge + 1e-9:
         i0 = int(np.searchsorted(theta, theta[0] + 2 * np.pi * c))
         i1 = int(np.searchsorted(theta, theta[0] + 2 * np.pi * (c + wc)))
@@ -842,7 +842,7 @@ def _bode_sliding(u, y, fs, seg, window_cycles, step_cycles, band_hz, fh_kwargs)
 
 
 def _bode_h1(u, y, fs, nperseg, band_hz) -> FrequencyResponse:
-    from scipy import signal
+    from scipy import signal  # type: ignore[import-untyped]
 
     n = u.shape[0]
     nps = min(n, 1024) if nperseg is None else _int(nperseg, "nperseg", 8)
@@ -875,7 +875,7 @@ def _progress(it: Iterable, total: int, enabled: Optional[bool], desc: str) -> I
     if not enabled:
         return it
     try:
-        from tqdm.auto import tqdm
+        from tqdm.auto import tqdm  # type: ignore[import-untyped]
     except ImportError:  # tqdm is a dependency, but a progress bar is never worth failing for
         return it
     return tqdm(it, total=total, desc=desc, leave=False)
@@ -959,11 +959,16 @@ def _bode_set_sim(plant, amplitudes, f_hz, fs, cycles, settle_cycles, settle_s, 
 
     if amplitudes is None or f_hz is None:
         raise ValueError("amplitudes, f_hz: both are required to simulate a plant")
+    plant_fs = getattr(plant, "fs", None)
     if fs is None:
-        fs = getattr(plant, "fs", None)
+        fs = plant_fs
         if fs is None:
             raise ValueError("fs: required (the plant has no fs attribute)")
     fs = _pos(fs, "fs")
+    if plant_fs is not None and abs(float(plant_fs) - fs) > 1e-9 * fs:
+        # the plant would run at its own rate while the analysis assumed another: every
+        # frequency would be wrong, so refuse rather than resample
+        raise ValueError(f"fs: {fs!r} Hz differs from the plant's fs = {float(plant_fs)!r} Hz; omit fs or build the plant at {fs!r} Hz")
     amps = np.atleast_1d(np.asarray(amplitudes, dtype=float))
     if offset is None:
         rng_in = getattr(plant, "input_range", None)
@@ -1107,7 +1112,7 @@ def quasistatic_phase(
             raise TypeError("bode_set: expected a BodeSet or a sequence of FrequencyResponse")
         amps = np.array([float(np.median(r.amplitude)) for r in resps])
     tol = math.radians(_pos(tol_deg, "tol_deg"))
-    out = {k: [] for k in ("phi", "std", "gain", "lo", "hi", "n")}
+    out: dict = {k: [] for k in ("phi", "std", "gain", "lo", "hi", "n")}
     for i, r in enumerate(resps):
         f = np.asarray(r.f_hz, dtype=float)
         keep = np.isfinite(f) & np.isfinite(r.response)

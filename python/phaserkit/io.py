@@ -19,7 +19,7 @@ import math
 import numbers
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Optional, Sequence, Union
+from typing import Any, Iterable, Optional, Sequence, Union
 
 import numpy as np
 
@@ -285,7 +285,7 @@ def _read_npz(p: Path, names: Sequence[str], key: Any) -> dict:
 
 
 def _read_mat(p: Path, names: Sequence[str], key: Any) -> dict:
-    from scipy.io import loadmat  # scipy only when a MAT file is actually read
+    from scipy.io import loadmat  # type: ignore[import-untyped]  # scipy only when a MAT file is read
 
     m = loadmat(str(p), squeeze_me=False, struct_as_record=False)
     row_key = key
@@ -315,6 +315,7 @@ def _read_csv(p: Path, names: Sequence[str], delimiter: Optional[str]) -> dict:
             raise ValueError(f"{p.name}: empty file or empty header row; a header row of column names is required")
         if delimiter is None:
             delimiter = _guess_delimiter(header_line)
+        rows: Iterable[list]
         if delimiter == " ":
             header = header_line.split()
             rows = (line.split() for line in fh)

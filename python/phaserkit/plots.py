@@ -92,7 +92,7 @@ def phase_lag(lag: Any, *, ax: Optional[Any] = None, label: Optional[str] = None
 
     if ax is None:
         _, ax = plt.subplots(figsize=(6.4, 4.0))
-    kw = {"marker": "o", "ms": 3}
+    kw: dict = {"marker": "o", "ms": 3}
     kw.update(line_kw)
     (line,) = ax.plot(lag.amplitudes, lag.phi_deg, label=label, **kw)
     if band:
