@@ -189,3 +189,17 @@ def test_save_json_and_csv_round_trip(tmp_path):
     json.dumps(d)
     with pytest.raises(TypeError, match=r"result: expected a result dataclass"):
         io.to_dict({"a": 1})
+
+
+def test_csv_comment_lines_and_blank_lines_keep_row_indices(tmp_path):
+    t, u, y = uniform(20)
+    body = "".join(f"{a},{b},{c}\n" + ("\n" if i == 4 else "") for i, (a, b, c) in enumerate(zip(t, u, y)))
+    lines = body.splitlines(keepends=True)
+    lines[10] = lines[10].replace(f"{y[9]}", "oops")  # data row 9 (after the blank line)
+    p = tmp_path / "c.csv"
+    p.write_text("# exported by rig 3\n# units: s, V, um\nt,u,y\n" + "".join(lines))
+    with pytest.raises(ValueError, match=r"column 'y', row 9 \(line 14\): cannot parse 'oops'"):
+        io.load(p)
+    p.write_text("# exported by rig 3\nt,u,y\n" + body)
+    r = io.load(p)
+    assert len(r) == 20 and np.array_equal(r.y, y)

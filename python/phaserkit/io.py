@@ -287,7 +287,13 @@ def _read_npz(p: Path, names: Sequence[str], key: Any) -> dict:
 def _read_mat(p: Path, names: Sequence[str], key: Any) -> dict:
     from scipy.io import loadmat  # type: ignore[import-untyped]  # scipy only when a MAT file is read
 
-    m = loadmat(str(p), squeeze_me=False, struct_as_record=False)
+    try:
+        m = loadmat(str(p), squeeze_me=False, struct_as_record=False)
+    except NotImplementedError:
+        raise ValueError(
+            f"{p.name}: MATLAB v7.3 (HDF5) files are not read by scipy.io.loadmat; save with -v7 "
+            "or export the columns to NPZ/CSV"
+        ) from None
     row_key = key
     container: Any = {k: v for k, v in m.items() if not k.startswith("__")}
     if isinstance(key, str):
@@ -311,6 +317,11 @@ def _read_mat(p: Path, names: Sequence[str], key: Any) -> dict:
 def _read_csv(p: Path, names: Sequence[str], delimiter: Optional[str]) -> dict:
     with open(p, newline="", encoding="utf-8-sig") as fh:
         header_line = fh.readline()
+        line_no = 1
+        # leading comment lines (instrument exports often start with some) precede the header
+        while header_line.lstrip().startswith("#"):
+            header_line = fh.readline()
+            line_no += 1
         if not header_line.strip():
             raise ValueError(f"{p.name}: empty file or empty header row; a header row of column names is required")
         if delimiter is None:
@@ -329,18 +340,20 @@ def _read_csv(p: Path, names: Sequence[str], delimiter: Optional[str]) -> dict:
                 raise _missing(name, header, p.name)
             idx[name] = header.index(name)
         cols: dict = {name: [] for name in names}
-        for r, row in enumerate(rows):
+        for k, row in enumerate(rows):
+            line = line_no + 1 + k
             if not row or all(not c.strip() for c in row):
-                continue  # blank lines carry no sample; their absence is caught by the time check
+                continue  # blank lines carry no sample; a missing sample shows in the time check
+            r = len(cols[names[0]])  # data row index: the index into the returned arrays
             for name in names:
                 j = idx[name]
                 if j >= len(row):
-                    raise ValueError(f"column {name!r}, row {r} (line {r + 2}): missing value (row has {len(row)} fields)")
+                    raise ValueError(f"column {name!r}, row {r} (line {line}): missing value (row has {len(row)} fields)")
                 cell = row[j].strip()
                 try:
                     v = float(cell) if cell else math.nan
                 except ValueError:
-                    raise ValueError(f"column {name!r}, row {r} (line {r + 2}): cannot parse {cell!r} as a number") from None
+                    raise ValueError(f"column {name!r}, row {r} (line {line}): cannot parse {cell!r} as a number") from None
                 cols[name].append(v)
     return {name: np.asarray(v, dtype=np.float64) for name, v in cols.items()}
 
