@@ -387,3 +387,13 @@ def test_bode_with_frequency_list_infers_the_stepped_layout_and_settle_s():
         identify.bode(ex.u[:-3], y[:-3], fs, f_hz=freqs, cycles=5, settle_cycles=1, settle_s=0.5)
     with pytest.raises(ValueError, match=r"segments, excitation: give one"):
         identify.bode(ex.u, y, fs, segments=ex, excitation=ex)
+
+
+def test_quasistatic_phase_ignores_the_plateau_beyond_a_resonance():
+    f = np.array([0.1, 0.3, 1.0, 30.0, 60.0, 100.0, 200.0, 300.0, 500.0])
+    ph = np.radians([-5.0, -5.1, -5.0, -20.0, -120.0, -184.0, -185.0, -185.0, -185.1])
+    n = f.shape[0]
+    fr = identify.FrequencyResponse(f, np.exp(1j * ph), np.full(n, 1e-3), np.full(n, 1e-4), np.ones(n), np.ones(n))
+    lag = identify.quasistatic_phase(fr)
+    assert lag.phi_deg[0] == pytest.approx(5.03, abs=0.05)
+    assert (lag.f_lo_hz[0], lag.f_hi_hz[0]) == (0.1, 1.0)

@@ -1076,8 +1076,9 @@ def quasistatic_phase(
     """Quasi-static phase lag per amplitude, with the frequency range where the phase is flat.
 
     At each amplitude the frequencies are sorted and the longest run of consecutive points whose
-    phases all lie within ``tol_deg + 3 * phase_std`` of their weighted mean is taken as the flat
-    range (on ties the lowest in frequency); `phi` is the inverse-variance weighted mean lag over
+    phases all lie within ``tol_deg + 3 * phase_std`` of their weighted mean, and within 90 deg of
+    zero (a hysteretic lag is less than 90 deg; this keeps the flat phase beyond a resonance out),
+    is taken as the flat range (on ties the lowest in frequency); `phi` is the inverse-variance weighted mean lag over
     it, `phi_std` the larger of its formal standard error and the scatter of the run over
     sqrt(n). A single frequency is its own flat range.
 
@@ -1126,12 +1127,19 @@ def quasistatic_phase(
         sd = np.asarray(r.phase_std, dtype=float)[keep][idx]
         sd = np.where(np.isfinite(sd), sd, 0.0)
         g = np.abs(r.response[keep][idx])
-        best = (0, 0, 1)
+        # a quasi-static hysteretic lag lies within (0, 90) deg; the plateau beyond a resonance
+        # (near -180 deg) is flat too and must not win by having more points
+        ok = np.abs(ph) < np.pi / 2 + tol
+        if not ok.any():
+            ok[:] = True
+        best = (0, int(np.argmax(ok)), int(np.argmax(ok)) + 1)
         n = ff.shape[0]
         for a in range(n):
             for b in range(n, a, -1):
                 if b - a < best[2] - best[1]:
                     break
+                if not ok[a:b].all():
+                    continue
                 m, _ = _wmean(ph[a:b], sd[a:b])
                 if np.all(np.abs(ph[a:b] - m) <= tol + 3 * sd[a:b]):
                     if b - a > best[2] - best[1]:
