@@ -88,6 +88,9 @@ class FirstHarmonic:
     residual_rms : float
         RMS of the output residual after the fit (lsq), else nan.
     method : str
+    u_half_pp : float
+        Half of the peak-to-peak of the input's periodic part: of its fitted harmonic model on a
+        fine grid (lsq; immune to noise and to peaks falling between samples), else of the samples.
     """
 
     f_hz: float
@@ -102,6 +105,7 @@ class FirstHarmonic:
     harmonics: int
     residual_rms: float
     method: str
+    u_half_pp: float = math.nan
 
     @property
     def gain(self) -> float:
@@ -379,7 +383,14 @@ def _max_harmonics(f0: float, fs: float) -> int:
     return max(1, int(math.floor((0.5 * fs - 1e-9 * fs) / f0)))
 
 
-_CHUNK = 1 << 15  # samples per block: bounds memory at about 1 MB per modelled harmonic
+def _block_rows(n_harm: int) -> int:
+    """Samples per block of the harmonic fit.
+
+    Small enough that each matrix product stays under OpenBLAS's threading threshold (about
+    2.6e5 multiply-adds): on a loaded machine its threads cost 10-30x more than they save for
+    these thin products. Memory stays bounded for long records as a side effect.
+    """
+    return max(256, 120_000 // (2 * n_harm + 2))
 
 
 def _powers(theta: np.ndarray, m: int) -> np.ndarray:
@@ -415,17 +426,18 @@ def _harmonic_fit(theta: np.ndarray, n_harm: int, trend: int, data: np.ndarray) 
     PP = np.zeros((d, d))
     Ed = np.zeros((K, data.shape[1]), dtype=complex)
     Pd = np.zeros((d, data.shape[1]))
-    for i0 in range(0, n, _CHUNK):
-        E = _powers(theta[i0 : i0 + _CHUNK], 2 * K)
+    rows = _block_rows(K)
+    for i0 in range(0, n, rows):
+        E = _powers(theta[i0 : i0 + rows], 2 * K)
         S += E.sum(axis=0)
         # real view (re, im interleaved) of harmonics 1..K: real BLAS products, no complex ones,
         # which are an order of magnitude slower here
         Ev = E.view(np.float64)[:, 2 : 2 * K + 2]
-        block = data[i0 : i0 + _CHUNK]
+        block = data[i0 : i0 + rows]
         ed = block.T @ Ev
         Ed += (ed[:, 0::2] + 1j * ed[:, 1::2]).T
         if d:
-            P = np.polynomial.legendre.legvander(x_full[i0 : i0 + _CHUNK], trend)
+            P = np.polynomial.legendre.legvander(x_full[i0 : i0 + rows], trend)
             tv = P.T @ Ev
             T += tv[:, 0::2] + 1j * tv[:, 1::2]
             PP += P.T @ P
@@ -472,11 +484,11 @@ def _harmonic_fit(theta: np.ndarray, n_harm: int, trend: int, data: np.ndarray) 
     w = np.empty((2 * K, data.shape[1]))
     w[0::2] = coef[0 : 2 * K : 2]
     w[1::2] = coef[1 : 2 * K : 2]
-    for i0 in range(0, n, _CHUNK):
-        fit = _powers(theta[i0 : i0 + _CHUNK], K).view(np.float64)[:, 2:] @ w
+    for i0 in range(0, n, rows):
+        fit = _powers(theta[i0 : i0 + rows], K).view(np.float64)[:, 2:] @ w
         if d:
-            fit += np.polynomial.legendre.legvander(x_full[i0 : i0 + _CHUNK], trend) @ coef[2 * K :]
-        rss += ((data[i0 : i0 + _CHUNK] - fit) ** 2).sum(axis=0)
+            fit += np.polynomial.legendre.legvander(x_full[i0 : i0 + rows], trend) @ coef[2 * K :]
+        rss += ((data[i0 : i0 + rows] - fit) ** 2).sum(axis=0)
     dof = n - p
     sigma2 = rss / dof if dof > 0 else np.full(data.shape[1], np.nan)
     return coef, rss, sigma2, Ginv[:2, :2]
@@ -542,7 +554,15 @@ def _fh_lsq(u: np.ndarray, y: np.ndarray, fs: float, f0: float, harmonics: Optio
         harmonics=n_harm - 1,
         residual_rms=float(np.sqrt(rss[1] / n)),
         method="lsq",
+        u_half_pp=_model_half_pp(coef[0 : 2 * n_harm : 2, 0], coef[1 : 2 * n_harm : 2, 0]),
     )
+
+
+def _model_half_pp(a: np.ndarray, b: np.ndarray) -> float:
+    """Half peak-to-peak over one period of sum_k a_k cos(k t) + b_k sin(k t)."""
+    th = np.linspace(0.0, 2.0 * np.pi, 64 * (a.shape[0] + 1), endpoint=False)
+    x = (np.exp(1j * np.outer(th, np.arange(1, a.shape[0] + 1))) @ (a - 1j * b)).real
+    return 0.5 * float(x.max() - x.min())
 
 
 def _fh_dft(u: np.ndarray, y: np.ndarray, fs: float, f0: float) -> FirstHarmonic:
@@ -557,11 +577,12 @@ def _fh_dft(u: np.ndarray, y: np.ndarray, fs: float, f0: float) -> FirstHarmonic
     return FirstHarmonic(
         f_hz=f0, response=Y1 / U1, gain_std=math.nan, phase_std=math.nan, u_amplitude=abs(U1), y_amplitude=abs(Y1),
         u_phasor=U1, y_phasor=Y1, cycles=n * f0 / fs, harmonics=0, residual_rms=math.nan, method="dft",
+        u_half_pp=_half_pp(u[:n]),
     )
 
 
 def _fh_bandpass_xcorr(u: np.ndarray, y: np.ndarray, fs: float, f0: float, bandwidth: Any, order: Any) -> FirstHarmonic:
-    from scipy import signal
+    from scipy import signal  # type: ignore[import-untyped]
 
     bw = _pos(bandwidth, "bandwidth")
     order = _int(order, "filter_order", 1)
@@ -600,7 +621,7 @@ def _fh_bandpass_xcorr(u: np.ndarray, y: np.ndarray, fs: float, f0: float, bandw
         f_hz=f0, response=complex(g * np.exp(1j * ph)), gain_std=math.nan, phase_std=math.nan,
         u_amplitude=ru * math.sqrt(2.0), y_amplitude=ry * math.sqrt(2.0), u_phasor=U1,
         y_phasor=complex(U1 * g * np.exp(1j * ph)), cycles=n * f0 / fs, harmonics=0, residual_rms=math.nan,
-        method="bandpass_xcorr",
+        method="bandpass_xcorr", u_half_pp=_half_pp(u),
     )
 
 
@@ -659,6 +680,10 @@ def bode(
     step_cycles: Optional[float] = None,
     nperseg: Optional[int] = None,
     band_hz: Optional[tuple] = None,
+    excitation: Any = None,
+    cycles: int = 10,
+    settle_cycles: int = 2,
+    settle_s: float = 0.0,
     **fh_kwargs: Any,
 ) -> FrequencyResponse:
     """Empirical frequency response of y over u.
@@ -669,6 +694,9 @@ def bode(
       ``(start, stop, f_hz)`` tuples): one first-harmonic estimate per steady step (settling
       excluded); sweep segments are cut into sliding windows.
     - ``f_hz`` scalar: the whole record as one step at that frequency.
+    - ``f_hz`` a sequence: the record is taken to be ``excite.stepped_sine(A, f_hz, fs,
+      cycles=cycles, settle_cycles=settle_cycles, settle_s=settle_s)`` for one or more amplitudes
+      (amplitude order); its length must match that layout exactly.
     - ``method="sliding"``: a sweep without known segments; the instantaneous phase of u (from
       its analytic signal) defines windows of `window_cycles` cycles, and u and y are fitted on
       cos/sin of that phase and its harmonics in each.
@@ -683,6 +711,10 @@ def bode(
         Sample rate in Hz.
     segments, f_hz, method, window_cycles, step_cycles, nperseg, band_hz
         See above. ``method`` otherwise names the first-harmonic estimator (default ``"lsq"``).
+    excitation : excite.Excitation, optional
+        Same as ``segments=excitation``.
+    cycles, settle_cycles, settle_s
+        The stepped-sine layout assumed when `f_hz` is a sequence and no segments are given.
     **fh_kwargs
         Passed to `first_harmonic` (``harmonics``, ``trend``, ...).
 
@@ -707,11 +739,18 @@ def bode(
     if fh_method not in _METHODS:
         raise ValueError(f"method: expected 'h1', 'sliding' or one of {_METHODS}, got {method!r}")
     if segments is None:
+        segments = excitation
+    elif excitation is not None:
+        raise ValueError("segments, excitation: give one of them, not both")
+    if segments is None:
         if f_hz is None:
             raise ValueError("segments, f_hz: give the excitation's segments, a frequency f_hz, or method='h1'/'sliding'")
-        f = _pos(f_hz, "f_hz")
+        if np.ndim(f_hz) > 0 and np.size(f_hz) > 1:
+            segments = _stepped_layout(uu.shape[0], fs, f_hz, cycles, settle_cycles, settle_s)
+            return bode(uu, yy, fs, segments=segments, method=fh_method, **fh_kwargs)
+        f = _pos(float(np.asarray(f_hz, dtype=float).reshape(-1)[0]) if np.ndim(f_hz) else f_hz, "f_hz")
         fh = first_harmonic(uu, yy, fs, f, method=fh_method, **fh_kwargs)
-        return _pack([{"f": f, "H": fh.response, "gs": fh.gain_std, "ps": fh.phase_std, "amp": _half_pp(uu), "ua": fh.u_amplitude}], fh_method)
+        return _pack([{"f": f, "H": fh.response, "gs": fh.gain_std, "ps": fh.phase_std, "amp": fh.u_half_pp, "ua": fh.u_amplitude}], fh_method)
     points = []
     for i, s in enumerate(_segments_of(segments, uu.shape[0], fs)):
         a = s.analysis
@@ -725,8 +764,28 @@ def bode(
             fh = first_harmonic(uu[a], yy[a], fs, s.f_hz, method=fh_method, **fh_kwargs)
         except ValueError as exc:
             raise ValueError(f"segments[{i}] (f={s.f_hz!r} Hz, samples {s.settle}:{s.stop}): {exc}") from None
+        if not math.isfinite(s.amplitude):
+            amp = fh.u_half_pp
         points.append({"f": s.f_hz, "H": fh.response, "gs": fh.gain_std, "ps": fh.phase_std, "amp": amp, "ua": fh.u_amplitude})
     return _pack(points, fh_method)
+
+
+def _stepped_layout(n: int, fs: float, f_hz: Any, cycles: Any, settle_cycles: Any, settle_s: Any) -> list:
+    from . import excite
+
+    one = excite.stepped_sine(1.0, f_hz, fs, cycles=cycles, settle_cycles=settle_cycles, settle_s=settle_s)
+    per = len(one)
+    if n % per:
+        raise ValueError(
+            f"f_hz: a stepped sine over these {len(one.segments)} frequencies with cycles={cycles}, "
+            f"settle_cycles={settle_cycles} has {per} samples per amplitude, but the record has {n} "
+            "(not a multiple); pass the excitation's segments instead"
+        )
+    segs = []
+    for m in range(n // per):
+        for s in one.segments:
+            segs.append(excite.Segment(s.start + m * per, s.stop + m * per, s.settle + m * per, math.nan, s.f_hz, s.f_end_hz, "step"))
+    return segs
 
 
 def _bode_sliding(u, y, fs, seg, window_cycles, step_cycles, band_hz, fh_kwargs) -> FrequencyResponse:
@@ -739,7 +798,7 @@ def _bode_sliding(u, y, fs, seg, window_cycles, step_cycles, band_hz, fh_kwargs)
         theta = seg.phase(fs)[:n]
         edge = 0
     else:
-        from scipy import signal
+        from scipy import signal  # type: ignore[import-untyped]
 
         # the analytic signal's phase is the sweep's phase; its first and last cycle are
         # distorted by the transform's edge effects and are dropped below
@@ -751,7 +810,7 @@ def _bode_sliding(u, y, fs, seg, window_cycles, step_cycles, band_hz, fh_kwargs)
     if total < wc + 2 * edge:
         raise ValueError(f"window_cycles: the sweep holds {total:.2f} cycles, fewer than one window of {wc} (+{2 * edge} edge cycles)")
     points = []
-    c = edge
+    c = float(edge)
     while c + wc <= total - edge + 1e-9:
         i0 = int(np.searchsorted(theta, theta[0] + 2 * np.pi * c))
         i1 = int(np.searchsorted(theta, theta[0] + 2 * np.pi * (c + wc)))
@@ -783,7 +842,7 @@ def _bode_sliding(u, y, fs, seg, window_cycles, step_cycles, band_hz, fh_kwargs)
 
 
 def _bode_h1(u, y, fs, nperseg, band_hz) -> FrequencyResponse:
-    from scipy import signal
+    from scipy import signal  # type: ignore[import-untyped]
 
     n = u.shape[0]
     nps = min(n, 1024) if nperseg is None else _int(nperseg, "nperseg", 8)
@@ -816,7 +875,7 @@ def _progress(it: Iterable, total: int, enabled: Optional[bool], desc: str) -> I
     if not enabled:
         return it
     try:
-        from tqdm.auto import tqdm
+        from tqdm.auto import tqdm  # type: ignore[import-untyped]
     except ImportError:  # tqdm is a dependency, but a progress bar is never worth failing for
         return it
     return tqdm(it, total=total, desc=desc, leave=False)
@@ -835,6 +894,7 @@ def bode_set(
     segments: Any = None,
     cycles: int = 10,
     settle_cycles: int = 2,
+    settle_s: float = 0.0,
     offset: Optional[float] = None,
     noise_std: float = 0.0,
     seed: Any = None,
@@ -869,7 +929,7 @@ def bode_set(
         Sample rate (default ``plant.fs`` or ``Record.fs``).
     segments : Excitation or sequence, optional
         Measured data: the segments shared by every item (when not given per item).
-    cycles, settle_cycles, offset, noise_std, seed
+    cycles, settle_cycles, settle_s, offset, noise_std, seed
         Simulation only: see `excite.stepped_sine`; `seed` seeds the noise.
     progress : bool, optional
         Show a tqdm progress bar over amplitudes (default: only when stderr is a terminal).
@@ -890,20 +950,25 @@ def bode_set(
     >>> identify.quasistatic_phase(bs).phi_deg                                   # doctest: +SKIP
     """
     if _is_system(source):
-        return _bode_set_sim(source, amplitudes, f_hz, fs, cycles, settle_cycles, offset, noise_std, seed, progress, method, fh_kwargs)
+        return _bode_set_sim(source, amplitudes, f_hz, fs, cycles, settle_cycles, settle_s, offset, noise_std, seed, progress, method, fh_kwargs)
     return _bode_set_measured(source, amplitudes, f_hz, fs, segments, progress, method, fh_kwargs)
 
 
-def _bode_set_sim(plant, amplitudes, f_hz, fs, cycles, settle_cycles, offset, noise_std, seed, progress, method, fh_kwargs) -> BodeSet:
+def _bode_set_sim(plant, amplitudes, f_hz, fs, cycles, settle_cycles, settle_s, offset, noise_std, seed, progress, method, fh_kwargs) -> BodeSet:
     from . import excite
 
     if amplitudes is None or f_hz is None:
         raise ValueError("amplitudes, f_hz: both are required to simulate a plant")
+    plant_fs = getattr(plant, "fs", None)
     if fs is None:
-        fs = getattr(plant, "fs", None)
+        fs = plant_fs
         if fs is None:
             raise ValueError("fs: required (the plant has no fs attribute)")
     fs = _pos(fs, "fs")
+    if plant_fs is not None and abs(float(plant_fs) - fs) > 1e-9 * fs:
+        # the plant would run at its own rate while the analysis assumed another: every
+        # frequency would be wrong, so refuse rather than resample
+        raise ValueError(f"fs: {fs!r} Hz differs from the plant's fs = {float(plant_fs)!r} Hz; omit fs or build the plant at {fs!r} Hz")
     amps = np.atleast_1d(np.asarray(amplitudes, dtype=float))
     if offset is None:
         rng_in = getattr(plant, "input_range", None)
@@ -914,11 +979,11 @@ def _bode_set_sim(plant, amplitudes, f_hz, fs, cycles, settle_cycles, offset, no
     rng = np.random.default_rng(seed)
     run: Callable = plant.process if hasattr(plant, "process") else plant
     # validate the whole grid before simulating anything
-    excite.stepped_sine(amps, f_hz, fs, cycles=cycles, settle_cycles=settle_cycles, offset=offset)
+    excite.stepped_sine(amps, f_hz, fs, cycles=cycles, settle_cycles=settle_cycles, offset=offset, settle_s=settle_s)
     order = np.argsort(amps, kind="stable")
     responses = []
     for i in _progress(order, len(order), progress, "bode_set"):
-        ex = excite.stepped_sine(amps[i], f_hz, fs, cycles=cycles, settle_cycles=settle_cycles, offset=offset)
+        ex = excite.stepped_sine(amps[i], f_hz, fs, cycles=cycles, settle_cycles=settle_cycles, offset=offset, settle_s=settle_s)
         if hasattr(plant, "reset"):
             plant.reset()
         y = np.asarray(run(ex.u), dtype=float)
@@ -1011,8 +1076,9 @@ def quasistatic_phase(
     """Quasi-static phase lag per amplitude, with the frequency range where the phase is flat.
 
     At each amplitude the frequencies are sorted and the longest run of consecutive points whose
-    phases all lie within ``tol_deg + 3 * phase_std`` of their weighted mean is taken as the flat
-    range (on ties the lowest in frequency); `phi` is the inverse-variance weighted mean lag over
+    phases all lie within ``tol_deg + 3 * phase_std`` of their weighted mean, and within 90 deg of
+    zero (a hysteretic lag is less than 90 deg; this keeps the flat phase beyond a resonance out),
+    is taken as the flat range (on ties the lowest in frequency); `phi` is the inverse-variance weighted mean lag over
     it, `phi_std` the larger of its formal standard error and the scatter of the run over
     sqrt(n). A single frequency is its own flat range.
 
@@ -1047,7 +1113,7 @@ def quasistatic_phase(
             raise TypeError("bode_set: expected a BodeSet or a sequence of FrequencyResponse")
         amps = np.array([float(np.median(r.amplitude)) for r in resps])
     tol = math.radians(_pos(tol_deg, "tol_deg"))
-    out = {k: [] for k in ("phi", "std", "gain", "lo", "hi", "n")}
+    out: dict = {k: [] for k in ("phi", "std", "gain", "lo", "hi", "n")}
     for i, r in enumerate(resps):
         f = np.asarray(r.f_hz, dtype=float)
         keep = np.isfinite(f) & np.isfinite(r.response)
@@ -1061,12 +1127,19 @@ def quasistatic_phase(
         sd = np.asarray(r.phase_std, dtype=float)[keep][idx]
         sd = np.where(np.isfinite(sd), sd, 0.0)
         g = np.abs(r.response[keep][idx])
-        best = (0, 0, 1)
+        # a quasi-static hysteretic lag lies within (0, 90) deg; the plateau beyond a resonance
+        # (near -180 deg) is flat too and must not win by having more points
+        ok = np.abs(ph) < np.pi / 2 + tol
+        if not ok.any():
+            ok[:] = True
+        best = (0, int(np.argmax(ok)), int(np.argmax(ok)) + 1)
         n = ff.shape[0]
         for a in range(n):
             for b in range(n, a, -1):
                 if b - a < best[2] - best[1]:
                     break
+                if not ok[a:b].all():
+                    continue
                 m, _ = _wmean(ph[a:b], sd[a:b])
                 if np.all(np.abs(ph[a:b] - m) <= tol + 3 * sd[a:b]):
                     if b - a > best[2] - best[1]:
