@@ -33,14 +33,20 @@ def lag_deg(r: np.ndarray, y: np.ndarray) -> float:
     return float(np.degrees(np.angle(np.sum(y * e) / np.sum(r * e))))
 
 
-def test_sine_starts_at_minimum_with_whole_periods() -> None:
-    r = cl.sine(2.0, 0.5, 100.0, periods=2, offset=1.0)
+def test_sine_ends_with_whole_min_to_min_periods() -> None:
+    r = cl.sine(2.0, 0.5, 100.0, periods=2, offset=1.0, start="min")
     assert r.shape == (401,)
     assert r[0] == pytest.approx(-1.0) and r[-1] == pytest.approx(-1.0) and r[100] == pytest.approx(3.0)
+    s = cl.sine(2.0, 0.5, 100.0, periods=2, offset=1.0)  # starts at the offset, no step
+    assert s.shape == (451,)
+    assert s[0] == pytest.approx(1.0) and s[1] < s[0] and s[50] == pytest.approx(-1.0)
+    np.testing.assert_allclose(s[-401:], r, atol=1e-12)  # the same whole periods at the end
     with pytest.raises(ValueError, match="samples per period"):
         cl.sine(1.0, 40.0, 100.0)
     with pytest.raises(ValueError, match="amplitude"):
         cl.sine(-1.0, 1.0, 100.0)
+    with pytest.raises(ValueError, match="start"):
+        cl.sine(1.0, 1.0, 100.0, start="max")
 
 
 def test_open_loop_is_the_plant_alone(plant: RelayPlant) -> None:

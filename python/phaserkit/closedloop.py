@@ -185,26 +185,35 @@ class Controller:
         return "tandem" if self.phaser is not None else "open"
 
 
-def sine(amplitude: float, freq_hz: float, fs: float, *, periods: int = 3, offset: float = 0.0) -> np.ndarray:
-    """A test input ``offset - amplitude * cos(2 pi f t)``: whole periods, starting at the minimum.
+def sine(
+    amplitude: float, freq_hz: float, fs: float, *, periods: int = 3, offset: float = 0.0, start: str = "offset"
+) -> np.ndarray:
+    """A test input ``offset - amplitude * cos(...)`` ending with `periods` whole min-to-min periods.
 
-    Starting at the input minimum matches a Preisach operator's default (negatively saturated)
-    state and the loop convention of :func:`phaserkit.measures.loop_distance`.
+    ``start="offset"`` (default) begins at the offset going down and reaches the first minimum a
+    quarter period later: no step at the first sample, so filters with slow poles (a phaser's
+    low band edge) start without a transient. ``start="min"`` begins at the minimum. Either way
+    the record ends at a minimum, so its last ``round(fs / freq_hz) + 1`` samples are one loop
+    from the input minimum up and back, matching a Preisach operator's default (negatively
+    saturated) state and the convention of :func:`phaserkit.measures.loop_distance`.
 
     Examples
     --------
     >>> r = sine(1.0, 1.0, 100.0, periods=2)
-    >>> r.shape, float(r[0]), float(r[50])
-    ((201,), -1.0, 1.0)
+    >>> r.shape, abs(float(r[0])) < 1e-12, float(r[25]), float(r[-101]), float(r[-1])
+    ((226,), True, -1.0, -1.0, -1.0)
     """
     a = positive(amplitude, "amplitude")
     f = positive(freq_hz, "freq_hz")
     rate = positive(fs, "fs")
     p = integer(periods, "periods", minimum=1)
+    if start not in ("offset", "min"):
+        raise ValueError(f"start: expected 'offset' or 'min', got {start!r}")
     per = int(round(rate / f))
     if per < 8:
         raise ValueError(f"freq_hz: {f} Hz leaves {per} samples per period at fs={rate}; at least 8 are needed")
-    k = np.arange(p * per + 1, dtype=np.float64)
+    lead = per / 4.0 if start == "offset" else 0.0
+    k = np.arange(p * per + int(round(lead)) + 1, dtype=np.float64) - round(lead)
     return real(offset, "offset") - a * np.cos(2.0 * np.pi * k / per)
 
 
@@ -574,11 +583,13 @@ class Case:
     periods: int = 3
     fs: Optional[float] = None
     n: int = 100
+    start: str = "offset"
 
 
 def _run_case(case: Case) -> Traces:
     rate = _plant_fs(case.plant, case.fs)
-    r = sine(case.amplitude, case.freq_hz, rate, periods=case.periods, offset=case.controller.bias)
+    r = sine(case.amplitude, case.freq_hz, rate, periods=case.periods, offset=case.controller.bias,
+             start=case.start)
     per = int(round(rate / float(case.freq_hz)))
     return simulate(case.plant, case.controller, r, fs=rate, n=case.n, period=per)
 

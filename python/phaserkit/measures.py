@@ -322,10 +322,10 @@ def loops(
     Examples
     --------
     >>> import numpy as np
-    >>> t = np.arange(0, 3.0, 0.001)
-    >>> u = -np.cos(2 * np.pi * t) + 0.01 * np.random.default_rng(0).standard_normal(t.size)
-    >>> len(loops(u, u))
-    2
+    >>> t = np.arange(0, 3.5, 0.001)     # minima at 0.75, 1.75 and 2.75 s
+    >>> u = np.sin(2 * np.pi * t) + 0.01 * np.random.default_rng(0).standard_normal(t.size)
+    >>> [round(lp.start / 1000, 2) for lp in loops(u, u)]
+    [0.75, 1.75]
     """
     uu, yy = _pair(u, y, min_len=3)
     if start not in ("min", "max"):

@@ -1,0 +1,391 @@
+"""``phaserkit demo``: the paper's design procedure end to end on the built-in plants.
+
+For each preset (``plants.sma()``, ``plants.piezo()``), with no data from the user:
+
+1. identify: stepped sine sweeps at several amplitudes about the middle of the input range; the
+   first harmonic of each steady period gives gain and phase; the quasi-static lag phi(A) is the
+   phase at the lowest frequency of the band (paper, design steps 1 and 2);
+2. design: a fixed lead phaser of order 4 over the band, with phi read from phi(A) at the
+   plant's nominal amplitude (step 3), and for the piezo plant a variable phaser scheduled on
+   the whole phi(A) curve;
+3. choose the loop gain (step 4): the largest gain of a ladder for which the fixed-phaser loop
+   shows no oscillation at the top of the band (M_l stays within 20 % of the open loop's), then
+   halved (a 6 dB gain margin found by simulation, since the plant is nonlinear);
+4. evaluate open loop, fixed phaser and variable phaser at the paper's conditions and print the
+   measures in the form of the paper's Tables I and II, with the paper's values beside them.
+
+The loop structure is :mod:`phaserkit.closedloop`'s feedback with ``placement="outside"`` (the
+phaser shapes the reference, the loop gain closes around the plant; docs/demo.md says why).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Optional
+
+import numpy as np
+
+# The paper's Tables I and II: (M_l, M_a) per condition. Piezo amplitudes are peak-to-peak.
+PAPER_SMA: dict[float, dict[str, tuple[float, float]]] = {
+    0.01: {"open_loop": (1.5920, 0.1818), "fixed_phaser": (1.1250, 0.0076)},
+    0.05: {"open_loop": (1.5017, 0.1623), "fixed_phaser": (1.0657, 0.0163)},
+    0.1: {"open_loop": (1.4227, 0.1613), "fixed_phaser": (1.0567, 0.0234)},
+}
+PAPER_PIEZO: dict[tuple[float, float], dict[str, tuple[float, float]]] = {
+    (0.05, 6.5): {"open_loop": (33.0584, 0.6506), "fixed_phaser": (29.1440, 0.2874),
+                  "variable_phaser": (29.1565, 0.2613)},
+    (0.1, 4.5): {"open_loop": (22.4026, 0.3233), "fixed_phaser": (20.1199, 0.0127),
+                 "variable_phaser": (20.1148, 0.0141)},
+    (0.5, 3.0): {"open_loop": (14.5696, 0.2554), "fixed_phaser": (13.4192, 0.1426),
+                 "variable_phaser": (13.4113, 0.0814)},
+    (1.0, 1.0): {"open_loop": (4.7247, 0.5767), "fixed_phaser": (4.4669, 0.0662),
+                 "variable_phaser": (4.4709, 0.0263)},
+}
+CONDITIONS = ("open_loop", "fixed_phaser", "variable_phaser")
+_LABEL = {"open_loop": "open loop", "fixed_phaser": "fixed phaser", "variable_phaser": "variable phaser"}
+_GAIN_LADDER = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0)  # loop gain times the plant's gain
+_CHATTER = 1.2  # a loop longer than this times the open loop's is oscillating
+
+
+@dataclass(frozen=True)
+class Setup:
+    """What the demo does on one plant (see docs/demo.md for the choices)."""
+
+    name: str
+    band_hz: tuple[float, float]
+    # (frequency Hz, amplitude in input units, paper key)
+    conditions: tuple[tuple[float, float, Any], ...]
+    ident_amplitudes: tuple[float, ...]
+    ident_freqs_hz: tuple[float, ...]
+    design_amplitude: float
+    variable: bool
+    integral_hz: Optional[float]
+    rolloff_hz: Optional[float]
+    settle_s: float
+    amplitude_note: str
+
+
+def _setup(name: str, plant: Any) -> Setup:
+    lo, hi = plant.input_range
+    half = 0.5 * (hi - lo)
+    nominal = float(getattr(plant, "nominal_amplitude", 0.8 * half))
+    if name == "sma":
+        band = (0.01, 0.1)
+        conds = tuple((f, nominal, f) for f in (0.01, 0.05, 0.1))
+        amps = tuple(float(a) for a in np.round(nominal * np.array([0.625, 0.75, 0.875, 1.0, 1.125]), 6)
+                     if a <= 0.98 * half)
+        return Setup(
+            name, band, conds, amps, (0.01, 0.0316, 0.1), nominal, False,
+            integral_hz=0.3, rolloff_hz=0.5, settle_s=6.0 / (2 * np.pi * band[0]),
+            amplitude_note=(f"the paper gives no SMA amplitude; the preset's nominal amplitude {nominal:g} "
+                            f"(of {half:g}) is used at every frequency"),
+        )
+    band = (0.05, 5.0)
+    # Table II's amplitudes are peak-to-peak volts and the preset's input is in volts: halve them
+    conds = tuple((f, app / 2.0, (f, app)) for (f, app) in PAPER_PIEZO)
+    top = max(c[1] for c in conds)
+    amps = tuple(sorted({0.25, 0.5, 1.0, 1.5, 2.25, top, min(nominal, 0.98 * half)}))
+    return Setup(
+        name, band, conds, amps, (0.05, 0.5, 5.0), nominal, True,
+        integral_hz=None, rolloff_hz=2.0, settle_s=6.0 / (2 * np.pi * band[0]),
+        amplitude_note=("Table II's amplitudes are peak-to-peak volts; the preset's input is in volts, "
+                        "so the demo uses half of each (6.5 -> 3.25, 4.5 -> 2.25, 3 -> 1.5, 1 -> 0.5 V)"),
+    )
+
+
+def _periods(freq_hz: float, settle_s: float) -> int:
+    # enough periods for the phasers' slowest poles (about 1/(2 pi f_low)) to settle, at least 3
+    return int(max(3, np.ceil(settle_s * freq_hz) + 1))
+
+
+@dataclass
+class PlantResult:
+    """Everything the demo learned on one plant (for the tables, the JSON and the report)."""
+
+    setup: Setup
+    fs: float
+    bias: float
+    ident_gain: np.ndarray  # (amplitudes, freqs)
+    ident_phase_deg: np.ndarray  # (amplitudes, freqs), of y relative to u (lag negative)
+    lag_deg: np.ndarray  # quasi-static lag per amplitude (positive)
+    fixed_phi_deg: float
+    fixed: Any
+    variable: Any
+    model_gain: float
+    y_bias: float
+    gain: float
+    ladder: list[tuple[float, float, float]]  # (K, M_l, M_a_mean) at the check condition
+    rows: list[dict[str, Any]] = field(default_factory=list)
+    traces: dict[tuple[int, str], Any] = field(default_factory=dict)
+    bode_after: Optional[np.ndarray] = None  # closed-loop response at ident freqs
+    bode_before: Optional[np.ndarray] = None
+    seconds: float = 0.0
+
+
+def _run(cases: list, workers: int, progress: bool, desc: str) -> list:
+    from . import closedloop as cl
+
+    try:
+        return cl.run_cases(cases, workers=workers, progress=progress, desc=desc)
+    except (TypeError, AttributeError, ImportError) as exc:  # something did not pickle: run here
+        if workers == 1 or "pickl" not in str(exc).lower():
+            raise
+        return cl.run_cases(cases, workers=1, progress=progress, desc=desc)
+
+
+def _first_harmonic(tr: Any, fs: float, f: float) -> complex:
+    from . import identify
+
+    r, y = tr.loop_ry()
+    fh = identify.first_harmonic(r[:-1], y[:-1], fs, f)
+    return complex(fh.gain * np.exp(1j * fh.phase))
+
+
+def run_plant(name: str, *, workers: int = 2, progress: bool = True,
+              log: Callable[[str], None] = print) -> PlantResult:
+    """The whole procedure on one preset; returns the tables' rows and what the report needs."""
+    from . import closedloop as cl
+    from . import design, plants
+
+    t0 = time.perf_counter()
+    plant = getattr(plants, name)()
+    fs = float(plant.fs)
+    lo, hi = plant.input_range
+    bias = 0.5 * (lo + hi)
+    st = _setup(name, plant)
+    amps = np.array(st.ident_amplitudes)
+    freqs = np.array(st.ident_freqs_hz)
+
+    # 1. identification: stepped sines, first harmonic of the last period
+    log(f"[{name}] identify: {amps.size} amplitudes x {freqs.size} frequencies, fs = {fs:g} Hz")
+    open_ctl = cl.Controller(bias=bias)
+    cases = [cl.Case(plant, open_ctl, float(a), float(f), periods=_periods(f, st.settle_s)) for a in amps for f in freqs]
+    got = _run(cases, workers, progress, f"{name}: identify")
+    resp = np.array([_first_harmonic(tr, fs, c.freq_hz) for tr, c in zip(got, cases)]).reshape(amps.size, freqs.size)
+    gain_fh = np.abs(resp)
+    phase_deg = np.degrees(np.angle(resp))
+    lag = -phase_deg[:, 0]  # quasi-static: the lowest frequency of the band
+    # the hysteresis-free target line through the tips of the loop at the design amplitude
+    j = int(np.argmin(np.abs(amps - st.design_amplitude)))
+    r_tip, y_tip = got[j * freqs.size].loop_ry()
+    model_gain = float(np.ptp(y_tip) / np.ptp(r_tip))
+    y_bias = float(0.5 * (y_tip.max() + y_tip.min()))
+    for a, row in zip(amps, phase_deg):
+        log(f"[{name}]   A = {a:<6g} phase " + "  ".join(f"{f:g} Hz: {p:7.2f} deg" for f, p in zip(freqs, row)))
+
+    # 2. design
+    fixed_phi = float(np.interp(st.design_amplitude, amps, lag))
+    fixed = design.lead_phaser(float(np.clip(fixed_phi, -89.0, 89.0)), st.band_hz, order=4)
+    rep = fixed.report()
+    log(f"[{name}] fixed phaser: phi = {fixed_phi:.2f} deg over {st.band_hz[0]:g}-{st.band_hz[1]:g} Hz, "
+        f"max phase error {rep.max_phase_error_deg:.3g} deg, gain range {rep.gain_range_db:.2f} dB")
+    variable = None
+    if st.variable:
+        variable = design.variable_phaser(amps, np.clip(lag, -89.0, 89.0), st.band_hz, order=4)
+        log(f"[{name}] variable phaser: phi from {lag.min():.2f} to {lag.max():.2f} deg over A = "
+            f"{amps[0]:g}..{amps[-1]:g}")
+    fixed_s = fixed.stream(fs)
+    var_s = variable.stream(fs) if variable is not None else None
+
+    def controller(phaser: Any, k: float) -> Any:
+        lf = cl.pi_filter(fs, st.integral_hz, st.rolloff_hz) if k > 0 else None
+        return cl.Controller(phaser=phaser, gain=k, bias=bias, y_bias=y_bias, model_gain=model_gain,
+                             u_limits=(lo, hi), loop_filter=lf, placement="outside")
+
+    # 3. loop gain: largest non-oscillating gain of the ladder at the top of the band, halved
+    f_chk = min(st.band_hz[1], max(c[0] for c in st.conditions) * 10.0, fs / 20.0)
+    a_chk = max(c[1] for c in st.conditions)
+    ref_open = _run([cl.Case(plant, open_ctl, a_chk, f_chk, periods=_periods(f_chk, st.settle_s))], 1, False, "")[0]
+    ladder_cases = [cl.Case(plant, controller(fixed_s, kg / model_gain), a_chk, f_chk,
+                            periods=_periods(f_chk, st.settle_s)) for kg in _GAIN_LADDER]
+    ladder: list[tuple[float, float, float]] = []
+    k_ok = 0.0
+    for kg, c in zip(_GAIN_LADDER, ladder_cases):
+        try:
+            tr = _run([c], 1, False, "")[0]
+        except ValueError:  # diverged
+            ladder.append((kg / model_gain, float("inf"), float("inf")))
+            break
+        ladder.append((kg / model_gain, tr.measures.M_l, tr.measures.M_a_mean))
+        if tr.measures.M_l > _CHATTER * ref_open.measures.M_l:
+            break
+        k_ok = kg / model_gain
+    k = 0.5 * k_ok if k_ok > 0 else 0.5 * _GAIN_LADDER[0] / model_gain
+    log(f"[{name}] loop gain K = {k:.3g} (K * plant gain = {k * model_gain:.3g}; largest steady gain at "
+        f"{f_chk:g} Hz, A = {a_chk:g}: {k_ok:.3g}, halved)")
+
+    # 4. evaluation at the paper's conditions (plus the closed-loop Bode at the design amplitude)
+    ctls = {"open_loop": open_ctl, "fixed_phaser": controller(fixed_s, k)}
+    if var_s is not None:
+        ctls["variable_phaser"] = controller(var_s, k)
+    keys: list[tuple[int, str]] = []
+    cases = []
+    for i, (f, a, _) in enumerate(st.conditions):
+        for cond, ctl in ctls.items():
+            keys.append((i, cond))
+            cases.append(cl.Case(plant, ctl, a, f, periods=_periods(f, st.settle_s)))
+    bode_cases = [cl.Case(plant, ctls["fixed_phaser"], float(amps[j]), float(f), periods=_periods(f, st.settle_s))
+                  for f in freqs]
+    log(f"[{name}] evaluate: {len(st.conditions)} conditions x {len(ctls)} controllers")
+    got = _run(cases + bode_cases, workers, progress, f"{name}: evaluate")
+    res = PlantResult(st, fs, bias, gain_fh, phase_deg, lag, fixed_phi, fixed, variable, model_gain, y_bias, k,
+                      ladder)
+    for key, tr in zip(keys, got[: len(cases)]):
+        i, cond = key
+        f, a, _ = st.conditions[i]
+        res.traces[key] = tr
+        res.rows.append({"plant": name, "freq_hz": float(f), "amplitude": float(a), "condition": cond,
+                         "M_l": float(tr.measures.M_l), "M_a": float(tr.measures.M_a_mean)})
+    res.bode_before = resp[j]
+    res.bode_after = np.array([_first_harmonic(tr, fs, f) for tr, f in zip(got[len(cases):], freqs)])
+    res.seconds = time.perf_counter() - t0
+    return res
+
+
+def _paper(name: str, key: Any, cond: str) -> tuple[Optional[float], Optional[float]]:
+    table: dict = PAPER_SMA if name == "sma" else PAPER_PIEZO
+    return table.get(key, {}).get(cond, (None, None))
+
+
+def format_table(res: PlantResult) -> str:
+    """The measures in the layout of the paper's Table I (SMA) or II (piezo)."""
+    st = res.setup
+    title = ("Table I - SMA actuator (plants.sma())" if st.name == "sma"
+             else "Table II - piezoceramic actuator (plants.piezo())")
+    head = (f"{'Freq':>6} {'Amp':>6} {'Condition':<16} {'M_l':>9} {'M_a':>8} {'M_a down':>8}"
+            f" | {'paper M_l':>9} {'paper M_a':>9} {'down':>6}")
+    lines = [title, head, "-" * len(head)]
+    by_cond = {(r["freq_hz"], r["amplitude"], r["condition"]): r for r in res.rows}
+    for f, a, key in st.conditions:
+        base = by_cond[(f, a, "open_loop")]["M_a"]
+        p_base = _paper(st.name, key, "open_loop")[1]
+        for j, cond in enumerate(CONDITIONS):
+            row = by_cond.get((f, a, cond))
+            if row is None:
+                continue
+            pl, pa = _paper(st.name, key, cond)
+            amp = f"{key[1]:g}pp" if isinstance(key, tuple) else f"{a:g}"
+            down = "" if cond == "open_loop" else f"{base / row['M_a']:.1f}x" if row["M_a"] > 0 else "inf"
+            pdown = "" if cond == "open_loop" or pa is None or p_base is None else f"{p_base / pa:.1f}x"
+            lines.append(
+                f"{(f'{f:g}' if j == 0 else ''):>6} {(amp if j == 0 else ''):>6} {_LABEL[cond]:<16} "
+                f"{row['M_l']:9.4f} {row['M_a']:8.4f} {down:>8} | "
+                f"{'' if pl is None else f'{pl:9.4f}':>9} {'' if pa is None else f'{pa:9.4f}':>9} {pdown:>6}"
+            )
+    lines.append(
+        f"M_a is the mean distance (eq. 21 / (n + 1), n = 100), the scale of the paper's values; "
+        f"loops are r (input units) against y. Loop gain K = {res.gain:.3g}; fixed phaser phi = "
+        f"{res.fixed_phi_deg:.2f} deg over {st.band_hz[0]:g}-{st.band_hz[1]:g} Hz."
+    )
+    lines.append(f"Amplitudes: {st.amplitude_note}.")
+    return "\n".join(lines)
+
+
+def write_report(out: Path, results: list[PlantResult], tables: list[str], seconds: float) -> Path:
+    """PNG figures and index.html for the demo's results."""
+    from . import report
+
+    out.mkdir(parents=True, exist_ok=True)
+    sections = []
+    for res, table in zip(results, tables):
+        st, name = res.setup, res.setup.name
+        imgs = []
+        panels = []
+        for i, (f, a, key) in enumerate(st.conditions):
+            curves = {}
+            for cond in CONDITIONS:
+                tr = res.traces.get((i, cond))
+                if tr is not None:
+                    curves[_LABEL[cond]] = tr.loop_ry()
+            amp = f"{key[1]:g} V pp" if isinstance(key, tuple) else f"A = {a:g}"
+            panels.append((f"{name}: {f:g} Hz, {amp}", curves))
+        fig = report.loops_figure(panels, xlabel="r (open loop: u)", ylabel="y")
+        imgs.append(report.save_png(fig, out / f"{name}_loops.png").name)
+        freqs = np.array(st.ident_freqs_hz)
+        fig = report.bode_figure(freqs, {"open loop (u to y)": res.bode_before,
+                                         "fixed phaser, closed loop (r to y)": res.bode_after},
+                                 title=f"{name}: first-harmonic response at A = {st.design_amplitude:g}",
+                                 band_hz=st.band_hz)
+        imgs.append(report.save_png(fig, out / f"{name}_bode.png").name)
+        amps = np.array(st.ident_amplitudes)
+        lagmap = {f"{f:g} Hz": -res.ident_phase_deg[:, k] for k, f in enumerate(freqs)}
+        var = (amps, np.asarray(res.variable.phi_deg)) if res.variable is not None else None
+        fig = report.phi_figure(amps, lagmap, fixed_deg=res.fixed_phi_deg, variable=var,
+                                title=f"{name}: hysteresis lag phi(A)")
+        imgs.append(report.save_png(fig, out / f"{name}_phi.png").name)
+        fband = np.geomspace(st.band_hz[0] / 10, st.band_hz[1] * 10, 300)
+        curves = {f"fixed, {res.fixed_phi_deg:.2f} deg": res.fixed.freqresp(fband)}
+        if res.variable is not None:
+            for a, d in zip(res.variable.amplitudes, res.variable.designs):
+                curves[f"variable at A = {a:g}"] = d.freqresp(fband)
+        fig = report.phaser_figure(fband, curves, band_hz=st.band_hz, phi_deg=res.fixed_phi_deg,
+                                   title=f"{name}: designed phaser over its band (shaded)")
+        imgs.append(report.save_png(fig, out / f"{name}_phaser.png").name)
+        ladder = [(f"{k:.3g}", ml, ma) for k, ml, ma in res.ladder]
+        sections.append(report.Section(
+            title=f"{name}: {'Table I' if name == 'sma' else 'Table II'}",
+            paragraphs=[st.amplitude_note + ".",
+                        f"Loop gain chosen K = {res.gain:.3g}; the ladder checked at the top of the band is below."],
+            pre=[table],
+            tables=[(["K", "M_l", "M_a (mean)"], ladder)],
+            images=imgs,
+        ))
+    sections.append(report.Section("Run", [f"Total time {seconds:.1f} s. Command: phaserkit demo --out DIR"]))
+    return report.write_html(out / "index.html", "phaserkit demo: hysteresis reduction by phase control", sections)
+
+
+def add_parser(sub: Any) -> argparse.ArgumentParser:
+    p = sub.add_parser(
+        "demo",
+        help="the whole design procedure on the built-in SMA and piezo plants",
+        description=(
+            "Identify phi(A) on the preset plants, design fixed (and variable) phasers, choose the "
+            "loop gain, and evaluate the paper's loop measures at the conditions of its Tables I and II."
+        ),
+        epilog=(
+            "examples:\n"
+            "  phaserkit demo\n"
+            "  phaserkit demo --plant sma --json tables.json\n"
+            "  phaserkit demo --out report/        # HTML report with PNG figures\n"
+        ),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--plant", choices=("sma", "piezo", "both"), default="both", help="which preset (default both)")
+    p.add_argument("--json", metavar="FILE", help="write the tables as JSON to FILE")
+    p.add_argument("--out", metavar="DIR", help="write an HTML report with PNG figures to DIR")
+    p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    from .cli import UserError
+
+    if args.workers < 1:
+        raise UserError(f"--workers: must be >= 1, got {args.workers}")
+    names = ("sma", "piezo") if args.plant == "both" else (args.plant,)
+    t0 = time.perf_counter()
+
+    def log(msg: str) -> None:
+        print(f"{time.perf_counter() - t0:6.1f}s {msg}", file=sys.stderr, flush=True)
+
+    results = [run_plant(n, workers=args.workers, progress=not args.no_progress, log=log) for n in names]
+    tables = [format_table(r) for r in results]
+    seconds = time.perf_counter() - t0
+    for t in tables:
+        print(t)
+        print()
+    print(f"demo finished in {seconds:.1f} s ({args.workers} worker processes)")
+    if args.json:
+        rows = [row for r in results for row in r.rows]
+        Path(args.json).write_text(json.dumps({"tables": rows}, indent=2) + "\n", encoding="utf-8")
+        log(f"wrote {args.json}")
+    if args.out:
+        page = write_report(Path(args.out), results, tables, seconds)
+        log(f"wrote {page}")
+    return 0
