@@ -5,9 +5,10 @@ For each preset (``plants.sma()``, ``plants.piezo()``), with no data from the us
 1. identify: stepped sine sweeps at several amplitudes about the middle of the input range; the
    first harmonic of each steady period gives gain and phase; the quasi-static lag phi(A) is the
    phase at the lowest frequency of the band (paper, design steps 1 and 2);
-2. design: a fixed lead phaser of order 4 over the band, with phi read from phi(A) at the
-   plant's nominal amplitude (step 3), and for the piezo plant a variable phaser scheduled on
-   the whole phi(A) curve;
+2. design: a fixed lead phaser of order 4 over the band whose phi is the middle of the lags
+   phi(A) at the test amplitudes (the fixed lead with the smallest worst-case phase error over
+   them; for the SMA, one amplitude, simply its lag), and for the piezo plant a variable phaser
+   scheduled on the whole phi(A) curve (step 3);
 3. choose the loop gain (step 4): the largest gain of a ladder for which the fixed-phaser loop
    shows no oscillation at the top of the band (M_l stays within 20 % of the open loop's), then
    halved (a 6 dB gain margin found by simulation, since the plant is nonlinear);
@@ -81,7 +82,7 @@ def _setup(name: str, plant: Any) -> Setup:
                      if a <= 0.98 * half)
         return Setup(
             name, band, conds, amps, (0.01, 0.0316, 0.1), nominal, False,
-            integral_hz=0.3, rolloff_hz=0.5, settle_s=6.0 / (2 * np.pi * band[0]),
+            integral_hz=0.3, rolloff_hz=0.5, settle_s=10.0 / (2 * np.pi * band[0]),
             amplitude_note=(f"the paper gives no SMA amplitude; the preset's nominal amplitude {nominal:g} "
                             f"(of {half:g}) is used at every frequency"),
         )
@@ -92,7 +93,7 @@ def _setup(name: str, plant: Any) -> Setup:
     amps = tuple(sorted({0.25, 0.5, 1.0, 1.5, 2.25, top, min(nominal, 0.98 * half)}))
     return Setup(
         name, band, conds, amps, (0.05, 0.5, 5.0), nominal, True,
-        integral_hz=None, rolloff_hz=2.0, settle_s=6.0 / (2 * np.pi * band[0]),
+        integral_hz=None, rolloff_hz=2.0, settle_s=10.0 / (2 * np.pi * band[0]),
         amplitude_note=("Table II's amplitudes are peak-to-peak volts; the preset's input is in volts, "
                         "so the demo uses half of each (6.5 -> 3.25, 4.5 -> 2.25, 3 -> 1.5, 1 -> 0.5 V)"),
     )
@@ -130,12 +131,7 @@ class PlantResult:
 def _run(cases: list, workers: int, progress: bool, desc: str) -> list:
     from . import closedloop as cl
 
-    try:
-        return cl.run_cases(cases, workers=workers, progress=progress, desc=desc)
-    except (TypeError, AttributeError, ImportError) as exc:  # something did not pickle: run here
-        if workers == 1 or "pickl" not in str(exc).lower():
-            raise
-        return cl.run_cases(cases, workers=1, progress=progress, desc=desc)
+    return cl.run_cases(cases, workers=workers, progress=progress, desc=desc)
 
 
 def _first_harmonic(tr: Any, fs: float, f: float) -> complex:
@@ -179,7 +175,10 @@ def run_plant(name: str, *, workers: int = 2, progress: bool = True,
         log(f"[{name}]   A = {a:<6g} phase " + "  ".join(f"{f:g} Hz: {p:7.2f} deg" for f, p in zip(freqs, row)))
 
     # 2. design
-    fixed_phi = float(np.interp(st.design_amplitude, amps, lag))
+    # the fixed phaser serves every test amplitude: the lead with the smallest worst-case error
+    # over them is the middle of their lags (one amplitude for the SMA: its lag)
+    lag_at = np.interp([c[1] for c in st.conditions], amps, lag)
+    fixed_phi = float(0.5 * (lag_at.min() + lag_at.max()))
     fixed = design.lead_phaser(float(np.clip(fixed_phi, -89.0, 89.0)), st.band_hz, order=4)
     rep = fixed.report()
     log(f"[{name}] fixed phaser: phi = {fixed_phi:.2f} deg over {st.band_hz[0]:g}-{st.band_hz[1]:g} Hz, "

@@ -604,6 +604,16 @@ def _parallel(fn: Any, jobs: list, workers: Optional[int], progress: bool, desc:
 
         bar = tqdm(total=len(jobs), desc=desc, leave=False)
     out: list = [None] * len(jobs)
+    if nw > 1 and len(jobs) > 1:
+        import pickle
+        import warnings
+
+        try:  # workers need picklable jobs; otherwise run here rather than fail half-way
+            pickle.dumps(jobs[0])
+        except Exception as exc:
+            warnings.warn(f"cannot send the simulation to worker processes ({exc}); running in this process",
+                          RuntimeWarning, stacklevel=3)
+            nw = 1
     try:
         if nw == 1 or len(jobs) <= 1:
             for i, job in enumerate(jobs):
