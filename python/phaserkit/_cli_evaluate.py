@@ -1,0 +1,183 @@
+"""``phaserkit evaluate``: the loop measures of recordings, or of a design on a preset plant.
+
+* ``phaserkit evaluate DATA...``: cut each recording into loops and report M_l and M_a per loop,
+  and P_C (eq. 22), the worst over all loops (for example a recorded closed-loop run).
+* ``phaserkit evaluate --plant sma --design phaser.json --amplitude ... --freq ...``: simulate
+  the preset plant open loop and with the phaser (tandem, or feedback with ``--gain``) on the
+  grid of amplitudes and frequencies, and report the measures and P_C of each.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import _cli_common as common
+
+
+def add_parser(sub: Any) -> argparse.ArgumentParser:
+    p = sub.add_parser(
+        "evaluate",
+        help="loop measures M_l, M_a and P_C of recordings or of a design on a preset plant",
+        description="Measure hysteresis loops (Section VII): per loop M_l and M_a, and P_C, the worst over "
+                    "loops (or over an amplitude x frequency grid when simulating a design on a preset plant).",
+        epilog=(
+            "examples:\n"
+            "  phaserkit evaluate closed_loop_run.csv --json measures.json\n"
+            "  phaserkit evaluate rec.npz --columns t_s,u_V,y_um --lowpass-hz 50\n"
+            "  phaserkit evaluate --plant sma --design sma_phaser.json --amplitude 0.8 --freq 0.01 0.05 0.1\n"
+            "  phaserkit evaluate --plant piezo --design var.json --gain 0.9 --amplitude 0.5 1.5 3.25 --freq 0.5\n"
+        ),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("data", nargs="*", metavar="DATA", help="recordings (CSV, NPZ or MAT)")
+    common.add_data_options(p)
+    p.add_argument("--n", type=int, default=100, help="segments per path for M_a (default 100)")
+    p.add_argument("--lowpass-hz", type=float, default=None,
+                   help="filter u and y with the same 2nd-order low-pass before M_l (the paper's remedy for noise)")
+    sim = p.add_argument_group("simulation of a design on a preset plant")
+    sim.add_argument("--plant", choices=("sma", "piezo"), help="preset plant to simulate")
+    sim.add_argument("--design", metavar="FILE", help="design file from 'phaserkit design --json'")
+    sim.add_argument("--amplitude", type=float, nargs="+", help="amplitudes (half peak-to-peak, input units)")
+    sim.add_argument("--freq", type=float, nargs="+", help="frequencies in Hz")
+    sim.add_argument("--gain", type=float, default=0.0, help="loop gain (0: tandem, the default)")
+    sim.add_argument("--integral-hz", type=float, default=None, help="loop filter: integral corner in Hz")
+    sim.add_argument("--rolloff-hz", type=float, default=None, help="loop filter: first-order roll-off in Hz")
+    sim.add_argument("--placement", choices=("outside", "inside"), default="outside",
+                     help="loop correction after the phaser (outside, default) or before it")
+    sim.add_argument("--periods", type=int, default=4, help="periods simulated per point (default 4)")
+    p.add_argument("--json", metavar="FILE", help="write the results as JSON")
+    p.add_argument("--out", metavar="DIR", help="write an HTML report with PNG figures")
+    return p
+
+
+def _data(args: argparse.Namespace) -> dict:
+    from . import measures
+
+    results = []
+    all_ma = []
+    for path in args.data:
+        rec = common.load(path, args)
+        lps = measures.loops(rec.u, rec.y, min_excursion=args.min_excursion)
+        if not lps:
+            from .cli import UserError
+
+            raise UserError(f"{rec.source}: no complete loop found (see --min-excursion)")
+        filt = None
+        if args.lowpass_hz is not None:
+            from scipy.signal import butter
+
+            if not 0 < args.lowpass_hz < rec.fs / 2:
+                raise ValueError(f"--lowpass-hz: must lie in (0, {rec.fs / 2}) Hz, got {args.lowpass_hz}")
+            filt = butter(2, args.lowpass_hz, fs=rec.fs, output="sos")
+        rows = []
+        for lp in lps:
+            ml = measures.loop_length(lp.u, lp.y, filter=filt) if filt is not None else lp.length()
+            ma = measures.loop_distance(lp.u, lp.y, args.n)
+            rows.append({"start_s": lp.start / rec.fs, "stop_s": lp.stop / rec.fs, "amplitude": lp.amplitude,
+                         "freq_hz": rec.fs / (lp.stop - lp.start), "M_l": ml, "M_a": ma,
+                         "M_a_mean": ma / (args.n + 1)})
+            all_ma.append(ma / (args.n + 1))
+        results.append({"source": rec.source, "loops": rows,
+                        "P_C": measures.performance([r["M_a_mean"] for r in rows])})
+        print(f"{rec.source}: {len(rows)} loops")
+        print(f"  {'start s':>9} {'ampl':>10} {'freq Hz':>9} {'M_l':>10} {'M_a mean':>10}")
+        for r in rows:
+            print(f"  {r['start_s']:9.3f} {r['amplitude']:10.4g} {r['freq_hz']:9.4g} {r['M_l']:10.4g} "
+                  f"{r['M_a_mean']:10.4g}")
+        print(f"  P_C (worst M_a mean) = {results[-1]['P_C']:.4g}")
+    return {"records": results, "P_C": measures.performance(all_ma)}
+
+
+def _simulate(args: argparse.Namespace) -> tuple[dict, list]:
+    from . import closedloop as cl
+    from . import design, plants
+    from .cli import UserError
+
+    if args.design is None or args.amplitude is None or args.freq is None:
+        raise UserError("--plant needs --design FILE, --amplitude A... and --freq F...")
+    plant = getattr(plants, args.plant)()
+    d = design.load(args.design)
+    lo, hi = plant.input_range
+    bias = 0.5 * (lo + hi)
+    for a in args.amplitude:
+        if not 0 < a <= 0.5 * (hi - lo):
+            raise ValueError(f"--amplitude: {a} is outside (0, {0.5 * (hi - lo)}] for the {args.plant} plant")
+    ph = d.stream(plant.fs)
+    ctl_open = cl.Controller(bias=bias)
+    if args.gain > 0:
+        # the target line through the tips of the open loop at the largest amplitude
+        a_max, f_min = max(args.amplitude), min(args.freq)
+        tr = cl.run_cases([cl.Case(plant, ctl_open, a_max, f_min, periods=2)], workers=1, progress=False)[0]
+        r, y = tr.loop_ry()
+        g = float(np.ptp(y) / np.ptp(r))
+        lf = None
+        if args.integral_hz is not None or args.rolloff_hz is not None:
+            lf = cl.pi_filter(plant.fs, args.integral_hz, args.rolloff_hz)
+        ctl = cl.Controller(phaser=ph, gain=args.gain, bias=bias, y_bias=float(0.5 * (y.max() + y.min())),
+                            model_gain=g, u_limits=(lo, hi), loop_filter=lf, placement=args.placement)
+    else:
+        ctl = cl.Controller(phaser=ph, bias=bias, u_limits=(lo, hi))
+    out: dict = {"plant": args.plant, "design": args.design, "gain": args.gain}
+    traces = []
+    for label, c in (("open_loop", ctl_open), ("compensated", ctl)):
+        cases = [cl.Case(plant, c, float(a), float(f), periods=max(2, args.periods), n=args.n)
+                 for a in args.amplitude for f in args.freq]
+        got = cl.run_cases(cases, workers=1, progress=False)
+        rows = [{"amplitude": cs.amplitude, "freq_hz": cs.freq_hz, "M_l": tr.measures.M_l,
+                 "M_a": tr.measures.M_a, "M_a_mean": tr.measures.M_a_mean} for cs, tr in zip(cases, got)]
+        out[label] = {"points": rows, "P_C": float(max(r["M_a_mean"] for r in rows))}
+        traces.append((label, cases, got))
+    print(f"{args.plant} plant, design {args.design}, loop gain {args.gain:g}")
+    print(f"  {'ampl':>8} {'freq Hz':>8} {'open M_a':>10} {'comp M_a':>10} {'down':>7}")
+    for o, c in zip(out["open_loop"]["points"], out["compensated"]["points"]):
+        down = o["M_a_mean"] / c["M_a_mean"] if c["M_a_mean"] > 0 else float("inf")
+        print(f"  {o['amplitude']:8.4g} {o['freq_hz']:8.4g} {o['M_a_mean']:10.4g} {c['M_a_mean']:10.4g} {down:6.1f}x")
+    print(f"  P_C open {out['open_loop']['P_C']:.4g}, compensated {out['compensated']['P_C']:.4g}")
+    return out, traces
+
+
+def run(args: argparse.Namespace) -> int:
+    from .cli import UserError
+
+    if not args.data and args.plant is None:
+        raise UserError("give recordings (DATA...) or --plant with --design")
+    if args.n < 1:
+        raise UserError(f"--n: must be >= 1, got {args.n}")
+    payload: dict = {}
+    traces: list = []
+    if args.data:
+        payload["data"] = _data(args)
+    if args.plant is not None:
+        payload["simulation"], traces = _simulate(args)
+    common.write_json(args.json, payload)
+    if args.out and traces:
+        from . import report
+
+        out = Path(args.out)
+        panels = []
+        for k, cs in enumerate(traces[0][1]):
+            curves = {label: got[k].loop_ry() for label, _, got in traces}
+            panels.append((f"A = {cs.amplitude:g}, {cs.freq_hz:g} Hz", curves))
+        img = report.save_png(report.loops_figure(panels, xlabel="r", ylabel="y"), out / "loops.png")
+        page = report.write_html(out / "index.html", "phaserkit evaluate",
+                                 [report.Section("Loops", images=[img.name])])
+        print(f"wrote {page}", file=sys.stderr)
+    elif args.out:
+        from . import measures, report
+
+        out = Path(args.out)
+        panels = []
+        for path in args.data:
+            rec = common.load(path, args)
+            lps = measures.loops(rec.u, rec.y, min_excursion=args.min_excursion)[:4]
+            panels.append((Path(path).name, {f"loop {i}": (lp.u, lp.y) for i, lp in enumerate(lps)}))
+        img = report.save_png(report.loops_figure(panels, xlabel="u", ylabel="y"), out / "loops.png")
+        page = report.write_html(out / "index.html", "phaserkit evaluate",
+                                 [report.Section("Loops", images=[img.name])])
+        print(f"wrote {page}", file=sys.stderr)
+    return 0

@@ -1,0 +1,137 @@
+"""``phaserkit identify DATA...``: loops, first harmonic and phi(A) from recordings.
+
+Each file (CSV with a header row, NPZ or MAT, read by :func:`phaserkit.io.load`) is cut into
+loops at the input's reversals (:func:`phaserkit.measures.loops`); consecutive loops of the same
+amplitude and period form a segment, and each segment gives one point of phi(A): the first
+harmonic of y against u at the segment's frequency (:func:`phaserkit.identify.first_harmonic`),
+with the loop measures beside it. The JSON output feeds ``phaserkit design --from``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import _cli_common as common
+
+FORMAT = "phaserkit-identify"
+VERSION = 1
+
+
+def add_parser(sub: Any) -> argparse.ArgumentParser:
+    p = sub.add_parser(
+        "identify",
+        help="hysteresis phase lag phi(A) and loop measures from recordings",
+        description="Cut recordings into loops, estimate the first-harmonic phase lag per amplitude "
+                    "(phi(A)) and the loop measures M_l and M_a; write JSON for 'phaserkit design --from'.",
+        epilog=(
+            "examples:\n"
+            "  phaserkit identify run1.csv run2.csv --json phi.json\n"
+            "  phaserkit identify rec.npz --columns t_s,u_V,y_um --json phi.json --out report/\n"
+            "  phaserkit identify rec.csv --columns u,y --fs 1000\n"
+            "then: phaserkit design --from phi.json --band 0.05 5 --variable --json phaser.json\n"
+        ),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("data", nargs="+", metavar="DATA", help="recordings (CSV, NPZ or MAT)")
+    common.add_data_options(p)
+    p.add_argument("--json", metavar="FILE", help="write the results as JSON")
+    p.add_argument("--out", metavar="DIR", help="write an HTML report with PNG figures")
+    return p
+
+
+def identify_record(rec: Any, min_excursion: Any = None) -> tuple[list[dict], list[Any]]:
+    """Segments of one record: frequency, amplitude, gain, phase and measures per segment."""
+    from . import identify, measures
+    from .cli import UserError
+
+    lps = measures.loops(rec.u, rec.y, min_excursion=min_excursion)
+    if not lps:
+        raise UserError(
+            f"{rec.source}: no complete loop found (the input needs at least two reversals of the "
+            "same kind larger than --min-excursion)"
+        )
+    out = []
+    for grp in common.group_loops(lps, rec.fs):
+        a, b = grp[0].start, grp[-1].stop
+        per = float(np.mean([(lp.stop - lp.start) for lp in grp])) / rec.fs
+        f0 = 1.0 / per
+        # whole loops only: the estimate then needs no trend to absorb partial cycles
+        fh = identify.first_harmonic(rec.u[a:b], rec.y[a:b], rec.fs, f0)
+        out.append({
+            "source": rec.source,
+            "start_s": a / rec.fs,
+            "stop_s": b / rec.fs,
+            "loops": len(grp),
+            "freq_hz": f0,
+            "amplitude": float(np.median([lp.amplitude for lp in grp])),
+            "gain": float(fh.gain),
+            "phase_deg": float(fh.phase_deg),
+            "lag_deg": -float(fh.phase_deg),
+            "M_l": float(np.median([lp.length() for lp in grp])),
+            "M_a": float(np.median([lp.distance(mean=True) for lp in grp])),
+        })
+    return out, lps
+
+
+def phi_curve(segments: list[dict], tol: float = 0.02) -> dict:
+    """phi(A): segments sorted by amplitude; those within `tol` (relative) of each other are
+    averaged, weighted by their number of loops (a start-up loop counts once, a steady run many
+    times)."""
+    groups: list[list[dict]] = []
+    for s in sorted(segments, key=lambda s: s["amplitude"]):
+        if groups and abs(s["amplitude"] - groups[-1][0]["amplitude"]) <= tol * groups[-1][0]["amplitude"]:
+            groups[-1].append(s)
+        else:
+            groups.append([s])
+
+    def mean(g: list[dict], k: str) -> float:
+        return float(np.average([m[k] for m in g], weights=[m["loops"] for m in g]))
+
+    return {"amplitudes": [mean(g, "amplitude") for g in groups], "lag_deg": [mean(g, "lag_deg") for g in groups],
+            "freq_hz": [mean(g, "freq_hz") for g in groups]}
+
+
+def run(args: argparse.Namespace) -> int:
+    segments: list[dict] = []
+    loops_by_file = []
+    for path in args.data:
+        rec = common.load(path, args)
+        segs, lps = identify_record(rec, args.min_excursion)
+        segments.extend(segs)
+        loops_by_file.append((rec.source, lps))
+    phi = phi_curve(segments)
+    print(f"{'source':<40} {'freq Hz':>9} {'ampl':>10} {'loops':>5} {'lag deg':>8} {'gain':>9} {'M_l':>9} {'M_a':>9}")
+    for s in segments:
+        src = s["source"] if len(s["source"]) <= 40 else "..." + s["source"][-37:]
+        print(f"{src:<40} {s['freq_hz']:9.4g} {s['amplitude']:10.4g} {s['loops']:5d} {s['lag_deg']:8.3f} "
+              f"{s['gain']:9.4g} {s['M_l']:9.4g} {s['M_a']:9.4g}")
+    common.write_json(args.json, {"format": FORMAT, "version": VERSION, "segments": segments, "phi": phi})
+    if args.out:
+        _report(Path(args.out), segments, phi, loops_by_file)
+    return 0
+
+
+def _report(out: Path, segments: list[dict], phi: dict, loops_by_file: list) -> None:
+    from . import report
+
+    out.mkdir(parents=True, exist_ok=True)
+    panels = []
+    for source, lps in loops_by_file:
+        pick = lps[:: max(1, len(lps) // 4)][:4]
+        curves = {f"loop {i} (A = {lp.amplitude:.3g})": (lp.u, lp.y) for i, lp in enumerate(pick)}
+        panels.append((Path(source.split(" ")[0]).name, curves))
+    imgs = [report.save_png(report.loops_figure(panels, xlabel="u", ylabel="y"), out / "loops.png").name]
+    amps = np.array(phi["amplitudes"])
+    imgs.append(report.save_png(report.phi_figure(amps, {"first harmonic": np.array(phi["lag_deg"])},
+                                                  title="phase lag against amplitude"), out / "phi.png").name)
+    rows = [[s["source"], s["freq_hz"], s["amplitude"], s["loops"], s["lag_deg"], s["gain"], s["M_l"], s["M_a"]]
+            for s in segments]
+    sec = report.Section("Segments", tables=[(["source", "freq (Hz)", "amplitude", "loops", "lag (deg)", "gain",
+                                               "M_l", "M_a"], rows)], images=imgs)
+    page = report.write_html(out / "index.html", "phaserkit identify", [sec])
+    print(f"wrote {page}", file=sys.stderr)
