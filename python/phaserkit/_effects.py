@@ -1,0 +1,381 @@
+"""Model structure of `phaserkit.model`: the base Preisach model and the effects added to it.
+
+The fitted model is, from input u to output y::
+
+    v = delay_d( LP_tau(u) )                      rate_dependence (LP_tau), dead_time (d)
+    h = s * Gamma_W[v] + r * v + offset           base: density W >= 0 (NNLS), reversible r, sign s
+    y = M_{f,zeta}[h] + sum_k c_k (LP_tk(u) - u)   resonance (M, unit DC gain), creep bank
+        + sum_j a_j ((t - t_c) / T)^j             drift
+
+Every linear coefficient (W, r, offset, creep c_k, drift a_j) is refitted jointly by one penalised
+NNLS each time the structure changes; the nonlinear parameters of an effect (tau, d, f, zeta) are
+found by a one-dimensional search scored on the inner validation part (the tail of the fit part),
+so the final holdout is never seen by any fit.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any, Callable, Optional
+
+import numpy as np
+
+from ._model_basis import LinearSolution, gram_blocks, relay_matrix, smoothness_operator, solve
+
+EFFECT_NAMES = ("creep", "drift", "rate_dependence", "dead_time", "resonance", "saturation")
+
+
+@dataclass(frozen=True)
+class Spec:
+    """Structure of a model: which effects and their nonlinear parameters."""
+
+    rate_tau_s: Optional[float] = None
+    delay: int = 0
+    creep_taus_s: tuple[float, ...] = ()
+    drift_degree: int = 0
+    resonance: Optional[tuple[float, float]] = None  # (f_hz, zeta)
+    saturation: Optional[tuple[float, float]] = None  # output limits (lo, hi) of a smooth clip
+
+    def effects(self) -> tuple[str, ...]:
+        out = []
+        if self.creep_taus_s:
+            out.append("creep")
+        if self.drift_degree:
+            out.append("drift")
+        if self.rate_tau_s is not None:
+            out.append("rate_dependence")
+        if self.delay:
+            out.append("dead_time")
+        if self.resonance is not None:
+            out.append("resonance")
+        if self.saturation is not None:
+            out.append("saturation")
+        return tuple(out)
+
+
+def lowpass1(x: np.ndarray, tau_s: float, fs: float) -> np.ndarray:
+    """First-order lag (exact for a held input), starting at rest on x[0]; works along axis 0."""
+    from scipy.signal import lfilter
+
+    a = math.exp(-1.0 / (tau_s * fs))
+    zi = a * np.asarray(x[0], dtype=float)[None, ...]
+    y, _ = lfilter([1.0 - a], [1.0, -a], x, axis=0, zi=zi)
+    return np.asarray(y)
+
+
+def resonance_sos(f_hz: float, zeta: float, fs: float) -> np.ndarray:
+    """Unit-DC-gain lightly damped mode w^2 / (s^2 + 2 zeta w s + w^2), bilinear, prewarped at f."""
+    from scipy.signal import bilinear_zpk, zpk2sos
+
+    f_hz = min(f_hz, 0.45 * fs)
+    w = 2 * math.pi * f_hz
+    p = w * (-zeta + 1j * math.sqrt(max(1 - zeta * zeta, 0.0)))
+    # prewarp so the discrete mode rings at f exactly
+    wp = 2 * fs * math.tan(w / (2 * fs))
+    scale = wp / w
+    z, pd, k = bilinear_zpk([], [p * scale, np.conj(p) * scale], (wp) ** 2, fs)
+    sos = zpk2sos(z, pd, k)
+    dc = np.prod([np.sum(s[:3]) / np.sum(s[3:]) for s in sos])
+    sos[0, :3] /= dc
+    return np.asarray(sos)
+
+
+def apply_sos(sos: np.ndarray, x: np.ndarray) -> np.ndarray:
+    from scipy.signal import sosfilt, sosfilt_zi
+
+    zi = sosfilt_zi(sos)
+    x0 = np.asarray(x[0], dtype=float)
+    zi = zi.reshape(zi.shape + (1,) * x0.ndim) * x0[None, None, ...]
+    y, _ = sosfilt(sos, x, axis=0, zi=zi)
+    return np.asarray(y)
+
+
+def shift_rows(x: np.ndarray, d: int) -> np.ndarray:
+    """x delayed by d samples, the first rows held at x[0] (the record started from rest)."""
+    if d <= 0:
+        return x
+    out = np.empty_like(x)
+    out[d:] = x[:-d]
+    out[:d] = x[0]
+    return out
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """One fitted model structure: prediction on the whole record and its inner score."""
+
+    spec: Spec
+    y_hat: np.ndarray
+    inner_rmse: float
+    solution: LinearSolution
+    sign: float
+    u_min: float
+    u_max: float
+    columns: tuple[str, ...]
+
+
+class Engine:
+    """Holds the record and caches relay bases; evaluates model structures."""
+
+    def __init__(self, u: np.ndarray, y: np.ndarray, fs: float, n_fit: int, n_grid: int) -> None:
+        self.u, self.y, self.fs, self.n_fit, self.n_grid = u, y, fs, n_fit, n_grid
+        self.T = u.shape[0]
+        self.t = np.arange(self.T) / fs
+        self.D = smoothness_operator(n_grid)
+        self._basis: dict[Optional[float], tuple[np.ndarray, np.ndarray, float, float]] = {}
+        self.sign: Optional[float] = None
+        self.lam: Optional[float] = None
+        self._gram: dict[tuple[Any, ...], tuple[np.ndarray, np.ndarray]] = {}
+
+    def pre_input(self, tau: Optional[float]) -> np.ndarray:
+        return self.u if tau is None else lowpass1(self.u, tau, self.fs)
+
+    def basis(self, tau: Optional[float]) -> tuple[np.ndarray, np.ndarray, float, float]:
+        key = None if tau is None else float(tau)
+        if key not in self._basis:
+            if len(self._basis) > 24:  # bounded cache: a search visits each tau once
+                self._basis.pop(next(k for k in self._basis if k is not None))
+            v = self.pre_input(tau)
+            lo, hi = float(v.min()), float(v.max())
+            pad = 1e-9 * max(hi - lo, 1e-300)
+            A = relay_matrix(v, self.n_grid, lo - pad, hi + pad)
+            self._basis[key] = (A, v, lo - pad, hi + pad)
+        return self._basis[key]
+
+    def design(self, spec: Spec) -> tuple[np.ndarray, np.ndarray, tuple[str, ...], float, float]:
+        A, v, lo, hi = self.basis(spec.rate_tau_s)
+        A = shift_rows(A, spec.delay)
+        v = shift_rows(v, spec.delay)
+        hyst_free = [v]
+        names = ["reversible"]
+        if spec.resonance is not None:
+            sos = resonance_sos(spec.resonance[0], spec.resonance[1], self.fs)
+            A = apply_sos(sos, A)
+            hyst_free = [apply_sos(sos, v)]
+        cols = [np.ones(self.T)] + hyst_free
+        names = ["offset"] + names
+        if spec.creep_taus_s:
+            u = self.u
+            for tau in spec.creep_taus_s:
+                cols.append(lowpass1(u, tau, self.fs) - u)
+                names.append(f"creep_{tau:.4g}s")
+        if spec.drift_degree:
+            tc = 0.5 * self.t[self.n_fit - 1]
+            x = (self.t - tc) / max(self.t[self.n_fit - 1], 1e-300)
+            for j in range(1, spec.drift_degree + 1):
+                cols.append(x**j)
+                names.append(f"drift_t^{j}")
+        F = np.stack(cols, axis=1)
+        return A, F, tuple(names), lo, hi
+
+    def evaluate(self, spec: Spec, *, lam: Any = None) -> Evaluation:
+        """Fit all linear coefficients of `spec`; `lam` None: the engine's penalty ("search": pick)."""
+        A, F, names, lo, hi = self.design(spec)
+        y = self.y
+        if spec.saturation is not None:
+            # fit through the inverse of the smooth clip: the model is linear before it
+            y = _unclip(y, *spec.saturation)
+        if self.sign is None:
+            # the sign of the hysteresis gain: that of the input-output covariance
+            c = np.cov(self.u[: self.n_fit], self.y[: self.n_fit])[0, 1]
+            self.sign = 1.0 if c >= 0 else -1.0
+        s = self.sign
+        # A'A depends only on the pre-/post-hysteresis structure: creep, drift and saturation
+        # fits reuse it (the sign does not change A'A)
+        key = (spec.rate_tau_s, spec.delay, spec.resonance)
+        if key not in self._gram:
+            if len(self._gram) > 64:
+                self._gram.pop(next(iter(self._gram)))
+            self._gram[key] = gram_blocks(A, self.n_fit)
+        lam_use = self.lam if lam is None else (None if lam == "search" else lam)
+        sol, score = solve(s * A, F, y, self.n_fit, self.D, lam=lam_use, AA=self._gram[key])
+        y_hat = s * (A @ sol.w) + F @ sol.c
+        if spec.saturation is not None:
+            y_hat = _clip(y_hat, *spec.saturation)
+            n_tr = int(round(self.n_fit * 0.75))
+            score = float(np.sqrt(np.mean((self.y[n_tr : self.n_fit] - y_hat[n_tr : self.n_fit]) ** 2)))
+        return Evaluation(spec, y_hat, score, sol, s, lo, hi, names)
+
+
+# --- saturation of the sensor / of the output: a smooth clip whose inverse exists inside (lo, hi)
+
+
+def _clip(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    c, h = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    return c + h * np.tanh((x - c) / h)
+
+
+def _unclip(y: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    c, h = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    z = np.clip((y - c) / h, -0.999, 0.999)
+    return c + h * np.arctanh(z)
+
+
+# --- one-dimensional searches over an effect's nonlinear parameter
+
+
+def _golden(f: Callable[[float], float], a: float, b: float, n: int) -> tuple[float, float]:
+    g = (math.sqrt(5) - 1) / 2
+    c, d = b - g * (b - a), a + g * (b - a)
+    fc, fd = f(c), f(d)
+    for _ in range(n):
+        if fc < fd:
+            b, d, fd = d, c, fc
+            c = b - g * (b - a)
+            fc = f(c)
+        else:
+            a, c, fc = c, d, fd
+            d = a + g * (b - a)
+            fd = f(d)
+    return (c, fc) if fc < fd else (d, fd)
+
+
+@dataclass
+class Search:
+    """Book-keeping of a search: every structure tried with its inner score."""
+
+    engine: Engine
+    tried: dict[Spec, Evaluation] = field(default_factory=dict)
+
+    def score(self, spec: Spec) -> float:
+        if spec not in self.tried:
+            self.tried[spec] = self.engine.evaluate(spec)
+        return self.tried[spec].inner_rmse
+
+    def best(self) -> Evaluation:
+        return min(self.tried.values(), key=lambda e: e.inner_rmse)
+
+
+def _int_search(S: "Search", make: Callable[[int], Spec], lo: int, hi: int) -> None:
+    """Minimise over the integers in [lo, hi] (unimodal near the optimum): coarse grid, then
+    every integer between the neighbours of the best point."""
+    grid = np.unique(np.round(np.geomspace(max(lo, 1), max(hi, 1), 14)).astype(int))
+    sc = [S.score(make(int(d))) for d in grid]
+    k = int(np.argmin(sc))
+    a, b = int(grid[max(k - 1, 0)]), int(grid[min(k + 1, len(grid) - 1)])
+    while b - a > 12:  # golden steps on integers until the bracket is small
+        m1, m2 = a + (b - a) // 3, b - (b - a) // 3
+        if S.score(make(m1)) < S.score(make(m2)):
+            b = m2
+        else:
+            a = m1
+    for d in range(a, b + 1):
+        S.score(make(d))
+
+
+def _creep_taus(fs: float, dur: float, k: int = 6) -> tuple[float, ...]:
+    tmin = max(5.0 / fs, dur / 2000.0)
+    return tuple(float(x) for x in np.geomspace(tmin, dur / 2.0, k))
+
+
+def screen_effect(engine: Engine, current: Spec, name: str, hint: dict[str, Any]) -> Evaluation:
+    """A cheap first look at effect `name`: a few structures placed by the tests' hints."""
+    S = Search(engine)
+    fs, dur = engine.fs, engine.n_fit / engine.fs
+    lag_s = float(hint.get("tau_hint_s", 0.0) or 0.0)
+    if name == "drift":
+        S.score(replace(current, drift_degree=1))
+    elif name == "creep":
+        S.score(replace(current, creep_taus_s=_creep_taus(fs, dur)))
+    elif name == "rate_dependence":
+        base = lag_s if lag_s > 0.5 / fs else 2.0 / fs
+        for m in (0.5, 1.0, 2.0):
+            S.score(replace(current, rate_tau_s=float(base * m)))
+    elif name == "dead_time":
+        ds = {max(1, int(round(lag_s * fs))), max(1, int(hint.get("lag_samples", 1) or 1))}
+        for d in sorted(ds)[:2]:
+            for m in (1.0, 2.0) if len(ds) == 1 else (1.0,):
+                S.score(replace(current, delay=current.delay + max(1, int(round(d * m)))))
+    elif name == "resonance":
+        freqs = [f for f in hint.get("peaks_hz", []) if 0 < f < 0.45 * fs][:2] or [0.1 * fs]
+        for f0 in freqs:
+            for z in (0.03, 0.1):
+                S.score(replace(current, resonance=(float(f0), z)))
+    elif name == "saturation":
+        y = engine.y[: engine.n_fit]
+        span = float(np.ptp(y))
+        S.score(replace(current, saturation=(float(y.min()) - 0.05 * span, float(y.max()) + 0.05 * span)))
+    else:
+        raise ValueError(f"effects: unknown effect {name!r}; allowed: {', '.join(EFFECT_NAMES)}")
+    return S.best()
+
+
+def fit_effect(engine: Engine, current: Spec, name: str, hint: dict[str, Any]) -> Evaluation:
+    """Best structure `current` + effect `name`: nonlinear parameters searched on the inner score
+    (penalty fixed at the engine's), then the penalty chosen again for the winner."""
+    S = Search(engine)
+    fs, dur = engine.fs, engine.n_fit / engine.fs
+    if name == "drift":
+        for deg in (1, 2):
+            S.score(replace(current, drift_degree=deg))
+    elif name == "creep":
+        for k in (4, 6, 8):
+            S.score(replace(current, creep_taus_s=_creep_taus(fs, dur, k)))
+    elif name == "rate_dependence":
+        lo, hi = math.log(0.5 / fs), math.log(max(dur / 20.0, 2.0 / fs))
+        grid = np.linspace(lo, hi, 8)
+        sc = [S.score(replace(current, rate_tau_s=float(math.exp(x)))) for x in grid]
+        k = int(np.argmin(sc))
+        a, b = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
+        _golden(lambda x: S.score(replace(current, rate_tau_s=float(math.exp(x)))), a, b, 5)
+    elif name == "dead_time":
+        dmax = max(2, engine.n_fit // 8, int(hint.get("max_lag", 0) or 0))
+        dmax = min(dmax, engine.n_fit // 4)
+        _int_search(S, lambda d: replace(current, delay=current.delay + d), 1, dmax)
+    elif name == "resonance":
+        freqs = [f for f in hint.get("peaks_hz", []) if 0 < f < 0.45 * fs][:3]
+        if not freqs:
+            freqs = list(np.geomspace(max(2.0 / dur, 0.001 * fs), 0.4 * fs, 6))
+        for f0 in freqs:
+            for z in (0.01, 0.05, 0.2):
+                S.score(replace(current, resonance=(float(f0), z)))
+        f0, z0 = S.best().spec.resonance or (freqs[0], 0.1)
+        width = max(3 * z0, 0.02)
+        f1, _ = _golden(lambda x: S.score(replace(current, resonance=(float(x), z0))), f0 * (1 - width), f0 * (1 + width), 5)
+        zl, _ = _golden(
+            lambda x: S.score(replace(current, resonance=(f1, float(math.exp(x))))), math.log(0.003), math.log(0.7), 6
+        )
+        z1 = float(math.exp(zl))
+        width = max(2 * z1, 0.005)
+        _golden(lambda x: S.score(replace(current, resonance=(float(x), z1))), f1 * (1 - width), f1 * (1 + width), 4)
+    elif name == "saturation":
+        y = engine.y[: engine.n_fit]
+        lo, hi = float(y.min()), float(y.max())
+        span = hi - lo
+        for m in (0.02, 0.05, 0.15, 0.4):
+            S.score(replace(current, saturation=(lo - m * span, hi + m * span)))
+    else:
+        raise ValueError(f"effects: unknown effect {name!r}; allowed: {', '.join(EFFECT_NAMES)}")
+    best = S.best()
+    again = engine.evaluate(best.spec, lam="search")
+    return again if again.inner_rmse < best.inner_rmse else best
+
+
+def effect_params(ev: Evaluation, name: str, fs: float) -> dict[str, Any]:
+    """The parameters of effect `name` in a fitted structure, in the project's units."""
+    spec, sol, names = ev.spec, ev.solution, ev.columns
+    coef = dict(zip(names, (float(c) for c in sol.c)))
+    if name == "creep":
+        return {
+            "time_constants_s": list(spec.creep_taus_s),
+            "coefficients": [coef[f"creep_{t:.4g}s"] for t in spec.creep_taus_s],
+        }
+    if name == "drift":
+        return {
+            "degree": spec.drift_degree,
+            "coefficients": [coef[f"drift_t^{j}"] for j in range(1, spec.drift_degree + 1)],
+            "note": "y += sum_j a_j ((t - t_c)/T_fit)^j, t_c = middle of the fit part",
+        }
+    if name == "rate_dependence":
+        tau = float(spec.rate_tau_s or 0.0)
+        return {"time_constant_s": tau, "corner_hz": 1.0 / (2 * math.pi * tau) if tau > 0 else math.inf}
+    if name == "dead_time":
+        return {"delay_samples": spec.delay, "delay_s": spec.delay / fs}
+    if name == "resonance":
+        f, z = spec.resonance or (math.nan, math.nan)
+        return {"f_hz": f, "zeta": z}
+    if name == "saturation":
+        lo, hi = spec.saturation or (math.nan, math.nan)
+        return {"lo": lo, "hi": hi}
+    raise ValueError(name)  # pragma: no cover

@@ -1,0 +1,205 @@
+"""Relay basis and the penalised non-negative least-squares solver behind `phaserkit.model`.
+
+The Preisach output is linear in the density, so a density on an n x n grid is fitted by NNLS on
+the matrix of cell outputs (one column per cell of the lower triangle). The cell outputs come from
+the native operator: `phaserkit.preisach.relay_basis` when it exists; until then a private
+fallback runs one native `Preisach.from_relays` per cell with a small lattice of sub-relays, which
+approximates the cell average (quantised to 1/m^2 of a cell, m sub-relays per side).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+
+def _native_relay_basis():  # type: ignore[no-untyped-def]
+    try:
+        from . import preisach as _p
+    except ImportError:  # pragma: no cover - the package always ships preisach.py
+        return None
+    return getattr(_p, "relay_basis", None)
+
+
+def _fallback_relay_basis(u: np.ndarray, n: int, u_min: float, u_max: float, m: int = 6) -> np.ndarray:
+    """Cell-averaged relay outputs from one native relay Preisach per cell (sub-relay lattice)."""
+    from . import _native
+
+    h = (u_max - u_min) / n
+    off = (np.arange(m) + 0.5) / m  # sub-relay positions inside a cell, in cell units
+    cols = []
+    for i in range(n):
+        for j in range(i + 1):
+            a, b = np.meshgrid(u_min + (i + off) * h, u_min + (j + off) * h, indexing="ij")
+            a, b = a.ravel(), b.ravel()
+            keep = a >= b  # diagonal cells are triangles
+            a, b = a[keep], b[keep]
+            w = np.full(a.shape[0], 1.0 / a.shape[0])
+            op = _native.Preisach.from_relays(np.ascontiguousarray(a), np.ascontiguousarray(b), w)
+            cols.append(np.asarray(op.process(u)))
+    return np.stack(cols, axis=1)
+
+
+def relay_matrix(u: np.ndarray, n: int, u_min: float, u_max: float) -> np.ndarray:
+    """T x n(n+1)/2 matrix of cell outputs in [-1, 1] (native when available)."""
+    native = _native_relay_basis()
+    u = np.ascontiguousarray(u, dtype=np.float64)
+    if native is not None:
+        return np.ascontiguousarray(native(u, n, u_min, u_max))
+    return _fallback_relay_basis(u, n, u_min, u_max)
+
+
+def uses_native_basis() -> bool:
+    """True when `phaserkit.preisach.relay_basis` (the native cell basis) is available."""
+    return _native_relay_basis() is not None
+
+
+def smoothness_operator(n: int) -> np.ndarray:
+    """First differences between neighbouring cells of the lower-triangular grid."""
+    idx = -np.ones((n, n), dtype=int)
+    ii, jj = np.tril_indices(n)
+    idx[ii, jj] = np.arange(ii.size)
+    rows = []
+    for i, j in zip(ii, jj):
+        for di, dj in ((1, 0), (0, 1)):
+            a, b = i + di, j + dj
+            if a < n and b <= a:
+                r = np.zeros(ii.size)
+                r[idx[i, j]] = 1.0
+                r[idx[a, b]] = -1.0
+                rows.append(r)
+    return np.array(rows) if rows else np.zeros((0, ii.size))
+
+
+@dataclass(frozen=True)
+class LinearSolution:
+    """Result of `solve`: non-negative weights `w`, free coefficients `c`, chosen penalty."""
+
+    w: np.ndarray
+    c: np.ndarray
+    lam: float
+
+
+class Gram:
+    """Normal equations of one row set: A'A, A'F, F'F, A'y, F'y, y'y."""
+
+    def __init__(self, A: np.ndarray, F: np.ndarray, y: np.ndarray, AA: Optional[np.ndarray] = None) -> None:
+        self.AA = A.T @ A if AA is None else AA
+        self.AF = A.T @ F
+        self.FF = F.T @ F
+        self.Ay = A.T @ y
+        self.Fy = F.T @ y
+        self.yy = float(y @ y)
+        self.n = y.shape[0]
+
+    def __add__(self, other: "Gram") -> "Gram":
+        g = object.__new__(Gram)
+        for k in ("AA", "AF", "FF", "Ay", "Fy", "yy", "n"):
+            setattr(g, k, getattr(self, k) + getattr(other, k))
+        return g
+
+
+def nnls_gram(H: np.ndarray, b: np.ndarray, maxiter: int = 0) -> np.ndarray:
+    """min x'Hx - 2b'x subject to x >= 0, H symmetric positive definite (active set on the Gram).
+
+    The Lawson-Hanson iteration written on the normal equations (Bro and de Jong's form), so a
+    T x p problem costs p x p work per step once the Gram matrix is formed.
+    """
+    p = b.shape[0]
+    x = np.zeros(p)
+    passive = np.zeros(p, dtype=bool)
+    tol = 1e-12 * max(float(np.abs(b).max()), 1e-300) * max(p, 1)
+    grad = b.copy()
+    maxiter = maxiter or 3 * p + 30
+    for _ in range(maxiter):
+        free = ~passive & (grad > tol)
+        if not free.any():
+            break
+        j = int(np.argmax(np.where(free, grad, -np.inf)))
+        passive[j] = True
+        while True:
+            idx = np.flatnonzero(passive)
+            s = np.zeros(p)
+            s[idx] = np.linalg.solve(H[np.ix_(idx, idx)], b[idx])
+            if s[idx].min() > 0:
+                break
+            neg = idx[s[idx] <= 0]
+            alpha = float(np.min(x[neg] / np.maximum(x[neg] - s[neg], 1e-300)))
+            x = x + alpha * (s - x)
+            passive &= x > 1e-15 * max(float(x.max()), 1e-300)
+            x[~passive] = 0.0
+            if not passive.any():
+                s = np.zeros(p)
+                break
+        x = s
+        grad = b - H @ x
+    return np.maximum(x, 0.0)
+
+
+def _solve_gram(g: Gram, DD: np.ndarray, lam: float) -> LinearSolution:
+    p, q = g.AA.shape[0], g.FF.shape[0]
+    ridge_f = 1e-12 * (np.trace(g.FF) / max(q, 1) + 1e-300)
+    FFi = np.linalg.inv(g.FF + ridge_f * np.eye(q)) if q else np.zeros((0, 0))
+    # eliminate the free columns exactly: residual projected off span(F)
+    G = g.AA - g.AF @ FFi @ g.AF.T
+    b = g.Ay - g.AF @ FFi @ g.Fy
+    scale = np.trace(G) / max(p, 1) + 1e-300
+    H = G + lam * scale * DD + 1e-9 * scale * np.eye(p)
+    w = nnls_gram(0.5 * (H + H.T), b)
+    c = FFi @ (g.Fy - g.AF.T @ w) if q else np.zeros(0)
+    return LinearSolution(w=w, c=c, lam=lam)
+
+
+def _sse(g: Gram, s: LinearSolution) -> float:
+    w, c = s.w, s.c
+    v = (
+        g.yy
+        - 2 * (w @ g.Ay + c @ g.Fy)
+        + w @ g.AA @ w
+        + 2 * w @ g.AF @ c
+        + c @ g.FF @ c
+    )
+    return max(float(v), 0.0)
+
+
+LAMBDAS = (1e-7, 1e-5, 1e-3, 1e-2, 1e-1, 1.0)
+
+
+def gram_blocks(A: np.ndarray, n_fit: int, val_frac: float = 0.25) -> tuple[np.ndarray, np.ndarray]:
+    """A'A over the inner train rows and over the inner validation rows (see `solve`)."""
+    n_tr = int(round(n_fit * (1 - val_frac)))
+    return A[:n_tr].T @ A[:n_tr], A[n_tr:n_fit].T @ A[n_tr:n_fit]
+
+
+def solve(
+    A: np.ndarray,
+    F: np.ndarray,
+    y: np.ndarray,
+    n_fit: int,
+    D: np.ndarray,
+    *,
+    lam: Optional[float] = None,
+    val_frac: float = 0.25,
+    AA: Optional[tuple[np.ndarray, np.ndarray]] = None,
+) -> tuple[LinearSolution, float]:
+    """Fit ``y ~ A w + F c`` (w >= 0) on rows ``[0, n_fit)``; penalty chosen on the tail of that part.
+
+    Returns the solution refitted on all of ``[0, n_fit)`` and the inner-validation RMSE of the
+    chosen penalty (the score used to compare candidate models without touching the holdout).
+    `AA` optionally gives the two A'A blocks (inner train, inner validation) already computed.
+    """
+    n_tr = int(round(n_fit * (1 - val_frac)))
+    aa_tr, aa_va = AA if AA is not None else (None, None)
+    g_tr = Gram(A[:n_tr], F[:n_tr], y[:n_tr], aa_tr)
+    g_va = Gram(A[n_tr:n_fit], F[n_tr:n_fit], y[n_tr:n_fit], aa_va)
+    DD = D.T @ D
+    best = (np.inf, LAMBDAS[0])
+    for lm in (LAMBDAS if lam is None else (lam,)):
+        s = _solve_gram(g_tr, DD, lm)
+        e = _sse(g_va, s)
+        if e < best[0]:
+            best = (e, lm)
+    s = _solve_gram(g_tr + g_va, DD, best[1])
+    return s, float(np.sqrt(best[0] / max(g_va.n, 1)))
