@@ -107,6 +107,17 @@ def nnls_gram(H: np.ndarray, b: np.ndarray, maxiter: int = 0) -> np.ndarray:
     The Lawson-Hanson iteration written on the normal equations (Bro and de Jong's form), so a
     T x p problem costs p x p work per step once the Gram matrix is formed.
     """
+    from scipy.linalg import cho_factor, cho_solve
+
+    def sub_solve(idx: np.ndarray) -> np.ndarray:
+        # Cholesky (LAPACK potrf) rather than numpy.linalg.solve: small systems, and the
+        # threaded getrf of some BLAS builds is 50x slower on a busy machine
+        Hs = H[np.ix_(idx, idx)]
+        try:
+            return np.asarray(cho_solve(cho_factor(Hs, check_finite=False), b[idx], check_finite=False))
+        except np.linalg.LinAlgError:
+            return np.asarray(np.linalg.lstsq(Hs, b[idx], rcond=None)[0])
+
     p = b.shape[0]
     x = np.zeros(p)
     passive = np.zeros(p, dtype=bool)
@@ -122,7 +133,7 @@ def nnls_gram(H: np.ndarray, b: np.ndarray, maxiter: int = 0) -> np.ndarray:
         while True:
             idx = np.flatnonzero(passive)
             s = np.zeros(p)
-            s[idx] = np.linalg.solve(H[np.ix_(idx, idx)], b[idx])
+            s[idx] = sub_solve(idx)
             if s[idx].min() > 0:
                 break
             neg = idx[s[idx] <= 0]

@@ -1,0 +1,137 @@
+"""``phaserkit fit DATA``: fit the base model, add the missing effects, report before and after.
+
+Writes the JSON report (``--json``), the predictions CSV ``t,y,y_base,y_model`` (``--predictions``)
+and, with ``--out DIR``, an HTML report with plots. Data is read by `phaserkit.io.load` (CSV with
+a ``t,u,y`` header by default, NPZ, MAT).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        "fit",
+        help="fit a hysteresis model, diagnose the residual, add missing effects",
+        description=(
+            "Fit a Preisach model (plus reversible part, gain, offset) on the first part of a record, "
+            "trace the residual to missing effects (creep, drift, rate dependence, dead time, "
+            "resonance, saturation), add those that lower the held-out error, report before/after."
+        ),
+    )
+    p.add_argument("data", metavar="DATA", help="record: CSV with header t,u,y (default), NPZ or MAT")
+    p.add_argument("--fs", type=float, default=None, help="sample rate in Hz (default: from the time column)")
+    p.add_argument("--holdout", type=float, default=0.3, help="fraction kept unseen at the end, in (0, 0.9)")
+    p.add_argument("--columns", default="t,u,y", help="names of the time, input and output columns/keys")
+    p.add_argument("--key", default=None, help="MAT/NPZ variable prefix, when the file holds several records")
+    p.add_argument("--effects", default="auto", help="'auto', 'none' or a comma-separated list of effects")
+    p.add_argument("--n-grid", type=int, default=16, help="Preisach grid size (default 16)")
+    p.add_argument("--json", required=True, metavar="REPORT", help="JSON report to write")
+    p.add_argument("--predictions", required=True, metavar="PRED", help="CSV t,y,y_base,y_model to write")
+    p.add_argument("--out", default=None, metavar="DIR", help="directory for an HTML report with plots")
+    return p
+
+
+def _load(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray, float]:
+    from .cli import UserError
+
+    cols = tuple(c.strip() for c in args.columns.split(","))
+    if len(cols) != 3 or not all(cols):
+        raise UserError(f"--columns: expected three names 't,u,y', got {args.columns!r}")
+    if args.fs is not None and not (np.isfinite(args.fs) and args.fs > 0):
+        raise UserError(f"--fs: must be > 0 and finite, got {args.fs!r}")
+    path = Path(args.data)
+    if not path.is_file():
+        raise UserError(f"DATA: no such file {str(path)!r}")
+    try:
+        from . import io as pio
+
+        loader = getattr(pio, "load", None)
+    except ImportError:
+        loader = None
+    if loader is not None:
+        kw: dict[str, Any] = {"columns": cols, "fs": args.fs}
+        if args.key is not None:
+            kw["key"] = args.key
+        rec = loader(str(path), **kw)
+        return np.asarray(rec.u, float), np.asarray(rec.y, float), float(rec.fs)
+    return _load_fallback(path, cols, args.fs)
+
+
+def _load_fallback(path: Path, cols: tuple[str, ...], fs: Any) -> tuple[np.ndarray, np.ndarray, float]:
+    """Minimal reader used until `phaserkit.io.load` exists (CSV with header, NPZ)."""
+    from .cli import UserError
+
+    suffix = path.suffix.lower()
+    if suffix == ".npz":
+        with np.load(path) as z:
+            missing = [c for c in cols[1:] if c not in z]
+            if missing:
+                raise UserError(f"DATA: no key {missing[0]!r} in {path.name}; keys: {', '.join(z.files)}")
+            t = np.asarray(z[cols[0]], float).ravel() if cols[0] in z else None
+            u, y = np.asarray(z[cols[1]], float).ravel(), np.asarray(z[cols[2]], float).ravel()
+    elif suffix in (".csv", ".txt"):
+        with open(path, encoding="utf-8") as fh:
+            header = [h.strip() for h in fh.readline().strip().split(",")]
+        missing = [c for c in cols[1:] if c not in header]
+        if missing:
+            raise UserError(f"DATA: no column {missing[0]!r} in the header of {path.name} ({', '.join(header)})")
+        try:
+            data = np.genfromtxt(path, delimiter=",", skip_header=1, dtype=float, ndmin=2)
+        except ValueError as exc:
+            raise UserError(f"DATA: cannot parse {path.name}: {exc}") from None
+        if data.shape[1] != len(header):
+            raise UserError(f"DATA: expected {len(header)} columns like the header, got {data.shape[1]}")
+        t = data[:, header.index(cols[0])] if cols[0] in header else None
+        u, y = data[:, header.index(cols[1])], data[:, header.index(cols[2])]
+    else:
+        raise UserError(f"DATA: unsupported file type {suffix!r} (expected .csv, .npz)")
+    if fs is None:
+        if t is None or t.size < 2:
+            raise UserError("--fs: not given and DATA has no time column to infer it from")
+        dt = np.diff(t)
+        if not np.all(np.isfinite(dt)) or dt.min() <= 0:
+            k = int(np.argmax(~np.isfinite(dt) | (dt <= 0)))
+            raise UserError(f"DATA: time column not increasing at row {k + 1}")
+        if np.ptp(dt) > 1e-3 * np.median(dt):
+            k = int(np.argmax(np.abs(dt - np.median(dt))))
+            raise UserError(f"DATA: non-uniform sampling at row {k + 1}; resample or give --fs")
+        fs = 1.0 / float(np.median(dt))
+    return u, y, float(fs)
+
+
+def run(args: argparse.Namespace) -> int:
+    from . import model
+    from .cli import UserError
+
+    if not 0.0 < args.holdout < 0.9:
+        raise UserError(f"--holdout: must lie in (0, 0.9), got {args.holdout!r}")
+    eff: Any = args.effects
+    if eff not in ("auto", "none"):
+        eff = tuple(e.strip() for e in eff.split(",") if e.strip())
+    u, y, fs = _load(args)
+    res = model.fit(u, y, fs, holdout=args.holdout, effects=eff, n_grid=args.n_grid)
+    report = res.to_dict()
+    report["data"] = str(args.data)
+    Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+    with open(args.json, "w", encoding="utf-8") as fh:
+        json.dump(report, fh, indent=2, allow_nan=False)
+    Path(args.predictions).parent.mkdir(parents=True, exist_ok=True)
+    table = np.column_stack([res.t, res.y, res.y_base, res.y_model])
+    np.savetxt(args.predictions, table, delimiter=",", header="t,y,y_base,y_model", comments="", fmt="%.10g")
+    if args.out:
+        from ._model_report import write_html
+
+        write_html(res, args.out, title=Path(args.data).name)
+    names = ", ".join(res.effect_names) or "none"
+    print(
+        f"effects: {names}; held-out RMSE {res.rmse_before:.4g} -> {res.rmse_after:.4g} "
+        f"({res.rmse_before / res.rmse_after if res.rmse_after > 0 else float('inf'):.2f}x)"
+    )
+    return 0
