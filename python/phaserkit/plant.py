@@ -17,9 +17,10 @@ is Tustin's bilinear transform (see :class:`Plant`).
 
 from __future__ import annotations
 
+import copy
 import numbers
 from dataclasses import dataclass
-from typing import Any, Optional, Tuple
+from typing import Any, Dict, Optional, Tuple
 
 import numpy as np
 
@@ -50,11 +51,12 @@ class PlantState:
     hysteresis: Any = None
 
 
-def _wrap_preisach(native: Any) -> Preisach:
-    """A public Preisach around a native one (the plant's private copies)."""
-    obj = Preisach.__new__(Preisach)
-    obj._native = native
-    return obj
+def _copy_operator(h: Preisach) -> Preisach:
+    """An independent copy of a Preisach (memory and initial state included)."""
+    try:
+        return copy.deepcopy(h)
+    except Exception:  # an operator without copy support: keep the caller's object itself
+        return h
 
 
 def _poly_from_roots(roots: Any, name: str) -> np.ndarray:
@@ -207,13 +209,10 @@ class Plant:
         ba = _parse_linear(linear)
         if ba is None and hysteresis is None:
             raise ValueError("hysteresis: a plant needs a linear part, a hysteresis operator or both (both are None)")
-        self._config = dict(
-            input_saturation=_interval(input_saturation, "input_saturation"),
-            input_deadband=_deadband(input_deadband, "input_deadband"),
-            output_saturation=_interval(output_saturation, "output_saturation"),
-            output_deadband=_deadband(output_deadband, "output_deadband"),
-            method=method,
-        )
+        self._in_sat = _interval(input_saturation, "input_saturation")
+        self._in_db = _deadband(input_deadband, "input_deadband")
+        self._out_sat = _interval(output_saturation, "output_saturation")
+        self._out_db = _deadband(output_deadband, "output_deadband")
         self.input_range = _interval(input_range, "input_range")
         self.nominal_amplitude = None if nominal_amplitude is None else positive(nominal_amplitude, "nominal_amplitude")
         self._linear = ba
@@ -222,11 +221,15 @@ class Plant:
             None if hysteresis is None else hysteresis._native,
             None if ba is None else ba[0].tolist(),
             None if ba is None else ba[1].tolist(),
-            **self._config,
+            method=method,
+            input_saturation=self._in_sat,
+            input_deadband=self._in_db,
+            output_deadband=self._out_db,
+            output_saturation=self._out_sat,
         )
-        # The operator as handed in: the plant's initial hysteresis state, kept for pickling
-        # and for the `hysteresis` attribute (copies are handed out, so callers cannot alter it).
-        self._h0 = self._native.hysteresis_snapshot()
+        # The operator as handed in (the plant's initial hysteresis memory), kept as a private
+        # copy for pickling and for the `hysteresis` attribute, which hands out further copies.
+        self._hyst = None if hysteresis is None else _copy_operator(hysteresis)
 
     # --- attributes -------------------------------------------------------------------------
     @property
@@ -242,9 +245,9 @@ class Plant:
     @property
     def hysteresis(self) -> Optional[Preisach]:
         """A copy of the plant's Preisach operator in its initial memory (None without one)."""
-        if self._h0 is None:
+        if self._hyst is None:
             return None
-        return _wrap_preisach(_native.Plant.copy_hysteresis(self._h0))
+        return _copy_operator(self._hyst)
 
     @property
     def linear(self) -> Optional[Tuple[np.ndarray, np.ndarray]]:
@@ -255,19 +258,23 @@ class Plant:
 
     @property
     def input_saturation(self) -> Optional[Tuple[float, float]]:
-        return self._config["input_saturation"]
+        """Input saturation (lo, hi), or None."""
+        return self._in_sat
 
     @property
     def input_deadband(self) -> Optional[Tuple[float, float]]:
-        return self._config["input_deadband"]
+        """Input dead-band as (lo, hi), or None."""
+        return self._in_db
 
     @property
     def output_saturation(self) -> Optional[Tuple[float, float]]:
-        return self._config["output_saturation"]
+        """Output saturation (lo, hi), or None."""
+        return self._out_sat
 
     @property
     def output_deadband(self) -> Optional[Tuple[float, float]]:
-        return self._config["output_deadband"]
+        """Output dead-band as (lo, hi), or None."""
+        return self._out_db
 
     @property
     def order(self) -> int:
@@ -306,8 +313,13 @@ class Plant:
         # The native call checks every sample before touching the state and names the first
         # non-finite index, so a bad block leaves the plant as it was.
         if out is None:
-            return self._native.process(x)  # type: ignore[no-any-return]
+            y = self._native.process(x)
+            assert y is not None
+            return y
         buf = out_buffer(out, x.shape[0])
+        assert buf is not None
+        if np.may_share_memory(x, buf):
+            x = x.copy()  # in place (out=u) is allowed: read from a copy
         self._native.process(x, buf)
         return buf
 
@@ -344,9 +356,9 @@ class Plant:
         x = as_1d(s.linear, "state linear")
         if x.shape[0] != self.order:
             raise ValueError(f"state linear: expected shape ({self.order},), got {x.shape}")
-        if (s.hysteresis is None) != (self._h0 is None):
+        if (s.hysteresis is None) != (self._hyst is None):
             has = "has no" if s.hysteresis is None else "has a"
-            mine = "has a" if self._h0 is not None else "has no"
+            mine = "has a" if self._hyst is not None else "has no"
             raise ValueError(f"state: {has} hysteresis memory but this plant {mine} Preisach operator")
         h = None if s.hysteresis is None else as_1d(s.hysteresis, "state hysteresis")
         self._native.set_state(x, h)
@@ -372,7 +384,7 @@ class Plant:
         --------
         >>> from phaserkit import Plant
         >>> p = Plant(1000.0, linear=([1.0], [1.0, 1.0]))
-        >>> round(abs(p.linear_freqresp([1 / (2 * 3.141592653589793)])[0]) ** 2, 6)
+        >>> float(round(abs(p.linear_freqresp([1 / (2 * 3.141592653589793)])[0]) ** 2, 6))
         0.5
         """
         f = as_1d(f_hz, "f_hz")
@@ -382,7 +394,9 @@ class Plant:
             s = 2j * np.pi * f
             num, den = self._linear
             return np.polyval(num, s) / np.polyval(den, s)
-        a, b, c, d = self._native.discrete_linear()
+        mats = self._native.discrete_linear()
+        assert mats is not None  # a plant with a linear part always has its matrices
+        a, b, c, d = mats
         z = np.exp(2j * np.pi * f / self.fs)
         n = a.shape[0]
         if n == 0:
@@ -393,17 +407,24 @@ class Plant:
 
     # --- pickling ----------------------------------------------------------------------------
     def __reduce__(self) -> Any:
-        h0 = None if self._h0 is None else _wrap_preisach(_native.Plant.copy_hysteresis(self._h0))
-        kwargs = dict(self._config, input_range=self.input_range, nominal_amplitude=self.nominal_amplitude)
-        return (_restore, (self.fs, h0, self.linear, kwargs, self.state()))
+        kwargs = dict(
+            input_saturation=self._in_sat,
+            input_deadband=self._in_db,
+            output_saturation=self._out_sat,
+            output_deadband=self._out_db,
+            method=self.method,
+            input_range=self.input_range,
+            nominal_amplitude=self.nominal_amplitude,
+        )
+        return (_restore, (self.fs, self._hyst, self.linear, kwargs, self.state()))
 
     def __repr__(self) -> str:
         lin = "None" if self._linear is None else f"order {self.order}"
-        hyst = "None" if self._h0 is None else "Preisach"
+        hyst = "None" if self._hyst is None else "Preisach"
         return f"Plant(fs={self.fs!r}, hysteresis={hyst}, linear={lin}, method={self.method!r})"
 
 
-def _restore(fs: float, h0: Optional[Preisach], linear: Any, kwargs: dict, state: PlantState) -> Plant:
+def _restore(fs: float, h0: Optional[Preisach], linear: Any, kwargs: Dict[str, Any], state: PlantState) -> Plant:
     p = Plant(fs, h0, linear, **kwargs)
     p.set_state(state)
     return p
