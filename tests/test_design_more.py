@@ -180,6 +180,26 @@ def test_variable_stream():
     assert np.max(np.abs(y[tail] - y_ref[tail])) < 0.01 * 3.0
 
 
+def test_variable_non_monotonic_phi_many_amplitudes():
+    # a steel-like law (lag rising then falling with amplitude, SOURCE.md of bh_nist_1021steel),
+    # crossing zero: every design holds its phase, the interpolation stays stable throughout
+    amps = np.linspace(0.5, 10.0, 12)
+    phis = np.array([7, 15, 30, 46, 40, 35, 28, 20, 10, -5, -20, 3.0])
+    v = D.variable_phaser(amps, phis, (0.02, 2.0), order=5)
+    f = np.geomspace(0.02, 2.0, 801)
+    for d, phi in zip(v.designs, phis):
+        _, h = signal.freqs(*d.ba, worN=2 * np.pi * f)
+        assert np.max(np.abs(np.degrees(np.angle(h)) - phi)) < 0.1
+        assert len(d.poles) == 5 and np.all(np.isreal(d.poles))
+    rep = v.report(100.0, n=301)
+    assert rep.stable and rep.max_pole_radius.max() < 1
+    # the centre phase follows the table between neighbours (monotone segments stay monotone)
+    for j in range(len(amps) - 1):
+        seg = (rep.amplitudes >= amps[j]) & (rep.amplitudes <= amps[j + 1])
+        lo, hi = sorted(phis[j : j + 2])
+        assert np.all(rep.phase_centre_deg[seg] > lo - 0.5) and np.all(rep.phase_centre_deg[seg] < hi + 0.5)
+
+
 @pytest.mark.parametrize("interp", ["linear", "poly", "step"])
 def test_variable_report_reference_matches_stream(interp):
     # the report's interpolation (sections_at) is the one the streaming filter runs
