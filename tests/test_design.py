@@ -238,6 +238,22 @@ def test_scipy_round_trips():
     assert D.from_sos(ph3.sos(100.0), 100.0, PIEZO["band_hz"]).order == 3
 
 
+def test_complex_poles_discretise_and_round_trip():
+    # eq. (23) has a complex pole pair: scipy's pairing path, same prewarped transform
+    ph = D.paper_phaser(23)
+    assert np.any(np.iscomplex(ph.poles))
+    fs = 10.0
+    sos = ph.sos(fs)
+    wc = 2 * np.pi * ph.centre_hz
+    zd, pd, kd = signal.bilinear_zpk(*ph.zpk, wc / (2 * np.tan(wc / (2 * fs))))
+    f = np.geomspace(0.01, 0.1, 9)
+    _, h_ref = signal.freqz_zpk(zd, pd, kd, worN=f, fs=fs)
+    _, h = signal.sosfreqz(sos, worN=f, fs=fs)
+    assert np.allclose(h, h_ref, rtol=1e-9)
+    back = D.from_sos(sos, fs, ph.band_hz)
+    assert np.allclose(back.freqresp(f), ph.freqresp(f), rtol=1e-9)
+
+
 def test_python_control_round_trip():
     control = pytest.importorskip("control", reason="python-control is an optional dependency")
     ph = D.lead_phaser(**PIEZO, order=4)
