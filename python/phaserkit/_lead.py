@@ -242,6 +242,10 @@ def minimax(
             cands.append(xr)
             if _true_err(xr, phi, l1, l2) < 0.5 * _true_err(x0, phi, l1, l2):
                 break
+    if len(cands) == 1 and (l2 - l1) >= 0.25 * np.log(10):
+        xc = _continuation(phi, w1, w2, n)
+        if xc is not None:
+            cands.append(xc)
     best = min(cands, key=lambda x: _true_err(x, phi, l1, l2))
     if _true_err(best, phi, l1, l2) > 0.5 * _true_err(x0, phi, l1, l2) or (cap is not None and _gain_range(best, l1, l2) > cap):
         # without a cap one start is enough (the best so far); with one, the Remez optimum may be
@@ -264,6 +268,31 @@ def minimax(
         )
     best = min(ok, key=lambda x: _true_err(x, phi, l1, l2))
     return _split(np.exp(best))
+
+
+def _continuation(phi: float, w1: float, w2: float, n: int) -> Optional[np.ndarray]:
+    """Remez at a phase where it converges, then in eight steps towards phi, each warm-started.
+
+    The last resort before SLSQP; it rescues phases near 90 deg with many pairs (89.9 deg, 10 pairs
+    over a decade: 1e-12 deg instead of the Oustaloup start's 0.63 deg).
+    """
+    l1, l2 = np.log(w1), np.log(w2)
+    for p0 in np.radians([45.0, 20.0, 5.0]):
+        x = None
+        for f in (3.0, 1.0, 1.5):
+            st = valid(oustaloup_corners(p0 / (np.pi / 2), w1 / f, w2 * f, n))
+            x = _remez(st, p0, l1, l2, n) if st is not None else None
+            if x is not None:
+                break
+        if x is None:
+            continue
+        for t in np.linspace(0.0, 1.0, 9)[1:]:
+            x = _remez(x, p0 + (phi - p0) * t, l1, l2, n)
+            if x is None:
+                break
+        if x is not None:
+            return x
+    return None
 
 
 def _levelled(x: np.ndarray, pts: np.ndarray, sgn: np.ndarray, phi: float, n: int, E: float):
