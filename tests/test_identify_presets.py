@@ -85,3 +85,15 @@ def test_alternating_signal_on_the_piezo():
 def test_bode_set_refuses_an_fs_other_than_the_plants():
     with pytest.raises(ValueError, match=r"fs: 100.0 Hz differs from the plant's fs = 2000.0 Hz"):
         identify.bode_set(plants.piezo(), [1.0], [1.0], 100.0)
+
+
+def test_bode_set_with_log_sweeps_on_the_piezo():
+    plant = plants.piezo(fs=500.0)
+    # amplitudes well above the preset's 0.2 V grid: a sweep's peaks fall between samples, and at
+    # small amplitudes the grid makes the lag depend on where they fall (0.25 deg at 1.3 V)
+    bs = identify.bode_set(plant, [3.1, 6.3], [0.5, 8.0], sweep_s=30.0, window_cycles=3, progress=False)
+    lag = identify.quasistatic_phase(bs, tol_deg=0.3)
+    truth = np.array([-math.degrees(true_phase(plant, a, 1.0)[0]) for a in (3.1, 6.3)])
+    assert np.all(np.abs(lag.phi_deg - truth) < 0.15), (lag.phi_deg, truth)
+    assert all(len(fr) > 10 for fr in bs)
+    assert np.all(lag.f_lo_hz < 1.0) and np.all(lag.f_hi_hz > 4.0)

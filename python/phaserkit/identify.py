@@ -900,6 +900,8 @@ def bode_set(
     seed: Any = None,
     progress: Optional[bool] = None,
     method: str = "lsq",
+    sweep_s: Optional[float] = None,
+    window_cycles: float = 4.0,
     **fh_kwargs: Any,
 ) -> BodeSet:
     """Frequency responses at several input amplitudes, simulated or measured.
@@ -935,6 +937,12 @@ def bode_set(
         Show a tqdm progress bar over amplitudes (default: only when stderr is a terminal).
     method : str
         First-harmonic estimator (see `first_harmonic`).
+    sweep_s : float, optional
+        Simulation only: drive each amplitude with ``excite.log_sweep`` from ``min(f_hz)`` to
+        ``max(f_hz)`` over `sweep_s` seconds instead of a stepped sine, read in sliding windows of
+        `window_cycles` cycles.
+    window_cycles : float
+        Window length for sweeps.
     **fh_kwargs
         Passed to `first_harmonic` (``harmonics``, ``trend``, ...).
 
@@ -950,11 +958,14 @@ def bode_set(
     >>> identify.quasistatic_phase(bs).phi_deg                                   # doctest: +SKIP
     """
     if _is_system(source):
-        return _bode_set_sim(source, amplitudes, f_hz, fs, cycles, settle_cycles, settle_s, offset, noise_std, seed, progress, method, fh_kwargs)
+        sweep = None if sweep_s is None else (_pos(sweep_s, "sweep_s"), _pos(window_cycles, "window_cycles"))
+        return _bode_set_sim(source, amplitudes, f_hz, fs, cycles, settle_cycles, settle_s, offset, noise_std, seed, progress, method, fh_kwargs, sweep)
+    if sweep_s is not None:
+        raise ValueError("sweep_s: only for simulating a plant; measured sweeps carry their own segments")
     return _bode_set_measured(source, amplitudes, f_hz, fs, segments, progress, method, fh_kwargs)
 
 
-def _bode_set_sim(plant, amplitudes, f_hz, fs, cycles, settle_cycles, settle_s, offset, noise_std, seed, progress, method, fh_kwargs) -> BodeSet:
+def _bode_set_sim(plant, amplitudes, f_hz, fs, cycles, settle_cycles, settle_s, offset, noise_std, seed, progress, method, fh_kwargs, sweep=None) -> BodeSet:
     from . import excite
 
     if amplitudes is None or f_hz is None:
@@ -978,12 +989,21 @@ def _bode_set_sim(plant, amplitudes, f_hz, fs, cycles, settle_cycles, settle_s, 
         raise ValueError(f"noise_std: must be >= 0 and finite, got {noise_std!r}")
     rng = np.random.default_rng(seed)
     run: Callable = plant.process if hasattr(plant, "process") else plant
+    def make(a: Any) -> Any:
+        if sweep is None:
+            return excite.stepped_sine(a, f_hz, fs, cycles=cycles, settle_cycles=settle_cycles, offset=offset, settle_s=settle_s)
+        fa = np.atleast_1d(np.asarray(f_hz, dtype=float))
+        return excite.log_sweep(a, float(fa.min()), float(fa.max()), sweep[0], fs, offset=offset, settle_cycles=settle_cycles)
+
     # validate the whole grid before simulating anything
-    excite.stepped_sine(amps, f_hz, fs, cycles=cycles, settle_cycles=settle_cycles, offset=offset, settle_s=settle_s)
+    make(amps)
     order = np.argsort(amps, kind="stable")
     responses = []
+    kw = dict(fh_kwargs)
+    if sweep is not None:
+        kw["window_cycles"] = sweep[1]
     for i in _progress(order, len(order), progress, "bode_set"):
-        ex = excite.stepped_sine(amps[i], f_hz, fs, cycles=cycles, settle_cycles=settle_cycles, offset=offset, settle_s=settle_s)
+        ex = make(amps[i])
         if hasattr(plant, "reset"):
             plant.reset()
         y = np.asarray(run(ex.u), dtype=float)
@@ -991,7 +1011,7 @@ def _bode_set_sim(plant, amplitudes, f_hz, fs, cycles, settle_cycles, settle_s, 
             raise ValueError(f"plant: returned shape {y.shape} for an input of shape {ex.u.shape}")
         if noise > 0:
             y = y + rng.normal(0.0, noise, y.shape)
-        responses.append(bode(ex.u, y, fs, segments=ex, method=method, **fh_kwargs))
+        responses.append(bode(ex.u, y, fs, segments=ex, method=method, **kw))
     return BodeSet(amplitudes=amps[order], responses=tuple(responses), source=type(plant).__name__)
 
 
