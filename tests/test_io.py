@@ -132,6 +132,7 @@ def test_npz_1d_and_2d_with_key(tmp_path):
     np.savez(q, H=levels, B=levels * 0.5)
     r2 = io.load(q, columns=("H", "B"), fs=100.0, key=2)
     assert np.allclose(r2.u, 3 * u) and "key=2" in r2.source
+    assert np.array_equal(io.load(q, columns=("H", "B"), fs=100.0, key="1").u, 2 * u)  # CLI text
     with pytest.raises(ValueError, match=r"column 'H' in levels.npz is 2-D with shape \(3, 50\).*key=<row index>"):
         io.load(q, columns=("H", "B"), fs=100.0)
     with pytest.raises(ValueError, match=r"key: row 5 out of range for column 'H' with 3 rows"):

@@ -87,7 +87,8 @@ def load(
     key : str or int, optional
         For MAT files, the name of a struct variable whose fields are the columns. For NPZ and MAT
         files whose columns are 2-D (one row per recording, e.g. one row per amplitude level),
-        an integer row index selecting one recording. A 2-D column without `key` is an error.
+        an integer row index selecting one recording (digits as text, "15", are read as one).
+        A 2-D column without `key` is an error.
     min_samples : int
         Records shorter than this are refused (default 8).
     jitter : float
@@ -133,8 +134,10 @@ def load(
     jitter = _positive(jitter, "jitter")
 
     suffix = p.suffix.lower()
+    # a row index typed on a command line arrives as text ("15")
+    row_like = isinstance(key, str) and key.strip().lstrip("-").isdigit()
     if suffix == ".npz":
-        raw = _read_npz(p, names, key)
+        raw = _read_npz(p, names, int(key) if row_like else key)
     elif suffix == ".mat":
         raw = _read_mat(p, names, key)
     else:
@@ -296,6 +299,8 @@ def _read_mat(p: Path, names: Sequence[str], key: Any) -> dict:
         ) from None
     row_key = key
     container: Any = {k: v for k, v in m.items() if not k.startswith("__")}
+    if isinstance(key, str) and key not in container and key.strip().lstrip("-").isdigit():
+        row_key = key = int(key)
     if isinstance(key, str):
         if key not in container:
             raise ValueError(f"key: variable {key!r} not found in {p.name}; available: {sorted(container)}")
