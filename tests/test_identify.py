@@ -312,6 +312,9 @@ def test_progress_bar_shown_and_suppressed(capsys):
     assert "bode_set" in capsys.readouterr().err
     identify.bode_set(pr, [0.5, 1.0], [1.0], 50.0, cycles=2, progress=False)
     assert capsys.readouterr().err == ""
+    # default: only on a terminal, and pytest's captured stderr is not one
+    identify.bode_set(pr, [0.5, 1.0], [1.0], 50.0, cycles=2)
+    assert capsys.readouterr().err == ""
 
 
 # ---------------------------------------------------------------------------- errors name the parameter

@@ -204,3 +204,35 @@ def test_csv_comment_lines_and_blank_lines_keep_row_indices(tmp_path):
     p.write_text("# exported by rig 3\nt,u,y\n" + body)
     r = io.load(p)
     assert len(r) == 20 and np.array_equal(r.y, y)
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=15, deadline=None)
+@given(
+    n=st.integers(8, 60),
+    fs=st.floats(0.5, 5e4),
+    t0=st.floats(-100.0, 100.0),
+    seed=st.integers(0, 2**31 - 1),
+    fmt=st.sampled_from(["csv", "npz", "mat"]),
+)
+def test_round_trip_any_format(tmp_path_factory, n, fs, t0, seed, fmt):
+    rng = np.random.default_rng(seed)
+    t = t0 + np.arange(n) / fs
+    u, y = rng.standard_normal(n) * 1e3, rng.standard_normal(n) * 1e-6
+    d = tmp_path_factory.mktemp("rt")
+    if fmt == "csv":
+        p = write_csv(d / "r.csv", ["time", "in", "out"], ((repr(float(a)), repr(float(b)), repr(float(c))) for a, b, c in zip(t, u, y)))
+    elif fmt == "npz":
+        p = d / "r.npz"
+        np.savez(p, time=t, **{"in": u, "out": y})
+    else:
+        from scipy.io import savemat
+
+        p = d / "r.mat"
+        savemat(p, {"time": t, "in": u, "out": y})
+    r = io.load(p, columns=("time", "in", "out"))
+    assert np.array_equal(r.u, u) and np.array_equal(r.y, y) and np.array_equal(r.t, t)
+    assert r.fs == pytest.approx(fs, rel=1e-6)
