@@ -914,7 +914,7 @@ def bode_set(
       (offset: the centre of ``plant.input_range`` when it has one, else 0), optional white noise
       of `noise_std` is added to the output, and `bode` reads each step.
     - ``bode_set(records, amplitudes=None, f_hz=..., fs=...)``: measured data, one item per
-      amplitude: an ``io.Record``, a ``(u, y)`` pair, or ``(u, y, segments)`` with the
+      amplitude: an ``io.Record``, a ``(u, y)`` pair (or a (2, n) array), or ``(u, y, segments)`` with the
       excitation's segments. Items without segments are one step at `f_hz` (a scalar, or one
       frequency per item). A mapping ``{amplitude: item}`` gives the amplitudes; otherwise they are
       `amplitudes` or, when omitted, half the peak-to-peak of each measured input.
@@ -1048,6 +1048,9 @@ def _bode_set_measured(source, amplitudes, f_hz, fs, segments, progress, method,
         segs = segments
         if isinstance(it, Record):
             u, y, fs_i = it.u, it.y, it.fs
+        elif isinstance(it, np.ndarray) and it.ndim == 2 and it.shape[0] == 2:
+            u, y = it[0], it[1]
+            fs_i = fs
         elif isinstance(it, (tuple, list)) and len(it) in (2, 3):
             if isinstance(it[0], Record):
                 u, y, fs_i = it[0].u, it[0].y, it[0].fs
