@@ -41,6 +41,8 @@ _MODULES = (
     "measures",
     "closedloop",
     "model",
+    "plots",
+    "report",
 )
 
 __all__ = sorted([*_CLASSES, *_MODULES, "__version__"])

@@ -57,7 +57,7 @@ def check_finite(a: np.ndarray, name: str) -> None:
     if bad.any():
         idx = np.unravel_index(int(np.argmax(bad)), a.shape)
         where = idx[0] if len(idx) == 1 else tuple(int(i) for i in idx)
-        raise ValueError(f"{name}[{where}] is {a[idx]!r}; only finite values are allowed")
+        raise ValueError(f"{name}[{where}] is {float(a[idx])!r}; only finite values are allowed")
 
 
 def out_buffer(out: Any, n: int, name: str = "out") -> Optional[np.ndarray]:

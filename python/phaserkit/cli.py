@@ -61,4 +61,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # Run through the package module so that subcommands and this dispatcher share one UserError
+    # class (as __main__, this file's classes would be distinct objects).
+    from phaserkit.cli import main as _main
+
+    sys.exit(_main())
