@@ -225,6 +225,50 @@ impl Linear {
         w
     }
 
+    /// `w[k] += L[v][k]` over a block; the order is dispatched once per block and the state
+    /// stays in registers (same arithmetic, so the same result as `process` per sample).
+    pub fn accumulate(&mut self, v: &[f64], w: &mut [f64]) {
+        match self.n {
+            0 => w.iter_mut().zip(v).for_each(|(wi, &vi)| *wi += self.d * vi),
+            1 => self.accumulate_fixed::<1>(v, w),
+            2 => self.accumulate_fixed::<2>(v, w),
+            3 => self.accumulate_fixed::<3>(v, w),
+            4 => self.accumulate_fixed::<4>(v, w),
+            _ => w.iter_mut().zip(v).for_each(|(wi, &vi)| *wi += self.step_general(vi)),
+        }
+    }
+
+    fn accumulate_fixed<const N: usize>(&mut self, v: &[f64], w: &mut [f64]) {
+        let mut a = [[0.0; N]; N];
+        for (i, row) in a.iter_mut().enumerate() {
+            row.copy_from_slice(&self.a[i * N..(i + 1) * N]);
+        }
+        let mut b = [0.0; N];
+        b.copy_from_slice(&self.b[..N]);
+        let mut c = [0.0; N];
+        c.copy_from_slice(&self.c[..N]);
+        let mut x = [0.0; N];
+        x.copy_from_slice(&self.x[..N]);
+        let d = self.d;
+        for (wi, &vi) in w.iter_mut().zip(v) {
+            let mut y = d * vi;
+            for i in 0..N {
+                y += c[i] * x[i];
+            }
+            let mut xn = [0.0; N];
+            for i in 0..N {
+                let mut acc = b[i] * vi;
+                for j in 0..N {
+                    acc += a[i][j] * x[j];
+                }
+                xn[i] = acc;
+            }
+            x = xn;
+            *wi += y;
+        }
+        self.x[..N].copy_from_slice(&x);
+    }
+
     fn step_general(&mut self, v: f64) -> f64 {
         let n = self.n;
         let mut w = self.d * v;
@@ -406,9 +450,45 @@ impl Plant {
     }
 
     /// A block; `y.len()` must equal `u.len()` (the shorter length is processed otherwise).
+    /// Same result as `process` sample by sample. Runs in stack chunks so that the Preisach
+    /// operator gets whole blocks (its block loop keeps the top of its memory in registers),
+    /// without allocating.
     pub fn process_block(&mut self, u: &[f64], y: &mut [f64]) {
-        for (yi, &ui) in y.iter_mut().zip(u) {
-            *yi = self.process(ui);
+        const CHUNK: usize = 256;
+        let n = u.len().min(y.len());
+        let mut v = [0.0f64; CHUNK];
+        let mut start = 0;
+        while start < n {
+            let m = CHUNK.min(n - start);
+            let (uc, yc) = (&u[start..start + m], &mut y[start..start + m]);
+            for (vi, &ui) in v[..m].iter_mut().zip(uc) {
+                let mut x = ui;
+                if let Some(s) = &self.in_sat {
+                    x = s.clip(x);
+                }
+                if let Some(d) = &self.in_db {
+                    x = d.dead(x);
+                }
+                *vi = x;
+            }
+            match &mut self.hysteresis {
+                Some(h) => h.process_block(&v[..m], yc),
+                None => yc.iter_mut().for_each(|w| *w = 0.0),
+            }
+            if let Some(l) = &mut self.linear {
+                l.accumulate(&v[..m], yc);
+            }
+            if self.out_db.is_some() || self.out_sat.is_some() {
+                for w in yc.iter_mut() {
+                    if let Some(d) = &self.out_db {
+                        *w = d.dead(*w);
+                    }
+                    if let Some(s) = &self.out_sat {
+                        *w = s.clip(*w);
+                    }
+                }
+            }
+            start += m;
         }
     }
 
@@ -586,6 +666,42 @@ mod tests {
         let mut fresh = Plant::new(50.0, Some(relays()), Some((&num, &den)), Method::Bilinear, Stages::default()).unwrap();
         for &x in &u {
             assert_eq!(p.process(x), fresh.process(x));
+        }
+    }
+
+    #[test]
+    fn block_equals_per_sample() {
+        let stages = Stages {
+            input_saturation: Some((-0.9, 0.8)),
+            input_deadband: Some((-0.05, 0.1)),
+            output_deadband: Some((-0.1, 0.1)),
+            output_saturation: Some((-1.5, 1.2)),
+        };
+        let make = || Plant::new(30.0, Some(relays()), Some((&[1.0, 2.0][..], &[1.0, 3.0, 9.0][..])), Method::Bilinear, stages).unwrap();
+        let u: Vec<f64> = (0..1000).map(|k| ((k as f64) * 0.05).sin() * 1.2 + ((k * 31 % 17) as f64 - 8.0) * 0.02).collect();
+        let (mut a, mut b) = (make(), make());
+        let mut yb = vec![0.0; u.len()];
+        // Uneven blocks straddling the internal chunk size.
+        let mut s = 0;
+        for len in [1, 300, 255, 257, 187] {
+            b.process_block(&u[s..s + len], &mut yb[s..s + len]);
+            s += len;
+        }
+        for (k, &x) in u.iter().enumerate() {
+            assert_eq!(a.process(x), yb[k], "sample {k}");
+        }
+        // Linear only and hysteresis only.
+        let mut p = Plant::new(30.0, None, Some((&[1.0][..], &[1.0, 1.0][..])), Method::Zoh, Stages::default()).unwrap();
+        let mut q = p.clone();
+        q.process_block(&u, &mut yb);
+        for (k, &x) in u.iter().enumerate() {
+            assert_eq!(p.process(x), yb[k]);
+        }
+        let mut p = Plant::new(30.0, Some(relays()), None, Method::Zoh, Stages::default()).unwrap();
+        let mut q = p.clone();
+        q.process_block(&u, &mut yb);
+        for (k, &x) in u.iter().enumerate() {
+            assert_eq!(p.process(x), yb[k]);
         }
     }
 
