@@ -62,13 +62,18 @@ def test_hilbert_longer_is_wider_and_bad_input():
         D.hilbert_phaser(95.0, 31)
 
 
-def test_hilbert_stream_matches_convolution():
+@pytest.mark.parametrize("window", ["hamming", "blackman", "hann", ("kaiser", 6.0)])
+def test_hilbert_stream_matches_convolution(window):
     filters = pytest.importorskip("phaserkit.filters", reason="phaserkit.filters not merged into this branch yet")
-    h = D.hilbert_phaser(30.0, 31)
+    h = D.hilbert_phaser(-25.0, 31, window=window)
     s = h.stream()
     assert isinstance(s, filters.HilbertPhaser)
     x = np.random.default_rng(3).standard_normal(500)
     assert np.allclose(s.process(x), np.convolve(x, h.taps)[:500], atol=1e-12)
+    # the window names mean the same as in filters.HilbertPhaser
+    if isinstance(window, str):
+        named = filters.HilbertPhaser(-25.0, 31, window=window)
+        assert np.allclose(named.process(x), np.convolve(x, h.taps)[:500], atol=1e-12)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -175,6 +180,29 @@ def test_variable_stream():
     assert np.max(np.abs(y[tail] - y_ref[tail])) < 0.01 * 3.0
 
 
+@pytest.mark.parametrize("interp", ["linear", "poly", "step"])
+def test_variable_report_reference_matches_stream(interp):
+    # the report's interpolation (sections_at) is the one the streaming filter runs
+    filters = pytest.importorskip("phaserkit.filters", reason="phaserkit.filters not merged into this branch yet")
+    v = D.variable_phaser(AMPS, PHIS, PIEZO_BAND, interp=interp)
+    fs = 200.0
+    x = 4.0 * np.random.default_rng(5).standard_normal(600)
+    s = filters.VariablePhaser(v.amplitudes, v.sos_table(fs), estimator="instantaneous", interp=interp)
+    y = s.process(x)
+    tab = v.sos_table(fs)
+    st = np.zeros((tab.shape[1], 4))
+    y_ref = np.empty(len(x))
+    for t, xv in enumerate(x):
+        c = v.sections_at(abs(xv), fs, table=tab)
+        for i in range(tab.shape[1]):
+            b0, b1, b2, a0, a1, a2 = c[i]
+            out = (b0 * xv + b1 * st[i, 0] + b2 * st[i, 1] - a1 * st[i, 2] - a2 * st[i, 3]) / a0
+            st[i] = [xv, st[i, 0], out, st[i, 2]]
+            xv = out
+        y_ref[t] = xv
+    assert np.allclose(y, y_ref, rtol=1e-9, atol=1e-9 * np.max(np.abs(y_ref)))
+
+
 @pytest.mark.parametrize(
     "amps,phis,match",
     [
@@ -275,6 +303,12 @@ def test_loop_gain_with_phaser_and_authority():
     assert peak(lg.gain) == pytest.approx(cap, rel=1e-6)
     assert peak(1.01 * lg.gain) > cap
     assert lg.command_peak == pytest.approx(cap, rel=1e-6)
+    # a saturation (lo, hi) limits at the nearer side
+    sat = D.loop_gain((f, P), ph, 45.0, authority=(-cap, 5.0))
+    assert sat.gain == pytest.approx(lg.gain, rel=1e-9)
+    # a modelled plant without f_hz: evaluated around the phaser's band
+    modelled = D.loop_gain(third_order, ph, 45.0)
+    assert modelled.gain == pytest.approx(lead.gain, rel=2e-3)
 
 
 def test_loop_gain_bad_input():
@@ -289,6 +323,8 @@ def test_loop_gain_bad_input():
         D.loop_gain(third_order, None)
     with pytest.raises(TypeError, match="plant_response"):
         D.loop_gain(42, None)
+    with pytest.raises(ValueError, match=r"authority.*lo < 0 < hi"):
+        D.loop_gain((f, third_order(f)), None, authority=(1.0, 2.0))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -296,7 +332,7 @@ def test_loop_gain_bad_input():
 
 
 def test_json_round_trips_every_kind(tmp_path, vdesign):
-    for d in (vdesign, D.hilbert_phaser(20.0, 41, window="blackman"), D.pd_phaser(15.0, 3.0, rolloff_hz=40.0)):
+    for d in (vdesign, D.hilbert_phaser(20.0, 41, window="blackman"), D.hilbert_phaser(5.0, 21, window=("kaiser", 5.0)), D.pd_phaser(15.0, 3.0, rolloff_hz=40.0), D.paper_phaser(23)):
         p = tmp_path / "x.json"
         D.save(d, p)
         assert D.load(p) == d
@@ -382,6 +418,17 @@ def test_c_header_variable_matches_reference(tmp_path, vdesign):
             v = out
         y_ref[t] = v
     assert np.allclose(y_c, y_ref, rtol=1e-11, atol=1e-12)
+    try:
+        from phaserkit import filters
+    except ImportError:
+        return
+    # the streaming filter, amplitude = |x| (instantaneous estimator), gives the same samples
+    x2 = 4.0 * x
+    y_c2 = compile_and_run(tmp_path, D.c_header(vdesign, fs, name="gen"), VARIABLE_MAIN,
+                           "\n".join(f"{abs(float(v))!r} {float(v)!r}" for v in x2))
+    s = filters.VariablePhaser(vdesign.amplitudes, tab, estimator="instantaneous", interp="linear")
+    y_s = s.process(x2)
+    assert np.allclose(y_c2, y_s, rtol=1e-10, atol=1e-10 * np.max(np.abs(y_s)))
 
 
 def test_c_header_bad_name():

@@ -230,9 +230,13 @@ def minimax(
         raise RuntimeError("minimax: the starting design is not an interlaced lead")
     cap = None if max_gain_range_db is None else max_gain_range_db * np.log(10) / 20
     cands = [x0]
-    # Newton can wander off from a start whose corners lie far outside the band: try the
-    # plain Oustaloup distribution over the band itself next
-    for st in (x0, valid(oustaloup_corners(phi / (np.pi / 2), w1, w2, n))):
+    # Newton on the levelled equations is ill-conditioned (cond ~1e12 at order 8) and may not
+    # find the optimum from every start: Oustaloup distributions over the band widened by a
+    # factor 3, 1 or 1.5 each way are tried next (found the most reliable in a sweep of phi,
+    # band widths and orders up to 10)
+    alpha = phi / (np.pi / 2)
+    tries = [x0] + [valid(oustaloup_corners(alpha, w1 / f, w2 * f, n)) for f in (3.0, 1.0, 1.5)]
+    for st in tries:
         xr = _remez(st, phi, l1, l2, n) if st is not None else None
         if xr is not None:
             cands.append(xr)
@@ -240,8 +244,11 @@ def minimax(
                 break
     best = min(cands, key=lambda x: _true_err(x, phi, l1, l2))
     if _true_err(best, phi, l1, l2) > 0.5 * _true_err(x0, phi, l1, l2) or (cap is not None and _gain_range(best, l1, l2) > cap):
-        for st in {id(c): c for c in (x0, best)}.values():
-            xs = _slsqp(st, phi, l1, l2, n, cap)
+        # without a cap one start is enough (the best so far); with one, the Remez optimum may be
+        # infeasible while the start is not, so try both
+        starts = [best] if cap is None else [x0, best]
+        for sx in {id(c): c for c in starts}.values():
+            xs = _slsqp(sx, phi, l1, l2, n, cap)
             if xs is not None:
                 cands.append(xs)
                 if cap is None:
@@ -366,7 +373,7 @@ def _slsqp(x0: np.ndarray, phi: float, l1: float, l2: float, n: int, cap: Option
     """min t s.t. |error| <= t on a log grid, interlacing, optional gain cap (natural-log units)."""
     from scipy.optimize import minimize
 
-    lw = np.linspace(l1, l2, max(80, 40 * n))
+    lw = np.linspace(l1, l2, max(60, 20 * n))
     e0 = float(np.max(np.abs(pair_phase(lw, *_split(x0)) - phi)))
     # t is scaled so that SLSQP works with numbers of order one
     scale = max(e0, 1e-12)
@@ -410,6 +417,6 @@ def _slsqp(x0: np.ndarray, phi: float, l1: float, l2: float, n: int, cap: Option
         jac=lambda y: np.r_[np.zeros(2 * n), 1.0],
         constraints=[{"type": "ineq", "fun": cons, "jac": cons_jac}],
         method="SLSQP",
-        options={"maxiter": 150, "ftol": 1e-12},
+        options={"maxiter": 100, "ftol": 1e-12},
     )
     return _canonical(res.x[:-1])
