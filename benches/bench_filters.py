@@ -6,7 +6,8 @@ Prints, for orders 4 and 8, the samples/s of scipy's sosfilt (fixed coefficients
 and of phaserkit's SosFilter and VariablePhaser (per-sample amplitude estimate and linear
 interpolation of every section coefficient, then direct form I), with the ratio to the
 baseline; then the cost of one-sample calls; then the cost of an input that decays to zero (the
-subnormal range) relative to a live input. Best of `repeat` runs each (the machine is shared).
+subnormal range) relative to a live input. Best of `repeat` runs each, in CPU time of this
+process (the machine may be shared).
 """
 
 from __future__ import annotations
@@ -21,11 +22,13 @@ from phaserkit.filters import HilbertPhaser, PDPhaser, SosFilter, VariablePhaser
 
 
 def best(f, repeat: int) -> float:
+    # CPU time of this process, best of `repeat`: on a shared machine, wall time also counts the
+    # time other jobs hold the core, which would blur the ratios.
     t = []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         f()
-        t.append(time.perf_counter() - t0)
+        t.append(time.process_time() - t0)
     return min(t)
 
 

@@ -16,6 +16,30 @@
 
 use crate::error::Error;
 
+/// Multiply-add, fused (one rounding, one instruction) where the CPU has FMA, plain otherwise.
+/// The block kernels are compiled for both and chosen at run time (see `phaser::VariablePhaser`).
+pub(crate) trait Madd {
+    fn madd(a: f64, b: f64, c: f64) -> f64;
+}
+
+pub(crate) struct Plain;
+impl Madd for Plain {
+    #[inline(always)]
+    fn madd(a: f64, b: f64, c: f64) -> f64 {
+        a * b + c
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+pub(crate) struct Fused;
+#[cfg(target_arch = "x86_64")]
+impl Madd for Fused {
+    #[inline(always)]
+    fn madd(a: f64, b: f64, c: f64) -> f64 {
+        a.mul_add(b, c)
+    }
+}
+
 /// Which estimator, with its parameters.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum EstimatorKind {
@@ -132,6 +156,11 @@ impl Estimator {
     /// compiled with the caller's target features (the FMA build of the phaser kernels).
     #[inline(always)]
     pub fn update_block(&mut self, u: &[f64], a: &mut [f64]) {
+        self.update_block_with::<Plain>(u, a)
+    }
+
+    #[inline(always)]
+    pub(crate) fn update_block_with<M: Madd>(&mut self, u: &[f64], a: &mut [f64]) {
         match self.kind {
             EstimatorKind::Instantaneous => {
                 for (ui, ai) in u.iter().zip(a.iter_mut()) {
@@ -156,8 +185,8 @@ impl Estimator {
                     let x = *ui;
                     // Both candidate updates are computed and one is selected: no branch on
                     // the recursion.
-                    let (ha, hr) = (ra * hi + ka * x, rr * hi + kr * x);
-                    let (la, lr) = (ra * lo + ka * x, rr * lo + kr * x);
+                    let (ha, hr) = (M::madd(ra, hi, ka * x), M::madd(rr, hi, kr * x));
+                    let (la, lr) = (M::madd(ra, lo, ka * x), M::madd(rr, lo, kr * x));
                     hi = if x > hi { ha } else { hr };
                     lo = if x < lo { la } else { lr };
                     let half = 0.5 * (hi - lo);
