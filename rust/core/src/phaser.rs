@@ -455,7 +455,104 @@ fn df1_step(c: &[[f64; 5]], st: &mut [[f64; 4]], u: f64) -> f64 {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "fma,avx2")]
 unsafe fn run_df1_fma<const N: usize, const M5: usize>(p: &mut VariablePhaser, x: &[f64], y: &mut [f64]) {
-    run_df1_generic::<N, M5, Fused>(p, x, y)
+    if N <= 4 && p.table.interp == Interp::Linear && p.table.amplitudes.len() == 2 {
+        run_two_avx2::<N>(p, x, y)
+    } else {
+        run_df1_generic::<N, M5, Fused>(p, x, y)
+    }
+}
+
+/// The two-design linear case (the common one, and the benchmark) with up to 4 sections in
+/// explicit AVX2: the wavefront of [`wave`] with the cascade padded to 4 lanes by identity
+/// sections (y = v; they change nothing but the skew, which the masked fill and drain steps
+/// undo). Same arithmetic, lane for lane, as [`run_df1_generic`] with [`Fused`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "fma,avx2")]
+unsafe fn run_two_avx2<const N: usize>(p: &mut VariablePhaser, x: &[f64], y: &mut [f64]) {
+    use std::arch::x86_64::*;
+    let t = &p.table;
+    let (lo, hi) = (t.amplitudes[0], t.amplitudes[1]);
+    // Lane l holds padded section 3 - l; a1, a2 negated; sections >= N are identities.
+    let (mut d, mut sl) = ([[0.0f64; 4]; 5], [[0.0f64; 4]; 5]);
+    for l in 0..4 {
+        let k = 3 - l;
+        if k < N {
+            for m in 0..5 {
+                let sign = if m >= 3 { -1.0 } else { 1.0 };
+                d[m][l] = sign * t.designs[k][m];
+                sl[m][l] = sign * t.slopes[k][m];
+            }
+        } else {
+            d[0][l] = 1.0;
+        }
+    }
+    let (mut x1, mut x2, mut y1, mut y2) = ([0.0f64; 4], [0.0f64; 4], [0.0f64; 4], [0.0f64; 4]);
+    for k in 0..N {
+        let l = 3 - k;
+        (x1[l], x2[l], y1[l], y2[l]) = (p.sections[k][0], p.sections[k][1], p.sections[k][2], p.sections[k][3]);
+    }
+    // Defined inside a target_feature function, the closure inherits AVX2/FMA.
+    let fill = |w: &[f64; 4], c: &mut [[f64; 4]; 5]| {
+        for l in 0..4 {
+            let dx = clamp_fast(w[l], lo, hi) - lo;
+            for m in 0..5 {
+                c[m][l] = dx.mul_add(sl[m][l], d[m][l]);
+            }
+        }
+    };
+    let mut fill = fill;
+    let ld = |a: &[f64; 4]| _mm256_loadu_pd(a.as_ptr());
+    let (dv, sv) = ([0, 1, 2, 3, 4].map(|m| ld(&d[m])), [0, 1, 2, 3, 4].map(|m| ld(&sl[m])));
+    let (lov, hiv) = (_mm256_set1_pd(lo), _mm256_set1_pd(hi));
+    let mut amp = [0.0; CHUNK];
+    let mut prev = [0.0f64; 4];
+    let mut c5 = [[0.0f64; 4]; 5];
+    for (xc, yc) in x.chunks(CHUNK).zip(y.chunks_mut(CHUNK)) {
+        let a = &mut amp[..xc.len()];
+        p.estimator.update_block_with::<Fused>(xc, a);
+        let len = xc.len();
+        let steps = len + 3;
+        let head = 3.min(steps);
+        for s in 0..head {
+            wave_masked::<4, Fused, _>(s, xc, a, &mut fill, [&mut x1, &mut x2, &mut y1, &mut y2], &mut prev, &mut c5, yc);
+        }
+        if len > 3 {
+            let (mut vx1, mut vx2, mut vy1, mut vy2) = (ld(&x1), ld(&x2), ld(&y1), ld(&y2));
+            let mut vprev = ld(&prev);
+            for s in 3..len {
+                let w = _mm256_loadu_pd(a.as_ptr().add(s - 3));
+                let dx = _mm256_sub_pd(_mm256_min_pd(_mm256_max_pd(w, lov), hiv), lov);
+                let c: [__m256d; 5] = [0, 1, 2, 3, 4].map(|m| _mm256_fmadd_pd(dx, sv[m], dv[m]));
+                // v = [prev1, prev2, prev3, x[s]]
+                let shifted = _mm256_permute4x64_pd::<0b11_11_10_01>(vprev);
+                let v = _mm256_blend_pd::<0b1000>(shifted, _mm256_set1_pd(*xc.get_unchecked(s)));
+                let rest = _mm256_fmadd_pd(c[1], vx1, _mm256_fmadd_pd(c[2], vx2, _mm256_mul_pd(c[4], vy2)));
+                let out = _mm256_fmadd_pd(c[3], vy1, _mm256_fmadd_pd(c[0], v, rest));
+                vx2 = vx1;
+                vx1 = v;
+                vy2 = vy1;
+                vy1 = out;
+                vprev = out;
+                *yc.get_unchecked_mut(s - 3) = _mm256_cvtsd_f64(out);
+            }
+            let st = |v: __m256d, a: &mut [f64; 4]| _mm256_storeu_pd(a.as_mut_ptr(), v);
+            st(vx1, &mut x1);
+            st(vx2, &mut x2);
+            st(vy1, &mut y1);
+            st(vy2, &mut y2);
+            st(vprev, &mut prev);
+        }
+        for s in head.max(len)..steps {
+            wave_masked::<4, Fused, _>(s, xc, a, &mut fill, [&mut x1, &mut x2, &mut y1, &mut y2], &mut prev, &mut c5, yc);
+        }
+        for v in x1.iter_mut().chain(x2.iter_mut()).chain(y1.iter_mut()).chain(y2.iter_mut()) {
+            *v = flush(*v);
+        }
+    }
+    for k in 0..N {
+        let l = 3 - k;
+        p.sections[k] = [x1[l], x2[l], y1[l], y2[l]];
+    }
 }
 
 /// Select-based clamp: the inputs are finite, so no NaN handling is needed (`f64::max` pays
@@ -1199,6 +1296,47 @@ mod tests {
             let u = (i as f64 * 0.1).sin() * 3.0;
             let (a, b) = (v.process(u), f.process(u));
             assert!((a - b).abs() < 1e-12 * (1.0 + b.abs()), "{i}: {a} vs {b}");
+        }
+    }
+
+    /// Every block kernel (wavefront, AVX2, blends, polynomial, generic) against the plain
+    /// per-sample path, for 1 to 7 sections, 2 and 3 designs, every interpolation, chunked.
+    #[test]
+    fn block_kernels_match_the_per_sample_path() {
+        let design = |n: usize, r: f64| -> Vec<f64> {
+            (0..n)
+                .flat_map(|k| {
+                    let rk = r - 0.05 * k as f64;
+                    vec![0.5 + 0.1 * k as f64, -0.3, 0.1 * r, 1.0, -2.0 * rk * (0.1 + 0.05 * k as f64).cos(), rk * rk]
+                })
+                .collect()
+        };
+        let u: Vec<f64> = (0..1500).map(|i| 2.0 * (i as f64 * 0.013).sin() + 0.3 * (i as f64 * 0.71).sin()).collect();
+        for n in 1..=7 {
+            for m in [2usize, 3] {
+                let amps: Vec<f64> = (0..m).map(|j| 0.5 + j as f64).collect();
+                let table: Vec<f64> = (0..m).flat_map(|j| design(n, 0.9 - 0.1 * j as f64)).collect();
+                for interp in [Interp::Linear, Interp::Step, Interp::Poly { degree: 2 }] {
+                    for kind in [EstimatorKind::Instantaneous, EstimatorKind::Reversal { hysteresis: 0.01 }] {
+                        let tab = VariableTable::new(&amps, &table, n, interp).unwrap();
+                        let est = Estimator::new(kind, 0.5).unwrap();
+                        let mut a = VariablePhaser::new(tab.clone(), est.clone(), Structure::DirectForm1);
+                        let mut b = VariablePhaser::new(tab, est, Structure::DirectForm1);
+                        let ya: Vec<f64> = u.iter().map(|v| a.process(*v)).collect();
+                        let mut yb = vec![0.0; u.len()];
+                        for (lo, hi) in [(0, 1), (1, 4), (4, 300), (300, 301), (301, 1500)] {
+                            b.process_block(&u[lo..hi], &mut yb[lo..hi]);
+                        }
+                        for i in 0..u.len() {
+                            assert!((ya[i] - yb[i]).abs() <= 1e-10 * (1.0 + ya[i].abs()), "n={n} m={m} {interp:?} {i}: {} vs {}", ya[i], yb[i]);
+                        }
+                        let (sa, sb) = (a.state(), b.state());
+                        for (p, q) in sa.to_vec().iter().zip(sb.to_vec()) {
+                            assert!((p - q).abs() <= 1e-10 * (1.0 + p.abs()));
+                        }
+                    }
+                }
+            }
         }
     }
 
