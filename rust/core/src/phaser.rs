@@ -9,7 +9,9 @@
 //! interpolation data and never changes while filtering; [`VariableState`] is the memory.
 
 use crate::error::Error;
-use crate::estimator::{Estimator, EstimatorKind, EstimatorState};
+use crate::estimator::{Estimator, EstimatorKind, EstimatorState, Madd, Plain};
+#[cfg(target_arch = "x86_64")]
+use crate::estimator::Fused;
 use crate::sos::{flush, Biquad, DenormalGuard, CHUNK, ROW};
 use std::f64::consts::PI;
 
@@ -450,34 +452,107 @@ fn df1_step(c: &[[f64; 5]], st: &mut [[f64; 4]], u: f64) -> f64 {
     v
 }
 
-/// Multiply-add, fused (one rounding, one instruction) where the CPU has FMA, plain otherwise.
-/// The block kernels are compiled for both and chosen at run time (see [`VariablePhaser`]).
-trait Madd {
-    fn madd(a: f64, b: f64, c: f64) -> f64;
-}
-
-struct Plain;
-impl Madd for Plain {
-    #[inline(always)]
-    fn madd(a: f64, b: f64, c: f64) -> f64 {
-        a * b + c
-    }
-}
-
-#[cfg(target_arch = "x86_64")]
-struct Fused;
-#[cfg(target_arch = "x86_64")]
-impl Madd for Fused {
-    #[inline(always)]
-    fn madd(a: f64, b: f64, c: f64) -> f64 {
-        a.mul_add(b, c)
-    }
-}
-
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "fma,avx2")]
 unsafe fn run_df1_fma<const N: usize, const M5: usize>(p: &mut VariablePhaser, x: &[f64], y: &mut [f64]) {
-    run_df1_generic::<N, M5, Fused>(p, x, y)
+    if N <= 4 && p.table.interp == Interp::Linear && p.table.amplitudes.len() == 2 {
+        run_two_avx2::<N>(p, x, y)
+    } else {
+        run_df1_generic::<N, M5, Fused>(p, x, y)
+    }
+}
+
+/// The two-design linear case (the common one, and the benchmark) with up to 4 sections in
+/// explicit AVX2: the wavefront of [`wave`] with the cascade padded to 4 lanes by identity
+/// sections (y = v; they change nothing but the skew, which the masked fill and drain steps
+/// undo). Same arithmetic, lane for lane, as [`run_df1_generic`] with [`Fused`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "fma,avx2")]
+unsafe fn run_two_avx2<const N: usize>(p: &mut VariablePhaser, x: &[f64], y: &mut [f64]) {
+    use std::arch::x86_64::*;
+    let t = &p.table;
+    let (lo, hi) = (t.amplitudes[0], t.amplitudes[1]);
+    // Lane l holds padded section 3 - l; a1, a2 negated; sections >= N are identities.
+    let (mut d, mut sl) = ([[0.0f64; 4]; 5], [[0.0f64; 4]; 5]);
+    for l in 0..4 {
+        let k = 3 - l;
+        if k < N {
+            for m in 0..5 {
+                let sign = if m >= 3 { -1.0 } else { 1.0 };
+                d[m][l] = sign * t.designs[k][m];
+                sl[m][l] = sign * t.slopes[k][m];
+            }
+        } else {
+            d[0][l] = 1.0;
+        }
+    }
+    let (mut x1, mut x2, mut y1, mut y2) = ([0.0f64; 4], [0.0f64; 4], [0.0f64; 4], [0.0f64; 4]);
+    for k in 0..N {
+        let l = 3 - k;
+        (x1[l], x2[l], y1[l], y2[l]) = (p.sections[k][0], p.sections[k][1], p.sections[k][2], p.sections[k][3]);
+    }
+    // Defined inside a target_feature function, the closure inherits AVX2/FMA.
+    let fill = |w: &[f64; 4], c: &mut [[f64; 4]; 5]| {
+        for l in 0..4 {
+            let dx = clamp_fast(w[l], lo, hi) - lo;
+            for m in 0..5 {
+                c[m][l] = dx.mul_add(sl[m][l], d[m][l]);
+            }
+        }
+    };
+    let mut fill = fill;
+    let ld = |a: &[f64; 4]| _mm256_loadu_pd(a.as_ptr());
+    let (dv, sv) = ([0, 1, 2, 3, 4].map(|m| ld(&d[m])), [0, 1, 2, 3, 4].map(|m| ld(&sl[m])));
+    let (lov, hiv) = (_mm256_set1_pd(lo), _mm256_set1_pd(hi));
+    let mut amp = [0.0; CHUNK];
+    let mut prev = [0.0f64; 4];
+    let mut c5 = [[0.0f64; 4]; 5];
+    for (xc, yc) in x.chunks(CHUNK).zip(y.chunks_mut(CHUNK)) {
+        let a = &mut amp[..xc.len()];
+        p.estimator.update_block_with::<Fused>(xc, a);
+        let len = xc.len();
+        let steps = len + 3;
+        let head = 3.min(steps);
+        for s in 0..head {
+            wave_masked::<4, Fused, _>(s, xc, a, &mut fill, [&mut x1, &mut x2, &mut y1, &mut y2], &mut prev, &mut c5, yc);
+        }
+        if len > 3 {
+            let (mut vx1, mut vx2, mut vy1, mut vy2) = (ld(&x1), ld(&x2), ld(&y1), ld(&y2));
+            let mut vprev = ld(&prev);
+            for s in 3..len {
+                let w = _mm256_loadu_pd(a.as_ptr().add(s - 3));
+                let dx = _mm256_sub_pd(_mm256_min_pd(_mm256_max_pd(w, lov), hiv), lov);
+                let c: [__m256d; 5] = [0, 1, 2, 3, 4].map(|m| _mm256_fmadd_pd(dx, sv[m], dv[m]));
+                // v = [prev1, prev2, prev3, x[s]]
+                let shifted = _mm256_permute4x64_pd::<0b11_11_10_01>(vprev);
+                let v = _mm256_blend_pd::<0b1000>(shifted, _mm256_set1_pd(*xc.get_unchecked(s)));
+                let rest = _mm256_fmadd_pd(c[1], vx1, _mm256_fmadd_pd(c[2], vx2, _mm256_mul_pd(c[4], vy2)));
+                let out = _mm256_fmadd_pd(c[3], vy1, _mm256_fmadd_pd(c[0], v, rest));
+                vx2 = vx1;
+                vx1 = v;
+                vy2 = vy1;
+                vy1 = out;
+                vprev = out;
+                *yc.get_unchecked_mut(s - 3) = _mm256_cvtsd_f64(out);
+            }
+            let st = |v: __m256d, a: &mut [f64; 4]| _mm256_storeu_pd(a.as_mut_ptr(), v);
+            st(vx1, &mut x1);
+            st(vx2, &mut x2);
+            st(vy1, &mut y1);
+            st(vy2, &mut y2);
+            st(vprev, &mut prev);
+        }
+        for s in head.max(len)..steps {
+            wave_masked::<4, Fused, _>(s, xc, a, &mut fill, [&mut x1, &mut x2, &mut y1, &mut y2], &mut prev, &mut c5, yc);
+        }
+        for v in x1.iter_mut().chain(x2.iter_mut()).chain(y1.iter_mut()).chain(y2.iter_mut()) {
+            *v = flush(*v);
+        }
+    }
+    for k in 0..N {
+        let l = 3 - k;
+        p.sections[k] = [x1[l], x2[l], y1[l], y2[l]];
+    }
 }
 
 /// Select-based clamp: the inputs are finite, so no NaN handling is needed (`f64::max` pays
@@ -492,8 +567,8 @@ fn clamp_fast(a: f64, lo: f64, hi: f64) -> f64 {
     }
 }
 
-/// The block loop of the direct-form-I variable phaser: per chunk, the estimator pass, then per
-/// sample the coefficients at the estimate and one DF1 step; tiny states flushed per chunk.
+/// The block loop of the direct-form-I variable phaser: per chunk, the estimator pass, then the
+/// sections in a wavefront (see [`wave`]); tiny states flushed per chunk.
 #[inline(always)]
 fn run_df1_generic<const N: usize, const M5: usize, M: Madd>(p: &mut VariablePhaser, x: &[f64], y: &mut [f64]) {
     let mut st = [[0.0; 4]; N];
@@ -503,76 +578,136 @@ fn run_df1_generic<const N: usize, const M5: usize, M: Madd>(p: &mut VariablePha
     let t = &p.table;
     let xs = &t.amplitudes[..];
     let (lo, hi) = (xs[0], xs[xs.len() - 1]);
-    let flat = |v: &[[f64; 5]], j: usize| -> [f64; M5] {
-        let mut c = [0.0; M5];
-        c.copy_from_slice(&v.as_flattened()[j * M5..(j + 1) * M5]);
+    // Per-lane tables: lane L holds section N - 1 - L; a1 and a2 are stored negated.
+    let lane_table = |j: usize, v: &[[f64; 5]]| -> [[f64; N]; 5] {
+        let mut c = [[0.0; N]; 5];
+        for l in 0..N {
+            let q = v[j * N + (N - 1 - l)];
+            for m in 0..5 {
+                c[m][l] = if m >= 3 { -q[m] } else { q[m] };
+            }
+        }
         c
     };
-    // Two-design linear (the common case): one segment, loaded once.
     let two = t.interp == Interp::Linear && xs.len() == 2;
-    let (d0, s0) = if two { (flat(&t.designs, 0), flat(&t.slopes, 0)) } else { ([0.0; M5], [0.0; M5]) };
-    let mut poly = [[0.0; 3]; M5];
     let quadratic = matches!(t.interp, Interp::Poly { .. }) && t.poly_len == 3;
+    // Other polynomial degrees: lane tables per power, highest first.
+    let polyn = matches!(t.interp, Interp::Poly { .. }) && t.poly_len != 3 && t.poly_len <= 8;
+    let poly_lanes: Vec<[[f64; N]; 5]> = if polyn {
+        (0..t.poly_len)
+            .map(|q| {
+                let mut c = [[0.0; N]; 5];
+                for l in 0..N {
+                    let k = N - 1 - l;
+                    for m in 0..5 {
+                        let sign = if m >= 3 { -1.0 } else { 1.0 };
+                        c[m][l] = sign * t.poly[(k * 5 + m) * t.poly_len + q];
+                    }
+                }
+                c
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let (d0, s0) = if two { (lane_table(0, &t.designs), lane_table(0, &t.slopes)) } else { ([[0.0; N]; 5], [[0.0; N]; 5]) };
+    let mut poly = [[[0.0; N]; 5]; 3];
     if quadratic {
-        for (i, q) in poly.iter_mut().enumerate() {
-            q.copy_from_slice(&t.poly[i * 3..i * 3 + 3]);
+        for l in 0..N {
+            let k = N - 1 - l;
+            for m in 0..5 {
+                let sign = if m >= 3 { -1.0 } else { 1.0 };
+                for q in 0..3 {
+                    poly[q][m][l] = sign * t.poly[(k * 5 + m) * 3 + q];
+                }
+            }
         }
     }
     let (c0, inv_scale) = (t.center, 1.0 / t.scale);
+    let blends = ((t.interp == Interp::Linear && xs.len() > 2) || (t.interp == Interp::Step && xs.len() >= 2))
+        && xs.len() <= 16;
+    let (lanes_d, lanes_s): (Vec<[[f64; N]; 5]>, Vec<[[f64; N]; 5]>) = if blends {
+        (
+            (0..xs.len()).map(|j| lane_table(j, &t.designs)).collect(),
+            (0..xs.len() - 1).map(|j| lane_table(j, &t.slopes)).collect(),
+        )
+    } else {
+        (Vec::new(), Vec::new())
+    };
     for (xc, yc) in x.chunks(CHUNK).zip(y.chunks_mut(CHUNK)) {
         let a = &mut amp[..xc.len()];
-        p.estimator.update_block(xc, a);
+        p.estimator.update_block_with::<M>(xc, a);
         if two {
-            for ((xi, ai), yi) in xc.iter().zip(a.iter()).zip(yc.iter_mut()) {
-                let dx = clamp_fast(*ai, lo, hi) - lo;
-                let mut c = [0.0; M5];
-                for i in 0..M5 {
-                    c[i] = M::madd(dx, s0[i], d0[i]);
+            wave::<N, M, _>(&mut st, xc, a, yc, #[inline(always)] |w, c| {
+                for l in 0..N {
+                    let dx = clamp_fast(w[l], lo, hi) - lo;
+                    for m in 0..5 {
+                        c[m][l] = M::madd(dx, s0[m][l], d0[m][l]);
+                    }
                 }
-                *yi = df1_flat::<N, M5, M>(&c, &mut st, *xi);
-            }
-        } else if t.interp == Interp::Linear && xs.len() > 2 {
-            for ((xi, ai), yi) in xc.iter().zip(a.iter()).zip(yc.iter_mut()) {
-                let av = clamp_fast(*ai, lo, hi);
-                let j = segment(xs, av, hint);
-                hint = j;
-                let dx = av - xs[j];
-                let (d, s) = (&t.designs.as_flattened()[j * M5..(j + 1) * M5], &t.slopes.as_flattened()[j * M5..(j + 1) * M5]);
-                let mut c = [0.0; M5];
-                for i in 0..M5 {
-                    c[i] = M::madd(dx, s[i], d[i]);
-                }
-                *yi = df1_flat::<N, M5, M>(&c, &mut st, *xi);
-            }
-        } else if t.interp == Interp::Step && xs.len() >= 2 {
-            let last = xs.len() - 1;
-            for ((xi, ai), yi) in xc.iter().zip(a.iter()).zip(yc.iter_mut()) {
-                let av = clamp_fast(*ai, lo, hi);
-                let mut j = segment(xs, av, hint);
-                hint = j;
-                if av >= hi {
-                    j = last;
-                }
-                let c: &[f64; M5] = t.designs.as_flattened()[j * M5..(j + 1) * M5].try_into().unwrap_or(&[0.0; M5]);
-                *yi = df1_flat::<N, M5, M>(c, &mut st, *xi);
-            }
+            });
         } else if quadratic {
-            for ((xi, ai), yi) in xc.iter().zip(a.iter()).zip(yc.iter_mut()) {
-                let tt = (clamp_fast(*ai, lo, hi) - c0) * inv_scale;
-                let mut c = [0.0; M5];
-                for i in 0..M5 {
-                    c[i] = M::madd(M::madd(poly[i][0], tt, poly[i][1]), tt, poly[i][2]);
+            wave::<N, M, _>(&mut st, xc, a, yc, #[inline(always)] |w, c| {
+                for l in 0..N {
+                    let tt = (clamp_fast(w[l], lo, hi) - c0) * inv_scale;
+                    for m in 0..5 {
+                        c[m][l] = M::madd(M::madd(poly[0][m][l], tt, poly[1][m][l]), tt, poly[2][m][l]);
+                    }
                 }
-                *yi = df1_flat::<N, M5, M>(&c, &mut st, *xi);
-            }
+            });
+        } else if polyn {
+            wave::<N, M, _>(&mut st, xc, a, yc, #[inline(always)] |w, c| {
+                let mut tt = [0.0; N];
+                for l in 0..N {
+                    tt[l] = (clamp_fast(w[l], lo, hi) - c0) * inv_scale;
+                }
+                *c = poly_lanes[0];
+                for pq in &poly_lanes[1..] {
+                    for m in 0..5 {
+                        for l in 0..N {
+                            c[m][l] = M::madd(c[m][l], tt[l], pq[m][l]);
+                        }
+                    }
+                }
+            });
+        } else if blends {
+            // Segment selection by lane-wise blends over the (few) designs instead of a gather
+            // per lane: every lane computes every candidate, the comparison picks one.
+            let linear = t.interp == Interp::Linear;
+            let m = xs.len();
+            wave::<N, M, _>(&mut st, xc, a, yc, #[inline(always)] |w, c| {
+                let mut av = [0.0; N];
+                for l in 0..N {
+                    av[l] = clamp_fast(w[l], lo, hi);
+                }
+                let (d, sl) = (&lanes_d[0], &lanes_s[0]);
+                for q in 0..5 {
+                    for l in 0..N {
+                        c[q][l] = if linear { M::madd(av[l] - xs[0], sl[q][l], d[q][l]) } else { d[q][l] };
+                    }
+                }
+                let top = if linear { m - 1 } else { m };
+                for j in 1..top {
+                    let (d, sl, xj) = (&lanes_d[j], &lanes_s[j.min(m.saturating_sub(2))], xs[j]);
+                    for q in 0..5 {
+                        for l in 0..N {
+                            let cand = if linear { M::madd(av[l] - xj, sl[q][l], d[q][l]) } else { d[q][l] };
+                            c[q][l] = if av[l] >= xj { cand } else { c[q][l] };
+                        }
+                    }
+                }
+            });
         } else {
-            let mut c = [[0.0; 5]; N];
-            for ((xi, ai), yi) in xc.iter().zip(a.iter()).zip(yc.iter_mut()) {
-                t.eval(*ai, &mut hint, &mut c);
-                let mut cf = [0.0; M5];
-                cf.copy_from_slice(c.as_flattened());
-                *yi = df1_flat::<N, M5, M>(&cf, &mut st, *xi);
-            }
+            let mut full = [[0.0; 5]; N];
+            wave::<N, M, _>(&mut st, xc, a, yc, #[inline(always)] |w, c| {
+                for l in 0..N {
+                    let k = N - 1 - l;
+                    t.eval(w[l], &mut hint, &mut full);
+                    for m in 0..5 {
+                        c[m][l] = if m >= 3 { -full[k][m] } else { full[k][m] };
+                    }
+                }
+            });
         }
         for v in st.iter_mut().flatten() {
             *v = flush(*v);
@@ -582,21 +717,113 @@ fn run_df1_generic<const N: usize, const M5: usize, M: Madd>(p: &mut VariablePha
     p.sections.copy_from_slice(&st);
 }
 
-/// One direct-form-I step with flat coefficients (b0, b1, b2, a1, a2 per section), for the
-/// block path (which runs under a [`DenormalGuard`] and flushes per chunk). The feedforward sum
-/// does not depend on the last output, so only `- a1 y1` sits on the sample-to-sample recursion.
+/// One fill or drain step of [`wave`]: lane l handles sample i = t + l + 1 - N when 0 <= i < len;
+/// the other lanes compute but keep their state.
 #[inline(always)]
-fn df1_flat<const N: usize, const M5: usize, M: Madd>(c: &[f64; M5], st: &mut [[f64; 4]; N], u: f64) -> f64 {
-    let mut v = u;
-    for k in 0..N {
-        let s = &mut st[k];
-        let (b0, b1, b2, a1, a2) = (c[5 * k], c[5 * k + 1], c[5 * k + 2], c[5 * k + 3], c[5 * k + 4]);
-        let ff = M::madd(b0, v, M::madd(b1, s[0], M::madd(b2, s[1], -a2 * s[3])));
-        let yk = M::madd(-a1, s[2], ff);
-        *s = [v, s[0], yk, s[2]];
-        v = yk;
+#[allow(clippy::too_many_arguments)]
+fn wave_masked<const N: usize, M: Madd, F: FnMut(&[f64; N], &mut [[f64; N]; 5])>(
+    t: usize,
+    x: &[f64],
+    amp: &[f64],
+    fill: &mut F,
+    hist: [&mut [f64; N]; 4],
+    prev: &mut [f64; N],
+    c5: &mut [[f64; N]; 5],
+    y: &mut [f64],
+) {
+    let len = x.len();
+    let [x1, x2, y1, y2] = hist;
+    let mut w = [0.0; N];
+    let mut active = [false; N];
+    for l in 0..N {
+        let i = (t + l + 1) as isize - N as isize;
+        active[l] = i >= 0 && (i as usize) < len;
+        w[l] = amp[i.clamp(0, len as isize - 1) as usize];
     }
-    v
+    fill(&w, c5);
+    let mut out = [0.0; N];
+    for l in 0..N {
+        let v = if l == N - 1 { x[t.min(len - 1)] } else { prev[l + 1] };
+        let rest = M::madd(c5[1][l], x1[l], M::madd(c5[2][l], x2[l], c5[4][l] * y2[l]));
+        let yl = M::madd(c5[3][l], y1[l], M::madd(c5[0][l], v, rest));
+        if active[l] {
+            x2[l] = x1[l];
+            x1[l] = v;
+            y2[l] = y1[l];
+            y1[l] = yl;
+            out[l] = yl;
+        } else {
+            out[l] = prev[l];
+        }
+    }
+    if active[0] {
+        y[t + 1 - N] = out[0];
+    }
+    *prev = out;
+}
+
+/// A direct-form-I cascade run as a wavefront: at step t, section k filters sample t - k, so the
+/// N sections of one step are independent and run side by side (one SIMD lane each) instead of
+/// one after the other. Lane L holds section N - 1 - L, so the amplitudes a lane step needs are
+/// the contiguous window amp[t + 1 - N ..= t]. The first and last N - 1 steps of a chunk are
+/// masked (lanes outside the chunk keep their state), so every chunk starts and ends with all
+/// sections at the same sample, and the per-section state stays the plain DF1 memory.
+///
+/// `fill(window, c)` writes the coefficients of every lane for its amplitude: b0, b1, b2, -a1, -a2.
+#[inline(always)]
+fn wave<const N: usize, M: Madd, F: FnMut(&[f64; N], &mut [[f64; N]; 5])>(
+    st: &mut [[f64; 4]; N],
+    x: &[f64],
+    amp: &[f64],
+    y: &mut [f64],
+    mut fill: F,
+) {
+    let len = x.len();
+    if len == 0 {
+        return;
+    }
+    let (mut x1, mut x2, mut y1, mut y2) = ([0.0; N], [0.0; N], [0.0; N], [0.0; N]);
+    for k in 0..N {
+        let l = N - 1 - k;
+        (x1[l], x2[l], y1[l], y2[l]) = (st[k][0], st[k][1], st[k][2], st[k][3]);
+    }
+    let mut prev = [0.0; N];
+    let mut c5 = [[0.0; N]; 5];
+    let steps = len + N - 1;
+    let head = (N - 1).min(steps);
+    for t in 0..head {
+        wave_masked::<N, M, F>(t, x, amp, &mut fill, [&mut x1, &mut x2, &mut y1, &mut y2], &mut prev, &mut c5, y);
+    }
+    if len > N - 1 {
+        for t in (N - 1)..len {
+            let w: &[f64; N] = amp[t + 1 - N..=t].try_into().unwrap_or(&[0.0; N]);
+            fill(w, &mut c5);
+            let mut v = [0.0; N];
+            for l in 0..N - 1 {
+                v[l] = prev[l + 1];
+            }
+            v[N - 1] = x[t];
+            let mut out = [0.0; N];
+            for l in 0..N {
+                // y1 enters last, so the lane's own recursion is a single multiply-add.
+                let rest = M::madd(c5[1][l], x1[l], M::madd(c5[2][l], x2[l], c5[4][l] * y2[l]));
+                out[l] = M::madd(c5[3][l], y1[l], M::madd(c5[0][l], v[l], rest));
+            }
+            x2 = x1;
+            x1 = v;
+            y2 = y1;
+            y1 = out;
+            prev = out;
+            y[t + 1 - N] = out[0];
+        }
+    }
+    for t in head.max(len)..steps {
+        wave_masked::<N, M, F>(t, x, amp, &mut fill, [&mut x1, &mut x2, &mut y1, &mut y2], &mut prev, &mut c5, y);
+    }
+    for k in 0..N {
+        let l = N - 1 - k;
+        st[k] = [x1[l], x2[l], y1[l], y2[l]];
+    }
 }
 
 /// One sample through a direct-form-II cascade (internal signal w[n-1], w[n-2] in s[0], s[1]).
@@ -1069,6 +1296,47 @@ mod tests {
             let u = (i as f64 * 0.1).sin() * 3.0;
             let (a, b) = (v.process(u), f.process(u));
             assert!((a - b).abs() < 1e-12 * (1.0 + b.abs()), "{i}: {a} vs {b}");
+        }
+    }
+
+    /// Every block kernel (wavefront, AVX2, blends, polynomial, generic) against the plain
+    /// per-sample path, for 1 to 7 sections, 2 and 3 designs, every interpolation, chunked.
+    #[test]
+    fn block_kernels_match_the_per_sample_path() {
+        let design = |n: usize, r: f64| -> Vec<f64> {
+            (0..n)
+                .flat_map(|k| {
+                    let rk = r - 0.05 * k as f64;
+                    vec![0.5 + 0.1 * k as f64, -0.3, 0.1 * r, 1.0, -2.0 * rk * (0.1 + 0.05 * k as f64).cos(), rk * rk]
+                })
+                .collect()
+        };
+        let u: Vec<f64> = (0..1500).map(|i| 2.0 * (i as f64 * 0.013).sin() + 0.3 * (i as f64 * 0.71).sin()).collect();
+        for n in 1..=7 {
+            for m in [2usize, 3] {
+                let amps: Vec<f64> = (0..m).map(|j| 0.5 + j as f64).collect();
+                let table: Vec<f64> = (0..m).flat_map(|j| design(n, 0.9 - 0.1 * j as f64)).collect();
+                for interp in [Interp::Linear, Interp::Step, Interp::Poly { degree: 2 }] {
+                    for kind in [EstimatorKind::Instantaneous, EstimatorKind::Reversal { hysteresis: 0.01 }] {
+                        let tab = VariableTable::new(&amps, &table, n, interp).unwrap();
+                        let est = Estimator::new(kind, 0.5).unwrap();
+                        let mut a = VariablePhaser::new(tab.clone(), est.clone(), Structure::DirectForm1);
+                        let mut b = VariablePhaser::new(tab, est, Structure::DirectForm1);
+                        let ya: Vec<f64> = u.iter().map(|v| a.process(*v)).collect();
+                        let mut yb = vec![0.0; u.len()];
+                        for (lo, hi) in [(0, 1), (1, 4), (4, 300), (300, 301), (301, 1500)] {
+                            b.process_block(&u[lo..hi], &mut yb[lo..hi]);
+                        }
+                        for i in 0..u.len() {
+                            assert!((ya[i] - yb[i]).abs() <= 1e-10 * (1.0 + ya[i].abs()), "n={n} m={m} {interp:?} {i}: {} vs {}", ya[i], yb[i]);
+                        }
+                        let (sa, sb) = (a.state(), b.state());
+                        for (p, q) in sa.to_vec().iter().zip(sb.to_vec()) {
+                            assert!((p - q).abs() <= 1e-10 * (1.0 + p.abs()));
+                        }
+                    }
+                }
+            }
         }
     }
 
