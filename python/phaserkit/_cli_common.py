@@ -41,10 +41,15 @@ def group_loops(lps: Sequence[Any], fs: float, tol: float = 0.1) -> list[list[An
     """Consecutive loops of similar amplitude and period (within `tol`, relative) form one group.
 
     A stepped-amplitude record (the paper's Fig. 18) becomes one group per step, each measured
-    at its own amplitude and frequency.
+    at its own amplitude and frequency; loops that do not close (the one across a step) are left
+    out.
     """
     groups: list[list[Any]] = []
     for lp in lps:
+        # a loop whose two ends differ by more than `tol` of its swing spans an amplitude step:
+        # it belongs to no steady segment
+        if abs(lp.u[-1] - lp.u[0]) > tol * 2.0 * lp.amplitude:
+            continue
         per = (lp.stop - lp.start) / fs
         if groups:
             ref = groups[-1][0]

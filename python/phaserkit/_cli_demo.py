@@ -128,10 +128,24 @@ class PlantResult:
     seconds: float = 0.0
 
 
+_NOTES: set[str] = set()
+
+
 def _run(cases: list, workers: int, progress: bool, desc: str) -> list:
+    import warnings
+
     from . import closedloop as cl
 
-    return cl.run_cases(cases, workers=workers, progress=progress, desc=desc)
+    # a plant that cannot be pickled runs in this process: say so once, as a note, not a warning
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", RuntimeWarning)
+        out = cl.run_cases(cases, workers=workers, progress=progress, desc=desc)
+    for w in caught:
+        msg = str(w.message)
+        if msg not in _NOTES:
+            _NOTES.add(msg)
+            print(f"note: {msg}", file=sys.stderr)
+    return out
 
 
 def _first_harmonic(tr: Any, fs: float, f: float) -> complex:

@@ -56,7 +56,10 @@ def identify_record(rec: Any, min_excursion: Any = None) -> tuple[list[dict], li
             "same kind larger than --min-excursion)"
         )
     out = []
-    for grp in common.group_loops(lps, rec.fs):
+    groups = common.group_loops(lps, rec.fs)
+    if not groups:
+        raise UserError(f"{rec.source}: no loop closes on itself (every loop spans a change of amplitude)")
+    for grp in groups:
         a, b = grp[0].start, grp[-1].stop
         per = float(np.mean([(lp.stop - lp.start) for lp in grp])) / rec.fs
         f0 = 1.0 / per
