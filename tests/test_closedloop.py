@@ -270,16 +270,26 @@ def test_feedback_reduces_hysteresis_on_presets(name: str) -> None:
     p = _preset(name)
     lo, hi = p.input_range
     bias, amp = 0.5 * (lo + hi), 0.35 * (hi - lo)
-    f = 0.05
+    f = 0.05 if p.fs < 100 else 0.5  # a few thousand samples per period
     per = int(round(p.fs / f))
     r = cl.sine(amp, f, p.fs, periods=2, offset=bias)
     open_ = cl.open_loop(p, r, period=per)
     lu, ly = open_.r[open_.loop][:-1], open_.y[open_.loop][:-1]
     g = float(np.ptp(ly) / np.ptp(lu))
     lag = lag_deg(lu - lu.mean(), ly - ly.mean())
-    ph = SosPhaser(lead_sos(min(max(-lag, 1.0), 60.0), f / 3, f * 3, p.fs))
+    sos = lead_sos(min(max(-lag, 1.0), 60.0), f / 3, f * 3, p.fs)
+    try:  # the native cascade when it is there (fast one-sample path), else the scipy stand-in
+        from phaserkit.filters import SosFilter
+
+        ph = SosFilter(sos)
+    except ImportError:
+        ph = SosPhaser(sos)
     y0 = float(np.mean(ly))
-    fb = cl.feedback(p, ph, r, 1.0 / max(g, 1e-12), bias=bias, y_bias=y0, model_gain=g, period=per)
+    # a modest loop gain with a roll-off well below the piezo plant's 100 Hz resonance
+    fb = cl.feedback(p, ph, r, 0.5 / max(g, 1e-12), bias=bias, y_bias=y0, model_gain=g, period=per,
+                     loop_filter=cl.pi_filter(p.fs, None, 4 * f), placement="outside", u_limits=(lo, hi))
+    tand = cl.tandem(p, ph, r, bias=bias, period=per)
+    assert tand.measures.M_a < 0.7 * open_.measures.M_a
     assert fb.measures.M_a < 0.5 * open_.measures.M_a
 
 
