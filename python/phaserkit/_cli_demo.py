@@ -77,7 +77,7 @@ def _setup(name: str, plant: Any) -> Setup:
     nominal = float(getattr(plant, "nominal_amplitude", 0.8 * half))
     if name == "sma":
         band = (0.01, 0.1)
-        conds = tuple((f, nominal, f) for f in (0.01, 0.05, 0.1))
+        conds: tuple[tuple[float, float, Any], ...] = tuple((f, nominal, f) for f in (0.01, 0.05, 0.1))
         amps = tuple(float(a) for a in np.round(nominal * np.array([0.625, 0.75, 0.875, 1.0, 1.125]), 6)
                      if a <= 0.98 * half)
         return Setup(
@@ -320,8 +320,9 @@ def write_report(out: Path, results: list[PlantResult], tables: list[str], secon
         fig = report.loops_figure(panels, xlabel="r (open loop: u)", ylabel="y")
         imgs.append(report.save_png(fig, out / f"{name}_loops.png").name)
         freqs = np.array(st.ident_freqs_hz)
-        fig = report.bode_figure(freqs, {"open loop (u to y)": res.bode_before,
-                                         "fixed phaser, closed loop (r to y)": res.bode_after},
+        before = res.bode_before if res.bode_before is not None else np.full(freqs.size, np.nan)
+        after = res.bode_after if res.bode_after is not None else np.full(freqs.size, np.nan)
+        fig = report.bode_figure(freqs, {"open loop (u to y)": before, "fixed phaser, closed loop (r to y)": after},
                                  title=f"{name}: first-harmonic response at A = {st.design_amplitude:g}",
                                  band_hz=st.band_hz)
         imgs.append(report.save_png(fig, out / f"{name}_bode.png").name)

@@ -69,7 +69,7 @@ def _data(args: argparse.Namespace) -> dict:
             raise UserError(f"{rec.source}: no complete loop found (see --min-excursion)")
         filt = None
         if args.lowpass_hz is not None:
-            from scipy.signal import butter
+            from scipy.signal import butter  # type: ignore[import-untyped]
 
             if not 0 < args.lowpass_hz < rec.fs / 2:
                 raise ValueError(f"--lowpass-hz: must lie in (0, {rec.fs / 2}) Hz, got {args.lowpass_hz}")
@@ -128,8 +128,12 @@ def _simulate(args: argparse.Namespace) -> tuple[dict, list]:
         cases = [cl.Case(plant, c, float(a), float(f), periods=max(2, args.periods), n=args.n)
                  for a in args.amplitude for f in args.freq]
         got = cl.run_cases(cases, workers=1, progress=False)
-        rows = [{"amplitude": cs.amplitude, "freq_hz": cs.freq_hz, "M_l": tr.measures.M_l,
-                 "M_a": tr.measures.M_a, "M_a_mean": tr.measures.M_a_mean} for cs, tr in zip(cases, got)]
+        rows = []
+        for cs, tr in zip(cases, got):
+            m = tr.measures
+            assert m is not None  # a sine of whole periods always closes a loop
+            rows.append({"amplitude": cs.amplitude, "freq_hz": cs.freq_hz, "M_l": m.M_l, "M_a": m.M_a,
+                         "M_a_mean": m.M_a_mean})
         out[label] = {"points": rows, "P_C": float(max(r["M_a_mean"] for r in rows))}
         traces.append((label, cases, got))
     print(f"{args.plant} plant, design {args.design}, loop gain {args.gain:g}")

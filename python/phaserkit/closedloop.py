@@ -439,7 +439,7 @@ def pi_filter(fs: float, integral_hz: Optional[float] = None, rolloff_hz: Option
     --------
     >>> lf = pi_filter(20.0, integral_hz=0.1, rolloff_hz=1.0)   # doctest: +SKIP
     """
-    from scipy import signal
+    from scipy import signal  # type: ignore[import-untyped]
 
     from . import filters
 
@@ -600,7 +600,7 @@ def _parallel(fn: Any, jobs: list, workers: Optional[int], progress: bool, desc:
     nw = integer(nw, "workers", minimum=1)
     bar = None
     if progress:
-        from tqdm.auto import tqdm
+        from tqdm.auto import tqdm  # type: ignore[import-untyped]
 
         bar = tqdm(total=len(jobs), desc=desc, leave=False)
     out: list = [None] * len(jobs)

@@ -55,7 +55,7 @@ def _apply_filter(filt: Any, x: np.ndarray) -> np.ndarray:
             "filter: expected an (n, 6) SOS array, an object with process(), or a callable; "
             f"got an array of shape {sos.shape}"
         )
-    from scipy.signal import sosfilt
+    from scipy.signal import sosfilt  # type: ignore[import-untyped]
 
     return np.asarray(sosfilt(sos, x), dtype=np.float64)
 
