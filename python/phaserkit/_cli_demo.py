@@ -123,8 +123,9 @@ class PlantResult:
     ladder: list[tuple[float, float, float]]  # (K, M_l, M_a_mean) at the check condition
     rows: list[dict[str, Any]] = field(default_factory=list)
     traces: dict[tuple[int, str], Any] = field(default_factory=dict)
-    bode_after: Optional[np.ndarray] = None  # closed-loop response at ident freqs
-    bode_before: Optional[np.ndarray] = None
+    bode_f: Optional[np.ndarray] = None  # frequencies of the Bode plots
+    bode_after: Optional[np.ndarray] = None  # fixed phaser in the loop, r to y
+    bode_before: Optional[np.ndarray] = None  # open loop, u to y
     seconds: float = 0.0
 
 
@@ -152,7 +153,8 @@ def _first_harmonic(tr: Any, fs: float, f: float) -> complex:
     from . import identify
 
     r, y = tr.loop_ry()
-    fh = identify.first_harmonic(r[:-1], y[:-1], fs, f)
+    # the simulated sine has a whole number of samples per period: use its exact frequency
+    fh = identify.first_harmonic(r[:-1], y[:-1], fs, fs / round(fs / f))
     return complex(fh.gain * np.exp(1j * fh.phase))
 
 
@@ -242,8 +244,10 @@ def run_plant(name: str, *, workers: int = 2, progress: bool = True,
         for cond, ctl in ctls.items():
             keys.append((i, cond))
             cases.append(cl.Case(plant, ctl, a, f, periods=_periods(f, st.settle_s)))
-    bode_cases = [cl.Case(plant, ctls["fixed_phaser"], float(amps[j]), float(f), periods=_periods(f, st.settle_s))
-                  for f in freqs]
+    # Bode before and after, from the band's bottom to a decade above it (Fig. 14 against Fig. 16)
+    bode_f = np.geomspace(st.band_hz[0], min(10.0 * st.band_hz[1], fs / 20.0), 7)
+    bode_cases = [cl.Case(plant, c, float(amps[j]), float(f), periods=_periods(f, st.settle_s))
+                  for c in (open_ctl, ctls["fixed_phaser"]) for f in bode_f]
     log(f"[{name}] evaluate: {len(st.conditions)} conditions x {len(ctls)} controllers")
     got = _run(cases + bode_cases, workers, progress, f"{name}: evaluate")
     res = PlantResult(st, fs, bias, gain_fh, phase_deg, lag, fixed_phi, fixed, variable, model_gain, y_bias, k,
@@ -254,8 +258,10 @@ def run_plant(name: str, *, workers: int = 2, progress: bool = True,
         res.traces[key] = tr
         res.rows.append({"plant": name, "freq_hz": float(f), "amplitude": float(a), "condition": cond,
                          "M_l": float(tr.measures.M_l), "M_a": float(tr.measures.M_a_mean)})
-    res.bode_before = resp[j]
-    res.bode_after = np.array([_first_harmonic(tr, fs, f) for tr, f in zip(got[len(cases):], freqs)])
+    bode = [_first_harmonic(tr, fs, c.freq_hz) for tr, c in zip(got[len(cases):], bode_cases)]
+    res.bode_f = bode_f
+    res.bode_before = np.array(bode[: bode_f.size])
+    res.bode_after = np.array(bode[bode_f.size :])
     res.seconds = time.perf_counter() - t0
     return res
 
@@ -320,9 +326,10 @@ def write_report(out: Path, results: list[PlantResult], tables: list[str], secon
         fig = report.loops_figure(panels, xlabel="r (open loop: u)", ylabel="y")
         imgs.append(report.save_png(fig, out / f"{name}_loops.png").name)
         freqs = np.array(st.ident_freqs_hz)
-        before = res.bode_before if res.bode_before is not None else np.full(freqs.size, np.nan)
-        after = res.bode_after if res.bode_after is not None else np.full(freqs.size, np.nan)
-        fig = report.bode_figure(freqs, {"open loop (u to y)": before, "fixed phaser, closed loop (r to y)": after},
+        bf = res.bode_f if res.bode_f is not None else freqs
+        before = res.bode_before if res.bode_before is not None else np.full(bf.size, np.nan)
+        after = res.bode_after if res.bode_after is not None else np.full(bf.size, np.nan)
+        fig = report.bode_figure(bf, {"open loop (u to y)": before, "fixed phaser, closed loop (r to y)": after},
                                  title=f"{name}: first-harmonic response at A = {st.design_amplitude:g}",
                                  band_hz=st.band_hz)
         imgs.append(report.save_png(fig, out / f"{name}_bode.png").name)
