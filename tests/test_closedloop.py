@@ -342,3 +342,61 @@ def test_uncopyable_plant_is_borrowed_and_restored() -> None:
 
     with pytest.raises(TypeError, match="cannot be copied"):
         cl.open_loop(Opaque(), np.zeros(10))
+
+
+class PureDelay:
+    """Output = input delayed by `delay` samples (what a FIR phaser's centre tap does)."""
+
+    def __init__(self, delay: int) -> None:
+        self.delay = delay
+        self.reset()
+
+    def reset(self) -> None:
+        self.buf = np.zeros(self.delay)
+
+    def process(self, x, out=None):
+        xx = np.concatenate([self.buf, np.asarray(x, dtype=float)])
+        y = xx[: len(xx) - self.delay].copy()
+        self.buf = xx[len(xx) - self.delay :]
+        if out is not None:
+            out[:] = y
+            return out
+        return y
+
+
+def test_phaser_delay_is_compensated_on_the_reference() -> None:
+    class Gain:
+        fs = FS
+
+        def reset(self) -> None:
+            pass
+
+        def process(self, u, out=None):
+            y = 0.5 * np.asarray(u, dtype=float)
+            if out is not None:
+                out[:] = y
+                return out
+            return y
+
+    d = PureDelay(7)
+    m = cl.evaluate(Gain(), cl.Controller(phaser=d), 1.0, F, periods=2)
+    assert m.M_a == pytest.approx(0.0, abs=1e-9)  # delay removed: a line
+    raw = cl.simulate(Gain(), cl.Controller(phaser=d), cl.sine(1.0, F, FS, periods=2), period=PER, delay=0)
+    assert raw.measures.M_a > 1.0  # uncompensated, the delay opens a loop
+    tr = cl.run_cases([cl.Case(Gain(), cl.Controller(phaser=d), 1.0, F, periods=2)], workers=1, progress=False)[0]
+    assert tr.delay == 7
+    r, y = tr.loop_ry()
+    np.testing.assert_allclose(y, 0.5 * r, atol=1e-12)
+    # in feedback the target follows the delayed reference: a linear plant stays on it exactly
+    fb = cl.evaluate(Gain(), cl.Controller(phaser=d, gain=0.5, model_gain=0.5), 1.0, F, periods=2)
+    assert fb.M_a == pytest.approx(0.0, abs=1e-9)
+
+
+def test_hilbert_phaser_in_tandem_reduces_hysteresis(plant: RelayPlant) -> None:
+    filters = pytest.importorskip("phaserkit.filters", reason="native filters not built")
+    r = cl.sine(0.8, F, FS, periods=3)
+    open_ = cl.open_loop(plant, r, period=PER)
+    lag = -lag_deg(open_.r[open_.loop][:-1], open_.y[open_.loop][:-1])
+    h = filters.HilbertPhaser(lag, 41)
+    m = cl.evaluate(plant, cl.Controller(phaser=h), 0.8, F, periods=3)
+    assert m.M_a < 0.7 * open_.measures.M_a

@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import copy
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Optional, Sequence
 
 import numpy as np
@@ -99,6 +99,9 @@ class Traces:
         Samples of the last complete loop of ``r`` (where :attr:`measures` are taken).
     measures : LoopMeasures or None
         M_l and M_a of ``(r, y)`` over :attr:`loop`; None when no complete loop was found.
+    delay : int
+        Samples by which the phaser delays the reference (0 but for FIR-Hilbert phasers); the
+        loop is measured against ``r`` delayed by as much.
     """
 
     t: np.ndarray
@@ -110,12 +113,17 @@ class Traces:
     structure: str
     loop: Optional[slice]
     measures: Optional[LoopMeasures]
+    delay: int = 0
 
     def loop_ry(self) -> tuple[np.ndarray, np.ndarray]:
-        """The last complete loop as ``(r, y)`` arrays (empty when there is none)."""
+        """The last complete loop as ``(r, y)`` arrays (empty when there is none).
+
+        With a phaser that delays (:attr:`delay` samples, a FIR-Hilbert phaser), ``r`` is the
+        reference delayed by as much, as the measures were taken.
+        """
         if self.loop is None:
             return np.empty(0), np.empty(0)
-        return self.r[self.loop], self.y[self.loop]
+        return _delayed(self.r, self.delay)[self.loop], self.y[self.loop]
 
 
 @dataclass(frozen=True)
@@ -263,11 +271,12 @@ def _check_plant(plant: Any) -> None:
 
 
 def _last_loop(
-    r: np.ndarray, y: np.ndarray, n: int, period: Optional[int]
+    r: np.ndarray, y: np.ndarray, n: int, period: Optional[int], delay: int = 0
 ) -> tuple[Optional[slice], Optional[LoopMeasures]]:
     if period is not None:
-        if period + 1 > r.shape[0]:
+        if period + 1 + delay > r.shape[0]:
             raise ValueError(f"period: {period} samples is longer than the record ({r.shape[0]} samples)")
+        # the reference's last period ends `delay` samples before the record does
         sl = slice(r.shape[0] - period - 1, r.shape[0])
     else:
         got = _measures.loops(r, y, median=1)
@@ -288,6 +297,7 @@ def simulate(
     reset: bool = True,
     n: int = 100,
     period: Optional[int] = None,
+    delay: Optional[int] = None,
 ) -> Traces:
     """Drive `plant` from reference `r` through `controller` and measure the last loop.
 
@@ -307,6 +317,12 @@ def simulate(
         Samples per period of `r`: the measures are taken on the last ``period + 1`` samples
         (as made by :func:`sine`). Default: the last complete loop found by
         :func:`phaserkit.measures.loops`.
+    delay : int, optional
+        Samples by which the phaser delays its input; default the phaser's ``delay`` attribute
+        (a FIR-Hilbert phaser's (L - 1) / 2), else 0. As in the paper (Section VI-A) the delay is
+        compensated by delaying the reference: the loop is measured as ``(r[n - D], y[n])`` and
+        the feedback's target uses the delayed reference. A record made for this should run D
+        samples past its last period (:func:`evaluate` and :func:`run_cases` do).
 
     Returns
     -------
@@ -334,6 +350,9 @@ def simulate(
         ph = _streaming(controller.phaser, rate)
         if ph is not None:
             ph, restore_phaser = _fresh(ph, "phaser", reset)
+        d = _phaser_delay(ph) if delay is None else integer(delay, "delay", minimum=0)
+        if d >= ref.shape[0]:
+            raise ValueError(f"delay: {d} samples is not shorter than the record ({ref.shape[0]} samples)")
         if c.gain == 0:
             v = ref - c.bias
             shifted = np.array(ph.process(v), dtype=np.float64) if ph is not None else v.copy()
@@ -344,7 +363,7 @@ def simulate(
             if c.loop_filter is not None:
                 lf, restore_filter = _fresh(c.loop_filter, "loop_filter", reset)
             try:
-                u, y, v = _feedback_loop(pl, ph, lf, ref, c, lo, hi)
+                u, y, v = _feedback_loop(pl, ph, lf, ref, c, lo, hi, d)
             finally:
                 restore_filter()
     finally:
@@ -354,12 +373,28 @@ def simulate(
         raise ValueError(f"gain: the loop diverged with gain={c.gain} (output not finite); lower the gain")
     t = np.arange(ref.shape[0]) / rate
     per = None if period is None else integer(period, "period", minimum=2)
-    loop, meas = _last_loop(ref, y, nn, per)
-    return Traces(t=t, r=ref.copy(), u=u, y=y, v=v, fs=rate, structure=c.structure, loop=loop, measures=meas)
+    loop, meas = _last_loop(_delayed(ref, d), y, nn, per, d)
+    return Traces(t=t, r=ref.copy(), u=u, y=y, v=v, fs=rate, structure=c.structure, loop=loop, measures=meas,
+                  delay=d)
+
+
+def _delayed(x: np.ndarray, d: int) -> np.ndarray:
+    """x[n - d], holding the first sample before the record starts."""
+    if d <= 0:
+        return x
+    return np.concatenate([np.full(d, x[0]), x[:-d]])
+
+
+def _phaser_delay(ph: Any) -> int:
+    d = getattr(ph, "delay", 0) if ph is not None else 0
+    try:
+        return max(int(d), 0)
+    except (TypeError, ValueError):
+        return 0
 
 
 def _feedback_loop(
-    pl: Any, ph: Any, lf: Any, ref: np.ndarray, c: Controller, lo: float, hi: float
+    pl: Any, ph: Any, lf: Any, ref: np.ndarray, c: Controller, lo: float, hi: float, delay: int = 0
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Sample-by-sample loop: one-sample calls, on preallocated buffers when there is no fast path.
 
@@ -374,7 +409,7 @@ def _feedback_loop(
     k, b, yb, g = float(c.gain), float(c.bias), float(c.y_bias), float(c.model_gain)
     ff = 1.0 if c.feedforward else 0.0
     inside = c.placement == "inside"
-    target = yb + g * (ref - b)
+    target = yb + g * (_delayed(ref, delay) - b)
     y_prev = float(target[0])  # start as if on target: no kick at the first sample
     t_prev = y_prev
     step_p = _one_sample(ph)
@@ -542,9 +577,7 @@ def evaluate(
     >>> m = evaluate(plant, Controller(), 0.2, 0.05)   # doctest: +SKIP
     """
     rate = _plant_fs(plant, fs)
-    r = sine(amplitude, freq_hz, rate, periods=periods, offset=controller.bias)
-    per = int(round(rate / float(freq_hz)))
-    tr = simulate(plant, controller, r, fs=rate, n=n, period=per)
+    tr = _sine_run(plant, controller, amplitude, freq_hz, rate, periods, n)
     if tr.measures is None:  # pragma: no cover - a sine of >= 2 periods always has a loop
         raise ValueError("no complete loop in the simulation; raise periods")
     return tr.measures
@@ -588,10 +621,23 @@ class Case:
 
 def _run_case(case: Case) -> Traces:
     rate = _plant_fs(case.plant, case.fs)
-    r = sine(case.amplitude, case.freq_hz, rate, periods=case.periods, offset=case.controller.bias,
-             start=case.start)
-    per = int(round(rate / float(case.freq_hz)))
-    return simulate(case.plant, case.controller, r, fs=rate, n=case.n, period=per)
+    return _sine_run(case.plant, case.controller, case.amplitude, case.freq_hz, rate, case.periods, case.n,
+                     case.start)
+
+
+def _sine_run(plant: Any, ctl: Controller, amplitude: float, freq_hz: float, rate: float, periods: int, n: int,
+              start: str = "offset") -> Traces:
+    """Simulate a sine of whole periods, run on by the phaser's delay so the delayed reference's
+    last period is complete."""
+    per = int(round(rate / float(freq_hz)))
+    ph = _streaming(ctl.phaser, rate)
+    d = _phaser_delay(ph)
+    extra = -(-d // per) if d else 0  # whole periods to cover the delay
+    r = sine(amplitude, freq_hz, rate, periods=periods + extra, offset=ctl.bias, start=start)
+    if d:
+        r = r[: r.shape[0] - extra * per + d]
+    return simulate(plant, replace(ctl, phaser=ph) if ph is not ctl.phaser else ctl, r, fs=rate, n=n,
+                    period=per, delay=d)
 
 
 def _parallel(fn: Any, jobs: list, workers: Optional[int], progress: bool, desc: str) -> list:
