@@ -180,6 +180,26 @@ def test_variable_stream():
     assert np.max(np.abs(y[tail] - y_ref[tail])) < 0.01 * 3.0
 
 
+def test_variable_non_monotonic_phi_many_amplitudes():
+    # a steel-like law (lag rising then falling with amplitude, SOURCE.md of bh_nist_1021steel),
+    # crossing zero: every design holds its phase, the interpolation stays stable throughout
+    amps = np.linspace(0.5, 10.0, 12)
+    phis = np.array([7, 15, 30, 46, 40, 35, 28, 20, 10, -5, -20, 3.0])
+    v = D.variable_phaser(amps, phis, (0.02, 2.0), order=5)
+    f = np.geomspace(0.02, 2.0, 801)
+    for d, phi in zip(v.designs, phis):
+        _, h = signal.freqs(*d.ba, worN=2 * np.pi * f)
+        assert np.max(np.abs(np.degrees(np.angle(h)) - phi)) < 0.1
+        assert len(d.poles) == 5 and np.all(np.isreal(d.poles))
+    rep = v.report(100.0, n=301)
+    assert rep.stable and rep.max_pole_radius.max() < 1
+    # the centre phase follows the table between neighbours (monotone segments stay monotone)
+    for j in range(len(amps) - 1):
+        seg = (rep.amplitudes >= amps[j]) & (rep.amplitudes <= amps[j + 1])
+        lo, hi = sorted(phis[j : j + 2])
+        assert np.all(rep.phase_centre_deg[seg] > lo - 0.5) and np.all(rep.phase_centre_deg[seg] < hi + 0.5)
+
+
 @pytest.mark.parametrize("interp", ["linear", "poly", "step"])
 def test_variable_report_reference_matches_stream(interp):
     # the report's interpolation (sections_at) is the one the streaming filter runs
@@ -283,6 +303,13 @@ def test_loop_gain_margin_closed_form():
     obj = types.SimpleNamespace(f_hz=f, response=third_order(f))
     assert D.loop_gain(obj, None, 45.0).gain == pytest.approx(lg.gain)
     assert D.loop_gain(third_order, None, 45.0, f_hz=f).gain == pytest.approx(lg.gain)
+    # modelled plants from scipy and python-control (s in rad/s)
+    wp = 2 * np.pi
+    lti = signal.lti([wp**3], np.poly([-wp, -wp, -wp]))
+    assert D.loop_gain(lti, None, 45.0, f_hz=f).gain == pytest.approx(lg.gain, rel=1e-9)
+    control = pytest.importorskip("control", reason="python-control is an optional dependency")
+    tf = control.tf([wp**3], np.poly([-wp, -wp, -wp]))
+    assert D.loop_gain(tf, None, 45.0, f_hz=f).gain == pytest.approx(lg.gain, rel=1e-9)
 
 
 def test_loop_gain_with_phaser_and_authority():
@@ -309,6 +336,16 @@ def test_loop_gain_with_phaser_and_authority():
     # a modelled plant without f_hz: evaluated around the phaser's band
     modelled = D.loop_gain(third_order, ph, 45.0)
     assert modelled.gain == pytest.approx(lead.gain, rel=2e-3)
+
+
+def test_loop_gain_limited_by_the_data():
+    # a first-order lag never loses its margin: the limit is where the crossover leaves the data
+    f = np.geomspace(0.01, 10, 400)
+    P = 1 / (1 + 1j * f)
+    lg = D.loop_gain((f, P), None, 45.0)
+    assert lg.limited_by == "data"
+    assert abs(lg.gain * P[-1]) == pytest.approx(1.0, rel=1e-6)
+    assert lg.phase_margin_deg > 90
 
 
 def test_loop_gain_bad_input():
