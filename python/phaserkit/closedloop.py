@@ -34,7 +34,20 @@ the sensor before it writes the actuator. Pass ``feedforward=False`` for plain e
 
 Every simulation works on copies of the plant and phaser (reset first by default), so the
 caller's objects are untouched, and accepts any phaser with a streaming ``process`` (fixed,
-variable, Hilbert, PD) or a design object with ``.stream(fs)``.
+variable, Hilbert, PD) or a design object with ``.stream(fs)``. A phaser that delays its input
+(a FIR-Hilbert phaser, attribute ``delay``) is compensated as in the paper (Section VI-A): the
+reference is delayed by as much where it is compared with ``y``.
+
+Example
+-------
+>>> from phaserkit import closedloop, design, plants           # doctest: +SKIP
+>>> p = plants.sma()                                           # doctest: +SKIP
+>>> ph = design.lead_phaser(38.0, (0.01, 0.1)).stream(p.fs)    # doctest: +SKIP
+>>> r = closedloop.sine(0.8, 0.01, p.fs, periods=3)            # doctest: +SKIP
+>>> closedloop.open_loop(p, r).measures.M_a_mean               # doctest: +SKIP
+>>> closedloop.tandem(p, ph, r).measures.M_a_mean              # doctest: +SKIP
+>>> closedloop.feedback(p, ph, r, 2.0, placement="outside",
+...                     loop_filter=closedloop.pi_filter(p.fs, 0.3, 0.5)).measures   # doctest: +SKIP
 """
 
 from __future__ import annotations
