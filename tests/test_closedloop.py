@@ -400,3 +400,16 @@ def test_hilbert_phaser_in_tandem_reduces_hysteresis(plant: RelayPlant) -> None:
     h = filters.HilbertPhaser(lag, 41)
     m = cl.evaluate(plant, cl.Controller(phaser=h), 0.8, F, periods=3)
     assert m.M_a < 0.7 * open_.measures.M_a
+
+
+def test_target_line_through_the_tips(plant: RelayPlant) -> None:
+    tr = cl.open_loop(plant, cl.sine(0.8, F, FS, periods=2, offset=0.1), period=PER)
+    r, y = tr.loop_ry()
+    y_bias, g = cl.target_line(tr)
+    # the line meets the loop at its two extremes
+    i, k = int(np.argmin(r)), int(np.argmax(r))
+    assert y_bias + g * (r[k] - 0.1) == pytest.approx(y.max(), abs=1e-9)
+    assert y_bias + g * (r[i] - 0.1) == pytest.approx(y.min(), abs=1e-9)
+    empty = dataclasses.replace(tr, loop=None)
+    with pytest.raises(ValueError, match="no loop"):
+        cl.target_line(empty)

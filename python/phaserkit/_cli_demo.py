@@ -184,9 +184,7 @@ def run_plant(name: str, *, workers: int = 2, progress: bool = True,
     lag = -phase_deg[:, 0]  # quasi-static: the lowest frequency of the band
     # the hysteresis-free target line through the tips of the loop at the design amplitude
     j = int(np.argmin(np.abs(amps - st.design_amplitude)))
-    r_tip, y_tip = got[j * freqs.size].loop_ry()
-    model_gain = float(np.ptp(y_tip) / np.ptp(r_tip))
-    y_bias = float(0.5 * (y_tip.max() + y_tip.min()))
+    y_bias, model_gain = cl.target_line(got[j * freqs.size])
     for a, row in zip(amps, phase_deg):
         log(f"[{name}]   A = {a:<6g} phase " + "  ".join(f"{f:g} Hz: {p:7.2f} deg" for f, p in zip(freqs, row)))
 

@@ -113,13 +113,12 @@ def _simulate(args: argparse.Namespace) -> tuple[dict, list]:
         # the target line through the tips of the open loop at the largest amplitude
         a_max, f_min = max(args.amplitude), min(args.freq)
         tr = cl.run_cases([cl.Case(plant, ctl_open, a_max, f_min, periods=2)], workers=1, progress=False)[0]
-        r, y = tr.loop_ry()
-        g = float(np.ptp(y) / np.ptp(r))
+        y_bias, g = cl.target_line(tr)
         lf = None
         if args.integral_hz is not None or args.rolloff_hz is not None:
             lf = cl.pi_filter(plant.fs, args.integral_hz, args.rolloff_hz)
-        ctl = cl.Controller(phaser=ph, gain=args.gain, bias=bias, y_bias=float(0.5 * (y.max() + y.min())),
-                            model_gain=g, u_limits=(lo, hi), loop_filter=lf, placement=args.placement)
+        ctl = cl.Controller(phaser=ph, gain=args.gain, bias=bias, y_bias=y_bias, model_gain=g, u_limits=(lo, hi),
+                            loop_filter=lf, placement=args.placement)
     else:
         ctl = cl.Controller(phaser=ph, bias=bias, u_limits=(lo, hi))
     out: dict = {"plant": args.plant, "design": args.design, "gain": args.gain}

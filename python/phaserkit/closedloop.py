@@ -77,6 +77,7 @@ __all__ = [
     "Case",
     "run_cases",
     "pi_filter",
+    "target_line",
 ]
 
 
@@ -636,6 +637,24 @@ def _run_case(case: Case) -> Traces:
     rate = _plant_fs(case.plant, case.fs)
     return _sine_run(case.plant, case.controller, case.amplitude, case.freq_hz, rate, case.periods, case.n,
                      case.start)
+
+
+def target_line(traces: Traces) -> tuple[float, float]:
+    """``(y_bias, model_gain)`` of the line through the tips of a simulated loop.
+
+    A hysteresis-free response would pass through the loop's extremes (where the ascending and
+    descending branches meet), so the line through them, measured open loop at the operating
+    amplitude, is the natural target ``y* = y_bias + model_gain * (r - bias)`` of
+    :func:`feedback` (``bias`` the middle of the input swing).
+
+    Examples
+    --------
+    >>> y_bias, g = target_line(open_loop(plant, sine(0.8, 0.01, plant.fs)))   # doctest: +SKIP
+    """
+    r, y = traces.loop_ry()
+    if r.size < 2 or float(np.ptp(r)) == 0.0:
+        raise ValueError("traces: no loop with an input swing to draw a line through")
+    return float(0.5 * (y.max() + y.min())), float(np.ptp(y) / np.ptp(r))
 
 
 def _sine_run(plant: Any, ctl: Controller, amplitude: float, freq_hz: float, rate: float, periods: int, n: int,
