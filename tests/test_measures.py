@@ -109,6 +109,13 @@ def test_distance_of_straight_line_is_zero() -> None:
     assert measures.loop_distance(tri, np.tanh(3 * tri)) == pytest.approx(0.0, abs=1e-9)
 
 
+def test_distance_of_clipped_loop_without_hysteresis_is_zero() -> None:
+    # a clipped sine holds its maximum for a while: the split goes through the plateau's middle
+    t = np.linspace(0.0, 2.0 * math.pi, 4001)
+    u = np.clip(-1.5 * np.cos(t), -1.0, 1.0)
+    assert measures.loop_distance(u, np.tanh(2 * u)) == pytest.approx(0.0, abs=1e-9)
+
+
 def test_distance_starting_at_maximum_is_mirror() -> None:
     u, y = ellipse(1.0, 1.0, 0.4)
     assert measures.loop_distance(-u, -y) == pytest.approx(measures.loop_distance(u, y), rel=1e-9)

@@ -154,6 +154,15 @@ def loop_distance(u: Any, y: Any, n: int = 100, *, mean: bool = False, pairing: 
     # from a minimum the turn is the maximum; from a maximum it is the minimum
     starts_low = abs(uu[0] - np.min(uu)) <= abs(uu[0] - np.max(uu))
     k = int(np.argmax(uu) if starts_low else np.argmin(uu))
+    # on a plateau at the turn (a clipped input) split at its middle, so that both paths hold
+    # half of it and a hysteresis-free loop still pairs equal points
+    flat = np.abs(uu - uu[k]) <= 1e-12 * span
+    lo_k, hi_k = k, k
+    while lo_k > 0 and flat[lo_k - 1]:
+        lo_k -= 1
+    while hi_k < uu.shape[0] - 1 and flat[hi_k + 1]:
+        hi_k += 1
+    k = (lo_k + hi_k) // 2
     if k == 0 or k == uu.shape[0] - 1:
         raise ValueError(
             "u: the input turns at its first or last sample; give one loop from an extremum "
