@@ -260,9 +260,9 @@ def test_grid_parallel_equals_serial(plant: RelayPlant) -> None:
 def _preset(name: str):
     try:
         plants = importlib.import_module("phaserkit.plants")
-    except ModuleNotFoundError:
-        pytest.skip("phaserkit.plants (branch plant) is not merged yet")
-    return getattr(plants, name)()
+        return getattr(plants, name)()
+    except (ModuleNotFoundError, AttributeError) as exc:  # a dependency's interface not merged yet
+        pytest.skip(f"preset plant {name!r} cannot be built yet ({exc})")
 
 
 @pytest.mark.parametrize("name", ["sma", "piezo"])
@@ -270,16 +270,26 @@ def test_feedback_reduces_hysteresis_on_presets(name: str) -> None:
     p = _preset(name)
     lo, hi = p.input_range
     bias, amp = 0.5 * (lo + hi), 0.35 * (hi - lo)
-    f = 0.05
+    f = 0.05 if p.fs < 100 else 0.5  # a few thousand samples per period
     per = int(round(p.fs / f))
     r = cl.sine(amp, f, p.fs, periods=2, offset=bias)
     open_ = cl.open_loop(p, r, period=per)
     lu, ly = open_.r[open_.loop][:-1], open_.y[open_.loop][:-1]
     g = float(np.ptp(ly) / np.ptp(lu))
     lag = lag_deg(lu - lu.mean(), ly - ly.mean())
-    ph = SosPhaser(lead_sos(min(max(-lag, 1.0), 60.0), f / 3, f * 3, p.fs))
+    sos = lead_sos(min(max(-lag, 1.0), 60.0), f / 3, f * 3, p.fs)
+    try:  # the native cascade when it is there (fast one-sample path), else the scipy stand-in
+        from phaserkit.filters import SosFilter
+
+        ph = SosFilter(sos)
+    except ImportError:
+        ph = SosPhaser(sos)
     y0 = float(np.mean(ly))
-    fb = cl.feedback(p, ph, r, 1.0 / max(g, 1e-12), bias=bias, y_bias=y0, model_gain=g, period=per)
+    # a modest loop gain with a roll-off well below the piezo plant's 100 Hz resonance
+    fb = cl.feedback(p, ph, r, 0.5 / max(g, 1e-12), bias=bias, y_bias=y0, model_gain=g, period=per,
+                     loop_filter=cl.pi_filter(p.fs, None, 4 * f), placement="outside", u_limits=(lo, hi))
+    tand = cl.tandem(p, ph, r, bias=bias, period=per)
+    assert tand.measures.M_a < 0.7 * open_.measures.M_a
     assert fb.measures.M_a < 0.5 * open_.measures.M_a
 
 
@@ -332,3 +342,74 @@ def test_uncopyable_plant_is_borrowed_and_restored() -> None:
 
     with pytest.raises(TypeError, match="cannot be copied"):
         cl.open_loop(Opaque(), np.zeros(10))
+
+
+class PureDelay:
+    """Output = input delayed by `delay` samples (what a FIR phaser's centre tap does)."""
+
+    def __init__(self, delay: int) -> None:
+        self.delay = delay
+        self.reset()
+
+    def reset(self) -> None:
+        self.buf = np.zeros(self.delay)
+
+    def process(self, x, out=None):
+        xx = np.concatenate([self.buf, np.asarray(x, dtype=float)])
+        y = xx[: len(xx) - self.delay].copy()
+        self.buf = xx[len(xx) - self.delay :]
+        if out is not None:
+            out[:] = y
+            return out
+        return y
+
+
+def test_phaser_delay_is_compensated_on_the_reference() -> None:
+    class Gain:
+        fs = FS
+
+        def reset(self) -> None:
+            pass
+
+        def process(self, u, out=None):
+            y = 0.5 * np.asarray(u, dtype=float)
+            if out is not None:
+                out[:] = y
+                return out
+            return y
+
+    d = PureDelay(7)
+    m = cl.evaluate(Gain(), cl.Controller(phaser=d), 1.0, F, periods=2)
+    assert m.M_a == pytest.approx(0.0, abs=1e-9)  # delay removed: a line
+    raw = cl.simulate(Gain(), cl.Controller(phaser=d), cl.sine(1.0, F, FS, periods=2), period=PER, delay=0)
+    assert raw.measures.M_a > 1.0  # uncompensated, the delay opens a loop
+    tr = cl.run_cases([cl.Case(Gain(), cl.Controller(phaser=d), 1.0, F, periods=2)], workers=1, progress=False)[0]
+    assert tr.delay == 7
+    r, y = tr.loop_ry()
+    np.testing.assert_allclose(y, 0.5 * r, atol=1e-12)
+    # in feedback the target follows the delayed reference: a linear plant stays on it exactly
+    fb = cl.evaluate(Gain(), cl.Controller(phaser=d, gain=0.5, model_gain=0.5), 1.0, F, periods=2)
+    assert fb.M_a == pytest.approx(0.0, abs=1e-9)
+
+
+def test_hilbert_phaser_in_tandem_reduces_hysteresis(plant: RelayPlant) -> None:
+    filters = pytest.importorskip("phaserkit.filters", reason="native filters not built")
+    r = cl.sine(0.8, F, FS, periods=3)
+    open_ = cl.open_loop(plant, r, period=PER)
+    lag = -lag_deg(open_.r[open_.loop][:-1], open_.y[open_.loop][:-1])
+    h = filters.HilbertPhaser(lag, 41)
+    m = cl.evaluate(plant, cl.Controller(phaser=h), 0.8, F, periods=3)
+    assert m.M_a < 0.7 * open_.measures.M_a
+
+
+def test_target_line_through_the_tips(plant: RelayPlant) -> None:
+    tr = cl.open_loop(plant, cl.sine(0.8, F, FS, periods=2, offset=0.1), period=PER)
+    r, y = tr.loop_ry()
+    y_bias, g = cl.target_line(tr)
+    # the line meets the loop at its two extremes
+    i, k = int(np.argmin(r)), int(np.argmax(r))
+    assert y_bias + g * (r[k] - 0.1) == pytest.approx(y.max(), abs=1e-9)
+    assert y_bias + g * (r[i] - 0.1) == pytest.approx(y.min(), abs=1e-9)
+    empty = dataclasses.replace(tr, loop=None)
+    with pytest.raises(ValueError, match="no loop"):
+        cl.target_line(empty)

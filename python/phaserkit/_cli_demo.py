@@ -77,7 +77,7 @@ def _setup(name: str, plant: Any) -> Setup:
     nominal = float(getattr(plant, "nominal_amplitude", 0.8 * half))
     if name == "sma":
         band = (0.01, 0.1)
-        conds = tuple((f, nominal, f) for f in (0.01, 0.05, 0.1))
+        conds: tuple[tuple[float, float, Any], ...] = tuple((f, nominal, f) for f in (0.01, 0.05, 0.1))
         amps = tuple(float(a) for a in np.round(nominal * np.array([0.625, 0.75, 0.875, 1.0, 1.125]), 6)
                      if a <= 0.98 * half)
         return Setup(
@@ -123,22 +123,38 @@ class PlantResult:
     ladder: list[tuple[float, float, float]]  # (K, M_l, M_a_mean) at the check condition
     rows: list[dict[str, Any]] = field(default_factory=list)
     traces: dict[tuple[int, str], Any] = field(default_factory=dict)
-    bode_after: Optional[np.ndarray] = None  # closed-loop response at ident freqs
-    bode_before: Optional[np.ndarray] = None
+    bode_f: Optional[np.ndarray] = None  # frequencies of the Bode plots
+    bode_after: Optional[np.ndarray] = None  # fixed phaser in the loop, r to y
+    bode_before: Optional[np.ndarray] = None  # open loop, u to y
     seconds: float = 0.0
 
 
+_NOTES: set[str] = set()
+
+
 def _run(cases: list, workers: int, progress: bool, desc: str) -> list:
+    import warnings
+
     from . import closedloop as cl
 
-    return cl.run_cases(cases, workers=workers, progress=progress, desc=desc)
+    # a plant that cannot be pickled runs in this process: say so once, as a note, not a warning
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", RuntimeWarning)
+        out = cl.run_cases(cases, workers=workers, progress=progress, desc=desc)
+    for w in caught:
+        msg = str(w.message)
+        if msg not in _NOTES:
+            _NOTES.add(msg)
+            print(f"note: {msg}", file=sys.stderr)
+    return out
 
 
 def _first_harmonic(tr: Any, fs: float, f: float) -> complex:
     from . import identify
 
     r, y = tr.loop_ry()
-    fh = identify.first_harmonic(r[:-1], y[:-1], fs, f)
+    # the simulated sine has a whole number of samples per period: use its exact frequency
+    fh = identify.first_harmonic(r[:-1], y[:-1], fs, fs / round(fs / f))
     return complex(fh.gain * np.exp(1j * fh.phase))
 
 
@@ -168,9 +184,7 @@ def run_plant(name: str, *, workers: int = 2, progress: bool = True,
     lag = -phase_deg[:, 0]  # quasi-static: the lowest frequency of the band
     # the hysteresis-free target line through the tips of the loop at the design amplitude
     j = int(np.argmin(np.abs(amps - st.design_amplitude)))
-    r_tip, y_tip = got[j * freqs.size].loop_ry()
-    model_gain = float(np.ptp(y_tip) / np.ptp(r_tip))
-    y_bias = float(0.5 * (y_tip.max() + y_tip.min()))
+    y_bias, model_gain = cl.target_line(got[j * freqs.size])
     for a, row in zip(amps, phase_deg):
         log(f"[{name}]   A = {a:<6g} phase " + "  ".join(f"{f:g} Hz: {p:7.2f} deg" for f, p in zip(freqs, row)))
 
@@ -228,8 +242,10 @@ def run_plant(name: str, *, workers: int = 2, progress: bool = True,
         for cond, ctl in ctls.items():
             keys.append((i, cond))
             cases.append(cl.Case(plant, ctl, a, f, periods=_periods(f, st.settle_s)))
-    bode_cases = [cl.Case(plant, ctls["fixed_phaser"], float(amps[j]), float(f), periods=_periods(f, st.settle_s))
-                  for f in freqs]
+    # Bode before and after, from the band's bottom to a decade above it (Fig. 14 against Fig. 16)
+    bode_f = np.geomspace(st.band_hz[0], min(10.0 * st.band_hz[1], fs / 20.0), 7)
+    bode_cases = [cl.Case(plant, c, float(amps[j]), float(f), periods=_periods(f, st.settle_s))
+                  for c in (open_ctl, ctls["fixed_phaser"]) for f in bode_f]
     log(f"[{name}] evaluate: {len(st.conditions)} conditions x {len(ctls)} controllers")
     got = _run(cases + bode_cases, workers, progress, f"{name}: evaluate")
     res = PlantResult(st, fs, bias, gain_fh, phase_deg, lag, fixed_phi, fixed, variable, model_gain, y_bias, k,
@@ -240,8 +256,10 @@ def run_plant(name: str, *, workers: int = 2, progress: bool = True,
         res.traces[key] = tr
         res.rows.append({"plant": name, "freq_hz": float(f), "amplitude": float(a), "condition": cond,
                          "M_l": float(tr.measures.M_l), "M_a": float(tr.measures.M_a_mean)})
-    res.bode_before = resp[j]
-    res.bode_after = np.array([_first_harmonic(tr, fs, f) for tr, f in zip(got[len(cases):], freqs)])
+    bode = [_first_harmonic(tr, fs, c.freq_hz) for tr, c in zip(got[len(cases):], bode_cases)]
+    res.bode_f = bode_f
+    res.bode_before = np.array(bode[: bode_f.size])
+    res.bode_after = np.array(bode[bode_f.size :])
     res.seconds = time.perf_counter() - t0
     return res
 
@@ -306,8 +324,10 @@ def write_report(out: Path, results: list[PlantResult], tables: list[str], secon
         fig = report.loops_figure(panels, xlabel="r (open loop: u)", ylabel="y")
         imgs.append(report.save_png(fig, out / f"{name}_loops.png").name)
         freqs = np.array(st.ident_freqs_hz)
-        fig = report.bode_figure(freqs, {"open loop (u to y)": res.bode_before,
-                                         "fixed phaser, closed loop (r to y)": res.bode_after},
+        bf = res.bode_f if res.bode_f is not None else freqs
+        before = res.bode_before if res.bode_before is not None else np.full(bf.size, np.nan)
+        after = res.bode_after if res.bode_after is not None else np.full(bf.size, np.nan)
+        fig = report.bode_figure(bf, {"open loop (u to y)": before, "fixed phaser, closed loop (r to y)": after},
                                  title=f"{name}: first-harmonic response at A = {st.design_amplitude:g}",
                                  band_hz=st.band_hz)
         imgs.append(report.save_png(fig, out / f"{name}_bode.png").name)

@@ -69,7 +69,7 @@ def _data(args: argparse.Namespace) -> dict:
             raise UserError(f"{rec.source}: no complete loop found (see --min-excursion)")
         filt = None
         if args.lowpass_hz is not None:
-            from scipy.signal import butter
+            from scipy.signal import butter  # type: ignore[import-untyped]
 
             if not 0 < args.lowpass_hz < rec.fs / 2:
                 raise ValueError(f"--lowpass-hz: must lie in (0, {rec.fs / 2}) Hz, got {args.lowpass_hz}")
@@ -113,13 +113,12 @@ def _simulate(args: argparse.Namespace) -> tuple[dict, list]:
         # the target line through the tips of the open loop at the largest amplitude
         a_max, f_min = max(args.amplitude), min(args.freq)
         tr = cl.run_cases([cl.Case(plant, ctl_open, a_max, f_min, periods=2)], workers=1, progress=False)[0]
-        r, y = tr.loop_ry()
-        g = float(np.ptp(y) / np.ptp(r))
+        y_bias, g = cl.target_line(tr)
         lf = None
         if args.integral_hz is not None or args.rolloff_hz is not None:
             lf = cl.pi_filter(plant.fs, args.integral_hz, args.rolloff_hz)
-        ctl = cl.Controller(phaser=ph, gain=args.gain, bias=bias, y_bias=float(0.5 * (y.max() + y.min())),
-                            model_gain=g, u_limits=(lo, hi), loop_filter=lf, placement=args.placement)
+        ctl = cl.Controller(phaser=ph, gain=args.gain, bias=bias, y_bias=y_bias, model_gain=g, u_limits=(lo, hi),
+                            loop_filter=lf, placement=args.placement)
     else:
         ctl = cl.Controller(phaser=ph, bias=bias, u_limits=(lo, hi))
     out: dict = {"plant": args.plant, "design": args.design, "gain": args.gain}
@@ -128,8 +127,12 @@ def _simulate(args: argparse.Namespace) -> tuple[dict, list]:
         cases = [cl.Case(plant, c, float(a), float(f), periods=max(2, args.periods), n=args.n)
                  for a in args.amplitude for f in args.freq]
         got = cl.run_cases(cases, workers=1, progress=False)
-        rows = [{"amplitude": cs.amplitude, "freq_hz": cs.freq_hz, "M_l": tr.measures.M_l,
-                 "M_a": tr.measures.M_a, "M_a_mean": tr.measures.M_a_mean} for cs, tr in zip(cases, got)]
+        rows = []
+        for cs, tr in zip(cases, got):
+            m = tr.measures
+            assert m is not None  # a sine of whole periods always closes a loop
+            rows.append({"amplitude": cs.amplitude, "freq_hz": cs.freq_hz, "M_l": m.M_l, "M_a": m.M_a,
+                         "M_a_mean": m.M_a_mean})
         out[label] = {"points": rows, "P_C": float(max(r["M_a_mean"] for r in rows))}
         traces.append((label, cases, got))
     print(f"{args.plant} plant, design {args.design}, loop gain {args.gain:g}")
