@@ -127,6 +127,11 @@ class Engine:
         self.sign: Optional[float] = None
         self.lam: Optional[float] = None
         self._gram: dict[tuple[Any, ...], tuple[np.ndarray, np.ndarray]] = {}
+        # rows of the fit part that enter the least squares: all of them up to ~5000, else every
+        # k-th (columns are always computed at the full rate, so the dynamics are not aliased;
+        # fewer equations only cost a little noise averaging and make every fit k times cheaper)
+        self.row_step = max(1, int(math.ceil(n_fit / 5000)))
+        self.rows = np.arange(0, n_fit, self.row_step)
 
     def pre_input(self, tau: Optional[float]) -> np.ndarray:
         return self.u if tau is None else lowpass1(self.u, tau, self.fs)
@@ -184,12 +189,14 @@ class Engine:
         # A'A depends only on the pre-/post-hysteresis structure: creep, drift and saturation
         # fits reuse it (the sign does not change A'A)
         key = (spec.rate_tau_s, spec.delay, spec.resonance)
+        rows = self.rows
+        Ar = A[rows]
         if key not in self._gram:
             if len(self._gram) > 64:
                 self._gram.pop(next(iter(self._gram)))
-            self._gram[key] = gram_blocks(A, self.n_fit)
+            self._gram[key] = gram_blocks(Ar, rows.size)
         lam_use = self.lam if lam is None else (None if lam == "search" else lam)
-        sol, score = solve(s * A, F, y, self.n_fit, self.D, lam=lam_use, AA=self._gram[key])
+        sol, score = solve(s * Ar, F[rows], y[rows], rows.size, self.D, lam=lam_use, AA=self._gram[key])
         y_hat = s * (A @ sol.w) + F @ sol.c
         if spec.saturation is not None:
             y_hat = _clip(y_hat, *spec.saturation)
@@ -279,14 +286,16 @@ def screen_effect(engine: Engine, current: Spec, name: str, hint: dict[str, Any]
     elif name == "creep":
         S.score(replace(current, creep_taus_s=_creep_taus(fs, dur)))
     elif name == "rate_dependence":
-        base = lag_s if lag_s > 0.5 / fs else 2.0 / fs
-        for m in (0.5, 1.0, 2.0):
-            S.score(replace(current, rate_tau_s=float(base * m)))
+        # the first-order hint (small lags) and a coarse look over slow ones (thermal lags)
+        taus = {max(lag_s, 0.5 / fs), 2.0 * max(lag_s, 0.5 / fs)}
+        taus |= {float(x) for x in np.geomspace(10.0 / fs, max(dur / 4.0, 20.0 / fs), 3)}
+        for tau in sorted(taus):
+            S.score(replace(current, rate_tau_s=float(tau)))
     elif name == "dead_time":
         ds = {max(1, int(round(lag_s * fs))), max(1, int(hint.get("lag_samples", 1) or 1))}
-        for d in sorted(ds)[:2]:
-            for m in (1.0, 2.0) if len(ds) == 1 else (1.0,):
-                S.score(replace(current, delay=current.delay + max(1, int(round(d * m)))))
+        ds |= {int(x) for x in np.geomspace(2, max(engine.n_fit // 8, 3), 3)}
+        for d in sorted(ds):
+            S.score(replace(current, delay=current.delay + int(d)))
     elif name == "resonance":
         freqs = [f for f in hint.get("peaks_hz", []) if 0 < f < 0.45 * fs][:2] or [0.1 * fs]
         for f0 in freqs:
@@ -313,7 +322,7 @@ def fit_effect(engine: Engine, current: Spec, name: str, hint: dict[str, Any]) -
         for k in (4, 6, 8):
             S.score(replace(current, creep_taus_s=_creep_taus(fs, dur, k)))
     elif name == "rate_dependence":
-        lo, hi = math.log(0.5 / fs), math.log(max(dur / 20.0, 2.0 / fs))
+        lo, hi = math.log(0.5 / fs), math.log(max(dur / 4.0, 2.0 / fs))
         grid = np.linspace(lo, hi, 8)
         sc = [S.score(replace(current, rate_tau_s=float(math.exp(x)))) for x in grid]
         k = int(np.argmin(sc))

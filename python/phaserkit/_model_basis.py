@@ -10,7 +10,7 @@ approximates the cell average (quantised to 1/m^2 of a cell, m sub-relays per si
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
+from typing import Any, Optional
 
 import numpy as np
 
@@ -23,7 +23,7 @@ def _native_relay_basis():  # type: ignore[no-untyped-def]
     return getattr(_p, "relay_basis", None)
 
 
-def _fallback_relay_basis(u: np.ndarray, n: int, u_min: float, u_max: float, m: int = 6) -> np.ndarray:
+def _fallback_relay_basis(u: np.ndarray, n: int, u_min: float, u_max: float, m: int = 4) -> np.ndarray:
     """Cell-averaged relay outputs from one native relay Preisach per cell (sub-relay lattice)."""
     from . import _native
 
@@ -214,3 +214,59 @@ def solve(
             best = (e, lm)
     s = _solve_gram(g_tr + g_va, DD, best[1])
     return s, float(np.sqrt(best[0] / max(g_va.n, 1)))
+
+
+class blas_single_thread:
+    """Context manager: run OpenBLAS single-threaded inside `model.fit`, restore it afterwards.
+
+    The fit does thousands of small products (p ~ 100-300); a threaded OpenBLAS spends more time
+    waking and spinning its threads than computing, 10-50x slower on a loaded machine. Best
+    effort: on platforms where the library cannot be found this does nothing.
+    """
+
+    def __init__(self) -> None:
+        self._saved: list[tuple[Any, int]] = []
+
+    @staticmethod
+    def _libs() -> list[Any]:
+        import ctypes
+
+        out = []
+        try:
+            with open("/proc/self/maps", encoding="utf-8") as fh:
+                paths = sorted({ln.split()[-1] for ln in fh if "openblas" in ln.lower() and ".so" in ln})
+        except OSError:
+            return out
+        for path in paths:
+            try:
+                lib = ctypes.CDLL(path)
+            except OSError:
+                continue
+            for get, put in (
+                ("scipy_openblas_get_num_threads64_", "scipy_openblas_set_num_threads64_"),
+                ("scipy_openblas_get_num_threads", "scipy_openblas_set_num_threads"),
+                ("openblas_get_num_threads64_", "openblas_set_num_threads64_"),
+                ("openblas_get_num_threads", "openblas_set_num_threads"),
+            ):
+                if hasattr(lib, get) and hasattr(lib, put):
+                    out.append((getattr(lib, get), getattr(lib, put)))
+                    break
+        return out
+
+    def __enter__(self) -> "blas_single_thread":
+        try:
+            for get, put in self._libs():
+                n = int(get())
+                put(1)
+                self._saved.append((put, n))
+        except Exception:  # pragma: no cover - best effort only
+            pass
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        for put, n in self._saved:
+            try:
+                put(n)
+            except Exception:  # pragma: no cover
+                pass
+        self._saved = []

@@ -232,6 +232,15 @@ def fit(
     >>> model.fit(u, y, 100.0).effect_names[0]
     'drift'
     """
+    from ._model_basis import blas_single_thread
+
+    with blas_single_thread():
+        return _fit(u, y, fs, holdout, effects, n_grid, margin, max_effects)
+
+
+def _fit(
+    u: Any, y: Any, fs: Any, holdout: Any, effects: Union[str, Sequence[str]], n_grid: int, margin: float, max_effects: int
+) -> FitResult:
     from . import _diagnose, _effects
     from ._model_basis import uses_native_basis
 
@@ -287,11 +296,13 @@ def fit(
         for tt in tests:
             hints.update(tt.detail)
         hints["lag"] = hints.get("lag_samples", 0)
-        # screen every candidate cheaply, search the parameters of the two most promising
+        # screen every candidate cheaply, search the parameters of the most promising (up to 3,
+        # those whose screening error is within 1.5x of the best one)
         screens = {c: _effects.screen_effect(eng, current.spec, c, hints) for c in cands}
         order = sorted(cands, key=lambda c: screens[c].inner_rmse)
         fits = dict(screens)
-        for c in order[:2]:
+        best_screen = screens[order[0]].inner_rmse
+        for c in [c for c in order if screens[c].inner_rmse <= 1.5 * best_screen][:3]:
             full = _effects.fit_effect(eng, current.spec, c, hints)
             if full.inner_rmse < fits[c].inner_rmse:
                 fits[c] = full
@@ -313,8 +324,6 @@ def fit(
             # rank order decides; the first that pays off on both checks is kept
             if chosen is None and ok_inner and ok_hold:
                 chosen = c
-            if chosen is None and not ok_inner:
-                break
         round_info["chosen"] = chosen
         round_info["inner_rmse_before"] = current.inner_rmse
         round_info["holdout_rmse_before"] = cur_hold
