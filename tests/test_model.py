@@ -1,0 +1,196 @@
+"""`phaserkit.model`: input checks, the solver against slow oracles, the report's shape."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import nnls
+
+from phaserkit import model
+from phaserkit._model_basis import _fallback_relay_basis, nnls_gram, relay_matrix, smoothness_operator
+
+
+def _record(n: int = 3000, fs: float = 100.0, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / fs
+    u = np.sin(2 * np.pi * 0.5 * t) * (0.6 + 0.4 * np.sin(2 * np.pi * 0.05 * t))
+    y = np.tanh(2 * u) + 0.3 * u + 0.01 * rng.standard_normal(n)
+    return u, y
+
+
+# --- bad input: ValueError naming the argument --------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"u": np.sin(np.arange(50.0)), "y": np.zeros(50)}, "too short"),
+        ({"u": np.ones(3000)}, "constant"),
+        ({"y": np.zeros(2999)}, "y: expected 3000 samples"),
+        ({"holdout": 0.0}, "holdout"),
+        ({"holdout": 0.9}, "holdout"),
+        ({"holdout": -0.2}, "holdout"),
+        ({"holdout": 1.5}, "holdout"),
+        ({"fs": 0.0}, "fs"),
+        ({"effects": "wobble"}, "effects"),
+        ({"effects": ["drift", "wobble"]}, r"effects\[1\]"),
+    ],
+)
+def test_bad_input_raises_value_error(kwargs: dict, match: str) -> None:
+    u, y = _record()
+    args = {"u": u, "y": y, "fs": 100.0, "holdout": 0.3}
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=match):
+        model.fit(args.pop("u"), args.pop("y"), args.pop("fs"), **args)
+
+
+@pytest.mark.parametrize("which", ["u", "y"])
+def test_nan_is_named_with_its_index(which: str) -> None:
+    u, y = _record()
+    bad = (u if which == "u" else y).copy()
+    bad[123] = np.nan
+    with pytest.raises(ValueError, match=rf"{which}\[123\]"):
+        model.fit(bad if which == "u" else u, bad if which == "y" else y, 100.0)
+
+
+def test_input_arrays_are_left_untouched() -> None:
+    u, y = _record()
+    u0, y0 = u.copy(), y.copy()
+    model.fit(u, y, 100.0, effects="none")
+    assert np.array_equal(u, u0) and np.array_equal(y, y0)
+
+
+# --- the solver and the basis against slow, obvious references ---------------------------------
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_gram_nnls_matches_scipy_nnls(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((200, 30))
+    x_true = np.maximum(rng.standard_normal(30), 0)
+    b = A @ x_true + 0.5 * rng.standard_normal(200)
+    ref, _ = nnls(A, b)
+    got = nnls_gram(A.T @ A, A.T @ b)
+    assert np.all(got >= 0)
+    np.testing.assert_allclose(got, ref, atol=1e-7)
+
+
+def _relay_cell_average_oracle(u: np.ndarray, n: int, lo: float, hi: float, m: int) -> np.ndarray:
+    """Python loop over every sub-relay of every cell: up once u >= alpha, down once u <= beta."""
+    h = (hi - lo) / n
+    off = (np.arange(m) + 0.5) / m
+    out = []
+    for i in range(n):
+        for j in range(i + 1):
+            col = np.zeros(u.size)
+            count = 0
+            for p in range(m):
+                for q in range(m):
+                    a, b = lo + (i + off[p]) * h, lo + (j + off[q]) * h
+                    if a < b:
+                        continue
+                    state, count = -1.0, count + 1
+                    for k, x in enumerate(u):
+                        if x >= a:
+                            state = 1.0
+                        elif x <= b:
+                            state = -1.0
+                        col[k] += state
+            out.append(col / count)
+    return np.stack(out, axis=1)
+
+
+def test_fallback_basis_matches_relay_loop() -> None:
+    rng = np.random.default_rng(5)
+    u = np.cumsum(rng.standard_normal(120))
+    lo, hi = u.min() - 1e-9, u.max() + 1e-9
+    got = _fallback_relay_basis(u, 4, lo, hi, m=3)
+    ref = _relay_cell_average_oracle(u, 4, lo, hi, 3)
+    np.testing.assert_allclose(got, ref, atol=1e-12)
+
+
+def test_basis_is_a_cell_average() -> None:
+    """Every column lies in [-1, 1]; a cell the input never enters keeps its initial value."""
+    t = np.arange(2000) / 100.0
+    u = 0.5 * np.sin(2 * np.pi * 0.3 * t)
+    A = relay_matrix(u, 8, -1.0, 1.0)
+    assert A.shape == (2000, 36)
+    assert A.min() >= -1 - 1e-12 and A.max() <= 1 + 1e-12
+    ii, jj = np.tril_indices(8)
+    top = (ii == 7) & (jj == 7)  # alpha, beta in [0.75, 1]: never switched by |u| <= 0.5
+    np.testing.assert_allclose(A[:, top], -1.0, atol=1e-12)
+    # intermediate values occur: the output is not quantised to +-1 per cell
+    inside = (np.abs(A) < 0.99).mean()
+    assert inside > 0.02
+
+
+def test_smoothness_operator_differences_neighbours() -> None:
+    D = smoothness_operator(3)
+    assert D.shape[1] == 6
+    assert np.allclose(D.sum(axis=1), 0.0)
+    assert np.allclose(D @ np.ones(6), 0.0)
+
+
+# --- the fit ------------------------------------------------------------------------------------
+
+
+def test_base_model_reproduces_a_preisach_plant_on_unseen_data() -> None:
+    from phaserkit import Preisach
+
+    rng = np.random.default_rng(2)
+    fs = 100.0
+    t = np.arange(5000) / fs
+    u = np.sin(2 * np.pi * 0.4 * t) * (0.3 + 0.7 * np.abs(np.sin(2 * np.pi * 0.021 * t)))
+    a, b = rng.uniform(-1, 1, 2000), rng.uniform(-1, 1, 2000)
+    op = Preisach.from_relays(np.maximum(a, b), np.minimum(a, b), np.full(2000, 1 / 2000))
+    y = 2.0 * op.process(u) + 0.5 * u + 0.3
+    noise = 0.01
+    y = y + noise * rng.standard_normal(u.size)
+    res = model.fit(u, y, fs, effects="none")
+    span = float(np.ptp(y))
+    assert res.rmse_before < 0.02 * span
+    assert res.effects == ()
+    assert res.rmse_after == res.rmse_before
+    # the prediction is the model's, not the data: its error is not zero
+    assert res.rmse_before > 0.5 * noise
+
+
+def test_negative_gain_is_fitted() -> None:
+    u, y = _record()
+    res = model.fit(u, -y, 100.0, effects="none")
+    assert res.base["sign"] == -1.0
+    assert res.rmse_before < 0.05
+
+
+def test_report_is_json_with_the_promised_keys() -> None:
+    u, y = _record()
+    t = np.arange(u.size) / 100.0
+    res = model.fit(u, y + 0.4 * t / t[-1], 100.0)
+    d = json.loads(json.dumps(res.to_dict(), allow_nan=False))
+    for key in ("effects", "rmse_before", "rmse_after", "holdout_start_s", "effect_details", "tests_before", "tests_after"):
+        assert key in d
+    assert d["effects"] == list(res.effect_names)
+    assert "drift" in d["effects"]
+    assert math.isclose(d["holdout_start_s"], res.holdout_start / 100.0)
+    for name in ("drift", "creep", "rate", "cross_correlation", "resonance", "whiteness"):
+        assert {"statistic", "threshold", "significant"} <= set(d["tests_before"][name])
+    det = d["effect_details"][0]
+    assert det["name"] == "drift" and "params" in det and "evidence" in det
+    assert det["evidence"]["holdout_rmse_after"] < det["evidence"]["holdout_rmse_before"]
+    # holdout RMSE is recomputable from the predictions
+    h = slice(res.holdout_start, None)
+    assert math.isclose(res.rmse_after, float(np.sqrt(np.mean((res.y[h] - res.y_model[h]) ** 2))), rel_tol=1e-9)
+    assert math.isclose(res.rmse_before, float(np.sqrt(np.mean((res.y[h] - res.y_base[h]) ** 2))), rel_tol=1e-9)
+
+
+def test_holdout_is_not_seen_by_the_fit() -> None:
+    """Changing the held-out output changes no prediction."""
+    u, y = _record()
+    r1 = model.fit(u, y, 100.0, effects="none")
+    y2 = y.copy()
+    y2[r1.holdout_start :] += 5.0
+    r2 = model.fit(u, y2, 100.0, effects="none")
+    np.testing.assert_allclose(r1.y_base, r2.y_base, atol=1e-9)
