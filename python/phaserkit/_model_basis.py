@@ -2,8 +2,8 @@
 
 The Preisach output is linear in the density, so a density on an n x n grid is fitted by NNLS on
 the matrix of cell outputs (one column per cell of the lower triangle). The cell outputs come from
-the native operator: `phaserkit.preisach.relay_basis` when it exists; until then a private
-fallback runs one native `Preisach.from_relays` per cell with a small lattice of sub-relays, which
+the native operator: `phaserkit.preisach.relay_basis` (or the binding `_native.relay_basis`
+behind it) when it exists; otherwise a private fallback runs one native `Preisach.from_relays` per cell with a small lattice of sub-relays, which
 approximates the cell average (quantised to 1/m^2 of a cell, m sub-relays per side).
 """
 
@@ -15,12 +15,19 @@ from typing import Any, Optional
 import numpy as np
 
 
-def _native_relay_basis():  # type: ignore[no-untyped-def]
+def _native_relay_basis() -> Any:
+    """The native cell basis: the public wrapper if it exists, else the binding itself."""
     try:
         from . import preisach as _p
+
+        f = getattr(_p, "relay_basis", None)
+        if f is not None:
+            return f
     except ImportError:  # pragma: no cover - the package always ships preisach.py
-        return None
-    return getattr(_p, "relay_basis", None)
+        pass
+    from . import _native
+
+    return getattr(_native, "relay_basis", None)
 
 
 def _fallback_relay_basis(u: np.ndarray, n: int, u_min: float, u_max: float, m: int = 4) -> np.ndarray:
