@@ -117,7 +117,7 @@ CASES = ["creep", "drift", "rate_dependence", "dead_time", "resonance"]
 
 
 @pytest.mark.parametrize("effect", CASES)
-@pytest.mark.parametrize("seed", [1])
+@pytest.mark.parametrize("seed", [1, 2])
 def test_names_hidden_effect_first_and_cuts_error(effect: str, seed: int) -> None:
     u, y, truth = make_case(effect, seed)
     res = model.fit(u, y, FS)

@@ -214,6 +214,11 @@ def _test_xcorr(r: np.ndarray, u: np.ndarray, fs: float, sigma: float) -> Residu
     neg = c[::-1][: L] / norm
     k = int(np.argmax(np.abs(pos)))
     stat = float(abs(pos[k]))
+    from scipy.signal import find_peaks
+
+    pk, _ = find_peaks(np.abs(pos))
+    pk = pk[np.argsort(np.abs(pos[pk]))[::-1]][:3]
+    peaks = sorted({k, *(int(x) for x in pk)})
     # as an explained RMS: a correlation rho with the input rate explains rho * rms(r)
     rms = float(np.sqrt(np.mean(rr * rr)))
     stat_rms = stat * rms
@@ -226,7 +231,7 @@ def _test_xcorr(r: np.ndarray, u: np.ndarray, fs: float, sigma: float) -> Residu
         thr,
         stat_rms > thr,
         "dead_time",
-        {"rho_peak": stat, "lag_samples": k, "lag_s": k / fs, "max_lag": L},
+        {"rho_peak": stat, "lag_samples": k, "lag_s": k / fs, "max_lag": L, "peak_lags": peaks},
         {"lag_s": lags, "rho": cc},
     )
 

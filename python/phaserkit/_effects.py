@@ -292,7 +292,10 @@ def screen_effect(engine: Engine, current: Spec, name: str, hint: dict[str, Any]
         for tau in sorted(taus):
             S.score(replace(current, rate_tau_s=float(tau)))
     elif name == "dead_time":
-        ds = {max(1, int(round(lag_s * fs))), max(1, int(hint.get("lag_samples", 1) or 1))}
+        # the delay that removes the residual is sharp when the excitation holds fast content:
+        # look at every integer near the cross-correlation peaks and near the first-order hint
+        centres = {int(round(lag_s * fs)), *(int(x) for x in hint.get("peak_lags", [])), int(hint.get("lag_samples", 1) or 1)}
+        ds = {d for c in centres for d in range(c - 3, c + 4) if d >= 1}
         ds |= {int(x) for x in np.geomspace(2, max(engine.n_fit // 8, 3), 3)}
         for d in sorted(ds):
             S.score(replace(current, delay=current.delay + int(d)))
@@ -332,6 +335,11 @@ def fit_effect(engine: Engine, current: Spec, name: str, hint: dict[str, Any]) -
         dmax = max(2, engine.n_fit // 8, int(hint.get("max_lag", 0) or 0))
         dmax = min(dmax, engine.n_fit // 4)
         _int_search(S, lambda d: replace(current, delay=current.delay + d), 1, dmax)
+        # and the neighbourhoods of the cross-correlation peaks (the optimum can be one sample wide)
+        for c in hint.get("peak_lags", []):
+            for d in range(int(c) - 4, int(c) + 5):
+                if d >= 1:
+                    S.score(replace(current, delay=current.delay + d))
     elif name == "resonance":
         freqs = [f for f in hint.get("peaks_hz", []) if 0 < f < 0.45 * fs][:3]
         if not freqs:
