@@ -5,7 +5,16 @@ from typing import Optional, Tuple, final
 import numpy as np
 import numpy.typing as npt
 
-
+__all__ = [
+    "__version__",
+    "Preisach",
+    "relay_basis",
+    "Plant",
+    "SosFilter",
+    "VariablePhaser",
+    "HilbertPhaser",
+    "PDPhaser",
+]
 
 __version__: str
 
@@ -48,9 +57,10 @@ def relay_basis(
 
 
 # ==== Plant (rust/py/src/plant.rs) ============================================================
+@final
 class Plant:
-    def __init__(
-        self,
+    def __new__(
+        cls,
         fs: float,
         hysteresis: Optional[Preisach] = None,
         num: Optional[list[float]] = None,
@@ -60,7 +70,7 @@ class Plant:
         input_deadband: Optional[Tuple[float, float]] = None,
         output_deadband: Optional[Tuple[float, float]] = None,
         output_saturation: Optional[Tuple[float, float]] = None,
-    ) -> None: ...
+    ) -> Plant: ...
     def process(
         self, u: npt.NDArray[np.float64], out: Optional[npt.NDArray[np.float64]] = None
     ) -> Optional[npt.NDArray[np.float64]]: ...
