@@ -136,14 +136,24 @@ def load(
     suffix = p.suffix.lower()
     # a row index typed on a command line arrives as text ("15")
     row_like = isinstance(key, str) and key.strip().lstrip("-").isdigit()
-    if suffix == ".npz":
-        raw = _read_npz(p, names, int(key) if row_like else key)
-    elif suffix == ".mat":
-        raw = _read_mat(p, names, key)
-    else:
+
+    def read(cols: tuple) -> dict:
+        if suffix == ".npz":
+            return _read_npz(p, cols, int(key) if row_like else key)
+        if suffix == ".mat":
+            return _read_mat(p, cols, key)
         if key is not None:
             raise ValueError(f"key: only meaningful for NPZ and MAT files, got {key!r} for {p.name}")
-        raw = _read_csv(p, names, delimiter)
+        return _read_csv(p, cols, delimiter)
+
+    try:
+        raw = read(names)
+    except ValueError as exc:
+        # With fs given, a file without the time column is fine: the time base comes from fs.
+        if not (fs is not None and len(names) == 3 and f"column {names[0]!r} not found" in str(exc)):
+            raise
+        names = names[1:]
+        raw = read(names)
 
     n = None
     for name in names:
