@@ -9,8 +9,8 @@ Both are y = L[u] + Gamma[u] (:class:`phaserkit.Plant`), with Gamma a Preisach o
 density is Gaussian in (coercive, interaction) coordinates: a relay with thresholds
 (alpha, beta) has coercivity c = (alpha - beta)/2 and interaction (bias) m = (alpha + beta)/2,
 and the density is proportional to exp(-(c - c0)^2 / (2 sc^2)) exp(-(m - m0)^2 / (2 sm^2))
-over the limiting triangle alpha >= beta of [u_min, u_max]. A density centred off m = 0 gives
-asymmetric loops. The parameters were tuned by measuring the first-harmonic phase of y against
+over the limiting triangle alpha >= beta of [u_min, u_max] (``Preisach.gaussian`` with
+``coercive_dist="normal"``). A density centred off m = 0 gives asymmetric loops. The parameters were tuned by measuring the first-harmonic phase of y against
 a sinusoidal u (exact DFT over whole cycles, after one settling cycle); the measured tables are
 in each docstring and in docs/plant.md.
 """
@@ -42,32 +42,22 @@ class _GaussianDensity:
     sm: float  # its spread
     total: float  # total weight (output units)
 
-    def cell_masses(self) -> np.ndarray:
-        """Masses of the grid cells (i along alpha, j along beta; lower triangle).
-
-        Each cell's mass is a 4 x 4 midpoint quadrature of the density over the cell (its part
-        with alpha >= beta for the diagonal cells), normalised to `total`.
-        """
-        n, h = self.n, (self.u_max - self.u_min) / self.n
-        q = (np.arange(4) + 0.5) / 4.0
-        w = np.zeros((n, n))
-        for qa in q:
-            for qb in q:
-                a = self.u_min + (np.arange(n)[:, None] + qa) * h
-                b = self.u_min + (np.arange(n)[None, :] + qb) * h
-                c = (a - b) / 2.0
-                m = (a + b) / 2.0 - self.m0
-                dens = np.exp(-0.5 * ((c - self.c0) / self.sc) ** 2 - 0.5 * (m / self.sm) ** 2)
-                w += np.where(a >= b, dens, 0.0)
-        w = np.tril(w)
-        out: np.ndarray = w * (self.total / w.sum())
-        return out
-
     def operator(self) -> Preisach:
-        """The operator, starting demagnetised (the device at rest: loops and rest output are
-        centred on the grid's middle)."""
-        op: Preisach = Preisach.from_density(self.cell_masses(), self.u_min, self.u_max, initial="demagnetised")
-        return op
+        """The operator (:meth:`Preisach.gaussian` with a normal coercivity law truncated to
+        c >= 0), starting demagnetised: the device at rest, so that loops and the output at
+        rest are centred on the grid's middle."""
+        return Preisach.gaussian(
+            self.u_min,
+            self.u_max,
+            self.n,
+            coercive_mean=self.c0,
+            coercive_std=self.sc,
+            interaction_std=self.sm,
+            total=self.total,
+            interaction_mean=self.m0,
+            coercive_dist="normal",
+            initial="demagnetised",
+        )
 
 
 def _first_harmonic_lag_deg(
@@ -132,7 +122,7 @@ def sma(fs: float = 20.0, *, method: str = "bilinear") -> Plant:
 
     ================  =====  =====  =====  =====  =====  =====  =====  =====
     amplitude          0.3    0.4    0.5    0.6    0.7    0.8    0.9    1.0
-    lag at 0.01 Hz     29.0   34.8   38.1   39.6   39.5   38.4   36.8   34.6
+    lag at 0.01 Hz     29.1   34.8   38.2   39.6   39.5   38.4   36.8   34.6
     ================  =====  =====  =====  =====  =====  =====  =====  =====
 
     ================  =====  =====  =====  =====  =====  =====  =====
@@ -224,16 +214,16 @@ def piezo(
 
     ================  =====  =====  =====  =====  =====  =====  =====  =====
     amplitude (V)      0.25   0.5    1      2      3      4.5    6.5    7
-    lag at 1 Hz        0.54   0.96   1.57   2.24   2.71   3.29   3.91   4.04
+    lag at 1 Hz        0.52   0.95   1.57   2.25   2.72   3.29   3.91   4.05
     ================  =====  =====  =====  =====  =====  =====  =====  =====
 
     ================  =====  =====  =====  =====  =====  =====  =====  =====
     f (Hz)             0.05   0.1    0.5    1      2      5      10     20
-    lag at A = 3 V     2.69   2.69   2.70   2.71   2.73   2.79   2.90   3.18
+    lag at A = 3 V     2.70   2.70   2.71   2.72   2.74   2.79   2.90   3.18
     ================  =====  =====  =====  =====  =====  =====  =====  =====
 
     At the paper's Table II conditions (0.05 Hz, 6.5), (0.1, 4.5), (0.5, 3), (1.0, 1.0) the lag
-    is 3.89, 3.27, 2.70, 1.57 deg reading A as amplitude, or 2.79, 2.34, 1.93, 0.96 deg reading
+    is 3.89, 3.27, 2.71, 1.57 deg reading A as amplitude, or 2.79, 2.34, 1.93, 0.95 deg reading
     it as peak-to-peak; both readings lie inside the input range.
 
     Parameters
