@@ -10,9 +10,10 @@ density is Gaussian in (coercive, interaction) coordinates: a relay with thresho
 (alpha, beta) has coercivity c = (alpha - beta)/2 and interaction (bias) m = (alpha + beta)/2,
 and the density is proportional to exp(-(c - c0)^2 / (2 sc^2)) exp(-(m - m0)^2 / (2 sm^2))
 over the limiting triangle alpha >= beta of [u_min, u_max] (``Preisach.gaussian`` with
-``coercive_dist="normal"``). A density centred off m = 0 gives asymmetric loops. The parameters were tuned by measuring the first-harmonic phase of y against
-a sinusoidal u (exact DFT over whole cycles, after one settling cycle); the measured tables are
-in each docstring and in docs/plant.md.
+``coercive_dist="normal"``). A density centred off m = 0 gives asymmetric loops. The
+parameters were tuned by measuring the first-harmonic phase of y against a sinusoidal u (exact
+DFT over whole cycles, after one settling cycle); the measured tables are in each docstring and
+in docs/plant.md. Both start demagnetised (the device at rest).
 """
 
 from __future__ import annotations
