@@ -118,7 +118,7 @@ def sma(fs: float = 20.0, *, method: str = "bilinear") -> Plant:
     * output saturation to [-0.9, 0.95] mm (the mechanical stops).
 
     The quasi-static lag is mostly hysteretic: about 38 deg at the nominal amplitude 0.8 and
-    0.01 Hz, within 38-40 deg from amplitude 0.5 to 0.9. Measured first-harmonic lag (deg) with
+    0.01 Hz, within 37-40 deg from amplitude 0.5 to 0.9. Measured first-harmonic lag (deg) with
     the defaults (fs = 20 Hz):
 
     ================  =====  =====  =====  =====  =====  =====  =====  =====
