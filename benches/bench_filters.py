@@ -78,6 +78,7 @@ def main(argv=None) -> int:
     one = [np.array([v]) for v in xs]
     for label, fn in (
         ("VariablePhaser.process_sample(float)", lambda: [vp.process_sample(v) for v in xs]),
+        ("VariablePhaser.process(float) -> 1-sample array", lambda: [vp.process(v) for v in xs]),
         ("VariablePhaser.process(1-sample array)", lambda: [vp.process(v) for v in one]),
         ("scipy sosfilt(sos, 1-sample array, zi=zi)", None),
     ):

@@ -74,6 +74,16 @@ def test_chunking_invariance(cuts, seed):
     assert np.array_equal(np.concatenate(parts), whole)
 
 
+def test_scalar_input_gives_a_one_sample_array():
+    sos = [[0.5, 0.5, 0.0, 1.0, -0.2, 0.0]]
+    f, g = SosFilter(sos), SosFilter(sos)
+    a = [f.process(v) for v in (1.0, 2.0, -1.0)]
+    assert all(isinstance(r, np.ndarray) and r.shape == (1,) for r in a)
+    assert np.array_equal(np.concatenate(a), g.process([1.0, 2.0, -1.0]))
+    with pytest.raises(ValueError, match=r"x\[0\]"):
+        f.process(float("nan"))
+
+
 def test_one_sample_path_matches_blocks():
     rng = np.random.default_rng(8)
     sos = random_stable_sos(rng, 3)

@@ -75,6 +75,9 @@ class _Streaming:
         ValueError
             If `x` holds NaN or Inf (naming the first index); the state is then unchanged.
         """
+        if out is None and isinstance(x, float):
+            # One Python float: skip the array round trip (a 1-sample array comes back).
+            return np.array([self._native.process_sample(x)])
         # Finiteness is checked in Rust before any state changes (cheaper for short blocks).
         a = as_1d(x, "x", finite=False)
         buf = out_buffer(out, a.shape[0])
