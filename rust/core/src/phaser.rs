@@ -8,6 +8,9 @@
 //! Coefficients live apart from state: [`VariableTable`] holds the designs and their
 //! interpolation data and never changes while filtering; [`VariableState`] is the memory.
 
+// Lane and coefficient indices are the natural language of the SIMD kernels below.
+#![allow(clippy::needless_range_loop)]
+
 use crate::error::Error;
 use crate::estimator::{Estimator, EstimatorKind, EstimatorState, Madd, Plain};
 #[cfg(target_arch = "x86_64")]
@@ -1220,9 +1223,23 @@ impl HilbertPhaser {
         self.buf[self.pos] = u;
         self.buf[self.pos + l] = u;
         let w = &self.buf[self.pos..self.pos + l];
-        let mut q = 0.0;
-        for (t, k) in self.taps.iter().zip(&self.lags) {
-            q += t * w[*k];
+        // The nonzero taps sit at every other lag from lags[0]. Four partial sums break the
+        // chain of dependent additions (the cost of a long FIR is that chain, not the products).
+        let xs = &w[self.lags[0]..];
+        let taps = &self.taps[..];
+        let n = taps.len();
+        let mut acc = [0.0f64; 4];
+        let mut i = 0;
+        while i + 4 <= n {
+            for j in 0..4 {
+                acc[j] += taps[i + j] * xs[2 * (i + j)];
+            }
+            i += 4;
+        }
+        let mut q = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+        while i < n {
+            q += taps[i] * xs[2 * i];
+            i += 1;
         }
         let a = match self.estimator.as_mut() {
             Some(e) => e.update(u),
