@@ -61,7 +61,8 @@ def test_fit_reads_npz_with_fs(tmp_path: Path) -> None:
     t, u, y = _drifting()
     np.savez(tmp_path / "rec.npz", u=u, y=y)
     rep, pred = tmp_path / "r.json", tmp_path / "p.csv"
-    code = main(["fit", str(tmp_path / "rec.npz"), "--fs", str(FS), "--effects", "none", "--json", str(rep), "--predictions", str(pred)])
+    argv = ["fit", str(tmp_path / "rec.npz"), "--fs", str(FS), "--columns", "u,y", "--effects", "none"]
+    code = main([*argv, "--json", str(rep), "--predictions", str(pred)])
     assert code == 0
     d = json.loads(rep.read_text())
     assert d["effects"] == [] and d["rmse_after"] == d["rmse_before"]
@@ -79,7 +80,7 @@ def _bad_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
     nan = _write_csv(tmp / "nan.csv", t, u, yn)
     cases["nan"] = ([str(nan)], "77")
     np.savez(tmp / "mismatch.npz", u=u, y=y[:-10])
-    cases["mismatched lengths"] = ([str(tmp / "mismatch.npz"), "--fs", "100"], "")
+    cases["mismatched lengths"] = ([str(tmp / "mismatch.npz"), "--fs", "100", "--columns", "u,y"], "")
     ok = _write_csv(tmp / "ok.csv", t, u, y)
     cases["holdout 0"] = ([str(ok), "--holdout", "0"], "holdout")
     cases["holdout 0.9"] = ([str(ok), "--holdout", "0.9"], "holdout")

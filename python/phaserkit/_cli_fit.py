@@ -28,7 +28,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("data", metavar="DATA", help="record: CSV with header t,u,y (default), NPZ or MAT")
     p.add_argument("--fs", type=float, default=None, help="sample rate in Hz (default: from the time column)")
     p.add_argument("--holdout", type=float, default=0.3, help="fraction kept unseen at the end, in (0, 0.9)")
-    p.add_argument("--columns", default="t,u,y", help="names of the time, input and output columns/keys")
+    p.add_argument(
+        "--columns", default="t,u,y", help="names of the time, input and output columns/keys, or of input and output (with --fs)"
+    )
     p.add_argument("--key", default=None, help="MAT/NPZ variable prefix, when the file holds several records")
     p.add_argument("--effects", default="auto", help="'auto', 'none' or a comma-separated list of effects")
     p.add_argument("--n-grid", type=int, default=16, help="Preisach grid size (default 16)")
@@ -42,8 +44,8 @@ def _load(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray, float]:
     from .cli import UserError
 
     cols = tuple(c.strip() for c in args.columns.split(","))
-    if len(cols) != 3 or not all(cols):
-        raise UserError(f"--columns: expected three names 't,u,y', got {args.columns!r}")
+    if len(cols) not in (2, 3) or not all(cols):
+        raise UserError(f"--columns: expected 't,u,y' or 'u,y' (then --fs), got {args.columns!r}")
     if args.fs is not None and not (np.isfinite(args.fs) and args.fs > 0):
         raise UserError(f"--fs: must be > 0 and finite, got {args.fs!r}")
     path = Path(args.data)
@@ -65,8 +67,11 @@ def _load(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray, float]:
 
 
 def _load_fallback(path: Path, cols: tuple[str, ...], fs: Any) -> tuple[np.ndarray, np.ndarray, float]:
-    """Minimal reader used until `phaserkit.io.load` exists (CSV with header, NPZ)."""
+    """Minimal reader used when `phaserkit.io.load` is missing (CSV with header, NPZ)."""
     from .cli import UserError
+
+    if len(cols) == 2:
+        cols = ("", *cols)
 
     suffix = path.suffix.lower()
     if suffix == ".npz":

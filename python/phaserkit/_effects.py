@@ -341,7 +341,7 @@ def fit_effect(engine: Engine, current: Spec, name: str, hint: dict[str, Any]) -
                 if d >= 1:
                     S.score(replace(current, delay=current.delay + d))
     elif name == "resonance":
-        freqs = [f for f in hint.get("peaks_hz", []) if 0 < f < 0.45 * fs][:3]
+        freqs = [f for f in hint.get("peaks_hz", []) if 0 < f < 0.45 * fs][:2]
         if not freqs:
             freqs = list(np.geomspace(max(2.0 / dur, 0.001 * fs), 0.4 * fs, 6))
         for f0 in freqs:
@@ -349,13 +349,13 @@ def fit_effect(engine: Engine, current: Spec, name: str, hint: dict[str, Any]) -
                 S.score(replace(current, resonance=(float(f0), z)))
         f0, z0 = S.best().spec.resonance or (freqs[0], 0.1)
         width = max(3 * z0, 0.02)
-        f1, _ = _golden(lambda x: S.score(replace(current, resonance=(float(x), z0))), f0 * (1 - width), f0 * (1 + width), 5)
+        f1, _ = _golden(lambda x: S.score(replace(current, resonance=(float(x), z0))), f0 * (1 - width), f0 * (1 + width), 4)
         zl, _ = _golden(
-            lambda x: S.score(replace(current, resonance=(f1, float(math.exp(x))))), math.log(0.003), math.log(0.7), 6
+            lambda x: S.score(replace(current, resonance=(f1, float(math.exp(x))))), math.log(0.003), math.log(0.7), 5
         )
         z1 = float(math.exp(zl))
         width = max(2 * z1, 0.005)
-        _golden(lambda x: S.score(replace(current, resonance=(float(x), z1))), f1 * (1 - width), f1 * (1 + width), 4)
+        _golden(lambda x: S.score(replace(current, resonance=(float(x), z1))), f1 * (1 - width), f1 * (1 + width), 3)
     elif name == "saturation":
         y = engine.y[: engine.n_fit]
         lo, hi = float(y.min()), float(y.max())

@@ -302,7 +302,11 @@ def _fit(
         order = sorted(cands, key=lambda c: screens[c].inner_rmse)
         fits = dict(screens)
         best_screen = screens[order[0]].inner_rmse
-        for c in [c for c in order if screens[c].inner_rmse <= 1.5 * best_screen][:3]:
+        promising = [c for c in order if screens[c].inner_rmse <= 1.5 * best_screen][:3]
+        if added:
+            # after the first effect, search only what the screening already shows to pay off
+            promising = [c for c in promising if screens[c].inner_rmse < current.inner_rmse * (1.0 - 0.5 * margin)]
+        for c in promising:
             full = _effects.fit_effect(eng, current.spec, c, hints)
             if full.inner_rmse < fits[c].inner_rmse:
                 fits[c] = full
