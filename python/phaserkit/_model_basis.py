@@ -39,12 +39,13 @@ def _fallback_relay_basis(u: np.ndarray, n: int, u_min: float, u_max: float, m: 
     cols = []
     for i in range(n):
         for j in range(i + 1):
-            a, b = np.meshgrid(u_min + (i + off) * h, u_min + (j + off) * h, indexing="ij")
-            a, b = a.ravel(), b.ravel()
-            keep = a >= b  # diagonal cells are triangles
-            a, b = a[keep], b[keep]
+            ga, gb = np.meshgrid(u_min + (i + off) * h, u_min + (j + off) * h, indexing="ij")
+            keep = ga >= gb  # diagonal cells are triangles
+            a, b = ga[keep], gb[keep]
             w = np.full(a.shape[0], 1.0 / a.shape[0])
-            op = _native.Preisach.from_relays(np.ascontiguousarray(a), np.ascontiguousarray(b), w)
+            op = _native.Preisach.from_relays(  # type: ignore[attr-defined]
+                np.ascontiguousarray(a), np.ascontiguousarray(b), w
+            )
             cols.append(np.asarray(op.process(u)))
     return np.stack(cols, axis=1)
 
@@ -238,7 +239,7 @@ class blas_single_thread:
     def _libs() -> list[Any]:
         import ctypes
 
-        out = []
+        out: list[Any] = []
         try:
             with open("/proc/self/maps", encoding="utf-8") as fh:
                 paths = sorted({ln.split()[-1] for ln in fh if "openblas" in ln.lower() and ".so" in ln})

@@ -267,7 +267,10 @@ def _fit(
 
     T = u.shape[0]
     n_fit = int(round(T * (1.0 - holdout)))
-    eng = _effects.Engine(u, y, fs, n_fit, n_grid)
+    # the model is invariant to an input offset (grid on the input range; offset and reversible
+    # part are free): centre the input so that large offsets (1e6 + small swing) keep precision
+    u_centre = 0.5 * (float(u.min()) + float(u.max()))
+    eng = _effects.Engine(u - u_centre, y, fs, n_fit, n_grid)
     base = eng.evaluate(_effects.Spec())
     eng.sign, eng.lam = base.sign, base.solution.lam
     hold = slice(n_fit, T)
@@ -356,8 +359,8 @@ def _fit(
     ii, jj = np.tril_indices(n_grid)
     base_info = {
         "n_grid": n_grid,
-        "u_min": base.u_min,
-        "u_max": base.u_max,
+        "u_min": base.u_min + u_centre,
+        "u_max": base.u_max + u_centre,
         "sign": base.sign,
         "penalty": base.solution.lam,
         "offset": float(base.solution.c[0]),
