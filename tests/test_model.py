@@ -194,3 +194,21 @@ def test_holdout_is_not_seen_by_the_fit() -> None:
     y2[r1.holdout_start :] += 5.0
     r2 = model.fit(u, y2, 100.0, effects="none")
     np.testing.assert_allclose(r1.y_base, r2.y_base, atol=1e-9)
+
+
+def test_effects_argument_restricts_the_candidates() -> None:
+    u, y = _record()
+    t = np.arange(u.size) / 100.0
+    yd = y + 0.4 * t / t[-1]
+    assert model.fit(u, yd, 100.0, effects=("drift",)).effect_names == ("drift",)
+    only_res = model.fit(u, yd, 100.0, effects=("resonance",))
+    assert "drift" not in only_res.effect_names
+    assert only_res.rmse_after <= only_res.rmse_before
+    assert model.fit(u, yd, 100.0, effects="none").effect_names == ()
+
+
+def test_large_input_offset_changes_nothing() -> None:
+    u, y = _record()
+    a = model.fit(u, y, 100.0, effects="none")
+    b = model.fit(u + 1e6, y, 100.0, effects="none")
+    np.testing.assert_allclose(a.y_base, b.y_base, atol=1e-6)

@@ -195,9 +195,12 @@ def _test_frequency(r: np.ndarray, u: np.ndarray, fs: float, sigma: float) -> Re
         return ResidualTest("frequency", 0.0, 1.0, False, None, {"applicable": False})
     lf, lr = np.log10(fr), np.log10(np.maximum(rm, 1e-300))
     slope = float(np.polyfit(lf, lr, 1)[0])
-    # report only: a residual that grows with frequency (slope per decade of RMS, in decades)
+    # a residual that grows with the excitation frequency (slope of log RMS per decade), and is
+    # above the noise at the fastest windows: the loop widens with frequency
+    top = float(np.max(rm))
+    fires = slope > 0.3 and top > 2.0 * sigma
     return ResidualTest(
-        "frequency", slope, 0.3, slope > 0.3, None, {"applicable": True, "windows": len(fr)}, {"f_hz": np.array(fr), "rms": np.array(rm)}
+        "frequency", slope, 0.3, fires, "rate_dependence", {"applicable": True, "windows": len(fr)}, {"f_hz": np.array(fr), "rms": np.array(rm)}
     )
 
 
