@@ -267,7 +267,10 @@ def _fit(
 
     T = u.shape[0]
     n_fit = int(round(T * (1.0 - holdout)))
-    eng = _effects.Engine(u, y, fs, n_fit, n_grid)
+    # the model is invariant to an input offset (grid on the input range; offset and reversible
+    # part are free): centre the input so that large offsets (1e6 + small swing) keep precision
+    u_centre = 0.5 * (float(u.min()) + float(u.max()))
+    eng = _effects.Engine(u - u_centre, y, fs, n_fit, n_grid)
     base = eng.evaluate(_effects.Spec())
     eng.sign, eng.lam = base.sign, base.solution.lam
     hold = slice(n_fit, T)
@@ -302,7 +305,11 @@ def _fit(
         order = sorted(cands, key=lambda c: screens[c].inner_rmse)
         fits = dict(screens)
         best_screen = screens[order[0]].inner_rmse
-        for c in [c for c in order if screens[c].inner_rmse <= 1.5 * best_screen][:3]:
+        promising = [c for c in order if screens[c].inner_rmse <= 1.5 * best_screen][:3]
+        if added:
+            # after the first effect, search only what the screening already shows to pay off
+            promising = [c for c in promising if screens[c].inner_rmse < current.inner_rmse * (1.0 - 0.5 * margin)]
+        for c in promising:
             full = _effects.fit_effect(eng, current.spec, c, hints)
             if full.inner_rmse < fits[c].inner_rmse:
                 fits[c] = full
@@ -352,8 +359,8 @@ def _fit(
     ii, jj = np.tril_indices(n_grid)
     base_info = {
         "n_grid": n_grid,
-        "u_min": base.u_min,
-        "u_max": base.u_max,
+        "u_min": base.u_min + u_centre,
+        "u_max": base.u_max + u_centre,
         "sign": base.sign,
         "penalty": base.solution.lam,
         "offset": float(base.solution.c[0]),
