@@ -693,10 +693,13 @@ mod avx {
             }
         };
         let ld = |a: &[f64; 4]| _mm256_loadu_pd(a.as_ptr());
-        let mut amp = [0.0; CHUNK];
+        // Longer chunks than elsewhere: each chunk pays 6 masked fill/drain steps, and FTZ/DAZ
+        // (always on in this path) already keeps the states out of the subnormal range.
+        const LONG: usize = 8 * CHUNK;
+        let mut amp = [0.0; LONG];
         let mut prev = [0.0f64; 4];
         let mut c5 = [[0.0f64; 4]; 5];
-        for (xc, yc) in x.chunks(CHUNK).zip(y.chunks_mut(CHUNK)) {
+        for (xc, yc) in x.chunks(LONG).zip(y.chunks_mut(LONG)) {
             let a = &mut amp[..xc.len()];
             p.estimator.update_block_with::<Fused>(xc, a);
             let len = xc.len();
