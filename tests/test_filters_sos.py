@@ -137,6 +137,25 @@ def test_out_buffer():
         SosFilter(sos).process(u, out=[0.0] * 100)
 
 
+def test_in_place_out_equals_x():
+    rng = np.random.default_rng(13)
+    sos = random_stable_sos(rng, 2)
+    u = rng.normal(size=300)
+    ref = ss.sosfilt(sos, u)
+    x = u.copy()
+    r = SosFilter(sos).process(x, out=x)
+    assert r is x and rel_err(x, ref) <= 1e-12
+
+
+def test_native_out_aliasing_is_an_error_not_a_panic():
+    from phaserkit import _native
+
+    f = _native.SosFilter(np.array([1.0, 0.0, 0.0, 1.0, 0.0, 0.0]))
+    x = np.arange(4.0)
+    with pytest.raises(ValueError, match="out"):
+        f.process(x, x)
+
+
 def test_empty_and_list_input():
     f = SosFilter([[1.0, 0.5, 0.0, 1.0, -0.5, 0.0]])
     assert f.process([]).shape == (0,)

@@ -81,6 +81,8 @@ class _Streaming:
         # Finiteness is checked in Rust before any state changes (cheaper for short blocks).
         a = as_1d(x, "x", finite=False)
         buf = out_buffer(out, a.shape[0])
+        if buf is not None and np.may_share_memory(a, buf):
+            a = a.copy()  # in place (out=x): the native call needs two distinct buffers
         r = self._native.process(a, buf)
         return buf if buf is not None else r
 

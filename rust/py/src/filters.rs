@@ -3,7 +3,7 @@
 //! carry the documentation, the argument handling and pickling, and pass flat float64 arrays.
 
 use crate::convert::{check_finite, run_block, slice, to_py};
-use numpy::{PyArray1, PyReadonlyArray1, PyReadwriteArray1};
+use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadwriteArray1};
 use phaserkit_core::estimator::Estimator;
 use phaserkit_core::phaser::{
     estimator_kind, HilbertPhaser, Interp, PdPhaser, PhaseSchedule, Structure, VariablePhaser, VariableTable,
@@ -12,6 +12,18 @@ use phaserkit_core::sos::{SosCascade, SosState};
 use phaserkit_core::Error;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
+
+/// Borrow `out` for writing without panicking: a buffer that is also the input (or otherwise
+/// borrowed) is a ValueError, not a panic. (The Python layer copies an aliased input first.)
+fn writable<'py>(out: Option<Bound<'py, PyArray1<f64>>>) -> PyResult<Option<PyReadwriteArray1<'py, f64>>> {
+    match out {
+        None => Ok(None),
+        Some(o) => o
+            .try_readwrite()
+            .map(Some)
+            .map_err(|e| PyValueError::new_err(format!("out: cannot write into this array ({e}); pass a separate buffer"))),
+    }
+}
 
 /// Reject non-finite single samples the same way as blocks (index 0).
 fn check_sample(u: f64, arg: &'static str) -> PyResult<()> {
@@ -59,10 +71,11 @@ impl PySosFilter {
         &mut self,
         py: Python<'py>,
         x: PyReadonlyArray1<'py, f64>,
-        out: Option<PyReadwriteArray1<'py, f64>>,
+        out: Option<Bound<'py, PyArray1<f64>>>,
     ) -> PyResult<Option<Bound<'py, PyArray1<f64>>>> {
         let xs = slice(&x, "x")?;
         check_finite(xs, "x")?;
+        let out = writable(out)?;
         let inner = &mut self.inner;
         run_block(py, xs, out, |a, b| inner.process_block(a, b))
     }
@@ -163,10 +176,11 @@ impl PyVariablePhaser {
         &mut self,
         py: Python<'py>,
         x: PyReadonlyArray1<'py, f64>,
-        out: Option<PyReadwriteArray1<'py, f64>>,
+        out: Option<Bound<'py, PyArray1<f64>>>,
     ) -> PyResult<Option<Bound<'py, PyArray1<f64>>>> {
         let xs = slice(&x, "x")?;
         check_finite(xs, "x")?;
+        let out = writable(out)?;
         let inner = &mut self.inner;
         run_block(py, xs, out, |a, b| inner.process_block(a, b))
     }
@@ -244,10 +258,11 @@ impl PyHilbertPhaser {
         &mut self,
         py: Python<'py>,
         x: PyReadonlyArray1<'py, f64>,
-        out: Option<PyReadwriteArray1<'py, f64>>,
+        out: Option<Bound<'py, PyArray1<f64>>>,
     ) -> PyResult<Option<Bound<'py, PyArray1<f64>>>> {
         let xs = slice(&x, "x")?;
         check_finite(xs, "x")?;
+        let out = writable(out)?;
         let inner = &mut self.inner;
         run_block(py, xs, out, |a, b| inner.process_block(a, b))
     }
@@ -320,10 +335,11 @@ impl PyPdPhaser {
         &mut self,
         py: Python<'py>,
         x: PyReadonlyArray1<'py, f64>,
-        out: Option<PyReadwriteArray1<'py, f64>>,
+        out: Option<Bound<'py, PyArray1<f64>>>,
     ) -> PyResult<Option<Bound<'py, PyArray1<f64>>>> {
         let xs = slice(&x, "x")?;
         check_finite(xs, "x")?;
+        let out = writable(out)?;
         let inner = &mut self.inner;
         run_block(py, xs, out, |a, b| inner.process_block(a, b))
     }
