@@ -436,3 +436,28 @@ def test_single_design_is_a_fixed_filter():
     u = np.random.default_rng(3).normal(size=500)
     for interp in ("linear", "poly", "step"):
         assert close(VariablePhaser([1.0], [sos], interp=interp).process(u), SosFilter(sos).process(u))
+
+
+@settings(max_examples=15, deadline=None)
+@given(
+    n_sections=st.integers(1, 7),
+    m=st.integers(1, 4),
+    interp=st.sampled_from(["linear", "poly", "step"]),
+    seed=st.integers(0, 10_000),
+)
+def test_random_tables_match_the_oracle(n_sections, m, interp, seed):
+    # Every kernel (AVX2 up to 4 sections, portable wavefront for 5-6, generic beyond) against
+    # the slow loop, on random stable tables with the instantaneous estimate.
+    rng = np.random.default_rng(seed)
+    tab = [random_stable_sos(rng, n_sections) for _ in range(m)]
+    amps = np.cumsum(rng.uniform(0.2, 1.0, size=m))
+    u = amps[-1] * 1.3 * np.sin(np.arange(160) * 0.13) + 0.1 * rng.normal(size=160)
+    try:
+        vp = VariablePhaser(amps, tab, estimator="instantaneous", interp=interp)
+    except ValueError as e:  # a poly fit may leave the stability triangle: refused, by design
+        assert interp == "poly" and "poly_degree" in str(e)
+        return
+    oracle = {"linear": interp_linear, "poly": interp_poly, "step": interp_step}[interp]
+    ref = df1_loop(u, lambda n, x: oracle(amps, tab, abs(x)))
+    y = np.concatenate([vp.process(u[:97]), vp.process(u[97:])])
+    assert close(y, ref, 1e-9)
