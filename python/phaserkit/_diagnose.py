@@ -195,9 +195,12 @@ def _test_frequency(r: np.ndarray, u: np.ndarray, fs: float, sigma: float) -> Re
         return ResidualTest("frequency", 0.0, 1.0, False, None, {"applicable": False})
     lf, lr = np.log10(fr), np.log10(np.maximum(rm, 1e-300))
     slope = float(np.polyfit(lf, lr, 1)[0])
-    # report only: a residual that grows with frequency (slope per decade of RMS, in decades)
+    # a residual that grows with the excitation frequency (slope of log RMS per decade), and is
+    # above the noise at the fastest windows: the loop widens with frequency
+    top = float(np.max(rm))
+    fires = slope > 0.3 and top > 2.0 * sigma
     return ResidualTest(
-        "frequency", slope, 0.3, slope > 0.3, None, {"applicable": True, "windows": len(fr)}, {"f_hz": np.array(fr), "rms": np.array(rm)}
+        "frequency", slope, 0.3, fires, "rate_dependence", {"applicable": True, "windows": len(fr)}, {"f_hz": np.array(fr), "rms": np.array(rm)}
     )
 
 
@@ -214,6 +217,11 @@ def _test_xcorr(r: np.ndarray, u: np.ndarray, fs: float, sigma: float) -> Residu
     neg = c[::-1][: L] / norm
     k = int(np.argmax(np.abs(pos)))
     stat = float(abs(pos[k]))
+    from scipy.signal import find_peaks
+
+    pk, _ = find_peaks(np.abs(pos))
+    pk = pk[np.argsort(np.abs(pos[pk]))[::-1]][:3]
+    peaks = sorted({k, *(int(x) for x in pk)})
     # as an explained RMS: a correlation rho with the input rate explains rho * rms(r)
     rms = float(np.sqrt(np.mean(rr * rr)))
     stat_rms = stat * rms
@@ -226,7 +234,7 @@ def _test_xcorr(r: np.ndarray, u: np.ndarray, fs: float, sigma: float) -> Residu
         thr,
         stat_rms > thr,
         "dead_time",
-        {"rho_peak": stat, "lag_samples": k, "lag_s": k / fs, "max_lag": L},
+        {"rho_peak": stat, "lag_samples": k, "lag_s": k / fs, "max_lag": L, "peak_lags": peaks},
         {"lag_s": lags, "rho": cc},
     )
 

@@ -2,28 +2,35 @@
 
 The Preisach output is linear in the density, so a density on an n x n grid is fitted by NNLS on
 the matrix of cell outputs (one column per cell of the lower triangle). The cell outputs come from
-the native operator: `phaserkit.preisach.relay_basis` when it exists; until then a private
-fallback runs one native `Preisach.from_relays` per cell with a small lattice of sub-relays, which
+the native operator: `phaserkit.preisach.relay_basis` (or the binding `_native.relay_basis`
+behind it) when it exists; otherwise a private fallback runs one native `Preisach.from_relays` per cell with a small lattice of sub-relays, which
 approximates the cell average (quantised to 1/m^2 of a cell, m sub-relays per side).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
+from typing import Any, Optional
 
 import numpy as np
 
 
-def _native_relay_basis():  # type: ignore[no-untyped-def]
+def _native_relay_basis() -> Any:
+    """The native cell basis: the public wrapper if it exists, else the binding itself."""
     try:
         from . import preisach as _p
+
+        f = getattr(_p, "relay_basis", None)
+        if f is not None:
+            return f
     except ImportError:  # pragma: no cover - the package always ships preisach.py
-        return None
-    return getattr(_p, "relay_basis", None)
+        pass
+    from . import _native
+
+    return getattr(_native, "relay_basis", None)
 
 
-def _fallback_relay_basis(u: np.ndarray, n: int, u_min: float, u_max: float, m: int = 6) -> np.ndarray:
+def _fallback_relay_basis(u: np.ndarray, n: int, u_min: float, u_max: float, m: int = 4) -> np.ndarray:
     """Cell-averaged relay outputs from one native relay Preisach per cell (sub-relay lattice)."""
     from . import _native
 
@@ -32,12 +39,13 @@ def _fallback_relay_basis(u: np.ndarray, n: int, u_min: float, u_max: float, m: 
     cols = []
     for i in range(n):
         for j in range(i + 1):
-            a, b = np.meshgrid(u_min + (i + off) * h, u_min + (j + off) * h, indexing="ij")
-            a, b = a.ravel(), b.ravel()
-            keep = a >= b  # diagonal cells are triangles
-            a, b = a[keep], b[keep]
+            ga, gb = np.meshgrid(u_min + (i + off) * h, u_min + (j + off) * h, indexing="ij")
+            keep = ga >= gb  # diagonal cells are triangles
+            a, b = ga[keep], gb[keep]
             w = np.full(a.shape[0], 1.0 / a.shape[0])
-            op = _native.Preisach.from_relays(np.ascontiguousarray(a), np.ascontiguousarray(b), w)
+            op = _native.Preisach.from_relays(  # type: ignore[attr-defined]
+                np.ascontiguousarray(a), np.ascontiguousarray(b), w
+            )
             cols.append(np.asarray(op.process(u)))
     return np.stack(cols, axis=1)
 
@@ -214,3 +222,59 @@ def solve(
             best = (e, lm)
     s = _solve_gram(g_tr + g_va, DD, best[1])
     return s, float(np.sqrt(best[0] / max(g_va.n, 1)))
+
+
+class blas_single_thread:
+    """Context manager: run OpenBLAS single-threaded inside `model.fit`, restore it afterwards.
+
+    The fit does thousands of small products (p ~ 100-300); a threaded OpenBLAS spends more time
+    waking and spinning its threads than computing, 10-50x slower on a loaded machine. Best
+    effort: on platforms where the library cannot be found this does nothing.
+    """
+
+    def __init__(self) -> None:
+        self._saved: list[tuple[Any, int]] = []
+
+    @staticmethod
+    def _libs() -> list[Any]:
+        import ctypes
+
+        out: list[Any] = []
+        try:
+            with open("/proc/self/maps", encoding="utf-8") as fh:
+                paths = sorted({ln.split()[-1] for ln in fh if "openblas" in ln.lower() and ".so" in ln})
+        except OSError:
+            return out
+        for path in paths:
+            try:
+                lib = ctypes.CDLL(path)
+            except OSError:
+                continue
+            for get, put in (
+                ("scipy_openblas_get_num_threads64_", "scipy_openblas_set_num_threads64_"),
+                ("scipy_openblas_get_num_threads", "scipy_openblas_set_num_threads"),
+                ("openblas_get_num_threads64_", "openblas_set_num_threads64_"),
+                ("openblas_get_num_threads", "openblas_set_num_threads"),
+            ):
+                if hasattr(lib, get) and hasattr(lib, put):
+                    out.append((getattr(lib, get), getattr(lib, put)))
+                    break
+        return out
+
+    def __enter__(self) -> "blas_single_thread":
+        try:
+            for get, put in self._libs():
+                n = int(get())
+                put(1)
+                self._saved.append((put, n))
+        except Exception:  # pragma: no cover - best effort only
+            pass
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        for put, n in self._saved:
+            try:
+                put(n)
+            except Exception:  # pragma: no cover
+                pass
+        self._saved = []

@@ -1,17 +1,66 @@
-# Stub of the private native module phaserkit._native (hand-written; checked with mypy.stubtest).
-# Each module's engineer keeps a separate block below.
+"""Type stubs of the private native module `phaserkit._native` (checked by mypy.stubtest)."""
 
 from typing import Optional, Tuple, final
 
 import numpy as np
 import numpy.typing as npt
 
+__all__ = [
+    "__version__",
+    "Preisach",
+    "relay_basis",
+    "Plant",
+    "SosFilter",
+    "VariablePhaser",
+    "HilbertPhaser",
+    "PDPhaser",
+]
+
 __version__: str
 
+_F64 = npt.NDArray[np.float64]
+
+# ---------------------------------------------------------------------------- Preisach
+@final
+class Preisach:
+    @staticmethod
+    def from_relays(alpha: _F64, beta: _F64, weight: _F64) -> Preisach: ...
+    @staticmethod
+    def from_density(weights: _F64, u_min: float, u_max: float, reversible: Optional[_F64] = None) -> Preisach: ...
+    def set_initial(self, kind: str, points: Optional[_F64] = None, steps: Optional[int] = None) -> None: ...
+    def set_capacity(self, capacity: int) -> None: ...
+    def set_chatter_tol(self, tol: float) -> None: ...
+    def process(self, u: _F64, out: Optional[_F64] = None) -> _F64: ...
+    def step(self, u: float) -> float: ...
+    def reset(self) -> None: ...
+    def output(self) -> float: ...
+    def total_weight(self) -> float: ...
+    def input_range(self) -> Tuple[float, float]: ...
+    def capacity(self) -> int: ...
+    def chatter_tol(self) -> float: ...
+    def grid_size(self) -> Optional[int]: ...
+    def memory(self) -> _F64: ...
+    def initial_memory(self) -> _F64: ...
+    def state(self) -> _F64: ...
+    def set_state(self, points: _F64) -> None: ...
+    def copy(self) -> Preisach: ...
+
+def relay_basis(
+    u: _F64,
+    n: int,
+    u_min: float,
+    u_max: float,
+    kind: str = "negative",
+    points: Optional[_F64] = None,
+    steps: Optional[int] = None,
+) -> npt.NDArray[np.float64]: ...
+
+
 # ==== Plant (rust/py/src/plant.rs) ============================================================
+@final
 class Plant:
-    def __init__(
-        self,
+    def __new__(
+        cls,
         fs: float,
         hysteresis: Optional[Preisach] = None,
         num: Optional[list[float]] = None,
@@ -21,7 +70,7 @@ class Plant:
         input_deadband: Optional[Tuple[float, float]] = None,
         output_deadband: Optional[Tuple[float, float]] = None,
         output_saturation: Optional[Tuple[float, float]] = None,
-    ) -> None: ...
+    ) -> Plant: ...
     def process(
         self, u: npt.NDArray[np.float64], out: Optional[npt.NDArray[np.float64]] = None
     ) -> Optional[npt.NDArray[np.float64]]: ...
