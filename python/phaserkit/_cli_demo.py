@@ -65,6 +65,8 @@ class Setup:
     ident_freqs_hz: tuple[float, ...]
     design_amplitude: float
     variable: bool
+    # calibrate the phasers' phi on closed-loop M_a at the conditions (see _calibrate)
+    calibrate: bool
     integral_hz: Optional[float]
     rolloff_hz: Optional[float]
     settle_s: float
@@ -81,7 +83,7 @@ def _setup(name: str, plant: Any) -> Setup:
         amps = tuple(float(a) for a in np.round(nominal * np.array([0.625, 0.75, 0.875, 1.0, 1.125]), 6)
                      if a <= 0.98 * half)
         return Setup(
-            name, band, conds, amps, (0.01, 0.0316, 0.1), nominal, False,
+            name, band, conds, amps, (0.01, 0.0316, 0.1), nominal, False, False,
             integral_hz=0.3, rolloff_hz=0.5, settle_s=10.0 / (2 * np.pi * band[0]),
             amplitude_note=(f"the paper gives no SMA amplitude; the preset's nominal amplitude {nominal:g} "
                             f"(of {half:g}) is used at every frequency"),
@@ -92,7 +94,7 @@ def _setup(name: str, plant: Any) -> Setup:
     top = max(c[1] for c in conds)
     amps = tuple(sorted({0.25, 0.5, 1.0, 1.5, 2.25, top, min(nominal, 0.98 * half)}))
     return Setup(
-        name, band, conds, amps, (0.05, 0.5, 5.0), nominal, True,
+        name, band, conds, amps, (0.05, 0.5, 5.0), nominal, True, True,
         integral_hz=None, rolloff_hz=2.0, settle_s=10.0 / (2 * np.pi * band[0]),
         amplitude_note=("Table II's amplitudes are peak-to-peak volts; the preset's input is in volts, "
                         "so the demo uses half of each (6.5 -> 3.25, 4.5 -> 2.25, 3 -> 1.5, 1 -> 0.5 V)"),
@@ -127,6 +129,7 @@ class PlantResult:
     bode_after: Optional[np.ndarray] = None  # fixed phaser in the loop, r to y
     bode_before: Optional[np.ndarray] = None  # open loop, u to y
     seconds: float = 0.0
+    calibration: Optional["Calibration"] = None
 
 
 _NOTES: set[str] = set()
@@ -156,6 +159,113 @@ def _first_harmonic(tr: Any, fs: float, f: float) -> complex:
     # the simulated sine has a whole number of samples per period: use its exact frequency
     fh = identify.first_harmonic(r[:-1], y[:-1], fs, fs / round(fs / f))
     return complex(fh.gain * np.exp(1j * fh.phase))
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Closed-loop M_a of fixed leads at the conditions, and the phi each phaser takes from it.
+
+    ``M_a[i, j]`` is the mean M_a at condition ``j`` with a fixed lead of ``phi_deg[i]`` (NaN
+    where not simulated); ``open_M_a[j]`` the open loop's there.
+    """
+
+    phi_deg: np.ndarray
+    M_a: np.ndarray
+    open_M_a: np.ndarray
+    fixed_phi_deg: float
+    variable_phi_deg: dict[float, float]
+    runs: int
+
+
+_CAL_POINTS = 6  # leads of the first calibration grid (plus the first-harmonic design's)
+
+
+def _calibrate(plant: Any, st: Setup, make_ctl: Callable[[Any], Any], fs: float, phi0: float,
+               lag_at: np.ndarray, workers: int, progress: bool) -> Calibration:
+    """Choose the fixed lead and the variable phaser's phi per amplitude on closed-loop M_a.
+
+    The first-harmonic lag is where a linear plant's phase would be undone, but M_a of the closed
+    loop is smallest elsewhere (by about 10 %, and by an amount that moves with frequency: the
+    loop gain and its roll-off act on the loop's shape). So both phasers are tuned on the plant
+    model, in the loop they will run in, on the measure they are judged by:
+
+    - fixed: the lead minimising P_C of eq. (22) over the conditions, the worst M_a relative to
+      the open loop's (a grid of leads over the lags' range, then the midpoints beside the best);
+    - variable: at each amplitude of the conditions, the lead with the smallest M_a there (worst
+      over the conditions at that amplitude) among every lead simulated, including the fixed one,
+      after one parabolic step on that amplitude's own curve. The variable phaser therefore
+      contains the fixed design as a special case and is at least as good wherever it was
+      calibrated.
+    """
+    from . import closedloop as cl
+    from . import design
+
+    conds = st.conditions
+    nc = len(conds)
+    open_runs = _run([cl.Case(plant, cl.Controller(bias=make_ctl(None).bias), a, f, periods=_periods(f, st.settle_s))
+                      for f, a, _ in conds], workers, False, "")
+    base = np.array([max(tr.measures.M_a_mean, 1e-300) for tr in open_runs])
+    lo_, hi_ = float(lag_at.min()), float(lag_at.max())
+    span = max(hi_ - lo_, 0.1 * max(abs(hi_), 1e-3))
+    grid = np.linspace(lo_ - 0.4 * span, hi_ + 0.2 * span, _CAL_POINTS)
+    table: dict[float, np.ndarray] = {}
+    runs = 0
+
+    def simulate(pairs: list[tuple[float, int]], desc: str) -> None:
+        nonlocal runs
+        pairs = [(p, j) for p, j in pairs if not np.isfinite(table.get(p, np.full(nc, np.nan))[j])]
+        streams = {p: design.lead_phaser(p, st.band_hz, order=4).stream(fs) for p in {p for p, _ in pairs}}
+        cases = [cl.Case(plant, make_ctl(streams[p]), conds[j][1], conds[j][0], periods=_periods(conds[j][0], st.settle_s))
+                 for p, j in pairs]
+        for (p, j), tr in zip(pairs, _run(cases, workers, progress, desc)):
+            table.setdefault(p, np.full(nc, np.nan))[j] = tr.measures.M_a_mean
+        runs += len(pairs)
+
+    def clean(p: float) -> float:
+        return float(np.round(np.clip(p, -89.0, 89.0), 6))
+
+    everywhere = range(nc)
+    cand = sorted({clean(p) for p in np.r_[grid, phi0]})
+    simulate([(p, j) for p in cand for j in everywhere], f"{st.name}: calibrate")
+
+    def worst(p: float) -> float:
+        return float(np.max(table[p] / base))
+
+    full = sorted(p for p in table if np.all(np.isfinite(table[p])))
+    i = int(np.argmin([worst(p) for p in full]))
+    mids = [clean(0.5 * (full[i] + full[k])) for k in (i - 1, i + 1) if 0 <= k < len(full)]
+    simulate([(p, j) for p in mids for j in everywhere], f"{st.name}: calibrate")
+    full = sorted(p for p in table if np.all(np.isfinite(table[p])))
+    fixed_phi = min(full, key=worst)
+
+    # per amplitude: a parabolic step through the best three leads of that amplitude's curve
+    groups: dict[float, list[int]] = {}
+    for j, (_, a, _) in enumerate(conds):
+        groups.setdefault(float(a), []).append(j)
+
+    def at(p: float, js: list[int]) -> float:
+        v = table.get(p)
+        return float(np.max(v[js] / base[js])) if v is not None and np.all(np.isfinite(v[js])) else np.inf
+
+    extra = []
+    for a, js in groups.items():
+        ps = sorted(p for p in table if np.isfinite(at(p, js)))
+        b = int(np.argmin([at(p, js) for p in ps]))
+        if 0 < b < len(ps) - 1:
+            x = np.array(ps[b - 1 : b + 2])
+            yv = np.array([at(p, js) for p in x])
+            c2, c1, _ = np.polyfit(x, yv, 2)
+            if c2 > 0:
+                v = clean(np.clip(-c1 / (2 * c2), x[0], x[2]))
+                extra += [(v, j) for j in js]
+    simulate(extra, f"{st.name}: calibrate")
+    variable = {}
+    for a, js in groups.items():
+        ps = [p for p in table if np.isfinite(at(p, js))]
+        # ties go to the fixed lead: then the variable phaser does exactly what the fixed one does
+        variable[a] = min(ps, key=lambda p: (at(p, js), p != fixed_phi))
+    phis = np.array(sorted(table))
+    return Calibration(phis, np.array([table[p] for p in phis]), base, float(fixed_phi), variable, runs)
 
 
 def run_plant(name: str, *, workers: int = 2, progress: bool = True,
@@ -197,13 +307,7 @@ def run_plant(name: str, *, workers: int = 2, progress: bool = True,
     rep = fixed.report()
     log(f"[{name}] fixed phaser: phi = {fixed_phi:.2f} deg over {st.band_hz[0]:g}-{st.band_hz[1]:g} Hz, "
         f"max phase error {rep.max_phase_error_deg:.3g} deg, gain range {rep.gain_range_db:.2f} dB")
-    variable = None
-    if st.variable:
-        variable = design.variable_phaser(amps, np.clip(lag, -89.0, 89.0), st.band_hz, order=4)
-        log(f"[{name}] variable phaser: phi from {lag.min():.2f} to {lag.max():.2f} deg over A = "
-            f"{amps[0]:g}..{amps[-1]:g}")
     fixed_s = fixed.stream(fs)
-    var_s = variable.stream(fs) if variable is not None else None
 
     def controller(phaser: Any, k: float) -> Any:
         lf = cl.pi_filter(fs, st.integral_hz, st.rolloff_hz) if k > 0 else None
@@ -232,6 +336,31 @@ def run_plant(name: str, *, workers: int = 2, progress: bool = True,
     log(f"[{name}] loop gain K = {k:.3g} (K * plant gain = {k * model_gain:.3g}; largest steady gain at "
         f"{f_chk:g} Hz, A = {a_chk:g}: {k_ok:.3g}, halved)")
 
+    # 3b. calibration (plants with a variable phaser): both phasers' phi on closed-loop M_a
+    table_phi = np.clip(lag, -89.0, 89.0)
+    calibration: Optional[Calibration] = None
+    if st.calibrate:
+        calibration = _calibrate(plant, st, lambda ph: controller(ph, k), fs, fixed_phi, lag_at, workers, progress)
+        fixed_phi = calibration.fixed_phi_deg
+        fixed = design.lead_phaser(float(np.clip(fixed_phi, -89.0, 89.0)), st.band_hz, order=4)
+        fixed_s = fixed.stream(fs)
+        # the variable table: the calibrated phi at the conditions' amplitudes, and elsewhere the
+        # first-harmonic lag shifted by the calibration's correction (interpolated in amplitude)
+        ca = np.array(sorted(calibration.variable_phi_deg))
+        delta = np.array([calibration.variable_phi_deg[a] for a in ca]) - np.interp(ca, amps, lag)
+        table_phi = np.clip(lag + np.interp(amps, ca, delta), -89.0, 89.0)
+        for a in ca:
+            table_phi[int(np.argmin(np.abs(amps - a)))] = calibration.variable_phi_deg[a]
+        log(f"[{name}] calibrated on closed-loop M_a ({calibration.runs} runs): fixed phi = {fixed_phi:.3f} deg; "
+            "variable phi " + ", ".join(f"A = {a:g}: {calibration.variable_phi_deg[a]:.3f}" for a in ca))
+    variable = None
+    var_s = None
+    if st.variable:
+        variable = design.variable_phaser(amps, table_phi, st.band_hz, order=4)
+        var_s = variable.stream(fs)
+        log(f"[{name}] variable phaser: phi from {table_phi.min():.2f} to {table_phi.max():.2f} deg over A = "
+            f"{amps[0]:g}..{amps[-1]:g}")
+
     # 4. evaluation at the paper's conditions (plus the closed-loop Bode at the design amplitude)
     ctls = {"open_loop": open_ctl, "fixed_phaser": controller(fixed_s, k)}
     if var_s is not None:
@@ -249,7 +378,7 @@ def run_plant(name: str, *, workers: int = 2, progress: bool = True,
     log(f"[{name}] evaluate: {len(st.conditions)} conditions x {len(ctls)} controllers")
     got = _run(cases + bode_cases, workers, progress, f"{name}: evaluate")
     res = PlantResult(st, fs, bias, gain_fh, phase_deg, lag, fixed_phi, fixed, variable, model_gain, y_bias, k,
-                      ladder)
+                      ladder, calibration=calibration)
     for key, tr in zip(keys, got[: len(cases)]):
         i, cond = key
         f, a, _ = st.conditions[i]
