@@ -175,9 +175,14 @@ class Calibration:
     fixed_phi_deg: float
     variable_phi_deg: dict[float, float]
     runs: int
+    # the runs themselves, (lead, condition) -> Traces, and the open loop's per condition; the
+    # evaluation reuses the fixed lead's (the same simulation) rather than running it again
+    traces: dict = field(default_factory=dict, repr=False, compare=False)
+    open_traces: tuple = field(default=(), repr=False, compare=False)
 
 
-_CAL_POINTS = 6  # leads of the first calibration grid (plus the first-harmonic design's)
+_CAL_POINTS = 5  # leads of the first calibration grid (plus the first-harmonic design's)
+_CAL_STEPS = 2  # refinements on the spline model of M_a(phi)
 
 
 def _calibrate(plant: Any, st: Setup, make_ctl: Callable[[Any], Any], fs: float, phi0: float,
@@ -209,6 +214,7 @@ def _calibrate(plant: Any, st: Setup, make_ctl: Callable[[Any], Any], fs: float,
     span = max(hi_ - lo_, 0.1 * max(abs(hi_), 1e-3))
     grid = np.linspace(lo_ - 0.4 * span, hi_ + 0.2 * span, _CAL_POINTS)
     table: dict[float, np.ndarray] = {}
+    kept: dict[tuple[float, int], Any] = {}
     runs = 0
 
     def simulate(pairs: list[tuple[float, int]], desc: str) -> None:
@@ -219,53 +225,53 @@ def _calibrate(plant: Any, st: Setup, make_ctl: Callable[[Any], Any], fs: float,
                  for p, j in pairs]
         for (p, j), tr in zip(pairs, _run(cases, workers, progress, desc)):
             table.setdefault(p, np.full(nc, np.nan))[j] = tr.measures.M_a_mean
+            kept[(p, j)] = tr
         runs += len(pairs)
 
     def clean(p: float) -> float:
         return float(np.round(np.clip(p, -89.0, 89.0), 6))
 
-    everywhere = range(nc)
-    cand = sorted({clean(p) for p in np.r_[grid, phi0]})
-    simulate([(p, j) for p in cand for j in everywhere], f"{st.name}: calibrate")
-
-    def worst(p: float) -> float:
-        return float(np.max(table[p] / base))
-
-    full = sorted(p for p in table if np.all(np.isfinite(table[p])))
-    i = int(np.argmin([worst(p) for p in full]))
-    mids = [clean(0.5 * (full[i] + full[k])) for k in (i - 1, i + 1) if 0 <= k < len(full)]
-    simulate([(p, j) for p in mids for j in everywhere], f"{st.name}: calibrate")
-    full = sorted(p for p in table if np.all(np.isfinite(table[p])))
-    fixed_phi = min(full, key=worst)
-
-    # per amplitude: a parabolic step through the best three leads of that amplitude's curve
-    groups: dict[float, list[int]] = {}
+    groups: dict[float, list[int]] = {}  # conditions by amplitude (what the variable phaser sees)
     for j, (_, a, _) in enumerate(conds):
         groups.setdefault(float(a), []).append(j)
 
-    def at(p: float, js: list[int]) -> float:
+    def worst(p: float, js: Any) -> float:
         v = table.get(p)
         return float(np.max(v[js] / base[js])) if v is not None and np.all(np.isfinite(v[js])) else np.inf
 
-    extra = []
-    for a, js in groups.items():
-        ps = sorted(p for p in table if np.isfinite(at(p, js)))
-        b = int(np.argmin([at(p, js) for p in ps]))
-        if 0 < b < len(ps) - 1:
-            x = np.array(ps[b - 1 : b + 2])
-            yv = np.array([at(p, js) for p in x])
-            c2, c1, _ = np.polyfit(x, yv, 2)
-            if c2 > 0:
-                v = clean(np.clip(-c1 / (2 * c2), x[0], x[2]))
-                extra += [(v, j) for j in js]
-    simulate(extra, f"{st.name}: calibrate")
+    everywhere = list(range(nc))
+    simulate([(p, j) for p in sorted({clean(p) for p in np.r_[grid, phi0]}) for j in everywhere],
+             f"{st.name}: calibrate")
+    # refine on a smooth model of each condition's curve M_a(phi) / open M_a (a cubic spline
+    # through the leads simulated so far): its minimax lead for the fixed phaser, its minimum
+    # per amplitude for the variable one; simulate those, twice
+    from scipy.interpolate import CubicSpline
+
+    for _ in range(_CAL_STEPS):
+        ps_all = np.array(sorted(table))
+        fine = np.linspace(ps_all[0], ps_all[-1], 1201)
+        model = np.empty((nc, fine.size))
+        for j in everywhere:
+            ps = np.array([p for p in ps_all if np.isfinite(table[p][j])])
+            model[j] = CubicSpline(ps, [table[p][j] / base[j] for p in ps])(fine)
+        pairs = []
+        known = np.array(sorted(table))
+        for js in [everywhere] + list(groups.values()):
+            p = clean(fine[int(np.argmin(model[js].max(axis=0)))])
+            if np.min(np.abs(known - p)) > 1e-3:  # not converged yet
+                pairs += [(p, j) for j in js]
+        if not pairs:
+            break
+        simulate(list(dict.fromkeys(pairs)), f"{st.name}: calibrate")
+    fixed_phi = min(table, key=lambda p: worst(p, everywhere))
     variable = {}
     for a, js in groups.items():
-        ps = [p for p in table if np.isfinite(at(p, js))]
-        # ties go to the fixed lead: then the variable phaser does exactly what the fixed one does
-        variable[a] = min(ps, key=lambda p: (at(p, js), p != fixed_phi))
+        # ties go to the fixed lead: then the variable phaser does what the fixed one does
+        variable[a] = min(table, key=lambda p: (worst(p, js), p != fixed_phi))
     phis = np.array(sorted(table))
-    return Calibration(phis, np.array([table[p] for p in phis]), base, float(fixed_phi), variable, runs)
+    traces = {key: tr for key, tr in kept.items() if key[0] == fixed_phi or key[0] == variable.get(conds[key[1]][1])}
+    return Calibration(phis, np.array([table[p] for p in phis]), base, float(fixed_phi), variable, runs,
+                       traces, tuple(open_runs))
 
 
 def run_plant(name: str, *, workers: int = 2, progress: bool = True,
@@ -367,24 +373,34 @@ def run_plant(name: str, *, workers: int = 2, progress: bool = True,
         ctls["variable_phaser"] = controller(var_s, k)
     keys: list[tuple[int, str]] = []
     cases = []
+    reused: dict[tuple[int, str], Any] = {}
     for i, (f, a, _) in enumerate(st.conditions):
         for cond, ctl in ctls.items():
-            keys.append((i, cond))
-            cases.append(cl.Case(plant, ctl, a, f, periods=_periods(f, st.settle_s)))
+            # the calibration already ran the open loop and the chosen fixed lead here
+            if calibration is not None and cond == "open_loop":
+                reused[(i, cond)] = calibration.open_traces[i]
+            elif calibration is not None and cond == "fixed_phaser" and (fixed_phi, i) in calibration.traces:
+                reused[(i, cond)] = calibration.traces[(fixed_phi, i)]
+            else:
+                keys.append((i, cond))
+                cases.append(cl.Case(plant, ctl, a, f, periods=_periods(f, st.settle_s)))
     # Bode before and after, from the band's bottom to a decade above it (Fig. 14 against Fig. 16)
     bode_f = np.geomspace(st.band_hz[0], min(10.0 * st.band_hz[1], fs / 20.0), 7)
     bode_cases = [cl.Case(plant, c, float(amps[j]), float(f), periods=_periods(f, st.settle_s))
                   for c in (open_ctl, ctls["fixed_phaser"]) for f in bode_f]
-    log(f"[{name}] evaluate: {len(st.conditions)} conditions x {len(ctls)} controllers")
+    log(f"[{name}] evaluate: {len(st.conditions)} conditions x {len(ctls)} controllers"
+        + (f" ({len(reused)} runs reused from the calibration)" if reused else ""))
     got = _run(cases + bode_cases, workers, progress, f"{name}: evaluate")
     res = PlantResult(st, fs, bias, gain_fh, phase_deg, lag, fixed_phi, fixed, variable, model_gain, y_bias, k,
                       ladder, calibration=calibration)
-    for key, tr in zip(keys, got[: len(cases)]):
-        i, cond = key
-        f, a, _ = st.conditions[i]
-        res.traces[key] = tr
-        res.rows.append({"plant": name, "freq_hz": float(f), "amplitude": float(a), "condition": cond,
-                         "M_l": float(tr.measures.M_l), "M_a": float(tr.measures.M_a_mean)})
+    done = dict(zip(keys, got[: len(cases)]))
+    done.update(reused)
+    for i, (f, a, _) in enumerate(st.conditions):
+        for cond in ctls:
+            tr = done[(i, cond)]
+            res.traces[(i, cond)] = tr
+            res.rows.append({"plant": name, "freq_hz": float(f), "amplitude": float(a), "condition": cond,
+                             "M_l": float(tr.measures.M_l), "M_a": float(tr.measures.M_a_mean)})
     bode = [_first_harmonic(tr, fs, c.freq_hz) for tr, c in zip(got[len(cases):], bode_cases)]
     res.bode_f = bode_f
     res.bode_before = np.array(bode[: bode_f.size])
