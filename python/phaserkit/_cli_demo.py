@@ -12,6 +12,10 @@ For each preset (``plants.sma()``, ``plants.piezo()``), with no data from the us
 3. choose the loop gain (step 4): the largest gain of a ladder for which the fixed-phaser loop
    shows no oscillation at the top of the band (M_l stays within 20 % of the open loop's), then
    halved (a 6 dB gain margin found by simulation, since the plant is nonlinear);
+   for the piezo plant, calibrate both phasers' phi on closed-loop M_a at the conditions
+   (:func:`_calibrate`): the fixed lead minimising P_C, the variable phaser's lead per amplitude
+   minimising M_a there among all simulated leads, the fixed one included, so that the variable
+   phaser contains the fixed design and is never worse where it was calibrated;
 4. evaluate open loop, fixed phaser and variable phaser at the paper's conditions and print the
    measures in the form of the paper's Tables I and II, with the paper's values beside them.
 
@@ -221,8 +225,8 @@ def _calibrate(plant: Any, st: Setup, make_ctl: Callable[[Any], Any], fs: float,
         nonlocal runs
         pairs = [(p, j) for p, j in pairs if not np.isfinite(table.get(p, np.full(nc, np.nan))[j])]
         streams = {p: design.lead_phaser(p, st.band_hz, order=4).stream(fs) for p in {p for p, _ in pairs}}
-        cases = [cl.Case(plant, make_ctl(streams[p]), conds[j][1], conds[j][0], periods=_periods(conds[j][0], st.settle_s))
-                 for p, j in pairs]
+        cases = [cl.Case(plant, make_ctl(streams[p]), conds[j][1], conds[j][0],
+                         periods=_periods(conds[j][0], st.settle_s)) for p, j in pairs]
         for (p, j), tr in zip(pairs, _run(cases, workers, progress, desc)):
             table.setdefault(p, np.full(nc, np.nan))[j] = tr.measures.M_a_mean
             kept[(p, j)] = tr
@@ -245,7 +249,7 @@ def _calibrate(plant: Any, st: Setup, make_ctl: Callable[[Any], Any], fs: float,
     # refine on a smooth model of each condition's curve M_a(phi) / open M_a (a cubic spline
     # through the leads simulated so far): its minimax lead for the fixed phaser, its minimum
     # per amplitude for the variable one; simulate those, twice
-    from scipy.interpolate import CubicSpline
+    from scipy.interpolate import CubicSpline  # type: ignore[import-untyped]
 
     for _ in range(_CAL_STEPS):
         ps_all = np.array(sorted(table))
@@ -256,8 +260,11 @@ def _calibrate(plant: Any, st: Setup, make_ctl: Callable[[Any], Any], fs: float,
             model[j] = CubicSpline(ps, [table[p][j] / base[j] for p in ps])(fine)
         pairs = []
         known = np.array(sorted(table))
+        step = float(grid[1] - grid[0]) if grid.size > 1 else 0.1
         for js in [everywhere] + list(groups.values()):
-            p = clean(fine[int(np.argmin(model[js].max(axis=0)))])
+            best = int(np.argmin(model[js].max(axis=0)))
+            # at an end of the simulated range the optimum may lie beyond it: step outwards
+            p = clean(fine[best] - step if best == 0 else fine[best] + step if best == fine.size - 1 else fine[best])
             if np.min(np.abs(known - p)) > 1e-3:  # not converged yet
                 pairs += [(p, j) for j in js]
         if not pairs:
@@ -346,7 +353,8 @@ def run_plant(name: str, *, workers: int = 2, progress: bool = True,
     table_phi = np.clip(lag, -89.0, 89.0)
     calibration: Optional[Calibration] = None
     if st.calibrate:
-        calibration = _calibrate(plant, st, lambda ph: controller(ph, k), fs, fixed_phi, lag_at, workers, progress)
+        calibration = _calibrate(plant, st, lambda ph: controller(ph, k), fs, fixed_phi, lag_at, workers,
+                                 progress)
         fixed_phi = calibration.fixed_phi_deg
         fixed = design.lead_phaser(float(np.clip(fixed_phi, -89.0, 89.0)), st.band_hz, order=4)
         fixed_s = fixed.stream(fs)
@@ -494,7 +502,13 @@ def write_report(out: Path, results: list[PlantResult], tables: list[str], secon
         sections.append(report.Section(
             title=f"{name}: {'Table I' if name == 'sma' else 'Table II'}",
             paragraphs=[st.amplitude_note + ".",
-                        f"Loop gain chosen K = {res.gain:.3g}; the ladder checked at the top of the band is below."],
+                        f"Loop gain chosen K = {res.gain:.3g}; the ladder checked at the top of the band is below."]
+            + ([f"Phasers calibrated on closed-loop M_a ({res.calibration.runs} runs): fixed phi = "
+                f"{res.calibration.fixed_phi_deg:.3f} deg (smallest P_C, the worst M_a relative to the open loop's); "
+                "variable phi " + ", ".join(f"{v:.3f} deg at A = {a:g}" for a, v in
+                                            sorted(res.calibration.variable_phi_deg.items()))
+                + " (smallest M_a at each amplitude, the fixed lead among the candidates)."]
+               if res.calibration is not None else []),
             pre=[table],
             tables=[(["K", "M_l", "M_a (mean)"], ladder)],
             images=imgs,
