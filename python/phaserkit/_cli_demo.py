@@ -12,6 +12,10 @@ For each preset (``plants.sma()``, ``plants.piezo()``), with no data from the us
 3. choose the loop gain (step 4): the largest gain of a ladder for which the fixed-phaser loop
    shows no oscillation at the top of the band (M_l stays within 20 % of the open loop's), then
    halved (a 6 dB gain margin found by simulation, since the plant is nonlinear);
+   for the piezo plant, calibrate both phasers' phi on closed-loop M_a at the conditions
+   (:func:`_calibrate`): the fixed lead minimising P_C, the variable phaser's lead per amplitude
+   minimising M_a there among all simulated leads, the fixed one included, so that the variable
+   phaser contains the fixed design and is never worse where it was calibrated;
 4. evaluate open loop, fixed phaser and variable phaser at the paper's conditions and print the
    measures in the form of the paper's Tables I and II, with the paper's values beside them.
 
@@ -65,6 +69,8 @@ class Setup:
     ident_freqs_hz: tuple[float, ...]
     design_amplitude: float
     variable: bool
+    # calibrate the phasers' phi on closed-loop M_a at the conditions (see _calibrate)
+    calibrate: bool
     integral_hz: Optional[float]
     rolloff_hz: Optional[float]
     settle_s: float
@@ -81,7 +87,7 @@ def _setup(name: str, plant: Any) -> Setup:
         amps = tuple(float(a) for a in np.round(nominal * np.array([0.625, 0.75, 0.875, 1.0, 1.125]), 6)
                      if a <= 0.98 * half)
         return Setup(
-            name, band, conds, amps, (0.01, 0.0316, 0.1), nominal, False,
+            name, band, conds, amps, (0.01, 0.0316, 0.1), nominal, False, False,
             integral_hz=0.3, rolloff_hz=0.5, settle_s=10.0 / (2 * np.pi * band[0]),
             amplitude_note=(f"the paper gives no SMA amplitude; the preset's nominal amplitude {nominal:g} "
                             f"(of {half:g}) is used at every frequency"),
@@ -92,7 +98,7 @@ def _setup(name: str, plant: Any) -> Setup:
     top = max(c[1] for c in conds)
     amps = tuple(sorted({0.25, 0.5, 1.0, 1.5, 2.25, top, min(nominal, 0.98 * half)}))
     return Setup(
-        name, band, conds, amps, (0.05, 0.5, 5.0), nominal, True,
+        name, band, conds, amps, (0.05, 0.5, 5.0), nominal, True, True,
         integral_hz=None, rolloff_hz=2.0, settle_s=10.0 / (2 * np.pi * band[0]),
         amplitude_note=("Table II's amplitudes are peak-to-peak volts; the preset's input is in volts, "
                         "so the demo uses half of each (6.5 -> 3.25, 4.5 -> 2.25, 3 -> 1.5, 1 -> 0.5 V)"),
@@ -127,6 +133,7 @@ class PlantResult:
     bode_after: Optional[np.ndarray] = None  # fixed phaser in the loop, r to y
     bode_before: Optional[np.ndarray] = None  # open loop, u to y
     seconds: float = 0.0
+    calibration: Optional["Calibration"] = None
 
 
 _NOTES: set[str] = set()
@@ -156,6 +163,122 @@ def _first_harmonic(tr: Any, fs: float, f: float) -> complex:
     # the simulated sine has a whole number of samples per period: use its exact frequency
     fh = identify.first_harmonic(r[:-1], y[:-1], fs, fs / round(fs / f))
     return complex(fh.gain * np.exp(1j * fh.phase))
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Closed-loop M_a of fixed leads at the conditions, and the phi each phaser takes from it.
+
+    ``M_a[i, j]`` is the mean M_a at condition ``j`` with a fixed lead of ``phi_deg[i]`` (NaN
+    where not simulated); ``open_M_a[j]`` the open loop's there.
+    """
+
+    phi_deg: np.ndarray
+    M_a: np.ndarray
+    open_M_a: np.ndarray
+    fixed_phi_deg: float
+    variable_phi_deg: dict[float, float]
+    runs: int
+    # the runs themselves, (lead, condition) -> Traces, and the open loop's per condition; the
+    # evaluation reuses the fixed lead's (the same simulation) rather than running it again
+    traces: dict = field(default_factory=dict, repr=False, compare=False)
+    open_traces: tuple = field(default=(), repr=False, compare=False)
+
+
+_CAL_POINTS = 5  # leads of the first calibration grid (plus the first-harmonic design's)
+_CAL_STEPS = 2  # refinements on the spline model of M_a(phi)
+
+
+def _calibrate(plant: Any, st: Setup, make_ctl: Callable[[Any], Any], fs: float, phi0: float,
+               lag_at: np.ndarray, workers: int, progress: bool) -> Calibration:
+    """Choose the fixed lead and the variable phaser's phi per amplitude on closed-loop M_a.
+
+    The first-harmonic lag is where a linear plant's phase would be undone, but M_a of the closed
+    loop is smallest elsewhere (by about 10 %, and by an amount that moves with frequency: the
+    loop gain and its roll-off act on the loop's shape). So both phasers are tuned on the plant
+    model, in the loop they will run in, on the measure they are judged by:
+
+    - fixed: the lead minimising P_C of eq. (22) over the conditions, the worst M_a relative to
+      the open loop's (a grid of leads over the lags' range, then the midpoints beside the best);
+    - variable: at each amplitude of the conditions, the lead with the smallest M_a there (worst
+      over the conditions at that amplitude) among every lead simulated, including the fixed one,
+      after one parabolic step on that amplitude's own curve. The variable phaser therefore
+      contains the fixed design as a special case and is at least as good wherever it was
+      calibrated.
+    """
+    from . import closedloop as cl
+    from . import design
+
+    conds = st.conditions
+    nc = len(conds)
+    open_runs = _run([cl.Case(plant, cl.Controller(bias=make_ctl(None).bias), a, f, periods=_periods(f, st.settle_s))
+                      for f, a, _ in conds], workers, False, "")
+    base = np.array([max(tr.measures.M_a_mean, 1e-300) for tr in open_runs])
+    lo_, hi_ = float(lag_at.min()), float(lag_at.max())
+    span = max(hi_ - lo_, 0.1 * max(abs(hi_), 1e-3))
+    grid = np.linspace(lo_ - 0.4 * span, hi_ + 0.2 * span, _CAL_POINTS)
+    table: dict[float, np.ndarray] = {}
+    kept: dict[tuple[float, int], Any] = {}
+    runs = 0
+
+    def simulate(pairs: list[tuple[float, int]], desc: str) -> None:
+        nonlocal runs
+        pairs = [(p, j) for p, j in pairs if not np.isfinite(table.get(p, np.full(nc, np.nan))[j])]
+        streams = {p: design.lead_phaser(p, st.band_hz, order=4).stream(fs) for p in {p for p, _ in pairs}}
+        cases = [cl.Case(plant, make_ctl(streams[p]), conds[j][1], conds[j][0],
+                         periods=_periods(conds[j][0], st.settle_s)) for p, j in pairs]
+        for (p, j), tr in zip(pairs, _run(cases, workers, progress, desc)):
+            table.setdefault(p, np.full(nc, np.nan))[j] = tr.measures.M_a_mean
+            kept[(p, j)] = tr
+        runs += len(pairs)
+
+    def clean(p: float) -> float:
+        return float(np.round(np.clip(p, -89.0, 89.0), 6))
+
+    groups: dict[float, list[int]] = {}  # conditions by amplitude (what the variable phaser sees)
+    for j, (_, a, _) in enumerate(conds):
+        groups.setdefault(float(a), []).append(j)
+
+    def worst(p: float, js: Any) -> float:
+        v = table.get(p)
+        return float(np.max(v[js] / base[js])) if v is not None and np.all(np.isfinite(v[js])) else np.inf
+
+    everywhere = list(range(nc))
+    simulate([(p, j) for p in sorted({clean(p) for p in np.r_[grid, phi0]}) for j in everywhere],
+             f"{st.name}: calibrate")
+    # refine on a smooth model of each condition's curve M_a(phi) / open M_a (a cubic spline
+    # through the leads simulated so far): its minimax lead for the fixed phaser, its minimum
+    # per amplitude for the variable one; simulate those, twice
+    from scipy.interpolate import CubicSpline  # type: ignore[import-untyped]
+
+    for _ in range(_CAL_STEPS):
+        ps_all = np.array(sorted(table))
+        fine = np.linspace(ps_all[0], ps_all[-1], 1201)
+        model = np.empty((nc, fine.size))
+        for j in everywhere:
+            ps = np.array([p for p in ps_all if np.isfinite(table[p][j])])
+            model[j] = CubicSpline(ps, [table[p][j] / base[j] for p in ps])(fine)
+        pairs = []
+        known = np.array(sorted(table))
+        step = float(grid[1] - grid[0]) if grid.size > 1 else 0.1
+        for js in [everywhere] + list(groups.values()):
+            best = int(np.argmin(model[js].max(axis=0)))
+            # at an end of the simulated range the optimum may lie beyond it: step outwards
+            p = clean(fine[best] - step if best == 0 else fine[best] + step if best == fine.size - 1 else fine[best])
+            if np.min(np.abs(known - p)) > 1e-3:  # not converged yet
+                pairs += [(p, j) for j in js]
+        if not pairs:
+            break
+        simulate(list(dict.fromkeys(pairs)), f"{st.name}: calibrate")
+    fixed_phi = min(table, key=lambda p: worst(p, everywhere))
+    variable = {}
+    for a, js in groups.items():
+        # ties go to the fixed lead: then the variable phaser does what the fixed one does
+        variable[a] = min(table, key=lambda p: (worst(p, js), p != fixed_phi))
+    phis = np.array(sorted(table))
+    traces = {key: tr for key, tr in kept.items() if key[0] == fixed_phi or key[0] == variable.get(conds[key[1]][1])}
+    return Calibration(phis, np.array([table[p] for p in phis]), base, float(fixed_phi), variable, runs,
+                       traces, tuple(open_runs))
 
 
 def run_plant(name: str, *, workers: int = 2, progress: bool = True,
@@ -197,13 +320,7 @@ def run_plant(name: str, *, workers: int = 2, progress: bool = True,
     rep = fixed.report()
     log(f"[{name}] fixed phaser: phi = {fixed_phi:.2f} deg over {st.band_hz[0]:g}-{st.band_hz[1]:g} Hz, "
         f"max phase error {rep.max_phase_error_deg:.3g} deg, gain range {rep.gain_range_db:.2f} dB")
-    variable = None
-    if st.variable:
-        variable = design.variable_phaser(amps, np.clip(lag, -89.0, 89.0), st.band_hz, order=4)
-        log(f"[{name}] variable phaser: phi from {lag.min():.2f} to {lag.max():.2f} deg over A = "
-            f"{amps[0]:g}..{amps[-1]:g}")
     fixed_s = fixed.stream(fs)
-    var_s = variable.stream(fs) if variable is not None else None
 
     def controller(phaser: Any, k: float) -> Any:
         lf = cl.pi_filter(fs, st.integral_hz, st.rolloff_hz) if k > 0 else None
@@ -232,30 +349,66 @@ def run_plant(name: str, *, workers: int = 2, progress: bool = True,
     log(f"[{name}] loop gain K = {k:.3g} (K * plant gain = {k * model_gain:.3g}; largest steady gain at "
         f"{f_chk:g} Hz, A = {a_chk:g}: {k_ok:.3g}, halved)")
 
+    # 3b. calibration (plants with a variable phaser): both phasers' phi on closed-loop M_a
+    table_phi = np.clip(lag, -89.0, 89.0)
+    calibration: Optional[Calibration] = None
+    if st.calibrate:
+        calibration = _calibrate(plant, st, lambda ph: controller(ph, k), fs, fixed_phi, lag_at, workers,
+                                 progress)
+        fixed_phi = calibration.fixed_phi_deg
+        fixed = design.lead_phaser(float(np.clip(fixed_phi, -89.0, 89.0)), st.band_hz, order=4)
+        fixed_s = fixed.stream(fs)
+        # the variable table: the calibrated phi at the conditions' amplitudes, and elsewhere the
+        # first-harmonic lag shifted by the calibration's correction (interpolated in amplitude)
+        ca = np.array(sorted(calibration.variable_phi_deg))
+        delta = np.array([calibration.variable_phi_deg[a] for a in ca]) - np.interp(ca, amps, lag)
+        table_phi = np.clip(lag + np.interp(amps, ca, delta), -89.0, 89.0)
+        for a in ca:
+            table_phi[int(np.argmin(np.abs(amps - a)))] = calibration.variable_phi_deg[a]
+        log(f"[{name}] calibrated on closed-loop M_a ({calibration.runs} runs): fixed phi = {fixed_phi:.3f} deg; "
+            "variable phi " + ", ".join(f"A = {a:g}: {calibration.variable_phi_deg[a]:.3f}" for a in ca))
+    variable = None
+    var_s = None
+    if st.variable:
+        variable = design.variable_phaser(amps, table_phi, st.band_hz, order=4)
+        var_s = variable.stream(fs)
+        log(f"[{name}] variable phaser: phi from {table_phi.min():.2f} to {table_phi.max():.2f} deg over A = "
+            f"{amps[0]:g}..{amps[-1]:g}")
+
     # 4. evaluation at the paper's conditions (plus the closed-loop Bode at the design amplitude)
     ctls = {"open_loop": open_ctl, "fixed_phaser": controller(fixed_s, k)}
     if var_s is not None:
         ctls["variable_phaser"] = controller(var_s, k)
     keys: list[tuple[int, str]] = []
     cases = []
+    reused: dict[tuple[int, str], Any] = {}
     for i, (f, a, _) in enumerate(st.conditions):
         for cond, ctl in ctls.items():
-            keys.append((i, cond))
-            cases.append(cl.Case(plant, ctl, a, f, periods=_periods(f, st.settle_s)))
+            # the calibration already ran the open loop and the chosen fixed lead here
+            if calibration is not None and cond == "open_loop":
+                reused[(i, cond)] = calibration.open_traces[i]
+            elif calibration is not None and cond == "fixed_phaser" and (fixed_phi, i) in calibration.traces:
+                reused[(i, cond)] = calibration.traces[(fixed_phi, i)]
+            else:
+                keys.append((i, cond))
+                cases.append(cl.Case(plant, ctl, a, f, periods=_periods(f, st.settle_s)))
     # Bode before and after, from the band's bottom to a decade above it (Fig. 14 against Fig. 16)
     bode_f = np.geomspace(st.band_hz[0], min(10.0 * st.band_hz[1], fs / 20.0), 7)
     bode_cases = [cl.Case(plant, c, float(amps[j]), float(f), periods=_periods(f, st.settle_s))
                   for c in (open_ctl, ctls["fixed_phaser"]) for f in bode_f]
-    log(f"[{name}] evaluate: {len(st.conditions)} conditions x {len(ctls)} controllers")
+    log(f"[{name}] evaluate: {len(st.conditions)} conditions x {len(ctls)} controllers"
+        + (f" ({len(reused)} runs reused from the calibration)" if reused else ""))
     got = _run(cases + bode_cases, workers, progress, f"{name}: evaluate")
     res = PlantResult(st, fs, bias, gain_fh, phase_deg, lag, fixed_phi, fixed, variable, model_gain, y_bias, k,
-                      ladder)
-    for key, tr in zip(keys, got[: len(cases)]):
-        i, cond = key
-        f, a, _ = st.conditions[i]
-        res.traces[key] = tr
-        res.rows.append({"plant": name, "freq_hz": float(f), "amplitude": float(a), "condition": cond,
-                         "M_l": float(tr.measures.M_l), "M_a": float(tr.measures.M_a_mean)})
+                      ladder, calibration=calibration)
+    done = dict(zip(keys, got[: len(cases)]))
+    done.update(reused)
+    for i, (f, a, _) in enumerate(st.conditions):
+        for cond in ctls:
+            tr = done[(i, cond)]
+            res.traces[(i, cond)] = tr
+            res.rows.append({"plant": name, "freq_hz": float(f), "amplitude": float(a), "condition": cond,
+                             "M_l": float(tr.measures.M_l), "M_a": float(tr.measures.M_a_mean)})
     bode = [_first_harmonic(tr, fs, c.freq_hz) for tr, c in zip(got[len(cases):], bode_cases)]
     res.bode_f = bode_f
     res.bode_before = np.array(bode[: bode_f.size])
@@ -349,7 +502,13 @@ def write_report(out: Path, results: list[PlantResult], tables: list[str], secon
         sections.append(report.Section(
             title=f"{name}: {'Table I' if name == 'sma' else 'Table II'}",
             paragraphs=[st.amplitude_note + ".",
-                        f"Loop gain chosen K = {res.gain:.3g}; the ladder checked at the top of the band is below."],
+                        f"Loop gain chosen K = {res.gain:.3g}; the ladder checked at the top of the band is below."]
+            + ([f"Phasers calibrated on closed-loop M_a ({res.calibration.runs} runs): fixed phi = "
+                f"{res.calibration.fixed_phi_deg:.3f} deg (smallest P_C, the worst M_a relative to the open loop's); "
+                "variable phi " + ", ".join(f"{v:.3f} deg at A = {a:g}" for a, v in
+                                            sorted(res.calibration.variable_phi_deg.items()))
+                + " (smallest M_a at each amplitude, the fixed lead among the candidates)."]
+               if res.calibration is not None else []),
             pre=[table],
             tables=[(["K", "M_l", "M_a (mean)"], ladder)],
             images=imgs,
