@@ -69,8 +69,8 @@ def main() -> None:
     alpha, beta, wt = -1.0 + h * (i + 0.5), -1.0 + h * (j + 0.5), W[i, j]
     m = args.grid_samples
     c_grid = relay_grid_time(alpha, beta, wt, noise[:m]) / m  # per sample
-    c_one, _ = best(lambda: p.process(noise, out=out), 1)
-    grid_ratio = c_grid / (c_one / T)
+    grid_noise = c_grid * rows[1][1]  # grid seconds per sample x Preisach samples per second
+    grid_sine = c_grid * rows[0][1]
 
     # per-call overhead of a one-sample call
     x1 = np.array([0.3])
@@ -92,7 +92,10 @@ def main() -> None:
     print(f"  scipy.signal.sosfilt, 2 biquads : {T / c_sos / 1e6:8.1f} Msamples/s   (baseline)")
     for name, rate, rc, rw in rows:
         print(f"  Preisach.process, {name:<11s}: {rate / 1e6:8.1f} Msamples/s   x{rc:5.2f} sosfilt (wall x{rw:5.2f})")
-    print(f"  NumPy relay grid ({n * (n + 1) // 2} relays)  : {1 / c_grid / 1e6:8.4f} Msamples/s   Preisach is x{grid_ratio:,.0f} faster (noise)")
+    print(
+        f"  NumPy relay grid ({n * (n + 1) // 2} relays)  : {1 / c_grid / 1e6:8.4f} Msamples/s   "
+        f"Preisach is x{grid_sine:,.0f} faster (sine), x{grid_noise:,.0f} (noise)"
+    )
     print(f"  one-sample process(ndarray) call : {c1 / calls * 1e6:8.3f} us per call")
     print(f"  one-sample step(float) call      : {c2 / calls * 1e6:8.3f} us per call")
 

@@ -364,6 +364,9 @@ class Preisach:
         >>> Preisach.from_relays([0.0], [0.0], [1.0]).step(0.5)
         1.0
         """
+        if type(u) is float:
+            # Fast path: the native call refuses NaN/Inf itself (ValueError).
+            return self._native.step(u)  # type: ignore[no-any-return]
         return float(self._native.step(real(u, "u")))
 
     def reset(self) -> None:
