@@ -143,8 +143,25 @@ impl PyPreisach {
                 Some(oa.clone())
             }
         };
-        let oa = oa.unwrap_or_else(|| PyArray1::<f64>::zeros(py, ua.len(), false));
         let inner = &mut self.inner;
+        let oa = match oa {
+            Some(oa) => oa,
+            None => {
+                let x = contiguous(&ro, "u")?;
+                check_finite(x, "u")?;
+                let arr = PyArray1::<f64>::zeros(py, x.len(), false);
+                // SAFETY: `arr` was created just above and no other reference to it exists, so
+                // this mutable view cannot alias (it skips numpy's borrow registry, which is a
+                // large part of the cost of a one-sample call).
+                let ys = unsafe { arr.as_slice_mut() }.map_err(|_| PyTypeError::new_err("internal: new array"))?;
+                if ys.len() >= GIL_RELEASE_MIN {
+                    py.allow_threads(|| inner.process_block(x, ys));
+                } else {
+                    inner.process_block(x, ys);
+                }
+                return Ok(arr);
+            }
+        };
         let mut run = |x: &[f64], ys: &mut [f64]| {
             if ys.len() >= GIL_RELEASE_MIN {
                 py.allow_threads(|| inner.process_block(x, ys));
