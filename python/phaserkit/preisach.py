@@ -34,11 +34,14 @@ __all__ = ["Preisach", "relay_basis", "gaussian_weights", "uniform_weights"]
 InitialLike = Union[str, Any]
 
 _KINDS = ("negative", "positive", "demagnetised", "demagnetized")
+_MAX_CAPACITY = 1 << 24  # as in the core (MAX_CAPACITY)
 
 
 def _initial_args(initial: InitialLike, demag_steps: Optional[int]) -> Tuple[str, Optional[np.ndarray], Optional[int]]:
     """Split `initial` into the native (kind, points, steps) triple, validating it."""
     steps = None if demag_steps is None else integer(demag_steps, "demag_steps", minimum=1)
+    if steps is not None and steps > _MAX_CAPACITY:
+        raise ValueError(f"demag_steps: must be <= {_MAX_CAPACITY}, got {steps}")
     if isinstance(initial, str):
         if initial not in _KINDS:
             raise ValueError(
@@ -307,7 +310,10 @@ class Preisach:
         capacity: Optional[int],
     ) -> "Preisach":
         if capacity is not None:
-            nat.set_capacity(integer(capacity, "capacity", minimum=8))
+            cap = integer(capacity, "capacity", minimum=8)
+            if cap > _MAX_CAPACITY:
+                raise ValueError(f"capacity: must lie in [8, {_MAX_CAPACITY}], got {cap}")
+            nat.set_capacity(cap)
         if chatter_tol is not None:
             tol = real(chatter_tol, "chatter_tol")
             if tol < 0:

@@ -73,6 +73,10 @@ use crate::error::{check_finite, Error};
 /// alpha row (and sums the remaining relays one by one) so memory stays bounded.
 pub const RELAY_TABLE_LIMIT: usize = 1 << 22;
 
+/// Largest stack capacity accepted (entries), and the longest demagnetising history: beyond them
+/// a request is far more likely a mistake than a need, and the allocation could abort.
+pub const MAX_CAPACITY: usize = 1 << 24;
+
 /// How the operator starts (and where `reset` returns to).
 #[derive(Clone, Debug, PartialEq)]
 pub enum Initial {
@@ -854,8 +858,8 @@ impl Preisach {
 
     /// Change the stack capacity (at least 8); resets to the initial state, whose memory must fit.
     pub fn with_capacity(mut self, cap: usize) -> Result<Self, Error> {
-        if cap < 8 {
-            return Err(Error::invalid("capacity", format!("must be >= 8, got {cap}")));
+        if !(8..=MAX_CAPACITY).contains(&cap) {
+            return Err(Error::invalid("capacity", format!("must lie in [8, {MAX_CAPACITY}], got {cap}")));
         }
         if self.init.len() + 1 > cap {
             return Err(Error::invalid(
@@ -890,6 +894,9 @@ impl Preisach {
             Initial::Negative => Vec::new(),
             Initial::Positive => vec![self.hi],
             Initial::Demagnetised { steps } => {
+                if *steps > MAX_CAPACITY {
+                    return Err(Error::invalid("demag_steps", format!("must be <= {MAX_CAPACITY}, got {steps}")));
+                }
                 let c = 0.5 * (self.lo + self.hi);
                 let a = 0.5 * (self.hi - self.lo);
                 let k = (*steps).max(1);

@@ -283,8 +283,8 @@ fn relay_basis<'py>(
     let cells = n
         .checked_mul(n + 1)
         .map(|c| c / 2)
-        .filter(|&c| x.len().checked_mul(c).map_or(false, |t| t <= (1usize << 31)))
-        .ok_or_else(|| PyValueError::new_err(format!("n: the basis ({} x n(n+1)/2) is too large for n = {n}", x.len())))?;
+        .filter(|&c| x.len().checked_mul(c).map_or(false, |t| t <= (1usize << 28)))
+        .ok_or_else(|| PyValueError::new_err(format!("n: the basis ({} x n(n+1)/2 values) exceeds 2^28 values for n = {n}; use fewer samples or cells", x.len())))?;
     // Build the operator once to validate the range and the initial state before the long run.
     let probe = Preisach::from_density(&vec![0.0; n * n], n, u_min, u_max).map_err(to_py)?;
     let init = parse_initial(kind, points, steps, &probe)?;
