@@ -577,7 +577,12 @@ def gaussian_weights(
     if coercive_dist == "lognormal":
         if cm <= 0:
             raise ValueError(f"coercive_mean: must be > 0 for a lognormal, got {cm!r}")
-        sig2 = math.log1p((cs / cm) ** 2)
+        ratio = cs / cm
+        if not 1e-6 <= ratio <= 1e6:
+            raise ValueError(
+                f"coercive_std: the ratio coercive_std / coercive_mean must lie in [1e-6, 1e6] for a lognormal, got {ratio!r}"
+            )
+        sig2 = math.log1p(ratio**2)
         mu_ln = math.log(cm) - 0.5 * sig2
 
         def f_c(c: np.ndarray) -> np.ndarray:
@@ -601,17 +606,23 @@ def gaussian_weights(
     b = pts[None, None, :, :]
     c = (a - b) / 2.0
     m = (a + b) / 2.0
-    dens = f_c(np.maximum(c, 0.0)) * _normal_pdf(m, mm, ms)
-    share = np.where(c > 0, 1.0, np.where(c == 0, 0.5, 0.0))
-    w = (dens * share).sum(axis=(1, 3))
-    w = np.tril(w)
+    # extreme parameters underflow to 0 (then "no mass" below) rather than warn
+    with np.errstate(over="ignore", under="ignore", invalid="ignore", divide="ignore"):
+        dens = f_c(np.maximum(c, 0.0)) * _normal_pdf(m, mm, ms)
+        share = np.where(c > 0, 1.0, np.where(c == 0, 0.5, 0.0))
+        w = np.tril((dens * share).sum(axis=(1, 3)))
+    if not np.all(np.isfinite(w)):
+        raise ValueError("gaussian: the parameters give a non-finite density; check coercive_* and interaction_*")
     grid_total = tot * (1.0 - rev_frac)
     if w.sum() <= 0 and grid_total > 0:
         raise ValueError("gaussian: the density has no mass on the grid; widen the parameters or the range")
     w = w * (grid_total / w.sum()) if w.sum() > 0 else w
     rev = np.zeros(n)
     if rev_frac > 0:
-        rv = _normal_pdf(pts, mm, ms).sum(axis=1)
+        with np.errstate(over="ignore", under="ignore"):
+            rv = _normal_pdf(pts, mm, ms).sum(axis=1)
+        if not rv.sum() > 0:
+            raise ValueError("reversible: the interaction density has no mass on the grid; widen interaction_std")
         rev = rv * (tot * rev_frac / rv.sum())
     return w, rev
 
