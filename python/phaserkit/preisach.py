@@ -34,11 +34,14 @@ __all__ = ["Preisach", "relay_basis", "gaussian_weights", "uniform_weights"]
 InitialLike = Union[str, Any]
 
 _KINDS = ("negative", "positive", "demagnetised", "demagnetized")
+_MAX_CAPACITY = 1 << 24  # as in the core (MAX_CAPACITY)
 
 
 def _initial_args(initial: InitialLike, demag_steps: Optional[int]) -> Tuple[str, Optional[np.ndarray], Optional[int]]:
     """Split `initial` into the native (kind, points, steps) triple, validating it."""
     steps = None if demag_steps is None else integer(demag_steps, "demag_steps", minimum=1)
+    if steps is not None and steps > _MAX_CAPACITY:
+        raise ValueError(f"demag_steps: must be <= {_MAX_CAPACITY}, got {steps}")
     if isinstance(initial, str):
         if initial not in _KINDS:
             raise ValueError(
@@ -307,7 +310,10 @@ class Preisach:
         capacity: Optional[int],
     ) -> "Preisach":
         if capacity is not None:
-            nat.set_capacity(integer(capacity, "capacity", minimum=8))
+            cap = integer(capacity, "capacity", minimum=8)
+            if cap > _MAX_CAPACITY:
+                raise ValueError(f"capacity: must lie in [8, {_MAX_CAPACITY}], got {cap}")
+            nat.set_capacity(cap)
         if chatter_tol is not None:
             tol = real(chatter_tol, "chatter_tol")
             if tol < 0:
@@ -364,6 +370,9 @@ class Preisach:
         >>> Preisach.from_relays([0.0], [0.0], [1.0]).step(0.5)
         1.0
         """
+        if type(u) is float:
+            # Fast path: the native call refuses NaN/Inf itself (ValueError).
+            return self._native.step(u)  # type: ignore[no-any-return]
         return float(self._native.step(real(u, "u")))
 
     def reset(self) -> None:
@@ -568,7 +577,12 @@ def gaussian_weights(
     if coercive_dist == "lognormal":
         if cm <= 0:
             raise ValueError(f"coercive_mean: must be > 0 for a lognormal, got {cm!r}")
-        sig2 = math.log1p((cs / cm) ** 2)
+        ratio = cs / cm
+        if not 1e-6 <= ratio <= 1e6:
+            raise ValueError(
+                f"coercive_std: the ratio coercive_std / coercive_mean must lie in [1e-6, 1e6] for a lognormal, got {ratio!r}"
+            )
+        sig2 = math.log1p(ratio**2)
         mu_ln = math.log(cm) - 0.5 * sig2
 
         def f_c(c: np.ndarray) -> np.ndarray:
@@ -592,17 +606,23 @@ def gaussian_weights(
     b = pts[None, None, :, :]
     c = (a - b) / 2.0
     m = (a + b) / 2.0
-    dens = f_c(np.maximum(c, 0.0)) * _normal_pdf(m, mm, ms)
-    share = np.where(c > 0, 1.0, np.where(c == 0, 0.5, 0.0))
-    w = (dens * share).sum(axis=(1, 3))
-    w = np.tril(w)
+    # extreme parameters underflow to 0 (then "no mass" below) rather than warn
+    with np.errstate(over="ignore", under="ignore", invalid="ignore", divide="ignore"):
+        dens = f_c(np.maximum(c, 0.0)) * _normal_pdf(m, mm, ms)
+        share = np.where(c > 0, 1.0, np.where(c == 0, 0.5, 0.0))
+        w = np.tril((dens * share).sum(axis=(1, 3)))
+    if not np.all(np.isfinite(w)):
+        raise ValueError("gaussian: the parameters give a non-finite density; check coercive_* and interaction_*")
     grid_total = tot * (1.0 - rev_frac)
     if w.sum() <= 0 and grid_total > 0:
         raise ValueError("gaussian: the density has no mass on the grid; widen the parameters or the range")
     w = w * (grid_total / w.sum()) if w.sum() > 0 else w
     rev = np.zeros(n)
     if rev_frac > 0:
-        rv = _normal_pdf(pts, mm, ms).sum(axis=1)
+        with np.errstate(over="ignore", under="ignore"):
+            rv = _normal_pdf(pts, mm, ms).sum(axis=1)
+        if not rv.sum() > 0:
+            raise ValueError("reversible: the interaction density has no mass on the grid; widen interaction_std")
         rev = rv * (tot * rev_frac / rv.sum())
     return w, rev
 

@@ -143,8 +143,25 @@ impl PyPreisach {
                 Some(oa.clone())
             }
         };
-        let oa = oa.unwrap_or_else(|| PyArray1::<f64>::zeros(py, ua.len(), false));
         let inner = &mut self.inner;
+        let oa = match oa {
+            Some(oa) => oa,
+            None => {
+                let x = contiguous(&ro, "u")?;
+                check_finite(x, "u")?;
+                let arr = PyArray1::<f64>::zeros(py, x.len(), false);
+                // SAFETY: `arr` was created just above and no other reference to it exists, so
+                // this mutable view cannot alias (it skips numpy's borrow registry, which is a
+                // large part of the cost of a one-sample call).
+                let ys = unsafe { arr.as_slice_mut() }.map_err(|_| PyTypeError::new_err("internal: new array"))?;
+                if ys.len() >= GIL_RELEASE_MIN {
+                    py.allow_threads(|| inner.process_block(x, ys));
+                } else {
+                    inner.process_block(x, ys);
+                }
+                return Ok(arr);
+            }
+        };
         let mut run = |x: &[f64], ys: &mut [f64]| {
             if ys.len() >= GIL_RELEASE_MIN {
                 py.allow_threads(|| inner.process_block(x, ys));
@@ -266,8 +283,8 @@ fn relay_basis<'py>(
     let cells = n
         .checked_mul(n + 1)
         .map(|c| c / 2)
-        .filter(|&c| x.len().checked_mul(c).map_or(false, |t| t <= (1usize << 31)))
-        .ok_or_else(|| PyValueError::new_err(format!("n: the basis ({} x n(n+1)/2) is too large for n = {n}", x.len())))?;
+        .filter(|&c| x.len().checked_mul(c).map_or(false, |t| t <= (1usize << 28)))
+        .ok_or_else(|| PyValueError::new_err(format!("n: the basis ({} x n(n+1)/2 values) exceeds 2^28 values for n = {n}; use fewer samples or cells", x.len())))?;
     // Build the operator once to validate the range and the initial state before the long run.
     let probe = Preisach::from_density(&vec![0.0; n * n], n, u_min, u_max).map_err(to_py)?;
     let init = parse_initial(kind, points, steps, &probe)?;
