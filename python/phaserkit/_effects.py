@@ -139,7 +139,9 @@ class Engine:
     def basis(self, tau: Optional[float]) -> tuple[np.ndarray, np.ndarray, float, float]:
         key = None if tau is None else float(tau)
         if key not in self._basis:
-            if len(self._basis) > 24:  # bounded cache: a search visits each tau once
+            # bounded cache (a basis is T x n(n+1)/2 floats): a search visits each tau once, so
+            # keep the base one and the few most recent
+            while len(self._basis) > 3:
                 self._basis.pop(next(k for k in self._basis if k is not None))
             v = self.pre_input(tau)
             lo, hi = float(v.min()), float(v.max())
