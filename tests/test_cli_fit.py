@@ -104,3 +104,12 @@ def test_bad_input_exits_2_with_one_line(case: str, tmp_path: Path, capsys: pyte
     assert needle.lower() in lines[0].lower()
     assert "Traceback" not in err
     assert not rep.exists() and not pred.exists()
+
+
+def test_npz_without_time_column_takes_fs(tmp_path: Path) -> None:
+    t, u, y = _drifting()
+    np.savez(tmp_path / "rec.npz", u=u, y=y)
+    rep, pred = tmp_path / "r.json", tmp_path / "p.csv"
+    code = main(["fit", str(tmp_path / "rec.npz"), "--fs", str(FS), "--json", str(rep), "--predictions", str(pred)])
+    assert code == 0
+    assert json.loads(rep.read_text())["effects"][:1] == ["drift"]

@@ -200,7 +200,9 @@ def test_effects_argument_restricts_the_candidates() -> None:
     u, y = _record()
     t = np.arange(u.size) / 100.0
     yd = y + 0.4 * t / t[-1]
-    assert model.fit(u, yd, 100.0, effects=("drift",)).effect_names == ("drift",)
+    only_drift = model.fit(u, yd, 100.0, effects=("drift",))
+    assert only_drift.effect_names == ("drift",)
+    assert only_drift.effects[0] == "drift" and only_drift.effects[0] != "creep"
     only_res = model.fit(u, yd, 100.0, effects=("resonance",))
     assert "drift" not in only_res.effect_names
     assert only_res.rmse_after <= only_res.rmse_before

@@ -29,7 +29,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--fs", type=float, default=None, help="sample rate in Hz (default: from the time column)")
     p.add_argument("--holdout", type=float, default=0.3, help="fraction kept unseen at the end, in (0, 0.9)")
     p.add_argument(
-        "--columns", default="t,u,y", help="names of the time, input and output columns/keys, or of input and output (with --fs)"
+        "--columns",
+        default=None,
+        help="names of the time, input and output columns/keys (default t,u,y; with --fs and no t column: u,y)",
     )
     p.add_argument("--key", default=None, help="MAT/NPZ variable prefix, when the file holds several records")
     p.add_argument("--effects", default="auto", help="'auto', 'none' or a comma-separated list of effects")
@@ -43,7 +45,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 def _load(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray, float]:
     from .cli import UserError
 
-    cols = tuple(c.strip() for c in args.columns.split(","))
+    explicit = args.columns is not None
+    cols = tuple(c.strip() for c in (args.columns or "t,u,y").split(","))
     if len(cols) not in (2, 3) or not all(cols):
         raise UserError(f"--columns: expected 't,u,y' or 'u,y' (then --fs), got {args.columns!r}")
     if args.fs is not None and not (np.isfinite(args.fs) and args.fs > 0):
@@ -61,7 +64,18 @@ def _load(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray, float]:
         kw: dict[str, Any] = {"columns": cols, "fs": args.fs}
         if args.key is not None:
             kw["key"] = args.key
-        rec = loader(str(path), **kw)
+        try:
+            rec = loader(str(path), **kw)
+        except ValueError:
+            if explicit or args.fs is None:
+                raise
+            # a record without a time column, the rate given on the command line
+            kw["columns"] = ("u", "y")
+            try:
+                rec = loader(str(path), **kw)
+            except ValueError:
+                kw["columns"] = cols
+                rec = loader(str(path), **kw)  # re-raise the first, clearer, message
         return np.asarray(rec.u, float), np.asarray(rec.y, float), float(rec.fs)
     return _load_fallback(path, cols, args.fs)
 

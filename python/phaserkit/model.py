@@ -49,7 +49,7 @@ class Effect:
     Attributes
     ----------
     name : str
-        One of `EFFECTS`.
+        One of `EFFECTS`; an Effect compares equal to its name.
     params : dict
         Its fitted parameters (units in the key names: ``_s``, ``_hz``).
     evidence : dict
@@ -60,6 +60,17 @@ class Effect:
     name: str
     params: dict[str, Any]
     evidence: dict[str, Any]
+
+    def __eq__(self, other: object) -> bool:
+        # an Effect compares equal to its name, so `res.effects[0] == "drift"` reads naturally
+        if isinstance(other, str):
+            return self.name == other
+        if isinstance(other, Effect):
+            return (self.name, self.params, self.evidence) == (other.name, other.params, other.evidence)
+        return NotImplemented
+
+    def __hash__(self) -> int:
+        return hash(self.name)
 
 
 @dataclass(frozen=True)
