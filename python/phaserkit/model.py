@@ -49,7 +49,7 @@ class Effect:
     Attributes
     ----------
     name : str
-        One of `EFFECTS`.
+        One of `EFFECTS`; an Effect compares equal to its name.
     params : dict
         Its fitted parameters (units in the key names: ``_s``, ``_hz``).
     evidence : dict
@@ -60,6 +60,17 @@ class Effect:
     name: str
     params: dict[str, Any]
     evidence: dict[str, Any]
+
+    def __eq__(self, other: object) -> bool:
+        # an Effect compares equal to its name, so `res.effects[0] == "drift"` reads naturally
+        if isinstance(other, str):
+            return self.name == other
+        if isinstance(other, Effect):
+            return (self.name, self.params, self.evidence) == (other.name, other.params, other.evidence)
+        return NotImplemented
+
+    def __hash__(self) -> int:
+        return hash(self.name)
 
 
 @dataclass(frozen=True)
@@ -127,6 +138,9 @@ class FitResult:
                 "n_samples": int(self.y.size),
                 "noise_std": self.noise_std,
                 "effect_details": [{"name": e.name, "params": e.params, "evidence": e.evidence} for e in self.effects],
+                "parameters": {e.name: e.params for e in self.effects},
+                "evidence": {e.name: e.evidence for e in self.effects},
+                "tests": {tt.name: tt.to_dict() for tt in self.tests_before},
                 "tests_before": {tt.name: tt.to_dict() for tt in self.tests_before},
                 "tests_after": {tt.name: tt.to_dict() for tt in self.tests_after},
                 "rounds": list(self.rounds),
