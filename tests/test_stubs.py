@@ -18,3 +18,14 @@ def test_native_stub_matches_the_extension():
         cmd += ["--allowlist", str(ALLOWLIST)]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_package_type_checks():
+    """The package passes mypy with the project's configuration (pyproject.toml [tool.mypy])."""
+    pytest.importorskip("mypy")
+    root = Path(__file__).resolve().parents[1]
+    r = subprocess.run(
+        [sys.executable, "-m", "mypy", "--no-incremental", str(root / "python" / "phaserkit")],
+        capture_output=True, text=True, timeout=600, cwd=root,
+    )
+    assert r.returncode == 0, r.stdout + r.stderr

@@ -224,57 +224,13 @@ def solve(
     return s, float(np.sqrt(best[0] / max(g_va.n, 1)))
 
 
-class blas_single_thread:
-    """Context manager: run OpenBLAS single-threaded inside `model.fit`, restore it afterwards.
+def blas_single_thread() -> Any:
+    """Context manager: run the BLAS single-threaded inside `model.fit`, restore it afterwards.
 
     The fit does thousands of small products (p ~ 100-300); a threaded OpenBLAS spends more time
-    waking and spinning its threads than computing, 10-50x slower on a loaded machine. Best
-    effort: on platforms where the library cannot be found this does nothing.
+    waking and spinning its threads than computing (measured 10-50x slower on a loaded 2-core
+    machine). `threadpoolctl` finds whichever BLAS numpy and scipy loaded.
     """
+    from threadpoolctl import threadpool_limits
 
-    def __init__(self) -> None:
-        self._saved: list[tuple[Any, int]] = []
-
-    @staticmethod
-    def _libs() -> list[Any]:
-        import ctypes
-
-        out: list[Any] = []
-        try:
-            with open("/proc/self/maps", encoding="utf-8") as fh:
-                paths = sorted({ln.split()[-1] for ln in fh if "openblas" in ln.lower() and ".so" in ln})
-        except OSError:
-            return out
-        for path in paths:
-            try:
-                lib = ctypes.CDLL(path)
-            except OSError:
-                continue
-            for get, put in (
-                ("scipy_openblas_get_num_threads64_", "scipy_openblas_set_num_threads64_"),
-                ("scipy_openblas_get_num_threads", "scipy_openblas_set_num_threads"),
-                ("openblas_get_num_threads64_", "openblas_set_num_threads64_"),
-                ("openblas_get_num_threads", "openblas_set_num_threads"),
-            ):
-                if hasattr(lib, get) and hasattr(lib, put):
-                    out.append((getattr(lib, get), getattr(lib, put)))
-                    break
-        return out
-
-    def __enter__(self) -> "blas_single_thread":
-        try:
-            for get, put in self._libs():
-                n = int(get())
-                put(1)
-                self._saved.append((put, n))
-        except Exception:  # pragma: no cover - best effort only
-            pass
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        for put, n in self._saved:
-            try:
-                put(n)
-            except Exception:  # pragma: no cover
-                pass
-        self._saved = []
+    return threadpool_limits(limits=1, user_api="blas")
