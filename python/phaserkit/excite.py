@@ -27,6 +27,9 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 
+from ._validate import positive as _positive
+from ._validate import real as _real
+
 __all__ = ["Segment", "Excitation", "stepped_sine", "log_sweep", "alternating"]
 
 
@@ -129,24 +132,6 @@ class Excitation:
 
 
 # ---------------------------------------------------------------------------- helpers
-
-
-def _positive(x: Any, name: str) -> float:
-    if isinstance(x, bool) or not isinstance(x, numbers.Real):
-        raise TypeError(f"{name}: expected a real number, got {type(x).__name__}")
-    v = float(x)
-    if not math.isfinite(v) or v <= 0:
-        raise ValueError(f"{name}: must be > 0 and finite, got {v!r}")
-    return v
-
-
-def _real(x: Any, name: str) -> float:
-    if isinstance(x, bool) or not isinstance(x, numbers.Real):
-        raise TypeError(f"{name}: expected a real number, got {type(x).__name__}")
-    v = float(x)
-    if not math.isfinite(v):
-        raise ValueError(f"{name}: must be finite, got {v!r}")
-    return v
 
 
 def _positive_array(x: Any, name: str) -> np.ndarray:

@@ -40,6 +40,8 @@ from typing import Any, Callable, Iterable, Optional, Sequence, Union
 import numpy as np
 
 from ._validate import as_1d
+from ._validate import integer
+from ._validate import positive as _pos
 
 __all__ = [
     "FirstHarmonic",
@@ -275,24 +277,6 @@ class PhaseLag:
 # ---------------------------------------------------------------------------- validation
 
 
-def _pos(x: Any, name: str) -> float:
-    if isinstance(x, bool) or not isinstance(x, numbers.Real):
-        raise TypeError(f"{name}: expected a real number, got {type(x).__name__}")
-    v = float(x)
-    if not math.isfinite(v) or v <= 0:
-        raise ValueError(f"{name}: must be > 0 and finite, got {v!r}")
-    return v
-
-
-def _int(x: Any, name: str, minimum: int) -> int:
-    if isinstance(x, bool) or not isinstance(x, numbers.Integral):
-        raise TypeError(f"{name}: expected an integer, got {type(x).__name__}")
-    v = int(x)
-    if v < minimum:
-        raise ValueError(f"{name}: must be >= {minimum}, got {v}")
-    return v
-
-
 def _pair(u: Any, y: Any, min_len: int = 4) -> tuple:
     uu = as_1d(u, "u", min_len=min_len)
     yy = as_1d(y, "y", min_len=min_len)
@@ -506,12 +490,12 @@ def _polar_std(a: float, b: float, cov: np.ndarray) -> tuple:
 
 
 def _fh_lsq(u: np.ndarray, y: np.ndarray, fs: float, f0: float, harmonics: Optional[int], trend: Any, trim: bool) -> FirstHarmonic:
-    trend = _int(trend, "trend", -1)
+    trend = integer(trend, "trend", minimum=-1)
     kmax = _max_harmonics(f0, fs)
     if harmonics is None:
         n_harm = min(_DEFAULT_HARMONICS + 1, kmax)
     else:
-        n_harm = _int(harmonics, "harmonics", 0) + 1
+        n_harm = integer(harmonics, "harmonics", minimum=0) + 1
         if n_harm > kmax:
             raise ValueError(
                 f"harmonics: {n_harm - 1} harmonics of f0={f0!r} Hz reach {n_harm * f0!r} Hz, above fs/2 = {fs / 2!r} Hz; "
@@ -585,7 +569,7 @@ def _fh_bandpass_xcorr(u: np.ndarray, y: np.ndarray, fs: float, f0: float, bandw
     from scipy import signal  # type: ignore[import-untyped]
 
     bw = _pos(bandwidth, "bandwidth")
-    order = _int(order, "filter_order", 1)
+    order = integer(order, "filter_order", minimum=1)
     lo, hi = f0 / (1.0 + bw), f0 * (1.0 + bw)
     if hi >= fs / 2:
         raise ValueError(f"bandwidth: band-pass upper edge {hi!r} Hz reaches fs/2 = {fs / 2!r} Hz; narrow it")
@@ -792,7 +776,7 @@ def _bode_sliding(u, y, fs, seg, window_cycles, step_cycles, band_hz, fh_kwargs)
     wc = _pos(window_cycles, "window_cycles")
     sc = wc / 2 if step_cycles is None else _pos(step_cycles, "step_cycles")
     harmonics = fh_kwargs.get("harmonics", None)
-    trend = _int(fh_kwargs.get("trend", 1), "trend", -1)
+    trend = integer(fh_kwargs.get("trend", 1), "trend", minimum=-1)
     n = u.shape[0]
     if seg is not None:
         theta = seg.phase(fs)[:n]
@@ -845,7 +829,7 @@ def _bode_h1(u, y, fs, nperseg, band_hz) -> FrequencyResponse:
     from scipy import signal  # type: ignore[import-untyped]
 
     n = u.shape[0]
-    nps = min(n, 1024) if nperseg is None else _int(nperseg, "nperseg", 8)
+    nps = min(n, 1024) if nperseg is None else integer(nperseg, "nperseg", minimum=8)
     if nps > n:
         raise ValueError(f"nperseg: {nps} exceeds the record length {n}")
     f, puu = signal.welch(u, fs=fs, nperseg=nps, detrend="linear")

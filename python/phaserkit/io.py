@@ -23,6 +23,8 @@ from typing import Any, Iterable, Optional, Sequence, Union
 
 import numpy as np
 
+from ._validate import positive as _positive
+
 __all__ = ["Record", "load", "check_time", "save_json", "save_csv", "to_dict"]
 
 PathLike = Union[str, Path]
@@ -378,15 +380,6 @@ def _guess_delimiter(line: str) -> str:
         if d in line:
             return d
     return " "
-
-
-def _positive(x: Any, name: str) -> float:
-    if isinstance(x, bool) or not isinstance(x, numbers.Real):
-        raise TypeError(f"{name}: expected a real number, got {type(x).__name__}")
-    v = float(x)
-    if not math.isfinite(v) or v <= 0:
-        raise ValueError(f"{name}: must be > 0 and finite, got {v!r}")
-    return v
 
 
 # ---------------------------------------------------------------------------- writers
