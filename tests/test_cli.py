@@ -142,11 +142,6 @@ def test_evaluate_recording_json(tmp_path: Path) -> None:
 
 
 def test_evaluate_design_on_preset_reduces_m_a(tmp_path: Path) -> None:
-    plants = pytest.importorskip("phaserkit.plants", reason="preset plants not available")
-    try:
-        plants.sma()
-    except AttributeError as exc:  # a dependency's interface not merged yet
-        pytest.skip(f"preset plants cannot be built yet ({exc})")
     ph = tmp_path / "p.json"
     assert cli.main(["design", "--phi-deg", "38", "--band", "0.01", "0.1", "--json", str(ph)]) == 0
     out = tmp_path / "e.json"

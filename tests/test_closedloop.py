@@ -258,11 +258,8 @@ def test_grid_parallel_equals_serial(plant: RelayPlant) -> None:
 
 
 def _preset(name: str):
-    try:
-        plants = importlib.import_module("phaserkit.plants")
-        return getattr(plants, name)()
-    except (ModuleNotFoundError, AttributeError) as exc:  # a dependency's interface not merged yet
-        pytest.skip(f"preset plant {name!r} cannot be built yet ({exc})")
+    plants = importlib.import_module("phaserkit.plants")
+    return getattr(plants, name)()
 
 
 @pytest.mark.parametrize("name", ["sma", "piezo"])

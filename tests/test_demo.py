@@ -7,14 +7,7 @@ from pathlib import Path
 
 import pytest
 
-plants = pytest.importorskip("phaserkit.plants", reason="preset plants not available")
-
-from phaserkit import cli  # noqa: E402
-
-try:
-    plants.sma()
-except AttributeError as _exc:  # a dependency's interface (Preisach.from_density) not merged yet
-    pytest.skip(f"preset plants cannot be built yet ({_exc})", allow_module_level=True)
+from phaserkit import cli, plants
 
 KEYS = {"plant", "freq_hz", "amplitude", "condition", "M_l", "M_a"}
 

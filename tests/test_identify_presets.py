@@ -10,18 +10,6 @@ import pytest
 from phaserkit import excite, identify, plants
 
 
-def _presets_build() -> str:
-    try:
-        plants.piezo()
-        plants.sma()
-    except AttributeError as exc:  # an integration gap between branches, not a bug of identify
-        return f"preset plants cannot be built on this checkout: {exc}"
-    return ""
-
-
-pytestmark = pytest.mark.skipif(bool(_presets_build()), reason=_presets_build() or "presets build")
-
-
 def true_phase(plant, amp, f, settle=3, cycles=6, offset=0.0):
     """First-harmonic phase (rad) of the noise-free steady-state output, exact DFT over whole cycles."""
     spc = int(round(plant.fs / f))
