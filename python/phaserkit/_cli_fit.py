@@ -24,6 +24,13 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
             "trace the residual to missing effects (creep, drift, rate dependence, dead time, "
             "resonance, saturation), add those that lower the held-out error, report before/after."
         ),
+        epilog=(
+            "examples:\n"
+            "  phaserkit fit rec.csv --json report.json --predictions pred.csv\n"
+            "  phaserkit fit rec.npz --columns t_s,u_V,y_um --holdout 0.3 --json r.json --predictions p.csv --out report/\n"
+            "  phaserkit fit rec.csv --columns u,y --fs 1000 --effects drift,creep --json r.json --predictions p.csv"
+        ),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("data", metavar="DATA", help="record: CSV with header t,u,y (default), NPZ or MAT")
     p.add_argument("--fs", type=float, default=None, help="sample rate in Hz (default: from the time column)")
