@@ -75,16 +75,22 @@ class _Streaming:
         ValueError
             If `x` holds NaN or Inf (naming the first index); the state is then unchanged.
         """
-        if out is None and isinstance(x, float):
-            # One Python float: skip the array round trip (a 1-sample array comes back).
-            return np.array([self._native.process_sample(x)])
-        # Finiteness is checked in Rust before any state changes (cheaper for short blocks).
+        try:
+            # Fast path, one native call: a float or a C-contiguous float64 1-D array goes
+            # straight to Rust, which checks `out` and finiteness before touching the state.
+            # Anything else raises TypeError there: coerce, check and call again.
+            return self._native.process(x, out)  # type: ignore[no-any-return]
+        except TypeError:
+            pass
+        except ValueError:
+            # Native refuses out=x (two distinct buffers needed); copy below. Others are real.
+            if out is None or not isinstance(out, np.ndarray) or not np.may_share_memory(x, out):
+                raise
         a = as_1d(x, "x", finite=False)
         buf = out_buffer(out, a.shape[0])
         if buf is not None and np.may_share_memory(a, buf):
-            a = a.copy()  # in place (out=x): the native call needs two distinct buffers
-        r = self._native.process(a, buf)
-        return buf if buf is not None else r
+            a = a.copy()  # in place (out=x): read from a copy
+        return self._native.process(a, buf)  # type: ignore[no-any-return]
 
     def process_sample(self, u: float) -> float:
         """Filter one sample and return one output (the low-latency path for control loops).

@@ -31,7 +31,6 @@ from .preisach import Preisach
 __all__ = ["Plant", "PlantState"]
 
 _METHODS = ("bilinear", "zoh")
-_F64 = np.dtype(np.float64)
 
 
 @dataclass(frozen=True)
@@ -306,22 +305,23 @@ class Plant:
         >>> p.process([0.25, 1.0]).tolist()
         [0.5, 1.0]
         """
-        if type(u) is np.ndarray and u.dtype is _F64 and u.ndim == 1 and u.flags.c_contiguous:
-            x = u  # already what the native side borrows (a fast path for one-sample calls)
-        else:
-            x = as_1d(u, "u", finite=False)
-        # The native call checks every sample before touching the state and names the first
-        # non-finite index, so a bad block leaves the plant as it was.
-        if out is None:
-            y = self._native.process(x)
-            assert y is not None
-            return y
+        try:
+            # Fast path, one native call: a float or a C-contiguous float64 1-D array goes
+            # straight to Rust, which checks `out` and every sample (naming the first non-finite
+            # index) before touching the state. Anything else raises TypeError there: coerce,
+            # check and call again.
+            return self._native.process(u, out)  # type: ignore[return-value]  # always an array now
+        except TypeError:
+            pass
+        except ValueError:
+            # Native refuses out=u (two distinct buffers needed); copy below. Others are real.
+            if out is None or not isinstance(out, np.ndarray) or not np.may_share_memory(u, out):
+                raise
+        x = as_1d(u, "u", finite=False)
         buf = out_buffer(out, x.shape[0])
-        assert buf is not None
-        if np.may_share_memory(x, buf):
-            x = x.copy()  # in place (out=u) is allowed: read from a copy
-        self._native.process(x, buf)
-        return buf
+        if buf is not None and np.may_share_memory(x, buf):
+            x = x.copy()  # in place (out=u): read from a copy
+        return self._native.process(x, buf)  # type: ignore[return-value]
 
     def reset(self) -> None:
         """Back to the initial state: linear state zero, Preisach memory as handed in."""

@@ -2,27 +2,126 @@
 //! `HilbertPhaser`, `PDPhaser`). Thin on purpose: the Python classes in `phaserkit.filters`
 //! carry the documentation, the argument handling and pickling, and pass flat float64 arrays.
 
-use crate::convert::{check_finite, run_block, slice, to_py};
-use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadwriteArray1};
+use crate::convert::{check_finite, slice, to_py};
+use numpy::{BorrowError, PyArray1, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
 use phaserkit_core::estimator::Estimator;
 use phaserkit_core::phaser::{
     estimator_kind, HilbertPhaser, Interp, PdPhaser, PhaseSchedule, Structure, VariablePhaser, VariableTable,
 };
 use phaserkit_core::sos::{SosCascade, SosState};
 use phaserkit_core::Error;
-use pyo3::exceptions::PyValueError;
+use pyo3::exceptions::{PyTypeError, PyValueError};
+use pyo3::types::PyFloat;
 use pyo3::prelude::*;
 
-/// Borrow `out` for writing without panicking: a buffer that is also the input (or otherwise
-/// borrowed) is a ValueError, not a panic. (The Python layer copies an aliased input first.)
-fn writable<'py>(out: Option<Bound<'py, PyArray1<f64>>>) -> PyResult<Option<PyReadwriteArray1<'py, f64>>> {
-    match out {
-        None => Ok(None),
-        Some(o) => o
-            .try_readwrite()
-            .map(Some)
-            .map_err(|e| PyValueError::new_err(format!("out: cannot write into this array ({e}); pass a separate buffer"))),
+/// Blocks shorter than this run with the GIL held: releasing and retaking it costs more than
+/// filtering a couple of thousand samples.
+pub(crate) const GIL_RELEASE_MIN: usize = 2048;
+
+fn run<F>(py: Python<'_>, xs: &[f64], ys: &mut [f64], f: &mut F)
+where
+    F: FnMut(&[f64], &mut [f64]) + Send,
+{
+    if xs.len() >= GIL_RELEASE_MIN {
+        py.allow_threads(|| f(xs, ys));
+    } else {
+        f(xs, ys);
     }
+}
+
+/// Filter into a new array. It skips numpy's borrow registry, which is a large part of the
+/// cost of a one-sample call.
+fn into_fresh<'py, F>(py: Python<'py>, xs: &[f64], f: &mut F) -> PyResult<Bound<'py, PyArray1<f64>>>
+where
+    F: FnMut(&[f64], &mut [f64]) + Send,
+{
+    let arr = PyArray1::<f64>::zeros(py, xs.len(), false);
+    // SAFETY: `arr` was created just above and nothing else refers to it yet (not Python, not
+    // another thread), so this mutable view cannot alias.
+    let ys = unsafe { arr.as_slice_mut() }.map_err(|_| PyValueError::new_err("internal: a new array is not contiguous"))?;
+    run(py, xs, ys, f);
+    Ok(arr)
+}
+
+/// `out` as a contiguous float64 array of length n. Wrong type, layout or a read-only buffer
+/// raise TypeError so that the Python wrapper coerces and checks it with its own messages.
+fn out_array<'py>(out: &Bound<'py, PyAny>, n: usize) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let oa = out
+        .downcast::<PyArray1<f64>>()
+        .map_err(|_| PyTypeError::new_err("out: expected a 1-D float64 numpy array"))?;
+    if !oa.is_c_contiguous() {
+        return Err(PyTypeError::new_err("out: expected a C-contiguous float64 array"));
+    }
+    if oa.len() != n {
+        return Err(PyValueError::new_err(format!("out: expected shape ({n},) like the input, got ({},)", oa.len())));
+    }
+    Ok(oa.clone())
+}
+
+fn not_writeable(e: BorrowError) -> PyErr {
+    match e {
+        BorrowError::NotWriteable => PyTypeError::new_err("out: array is read-only"),
+        other => PyValueError::new_err(format!(
+            "out: cannot write into this array ({other}): it must not share memory with the input; pass a separate buffer"
+        )),
+    }
+}
+
+/// The one-call streaming entry point shared by the filter and plant bindings.
+///
+/// `x` is a Python float (one sample) or a 1-D C-contiguous float64 array; `out` is None or a
+/// writeable C-contiguous float64 array of the same length not sharing memory with `x` (that
+/// raises ValueError naming `out`). Anything
+/// else raises TypeError, the signal for the Python wrapper to coerce and call again, so the
+/// common case costs one call. Every check, finiteness included, runs before `f` touches the
+/// state. Returns `out` when given, else a new array.
+pub(crate) fn process_any<'py, F>(
+    py: Python<'py>,
+    x: &Bound<'py, PyAny>,
+    out: Option<&Bound<'py, PyAny>>,
+    arg: &'static str,
+    mut f: F,
+) -> PyResult<Bound<'py, PyArray1<f64>>>
+where
+    F: FnMut(&[f64], &mut [f64]) + Send,
+{
+    if let Ok(v) = x.downcast::<PyFloat>() {
+        let xs = [v.value()];
+        let Some(o) = out else {
+            check_finite(&xs, arg)?;
+            return into_fresh(py, &xs, &mut f);
+        };
+        let oa = out_array(o, 1)?;
+        let mut rw = oa.try_readwrite().map_err(not_writeable)?;
+        check_finite(&xs, arg)?;
+        let ys = rw.as_slice_mut().map_err(|_| PyTypeError::new_err("out: expected a C-contiguous float64 array"))?;
+        f(&xs, ys);
+        drop(rw);
+        return Ok(oa);
+    }
+    let xa = x
+        .downcast::<PyArray1<f64>>()
+        .map_err(|_| PyTypeError::new_err(format!("{arg}: expected a 1-D float64 numpy array")))?;
+    let ro = xa.try_readonly().map_err(|e| PyValueError::new_err(format!("{arg}: {e}")))?;
+    let xs = ro
+        .as_slice()
+        .map_err(|_| PyTypeError::new_err(format!("{arg}: expected a C-contiguous float64 array")))?;
+    let Some(o) = out else {
+        check_finite(xs, arg)?;
+        return into_fresh(py, xs, &mut f);
+    };
+    let oa = out_array(o, xs.len())?;
+    match oa.try_readwrite() {
+        Ok(mut rw) => {
+            check_finite(xs, arg)?;
+            let ys = rw.as_slice_mut().map_err(|_| PyTypeError::new_err("out: expected a C-contiguous float64 array"))?;
+            run(py, xs, ys, &mut f);
+        }
+        // `out` overlaps `x` (out=x): a ValueError, not a panic. The Python wrapper then copies
+        // `x` and calls again, so in-place use works there without a copy on every call.
+        Err(e) => return Err(not_writeable(e)),
+    }
+    Ok(oa)
 }
 
 /// Reject non-finite single samples the same way as blocks (index 0).
@@ -66,18 +165,16 @@ impl PySosFilter {
         Ok(PySosFilter { inner: SosCascade::new(slice(&sos, "sos")?).map_err(to_py)? })
     }
 
+    /// A float or a 1-D C-contiguous float64 array; `out` may be the input (see `process_any`).
     #[pyo3(signature = (x, out=None))]
     fn process<'py>(
         &mut self,
         py: Python<'py>,
-        x: PyReadonlyArray1<'py, f64>,
-        out: Option<Bound<'py, PyArray1<f64>>>,
-    ) -> PyResult<Option<Bound<'py, PyArray1<f64>>>> {
-        let xs = slice(&x, "x")?;
-        check_finite(xs, "x")?;
-        let out = writable(out)?;
+        x: &Bound<'py, PyAny>,
+        out: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let inner = &mut self.inner;
-        run_block(py, xs, out, |a, b| inner.process_block(a, b))
+        process_any(py, x, out, "x", |a, b| inner.process_block(a, b))
     }
 
     fn process_sample(&mut self, x: f64) -> PyResult<f64> {
@@ -171,18 +268,16 @@ impl PyVariablePhaser {
         Ok(PyVariablePhaser { inner: VariablePhaser::new(tab, est, structure) })
     }
 
+    /// A float or a 1-D C-contiguous float64 array; `out` may be the input (see `process_any`).
     #[pyo3(signature = (x, out=None))]
     fn process<'py>(
         &mut self,
         py: Python<'py>,
-        x: PyReadonlyArray1<'py, f64>,
-        out: Option<Bound<'py, PyArray1<f64>>>,
-    ) -> PyResult<Option<Bound<'py, PyArray1<f64>>>> {
-        let xs = slice(&x, "x")?;
-        check_finite(xs, "x")?;
-        let out = writable(out)?;
+        x: &Bound<'py, PyAny>,
+        out: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let inner = &mut self.inner;
-        run_block(py, xs, out, |a, b| inner.process_block(a, b))
+        process_any(py, x, out, "x", |a, b| inner.process_block(a, b))
     }
 
     fn process_sample(&mut self, x: f64) -> PyResult<f64> {
@@ -253,18 +348,16 @@ impl PyHilbertPhaser {
         Ok(PyHilbertPhaser { inner })
     }
 
+    /// A float or a 1-D C-contiguous float64 array; `out` may be the input (see `process_any`).
     #[pyo3(signature = (x, out=None))]
     fn process<'py>(
         &mut self,
         py: Python<'py>,
-        x: PyReadonlyArray1<'py, f64>,
-        out: Option<Bound<'py, PyArray1<f64>>>,
-    ) -> PyResult<Option<Bound<'py, PyArray1<f64>>>> {
-        let xs = slice(&x, "x")?;
-        check_finite(xs, "x")?;
-        let out = writable(out)?;
+        x: &Bound<'py, PyAny>,
+        out: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let inner = &mut self.inner;
-        run_block(py, xs, out, |a, b| inner.process_block(a, b))
+        process_any(py, x, out, "x", |a, b| inner.process_block(a, b))
     }
 
     fn process_sample(&mut self, x: f64) -> PyResult<f64> {
@@ -330,18 +423,16 @@ impl PyPdPhaser {
         Ok(PyPdPhaser { inner })
     }
 
+    /// A float or a 1-D C-contiguous float64 array; `out` may be the input (see `process_any`).
     #[pyo3(signature = (x, out=None))]
     fn process<'py>(
         &mut self,
         py: Python<'py>,
-        x: PyReadonlyArray1<'py, f64>,
-        out: Option<Bound<'py, PyArray1<f64>>>,
-    ) -> PyResult<Option<Bound<'py, PyArray1<f64>>>> {
-        let xs = slice(&x, "x")?;
-        check_finite(xs, "x")?;
-        let out = writable(out)?;
+        x: &Bound<'py, PyAny>,
+        out: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let inner = &mut self.inner;
-        run_block(py, xs, out, |a, b| inner.process_block(a, b))
+        process_any(py, x, out, "x", |a, b| inner.process_block(a, b))
     }
 
     fn process_sample(&mut self, x: f64) -> PyResult<f64> {

@@ -1,9 +1,10 @@
 //! Bindings of the plant y = L[u] + Gamma[u]. The Python class `phaserkit.Plant` owns one of
 //! these and carries the docs, the zpk -> num/den conversion and pickling.
 
-use crate::convert::{check_finite, run_block, slice, to_py};
+use crate::convert::{slice, to_py};
+use crate::filters::process_any;
 use crate::preisach::PyPreisach;
-use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadwriteArray1};
+use numpy::{PyArray1, PyArray2, PyReadonlyArray1};
 use phaserkit_core::plant::{Method, Plant, PlantState, Stages};
 use phaserkit_core::preisach::PreisachState;
 use pyo3::exceptions::PyValueError;
@@ -46,24 +47,18 @@ impl PyPlant {
         Ok(PyPlant { inner })
     }
 
+    /// A float or a 1-D C-contiguous float64 array; `out` may be `u` itself. Shares the
+    /// filters' entry point: checks first, the GIL kept for short blocks, a fresh output array
+    /// without numpy's borrow registry (see `crate::filters::process_any`).
     #[pyo3(signature = (u, out=None))]
     fn process<'py>(
         &mut self,
         py: Python<'py>,
-        u: PyReadonlyArray1<'py, f64>,
-        out: Option<Bound<'py, PyArray1<f64>>>,
-    ) -> PyResult<Option<Bound<'py, PyArray1<f64>>>> {
-        let x = slice(&u, "u")?;
-        check_finite(x, "u")?;
-        // Borrow `out` ourselves: numpy's extractor panics when `out` aliases `u`.
-        let out: Option<PyReadwriteArray1<'py, f64>> = match out {
-            Some(o) => Some(o.try_readwrite().map_err(|_| {
-                PyValueError::new_err("out: must be writeable and must not share memory with u (pass a separate buffer)")
-            })?),
-            None => None,
-        };
+        u: &Bound<'py, PyAny>,
+        out: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let inner = &mut self.inner;
-        run_block(py, x, out, |x, y| inner.process_block(x, y))
+        process_any(py, u, out, "u", |x, y| inner.process_block(x, y))
     }
 
     fn reset(&mut self) {
