@@ -5,7 +5,7 @@ Usage: python benches/bench_filters.py [--n 10000000] [--repeat 3]
 Prints, for orders 4 and 8, the samples/s of scipy's sosfilt (fixed coefficients, the baseline)
 and of phaserkit's SosFilter and VariablePhaser (per-sample amplitude estimate and linear
 interpolation of every section coefficient, then direct form I), with the ratio to the
-baseline; then the cost of one-sample calls; then the cost of an input that decays to zero (the
+baseline; then the cost of one-sample calls of every class (and of Plant) next to np.empty(1); then the cost of an input that decays to zero (the
 subnormal range) relative to a live input. Best of `repeat` runs each, in CPU time of this
 process (the machine may be shared).
 """
@@ -43,12 +43,18 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--n", type=int, default=10_000_000)
     p.add_argument("--repeat", type=int, default=3)
+    p.add_argument("--one-sample-only", action="store_true", help="only the one-sample call table")
     args = p.parse_args(argv)
     n = args.n
+    if args.one_sample_only:
+        n = min(n, 20000)
     t = np.arange(n)
     # A slow sine whose amplitude sweeps the designed range, plus a faster component so the
     # instantaneous estimate moves every sample.
     x = (1.5 + np.sin(2 * np.pi * t / 2e6)) * np.sin(2 * np.pi * t / 1000.0) + 0.05 * np.sin(0.37 * t)
+    if args.one_sample_only:
+        one_sample_calls(x, args.repeat)
+        return 0
     out = np.empty(n)
     print(f"{n:.0e} samples, best of {args.repeat}; throughput in Msamples/s, ratio = phaserkit / scipy")
     print(f"{'case':48s} {'scipy':>8s} {'phaserkit':>10s} {'ratio':>7s}")
@@ -70,28 +76,7 @@ def main(argv=None) -> int:
             print(f"{name:48s} {n / ts / 1e6:8.1f} {n / tv / 1e6:10.1f} {ts / tv:7.2f}")
 
     print()
-    print("one-sample calls (us per call, mean over 20000 calls)")
-    lo, hi = designs(4)
-    vp = VariablePhaser([0.5, 2.5], [lo, hi], estimator="instantaneous")
-    k = 20000
-    xs = [float(v) for v in x[:k]]
-    one = [np.array([v]) for v in xs]
-    for label, fn in (
-        ("VariablePhaser.process_sample(float)", lambda: [vp.process_sample(v) for v in xs]),
-        ("VariablePhaser.process(float) -> 1-sample array", lambda: [vp.process(v) for v in xs]),
-        ("VariablePhaser.process(1-sample array)", lambda: [vp.process(v) for v in one]),
-        ("scipy sosfilt(sos, 1-sample array, zi=zi)", None),
-    ):
-        if fn is None:
-            zi = np.zeros((lo.shape[0], 2))
-
-            def fn():
-                z = zi
-                for v in one:
-                    _, z = ss.sosfilt(lo, v, zi=z)
-
-        dt = best(fn, args.repeat)
-        print(f"  {label:46s} {dt / k * 1e6:8.3f}")
+    one_sample_calls(x, args.repeat)
 
     print()
     print("decay to zero (subnormal range): Msamples/s on a live input vs a burst then zeros")
@@ -122,6 +107,53 @@ def main(argv=None) -> int:
     tb = best(lambda: ss.sosfilt(slow, burst), args.repeat)
     print(f"  {'(scipy sosfilt, same filter, for reference)':46s} live {m / tl / 1e6:8.1f}  decaying {m / tb / 1e6:8.1f}  ratio {tl / tb:5.2f}")
     return 0
+
+
+def one_sample_calls(x: np.ndarray, repeat: int, k: int = 20000) -> None:
+    """us per call of the one-sample entry points of every class, next to np.empty(1).
+
+    np.empty(1) is the cheapest call that makes an array: the machine is shared, so read the
+    figures as multiples of it (the last column) rather than as absolute times.
+    """
+    from phaserkit import Plant
+
+    lo, hi = designs(4)
+    objs = {
+        "SosFilter order 4": SosFilter(lo),
+        "VariablePhaser order 4, instantaneous": VariablePhaser([0.5, 2.5], [lo, hi], estimator="instantaneous"),
+        "VariablePhaser order 4, reversal": VariablePhaser([0.5, 2.5], [lo, hi], estimator="reversal"),
+        "HilbertPhaser 31 taps": HilbertPhaser(30.0, 31),
+        "PDPhaser": PDPhaser(30.0, 1.0, 1000.0),
+        "Plant (2nd order linear)": Plant(1000.0, linear=([1.0], [1.0, 20.0, 400.0])),
+    }
+    xs = [float(v) for v in x[:k]]
+    one = [np.array([v]) for v in xs]
+    o = np.empty(1)
+
+    def per_call(fn) -> float:
+        return best(fn, repeat) / k * 1e6
+
+    base = per_call(lambda: [np.empty(1) for _ in xs])
+    print(f"one-sample calls: us per call, best of {repeat} x {k} calls (in brackets: / np.empty(1) = {base:.3f} us)")
+    cols = ("process(float)", "process(arr1)", "process(arr1, out=)", "process_sample")
+    print(f"  {'class':40s} " + " ".join(f"{c:>22s}" for c in cols))
+    for label, f in objs.items():
+        cells = [
+            per_call(lambda: [f.process(v) for v in xs]),
+            per_call(lambda: [f.process(v) for v in one]),
+            per_call(lambda: [f.process(v, out=o) for v in one]),
+        ]
+        cells.append(per_call(lambda: [f.process_sample(v) for v in xs]) if hasattr(f, "process_sample") else float("nan"))
+        print(f"  {label:40s} " + " ".join(f"{c:13.3f} [{c / base:5.2f}]" if c == c else f"{'-':>22s}" for c in cells))
+    zi = np.zeros((lo.shape[0], 2))
+
+    def scipy_calls():
+        z = zi
+        for v in one:
+            _, z = ss.sosfilt(lo, v, zi=z)
+
+    c = per_call(scipy_calls)
+    print(f"  {'scipy sosfilt(sos, arr1, zi=zi), for scale':40s} {'':22s} {c:13.3f} [{c / base:5.2f}]")
 
 
 if __name__ == "__main__":

@@ -71,9 +71,8 @@ fn not_writeable(e: BorrowError) -> PyErr {
 ///
 /// `x` is a Python float (one sample) or a 1-D C-contiguous float64 array; `out` is None or a
 /// writeable C-contiguous float64 array of the same length not sharing memory with `x` (that
-/// raises ValueError naming `out`). Anything
-/// else raises TypeError, the signal for the Python wrapper to coerce and call again, so the
-/// common case costs one call. Every check, finiteness included, runs before `f` touches the
+/// raises ValueError naming `out`). Anything else raises TypeError, the signal for the Python
+/// wrapper to coerce and call again, so the common case costs one call. Every check, finiteness included, runs before `f` touches the
 /// state. Returns `out` when given, else a new array.
 pub(crate) fn process_any<'py, F>(
     py: Python<'py>,
