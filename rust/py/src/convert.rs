@@ -1,6 +1,7 @@
-//! Shared glue: core errors to Python exceptions, numpy borrowing and output buffers.
+//! Shared glue: core errors to Python exceptions and numpy borrowing. (The one-sample fast
+//! path and output buffers live in filters.rs, shared with plant.rs.)
 
-use numpy::{PyArray1, PyReadonlyArray1, PyReadwriteArray1, PyUntypedArrayMethods};
+use numpy::PyReadonlyArray1;
 use phaserkit_core::Error;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -21,38 +22,4 @@ pub fn slice<'a>(arr: &'a PyReadonlyArray1<'_, f64>, arg: &str) -> PyResult<&'a 
 /// the processor as it was).
 pub fn check_finite(x: &[f64], arg: &'static str) -> PyResult<()> {
     phaserkit_core::error::check_finite(arg, x).map_err(to_py)
-}
-
-/// Run `f(x, y)` over `x` with the GIL released, writing into `out` if given (it must have the
-/// same length and be contiguous) or into a new array moved into numpy without copying.
-pub fn run_block<'py, F>(
-    py: Python<'py>,
-    x: &[f64],
-    out: Option<PyReadwriteArray1<'py, f64>>,
-    f: F,
-) -> PyResult<Option<Bound<'py, PyArray1<f64>>>>
-where
-    F: FnOnce(&[f64], &mut [f64]) + Send,
-{
-    match out {
-        Some(mut o) => {
-            if o.len() != x.len() {
-                return Err(PyValueError::new_err(format!(
-                    "out: expected shape ({},) like x, got ({},)",
-                    x.len(),
-                    o.len()
-                )));
-            }
-            let ys = o
-                .as_slice_mut()
-                .map_err(|_| PyValueError::new_err("out: must be a writeable C-contiguous float64 array"))?;
-            py.allow_threads(|| f(x, ys));
-            Ok(None)
-        }
-        None => {
-            let mut v = vec![0.0; x.len()];
-            py.allow_threads(|| f(x, &mut v));
-            Ok(Some(PyArray1::from_vec(py, v)))
-        }
-    }
 }
