@@ -239,10 +239,19 @@ impl GridKernel {
             return None;
         }
         let (fi_, fj) = (sel(is_max, fk, fb), sel(is_max, fb, fk));
-        let nd = &self.node[tri(ci, cj)];
-        let d = self.diag[cj];
-        let r = &self.hrow[ci];
-        let (rp, rv) = (self.rev_pre[cj], self.rev[cj]);
+        debug_assert!(cj < ci && ci < self.n);
+        // SAFETY: `cell` clamps indices to [0, n - 1] and cj < ci here, so tri(ci, cj) <
+        // n (n - 1) / 2 = node.len(); diag, hrow and rev have n entries, rev_pre n + 1 (all built
+        // with these lengths in `from_density_with`). Unchecked: this runs once per reversal.
+        let (nd, d, r, rp, rv) = unsafe {
+            (
+                self.node.get_unchecked(tri(ci, cj)),
+                *self.diag.get_unchecked(cj),
+                self.hrow.get_unchecked(ci),
+                *self.rev_pre.get_unchecked(cj),
+                *self.rev.get_unchecked(cj),
+            )
+        };
         // Top is a maximum in cell ci: mu = pre_below - G(x, m) + H(x), m at fj in cell cj.
         let g0 = nd[0] + fj * nd[2] - fj * fj * d + rp + fj * rv;
         let g1 = nd[1] + fj * nd[3];
@@ -558,9 +567,17 @@ impl Stack<'_> {
         // branch (the direction of noise is random): when the top just moves on, the entry is
         // the top itself and is overwritten below or when the block ends.
         let tp = if self.fc.valid { quad(&self.fc.tp, self.tk - self.fc.base) } else { self.tp };
-        self.val[t] = self.tv;
-        self.key[t] = self.tk;
-        self.pre[t] = tp;
+        let cap = self.val.len();
+        // Invariant: t + 1 < cap after a reversal (a full stack was compacted just above), and
+        // all three arrays have length cap (allocated together).
+        assert!(t + 1 < cap || (!reversal && t < cap));
+        assert!(self.key.len() == cap && self.pre.len() == cap);
+        // SAFETY: t < cap by the assertion above; the arrays have length cap.
+        unsafe {
+            *self.val.get_unchecked_mut(t) = self.tv;
+            *self.key.get_unchecked_mut(t) = self.tk;
+            *self.pre.get_unchecked_mut(t) = tp;
+        }
         t += reversal as usize;
         self.tv = v;
         self.tk = k;
@@ -569,14 +586,17 @@ impl Stack<'_> {
         let is_max = t % 2 == 1;
         let mf = (t & 1) as f64;
         let sign = 2.0 * mf - 1.0;
-        let wipes = |t: usize, key: &[f64]| (t >= 2) & (sign * (k - key[t.saturating_sub(2)]) >= 0.0);
+        // SAFETY (here and below): every index used is <= t < cap = key.len() = pre.len()
+        // (asserted above; t only decreases from here).
+        let wipes = |t: usize, key: &[f64]| {
+            (t >= 2) & (sign * (k - unsafe { *key.get_unchecked(t.saturating_sub(2)) }) >= 0.0)
+        };
         while wipes(t, self.key) {
             t -= 2;
         }
         self.t = t;
-        self.fc = FastCache::OFF;
-        let kb = if t >= 1 { self.key[t - 1] } else { f64::NAN };
-        let pb = if t >= 1 { self.pre[t - 1] } else { 0.0 };
+        let (kb, pb) =
+            if t >= 1 { unsafe { (*self.key.get_unchecked(t - 1), *self.pre.get_unchecked(t - 1)) } } else { (f64::NAN, 0.0) };
         if O::FAST {
             if let Some([base, p, q, r, t0, t1, t2, edge]) = ops.poly(mf, k, kb, pb, t == 1) {
                 let fc = &mut self.fc;
@@ -586,7 +606,7 @@ impl Stack<'_> {
                 fc.tp = [t0, t1, t2];
                 // Stay in the cell and short of the wiping threshold (none for the first maximum).
                 // key[0] is the sentinel -inf: clamp it so the blend stays finite.
-                let kp = self.key[t.saturating_sub(2)].max(-BIG);
+                let kp = unsafe { *self.key.get_unchecked(t.saturating_sub(2)) }.max(-BIG);
                 let hi = if t >= 3 { edge.min(kp) } else { edge };
                 fc.hi = sel(mf, hi, -BIG);
                 fc.lo = sel(mf, BIG, edge.max(kp));
@@ -594,6 +614,8 @@ impl Stack<'_> {
                 return self.y;
             }
         }
+        // No quadratic: the slow evaluation below, and the cache is off (it was stale).
+        self.fc = FastCache::OFF;
         let mu = if is_max {
             if t == 1 {
                 self.tp = 0.0;
