@@ -451,6 +451,18 @@ struct FastCache {
 impl FastCache {
     const OFF: FastCache =
         FastCache { base: 0.0, y: [0.0; 3], tp: [0.0; 3], lo: f64::INFINITY, hi: f64::NEG_INFINITY, valid: false };
+
+    /// Whether key x continues the top (key tk) inside the cached cell: tk < x < hi for a
+    /// maximum, lo < x < tk for a minimum. Written for both kinds at once, without looking at
+    /// the kind (random for noise, so a branch on it mispredicts half the time): a cache built
+    /// for a maximum has lo = BIG and one for a minimum hi = -BIG (`step_slow`), OFF has
+    /// lo = +inf and hi = -inf, so the clause of the other kind is always false (a maximum's
+    /// tk lies in [0, n], so x > BIG and x < tk cannot both hold; likewise x < -BIG and x > tk).
+    /// `&` and `|` evaluate every compare: one branch, rarely taken on noise. NaN fails all.
+    #[inline(always)]
+    fn continues(&self, tk: f64, x: f64) -> bool {
+        ((x > tk) & (x < self.hi)) | ((x > self.lo) & (x < tk))
+    }
 }
 
 #[inline(always)]
@@ -516,8 +528,7 @@ impl Stack<'_> {
             // Keys are affine in u, so out-of-range and NaN inputs fail these compares and take
             // the slow path (which clamps or skips them).
             let x = ops.kmax(u);
-            let fast = if self.t % 2 == 1 { x > self.tk && x < self.fc.hi } else { x < self.tk && x > self.fc.lo };
-            if fast {
+            if self.fc.continues(self.tk, x) {
                 self.tk = x;
                 self.tv = u;
                 self.y = quad(&self.fc.y, x - self.fc.base);
@@ -1119,13 +1130,11 @@ impl Preisach {
                     // A run of in-cell samples with the quadratic in registers (same arithmetic as
                     // `step`'s fast path, so the result does not depend on where runs start).
                     let fc = st.fc;
-                    let odd = st.t % 2 == 1;
                     let mut tk = st.tk;
                     let start = i;
                     while i < n {
                         let x = (u[i] - lo) * inv_h;
-                        let ok = if odd { x > tk && x < fc.hi } else { x < tk && x > fc.lo };
-                        if !ok {
+                        if !fc.continues(tk, x) {
                             break;
                         }
                         tk = x;
