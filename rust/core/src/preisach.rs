@@ -1129,17 +1129,34 @@ impl Preisach {
                 while i < n {
                     // A run of in-cell samples with the quadratic in registers (same arithmetic as
                     // `step`'s fast path, so the result does not depend on where runs start).
+                    // Whether a run starts at all is tested without looking at the kind of the
+                    // top (random for noise, where runs are nearly always empty); inside a run,
+                    // which is long on slow inputs, the loop for that kind tests two compares.
                     let fc = st.fc;
                     let mut tk = st.tk;
                     let start = i;
-                    while i < n {
-                        let x = (u[i] - lo) * inv_h;
-                        if !fc.continues(tk, x) {
-                            break;
+                    if fc.continues(tk, (u[i] - lo) * inv_h) {
+                        if st.t % 2 == 1 {
+                            while i < n {
+                                let x = (u[i] - lo) * inv_h;
+                                if !(x > tk && x < fc.hi) {
+                                    break;
+                                }
+                                tk = x;
+                                y[i] = quad(&fc.y, x - fc.base);
+                                i += 1;
+                            }
+                        } else {
+                            while i < n {
+                                let x = (u[i] - lo) * inv_h;
+                                if !(x < tk && x > fc.lo) {
+                                    break;
+                                }
+                                tk = x;
+                                y[i] = quad(&fc.y, x - fc.base);
+                                i += 1;
+                            }
                         }
-                        tk = x;
-                        y[i] = quad(&fc.y, x - fc.base);
-                        i += 1;
                     }
                     if i > start {
                         st.tk = tk;
