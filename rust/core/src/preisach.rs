@@ -606,8 +606,11 @@ impl Stack<'_> {
             t -= 2;
         }
         self.t = t;
-        let (kb, pb) =
-            if t >= 1 { unsafe { (*self.key.get_unchecked(t - 1), *self.pre.get_unchecked(t - 1)) } } else { (f64::NAN, 0.0) };
+        let (kb, pb) = if t >= 1 {
+            unsafe { (*self.key.get_unchecked(t - 1), *self.pre.get_unchecked(t - 1)) }
+        } else {
+            (f64::NAN, 0.0)
+        };
         if O::FAST {
             if let Some([base, p, q, r, t0, t1, t2, edge]) = ops.poly(mf, k, kb, pb, t == 1) {
                 let fc = &mut self.fc;
