@@ -239,10 +239,19 @@ impl GridKernel {
             return None;
         }
         let (fi_, fj) = (sel(is_max, fk, fb), sel(is_max, fb, fk));
-        let nd = &self.node[tri(ci, cj)];
-        let d = self.diag[cj];
-        let r = &self.hrow[ci];
-        let (rp, rv) = (self.rev_pre[cj], self.rev[cj]);
+        debug_assert!(cj < ci && ci < self.n);
+        // SAFETY: `cell` clamps indices to [0, n - 1] and cj < ci here, so tri(ci, cj) <
+        // n (n - 1) / 2 = node.len(); diag, hrow and rev have n entries, rev_pre n + 1 (all built
+        // with these lengths in `from_density_with`). Unchecked: this runs once per reversal.
+        let (nd, d, r, rp, rv) = unsafe {
+            (
+                self.node.get_unchecked(tri(ci, cj)),
+                *self.diag.get_unchecked(cj),
+                self.hrow.get_unchecked(ci),
+                *self.rev_pre.get_unchecked(cj),
+                *self.rev.get_unchecked(cj),
+            )
+        };
         // Top is a maximum in cell ci: mu = pre_below - G(x, m) + H(x), m at fj in cell cj.
         let g0 = nd[0] + fj * nd[2] - fj * fj * d + rp + fj * rv;
         let g1 = nd[1] + fj * nd[3];
@@ -442,6 +451,18 @@ struct FastCache {
 impl FastCache {
     const OFF: FastCache =
         FastCache { base: 0.0, y: [0.0; 3], tp: [0.0; 3], lo: f64::INFINITY, hi: f64::NEG_INFINITY, valid: false };
+
+    /// Whether key x continues the top (key tk) inside the cached cell: tk < x < hi for a
+    /// maximum, lo < x < tk for a minimum. Written for both kinds at once, without looking at
+    /// the kind (random for noise, so a branch on it mispredicts half the time): a cache built
+    /// for a maximum has lo = BIG and one for a minimum hi = -BIG (`step_slow`), OFF has
+    /// lo = +inf and hi = -inf, so the clause of the other kind is always false (a maximum's
+    /// tk lies in [0, n], so x > BIG and x < tk cannot both hold; likewise x < -BIG and x > tk).
+    /// `&` and `|` evaluate every compare: one branch, rarely taken on noise. NaN fails all.
+    #[inline(always)]
+    fn continues(&self, tk: f64, x: f64) -> bool {
+        ((x > tk) & (x < self.hi)) | ((x > self.lo) & (x < tk))
+    }
 }
 
 #[inline(always)]
@@ -507,8 +528,7 @@ impl Stack<'_> {
             // Keys are affine in u, so out-of-range and NaN inputs fail these compares and take
             // the slow path (which clamps or skips them).
             let x = ops.kmax(u);
-            let fast = if self.t % 2 == 1 { x > self.tk && x < self.fc.hi } else { x < self.tk && x > self.fc.lo };
-            if fast {
+            if self.fc.continues(self.tk, x) {
                 self.tk = x;
                 self.tv = u;
                 self.y = quad(&self.fc.y, x - self.fc.base);
@@ -558,9 +578,17 @@ impl Stack<'_> {
         // branch (the direction of noise is random): when the top just moves on, the entry is
         // the top itself and is overwritten below or when the block ends.
         let tp = if self.fc.valid { quad(&self.fc.tp, self.tk - self.fc.base) } else { self.tp };
-        self.val[t] = self.tv;
-        self.key[t] = self.tk;
-        self.pre[t] = tp;
+        let cap = self.val.len();
+        // Invariant: t + 1 < cap after a reversal (a full stack was compacted just above), and
+        // all three arrays have length cap (allocated together).
+        assert!(t + 1 < cap || (!reversal && t < cap));
+        assert!(self.key.len() == cap && self.pre.len() == cap);
+        // SAFETY: t < cap by the assertion above; the arrays have length cap.
+        unsafe {
+            *self.val.get_unchecked_mut(t) = self.tv;
+            *self.key.get_unchecked_mut(t) = self.tk;
+            *self.pre.get_unchecked_mut(t) = tp;
+        }
         t += reversal as usize;
         self.tv = v;
         self.tk = k;
@@ -569,14 +597,20 @@ impl Stack<'_> {
         let is_max = t % 2 == 1;
         let mf = (t & 1) as f64;
         let sign = 2.0 * mf - 1.0;
-        let wipes = |t: usize, key: &[f64]| (t >= 2) & (sign * (k - key[t.saturating_sub(2)]) >= 0.0);
+        // SAFETY (here and below): every index used is <= t < cap = key.len() = pre.len()
+        // (asserted above; t only decreases from here).
+        let wipes = |t: usize, key: &[f64]| {
+            (t >= 2) & (sign * (k - unsafe { *key.get_unchecked(t.saturating_sub(2)) }) >= 0.0)
+        };
         while wipes(t, self.key) {
             t -= 2;
         }
         self.t = t;
-        self.fc = FastCache::OFF;
-        let kb = if t >= 1 { self.key[t - 1] } else { f64::NAN };
-        let pb = if t >= 1 { self.pre[t - 1] } else { 0.0 };
+        let (kb, pb) = if t >= 1 {
+            unsafe { (*self.key.get_unchecked(t - 1), *self.pre.get_unchecked(t - 1)) }
+        } else {
+            (f64::NAN, 0.0)
+        };
         if O::FAST {
             if let Some([base, p, q, r, t0, t1, t2, edge]) = ops.poly(mf, k, kb, pb, t == 1) {
                 let fc = &mut self.fc;
@@ -586,7 +620,7 @@ impl Stack<'_> {
                 fc.tp = [t0, t1, t2];
                 // Stay in the cell and short of the wiping threshold (none for the first maximum).
                 // key[0] is the sentinel -inf: clamp it so the blend stays finite.
-                let kp = self.key[t.saturating_sub(2)].max(-BIG);
+                let kp = unsafe { *self.key.get_unchecked(t.saturating_sub(2)) }.max(-BIG);
                 let hi = if t >= 3 { edge.min(kp) } else { edge };
                 fc.hi = sel(mf, hi, -BIG);
                 fc.lo = sel(mf, BIG, edge.max(kp));
@@ -594,6 +628,8 @@ impl Stack<'_> {
                 return self.y;
             }
         }
+        // No quadratic: the slow evaluation below, and the cache is off (it was stale).
+        self.fc = FastCache::OFF;
         let mu = if is_max {
             if t == 1 {
                 self.tp = 0.0;
@@ -1096,19 +1132,34 @@ impl Preisach {
                 while i < n {
                     // A run of in-cell samples with the quadratic in registers (same arithmetic as
                     // `step`'s fast path, so the result does not depend on where runs start).
+                    // Whether a run starts at all is tested without looking at the kind of the
+                    // top (random for noise, where runs are nearly always empty); inside a run,
+                    // which is long on slow inputs, the loop for that kind tests two compares.
                     let fc = st.fc;
-                    let odd = st.t % 2 == 1;
                     let mut tk = st.tk;
                     let start = i;
-                    while i < n {
-                        let x = (u[i] - lo) * inv_h;
-                        let ok = if odd { x > tk && x < fc.hi } else { x < tk && x > fc.lo };
-                        if !ok {
-                            break;
+                    if fc.continues(tk, (u[i] - lo) * inv_h) {
+                        if st.t % 2 == 1 {
+                            while i < n {
+                                let x = (u[i] - lo) * inv_h;
+                                if !(x > tk && x < fc.hi) {
+                                    break;
+                                }
+                                tk = x;
+                                y[i] = quad(&fc.y, x - fc.base);
+                                i += 1;
+                            }
+                        } else {
+                            while i < n {
+                                let x = (u[i] - lo) * inv_h;
+                                if !(x < tk && x > fc.lo) {
+                                    break;
+                                }
+                                tk = x;
+                                y[i] = quad(&fc.y, x - fc.base);
+                                i += 1;
+                            }
                         }
-                        tk = x;
-                        y[i] = quad(&fc.y, x - fc.base);
-                        i += 1;
                     }
                     if i > start {
                         st.tk = tk;
