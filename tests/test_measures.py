@@ -281,3 +281,15 @@ def test_performance_errors() -> None:
         measures.performance([np.nan, np.nan])
     with pytest.raises(ValueError, match="no values"):
         measures.performance([])
+
+
+@pytest.mark.parametrize("n_samples", [10, 37, 400, 401, 1000])
+def test_line_has_zero_distance_whatever_the_sampling(n_samples):
+    """The turn between two samples (an even count around a sine's peak) must not fake hysteresis."""
+    t = np.linspace(0.0, 2.0 * np.pi, n_samples)
+    for u in (-np.cos(t), np.cos(t)):
+        assert measures.loop_distance(u, 2.0 * u + 1.0) < 1e-9
+    # and a lagging ellipse keeps its distance, independent of the sample count
+    dense = measures.loop_distance(-np.cos(np.linspace(0, 2 * np.pi, 20001)), -np.cos(np.linspace(0, 2 * np.pi, 20001) - 0.3), mean=True)
+    if n_samples >= 400:
+        assert measures.loop_distance(-np.cos(t), -np.cos(t - 0.3), mean=True) == pytest.approx(dense, rel=2e-3)

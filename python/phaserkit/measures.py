@@ -98,12 +98,6 @@ def loop_length(u: Any, y: Any, *, filter: Any = None, discard: int = 0) -> floa
     return float(np.sum(np.hypot(np.diff(uu[d:]), np.diff(yy[d:]))))
 
 
-def _resample(x: np.ndarray, n: int) -> np.ndarray:
-    """n + 1 points of `x` at equal time steps from its first to its last sample."""
-    pos = np.linspace(0.0, x.shape[0] - 1.0, n + 1)
-    return np.interp(pos, np.arange(x.shape[0], dtype=np.float64), x)
-
-
 def loop_distance(u: Any, y: Any, n: int = 100, *, mean: bool = False, pairing: str = "time") -> float:
     """Average measure M_a (eq. 21): summed distance between the ascending and descending paths.
 
@@ -162,19 +156,34 @@ def loop_distance(u: Any, y: Any, n: int = 100, *, mean: bool = False, pairing: 
         lo_k -= 1
     while hi_k < uu.shape[0] - 1 and flat[hi_k + 1]:
         hi_k += 1
-    k = (lo_k + hi_k) // 2
-    if k == 0 or k == uu.shape[0] - 1:
+    if lo_k == 0 or hi_k == uu.shape[0] - 1:
         raise ValueError(
             "u: the input turns at its first or last sample; give one loop from an extremum "
             "to the opposite extremum and back"
         )
-    ua, ya = uu[: k + 1], yy[: k + 1]
-    ub, yb = uu[k:], yy[k:]
-    pu, py = _resample(ua, nn), _resample(ya, nn)
+    # The turn rarely falls on a sample: with an even number of samples around a sine's peak it
+    # lies between two. Splitting at the nearest sample would leave the two paths one sample
+    # apart in time, and eq. (21)'s time-wise pairing would then see hysteresis in a straight
+    # line. So the turn is located between samples (the vertex of the parabola through the
+    # three samples around it, or the middle of a plateau) and both paths are resampled from
+    # there, by linear interpolation in time.
+    if lo_k == hi_k:
+        um, u0, up = uu[k - 1], uu[k], uu[k + 1]
+        curv = um - 2.0 * u0 + up
+        off = 0.5 * (um - up) / curv if curv != 0.0 else 0.0
+        turn = k + min(max(off, -0.5), 0.5)
+    else:
+        turn = 0.5 * (lo_k + hi_k)
+    idx = np.arange(uu.shape[0], dtype=np.float64)
+    pos_a = np.linspace(0.0, turn, nn + 1)
+    pos_b = np.linspace(turn, uu.shape[0] - 1.0, nn + 1)
+    pu, py = np.interp(pos_a, idx, uu), np.interp(pos_a, idx, yy)
     if pairing == "time":
-        qu, qy = _resample(ub, nn)[::-1], _resample(yb, nn)[::-1]
+        qu, qy = np.interp(pos_b, idx, uu)[::-1], np.interp(pos_b, idx, yy)[::-1]
     else:
         # the second path as a function of the input: sort by input for np.interp
+        kb = int(np.floor(turn))
+        ub, yb = uu[kb:], yy[kb:]
         order = np.argsort(ub, kind="stable")
         qu = pu
         qy = np.interp(pu, ub[order], yb[order])
