@@ -122,8 +122,9 @@ class _Streaming:
         self._build(**d["args"])
         self.set_state(d["state"])
 
-    def _build(self, **kwargs: Any) -> None:  # pragma: no cover - overridden
-        raise NotImplementedError
+    def _build(self, **kwargs: Any) -> None:  # pragma: no cover - every concrete filter defines it
+        # Each subclass builds its native object from its constructor arguments (used by pickling).
+        raise TypeError(f"{type(self).__name__}: a streaming filter class must define _build")
 
     def __repr__(self) -> str:
         inner = ", ".join(f"{k}={v!r}" for k, v in self._args.items() if not isinstance(v, np.ndarray))
