@@ -132,21 +132,24 @@ def test_compensation_reduces_hysteresis(plant: RelayPlant) -> None:
     assert abs(lag_deg(fb.r[fb.loop][:-1], fb.y[fb.loop][:-1])) < 0.2 * abs(lag)
 
 
+class Gain:
+    """A static gain of 0.5: a plant without hysteresis (and without a Rust object)."""
+
+    fs = FS
+
+    def reset(self) -> None:
+        pass
+
+    def process(self, u, out=None):
+        y = 0.5 * np.asarray(u, dtype=float)
+        if out is not None:
+            out[:] = y
+            return out
+        return y
+
+
 def test_linear_plant_has_no_loop_open_or_closed() -> None:
     # a static gain with no hysteresis: M_a is zero open loop and stays zero in feedback
-    class Gain:
-        fs = FS
-
-        def reset(self) -> None:
-            pass
-
-        def process(self, u, out=None):
-            y = 0.5 * np.asarray(u, dtype=float)
-            if out is not None:
-                out[:] = y
-                return out
-            return y
-
     r = cl.sine(1.0, F, FS, periods=2)
     assert cl.open_loop(Gain(), r, period=PER).measures.M_a == pytest.approx(0.0, abs=1e-9)
     tr = cl.feedback(Gain(), None, r, 1.0, model_gain=0.5, period=PER)
@@ -362,19 +365,6 @@ class PureDelay:
 
 
 def test_phaser_delay_is_compensated_on_the_reference() -> None:
-    class Gain:
-        fs = FS
-
-        def reset(self) -> None:
-            pass
-
-        def process(self, u, out=None):
-            y = 0.5 * np.asarray(u, dtype=float)
-            if out is not None:
-                out[:] = y
-                return out
-            return y
-
     d = PureDelay(7)
     m = cl.evaluate(Gain(), cl.Controller(phaser=d), 1.0, F, periods=2)
     assert m.M_a == pytest.approx(0.0, abs=1e-9)  # delay removed: a line

@@ -406,8 +406,11 @@ def test_nothing_a_caller_sends_panics(a, b, c, d):
         lambda: p.step(a),
         lambda: Preisach.gaussian(0.0, 1.0, n=3, coercive_mean=a, coercive_std=b),
     ]
+    outcomes = []
     for call in calls:
         try:
             call()
-        except (ValueError, TypeError):
-            pass
+            outcomes.append("accepted")
+        except (ValueError, TypeError):  # anything else (or a panic) propagates and fails the test
+            outcomes.append("refused")
+    assert len(outcomes) == len(calls)
