@@ -156,9 +156,10 @@ struct GridKernel {
     inv_h: f64,
     /// Packed per cell pair (i, j), i > j, at the triangular index `i (i - 1) / 2 + j`, so one
     /// evaluation touches one half cache line and the table stays small (noisy inputs read it at
-    /// random): `[C, R, K, w]` with `C` the mass of whole cells i' < i, j' < j;
-    /// `R = sum_{j' < j} w[i][j']` (row i left of j); `K = sum_{j < i' < i} w[i'][j] + 2 w[j][j]`
-    /// (column j below row i, plus the diagonal cell's linear term); `w = w[i][j]`.
+    /// random): `[C, R, K, w]` with `C` the mass of whole cells i' < i, j' < j (plus the
+    /// reversible mass of cells j' < j); `R = sum_{j' < j} w[i][j']` (row i left of j);
+    /// `K = sum_{j < i' < i} w[i'][j] + 2 w[j][j]` (column j below row i, plus the diagonal
+    /// cell's linear term, plus the reversible mass of cell j); `w = w[i][j]`.
     node: Vec<[f64; 4]>,
     /// The same for i == j: `[C[i][i], R[i][i], 0, w[i][i]]`.
     dnode: Vec<[f64; 4]>,
@@ -170,6 +171,15 @@ struct GridKernel {
     /// Reversible part: per-cell mass and its prefix (zeros when absent: no branch needed).
     rev: Vec<f64>,
     rev_pre: Vec<f64>,
+    /// Per cell i and kind of top (index 2 i + 1 for a maximum, 2 i for a minimum), the
+    /// kind-dependent terms of [`GridKernel::coeffs`], so that the kind picks a record instead of
+    /// multiplying terms by 0 or 1: `[H0, H1, tp2, y2]` with H = hrow[i] for a maximum (0 for a
+    /// minimum), tp2 the top's running sum's f^2 coefficient (0, or -w[i][i] for a minimum)
+    /// and y2 the output's (2 w[i][i] or -2 w[i][i]).
+    top: Vec<[f64; 4]>,
+    /// Per cell j and kind (same indexing): w[j][j] for a maximum (the p^2 term of a minimum
+    /// below it), 0 for a minimum.
+    below: Vec<f64>,
 }
 
 #[inline(always)]
@@ -177,22 +187,34 @@ fn tri(i: usize, j: usize) -> usize {
     i * (i - 1) / 2 + j
 }
 
-/// `if c { a } else { b }` for finite a, b, as arithmetic: the kind of top is random for noisy
-/// inputs and a mispredicted branch costs more than computing both sides; the compiler turns
-/// bit-mask selects back into branches, but not this (exact: one term is multiplied by 0).
-/// `m` is 1.0 or 0.0, made from an integer (`(t & 1) as f64`): a bool converted to f64 would
-/// be turned into a branch again.
+/// `x` truncated towards zero, for x in i32 range; NaN and values out of range give a value
+/// <= 0 (i32::MIN on x86-64: the bare conversion instruction, without the fix-ups Rust's
+/// saturating `as` adds; elsewhere the saturating `as`, which gives 0 for NaN and i32::MIN for
+/// -inf). The grid clamps the result to [0, n - 1], and keys never exceed n.
 #[inline(always)]
-fn sel(m: f64, a: f64, b: f64) -> f64 {
-    if m != 0.0 {
-        a
-    } else {
-        b
+fn trunc_i32(x: f64) -> i32 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        // SAFETY: SSE2 is part of x86-64; the instruction is defined for every input.
+        unsafe { std::arch::x86_64::_mm_cvttsd_si32(std::arch::x86_64::_mm_set_sd(x)) }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        x as i32
     }
 }
 
-/// Large finite stand-ins for +-inf in blended values.
-const BIG: f64 = 1e300;
+/// `x` clamped to [lo, hi] for a non-NaN x, as one compare-select each (Rust's `min`/`max`
+/// add NaN fix-ups).
+#[inline(always)]
+fn clamp(x: f64, lo: f64, hi: f64) -> f64 {
+    let x = if x < hi { x } else { hi };
+    if x > lo {
+        x
+    } else {
+        lo
+    }
+}
 
 impl GridKernel {
     /// Grid coordinate of a clamped input: x in [0, n].
@@ -202,11 +224,10 @@ impl GridKernel {
     }
 
     /// Cell index and position inside it; the top edge belongs to the last cell (frac 1).
+    /// x is a key in [0, n] (or -inf for the sentinel, whose fraction is never used).
     #[inline(always)]
     fn cell(&self, x: f64) -> (usize, f64) {
-        // i32 conversions are single instructions (u64 ones are not); x is in [0, n]
-        // (-inf for the sentinel saturates to 0, and its fraction is never used).
-        let i = (x as i32).min(self.n as i32 - 1).max(0);
+        let i = trunc_i32(x).min(self.n as i32 - 1).max(0);
         (i as usize, x - i as f64)
     }
 
@@ -218,60 +239,103 @@ impl GridKernel {
         r[0] + f * r[1] + f * f * r[2]
     }
 
-    /// See [`Ops::poly`]. None when the top shares its cell with the entry below (the triangle
-    /// makes the formula piecewise there). Both kinds of top read the same cell pair (I, J) =
-    /// (cell of the maximum, cell of the minimum), so the kind is resolved by selects, not by a
-    /// branch (it is random for noise).
+    /// The output and the top's running sum as quadratics in the top's fraction f inside its
+    /// cell: `(base, y, tp)` with f = k - base (see [`Ops::cache`] for the arguments). None when
+    /// the top shares its cell with the entry below (the triangle makes the formula piecewise
+    /// there).
+    ///
+    /// Both kinds of top read the same cell pair (I, J) = (cell of the maximum, cell of the
+    /// minimum) and the same formula; the kind only picks records (which of the pair's row and
+    /// column sums multiplies the fixed entry's fraction, and the kind-dependent terms in `top`
+    /// and `below`), by index, not by a branch or a select (the kind is random for noise: a
+    /// branch mispredicts half the time, and LLVM turns selects of floats back into branches).
     #[inline(always)]
-    fn poly(&self, is_max: f64, k: f64, kb: f64, pre_below: f64, first: bool) -> Option<[f64; 8]> {
-        let (ik, fk) = self.cell(k);
-        if first {
-            // The first maximum: mu = H(x).
+    fn coeffs(
+        &self,
+        t: usize,
+        k: f64,
+        kb: f64,
+        pb: f64,
+        total: f64,
+    ) -> Option<(f64, [f64; 3], [f64; 3])> {
+        let (ik, _) = self.cell(k);
+        let base = ik as f64;
+        if t == 1 {
+            // The first maximum: mu = H(x), no running sum below it.
             let r = &self.hrow[ik];
-            let fi = ik as f64;
-            return Some([fi, r[0], r[1], r[2], 0.0, 0.0, 0.0, fi + 1.0]);
+            return Some((base, [2.0 * r[0] - total, 2.0 * r[1], 2.0 * r[2]], [0.0; 3]));
         }
-        let (ib, fb) = self.cell(kb);
+        let (ib, p) = self.cell(kb);
+        if ik == ib {
+            return None;
+        }
         // A maximum lies above the minimum below it and vice versa, so the cell of the maximum
         // is the larger index either way.
         let (ci, cj) = (ik.max(ib), ik.min(ib));
-        if ci == cj {
-            return None;
-        }
-        let (fi_, fj) = (sel(is_max, fk, fb), sel(is_max, fb, fk));
+        let mi = t & 1; // 1: the top is a maximum
         debug_assert!(cj < ci && ci < self.n);
         // SAFETY: `cell` clamps indices to [0, n - 1] and cj < ci here, so tri(ci, cj) <
-        // n (n - 1) / 2 = node.len(); diag, hrow and rev have n entries, rev_pre n + 1 (all built
-        // with these lengths in `from_density_with`). Unchecked: this runs once per reversal.
-        let (nd, d, r, rp, rv) = unsafe {
+        // n (n - 1) / 2 = node.len(); 1 + mi and 2 - mi lie in 1..=2; top and below have 2 n
+        // entries (built with these lengths in `from_density_with`).
+        let (nd, q, sv, bz, tc) = unsafe {
+            let nd = self.node.get_unchecked(tri(ci, cj));
             (
-                self.node.get_unchecked(tri(ci, cj)),
-                *self.diag.get_unchecked(cj),
-                self.hrow.get_unchecked(ci),
-                *self.rev_pre.get_unchecked(cj),
-                *self.rev.get_unchecked(cj),
+                nd,
+                *nd.get_unchecked(1 + mi),
+                *nd.get_unchecked(2 - mi),
+                *self.below.get_unchecked(2 * ib + mi),
+                self.top.get_unchecked(2 * ik + mi),
             )
         };
-        // Top is a maximum in cell ci: mu = pre_below - G(x, m) + H(x), m at fj in cell cj.
-        let g0 = nd[0] + fj * nd[2] - fj * fj * d + rp + fj * rv;
-        let g1 = nd[1] + fj * nd[3];
-        let t0 = pre_below - g0;
-        // Top is a minimum in cell cj: mu = pre_below + G(M, x), M at fi_ in cell ci.
-        let c0 = pre_below + nd[0] + fi_ * nd[1] + rp;
-        let c1 = nd[2] + fi_ * nd[3] + rv;
-        let c2 = -d;
-        let bi = ci as f64;
-        let bj = cj as f64;
-        Some([
-            sel(is_max, bi, bj),
-            sel(is_max, t0 + r[0], c0),
-            sel(is_max, r[1] - g1, c1),
-            sel(is_max, r[2], c2),
-            sel(is_max, t0, c0),
-            sel(is_max, -g1, c1),
-            sel(is_max, 0.0, c2),
-            sel(is_max, bi + 1.0, bj),
-        ])
+        // G over the pair as a quadratic in the top's fraction f (p: the fixed entry's):
+        // a maximum (alpha fraction f): C + p K - p^2 w[J][J] + f (R + p w);
+        // a minimum (beta fraction f):  C + p R + f (K + p w) - f^2 w[J][J].
+        let x0 = nd[0] + p * q - p * p * bz;
+        let x1 = sv + p * nd[3];
+        // The top's running sum: pre_below - G for a maximum, pre_below + G for a minimum;
+        // mu adds H(x) for a maximum.
+        let s = 1.0 - 2.0 * mi as f64;
+        let tp = [pb + s * x0, s * x1, tc[2]];
+        let y = [2.0 * (tp[0] + tc[0]) - total, 2.0 * (tp[1] + tc[1]), tc[3]];
+        Some((base, y, tp))
+    }
+
+    /// See [`Ops::cache`].
+    #[inline(always)]
+    fn cache(
+        &self,
+        t: usize,
+        k: f64,
+        kb: f64,
+        pb: f64,
+        kprev: f64,
+        total: f64,
+    ) -> Option<FastCache> {
+        let (base, y, tp) = self.coeffs(t, k, kb, pb, total)?;
+        // Stay in the cell and short of the wiping threshold: a maximum below
+        // min(I + 1, previous maximum), a minimum above max(J, previous minimum) (written with
+        // the direction d = +-1: d min(d edge, d previous)). For a minimum the previous
+        // minimum may be the sentinel -inf; the first maximum has none.
+        if t == 1 {
+            return Some(FastCache {
+                base,
+                y,
+                tp,
+                lim: base + 1.0,
+                dir: 1.0,
+            });
+        }
+        let m = (t & 1) as f64;
+        let d = 2.0 * m - 1.0;
+        let (e, q) = (d * (base + m), d * kprev);
+        let lim = d * if q < e { q } else { e };
+        Some(FastCache {
+            base,
+            y,
+            tp,
+            lim,
+            dir: d,
+        })
     }
 
     /// G(a, b) = mu{alpha <= a, beta < b} for grid coordinates xa, xb: exact for
@@ -280,22 +344,26 @@ impl GridKernel {
     fn g(&self, xa: f64, xb: f64) -> f64 {
         let (ia, fa) = self.cell(xa);
         let (jb, fb) = self.cell(xb);
-        let m = if ia > jb {
+        if ia > jb {
             let nd = &self.node[tri(ia, jb)];
             // whole cells + row ia (fraction fa) + column jb (fraction fb; its diagonal cell is
-            // a triangle: 2 fb - fb^2 of its mass) + the corner square (fa fb).
+            // a triangle: 2 fb - fb^2 of its mass) + the corner square (fa fb); the reversible
+            // part below b is folded into C and K.
             nd[0] + fa * nd[1] + fb * nd[2] - fb * fb * self.diag[jb] + fa * fb * nd[3]
         } else if ia == jb {
             let nd = &self.dnode[ia];
             // Diagonal triangle {q <= p}, p <= fa, q < fb (unit cell coordinates), area doubled.
-            let frac = if fb >= fa { fa * fa } else { 2.0 * fa * fb - fb * fb };
-            nd[0] + fa * nd[1] + frac * nd[3]
+            let frac = if fb >= fa {
+                fa * fa
+            } else {
+                2.0 * fa * fb - fb * fb
+            };
+            // alpha = beta = t is counted when t <= a and t < b: t < min(a, b) = b here.
+            nd[0] + fa * nd[1] + frac * nd[3] + self.rev_pre[jb] + fb * self.rev[jb]
         } else {
             // b lies in a later cell: every cell with alpha <= a has beta < b.
-            return self.h(xa);
-        };
-        // alpha = beta = t is counted when t <= a and t < b: t < min(a, b) = b here.
-        m + self.rev_pre[jb] + fb * self.rev[jb]
+            self.h(xa)
+        }
     }
 }
 
@@ -323,6 +391,40 @@ pub struct Preisach {
     /// The memory `reset` returns to.
     init: Vec<f64>,
     fc: FastCache,
+    /// Working memory of [`Stack::noisy_run`] (see there): per stack entry, where its running
+    /// sum will come from, and the per-sample records of one run.
+    src: Vec<u32>,
+    run: Box<RunScratch>,
+}
+
+/// Longest run of [`Stack::noisy_run`] (samples).
+const RUN: usize = 128;
+
+/// Per-sample records of one noisy run: the stack index of the top, its key, the keys of the
+/// entry below it and of the previous extremum of its kind, and where the running sum below it
+/// is found in `tp`. `tp[0..RUN]` holds running sums read from the stack, `tp[RUN]` the top's
+/// running sum before the run and `tp[RUN + 1 + i]` the top's running sum after sample i.
+#[derive(Clone, Debug)]
+struct RunScratch {
+    t: [u32; RUN],
+    bs: [u32; RUN],
+    k: [f64; RUN],
+    kb: [f64; RUN],
+    kp: [f64; RUN],
+    tp: [f64; 2 * RUN + 1],
+}
+
+impl RunScratch {
+    fn new() -> Box<Self> {
+        Box::new(RunScratch {
+            t: [0; RUN],
+            bs: [0; RUN],
+            k: [0.0; RUN],
+            kb: [0.0; RUN],
+            kp: [0.0; RUN],
+            tp: [0.0; 2 * RUN + 1],
+        })
+    }
 }
 
 /// Per-kernel operations used by the generic sample loop (monomorphised per kernel, so the
@@ -334,13 +436,22 @@ trait Ops {
     fn h(&self, kmax: f64) -> f64;
     /// Weight of the memoryless relays that are up at the (clamped) input v.
     fn memoryless(&self, v: f64) -> f64;
-    /// Whether `poly` may return a polynomial (and keys are affine in the input).
+    /// Whether `cache` may return a quadratic (and keys are affine in the input).
     const FAST: bool;
-    /// mu and the top's running sum as quadratics in the top's position `f = k - base` while
-    /// the top stays in its cell: `Some([base, m0, m1, m2, t0, t1, t2, edge])` with `edge` the
-    /// cell boundary the top moves towards (upper for a maximum, lower for a minimum). `kb` and `pre_below` are the key and
-    /// running sum of the entry below the top; `first` when the top is the first maximum.
-    fn poly(&self, _is_max: f64, _k: f64, _kb: f64, _pre_below: f64, _first: bool) -> Option<[f64; 8]> {
+    /// The output and the top's running sum as quadratics in the top's key while it stays in
+    /// its grid cell (see [`FastCache`]), for a top at stack index `t >= 1` with key `k`; `kb`
+    /// and `pb` are the key and running sum of the entry below it, `kprev` the key of the
+    /// previous extremum of the top's kind (index t - 2, saturating). None when no quadratic
+    /// holds.
+    fn cache(
+        &self,
+        _t: usize,
+        _k: f64,
+        _kb: f64,
+        _pb: f64,
+        _kprev: f64,
+        _total: f64,
+    ) -> Option<FastCache> {
         None
     }
 }
@@ -382,8 +493,16 @@ impl Ops for RelayOps<'_> {
 impl Ops for GridOps<'_> {
     const FAST: bool = true;
     #[inline(always)]
-    fn poly(&self, is_max: f64, k: f64, kb: f64, pre_below: f64, first: bool) -> Option<[f64; 8]> {
-        self.k.poly(is_max, k, kb, pre_below, first)
+    fn cache(
+        &self,
+        t: usize,
+        k: f64,
+        kb: f64,
+        pb: f64,
+        kprev: f64,
+        total: f64,
+    ) -> Option<FastCache> {
+        self.k.cache(t, k, kb, pb, kprev, total)
     }
     #[inline(always)]
     fn kmax(&self, v: f64) -> f64 {
@@ -414,6 +533,7 @@ struct Stack<'a> {
     val: &'a mut [f64],
     key: &'a mut [f64],
     pre: &'a mut [f64],
+    src: &'a mut [u32],
     /// Index of the top (0 = the sentinel alone: negative saturation).
     t: usize,
     tv: f64,
@@ -438,30 +558,40 @@ struct Stack<'a> {
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct FastCache {
     /// Base of the top's cell (grid coordinate); with f = k - base the output is
-    /// y0 + f (y1 + f y2) and the top's running sum t0 + f (t1 + f t2).
+    /// y0 + f (y1 + f y2) and the top's running sum tp0 + f (tp1 + f tp2).
     base: f64,
     y: [f64; 3],
     tp: [f64; 3],
-    /// A maximum takes the fast path while tk < k < hi; a minimum while lo < k < tk.
-    lo: f64,
-    hi: f64,
-    valid: bool,
+    /// The fast path holds while the key moves on in the top's direction `dir` (+1 for a
+    /// maximum, -1 for a minimum, 0 when there is no cache) and stays short of `lim`.
+    lim: f64,
+    dir: f64,
 }
 
 impl FastCache {
-    const OFF: FastCache =
-        FastCache { base: 0.0, y: [0.0; 3], tp: [0.0; 3], lo: f64::INFINITY, hi: f64::NEG_INFINITY, valid: false };
+    const OFF: FastCache = FastCache {
+        base: 0.0,
+        y: [0.0; 3],
+        tp: [0.0; 3],
+        lim: 0.0,
+        dir: 0.0,
+    };
 
-    /// Whether key x continues the top (key tk) inside the cached cell: tk < x < hi for a
-    /// maximum, lo < x < tk for a minimum. Written for both kinds at once, without looking at
-    /// the kind (random for noise, so a branch on it mispredicts half the time): a cache built
-    /// for a maximum has lo = BIG and one for a minimum hi = -BIG (`step_slow`), OFF has
-    /// lo = +inf and hi = -inf, so the clause of the other kind is always false (a maximum's
-    /// tk lies in [0, n], so x > BIG and x < tk cannot both hold; likewise x < -BIG and x > tk).
-    /// `&` and `|` evaluate every compare: one branch, rarely taken on noise. NaN fails all.
+    #[inline(always)]
+    fn valid(&self) -> bool {
+        self.dir != 0.0
+    }
+
+    /// Whether key x continues the top (key tk) inside the cached cell: tk < x < lim for a
+    /// maximum, lim < x < tk for a minimum. Written for both kinds at once, without looking at
+    /// the kind (random for noise, so a branch on it mispredicts half the time): the signs of
+    /// the differences times `dir` (exact), both positive iff their minimum is. One compare and
+    /// one branch, rarely taken on noise (two compares become two branches, and the first
+    /// one's outcome is random). With dir = 0 the products are 0 or NaN and `min` returns NaN
+    /// only when both are, so nothing continues; a NaN x fails too.
     #[inline(always)]
     fn continues(&self, tk: f64, x: f64) -> bool {
-        ((x > tk) & (x < self.hi)) | ((x > self.lo) & (x < tk))
+        ((x - tk) * self.dir).min((self.lim - x) * self.dir) > 0.0
     }
 }
 
@@ -491,7 +621,15 @@ impl Stack<'_> {
     fn compact<O: Ops>(&mut self, ops: &O, kv: f64) {
         let t = self.t;
         // Bring the top into the arrays, followed by the pending reversal as index t + 1.
-        let key_at = |i: usize, key: &[f64], tk: f64| if i == t { tk } else if i == t + 1 { kv } else { key[i] };
+        let key_at = |i: usize, key: &[f64], tk: f64| {
+            if i == t {
+                tk
+            } else if i == t + 1 {
+                kv
+            } else {
+                key[i]
+            }
+        };
         let mut best = (f64::INFINITY, 0usize);
         for j in 1..t {
             // Removing (j, j + 1) joins j - 1 to j + 2; the error is the rectangle between
@@ -545,7 +683,7 @@ impl Stack<'_> {
         if u.is_nan() || u == self.tv {
             return self.y;
         }
-        let v = if u < self.lo { self.lo } else if u > self.hi { self.hi } else { u };
+        let v = clamp(u, self.lo, self.hi);
         if v == self.tv {
             return self.y;
         }
@@ -558,7 +696,11 @@ impl Stack<'_> {
         // kind (never true for tol = 0, the stack being strictly dominant).
         let chatter = (t >= 2) & (self.tol > 0.0) && {
             let a = self.key[t - 2];
-            if top_is_max { a - self.tk <= self.tol } else { self.tk - a <= self.tol }
+            if top_is_max {
+                a - self.tk <= self.tol
+            } else {
+                self.tk - a <= self.tol
+            }
         };
         if reversal & chatter {
             // Chatter: forget the innermost loop, i.e. the top and the extremum below it; the
@@ -577,7 +719,11 @@ impl Stack<'_> {
         // On a reversal the top is buried and the input becomes the new top. Written without a
         // branch (the direction of noise is random): when the top just moves on, the entry is
         // the top itself and is overwritten below or when the block ends.
-        let tp = if self.fc.valid { quad(&self.fc.tp, self.tk - self.fc.base) } else { self.tp };
+        let tp = if self.fc.valid() {
+            quad(&self.fc.tp, self.tk - self.fc.base)
+        } else {
+            self.tp
+        };
         let cap = self.val.len();
         // Invariant: t + 1 < cap after a reversal (a full stack was compacted just above), and
         // all three arrays have length cap (allocated together).
@@ -592,65 +738,217 @@ impl Stack<'_> {
         t += reversal as usize;
         self.tv = v;
         self.tk = k;
-        // Wiping-out: the top against the previous extremum of its kind (t - 2). The first test
-        // is branch-free (its outcome is random for noise); further wipes are rarer.
-        let is_max = t % 2 == 1;
-        let mf = (t & 1) as f64;
-        let sign = 2.0 * mf - 1.0;
-        // SAFETY (here and below): every index used is <= t < cap = key.len() = pre.len()
-        // (asserted above; t only decreases from here).
-        let wipes = |t: usize, key: &[f64]| {
-            (t >= 2) & (sign * (k - unsafe { *key.get_unchecked(t.saturating_sub(2)) }) >= 0.0)
-        };
-        while wipes(t, self.key) {
-            t -= 2;
-        }
+        // Wiping-out: the top against the previous extremums of its kind.
+        t = wipe(self.key, t, k);
         self.t = t;
-        let (kb, pb) = if t >= 1 {
-            unsafe { (*self.key.get_unchecked(t - 1), *self.pre.get_unchecked(t - 1)) }
-        } else {
-            (f64::NAN, 0.0)
+        // SAFETY: 1 <= t < cap = key.len() = pre.len() (asserted above; t only decreased in
+        // `wipe`, which never goes below 1 from t >= 1).
+        let (kb, pb) = unsafe {
+            (
+                *self.key.get_unchecked(t - 1),
+                *self.pre.get_unchecked(t - 1),
+            )
         };
         if O::FAST {
-            if let Some([base, p, q, r, t0, t1, t2, edge]) = ops.poly(mf, k, kb, pb, t == 1) {
-                let fc = &mut self.fc;
-                fc.valid = true;
-                fc.base = base;
-                fc.y = [2.0 * p - self.total, 2.0 * q, 2.0 * r];
-                fc.tp = [t0, t1, t2];
-                // Stay in the cell and short of the wiping threshold (none for the first maximum).
-                // key[0] is the sentinel -inf: clamp it so the blend stays finite.
-                let kp = unsafe { *self.key.get_unchecked(t.saturating_sub(2)) }.max(-BIG);
-                let hi = if t >= 3 { edge.min(kp) } else { edge };
-                fc.hi = sel(mf, hi, -BIG);
-                fc.lo = sel(mf, BIG, edge.max(kp));
-                self.y = quad(&fc.y, k - base);
+            let kprev = unsafe { *self.key.get_unchecked(t.saturating_sub(2)) };
+            if let Some(fc) = ops.cache(t, k, kb, pb, kprev, self.total) {
+                self.fc = fc;
+                self.y = quad(&fc.y, k - fc.base);
                 return self.y;
             }
         }
-        // No quadratic: the slow evaluation below, and the cache is off (it was stale).
+        // No quadratic: the slow evaluation, and the cache is off (it was stale).
         self.fc = FastCache::OFF;
-        let mu = if is_max {
-            if t == 1 {
-                self.tp = 0.0;
-                ops.h(k)
-            } else {
-                self.tp = pb - ops.g(k, kb);
-                self.tp + ops.h(k)
-            }
+        let (tp, y) = evaluate(ops, t, k, kb, pb, v, self.total);
+        self.tp = tp;
+        self.y = y;
+        y
+    }
+
+    /// A run of grid samples that move the memory (noise: a reversal nearly every sample), in
+    /// two passes. Returns how many samples of `u` it took (0 when the first sample is not
+    /// one it handles); the caller takes the others one by one.
+    ///
+    /// One sample at a time, the output of a sample needs the running sum below the top, which
+    /// the previous samples just computed through a table lookup at a random place: a long
+    /// chain of dependent loads and arithmetic per sample, which the processor cannot overlap
+    /// with the next sample's. The first pass does only the stack bookkeeping on keys (which
+    /// entry is below the top, which entries are wiped), and leaves the running sums of the
+    /// entries it pushes as references to the samples that will compute them (`src`, `bs`).
+    /// The second pass evaluates every sample with the same formulas as [`step_slow`]
+    /// (`GridKernel::cache`, `evaluate`): its samples are independent but for those
+    /// references, so they overlap. The results are bitwise those of `step_slow` sample by
+    /// sample: the output is a function of the memory, computed the same way.
+    ///
+    /// The first pass stops before a sample that repeats the input or is NaN (nothing moves),
+    /// before a reversal that would need the stack compacted (the caller's `step_slow` does
+    /// it), after [`RUN`] samples, and after a sample that stays in the top's cell without a
+    /// reversal (the input moves slowly: the caller's in-cell fast path takes over). Not for a
+    /// chatter tolerance (the caller checks).
+    #[inline(never)]
+    fn noisy_run(&mut self, g: &GridKernel, u: &[f64], y: &mut [f64], r: &mut RunScratch) -> usize {
+        let nb = u.len().min(y.len()).min(RUN);
+        let cap = self.val.len();
+        assert!(
+            self.key.len() == cap && self.pre.len() == cap && self.src.len() == cap && self.t < cap
+        );
+        let (lo, hi, inv_h) = (self.lo, self.hi, g.inv_h);
+        let (mut t, mut tv, mut tk) = (self.t, self.tv, self.tk);
+        // Lowest stack index written in this run: entries below it keep their running sums,
+        // live entries at or above it were all pushed in this run (the stack is contiguous).
+        let mut lw = t + 1;
+        r.tp[RUN] = if self.fc.valid() {
+            quad(&self.fc.tp, tk - self.fc.base)
         } else {
-            self.tp = pb + ops.g(kb, k);
             self.tp
         };
-        let mu = mu + ops.memoryless(v);
-        self.y = 2.0 * mu - self.total;
-        self.y
+        let mut m = 0;
+        while m < nb {
+            let u0 = u[m];
+            let v = clamp(u0, lo, hi);
+            if u0.is_nan() || v == tv {
+                break;
+            }
+            let rising = v > tv;
+            let reversal = rising != (t % 2 == 1);
+            if reversal & (t + 1 == cap) {
+                break;
+            }
+            let k = (v - lo) * inv_h;
+            // SAFETY: t < cap (asserted on entry; a reversal below leaves t + 1 < cap, and
+            // `wipe` only lowers it), every array has length cap, m < RUN.
+            unsafe {
+                *self.val.get_unchecked_mut(t) = tv;
+                *self.key.get_unchecked_mut(t) = tk;
+                // The running sum of the top as it is now: after sample m - 1.
+                *self.src.get_unchecked_mut(t) = (RUN + m) as u32;
+            }
+            lw = lw.min(t);
+            // (-inf for the sentinel truncates to a value no key gives.)
+            let stays = !reversal & (trunc_i32(k) == trunc_i32(tk));
+            t += reversal as usize;
+            t = wipe(self.key, t, k);
+            tv = v;
+            tk = k;
+            let jb = t - 1;
+            unsafe {
+                *r.t.get_unchecked_mut(m) = t as u32;
+                *r.k.get_unchecked_mut(m) = k;
+                *r.kb.get_unchecked_mut(m) = *self.key.get_unchecked(jb);
+                *r.kp.get_unchecked_mut(m) = *self.key.get_unchecked(t.saturating_sub(2));
+                *r.tp.get_unchecked_mut(m) = *self.pre.get_unchecked(jb);
+                let sj = *self.src.get_unchecked(jb);
+                *r.bs.get_unchecked_mut(m) = std::hint::select_unpredictable(jb < lw, m as u32, sj);
+            }
+            m += 1;
+            if stays {
+                break;
+            }
+        }
+        if m == 0 {
+            return 0;
+        }
+        let total = self.total;
+        let ops = GridOps { k: g };
+        let mut yl = self.y;
+        for i in 0..m {
+            let (ti, k, kb) = (r.t[i] as usize, r.k[i], r.kb[i]);
+            // SAFETY: bs is below RUN (a stack read) or RUN + j with j <= i (an earlier sample).
+            let pb = unsafe { *r.tp.get_unchecked(r.bs[i] as usize) };
+            let tpi = match g.coeffs(ti, k, kb, pb, total) {
+                Some((base, c, ct)) => {
+                    let f = k - base;
+                    yl = quad(&c, f);
+                    quad(&ct, f)
+                }
+                None => {
+                    let (a, b) = evaluate(&ops, ti, k, kb, pb, 0.0, total);
+                    yl = b;
+                    a
+                }
+            };
+            r.tp[RUN + 1 + i] = tpi;
+            y[i] = yl;
+        }
+        // The cache (or the running sum without one) after the last sample, as `step_slow`
+        // leaves them.
+        let last = m - 1;
+        let pb = r.tp[r.bs[last] as usize];
+        match g.cache(
+            r.t[last] as usize,
+            r.k[last],
+            r.kb[last],
+            pb,
+            r.kp[last],
+            total,
+        ) {
+            Some(c) => self.fc = c,
+            None => {
+                self.fc = FastCache::OFF;
+                self.tp = r.tp[RUN + m];
+            }
+        }
+        // The running sums of the entries pushed in this run (the top's stays in `fc`/`tp`).
+        for j in lw..t {
+            self.pre[j] = r.tp[self.src[j] as usize];
+        }
+        self.t = t;
+        self.tv = tv;
+        self.tk = tk;
+        self.y = yl;
+        m
     }
+}
+
+/// Pop the extrema the new top (index `t >= 1`, key `k`) wipes out: pairs while it reaches the
+/// previous extremum of its kind (index t - 2). The first two tests are branch-free (how many
+/// pairs go is random for noise); a third wipe is rarer and loops.
+#[inline(always)]
+fn wipe(key: &[f64], mut t: usize, k: f64) -> usize {
+    let sign = 2.0 * (t & 1) as f64 - 1.0;
+    debug_assert!(t >= 1 && t < key.len());
+    // SAFETY: indices are saturating t - 2 <= t < key.len() (callers assert it).
+    let wipes = |t: usize| {
+        (t >= 2) & (sign * (k - unsafe { *key.get_unchecked(t.saturating_sub(2)) }) >= 0.0)
+    };
+    let w1 = wipes(t);
+    let w2 = w1 & wipes(t.saturating_sub(2));
+    t -= 2 * (w1 as usize + w2 as usize);
+    if w2 {
+        while wipes(t) {
+            t -= 2;
+        }
+    }
+    t
+}
+
+/// The top's running sum and the output without a quadratic (general Everett evaluation), for
+/// a top at index t >= 1 with key k above an entry with key kb and running sum pb; v is the
+/// clamped input (for the memoryless relays).
+#[inline(always)]
+fn evaluate<O: Ops>(ops: &O, t: usize, k: f64, kb: f64, pb: f64, v: f64, total: f64) -> (f64, f64) {
+    let (tp, mu) = if t % 2 == 1 {
+        if t == 1 {
+            (0.0, ops.h(k))
+        } else {
+            let tp = pb - ops.g(k, kb);
+            (tp, tp + ops.h(k))
+        }
+    } else {
+        let tp = pb + ops.g(kb, k);
+        (tp, tp)
+    };
+    let mu = mu + ops.memoryless(v);
+    (tp, 2.0 * mu - total)
 }
 
 fn check_len(arg: &'static str, x: &[f64], n: usize, like: &str) -> Result<(), Error> {
     if x.len() != n {
-        return Err(Error::shape(arg, format!("({n},) like {like}"), format!("({},)", x.len())));
+        return Err(Error::shape(
+            arg,
+            format!("({n},) like {like}"),
+            format!("({},)", x.len()),
+        ));
     }
     Ok(())
 }
@@ -674,12 +972,18 @@ impl Preisach {
                 ));
             }
             if weight[k] < 0.0 {
-                return Err(Error::invalid_at("weight", k, format!("must be >= 0, got {}", weight[k])));
+                return Err(Error::invalid_at(
+                    "weight",
+                    k,
+                    format!("must be >= 0, got {}", weight[k]),
+                ));
             }
         }
         // Memoryless relays (alpha == beta) apart; the staircase holds the others.
-        let mut dg: Vec<(f64, f64)> =
-            (0..alpha.len()).filter(|&k| alpha[k] == beta[k]).map(|k| (alpha[k], weight[k])).collect();
+        let mut dg: Vec<(f64, f64)> = (0..alpha.len())
+            .filter(|&k| alpha[k] == beta[k])
+            .map(|k| (alpha[k], weight[k]))
+            .collect();
         dg.sort_by(|a, b| a.0.total_cmp(&b.0));
         let mut diag_t: Vec<f64> = Vec::new();
         let mut diag_cum = vec![0.0];
@@ -709,8 +1013,14 @@ impl Preisach {
         bu.dedup_by(|a, b| a == b);
         let na = au.len();
         let nb = bu.len();
-        let ra: Vec<usize> = alpha.iter().map(|&a| au.partition_point(|&x| x < a)).collect();
-        let rb: Vec<usize> = beta.iter().map(|&b| bu.partition_point(|&x| x < b)).collect();
+        let ra: Vec<usize> = alpha
+            .iter()
+            .map(|&a| au.partition_point(|&x| x < a))
+            .collect();
+        let rb: Vec<usize> = beta
+            .iter()
+            .map(|&b| bu.partition_point(|&x| x < b))
+            .collect();
         let stride = nb + 1;
         let mut block = 1usize;
         while (na / block + 1) * stride > RELAY_TABLE_LIMIT && block < na.max(1) {
@@ -747,14 +1057,29 @@ impl Preisach {
                 table[r * stride + j + 1] = acc;
             }
         }
-        let (mut lo, hi) = if lo_all <= hi_all { (lo_all, hi_all) } else { (0.0, 0.0) };
+        let (mut lo, hi) = if lo_all <= hi_all {
+            (lo_all, hi_all)
+        } else {
+            (0.0, 0.0)
+        };
         // A memoryless relay at the lowest threshold is up at u == lo but down below it, so the
         // lower clamp must then sit strictly below lo (any such value acts the same).
         if diag_t.first() == Some(&lo) {
             lo -= 1.0 + lo.abs();
         }
         let total: f64 = weight_all.iter().sum();
-        let kern = RelayKernel { au, bu, table, stride, block, start, rel_beta, rel_w, diag_t, diag_cum };
+        let kern = RelayKernel {
+            au,
+            bu,
+            table,
+            stride,
+            block,
+            start,
+            rel_beta,
+            rel_w,
+            diag_t,
+            diag_cum,
+        };
         let cap = 2 * na.min(nb) + 8;
         Ok(Self::build(Kernel::Relays(kern), lo, hi, total, cap))
     }
@@ -779,23 +1104,42 @@ impl Preisach {
             return Err(Error::invalid("n", "must be >= 1"));
         }
         if !u_min.is_finite() {
-            return Err(Error::invalid("u_min", format!("must be finite, got {u_min}")));
+            return Err(Error::invalid(
+                "u_min",
+                format!("must be finite, got {u_min}"),
+            ));
         }
         if !u_max.is_finite() {
-            return Err(Error::invalid("u_max", format!("must be finite, got {u_max}")));
+            return Err(Error::invalid(
+                "u_max",
+                format!("must be finite, got {u_max}"),
+            ));
         }
         if !(u_min < u_max) {
-            return Err(Error::invalid("u_max", format!("must be > u_min ({u_max} <= {u_min})")));
+            return Err(Error::invalid(
+                "u_max",
+                format!("must be > u_min ({u_max} <= {u_min})"),
+            ));
         }
-        let nn = n.checked_mul(n).ok_or_else(|| Error::invalid("n", "too large"))?;
+        let nn = n
+            .checked_mul(n)
+            .ok_or_else(|| Error::invalid("n", "too large"))?;
         if weights.len() != nn {
-            return Err(Error::shape("weights", format!("({n}, {n})"), format!("{} values", weights.len())));
+            return Err(Error::shape(
+                "weights",
+                format!("({n}, {n})"),
+                format!("{} values", weights.len()),
+            ));
         }
         check_finite("weights", weights)?;
         for (k, &w) in weights.iter().enumerate() {
             let (i, j) = (k / n, k % n);
             if w < 0.0 {
-                return Err(Error::invalid_at("weights", k, format!("cell ({i}, {j}) must be >= 0, got {w}")));
+                return Err(Error::invalid_at(
+                    "weights",
+                    k,
+                    format!("cell ({i}, {j}) must be >= 0, got {w}"),
+                ));
             }
             if j > i && w != 0.0 {
                 return Err(Error::invalid_at(
@@ -811,7 +1155,11 @@ impl Preisach {
                 check_len("reversible", r, n, "the grid size n")?;
                 check_finite("reversible", r)?;
                 if let Some(k) = r.iter().position(|&x| x < 0.0) {
-                    return Err(Error::invalid_at("reversible", k, format!("must be >= 0, got {}", r[k])));
+                    return Err(Error::invalid_at(
+                        "reversible",
+                        k,
+                        format!("must be >= 0, got {}", r[k]),
+                    ));
                 }
                 let mut pre = vec![0.0; n + 1];
                 for i in 0..n {
@@ -821,12 +1169,19 @@ impl Preisach {
             }
         };
         let s = n + 1;
-        let wt = |i: usize, j: usize| if i < n && j < n { weights[i * n + j] } else { 0.0 };
+        let wt = |i: usize, j: usize| {
+            if i < n && j < n {
+                weights[i * n + j]
+            } else {
+                0.0
+            }
+        };
         // C: 2-D prefix of whole cells.
         let mut c = vec![0.0; s * s];
         for i in 0..n {
             for j in 0..n {
-                c[(i + 1) * s + j + 1] = c[i * s + j + 1] + c[(i + 1) * s + j] - c[i * s + j] + wt(i, j);
+                c[(i + 1) * s + j + 1] =
+                    c[i * s + j + 1] + c[(i + 1) * s + j] - c[i * s + j] + wt(i, j);
             }
         }
         let diag: Vec<f64> = (0..n).map(|i| wt(i, i)).collect();
@@ -853,7 +1208,20 @@ impl Preisach {
                 k += wt(i, j);
             }
         }
-        let (rev, rev_pre) = if rev.is_empty() { (vec![0.0; n], vec![0.0; n + 1]) } else { (rev, rev_pre) };
+        let (rev, rev_pre) = if rev.is_empty() {
+            (vec![0.0; n], vec![0.0; n + 1])
+        } else {
+            (rev, rev_pre)
+        };
+        // The reversible part below b enters G(a, b) as R(b) = rev_pre[j] + fb rev[j] (for b in
+        // cell j < cell of a): folded into C and K.
+        for i in 1..n {
+            for j in 0..i {
+                let e = &mut node[tri(i, j)];
+                e[0] += rev_pre[j];
+                e[2] += rev[j];
+            }
+        }
         let mut hrow = vec![[0.0; 3]; n];
         let mut rows_below = 0.0;
         for i in 0..n {
@@ -863,8 +1231,34 @@ impl Preisach {
             rows_below += off + diag[i];
         }
         let total = weights.iter().sum::<f64>() + rev.iter().sum::<f64>();
-        let kern = GridKernel { n, lo: u_min, inv_h: n as f64 / (u_max - u_min), node, dnode, diag, hrow, rev, rev_pre };
-        Ok(Self::build(Kernel::Grid(kern), u_min, u_max, total, 4 * n + 64))
+        let mut top = vec![[0.0; 4]; 2 * n];
+        let mut below = vec![0.0; 2 * n];
+        for i in 0..n {
+            let (h, d) = (hrow[i], diag[i]);
+            top[2 * i] = [0.0, 0.0, -d, -2.0 * d];
+            top[2 * i + 1] = [h[0], h[1], 0.0, 2.0 * h[2]];
+            below[2 * i + 1] = d;
+        }
+        let kern = GridKernel {
+            n,
+            lo: u_min,
+            inv_h: n as f64 / (u_max - u_min),
+            node,
+            dnode,
+            diag,
+            hrow,
+            rev,
+            rev_pre,
+            top,
+            below,
+        };
+        Ok(Self::build(
+            Kernel::Grid(kern),
+            u_min,
+            u_max,
+            total,
+            4 * n + 64,
+        ))
     }
 
     fn build(kern: Kernel, lo: f64, hi: f64, total: f64, cap: usize) -> Self {
@@ -882,6 +1276,8 @@ impl Preisach {
             y: -total,
             init: Vec::new(),
             fc: FastCache::OFF,
+            src: vec![0; cap],
+            run: RunScratch::new(),
         };
         p.reset();
         p
@@ -895,17 +1291,24 @@ impl Preisach {
     /// Change the stack capacity (at least 8); resets to the initial state, whose memory must fit.
     pub fn with_capacity(mut self, cap: usize) -> Result<Self, Error> {
         if !(8..=MAX_CAPACITY).contains(&cap) {
-            return Err(Error::invalid("capacity", format!("must lie in [8, {MAX_CAPACITY}], got {cap}")));
+            return Err(Error::invalid(
+                "capacity",
+                format!("must lie in [8, {MAX_CAPACITY}], got {cap}"),
+            ));
         }
         if self.init.len() + 1 > cap {
             return Err(Error::invalid(
                 "capacity",
-                format!("the initial memory needs {} entries, got {cap}", self.init.len() + 1),
+                format!(
+                    "the initial memory needs {} entries, got {cap}",
+                    self.init.len() + 1
+                ),
             ));
         }
         self.val = vec![0.0; cap];
         self.key = vec![0.0; cap];
         self.pre = vec![0.0; cap];
+        self.src = vec![0; cap];
         self.reset();
         Ok(self)
     }
@@ -914,7 +1317,10 @@ impl Preisach {
     /// only; relays already merge exactly by class). Resets to the initial state.
     pub fn with_chatter_tolerance(mut self, tol: f64) -> Result<Self, Error> {
         if !(tol >= 0.0 && tol.is_finite()) {
-            return Err(Error::invalid("chatter_tol", format!("must be finite and >= 0, got {tol}")));
+            return Err(Error::invalid(
+                "chatter_tol",
+                format!("must be finite and >= 0, got {tol}"),
+            ));
         }
         if matches!(*self.kern, Kernel::Grid(_)) {
             self.tol = tol;
@@ -931,7 +1337,10 @@ impl Preisach {
             Initial::Positive => vec![self.hi],
             Initial::Demagnetised { steps } => {
                 if *steps > MAX_CAPACITY {
-                    return Err(Error::invalid("demag_steps", format!("must be <= {MAX_CAPACITY}, got {steps}")));
+                    return Err(Error::invalid(
+                        "demag_steps",
+                        format!("must be <= {MAX_CAPACITY}, got {steps}"),
+                    ));
                 }
                 let c = 0.5 * (self.lo + self.hi);
                 let a = 0.5 * (self.hi - self.lo);
@@ -985,6 +1394,8 @@ impl Preisach {
             y: -self.total,
             init: Vec::new(),
             fc: FastCache::OFF,
+            src: vec![0; cap],
+            run: RunScratch::new(),
         };
         tmp.go_negative();
         for &u in pts {
@@ -1062,7 +1473,7 @@ impl Preisach {
     }
 
     #[inline(always)]
-    fn stack(&mut self) -> (Stack<'_>, &Kernel) {
+    fn stack(&mut self) -> (Stack<'_>, &Kernel, &mut RunScratch) {
         let t = self.len - 1;
         (
             Stack {
@@ -1073,6 +1484,7 @@ impl Preisach {
                 val: &mut self.val,
                 key: &mut self.key,
                 pre: &mut self.pre,
+                src: &mut self.src,
                 lo: self.lo,
                 hi: self.hi,
                 // Keys of a grid are grid coordinates: the tolerance in those units.
@@ -1085,13 +1497,25 @@ impl Preisach {
                 fc: self.fc,
             },
             &self.kern,
+            &mut self.run,
         )
     }
 
     /// Write the top back and take the stack's scalars.
     #[inline(always)]
     fn finish(st: Stack<'_>) -> (usize, f64, FastCache) {
-        let Stack { val, key, pre, t, tv, tk, tp, y, fc, .. } = st;
+        let Stack {
+            val,
+            key,
+            pre,
+            t,
+            tv,
+            tk,
+            tp,
+            y,
+            fc,
+            ..
+        } = st;
         val[t] = tv;
         key[t] = tk;
         pre[t] = tp;
@@ -1101,7 +1525,7 @@ impl Preisach {
     /// One sample: never fails, never allocates. NaN is ignored; other inputs are clamped.
     #[inline]
     pub fn process(&mut self, u: f64) -> f64 {
-        let (mut st, kern) = self.stack();
+        let (mut st, kern, _) = self.stack();
         match kern {
             Kernel::Relays(k) => st.step(&RelayOps(k), u),
             Kernel::Grid(k) => st.step(&GridOps { k }, u),
@@ -1115,7 +1539,9 @@ impl Preisach {
 
     /// A block; `y.len()` must equal `u.len()` (extra elements of the longer one are ignored).
     pub fn process_block(&mut self, u: &[f64], y: &mut [f64]) {
-        let (mut st, kern) = self.stack();
+        let (mut st, kern, run) = self.stack();
+        // A chatter tolerance merges extrema as they come: sample by sample only.
+        let noisy = st.tol == 0.0;
         match kern {
             Kernel::Relays(k) => {
                 let ops = RelayOps(k);
@@ -1142,7 +1568,7 @@ impl Preisach {
                         if st.t % 2 == 1 {
                             while i < n {
                                 let x = (u[i] - lo) * inv_h;
-                                if !(x > tk && x < fc.hi) {
+                                if !(x > tk && x < fc.lim) {
                                     break;
                                 }
                                 tk = x;
@@ -1152,7 +1578,7 @@ impl Preisach {
                         } else {
                             while i < n {
                                 let x = (u[i] - lo) * inv_h;
-                                if !(x < tk && x > fc.lo) {
+                                if !(x < tk && x > fc.lim) {
                                     break;
                                 }
                                 tk = x;
@@ -1167,8 +1593,17 @@ impl Preisach {
                         st.y = y[i - 1];
                     }
                     if i < n {
-                        y[i] = st.step_slow(&ops, u[i]);
-                        i += 1;
+                        let m = if noisy {
+                            st.noisy_run(k, &u[i..], &mut y[i..], run)
+                        } else {
+                            0
+                        };
+                        if m == 0 {
+                            y[i] = st.step_slow(&ops, u[i]);
+                            i += 1;
+                        } else {
+                            i += m;
+                        }
                     }
                 }
             }
@@ -1181,7 +1616,9 @@ impl Preisach {
 
     /// A full copy of the memory.
     pub fn state(&self) -> PreisachState {
-        PreisachState { points: self.memory().to_vec() }
+        PreisachState {
+            points: self.memory().to_vec(),
+        }
     }
 
     /// Restore a memory from [`state`](Self::state). The points must be finite, inside the input
@@ -1193,13 +1630,20 @@ impl Preisach {
             return Err(Error::invalid_at(
                 "state",
                 k,
-                format!("turning point {} is outside the input range [{}, {}]", s.points[k], self.lo, self.hi),
+                format!(
+                    "turning point {} is outside the input range [{}, {}]",
+                    s.points[k], self.lo, self.hi
+                ),
             ));
         }
         if s.points.len() + 1 > self.capacity() {
             return Err(Error::invalid(
                 "state",
-                format!("{} turning points exceed the stack capacity {}", s.points.len(), self.capacity() - 1),
+                format!(
+                    "{} turning points exceed the stack capacity {}",
+                    s.points.len(),
+                    self.capacity() - 1
+                ),
             ));
         }
         let mem = self.replay_memory(&s.points);
@@ -1247,13 +1691,21 @@ pub fn relay_basis(
     initial: &Initial,
     out: &mut [f64],
 ) -> Result<(), Error> {
-    let cells = n.checked_mul(n + 1).map(|x| x / 2).ok_or_else(|| Error::invalid("n", "too large"))?;
+    let cells = n
+        .checked_mul(n + 1)
+        .map(|x| x / 2)
+        .ok_or_else(|| Error::invalid("n", "too large"))?;
     if out.len() != u.len().saturating_mul(cells) || u.len().checked_mul(cells).is_none() {
-        return Err(Error::shape("out", format!("({}, {cells})", u.len()), format!("{} values", out.len())));
+        return Err(Error::shape(
+            "out",
+            format!("({}, {cells})", u.len()),
+            format!("{} values", out.len()),
+        ));
     }
     // The memory does not depend on the weights: run the operator on a zero density and read
     // its stack after every sample.
-    let mut mem = Preisach::from_density(&vec![0.0; n * n], n, u_min, u_max)?.with_initial(initial)?;
+    let mut mem =
+        Preisach::from_density(&vec![0.0; n * n], n, u_min, u_max)?.with_initial(initial)?;
     let inv_h = n as f64 / (u_max - u_min);
     let cap = mem.capacity();
     // cp[k * cells + c]: running staircase sum of stack entry k for cell c.
@@ -1272,7 +1724,11 @@ pub fn relay_basis(
         }
         let src = &lower[(t - 1) * cells..t * cells];
         // Even t: a minimum, + G(val[t-1], val[t]); odd t: a maximum, - G(val[t], val[t-1]).
-        let (a, b, sign) = if t % 2 == 0 { (val[t - 1], val[t], 1.0) } else { (val[t], val[t - 1], -1.0) };
+        let (a, b, sign) = if t % 2 == 0 {
+            (val[t - 1], val[t], 1.0)
+        } else {
+            (val[t], val[t - 1], -1.0)
+        };
         for i in 0..n {
             fa[i] = pos(a, i, inv_h);
             fb[i] = pos(b, i, inv_h);
@@ -1340,7 +1796,12 @@ mod tests {
     }
     impl Naive {
         fn new(a: &[f64], b: &[f64], w: &[f64]) -> Self {
-            Naive { a: a.to_vec(), b: b.to_vec(), w: w.to_vec(), r: vec![-1.0; a.len()] }
+            Naive {
+                a: a.to_vec(),
+                b: b.to_vec(),
+                w: w.to_vec(),
+                r: vec![-1.0; a.len()],
+            }
         }
         fn step(&mut self, u: f64) -> f64 {
             let mut y = 0.0;
@@ -1357,10 +1818,105 @@ mod tests {
     }
 
     /// A small deterministic generator (no dependencies).
+    /// process_block (the two-pass noisy runs and the in-cell fast path) against one sample
+    /// at a time through `process`, bitwise, on inputs that exercise every exit of a run:
+    /// plateaus, NaN, clamping, slow stretches, a small stack that must compact, the first
+    /// maximum, tops sharing a cell with the entry below (coarse grids), a reversible part;
+    /// and in random chunks with state round trips.
+    #[test]
+    fn noisy_runs_equal_sample_by_sample() {
+        let mut g = Lcg(5);
+        for case in 0..24 {
+            let n = [1, 2, 3, 7, 40][case % 5];
+            let w: Vec<f64> = (0..n * n)
+                .map(|k| {
+                    if k % n <= k / n {
+                        g.next() + 0.01 * (case % 2) as f64
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
+            let rev: Vec<f64> = (0..n).map(|_| g.next() * (case % 3) as f64).collect();
+            let make = || {
+                let p = Preisach::from_density_with(&w, Some(&rev), n, -1.0, 1.0).unwrap();
+                if case % 4 == 3 {
+                    p.with_capacity(8).unwrap()
+                } else {
+                    p
+                }
+            };
+            let len = 3000;
+            let mut u = Vec::with_capacity(len);
+            let mut x: f64 = 0.0;
+            while u.len() < len {
+                match (g.next() * 6.0) as u32 {
+                    0 => u.extend(
+                        std::iter::repeat(g.next() * 2.4 - 1.2).take(1 + (g.next() * 5.0) as usize),
+                    ),
+                    1 => u.push(f64::NAN),
+                    2 => {
+                        // a slow stretch
+                        let d = (g.next() - 0.5) * 0.01;
+                        for _ in 0..(g.next() * 200.0) as usize {
+                            x = (x + d).clamp(-1.3, 1.3);
+                            u.push(x);
+                        }
+                    }
+                    3 => u.push(g.grid(8)),
+                    _ => {
+                        for _ in 0..(g.next() * 300.0) as usize {
+                            u.push(g.next() * 2.2 - 1.1);
+                        }
+                    }
+                }
+            }
+            u.truncate(len);
+            let mut one = make();
+            let ys: Vec<f64> = u.iter().map(|&v| one.process(v)).collect();
+            let mut blk = make();
+            let mut yb = vec![0.0; len];
+            blk.process_block(&u, &mut yb);
+            for i in 0..len {
+                assert_eq!(
+                    ys[i].to_bits(),
+                    yb[i].to_bits(),
+                    "case {case} sample {i}: {} vs {}",
+                    ys[i],
+                    yb[i]
+                );
+            }
+            assert_eq!(one.memory(), blk.memory());
+            // random chunks with a state round trip between them
+            let mut c = make();
+            let mut yc = vec![0.0; len];
+            let mut i = 0;
+            while i < len {
+                let m = (1 + (g.next() * 400.0) as usize).min(len - i);
+                c.process_block(&u[i..i + m], &mut yc[i..i + m]);
+                let st = c.state();
+                let mut d = make();
+                d.set_state(&st).unwrap();
+                c = d;
+                i += m;
+            }
+            for i in 0..len {
+                assert_eq!(
+                    ys[i].to_bits(),
+                    yc[i].to_bits(),
+                    "case {case} chunked, sample {i}"
+                );
+            }
+        }
+    }
+
     struct Lcg(u64);
     impl Lcg {
         fn next(&mut self) -> f64 {
-            self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (self.0 >> 11) as f64 / (1u64 << 53) as f64
         }
         fn grid(&mut self, k: u32) -> f64 {
@@ -1398,7 +1954,10 @@ mod tests {
                 }
                 let y1 = p.process(u);
                 let y2 = q.step(u);
-                assert!((y1 - y2).abs() <= 1e-12 * tot.max(1e-300), "{y1} vs {y2} at trial {trial}");
+                assert!(
+                    (y1 - y2).abs() <= 1e-12 * tot.max(1e-300),
+                    "{y1} vs {y2} at trial {trial}"
+                );
             }
             assert!(p.len <= p.capacity());
         }
@@ -1431,9 +1990,17 @@ mod tests {
         let mut p = Preisach::from_density(&[1.0, 0.0, 1.0, 1.0], 2, -1.0, 1.0).unwrap();
         p.process(0.5);
         let before = p.state();
-        assert!(p.set_state(&PreisachState { points: vec![0.5, 0.6] }).is_err());
+        assert!(p
+            .set_state(&PreisachState {
+                points: vec![0.5, 0.6]
+            })
+            .is_err());
         assert!(p.set_state(&PreisachState { points: vec![2.0] }).is_err());
-        assert!(p.set_state(&PreisachState { points: vec![f64::NAN] }).is_err());
+        assert!(p
+            .set_state(&PreisachState {
+                points: vec![f64::NAN]
+            })
+            .is_err());
         assert_eq!(p.state(), before);
     }
 
@@ -1490,7 +2057,9 @@ mod tests {
                 w[i * n + j] = g.next();
             }
         }
-        let u: Vec<f64> = (0..400).map(|k| (k as f64 * 0.05).sin() * (1.0 - k as f64 / 500.0) * 1.1).collect();
+        let u: Vec<f64> = (0..400)
+            .map(|k| (k as f64 * 0.05).sin() * (1.0 - k as f64 / 500.0) * 1.1)
+            .collect();
         let mut p = Preisach::from_density(&w, n, -1.0, 1.0).unwrap();
         let mut y = vec![0.0; u.len()];
         p.process_block(&u, &mut y);
@@ -1499,7 +2068,12 @@ mod tests {
             let mut q = subdivided(&w, n, -1.0, 1.0, m);
             let mut z = vec![0.0; u.len()];
             q.process_block(&u, &mut z);
-            errs.push(y.iter().zip(&z).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max));
+            errs.push(
+                y.iter()
+                    .zip(&z)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max),
+            );
         }
         let tot = p.total_weight();
         assert!(errs[1] < errs[0] * 0.5, "{errs:?}");
@@ -1515,7 +2089,10 @@ mod tests {
         assert!((q.output() - 6.0).abs() < 1e-12);
         q.process(-5.0);
         assert!((q.output() + 6.0).abs() < 1e-12);
-        let d = p.clone().with_initial(&Initial::Demagnetised { steps: 40 }).unwrap();
+        let d = p
+            .clone()
+            .with_initial(&Initial::Demagnetised { steps: 40 })
+            .unwrap();
         assert!(d.output().abs() < 6.0);
         assert_eq!(d.memory().len(), 40);
     }
@@ -1536,8 +2113,15 @@ mod tests {
         // Slow decaying oscillations and ramps (the fast in-cell path), then noise again.
         u.extend((0..3000).map(|k| (k as f64 * 0.01).sin() * (1.3 - k as f64 / 3000.0)));
         u.extend((0..300).map(|_| g.next() * 2.4 - 1.2));
-        for init in [Initial::Negative, Initial::Positive, Initial::Demagnetised { steps: 12 }] {
-            let mut p = Preisach::from_density(&w, n, -1.0, 1.0).unwrap().with_initial(&init).unwrap();
+        for init in [
+            Initial::Negative,
+            Initial::Positive,
+            Initial::Demagnetised { steps: 12 },
+        ] {
+            let mut p = Preisach::from_density(&w, n, -1.0, 1.0)
+                .unwrap()
+                .with_initial(&init)
+                .unwrap();
             let mut y = vec![0.0; u.len()];
             p.process_block(&u, &mut y);
             let cells = tri.len();
@@ -1545,7 +2129,11 @@ mod tests {
             relay_basis(&u, n, -1.0, 1.0, &init, &mut basis).unwrap();
             for t in 0..u.len() {
                 let z: f64 = (0..cells).map(|c| basis[t * cells + c] * tri[c]).sum();
-                assert!((z - y[t]).abs() < 1e-12 * p.total_weight(), "{t}: {z} vs {}", y[t]);
+                assert!(
+                    (z - y[t]).abs() < 1e-12 * p.total_weight(),
+                    "{t}: {z} vs {}",
+                    y[t]
+                );
             }
         }
     }
@@ -1582,11 +2170,24 @@ mod tiny {
     #[test]
     fn tiny_models_match_relay_by_relay() {
         let mut seed = 1u64;
-        let mut rnd = || { seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407); ((seed >> 33) % 5) as f64 };
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 33) % 5) as f64
+        };
         for _trial in 0..50000 {
             let nr = 1 + (rnd() as usize) % 5;
-            let mut a = vec![]; let mut b = vec![]; let mut w = vec![];
-            for _ in 0..nr { let x = rnd(); let y = rnd(); a.push(x.max(y)); b.push(x.min(y)); w.push(1.0); }
+            let mut a = vec![];
+            let mut b = vec![];
+            let mut w = vec![];
+            for _ in 0..nr {
+                let x = rnd();
+                let y = rnd();
+                a.push(x.max(y));
+                b.push(x.min(y));
+                w.push(1.0);
+            }
             let mut p = Preisach::from_relays(&a, &b, &w).unwrap();
             let mut r = vec![-1.0; nr];
             let mut us = vec![];
@@ -1595,9 +2196,20 @@ mod tiny {
                 us.push(u);
                 let y1 = p.process(u);
                 let mut y2 = 0.0;
-                for k in 0..nr { if u >= a[k] { r[k] = 1.0 } else if u <= b[k] { r[k] = -1.0 } y2 += r[k]; }
+                for k in 0..nr {
+                    if u >= a[k] {
+                        r[k] = 1.0
+                    } else if u <= b[k] {
+                        r[k] = -1.0
+                    }
+                    y2 += r[k];
+                }
                 if (y1 - y2).abs() > 1e-9 {
-                    panic!("a={a:?} b={b:?} u={us:?} y1={y1} y2={y2} mem={:?} keys={:?}", p.memory(), &p.key[..p.len]);
+                    panic!(
+                        "a={a:?} b={b:?} u={us:?} y1={y1} y2={y2} mem={:?} keys={:?}",
+                        p.memory(),
+                        &p.key[..p.len]
+                    );
                 }
             }
         }
