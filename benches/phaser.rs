@@ -9,9 +9,7 @@
 //! * `hilbert` and `pd`.
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use phaserkit_core::estimator::{Estimator, EstimatorKind};
-use phaserkit_core::phaser::{
-    HilbertPhaser, Interp, PdPhaser, PhaseSchedule, Structure, VariablePhaser, VariableTable,
-};
+use phaserkit_core::phaser::{HilbertPhaser, Interp, PdPhaser, PhaseSchedule, Structure, VariablePhaser, VariableTable};
 use phaserkit_core::sos::SosCascade;
 use std::f64::consts::PI;
 
@@ -31,29 +29,19 @@ fn variable(n: usize, est: EstimatorKind) -> VariablePhaser {
     let mut t = sections(n, 0.95, 0.05);
     t.extend(sections(n, 0.9, 0.08));
     let tab = VariableTable::new(&[0.5, 2.5], &t, n, Interp::Linear).unwrap();
-    VariablePhaser::new(
-        tab,
-        Estimator::new(est, 0.5).unwrap(),
-        Structure::DirectForm1,
-    )
+    VariablePhaser::new(tab, Estimator::new(est, 0.5).unwrap(), Structure::DirectForm1)
 }
 
 fn bench(c: &mut Criterion) {
-    let u: Vec<f64> = (0..N)
-        .map(|k| 2.0 * (k as f64 * 1e-3).sin() + 0.3 * (k as f64 * 0.37).sin())
-        .collect();
-    let burst: Vec<f64> = (0..N)
-        .map(|k| if k < 100 { (k as f64 * 0.3).sin() } else { 0.0 })
-        .collect();
+    let u: Vec<f64> = (0..N).map(|k| 2.0 * (k as f64 * 1e-3).sin() + 0.3 * (k as f64 * 0.37).sin()).collect();
+    let burst: Vec<f64> = (0..N).map(|k| if k < 100 { (k as f64 * 0.3).sin() } else { 0.0 }).collect();
     let mut y = vec![0.0; N];
 
     let mut g = c.benchmark_group("fixed");
     g.throughput(Throughput::Elements(N as u64));
     for order in [4usize, 8] {
         let mut f = SosCascade::new(&sections(order / 2, 0.95, 0.05)).unwrap();
-        g.bench_function(format!("order{order}"), |b| {
-            b.iter(|| f.process_block(&u, &mut y))
-        });
+        g.bench_function(format!("order{order}"), |b| b.iter(|| f.process_block(&u, &mut y)));
     }
     g.finish();
 
@@ -61,13 +49,9 @@ fn bench(c: &mut Criterion) {
     g.throughput(Throughput::Elements(N as u64));
     for order in [4usize, 8] {
         let mut v = variable(order / 2, EstimatorKind::Instantaneous);
-        g.bench_function(format!("order{order}_instantaneous"), |b| {
-            b.iter(|| v.process_block(&u, &mut y))
-        });
+        g.bench_function(format!("order{order}_instantaneous"), |b| b.iter(|| v.process_block(&u, &mut y)));
         let mut v = variable(order / 2, EstimatorKind::Reversal { hysteresis: 0.01 });
-        g.bench_function(format!("order{order}_reversal"), |b| {
-            b.iter(|| v.process_block(&u, &mut y))
-        });
+        g.bench_function(format!("order{order}_reversal"), |b| b.iter(|| v.process_block(&u, &mut y)));
     }
     g.finish();
 
@@ -92,13 +76,9 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("other");
     g.throughput(Throughput::Elements(N as u64));
     let l = 63;
-    let w: Vec<f64> = (0..l)
-        .map(|k| 0.54 - 0.46 * (2.0 * PI * k as f64 / (l - 1) as f64).cos())
-        .collect();
+    let w: Vec<f64> = (0..l).map(|k| 0.54 - 0.46 * (2.0 * PI * k as f64 / (l - 1) as f64).cos()).collect();
     let mut h = HilbertPhaser::new(&w, PhaseSchedule::new(&[], &[30.0]).unwrap(), None).unwrap();
-    g.bench_function("hilbert63_fixed", |b| {
-        b.iter(|| h.process_block(&u, &mut y))
-    });
+    g.bench_function("hilbert63_fixed", |b| b.iter(|| h.process_block(&u, &mut y)));
     let est = Estimator::new(EstimatorKind::Reversal { hysteresis: 0.01 }, 0.5).unwrap();
     let sched = PhaseSchedule::new(&[0.5, 2.5], &[10.0, 40.0]).unwrap();
     let mut p = PdPhaser::new(1.0, 1000.0, 10.0, true, sched, Some(est)).unwrap();

@@ -24,15 +24,11 @@ fn density() -> Vec<f64> {
 }
 
 fn inputs() -> (Vec<f64>, Vec<f64>) {
-    let sine = (0..T)
-        .map(|k| 0.9 * (2.0 * std::f64::consts::PI * k as f64 / 20_000.0).sin())
-        .collect();
+    let sine = (0..T).map(|k| 0.9 * (2.0 * std::f64::consts::PI * k as f64 / 20_000.0).sin()).collect();
     let mut s = 12345u64;
     let noise = (0..T)
         .map(|_| {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
         })
         .collect();
@@ -56,18 +52,10 @@ fn bench(c: &mut Criterion) {
     let mut y = vec![0.0; T];
     let mut g = c.benchmark_group("preisach");
     g.throughput(Throughput::Elements(T as u64));
-    g.bench_function("density100_slow_sine", |bch| {
-        bch.iter(|| grid.process_block(black_box(&sine), &mut y))
-    });
-    g.bench_function("density100_white_noise", |bch| {
-        bch.iter(|| grid.process_block(black_box(&noise), &mut y))
-    });
-    g.bench_function("relays5050_slow_sine", |bch| {
-        bch.iter(|| relays.process_block(black_box(&sine), &mut y))
-    });
-    g.bench_function("relays5050_white_noise", |bch| {
-        bch.iter(|| relays.process_block(black_box(&noise), &mut y))
-    });
+    g.bench_function("density100_slow_sine", |bch| bch.iter(|| grid.process_block(black_box(&sine), &mut y)));
+    g.bench_function("density100_white_noise", |bch| bch.iter(|| grid.process_block(black_box(&noise), &mut y)));
+    g.bench_function("relays5050_slow_sine", |bch| bch.iter(|| relays.process_block(black_box(&sine), &mut y)));
+    g.bench_function("relays5050_white_noise", |bch| bch.iter(|| relays.process_block(black_box(&noise), &mut y)));
     g.finish();
     let mut g = c.benchmark_group("preisach_one_sample");
     g.throughput(Throughput::Elements(1));

@@ -23,9 +23,7 @@ fn main() {
             if kind == "sine" {
                 0.9 * (2.0 * std::f64::consts::PI * k as f64 / 20_000.0).sin()
             } else {
-                s = s
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
+                s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
                 (s >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
             }
         })
@@ -39,8 +37,5 @@ fn main() {
         acc += y.iter().sum::<f64>();
     }
     let dt = t0.elapsed().as_secs_f64();
-    println!(
-        "{kind}: {:.2} ns/sample  (checksum {acc:.17e})",
-        dt / (t * reps) as f64 * 1e9
-    );
+    println!("{kind}: {:.2} ns/sample  (checksum {acc:.17e})", dt / (t * reps) as f64 * 1e9);
 }

@@ -24,46 +24,23 @@ pub enum Error {
 
 impl Error {
     pub fn invalid(arg: &'static str, reason: impl Into<String>) -> Self {
-        Error::Invalid {
-            arg,
-            index: None,
-            reason: reason.into(),
-        }
+        Error::Invalid { arg, index: None, reason: reason.into() }
     }
     pub fn invalid_at(arg: &'static str, index: usize, reason: impl Into<String>) -> Self {
-        Error::Invalid {
-            arg,
-            index: Some(index),
-            reason: reason.into(),
-        }
+        Error::Invalid { arg, index: Some(index), reason: reason.into() }
     }
     pub fn shape(arg: &'static str, expected: impl Into<String>, got: impl Into<String>) -> Self {
-        Error::Shape {
-            arg,
-            expected: expected.into(),
-            got: got.into(),
-        }
+        Error::Shape { arg, expected: expected.into(), got: got.into() }
     }
 }
 
 impl fmt::Display for Error {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            Error::Invalid {
-                arg,
-                index: Some(i),
-                reason,
-            } => write!(f, "{arg}[{i}]: {reason}"),
-            Error::Invalid {
-                arg,
-                index: None,
-                reason,
-            } => write!(f, "{arg}: {reason}"),
+            Error::Invalid { arg, index: Some(i), reason } => write!(f, "{arg}[{i}]: {reason}"),
+            Error::Invalid { arg, index: None, reason } => write!(f, "{arg}: {reason}"),
             Error::NonFinite { arg, index } => {
-                write!(
-                    f,
-                    "{arg}[{index}] is not finite (NaN or Inf); only finite values are allowed"
-                )
+                write!(f, "{arg}[{index}] is not finite (NaN or Inf); only finite values are allowed")
             }
             Error::Shape { arg, expected, got } => {
                 write!(f, "{arg}: expected shape {expected}, got {got}")
@@ -98,10 +75,7 @@ mod tests {
         assert_eq!(e.to_string(), "alpha[3]: must be >= beta[3]");
         let e = Error::NonFinite { arg: "u", index: 7 };
         assert!(e.to_string().starts_with("u[7] is not finite"));
-        assert_eq!(
-            check_finite("u", &[0.0, f64::NAN]),
-            Err(Error::NonFinite { arg: "u", index: 1 })
-        );
+        assert_eq!(check_finite("u", &[0.0, f64::NAN]), Err(Error::NonFinite { arg: "u", index: 1 }));
         assert_eq!(check_finite("u", &[0.0, 1.0]), Ok(()));
     }
 }

@@ -45,14 +45,9 @@ impl Madd for Fused {
 pub enum EstimatorKind {
     Instantaneous,
     /// Time constants in samples (0 means follow at once).
-    Peak {
-        attack_samples: f64,
-        release_samples: f64,
-    },
+    Peak { attack_samples: f64, release_samples: f64 },
     /// Reversal detection threshold in input units (>= 0).
-    Reversal {
-        hysteresis: f64,
-    },
+    Reversal { hysteresis: f64 },
 }
 
 /// The running memory of an estimator (a plain copyable value).
@@ -74,56 +69,25 @@ impl EstimatorState {
     pub const LEN: usize = 5;
 
     pub fn to_array(&self) -> [f64; Self::LEN] {
-        [
-            self.amplitude,
-            self.hi,
-            self.lo,
-            self.direction,
-            self.started,
-        ]
+        [self.amplitude, self.hi, self.lo, self.direction, self.started]
     }
 
     pub fn from_slice(v: &[f64], arg: &'static str, offset: usize) -> Result<Self, Error> {
         if v.len() < Self::LEN {
-            return Err(Error::shape(
-                arg,
-                format!("{} estimator values", Self::LEN),
-                format!("{}", v.len()),
-            ));
+            return Err(Error::shape(arg, format!("{} estimator values", Self::LEN), format!("{}", v.len())));
         }
         if let Some(i) = v[..Self::LEN].iter().position(|x| !x.is_finite()) {
-            return Err(Error::NonFinite {
-                arg,
-                index: offset + i,
-            });
+            return Err(Error::NonFinite { arg, index: offset + i });
         }
-        let s = EstimatorState {
-            amplitude: v[0],
-            hi: v[1],
-            lo: v[2],
-            direction: v[3],
-            started: v[4],
-        };
+        let s = EstimatorState { amplitude: v[0], hi: v[1], lo: v[2], direction: v[3], started: v[4] };
         if s.amplitude < 0.0 {
-            return Err(Error::invalid_at(
-                arg,
-                offset,
-                "the amplitude estimate must be >= 0",
-            ));
+            return Err(Error::invalid_at(arg, offset, "the amplitude estimate must be >= 0"));
         }
         if ![-1.0, 0.0, 1.0].contains(&s.direction) {
-            return Err(Error::invalid_at(
-                arg,
-                offset + 3,
-                "direction must be -1, 0 or 1",
-            ));
+            return Err(Error::invalid_at(arg, offset + 3, "direction must be -1, 0 or 1"));
         }
         if ![0.0, 1.0].contains(&s.started) {
-            return Err(Error::invalid_at(
-                arg,
-                offset + 4,
-                "started flag must be 0 or 1",
-            ));
+            return Err(Error::invalid_at(arg, offset + 4, "started flag must be 0 or 1"));
         }
         Ok(s)
     }
@@ -144,51 +108,29 @@ impl Estimator {
     /// `initial` is the estimate reported before the input has shown an amplitude (>= 0).
     pub fn new(kind: EstimatorKind, initial: f64) -> Result<Self, Error> {
         if !(initial.is_finite() && initial >= 0.0) {
-            return Err(Error::invalid(
-                "initial_amplitude",
-                format!("must be >= 0 and finite, got {initial}"),
-            ));
+            return Err(Error::invalid("initial_amplitude", format!("must be >= 0 and finite, got {initial}")));
         }
         let smoothing = |tau: f64, arg: &'static str| -> Result<f64, Error> {
             if !(tau.is_finite() && tau >= 0.0) {
-                return Err(Error::invalid(
-                    arg,
-                    format!("must be >= 0 and finite, got {tau} samples"),
-                ));
+                return Err(Error::invalid(arg, format!("must be >= 0 and finite, got {tau} samples")));
             }
-            Ok(if tau == 0.0 {
-                1.0
-            } else {
-                1.0 - (-1.0 / tau).exp()
-            })
+            Ok(if tau == 0.0 { 1.0 } else { 1.0 - (-1.0 / tau).exp() })
         };
         let (k_attack, k_release) = match kind {
-            EstimatorKind::Peak {
-                attack_samples,
-                release_samples,
-            } => {
+            EstimatorKind::Peak { attack_samples, release_samples } => {
                 let ka = smoothing(attack_samples, "attack_s")?;
                 let kr = smoothing(release_samples, "release_s")?;
                 (ka, kr)
             }
             EstimatorKind::Reversal { hysteresis } => {
                 if !(hysteresis.is_finite() && hysteresis >= 0.0) {
-                    return Err(Error::invalid(
-                        "hysteresis",
-                        format!("must be >= 0 and finite, got {hysteresis}"),
-                    ));
+                    return Err(Error::invalid("hysteresis", format!("must be >= 0 and finite, got {hysteresis}")));
                 }
                 (1.0, 1.0)
             }
             EstimatorKind::Instantaneous => (1.0, 1.0),
         };
-        let mut e = Estimator {
-            kind,
-            initial,
-            k_attack,
-            k_release,
-            state: EstimatorState::default(),
-        };
+        let mut e = Estimator { kind, initial, k_attack, k_release, state: EstimatorState::default() };
         e.reset();
         Ok(e)
     }
@@ -305,16 +247,8 @@ impl Estimator {
             s.started = 1.0;
         } else {
             // (1 - k) e + k u, the same arithmetic as the block loop of update_block.
-            let kh = if u > s.hi {
-                self.k_attack
-            } else {
-                self.k_release
-            };
-            let kl = if u < s.lo {
-                self.k_attack
-            } else {
-                self.k_release
-            };
+            let kh = if u > s.hi { self.k_attack } else { self.k_release };
+            let kl = if u < s.lo { self.k_attack } else { self.k_release };
             s.hi = (1.0 - kh) * s.hi + kh * u;
             s.lo = (1.0 - kl) * s.lo + kl * u;
         }
@@ -368,10 +302,7 @@ impl Estimator {
     }
 
     pub fn reset(&mut self) {
-        self.state = EstimatorState {
-            amplitude: self.initial,
-            ..EstimatorState::default()
-        };
+        self.state = EstimatorState { amplitude: self.initial, ..EstimatorState::default() };
     }
 
     pub fn state(&self) -> EstimatorState {
@@ -388,9 +319,7 @@ mod tests {
     use super::*;
 
     fn sine(n: usize, a: f64, off: f64, per: f64) -> Vec<f64> {
-        (0..n)
-            .map(|i| off + a * (2.0 * std::f64::consts::PI * i as f64 / per).sin())
-            .collect()
+        (0..n).map(|i| off + a * (2.0 * std::f64::consts::PI * i as f64 / per).sin()).collect()
     }
 
     #[test]
@@ -414,14 +343,8 @@ mod tests {
 
     #[test]
     fn peak_follows_at_once_and_releases() {
-        let mut e = Estimator::new(
-            EstimatorKind::Peak {
-                attack_samples: 0.0,
-                release_samples: 1e6,
-            },
-            0.0,
-        )
-        .unwrap();
+        let mut e =
+            Estimator::new(EstimatorKind::Peak { attack_samples: 0.0, release_samples: 1e6 }, 0.0).unwrap();
         let mut a = 0.0;
         for u in sine(400, 1.5, -2.0, 100.0) {
             a = e.update(u);

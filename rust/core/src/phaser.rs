@@ -12,9 +12,9 @@
 #![allow(clippy::needless_range_loop)]
 
 use crate::error::Error;
+use crate::estimator::{Estimator, EstimatorKind, EstimatorState, Madd, Plain};
 #[cfg(target_arch = "x86_64")]
 use crate::estimator::Fused;
-use crate::estimator::{Estimator, EstimatorKind, EstimatorState, Madd, Plain};
 use crate::sos::{flush, Biquad, DenormalGuard, CHUNK, ROW};
 use std::f64::consts::PI;
 
@@ -55,11 +55,7 @@ pub fn check_amplitudes(x: &[f64], arg: &'static str) -> Result<(), Error> {
             return Err(Error::NonFinite { arg, index: i });
         }
         if *v < 0.0 {
-            return Err(Error::invalid_at(
-                arg,
-                i,
-                format!("amplitudes are >= 0 (half peak-to-peak), got {v}"),
-            ));
+            return Err(Error::invalid_at(arg, i, format!("amplitudes are >= 0 (half peak-to-peak), got {v}")));
         }
         if i > 0 && *v <= x[i - 1] {
             return Err(Error::invalid_at(
@@ -105,12 +101,7 @@ pub struct VariableTable {
 
 impl VariableTable {
     /// `table` is row-major (m, n, 6) in scipy's layout, one design per amplitude.
-    pub fn new(
-        amplitudes: &[f64],
-        table: &[f64],
-        n_sections: usize,
-        interp: Interp,
-    ) -> Result<Self, Error> {
+    pub fn new(amplitudes: &[f64], table: &[f64], n_sections: usize, interp: Interp) -> Result<Self, Error> {
         check_amplitudes(amplitudes, "amplitudes")?;
         let m = amplitudes.len();
         if n_sections == 0 {
@@ -128,11 +119,9 @@ impl VariableTable {
             for k in 0..n_sections {
                 let row = &table[(j * n_sections + k) * ROW..(j * n_sections + k + 1) * ROW];
                 let q = Biquad::from_row(row, "sos_table", j).map_err(|e| match e {
-                    Error::Invalid { arg, index, reason } => Error::Invalid {
-                        arg,
-                        index,
-                        reason: format!("section {k}: {reason}"),
-                    },
+                    Error::Invalid { arg, index, reason } => {
+                        Error::Invalid { arg, index, reason: format!("section {k}: {reason}") }
+                    }
                     other => other,
                 })?;
                 if !q.is_stable() {
@@ -155,10 +144,7 @@ impl VariableTable {
         for j in 0..m.saturating_sub(1) {
             let dx = amplitudes[j + 1] - amplitudes[j];
             for k in 0..n_sections {
-                let (a, b) = (
-                    designs[j * n_sections + k],
-                    designs[(j + 1) * n_sections + k],
-                );
+                let (a, b) = (designs[j * n_sections + k], designs[(j + 1) * n_sections + k]);
                 let mut s = [0.0; 5];
                 for c in 0..5 {
                     s[c] = (b[c] - a[c]) / dx;
@@ -192,18 +178,14 @@ impl VariableTable {
         self.center = 0.5 * (lo + hi);
         self.scale = if hi > lo { 0.5 * (hi - lo) } else { 1.0 };
         let n = self.n_sections;
-        let v = nalgebra::DMatrix::from_fn(m, d + 1, |i, p| {
-            ((x[i] - self.center) / self.scale).powi((d - p) as i32)
-        });
+        let v = nalgebra::DMatrix::from_fn(m, d + 1, |i, p| ((x[i] - self.center) / self.scale).powi((d - p) as i32));
         let svd = v.svd(true, true);
         self.poly_len = d + 1;
         self.poly = vec![0.0; n * 5 * (d + 1)];
         for k in 0..n {
             for c in 0..5 {
                 let b = nalgebra::DVector::from_fn(m, |i, _| self.designs[i * n + k][c]);
-                let sol = svd
-                    .solve(&b, 1e-14)
-                    .map_err(|e| Error::invalid("poly_degree", e.to_string()))?;
+                let sol = svd.solve(&b, 1e-14).map_err(|e| Error::invalid("poly_degree", e.to_string()))?;
                 for p in 0..=d {
                     self.poly[(k * 5 + c) * (d + 1) + p] = sol[p];
                 }
@@ -247,17 +229,13 @@ impl VariableTable {
     /// Design j as a vector of sections.
     pub fn design(&self, j: usize) -> Vec<Biquad> {
         let n = self.n_sections;
-        self.designs[j * n..(j + 1) * n]
-            .iter()
-            .map(|c| Biquad::from_array(*c))
-            .collect()
+        self.designs[j * n..(j + 1) * n].iter().map(|c| Biquad::from_array(*c)).collect()
     }
 
     /// Clamp an amplitude estimate to the designed range [x_1, x_m].
     #[inline(always)]
     pub fn clamp(&self, a: f64) -> f64 {
-        a.max(self.amplitudes[0])
-            .min(self.amplitudes[self.amplitudes.len() - 1])
+        a.max(self.amplitudes[0]).min(self.amplitudes[self.amplitudes.len() - 1])
     }
 
     #[inline(always)]
@@ -302,11 +280,7 @@ impl VariableTable {
             }
             Interp::Step => {
                 let a = self.clamp(a);
-                let mut j = if x.len() == 1 {
-                    0
-                } else {
-                    segment(x, a, *hint)
-                };
+                let mut j = if x.len() == 1 { 0 } else { segment(x, a, *hint) };
                 *hint = j;
                 if a >= x[x.len() - 1] {
                     j = x.len() - 1;
@@ -354,19 +328,10 @@ impl VariablePhaser {
     pub fn new(table: VariableTable, estimator: Estimator, structure: Structure) -> Self {
         let n = table.n_sections();
         #[cfg(target_arch = "x86_64")]
-        let fma = std::arch::is_x86_feature_detected!("fma")
-            && std::arch::is_x86_feature_detected!("avx2");
+        let fma = std::arch::is_x86_feature_detected!("fma") && std::arch::is_x86_feature_detected!("avx2");
         #[cfg(not(target_arch = "x86_64"))]
         let fma = false;
-        VariablePhaser {
-            table,
-            structure,
-            estimator,
-            sections: vec![[0.0; 4]; n],
-            cur: vec![[0.0; 5]; n],
-            hint: 0,
-            fma,
-        }
+        VariablePhaser { table, structure, estimator, sections: vec![[0.0; 4]; n], cur: vec![[0.0; 5]; n], hint: 0, fma }
     }
 
     pub fn table(&self) -> &VariableTable {
@@ -417,16 +382,11 @@ impl VariablePhaser {
                 self.table.eval(*ai, &mut self.hint, &mut self.cur);
                 *yi = match self.structure {
                     Structure::DirectForm1 => df1_step(&self.cur, &mut self.sections, *xi),
-                    Structure::TransposedDirectForm2 => {
-                        tdf2_step(&self.cur, &mut self.sections, *xi)
-                    }
+                    Structure::TransposedDirectForm2 => tdf2_step(&self.cur, &mut self.sections, *xi),
                     Structure::DirectForm2 => df2_step(&self.cur, &mut self.sections, *xi),
                 };
             }
-            self.sections
-                .iter_mut()
-                .flatten()
-                .for_each(|v| *v = flush(*v));
+            self.sections.iter_mut().flatten().for_each(|v| *v = flush(*v));
         }
     }
 
@@ -449,10 +409,7 @@ impl VariablePhaser {
     }
 
     pub fn state(&self) -> VariableState {
-        VariableState {
-            estimator: self.estimator.state(),
-            sections: self.sections.clone(),
-        }
+        VariableState { estimator: self.estimator.state(), sections: self.sections.clone() }
     }
 
     pub fn set_state(&mut self, s: &VariableState) -> Result<(), Error> {
@@ -464,10 +421,7 @@ impl VariablePhaser {
             ));
         }
         if let Some(i) = s.sections.iter().flatten().position(|v| !v.is_finite()) {
-            return Err(Error::NonFinite {
-                arg: "state",
-                index: EstimatorState::LEN + i,
-            });
+            return Err(Error::NonFinite { arg: "state", index: EstimatorState::LEN + i });
         }
         // Re-validate the estimator part through its own parser.
         let est = EstimatorState::from_slice(&s.estimator.to_array(), "state", 0)?;
@@ -480,21 +434,12 @@ impl VariablePhaser {
     pub fn set_state_vec(&mut self, v: &[f64]) -> Result<(), Error> {
         let want = EstimatorState::LEN + 4 * self.sections.len();
         if v.len() != want {
-            return Err(Error::shape(
-                "state",
-                format!("({want},)"),
-                format!("({},)", v.len()),
-            ));
+            return Err(Error::shape("state", format!("({want},)"), format!("({},)", v.len())));
         }
         let est = EstimatorState::from_slice(v, "state", 0)?;
-        let sections: Vec<[f64; 4]> = v[EstimatorState::LEN..]
-            .chunks_exact(4)
-            .map(|c| [c[0], c[1], c[2], c[3]])
-            .collect();
-        self.set_state(&VariableState {
-            estimator: est,
-            sections,
-        })
+        let sections: Vec<[f64; 4]> =
+            v[EstimatorState::LEN..].chunks_exact(4).map(|c| [c[0], c[1], c[2], c[3]]).collect();
+        self.set_state(&VariableState { estimator: est, sections })
     }
 }
 
@@ -512,11 +457,7 @@ fn df1_step(c: &[[f64; 5]], st: &mut [[f64; 4]], u: f64) -> f64 {
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "fma,avx2")]
-unsafe fn run_df1_fma<const N: usize, const M5: usize>(
-    p: &mut VariablePhaser,
-    x: &[f64],
-    y: &mut [f64],
-) {
+unsafe fn run_df1_fma<const N: usize, const M5: usize>(p: &mut VariablePhaser, x: &[f64], y: &mut [f64]) {
     let t = &p.table;
     let m = t.amplitudes.len();
     if N <= 4 && m >= 2 {
@@ -635,9 +576,7 @@ mod avx {
             Blend {
                 x: x.iter().map(|v| _mm256_set1_pd(*v)).collect(),
                 d: (0..m).map(|j| lanes::<N>(&t.designs, j, true)).collect(),
-                s: (0..m - 1)
-                    .map(|j| lanes::<N>(&t.slopes, j, false))
-                    .collect(),
+                s: (0..m - 1).map(|j| lanes::<N>(&t.slopes, j, false)).collect(),
                 linear: t.interp == Interp::Linear,
                 lo: _mm256_set1_pd(x[0]),
                 hi: _mm256_set1_pd(x[m - 1]),
@@ -733,32 +672,18 @@ mod avx {
             let tt = _mm256_mul_pd(_mm256_sub_pd(clamp(w, self.lo, self.hi), self.c0), self.inv);
             let mut c = [_mm256_setzero_pd(); 5];
             for m in 0..5 {
-                c[m] = _mm256_fmadd_pd(
-                    _mm256_fmadd_pd(self.p[0][m], tt, self.p[1][m]),
-                    tt,
-                    self.p[2][m],
-                );
+                c[m] = _mm256_fmadd_pd(_mm256_fmadd_pd(self.p[0][m], tt, self.p[1][m]), tt, self.p[2][m]);
             }
             c
         }
     }
 
     #[target_feature(enable = "fma,avx2")]
-    pub(super) unsafe fn run<const N: usize, F: LaneFill>(
-        p: &mut VariablePhaser,
-        x: &[f64],
-        y: &mut [f64],
-        f: &F,
-    ) {
+    pub(super) unsafe fn run<const N: usize, F: LaneFill>(p: &mut VariablePhaser, x: &[f64], y: &mut [f64], f: &F) {
         let (mut x1, mut x2, mut y1, mut y2) = ([0.0f64; 4], [0.0f64; 4], [0.0f64; 4], [0.0f64; 4]);
         for k in 0..N {
             let l = 3 - k;
-            (x1[l], x2[l], y1[l], y2[l]) = (
-                p.sections[k][0],
-                p.sections[k][1],
-                p.sections[k][2],
-                p.sections[k][3],
-            );
+            (x1[l], x2[l], y1[l], y2[l]) = (p.sections[k][0], p.sections[k][1], p.sections[k][2], p.sections[k][3]);
         }
         // The masked fill/drain steps take the coefficients as arrays.
         let mut fill = |w: &[f64; 4], c: &mut [[f64; 4]; 5]| {
@@ -781,16 +706,7 @@ mod avx {
             let steps = len + 3;
             let head = 3.min(steps);
             for s in 0..head {
-                wave_masked::<4, Fused, _>(
-                    s,
-                    xc,
-                    a,
-                    &mut fill,
-                    [&mut x1, &mut x2, &mut y1, &mut y2],
-                    &mut prev,
-                    &mut c5,
-                    yc,
-                );
+                wave_masked::<4, Fused, _>(s, xc, a, &mut fill, [&mut x1, &mut x2, &mut y1, &mut y2], &mut prev, &mut c5, yc);
             }
             if len > 3 {
                 let (mut vx1, mut vx2, mut vy1, mut vy2) = (ld(&x1), ld(&x2), ld(&y1), ld(&y2));
@@ -800,13 +716,8 @@ mod avx {
                     let c = f.fill(_mm256_loadu_pd(a.as_ptr().add(s - 3)));
                     // v = [prev1, prev2, prev3, x[s]]: lane l takes lane l + 1's last output.
                     let shifted = _mm256_permute4x64_pd::<0b11_11_10_01>(vprev);
-                    let v =
-                        _mm256_blend_pd::<0b1000>(shifted, _mm256_set1_pd(*xc.get_unchecked(s)));
-                    let rest = _mm256_fmadd_pd(
-                        c[1],
-                        vx1,
-                        _mm256_fmadd_pd(c[2], vx2, _mm256_mul_pd(c[4], vy2)),
-                    );
+                    let v = _mm256_blend_pd::<0b1000>(shifted, _mm256_set1_pd(*xc.get_unchecked(s)));
+                    let rest = _mm256_fmadd_pd(c[1], vx1, _mm256_fmadd_pd(c[2], vx2, _mm256_mul_pd(c[4], vy2)));
                     let out = _mm256_fmadd_pd(c[0], v, _mm256_fmadd_pd(c[3], vy1, rest));
                     vx2 = vx1;
                     vx1 = v;
@@ -823,23 +734,9 @@ mod avx {
                 st(vprev, &mut prev);
             }
             for s in head.max(len)..steps {
-                wave_masked::<4, Fused, _>(
-                    s,
-                    xc,
-                    a,
-                    &mut fill,
-                    [&mut x1, &mut x2, &mut y1, &mut y2],
-                    &mut prev,
-                    &mut c5,
-                    yc,
-                );
+                wave_masked::<4, Fused, _>(s, xc, a, &mut fill, [&mut x1, &mut x2, &mut y1, &mut y2], &mut prev, &mut c5, yc);
             }
-            for v in x1
-                .iter_mut()
-                .chain(x2.iter_mut())
-                .chain(y1.iter_mut())
-                .chain(y2.iter_mut())
-            {
+            for v in x1.iter_mut().chain(x2.iter_mut()).chain(y1.iter_mut()).chain(y2.iter_mut()) {
                 *v = flush(*v);
             }
         }
@@ -865,11 +762,7 @@ fn clamp_fast(a: f64, lo: f64, hi: f64) -> f64 {
 /// The block loop of the direct-form-I variable phaser: per chunk, the estimator pass, then the
 /// sections in a wavefront (see [`wave`]); tiny states flushed per chunk.
 #[inline(always)]
-fn run_df1_generic<const N: usize, const M5: usize, M: Madd>(
-    p: &mut VariablePhaser,
-    x: &[f64],
-    y: &mut [f64],
-) {
+fn run_df1_generic<const N: usize, const M5: usize, M: Madd>(p: &mut VariablePhaser, x: &[f64], y: &mut [f64]) {
     let mut st = [[0.0; 4]; N];
     st.copy_from_slice(&p.sections);
     let mut hint = p.hint;
@@ -909,11 +802,7 @@ fn run_df1_generic<const N: usize, const M5: usize, M: Madd>(
     } else {
         Vec::new()
     };
-    let (d0, s0) = if two {
-        (lane_table(0, &t.designs), lane_table(0, &t.slopes))
-    } else {
-        ([[0.0; N]; 5], [[0.0; N]; 5])
-    };
+    let (d0, s0) = if two { (lane_table(0, &t.designs), lane_table(0, &t.slopes)) } else { ([[0.0; N]; 5], [[0.0; N]; 5]) };
     let mut poly = [[[0.0; N]; 5]; 3];
     if quadratic {
         for l in 0..N {
@@ -927,15 +816,12 @@ fn run_df1_generic<const N: usize, const M5: usize, M: Madd>(
         }
     }
     let (c0, inv_scale) = (t.center, 1.0 / t.scale);
-    let blends = ((t.interp == Interp::Linear && xs.len() > 2)
-        || (t.interp == Interp::Step && xs.len() >= 2))
+    let blends = ((t.interp == Interp::Linear && xs.len() > 2) || (t.interp == Interp::Step && xs.len() >= 2))
         && xs.len() <= 16;
     let (lanes_d, lanes_s): (Vec<[[f64; N]; 5]>, Vec<[[f64; N]; 5]>) = if blends {
         (
             (0..xs.len()).map(|j| lane_table(j, &t.designs)).collect(),
-            (0..xs.len() - 1)
-                .map(|j| lane_table(j, &t.slopes))
-                .collect(),
+            (0..xs.len() - 1).map(|j| lane_table(j, &t.slopes)).collect(),
         )
     } else {
         (Vec::new(), Vec::new())
@@ -944,124 +830,76 @@ fn run_df1_generic<const N: usize, const M5: usize, M: Madd>(
         let a = &mut amp[..xc.len()];
         p.estimator.update_block_with::<M>(xc, a);
         if two {
-            wave::<N, M, _>(
-                &mut st,
-                xc,
-                a,
-                yc,
-                #[inline(always)]
-                |w, c| {
-                    for l in 0..N {
-                        let dx = clamp_fast(w[l], lo, hi) - lo;
-                        for m in 0..5 {
-                            c[m][l] = M::madd(dx, s0[m][l], d0[m][l]);
-                        }
+            wave::<N, M, _>(&mut st, xc, a, yc, #[inline(always)] |w, c| {
+                for l in 0..N {
+                    let dx = clamp_fast(w[l], lo, hi) - lo;
+                    for m in 0..5 {
+                        c[m][l] = M::madd(dx, s0[m][l], d0[m][l]);
                     }
-                },
-            );
+                }
+            });
         } else if quadratic {
-            wave::<N, M, _>(
-                &mut st,
-                xc,
-                a,
-                yc,
-                #[inline(always)]
-                |w, c| {
-                    for l in 0..N {
-                        let tt = (clamp_fast(w[l], lo, hi) - c0) * inv_scale;
-                        for m in 0..5 {
-                            c[m][l] = M::madd(
-                                M::madd(poly[0][m][l], tt, poly[1][m][l]),
-                                tt,
-                                poly[2][m][l],
-                            );
-                        }
+            wave::<N, M, _>(&mut st, xc, a, yc, #[inline(always)] |w, c| {
+                for l in 0..N {
+                    let tt = (clamp_fast(w[l], lo, hi) - c0) * inv_scale;
+                    for m in 0..5 {
+                        c[m][l] = M::madd(M::madd(poly[0][m][l], tt, poly[1][m][l]), tt, poly[2][m][l]);
                     }
-                },
-            );
+                }
+            });
         } else if polyn {
-            wave::<N, M, _>(
-                &mut st,
-                xc,
-                a,
-                yc,
-                #[inline(always)]
-                |w, c| {
-                    let mut tt = [0.0; N];
-                    for l in 0..N {
-                        tt[l] = (clamp_fast(w[l], lo, hi) - c0) * inv_scale;
-                    }
-                    *c = poly_lanes[0];
-                    for pq in &poly_lanes[1..] {
-                        for m in 0..5 {
-                            for l in 0..N {
-                                c[m][l] = M::madd(c[m][l], tt[l], pq[m][l]);
-                            }
+            wave::<N, M, _>(&mut st, xc, a, yc, #[inline(always)] |w, c| {
+                let mut tt = [0.0; N];
+                for l in 0..N {
+                    tt[l] = (clamp_fast(w[l], lo, hi) - c0) * inv_scale;
+                }
+                *c = poly_lanes[0];
+                for pq in &poly_lanes[1..] {
+                    for m in 0..5 {
+                        for l in 0..N {
+                            c[m][l] = M::madd(c[m][l], tt[l], pq[m][l]);
                         }
                     }
-                },
-            );
+                }
+            });
         } else if blends {
             // Segment selection by lane-wise blends over the (few) designs instead of a gather
             // per lane: every lane computes every candidate, the comparison picks one.
             let linear = t.interp == Interp::Linear;
             let m = xs.len();
-            wave::<N, M, _>(
-                &mut st,
-                xc,
-                a,
-                yc,
-                #[inline(always)]
-                |w, c| {
-                    let mut av = [0.0; N];
+            wave::<N, M, _>(&mut st, xc, a, yc, #[inline(always)] |w, c| {
+                let mut av = [0.0; N];
+                for l in 0..N {
+                    av[l] = clamp_fast(w[l], lo, hi);
+                }
+                let (d, sl) = (&lanes_d[0], &lanes_s[0]);
+                for q in 0..5 {
                     for l in 0..N {
-                        av[l] = clamp_fast(w[l], lo, hi);
+                        c[q][l] = if linear { M::madd(av[l] - xs[0], sl[q][l], d[q][l]) } else { d[q][l] };
                     }
-                    let (d, sl) = (&lanes_d[0], &lanes_s[0]);
+                }
+                let top = if linear { m - 1 } else { m };
+                for j in 1..top {
+                    let (d, sl, xj) = (&lanes_d[j], &lanes_s[j.min(m.saturating_sub(2))], xs[j]);
                     for q in 0..5 {
                         for l in 0..N {
-                            c[q][l] = if linear {
-                                M::madd(av[l] - xs[0], sl[q][l], d[q][l])
-                            } else {
-                                d[q][l]
-                            };
+                            let cand = if linear { M::madd(av[l] - xj, sl[q][l], d[q][l]) } else { d[q][l] };
+                            c[q][l] = if av[l] >= xj { cand } else { c[q][l] };
                         }
                     }
-                    let top = if linear { m - 1 } else { m };
-                    for j in 1..top {
-                        let (d, sl, xj) =
-                            (&lanes_d[j], &lanes_s[j.min(m.saturating_sub(2))], xs[j]);
-                        for q in 0..5 {
-                            for l in 0..N {
-                                let cand = if linear {
-                                    M::madd(av[l] - xj, sl[q][l], d[q][l])
-                                } else {
-                                    d[q][l]
-                                };
-                                c[q][l] = if av[l] >= xj { cand } else { c[q][l] };
-                            }
-                        }
-                    }
-                },
-            );
+                }
+            });
         } else {
             let mut full = [[0.0; 5]; N];
-            wave::<N, M, _>(
-                &mut st,
-                xc,
-                a,
-                yc,
-                #[inline(always)]
-                |w, c| {
-                    for l in 0..N {
-                        let k = N - 1 - l;
-                        t.eval(w[l], &mut hint, &mut full);
-                        for m in 0..5 {
-                            c[m][l] = if m >= 3 { -full[k][m] } else { full[k][m] };
-                        }
+            wave::<N, M, _>(&mut st, xc, a, yc, #[inline(always)] |w, c| {
+                for l in 0..N {
+                    let k = N - 1 - l;
+                    t.eval(w[l], &mut hint, &mut full);
+                    for m in 0..5 {
+                        c[m][l] = if m >= 3 { -full[k][m] } else { full[k][m] };
                     }
-                },
-            );
+                }
+            });
         }
         for v in st.iter_mut().flatten() {
             *v = flush(*v);
@@ -1097,11 +935,7 @@ fn wave_masked<const N: usize, M: Madd, F: FnMut(&[f64; N], &mut [[f64; N]; 5])>
     fill(&w, c5);
     let mut out = [0.0; N];
     for l in 0..N {
-        let v = if l == N - 1 {
-            x[t.min(len - 1)]
-        } else {
-            prev[l + 1]
-        };
+        let v = if l == N - 1 { x[t.min(len - 1)] } else { prev[l + 1] };
         let rest = M::madd(c5[1][l], x1[l], M::madd(c5[2][l], x2[l], c5[4][l] * y2[l]));
         let yl = M::madd(c5[0][l], v, M::madd(c5[3][l], y1[l], rest));
         if active[l] {
@@ -1150,16 +984,7 @@ fn wave<const N: usize, M: Madd, F: FnMut(&[f64; N], &mut [[f64; N]; 5])>(
     let steps = len + N - 1;
     let head = (N - 1).min(steps);
     for t in 0..head {
-        wave_masked::<N, M, F>(
-            t,
-            x,
-            amp,
-            &mut fill,
-            [&mut x1, &mut x2, &mut y1, &mut y2],
-            &mut prev,
-            &mut c5,
-            y,
-        );
+        wave_masked::<N, M, F>(t, x, amp, &mut fill, [&mut x1, &mut x2, &mut y1, &mut y2], &mut prev, &mut c5, y);
     }
     if len > N - 1 {
         for t in (N - 1)..len {
@@ -1186,16 +1011,7 @@ fn wave<const N: usize, M: Madd, F: FnMut(&[f64; N], &mut [[f64; N]; 5])>(
         }
     }
     for t in head.max(len)..steps {
-        wave_masked::<N, M, F>(
-            t,
-            x,
-            amp,
-            &mut fill,
-            [&mut x1, &mut x2, &mut y1, &mut y2],
-            &mut prev,
-            &mut c5,
-            y,
-        );
+        wave_masked::<N, M, F>(t, x, amp, &mut fill, [&mut x1, &mut x2, &mut y1, &mut y2], &mut prev, &mut c5, y);
     }
     for k in 0..N {
         let l = N - 1 - k;
@@ -1246,17 +1062,10 @@ impl PhaseSchedule {
         }
         for (i, p) in phi_deg.iter().enumerate() {
             if !p.is_finite() {
-                return Err(Error::NonFinite {
-                    arg: "phi_deg",
-                    index: i,
-                });
+                return Err(Error::NonFinite { arg: "phi_deg", index: i });
             }
             if !(-90.0 < *p && *p < 90.0) {
-                return Err(Error::invalid_at(
-                    "phi_deg",
-                    i,
-                    format!("must lie in (-90, 90) degrees, got {p}"),
-                ));
+                return Err(Error::invalid_at("phi_deg", i, format!("must lie in (-90, 90) degrees, got {p}")));
             }
         }
         if amplitudes.is_empty() {
@@ -1277,10 +1086,7 @@ impl PhaseSchedule {
                 ));
             }
         }
-        Ok(PhaseSchedule {
-            amplitudes: amplitudes.to_vec(),
-            phi_rad: phi_deg.iter().map(|p| p.to_radians()).collect(),
-        })
+        Ok(PhaseSchedule { amplitudes: amplitudes.to_vec(), phi_rad: phi_deg.iter().map(|p| p.to_radians()).collect() })
     }
 
     pub fn is_fixed(&self) -> bool {
@@ -1317,11 +1123,7 @@ struct PhaseCache {
 
 impl PhaseCache {
     fn new() -> Self {
-        PhaseCache {
-            a: f64::NAN,
-            cs: (1.0, 0.0),
-            hint: 0,
-        }
+        PhaseCache { a: f64::NAN, cs: (1.0, 0.0), hint: 0 }
     }
 
     #[inline(always)]
@@ -1361,29 +1163,16 @@ pub struct HilbertPhaser {
 impl HilbertPhaser {
     /// `window` has the odd length L (>= 3) of the filter. `estimator` is required when the
     /// schedule is not fixed.
-    pub fn new(
-        window: &[f64],
-        schedule: PhaseSchedule,
-        estimator: Option<Estimator>,
-    ) -> Result<Self, Error> {
+    pub fn new(window: &[f64], schedule: PhaseSchedule, estimator: Option<Estimator>) -> Result<Self, Error> {
         let l = window.len();
         if l < 3 || l % 2 == 0 {
-            return Err(Error::invalid(
-                "numtaps",
-                format!("must be odd and >= 3, got {l}"),
-            ));
+            return Err(Error::invalid("numtaps", format!("must be odd and >= 3, got {l}")));
         }
         if let Some(i) = window.iter().position(|v| !v.is_finite()) {
-            return Err(Error::NonFinite {
-                arg: "window",
-                index: i,
-            });
+            return Err(Error::NonFinite { arg: "window", index: i });
         }
         if !schedule.is_fixed() && estimator.is_none() {
-            return Err(Error::invalid(
-                "estimator",
-                "an amplitude-dependent phi needs an estimator",
-            ));
+            return Err(Error::invalid("estimator", "an amplitude-dependent phi needs an estimator"));
         }
         let d = (l - 1) / 2;
         let mut taps = Vec::new();
@@ -1479,11 +1268,7 @@ impl HilbertPhaser {
 
     /// Flat state: 5 estimator values, then the last L inputs, newest first.
     pub fn state_vec(&self) -> Vec<f64> {
-        let mut v = self
-            .estimator
-            .as_ref()
-            .map_or([0.0; 5], |e| e.state().to_array())
-            .to_vec();
+        let mut v = self.estimator.as_ref().map_or([0.0; 5], |e| e.state().to_array()).to_vec();
         v.extend_from_slice(&self.buf[self.pos..self.pos + self.numtaps]);
         v
     }
@@ -1491,18 +1276,11 @@ impl HilbertPhaser {
     pub fn set_state_vec(&mut self, v: &[f64]) -> Result<(), Error> {
         let want = EstimatorState::LEN + self.numtaps;
         if v.len() != want {
-            return Err(Error::shape(
-                "state",
-                format!("({want},)"),
-                format!("({},)", v.len()),
-            ));
+            return Err(Error::shape("state", format!("({want},)"), format!("({},)", v.len())));
         }
         let est = EstimatorState::from_slice(v, "state", 0)?;
         if let Some(i) = v.iter().position(|x| !x.is_finite()) {
-            return Err(Error::NonFinite {
-                arg: "state",
-                index: i,
-            });
+            return Err(Error::NonFinite { arg: "state", index: i });
         }
         if let Some(e) = self.estimator.as_mut() {
             e.set_state(est);
@@ -1555,28 +1333,16 @@ impl PdPhaser {
         estimator: Option<Estimator>,
     ) -> Result<Self, Error> {
         if !(fs.is_finite() && fs > 0.0) {
-            return Err(Error::invalid(
-                "fs",
-                format!("must be > 0 and finite, got {fs}"),
-            ));
+            return Err(Error::invalid("fs", format!("must be > 0 and finite, got {fs}")));
         }
         if !(f0_hz.is_finite() && f0_hz > 0.0 && f0_hz < fs / 2.0) {
-            return Err(Error::invalid(
-                "f0_hz",
-                format!("must lie in (0, fs/2) = (0, {}), got {f0_hz}", fs / 2.0),
-            ));
+            return Err(Error::invalid("f0_hz", format!("must lie in (0, fs/2) = (0, {}), got {f0_hz}", fs / 2.0)));
         }
         if !(rolloff_hz.is_finite() && rolloff_hz > 0.0) {
-            return Err(Error::invalid(
-                "rolloff_hz",
-                format!("must be > 0 and finite, got {rolloff_hz}"),
-            ));
+            return Err(Error::invalid("rolloff_hz", format!("must be > 0 and finite, got {rolloff_hz}")));
         }
         if !schedule.is_fixed() && estimator.is_none() {
-            return Err(Error::invalid(
-                "estimator",
-                "an amplitude-dependent phi needs an estimator",
-            ));
+            return Err(Error::invalid("estimator", "an amplitude-dependent phi needs an estimator"));
         }
         let wr = 2.0 * PI * rolloff_hz;
         let k = 2.0 * fs;
@@ -1666,11 +1432,7 @@ impl PdPhaser {
 
     /// Flat state: 5 estimator values, then u[n-1] and d[n-1].
     pub fn state_vec(&self) -> Vec<f64> {
-        let mut v = self
-            .estimator
-            .as_ref()
-            .map_or([0.0; 5], |e| e.state().to_array())
-            .to_vec();
+        let mut v = self.estimator.as_ref().map_or([0.0; 5], |e| e.state().to_array()).to_vec();
         v.push(self.u1);
         v.push(self.d1);
         v
@@ -1679,18 +1441,11 @@ impl PdPhaser {
     pub fn set_state_vec(&mut self, v: &[f64]) -> Result<(), Error> {
         let want = EstimatorState::LEN + 2;
         if v.len() != want {
-            return Err(Error::shape(
-                "state",
-                format!("({want},)"),
-                format!("({},)", v.len()),
-            ));
+            return Err(Error::shape("state", format!("({want},)"), format!("({},)", v.len())));
         }
         let est = EstimatorState::from_slice(v, "state", 0)?;
         if let Some(i) = v.iter().position(|x| !x.is_finite()) {
-            return Err(Error::NonFinite {
-                arg: "state",
-                index: i,
-            });
+            return Err(Error::NonFinite { arg: "state", index: i });
         }
         if let Some(e) = self.estimator.as_mut() {
             e.set_state(est);
@@ -1712,22 +1467,11 @@ pub fn estimator_kind(
     match name {
         "instantaneous" => Ok(EstimatorKind::Instantaneous),
         "peak" => {
-            let fs = fs.ok_or_else(|| {
-                Error::invalid(
-                    "fs",
-                    "the \"peak\" estimator needs fs (Hz) for its time constants",
-                )
-            })?;
+            let fs = fs.ok_or_else(|| Error::invalid("fs", "the \"peak\" estimator needs fs (Hz) for its time constants"))?;
             if !(fs.is_finite() && fs > 0.0) {
-                return Err(Error::invalid(
-                    "fs",
-                    format!("must be > 0 and finite, got {fs}"),
-                ));
+                return Err(Error::invalid("fs", format!("must be > 0 and finite, got {fs}")));
             }
-            Ok(EstimatorKind::Peak {
-                attack_samples: attack_s * fs,
-                release_samples: release_s * fs,
-            })
+            Ok(EstimatorKind::Peak { attack_samples: attack_s * fs, release_samples: release_s * fs })
         }
         "reversal" => Ok(EstimatorKind::Reversal { hysteresis }),
         other => Err(Error::invalid(
@@ -1744,20 +1488,7 @@ mod tests {
 
     fn lead_rows(scale: f64) -> Vec<f64> {
         // Two stable sections whose coefficients vary with `scale`.
-        vec![
-            1.0,
-            -0.9 * scale,
-            0.1,
-            1.0,
-            -0.95,
-            0.2,
-            0.8,
-            -0.5,
-            0.0,
-            1.0,
-            -0.6 * scale,
-            0.0,
-        ]
+        vec![1.0, -0.9 * scale, 0.1, 1.0, -0.95, 0.2, 0.8, -0.5, 0.0, 1.0, -0.6 * scale, 0.0]
     }
 
     #[test]
@@ -1783,35 +1514,20 @@ mod tests {
             (0..n)
                 .flat_map(|k| {
                     let rk = r - 0.05 * k as f64;
-                    vec![
-                        0.5 + 0.1 * k as f64,
-                        -0.3,
-                        0.1 * r,
-                        1.0,
-                        -2.0 * rk * (0.1 + 0.05 * k as f64).cos(),
-                        rk * rk,
-                    ]
+                    vec![0.5 + 0.1 * k as f64, -0.3, 0.1 * r, 1.0, -2.0 * rk * (0.1 + 0.05 * k as f64).cos(), rk * rk]
                 })
                 .collect()
         };
-        let u: Vec<f64> = (0..1500)
-            .map(|i| 2.0 * (i as f64 * 0.013).sin() + 0.3 * (i as f64 * 0.71).sin())
-            .collect();
+        let u: Vec<f64> = (0..1500).map(|i| 2.0 * (i as f64 * 0.013).sin() + 0.3 * (i as f64 * 0.71).sin()).collect();
         for n in 1..=7 {
             for m in [2usize, 3] {
                 let amps: Vec<f64> = (0..m).map(|j| 0.5 + j as f64).collect();
-                let table: Vec<f64> = (0..m)
-                    .flat_map(|j| design(n, 0.9 - 0.1 * j as f64))
-                    .collect();
+                let table: Vec<f64> = (0..m).flat_map(|j| design(n, 0.9 - 0.1 * j as f64)).collect();
                 for interp in [Interp::Linear, Interp::Step, Interp::Poly { degree: 2 }] {
-                    for kind in [
-                        EstimatorKind::Instantaneous,
-                        EstimatorKind::Reversal { hysteresis: 0.01 },
-                    ] {
+                    for kind in [EstimatorKind::Instantaneous, EstimatorKind::Reversal { hysteresis: 0.01 }] {
                         let tab = VariableTable::new(&amps, &table, n, interp).unwrap();
                         let est = Estimator::new(kind, 0.5).unwrap();
-                        let mut a =
-                            VariablePhaser::new(tab.clone(), est.clone(), Structure::DirectForm1);
+                        let mut a = VariablePhaser::new(tab.clone(), est.clone(), Structure::DirectForm1);
                         let mut b = VariablePhaser::new(tab, est, Structure::DirectForm1);
                         let ya: Vec<f64> = u.iter().map(|v| a.process(*v)).collect();
                         let mut yb = vec![0.0; u.len()];
@@ -1819,12 +1535,7 @@ mod tests {
                             b.process_block(&u[lo..hi], &mut yb[lo..hi]);
                         }
                         for i in 0..u.len() {
-                            assert!(
-                                (ya[i] - yb[i]).abs() <= 1e-10 * (1.0 + ya[i].abs()),
-                                "n={n} m={m} {interp:?} {i}: {} vs {}",
-                                ya[i],
-                                yb[i]
-                            );
+                            assert!((ya[i] - yb[i]).abs() <= 1e-10 * (1.0 + ya[i].abs()), "n={n} m={m} {interp:?} {i}: {} vs {}", ya[i], yb[i]);
                         }
                         let (sa, sb) = (a.state(), b.state());
                         for (p, q) in sa.to_vec().iter().zip(sb.to_vec()) {
@@ -1843,11 +1554,7 @@ mod tests {
         bad[10] = -2.5; // a1 of section 1 outside the triangle
         t.extend(bad);
         let e = VariableTable::new(&[0.5, 2.0], &t, 2, Interp::Linear).unwrap_err();
-        assert!(
-            e.to_string()
-                .starts_with("sos_table[1]: section 1: unstable"),
-            "{e}"
-        );
+        assert!(e.to_string().starts_with("sos_table[1]: section 1: unstable"), "{e}");
         let mut t2 = lead_rows(1.0);
         t2.extend(lead_rows(0.9));
         let e = VariableTable::new(&[2.0, 2.0], &t2, 2, Interp::Linear).unwrap_err();
@@ -1857,9 +1564,7 @@ mod tests {
     #[test]
     fn hilbert_leads() {
         let l = 63;
-        let w: Vec<f64> = (0..l)
-            .map(|k| 0.54 - 0.46 * (2.0 * PI * k as f64 / (l - 1) as f64).cos())
-            .collect();
+        let w: Vec<f64> = (0..l).map(|k| 0.54 - 0.46 * (2.0 * PI * k as f64 / (l - 1) as f64).cos()).collect();
         let sched = PhaseSchedule::new(&[], &[30.0]).unwrap();
         let mut h = HilbertPhaser::new(&w, sched, None).unwrap();
         let per = 20.0;

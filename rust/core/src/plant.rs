@@ -43,10 +43,7 @@ impl Method {
         match name {
             "bilinear" | "tustin" => Ok(Method::Bilinear),
             "zoh" => Ok(Method::Zoh),
-            other => Err(Error::invalid(
-                "method",
-                format!("must be 'bilinear' or 'zoh', got {other:?}"),
-            )),
+            other => Err(Error::invalid("method", format!("must be 'bilinear' or 'zoh', got {other:?}"))),
         }
     }
 
@@ -85,17 +82,11 @@ impl Linear {
         check_finite("linear num", num)?;
         check_finite("linear den", den)?;
         if !(fs.is_finite() && fs > 0.0) {
-            return Err(Error::invalid(
-                "fs",
-                format!("must be > 0 and finite, got {fs}"),
-            ));
+            return Err(Error::invalid("fs", format!("must be > 0 and finite, got {fs}")));
         }
         let den = trim_leading_zeros(den);
         if den.is_empty() {
-            return Err(Error::invalid(
-                "linear den",
-                "must have a non-zero coefficient",
-            ));
+            return Err(Error::invalid("linear den", "must have a non-zero coefficient"));
         }
         let num = trim_leading_zeros(num);
         let n = den.len() - 1;
@@ -181,18 +172,9 @@ impl Linear {
             x: vec![0.0; n],
             scratch: vec![0.0; n],
         };
-        let all_finite = lin
-            .a
-            .iter()
-            .chain(&lin.b)
-            .chain(&lin.c)
-            .all(|v| v.is_finite())
-            && lin.d.is_finite();
+        let all_finite = lin.a.iter().chain(&lin.b).chain(&lin.c).all(|v| v.is_finite()) && lin.d.is_finite();
         if !all_finite {
-            return Err(Error::invalid(
-                "linear",
-                "discretisation overflowed (poles too fast for fs?)",
-            ));
+            return Err(Error::invalid("linear", "discretisation overflowed (poles too fast for fs?)"));
         }
         Ok(lin)
     }
@@ -252,10 +234,7 @@ impl Linear {
             2 => self.accumulate_fixed::<2>(v, w),
             3 => self.accumulate_fixed::<3>(v, w),
             4 => self.accumulate_fixed::<4>(v, w),
-            _ => w
-                .iter_mut()
-                .zip(v)
-                .for_each(|(wi, &vi)| *wi += self.step_general(vi)),
+            _ => w.iter_mut().zip(v).for_each(|(wi, &vi)| *wi += self.step_general(vi)),
         }
     }
 
@@ -317,11 +296,7 @@ impl Linear {
 
     pub fn set_state(&mut self, x: &[f64]) -> Result<(), Error> {
         if x.len() != self.n {
-            return Err(Error::shape(
-                "state linear",
-                format!("({},)", self.n),
-                format!("({},)", x.len()),
-            ));
+            return Err(Error::shape("state linear", format!("({},)", self.n), format!("({},)", x.len())));
         }
         check_finite("state linear", x)?;
         self.x.copy_from_slice(x);
@@ -339,17 +314,11 @@ pub struct Interval {
 impl Interval {
     fn new(arg: &'static str, lo: f64, hi: f64, strict: bool) -> Result<Self, Error> {
         if !(lo.is_finite() && hi.is_finite()) {
-            return Err(Error::invalid(
-                arg,
-                format!("bounds must be finite, got ({lo}, {hi})"),
-            ));
+            return Err(Error::invalid(arg, format!("bounds must be finite, got ({lo}, {hi})")));
         }
         if lo > hi || (strict && lo == hi) {
             let rel = if strict { "<" } else { "<=" };
-            return Err(Error::invalid(
-                arg,
-                format!("needs lo {rel} hi, got ({lo}, {hi})"),
-            ));
+            return Err(Error::invalid(arg, format!("needs lo {rel} hi, got ({lo}, {hi})")));
         }
         Ok(Interval { lo, hi })
     }
@@ -417,10 +386,7 @@ impl Plant {
         stages: Stages,
     ) -> Result<Self, Error> {
         if !(fs.is_finite() && fs > 0.0) {
-            return Err(Error::invalid(
-                "fs",
-                format!("must be > 0 and finite, got {fs}"),
-            ));
+            return Err(Error::invalid("fs", format!("must be > 0 and finite, got {fs}")));
         }
         if hysteresis.is_none() && linear.is_none() {
             return Err(Error::invalid(
@@ -432,26 +398,13 @@ impl Plant {
             Some((num, den)) => Some(Linear::new(num, den, fs, method)?),
             None => None,
         };
-        let iv = |arg, v: Option<(f64, f64)>, strict| {
-            v.map(|(lo, hi)| Interval::new(arg, lo, hi, strict))
-                .transpose()
-        };
+        let iv = |arg, v: Option<(f64, f64)>, strict| v.map(|(lo, hi)| Interval::new(arg, lo, hi, strict)).transpose();
         let in_sat = iv("input_saturation", stages.input_saturation, true)?;
         let in_db = iv("input_deadband", stages.input_deadband, false)?;
         let out_db = iv("output_deadband", stages.output_deadband, false)?;
         let out_sat = iv("output_saturation", stages.output_saturation, true)?;
         let hysteresis_initial = hysteresis.as_ref().map(|h| h.state());
-        Ok(Plant {
-            fs,
-            method,
-            linear,
-            hysteresis,
-            hysteresis_initial,
-            in_sat,
-            in_db,
-            out_db,
-            out_sat,
-        })
+        Ok(Plant { fs, method, linear, hysteresis, hysteresis_initial, in_sat, in_db, out_db, out_sat })
     }
 
     pub fn fs(&self) -> f64 {
@@ -552,11 +505,7 @@ impl Plant {
 
     pub fn state(&self) -> PlantState {
         PlantState {
-            linear: self
-                .linear
-                .as_ref()
-                .map(|l| l.state().to_vec())
-                .unwrap_or_default(),
+            linear: self.linear.as_ref().map(|l| l.state().to_vec()).unwrap_or_default(),
             hysteresis: self.hysteresis.as_ref().map(|h| h.state()),
         }
     }
@@ -566,11 +515,7 @@ impl Plant {
     pub fn set_state(&mut self, s: &PlantState) -> Result<(), Error> {
         let n = self.linear.as_ref().map_or(0, |l| l.order());
         if s.linear.len() != n {
-            return Err(Error::shape(
-                "state linear",
-                format!("({n},)"),
-                format!("({},)", s.linear.len()),
-            ));
+            return Err(Error::shape("state linear", format!("({n},)"), format!("({},)", s.linear.len())));
         }
         check_finite("state linear", &s.linear)?;
         match (&mut self.hysteresis, &s.hysteresis) {
@@ -582,18 +527,8 @@ impl Plant {
                 *h = trial;
             }
             (None, None) => {}
-            (Some(_), None) => {
-                return Err(Error::invalid(
-                    "state",
-                    "has no hysteresis memory but this plant has a Preisach operator",
-                ))
-            }
-            (None, Some(_)) => {
-                return Err(Error::invalid(
-                    "state",
-                    "has a hysteresis memory but this plant has no Preisach operator",
-                ))
-            }
+            (Some(_), None) => return Err(Error::invalid("state", "has no hysteresis memory but this plant has a Preisach operator")),
+            (None, Some(_)) => return Err(Error::invalid("state", "has a hysteresis memory but this plant has no Preisach operator")),
         }
         if let Some(l) = &mut self.linear {
             l.set_state(&s.linear)?;
@@ -668,10 +603,7 @@ mod tests {
                 let x = ((k * 7919) % 13) as f64 - 6.0;
                 let y = big.process(x);
                 let yr = h2.process(h1.process(x));
-                assert!(
-                    (y - yr).abs() < 1e-10 * (1.0 + yr.abs()),
-                    "{k}: {y} vs {yr}"
-                );
+                assert!((y - yr).abs() < 1e-10 * (1.0 + yr.abs()), "{k}: {y} vs {yr}");
             }
         }
     }
@@ -696,8 +628,7 @@ mod tests {
             output_deadband: Some((-0.25, 0.25)),
             output_saturation: Some((-0.6, 0.6)),
         };
-        let mut p =
-            Plant::new(1.0, None, Some((&[1.0], &[1.0])), Method::Bilinear, stages).unwrap();
+        let mut p = Plant::new(1.0, None, Some((&[1.0], &[1.0])), Method::Bilinear, stages).unwrap();
         // 3 -> 2 (sat) -> 1.5 (dead) -> 1.5 (gain) -> 1.25 (out dead) -> 0.6 (out sat)
         assert_eq!(p.process(3.0), 0.6);
         // 0.8 -> 0.8 -> 0.3 -> 0.3 -> 0.05 -> 0.05
@@ -711,14 +642,7 @@ mod tests {
     fn parallel_sum_and_state_round_trip() {
         let num = [1.0, 3.0];
         let den = [1.0, 2.0, 5.0];
-        let mut p = Plant::new(
-            50.0,
-            Some(relays()),
-            Some((&num, &den)),
-            Method::Bilinear,
-            Stages::default(),
-        )
-        .unwrap();
+        let mut p = Plant::new(50.0, Some(relays()), Some((&num, &den)), Method::Bilinear, Stages::default()).unwrap();
         let mut l = Linear::new(&num, &den, 50.0, Method::Bilinear).unwrap();
         let mut h = relays();
         let u: Vec<f64> = (0..200).map(|k| (k as f64 * 0.37).sin() * 0.8).collect();
@@ -739,14 +663,7 @@ mod tests {
             assert_eq!(p.process(x), tail[k]);
         }
         p.reset();
-        let mut fresh = Plant::new(
-            50.0,
-            Some(relays()),
-            Some((&num, &den)),
-            Method::Bilinear,
-            Stages::default(),
-        )
-        .unwrap();
+        let mut fresh = Plant::new(50.0, Some(relays()), Some((&num, &den)), Method::Bilinear, Stages::default()).unwrap();
         for &x in &u {
             assert_eq!(p.process(x), fresh.process(x));
         }
@@ -760,19 +677,8 @@ mod tests {
             output_deadband: Some((-0.1, 0.1)),
             output_saturation: Some((-1.5, 1.2)),
         };
-        let make = || {
-            Plant::new(
-                30.0,
-                Some(relays()),
-                Some((&[1.0, 2.0][..], &[1.0, 3.0, 9.0][..])),
-                Method::Bilinear,
-                stages,
-            )
-            .unwrap()
-        };
-        let u: Vec<f64> = (0..1000)
-            .map(|k| ((k as f64) * 0.05).sin() * 1.2 + ((k * 31 % 17) as f64 - 8.0) * 0.02)
-            .collect();
+        let make = || Plant::new(30.0, Some(relays()), Some((&[1.0, 2.0][..], &[1.0, 3.0, 9.0][..])), Method::Bilinear, stages).unwrap();
+        let u: Vec<f64> = (0..1000).map(|k| ((k as f64) * 0.05).sin() * 1.2 + ((k * 31 % 17) as f64 - 8.0) * 0.02).collect();
         let (mut a, mut b) = (make(), make());
         let mut yb = vec![0.0; u.len()];
         // Uneven blocks straddling the internal chunk size.
@@ -785,14 +691,7 @@ mod tests {
             assert_eq!(a.process(x), yb[k], "sample {k}");
         }
         // Linear only and hysteresis only.
-        let mut p = Plant::new(
-            30.0,
-            None,
-            Some((&[1.0][..], &[1.0, 1.0][..])),
-            Method::Zoh,
-            Stages::default(),
-        )
-        .unwrap();
+        let mut p = Plant::new(30.0, None, Some((&[1.0][..], &[1.0, 1.0][..])), Method::Zoh, Stages::default()).unwrap();
         let mut q = p.clone();
         q.process_block(&u, &mut yb);
         for (k, &x) in u.iter().enumerate() {
@@ -808,30 +707,14 @@ mod tests {
 
     #[test]
     fn refused_state_leaves_plant_untouched() {
-        let mut p = Plant::new(
-            10.0,
-            Some(relays()),
-            Some((&[1.0], &[1.0, 1.0])),
-            Method::Zoh,
-            Stages::default(),
-        )
-        .unwrap();
+        let mut p = Plant::new(10.0, Some(relays()), Some((&[1.0], &[1.0, 1.0])), Method::Zoh, Stages::default()).unwrap();
         p.process(0.7);
         let before = p.state();
-        let bad = PlantState {
-            linear: vec![f64::NAN],
-            hysteresis: before.hysteresis.clone(),
-        };
+        let bad = PlantState { linear: vec![f64::NAN], hysteresis: before.hysteresis.clone() };
         assert!(p.set_state(&bad).is_err());
-        let bad = PlantState {
-            linear: vec![0.0, 0.0],
-            hysteresis: before.hysteresis.clone(),
-        };
+        let bad = PlantState { linear: vec![0.0, 0.0], hysteresis: before.hysteresis.clone() };
         assert!(p.set_state(&bad).is_err());
-        let bad = PlantState {
-            linear: vec![0.0],
-            hysteresis: None,
-        };
+        let bad = PlantState { linear: vec![0.0], hysteresis: None };
         assert!(p.set_state(&bad).is_err());
         assert_eq!(p.state(), before);
     }
@@ -840,10 +723,7 @@ mod tests {
     fn constructor_errors_name_the_argument() {
         let e = Plant::new(10.0, None, None, Method::Zoh, Stages::default()).unwrap_err();
         assert!(e.to_string().starts_with("hysteresis"));
-        let st = Stages {
-            output_saturation: Some((1.0, -1.0)),
-            ..Stages::default()
-        };
+        let st = Stages { output_saturation: Some((1.0, -1.0)), ..Stages::default() };
         let e = Plant::new(10.0, Some(relays()), None, Method::Zoh, st).unwrap_err();
         assert!(e.to_string().starts_with("output_saturation"), "{e}");
         let e = Plant::new(-1.0, Some(relays()), None, Method::Zoh, Stages::default()).unwrap_err();

@@ -250,14 +250,7 @@ impl GridKernel {
     /// and `below`), by index, not by a branch or a select (the kind is random for noise: a
     /// branch mispredicts half the time, and LLVM turns selects of floats back into branches).
     #[inline(always)]
-    fn coeffs(
-        &self,
-        t: usize,
-        k: f64,
-        kb: f64,
-        pb: f64,
-        total: f64,
-    ) -> Option<(f64, [f64; 3], [f64; 3])> {
+    fn coeffs(&self, t: usize, k: f64, kb: f64, pb: f64, total: f64) -> Option<(f64, [f64; 3], [f64; 3])> {
         let (ik, _) = self.cell(k);
         let base = ik as f64;
         if t == 1 {
@@ -302,40 +295,20 @@ impl GridKernel {
 
     /// See [`Ops::cache`].
     #[inline(always)]
-    fn cache(
-        &self,
-        t: usize,
-        k: f64,
-        kb: f64,
-        pb: f64,
-        kprev: f64,
-        total: f64,
-    ) -> Option<FastCache> {
+    fn cache(&self, t: usize, k: f64, kb: f64, pb: f64, kprev: f64, total: f64) -> Option<FastCache> {
         let (base, y, tp) = self.coeffs(t, k, kb, pb, total)?;
         // Stay in the cell and short of the wiping threshold: a maximum below
         // min(I + 1, previous maximum), a minimum above max(J, previous minimum) (written with
         // the direction d = +-1: d min(d edge, d previous)). For a minimum the previous
         // minimum may be the sentinel -inf; the first maximum has none.
         if t == 1 {
-            return Some(FastCache {
-                base,
-                y,
-                tp,
-                lim: base + 1.0,
-                dir: 1.0,
-            });
+            return Some(FastCache { base, y, tp, lim: base + 1.0, dir: 1.0 });
         }
         let m = (t & 1) as f64;
         let d = 2.0 * m - 1.0;
         let (e, q) = (d * (base + m), d * kprev);
         let lim = d * if q < e { q } else { e };
-        Some(FastCache {
-            base,
-            y,
-            tp,
-            lim,
-            dir: d,
-        })
+        Some(FastCache { base, y, tp, lim, dir: d })
     }
 
     /// G(a, b) = mu{alpha <= a, beta < b} for grid coordinates xa, xb: exact for
@@ -353,11 +326,7 @@ impl GridKernel {
         } else if ia == jb {
             let nd = &self.dnode[ia];
             // Diagonal triangle {q <= p}, p <= fa, q < fb (unit cell coordinates), area doubled.
-            let frac = if fb >= fa {
-                fa * fa
-            } else {
-                2.0 * fa * fb - fb * fb
-            };
+            let frac = if fb >= fa { fa * fa } else { 2.0 * fa * fb - fb * fb };
             // alpha = beta = t is counted when t <= a and t < b: t < min(a, b) = b here.
             nd[0] + fa * nd[1] + frac * nd[3] + self.rev_pre[jb] + fb * self.rev[jb]
         } else {
@@ -443,15 +412,7 @@ trait Ops {
     /// and `pb` are the key and running sum of the entry below it, `kprev` the key of the
     /// previous extremum of the top's kind (index t - 2, saturating). None when no quadratic
     /// holds.
-    fn cache(
-        &self,
-        _t: usize,
-        _k: f64,
-        _kb: f64,
-        _pb: f64,
-        _kprev: f64,
-        _total: f64,
-    ) -> Option<FastCache> {
+    fn cache(&self, _t: usize, _k: f64, _kb: f64, _pb: f64, _kprev: f64, _total: f64) -> Option<FastCache> {
         None
     }
 }
@@ -493,15 +454,7 @@ impl Ops for RelayOps<'_> {
 impl Ops for GridOps<'_> {
     const FAST: bool = true;
     #[inline(always)]
-    fn cache(
-        &self,
-        t: usize,
-        k: f64,
-        kb: f64,
-        pb: f64,
-        kprev: f64,
-        total: f64,
-    ) -> Option<FastCache> {
+    fn cache(&self, t: usize, k: f64, kb: f64, pb: f64, kprev: f64, total: f64) -> Option<FastCache> {
         self.k.cache(t, k, kb, pb, kprev, total)
     }
     #[inline(always)]
@@ -569,13 +522,7 @@ struct FastCache {
 }
 
 impl FastCache {
-    const OFF: FastCache = FastCache {
-        base: 0.0,
-        y: [0.0; 3],
-        tp: [0.0; 3],
-        lim: 0.0,
-        dir: 0.0,
-    };
+    const OFF: FastCache = FastCache { base: 0.0, y: [0.0; 3], tp: [0.0; 3], lim: 0.0, dir: 0.0 };
 
     #[inline(always)]
     fn valid(&self) -> bool {
@@ -719,11 +666,7 @@ impl Stack<'_> {
         // On a reversal the top is buried and the input becomes the new top. Written without a
         // branch (the direction of noise is random): when the top just moves on, the entry is
         // the top itself and is overwritten below or when the block ends.
-        let tp = if self.fc.valid() {
-            quad(&self.fc.tp, self.tk - self.fc.base)
-        } else {
-            self.tp
-        };
+        let tp = if self.fc.valid() { quad(&self.fc.tp, self.tk - self.fc.base) } else { self.tp };
         let cap = self.val.len();
         // Invariant: t + 1 < cap after a reversal (a full stack was compacted just above), and
         // all three arrays have length cap (allocated together).
@@ -743,12 +686,7 @@ impl Stack<'_> {
         self.t = t;
         // SAFETY: 1 <= t < cap = key.len() = pre.len() (asserted above; t only decreased in
         // `wipe`, which never goes below 1 from t >= 1).
-        let (kb, pb) = unsafe {
-            (
-                *self.key.get_unchecked(t - 1),
-                *self.pre.get_unchecked(t - 1),
-            )
-        };
+        let (kb, pb) = unsafe { (*self.key.get_unchecked(t - 1), *self.pre.get_unchecked(t - 1)) };
         if O::FAST {
             let kprev = unsafe { *self.key.get_unchecked(t.saturating_sub(2)) };
             if let Some(fc) = ops.cache(t, k, kb, pb, kprev, self.total) {
@@ -789,19 +727,13 @@ impl Stack<'_> {
     fn noisy_run(&mut self, g: &GridKernel, u: &[f64], y: &mut [f64], r: &mut RunScratch) -> usize {
         let nb = u.len().min(y.len()).min(RUN);
         let cap = self.val.len();
-        assert!(
-            self.key.len() == cap && self.pre.len() == cap && self.src.len() == cap && self.t < cap
-        );
+        assert!(self.key.len() == cap && self.pre.len() == cap && self.src.len() == cap && self.t < cap);
         let (lo, hi, inv_h) = (self.lo, self.hi, g.inv_h);
         let (mut t, mut tv, mut tk) = (self.t, self.tv, self.tk);
         // Lowest stack index written in this run: entries below it keep their running sums,
         // live entries at or above it were all pushed in this run (the stack is contiguous).
         let mut lw = t + 1;
-        r.tp[RUN] = if self.fc.valid() {
-            quad(&self.fc.tp, tk - self.fc.base)
-        } else {
-            self.tp
-        };
+        r.tp[RUN] = if self.fc.valid() { quad(&self.fc.tp, tk - self.fc.base) } else { self.tp };
         let mut m = 0;
         while m < nb {
             let u0 = u[m];
@@ -874,14 +806,7 @@ impl Stack<'_> {
         // leaves them.
         let last = m - 1;
         let pb = r.tp[r.bs[last] as usize];
-        match g.cache(
-            r.t[last] as usize,
-            r.k[last],
-            r.kb[last],
-            pb,
-            r.kp[last],
-            total,
-        ) {
+        match g.cache(r.t[last] as usize, r.k[last], r.kb[last], pb, r.kp[last], total) {
             Some(c) => self.fc = c,
             None => {
                 self.fc = FastCache::OFF;
@@ -908,9 +833,7 @@ fn wipe(key: &[f64], mut t: usize, k: f64) -> usize {
     let sign = 2.0 * (t & 1) as f64 - 1.0;
     debug_assert!(t >= 1 && t < key.len());
     // SAFETY: indices are saturating t - 2 <= t < key.len() (callers assert it).
-    let wipes = |t: usize| {
-        (t >= 2) & (sign * (k - unsafe { *key.get_unchecked(t.saturating_sub(2)) }) >= 0.0)
-    };
+    let wipes = |t: usize| (t >= 2) & (sign * (k - unsafe { *key.get_unchecked(t.saturating_sub(2)) }) >= 0.0);
     let w1 = wipes(t);
     let w2 = w1 & wipes(t.saturating_sub(2));
     t -= 2 * (w1 as usize + w2 as usize);
@@ -944,11 +867,7 @@ fn evaluate<O: Ops>(ops: &O, t: usize, k: f64, kb: f64, pb: f64, v: f64, total: 
 
 fn check_len(arg: &'static str, x: &[f64], n: usize, like: &str) -> Result<(), Error> {
     if x.len() != n {
-        return Err(Error::shape(
-            arg,
-            format!("({n},) like {like}"),
-            format!("({},)", x.len()),
-        ));
+        return Err(Error::shape(arg, format!("({n},) like {like}"), format!("({},)", x.len())));
     }
     Ok(())
 }
@@ -972,18 +891,12 @@ impl Preisach {
                 ));
             }
             if weight[k] < 0.0 {
-                return Err(Error::invalid_at(
-                    "weight",
-                    k,
-                    format!("must be >= 0, got {}", weight[k]),
-                ));
+                return Err(Error::invalid_at("weight", k, format!("must be >= 0, got {}", weight[k])));
             }
         }
         // Memoryless relays (alpha == beta) apart; the staircase holds the others.
-        let mut dg: Vec<(f64, f64)> = (0..alpha.len())
-            .filter(|&k| alpha[k] == beta[k])
-            .map(|k| (alpha[k], weight[k]))
-            .collect();
+        let mut dg: Vec<(f64, f64)> =
+            (0..alpha.len()).filter(|&k| alpha[k] == beta[k]).map(|k| (alpha[k], weight[k])).collect();
         dg.sort_by(|a, b| a.0.total_cmp(&b.0));
         let mut diag_t: Vec<f64> = Vec::new();
         let mut diag_cum = vec![0.0];
@@ -1013,14 +926,8 @@ impl Preisach {
         bu.dedup_by(|a, b| a == b);
         let na = au.len();
         let nb = bu.len();
-        let ra: Vec<usize> = alpha
-            .iter()
-            .map(|&a| au.partition_point(|&x| x < a))
-            .collect();
-        let rb: Vec<usize> = beta
-            .iter()
-            .map(|&b| bu.partition_point(|&x| x < b))
-            .collect();
+        let ra: Vec<usize> = alpha.iter().map(|&a| au.partition_point(|&x| x < a)).collect();
+        let rb: Vec<usize> = beta.iter().map(|&b| bu.partition_point(|&x| x < b)).collect();
         let stride = nb + 1;
         let mut block = 1usize;
         while (na / block + 1) * stride > RELAY_TABLE_LIMIT && block < na.max(1) {
@@ -1057,29 +964,14 @@ impl Preisach {
                 table[r * stride + j + 1] = acc;
             }
         }
-        let (mut lo, hi) = if lo_all <= hi_all {
-            (lo_all, hi_all)
-        } else {
-            (0.0, 0.0)
-        };
+        let (mut lo, hi) = if lo_all <= hi_all { (lo_all, hi_all) } else { (0.0, 0.0) };
         // A memoryless relay at the lowest threshold is up at u == lo but down below it, so the
         // lower clamp must then sit strictly below lo (any such value acts the same).
         if diag_t.first() == Some(&lo) {
             lo -= 1.0 + lo.abs();
         }
         let total: f64 = weight_all.iter().sum();
-        let kern = RelayKernel {
-            au,
-            bu,
-            table,
-            stride,
-            block,
-            start,
-            rel_beta,
-            rel_w,
-            diag_t,
-            diag_cum,
-        };
+        let kern = RelayKernel { au, bu, table, stride, block, start, rel_beta, rel_w, diag_t, diag_cum };
         let cap = 2 * na.min(nb) + 8;
         Ok(Self::build(Kernel::Relays(kern), lo, hi, total, cap))
     }
@@ -1104,42 +996,23 @@ impl Preisach {
             return Err(Error::invalid("n", "must be >= 1"));
         }
         if !u_min.is_finite() {
-            return Err(Error::invalid(
-                "u_min",
-                format!("must be finite, got {u_min}"),
-            ));
+            return Err(Error::invalid("u_min", format!("must be finite, got {u_min}")));
         }
         if !u_max.is_finite() {
-            return Err(Error::invalid(
-                "u_max",
-                format!("must be finite, got {u_max}"),
-            ));
+            return Err(Error::invalid("u_max", format!("must be finite, got {u_max}")));
         }
         if !(u_min < u_max) {
-            return Err(Error::invalid(
-                "u_max",
-                format!("must be > u_min ({u_max} <= {u_min})"),
-            ));
+            return Err(Error::invalid("u_max", format!("must be > u_min ({u_max} <= {u_min})")));
         }
-        let nn = n
-            .checked_mul(n)
-            .ok_or_else(|| Error::invalid("n", "too large"))?;
+        let nn = n.checked_mul(n).ok_or_else(|| Error::invalid("n", "too large"))?;
         if weights.len() != nn {
-            return Err(Error::shape(
-                "weights",
-                format!("({n}, {n})"),
-                format!("{} values", weights.len()),
-            ));
+            return Err(Error::shape("weights", format!("({n}, {n})"), format!("{} values", weights.len())));
         }
         check_finite("weights", weights)?;
         for (k, &w) in weights.iter().enumerate() {
             let (i, j) = (k / n, k % n);
             if w < 0.0 {
-                return Err(Error::invalid_at(
-                    "weights",
-                    k,
-                    format!("cell ({i}, {j}) must be >= 0, got {w}"),
-                ));
+                return Err(Error::invalid_at("weights", k, format!("cell ({i}, {j}) must be >= 0, got {w}")));
             }
             if j > i && w != 0.0 {
                 return Err(Error::invalid_at(
@@ -1155,11 +1028,7 @@ impl Preisach {
                 check_len("reversible", r, n, "the grid size n")?;
                 check_finite("reversible", r)?;
                 if let Some(k) = r.iter().position(|&x| x < 0.0) {
-                    return Err(Error::invalid_at(
-                        "reversible",
-                        k,
-                        format!("must be >= 0, got {}", r[k]),
-                    ));
+                    return Err(Error::invalid_at("reversible", k, format!("must be >= 0, got {}", r[k])));
                 }
                 let mut pre = vec![0.0; n + 1];
                 for i in 0..n {
@@ -1180,8 +1049,7 @@ impl Preisach {
         let mut c = vec![0.0; s * s];
         for i in 0..n {
             for j in 0..n {
-                c[(i + 1) * s + j + 1] =
-                    c[i * s + j + 1] + c[(i + 1) * s + j] - c[i * s + j] + wt(i, j);
+                c[(i + 1) * s + j + 1] = c[i * s + j + 1] + c[(i + 1) * s + j] - c[i * s + j] + wt(i, j);
             }
         }
         let diag: Vec<f64> = (0..n).map(|i| wt(i, i)).collect();
@@ -1208,11 +1076,7 @@ impl Preisach {
                 k += wt(i, j);
             }
         }
-        let (rev, rev_pre) = if rev.is_empty() {
-            (vec![0.0; n], vec![0.0; n + 1])
-        } else {
-            (rev, rev_pre)
-        };
+        let (rev, rev_pre) = if rev.is_empty() { (vec![0.0; n], vec![0.0; n + 1]) } else { (rev, rev_pre) };
         // The reversible part below b enters G(a, b) as R(b) = rev_pre[j] + fb rev[j] (for b in
         // cell j < cell of a): folded into C and K.
         for i in 1..n {
@@ -1252,13 +1116,7 @@ impl Preisach {
             top,
             below,
         };
-        Ok(Self::build(
-            Kernel::Grid(kern),
-            u_min,
-            u_max,
-            total,
-            4 * n + 64,
-        ))
+        Ok(Self::build(Kernel::Grid(kern), u_min, u_max, total, 4 * n + 64))
     }
 
     fn build(kern: Kernel, lo: f64, hi: f64, total: f64, cap: usize) -> Self {
@@ -1291,18 +1149,12 @@ impl Preisach {
     /// Change the stack capacity (at least 8); resets to the initial state, whose memory must fit.
     pub fn with_capacity(mut self, cap: usize) -> Result<Self, Error> {
         if !(8..=MAX_CAPACITY).contains(&cap) {
-            return Err(Error::invalid(
-                "capacity",
-                format!("must lie in [8, {MAX_CAPACITY}], got {cap}"),
-            ));
+            return Err(Error::invalid("capacity", format!("must lie in [8, {MAX_CAPACITY}], got {cap}")));
         }
         if self.init.len() + 1 > cap {
             return Err(Error::invalid(
                 "capacity",
-                format!(
-                    "the initial memory needs {} entries, got {cap}",
-                    self.init.len() + 1
-                ),
+                format!("the initial memory needs {} entries, got {cap}", self.init.len() + 1),
             ));
         }
         self.val = vec![0.0; cap];
@@ -1317,10 +1169,7 @@ impl Preisach {
     /// only; relays already merge exactly by class). Resets to the initial state.
     pub fn with_chatter_tolerance(mut self, tol: f64) -> Result<Self, Error> {
         if !(tol >= 0.0 && tol.is_finite()) {
-            return Err(Error::invalid(
-                "chatter_tol",
-                format!("must be finite and >= 0, got {tol}"),
-            ));
+            return Err(Error::invalid("chatter_tol", format!("must be finite and >= 0, got {tol}")));
         }
         if matches!(*self.kern, Kernel::Grid(_)) {
             self.tol = tol;
@@ -1337,10 +1186,7 @@ impl Preisach {
             Initial::Positive => vec![self.hi],
             Initial::Demagnetised { steps } => {
                 if *steps > MAX_CAPACITY {
-                    return Err(Error::invalid(
-                        "demag_steps",
-                        format!("must be <= {MAX_CAPACITY}, got {steps}"),
-                    ));
+                    return Err(Error::invalid("demag_steps", format!("must be <= {MAX_CAPACITY}, got {steps}")));
                 }
                 let c = 0.5 * (self.lo + self.hi);
                 let a = 0.5 * (self.hi - self.lo);
@@ -1504,18 +1350,7 @@ impl Preisach {
     /// Write the top back and take the stack's scalars.
     #[inline(always)]
     fn finish(st: Stack<'_>) -> (usize, f64, FastCache) {
-        let Stack {
-            val,
-            key,
-            pre,
-            t,
-            tv,
-            tk,
-            tp,
-            y,
-            fc,
-            ..
-        } = st;
+        let Stack { val, key, pre, t, tv, tk, tp, y, fc, .. } = st;
         val[t] = tv;
         key[t] = tk;
         pre[t] = tp;
@@ -1593,11 +1428,7 @@ impl Preisach {
                         st.y = y[i - 1];
                     }
                     if i < n {
-                        let m = if noisy {
-                            st.noisy_run(k, &u[i..], &mut y[i..], run)
-                        } else {
-                            0
-                        };
+                        let m = if noisy { st.noisy_run(k, &u[i..], &mut y[i..], run) } else { 0 };
                         if m == 0 {
                             y[i] = st.step_slow(&ops, u[i]);
                             i += 1;
@@ -1616,9 +1447,7 @@ impl Preisach {
 
     /// A full copy of the memory.
     pub fn state(&self) -> PreisachState {
-        PreisachState {
-            points: self.memory().to_vec(),
-        }
+        PreisachState { points: self.memory().to_vec() }
     }
 
     /// Restore a memory from [`state`](Self::state). The points must be finite, inside the input
@@ -1630,20 +1459,13 @@ impl Preisach {
             return Err(Error::invalid_at(
                 "state",
                 k,
-                format!(
-                    "turning point {} is outside the input range [{}, {}]",
-                    s.points[k], self.lo, self.hi
-                ),
+                format!("turning point {} is outside the input range [{}, {}]", s.points[k], self.lo, self.hi),
             ));
         }
         if s.points.len() + 1 > self.capacity() {
             return Err(Error::invalid(
                 "state",
-                format!(
-                    "{} turning points exceed the stack capacity {}",
-                    s.points.len(),
-                    self.capacity() - 1
-                ),
+                format!("{} turning points exceed the stack capacity {}", s.points.len(), self.capacity() - 1),
             ));
         }
         let mem = self.replay_memory(&s.points);
@@ -1691,21 +1513,13 @@ pub fn relay_basis(
     initial: &Initial,
     out: &mut [f64],
 ) -> Result<(), Error> {
-    let cells = n
-        .checked_mul(n + 1)
-        .map(|x| x / 2)
-        .ok_or_else(|| Error::invalid("n", "too large"))?;
+    let cells = n.checked_mul(n + 1).map(|x| x / 2).ok_or_else(|| Error::invalid("n", "too large"))?;
     if out.len() != u.len().saturating_mul(cells) || u.len().checked_mul(cells).is_none() {
-        return Err(Error::shape(
-            "out",
-            format!("({}, {cells})", u.len()),
-            format!("{} values", out.len()),
-        ));
+        return Err(Error::shape("out", format!("({}, {cells})", u.len()), format!("{} values", out.len())));
     }
     // The memory does not depend on the weights: run the operator on a zero density and read
     // its stack after every sample.
-    let mut mem =
-        Preisach::from_density(&vec![0.0; n * n], n, u_min, u_max)?.with_initial(initial)?;
+    let mut mem = Preisach::from_density(&vec![0.0; n * n], n, u_min, u_max)?.with_initial(initial)?;
     let inv_h = n as f64 / (u_max - u_min);
     let cap = mem.capacity();
     // cp[k * cells + c]: running staircase sum of stack entry k for cell c.
@@ -1724,11 +1538,7 @@ pub fn relay_basis(
         }
         let src = &lower[(t - 1) * cells..t * cells];
         // Even t: a minimum, + G(val[t-1], val[t]); odd t: a maximum, - G(val[t], val[t-1]).
-        let (a, b, sign) = if t % 2 == 0 {
-            (val[t - 1], val[t], 1.0)
-        } else {
-            (val[t], val[t - 1], -1.0)
-        };
+        let (a, b, sign) = if t % 2 == 0 { (val[t - 1], val[t], 1.0) } else { (val[t], val[t - 1], -1.0) };
         for i in 0..n {
             fa[i] = pos(a, i, inv_h);
             fb[i] = pos(b, i, inv_h);
@@ -1796,12 +1606,7 @@ mod tests {
     }
     impl Naive {
         fn new(a: &[f64], b: &[f64], w: &[f64]) -> Self {
-            Naive {
-                a: a.to_vec(),
-                b: b.to_vec(),
-                w: w.to_vec(),
-                r: vec![-1.0; a.len()],
-            }
+            Naive { a: a.to_vec(), b: b.to_vec(), w: w.to_vec(), r: vec![-1.0; a.len()] }
         }
         fn step(&mut self, u: f64) -> f64 {
             let mut y = 0.0;
@@ -1828,15 +1633,8 @@ mod tests {
         let mut g = Lcg(5);
         for case in 0..24 {
             let n = [1, 2, 3, 7, 40][case % 5];
-            let w: Vec<f64> = (0..n * n)
-                .map(|k| {
-                    if k % n <= k / n {
-                        g.next() + 0.01 * (case % 2) as f64
-                    } else {
-                        0.0
-                    }
-                })
-                .collect();
+            let w: Vec<f64> =
+                (0..n * n).map(|k| if k % n <= k / n { g.next() + 0.01 * (case % 2) as f64 } else { 0.0 }).collect();
             let rev: Vec<f64> = (0..n).map(|_| g.next() * (case % 3) as f64).collect();
             let make = || {
                 let p = Preisach::from_density_with(&w, Some(&rev), n, -1.0, 1.0).unwrap();
@@ -1851,9 +1649,7 @@ mod tests {
             let mut x: f64 = 0.0;
             while u.len() < len {
                 match (g.next() * 6.0) as u32 {
-                    0 => u.extend(
-                        std::iter::repeat(g.next() * 2.4 - 1.2).take(1 + (g.next() * 5.0) as usize),
-                    ),
+                    0 => u.extend(std::iter::repeat(g.next() * 2.4 - 1.2).take(1 + (g.next() * 5.0) as usize)),
                     1 => u.push(f64::NAN),
                     2 => {
                         // a slow stretch
@@ -1878,13 +1674,7 @@ mod tests {
             let mut yb = vec![0.0; len];
             blk.process_block(&u, &mut yb);
             for i in 0..len {
-                assert_eq!(
-                    ys[i].to_bits(),
-                    yb[i].to_bits(),
-                    "case {case} sample {i}: {} vs {}",
-                    ys[i],
-                    yb[i]
-                );
+                assert_eq!(ys[i].to_bits(), yb[i].to_bits(), "case {case} sample {i}: {} vs {}", ys[i], yb[i]);
             }
             assert_eq!(one.memory(), blk.memory());
             // random chunks with a state round trip between them
@@ -1901,11 +1691,7 @@ mod tests {
                 i += m;
             }
             for i in 0..len {
-                assert_eq!(
-                    ys[i].to_bits(),
-                    yc[i].to_bits(),
-                    "case {case} chunked, sample {i}"
-                );
+                assert_eq!(ys[i].to_bits(), yc[i].to_bits(), "case {case} chunked, sample {i}");
             }
         }
     }
@@ -1913,10 +1699,7 @@ mod tests {
     struct Lcg(u64);
     impl Lcg {
         fn next(&mut self) -> f64 {
-            self.0 = self
-                .0
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
+            self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             (self.0 >> 11) as f64 / (1u64 << 53) as f64
         }
         fn grid(&mut self, k: u32) -> f64 {
@@ -1954,10 +1737,7 @@ mod tests {
                 }
                 let y1 = p.process(u);
                 let y2 = q.step(u);
-                assert!(
-                    (y1 - y2).abs() <= 1e-12 * tot.max(1e-300),
-                    "{y1} vs {y2} at trial {trial}"
-                );
+                assert!((y1 - y2).abs() <= 1e-12 * tot.max(1e-300), "{y1} vs {y2} at trial {trial}");
             }
             assert!(p.len <= p.capacity());
         }
@@ -1990,17 +1770,9 @@ mod tests {
         let mut p = Preisach::from_density(&[1.0, 0.0, 1.0, 1.0], 2, -1.0, 1.0).unwrap();
         p.process(0.5);
         let before = p.state();
-        assert!(p
-            .set_state(&PreisachState {
-                points: vec![0.5, 0.6]
-            })
-            .is_err());
+        assert!(p.set_state(&PreisachState { points: vec![0.5, 0.6] }).is_err());
         assert!(p.set_state(&PreisachState { points: vec![2.0] }).is_err());
-        assert!(p
-            .set_state(&PreisachState {
-                points: vec![f64::NAN]
-            })
-            .is_err());
+        assert!(p.set_state(&PreisachState { points: vec![f64::NAN] }).is_err());
         assert_eq!(p.state(), before);
     }
 
@@ -2057,9 +1829,7 @@ mod tests {
                 w[i * n + j] = g.next();
             }
         }
-        let u: Vec<f64> = (0..400)
-            .map(|k| (k as f64 * 0.05).sin() * (1.0 - k as f64 / 500.0) * 1.1)
-            .collect();
+        let u: Vec<f64> = (0..400).map(|k| (k as f64 * 0.05).sin() * (1.0 - k as f64 / 500.0) * 1.1).collect();
         let mut p = Preisach::from_density(&w, n, -1.0, 1.0).unwrap();
         let mut y = vec![0.0; u.len()];
         p.process_block(&u, &mut y);
@@ -2068,12 +1838,7 @@ mod tests {
             let mut q = subdivided(&w, n, -1.0, 1.0, m);
             let mut z = vec![0.0; u.len()];
             q.process_block(&u, &mut z);
-            errs.push(
-                y.iter()
-                    .zip(&z)
-                    .map(|(a, b)| (a - b).abs())
-                    .fold(0.0, f64::max),
-            );
+            errs.push(y.iter().zip(&z).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max));
         }
         let tot = p.total_weight();
         assert!(errs[1] < errs[0] * 0.5, "{errs:?}");
@@ -2089,10 +1854,7 @@ mod tests {
         assert!((q.output() - 6.0).abs() < 1e-12);
         q.process(-5.0);
         assert!((q.output() + 6.0).abs() < 1e-12);
-        let d = p
-            .clone()
-            .with_initial(&Initial::Demagnetised { steps: 40 })
-            .unwrap();
+        let d = p.clone().with_initial(&Initial::Demagnetised { steps: 40 }).unwrap();
         assert!(d.output().abs() < 6.0);
         assert_eq!(d.memory().len(), 40);
     }
@@ -2113,15 +1875,8 @@ mod tests {
         // Slow decaying oscillations and ramps (the fast in-cell path), then noise again.
         u.extend((0..3000).map(|k| (k as f64 * 0.01).sin() * (1.3 - k as f64 / 3000.0)));
         u.extend((0..300).map(|_| g.next() * 2.4 - 1.2));
-        for init in [
-            Initial::Negative,
-            Initial::Positive,
-            Initial::Demagnetised { steps: 12 },
-        ] {
-            let mut p = Preisach::from_density(&w, n, -1.0, 1.0)
-                .unwrap()
-                .with_initial(&init)
-                .unwrap();
+        for init in [Initial::Negative, Initial::Positive, Initial::Demagnetised { steps: 12 }] {
+            let mut p = Preisach::from_density(&w, n, -1.0, 1.0).unwrap().with_initial(&init).unwrap();
             let mut y = vec![0.0; u.len()];
             p.process_block(&u, &mut y);
             let cells = tri.len();
@@ -2129,11 +1884,7 @@ mod tests {
             relay_basis(&u, n, -1.0, 1.0, &init, &mut basis).unwrap();
             for t in 0..u.len() {
                 let z: f64 = (0..cells).map(|c| basis[t * cells + c] * tri[c]).sum();
-                assert!(
-                    (z - y[t]).abs() < 1e-12 * p.total_weight(),
-                    "{t}: {z} vs {}",
-                    y[t]
-                );
+                assert!((z - y[t]).abs() < 1e-12 * p.total_weight(), "{t}: {z} vs {}", y[t]);
             }
         }
     }
@@ -2171,9 +1922,7 @@ mod tiny {
     fn tiny_models_match_relay_by_relay() {
         let mut seed = 1u64;
         let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             ((seed >> 33) % 5) as f64
         };
         for _trial in 0..50000 {
@@ -2205,11 +1954,7 @@ mod tiny {
                     y2 += r[k];
                 }
                 if (y1 - y2).abs() > 1e-9 {
-                    panic!(
-                        "a={a:?} b={b:?} u={us:?} y1={y1} y2={y2} mem={:?} keys={:?}",
-                        p.memory(),
-                        &p.key[..p.len]
-                    );
+                    panic!("a={a:?} b={b:?} u={us:?} y1={y1} y2={y2} mem={:?} keys={:?}", p.memory(), &p.key[..p.len]);
                 }
             }
         }

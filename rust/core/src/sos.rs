@@ -91,55 +91,24 @@ pub struct Biquad {
 
 impl Biquad {
     /// The section that passes its input unchanged.
-    pub const IDENTITY: Biquad = Biquad {
-        b0: 1.0,
-        b1: 0.0,
-        b2: 0.0,
-        a1: 0.0,
-        a2: 0.0,
-    };
+    pub const IDENTITY: Biquad = Biquad { b0: 1.0, b1: 0.0, b2: 0.0, a1: 0.0, a2: 0.0 };
 
     /// From a scipy row `[b0, b1, b2, a0, a1, a2]`, normalised by `a0`. `arg` and `index` name the
     /// row in the error (a0 = 0, or a value that is not finite).
     pub fn from_row(row: &[f64], arg: &'static str, index: usize) -> Result<Self, Error> {
         if row.len() != ROW {
-            return Err(Error::shape(
-                arg,
-                "(n, 6)",
-                format!("a row of length {}", row.len()),
-            ));
+            return Err(Error::shape(arg, "(n, 6)", format!("a row of length {}", row.len())));
         }
         if let Some(k) = row.iter().position(|v| !v.is_finite()) {
-            return Err(Error::invalid_at(
-                arg,
-                index,
-                format!("column {k} is {}; only finite values are allowed", row[k]),
-            ));
+            return Err(Error::invalid_at(arg, index, format!("column {k} is {}; only finite values are allowed", row[k])));
         }
         let a0 = row[3];
         if a0 == 0.0 {
-            return Err(Error::invalid_at(
-                arg,
-                index,
-                "a0 (column 3) is 0; a section needs a0 != 0",
-            ));
+            return Err(Error::invalid_at(arg, index, "a0 (column 3) is 0; a section needs a0 != 0"));
         }
-        let q = Biquad {
-            b0: row[0] / a0,
-            b1: row[1] / a0,
-            b2: row[2] / a0,
-            a1: row[4] / a0,
-            a2: row[5] / a0,
-        };
-        if [q.b0, q.b1, q.b2, q.a1, q.a2]
-            .iter()
-            .any(|v| !v.is_finite())
-        {
-            return Err(Error::invalid_at(
-                arg,
-                index,
-                "normalising by a0 overflows; a0 is too small",
-            ));
+        let q = Biquad { b0: row[0] / a0, b1: row[1] / a0, b2: row[2] / a0, a1: row[4] / a0, a2: row[5] / a0 };
+        if [q.b0, q.b1, q.b2, q.a1, q.a2].iter().any(|v| !v.is_finite()) {
+            return Err(Error::invalid_at(arg, index, "normalising by a0 overflows; a0 is too small"));
         }
         Ok(q)
     }
@@ -155,13 +124,7 @@ impl Biquad {
     }
 
     pub fn from_array(c: [f64; 5]) -> Self {
-        Biquad {
-            b0: c[0],
-            b1: c[1],
-            b2: c[2],
-            a1: c[3],
-            a2: c[4],
-        }
+        Biquad { b0: c[0], b1: c[1], b2: c[2], a1: c[3], a2: c[4] }
     }
 
     /// Both poles strictly inside the unit circle: the stability triangle |a2| < 1, |a1| < 1 + a2.
@@ -178,9 +141,7 @@ impl Biquad {
             self.a2.abs().sqrt()
         } else {
             let s = disc.sqrt();
-            ((-self.a1 + s) / 2.0)
-                .abs()
-                .max(((-self.a1 - s) / 2.0).abs())
+            ((-self.a1 + s) / 2.0).abs().max(((-self.a1 - s) / 2.0).abs())
         }
     }
 
@@ -200,16 +161,9 @@ impl Biquad {
 /// Parse a flat row-major `(n, 6)` array of scipy rows. Errors name `arg` and the row.
 pub fn parse_sos(sos: &[f64], arg: &'static str) -> Result<Vec<Biquad>, Error> {
     if sos.len() % ROW != 0 {
-        return Err(Error::shape(
-            arg,
-            "(n, 6)",
-            format!("{} values (not a multiple of 6)", sos.len()),
-        ));
+        return Err(Error::shape(arg, "(n, 6)", format!("{} values (not a multiple of 6)", sos.len())));
     }
-    sos.chunks_exact(ROW)
-        .enumerate()
-        .map(|(i, r)| Biquad::from_row(r, arg, i))
-        .collect()
+    sos.chunks_exact(ROW).enumerate().map(|(i, r)| Biquad::from_row(r, arg, i)).collect()
 }
 
 /// State of a transposed-direct-form-II cascade: scipy's `zi`, two values per section.
@@ -237,12 +191,7 @@ impl SosCascade {
             return Err(Error::shape("sos", "(n, 6) with n >= 1", "(0, 6)"));
         }
         let n = coeffs.len();
-        Ok(SosCascade {
-            coeffs,
-            state: SosState {
-                zi: vec![[0.0; 2]; n],
-            },
-        })
+        Ok(SosCascade { coeffs, state: SosState { zi: vec![[0.0; 2]; n] } })
     }
 
     pub fn n_sections(&self) -> usize {
@@ -279,11 +228,7 @@ impl SosCascade {
                 6 => self.block_n::<6>(xc, yc),
                 _ => self.block_any(xc, yc),
             }
-            self.state
-                .zi
-                .iter_mut()
-                .flatten()
-                .for_each(|v| *v = flush(*v));
+            self.state.zi.iter_mut().flatten().for_each(|v| *v = flush(*v));
         }
     }
 
@@ -328,17 +273,10 @@ impl SosCascade {
 
     pub fn set_state(&mut self, s: &SosState) -> Result<(), Error> {
         if s.zi.len() != self.coeffs.len() {
-            return Err(Error::shape(
-                "state",
-                format!("({}, 2)", self.coeffs.len()),
-                format!("({}, 2)", s.zi.len()),
-            ));
+            return Err(Error::shape("state", format!("({}, 2)", self.coeffs.len()), format!("({}, 2)", s.zi.len())));
         }
         if let Some(i) = s.zi.iter().flatten().position(|v| !v.is_finite()) {
-            return Err(Error::NonFinite {
-                arg: "state",
-                index: i,
-            });
+            return Err(Error::NonFinite { arg: "state", index: i });
         }
         self.state = s.clone();
         Ok(())
@@ -364,20 +302,7 @@ mod tests {
 
     fn lowpass() -> Vec<f64> {
         // Two resonant sections (poles at radius 0.9 and 0.7), unnormalised on purpose.
-        vec![
-            2.0,
-            4.0,
-            2.0,
-            2.0,
-            -2.0 * 0.9 * 1.8 * 0.5,
-            2.0 * 0.81,
-            0.3,
-            0.1,
-            0.0,
-            1.0,
-            -0.7,
-            0.0,
-        ]
+        vec![2.0, 4.0, 2.0, 2.0, -2.0 * 0.9 * 1.8 * 0.5, 2.0 * 0.81, 0.3, 0.1, 0.0, 1.0, -0.7, 0.0]
     }
 
     #[test]
@@ -404,9 +329,7 @@ mod tests {
             let mut w = vec![0.0; v.len()];
             for n in 0..v.len() {
                 let g = |a: &Vec<f64>, k: usize| if n >= k { a[n - k] } else { 0.0 };
-                w[n] = s.b0 * v[n] + s.b1 * g(&v, 1) + s.b2 * g(&v, 2)
-                    - s.a1 * g(&w, 1)
-                    - s.a2 * g(&w, 2);
+                w[n] = s.b0 * v[n] + s.b1 * g(&v, 1) + s.b2 * g(&v, 2) - s.a1 * g(&w, 1) - s.a2 * g(&w, 2);
             }
             v = w;
         }
@@ -417,9 +340,7 @@ mod tests {
 
     #[test]
     fn chunking_and_state_round_trip() {
-        let x: Vec<f64> = (0..200)
-            .map(|i| ((i * 37 % 11) as f64 - 5.0) * 0.3)
-            .collect();
+        let x: Vec<f64> = (0..200).map(|i| ((i * 37 % 11) as f64 - 5.0) * 0.3).collect();
         let mut a = SosCascade::new(&lowpass()).unwrap();
         let mut ya = vec![0.0; 200];
         a.process_block(&x, &mut ya);
@@ -437,30 +358,10 @@ mod tests {
 
     #[test]
     fn stability_triangle() {
-        assert!(Biquad {
-            a1: -1.8,
-            a2: 0.81,
-            ..Biquad::IDENTITY
-        }
-        .is_stable());
-        assert!(!Biquad {
-            a1: -2.0,
-            a2: 1.0,
-            ..Biquad::IDENTITY
-        }
-        .is_stable());
-        assert!(!Biquad {
-            a1: 0.0,
-            a2: -1.0,
-            ..Biquad::IDENTITY
-        }
-        .is_stable());
-        assert!(!Biquad {
-            a1: 1.6,
-            a2: 0.5,
-            ..Biquad::IDENTITY
-        }
-        .is_stable());
+        assert!(Biquad { a1: -1.8, a2: 0.81, ..Biquad::IDENTITY }.is_stable());
+        assert!(!Biquad { a1: -2.0, a2: 1.0, ..Biquad::IDENTITY }.is_stable());
+        assert!(!Biquad { a1: 0.0, a2: -1.0, ..Biquad::IDENTITY }.is_stable());
+        assert!(!Biquad { a1: 1.6, a2: 0.5, ..Biquad::IDENTITY }.is_stable());
     }
 
     #[test]

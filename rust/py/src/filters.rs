@@ -6,14 +6,13 @@ use crate::convert::{check_finite, slice, to_py};
 use numpy::{BorrowError, PyArray1, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
 use phaserkit_core::estimator::Estimator;
 use phaserkit_core::phaser::{
-    estimator_kind, HilbertPhaser, Interp, PdPhaser, PhaseSchedule, Structure, VariablePhaser,
-    VariableTable,
+    estimator_kind, HilbertPhaser, Interp, PdPhaser, PhaseSchedule, Structure, VariablePhaser, VariableTable,
 };
 use phaserkit_core::sos::{SosCascade, SosState};
 use phaserkit_core::Error;
 use pyo3::exceptions::{PyTypeError, PyValueError};
-use pyo3::prelude::*;
 use pyo3::types::PyFloat;
+use pyo3::prelude::*;
 
 /// Blocks shorter than this run with the GIL held: releasing and retaking it costs more than
 /// filtering a couple of thousand samples.
@@ -39,8 +38,7 @@ where
     let arr = PyArray1::<f64>::zeros(py, xs.len(), false);
     // SAFETY: `arr` was created just above and nothing else refers to it yet (not Python, not
     // another thread), so this mutable view cannot alias.
-    let ys = unsafe { arr.as_slice_mut() }
-        .map_err(|_| PyValueError::new_err("internal: a new array is not contiguous"))?;
+    let ys = unsafe { arr.as_slice_mut() }.map_err(|_| PyValueError::new_err("internal: a new array is not contiguous"))?;
     run(py, xs, ys, f);
     Ok(arr)
 }
@@ -52,15 +50,10 @@ fn out_array<'py>(out: &Bound<'py, PyAny>, n: usize) -> PyResult<Bound<'py, PyAr
         .downcast::<PyArray1<f64>>()
         .map_err(|_| PyTypeError::new_err("out: expected a 1-D float64 numpy array"))?;
     if !oa.is_c_contiguous() {
-        return Err(PyTypeError::new_err(
-            "out: expected a C-contiguous float64 array",
-        ));
+        return Err(PyTypeError::new_err("out: expected a C-contiguous float64 array"));
     }
     if oa.len() != n {
-        return Err(PyValueError::new_err(format!(
-            "out: expected shape ({n},) like the input, got ({},)",
-            oa.len()
-        )));
+        return Err(PyValueError::new_err(format!("out: expected shape ({n},) like the input, got ({},)", oa.len())));
     }
     Ok(oa.clone())
 }
@@ -100,9 +93,7 @@ where
         let oa = out_array(o, 1)?;
         let mut rw = oa.try_readwrite().map_err(not_writeable)?;
         check_finite(&xs, arg)?;
-        let ys = rw
-            .as_slice_mut()
-            .map_err(|_| PyTypeError::new_err("out: expected a C-contiguous float64 array"))?;
+        let ys = rw.as_slice_mut().map_err(|_| PyTypeError::new_err("out: expected a C-contiguous float64 array"))?;
         f(&xs, ys);
         drop(rw);
         return Ok(oa);
@@ -110,12 +101,10 @@ where
     let xa = x
         .downcast::<PyArray1<f64>>()
         .map_err(|_| PyTypeError::new_err(format!("{arg}: expected a 1-D float64 numpy array")))?;
-    let ro = xa
-        .try_readonly()
-        .map_err(|e| PyValueError::new_err(format!("{arg}: {e}")))?;
-    let xs = ro.as_slice().map_err(|_| {
-        PyTypeError::new_err(format!("{arg}: expected a C-contiguous float64 array"))
-    })?;
+    let ro = xa.try_readonly().map_err(|e| PyValueError::new_err(format!("{arg}: {e}")))?;
+    let xs = ro
+        .as_slice()
+        .map_err(|_| PyTypeError::new_err(format!("{arg}: expected a C-contiguous float64 array")))?;
     let Some(o) = out else {
         check_finite(xs, arg)?;
         return into_fresh(py, xs, &mut f);
@@ -124,9 +113,7 @@ where
     match oa.try_readwrite() {
         Ok(mut rw) => {
             check_finite(xs, arg)?;
-            let ys = rw
-                .as_slice_mut()
-                .map_err(|_| PyTypeError::new_err("out: expected a C-contiguous float64 array"))?;
+            let ys = rw.as_slice_mut().map_err(|_| PyTypeError::new_err("out: expected a C-contiguous float64 array"))?;
             run(py, xs, ys, &mut f);
         }
         // `out` overlaps `x` (out=x): a ValueError, not a panic. The Python wrapper then copies
@@ -158,9 +145,7 @@ fn make_estimator(
         None => Ok(None),
         Some(n) => {
             let kind = estimator_kind(n, fs, attack_s, release_s, hysteresis).map_err(to_py)?;
-            Ok(Some(
-                Estimator::new(kind, initial_amplitude).map_err(to_py)?,
-            ))
+            Ok(Some(Estimator::new(kind, initial_amplitude).map_err(to_py)?))
         }
     }
 }
@@ -176,9 +161,7 @@ impl PySosFilter {
     /// `sos` is the flat row-major (n, 6) array.
     #[new]
     fn new(sos: PyReadonlyArray1<'_, f64>) -> PyResult<Self> {
-        Ok(PySosFilter {
-            inner: SosCascade::new(slice(&sos, "sos")?).map_err(to_py)?,
-        })
+        Ok(PySosFilter { inner: SosCascade::new(slice(&sos, "sos")?).map_err(to_py)? })
     }
 
     /// A float or a 1-D C-contiguous float64 array; `out` may be the input (see `process_any`).
@@ -212,10 +195,7 @@ impl PySosFilter {
         let v = slice(&s, "state")?;
         let n = self.inner.n_sections();
         if v.len() != 2 * n {
-            return Err(PyValueError::new_err(format!(
-                "state: expected shape ({n}, 2), got {} values",
-                v.len()
-            )));
+            return Err(PyValueError::new_err(format!("state: expected shape ({n}, 2), got {} values", v.len())));
         }
         let zi = v.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
         self.inner.set_state(&SosState { zi }).map_err(to_py)
@@ -223,12 +203,7 @@ impl PySosFilter {
 
     /// Flat (n * 6) normalised coefficients.
     fn sos<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        let v: Vec<f64> = self
-            .inner
-            .coefficients()
-            .iter()
-            .flat_map(|q| q.to_row())
-            .collect();
+        let v: Vec<f64> = self.inner.coefficients().iter().flat_map(|q| q.to_row()).collect();
         PyArray1::from_vec(py, v)
     }
 
@@ -267,9 +242,7 @@ impl PyVariablePhaser {
     ) -> PyResult<Self> {
         let interp = match interp {
             "linear" => Interp::Linear,
-            "poly" => Interp::Poly {
-                degree: poly_degree,
-            },
+            "poly" => Interp::Poly { degree: poly_degree },
             "step" => Interp::Step,
             other => {
                 return Err(PyValueError::new_err(format!(
@@ -287,25 +260,11 @@ impl PyVariablePhaser {
                 )))
             }
         };
-        let tab = VariableTable::new(
-            slice(&amplitudes, "amplitudes")?,
-            slice(&table, "sos_table")?,
-            n_sections,
-            interp,
-        )
-        .map_err(to_py)?;
-        let est = make_estimator(
-            Some(estimator),
-            fs,
-            attack_s,
-            release_s,
-            hysteresis,
-            initial_amplitude,
-        )?
-        .ok_or_else(|| PyValueError::new_err("estimator: required"))?;
-        Ok(PyVariablePhaser {
-            inner: VariablePhaser::new(tab, est, structure),
-        })
+        let tab = VariableTable::new(slice(&amplitudes, "amplitudes")?, slice(&table, "sos_table")?, n_sections, interp)
+            .map_err(to_py)?;
+        let est = make_estimator(Some(estimator), fs, attack_s, release_s, hysteresis, initial_amplitude)?
+            .ok_or_else(|| PyValueError::new_err("estimator: required"))?;
+        Ok(PyVariablePhaser { inner: VariablePhaser::new(tab, est, structure) })
     }
 
     /// A float or a 1-D C-contiguous float64 array; `out` may be the input (see `process_any`).
@@ -348,13 +307,7 @@ impl PyVariablePhaser {
         if j >= m {
             return Err(PyValueError::new_err(format!("j: must be < {m}, got {j}")));
         }
-        let v: Vec<f64> = self
-            .inner
-            .table()
-            .design(j)
-            .iter()
-            .flat_map(|q| q.to_row())
-            .collect();
+        let v: Vec<f64> = self.inner.table().design(j).iter().flat_map(|q| q.to_row()).collect();
         Ok(PyArray1::from_vec(py, v))
     }
 }
@@ -388,18 +341,8 @@ impl PyHilbertPhaser {
         hysteresis: f64,
         initial_amplitude: f64,
     ) -> PyResult<Self> {
-        let sched = schedule(
-            slice(&amplitudes, "amplitudes")?,
-            slice(&phi_deg, "phi_deg")?,
-        )?;
-        let est = make_estimator(
-            estimator,
-            fs,
-            attack_s,
-            release_s,
-            hysteresis,
-            initial_amplitude,
-        )?;
+        let sched = schedule(slice(&amplitudes, "amplitudes")?, slice(&phi_deg, "phi_deg")?)?;
+        let est = make_estimator(estimator, fs, attack_s, release_s, hysteresis, initial_amplitude)?;
         let inner = HilbertPhaser::new(slice(&window, "window")?, sched, est).map_err(to_py)?;
         Ok(PyHilbertPhaser { inner })
     }
@@ -473,18 +416,8 @@ impl PyPdPhaser {
         hysteresis: f64,
         initial_amplitude: f64,
     ) -> PyResult<Self> {
-        let sched = schedule(
-            slice(&amplitudes, "amplitudes")?,
-            slice(&phi_deg, "phi_deg")?,
-        )?;
-        let est = make_estimator(
-            estimator,
-            Some(fs),
-            attack_s,
-            release_s,
-            hysteresis,
-            initial_amplitude,
-        )?;
+        let sched = schedule(slice(&amplitudes, "amplitudes")?, slice(&phi_deg, "phi_deg")?)?;
+        let est = make_estimator(estimator, Some(fs), attack_s, release_s, hysteresis, initial_amplitude)?;
         let inner = PdPhaser::new(f0_hz, fs, rolloff_hz, exact, sched, est).map_err(to_py)?;
         Ok(PyPdPhaser { inner })
     }

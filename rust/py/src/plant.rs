@@ -38,18 +38,9 @@ impl PyPlant {
         let linear = match (&num, &den) {
             (Some(n), Some(d)) => Some((n.as_slice(), d.as_slice())),
             (None, None) => None,
-            _ => {
-                return Err(PyValueError::new_err(
-                    "linear: give both num and den, or neither",
-                ))
-            }
+            _ => return Err(PyValueError::new_err("linear: give both num and den, or neither")),
         };
-        let stages = Stages {
-            input_saturation,
-            input_deadband,
-            output_deadband,
-            output_saturation,
-        };
+        let stages = Stages { input_saturation, input_deadband, output_deadband, output_saturation };
         // The plant takes its own copy of the operator, memory included.
         let h = hysteresis.map(|p| p.inner.clone());
         let inner = Plant::new(fs, h, linear, method, stages).map_err(to_py)?;
@@ -76,10 +67,7 @@ impl PyPlant {
 
     /// A copy of the state: the linear state vector (length `order`) and the Preisach memory
     /// as its turning points (None without hysteresis).
-    fn state<'py>(
-        &self,
-        py: Python<'py>,
-    ) -> (Bound<'py, PyArray1<f64>>, Option<Bound<'py, PyArray1<f64>>>) {
+    fn state<'py>(&self, py: Python<'py>) -> (Bound<'py, PyArray1<f64>>, Option<Bound<'py, PyArray1<f64>>>) {
         let s = self.inner.state();
         let h = s.hysteresis.map(|h| PyArray1::from_vec(py, h.points));
         (PyArray1::from_vec(py, s.linear), h)
@@ -88,41 +76,21 @@ impl PyPlant {
     /// Restore the linear state and the Preisach turning points (None without hysteresis).
     /// Checked in full before anything changes.
     #[pyo3(signature = (linear, hysteresis=None))]
-    fn set_state(
-        &mut self,
-        linear: PyReadonlyArray1<'_, f64>,
-        hysteresis: Option<PyReadonlyArray1<'_, f64>>,
-    ) -> PyResult<()> {
+    fn set_state(&mut self, linear: PyReadonlyArray1<'_, f64>, hysteresis: Option<PyReadonlyArray1<'_, f64>>) -> PyResult<()> {
         let x = slice(&linear, "state linear")?.to_vec();
         let h = match &hysteresis {
-            Some(a) => Some(PreisachState {
-                points: slice(a, "state hysteresis")?.to_vec(),
-            }),
+            Some(a) => Some(PreisachState { points: slice(a, "state hysteresis")?.to_vec() }),
             None => None,
         };
-        self.inner
-            .set_state(&PlantState {
-                linear: x,
-                hysteresis: h,
-            })
-            .map_err(to_py)
+        self.inner.set_state(&PlantState { linear: x, hysteresis: h }).map_err(to_py)
     }
 
     /// The discretised linear part as (A (n, n), B (n,), C (n,), D), or None.
     fn discrete_linear<'py>(
         &self,
         py: Python<'py>,
-    ) -> PyResult<
-        Option<(
-            Bound<'py, PyArray2<f64>>,
-            Bound<'py, PyArray1<f64>>,
-            Bound<'py, PyArray1<f64>>,
-            f64,
-        )>,
-    > {
-        let Some(l) = self.inner.linear() else {
-            return Ok(None);
-        };
+    ) -> PyResult<Option<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>, f64)>> {
+        let Some(l) = self.inner.linear() else { return Ok(None) };
         let (a, b, c, d) = l.matrices();
         let n = l.order();
         let rows: Vec<Vec<f64>> = (0..n).map(|i| a[i * n..(i + 1) * n].to_vec()).collect();
@@ -131,12 +99,7 @@ impl PyPlant {
         } else {
             PyArray2::from_vec2(py, &rows).map_err(|e| PyValueError::new_err(e.to_string()))?
         };
-        Ok(Some((
-            a2,
-            PyArray1::from_slice(py, b),
-            PyArray1::from_slice(py, c),
-            d,
-        )))
+        Ok(Some((a2, PyArray1::from_slice(py, b), PyArray1::from_slice(py, c), d)))
     }
 
     #[getter]

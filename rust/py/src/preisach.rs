@@ -25,16 +25,10 @@ pub struct PyPreisach {
 }
 
 fn contiguous<'a>(a: &'a PyReadonlyArray1<'_, f64>, arg: &str) -> PyResult<&'a [f64]> {
-    a.as_slice()
-        .map_err(|_| PyTypeError::new_err(format!("{arg}: expected a C-contiguous float64 array")))
+    a.as_slice().map_err(|_| PyTypeError::new_err(format!("{arg}: expected a C-contiguous float64 array")))
 }
 
-fn parse_initial(
-    kind: &str,
-    points: Option<PyReadonlyArray1<'_, f64>>,
-    steps: Option<usize>,
-    p: &Preisach,
-) -> PyResult<Initial> {
+fn parse_initial(kind: &str, points: Option<PyReadonlyArray1<'_, f64>>, steps: Option<usize>, p: &Preisach) -> PyResult<Initial> {
     Ok(match kind {
         "negative" => Initial::Negative,
         "positive" => Initial::Positive,
@@ -67,12 +61,8 @@ impl PyPreisach {
         beta: PyReadonlyArray1<'_, f64>,
         weight: PyReadonlyArray1<'_, f64>,
     ) -> PyResult<Self> {
-        let inner = Preisach::from_relays(
-            contiguous(&alpha, "alpha")?,
-            contiguous(&beta, "beta")?,
-            contiguous(&weight, "weight")?,
-        )
-        .map_err(to_py)?;
+        let inner = Preisach::from_relays(contiguous(&alpha, "alpha")?, contiguous(&beta, "beta")?, contiguous(&weight, "weight")?)
+            .map_err(to_py)?;
         Ok(PyPreisach { inner })
     }
 
@@ -105,12 +95,7 @@ impl PyPreisach {
 
     /// Set the initial state (and go there). `kind` in negative/positive/demagnetised/points.
     #[pyo3(signature = (kind, points=None, steps=None))]
-    fn set_initial(
-        &mut self,
-        kind: &str,
-        points: Option<PyReadonlyArray1<'_, f64>>,
-        steps: Option<usize>,
-    ) -> PyResult<()> {
+    fn set_initial(&mut self, kind: &str, points: Option<PyReadonlyArray1<'_, f64>>, steps: Option<usize>) -> PyResult<()> {
         let init = parse_initial(kind, points, steps, &self.inner)?;
         self.inner = self.inner.clone().with_initial(&init).map_err(to_py)?;
         Ok(())
@@ -122,11 +107,7 @@ impl PyPreisach {
     }
 
     fn set_chatter_tol(&mut self, tol: f64) -> PyResult<()> {
-        self.inner = self
-            .inner
-            .clone()
-            .with_chatter_tolerance(tol)
-            .map_err(to_py)?;
+        self.inner = self.inner.clone().with_chatter_tolerance(tol).map_err(to_py)?;
         Ok(())
     }
 
@@ -142,9 +123,7 @@ impl PyPreisach {
         let ua = u
             .downcast::<PyArray1<f64>>()
             .map_err(|_| PyTypeError::new_err("u: expected a 1-D float64 numpy array"))?;
-        let ro = ua
-            .try_readonly()
-            .map_err(|e| PyValueError::new_err(format!("u: {e}")))?;
+        let ro = ua.try_readonly().map_err(|e| PyValueError::new_err(format!("u: {e}")))?;
         let oa = match out {
             None => None,
             Some(o) => {
@@ -159,9 +138,7 @@ impl PyPreisach {
                     )));
                 }
                 if !oa.is_contiguous() {
-                    return Err(PyTypeError::new_err(
-                        "out: expected a C-contiguous float64 array",
-                    ));
+                    return Err(PyTypeError::new_err("out: expected a C-contiguous float64 array"));
                 }
                 Some(oa.clone())
             }
@@ -176,8 +153,7 @@ impl PyPreisach {
                 // SAFETY: `arr` was created just above and no other reference to it exists, so
                 // this mutable view cannot alias (it skips numpy's borrow registry, which is a
                 // large part of the cost of a one-sample call).
-                let ys = unsafe { arr.as_slice_mut() }
-                    .map_err(|_| PyTypeError::new_err("internal: new array"))?;
+                let ys = unsafe { arr.as_slice_mut() }.map_err(|_| PyTypeError::new_err("internal: new array"))?;
                 if ys.len() >= GIL_RELEASE_MIN {
                     py.allow_threads(|| inner.process_block(x, ys));
                 } else {
@@ -197,9 +173,9 @@ impl PyPreisach {
             Ok(mut rw) => {
                 let x = contiguous(&ro, "u")?;
                 check_finite(x, "u")?;
-                let ys = rw.as_slice_mut().map_err(|_| {
-                    PyTypeError::new_err("out: expected a writeable C-contiguous float64 array")
-                })?;
+                let ys = rw
+                    .as_slice_mut()
+                    .map_err(|_| PyTypeError::new_err("out: expected a writeable C-contiguous float64 array"))?;
                 run(x, ys);
             }
             Err(_) => {
@@ -210,9 +186,9 @@ impl PyPreisach {
                 let mut rw = oa
                     .try_readwrite()
                     .map_err(|e| PyValueError::new_err(format!("out: not writeable ({e})")))?;
-                let ys = rw.as_slice_mut().map_err(|_| {
-                    PyTypeError::new_err("out: expected a writeable C-contiguous float64 array")
-                })?;
+                let ys = rw
+                    .as_slice_mut()
+                    .map_err(|_| PyTypeError::new_err("out: expected a writeable C-contiguous float64 array"))?;
                 run(&xv, ys);
             }
         }
@@ -222,9 +198,7 @@ impl PyPreisach {
     /// One sample as a Python float (the cheapest call); non-finite raises ValueError.
     fn step(&mut self, u: f64) -> PyResult<f64> {
         if !u.is_finite() {
-            return Err(PyValueError::new_err(format!(
-                "u is {u}; only finite values are allowed"
-            )));
+            return Err(PyValueError::new_err(format!("u is {u}; only finite values are allowed")));
         }
         Ok(self.inner.process(u))
     }
@@ -270,9 +244,7 @@ impl PyPreisach {
     }
 
     fn set_state(&mut self, points: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
-        let s = PreisachState {
-            points: contiguous(&points, "state")?.to_vec(),
-        };
+        let s = PreisachState { points: contiguous(&points, "state")?.to_vec() };
         self.inner.set_state(&s).map_err(to_py)
     }
 
@@ -283,14 +255,8 @@ impl PyPreisach {
     fn __repr__(&self) -> String {
         let (lo, hi) = self.inner.input_range();
         match self.inner.grid_size() {
-            Some(n) => format!(
-                "Preisach(grid {n}x{n} on [{lo}, {hi}], total_weight={})",
-                self.inner.total_weight()
-            ),
-            None => format!(
-                "Preisach(relays on [{lo}, {hi}], total_weight={})",
-                self.inner.total_weight()
-            ),
+            Some(n) => format!("Preisach(grid {n}x{n} on [{lo}, {hi}], total_weight={})", self.inner.total_weight()),
+            None => format!("Preisach(relays on [{lo}, {hi}], total_weight={})", self.inner.total_weight()),
         }
     }
 }
@@ -326,8 +292,7 @@ fn relay_basis<'py>(
     let mut buf = vec![0.0; x.len() * cells];
     let res = py.allow_threads(|| core_relay_basis(x, n, u_min, u_max, &init, &mut buf));
     res.map_err(to_py)?;
-    let arr = Array2::from_shape_vec((x.len(), cells), buf)
-        .map_err(|e| PyValueError::new_err(e.to_string()))?;
+    let arr = Array2::from_shape_vec((x.len(), cells), buf).map_err(|e| PyValueError::new_err(e.to_string()))?;
     Ok(PyArray2::from_owned_array(py, arr))
 }
 
