@@ -369,9 +369,8 @@ pub struct Preisach {
 /// Longest run of [`Stack::noisy_run`] (samples).
 const RUN: usize = 128;
 
-/// Per-sample records of one noisy run: the stack index of the top, its key, the keys of the
-/// entry below it and of the previous extremum of its kind, and where the running sum below it
-/// is found in `tp`. `tp[0..RUN]` holds running sums read from the stack, `tp[RUN]` the top's
+/// Per-sample records of one noisy run: the stack index of the top, its key, the key of the
+/// entry below it, and where the running sum below it is found in `tp`. `tp[0..RUN]` holds running sums read from the stack, `tp[RUN]` the top's
 /// running sum before the run and `tp[RUN + 1 + i]` the top's running sum after sample i.
 #[derive(Clone, Debug)]
 struct RunScratch {
@@ -379,7 +378,6 @@ struct RunScratch {
     bs: [u32; RUN],
     k: [f64; RUN],
     kb: [f64; RUN],
-    kp: [f64; RUN],
     tp: [f64; 2 * RUN + 1],
 }
 
@@ -390,7 +388,6 @@ impl RunScratch {
             bs: [0; RUN],
             k: [0.0; RUN],
             kb: [0.0; RUN],
-            kp: [0.0; RUN],
             tp: [0.0; 2 * RUN + 1],
         })
     }
@@ -725,8 +722,10 @@ impl Stack<'_> {
     /// chatter tolerance (the caller checks).
     #[inline(never)]
     fn noisy_run(&mut self, g: &GridKernel, u: &[f64], y: &mut [f64], r: &mut RunScratch) -> usize {
-        let nb = u.len().min(y.len()).min(RUN);
         let cap = self.val.len();
+        // t grows by at most one per sample, so a run this long never needs the stack
+        // compacted (0 when it might: the caller's `step_slow` compacts).
+        let nb = u.len().min(y.len()).min(RUN).min((cap - 1).saturating_sub(self.t + 1));
         assert!(self.key.len() == cap && self.pre.len() == cap && self.src.len() == cap && self.t < cap);
         let (lo, hi, inv_h) = (self.lo, self.hi, g.inv_h);
         let (mut t, mut tv, mut tk) = (self.t, self.tv, self.tk);
@@ -743,12 +742,9 @@ impl Stack<'_> {
             }
             let rising = v > tv;
             let reversal = rising != (t % 2 == 1);
-            if reversal & (t + 1 == cap) {
-                break;
-            }
             let k = (v - lo) * inv_h;
-            // SAFETY: t < cap (asserted on entry; a reversal below leaves t + 1 < cap, and
-            // `wipe` only lowers it), every array has length cap, m < RUN.
+            // SAFETY: t <= t0 + m < cap - 1 (the run length bound above; `wipe` only lowers
+            // t), every array has length cap, m < RUN.
             unsafe {
                 *self.val.get_unchecked_mut(t) = tv;
                 *self.key.get_unchecked_mut(t) = tk;
@@ -767,7 +763,6 @@ impl Stack<'_> {
                 *r.t.get_unchecked_mut(m) = t as u32;
                 *r.k.get_unchecked_mut(m) = k;
                 *r.kb.get_unchecked_mut(m) = *self.key.get_unchecked(jb);
-                *r.kp.get_unchecked_mut(m) = *self.key.get_unchecked(t.saturating_sub(2));
                 *r.tp.get_unchecked_mut(m) = *self.pre.get_unchecked(jb);
                 let sj = *self.src.get_unchecked(jb);
                 *r.bs.get_unchecked_mut(m) = std::hint::select_unpredictable(jb < lw, m as u32, sj);
@@ -806,7 +801,7 @@ impl Stack<'_> {
         // leaves them.
         let last = m - 1;
         let pb = r.tp[r.bs[last] as usize];
-        match g.cache(r.t[last] as usize, r.k[last], r.kb[last], pb, r.kp[last], total) {
+        match g.cache(r.t[last] as usize, r.k[last], r.kb[last], pb, self.key[t.saturating_sub(2)], total) {
             Some(c) => self.fc = c,
             None => {
                 self.fc = FastCache::OFF;
@@ -830,10 +825,15 @@ impl Stack<'_> {
 /// pairs go is random for noise); a third wipe is rarer and loops.
 #[inline(always)]
 fn wipe(key: &[f64], mut t: usize, k: f64) -> usize {
-    let sign = 2.0 * (t & 1) as f64 - 1.0;
+    let is_max = t & 1 == 1;
     debug_assert!(t >= 1 && t < key.len());
+    // Compares rather than a sign times a difference: this is the chain every sample of a
+    // noisy run waits on (t -> load -> compare -> t). `&`/`|` keep them branch-free.
     // SAFETY: indices are saturating t - 2 <= t < key.len() (callers assert it).
-    let wipes = |t: usize| (t >= 2) & (sign * (k - unsafe { *key.get_unchecked(t.saturating_sub(2)) }) >= 0.0);
+    let wipes = |t: usize| {
+        let kp = unsafe { *key.get_unchecked(t.saturating_sub(2)) };
+        (t >= 2) & ((is_max & (k >= kp)) | (!is_max & (k <= kp)))
+    };
     let w1 = wipes(t);
     let w2 = w1 & wipes(t.saturating_sub(2));
     t -= 2 * (w1 as usize + w2 as usize);
