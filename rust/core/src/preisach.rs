@@ -778,10 +778,18 @@ impl Stack<'_> {
         let total = self.total;
         let ops = GridOps { k: g };
         let mut yl = self.y;
+        assert!(m <= RUN && m <= y.len());
         for i in 0..m {
-            let (ti, k, kb) = (r.t[i] as usize, r.k[i], r.kb[i]);
-            // SAFETY: bs is below RUN (a stack read) or RUN + j with j <= i (an earlier sample).
-            let pb = unsafe { *r.tp.get_unchecked(r.bs[i] as usize) };
+            // SAFETY: i < m <= RUN (the record lengths) and m <= y.len(); bs is below RUN (a
+            // stack read) or RUN + j with j <= i (an earlier sample), inside tp's 2 RUN + 1.
+            let (ti, k, kb, pb) = unsafe {
+                (
+                    *r.t.get_unchecked(i) as usize,
+                    *r.k.get_unchecked(i),
+                    *r.kb.get_unchecked(i),
+                    *r.tp.get_unchecked(*r.bs.get_unchecked(i) as usize),
+                )
+            };
             let tpi = match g.coeffs(ti, k, kb, pb, total) {
                 Some((base, c, ct)) => {
                     let f = k - base;
@@ -794,8 +802,10 @@ impl Stack<'_> {
                     a
                 }
             };
-            r.tp[RUN + 1 + i] = tpi;
-            y[i] = yl;
+            unsafe {
+                *r.tp.get_unchecked_mut(RUN + 1 + i) = tpi;
+                *y.get_unchecked_mut(i) = yl;
+            }
         }
         // The cache (or the running sum without one) after the last sample, as `step_slow`
         // leaves them.
