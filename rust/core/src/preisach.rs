@@ -1400,6 +1400,8 @@ impl Preisach {
                 let (u, y) = (&u[..n], &mut y[..n]);
                 let (lo, inv_h) = (k.lo, k.inv_h);
                 let mut i = 0;
+                // Whether the previous sample missed the fast path.
+                let mut slow = false;
                 while i < n {
                     // A run of in-cell samples with the quadratic in registers (same arithmetic as
                     // `step`'s fast path, so the result does not depend on where runs start).
@@ -1436,9 +1438,13 @@ impl Preisach {
                         st.tk = tk;
                         st.tv = u[i - 1];
                         st.y = y[i - 1];
+                        slow = false;
                     }
                     if i < n {
-                        let m = if noisy { st.noisy_run(k, &u[i..], &mut y[i..], run) } else { 0 };
+                        // A two-pass run pays off when samples keep missing the fast path (noise);
+                        // a slow input misses it once per cell crossing, one sample at a time.
+                        let m = if noisy & slow { st.noisy_run(k, &u[i..], &mut y[i..], run) } else { 0 };
+                        slow = true;
                         if m == 0 {
                             y[i] = st.step_slow(&ops, u[i]);
                             i += 1;
