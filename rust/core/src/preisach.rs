@@ -360,8 +360,8 @@ pub struct Preisach {
     /// The memory `reset` returns to.
     init: Vec<f64>,
     fc: FastCache,
-    /// Working memory of [`Stack::noisy_run`] (see there): per stack entry, where its running
-    /// sum will come from, and the per-sample records of one run.
+    /// Working memory of [`Stack::noisy_run`] (see there): per stack entry pushed in a run, the
+    /// sample whose running sum it takes, and those running sums.
     src: Vec<u32>,
     run: Box<RunScratch>,
 }
@@ -369,27 +369,16 @@ pub struct Preisach {
 /// Longest run of [`Stack::noisy_run`] (samples).
 const RUN: usize = 128;
 
-/// Per-sample records of one noisy run: the stack index of the top, its key, the key of the
-/// entry below it, and where the running sum below it is found in `tp`. `tp[0..RUN]` holds running sums read from the stack, `tp[RUN]` the top's
-/// running sum before the run and `tp[RUN + 1 + i]` the top's running sum after sample i.
+/// The top's running sum in a noisy run, per sample: `tp[0]` before the run, `tp[i + 1]` after
+/// sample i. Entries pushed during the run refer to it (`Preisach::src`) until the run ends.
 #[derive(Clone, Debug)]
 struct RunScratch {
-    t: [u32; RUN],
-    bs: [u32; RUN],
-    k: [f64; RUN],
-    kb: [f64; RUN],
-    tp: [f64; 2 * RUN + 1],
+    tp: [f64; RUN + 1],
 }
 
 impl RunScratch {
     fn new() -> Box<Self> {
-        Box::new(RunScratch {
-            t: [0; RUN],
-            bs: [0; RUN],
-            k: [0.0; RUN],
-            kb: [0.0; RUN],
-            tp: [0.0; 2 * RUN + 1],
-        })
+        Box::new(RunScratch { tp: [0.0; RUN + 1] })
     }
 }
 
@@ -700,26 +689,25 @@ impl Stack<'_> {
         y
     }
 
-    /// A run of grid samples that move the memory (noise: a reversal nearly every sample), in
-    /// two passes. Returns how many samples of `u` it took (0 when the first sample is not
-    /// one it handles); the caller takes the others one by one.
+    /// A run of grid samples that move the memory (noise: a reversal nearly every sample).
+    /// Returns how many samples of `u` it took (0 when the first sample is not one it
+    /// handles); the caller takes the others one by one.
     ///
-    /// One sample at a time, the output of a sample needs the running sum below the top, which
-    /// the previous samples just computed through a table lookup at a random place: a long
-    /// chain of dependent loads and arithmetic per sample, which the processor cannot overlap
-    /// with the next sample's. The first pass does only the stack bookkeeping on keys (which
-    /// entry is below the top, which entries are wiped), and leaves the running sums of the
-    /// entries it pushes as references to the samples that will compute them (`src`, `bs`).
-    /// The second pass evaluates every sample with the same formulas as [`step_slow`]
-    /// (`GridKernel::cache`, `evaluate`): its samples are independent but for those
-    /// references, so they overlap. The results are bitwise those of `step_slow` sample by
-    /// sample: the output is a function of the memory, computed the same way.
+    /// `step_slow` buries the top with its running sum evaluated from the cache, so every
+    /// sample waits on the previous sample's table lookup and arithmetic, and it branches on
+    /// the kind of the top and on the wipes (random for noise). Here the stack bookkeeping is
+    /// done on keys alone, branch-free for the common cases; the running sum of an entry
+    /// pushed during the run stays a reference to the sample that computes it (`src`, into
+    /// [`RunScratch::tp`]) until the run ends, so a sample's evaluation is off the chain the
+    /// next sample waits on and the processor overlaps them. Each sample is evaluated with
+    /// the formulas of `step_slow` (`GridKernel::coeffs`, `evaluate`) on the same memory, so
+    /// the results are bitwise those of `step_slow` sample by sample.
     ///
-    /// The first pass stops before a sample that repeats the input or is NaN (nothing moves),
-    /// before a reversal that would need the stack compacted (the caller's `step_slow` does
-    /// it), after [`RUN`] samples, and after a sample that stays in the top's cell without a
-    /// reversal (the input moves slowly: the caller's in-cell fast path takes over). Not for a
-    /// chatter tolerance (the caller checks).
+    /// A run stops before a sample that repeats the input or is NaN (nothing moves), when the
+    /// stack might need compacting (the caller's `step_slow` does it), after [`RUN`] samples,
+    /// and after a sample that stays in the top's cell without a reversal (the input moves
+    /// slowly: the caller's in-cell fast path takes over). Not for a chatter tolerance (the
+    /// caller checks).
     #[inline(never)]
     fn noisy_run(&mut self, g: &GridKernel, u: &[f64], y: &mut [f64], r: &mut RunScratch) -> usize {
         let cap = self.val.len();
@@ -732,7 +720,11 @@ impl Stack<'_> {
         // Lowest stack index written in this run: entries below it keep their running sums,
         // live entries at or above it were all pushed in this run (the stack is contiguous).
         let mut lw = t + 1;
-        r.tp[RUN] = if self.fc.valid() { quad(&self.fc.tp, tk - self.fc.base) } else { self.tp };
+        r.tp[0] = if self.fc.valid() { quad(&self.fc.tp, tk - self.fc.base) } else { self.tp };
+        let total = self.total;
+        let ops = GridOps { k: g };
+        let mut yl = self.y;
+        let mut last = (0.0, 0.0);
         let mut m = 0;
         while m < nb {
             let u0 = u[m];
@@ -749,7 +741,7 @@ impl Stack<'_> {
                 *self.val.get_unchecked_mut(t) = tv;
                 *self.key.get_unchecked_mut(t) = tk;
                 // The running sum of the top as it is now: after sample m - 1.
-                *self.src.get_unchecked_mut(t) = (RUN + m) as u32;
+                *self.src.get_unchecked_mut(t) = m as u32;
             }
             lw = lw.min(t);
             // (-inf for the sentinel truncates to a value no key gives.)
@@ -759,14 +751,35 @@ impl Stack<'_> {
             tv = v;
             tk = k;
             let jb = t - 1;
+            // SAFETY: jb < t < cap; src values are sample indices < RUN (tp has RUN + 1).
+            let (kb, pb) = unsafe {
+                let kb = *self.key.get_unchecked(jb);
+                // The running sum below: from the stack for an entry older than the run, else
+                // from the sample that computed it (both read, one kept: which one is random).
+                let old = *self.pre.get_unchecked(jb);
+                let new = *r.tp.get_unchecked(*self.src.get_unchecked(jb) as usize);
+                (kb, std::hint::select_unpredictable(jb < lw, old, new))
+            };
+            // Evaluate right away: nothing above depends on it, so the processor overlaps it
+            // with the next sample's bookkeeping.
+            let tpi = match g.coeffs(t, k, kb, pb, total) {
+                Some((base, c, ct)) => {
+                    let f = k - base;
+                    yl = quad(&c, f);
+                    quad(&ct, f)
+                }
+                None => {
+                    let (a, b) = evaluate(&ops, t, k, kb, pb, 0.0, total);
+                    yl = b;
+                    a
+                }
+            };
+            // SAFETY: m < RUN and y.len() >= nb > m.
             unsafe {
-                *r.t.get_unchecked_mut(m) = t as u32;
-                *r.k.get_unchecked_mut(m) = k;
-                *r.kb.get_unchecked_mut(m) = *self.key.get_unchecked(jb);
-                *r.tp.get_unchecked_mut(m) = *self.pre.get_unchecked(jb);
-                let sj = *self.src.get_unchecked(jb);
-                *r.bs.get_unchecked_mut(m) = std::hint::select_unpredictable(jb < lw, m as u32, sj);
+                *r.tp.get_unchecked_mut(m + 1) = tpi;
+                *y.get_unchecked_mut(m) = yl;
             }
+            last = (kb, pb);
             m += 1;
             if stays {
                 break;
@@ -775,47 +788,13 @@ impl Stack<'_> {
         if m == 0 {
             return 0;
         }
-        let total = self.total;
-        let ops = GridOps { k: g };
-        let mut yl = self.y;
-        assert!(m <= RUN && m <= y.len());
-        for i in 0..m {
-            // SAFETY: i < m <= RUN (the record lengths) and m <= y.len(); bs is below RUN (a
-            // stack read) or RUN + j with j <= i (an earlier sample), inside tp's 2 RUN + 1.
-            let (ti, k, kb, pb) = unsafe {
-                (
-                    *r.t.get_unchecked(i) as usize,
-                    *r.k.get_unchecked(i),
-                    *r.kb.get_unchecked(i),
-                    *r.tp.get_unchecked(*r.bs.get_unchecked(i) as usize),
-                )
-            };
-            let tpi = match g.coeffs(ti, k, kb, pb, total) {
-                Some((base, c, ct)) => {
-                    let f = k - base;
-                    yl = quad(&c, f);
-                    quad(&ct, f)
-                }
-                None => {
-                    let (a, b) = evaluate(&ops, ti, k, kb, pb, 0.0, total);
-                    yl = b;
-                    a
-                }
-            };
-            unsafe {
-                *r.tp.get_unchecked_mut(RUN + 1 + i) = tpi;
-                *y.get_unchecked_mut(i) = yl;
-            }
-        }
         // The cache (or the running sum without one) after the last sample, as `step_slow`
         // leaves them.
-        let last = m - 1;
-        let pb = r.tp[r.bs[last] as usize];
-        match g.cache(r.t[last] as usize, r.k[last], r.kb[last], pb, self.key[t.saturating_sub(2)], total) {
+        match g.cache(t, tk, last.0, last.1, self.key[t.saturating_sub(2)], total) {
             Some(c) => self.fc = c,
             None => {
                 self.fc = FastCache::OFF;
-                self.tp = r.tp[RUN + m];
+                self.tp = r.tp[m];
             }
         }
         // The running sums of the entries pushed in this run (the top's stays in `fc`/`tp`).
