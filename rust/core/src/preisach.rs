@@ -180,6 +180,8 @@ struct GridKernel {
     /// Per cell j and kind (same indexing): w[j][j] for a maximum (the p^2 term of a minimum
     /// below it), 0 for a minimum.
     below: Vec<f64>,
+    /// Start of row i in `node`: tri(i, 0) (a load instead of a multiply on the noisy path).
+    row: Vec<usize>,
 }
 
 #[inline(always)]
@@ -231,6 +233,15 @@ impl GridKernel {
         (i as usize, x - i as f64)
     }
 
+    /// `cell` for a key of the stack, which lies in [0, n] (a clamped input), so only the top
+    /// edge needs clamping.
+    #[inline(always)]
+    fn key_cell(&self, x: f64) -> (usize, f64) {
+        debug_assert!(x >= 0.0 && x <= self.n as f64 * (1.0 + 1e-12));
+        let i = trunc_i32(x).min(self.n as i32 - 1);
+        (i as usize, x - i as f64)
+    }
+
     /// H(a) = mu{alpha <= a} (including the reversible part), a given as a grid coordinate.
     #[inline(always)]
     fn h(&self, xa: f64) -> f64 {
@@ -251,14 +262,14 @@ impl GridKernel {
     /// branch mispredicts half the time, and LLVM turns selects of floats back into branches).
     #[inline(always)]
     fn coeffs(&self, t: usize, k: f64, kb: f64, pb: f64, total: f64) -> Option<(f64, [f64; 3], [f64; 3])> {
-        let (ik, _) = self.cell(k);
+        let (ik, _) = self.key_cell(k);
         let base = ik as f64;
         if t == 1 {
             // The first maximum: mu = H(x), no running sum below it.
             let r = &self.hrow[ik];
             return Some((base, [2.0 * r[0] - total, 2.0 * r[1], 2.0 * r[2]], [0.0; 3]));
         }
-        let (ib, p) = self.cell(kb);
+        let (ib, p) = self.key_cell(kb);
         if ik == ib {
             return None;
         }
@@ -267,11 +278,11 @@ impl GridKernel {
         let (ci, cj) = (ik.max(ib), ik.min(ib));
         let mi = t & 1; // 1: the top is a maximum
         debug_assert!(cj < ci && ci < self.n);
-        // SAFETY: `cell` clamps indices to [0, n - 1] and cj < ci here, so tri(ci, cj) <
-        // n (n - 1) / 2 = node.len(); 1 + mi and 2 - mi lie in 1..=2; top and below have 2 n
-        // entries (built with these lengths in `from_density_with`).
+        // SAFETY: `key_cell` gives indices in [0, n - 1] and cj < ci here, so row[ci] + cj =
+        // tri(ci, cj) < n (n - 1) / 2 = node.len(); 1 + mi and 2 - mi lie in 1..=2; row has n
+        // entries, top and below 2 n (built with these lengths in `from_density_with`).
         let (nd, q, sv, bz, tc) = unsafe {
-            let nd = self.node.get_unchecked(tri(ci, cj));
+            let nd = self.node.get_unchecked(*self.row.get_unchecked(ci) + cj);
             (
                 nd,
                 *nd.get_unchecked(1 + mi),
@@ -1104,6 +1115,7 @@ impl Preisach {
             rev_pre,
             top,
             below,
+            row: (0..n).map(|i| if i == 0 { 0 } else { tri(i, 0) }).collect(),
         };
         Ok(Self::build(Kernel::Grid(kern), u_min, u_max, total, 4 * n + 64))
     }
