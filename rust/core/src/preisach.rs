@@ -375,7 +375,17 @@ pub struct Preisach {
     /// sample whose running sum it takes, and those running sums.
     src: Vec<u32>,
     run: Box<RunScratch>,
+    /// Signed keys for the noisy runs' wipe tests: `skey[PAD + i] = key[i]` for a maximum (odd
+    /// i), `-key[i]` for a minimum, so that one compare `signed key >= skey[PAD + t - 2]` tests
+    /// either kind; the PAD entries below the stack are +inf (never wiped), as is the sentinel.
+    /// Valid below index `sync` (code outside the runs writes `key` only and lowers `sync`).
+    skey: Vec<f64>,
+    sync: usize,
 }
+
+/// Entries of `skey` below the stack (a run reads two levels below the top without bounds
+/// arithmetic).
+const PAD: usize = 4;
 
 /// Longest run of [`Stack::noisy_run`] (samples).
 const RUN: usize = 128;
@@ -484,6 +494,9 @@ struct Stack<'a> {
     key: &'a mut [f64],
     pre: &'a mut [f64],
     src: &'a mut [u32],
+    skey: &'a mut [f64],
+    /// See `Preisach::skey`.
+    sync: usize,
     /// Index of the top (0 = the sentinel alone: negative saturation).
     t: usize,
     tv: f64,
@@ -586,6 +599,7 @@ impl Stack<'_> {
             }
         }
         let j = best.1.max(1);
+        self.sync = self.sync.min(j);
         self.val[t] = self.tv;
         self.key[t] = self.tk;
         for i in j..=t - 2 {
@@ -675,6 +689,7 @@ impl Stack<'_> {
             *self.key.get_unchecked_mut(t) = self.tk;
             *self.pre.get_unchecked_mut(t) = tp;
         }
+        self.sync = self.sync.min(t);
         t += reversal as usize;
         self.tv = v;
         self.tk = k;
@@ -726,8 +741,15 @@ impl Stack<'_> {
         // compacted (0 when it might: the caller's `step_slow` compacts).
         let nb = u.len().min(y.len()).min(RUN).min((cap - 1).saturating_sub(self.t + 1));
         assert!(self.key.len() == cap && self.pre.len() == cap && self.src.len() == cap && self.t < cap);
+        assert!(self.skey.len() == cap + PAD);
         let (lo, hi, inv_h) = (self.lo, self.hi, g.inv_h);
         let (mut t, mut tv, mut tk) = (self.t, self.tv, self.tk);
+        // Bring the signed keys below the top up to date (usually nothing or one entry).
+        for i in self.sync..t {
+            self.skey[PAD + i] = signed(self.key[i], i & 1 == 1);
+        }
+        let mut top_max = t % 2 == 1;
+        let mut tks = signed(tk, top_max);
         // Lowest stack index written in this run: entries below it keep their running sums,
         // live entries at or above it were all pushed in this run (the stack is contiguous).
         let mut lw = t + 1;
@@ -744,13 +766,17 @@ impl Stack<'_> {
                 break;
             }
             let rising = v > tv;
-            let reversal = rising != (t % 2 == 1);
+            // After a sample the top is a maximum exactly when the input rose.
+            let reversal = rising != top_max;
+            top_max = rising;
             let k = (v - lo) * inv_h;
-            // SAFETY: t <= t0 + m < cap - 1 (the run length bound above; `wipe` only lowers
-            // t), every array has length cap, m < RUN.
+            let sk = signed(k, rising);
+            // SAFETY: t <= t0 + m < cap - 1 (the run length bound above; `wipe_signed` only
+            // lowers t), every array has length cap (skey cap + PAD), m < RUN.
             unsafe {
                 *self.val.get_unchecked_mut(t) = tv;
                 *self.key.get_unchecked_mut(t) = tk;
+                *self.skey.get_unchecked_mut(PAD + t) = tks;
                 // The running sum of the top as it is now: after sample m - 1.
                 *self.src.get_unchecked_mut(t) = m as u32;
             }
@@ -758,9 +784,10 @@ impl Stack<'_> {
             // (-inf for the sentinel truncates to a value no key gives.)
             let stays = !reversal & (trunc_i32(k) == trunc_i32(tk));
             t += reversal as usize;
-            t = wipe(self.key, t, k);
+            t = wipe_signed(self.skey, t, sk);
             tv = v;
             tk = k;
+            tks = sk;
             let jb = t - 1;
             // SAFETY: jb < t < cap; src values are sample indices < RUN (tp has RUN + 1).
             let (kb, pb) = unsafe {
@@ -816,6 +843,8 @@ impl Stack<'_> {
         self.tv = tv;
         self.tk = tk;
         self.y = yl;
+        // Everything below the top is in sync; the top's slot is written when it is buried.
+        self.sync = t;
         m
     }
 }
@@ -839,6 +868,31 @@ fn wipe(key: &[f64], mut t: usize, k: f64) -> usize {
     t -= 2 * (w1 as usize + w2 as usize);
     if w2 {
         while wipes(t) {
+            t -= 2;
+        }
+    }
+    t
+}
+
+/// `k` for a maximum, `-k` for a minimum (a sign flip: exact, and no floating-point latency).
+#[inline(always)]
+fn signed(k: f64, is_max: bool) -> f64 {
+    f64::from_bits(k.to_bits() ^ (((!is_max) as u64) << 63))
+}
+
+/// [`wipe`] on signed keys (see `Preisach::skey`): the top (index `t >= 1`, signed key `sk`)
+/// wipes a pair while `sk >= skey[PAD + t - 2]`; the padding and the sentinel stop it, so no
+/// bounds arithmetic is needed, and the kind needs no select.
+#[inline(always)]
+fn wipe_signed(skey: &[f64], mut t: usize, sk: f64) -> usize {
+    debug_assert!(t >= 1 && PAD + t < skey.len());
+    // SAFETY: PAD + t - 4 >= 0 for t >= 1 and PAD + t < skey.len() (callers assert it).
+    let at = |i: usize| unsafe { *skey.get_unchecked(PAD + i - 4) };
+    let w1 = sk >= at(t + 2);
+    let w2 = w1 & (sk >= at(t));
+    t -= 2 * (w1 as usize + w2 as usize);
+    if w2 {
+        while sk >= at(t + 2) {
             t -= 2;
         }
     }
@@ -1137,6 +1191,8 @@ impl Preisach {
             fc: FastCache::OFF,
             src: vec![0; cap],
             run: RunScratch::new(),
+            skey: vec![f64::INFINITY; cap + PAD],
+            sync: 0,
         };
         p.reset();
         p
@@ -1162,6 +1218,7 @@ impl Preisach {
         self.key = vec![0.0; cap];
         self.pre = vec![0.0; cap];
         self.src = vec![0; cap];
+        self.skey = vec![f64::INFINITY; cap + PAD];
         self.reset();
         Ok(self)
     }
@@ -1243,6 +1300,8 @@ impl Preisach {
             fc: FastCache::OFF,
             src: vec![0; cap],
             run: RunScratch::new(),
+            skey: vec![f64::INFINITY; cap + PAD],
+            sync: 0,
         };
         tmp.go_negative();
         for &u in pts {
@@ -1258,6 +1317,7 @@ impl Preisach {
         self.len = 1;
         self.y = -self.total;
         self.fc = FastCache::OFF;
+        self.sync = 0;
     }
 
     /// Chatter tolerance in input units (always 0 for relays).
@@ -1332,6 +1392,8 @@ impl Preisach {
                 key: &mut self.key,
                 pre: &mut self.pre,
                 src: &mut self.src,
+                skey: &mut self.skey,
+                sync: self.sync,
                 lo: self.lo,
                 hi: self.hi,
                 // Keys of a grid are grid coordinates: the tolerance in those units.
@@ -1350,12 +1412,12 @@ impl Preisach {
 
     /// Write the top back and take the stack's scalars.
     #[inline(always)]
-    fn finish(st: Stack<'_>) -> (usize, f64, FastCache) {
-        let Stack { val, key, pre, t, tv, tk, tp, y, fc, .. } = st;
+    fn finish(st: Stack<'_>) -> (usize, f64, FastCache, usize) {
+        let Stack { val, key, pre, t, tv, tk, tp, y, fc, sync, .. } = st;
         val[t] = tv;
         key[t] = tk;
         pre[t] = tp;
-        (t + 1, y, fc)
+        (t + 1, y, fc, sync.min(t))
     }
 
     /// One sample: never fails, never allocates. NaN is ignored; other inputs are clamped.
@@ -1366,10 +1428,11 @@ impl Preisach {
             Kernel::Relays(k) => st.step(&RelayOps(k), u),
             Kernel::Grid(k) => st.step(&GridOps { k }, u),
         };
-        let (len, y, fc) = Self::finish(st);
+        let (len, y, fc, sync) = Self::finish(st);
         self.len = len;
         self.y = y;
         self.fc = fc;
+        self.sync = sync;
         y
     }
 
@@ -1446,10 +1509,11 @@ impl Preisach {
                 }
             }
         }
-        let (len, yv, fc) = Self::finish(st);
+        let (len, yv, fc, sync) = Self::finish(st);
         self.len = len;
         self.y = yv;
         self.fc = fc;
+        self.sync = sync;
     }
 
     /// A full copy of the memory.
