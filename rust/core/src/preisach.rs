@@ -235,11 +235,14 @@ impl GridKernel {
 
     /// `cell` for a key of the stack, which lies in [0, n] (a clamped input), so only the top
     /// edge needs clamping.
+    /// Returns the index, the cell's base as a float (converted from i32: a usize conversion
+    /// costs four instructions) and the fraction.
     #[inline(always)]
-    fn key_cell(&self, x: f64) -> (usize, f64) {
+    fn key_cell(&self, x: f64) -> (usize, f64, f64) {
         debug_assert!(x >= 0.0 && x <= self.n as f64 * (1.0 + 1e-12));
         let i = trunc_i32(x).min(self.n as i32 - 1);
-        (i as usize, x - i as f64)
+        let b = i as f64;
+        (i as usize, b, x - b)
     }
 
     /// H(a) = mu{alpha <= a} (including the reversible part), a given as a grid coordinate.
@@ -262,14 +265,13 @@ impl GridKernel {
     /// branch mispredicts half the time, and LLVM turns selects of floats back into branches).
     #[inline(always)]
     fn coeffs(&self, t: usize, k: f64, kb: f64, pb: f64, total: f64) -> Option<(f64, [f64; 3], [f64; 3])> {
-        let (ik, _) = self.key_cell(k);
-        let base = ik as f64;
+        let (ik, base, _) = self.key_cell(k);
         if t == 1 {
             // The first maximum: mu = H(x), no running sum below it.
             let r = &self.hrow[ik];
             return Some((base, [2.0 * r[0] - total, 2.0 * r[1], 2.0 * r[2]], [0.0; 3]));
         }
-        let (ib, p) = self.key_cell(kb);
+        let (ib, _, p) = self.key_cell(kb);
         if ik == ib {
             return None;
         }
@@ -298,7 +300,7 @@ impl GridKernel {
         let x1 = sv + p * nd[3];
         // The top's running sum: pre_below - G for a maximum, pre_below + G for a minimum;
         // mu adds H(x) for a maximum.
-        let s = 1.0 - 2.0 * mi as f64;
+        let s = [1.0, -1.0][mi];
         let tp = [pb + s * x0, s * x1, tc[2]];
         let y = [2.0 * (tp[0] + tc[0]) - total, 2.0 * (tp[1] + tc[1]), tc[3]];
         Some((base, y, tp))
@@ -877,7 +879,7 @@ fn wipe(key: &[f64], mut t: usize, k: f64) -> usize {
 /// `k` for a maximum, `-k` for a minimum (a sign flip: exact, and no floating-point latency).
 #[inline(always)]
 fn signed(k: f64, is_max: bool) -> f64 {
-    f64::from_bits(k.to_bits() ^ (((!is_max) as u64) << 63))
+    f64::from_bits(k.to_bits() ^ ((!is_max as u64) << 63))
 }
 
 /// [`wipe`] on signed keys (see `Preisach::skey`): the top (index `t >= 1`, signed key `sk`)
