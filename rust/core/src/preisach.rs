@@ -173,13 +173,12 @@ struct GridKernel {
     rev_pre: Vec<f64>,
     /// Per cell i and kind of top (index 2 i + 1 for a maximum, 2 i for a minimum), the
     /// kind-dependent terms of [`GridKernel::coeffs`], so that the kind picks a record instead of
-    /// multiplying terms by 0 or 1: `[H0, H1, tp2, y2]` with H = hrow[i] for a maximum (0 for a
-    /// minimum), tp2 the top's running sum's f^2 coefficient (0, or -w[i][i] for a minimum)
-    /// and y2 the output's (2 w[i][i] or -2 w[i][i]).
-    top: Vec<[f64; 4]>,
-    /// Per cell j and kind (same indexing): w[j][j] for a maximum (the p^2 term of a minimum
-    /// below it), 0 for a minimum.
-    below: Vec<f64>,
+    /// multiplying terms by 0 or 1: `[H0, H1, tp2, y2, bz]` with H = hrow[i] for a maximum (0 for
+    /// a minimum), tp2 the top's running sum's f^2 coefficient (0, or -w[i][i] for a minimum),
+    /// y2 the output's (2 w[i][i] or -2 w[i][i]); and, for an entry in cell i below a top of
+    /// that kind, bz = w[i][i] below a maximum (the p^2 term of the minimum under it), else 0.
+    /// One table for both roles: one base pointer fewer on the noisy path.
+    kind: Vec<[f64; 5]>,
     /// Start of row i in `node`: tri(i, 0) (a load instead of a multiply on the noisy path).
     row: Vec<usize>,
 }
@@ -282,15 +281,15 @@ impl GridKernel {
         debug_assert!(cj < ci && ci < self.n);
         // SAFETY: `key_cell` gives indices in [0, n - 1] and cj < ci here, so row[ci] + cj =
         // tri(ci, cj) < n (n - 1) / 2 = node.len(); 1 + mi and 2 - mi lie in 1..=2; row has n
-        // entries, top and below 2 n (built with these lengths in `from_density_with`).
+        // entries, kind 2 n (built with these lengths in `from_density_with`).
         let (nd, q, sv, bz, tc) = unsafe {
             let nd = self.node.get_unchecked(*self.row.get_unchecked(ci) + cj);
             (
                 nd,
                 *nd.get_unchecked(1 + mi),
                 *nd.get_unchecked(2 - mi),
-                *self.below.get_unchecked(2 * ib + mi),
-                self.top.get_unchecked(2 * ik + mi),
+                self.kind.get_unchecked(2 * ib + mi)[4],
+                self.kind.get_unchecked(2 * ik + mi),
             )
         };
         // G over the pair as a quadratic in the top's fraction f (p: the fixed entry's):
@@ -1151,13 +1150,11 @@ impl Preisach {
             rows_below += off + diag[i];
         }
         let total = weights.iter().sum::<f64>() + rev.iter().sum::<f64>();
-        let mut top = vec![[0.0; 4]; 2 * n];
-        let mut below = vec![0.0; 2 * n];
+        let mut kind = vec![[0.0; 5]; 2 * n];
         for i in 0..n {
             let (h, d) = (hrow[i], diag[i]);
-            top[2 * i] = [0.0, 0.0, -d, -2.0 * d];
-            top[2 * i + 1] = [h[0], h[1], 0.0, 2.0 * h[2]];
-            below[2 * i + 1] = d;
+            kind[2 * i] = [0.0, 0.0, -d, -2.0 * d, 0.0];
+            kind[2 * i + 1] = [h[0], h[1], 0.0, 2.0 * h[2], d];
         }
         let kern = GridKernel {
             n,
@@ -1169,8 +1166,7 @@ impl Preisach {
             hrow,
             rev,
             rev_pre,
-            top,
-            below,
+            kind,
             row: (0..n).map(|i| if i == 0 { 0 } else { tri(i, 0) }).collect(),
         };
         Ok(Self::build(Kernel::Grid(kern), u_min, u_max, total, 4 * n + 64))
