@@ -299,7 +299,7 @@ impl GridKernel {
         let x1 = sv + p * nd[3];
         // The top's running sum: pre_below - G for a maximum, pre_below + G for a minimum;
         // mu adds H(x) for a maximum.
-        let s = [1.0, -1.0][mi];
+        let s = SIGN[1 - mi];
         let tp = [pb + s * x0, s * x1, tc[2]];
         let y = [2.0 * (tp[0] + tc[0]) - total, 2.0 * (tp[1] + tc[1]), tc[3]];
         Some((base, y, tp))
@@ -875,10 +875,14 @@ fn wipe(key: &[f64], mut t: usize, k: f64) -> usize {
     t
 }
 
-/// `k` for a maximum, `-k` for a minimum (a sign flip: exact, and no floating-point latency).
+/// `[-1, 1]`: picked by index (0 or 1) rather than built or selected per sample (a local array
+/// is stored to the stack every iteration; a select becomes a branch).
+static SIGN: [f64; 2] = [-1.0, 1.0];
+
+/// `k` for a maximum, `-k` for a minimum (exact).
 #[inline(always)]
 fn signed(k: f64, is_max: bool) -> f64 {
-    f64::from_bits(k.to_bits() ^ ((!is_max as u64) << 63))
+    k * SIGN[is_max as usize]
 }
 
 /// [`wipe`] on signed keys (see `Preisach::skey`): the top (index `t >= 1`, signed key `sk`)
