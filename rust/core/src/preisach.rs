@@ -737,6 +737,27 @@ impl Stack<'_> {
     /// caller checks).
     #[inline(never)]
     fn noisy_run(&mut self, g: &GridKernel, u: &[f64], y: &mut [f64], r: &mut RunScratch) -> usize {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("bmi2") {
+                // SAFETY: the features were just detected.
+                return unsafe { self.noisy_run_avx2(g, u, y, r) };
+            }
+        }
+        self.noisy_run_body(g, u, y, r)
+    }
+
+    /// [`noisy_run`](Self::noisy_run) compiled for AVX2 machines: three-operand instructions
+    /// save register copies (a few per cent). No FMA: Rust never fuses a multiply and an add
+    /// (the results stay bitwise those of the portable build and of `step_slow`).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx,avx2,bmi1,bmi2,lzcnt,popcnt")]
+    unsafe fn noisy_run_avx2(&mut self, g: &GridKernel, u: &[f64], y: &mut [f64], r: &mut RunScratch) -> usize {
+        self.noisy_run_body(g, u, y, r)
+    }
+
+    #[inline(always)]
+    fn noisy_run_body(&mut self, g: &GridKernel, u: &[f64], y: &mut [f64], r: &mut RunScratch) -> usize {
         let cap = self.val.len();
         // t grows by at most one per sample, so a run this long never needs the stack
         // compacted (0 when it might: the caller's `step_slow` compacts).
