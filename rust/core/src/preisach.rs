@@ -389,7 +389,7 @@ pub struct Preisach {
 const PAD: usize = 4;
 
 /// Longest run of [`Stack::noisy_run`] (samples).
-const RUN: usize = 128;
+const RUN: usize = 512;
 
 /// The top's running sum in a noisy run, per sample: `tp[0]` before the run, `tp[i + 1]` after
 /// sample i. Entries pushed during the run refer to it (`Preisach::src`) until the run ends.
