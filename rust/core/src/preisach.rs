@@ -301,7 +301,9 @@ impl GridKernel {
         // mu adds H(x) for a maximum.
         let s = SIGN[1 - mi];
         let tp = [pb + s * x0, s * x1, tc[2]];
-        let y = [2.0 * (tp[0] + tc[0]) - total, 2.0 * (tp[1] + tc[1]), tc[3]];
+        // y0 = 2 tp0 + (2 H0 - W): the running sum below enters y0 and tp0 through tp0 alone,
+        // so the noisy runs on AVX2 can compute everything else four samples at a time.
+        let y = [2.0 * tp[0] + (2.0 * tc[0] - total), 2.0 * (tp[1] + tc[1]), tc[3]];
         Some((base, y, tp))
     }
 
@@ -396,11 +398,53 @@ const RUN: usize = 512;
 #[derive(Clone, Debug)]
 struct RunScratch {
     tp: [f64; RUN + 1],
+    v: VecRun,
+}
+
+/// Longest run of the AVX2 variant (its records must stay small next to the cell table in L1).
+const VRUN: usize = 128;
+
+/// Records of the AVX2 variant of a noisy run (see `Stack::noisy_run_simd`).
+#[derive(Clone, Debug)]
+struct VecRun {
+    /// Per sample: the top's key, the key below it (the top's own key for the first maximum,
+    /// which makes the cells equal and sends the sample to the scalar path), the sign s (-1
+    /// for a maximum), the stack index of the top, where the running sum below is in `u`.
+    k: [f64; VRUN],
+    kb: [f64; VRUN],
+    s: [f64; VRUN],
+    t: [u32; VRUN],
+    bs: [u32; VRUN],
+    /// Running sums: `u[i + 1]` after sample i (`u[0]` before the run), `u[VRUN + 1 + i]` the
+    /// stack's running sum below the top at sample i when that entry is older than the run.
+    u: [f64; 2 * VRUN + 1],
+    /// The vector pass's results: tp = (pb + c) + d, y = (2 (pb + c) + e) + b; `sp` marks the
+    /// samples left to the scalar formulas (first maximum, top in the cell of the entry below).
+    c: [f64; VRUN],
+    d: [f64; VRUN],
+    e: [f64; VRUN],
+    b: [f64; VRUN],
+    sp: [u32; VRUN],
 }
 
 impl RunScratch {
     fn new() -> Box<Self> {
-        Box::new(RunScratch { tp: [0.0; RUN + 1] })
+        Box::new(RunScratch {
+            tp: [0.0; RUN + 1],
+            v: VecRun {
+                k: [0.0; VRUN],
+                kb: [0.0; VRUN],
+                s: [0.0; VRUN],
+                t: [0; VRUN],
+                bs: [0; VRUN],
+                u: [0.0; 2 * VRUN + 1],
+                c: [0.0; VRUN],
+                d: [0.0; VRUN],
+                e: [0.0; VRUN],
+                b: [0.0; VRUN],
+                sp: [0; VRUN],
+            },
+        })
     }
 }
 
@@ -753,7 +797,132 @@ impl Stack<'_> {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx,avx2,bmi1,bmi2,lzcnt,popcnt")]
     unsafe fn noisy_run_avx2(&mut self, g: &GridKernel, u: &[f64], y: &mut [f64], r: &mut RunScratch) -> usize {
-        self.noisy_run_body(g, u, y, r)
+        // 32-bit gather indices: the cell table must stay below 2^31 / 4 records; and it must
+        // not be empty (masked lanes still read record 0).
+        if (2..=16384).contains(&g.n) {
+            self.noisy_run_simd(g, u, y, r)
+        } else {
+            self.noisy_run_body(g, u, y, r)
+        }
+    }
+
+    /// The AVX2 noisy run, in passes: the bookkeeping of `noisy_run_body` writing one record
+    /// per sample; every sample's terms but the running sum below, four at a time (`vec_terms`);
+    /// then a scalar sweep that adds the running sums in order. Same formulas, same results.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx,avx2,bmi1,bmi2,lzcnt,popcnt")]
+    unsafe fn noisy_run_simd(&mut self, g: &GridKernel, u: &[f64], y: &mut [f64], r: &mut RunScratch) -> usize {
+        let cap = self.val.len();
+        let nb = u.len().min(y.len()).min(VRUN).min((cap - 1).saturating_sub(self.t + 1));
+        assert!(self.key.len() == cap && self.pre.len() == cap && self.src.len() == cap && self.t < cap);
+        assert!(self.skey.len() == cap + PAD);
+        let (lo, hi, inv_h) = (self.lo, self.hi, g.inv_h);
+        let (mut t, mut tv, mut tk) = (self.t, self.tv, self.tk);
+        for i in self.sync..t {
+            self.skey[PAD + i] = signed(self.key[i], i & 1 == 1);
+        }
+        let mut top_max = t % 2 == 1;
+        let mut tks = signed(tk, top_max);
+        let mut lw = t + 1;
+        let w = &mut r.v;
+        w.u[0] = if self.fc.valid() { quad(&self.fc.tp, tk - self.fc.base) } else { self.tp };
+        let mut m = 0;
+        while m < nb {
+            let u0 = u[m];
+            let v = clamp(u0, lo, hi);
+            if u0.is_nan() || v == tv {
+                break;
+            }
+            let rising = v > tv;
+            let reversal = rising != top_max;
+            top_max = rising;
+            let k = (v - lo) * inv_h;
+            let sk = signed(k, rising);
+            // SAFETY: as in `noisy_run_body`; m < VRUN.
+            unsafe {
+                *self.val.get_unchecked_mut(t) = tv;
+                *self.key.get_unchecked_mut(t) = tk;
+                *self.skey.get_unchecked_mut(PAD + t) = tks;
+                *self.src.get_unchecked_mut(t) = m as u32;
+            }
+            lw = lw.min(t);
+            let stays = !reversal & (trunc_i32(k) == trunc_i32(tk));
+            t += reversal as usize;
+            t = wipe_signed(self.skey, t, sk);
+            tv = v;
+            tk = k;
+            tks = sk;
+            let jb = t - 1;
+            unsafe {
+                let kb = *self.key.get_unchecked(jb);
+                *w.k.get_unchecked_mut(m) = k;
+                *w.kb.get_unchecked_mut(m) = if t == 1 { k } else { kb };
+                *w.s.get_unchecked_mut(m) = SIGN[!rising as usize];
+                *w.t.get_unchecked_mut(m) = t as u32;
+                *w.u.get_unchecked_mut(VRUN + 1 + m) = *self.pre.get_unchecked(jb);
+                let sj = *self.src.get_unchecked(jb);
+                *w.bs.get_unchecked_mut(m) =
+                    std::hint::select_unpredictable(jb < lw, (VRUN + 1 + m) as u32, sj);
+            }
+            m += 1;
+            if stays {
+                break;
+            }
+        }
+        if m == 0 {
+            return 0;
+        }
+        let total = self.total;
+        vec_terms(g, w, m, total);
+        let ops = GridOps { k: g };
+        let mut yl = self.y;
+        for i in 0..m {
+            // SAFETY: i < m <= VRUN; bs < 2 VRUN + 1; y.len() >= nb >= m.
+            unsafe {
+                let pb = *w.u.get_unchecked(*w.bs.get_unchecked(i) as usize);
+                let tpi = if *w.sp.get_unchecked(i) == 0 {
+                    let t0 = pb + *w.c.get_unchecked(i);
+                    yl = (2.0 * t0 + *w.e.get_unchecked(i)) + *w.b.get_unchecked(i);
+                    t0 + *w.d.get_unchecked(i)
+                } else {
+                    let (ti, k) = (*w.t.get_unchecked(i) as usize, *w.k.get_unchecked(i));
+                    let kb = if ti == 1 { f64::NEG_INFINITY } else { *w.kb.get_unchecked(i) };
+                    match g.coeffs(ti, k, kb, pb, total) {
+                        Some((base, c, ct)) => {
+                            let f = k - base;
+                            yl = quad(&c, f);
+                            quad(&ct, f)
+                        }
+                        None => {
+                            let (a, b) = evaluate(&ops, ti, k, kb, pb, 0.0, total);
+                            yl = b;
+                            a
+                        }
+                    }
+                };
+                *w.u.get_unchecked_mut(i + 1) = tpi;
+                *y.get_unchecked_mut(i) = yl;
+            }
+        }
+        for j in lw..t {
+            self.pre[j] = w.u[self.src[j] as usize];
+        }
+        let last = m - 1;
+        let pb = w.u[w.bs[last] as usize];
+        let kb = if t == 1 { f64::NEG_INFINITY } else { self.key[t - 1] };
+        match g.cache(t, tk, kb, pb, self.key[t.saturating_sub(2)], total) {
+            Some(c) => self.fc = c,
+            None => {
+                self.fc = FastCache::OFF;
+                self.tp = w.u[m];
+            }
+        }
+        self.t = t;
+        self.tv = tv;
+        self.tk = tk;
+        self.y = yl;
+        self.sync = t;
+        m
     }
 
     #[inline(always)]
@@ -894,6 +1063,81 @@ fn wipe(key: &[f64], mut t: usize, k: f64) -> usize {
         }
     }
     t
+}
+
+/// The terms of `GridKernel::coeffs` that do not depend on the running sum below, for the
+/// first `m` records of a noisy run, four samples at a time (AVX2 gathers from the cell and
+/// kind tables); the same operations in the same order as the scalar formulas, without FMA.
+/// Samples whose top shares its cell with the entry below (and the first maximum, recorded
+/// that way) are marked in `sp` for the scalar path.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx,avx2")]
+unsafe fn vec_terms(g: &GridKernel, w: &mut VecRun, m: usize, total: f64) {
+    use std::arch::x86_64::*;
+    let nodep = g.node.as_ptr() as *const f64;
+    let kindp = g.kind.as_ptr() as *const f64;
+    let nmax = _mm_set1_epi32(g.n as i32 - 1);
+    let one_i = _mm_set1_epi32(1);
+    let two = _mm256_set1_pd(2.0);
+    let tot = _mm256_set1_pd(total);
+    let zero_pd = _mm256_setzero_pd();
+    let mut i = 0;
+    // Whole groups of four; the last partial group reads past m into the records' spare
+    // entries (initialised, never used) and writes results nobody reads.
+    while i < m {
+        debug_assert!(i + 4 <= VRUN);
+        let k = _mm256_loadu_pd(w.k.as_ptr().add(i));
+        let kb = _mm256_loadu_pd(w.kb.as_ptr().add(i));
+        let sv = _mm256_loadu_pd(w.s.as_ptr().add(i));
+        let ik = _mm_min_epi32(_mm256_cvttpd_epi32(k), nmax);
+        let ib = _mm_min_epi32(_mm256_cvttpd_epi32(kb), nmax);
+        let base = _mm256_cvtepi32_pd(ik);
+        let f = _mm256_sub_pd(k, base);
+        let p = _mm256_sub_pd(kb, _mm256_cvtepi32_pd(ib));
+        // mi = (1 - s) / 2: 1 for a maximum.
+        let mi = _mm_srli_epi32::<1>(_mm_sub_epi32(one_i, _mm256_cvtpd_epi32(sv)));
+        let special = _mm_cmpeq_epi32(ik, ib);
+        let ci = _mm_max_epi32(ik, ib);
+        let cj = _mm_min_epi32(ik, ib);
+        // tri(ci, cj) = ci (ci - 1) / 2 + cj; 0 for the special lanes (any valid record).
+        let tri = _mm_add_epi32(_mm_srli_epi32::<1>(_mm_mullo_epi32(ci, _mm_sub_epi32(ci, one_i))), cj);
+        let tri = _mm_andnot_si128(special, tri);
+        let n4 = _mm_slli_epi32::<2>(tri);
+        let nd0 = _mm256_i32gather_pd::<8>(nodep, n4);
+        let nd1 = _mm256_i32gather_pd::<8>(nodep, _mm_add_epi32(n4, one_i));
+        let nd2 = _mm256_i32gather_pd::<8>(nodep, _mm_add_epi32(n4, _mm_set1_epi32(2)));
+        let nd3 = _mm256_i32gather_pd::<8>(nodep, _mm_add_epi32(n4, _mm_set1_epi32(3)));
+        // kind records: (2 ib + mi) and (2 ik + mi), 5 doubles each.
+        let five = _mm_set1_epi32(5);
+        let kb5 = _mm_mullo_epi32(_mm_add_epi32(_mm_add_epi32(ib, ib), mi), five);
+        let kt5 = _mm_mullo_epi32(_mm_add_epi32(_mm_add_epi32(ik, ik), mi), five);
+        let kb5 = _mm_andnot_si128(special, kb5);
+        let kt5 = _mm_andnot_si128(special, kt5);
+        let bz = _mm256_i32gather_pd::<8>(kindp, _mm_add_epi32(kb5, _mm_set1_epi32(4)));
+        let tc0 = _mm256_i32gather_pd::<8>(kindp, kt5);
+        let tc1 = _mm256_i32gather_pd::<8>(kindp, _mm_add_epi32(kt5, one_i));
+        let tc2 = _mm256_i32gather_pd::<8>(kindp, _mm_add_epi32(kt5, _mm_set1_epi32(2)));
+        let tc3 = _mm256_i32gather_pd::<8>(kindp, _mm_add_epi32(kt5, _mm_set1_epi32(3)));
+        // q = K (nd2) for a maximum, R (nd1) for a minimum; sv the other one.
+        let maxmask = _mm256_cmp_pd::<_CMP_LT_OQ>(sv, zero_pd);
+        let q = _mm256_blendv_pd(nd1, nd2, maxmask);
+        let s2 = _mm256_blendv_pd(nd2, nd1, maxmask);
+        // x0 = nd0 + p q - p p bz; x1 = s2 + p nd3
+        let x0 = _mm256_sub_pd(_mm256_add_pd(nd0, _mm256_mul_pd(p, q)), _mm256_mul_pd(_mm256_mul_pd(p, p), bz));
+        let x1 = _mm256_add_pd(s2, _mm256_mul_pd(p, nd3));
+        let c = _mm256_mul_pd(sv, x0);
+        let t1 = _mm256_mul_pd(sv, x1);
+        let d = _mm256_mul_pd(f, _mm256_add_pd(t1, _mm256_mul_pd(f, tc2)));
+        let e = _mm256_sub_pd(_mm256_mul_pd(two, tc0), tot);
+        let y1 = _mm256_mul_pd(two, _mm256_add_pd(t1, tc1));
+        let b = _mm256_mul_pd(f, _mm256_add_pd(y1, _mm256_mul_pd(f, tc3)));
+        _mm256_storeu_pd(w.c.as_mut_ptr().add(i), c);
+        _mm256_storeu_pd(w.d.as_mut_ptr().add(i), d);
+        _mm256_storeu_pd(w.e.as_mut_ptr().add(i), e);
+        _mm256_storeu_pd(w.b.as_mut_ptr().add(i), b);
+        _mm_storeu_si128(w.sp.as_mut_ptr().add(i) as *mut __m128i, special);
+        i += 4;
+    }
 }
 
 /// `[-1, 1]`: picked by index (0 or 1) rather than built or selected per sample (a local array
