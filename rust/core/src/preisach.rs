@@ -783,7 +783,11 @@ impl Stack<'_> {
     fn noisy_run(&mut self, g: &GridKernel, u: &[f64], y: &mut [f64], r: &mut RunScratch) -> usize {
         #[cfg(target_arch = "x86_64")]
         {
-            if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("bmi2") {
+            #[cfg(test)]
+            let portable = tests::PORTABLE.with(|c| c.get());
+            #[cfg(not(test))]
+            let portable = false;
+            if !portable && std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("bmi2") {
                 // SAFETY: the features were just detected.
                 return unsafe { self.noisy_run_avx2(g, u, y, r) };
             }
@@ -1968,7 +1972,20 @@ mod tests {
     /// and in random chunks with state round trips.
     #[test]
     fn noisy_runs_equal_sample_by_sample() {
-        let mut g = Lcg(5);
+        noisy_runs_case(5);
+        // The portable path too (AVX2 machines take the vector one).
+        PORTABLE.with(|c| c.set(true));
+        noisy_runs_case(6);
+        PORTABLE.with(|c| c.set(false));
+    }
+
+    thread_local! {
+        /// Makes the noisy runs take the portable path (tests only).
+        pub(super) static PORTABLE: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+    }
+
+    fn noisy_runs_case(seed: u64) {
+        let mut g = Lcg(seed);
         for case in 0..24 {
             let n = [1, 2, 3, 7, 40][case % 5];
             let w: Vec<f64> =
