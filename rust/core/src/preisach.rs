@@ -40,6 +40,11 @@
 //!   the partial cells, and a closed form for the corner cell: O(1) per evaluation, continuous in
 //!   the input. An optional reversible part (mass on `alpha = beta`, uniform along each cell's
 //!   diagonal) enters `G` as `R(min(a, b))`; it is single-valued and has no memory.
+//!   A slow input stays in one cell for many samples, where the output is a cached quadratic
+//!   (`FastCache`); an input that reverses nearly every sample (noise) is processed in runs
+//!   that keep the stack bookkeeping off the evaluation's dependency chain
+//!   (`Stack::noisy_run`). Every path evaluates the same formulas on the same memory, so
+//!   outputs are bitwise independent of chunking and of the path taken.
 //!
 //! # Saturation of the input
 //! Inputs are clamped to `[u_min, u_max]` before they reach the memory. For a density these are
