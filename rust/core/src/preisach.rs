@@ -1111,11 +1111,15 @@ unsafe fn vec_terms(g: &GridKernel, w: &mut VecRun, m: usize, total: f64) {
         // tri(ci, cj) = ci (ci - 1) / 2 + cj; 0 for the special lanes (any valid record).
         let tri = _mm_add_epi32(_mm_srli_epi32::<1>(_mm_mullo_epi32(ci, _mm_sub_epi32(ci, one_i))), cj);
         let tri = _mm_andnot_si128(special, tri);
-        let n4 = _mm_slli_epi32::<2>(tri);
-        let nd0 = _mm256_i32gather_pd::<8>(nodep, n4);
-        let nd1 = _mm256_i32gather_pd::<8>(nodep, _mm_add_epi32(n4, one_i));
-        let nd2 = _mm256_i32gather_pd::<8>(nodep, _mm_add_epi32(n4, _mm_set1_epi32(2)));
-        let nd3 = _mm256_i32gather_pd::<8>(nodep, _mm_add_epi32(n4, _mm_set1_epi32(3)));
+        // Each lane's record is 4 contiguous doubles: four loads and a 4 x 4 transpose are
+        // fewer micro-operations than four gathers.
+        let mut ti = [0i32; 4];
+        _mm_storeu_si128(ti.as_mut_ptr() as *mut __m128i, tri);
+        let r0 = _mm256_loadu_pd(nodep.add(4 * ti[0] as usize));
+        let r1 = _mm256_loadu_pd(nodep.add(4 * ti[1] as usize));
+        let r2 = _mm256_loadu_pd(nodep.add(4 * ti[2] as usize));
+        let r3 = _mm256_loadu_pd(nodep.add(4 * ti[3] as usize));
+        let (nd0, nd1, nd2, nd3) = transpose4(r0, r1, r2, r3);
         // kind records: (2 ib + mi) and (2 ik + mi), 5 doubles each.
         let five = _mm_set1_epi32(5);
         let kb5 = _mm_mullo_epi32(_mm_add_epi32(_mm_add_epi32(ib, ib), mi), five);
@@ -1123,10 +1127,14 @@ unsafe fn vec_terms(g: &GridKernel, w: &mut VecRun, m: usize, total: f64) {
         let kb5 = _mm_andnot_si128(special, kb5);
         let kt5 = _mm_andnot_si128(special, kt5);
         let bz = _mm256_i32gather_pd::<8>(kindp, _mm_add_epi32(kb5, _mm_set1_epi32(4)));
-        let tc0 = _mm256_i32gather_pd::<8>(kindp, kt5);
-        let tc1 = _mm256_i32gather_pd::<8>(kindp, _mm_add_epi32(kt5, one_i));
-        let tc2 = _mm256_i32gather_pd::<8>(kindp, _mm_add_epi32(kt5, _mm_set1_epi32(2)));
-        let tc3 = _mm256_i32gather_pd::<8>(kindp, _mm_add_epi32(kt5, _mm_set1_epi32(3)));
+        let mut ki = [0i32; 4];
+        _mm_storeu_si128(ki.as_mut_ptr() as *mut __m128i, kt5);
+        let (tc0, tc1, tc2, tc3) = transpose4(
+            _mm256_loadu_pd(kindp.add(ki[0] as usize)),
+            _mm256_loadu_pd(kindp.add(ki[1] as usize)),
+            _mm256_loadu_pd(kindp.add(ki[2] as usize)),
+            _mm256_loadu_pd(kindp.add(ki[3] as usize)),
+        );
         // q = K (nd2) for a maximum, R (nd1) for a minimum; sv the other one.
         let maxmask = _mm256_cmp_pd::<_CMP_LT_OQ>(sv, zero_pd);
         let q = _mm256_blendv_pd(nd1, nd2, maxmask);
@@ -1147,6 +1155,29 @@ unsafe fn vec_terms(g: &GridKernel, w: &mut VecRun, m: usize, total: f64) {
         _mm_storeu_si128(w.sp.as_mut_ptr().add(i) as *mut __m128i, special);
         i += 4;
     }
+}
+
+/// Columns of four rows of four doubles.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx,avx2")]
+#[inline]
+unsafe fn transpose4(
+    r0: std::arch::x86_64::__m256d,
+    r1: std::arch::x86_64::__m256d,
+    r2: std::arch::x86_64::__m256d,
+    r3: std::arch::x86_64::__m256d,
+) -> (std::arch::x86_64::__m256d, std::arch::x86_64::__m256d, std::arch::x86_64::__m256d, std::arch::x86_64::__m256d) {
+    use std::arch::x86_64::*;
+    let a = _mm256_unpacklo_pd(r0, r1); // r0[0] r1[0] r0[2] r1[2]
+    let b = _mm256_unpackhi_pd(r0, r1); // r0[1] r1[1] r0[3] r1[3]
+    let c = _mm256_unpacklo_pd(r2, r3);
+    let d = _mm256_unpackhi_pd(r2, r3);
+    (
+        _mm256_permute2f128_pd::<0x20>(a, c),
+        _mm256_permute2f128_pd::<0x20>(b, d),
+        _mm256_permute2f128_pd::<0x31>(a, c),
+        _mm256_permute2f128_pd::<0x31>(b, d),
+    )
 }
 
 /// `[-1, 1]`: picked by index (0 or 1) rather than built or selected per sample (a local array
