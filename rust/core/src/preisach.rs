@@ -1079,6 +1079,12 @@ fn wipe(key: &[f64], mut t: usize, k: f64) -> usize {
 /// kind tables); the same operations in the same order as the scalar formulas, without FMA.
 /// Samples whose top shares its cell with the entry below (and the first maximum, recorded
 /// that way) are marked in `sp` for the scalar path.
+///
+/// # Safety
+/// The CPU has AVX2; `g.n >= 2` (so record 0 exists for the masked lanes); every entry of
+/// `w.k` and `w.kb` up to the next multiple of four past `m` is a key of this grid (in
+/// [0, n]) and every `w.s` is -1, 0 or 1: the records' initial zeros and any earlier run's
+/// records are, which keeps every load inside the cell and kind tables.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx,avx2")]
 unsafe fn vec_terms(g: &GridKernel, w: &mut VecRun, m: usize, total: f64) {
