@@ -821,47 +821,18 @@ impl Stack<'_> {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx,avx2,bmi1,bmi2,lzcnt,popcnt")]
     unsafe fn noisy_run_simd(&mut self, g: &GridKernel, u: &[f64], y: &mut [f64], r: &mut RunScratch) -> usize {
-        let cap = self.val.len();
-        let nb = u.len().min(y.len()).min(VRUN).min((cap - 1).saturating_sub(self.t + 1));
-        assert!(self.key.len() == cap && self.pre.len() == cap && self.src.len() == cap && self.t < cap);
-        assert!(self.skey.len() == cap + PAD);
         let (lo, hi, inv_h) = (self.lo, self.hi, g.inv_h);
-        let (mut t, mut tv, mut tk) = (self.t, self.tv, self.tk);
-        for i in self.sync..t {
-            self.skey[PAD + i] = signed(self.key[i], i & 1 == 1);
-        }
-        let mut top_max = t % 2 == 1;
-        let mut tks = signed(tk, top_max);
-        let mut lw = t + 1;
+        let (nb, mut run, tp0) = self.run_begin(u.len().min(y.len()).min(VRUN));
         let w = &mut r.v;
-        w.u[0] = if self.fc.valid() { quad(&self.fc.tp, tk - self.fc.base) } else { self.tp };
+        w.u[0] = tp0;
         let mut m = 0;
         while m < nb {
-            let u0 = u[m];
-            let v = clamp(u0, lo, hi);
-            if u0.is_nan() || v == tv {
+            let Some((k, rising, stays)) = self.run_step(&mut run, u[m], m, lo, hi, inv_h) else {
                 break;
-            }
-            let rising = v > tv;
-            let reversal = rising != top_max;
-            top_max = rising;
-            let k = (v - lo) * inv_h;
-            let sk = signed(k, rising);
-            // SAFETY: as in `noisy_run_body`; m < VRUN.
-            unsafe {
-                *self.val.get_unchecked_mut(t) = tv;
-                *self.key.get_unchecked_mut(t) = tk;
-                *self.skey.get_unchecked_mut(PAD + t) = tks;
-                *self.src.get_unchecked_mut(t) = m as u32;
-            }
-            lw = lw.min(t);
-            let stays = !reversal & (trunc_i32(k) == trunc_i32(tk));
-            t += reversal as usize;
-            t = wipe_signed(self.skey, t, sk);
-            tv = v;
-            tk = k;
-            tks = sk;
-            let jb = t - 1;
+            };
+            let (t, jb, lw) = (run.t, run.t - 1, run.lw);
+            // SAFETY: jb < t < cap (see `run_step`); m < VRUN; src values are sample indices
+            // below VRUN or stale ones, only selected when jb >= lw (written in this run).
             unsafe {
                 let kb = *self.key.get_unchecked(jb);
                 *w.k.get_unchecked_mut(m) = k;
@@ -896,128 +867,54 @@ impl Stack<'_> {
                 } else {
                     let (ti, k) = (*w.t.get_unchecked(i) as usize, *w.k.get_unchecked(i));
                     let kb = if ti == 1 { f64::NEG_INFINITY } else { *w.kb.get_unchecked(i) };
-                    match g.coeffs(ti, k, kb, pb, total) {
-                        Some((base, c, ct)) => {
-                            let f = k - base;
-                            yl = quad(&c, f);
-                            quad(&ct, f)
-                        }
-                        None => {
-                            let (a, b) = evaluate(&ops, ti, k, kb, pb, 0.0, total);
-                            yl = b;
-                            a
-                        }
-                    }
+                    let (a, b) = evaluate_at(g, &ops, ti, k, kb, pb, total);
+                    yl = b;
+                    a
                 };
                 *w.u.get_unchecked_mut(i + 1) = tpi;
                 *y.get_unchecked_mut(i) = yl;
             }
         }
-        for j in lw..t {
-            self.pre[j] = w.u[self.src[j] as usize];
-        }
-        let last = m - 1;
-        let pb = w.u[w.bs[last] as usize];
-        let kb = if t == 1 { f64::NEG_INFINITY } else { self.key[t - 1] };
-        match g.cache(t, tk, kb, pb, self.key[t.saturating_sub(2)], total) {
-            Some(c) => self.fc = c,
-            None => {
-                self.fc = FastCache::OFF;
-                self.tp = w.u[m];
-            }
-        }
-        self.t = t;
-        self.tv = tv;
-        self.tk = tk;
-        self.y = yl;
-        self.sync = t;
+        let pb = w.u[w.bs[m - 1] as usize];
+        self.run_end(g, &run, &w.u, m, pb, yl);
         m
     }
 
     #[inline(always)]
     fn noisy_run_body(&mut self, g: &GridKernel, u: &[f64], y: &mut [f64], r: &mut RunScratch) -> usize {
-        let cap = self.val.len();
-        // t grows by at most one per sample, so a run this long never needs the stack
-        // compacted (0 when it might: the caller's `step_slow` compacts).
-        let nb = u.len().min(y.len()).min(RUN).min((cap - 1).saturating_sub(self.t + 1));
-        assert!(self.key.len() == cap && self.pre.len() == cap && self.src.len() == cap && self.t < cap);
-        assert!(self.skey.len() == cap + PAD);
         let (lo, hi, inv_h) = (self.lo, self.hi, g.inv_h);
-        let (mut t, mut tv, mut tk) = (self.t, self.tv, self.tk);
-        // Bring the signed keys below the top up to date (usually nothing or one entry).
-        for i in self.sync..t {
-            self.skey[PAD + i] = signed(self.key[i], i & 1 == 1);
-        }
-        let mut top_max = t % 2 == 1;
-        let mut tks = signed(tk, top_max);
-        // Lowest stack index written in this run: entries below it keep their running sums,
-        // live entries at or above it were all pushed in this run (the stack is contiguous).
-        let mut lw = t + 1;
-        r.tp[0] = if self.fc.valid() { quad(&self.fc.tp, tk - self.fc.base) } else { self.tp };
+        let (nb, mut run, tp0) = self.run_begin(u.len().min(y.len()).min(RUN));
+        r.tp[0] = tp0;
         let total = self.total;
         let ops = GridOps { k: g };
         let mut yl = self.y;
-        let mut last = (0.0, 0.0);
+        let mut pb_last = 0.0;
         let mut m = 0;
         while m < nb {
-            let u0 = u[m];
-            let v = clamp(u0, lo, hi);
-            if u0.is_nan() || v == tv {
+            let Some((k, _, stays)) = self.run_step(&mut run, u[m], m, lo, hi, inv_h) else {
                 break;
-            }
-            let rising = v > tv;
-            // After a sample the top is a maximum exactly when the input rose.
-            let reversal = rising != top_max;
-            top_max = rising;
-            let k = (v - lo) * inv_h;
-            let sk = signed(k, rising);
-            // SAFETY: t <= t0 + m < cap - 1 (the run length bound above; `wipe_signed` only
-            // lowers t), every array has length cap (skey cap + PAD), m < RUN.
-            unsafe {
-                *self.val.get_unchecked_mut(t) = tv;
-                *self.key.get_unchecked_mut(t) = tk;
-                *self.skey.get_unchecked_mut(PAD + t) = tks;
-                // The running sum of the top as it is now: after sample m - 1.
-                *self.src.get_unchecked_mut(t) = m as u32;
-            }
-            lw = lw.min(t);
-            // (-inf for the sentinel truncates to a value no key gives.)
-            let stays = !reversal & (trunc_i32(k) == trunc_i32(tk));
-            t += reversal as usize;
-            t = wipe_signed(self.skey, t, sk);
-            tv = v;
-            tk = k;
-            tks = sk;
-            let jb = t - 1;
-            // SAFETY: jb < t < cap; src values are sample indices < RUN (tp has RUN + 1).
+            };
+            let (t, jb) = (run.t, run.t - 1);
+            // SAFETY: jb < t < cap (see `run_step`); src values are sample indices < RUN (tp
+            // has RUN + 1).
             let (kb, pb) = unsafe {
                 let kb = *self.key.get_unchecked(jb);
                 // The running sum below: from the stack for an entry older than the run, else
                 // from the sample that computed it (both read, one kept: which one is random).
                 let old = *self.pre.get_unchecked(jb);
                 let new = *r.tp.get_unchecked(*self.src.get_unchecked(jb) as usize);
-                (kb, std::hint::select_unpredictable(jb < lw, old, new))
+                (kb, std::hint::select_unpredictable(jb < run.lw, old, new))
             };
             // Evaluate right away: nothing above depends on it, so the processor overlaps it
             // with the next sample's bookkeeping.
-            let tpi = match g.coeffs(t, k, kb, pb, total) {
-                Some((base, c, ct)) => {
-                    let f = k - base;
-                    yl = quad(&c, f);
-                    quad(&ct, f)
-                }
-                None => {
-                    let (a, b) = evaluate(&ops, t, k, kb, pb, 0.0, total);
-                    yl = b;
-                    a
-                }
-            };
+            let (tpi, yi) = evaluate_at(g, &ops, t, k, kb, pb, total);
+            yl = yi;
             // SAFETY: m < RUN and y.len() >= nb > m.
             unsafe {
                 *r.tp.get_unchecked_mut(m + 1) = tpi;
                 *y.get_unchecked_mut(m) = yl;
             }
-            last = (kb, pb);
+            pb_last = pb;
             m += 1;
             if stays {
                 break;
@@ -1026,26 +923,114 @@ impl Stack<'_> {
         if m == 0 {
             return 0;
         }
-        // The cache (or the running sum without one) after the last sample, as `step_slow`
-        // leaves them.
-        match g.cache(t, tk, last.0, last.1, self.key[t.saturating_sub(2)], total) {
+        self.run_end(g, &run, &r.tp, m, pb_last, yl);
+        m
+    }
+
+    /// Start a noisy run: how many samples it may take at most (`limit`, and few enough that
+    /// the stack cannot need compacting: t grows by at most one per sample; 0 when it might,
+    /// and the caller's `step_slow` compacts), the moving state, and the top's running sum
+    /// before the run.
+    #[inline(always)]
+    fn run_begin(&mut self, limit: usize) -> (usize, Run, f64) {
+        let cap = self.val.len();
+        let nb = limit.min((cap - 1).saturating_sub(self.t + 1));
+        assert!(self.key.len() == cap && self.pre.len() == cap && self.src.len() == cap && self.t < cap);
+        assert!(self.skey.len() == cap + PAD);
+        let (t, tk) = (self.t, self.tk);
+        // Bring the signed keys below the top up to date (usually nothing or one entry).
+        for i in self.sync..t {
+            self.skey[PAD + i] = signed(self.key[i], i & 1 == 1);
+        }
+        let top_max = t % 2 == 1;
+        let tp0 = if self.fc.valid() { quad(&self.fc.tp, tk - self.fc.base) } else { self.tp };
+        (nb, Run { t, tv: self.tv, tk, tks: signed(tk, top_max), top_max, lw: t + 1 }, tp0)
+    }
+
+    /// One sample's stack bookkeeping in a noisy run (sample m of it, input u0): None when the
+    /// input repeats or is NaN (the run ends before it); else the new top's key, whether the
+    /// input rose, and whether it stayed in the top's cell without a reversal (the run ends
+    /// after it). Buries the top with `src` = m: its running sum is the one after sample m - 1.
+    #[inline(always)]
+    fn run_step(&mut self, run: &mut Run, u0: f64, m: usize, lo: f64, hi: f64, inv_h: f64) -> Option<(f64, bool, bool)> {
+        let v = clamp(u0, lo, hi);
+        if u0.is_nan() || v == run.tv {
+            return None;
+        }
+        let rising = v > run.tv;
+        // After a sample the top is a maximum exactly when the input rose.
+        let reversal = rising != run.top_max;
+        run.top_max = rising;
+        let k = (v - lo) * inv_h;
+        let sk = signed(k, rising);
+        let t = run.t;
+        // SAFETY: t <= t0 + m < cap - 1 (the run length bound of `run_begin`; `wipe_signed`
+        // only lowers t), every array has length cap (skey cap + PAD).
+        unsafe {
+            *self.val.get_unchecked_mut(t) = run.tv;
+            *self.key.get_unchecked_mut(t) = run.tk;
+            *self.skey.get_unchecked_mut(PAD + t) = run.tks;
+            *self.src.get_unchecked_mut(t) = m as u32;
+        }
+        run.lw = run.lw.min(t);
+        // (-inf for the sentinel truncates to a value no key gives.)
+        let stays = !reversal & (trunc_i32(k) == trunc_i32(run.tk));
+        run.t = wipe_signed(self.skey, t + reversal as usize, sk);
+        run.tv = v;
+        run.tk = k;
+        run.tks = sk;
+        Some((k, rising, stays))
+    }
+
+    /// End a noisy run of m samples: the running sums of the entries pushed in it (from `tp`,
+    /// by `src`; the top's stays in `fc`/`tp`), the cache (or the running sum without one)
+    /// after the last sample as `step_slow` leaves them (`pb`: the running sum below the top),
+    /// and the top.
+    #[inline(always)]
+    fn run_end(&mut self, g: &GridKernel, run: &Run, tp: &[f64], m: usize, pb: f64, y: f64) {
+        let t = run.t;
+        for j in run.lw..t {
+            self.pre[j] = tp[self.src[j] as usize];
+        }
+        let kb = if t == 1 { f64::NEG_INFINITY } else { self.key[t - 1] };
+        match g.cache(t, run.tk, kb, pb, self.key[t.saturating_sub(2)], self.total) {
             Some(c) => self.fc = c,
             None => {
                 self.fc = FastCache::OFF;
-                self.tp = r.tp[m];
+                self.tp = tp[m];
             }
         }
-        // The running sums of the entries pushed in this run (the top's stays in `fc`/`tp`).
-        for j in lw..t {
-            self.pre[j] = r.tp[self.src[j] as usize];
-        }
         self.t = t;
-        self.tv = tv;
-        self.tk = tk;
-        self.y = yl;
+        self.tv = run.tv;
+        self.tk = run.tk;
+        self.y = y;
         // Everything below the top is in sync; the top's slot is written when it is buried.
         self.sync = t;
-        m
+    }
+}
+
+/// The moving part of a noisy run: the top (index, value, key, signed key, kind) and the
+/// lowest stack index written so far (entries below it keep their running sums; live entries
+/// at or above it were all pushed in this run, the stack being contiguous).
+struct Run {
+    t: usize,
+    tv: f64,
+    tk: f64,
+    tks: f64,
+    top_max: bool,
+    lw: usize,
+}
+
+/// The top's running sum and the output of a noisy-run sample by the one-sample formulas
+/// (`GridKernel::coeffs`, else `evaluate`).
+#[inline(always)]
+fn evaluate_at(g: &GridKernel, ops: &GridOps<'_>, t: usize, k: f64, kb: f64, pb: f64, total: f64) -> (f64, f64) {
+    match g.coeffs(t, k, kb, pb, total) {
+        Some((base, c, ct)) => {
+            let f = k - base;
+            (quad(&ct, f), quad(&c, f))
+        }
+        None => evaluate(ops, t, k, kb, pb, 0.0, total),
     }
 }
 
