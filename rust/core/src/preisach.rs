@@ -382,7 +382,9 @@ pub struct Preisach {
     /// Working memory of [`Stack::noisy_run`] (see there): per stack entry pushed in a run, the
     /// sample whose running sum it takes, and those running sums.
     src: Vec<u32>,
-    run: Box<RunScratch>,
+    /// Allocated by the first noisy run (relay models, one-sample use and the scratch copies
+    /// that replay a memory never need it).
+    run: Option<Box<RunScratch>>,
     /// Signed keys for the noisy runs' wipe tests: `skey[PAD + i] = key[i]` for a maximum (odd
     /// i), `-key[i]` for a minimum, so that one compare `signed key >= skey[PAD + t - 2]` tests
     /// either kind; the PAD entries below the stack are +inf (never wiped), as is the sentinel.
@@ -1488,7 +1490,7 @@ impl Preisach {
             init: Vec::new(),
             fc: FastCache::OFF,
             src: vec![0; cap],
-            run: RunScratch::new(),
+            run: None,
             skey: vec![f64::INFINITY; cap + PAD],
             sync: 0,
         };
@@ -1597,7 +1599,7 @@ impl Preisach {
             init: Vec::new(),
             fc: FastCache::OFF,
             src: vec![0; cap],
-            run: RunScratch::new(),
+            run: None,
             skey: vec![f64::INFINITY; cap + PAD],
             sync: 0,
         };
@@ -1678,7 +1680,7 @@ impl Preisach {
     }
 
     #[inline(always)]
-    fn stack(&mut self) -> (Stack<'_>, &Kernel, &mut RunScratch) {
+    fn stack(&mut self) -> (Stack<'_>, &Kernel, &mut Option<Box<RunScratch>>) {
         let t = self.len - 1;
         (
             Stack {
@@ -1793,9 +1795,9 @@ impl Preisach {
                         slow = false;
                     }
                     if i < n {
-                        // A two-pass run pays off when samples keep missing the fast path (noise);
+                        // A noisy run pays off when samples keep missing the fast path (noise);
                         // a slow input misses it once per cell crossing, one sample at a time.
-                        let m = if noisy & slow { st.noisy_run(k, &u[i..], &mut y[i..], run) } else { 0 };
+                        let m = if noisy & slow { st.noisy_run(k, &u[i..], &mut y[i..], run.get_or_insert_with(RunScratch::new)) } else { 0 };
                         slow = true;
                         if m == 0 {
                             y[i] = st.step_slow(&ops, u[i]);
