@@ -1994,7 +1994,7 @@ mod tests {
     }
 
     /// A small deterministic generator (no dependencies).
-    /// process_block (the two-pass noisy runs and the in-cell fast path) against one sample
+    /// process_block (the noisy runs, AVX2 and portable, and the in-cell fast path) against one sample
     /// at a time through `process`, bitwise, on inputs that exercise every exit of a run:
     /// plateaus, NaN, clamping, slow stretches, a small stack that must compact, the first
     /// maximum, tops sharing a cell with the entry below (coarse grids), a reversible part;
