@@ -1993,7 +1993,6 @@ mod tests {
         }
     }
 
-    /// A small deterministic generator (no dependencies).
     /// process_block (the noisy runs, AVX2 and portable, and the in-cell fast path) against one sample
     /// at a time through `process`, bitwise, on inputs that exercise every exit of a run:
     /// plateaus, NaN, clamping, slow stretches, a small stack that must compact, the first
@@ -2080,6 +2079,7 @@ mod tests {
         }
     }
 
+    /// A small deterministic generator (no dependencies).
     struct Lcg(u64);
     impl Lcg {
         fn next(&mut self) -> f64 {
