@@ -159,44 +159,35 @@ struct GridKernel {
     n: usize,
     lo: f64,
     inv_h: f64,
-    /// Packed per cell pair (i, j), i > j, at the triangular index `i (i - 1) / 2 + j`, so one
-    /// evaluation touches one half cache line and the table stays small (noisy inputs read it at
-    /// random): `[C, R, K, w]` with `C` the mass of whole cells i' < i, j' < j (plus the
-    /// reversible mass of cells j' < j); `R = sum_{j' < j} w[i][j']` (row i left of j);
-    /// `K = sum_{j < i' < i} w[i'][j] + 2 w[j][j]` (column j below row i, plus the diagonal
-    /// cell's linear term, plus the reversible mass of cell j); `w = w[i][j]`.
-    node: Vec<[f64; 4]>,
-    /// The same for i == j: `[C[i][i], R[i][i], 0, w[i][i]]`.
-    dnode: Vec<[f64; 4]>,
-    /// Diagonal cell masses w[j][j] (length n).
-    diag: Vec<f64>,
-    /// H(a) = mu{alpha <= a} per row i: `[mass of rows < i (+ reversible prefix), off-diagonal
-    /// mass of row i (+ reversible mass of cell i), w[i][i]]`.
-    hrow: Vec<[f64; 3]>,
-    /// Reversible part: per-cell mass and its prefix (zeros when absent: no branch needed).
-    rev: Vec<f64>,
-    rev_pre: Vec<f64>,
-    /// Per cell i and kind of top (index 2 i + 1 for a maximum, 2 i for a minimum), the
-    /// kind-dependent terms of [`GridKernel::coeffs`], so that the kind picks a record instead of
-    /// multiplying terms by 0 or 1: `[H0, H1, tp2, y2, bz]` with H = hrow[i] for a maximum (0 for
-    /// a minimum), tp2 the top's running sum's f^2 coefficient (0, or -w[i][i] for a minimum),
-    /// y2 the output's (2 w[i][i] or -2 w[i][i]); and, for an entry in cell i below a top of
-    /// that kind, bz = w[i][i] below a maximum (the p^2 term of the minimum under it), else 0.
-    /// One table for both roles: one base pointer fewer on the noisy path.
-    kind: Vec<[f64; 5]>,
-    /// Start of row i in `node`: tri(i, 0) (a load instead of a multiply on the noisy path).
-    row: Vec<usize>,
+    /// Per cell pair (i, j), n >= i > j, at the triangular index `tri(i, j)`, one cache line
+    /// (noisy inputs read the table at random, one record per sample): `[S, w, R, C, R, D_j,
+    /// D_i, D_j]` with `S` the mass of the whole cells strictly between rows j and i
+    /// (`j < j' <= i' < i`), `w = w[i][j]` (the corner), `R = sum_{j < j' < i} w[i][j']` (row i
+    /// between the two cells), `C = sum_{j < i' < i} w[i'][j]` (column j between them), `D` the
+    /// diagonal cells' masses. The reversible part between the cells is folded in: `S` takes
+    /// the reversible mass of cells j + 1..i, `R` that of cell i, `C` that of cell j. From
+    /// entry `mi` on (1 when the top is the maximum of the pair) the record reads, for either
+    /// kind of top: the fixed entry's line sum, the top's, the top's diagonal mass and the fixed
+    /// entry's, at offsets 2, 3, 5 and 6: the kind picks an address, not values.
+    rec: Vec<Record>,
+    /// Per cell: the diagonal cell's mass `w[i][i]` and the reversible mass (for two keys in one
+    /// cell). Cell n (the top edge alone, key n) has none: keys need no clamp.
+    cells: Vec<[f64; 2]>,
 }
+
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(64))]
+struct Record([f64; 8]);
 
 #[inline(always)]
 fn tri(i: usize, j: usize) -> usize {
-    i * (i - 1) / 2 + j
+    (i * i.wrapping_sub(1)) / 2 + j
 }
 
 /// `x` truncated towards zero, for x in i32 range; NaN and values out of range give a value
 /// <= 0 (i32::MIN on x86-64: the bare conversion instruction, without the fix-ups Rust's
 /// saturating `as` adds; elsewhere the saturating `as`, which gives 0 for NaN and i32::MIN for
-/// -inf). The grid clamps the result to [0, n - 1], and keys never exceed n.
+/// -inf). Keys of a grid lie in [0, n], so callers only clamp the top edge.
 #[inline(always)]
 fn trunc_i32(x: f64) -> i32 {
     #[cfg(target_arch = "x86_64")]
@@ -222,6 +213,19 @@ fn clamp(x: f64, lo: f64, hi: f64) -> f64 {
     }
 }
 
+/// Picked by index with the kind of an extremum (`[minimum, maximum]`) rather than built or
+/// selected per sample (the kind is random for noise; LLVM turns selects of floats back into
+/// branches): per kind the direction s, 2 s, and where the moving fraction of a top is
+/// measured from relative to its cell (the cell's bottom for a maximum, its top for a
+/// minimum). One table: one base address on the noisy path.
+static KIND: [[f64; 3]; 2] = [[-1.0, -2.0, 1.0], [1.0, 2.0, 0.0]];
+
+/// The direction of a kind of extremum (`mi` = 1 for a maximum).
+#[inline(always)]
+fn sign(mi: usize) -> f64 {
+    KIND[mi & 1][0]
+}
+
 impl GridKernel {
     /// Grid coordinate of a clamped input: x in [0, n].
     #[inline(always)]
@@ -229,129 +233,83 @@ impl GridKernel {
         (v - self.lo) * self.inv_h
     }
 
-    /// Cell index and position inside it; the top edge belongs to the last cell (frac 1).
-    /// x is a key in [0, n] (or -inf for the sentinel, whose fraction is never used).
+    /// The terms of the Everett mass for a top of kind `mi` in cell `ck` above entry `b` in
+    /// another cell (see [`GridKernel::top`]): `(a0, a1, d)`, `a0` and `a1` from the entry below
+    /// and the cells between, `d` the top's diagonal mass.
     #[inline(always)]
-    fn cell(&self, x: f64) -> (usize, f64) {
-        let i = trunc_i32(x).min(self.n as i32 - 1).max(0);
-        (i as usize, x - i as f64)
+    fn pair_terms(&self, mi: usize, ck: usize, b: &Slot) -> (f64, f64, f64) {
+        let cb = b.cell as usize;
+        let (i, j) = (ck.max(cb), ck.min(cb));
+        debug_assert!(j < i && i <= self.n && mi < 2);
+        // SAFETY: cells lie in [0, n] (keys do; the sentinel's is 0) and j < i, so
+        // tri(i, j) < (n + 1) n / 2 = rec.len(); mi <= 1, so mi + 6 < 8.
+        let (r, q) = unsafe {
+            let r = &self.rec.get_unchecked(tri(i, j)).0;
+            (r, r.as_ptr().add(mi & 1))
+        };
+        let z = b.z;
+        // SAFETY: q points into r at offset mi <= 1, and r has 8 entries.
+        let (cf, cm, dm, dz) = unsafe { (*q.add(2), *q.add(3), *q.add(5), *q.add(6)) };
+        (r[0] + z * (cf + z * dz), cm + z * r[1], dm)
     }
 
-    /// `cell` for a key of the stack, which lies in [0, n] (a clamped input), so only the top
-    /// edge needs clamping.
-    /// Returns the index, the cell's base as a float (converted from i32: a usize conversion
-    /// costs four instructions) and the fraction.
-    #[inline(always)]
-    fn key_cell(&self, x: f64) -> (usize, f64, f64) {
-        debug_assert!(x >= 0.0 && x <= self.n as f64 * (1.0 + 1e-12));
-        let i = trunc_i32(x).min(self.n as i32 - 1);
-        let b = i as f64;
-        (i as usize, b, x - b)
-    }
-
-    /// H(a) = mu{alpha <= a} (including the reversible part), a given as a grid coordinate.
-    #[inline(always)]
-    fn h(&self, xa: f64) -> f64 {
-        let (i, f) = self.cell(xa);
-        let r = &self.hrow[i];
-        r[0] + f * r[1] + f * f * r[2]
-    }
-
-    /// The output and the top's running sum as quadratics in the top's fraction f inside its
-    /// cell: `(base, y, tp)` with f = k - base (see [`Ops::cache`] for the arguments). None when
-    /// the top shares its cell with the entry below (the triangle makes the formula piecewise
-    /// there).
+    /// The stack entry of a new top: kind `mi` (1 for a maximum), key `k` (`ck_raw` its
+    /// truncation), clamped input `v`, above entry `b`. Its output is the output at `b` plus
+    /// `2 s E`, E the mass of `{lo <= beta <= alpha <= hi}` between the two keys (relays that
+    /// the move from `b` to the top switched), s = +1 for a maximum, -1 for a minimum.
     ///
-    /// Both kinds of top read the same cell pair (I, J) = (cell of the maximum, cell of the
-    /// minimum) and the same formula; the kind only picks records (which of the pair's row and
-    /// column sums multiplies the fixed entry's fraction, and the kind-dependent terms in `top`
-    /// and `below`), by index, not by a branch or a select (the kind is random for noise: a
-    /// branch mispredicts half the time, and LLVM turns selects of floats back into branches).
+    /// With the top's moving fraction x (from its cell's bottom for a maximum, from its top for
+    /// a minimum) and the fixed entry's fraction z measured the same way for its kind,
+    /// `E = a0 + x (a1 + x d)`: a quadratic in x, and the output is evaluated as
+    /// `(y_b + 2 s a0) + 2 s x (a1 + x d)`, which is bitwise the fast path's quadratic in
+    /// `k - base` (the factors s and 2 s are exact), so both paths agree to the bit. Two keys
+    /// in one cell meet inside its diagonal triangle: `E = dd (dd d + rv)`, dd = |k - key_b|.
     #[inline(always)]
-    fn coeffs(&self, t: usize, k: f64, kb: f64, pb: f64, total: f64) -> Option<(f64, [f64; 3], [f64; 3])> {
-        let (ik, base, _) = self.key_cell(k);
-        if t == 1 {
-            // The first maximum: mu = H(x), no running sum below it.
-            let r = &self.hrow[ik];
-            return Some((base, [2.0 * r[0] - total, 2.0 * r[1], 2.0 * r[2]], [0.0; 3]));
-        }
-        let (ib, _, p) = self.key_cell(kb);
-        if ik == ib {
+    fn top(&self, mi: usize, k: f64, ck_raw: i32, v: f64, b: &Slot) -> Slot {
+        let ck = ck_raw;
+        let [s, s2, edge] = KIND[mi & 1];
+        let x = s * (k - (ck as f64 + edge));
+        let ck = ck as usize;
+        let y = if ck as i64 == b.cell {
+            // SAFETY: ck <= n < cells.len() (keys lie in [0, n], so ck_raw >= 0).
+            let [dm, rvm] = unsafe { *self.cells.get_unchecked(ck) };
+            let dd = s * (k - b.key);
+            b.y + s2 * (dd * (dd * dm + rvm))
+        } else {
+            let (a0, a1, dm) = self.pair_terms(mi, ck, b);
+            (b.y + s2 * a0) + s2 * (x * (a1 + x * dm))
+        };
+        Slot { skey: k * s, val: v, key: k, y, z: x, cell: ck as i64 }
+    }
+
+    /// The quadratic of [`GridKernel::top`] for a top of kind `mi` while it moves on inside its
+    /// cell, and the key where that stops (the cell's edge or the previous extremum of its kind,
+    /// signed key `sprev`). None when the top shares its cell with the entry below.
+    #[inline(always)]
+    fn cache(&self, mi: usize, top: &Slot, b: &Slot, sprev: f64) -> Option<FastCache> {
+        if top.cell == b.cell {
             return None;
         }
-        // A maximum lies above the minimum below it and vice versa, so the cell of the maximum
-        // is the larger index either way.
-        let (ci, cj) = (ik.max(ib), ik.min(ib));
-        let mi = t & 1; // 1: the top is a maximum
-        debug_assert!(cj < ci && ci < self.n);
-        // SAFETY: `key_cell` gives indices in [0, n - 1] and cj < ci here, so row[ci] + cj =
-        // tri(ci, cj) < n (n - 1) / 2 = node.len(); 1 + mi and 2 - mi lie in 1..=2; row has n
-        // entries, kind 2 n (built with these lengths in `from_density_with`).
-        let (nd, q, sv, bz, tc) = unsafe {
-            let nd = self.node.get_unchecked(*self.row.get_unchecked(ci) + cj);
-            (
-                nd,
-                *nd.get_unchecked(1 + mi),
-                *nd.get_unchecked(2 - mi),
-                self.kind.get_unchecked(2 * ib + mi)[4],
-                self.kind.get_unchecked(2 * ik + mi),
-            )
-        };
-        // G over the pair as a quadratic in the top's fraction f (p: the fixed entry's):
-        // a maximum (alpha fraction f): C + p K - p^2 w[J][J] + f (R + p w);
-        // a minimum (beta fraction f):  C + p R + f (K + p w) - f^2 w[J][J].
-        let x0 = nd[0] + p * q - p * p * bz;
-        let x1 = sv + p * nd[3];
-        // The top's running sum: pre_below - G for a maximum, pre_below + G for a minimum;
-        // mu adds H(x) for a maximum.
-        let s = SIGN[1 - mi];
-        let tp = [pb + s * x0, s * x1, tc[2]];
-        // y0 = 2 tp0 + (2 H0 - W): the running sum below enters y0 and tp0 through tp0 alone,
-        // so the noisy runs on AVX2 can compute everything else four samples at a time.
-        let y = [2.0 * tp[0] + (2.0 * tc[0] - total), 2.0 * (tp[1] + tc[1]), tc[3]];
-        Some((base, y, tp))
+        let (a0, a1, dm) = self.pair_terms(mi, top.cell as usize, b);
+        let [d, s2, edge] = KIND[mi & 1];
+        let base = top.cell as f64 + edge;
+        let y = [b.y + s2 * a0, 2.0 * a1, s2 * dm];
+        // A maximum continues below min(next cell, previous maximum), a minimum above
+        // max(its cell's bottom, previous minimum), both strictly: x in [c, c + 1) with c the
+        // top's cell, and no wipe; keys stay below n (inputs above u_max are clamped there).
+        let c = top.cell as f64;
+        let edge = if mi == 1 { (c + 1.0).min(self.n as f64) } else { c.next_down() };
+        let e = d * edge;
+        let lim = d * if sprev < e { sprev } else { e };
+        Some(FastCache { base, y, lim, dir: d })
     }
 
-    /// See [`Ops::cache`].
+    /// The moving fraction of a top (of kind `mi`) after the fast path moved its key.
     #[inline(always)]
-    fn cache(&self, t: usize, k: f64, kb: f64, pb: f64, kprev: f64, total: f64) -> Option<FastCache> {
-        let (base, y, tp) = self.coeffs(t, k, kb, pb, total)?;
-        // Stay in the cell and short of the wiping threshold: a maximum below
-        // min(I + 1, previous maximum), a minimum above max(J, previous minimum) (written with
-        // the direction d = +-1: d min(d edge, d previous)). For a minimum the previous
-        // minimum may be the sentinel -inf; the first maximum has none.
-        if t == 1 {
-            return Some(FastCache { base, y, tp, lim: base + 1.0, dir: 1.0 });
-        }
-        let m = (t & 1) as f64;
-        let d = 2.0 * m - 1.0;
-        let (e, q) = (d * (base + m), d * kprev);
-        let lim = d * if q < e { q } else { e };
-        Some(FastCache { base, y, tp, lim, dir: d })
-    }
-
-    /// G(a, b) = mu{alpha <= a, beta < b} for grid coordinates xa, xb: exact for
-    /// piecewise-uniform mass (the closed form of the partial cells, see the module docs).
-    #[inline(always)]
-    fn g(&self, xa: f64, xb: f64) -> f64 {
-        let (ia, fa) = self.cell(xa);
-        let (jb, fb) = self.cell(xb);
-        if ia > jb {
-            let nd = &self.node[tri(ia, jb)];
-            // whole cells + row ia (fraction fa) + column jb (fraction fb; its diagonal cell is
-            // a triangle: 2 fb - fb^2 of its mass) + the corner square (fa fb); the reversible
-            // part below b is folded into C and K.
-            nd[0] + fa * nd[1] + fb * nd[2] - fb * fb * self.diag[jb] + fa * fb * nd[3]
-        } else if ia == jb {
-            let nd = &self.dnode[ia];
-            // Diagonal triangle {q <= p}, p <= fa, q < fb (unit cell coordinates), area doubled.
-            let frac = if fb >= fa { fa * fa } else { 2.0 * fa * fb - fb * fb };
-            // alpha = beta = t is counted when t <= a and t < b: t < min(a, b) = b here.
-            nd[0] + fa * nd[1] + frac * nd[3] + self.rev_pre[jb] + fb * self.rev[jb]
-        } else {
-            // b lies in a later cell: every cell with alpha <= a has beta < b.
-            self.h(xa)
-        }
+    fn refresh(&self, mi: usize, top: &mut Slot) {
+        let [s, _, edge] = KIND[mi & 1];
+        top.z = s * (top.key - (top.cell as f64 + edge));
+        top.skey = top.key * s;
     }
 }
 
@@ -361,119 +319,56 @@ enum Kernel {
     Grid(GridKernel),
 }
 
-/// The streaming Preisach operator. Cloning shares the (immutable) Everett tables.
-#[derive(Clone, Debug)]
-pub struct Preisach {
-    kern: Arc<Kernel>,
-    lo: f64,
-    hi: f64,
-    total: f64,
-    tol: f64,
-    /// Stack of extrema (fixed length `cap`, live part `len`): values, keys (relay classes, or
-    /// the value itself for a grid) and running sums of the staircase terms.
-    val: Vec<f64>,
-    key: Vec<f64>,
-    pre: Vec<f64>,
-    len: usize,
+/// One stack entry. The output at the turning point (`y`) is what the memory above it builds
+/// on; the grid's cell data of the entry (its fraction and diagonal mass in the orientation of
+/// its kind, its cell) are kept so that an entry above it needs no conversion of this key. One
+/// cache line per entry: a sample reads one line below the top and writes the buried top.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C, align(64))]
+struct Slot {
+    /// Signed key for the wipe tests: the key for a maximum, minus the key for a minimum, so one
+    /// compare `signed key >= skey of entry t - 2` tests either kind. +inf for the sentinel and
+    /// the padding below it (never wiped).
+    skey: f64,
+    /// The (clamped) input at the turning point.
+    val: f64,
+    /// Relay class (relays) or grid coordinate (densities); 0 for the sentinel.
+    key: f64,
+    /// Hysteretic output with the input at this turning point (the memoryless relays apart).
     y: f64,
-    /// The memory `reset` returns to.
-    init: Vec<f64>,
-    fc: FastCache,
-    /// Working memory of [`Stack::noisy_run`] (see there): per stack entry pushed in a run, the
-    /// sample whose running sum it takes, and those running sums.
-    src: Vec<u32>,
-    /// Allocated by the first noisy run (relay models, one-sample use and the scratch copies
-    /// that replay a memory never need it).
-    run: Option<Box<RunScratch>>,
-    /// Signed keys for the noisy runs' wipe tests: `skey[PAD + i] = key[i]` for a maximum (odd
-    /// i), `-key[i]` for a minimum, so that one compare `signed key >= skey[PAD + t - 2]` tests
-    /// either kind; the PAD entries below the stack are +inf (never wiped), as is the sentinel.
-    /// Valid below index `sync` (code outside the runs writes `key` only and lowers `sync`).
-    skey: Vec<f64>,
-    sync: usize,
+    /// Grid: the entry's fraction in its cell, measured in the orientation of its kind (see
+    /// [`GridKernel::top`]), and the cell.
+    z: f64,
+    cell: i64,
 }
 
-/// Entries of `skey` below the stack (a run reads two levels below the top without bounds
-/// arithmetic).
+impl Slot {
+    const PAD: Slot = Slot { skey: f64::INFINITY, val: f64::NEG_INFINITY, key: 0.0, y: 0.0, z: 1.0, cell: 0 };
+}
+
+/// Slots below the sentinel (entry 0 is slot PAD): the wipe tests read two levels below the top
+/// without bounds arithmetic.
 const PAD: usize = 4;
-
-/// Longest run of [`Stack::noisy_run`] (samples).
-const RUN: usize = 512;
-
-/// The top's running sum in a noisy run, per sample: `tp[0]` before the run, `tp[i + 1]` after
-/// sample i. Entries pushed during the run refer to it (`Preisach::src`) until the run ends.
-#[derive(Clone, Debug)]
-struct RunScratch {
-    tp: [f64; RUN + 1],
-    v: VecRun,
-}
-
-/// Longest run of the AVX2 variant (its records must stay small next to the cell table in L1).
-const VRUN: usize = 128;
-
-/// Records of the AVX2 variant of a noisy run (see `Stack::noisy_run_simd`).
-#[derive(Clone, Debug)]
-struct VecRun {
-    /// Per sample: the top's key, the key below it (the top's own key for the first maximum,
-    /// which makes the cells equal and sends the sample to the scalar path), the sign s (-1
-    /// for a maximum), the stack index of the top, where the running sum below is in `u`.
-    k: [f64; VRUN],
-    kb: [f64; VRUN],
-    s: [f64; VRUN],
-    t: [u32; VRUN],
-    bs: [u32; VRUN],
-    /// Running sums: `u[i + 1]` after sample i (`u[0]` before the run), `u[VRUN + 1 + i]` the
-    /// stack's running sum below the top at sample i when that entry is older than the run.
-    u: [f64; 2 * VRUN + 1],
-    /// The vector pass's results: tp = (pb + c) + d, y = (2 (pb + c) + e) + b; `sp` marks the
-    /// samples left to the scalar formulas (first maximum, top in the cell of the entry below).
-    c: [f64; VRUN],
-    d: [f64; VRUN],
-    e: [f64; VRUN],
-    b: [f64; VRUN],
-    sp: [u32; VRUN],
-}
-
-impl RunScratch {
-    fn new() -> Box<Self> {
-        Box::new(RunScratch {
-            tp: [0.0; RUN + 1],
-            v: VecRun {
-                k: [0.0; VRUN],
-                kb: [0.0; VRUN],
-                s: [0.0; VRUN],
-                t: [0; VRUN],
-                bs: [0; VRUN],
-                u: [0.0; 2 * VRUN + 1],
-                c: [0.0; VRUN],
-                d: [0.0; VRUN],
-                e: [0.0; VRUN],
-                b: [0.0; VRUN],
-                sp: [0; VRUN],
-            },
-        })
-    }
-}
 
 /// Per-kernel operations used by the generic sample loop (monomorphised per kernel, so the
 /// match on the kernel happens once per block, not once per sample).
 trait Ops {
     fn kmax(&self, v: f64) -> f64;
     fn kmin(&self, v: f64) -> f64;
-    fn g(&self, kmax: f64, kmin: f64) -> f64;
-    fn h(&self, kmax: f64) -> f64;
-    /// Weight of the memoryless relays that are up at the (clamped) input v.
+    /// The stack entry of a new top of kind `is_max` with key k (clamped input v) above entry b,
+    /// its output included (see [`GridKernel::top`]).
+    fn top(&self, is_max: bool, k: f64, v: f64, b: &Slot) -> Slot;
+    /// Output of the memoryless relays at the (clamped) input v: `2 mu(up) - their weight`.
     fn memoryless(&self, v: f64) -> f64;
     /// Whether `cache` may return a quadratic (and keys are affine in the input).
     const FAST: bool;
-    /// The output and the top's running sum as quadratics in the top's key while it stays in
-    /// its grid cell (see [`FastCache`]), for a top at stack index `t >= 1` with key `k`; `kb`
-    /// and `pb` are the key and running sum of the entry below it, `kprev` the key of the
-    /// previous extremum of the top's kind (index t - 2, saturating). None when no quadratic
-    /// holds.
-    fn cache(&self, _t: usize, _k: f64, _kb: f64, _pb: f64, _kprev: f64, _total: f64) -> Option<FastCache> {
+    /// The output as a quadratic in the top's key while it stays in its grid cell (see
+    /// [`FastCache`]); `sprev` is the signed key of the previous extremum of the top's kind.
+    fn cache(&self, _is_max: bool, _top: &Slot, _b: &Slot, _sprev: f64) -> Option<FastCache> {
         None
     }
+    /// Bring a top moved by the fast path up to date (its key and value are).
+    fn refresh(&self, _is_max: bool, _top: &mut Slot) {}
 }
 
 struct RelayOps<'a>(&'a RelayKernel);
@@ -492,30 +387,28 @@ impl Ops for RelayOps<'_> {
         self.0.key_min(v)
     }
     #[inline(always)]
-    fn g(&self, a: f64, b: f64) -> f64 {
-        self.0.g(a, b)
-    }
-    #[inline(always)]
-    fn h(&self, a: f64) -> f64 {
-        self.0.g(a, self.0.bu.len() as f64)
+    fn top(&self, is_max: bool, k: f64, v: f64, b: &Slot) -> Slot {
+        // Relays switched by the move from b: alpha class below the maximum's key and beta
+        // class at or above the minimum's.
+        let r = self.0;
+        let h = |ka: f64| r.g(ka, r.bu.len() as f64);
+        let e = if is_max { h(k) - r.g(k, b.key) } else { h(b.key) - r.g(b.key, k) };
+        let mi = is_max as usize;
+        let [s, s2, _] = KIND[mi];
+        Slot { skey: k * s, val: v, key: k, y: b.y + s2 * e, z: 0.0, cell: 0 }
     }
     #[inline(always)]
     fn memoryless(&self, v: f64) -> f64 {
         let k = &self.0;
-        if k.diag_t.is_empty() {
-            0.0
-        } else {
-            k.diag_cum[k.diag_t.partition_point(|&t| t <= v)]
+        match k.diag_cum.last() {
+            Some(&w) if !k.diag_t.is_empty() => 2.0 * k.diag_cum[k.diag_t.partition_point(|&t| t <= v)] - w,
+            _ => 0.0,
         }
     }
 }
 
 impl Ops for GridOps<'_> {
     const FAST: bool = true;
-    #[inline(always)]
-    fn cache(&self, t: usize, k: f64, kb: f64, pb: f64, kprev: f64, total: f64) -> Option<FastCache> {
-        self.k.cache(t, k, kb, pb, kprev, total)
-    }
     #[inline(always)]
     fn kmax(&self, v: f64) -> f64 {
         self.k.coord(v)
@@ -525,58 +418,71 @@ impl Ops for GridOps<'_> {
         self.k.coord(v)
     }
     #[inline(always)]
-    fn g(&self, a: f64, b: f64) -> f64 {
-        self.k.g(a, b)
-    }
-    #[inline(always)]
-    fn h(&self, a: f64) -> f64 {
-        self.k.h(a)
+    fn top(&self, is_max: bool, k: f64, v: f64, b: &Slot) -> Slot {
+        self.k.top(is_max as usize, k, trunc_i32(k), v, b)
     }
     #[inline(always)]
     fn memoryless(&self, _v: f64) -> f64 {
         0.0
     }
+    #[inline(always)]
+    fn cache(&self, is_max: bool, top: &Slot, b: &Slot, sprev: f64) -> Option<FastCache> {
+        self.k.cache(is_max as usize, top, b, sprev)
+    }
+    #[inline(always)]
+    fn refresh(&self, is_max: bool, top: &mut Slot) {
+        self.k.refresh(is_max as usize, top)
+    }
 }
 
-/// The stack during a block. The top (live extremum) is kept in registers (`tv`, `tk`, `tp`)
-/// and written to the arrays only when a reversal buries it or the block ends: reloading a
-/// value stored by the previous sample would stall on store-to-load forwarding every sample.
+/// The streaming Preisach operator. Cloning shares the (immutable) Everett tables.
+#[derive(Clone, Debug)]
+pub struct Preisach {
+    kern: Arc<Kernel>,
+    lo: f64,
+    hi: f64,
+    total: f64,
+    tol: f64,
+    /// The stack: `PAD` slots of padding, then the sentinel (entry 0), then the extrema; `cap`
+    /// entries in all, the live part `len`. The top's slot is written back after each call.
+    st: Vec<Slot>,
+    len: usize,
+    y: f64,
+    /// The sentinel (negative saturation), per kernel.
+    sentinel: Slot,
+    /// The memory `reset` returns to.
+    init: Vec<f64>,
+    fc: FastCache,
+}
+
+/// The stack during a block. The top (live extremum) is kept in registers and written to the
+/// slots only when a reversal buries it or the block ends.
 struct Stack<'a> {
-    val: &'a mut [f64],
-    key: &'a mut [f64],
-    pre: &'a mut [f64],
-    src: &'a mut [u32],
-    skey: &'a mut [f64],
-    /// See `Preisach::skey`.
-    sync: usize,
+    s: &'a mut [Slot],
     /// Index of the top (0 = the sentinel alone: negative saturation).
     t: usize,
-    tv: f64,
-    tk: f64,
-    tp: f64,
+    top: Slot,
     lo: f64,
     hi: f64,
     /// Wipe slack in key units: 0 for relays (classes are compared exactly), `chatter_tol`
     /// in grid coordinates for a density.
     tol: f64,
+    /// The output (the top's plus the memoryless relays').
     y: f64,
-    total: f64,
     fc: FastCache,
 }
 
 /// Between reversals a slowly moving input stays in one grid cell for many samples, and there
 /// the output is a fixed quadratic in the input. `FastCache` holds it; a sample that continues
 /// the top's direction, stays in the cell and cannot wipe costs one affine map, two compares and
-/// a quadratic. The slow path evaluates the output through the same quadratic whenever one
-/// exists, so both paths give bitwise the same result, and the cache is a function of the
-/// memory alone: outputs do not depend on chunking, copies or state round trips.
+/// a quadratic, bitwise the value of the general evaluation. The cache is a function of the
+/// memory alone (rebuilt after every sample that is not in it), so outputs do not depend on
+/// chunking, copies or state round trips.
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct FastCache {
-    /// Base of the top's cell (grid coordinate); with f = k - base the output is
-    /// y0 + f (y1 + f y2) and the top's running sum tp0 + f (tp1 + f tp2).
+    /// With f = k - base the output is y0 + f (y1 + f y2).
     base: f64,
     y: [f64; 3],
-    tp: [f64; 3],
     /// The fast path holds while the key moves on in the top's direction `dir` (+1 for a
     /// maximum, -1 for a minimum, 0 when there is no cache) and stays short of `lim`.
     lim: f64,
@@ -584,7 +490,7 @@ struct FastCache {
 }
 
 impl FastCache {
-    const OFF: FastCache = FastCache { base: 0.0, y: [0.0; 3], tp: [0.0; 3], lim: 0.0, dir: 0.0 };
+    const OFF: FastCache = FastCache { base: 0.0, y: [0.0; 3], lim: 0.0, dir: 0.0 };
 
     #[inline(always)]
     fn valid(&self) -> bool {
@@ -595,9 +501,8 @@ impl FastCache {
     /// maximum, lim < x < tk for a minimum. Written for both kinds at once, without looking at
     /// the kind (random for noise, so a branch on it mispredicts half the time): the signs of
     /// the differences times `dir` (exact), both positive iff their minimum is. One compare and
-    /// one branch, rarely taken on noise (two compares become two branches, and the first
-    /// one's outcome is random). With dir = 0 the products are 0 or NaN and `min` returns NaN
-    /// only when both are, so nothing continues; a NaN x fails too.
+    /// one branch, rarely taken on noise. With dir = 0 the products are 0 or NaN and `min`
+    /// returns NaN only when both are, so nothing continues; a NaN x fails too.
     #[inline(always)]
     fn continues(&self, tk: f64, x: f64) -> bool {
         ((x - tk) * self.dir).min((self.lim - x) * self.dir) > 0.0
@@ -609,588 +514,14 @@ fn quad(c: &[f64; 3], f: f64) -> f64 {
     c[0] + f * (c[1] + f * c[2])
 }
 
-impl Stack<'_> {
-    /// Running sum of entry i from entry i - 1 (i >= 1).
-    fn pre_of<O: Ops>(&self, ops: &O, i: usize) -> f64 {
-        if i == 1 {
-            0.0
-        } else if i % 2 == 0 {
-            self.pre[i - 1] + ops.g(self.key[i - 1], self.key[i])
-        } else {
-            self.pre[i - 1] - ops.g(self.key[i], self.key[i - 1])
-        }
-    }
-
-    /// The stack is full and a reversal to key `kv` arrives: merge the consecutive pair of
-    /// entries whose loop is the smallest (the rectangle it spans between its neighbours, in
-    /// input units; that rectangle is the error), shift the entries above it down and refresh
-    /// their running sums. Rare and O(capacity).
-    #[cold]
-    #[inline(never)]
-    fn compact<O: Ops>(&mut self, ops: &O, kv: f64) {
-        let t = self.t;
-        // Bring the top into the arrays, followed by the pending reversal as index t + 1.
-        let key_at = |i: usize, key: &[f64], tk: f64| {
-            if i == t {
-                tk
-            } else if i == t + 1 {
-                kv
-            } else {
-                key[i]
-            }
-        };
-        let mut best = (f64::INFINITY, 0usize);
-        for j in 1..t {
-            // Removing (j, j + 1) joins j - 1 to j + 2; the error is the rectangle between
-            // the levels of j and j + 2 (same kind) and of j - 1 and j + 1 (same kind).
-            let a = (key_at(j, self.key, self.tk) - key_at(j + 2, self.key, self.tk)).abs();
-            let b = (key_at(j + 1, self.key, self.tk) - key_at(j - 1, self.key, self.tk)).abs();
-            let area = a * b;
-            if area < best.0 {
-                best = (area, j);
-            }
-        }
-        let j = best.1.max(1);
-        self.sync = self.sync.min(j);
-        self.val[t] = self.tv;
-        self.key[t] = self.tk;
-        for i in j..=t - 2 {
-            self.val[i] = self.val[i + 2];
-            self.key[i] = self.key[i + 2];
-        }
-        let t = t - 2;
-        for i in j.max(1)..t {
-            self.pre[i] = self.pre_of(ops, i);
-        }
-        self.t = t;
-        self.tv = self.val[t];
-        self.tk = self.key[t];
-        self.tp = self.pre_of(ops, t);
-        self.fc = FastCache::OFF;
-    }
-
-    /// One input sample. Returns the output.
-    #[inline(always)]
-    fn step<O: Ops>(&mut self, ops: &O, u: f64) -> f64 {
-        if O::FAST {
-            // Keys are affine in u, so out-of-range and NaN inputs fail these compares and take
-            // the slow path (which clamps or skips them).
-            let x = ops.kmax(u);
-            if self.fc.continues(self.tk, x) {
-                self.tk = x;
-                self.tv = u;
-                self.y = quad(&self.fc.y, x - self.fc.base);
-                return self.y;
-            }
-        }
-        self.step_slow(ops, u)
-    }
-
-    /// `step` past its fast path.
-    #[inline(always)]
-    fn step_slow<O: Ops>(&mut self, ops: &O, u: f64) -> f64 {
-        // NaN fails both comparisons and would be clamped to lo by min/max: skip it.
-        if u.is_nan() || u == self.tv {
-            return self.y;
-        }
-        let v = clamp(u, self.lo, self.hi);
-        if v == self.tv {
-            return self.y;
-        }
-        let mut t = self.t;
-        let top_is_max = t % 2 == 1;
-        let rising = v > self.tv;
-        let k = if rising { ops.kmax(v) } else { ops.kmin(v) };
-        let reversal = rising != top_is_max;
-        // Chatter: the top about to be buried lies within `tol` of the previous extremum of its
-        // kind (never true for tol = 0, the stack being strictly dominant).
-        let chatter = (t >= 2) & (self.tol > 0.0) && {
-            let a = self.key[t - 2];
-            if top_is_max {
-                a - self.tk <= self.tol
-            } else {
-                self.tk - a <= self.tol
-            }
-        };
-        if reversal & chatter {
-            // Chatter: forget the innermost loop, i.e. the top and the extremum below it; the
-            // new reversal continues from the dominant extremum below them (its running sum is
-            // intact).
-            t -= 2;
-            self.tv = self.val[t];
-            self.tk = self.key[t];
-            self.tp = self.pre[t];
-            self.fc = FastCache::OFF;
-        } else if reversal & (t + 1 == self.val.len()) {
-            self.t = t;
-            self.compact(ops, k);
-            t = self.t;
-        }
-        // On a reversal the top is buried and the input becomes the new top. Written without a
-        // branch (the direction of noise is random): when the top just moves on, the entry is
-        // the top itself and is overwritten below or when the block ends.
-        let tp = if self.fc.valid() { quad(&self.fc.tp, self.tk - self.fc.base) } else { self.tp };
-        let cap = self.val.len();
-        // Invariant: t + 1 < cap after a reversal (a full stack was compacted just above), and
-        // all three arrays have length cap (allocated together).
-        assert!(t + 1 < cap || (!reversal && t < cap));
-        assert!(self.key.len() == cap && self.pre.len() == cap);
-        // SAFETY: t < cap by the assertion above; the arrays have length cap.
-        unsafe {
-            *self.val.get_unchecked_mut(t) = self.tv;
-            *self.key.get_unchecked_mut(t) = self.tk;
-            *self.pre.get_unchecked_mut(t) = tp;
-        }
-        self.sync = self.sync.min(t);
-        t += reversal as usize;
-        self.tv = v;
-        self.tk = k;
-        // Wiping-out: the top against the previous extremums of its kind.
-        t = wipe(self.key, t, k);
-        self.t = t;
-        // SAFETY: 1 <= t < cap = key.len() = pre.len() (asserted above; t only decreased in
-        // `wipe`, which never goes below 1 from t >= 1).
-        let (kb, pb) = unsafe { (*self.key.get_unchecked(t - 1), *self.pre.get_unchecked(t - 1)) };
-        if O::FAST {
-            let kprev = unsafe { *self.key.get_unchecked(t.saturating_sub(2)) };
-            if let Some(fc) = ops.cache(t, k, kb, pb, kprev, self.total) {
-                self.fc = fc;
-                self.y = quad(&fc.y, k - fc.base);
-                return self.y;
-            }
-        }
-        // No quadratic: the slow evaluation, and the cache is off (it was stale).
-        self.fc = FastCache::OFF;
-        let (tp, y) = evaluate(ops, t, k, kb, pb, v, self.total);
-        self.tp = tp;
-        self.y = y;
-        y
-    }
-
-    /// A run of grid samples that move the memory (noise: a reversal nearly every sample).
-    /// Returns how many samples of `u` it took (0 when the first sample is not one it
-    /// handles); the caller takes the others one by one.
-    ///
-    /// `step_slow` buries the top with its running sum evaluated from the cache, so every
-    /// sample waits on the previous sample's table lookup and arithmetic, and it branches on
-    /// the kind of the top and on the wipes (random for noise). Here the stack bookkeeping is
-    /// done on keys alone, branch-free for the common cases; the running sum of an entry
-    /// pushed during the run stays a reference to the sample that computes it (`src`, into
-    /// [`RunScratch::tp`]) until the run ends, so a sample's evaluation is off the chain the
-    /// next sample waits on and the processor overlaps them. Each sample is evaluated with
-    /// the formulas of `step_slow` (`GridKernel::coeffs`, `evaluate`) on the same memory, so
-    /// the results are bitwise those of `step_slow` sample by sample.
-    ///
-    /// A run stops before a sample that repeats the input or is NaN (nothing moves), when the
-    /// stack might need compacting (the caller's `step_slow` does it), after [`RUN`] samples,
-    /// and after a sample that stays in the top's cell without a reversal (the input moves
-    /// slowly: the caller's in-cell fast path takes over). Not for a chatter tolerance (the
-    /// caller checks).
-    #[inline(never)]
-    fn noisy_run(&mut self, g: &GridKernel, u: &[f64], y: &mut [f64], r: &mut RunScratch) -> usize {
-        #[cfg(target_arch = "x86_64")]
-        {
-            #[cfg(test)]
-            let portable = tests::PORTABLE.with(|c| c.get());
-            #[cfg(not(test))]
-            let portable = false;
-            if !portable && std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("bmi2") {
-                // SAFETY: the features were just detected.
-                return unsafe { self.noisy_run_avx2(g, u, y, r) };
-            }
-        }
-        self.noisy_run_body(g, u, y, r)
-    }
-
-    /// [`noisy_run`](Self::noisy_run) compiled for AVX2 machines: three-operand instructions
-    /// save register copies (a few per cent). No FMA: Rust never fuses a multiply and an add
-    /// (the results stay bitwise those of the portable build and of `step_slow`).
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx,avx2,bmi1,bmi2,lzcnt,popcnt")]
-    unsafe fn noisy_run_avx2(&mut self, g: &GridKernel, u: &[f64], y: &mut [f64], r: &mut RunScratch) -> usize {
-        // 32-bit gather indices: the cell table must stay below 2^31 / 4 records; and it must
-        // not be empty (masked lanes still read record 0).
-        if (2..=16384).contains(&g.n) {
-            self.noisy_run_simd(g, u, y, r)
-        } else {
-            self.noisy_run_body(g, u, y, r)
-        }
-    }
-
-    /// The AVX2 noisy run, in passes: the bookkeeping of `noisy_run_body` writing one record
-    /// per sample; every sample's terms but the running sum below, four at a time (`vec_terms`);
-    /// then a scalar sweep that adds the running sums in order. Same formulas, same results.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx,avx2,bmi1,bmi2,lzcnt,popcnt")]
-    unsafe fn noisy_run_simd(&mut self, g: &GridKernel, u: &[f64], y: &mut [f64], r: &mut RunScratch) -> usize {
-        let (lo, hi, inv_h) = (self.lo, self.hi, g.inv_h);
-        let (nb, mut run, tp0) = self.run_begin(u.len().min(y.len()).min(VRUN));
-        let w = &mut r.v;
-        w.u[0] = tp0;
-        let mut m = 0;
-        while m < nb {
-            let Some((k, rising, stays)) = self.run_step(&mut run, u[m], m, lo, hi, inv_h) else {
-                break;
-            };
-            let (t, jb, lw) = (run.t, run.t - 1, run.lw);
-            // SAFETY: jb < t < cap (see `run_step`); m < VRUN; src values are sample indices
-            // below VRUN or stale ones, only selected when jb >= lw (written in this run).
-            unsafe {
-                let kb = *self.key.get_unchecked(jb);
-                *w.k.get_unchecked_mut(m) = k;
-                *w.kb.get_unchecked_mut(m) = if t == 1 { k } else { kb };
-                *w.s.get_unchecked_mut(m) = SIGN[!rising as usize];
-                *w.t.get_unchecked_mut(m) = t as u32;
-                *w.u.get_unchecked_mut(VRUN + 1 + m) = *self.pre.get_unchecked(jb);
-                let sj = *self.src.get_unchecked(jb);
-                *w.bs.get_unchecked_mut(m) =
-                    std::hint::select_unpredictable(jb < lw, (VRUN + 1 + m) as u32, sj);
-            }
-            m += 1;
-            if stays {
-                break;
-            }
-        }
-        if m == 0 {
-            return 0;
-        }
-        let total = self.total;
-        vec_terms(g, w, m, total);
-        let ops = GridOps { k: g };
-        let mut yl = self.y;
-        for i in 0..m {
-            // SAFETY: i < m <= VRUN; bs < 2 VRUN + 1; y.len() >= nb >= m.
-            unsafe {
-                let pb = *w.u.get_unchecked(*w.bs.get_unchecked(i) as usize);
-                let tpi = if *w.sp.get_unchecked(i) == 0 {
-                    let t0 = pb + *w.c.get_unchecked(i);
-                    yl = (2.0 * t0 + *w.e.get_unchecked(i)) + *w.b.get_unchecked(i);
-                    t0 + *w.d.get_unchecked(i)
-                } else {
-                    let (ti, k) = (*w.t.get_unchecked(i) as usize, *w.k.get_unchecked(i));
-                    let kb = if ti == 1 { f64::NEG_INFINITY } else { *w.kb.get_unchecked(i) };
-                    let (a, b) = evaluate_at(g, &ops, ti, k, kb, pb, total);
-                    yl = b;
-                    a
-                };
-                *w.u.get_unchecked_mut(i + 1) = tpi;
-                *y.get_unchecked_mut(i) = yl;
-            }
-        }
-        let pb = w.u[w.bs[m - 1] as usize];
-        self.run_end(g, &run, &w.u, m, pb, yl);
-        m
-    }
-
-    #[inline(always)]
-    fn noisy_run_body(&mut self, g: &GridKernel, u: &[f64], y: &mut [f64], r: &mut RunScratch) -> usize {
-        let (lo, hi, inv_h) = (self.lo, self.hi, g.inv_h);
-        let (nb, mut run, tp0) = self.run_begin(u.len().min(y.len()).min(RUN));
-        r.tp[0] = tp0;
-        let total = self.total;
-        let ops = GridOps { k: g };
-        let mut yl = self.y;
-        let mut pb_last = 0.0;
-        let mut m = 0;
-        while m < nb {
-            let Some((k, _, stays)) = self.run_step(&mut run, u[m], m, lo, hi, inv_h) else {
-                break;
-            };
-            let (t, jb) = (run.t, run.t - 1);
-            // SAFETY: jb < t < cap (see `run_step`); src values are sample indices < RUN (tp
-            // has RUN + 1).
-            let (kb, pb) = unsafe {
-                let kb = *self.key.get_unchecked(jb);
-                // The running sum below: from the stack for an entry older than the run, else
-                // from the sample that computed it (both read, one kept: which one is random).
-                let old = *self.pre.get_unchecked(jb);
-                let new = *r.tp.get_unchecked(*self.src.get_unchecked(jb) as usize);
-                (kb, std::hint::select_unpredictable(jb < run.lw, old, new))
-            };
-            // Evaluate right away: nothing above depends on it, so the processor overlaps it
-            // with the next sample's bookkeeping.
-            let (tpi, yi) = evaluate_at(g, &ops, t, k, kb, pb, total);
-            yl = yi;
-            // SAFETY: m < RUN and y.len() >= nb > m.
-            unsafe {
-                *r.tp.get_unchecked_mut(m + 1) = tpi;
-                *y.get_unchecked_mut(m) = yl;
-            }
-            pb_last = pb;
-            m += 1;
-            if stays {
-                break;
-            }
-        }
-        if m == 0 {
-            return 0;
-        }
-        self.run_end(g, &run, &r.tp, m, pb_last, yl);
-        m
-    }
-
-    /// Start a noisy run: how many samples it may take at most (`limit`, and few enough that
-    /// the stack cannot need compacting: t grows by at most one per sample; 0 when it might,
-    /// and the caller's `step_slow` compacts), the moving state, and the top's running sum
-    /// before the run.
-    #[inline(always)]
-    fn run_begin(&mut self, limit: usize) -> (usize, Run, f64) {
-        let cap = self.val.len();
-        let nb = limit.min((cap - 1).saturating_sub(self.t + 1));
-        assert!(self.key.len() == cap && self.pre.len() == cap && self.src.len() == cap && self.t < cap);
-        assert!(self.skey.len() == cap + PAD);
-        let (t, tk) = (self.t, self.tk);
-        // Bring the signed keys below the top up to date (usually nothing or one entry).
-        for i in self.sync..t {
-            self.skey[PAD + i] = signed(self.key[i], i & 1 == 1);
-        }
-        let top_max = t % 2 == 1;
-        let tp0 = if self.fc.valid() { quad(&self.fc.tp, tk - self.fc.base) } else { self.tp };
-        (nb, Run { t, tv: self.tv, tk, tks: signed(tk, top_max), top_max, lw: t + 1 }, tp0)
-    }
-
-    /// One sample's stack bookkeeping in a noisy run (sample m of it, input u0): None when the
-    /// input repeats or is NaN (the run ends before it); else the new top's key, whether the
-    /// input rose, and whether it stayed in the top's cell without a reversal (the run ends
-    /// after it). Buries the top with `src` = m: its running sum is the one after sample m - 1.
-    #[inline(always)]
-    fn run_step(&mut self, run: &mut Run, u0: f64, m: usize, lo: f64, hi: f64, inv_h: f64) -> Option<(f64, bool, bool)> {
-        let v = clamp(u0, lo, hi);
-        if u0.is_nan() || v == run.tv {
-            return None;
-        }
-        let rising = v > run.tv;
-        // After a sample the top is a maximum exactly when the input rose.
-        let reversal = rising != run.top_max;
-        run.top_max = rising;
-        let k = (v - lo) * inv_h;
-        let sk = signed(k, rising);
-        let t = run.t;
-        // SAFETY: t <= t0 + m < cap - 1 (the run length bound of `run_begin`; `wipe_signed`
-        // only lowers t), every array has length cap (skey cap + PAD).
-        unsafe {
-            *self.val.get_unchecked_mut(t) = run.tv;
-            *self.key.get_unchecked_mut(t) = run.tk;
-            *self.skey.get_unchecked_mut(PAD + t) = run.tks;
-            *self.src.get_unchecked_mut(t) = m as u32;
-        }
-        run.lw = run.lw.min(t);
-        // (-inf for the sentinel truncates to a value no key gives.)
-        let stays = !reversal & (trunc_i32(k) == trunc_i32(run.tk));
-        run.t = wipe_signed(self.skey, t + reversal as usize, sk);
-        run.tv = v;
-        run.tk = k;
-        run.tks = sk;
-        Some((k, rising, stays))
-    }
-
-    /// End a noisy run of m samples: the running sums of the entries pushed in it (from `tp`,
-    /// by `src`; the top's stays in `fc`/`tp`), the cache (or the running sum without one)
-    /// after the last sample as `step_slow` leaves them (`pb`: the running sum below the top),
-    /// and the top.
-    #[inline(always)]
-    fn run_end(&mut self, g: &GridKernel, run: &Run, tp: &[f64], m: usize, pb: f64, y: f64) {
-        let t = run.t;
-        for j in run.lw..t {
-            self.pre[j] = tp[self.src[j] as usize];
-        }
-        let kb = if t == 1 { f64::NEG_INFINITY } else { self.key[t - 1] };
-        match g.cache(t, run.tk, kb, pb, self.key[t.saturating_sub(2)], self.total) {
-            Some(c) => self.fc = c,
-            None => {
-                self.fc = FastCache::OFF;
-                self.tp = tp[m];
-            }
-        }
-        self.t = t;
-        self.tv = run.tv;
-        self.tk = run.tk;
-        self.y = y;
-        // Everything below the top is in sync; the top's slot is written when it is buried.
-        self.sync = t;
-    }
-}
-
-/// The moving part of a noisy run: the top (index, value, key, signed key, kind) and the
-/// lowest stack index written so far (entries below it keep their running sums; live entries
-/// at or above it were all pushed in this run, the stack being contiguous).
-struct Run {
-    t: usize,
-    tv: f64,
-    tk: f64,
-    tks: f64,
-    top_max: bool,
-    lw: usize,
-}
-
-/// The top's running sum and the output of a noisy-run sample by the one-sample formulas
-/// (`GridKernel::coeffs`, else `evaluate`).
+/// Pop the extrema a new top (index `t >= 1`, signed key `sk`) wipes out: pairs while
+/// `sk >= skey` of entry t - 2; the padding and the sentinel stop it. The first two tests are
+/// branch-free (how many pairs go is random for noise); a third wipe is rarer and loops.
 #[inline(always)]
-fn evaluate_at(g: &GridKernel, ops: &GridOps<'_>, t: usize, k: f64, kb: f64, pb: f64, total: f64) -> (f64, f64) {
-    match g.coeffs(t, k, kb, pb, total) {
-        Some((base, c, ct)) => {
-            let f = k - base;
-            (quad(&ct, f), quad(&c, f))
-        }
-        None => evaluate(ops, t, k, kb, pb, 0.0, total),
-    }
-}
-
-/// Pop the extrema the new top (index `t >= 1`, key `k`) wipes out: pairs while it reaches the
-/// previous extremum of its kind (index t - 2). The first two tests are branch-free (how many
-/// pairs go is random for noise); a third wipe is rarer and loops.
-#[inline(always)]
-fn wipe(key: &[f64], mut t: usize, k: f64) -> usize {
-    let is_max = t & 1 == 1;
-    debug_assert!(t >= 1 && t < key.len());
-    // Compares rather than a sign times a difference: this is the chain every sample of a
-    // noisy run waits on (t -> load -> compare -> t). `&`/`|` keep them branch-free.
-    // SAFETY: indices are saturating t - 2 <= t < key.len() (callers assert it).
-    let wipes = |t: usize| {
-        let kp = unsafe { *key.get_unchecked(t.saturating_sub(2)) };
-        (t >= 2) & ((is_max & (k >= kp)) | (!is_max & (k <= kp)))
-    };
-    let w1 = wipes(t);
-    let w2 = w1 & wipes(t.saturating_sub(2));
-    t -= 2 * (w1 as usize + w2 as usize);
-    if w2 {
-        while wipes(t) {
-            t -= 2;
-        }
-    }
-    t
-}
-
-/// The terms of `GridKernel::coeffs` that do not depend on the running sum below, for the
-/// first `m` records of a noisy run, four samples at a time (AVX2 gathers from the cell and
-/// kind tables); the same operations in the same order as the scalar formulas, without FMA.
-/// Samples whose top shares its cell with the entry below (and the first maximum, recorded
-/// that way) are marked in `sp` for the scalar path.
-///
-/// # Safety
-/// The CPU has AVX2; `g.n >= 2` (so record 0 exists for the masked lanes); every entry of
-/// `w.k` and `w.kb` up to the next multiple of four past `m` is a key of this grid (in
-/// [0, n]) and every `w.s` is -1, 0 or 1: the records' initial zeros and any earlier run's
-/// records are, which keeps every load inside the cell and kind tables.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx,avx2")]
-unsafe fn vec_terms(g: &GridKernel, w: &mut VecRun, m: usize, total: f64) {
-    use std::arch::x86_64::*;
-    let nodep = g.node.as_ptr() as *const f64;
-    let kindp = g.kind.as_ptr() as *const f64;
-    let nmax = _mm_set1_epi32(g.n as i32 - 1);
-    let one_i = _mm_set1_epi32(1);
-    let two = _mm256_set1_pd(2.0);
-    let tot = _mm256_set1_pd(total);
-    let zero_pd = _mm256_setzero_pd();
-    let mut i = 0;
-    // Whole groups of four; the last partial group reads past m into the records' spare
-    // entries (initialised, never used) and writes results nobody reads.
-    while i < m {
-        debug_assert!(i + 4 <= VRUN);
-        let k = _mm256_loadu_pd(w.k.as_ptr().add(i));
-        let kb = _mm256_loadu_pd(w.kb.as_ptr().add(i));
-        let sv = _mm256_loadu_pd(w.s.as_ptr().add(i));
-        let ik = _mm_min_epi32(_mm256_cvttpd_epi32(k), nmax);
-        let ib = _mm_min_epi32(_mm256_cvttpd_epi32(kb), nmax);
-        let base = _mm256_cvtepi32_pd(ik);
-        let f = _mm256_sub_pd(k, base);
-        let p = _mm256_sub_pd(kb, _mm256_cvtepi32_pd(ib));
-        // mi = (1 - s) / 2: 1 for a maximum.
-        let mi = _mm_srli_epi32::<1>(_mm_sub_epi32(one_i, _mm256_cvtpd_epi32(sv)));
-        let special = _mm_cmpeq_epi32(ik, ib);
-        let ci = _mm_max_epi32(ik, ib);
-        let cj = _mm_min_epi32(ik, ib);
-        // tri(ci, cj) = ci (ci - 1) / 2 + cj; 0 for the special lanes (any valid record).
-        let tri = _mm_add_epi32(_mm_srli_epi32::<1>(_mm_mullo_epi32(ci, _mm_sub_epi32(ci, one_i))), cj);
-        let tri = _mm_andnot_si128(special, tri);
-        // Each lane's record is 4 contiguous doubles: four loads and a 4 x 4 transpose are
-        // fewer micro-operations than four gathers.
-        let mut ti = [0i32; 4];
-        _mm_storeu_si128(ti.as_mut_ptr() as *mut __m128i, tri);
-        let r0 = _mm256_loadu_pd(nodep.add(4 * ti[0] as usize));
-        let r1 = _mm256_loadu_pd(nodep.add(4 * ti[1] as usize));
-        let r2 = _mm256_loadu_pd(nodep.add(4 * ti[2] as usize));
-        let r3 = _mm256_loadu_pd(nodep.add(4 * ti[3] as usize));
-        let (nd0, nd1, nd2, nd3) = transpose4(r0, r1, r2, r3);
-        // kind records: (2 ib + mi) and (2 ik + mi), 5 doubles each.
-        let five = _mm_set1_epi32(5);
-        let kb5 = _mm_mullo_epi32(_mm_add_epi32(_mm_add_epi32(ib, ib), mi), five);
-        let kt5 = _mm_mullo_epi32(_mm_add_epi32(_mm_add_epi32(ik, ik), mi), five);
-        let kb5 = _mm_andnot_si128(special, kb5);
-        let kt5 = _mm_andnot_si128(special, kt5);
-        let bz = _mm256_i32gather_pd::<8>(kindp, _mm_add_epi32(kb5, _mm_set1_epi32(4)));
-        let mut ki = [0i32; 4];
-        _mm_storeu_si128(ki.as_mut_ptr() as *mut __m128i, kt5);
-        let (tc0, tc1, tc2, tc3) = transpose4(
-            _mm256_loadu_pd(kindp.add(ki[0] as usize)),
-            _mm256_loadu_pd(kindp.add(ki[1] as usize)),
-            _mm256_loadu_pd(kindp.add(ki[2] as usize)),
-            _mm256_loadu_pd(kindp.add(ki[3] as usize)),
-        );
-        // q = K (nd2) for a maximum, R (nd1) for a minimum; sv the other one.
-        let maxmask = _mm256_cmp_pd::<_CMP_LT_OQ>(sv, zero_pd);
-        let q = _mm256_blendv_pd(nd1, nd2, maxmask);
-        let s2 = _mm256_blendv_pd(nd2, nd1, maxmask);
-        // x0 = nd0 + p q - p p bz; x1 = s2 + p nd3
-        let x0 = _mm256_sub_pd(_mm256_add_pd(nd0, _mm256_mul_pd(p, q)), _mm256_mul_pd(_mm256_mul_pd(p, p), bz));
-        let x1 = _mm256_add_pd(s2, _mm256_mul_pd(p, nd3));
-        let c = _mm256_mul_pd(sv, x0);
-        let t1 = _mm256_mul_pd(sv, x1);
-        let d = _mm256_mul_pd(f, _mm256_add_pd(t1, _mm256_mul_pd(f, tc2)));
-        let e = _mm256_sub_pd(_mm256_mul_pd(two, tc0), tot);
-        let y1 = _mm256_mul_pd(two, _mm256_add_pd(t1, tc1));
-        let b = _mm256_mul_pd(f, _mm256_add_pd(y1, _mm256_mul_pd(f, tc3)));
-        _mm256_storeu_pd(w.c.as_mut_ptr().add(i), c);
-        _mm256_storeu_pd(w.d.as_mut_ptr().add(i), d);
-        _mm256_storeu_pd(w.e.as_mut_ptr().add(i), e);
-        _mm256_storeu_pd(w.b.as_mut_ptr().add(i), b);
-        _mm_storeu_si128(w.sp.as_mut_ptr().add(i) as *mut __m128i, special);
-        i += 4;
-    }
-}
-
-/// Columns of four rows of four doubles.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx,avx2")]
-#[inline]
-unsafe fn transpose4(
-    r0: std::arch::x86_64::__m256d,
-    r1: std::arch::x86_64::__m256d,
-    r2: std::arch::x86_64::__m256d,
-    r3: std::arch::x86_64::__m256d,
-) -> (std::arch::x86_64::__m256d, std::arch::x86_64::__m256d, std::arch::x86_64::__m256d, std::arch::x86_64::__m256d) {
-    use std::arch::x86_64::*;
-    let a = _mm256_unpacklo_pd(r0, r1); // r0[0] r1[0] r0[2] r1[2]
-    let b = _mm256_unpackhi_pd(r0, r1); // r0[1] r1[1] r0[3] r1[3]
-    let c = _mm256_unpacklo_pd(r2, r3);
-    let d = _mm256_unpackhi_pd(r2, r3);
-    (
-        _mm256_permute2f128_pd::<0x20>(a, c),
-        _mm256_permute2f128_pd::<0x20>(b, d),
-        _mm256_permute2f128_pd::<0x31>(a, c),
-        _mm256_permute2f128_pd::<0x31>(b, d),
-    )
-}
-
-/// `[-1, 1]`: picked by index (0 or 1) rather than built or selected per sample (a local array
-/// is stored to the stack every iteration; a select becomes a branch).
-static SIGN: [f64; 2] = [-1.0, 1.0];
-
-/// `k` for a maximum, `-k` for a minimum (exact).
-#[inline(always)]
-fn signed(k: f64, is_max: bool) -> f64 {
-    k * SIGN[is_max as usize]
-}
-
-/// [`wipe`] on signed keys (see `Preisach::skey`): the top (index `t >= 1`, signed key `sk`)
-/// wipes a pair while `sk >= skey[PAD + t - 2]`; the padding and the sentinel stop it, so no
-/// bounds arithmetic is needed, and the kind needs no select.
-#[inline(always)]
-fn wipe_signed(skey: &[f64], mut t: usize, sk: f64) -> usize {
-    debug_assert!(t >= 1 && PAD + t < skey.len());
-    // SAFETY: PAD + t - 4 >= 0 for t >= 1 and PAD + t < skey.len() (callers assert it).
-    let at = |i: usize| unsafe { *skey.get_unchecked(PAD + i - 4) };
+fn wipe(s: &[Slot], mut t: usize, sk: f64) -> usize {
+    debug_assert!(t >= 1 && PAD + t < s.len());
+    // SAFETY: PAD + t - 4 >= 0 for t >= 1 and PAD + t < s.len() (callers assert it).
+    let at = |i: usize| unsafe { s.get_unchecked(PAD + i - 4).skey };
     let w1 = sk >= at(t + 2);
     let w2 = w1 & (sk >= at(t));
     t -= 2 * (w1 as usize + w2 as usize);
@@ -1202,24 +533,221 @@ fn wipe_signed(skey: &[f64], mut t: usize, sk: f64) -> usize {
     t
 }
 
-/// The top's running sum and the output without a quadratic (general Everett evaluation), for
-/// a top at index t >= 1 with key k above an entry with key kb and running sum pb; v is the
-/// clamped input (for the memoryless relays).
-#[inline(always)]
-fn evaluate<O: Ops>(ops: &O, t: usize, k: f64, kb: f64, pb: f64, v: f64, total: f64) -> (f64, f64) {
-    let (tp, mu) = if t % 2 == 1 {
-        if t == 1 {
-            (0.0, ops.h(k))
-        } else {
-            let tp = pb - ops.g(k, kb);
-            (tp, tp + ops.h(k))
+impl Stack<'_> {
+    #[inline(always)]
+    fn slot(&self, i: usize) -> &Slot {
+        &self.s[PAD + i]
+    }
+
+    /// The stack is full and a reversal to key `kv` arrives: merge the consecutive pair of
+    /// entries whose loop is the smallest (the rectangle it spans between its neighbours, in
+    /// key units; that rectangle is the error), shift the entries above it down and
+    /// re-evaluate them. Rare and O(capacity).
+    #[cold]
+    #[inline(never)]
+    fn compact<O: Ops>(&mut self, ops: &O, kv: f64) {
+        let t = self.t;
+        // The top and the pending reversal (as index t + 1); the sentinel counts as -inf (it
+        // cannot go, so neither can the pair that would join it).
+        let key_at = |i: usize, st: &Stack<'_>| {
+            if i == 0 {
+                f64::NEG_INFINITY
+            } else if i == t {
+                st.top.key
+            } else if i == t + 1 {
+                kv
+            } else {
+                st.slot(i).key
+            }
+        };
+        let mut best = (f64::INFINITY, 0usize);
+        for j in 1..t {
+            // Removing (j, j + 1) joins j - 1 to j + 2; the error is the rectangle between
+            // the levels of j and j + 2 (same kind) and of j - 1 and j + 1 (same kind).
+            let a = (key_at(j, self) - key_at(j + 2, self)).abs();
+            let b = (key_at(j + 1, self) - key_at(j - 1, self)).abs();
+            let area = a * b;
+            if area < best.0 {
+                best = (area, j);
+            }
         }
-    } else {
-        let tp = pb + ops.g(kb, k);
-        (tp, tp)
-    };
-    let mu = mu + ops.memoryless(v);
-    (tp, 2.0 * mu - total)
+        let j = best.1.max(1);
+        self.s[PAD + t] = self.top;
+        for i in j..=t - 2 {
+            self.s[PAD + i] = self.s[PAD + i + 2];
+        }
+        let t = t - 2;
+        for i in j..=t {
+            let (b, e) = (self.s[PAD + i - 1], self.s[PAD + i]);
+            self.s[PAD + i] = ops.top(i % 2 == 1, e.key, e.val, &b);
+        }
+        self.t = t;
+        self.top = self.s[PAD + t];
+        self.y = self.top.y + ops.memoryless(self.top.val);
+        self.fc = FastCache::OFF;
+    }
+
+    /// One input sample. Returns the output.
+    #[inline(always)]
+    fn step<O: Ops>(&mut self, ops: &O, u: f64) -> f64 {
+        if O::FAST {
+            // Keys are affine in u, so out-of-range and NaN inputs fail these compares and take
+            // the slow path (which clamps or skips them).
+            let x = ops.kmax(u);
+            if self.fc.continues(self.top.key, x) {
+                self.top.key = x;
+                self.top.val = u;
+                self.y = quad(&self.fc.y, x - self.fc.base);
+                self.top.y = self.y;
+                return self.y;
+            }
+        }
+        self.step_slow(ops, u)
+    }
+
+    /// `step` past its fast path.
+    #[inline(always)]
+    fn step_slow<O: Ops>(&mut self, ops: &O, u: f64) -> f64 {
+        // NaN fails both comparisons and would be clamped to lo by min/max: skip it.
+        if u.is_nan() || u == self.top.val {
+            return self.y;
+        }
+        let v = clamp(u, self.lo, self.hi);
+        if v == self.top.val {
+            return self.y;
+        }
+        let mut t = self.t;
+        let top_is_max = t % 2 == 1;
+        let rising = v > self.top.val;
+        let k = if rising { ops.kmax(v) } else { ops.kmin(v) };
+        let reversal = rising != top_is_max;
+        if self.fc.valid() {
+            ops.refresh(top_is_max, &mut self.top);
+        }
+        // Chatter: the top about to be buried lies within `tol` of the previous extremum of its
+        // kind (never true for tol = 0, the stack being strictly dominant; the sentinel is no
+        // extremum, so a minimum needs t >= 4).
+        let chatter = (t >= 3) & (self.tol > 0.0) && {
+            let a = self.slot(t - 2).key;
+            if top_is_max {
+                a - self.top.key <= self.tol
+            } else {
+                self.top.key - a <= self.tol
+            }
+        };
+        if reversal & chatter {
+            // Chatter: forget the innermost loop, i.e. the top and the extremum below it; the
+            // new reversal continues from the dominant extremum below them (intact).
+            t -= 2;
+            self.top = *self.slot(t);
+        } else if reversal & (t + 1 + PAD == self.s.len()) {
+            self.t = t;
+            self.compact(ops, k);
+            t = self.t;
+        }
+        // On a reversal the top is buried and the input becomes the new top. Written without a
+        // branch (the direction of noise is random): when the top just moves on, the slot is
+        // the top's own and is overwritten when it is buried or the block ends.
+        assert!(PAD + t + (reversal as usize) < self.s.len());
+        self.s[PAD + t] = self.top;
+        t += reversal as usize;
+        t = wipe(self.s, t, k * sign(rising as usize));
+        self.t = t;
+        let b = self.s[PAD + t - 1];
+        self.top = ops.top(rising, k, v, &b);
+        self.y = self.top.y + ops.memoryless(v);
+        self.fc = match ops.cache(rising, &self.top, &b, self.s[PAD + t - 2].skey) {
+            Some(fc) => fc,
+            None => FastCache::OFF,
+        };
+        self.y
+    }
+
+    /// A run of grid samples that move the memory (noise: a reversal nearly every sample).
+    /// Returns how many samples of `u` it took (0 when the first sample is not one it
+    /// handles); the caller takes the others one by one.
+    ///
+    /// The bookkeeping of `step_slow` on the slots alone, branch-free for the common cases
+    /// (the kind of the top from the input direction, the wipe tests on signed keys, kind-
+    /// dependent terms picked by index), and the new top's output straight from the entry
+    /// below: the output of the entry just buried is the previous sample's, so each sample waits
+    /// on one addition of the previous one, and the processor overlaps the rest. The same
+    /// formulas as `step_slow` on the same memory: the results are bitwise the same.
+    ///
+    /// A run stops before a sample that repeats the input or is NaN (nothing moves), after one
+    /// that moves on inside the top's cell (a slow input: the caller's in-cell loop takes over),
+    /// when the stack might need compacting (the caller's `step_slow` does it) and at the end of
+    /// `u`. Not for a chatter tolerance (the caller checks).
+    #[inline(never)]
+    fn noisy_run(&mut self, g: &GridKernel, u: &[f64], y: &mut [f64]) -> usize {
+        let cap = self.s.len() - PAD;
+        // t grows by at most one per sample: stop while a reversal cannot fill the stack.
+        let nb = u.len().min(y.len()).min((cap - 1).saturating_sub(self.t + 1));
+        if nb == 0 {
+            return 0;
+        }
+        let mut t = self.t;
+        let mut top_max = t % 2 == 1;
+        let mut top = self.top;
+        if self.fc.valid() {
+            g.refresh(top_max as usize, &mut top);
+        }
+        let (lo, hi, inv_h) = (self.lo, self.hi, g.inv_h);
+        assert!(t < cap && nb + t + 1 < cap && u.len() >= nb && y.len() >= nb);
+        let s = self.s.as_mut_ptr();
+        let mut m = 0;
+        while m < nb {
+            // SAFETY: m < nb <= u.len(), y.len(); t + 1 < cap before the sample (t grows by at
+            // most one per sample and t0 + nb + 1 < cap), so every slot index PAD + t + 1 and,
+            // for t >= 1, PAD + t - 4 >= 0 lies in the PAD + cap slots.
+            unsafe {
+                let u0 = *u.get_unchecked(m);
+                let v = clamp(u0, lo, hi);
+                if u0.is_nan() || v == top.val {
+                    break;
+                }
+                let rising = v > top.val;
+                let mi = rising as usize;
+                // After a sample the top is a maximum exactly when the input rose.
+                let reversal = rising != top_max;
+                let k = (v - lo) * inv_h;
+                let sk = k * sign(mi);
+                let ck = trunc_i32(k);
+                let tn = t + reversal as usize;
+                let at = |i: usize| (*s.add(PAD + i - 4)).skey;
+                let w1 = sk >= at(tn + 2);
+                // The input moves on inside the top's cell: the in-cell fast path's case (its
+                // result is bitwise this one); the run ends after it.
+                let stays = !reversal & (ck as i64 == top.cell);
+                // Field by field: a whole-struct copy would also copy the padding.
+                let e = &mut *s.add(PAD + t);
+                (e.skey, e.val, e.key, e.y, e.z, e.cell) = (top.skey, top.val, top.key, top.y, top.z, top.cell);
+                let w2 = w1 & (sk >= at(tn));
+                t = tn - 2 * (w1 as usize + w2 as usize);
+                if w2 {
+                    while sk >= at(t + 2) {
+                        t -= 2;
+                    }
+                }
+                top_max = rising;
+                let b = &*s.add(PAD + t - 1);
+                top = g.top(mi, k, ck, v, b);
+                *y.get_unchecked_mut(m) = top.y;
+                m += 1;
+                if stays {
+                    break;
+                }
+            }
+        }
+        if m > 0 {
+            self.t = t;
+            self.top = top;
+            self.y = top.y;
+            let (b, sprev) = (self.s[PAD + t - 1], self.s[PAD + t - 2].skey);
+            self.fc = g.cache(top_max as usize, &top, &b, sprev).unwrap_or(FastCache::OFF);
+        }
+        m
+    }
 }
 
 fn check_len(arg: &'static str, x: &[f64], n: usize, like: &str) -> Result<(), Error> {
@@ -1394,105 +922,71 @@ impl Preisach {
                 (r.to_vec(), pre)
             }
         };
+        let (rev, rev_pre) = if rev.is_empty() { (vec![0.0; n], vec![0.0; n + 1]) } else { (rev, rev_pre) };
+        let wt = |i: usize, j: usize| if i < n && j < n { weights[i * n + j] } else { 0.0 };
+        // P[i][j]: mass of the whole cells i' < i, j' < j (2-D prefix, (n + 1) x (n + 1)).
         let s = n + 1;
-        let wt = |i: usize, j: usize| {
-            if i < n && j < n {
-                weights[i * n + j]
-            } else {
-                0.0
-            }
-        };
-        // C: 2-D prefix of whole cells.
-        let mut c = vec![0.0; s * s];
+        let mut pf = vec![0.0; s * s];
         for i in 0..n {
             for j in 0..n {
-                c[(i + 1) * s + j + 1] = c[i * s + j + 1] + c[(i + 1) * s + j] - c[i * s + j] + wt(i, j);
+                pf[(i + 1) * s + j + 1] = pf[i * s + j + 1] + pf[(i + 1) * s + j] - pf[i * s + j] + wt(i, j);
             }
         }
-        let diag: Vec<f64> = (0..n).map(|i| wt(i, i)).collect();
-        let mut node = vec![[0.0; 4]; n * n.saturating_sub(1) / 2];
-        let mut dnode = vec![[0.0; 4]; n];
-        for i in 0..n {
-            // R: running row sum left of j.
+        // Cell n holds the top edge alone (key n): no mass of its own, so the same formulas hold
+        // there and keys need no clamp.
+        let rev_at = |i: usize| if i < n { rev[i] } else { 0.0 };
+        let mut rec = vec![Record([0.0; 8]); (n + 1) * n / 2];
+        for i in 1..=n {
+            // R(i, j) = sum_{j < j' < i} w[i][j'], built from the diagonal leftwards.
             let mut r = 0.0;
-            for j in 0..=i {
-                let e = [c[i * s + j], r, 0.0, wt(i, j)];
-                if j < i {
-                    node[tri(i, j)] = e;
-                } else {
-                    dnode[i] = e;
-                }
+            for j in (0..i).rev() {
+                // Cells j < j' <= i' < i: rows below i, columns right of j (none of them lies
+                // above the diagonal for rows <= j).
+                let whole = pf[i * s + n] - pf[i * s + j + 1];
+                let (di, dj) = (wt(i, i), wt(j, j));
+                let rr = r + rev_at(i);
+                rec[tri(i, j)] = Record([whole + (rev_pre[i] - rev_pre[j + 1]), wt(i, j), rr, 0.0, rr, dj, di, dj]);
                 r += wt(i, j);
             }
         }
         for j in 0..n {
-            // K: running column sum below the diagonal, plus twice the diagonal cell.
-            let mut k = 0.0;
-            for i in j + 1..n {
-                node[tri(i, j)][2] = k + 2.0 * diag[j];
-                k += wt(i, j);
+            // C(i, j) = sum_{j < i' < i} w[i'][j], built from the diagonal downwards.
+            let mut c = 0.0;
+            for i in j + 1..=n {
+                rec[tri(i, j)].0[3] = c + rev[j];
+                c += wt(i, j);
             }
-        }
-        let (rev, rev_pre) = if rev.is_empty() { (vec![0.0; n], vec![0.0; n + 1]) } else { (rev, rev_pre) };
-        // The reversible part below b enters G(a, b) as R(b) = rev_pre[j] + fb rev[j] (for b in
-        // cell j < cell of a): folded into C and K.
-        for i in 1..n {
-            for j in 0..i {
-                let e = &mut node[tri(i, j)];
-                e[0] += rev_pre[j];
-                e[2] += rev[j];
-            }
-        }
-        let mut hrow = vec![[0.0; 3]; n];
-        let mut rows_below = 0.0;
-        for i in 0..n {
-            let off: f64 = (0..i).map(|j| wt(i, j)).sum();
-            let (rp, rc) = (rev_pre[i], rev[i]);
-            hrow[i] = [rows_below + rp, off + rc, diag[i]];
-            rows_below += off + diag[i];
         }
         let total = weights.iter().sum::<f64>() + rev.iter().sum::<f64>();
-        let mut kind = vec![[0.0; 5]; 2 * n];
-        for i in 0..n {
-            let (h, d) = (hrow[i], diag[i]);
-            kind[2 * i] = [0.0, 0.0, -d, -2.0 * d, 0.0];
-            kind[2 * i + 1] = [h[0], h[1], 0.0, 2.0 * h[2], d];
-        }
         let kern = GridKernel {
             n,
             lo: u_min,
             inv_h: n as f64 / (u_max - u_min),
-            node,
-            dnode,
-            diag,
-            hrow,
-            rev,
-            rev_pre,
-            kind,
-            row: (0..n).map(|i| if i == 0 { 0 } else { tri(i, 0) }).collect(),
+            rec,
+            cells: (0..=n).map(|i| [wt(i, i), rev_at(i)]).collect(),
         };
         Ok(Self::build(Kernel::Grid(kern), u_min, u_max, total, 4 * n + 64))
     }
 
     fn build(kern: Kernel, lo: f64, hi: f64, total: f64, cap: usize) -> Self {
         let cap = cap.max(8);
+        let sentinel = match &kern {
+            // The hysteretic output in negative saturation (the memoryless relays apart).
+            Kernel::Relays(r) => Slot { y: -(total - r.diag_cum.last().copied().unwrap_or(0.0)), ..Slot::PAD },
+            Kernel::Grid(_) => Slot { y: -total, ..Slot::PAD },
+        };
         let mut p = Preisach {
             kern: Arc::new(kern),
             lo,
             hi,
             total,
             tol: 0.0,
-            val: vec![0.0; cap],
-            key: vec![0.0; cap],
-            pre: vec![0.0; cap],
+            st: vec![Slot::PAD; PAD + cap],
             len: 1,
             y: -total,
+            sentinel,
             init: Vec::new(),
             fc: FastCache::OFF,
-            src: vec![0; cap],
-            run: None,
-            skey: vec![f64::INFINITY; cap + PAD],
-            sync: 0,
         };
         p.reset();
         p
@@ -1500,7 +994,7 @@ impl Preisach {
 
     /// Stack capacity (entries, including the sentinel).
     pub fn capacity(&self) -> usize {
-        self.val.len()
+        self.st.len() - PAD
     }
 
     /// Change the stack capacity (at least 8); resets to the initial state, whose memory must fit.
@@ -1514,11 +1008,7 @@ impl Preisach {
                 format!("the initial memory needs {} entries, got {cap}", self.init.len() + 1),
             ));
         }
-        self.val = vec![0.0; cap];
-        self.key = vec![0.0; cap];
-        self.pre = vec![0.0; cap];
-        self.src = vec![0; cap];
-        self.skey = vec![f64::INFINITY; cap + PAD];
+        self.st = vec![Slot::PAD; PAD + cap];
         self.reset();
         Ok(self)
     }
@@ -1587,37 +1077,22 @@ impl Preisach {
         let cap = (pts.len() + 2).max(self.capacity());
         let mut tmp = Preisach {
             kern: Arc::clone(&self.kern),
-            lo: self.lo,
-            hi: self.hi,
-            total: self.total,
-            tol: self.tol,
-            val: vec![0.0; cap],
-            key: vec![0.0; cap],
-            pre: vec![0.0; cap],
-            len: 1,
-            y: -self.total,
             init: Vec::new(),
-            fc: FastCache::OFF,
-            src: vec![0; cap],
-            run: None,
-            skey: vec![f64::INFINITY; cap + PAD],
-            sync: 0,
+            st: vec![Slot::PAD; PAD + cap],
+            ..*self
         };
         tmp.go_negative();
         for &u in pts {
             tmp.process(u);
         }
-        tmp.memory().to_vec()
+        tmp.memory()
     }
 
     fn go_negative(&mut self) {
-        self.val[0] = f64::NEG_INFINITY;
-        self.key[0] = f64::NEG_INFINITY;
-        self.pre[0] = 0.0;
+        self.st[PAD] = self.sentinel;
         self.len = 1;
         self.y = -self.total;
         self.fc = FastCache::OFF;
-        self.sync = 0;
     }
 
     /// Chatter tolerance in input units (always 0 for relays).
@@ -1655,8 +1130,8 @@ impl Preisach {
 
     /// The current turning points, oldest first (first a maximum, alternating, the last is the
     /// current clamped input). Empty in negative saturation.
-    pub fn memory(&self) -> &[f64] {
-        &self.val[1..self.len]
+    pub fn memory(&self) -> Vec<f64> {
+        self.st[PAD + 1..PAD + self.len].iter().map(|e| e.val).collect()
     }
 
     /// The memory `reset` returns to.
@@ -1680,20 +1155,13 @@ impl Preisach {
     }
 
     #[inline(always)]
-    fn stack(&mut self) -> (Stack<'_>, &Kernel, &mut Option<Box<RunScratch>>) {
+    fn stack(&mut self) -> (Stack<'_>, &Kernel) {
         let t = self.len - 1;
         (
             Stack {
-                tv: self.val[t],
-                tk: self.key[t],
-                tp: self.pre[t],
+                top: self.st[PAD + t],
                 t,
-                val: &mut self.val,
-                key: &mut self.key,
-                pre: &mut self.pre,
-                src: &mut self.src,
-                skey: &mut self.skey,
-                sync: self.sync,
+                s: &mut self.st,
                 lo: self.lo,
                 hi: self.hi,
                 // Keys of a grid are grid coordinates: the tolerance in those units.
@@ -1702,43 +1170,38 @@ impl Preisach {
                     Kernel::Relays(_) => 0.0,
                 },
                 y: self.y,
-                total: self.total,
                 fc: self.fc,
             },
             &self.kern,
-            &mut self.run,
         )
     }
 
     /// Write the top back and take the stack's scalars.
     #[inline(always)]
-    fn finish(st: Stack<'_>) -> (usize, f64, FastCache, usize) {
-        let Stack { val, key, pre, t, tv, tk, tp, y, fc, sync, .. } = st;
-        val[t] = tv;
-        key[t] = tk;
-        pre[t] = tp;
-        (t + 1, y, fc, sync.min(t))
+    fn finish(st: Stack<'_>) -> (usize, f64, FastCache) {
+        let Stack { s, t, top, y, fc, .. } = st;
+        s[PAD + t] = top;
+        (t + 1, y, fc)
     }
 
     /// One sample: never fails, never allocates. NaN is ignored; other inputs are clamped.
     #[inline]
     pub fn process(&mut self, u: f64) -> f64 {
-        let (mut st, kern, _) = self.stack();
+        let (mut st, kern) = self.stack();
         match kern {
             Kernel::Relays(k) => st.step(&RelayOps(k), u),
             Kernel::Grid(k) => st.step(&GridOps { k }, u),
         };
-        let (len, y, fc, sync) = Self::finish(st);
+        let (len, y, fc) = Self::finish(st);
         self.len = len;
         self.y = y;
         self.fc = fc;
-        self.sync = sync;
         y
     }
 
     /// A block; `y.len()` must equal `u.len()` (extra elements of the longer one are ignored).
     pub fn process_block(&mut self, u: &[f64], y: &mut [f64]) {
-        let (mut st, kern, run) = self.stack();
+        let (mut st, kern) = self.stack();
         // A chatter tolerance merges extrema as they come: sample by sample only.
         let noisy = st.tol == 0.0;
         match kern {
@@ -1758,12 +1221,12 @@ impl Preisach {
                 let mut slow = false;
                 while i < n {
                     // A run of in-cell samples with the quadratic in registers (same arithmetic as
-                    // `step`'s fast path, so the result does not depend on where runs start).
-                    // Whether a run starts at all is tested without looking at the kind of the
-                    // top (random for noise, where runs are nearly always empty); inside a run,
-                    // which is long on slow inputs, the loop for that kind tests two compares.
+                    // `step`'s fast path). Whether a run starts at all is tested without looking
+                    // at the kind of the top (random for noise, where runs are nearly always
+                    // empty); inside a run, which is long on slow inputs, the loop for that kind
+                    // tests two compares.
                     let fc = st.fc;
-                    let mut tk = st.tk;
+                    let mut tk = st.top.key;
                     let start = i;
                     if fc.continues(tk, (u[i] - lo) * inv_h) {
                         if st.t % 2 == 1 {
@@ -1789,15 +1252,16 @@ impl Preisach {
                         }
                     }
                     if i > start {
-                        st.tk = tk;
-                        st.tv = u[i - 1];
+                        st.top.key = tk;
+                        st.top.val = u[i - 1];
+                        st.top.y = y[i - 1];
                         st.y = y[i - 1];
                         slow = false;
                     }
                     if i < n {
                         // A noisy run pays off when samples keep missing the fast path (noise);
                         // a slow input misses it once per cell crossing, one sample at a time.
-                        let m = if noisy & slow { st.noisy_run(k, &u[i..], &mut y[i..], run.get_or_insert_with(RunScratch::new)) } else { 0 };
+                        let m = if noisy & slow { st.noisy_run(k, &u[i..], &mut y[i..]) } else { 0 };
                         slow = true;
                         if m == 0 {
                             y[i] = st.step_slow(&ops, u[i]);
@@ -1809,16 +1273,15 @@ impl Preisach {
                 }
             }
         }
-        let (len, yv, fc, sync) = Self::finish(st);
+        let (len, yv, fc) = Self::finish(st);
         self.len = len;
         self.y = yv;
         self.fc = fc;
-        self.sync = sync;
     }
 
     /// A full copy of the memory.
     pub fn state(&self) -> PreisachState {
-        PreisachState { points: self.memory().to_vec() }
+        PreisachState { points: self.memory() }
     }
 
     /// Restore a memory from [`state`](Self::state). The points must be finite, inside the input
@@ -1922,19 +1385,27 @@ pub fn relay_basis(
             }
         }
     };
+    // The stack's values, sentinel included (refreshed after every sample: O(memory)).
+    let mut val: Vec<f64> = Vec::with_capacity(cap);
+    let read_vals = |p: &Preisach, v: &mut Vec<f64>| {
+        v.clear();
+        v.extend(p.st[PAD..PAD + p.len].iter().map(|e| e.val));
+    };
     let mut init_filled = 0usize;
     for (t, &x) in u.iter().enumerate() {
         if init_filled == 0 {
             // The initial memory (entries 1..len) before the first sample.
+            read_vals(&mem, &mut val);
             for k in 1..mem.len {
-                fill(&mut cp, &mut fa, &mut fb, &mem.val, k);
+                fill(&mut cp, &mut fa, &mut fb, &val, k);
             }
             init_filled = 1;
         }
         mem.process(x);
         let top = mem.len - 1;
+        read_vals(&mem, &mut val);
         if top >= 1 {
-            fill(&mut cp, &mut fa, &mut fb, &mem.val, top);
+            fill(&mut cp, &mut fa, &mut fb, &val, top);
         }
         let row = &mut out[t * cells..(t + 1) * cells];
         if top == 0 {
@@ -1944,7 +1415,7 @@ pub fn relay_basis(
         let base = &cp[top * cells..(top + 1) * cells];
         if top % 2 == 1 {
             // A live maximum adds H(val[top]) = G(val[top], u_max).
-            let a = mem.val[top];
+            let a = val[top];
             for i in 0..n {
                 fa[i] = pos(a, i, inv_h);
             }
@@ -2001,15 +1472,7 @@ mod tests {
     #[test]
     fn noisy_runs_equal_sample_by_sample() {
         noisy_runs_case(5);
-        // The portable path too (AVX2 machines take the vector one).
-        PORTABLE.with(|c| c.set(true));
         noisy_runs_case(6);
-        PORTABLE.with(|c| c.set(false));
-    }
-
-    thread_local! {
-        /// Makes the noisy runs take the portable path (tests only).
-        pub(super) static PORTABLE: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
     }
 
     fn noisy_runs_case(seed: u64) {
@@ -2338,7 +1801,7 @@ mod tiny {
                     y2 += r[k];
                 }
                 if (y1 - y2).abs() > 1e-9 {
-                    panic!("a={a:?} b={b:?} u={us:?} y1={y1} y2={y2} mem={:?} keys={:?}", p.memory(), &p.key[..p.len]);
+                    panic!("a={a:?} b={b:?} u={us:?} y1={y1} y2={y2} mem={:?} keys={:?}", p.memory(), p.st[PAD..PAD + p.len].iter().map(|e| e.key).collect::<Vec<_>>());
                 }
             }
         }

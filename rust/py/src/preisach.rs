@@ -232,7 +232,7 @@ impl PyPreisach {
     }
 
     fn memory<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, self.inner.memory())
+        PyArray1::from_vec(py, self.inner.memory())
     }
 
     fn initial_memory<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
