@@ -19,32 +19,38 @@
 //!   `(M_k, m_k)`; a falling input that reaches the previous minimum (`u <= m_k`) removes the pair
 //!   `(m_k, M_{k+1})`. Equality wipes: the region is then the same, and the stack stays minimal.
 //!
-//! With `G(a, b) = mu{alpha <= a, beta < b}` (the Everett function in this threshold convention)
-//! and `H(a) = mu{alpha <= a}`, inclusion-exclusion over the staircase gives
-//! `mu(S+) = sum_k G(M_k, m_k) - sum_k G(M_{k+1}, m_k)`. Each stack entry stores the running sum
-//! up to itself, so a sample costs one or two Everett evaluations plus the amortised pops: O(1)
-//! amortised, the output updated incrementally, and no allocation (the stack is preallocated).
+//! A move of the input from an extremum `e` to `x` without wiping switches exactly the relays of
+//! `{e <= beta <= alpha <= x}` (rising) or `{x <= beta <= alpha <= e}` (falling); with `E` the
+//! mass of that triangle (the Everett function in this threshold convention), the output is
+//! `y(x) = y(e) + 2 s E`, s = +1 rising, -1 falling, and a wipe only changes which entry `e` is
+//! (the dominant one left below the top). So each stack entry stores the output at its turning
+//! point (the sentinel: `-W`), and a sample costs one Everett evaluation plus the amortised pops:
+//! O(1) amortised, the output updated incrementally, no allocation (the stack is preallocated).
+//! The stored outputs depend only on the turning points (each is the evaluation from the entry
+//! below it), so a memory restored from its turning points continues bitwise as the original.
 //!
 //! # Everett evaluation
 //! * Relays: a relay's state depends on a maximum only through the number of distinct `alpha`
 //!   values `<= M` (its *class*), and on a minimum through the number of distinct `beta` values
-//!   `< m`. The stack stores those classes, `G` is a lookup in a prefix-sum table over
+//!   `< m`. The stack stores those classes, `E` is two lookups in a prefix-sum table over
 //!   (alpha class, beta class), and the live input costs one binary search. Wiping compares
 //!   classes, so extrema that no relay tells apart are merged *exactly*: the stack never holds
 //!   more than `2 min(n_alpha, n_beta) + 3` entries. When the full table would exceed
 //!   [`RELAY_TABLE_LIMIT`] entries, only every `B`-th row is tabulated and the remainder is summed
-//!   relay by relay (still exact, slower).
+//!   relay by relay (still exact, slower). Memoryless relays (`alpha == beta`) are kept apart.
 //! * Densities on an `N x N` grid: cell `(i, j)` (i along alpha, j along beta, `i >= j`) spreads
-//!   its mass uniformly over its part with `alpha >= beta` (diagonal cells are triangles). `G` is
-//!   the exact integral: a 2-D prefix sum of whole cells, a row prefix and a column prefix for
-//!   the partial cells, and a closed form for the corner cell: O(1) per evaluation, continuous in
-//!   the input. An optional reversible part (mass on `alpha = beta`, uniform along each cell's
-//!   diagonal) enters `G` as `R(min(a, b))`; it is single-valued and has no memory.
+//!   its mass uniformly over its part with `alpha >= beta` (diagonal cells are triangles). `E` is
+//!   the exact integral: for keys in cells `i > j` the whole cells between them, the partial row
+//!   and column, the corner cell and both diagonal triangles, from one 64-byte record per cell
+//!   pair (a quadratic in the top's fraction in its cell, see `GridKernel::top`); for two keys in
+//!   one cell, the triangle between them. O(1) per evaluation, continuous in the input. An
+//!   optional reversible part (mass on `alpha = beta`, uniform along each cell's diagonal) is a
+//!   set of relays on the diagonal: it enters `E` through the same record.
 //!   A slow input stays in one cell for many samples, where the output is a cached quadratic
 //!   (`FastCache`); an input that reverses nearly every sample (noise) is processed in runs
-//!   that keep the stack bookkeeping off the evaluation's dependency chain
-//!   (`Stack::noisy_run`). Every path evaluates the same formulas on the same memory, so
-//!   outputs are bitwise independent of chunking and of the path taken.
+//!   (`Stack::noisy_run`) whose bookkeeping is branch-free. Every path computes each output with
+//!   the same operations on the same memory (the quadratic is the general formula with its exact
+//!   factors moved), so outputs are bitwise independent of chunking and of the path taken.
 //!
 //! # Saturation of the input
 //! Inputs are clamped to `[u_min, u_max]` before they reach the memory. For a density these are
@@ -66,7 +72,7 @@
 //!   do minima: the stack holds at most `2 (u_max - u_min) / chatter_tol + 3` entries.
 //! * `capacity` (default `4 N + 64` entries): when a reversal arrives and the stack is full, the
 //!   consecutive pair of entries spanning the smallest rectangle (the tightest loop anywhere in
-//!   the memory) is merged, and the running sums above it are refreshed: O(capacity), rare.
+//!   the memory) is merged, and the entries above it are re-evaluated: O(capacity), rare.
 //!   Ordinary signals never reach the default bound; relays never need it (their bound is
 //!   exact).
 
@@ -187,7 +193,7 @@ fn tri(i: usize, j: usize) -> usize {
 /// `x` truncated towards zero, for x in i32 range; NaN and values out of range give a value
 /// <= 0 (i32::MIN on x86-64: the bare conversion instruction, without the fix-ups Rust's
 /// saturating `as` adds; elsewhere the saturating `as`, which gives 0 for NaN and i32::MIN for
-/// -inf). Keys of a grid lie in [0, n], so callers only clamp the top edge.
+/// -inf). Keys of a grid lie in [0, n] (cell n holds the top edge alone).
 #[inline(always)]
 fn trunc_i32(x: f64) -> i32 {
     #[cfg(target_arch = "x86_64")]
@@ -1464,7 +1470,7 @@ mod tests {
         }
     }
 
-    /// process_block (the noisy runs, AVX2 and portable, and the in-cell fast path) against one sample
+    /// process_block (the noisy runs and the in-cell fast path) against one sample
     /// at a time through `process`, bitwise, on inputs that exercise every exit of a run:
     /// plateaus, NaN, clamping, slow stretches, a small stack that must compact, the first
     /// maximum, tops sharing a cell with the entry below (coarse grids), a reversible part;
