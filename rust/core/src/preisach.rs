@@ -165,16 +165,16 @@ struct GridKernel {
     n: usize,
     lo: f64,
     inv_h: f64,
-    /// Per cell pair (i, j), n >= i > j, at the triangular index `tri(i, j)`, one cache line
-    /// (noisy inputs read the table at random, one record per sample): `[S, w, R, C, R, D_j,
-    /// D_i, D_j]` with `S` the mass of the whole cells strictly between rows j and i
-    /// (`j < j' <= i' < i`), `w = w[i][j]` (the corner), `R = sum_{j < j' < i} w[i][j']` (row i
-    /// between the two cells), `C = sum_{j < i' < i} w[i'][j]` (column j between them), `D` the
-    /// diagonal cells' masses. The reversible part between the cells is folded in: `S` takes
-    /// the reversible mass of cells j + 1..i, `R` that of cell i, `C` that of cell j. From
-    /// entry `mi` on (1 when the top is the maximum of the pair) the record reads, for either
-    /// kind of top: the fixed entry's line sum, the top's, the top's diagonal mass and the fixed
-    /// entry's, at offsets 2, 3, 5 and 6: the kind picks an address, not values.
+    /// Per cell pair (i, j), n >= i > j, at the triangular index `tri(i, j)` (noisy inputs read
+    /// the table at random, one record per sample, so it is kept small: half a cache line):
+    /// `[S, w, R, C]` with
+    /// `S` the mass of the whole cells strictly between rows j and i (`j < j' <= i' < i`),
+    /// `w = w[i][j]` (the corner), `R = sum_{j < j' < i} w[i][j']` (row i between the two cells),
+    /// `C = sum_{j < i' < i} w[i'][j]` (column j between them). The reversible part between the
+    /// cells is folded in: `S` takes the reversible mass of cells j + 1..i, `R` that of cell i,
+    /// `C` that of cell j. The fixed entry's line sum is at offset `2 + mi`, the top's at
+    /// `3 - mi` (`mi` = 1 when the top is the maximum of the pair): the kind picks an address,
+    /// not values.
     rec: Vec<Record>,
     /// Per cell: the diagonal cell's mass `w[i][i]` and the reversible mass (for two keys in one
     /// cell). Cell n (the top edge alone, key n) has none: keys need no clamp.
@@ -182,8 +182,8 @@ struct GridKernel {
 }
 
 #[derive(Clone, Copy, Debug)]
-#[repr(C, align(64))]
-struct Record([f64; 8]);
+#[repr(C, align(32))]
+struct Record([f64; 4]);
 
 #[inline(always)]
 fn tri(i: usize, j: usize) -> usize {
@@ -248,14 +248,14 @@ impl GridKernel {
         let (i, j) = (ck.max(cb), ck.min(cb));
         debug_assert!(j < i && i <= self.n && mi < 2);
         // SAFETY: cells lie in [0, n] (keys do; the sentinel's is 0) and j < i, so
-        // tri(i, j) < (n + 1) n / 2 = rec.len(); mi <= 1, so mi + 6 < 8.
-        let (r, q) = unsafe {
+        // tri(i, j) < (n + 1) n / 2 = rec.len() and ck, cb < n + 1 = cells.len(); mi <= 1, so
+        // 2 + mi and 3 - mi lie in 2..=3.
+        let (r, cf, cm, dm, dz) = unsafe {
             let r = &self.rec.get_unchecked(tri(i, j)).0;
-            (r, r.as_ptr().add(mi & 1))
+            let mi = mi & 1;
+            (r, *r.get_unchecked(2 + mi), *r.get_unchecked(3 - mi), self.cells.get_unchecked(ck)[0], self.cells.get_unchecked(cb)[0])
         };
         let z = b.z;
-        // SAFETY: q points into r at offset mi <= 1, and r has 8 entries.
-        let (cf, cm, dm, dz) = unsafe { (*q.add(2), *q.add(3), *q.add(5), *q.add(6)) };
         (r[0] + z * (cf + z * dz), cm + z * r[1], dm)
     }
 
@@ -941,7 +941,7 @@ impl Preisach {
         // Cell n holds the top edge alone (key n): no mass of its own, so the same formulas hold
         // there and keys need no clamp.
         let rev_at = |i: usize| if i < n { rev[i] } else { 0.0 };
-        let mut rec = vec![Record([0.0; 8]); (n + 1) * n / 2];
+        let mut rec = vec![Record([0.0; 4]); (n + 1) * n / 2];
         for i in 1..=n {
             // R(i, j) = sum_{j < j' < i} w[i][j'], built from the diagonal leftwards.
             let mut r = 0.0;
@@ -949,9 +949,8 @@ impl Preisach {
                 // Cells j < j' <= i' < i: rows below i, columns right of j (none of them lies
                 // above the diagonal for rows <= j).
                 let whole = pf[i * s + n] - pf[i * s + j + 1];
-                let (di, dj) = (wt(i, i), wt(j, j));
                 let rr = r + rev_at(i);
-                rec[tri(i, j)] = Record([whole + (rev_pre[i] - rev_pre[j + 1]), wt(i, j), rr, 0.0, rr, dj, di, dj]);
+                rec[tri(i, j)] = Record([whole + (rev_pre[i] - rev_pre[j + 1]), wt(i, j), rr, 0.0]);
                 r += wt(i, j);
             }
         }
