@@ -162,6 +162,21 @@ def test_out_buffer_in_place_and_empty():
     np.testing.assert_array_equal(a, b)
 
 
+def test_out_buffer_overlapping_views():
+    """Short blocks take a direct path only for an `out` disjoint from `u`; a view that overlaps
+    `u` shifted by one element must still give the result computed from the original `u`."""
+    rng = np.random.default_rng(4)
+    for n in (2, 7, 300, 3000):
+        base = rng.uniform(-1, 1, n + 1)
+        ref = Preisach.uniform(-1.0, 1.0, n=12).process(base[:n].copy())
+        for u_sl, o_sl in ((slice(0, n), slice(1, n + 1)), (slice(1, n + 1), slice(0, n))):
+            a = base.copy()
+            expect = Preisach.uniform(-1.0, 1.0, n=12).process(a[u_sl].copy())
+            r = Preisach.uniform(-1.0, 1.0, n=12).process(a[u_sl], out=a[o_sl])
+            np.testing.assert_array_equal(r, expect)
+        np.testing.assert_array_equal(ref, Preisach.uniform(-1.0, 1.0, n=12).process(base[:n]))
+
+
 def test_step_matches_process():
     p = Preisach.gaussian(-1.0, 1.0, n=15)
     q = p.copy()

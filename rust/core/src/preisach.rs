@@ -41,9 +41,9 @@
 //! * Densities on an `N x N` grid: cell `(i, j)` (i along alpha, j along beta, `i >= j`) spreads
 //!   its mass uniformly over its part with `alpha >= beta` (diagonal cells are triangles). `E` is
 //!   the exact integral: for keys in cells `i > j` the whole cells between them, the partial row
-//!   and column, the corner cell and both diagonal triangles, from one 64-byte record per cell
-//!   pair (a quadratic in the top's fraction in its cell, see `GridKernel::top`); for two keys in
-//!   one cell, the triangle between them. O(1) per evaluation, continuous in the input. An
+//!   and column, the corner cell and both diagonal triangles, from one 32-byte record per cell
+//!   pair and the two diagonal masses (a quadratic in the top's fraction in its cell, see
+//!   `GridKernel::top`); for two keys in one cell, the triangle between them. O(1) per evaluation, continuous in the input. An
 //!   optional reversible part (mass on `alpha = beta`, uniform along each cell's diagonal) is a
 //!   set of relays on the diagonal: it enters `E` through the same record.
 //!   A slow input stays in one cell for many samples, where the output is a cached quadratic

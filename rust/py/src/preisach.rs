@@ -123,6 +123,43 @@ impl PyPreisach {
         let ua = u
             .downcast::<PyArray1<f64>>()
             .map_err(|_| PyTypeError::new_err("u: expected a 1-D float64 numpy array"))?;
+        if ua.len() < GIL_RELEASE_MIN && ua.is_c_contiguous() {
+            // Short blocks (one-sample calls in a control loop): the slices are taken without
+            // numpy's borrow registry, which costs about as much as the rest of such a call. The
+            // GIL is held throughout and no Python code runs, so nothing of this process can
+            // touch the arrays meanwhile except native code that released the GIL, which the
+            // registry does not stop either; `out` is a new array, or one checked writeable and
+            // disjoint from `u` (an overlapping one takes the general path below).
+            let n = ua.len();
+            match out {
+                None => {
+                    // SAFETY: as above; `u` is C-contiguous with n elements.
+                    let x = unsafe { std::slice::from_raw_parts(ua.data(), n) };
+                    check_finite(x, "u")?;
+                    let arr = PyArray1::<f64>::zeros(py, n, false);
+                    // SAFETY: `arr` was created just above and no other reference to it exists.
+                    let ys = unsafe { arr.as_slice_mut() }.map_err(|_| PyTypeError::new_err("internal: new array"))?;
+                    self.inner.process_block(x, ys);
+                    return Ok(arr);
+                }
+                Some(o) => {
+                    if let Ok(oa) = o.downcast::<PyArray1<f64>>() {
+                        // SAFETY: reading the flags of a live array object.
+                        let writeable = unsafe { (*oa.as_array_ptr()).flags & numpy::npyffi::NPY_ARRAY_WRITEABLE != 0 };
+                        let (up, op) = (ua.data() as usize, oa.data() as usize);
+                        let disjoint = up + 8 * n <= op || op + 8 * n <= up;
+                        if oa.len() == n && oa.is_c_contiguous() && writeable && disjoint {
+                            // SAFETY: as above; both are C-contiguous with n elements and disjoint.
+                            let x = unsafe { std::slice::from_raw_parts(ua.data(), n) };
+                            check_finite(x, "u")?;
+                            let ys = unsafe { std::slice::from_raw_parts_mut(oa.data(), n) };
+                            self.inner.process_block(x, ys);
+                            return Ok(oa.clone());
+                        }
+                    }
+                }
+            }
+        }
         let ro = ua.try_readonly().map_err(|e| PyValueError::new_err(format!("u: {e}")))?;
         let oa = match out {
             None => None,
