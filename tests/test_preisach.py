@@ -162,6 +162,26 @@ def test_out_buffer_in_place_and_empty():
     np.testing.assert_array_equal(a, b)
 
 
+@pytest.mark.parametrize("lo, hi", [(-1e308, 1e308), (0.0, 5e-324), (1.0, 1.0 + 2.2e-16)])
+def test_grid_ranges_whose_keys_overflow_are_refused(lo, hi):
+    """(u - u_min) N / (u_max - u_min) must stay finite: a range wider than the floats (or so
+    narrow that N / width overflows) is refused, not run with NaN keys."""
+    try:
+        p = Preisach.uniform(lo, hi, n=4)
+    except ValueError as e:
+        assert "u_max" in str(e)
+        return
+    # a narrow range that is still representable must run and stay bounded
+    y = p.process(np.array([lo, hi, lo, hi]))
+    assert np.all(np.abs(y) <= p.total_weight * (1 + 1e-12))
+
+
+def test_grid_extreme_but_finite_range():
+    p = Preisach.uniform(-1e307, 1e307, n=8)
+    y = p.process(np.array([-1e307, 1e307, 0.0, -3e306, 5e306, 1e308, -1e308]))
+    assert np.all(np.isfinite(y)) and np.all(np.abs(y) <= p.total_weight * (1 + 1e-12))
+
+
 def test_out_buffer_overlapping_views():
     """Short blocks take a direct path only for an `out` disjoint from `u`; a view that overlaps
     `u` shifted by one element must still give the result computed from the original `u`."""

@@ -895,6 +895,15 @@ impl Preisach {
         if !(u_min < u_max) {
             return Err(Error::invalid("u_max", format!("must be > u_min ({u_max} <= {u_min})")));
         }
+        // Keys are (u - u_min) n / (u_max - u_min): both factors must be finite, or a key could be
+        // inf * 0 = NaN (and index no cell).
+        let width = u_max - u_min;
+        if !width.is_finite() || !(n as f64 / width).is_finite() {
+            return Err(Error::invalid(
+                "u_max",
+                format!("u_max - u_min = {width:e} is too {} for a grid of {n} cells", if width.is_finite() { "narrow" } else { "wide" }),
+            ));
+        }
         let nn = n.checked_mul(n).ok_or_else(|| Error::invalid("n", "too large"))?;
         if weights.len() != nn {
             return Err(Error::shape("weights", format!("({n}, {n})"), format!("{} values", weights.len())));
@@ -1636,6 +1645,13 @@ mod tests {
         assert!(Preisach::from_density(&[0.0, 1.0, 0.0, 0.0], 2, 0.0, 1.0).is_err());
         assert!(Preisach::from_density(&[1.0; 3], 2, 0.0, 1.0).is_err());
         assert!(Preisach::from_density(&[1.0], 1, 1.0, 1.0).is_err());
+        // Ranges whose keys would overflow (inf * 0 = NaN keys index no cell).
+        assert!(Preisach::from_density(&[1.0], 1, -1e308, 1e308).is_err());
+        assert!(Preisach::from_density(&[1.0; 4], 2, 0.0, 5e-324).is_err());
+        let mut p = Preisach::from_density(&[1.0, 0.0, 1.0, 1.0], 2, -1e307, 1e307).unwrap();
+        for u in [-1e307, 1e307, 0.0, -3e306, 5e306, f64::MAX, f64::MIN] {
+            assert!(p.process(u).is_finite());
+        }
     }
 
     /// Subdivide every cell into m x m relays at sub-cell centres (diagonal cells: the sub-cells
