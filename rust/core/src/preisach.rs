@@ -167,8 +167,8 @@ struct GridKernel {
     inv_h: f64,
     /// Per cell pair (i, j), n >= i > j, at the triangular index `tri(i, j)` (noisy inputs read
     /// the table at random, one record per sample, so it is kept small: half a cache line):
-    /// `[S, w, R, C]` with
-    /// `S` the mass of the whole cells strictly between rows j and i (`j < j' <= i' < i`),
+    /// `[S, w, R, C]` with `S` the mass of the whole cells strictly between rows j and i
+    /// (`j < j' <= i' < i`),
     /// `w = w[i][j]` (the corner), `R = sum_{j < j' < i} w[i][j']` (row i between the two cells),
     /// `C = sum_{j < i' < i} w[i'][j]` (column j between them). The reversible part between the
     /// cells is folded in: `S` takes the reversible mass of cells j + 1..i, `R` that of cell i,
@@ -185,6 +185,7 @@ struct GridKernel {
 #[repr(C, align(32))]
 struct Record([f64; 4]);
 
+/// Index of cell pair (i, j), i > j, in a row-major lower triangle without its diagonal.
 #[inline(always)]
 fn tri(i: usize, j: usize) -> usize {
     (i * i.wrapping_sub(1)) / 2 + j
@@ -326,8 +327,8 @@ enum Kernel {
 }
 
 /// One stack entry. The output at the turning point (`y`) is what the memory above it builds
-/// on; the grid's cell data of the entry (its fraction and diagonal mass in the orientation of
-/// its kind, its cell) are kept so that an entry above it needs no conversion of this key. One
+/// on; the grid's cell data of the entry (its fraction in the orientation of its kind, its cell)
+/// are kept so that an entry above it needs no conversion of this key. One
 /// cache line per entry: a sample reads one line below the top and writes the buried top.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[repr(C, align(64))]
