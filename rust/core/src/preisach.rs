@@ -455,8 +455,6 @@ pub struct Preisach {
     st: Vec<Slot>,
     len: usize,
     y: f64,
-    /// The sentinel (negative saturation), per kernel.
-    sentinel: Slot,
     /// The memory `reset` returns to.
     init: Vec<f64>,
     fc: FastCache,
@@ -985,11 +983,6 @@ impl Preisach {
 
     fn build(kern: Kernel, lo: f64, hi: f64, total: f64, cap: usize) -> Self {
         let cap = cap.max(8);
-        let sentinel = match &kern {
-            // The hysteretic output in negative saturation (the memoryless relays apart).
-            Kernel::Relays(r) => Slot { y: -(total - r.diag_cum.last().copied().unwrap_or(0.0)), ..Slot::PAD },
-            Kernel::Grid(_) => Slot { y: -total, ..Slot::PAD },
-        };
         let mut p = Preisach {
             kern: Arc::new(kern),
             lo,
@@ -999,7 +992,6 @@ impl Preisach {
             st: vec![Slot::PAD; PAD + cap],
             len: 1,
             y: -total,
-            sentinel,
             init: Vec::new(),
             fc: FastCache::OFF,
         };
@@ -1104,7 +1096,13 @@ impl Preisach {
     }
 
     fn go_negative(&mut self) {
-        self.st[PAD] = self.sentinel;
+        // The sentinel: the hysteretic output in negative saturation (the memoryless relays
+        // apart).
+        let w_mem = match &*self.kern {
+            Kernel::Relays(r) => r.diag_cum.last().copied().unwrap_or(0.0),
+            Kernel::Grid(_) => 0.0,
+        };
+        self.st[PAD] = Slot { y: -(self.total - w_mem), ..Slot::PAD };
         self.len = 1;
         self.y = -self.total;
         self.fc = FastCache::OFF;

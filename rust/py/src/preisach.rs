@@ -28,6 +28,21 @@ fn contiguous<'a>(a: &'a PyReadonlyArray1<'_, f64>, arg: &str) -> PyResult<&'a [
     a.as_slice().map_err(|_| PyTypeError::new_err(format!("{arg}: expected a C-contiguous float64 array")))
 }
 
+/// Run `p` over the finite-checked `x` into a new array (the GIL released for long blocks).
+fn into_new_array<'py>(py: Python<'py>, p: &mut Preisach, x: &[f64]) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    check_finite(x, "u")?;
+    let arr = PyArray1::<f64>::zeros(py, x.len(), false);
+    // SAFETY: `arr` was created just above and no other reference to it exists, so this mutable
+    // view cannot alias (it skips numpy's borrow registry, a large part of a short call's cost).
+    let ys = unsafe { arr.as_slice_mut() }.map_err(|_| PyTypeError::new_err("internal: new array"))?;
+    if ys.len() >= GIL_RELEASE_MIN {
+        py.allow_threads(|| p.process_block(x, ys));
+    } else {
+        p.process_block(x, ys);
+    }
+    Ok(arr)
+}
+
 fn parse_initial(kind: &str, points: Option<PyReadonlyArray1<'_, f64>>, steps: Option<usize>, p: &Preisach) -> PyResult<Initial> {
     Ok(match kind {
         "negative" => Initial::Negative,
@@ -135,12 +150,7 @@ impl PyPreisach {
                 None => {
                     // SAFETY: as above; `u` is C-contiguous with n elements.
                     let x = unsafe { std::slice::from_raw_parts(ua.data(), n) };
-                    check_finite(x, "u")?;
-                    let arr = PyArray1::<f64>::zeros(py, n, false);
-                    // SAFETY: `arr` was created just above and no other reference to it exists.
-                    let ys = unsafe { arr.as_slice_mut() }.map_err(|_| PyTypeError::new_err("internal: new array"))?;
-                    self.inner.process_block(x, ys);
-                    return Ok(arr);
+                    return into_new_array(py, &mut self.inner, x);
                 }
                 Some(o) => {
                     if let Ok(oa) = o.downcast::<PyArray1<f64>>() {
@@ -183,21 +193,7 @@ impl PyPreisach {
         let inner = &mut self.inner;
         let oa = match oa {
             Some(oa) => oa,
-            None => {
-                let x = contiguous(&ro, "u")?;
-                check_finite(x, "u")?;
-                let arr = PyArray1::<f64>::zeros(py, x.len(), false);
-                // SAFETY: `arr` was created just above and no other reference to it exists, so
-                // this mutable view cannot alias (it skips numpy's borrow registry, which is a
-                // large part of the cost of a one-sample call).
-                let ys = unsafe { arr.as_slice_mut() }.map_err(|_| PyTypeError::new_err("internal: new array"))?;
-                if ys.len() >= GIL_RELEASE_MIN {
-                    py.allow_threads(|| inner.process_block(x, ys));
-                } else {
-                    inner.process_block(x, ys);
-                }
-                return Ok(arr);
-            }
+            None => return into_new_array(py, inner, contiguous(&ro, "u")?),
         };
         let mut run = |x: &[f64], ys: &mut [f64]| {
             if ys.len() >= GIL_RELEASE_MIN {
