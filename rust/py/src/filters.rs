@@ -2,7 +2,7 @@
 //! `HilbertPhaser`, `PDPhaser`). Thin on purpose: the Python classes in `phaserkit.filters`
 //! carry the documentation, the argument handling and pickling, and pass flat float64 arrays.
 
-use crate::convert::{check_finite, slice, to_py};
+use crate::convert::{check_finite, into_fresh, run, short_block, slice, to_py};
 use numpy::{BorrowError, PyArray1, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
 use phaserkit_core::estimator::Estimator;
 use phaserkit_core::phaser::{
@@ -13,35 +13,6 @@ use phaserkit_core::Error;
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::types::PyFloat;
 use pyo3::prelude::*;
-
-/// Blocks shorter than this run with the GIL held: releasing and retaking it costs more than
-/// filtering a couple of thousand samples.
-pub(crate) const GIL_RELEASE_MIN: usize = 2048;
-
-fn run<F>(py: Python<'_>, xs: &[f64], ys: &mut [f64], f: &mut F)
-where
-    F: FnMut(&[f64], &mut [f64]) + Send,
-{
-    if xs.len() >= GIL_RELEASE_MIN {
-        py.allow_threads(|| f(xs, ys));
-    } else {
-        f(xs, ys);
-    }
-}
-
-/// Filter into a new array. It skips numpy's borrow registry, which is a large part of the
-/// cost of a one-sample call.
-fn into_fresh<'py, F>(py: Python<'py>, xs: &[f64], f: &mut F) -> PyResult<Bound<'py, PyArray1<f64>>>
-where
-    F: FnMut(&[f64], &mut [f64]) + Send,
-{
-    let arr = PyArray1::<f64>::zeros(py, xs.len(), false);
-    // SAFETY: `arr` was created just above and nothing else refers to it yet (not Python, not
-    // another thread), so this mutable view cannot alias.
-    let ys = unsafe { arr.as_slice_mut() }.map_err(|_| PyValueError::new_err("internal: a new array is not contiguous"))?;
-    run(py, xs, ys, f);
-    Ok(arr)
-}
 
 /// `out` as a contiguous float64 array of length n. Wrong type, layout or a read-only buffer
 /// raise TypeError so that the Python wrapper coerces and checks it with its own messages.
@@ -101,6 +72,9 @@ where
     let xa = x
         .downcast::<PyArray1<f64>>()
         .map_err(|_| PyTypeError::new_err(format!("{arg}: expected a 1-D float64 numpy array")))?;
+    if let Some(r) = short_block(py, xa, out, arg, &mut f) {
+        return r;
+    }
     let ro = xa.try_readonly().map_err(|e| PyValueError::new_err(format!("{arg}: {e}")))?;
     let xs = ro
         .as_slice()

@@ -6,7 +6,7 @@
 //! `TypeError` so that the Python wrapper can coerce them and call again (its fast path for the
 //! common case costs one call).
 
-use crate::convert::{check_finite, to_py};
+use crate::convert::{check_finite, into_fresh, short_block, to_py, GIL_RELEASE_MIN};
 use numpy::ndarray::Array2;
 use numpy::{
     PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
@@ -14,9 +14,6 @@ use numpy::{
 use phaserkit_core::preisach::{relay_basis as core_relay_basis, Initial, Preisach, PreisachState};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
-
-/// Blocks shorter than this run with the GIL held: releasing it costs more than the work.
-const GIL_RELEASE_MIN: usize = 2048;
 
 #[pyclass(module = "phaserkit._native", name = "Preisach")]
 #[derive(Clone)]
@@ -31,16 +28,7 @@ fn contiguous<'a>(a: &'a PyReadonlyArray1<'_, f64>, arg: &str) -> PyResult<&'a [
 /// Run `p` over the finite-checked `x` into a new array (the GIL released for long blocks).
 fn into_new_array<'py>(py: Python<'py>, p: &mut Preisach, x: &[f64]) -> PyResult<Bound<'py, PyArray1<f64>>> {
     check_finite(x, "u")?;
-    let arr = PyArray1::<f64>::zeros(py, x.len(), false);
-    // SAFETY: `arr` was created just above and no other reference to it exists, so this mutable
-    // view cannot alias (it skips numpy's borrow registry, a large part of a short call's cost).
-    let ys = unsafe { arr.as_slice_mut() }.map_err(|_| PyTypeError::new_err("internal: new array"))?;
-    if ys.len() >= GIL_RELEASE_MIN {
-        py.allow_threads(|| p.process_block(x, ys));
-    } else {
-        p.process_block(x, ys);
-    }
-    Ok(arr)
+    into_fresh(py, x, &mut |x: &[f64], ys: &mut [f64]| p.process_block(x, ys))
 }
 
 fn parse_initial(kind: &str, points: Option<PyReadonlyArray1<'_, f64>>, steps: Option<usize>, p: &Preisach) -> PyResult<Initial> {
@@ -138,37 +126,9 @@ impl PyPreisach {
         let ua = u
             .downcast::<PyArray1<f64>>()
             .map_err(|_| PyTypeError::new_err("u: expected a 1-D float64 numpy array"))?;
-        if ua.len() < GIL_RELEASE_MIN && ua.is_c_contiguous() {
-            // Short blocks (one-sample calls in a control loop): the slices are taken without
-            // numpy's borrow registry, which costs about as much as the rest of such a call. The
-            // GIL is held throughout and no Python code runs, so nothing of this process can
-            // touch the arrays meanwhile except native code that released the GIL, which the
-            // registry does not stop either; `out` is a new array, or one checked writeable and
-            // disjoint from `u` (an overlapping one takes the general path below).
-            let n = ua.len();
-            match out {
-                None => {
-                    // SAFETY: as above; `u` is C-contiguous with n elements.
-                    let x = unsafe { std::slice::from_raw_parts(ua.data(), n) };
-                    return into_new_array(py, &mut self.inner, x);
-                }
-                Some(o) => {
-                    if let Ok(oa) = o.downcast::<PyArray1<f64>>() {
-                        // SAFETY: reading the flags of a live array object.
-                        let writeable = unsafe { (*oa.as_array_ptr()).flags & numpy::npyffi::NPY_ARRAY_WRITEABLE != 0 };
-                        let (up, op) = (ua.data() as usize, oa.data() as usize);
-                        let disjoint = up + 8 * n <= op || op + 8 * n <= up;
-                        if oa.len() == n && oa.is_c_contiguous() && writeable && disjoint {
-                            // SAFETY: as above; both are C-contiguous with n elements and disjoint.
-                            let x = unsafe { std::slice::from_raw_parts(ua.data(), n) };
-                            check_finite(x, "u")?;
-                            let ys = unsafe { std::slice::from_raw_parts_mut(oa.data(), n) };
-                            self.inner.process_block(x, ys);
-                            return Ok(oa.clone());
-                        }
-                    }
-                }
-            }
+        let inner = &mut self.inner;
+        if let Some(r) = short_block(py, ua, out, "u", &mut |x: &[f64], ys: &mut [f64]| inner.process_block(x, ys)) {
+            return r;
         }
         let ro = ua.try_readonly().map_err(|e| PyValueError::new_err(format!("u: {e}")))?;
         let oa = match out {
@@ -190,7 +150,6 @@ impl PyPreisach {
                 Some(oa.clone())
             }
         };
-        let inner = &mut self.inner;
         let oa = match oa {
             Some(oa) => oa,
             None => return into_new_array(py, inner, contiguous(&ro, "u")?),
