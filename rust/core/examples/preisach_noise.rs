@@ -1,6 +1,7 @@
 //! A fixed workload for instruction and branch profiling of the Preisach operator
 //! (`valgrind --tool=cachegrind --cache-sim=no --branch-sim=yes`): a 100 x 100 density driven by
-//! white noise or a slow sine. Usage: `preisach_noise [noise|sine] [samples] [repeats] [n]`.
+//! white noise or a slow sine; prints the fastest of the repeats. Usage:
+//! `preisach_noise [noise|sine] [samples] [repeats] [n]`.
 use phaserkit_core::preisach::Preisach;
 
 fn main() {
@@ -30,12 +31,14 @@ fn main() {
         .collect();
     let mut p = Preisach::from_density(&w, n, -1.0, 1.0).unwrap();
     let mut y = vec![0.0; t];
-    let t0 = std::time::Instant::now();
     let mut acc = 0.0;
+    // The fastest repeat (a shared machine only ever slows a run down).
+    let mut best = f64::INFINITY;
     for _ in 0..reps {
+        let t0 = std::time::Instant::now();
         p.process_block(&u, &mut y);
+        best = best.min(t0.elapsed().as_secs_f64());
         acc += y.iter().sum::<f64>();
     }
-    let dt = t0.elapsed().as_secs_f64();
-    println!("{kind}: {:.2} ns/sample  (checksum {acc:.17e})", dt / (t * reps) as f64 * 1e9);
+    println!("{kind}: {:.2} ns/sample  (checksum {acc:.17e})", best / t as f64 * 1e9);
 }

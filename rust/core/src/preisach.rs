@@ -273,8 +273,14 @@ impl GridKernel {
     /// in one cell meet inside its diagonal triangle: `E = dd (dd d + rv)`, dd = |k - key_b|.
     #[inline(always)]
     fn top(&self, mi: usize, k: f64, ck_raw: i32, v: f64, b: &Slot) -> Slot {
+        self.top_of_kind(mi, KIND[mi & 1], k, ck_raw, v, b)
+    }
+
+    /// [`GridKernel::top`] with the kind's row of [`KIND`] given (read once per sample).
+    #[inline(always)]
+    fn top_of_kind(&self, mi: usize, kind: [f64; 3], k: f64, ck_raw: i32, v: f64, b: &Slot) -> Slot {
         let ck = ck_raw;
-        let [s, s2, edge] = KIND[mi & 1];
+        let [s, s2, edge] = kind;
         let x = s * (k - (ck as f64 + edge));
         let ck = ck as usize;
         let y = if ck as i64 == b.cell {
@@ -692,11 +698,17 @@ impl Stack<'_> {
             return 0;
         }
         let mut t = self.t;
-        let mut top_max = t % 2 == 1;
         let mut top = self.top;
         if self.fc.valid() {
-            g.refresh(top_max as usize, &mut top);
+            g.refresh(t % 2, &mut top);
         }
+        // The top is written through to its slot by every sample, so that only the input and the
+        // kind of the top stay in registers from one sample to the next (its cell is read back):
+        // fewer live values, fewer spills in the loop. (The kind could be the parity of the top's
+        // index, but that puts two more operations on the chain of the index from sample to
+        // sample.)
+        self.s[PAD + t] = top;
+        let (mut vp, mut top_max) = (top.val, t % 2 == 1);
         let (lo, hi, inv_h) = (self.lo, self.hi, g.inv_h);
         assert!(t < cap && nb + t + 1 < cap && u.len() >= nb && y.len() >= nb);
         let s = self.s.as_mut_ptr();
@@ -708,36 +720,45 @@ impl Stack<'_> {
             unsafe {
                 let u0 = *u.get_unchecked(m);
                 let v = clamp(u0, lo, hi);
-                if u0.is_nan() || v == top.val {
+                if u0.is_nan() || v == vp {
                     break;
                 }
-                let rising = v > top.val;
+                let rising = v > vp;
                 let mi = rising as usize;
                 // After a sample the top is a maximum exactly when the input rose.
                 let reversal = rising != top_max;
+                let ctop = (*s.add(PAD + t)).cell;
                 let k = (v - lo) * inv_h;
-                let sk = k * sign(mi);
+                // Picked by address from the static table: a local copy becomes a branch.
+                let kr = KIND[mi & 1];
+                let sk = k * kr[0];
                 let ck = trunc_i32(k);
                 let tn = t + reversal as usize;
                 let at = |i: usize| (*s.add(PAD + i - 4)).skey;
+                // Extrema of one kind are dominant (a deeper maximum is strictly higher, the
+                // padding and the sentinel are +inf), so a top that wipes the second pair below it
+                // wipes the first: two independent tests, each a conditional move on the chain of
+                // t from sample to sample.
                 let w1 = sk >= at(tn + 2);
-                // The input moves on inside the top's cell: the in-cell fast path's case (its
-                // result is bitwise this one); the run ends after it.
-                let stays = !reversal & (ck as i64 == top.cell);
-                // Field by field: a whole-struct copy would also copy the padding.
-                let e = &mut *s.add(PAD + t);
-                (e.skey, e.val, e.key, e.y, e.z, e.cell) = (top.skey, top.val, top.key, top.y, top.z, top.cell);
-                let w2 = w1 & (sk >= at(tn));
-                t = tn - 2 * (w1 as usize + w2 as usize);
+                let w2 = sk >= at(tn);
+                debug_assert!(w1 | !w2);
+                t = if w1 { tn - 2 } else { tn };
+                t = if w2 { tn - 4 } else { t };
                 if w2 {
                     while sk >= at(t + 2) {
                         t -= 2;
                     }
                 }
-                top_max = rising;
-                let b = &*s.add(PAD + t - 1);
-                top = g.top(mi, k, ck, v, b);
-                *y.get_unchecked_mut(m) = top.y;
+                let e = g.top_of_kind(mi, kr, k, ck, v, &*s.add(PAD + t - 1));
+                // Field by field: a whole-struct copy would also copy the padding.
+                let d = &mut *s.add(PAD + t);
+                (d.skey, d.val, d.key, d.y, d.z, d.cell) = (e.skey, e.val, e.key, e.y, e.z, e.cell);
+                *y.get_unchecked_mut(m) = e.y;
+                // The input moves on inside the top's cell: the in-cell fast path's case (its
+                // result is bitwise this one); the run ends after it. One integer test: LLVM
+                // turns `!reversal & (ck == ctop)` into a branch on the kind.
+                let stays = ((ck as i64 ^ ctop) | reversal as i64) == 0;
+                (vp, top_max) = (v, rising);
                 m += 1;
                 if stays {
                     break;
@@ -745,11 +766,12 @@ impl Stack<'_> {
             }
         }
         if m > 0 {
+            let top = self.s[PAD + t];
             self.t = t;
             self.top = top;
             self.y = top.y;
             let (b, sprev) = (self.s[PAD + t - 1], self.s[PAD + t - 2].skey);
-            self.fc = g.cache(top_max as usize, &top, &b, sprev).unwrap_or(FastCache::OFF);
+            self.fc = g.cache(t % 2, &top, &b, sprev).unwrap_or(FastCache::OFF);
         }
         m
     }
