@@ -5,7 +5,8 @@
 Baselines: scipy.signal.sosfilt with two biquads on the same samples, and a NumPy relay grid
 (one relay per cell of the same N x N density, relay by relay: timed on fewer samples and
 scaled). Timings are the best of `repeat` runs of thread CPU time (`time.thread_time`), which is
-steadier than wall time on a shared machine; wall-time ratios are printed as well.
+steadier than wall time on a shared machine, with the baseline and the Preisach runs taking turns
+(so both see the same load); wall-time ratios are printed as well.
 """
 
 from __future__ import annotations
@@ -57,10 +58,22 @@ def main() -> None:
     assert sos.shape == (2, 6)
     out = np.empty(T)
 
+    # The baseline and the two inputs take turns, repeat after repeat, so that each ratio compares
+    # runs made in the same minutes of a shared machine (the best of each is kept).
+    jobs = {
+        "sosfilt": lambda: signal.sosfilt(sos, sine),
+        "slow sine": lambda: p.process(sine, out=out),
+        "white noise": lambda: p.process(noise, out=out),
+    }
+    times = {name: (np.inf, np.inf) for name in jobs}
+    for _ in range(args.repeat):
+        for name, f in jobs.items():
+            c, w = best(f, 1)
+            times[name] = (min(times[name][0], c), min(times[name][1], w))
+    c_sos, w_sos = times["sosfilt"]
     rows = []
-    c_sos, w_sos = best(lambda: signal.sosfilt(sos, sine), args.repeat)
-    for name, u in (("slow sine", sine), ("white noise", noise)):
-        c, w = best(lambda: p.process(u, out=out), args.repeat)
+    for name in ("slow sine", "white noise"):
+        c, w = times[name]
         rows.append((name, T / c, c_sos / c, w_sos / w))
     # NumPy relay grid: one relay per cell centre with the cell's mass
     h = 2.0 / n
