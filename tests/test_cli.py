@@ -96,6 +96,82 @@ def test_user_mistakes_exit_2_with_one_line(tmp_path: Path, capsys, argv, needle
     assert needle in err
 
 
+def damaged_files(tmp_path: Path) -> dict:
+    """Files a user may hand over by mistake: empty, truncated, foreign formats, binary."""
+    files = {
+        "empty.npz": b"",
+        "zipbad.npz": b"PK\x03\x04 not really a zip archive",
+        "text.npz": b"t,u,y\n0,1,2\n",
+        "text.mat": b"not a MATLAB file at all\n",
+        "empty.mat": b"",
+        "bin.csv": bytes(range(128, 256)) * 4,
+    }
+    out = {}
+    for name, data in files.items():
+        (tmp_path / name).write_bytes(data)
+        out[name] = tmp_path / name
+    np.save(tmp_path / "one.npy", np.arange(10.0))
+    (tmp_path / "one.npy").rename(tmp_path / "npy_as.npz")
+    out["npy_as.npz"] = tmp_path / "npy_as.npz"
+    np.savez(tmp_path / "obj.npz", u=np.array([1, "a"], dtype=object), y=np.arange(2.0))
+    out["obj.npz"] = tmp_path / "obj.npz"
+    return out
+
+
+@pytest.mark.parametrize("name", ["empty.npz", "zipbad.npz", "text.npz", "text.mat", "empty.mat", "bin.csv", "npy_as.npz", "obj.npz"])
+@pytest.mark.parametrize("command", ["identify", "evaluate"])
+def test_damaged_files_exit_2_naming_the_file(tmp_path: Path, capsys, name, command) -> None:
+    path = damaged_files(tmp_path)[name]
+    argv = [command, str(path)] + (["--columns", "u,y", "--fs", "100"] if name == "obj.npz" else [])
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert name in err
+
+
+@pytest.mark.parametrize(
+    "extra,needle",
+    [
+        (["--freq", "0"], "freq_hz"),
+        (["--freq", "nan"], "freq_hz"),
+        (["--freq", "1e-9"], "at most"),
+        (["--freq", "0.1", "--gain", "-1"], "--gain"),
+        (["--freq", "0.1", "--gain", "nan"], "--gain"),
+        (["--freq", "0.1", "--periods", "0"], "--periods"),
+    ],
+)
+def test_evaluate_preset_bad_numbers_exit_2(tmp_path: Path, capsys, extra, needle) -> None:
+    des = tmp_path / "d.json"
+    assert cli.main(["design", "--phi-deg", "38", "--band", "0.01", "0.1", "--json", str(des)]) == 0
+    capsys.readouterr()
+    assert cli.main(["evaluate", "--plant", "sma", "--design", str(des), "--amplitude", "0.8"] + extra) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert needle in err
+
+
+def test_design_order_and_segments_are_bounded(tmp_path: Path, capsys) -> None:
+    assert cli.main(["design", "--phi-deg", "38", "--band", "0.01", "0.1", "--order", "1000000000"]) == 2
+    assert "order" in capsys.readouterr().err
+    rec = lagged_record(tmp_path)
+    assert cli.main(["evaluate", str(rec), "--n", "100000000"]) == 2
+    assert "--n" in capsys.readouterr().err
+
+
+def test_unexpected_errors_are_one_line(monkeypatch, capsys) -> None:
+    """A failure the checks do not know still prints one line (exit 1), no traceback."""
+    from phaserkit import _cli_design
+
+    def boom(args):
+        raise ZeroDivisionError("division by zero somewhere")
+
+    monkeypatch.setattr(_cli_design, "run", boom)
+    monkeypatch.delenv("PHASERKIT_TRACEBACK", raising=False)
+    assert cli.main(["design", "--phi-deg", "38", "--band", "0.01", "0.1"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "internal error" in err and "ZeroDivisionError" in err
+
+
 def test_bad_usage_exit_2() -> None:
     with pytest.raises(SystemExit) as exc:
         cli.main(["design", "--phi-deg", "abc", "--band", "0.1", "1"])

@@ -86,12 +86,17 @@ def _bad_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
     cases["holdout 0.9"] = ([str(ok), "--holdout", "0.9"], "holdout")
     cases["holdout 1.2"] = ([str(ok), "--holdout", "1.2"], "holdout")
     cases["missing file"] = ([str(tmp / "nope.csv")], "")
+    # a time column that is present is checked even when --fs is given
+    cases["fs against time column"] = ([str(ok), "--fs", str(FS / 2)], "fs")
+    back = _write_csv(tmp / "back.csv", t[::-1].copy(), u, y)
+    cases["time reversed with fs"] = ([str(back), "--fs", str(FS)], "")
     return cases
 
 
 @pytest.mark.parametrize(
     "case",
-    ["too short", "constant input", "nan", "mismatched lengths", "holdout 0", "holdout 0.9", "holdout 1.2", "missing file"],
+    ["too short", "constant input", "nan", "mismatched lengths", "holdout 0", "holdout 0.9", "holdout 1.2", "missing file",
+     "fs against time column", "time reversed with fs"],
 )
 def test_bad_input_exits_2_with_one_line(case: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     argv, needle = _bad_cases(tmp_path)[case]

@@ -63,7 +63,15 @@ def group_loops(lps: Sequence[Any], fs: float, tol: float = 0.1) -> list[list[An
 
 def write_json(path: Optional[str], payload: dict) -> None:
     if path:
-        Path(path).write_text(json.dumps(payload, indent=2, default=_plain) + "\n", encoding="utf-8")
+        try:
+            text = json.dumps(payload, indent=2, default=_plain, allow_nan=False)
+        except ValueError:
+            # NaN and Infinity are not JSON: refuse rather than write a file other tools reject
+            raise ValueError(
+                f"{path}: the results hold NaN or infinite values (the data could not be analysed); "
+                "nothing written"
+            ) from None
+        Path(path).write_text(text + "\n", encoding="utf-8")
 
 
 def _plain(v: Any) -> Any:

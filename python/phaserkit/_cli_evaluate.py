@@ -10,6 +10,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -30,7 +31,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
             "  phaserkit evaluate closed_loop_run.csv --json measures.json\n"
             "  phaserkit evaluate rec.npz --columns t_s,u_V,y_um --lowpass-hz 50\n"
             "  phaserkit evaluate --plant sma --design sma_phaser.json --amplitude 0.8 --freq 0.01 0.05 0.1\n"
-            "  phaserkit evaluate --plant piezo --design var.json --gain 0.9 --amplitude 0.5 1.5 3.25 --freq 0.5\n"
+            "  phaserkit evaluate --plant piezo --design var.json --gain 0.9 --rolloff-hz 2 --amplitude 0.5 1.5 3.25 --freq 0.5\n"
         ),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -100,6 +101,10 @@ def _simulate(args: argparse.Namespace) -> tuple[dict, list]:
 
     if args.design is None or args.amplitude is None or args.freq is None:
         raise UserError("--plant needs --design FILE, --amplitude A... and --freq F...")
+    if not (math.isfinite(args.gain) and args.gain >= 0):
+        raise UserError(f"--gain: must be finite and >= 0 (0: tandem), got {args.gain}")
+    if args.periods < 2:
+        raise UserError(f"--periods: must be >= 2, got {args.periods}")
     plant = getattr(plants, args.plant)()
     d = design.load(args.design)
     lo, hi = plant.input_range
@@ -124,7 +129,7 @@ def _simulate(args: argparse.Namespace) -> tuple[dict, list]:
     out: dict = {"plant": args.plant, "design": args.design, "gain": args.gain}
     traces = []
     for label, c in (("open_loop", ctl_open), ("compensated", ctl)):
-        cases = [cl.Case(plant, c, float(a), float(f), periods=max(2, args.periods), n=args.n)
+        cases = [cl.Case(plant, c, float(a), float(f), periods=args.periods, n=args.n)
                  for a in args.amplitude for f in args.freq]
         got = cl.run_cases(cases, workers=1, progress=False)
         rows = []
@@ -151,6 +156,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("give recordings (DATA...) or --plant with --design")
     if args.n < 1:
         raise UserError(f"--n: must be >= 1, got {args.n}")
+    if args.n > 100_000:
+        raise UserError(f"--n: must be <= 100000 segments per path, got {args.n}")
     payload: dict = {}
     traces: list = []
     if args.data:

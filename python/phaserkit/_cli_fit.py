@@ -52,7 +52,6 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 def _load(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray, float]:
     from .cli import UserError
 
-    explicit = args.columns is not None
     cols = tuple(c.strip() for c in (args.columns or "t,u,y").split(","))
     if len(cols) not in (2, 3) or not all(cols):
         raise UserError(f"--columns: expected 't,u,y' or 'u,y' (then --fs), got {args.columns!r}")
@@ -71,18 +70,9 @@ def _load(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray, float]:
         kw: dict[str, Any] = {"columns": cols, "fs": args.fs}
         if args.key is not None:
             kw["key"] = args.key
-        try:
-            rec = loader(str(path), **kw)
-        except ValueError:
-            if explicit or args.fs is None:
-                raise
-            # a record without a time column, the rate given on the command line
-            kw["columns"] = ("u", "y")
-            try:
-                rec = loader(str(path), **kw)
-            except ValueError:
-                kw["columns"] = cols
-                rec = loader(str(path), **kw)  # re-raise the first, clearer, message
+        # A record without a time column takes the rate given with --fs (io.load drops a
+        # missing time column then); a time column that is present is always checked.
+        rec = loader(str(path), **kw)
         return np.asarray(rec.u, float), np.asarray(rec.y, float), float(rec.fs)
     return _load_fallback(path, cols, args.fs)
 

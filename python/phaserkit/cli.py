@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from typing import NoReturn, Optional, Sequence
 
@@ -54,10 +55,25 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         return 2
     try:
         return int(args._run(args) or 0)
-    except (UserError, ValueError, TypeError, OSError, KeyError) as exc:
+    except (UserError, ValueError, TypeError, OSError, KeyError, MemoryError) as exc:
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         print(f"phaserkit {args.command}: error: {msg}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"phaserkit {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:
+        # Not a mistake the checks above know: still one line (exit 1, an internal error); the
+        # traceback on request.
+        if os.environ.get("PHASERKIT_TRACEBACK"):
+            raise
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+        print(
+            f"phaserkit {args.command}: internal error: {type(exc).__name__}: {msg} "
+            "(set PHASERKIT_TRACEBACK=1 for the traceback)",
+            file=sys.stderr,
+        )
+        return 1
 
 
 if __name__ == "__main__":

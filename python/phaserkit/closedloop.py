@@ -207,6 +207,10 @@ class Controller:
         return "tandem" if self.phaser is not None else "open"
 
 
+# A sine longer than this (10^8 samples, 800 MB per signal) is refused rather than allocated.
+MAX_SINE_SAMPLES = 100_000_000
+
+
 def sine(
     amplitude: float, freq_hz: float, fs: float, *, periods: int = 3, offset: float = 0.0, start: str = "offset"
 ) -> np.ndarray:
@@ -234,6 +238,11 @@ def sine(
     per = int(round(rate / f))
     if per < 8:
         raise ValueError(f"freq_hz: {f} Hz leaves {per} samples per period at fs={rate}; at least 8 are needed")
+    if p * per > MAX_SINE_SAMPLES:
+        raise ValueError(
+            f"freq_hz: {f} Hz at fs={rate} needs {p * per} samples for {p} periods; at most "
+            f"{MAX_SINE_SAMPLES} are simulated (raise the frequency or lower fs)"
+        )
     lead = per / 4.0 if start == "offset" else 0.0
     k = np.arange(p * per + int(round(lead)) + 1, dtype=np.float64) - round(lead)
     return real(offset, "offset") - a * np.cos(2.0 * np.pi * k / per)
@@ -661,7 +670,7 @@ def _sine_run(plant: Any, ctl: Controller, amplitude: float, freq_hz: float, rat
               start: str = "offset") -> Traces:
     """Simulate a sine of whole periods, run on by the phaser's delay so the delayed reference's
     last period is complete."""
-    per = int(round(rate / float(freq_hz)))
+    per = int(round(rate / positive(freq_hz, "freq_hz")))
     ph = _streaming(ctl.phaser, rate)
     d = _phaser_delay(ph)
     extra = -(-d // per) if d else 0  # whole periods to cover the delay

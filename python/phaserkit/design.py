@@ -94,8 +94,17 @@ def _band(band_hz: Any, name: str = "band_hz") -> Tuple[float, float]:
     return f1, f2
 
 
+# Rational phasers above this order gain nothing measurable (docs/design.md: the error falls
+# geometrically and is at rounding level by order 16) and their design time and memory grow
+# without bound; refused rather than attempted.
+MAX_ORDER = 64
+
+
 def _order(order: Any) -> int:
-    return V.integer(order, "order", minimum=1)
+    n = V.integer(order, "order", minimum=1)
+    if n > MAX_ORDER:
+        raise ValueError(f"order: must be <= {MAX_ORDER}, got {n}")
+    return n
 
 
 def _method(method: Any) -> str:

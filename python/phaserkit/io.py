@@ -17,6 +17,7 @@ import dataclasses
 import json
 import math
 import numbers
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Optional, Sequence, Union
@@ -288,14 +289,33 @@ def _missing(name: str, available: Sequence[str], source: str) -> ValueError:
     return ValueError(f"column {name!r} not found in {source}; available: {avail}")
 
 
+def _unreadable(p: Path, kind: str, exc: BaseException) -> ValueError:
+    why = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    if "allow_pickle" in why:
+        # numpy's guess for data that is neither a zip archive nor a .npy array
+        why = "neither a zip archive of arrays nor .npy data"
+    return ValueError(f"path: {p.name} is not a readable {kind} file ({why})")
+
+
 def _read_npz(p: Path, names: Sequence[str], key: Any) -> dict:
-    with np.load(p, allow_pickle=False) as z:
+    try:
+        archive = np.load(p, allow_pickle=False)
+    except (OSError, EOFError, ValueError, zipfile.BadZipFile) as exc:
+        # empty or truncated files, other formats under an .npz name, pickled objects
+        raise _unreadable(p, "NPZ", exc) from None
+    if not isinstance(archive, np.lib.npyio.NpzFile):
+        raise ValueError(f"path: {p.name} holds a single .npy array, not an NPZ archive of named columns")
+    with archive as z:
         files = list(z.files)
         out = {}
         for name in names:
             if name not in files:
                 raise _missing(name, files, p.name)
-            out[name] = _column_1d(z[name], name, key, p.name)
+            try:
+                a = z[name]
+            except ValueError as exc:  # object arrays (they would need pickle)
+                raise ValueError(f"column {name!r} in {p.name}: not a numeric array ({exc})") from None
+            out[name] = _column_1d(a, name, key, p.name)
     return out
 
 
@@ -309,6 +329,8 @@ def _read_mat(p: Path, names: Sequence[str], key: Any) -> dict:
             f"{p.name}: MATLAB v7.3 (HDF5) files are not read by scipy.io.loadmat; save with -v7 "
             "or export the columns to NPZ/CSV"
         ) from None
+    except Exception as exc:  # scipy's MatReadError, truncated or foreign files
+        raise _unreadable(p, "MAT", exc) from None
     row_key = key
     container: Any = {k: v for k, v in m.items() if not k.startswith("__")}
     if isinstance(key, str) and key not in container and key.strip().lstrip("-").isdigit():
@@ -332,6 +354,13 @@ def _read_mat(p: Path, names: Sequence[str], key: Any) -> dict:
 
 
 def _read_csv(p: Path, names: Sequence[str], delimiter: Optional[str]) -> dict:
+    try:
+        return _read_csv_text(p, names, delimiter)
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"path: {p.name} is not a text (CSV) file: byte {exc.start} is not UTF-8") from None
+
+
+def _read_csv_text(p: Path, names: Sequence[str], delimiter: Optional[str]) -> dict:
     with open(p, newline="", encoding="utf-8-sig") as fh:
         header_line = fh.readline()
         line_no = 1
