@@ -51,11 +51,17 @@ def test_unaligned_buffers_and_chunks(name):
     p = make()
     got = np.concatenate([p.process(unaligned(u[i : i + 5])) for i in range(0, 50, 5)])
     np.testing.assert_array_equal(got, expect)
-    q = make()
-    out = unaligned(np.zeros(50))
-    r = q.process(u.copy(), out=out)
-    np.testing.assert_array_equal(np.asarray(r), expect)
-    np.testing.assert_array_equal(out, expect)
+    # long unaligned inputs take the general path (copied by the Python layer)
+    v = np.random.default_rng(4).uniform(-1, 1, 3000)
+    np.testing.assert_array_equal(make().process(unaligned(v)), make().process(v.copy()))
+    # an unaligned `out` cannot be written in place: refused, naming it, the state kept
+    q, r = make(), make()
+    q.process(u[:5])
+    r.process(u[:5])
+    for n in (5, 3000):
+        with pytest.raises(TypeError, match="out"):
+            q.process(np.zeros(n), out=unaligned(np.zeros(n)))
+    np.testing.assert_array_equal(q.process(u), r.process(u))
 
 
 @pytest.mark.parametrize("name", sorted(MAKERS))

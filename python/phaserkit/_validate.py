@@ -38,6 +38,8 @@ def as_1d(x: Any, name: str, *, min_len: int = 0, finite: bool = True) -> np.nda
         raise TypeError(f"{name}: expected an array of numbers ({exc})") from None
     if a.ndim == 0:
         a = a.reshape(1)
+    if not a.flags.aligned:
+        a = a.copy()  # the native code reads aligned memory only
     if a.ndim != 1:
         raise ValueError(f"{name}: expected a 1-D array, got shape {a.shape}")
     if a.shape[0] < min_len:
@@ -56,6 +58,8 @@ def as_2d(x: Any, name: str, *, cols: Optional[int] = None, finite: bool = True)
         a = np.ascontiguousarray(x, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise TypeError(f"{name}: expected a 2-D array of numbers ({exc})") from None
+    if not a.flags.aligned:
+        a = a.copy()  # the native code reads aligned memory only
     if a.ndim == 1 and cols is not None and a.shape[0] == cols:
         a = a.reshape(1, cols)
     if a.ndim != 2:
@@ -86,6 +90,8 @@ def out_buffer(out: Any, n: int, name: str = "out") -> Optional[np.ndarray]:
         raise ValueError(f"{name}: expected a C-contiguous 1-D float64 array, got dtype {out.dtype}, shape {out.shape}")
     if not out.flags.writeable:
         raise ValueError(f"{name}: array is read-only")
+    if not out.flags.aligned:
+        raise TypeError(f"{name}: expected an aligned float64 array (this one starts at an odd byte offset)")
     if out.shape[0] != n:
         raise ValueError(f"{name}: expected shape ({n},) like the input, got {out.shape}")
     return out

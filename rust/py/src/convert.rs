@@ -20,8 +20,23 @@ pub fn to_py(e: Error) -> PyErr {
 /// A contiguous read-only view; the Python layer already made the array contiguous float64,
 /// so failing here means someone called `_native` directly with a strided array.
 pub fn slice<'a>(arr: &'a PyReadonlyArray1<'_, f64>, arg: &str) -> PyResult<&'a [f64]> {
+    check_aligned(arr, arg)?;
     arr.as_slice()
         .map_err(|_| PyValueError::new_err(format!("{arg}: must be a C-contiguous float64 array")))
+}
+
+/// rust-numpy's slices check contiguity, not alignment, and a slice of unaligned data is
+/// undefined behaviour: an unaligned array (e.g. `np.frombuffer(b, offset=1)`) raises TypeError
+/// (the Python layer copies such an input, and refuses such an `out`).
+pub(crate) fn check_aligned<T: numpy::Element, D: numpy::ndarray::Dimension>(
+    a: &Bound<'_, numpy::PyArray<T, D>>,
+    arg: &str,
+) -> PyResult<()> {
+    // SAFETY: reading the flags of a live array object.
+    if unsafe { (*a.as_array_ptr()).flags } & NPY_ARRAY_ALIGNED == 0 {
+        return Err(pyo3::exceptions::PyTypeError::new_err(format!("{arg}: expected an aligned float64 array")));
+    }
+    Ok(())
 }
 
 /// Validate finiteness before any state changes (the streaming contract: a bad block leaves

@@ -2,7 +2,7 @@
 //! `HilbertPhaser`, `PDPhaser`). Thin on purpose: the Python classes in `phaserkit.filters`
 //! carry the documentation, the argument handling and pickling, and pass flat float64 arrays.
 
-use crate::convert::{check_finite, into_fresh, run, short_block, slice, to_py};
+use crate::convert::{check_aligned, check_finite, into_fresh, run, short_block, slice, to_py};
 use numpy::{BorrowError, PyArray1, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
 use phaserkit_core::estimator::Estimator;
 use phaserkit_core::phaser::{
@@ -62,6 +62,7 @@ where
             return into_fresh(py, &xs, &mut f);
         };
         let oa = out_array(o, 1)?;
+        check_aligned(&oa, "out")?;
         let mut rw = oa.try_readwrite().map_err(not_writeable)?;
         check_finite(&xs, arg)?;
         let ys = rw.as_slice_mut().map_err(|_| PyTypeError::new_err("out: expected a C-contiguous float64 array"))?;
@@ -75,6 +76,7 @@ where
     if let Some(r) = short_block(py, xa, out, arg, &mut f) {
         return r;
     }
+    check_aligned(xa, arg)?;
     let ro = xa.try_readonly().map_err(|e| PyValueError::new_err(format!("{arg}: {e}")))?;
     let xs = ro
         .as_slice()
@@ -84,6 +86,7 @@ where
         return into_fresh(py, xs, &mut f);
     };
     let oa = out_array(o, xs.len())?;
+    check_aligned(&oa, "out")?;
     match oa.try_readwrite() {
         Ok(mut rw) => {
             check_finite(xs, arg)?;

@@ -6,7 +6,7 @@
 //! `TypeError` so that the Python wrapper can coerce them and call again (its fast path for the
 //! common case costs one call).
 
-use crate::convert::{check_finite, into_fresh, short_block, to_py, GIL_RELEASE_MIN};
+use crate::convert::{check_aligned, check_finite, into_fresh, short_block, to_py, GIL_RELEASE_MIN};
 use numpy::ndarray::Array2;
 use numpy::{
     PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
@@ -22,6 +22,7 @@ pub struct PyPreisach {
 }
 
 fn contiguous<'a>(a: &'a PyReadonlyArray1<'_, f64>, arg: &str) -> PyResult<&'a [f64]> {
+    check_aligned(a, arg)?;
     a.as_slice().map_err(|_| PyTypeError::new_err(format!("{arg}: expected a C-contiguous float64 array")))
 }
 
@@ -85,6 +86,7 @@ impl PyPreisach {
             )));
         }
         let n = shape[0];
+        check_aligned(&weights, "weights")?;
         let w = weights
             .as_slice()
             .map_err(|_| PyTypeError::new_err("weights: expected a C-contiguous float64 array"))?;
@@ -161,6 +163,7 @@ impl PyPreisach {
                 inner.process_block(x, ys);
             }
         };
+        check_aligned(&oa, "out")?;
         match oa.try_readwrite() {
             Ok(mut rw) => {
                 let x = contiguous(&ro, "u")?;
