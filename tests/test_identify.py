@@ -400,3 +400,35 @@ def test_quasistatic_phase_ignores_the_plateau_beyond_a_resonance():
     lag = identify.quasistatic_phase(fr)
     assert lag.phi_deg[0] == pytest.approx(5.03, abs=0.05)
     assert (lag.f_lo_hz[0], lag.f_hi_hz[0]) == (0.1, 1.0)
+
+
+def test_longest_plateau_matches_window_by_window_search():
+    """The O(n^2) plateau search picks the window the direct search over all windows picks."""
+    from phaserkit.identify import _longest_plateau, _wmean
+
+    def direct(ph, sd, ok, tol):
+        best = (int(np.argmax(ok)), int(np.argmax(ok)) + 1)
+        n = ph.shape[0]
+        for a in range(n):
+            for b in range(n, a, -1):
+                if b - a < best[1] - best[0]:
+                    break
+                if not ok[a:b].all():
+                    continue
+                m, _ = _wmean(ph[a:b], sd[a:b])
+                if np.all(np.abs(ph[a:b] - m) <= tol + 3 * sd[a:b]):
+                    if b - a > best[1] - best[0]:
+                        best = (a, b)
+                    break
+        return best
+
+    rng = np.random.default_rng(7)
+    for _ in range(150):
+        n = int(rng.integers(1, 90))
+        ph = np.cumsum(rng.normal(0, rng.uniform(0.001, 0.05), n)) + rng.uniform(-1, 1)
+        sd = np.abs(rng.normal(0, rng.uniform(0, 0.02), n)) * (rng.uniform(size=n) < rng.uniform(0.5, 1.0))
+        ok = rng.uniform(size=n) < rng.uniform(0.7, 1.0)
+        if not ok.any():
+            ok[:] = True
+        tol = float(rng.uniform(0.001, 0.05))
+        assert _longest_plateau(ph, sd, ok, tol) == direct(ph, sd, ok, tol)

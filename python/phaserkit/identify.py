@@ -1139,20 +1139,7 @@ def quasistatic_phase(
         ok = np.abs(ph) < np.pi / 2 + tol
         if not ok.any():
             ok[:] = True
-        best = (0, int(np.argmax(ok)), int(np.argmax(ok)) + 1)
-        n = ff.shape[0]
-        for a in range(n):
-            for b in range(n, a, -1):
-                if b - a < best[2] - best[1]:
-                    break
-                if not ok[a:b].all():
-                    continue
-                m, _ = _wmean(ph[a:b], sd[a:b])
-                if np.all(np.abs(ph[a:b] - m) <= tol + 3 * sd[a:b]):
-                    if b - a > best[2] - best[1]:
-                        best = (0, a, b)
-                    break
-        _, a, b = best
+        a, b = _longest_plateau(ph, sd, ok, tol)
         m, se = _wmean(ph[a:b], sd[a:b])
         if b - a > 1:
             se = max(se, float(np.std(ph[a:b], ddof=1)) / math.sqrt(b - a))
@@ -1170,6 +1157,43 @@ def quasistatic_phase(
         amplitudes=amps[order], phi=pick("phi"), phi_std=pick("std"), gain=pick("gain"),
         f_lo_hz=pick("lo"), f_hi_hz=pick("hi"), n_points=pick("n", int), tol_deg=float(tol_deg),
     )
+
+
+def _longest_plateau(ph: np.ndarray, sd: np.ndarray, ok: np.ndarray, tol: float) -> tuple:
+    """The longest run [a, b) of frequencies, all `ok`, whose phases all lie within tol + 3 sd of
+    their mean (weighted by 1/sd^2 when every sd > 0, as `_wmean`); the first one of that length.
+
+    For each start the means and the bounds of every window are running sums, maxima and minima
+    (O(n) per start, O(n^2) in all: the Bouc-Wen sweep's 3567 points took minutes window by
+    window)."""
+    n = ph.shape[0]
+    first = int(np.argmax(ok))
+    best = (first, first + 1)
+    lo, hi = ph - (tol + 3 * sd), ph + (tol + 3 * sd)
+    pos = sd > 0
+    w = np.where(pos, 1.0 / np.where(pos, sd, 1.0) ** 2, 0.0)
+    # end of the run of ok points that starts at each index
+    end = np.empty(n, dtype=np.int64)
+    e = n
+    for i in range(n - 1, -1, -1):
+        if not ok[i]:
+            e = i
+        end[i] = e
+    for a in range(n):
+        e = int(end[a])
+        if not ok[a] or e - a <= best[1] - best[0]:
+            continue
+        k = np.arange(1, e - a + 1)
+        sw, swx = np.cumsum(w[a:e]), np.cumsum(w[a:e] * ph[a:e])
+        plain = np.cumsum(ph[a:e]) / k
+        weighted = np.cumsum(~pos[a:e]) == 0
+        m = np.where(weighted, swx / np.where(weighted, sw, 1.0), plain)
+        good = (np.maximum.accumulate(lo[a:e]) <= m) & (m <= np.minimum.accumulate(hi[a:e]))
+        good[0] = True  # one point is its own mean
+        top = int(np.flatnonzero(good)[-1]) + 1
+        if top > best[1] - best[0]:
+            best = (a, a + top)
+    return best
 
 
 def _wmean(x: np.ndarray, sd: np.ndarray) -> tuple:
