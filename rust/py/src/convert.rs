@@ -32,8 +32,7 @@ pub(crate) fn check_aligned<T: numpy::Element, D: numpy::ndarray::Dimension>(
     a: &Bound<'_, numpy::PyArray<T, D>>,
     arg: &str,
 ) -> PyResult<()> {
-    // SAFETY: reading the flags of a live array object.
-    if unsafe { (*a.as_array_ptr()).flags } & NPY_ARRAY_ALIGNED == 0 {
+    if !has_flags(a, NPY_ARRAY_ALIGNED) {
         return Err(pyo3::exceptions::PyTypeError::new_err(format!("{arg}: expected an aligned float64 array")));
     }
     Ok(())
@@ -72,7 +71,10 @@ where
 }
 
 /// Whether an array's flags have all of `mask`.
-fn has_flags(a: &Bound<'_, PyArray1<f64>>, mask: std::os::raw::c_int) -> bool {
+fn has_flags<T: numpy::Element, D: numpy::ndarray::Dimension>(
+    a: &Bound<'_, numpy::PyArray<T, D>>,
+    mask: std::os::raw::c_int,
+) -> bool {
     // SAFETY: reading the flags of a live array object.
     unsafe { (*a.as_array_ptr()).flags & mask == mask }
 }

@@ -6,7 +6,7 @@
 //! `TypeError` so that the Python wrapper can coerce them and call again (its fast path for the
 //! common case costs one call).
 
-use crate::convert::{check_aligned, check_finite, into_fresh, short_block, to_py, GIL_RELEASE_MIN};
+use crate::convert::{check_aligned, check_finite, into_fresh, run, short_block, to_py};
 use numpy::ndarray::Array2;
 use numpy::{
     PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
@@ -156,13 +156,7 @@ impl PyPreisach {
             Some(oa) => oa,
             None => return into_new_array(py, inner, contiguous(&ro, "u")?),
         };
-        let mut run = |x: &[f64], ys: &mut [f64]| {
-            if ys.len() >= GIL_RELEASE_MIN {
-                py.allow_threads(|| inner.process_block(x, ys));
-            } else {
-                inner.process_block(x, ys);
-            }
-        };
+        let mut block = |x: &[f64], ys: &mut [f64]| inner.process_block(x, ys);
         check_aligned(&oa, "out")?;
         match oa.try_readwrite() {
             Ok(mut rw) => {
@@ -171,7 +165,7 @@ impl PyPreisach {
                 let ys = rw
                     .as_slice_mut()
                     .map_err(|_| PyTypeError::new_err("out: expected a writeable C-contiguous float64 array"))?;
-                run(x, ys);
+                run(py, x, ys, &mut block);
             }
             Err(_) => {
                 // `out` overlaps `u` (in-place use) or is read-only: work from a copy of `u`.
@@ -184,7 +178,7 @@ impl PyPreisach {
                 let ys = rw
                     .as_slice_mut()
                     .map_err(|_| PyTypeError::new_err("out: expected a writeable C-contiguous float64 array"))?;
-                run(&xv, ys);
+                run(py, &xv, ys, &mut block);
             }
         }
         Ok(oa)
