@@ -165,30 +165,32 @@ struct GridKernel {
     n: usize,
     lo: f64,
     inv_h: f64,
-    /// Per cell pair (i, j), n >= i > j, at the triangular index `tri(i, j)` (noisy inputs read
-    /// the table at random, one record per sample, so it is kept small: half a cache line):
-    /// `[S, w, R, C]` with `S` the mass of the whole cells strictly between rows j and i
-    /// (`j < j' <= i' < i`),
+    /// Per cell pair (i, j), n >= i >= j, at the triangular index `tri(i, j)` (noisy inputs read
+    /// the table at random, one record per sample: one cache line each). For i > j:
+    /// `[S, w, R, C, d_j, d_i, 0, 0]` with `S` the mass of the whole cells strictly between rows
+    /// j and i (`j < j' <= i' < i`),
     /// `w = w[i][j]` (the corner), `R = sum_{j < j' < i} w[i][j']` (row i between the two cells),
-    /// `C = sum_{j < i' < i} w[i'][j]` (column j between them). The reversible part between the
-    /// cells is folded in: `S` takes the reversible mass of cells j + 1..i, `R` that of cell i,
-    /// `C` that of cell j. The fixed entry's line sum is at offset `2 + mi`, the top's at
-    /// `3 - mi` (`mi` = 1 when the top is the maximum of the pair): the kind picks an address,
-    /// not values.
+    /// `C = sum_{j < i' < i} w[i'][j]` (column j between them), `d_j`, `d_i` the diagonal masses
+    /// of the two cells. The reversible part between the cells is folded in: `S` takes the
+    /// reversible mass of cells j + 1..i, `R` that of cell i, `C` that of cell j. The fixed
+    /// entry's line sum is at offset `2 + mi`, the top's at `3 - mi`, the top's diagonal mass at
+    /// `4 + mi` and the fixed entry's at `5 - mi` (`mi` = 1 when the top is the maximum of the
+    /// pair): the kind picks an address, not values. For i = j (two keys in one cell):
+    /// `[d_i, reversible mass of cell i, 0, ...]`. Cell n (the top edge alone, key n) has no
+    /// mass of its own: keys need no clamp.
     rec: Vec<Record>,
-    /// Per cell: the diagonal cell's mass `w[i][i]` and the reversible mass (for two keys in one
-    /// cell). Cell n (the top edge alone, key n) has none: keys need no clamp.
-    cells: Vec<[f64; 2]>,
+    /// `row[i]`: byte offset of record (i, 0) in `rec` (the noisy loop's table of `tri`).
+    row: Vec<usize>,
 }
 
 #[derive(Clone, Copy, Debug)]
-#[repr(C, align(32))]
-struct Record([f64; 4]);
+#[repr(C, align(64))]
+struct Record([f64; 8]);
 
-/// Index of cell pair (i, j), i > j, in a row-major lower triangle without its diagonal.
+/// Index of cell pair (i, j), i >= j, in a row-major lower triangle with its diagonal.
 #[inline(always)]
 fn tri(i: usize, j: usize) -> usize {
-    (i * i.wrapping_sub(1)) / 2 + j
+    (i * (i + 1)) / 2 + j
 }
 
 /// `x` truncated towards zero, for x in i32 range; NaN and values out of range give a value
@@ -225,7 +227,8 @@ fn clamp(x: f64, lo: f64, hi: f64) -> f64 {
 /// branches): per kind the direction s, 2 s, and where the moving fraction of a top is
 /// measured from relative to its cell (the cell's bottom for a maximum, its top for a
 /// minimum). One table: one base address on the noisy path.
-static KIND: [[f64; 3]; 2] = [[-1.0, -2.0, 1.0], [1.0, 2.0, 0.0]];
+/// Rows of four (32 bytes) so that the noisy loop addresses a row with the kind times 8, scaled.
+static KIND: [[f64; 4]; 2] = [[-1.0, -2.0, 1.0, 0.0], [1.0, 2.0, 0.0, 0.0]];
 
 /// The direction of a kind of extremum (`mi` = 1 for a maximum).
 #[inline(always)]
@@ -248,13 +251,12 @@ impl GridKernel {
         let cb = b.cell as usize;
         let (i, j) = (ck.max(cb), ck.min(cb));
         debug_assert!(j < i && i <= self.n && mi < 2);
-        // SAFETY: cells lie in [0, n] (keys do; the sentinel's is 0) and j < i, so
-        // tri(i, j) < (n + 1) n / 2 = rec.len() and ck, cb < n + 1 = cells.len(); mi <= 1, so
-        // 2 + mi and 3 - mi lie in 2..=3.
+        // SAFETY: cells lie in [0, n] (keys do; the sentinel's is 0) and j <= i, so
+        // tri(i, j) < (n + 1) (n + 2) / 2 = rec.len(); mi <= 1, so the offsets lie in 2..=5.
         let (r, cf, cm, dm, dz) = unsafe {
             let r = &self.rec.get_unchecked(tri(i, j)).0;
             let mi = mi & 1;
-            (r, *r.get_unchecked(2 + mi), *r.get_unchecked(3 - mi), self.cells.get_unchecked(ck)[0], self.cells.get_unchecked(cb)[0])
+            (r, *r.get_unchecked(2 + mi), *r.get_unchecked(3 - mi), *r.get_unchecked(4 + mi), *r.get_unchecked(5 - mi))
         };
         let z = b.z;
         (r[0] + z * (cf + z * dz), cm + z * r[1], dm)
@@ -278,14 +280,15 @@ impl GridKernel {
 
     /// [`GridKernel::top`] with the kind's row of [`KIND`] given (read once per sample).
     #[inline(always)]
-    fn top_of_kind(&self, mi: usize, kind: [f64; 3], k: f64, ck_raw: i32, v: f64, b: &Slot) -> Slot {
+    fn top_of_kind(&self, mi: usize, kind: [f64; 4], k: f64, ck_raw: i32, v: f64, b: &Slot) -> Slot {
         let ck = ck_raw;
-        let [s, s2, edge] = kind;
+        let [s, s2, edge, _] = kind;
         let x = s * (k - (ck as f64 + edge));
         let ck = ck as usize;
         let y = if ck as i64 == b.cell {
-            // SAFETY: ck <= n < cells.len() (keys lie in [0, n], so ck_raw >= 0).
-            let [dm, rvm] = unsafe { *self.cells.get_unchecked(ck) };
+            // SAFETY: ck <= n, so tri(ck, ck) < rec.len() (keys lie in [0, n], so ck_raw >= 0).
+            let r = unsafe { &self.rec.get_unchecked(tri(ck, ck)).0 };
+            let (dm, rvm) = (r[0], r[1]);
             let dd = s * (k - b.key);
             b.y + s2 * (dd * (dd * dm + rvm))
         } else {
@@ -304,7 +307,7 @@ impl GridKernel {
             return None;
         }
         let (a0, a1, dm) = self.pair_terms(mi, top.cell as usize, b);
-        let [d, s2, edge] = KIND[mi & 1];
+        let [d, s2, edge, _] = KIND[mi & 1];
         let base = top.cell as f64 + edge;
         let y = [b.y + s2 * a0, 2.0 * a1, s2 * dm];
         // A maximum continues below min(next cell, previous maximum), a minimum above
@@ -320,7 +323,7 @@ impl GridKernel {
     /// The moving fraction of a top (of kind `mi`) after the fast path moved its key.
     #[inline(always)]
     fn refresh(&self, mi: usize, top: &mut Slot) {
-        let [s, _, edge] = KIND[mi & 1];
+        let [s, _, edge, _] = KIND[mi & 1];
         top.z = s * (top.key - (top.cell as f64 + edge));
         top.skey = top.key * s;
     }
@@ -407,7 +410,7 @@ impl Ops for RelayOps<'_> {
         let h = |ka: f64| r.g(ka, r.bu.len() as f64);
         let e = if is_max { h(k) - r.g(k, b.key) } else { h(b.key) - r.g(b.key, k) };
         let mi = is_max as usize;
-        let [s, s2, _] = KIND[mi];
+        let [s, s2, _, _] = KIND[mi];
         Slot { skey: k * s, val: v, key: k, y: b.y + s2 * e, z: 0.0, cell: 0 }
     }
     #[inline(always)]
@@ -697,7 +700,7 @@ impl Stack<'_> {
         if nb == 0 {
             return 0;
         }
-        let mut t = self.t;
+        let t = self.t;
         let mut top = self.top;
         if self.fc.valid() {
             g.refresh(t % 2, &mut top);
@@ -708,63 +711,25 @@ impl Stack<'_> {
         // index, but that puts two more operations on the chain of the index from sample to
         // sample.)
         self.s[PAD + t] = top;
-        let (mut vp, mut top_max) = (top.val, t % 2 == 1);
-        let (lo, hi, inv_h) = (self.lo, self.hi, g.inv_h);
+        let (vp, top_max) = (top.val, t % 2 == 1);
         assert!(t < cap && nb + t + 1 < cap && u.len() >= nb && y.len() >= nb);
-        let s = self.s.as_mut_ptr();
-        let mut m = 0;
-        while m < nb {
-            // SAFETY: m < nb <= u.len(), y.len(); t + 1 < cap before the sample (t grows by at
-            // most one per sample and t0 + nb + 1 < cap), so every slot index PAD + t + 1 and,
-            // for t >= 1, PAD + t - 4 >= 0 lies in the PAD + cap slots.
-            unsafe {
-                let u0 = *u.get_unchecked(m);
-                let v = clamp(u0, lo, hi);
-                if u0.is_nan() || v == vp {
-                    break;
-                }
-                let rising = v > vp;
-                let mi = rising as usize;
-                // After a sample the top is a maximum exactly when the input rose.
-                let reversal = rising != top_max;
-                let ctop = (*s.add(PAD + t)).cell;
-                let k = (v - lo) * inv_h;
-                // Picked by address from the static table: a local copy becomes a branch.
-                let kr = KIND[mi & 1];
-                let sk = k * kr[0];
-                let ck = trunc_i32(k);
-                let tn = t + reversal as usize;
-                let at = |i: usize| (*s.add(PAD + i - 4)).skey;
-                // Extrema of one kind are dominant (a deeper maximum is strictly higher, the
-                // padding and the sentinel are +inf), so a top that wipes the second pair below it
-                // wipes the first: two independent tests, each a conditional move on the chain of
-                // t from sample to sample.
-                let w1 = sk >= at(tn + 2);
-                let w2 = sk >= at(tn);
-                debug_assert!(w1 | !w2);
-                t = if w1 { tn - 2 } else { tn };
-                t = if w2 { tn - 4 } else { t };
-                if w2 {
-                    while sk >= at(t + 2) {
-                        t -= 2;
-                    }
-                }
-                let e = g.top_of_kind(mi, kr, k, ck, v, &*s.add(PAD + t - 1));
-                // Field by field: a whole-struct copy would also copy the padding.
-                let d = &mut *s.add(PAD + t);
-                (d.skey, d.val, d.key, d.y, d.z, d.cell) = (e.skey, e.val, e.key, e.y, e.z, e.cell);
-                *y.get_unchecked_mut(m) = e.y;
-                // The input moves on inside the top's cell: the in-cell fast path's case (its
-                // result is bitwise this one); the run ends after it. One integer test: LLVM
-                // turns `!reversal & (ck == ctop)` into a branch on the kind.
-                let stays = ((ck as i64 ^ ctop) | reversal as i64) == 0;
-                (vp, top_max) = (v, rising);
-                m += 1;
-                if stays {
-                    break;
+        // SAFETY: the bounds asserted above (see the loops).
+        let (m, t) = unsafe {
+            let s = self.s.as_mut_ptr().add(PAD);
+            let (u, y) = (u.as_ptr(), y.as_mut_ptr());
+            #[cfg(target_arch = "x86_64")]
+            {
+                if portable_only() {
+                    noisy_loop(g, s, t, vp, top_max, (self.lo, self.hi), u, y, nb)
+                } else {
+                    noisy_loop_x86(g, s, t, vp, top_max, (self.lo, self.hi), u, y, nb)
                 }
             }
-        }
+            #[cfg(not(target_arch = "x86_64"))]
+            {
+                noisy_loop(g, s, t, vp, top_max, (self.lo, self.hi), u, y, nb)
+            }
+        };
         if m > 0 {
             let top = self.s[PAD + t];
             self.t = t;
@@ -775,6 +740,280 @@ impl Stack<'_> {
         }
         m
     }
+}
+
+/// The loop of [`Stack::noisy_run`] in Rust, for every target (and the reference of the x86-64
+/// one in the tests): from top index `t` (written to its slot), the previous input `vp`, the kind
+/// of the top, over `nb` samples at most. Returns the samples taken and the top index after them.
+///
+/// # Safety
+/// `s` points at entry 0 of a stack with `PAD` slots below it and at least `t + nb + 2` entries;
+/// `u` and `y` hold `nb` values; `lo`, `hi` are the grid's limits.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+unsafe fn noisy_loop(
+    g: &GridKernel,
+    s: *mut Slot,
+    mut t: usize,
+    mut vp: f64,
+    mut top_max: bool,
+    (lo, hi): (f64, f64),
+    u: *const f64,
+    y: *mut f64,
+    nb: usize,
+) -> (usize, usize) {
+    let inv_h = g.inv_h;
+    let mut m = 0;
+    while m < nb {
+        // Every slot index t + 1 and, for t >= 1, t - 4 >= -PAD lies in the stack (t grows by at
+        // most one per sample).
+        let u0 = *u.add(m);
+        let v = clamp(u0, lo, hi);
+        if u0.is_nan() || v == vp {
+            break;
+        }
+        let rising = v > vp;
+        let mi = rising as usize;
+        // After a sample the top is a maximum exactly when the input rose.
+        let reversal = rising != top_max;
+        let ctop = (*s.add(t)).cell;
+        let k = (v - lo) * inv_h;
+        // Picked by address from the static table: a local copy becomes a branch.
+        let kr = KIND[mi & 1];
+        let sk = k * kr[0];
+        let ck = trunc_i32(k);
+        let tn = t + reversal as usize;
+        let at = |i: usize| (*s.offset(i as isize - 4)).skey;
+        // Extrema of one kind are dominant (a deeper maximum is strictly higher, the padding and
+        // the sentinel are +inf), so a top that wipes the second pair below it wipes the first:
+        // two independent tests, each a conditional move on the chain of t from sample to sample.
+        let w1 = sk >= at(tn + 2);
+        let w2 = sk >= at(tn);
+        debug_assert!(w1 | !w2);
+        t = if w1 { tn - 2 } else { tn };
+        t = if w2 { tn - 4 } else { t };
+        if w2 {
+            while sk >= at(t + 2) {
+                t -= 2;
+            }
+        }
+        let e = g.top_of_kind(mi, kr, k, ck, v, &*s.add(t - 1));
+        // Field by field: a whole-struct copy would also copy the padding.
+        let d = &mut *s.add(t);
+        (d.skey, d.val, d.key, d.y, d.z, d.cell) = (e.skey, e.val, e.key, e.y, e.z, e.cell);
+        *y.add(m) = e.y;
+        // The input moves on inside the top's cell: the in-cell fast path's case (its result is
+        // bitwise this one); the run ends after it. One integer test: LLVM turns
+        // `!reversal & (ck == ctop)` into a branch on the kind.
+        let stays = ((ck as i64 ^ ctop) | reversal as i64) == 0;
+        (vp, top_max) = (v, rising);
+        m += 1;
+        if stays {
+            break;
+        }
+    }
+    (m, t)
+}
+
+/// The tests run the Rust loop in place of the x86-64 one when this is set (per thread).
+#[cfg(all(test, target_arch = "x86_64"))]
+thread_local! {
+    static PORTABLE_ONLY: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+#[cfg(all(test, target_arch = "x86_64"))]
+fn portable_only() -> bool {
+    PORTABLE_ONLY.with(|c| c.get())
+}
+
+#[cfg(all(not(test), target_arch = "x86_64"))]
+#[inline(always)]
+fn portable_only() -> bool {
+    false
+}
+
+/// [`noisy_loop`] written out for x86-64 (SSE2 only, so every x86-64 processor runs it): the
+/// same operations on the same values in the same order, so the outputs are bitwise those of the
+/// Rust loop (and of `step_slow`). Why by hand: the loop is bound by how many instructions the
+/// core issues, and the compiled Rust keeps ~8 values on the stack and reloads table addresses
+/// every sample for want of registers (about 110 instructions per sample). Here everything lives
+/// in registers (about 80): the stack as the address of the top's slot, the sample counter as a
+/// negative index that ends at 0, the kind of the top as 0 or 8 (it scales the kind's row of
+/// [`KIND`] and the kind's offsets in a record), the cell pair's record through `row` and the
+/// diagonal masses inside the record (no second table).
+///
+/// Register map. Fixed: r15 sample index (from -nb up to 0), r14 end of u, r13 end of y, r12
+/// address of the top's slot, r11 kind of the top x 8, r10 `KIND`, r9 `row`, r8 `rec`, xmm12 the
+/// previous input, xmm13 1 / h, xmm14 hi, xmm15 lo. Per sample: xmm0 v, xmm1 key k, xmm2 signed
+/// key, xmm4 the moving fraction x; rax kind of the new top x 8, rdx its cell, rsi zero iff the
+/// input stays in the top's cell without a reversal (the run ends), rcx / rdi scratch.
+///
+/// # Safety
+/// As for [`noisy_loop`].
+#[cfg(target_arch = "x86_64")]
+#[allow(clippy::too_many_arguments)]
+#[inline(never)]
+unsafe fn noisy_loop_x86(
+    g: &GridKernel,
+    s: *mut Slot,
+    t: usize,
+    vp: f64,
+    top_max: bool,
+    (lo, hi): (f64, f64),
+    u: *const f64,
+    y: *mut f64,
+    nb: usize,
+) -> (usize, usize) {
+    // Slot offsets, checked against the layout.
+    const _: () = assert!(std::mem::size_of::<Slot>() == 64 && std::mem::size_of::<Record>() == 64);
+    const _: () = assert!(std::mem::offset_of!(Slot, skey) == 0 && std::mem::offset_of!(Slot, val) == 8);
+    const _: () = assert!(std::mem::offset_of!(Slot, key) == 16 && std::mem::offset_of!(Slot, y) == 24);
+    const _: () = assert!(std::mem::offset_of!(Slot, z) == 32 && std::mem::offset_of!(Slot, cell) == 40);
+    if nb == 0 {
+        return (0, t);
+    }
+    let mut idx = -(nb as isize);
+    let mut top = s.add(t);
+    std::arch::asm!(
+        // One sample. Stop before a NaN or a repeated input (after the clamp).
+        "2:",
+        "movsd xmm0, qword ptr [r14 + 8*r15]",
+        "ucomisd xmm0, xmm0",
+        "jp 9f",
+        "minsd xmm0, xmm14",
+        "maxsd xmm0, xmm15",
+        "xor eax, eax",
+        "ucomisd xmm0, xmm12",
+        "je 9f",
+        "seta al",
+        // k = (v - lo) / h, the kind x 8 and the signed key k s.
+        "movapd xmm1, xmm0",
+        "subsd xmm1, xmm15",
+        "mulsd xmm1, xmm13",
+        "shl eax, 3",
+        "movapd xmm2, xmm1",
+        "mulsd xmm2, qword ptr [r10 + 4*rax]",
+        // Reversal x 8, the cell, and rsi = (cell of the top ^ cell) | reversal.
+        "mov ecx, eax",
+        "xor ecx, r11d",
+        "cvttsd2si edx, xmm1",
+        "mov rsi, qword ptr [r12 + 40]",
+        "xor rsi, rdx",
+        "or rsi, rcx",
+        // Slot of the top after a reversal (rcx), then the two wipe tests as conditional moves.
+        "lea rcx, [r12 + 8*rcx]",
+        "lea r12, [rcx - 128]",
+        "lea rdi, [rcx - 256]",
+        "ucomisd xmm2, qword ptr [rcx - 128]",
+        "cmovb r12, rcx",
+        "ucomisd xmm2, qword ptr [rcx - 256]",
+        "cmovae r12, rdi",
+        "jae 5f",
+        "3:",
+        // x = s (k - (cell + edge)); the new top's fields but its output.
+        "xorps xmm3, xmm3",
+        "cvtsi2sd xmm3, edx",
+        "addsd xmm3, qword ptr [r10 + 4*rax + 16]",
+        "movapd xmm4, xmm1",
+        "subsd xmm4, xmm3",
+        "mulsd xmm4, qword ptr [r10 + 4*rax]",
+        "movsd qword ptr [r12], xmm2",
+        "movsd qword ptr [r12 + 8], xmm0",
+        "movsd qword ptr [r12 + 16], xmm1",
+        "movsd qword ptr [r12 + 32], xmm4",
+        "mov rdi, qword ptr [r12 - 24]",
+        "mov qword ptr [r12 + 40], rdx",
+        "cmp rdi, rdx",
+        "je 6f",
+        // Cells i > j of the pair: rdi = record (i, j), rcx = the record less the kind x 8.
+        "mov rcx, rdx",
+        "cmovb rdx, rdi",
+        "cmovb rdi, rcx",
+        "mov rdi, qword ptr [r9 + 8*rdi]",
+        "shl rdx, 6",
+        "add rdi, rdx",
+        "add rdi, r8",
+        "mov rcx, rdi",
+        "sub rcx, rax",
+        // a0 = S + z (cf + z dz), a1 = cm + z w with z the fraction of the entry below.
+        "movsd xmm5, qword ptr [r12 - 32]",
+        "movsd xmm6, qword ptr [rcx + 40]",
+        "mulsd xmm6, xmm5",
+        "addsd xmm6, qword ptr [rdi + rax + 16]",
+        "mulsd xmm6, xmm5",
+        "addsd xmm6, qword ptr [rdi]",
+        "mulsd xmm5, qword ptr [rdi + 8]",
+        "addsd xmm5, qword ptr [rcx + 24]",
+        // y = (y_b + 2 s a0) + 2 s (x (a1 + x dm)).
+        "movsd xmm7, qword ptr [rdi + rax + 32]",
+        "mulsd xmm7, xmm4",
+        "addsd xmm7, xmm5",
+        "mulsd xmm7, xmm4",
+        "mulsd xmm7, qword ptr [r10 + 4*rax + 8]",
+        "mulsd xmm6, qword ptr [r10 + 4*rax + 8]",
+        "addsd xmm6, qword ptr [r12 - 40]",
+        "addsd xmm6, xmm7",
+        "4:",
+        "movsd qword ptr [r12 + 24], xmm6",
+        "movsd qword ptr [r13 + 8*r15], xmm6",
+        "movapd xmm12, xmm0",
+        "mov r11d, eax",
+        "inc r15",
+        "jz 9f",
+        "test rsi, rsi",
+        "jnz 2b",
+        "jmp 9f",
+        // More pairs to wipe (rare): r12 is already four entries down.
+        "5:",
+        "ucomisd xmm2, qword ptr [r12 - 128]",
+        "jb 3b",
+        "sub r12, 128",
+        "jmp 5b",
+        // Both keys in one cell (rare): dd = s (k - k_b), y = y_b + 2 s (dd (dd d + rv)).
+        "6:",
+        "mov rdi, qword ptr [r9 + 8*rdx]",
+        "shl rdx, 6",
+        "add rdi, rdx",
+        "add rdi, r8",
+        "movapd xmm5, xmm1",
+        "subsd xmm5, qword ptr [r12 - 48]",
+        "mulsd xmm5, qword ptr [r10 + 4*rax]",
+        "movsd xmm6, qword ptr [rdi]",
+        "mulsd xmm6, xmm5",
+        "addsd xmm6, qword ptr [rdi + 8]",
+        "mulsd xmm6, xmm5",
+        "mulsd xmm6, qword ptr [r10 + 4*rax + 8]",
+        "addsd xmm6, qword ptr [r12 - 40]",
+        "jmp 4b",
+        "9:",
+        inout("r15") idx,
+        in("r14") u.add(nb),
+        in("r13") y.add(nb),
+        inout("r12") top,
+        inout("r11") (top_max as usize) * 8 => _,
+        in("r10") KIND.as_ptr(),
+        in("r9") g.row.as_ptr(),
+        in("r8") g.rec.as_ptr(),
+        out("rax") _,
+        out("rcx") _,
+        out("rdx") _,
+        out("rsi") _,
+        out("rdi") _,
+        inout("xmm12") vp => _,
+        in("xmm13") g.inv_h,
+        in("xmm14") hi,
+        in("xmm15") lo,
+        out("xmm0") _,
+        out("xmm1") _,
+        out("xmm2") _,
+        out("xmm3") _,
+        out("xmm4") _,
+        out("xmm5") _,
+        out("xmm6") _,
+        out("xmm7") _,
+        options(nostack),
+    );
+    ((nb as isize + idx) as usize, top.offset_from(s) as usize)
 }
 
 fn check_len(arg: &'static str, x: &[f64], n: usize, like: &str) -> Result<(), Error> {
@@ -971,7 +1210,10 @@ impl Preisach {
         // Cell n holds the top edge alone (key n): no mass of its own, so the same formulas hold
         // there and keys need no clamp.
         let rev_at = |i: usize| if i < n { rev[i] } else { 0.0 };
-        let mut rec = vec![Record([0.0; 4]); (n + 1) * n / 2];
+        let mut rec = vec![Record([0.0; 8]); (n + 1) * (n + 2) / 2];
+        for i in 0..=n {
+            rec[tri(i, i)].0[..2].copy_from_slice(&[wt(i, i), rev_at(i)]);
+        }
         for i in 1..=n {
             // R(i, j) = sum_{j < j' < i} w[i][j'], built from the diagonal leftwards.
             let mut r = 0.0;
@@ -980,7 +1222,8 @@ impl Preisach {
                 // above the diagonal for rows <= j).
                 let whole = pf[i * s + n] - pf[i * s + j + 1];
                 let rr = r + rev_at(i);
-                rec[tri(i, j)] = Record([whole + (rev_pre[i] - rev_pre[j + 1]), wt(i, j), rr, 0.0]);
+                let d = [wt(j, j), wt(i, i)];
+                rec[tri(i, j)] = Record([whole + (rev_pre[i] - rev_pre[j + 1]), wt(i, j), rr, 0.0, d[0], d[1], 0.0, 0.0]);
                 r += wt(i, j);
             }
         }
@@ -998,7 +1241,7 @@ impl Preisach {
             lo: u_min,
             inv_h: n as f64 / (u_max - u_min),
             rec,
-            cells: (0..=n).map(|i| [wt(i, i), rev_at(i)]).collect(),
+            row: (0..=n).map(|i| tri(i, 0) * std::mem::size_of::<Record>()).collect(),
         };
         Ok(Self::build(Kernel::Grid(kern), u_min, u_max, total, 4 * n + 64))
     }
@@ -1506,8 +1749,18 @@ mod tests {
     /// and in random chunks with state round trips.
     #[test]
     fn noisy_runs_equal_sample_by_sample() {
-        noisy_runs_case(5);
-        noisy_runs_case(6);
+        // On x86-64 the blocks take the hand-written loop, then the Rust one.
+        #[cfg(target_arch = "x86_64")]
+        for portable in [false, true] {
+            PORTABLE_ONLY.with(|c| c.set(portable));
+            noisy_runs_case(5);
+            noisy_runs_case(6);
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            noisy_runs_case(5);
+            noisy_runs_case(6);
+        }
     }
 
     fn noisy_runs_case(seed: u64) {
