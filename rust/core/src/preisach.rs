@@ -179,7 +179,8 @@ struct GridKernel {
     /// `[d_i, reversible mass of cell i, 0, ...]`. Cell n (the top edge alone, key n) has no
     /// mass of its own: keys need no clamp.
     rec: Vec<Record>,
-    /// `row[i]`: byte offset of record (i, 0) in `rec` (the noisy loop's table of `tri`).
+    /// `row[i]`: the address of record (i, 0) (the x86-64 noisy loop's table of `tri`). `rec` is
+    /// never changed after construction and the kernel is not `Clone`, so its buffer stays put.
     row: Vec<usize>,
 }
 
@@ -837,16 +838,16 @@ fn portable_only() -> bool {
 /// Rust loop (and of `step_slow`). Why by hand: the loop is bound by how many instructions the
 /// core issues, and the compiled Rust keeps ~8 values on the stack and reloads table addresses
 /// every sample for want of registers (about 110 instructions per sample). Here everything lives
-/// in registers (about 80): the stack as the address of the top's slot, the sample counter as a
+/// in registers (about 75): the stack as the address of the top's slot, the sample counter as a
 /// negative index that ends at 0, the kind of the top as 0 or 8 (it scales the kind's row of
 /// [`KIND`] and the kind's offsets in a record), the cell pair's record through `row` and the
 /// diagonal masses inside the record (no second table).
 ///
 /// Register map. Fixed: r15 sample index (from -nb up to 0), r14 end of u, r13 end of y, r12
-/// address of the top's slot, r11 kind of the top x 8, r10 `KIND`, r9 `row`, r8 `rec`, xmm12 the
-/// previous input, xmm13 1 / h, xmm14 hi, xmm15 lo. Per sample: xmm0 v, xmm1 key k, xmm2 signed
-/// key, xmm4 the moving fraction x; rax kind of the new top x 8, rdx its cell, rsi zero iff the
-/// input stays in the top's cell without a reversal (the run ends), rcx / rdi scratch.
+/// address of the top's slot, r11 kind of the top x 8, r10 `KIND`, r9 `row`, xmm12 the previous
+/// input, xmm13 1 / h, xmm14 hi, xmm15 lo. Per sample: xmm0 v, xmm1 key k, xmm2 signed key, xmm4
+/// the moving fraction x; rax kind of the new top x 8, rcx 8 - rax, rdx its cell, rsi zero iff the
+/// input stays in the top's cell without a reversal (the run ends), rdi / r8 scratch.
 ///
 /// # Safety
 /// As for [`noisy_loop`].
@@ -882,32 +883,33 @@ unsafe fn noisy_loop_x86(
         "jp 9f",
         "minsd xmm0, xmm14",
         "maxsd xmm0, xmm15",
-        "xor eax, eax",
         "ucomisd xmm0, xmm12",
         "je 9f",
-        "seta al",
-        // k = (v - lo) / h, the kind x 8 and the signed key k s.
+        // CF: the input fell. eax = kind of the new top x 8 (8 for a maximum), ecx = 8 - eax.
+        "sbb eax, eax",
+        "mov ecx, eax",
+        "and ecx, 8",
+        "lea eax, [8*rax + 8]",
+        // k = (v - lo) / h and the signed key k s.
         "movapd xmm1, xmm0",
         "subsd xmm1, xmm15",
         "mulsd xmm1, xmm13",
-        "shl eax, 3",
         "movapd xmm2, xmm1",
         "mulsd xmm2, qword ptr [r10 + 4*rax]",
-        // Reversal x 8, the cell, and rsi = (cell of the top ^ cell) | reversal.
-        "mov ecx, eax",
-        "xor ecx, r11d",
+        // Reversal x 8 (rdi), the cell, and rsi = (cell of the top ^ cell) | reversal.
+        "mov edi, eax",
+        "xor edi, r11d",
         "cvttsd2si edx, xmm1",
         "mov rsi, qword ptr [r12 + 40]",
         "xor rsi, rdx",
-        "or rsi, rcx",
-        // Slot of the top after a reversal (rcx), then the two wipe tests as conditional moves.
-        "lea rcx, [r12 + 8*rcx]",
-        "lea r12, [rcx - 128]",
-        "lea rdi, [rcx - 256]",
-        "ucomisd xmm2, qword ptr [rcx - 128]",
-        "cmovb r12, rcx",
-        "ucomisd xmm2, qword ptr [rcx - 256]",
-        "cmovae r12, rdi",
+        "or rsi, rdi",
+        // Slot of the top after a reversal (rdi), then the wipe tests: the first pair as a
+        // conditional move, the second (rarer) out of line.
+        "lea rdi, [r12 + 8*rdi]",
+        "lea r12, [rdi - 128]",
+        "ucomisd xmm2, qword ptr [rdi - 128]",
+        "cmovb r12, rdi",
+        "ucomisd xmm2, qword ptr [rdi - 256]",
         "jae 5f",
         "3:",
         // x = s (k - (cell + edge)); the new top's fields but its output.
@@ -925,25 +927,23 @@ unsafe fn noisy_loop_x86(
         "mov qword ptr [r12 + 40], rdx",
         "cmp rdi, rdx",
         "je 6f",
-        // Cells i > j of the pair: rdi = record (i, j), rcx = the record less the kind x 8.
-        "mov rcx, rdx",
+        // Cells i > j of the pair: rdi = address of record (i, j). The kind's offsets in it:
+        // + rax for the fixed entry's line sum and the top's diagonal mass, + rcx for the others.
+        "mov r8, rdx",
         "cmovb rdx, rdi",
-        "cmovb rdi, rcx",
+        "cmovb rdi, r8",
         "mov rdi, qword ptr [r9 + 8*rdi]",
         "shl rdx, 6",
         "add rdi, rdx",
-        "add rdi, r8",
-        "mov rcx, rdi",
-        "sub rcx, rax",
         // a0 = S + z (cf + z dz), a1 = cm + z w with z the fraction of the entry below.
         "movsd xmm5, qword ptr [r12 - 32]",
-        "movsd xmm6, qword ptr [rcx + 40]",
+        "movsd xmm6, qword ptr [rdi + rcx + 32]",
         "mulsd xmm6, xmm5",
         "addsd xmm6, qword ptr [rdi + rax + 16]",
         "mulsd xmm6, xmm5",
         "addsd xmm6, qword ptr [rdi]",
         "mulsd xmm5, qword ptr [rdi + 8]",
-        "addsd xmm5, qword ptr [rcx + 24]",
+        "addsd xmm5, qword ptr [rdi + rcx + 16]",
         // y = (y_b + 2 s a0) + 2 s (x (a1 + x dm)).
         "movsd xmm7, qword ptr [rdi + rax + 32]",
         "mulsd xmm7, xmm4",
@@ -963,18 +963,19 @@ unsafe fn noisy_loop_x86(
         "test rsi, rsi",
         "jnz 2b",
         "jmp 9f",
-        // More pairs to wipe (rare): r12 is already four entries down.
+        // The second pair goes too (rare), and maybe more.
         "5:",
+        "lea r12, [rdi - 256]",
+        "7:",
         "ucomisd xmm2, qword ptr [r12 - 128]",
         "jb 3b",
         "sub r12, 128",
-        "jmp 5b",
+        "jmp 7b",
         // Both keys in one cell (rare): dd = s (k - k_b), y = y_b + 2 s (dd (dd d + rv)).
         "6:",
         "mov rdi, qword ptr [r9 + 8*rdx]",
         "shl rdx, 6",
         "add rdi, rdx",
-        "add rdi, r8",
         "movapd xmm5, xmm1",
         "subsd xmm5, qword ptr [r12 - 48]",
         "mulsd xmm5, qword ptr [r10 + 4*rax]",
@@ -993,7 +994,7 @@ unsafe fn noisy_loop_x86(
         inout("r11") (top_max as usize) * 8 => _,
         in("r10") KIND.as_ptr(),
         in("r9") g.row.as_ptr(),
-        in("r8") g.rec.as_ptr(),
+        out("r8") _,
         out("rax") _,
         out("rcx") _,
         out("rdx") _,
@@ -1236,13 +1237,8 @@ impl Preisach {
             }
         }
         let total = weights.iter().sum::<f64>() + rev.iter().sum::<f64>();
-        let kern = GridKernel {
-            n,
-            lo: u_min,
-            inv_h: n as f64 / (u_max - u_min),
-            rec,
-            row: (0..=n).map(|i| tri(i, 0) * std::mem::size_of::<Record>()).collect(),
-        };
+        let row = (0..=n).map(|i| rec.as_ptr() as usize + tri(i, 0) * std::mem::size_of::<Record>()).collect();
+        let kern = GridKernel { n, lo: u_min, inv_h: n as f64 / (u_max - u_min), rec, row };
         Ok(Self::build(Kernel::Grid(kern), u_min, u_max, total, 4 * n + 64))
     }
 
