@@ -44,6 +44,27 @@ pub fn check_finite(x: &[f64], arg: &'static str) -> PyResult<()> {
     phaserkit_core::error::check_finite(arg, x).map_err(to_py)
 }
 
+/// The largest input magnitude the linear filters take: a finite 1e308 would overflow their
+/// state to inf and then NaN for good (inf - inf), so it is refused before the state changes.
+/// Far above any signal (the filters' gains would have to exceed 1e150 to overflow below it).
+pub const LINEAR_MAX: f64 = 1e150;
+
+/// Finite values of magnitude at most `limit` (`f64::INFINITY`: finite values), else
+/// ValueError naming `arg` and the first bad index.
+pub fn check_input(x: &[f64], arg: &'static str, limit: f64) -> PyResult<()> {
+    if limit == f64::INFINITY {
+        return check_finite(x, arg);
+    }
+    match x.iter().position(|v| !(v.abs() <= limit)) {
+        None => Ok(()),
+        Some(i) if !x[i].is_finite() => Err(to_py(phaserkit_core::error::Error::NonFinite { arg, index: i })),
+        Some(i) => Err(pyo3::exceptions::PyValueError::new_err(format!(
+            "{arg}[{i}]: |value| must be <= {limit:e} (larger inputs overflow a linear filter's state), got {:e}",
+            x[i]
+        ))),
+    }
+}
+
 /// `f` over a block, the GIL released for long ones.
 pub(crate) fn run<F>(py: Python<'_>, xs: &[f64], ys: &mut [f64], f: &mut F)
 where
@@ -94,6 +115,7 @@ pub(crate) fn short_block<'py, F>(
     xa: &Bound<'py, PyArray1<f64>>,
     out: Option<&Bound<'py, PyAny>>,
     arg: &'static str,
+    limit: f64,
     f: &mut F,
 ) -> Option<PyResult<Bound<'py, PyArray1<f64>>>>
 where
@@ -106,7 +128,7 @@ where
     // SAFETY: as above; `x` is an aligned C-contiguous array of n float64 values.
     let x = unsafe { std::slice::from_raw_parts(xa.data(), n) };
     let Some(o) = out else {
-        return Some(check_finite(x, arg).and_then(|_| into_fresh(py, x, f)));
+        return Some(check_input(x, arg, limit).and_then(|_| into_fresh(py, x, f)));
     };
     let oa = o.downcast::<PyArray1<f64>>().ok()?;
     let (xp, op) = (xa.data() as usize, oa.data() as usize);
@@ -114,7 +136,7 @@ where
     if oa.len() != n || !oa.is_c_contiguous() || !has_flags(oa, NPY_ARRAY_WRITEABLE | NPY_ARRAY_ALIGNED) || !disjoint {
         return None;
     }
-    Some(check_finite(x, arg).map(|_| {
+    Some(check_input(x, arg, limit).map(|_| {
         // SAFETY: as above; `out` is an aligned writeable C-contiguous array of n float64
         // values that does not overlap `x`.
         let ys = unsafe { std::slice::from_raw_parts_mut(oa.data(), n) };

@@ -2,14 +2,13 @@
 //! `HilbertPhaser`, `PDPhaser`). Thin on purpose: the Python classes in `phaserkit.filters`
 //! carry the documentation, the argument handling and pickling, and pass flat float64 arrays.
 
-use crate::convert::{check_aligned, check_finite, into_fresh, run, short_block, slice, to_py};
+use crate::convert::{check_aligned, check_input, into_fresh, run, short_block, slice, to_py, LINEAR_MAX};
 use numpy::{BorrowError, PyArray1, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
 use phaserkit_core::estimator::Estimator;
 use phaserkit_core::phaser::{
     estimator_kind, HilbertPhaser, Interp, PdPhaser, PhaseSchedule, Structure, VariablePhaser, VariableTable,
 };
 use phaserkit_core::sos::{SosCascade, SosState};
-use phaserkit_core::Error;
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::types::PyFloat;
 use pyo3::prelude::*;
@@ -50,6 +49,7 @@ pub(crate) fn process_any<'py, F>(
     x: &Bound<'py, PyAny>,
     out: Option<&Bound<'py, PyAny>>,
     arg: &'static str,
+    limit: f64,
     mut f: F,
 ) -> PyResult<Bound<'py, PyArray1<f64>>>
 where
@@ -58,13 +58,13 @@ where
     if let Ok(v) = x.downcast::<PyFloat>() {
         let xs = [v.value()];
         let Some(o) = out else {
-            check_finite(&xs, arg)?;
+            check_input(&xs, arg, limit)?;
             return into_fresh(py, &xs, &mut f);
         };
         let oa = out_array(o, 1)?;
         check_aligned(&oa, "out")?;
         let mut rw = oa.try_readwrite().map_err(not_writeable)?;
-        check_finite(&xs, arg)?;
+        check_input(&xs, arg, limit)?;
         let ys = rw.as_slice_mut().map_err(|_| PyTypeError::new_err("out: expected a C-contiguous float64 array"))?;
         f(&xs, ys);
         drop(rw);
@@ -73,7 +73,7 @@ where
     let xa = x
         .downcast::<PyArray1<f64>>()
         .map_err(|_| PyTypeError::new_err(format!("{arg}: expected a 1-D float64 numpy array")))?;
-    if let Some(r) = short_block(py, xa, out, arg, &mut f) {
+    if let Some(r) = short_block(py, xa, out, arg, limit, &mut f) {
         return r;
     }
     check_aligned(xa, arg)?;
@@ -82,14 +82,14 @@ where
         .as_slice()
         .map_err(|_| PyTypeError::new_err(format!("{arg}: expected a C-contiguous float64 array")))?;
     let Some(o) = out else {
-        check_finite(xs, arg)?;
+        check_input(xs, arg, limit)?;
         return into_fresh(py, xs, &mut f);
     };
     let oa = out_array(o, xs.len())?;
     check_aligned(&oa, "out")?;
     match oa.try_readwrite() {
         Ok(mut rw) => {
-            check_finite(xs, arg)?;
+            check_input(xs, arg, limit)?;
             let ys = rw.as_slice_mut().map_err(|_| PyTypeError::new_err("out: expected a C-contiguous float64 array"))?;
             run(py, xs, ys, &mut f);
         }
@@ -98,15 +98,6 @@ where
         Err(e) => return Err(not_writeable(e)),
     }
     Ok(oa)
-}
-
-/// Reject non-finite single samples the same way as blocks (index 0).
-fn check_sample(u: f64, arg: &'static str) -> PyResult<()> {
-    if u.is_finite() {
-        Ok(())
-    } else {
-        Err(to_py(Error::NonFinite { arg, index: 0 }))
-    }
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -150,11 +141,11 @@ impl PySosFilter {
         out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let inner = &mut self.inner;
-        process_any(py, x, out, "x", |a, b| inner.process_block(a, b))
+        process_any(py, x, out, "x", LINEAR_MAX, |a, b| inner.process_block(a, b))
     }
 
     fn process_sample(&mut self, x: f64) -> PyResult<f64> {
-        check_sample(x, "x")?;
+        check_input(&[x], "x", LINEAR_MAX)?;
         Ok(self.inner.process(x))
     }
 
@@ -253,11 +244,11 @@ impl PyVariablePhaser {
         out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let inner = &mut self.inner;
-        process_any(py, x, out, "x", |a, b| inner.process_block(a, b))
+        process_any(py, x, out, "x", LINEAR_MAX, |a, b| inner.process_block(a, b))
     }
 
     fn process_sample(&mut self, x: f64) -> PyResult<f64> {
-        check_sample(x, "x")?;
+        check_input(&[x], "x", LINEAR_MAX)?;
         Ok(self.inner.process(x))
     }
 
@@ -333,11 +324,11 @@ impl PyHilbertPhaser {
         out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let inner = &mut self.inner;
-        process_any(py, x, out, "x", |a, b| inner.process_block(a, b))
+        process_any(py, x, out, "x", LINEAR_MAX, |a, b| inner.process_block(a, b))
     }
 
     fn process_sample(&mut self, x: f64) -> PyResult<f64> {
-        check_sample(x, "x")?;
+        check_input(&[x], "x", LINEAR_MAX)?;
         Ok(self.inner.process(x))
     }
 
@@ -408,11 +399,11 @@ impl PyPdPhaser {
         out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let inner = &mut self.inner;
-        process_any(py, x, out, "x", |a, b| inner.process_block(a, b))
+        process_any(py, x, out, "x", LINEAR_MAX, |a, b| inner.process_block(a, b))
     }
 
     fn process_sample(&mut self, x: f64) -> PyResult<f64> {
-        check_sample(x, "x")?;
+        check_input(&[x], "x", LINEAR_MAX)?;
         Ok(self.inner.process(x))
     }
 

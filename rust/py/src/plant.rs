@@ -58,7 +58,7 @@ impl PyPlant {
         out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let inner = &mut self.inner;
-        process_any(py, u, out, "u", |x, y| inner.process_block(x, y))
+        process_any(py, u, out, "u", f64::INFINITY, |x, y| inner.process_block(x, y))
     }
 
     fn reset(&mut self) {

@@ -129,7 +129,7 @@ impl PyPreisach {
             .downcast::<PyArray1<f64>>()
             .map_err(|_| PyTypeError::new_err("u: expected a 1-D float64 numpy array"))?;
         let inner = &mut self.inner;
-        if let Some(r) = short_block(py, ua, out, "u", &mut |x: &[f64], ys: &mut [f64]| inner.process_block(x, ys)) {
+        if let Some(r) = short_block(py, ua, out, "u", f64::INFINITY, &mut |x: &[f64], ys: &mut [f64]| inner.process_block(x, ys)) {
             return r;
         }
         let ro = ua.try_readonly().map_err(|e| PyValueError::new_err(format!("u: {e}")))?;
