@@ -288,9 +288,22 @@ def _plant_fs(plant: Any, fs: Optional[float]) -> float:
     return float(rate)
 
 
-def _check_plant(plant: Any) -> None:
+def _check_plant(plant: Any, name: str = "plant") -> None:
     if not hasattr(plant, "process"):
-        raise TypeError(f"plant: expected an object with process(u, out=None), got {type(plant).__name__}")
+        raise TypeError(f"{name}: expected an object with process(u, out=None), got {type(plant).__name__}")
+
+
+def _segments(n: Any) -> int:
+    """Segments per path for M_a: an integer in [1, measures.MAX_SEGMENTS]."""
+    nn = integer(n, "n", minimum=1)
+    if nn > _measures.MAX_SEGMENTS:
+        raise ValueError(f"n: must lie in [1, {_measures.MAX_SEGMENTS}] (segments per path for M_a), got {nn}")
+    return nn
+
+
+def _check_controller(controller: Any, name: str = "controller") -> None:
+    if not isinstance(controller, Controller):
+        raise TypeError(f"{name}: expected a closedloop.Controller, got {type(controller).__name__}")
 
 
 def _last_loop(
@@ -360,11 +373,10 @@ def simulate(
     True
     """
     _check_plant(plant)
-    if not isinstance(controller, Controller):
-        raise TypeError(f"controller: expected a Controller, got {type(controller).__name__}")
+    _check_controller(controller)
     rate = _plant_fs(plant, fs)
     ref = as_1d(r, "r", min_len=2)
-    nn = integer(n, "n", minimum=1)
+    nn = _segments(n)
     c = controller
     lo, hi = c.u_limits if c.u_limits is not None else (-np.inf, np.inf)
     pl, restore_plant = _fresh(plant, "plant", reset)
@@ -599,7 +611,10 @@ def evaluate(
     --------
     >>> m = evaluate(plant, Controller(), 0.2, 0.05)   # doctest: +SKIP
     """
+    _check_plant(plant)
+    _check_controller(controller)
     rate = _plant_fs(plant, fs)
+    _segments(n)
     tr = _sine_run(plant, controller, amplitude, freq_hz, rate, periods, n)
     if tr.measures is None:  # pragma: no cover - a sine of >= 2 periods always has a loop
         raise ValueError("no complete loop in the simulation; raise periods")
@@ -660,6 +675,8 @@ def target_line(traces: Traces) -> tuple[float, float]:
     --------
     >>> y_bias, g = target_line(open_loop(plant, sine(0.8, 0.01, plant.fs)))   # doctest: +SKIP
     """
+    if not isinstance(traces, Traces):
+        raise TypeError(f"traces: expected closedloop.Traces (from a simulation), got {type(traces).__name__}")
     r, y = traces.loop_ry()
     if r.size < 2 or float(np.ptp(r)) == 0.0:
         raise ValueError("traces: no loop with an input swing to draw a line through")
@@ -734,9 +751,14 @@ def run_cases(
     --------
     >>> out = run_cases([Case(plant, Controller(), 0.5, 0.1)], workers=1)   # doctest: +SKIP
     """
+    if isinstance(cases, (str, bytes)) or not hasattr(cases, "__iter__"):
+        raise TypeError(f"cases: expected a sequence of closedloop.Case, got {type(cases).__name__}")
+    cases = list(cases)
     for i, c in enumerate(cases):
         if not isinstance(c, Case):
             raise TypeError(f"cases[{i}]: expected a closedloop.Case, got {type(c).__name__}")
+        _check_plant(c.plant, f"cases[{i}].plant")
+        _check_controller(c.controller, f"cases[{i}].controller")
     return _parallel(_run_case, list(cases), workers, progress, desc)
 
 
@@ -776,6 +798,10 @@ def grid(
     (2, 2)
     """
     _check_plant(plant)
+    _check_controller(controller)
+    _plant_fs(plant, fs)
+    integer(periods, "periods", minimum=1)
+    _segments(n)
     amps = as_1d(amplitudes, "amplitudes", min_len=1)
     freqs = as_1d(freqs_hz, "freqs_hz", min_len=1)
     for name, arr in (("amplitudes", amps), ("freqs_hz", freqs)):

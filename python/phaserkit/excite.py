@@ -27,8 +27,10 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 
+from ._validate import integer as _integer
 from ._validate import positive as _positive
 from ._validate import real as _real
+from .closedloop import MAX_SINE_SAMPLES as MAX_SAMPLES
 
 __all__ = ["Segment", "Excitation", "stepped_sine", "log_sweep", "alternating"]
 
@@ -72,12 +74,25 @@ class Segment:
         Steps count it from `start`, sweeps from the start of the chirp (`settle`), so that
         ``offset + amplitude * sin(phase)`` reproduces the analysed input.
         """
-        n = self.stop - self.settle
+        fs = _positive(fs, "fs")
+        start = _integer(self.start, "start")
+        settle = _integer(self.settle, "settle")
+        n = _integer(self.stop, "stop") - settle
+        if not 0 <= n <= MAX_SAMPLES:
+            raise ValueError(
+                f"stop: the analysed part stop - settle must hold 0 to {MAX_SAMPLES} samples, got {n}"
+            )
+        if self.kind not in ("step", "sweep"):
+            raise ValueError(f"kind: expected 'step' or 'sweep', got {self.kind!r}")
+        f0 = _positive(self.f_hz, "f_hz")
         if self.kind == "step" or self.f_end_hz == self.f_hz:
-            return 2.0 * np.pi * self.f_hz * (np.arange(n) + (self.settle - self.start)) / fs
+            return 2.0 * np.pi * f0 * (np.arange(n) + (settle - start)) / fs
+        f1 = _positive(self.f_end_hz, "f_end_hz")
+        if n == 0:
+            return np.zeros(0)
         t = np.arange(n) / fs
-        k = math.log(self.f_end_hz / self.f_hz) / (n / fs)
-        return 2.0 * np.pi * self.f_hz * np.expm1(k * t) / k
+        k = math.log(f1 / f0) / (n / fs)
+        return 2.0 * np.pi * f0 * np.expm1(k * t) / k
 
 
 @dataclass(frozen=True)
@@ -154,9 +169,15 @@ def _cycles(x: Any, name: str, *, minimum: int) -> int:
     if isinstance(x, bool) or not isinstance(x, numbers.Integral):
         raise TypeError(f"{name}: expected a whole number of cycles (int), got {type(x).__name__}")
     v = int(x)
-    if v < minimum:
-        raise ValueError(f"{name}: must be >= {minimum}, got {v}")
+    if not minimum <= v <= MAX_SAMPLES:
+        raise ValueError(f"{name}: must lie in [{minimum}, {MAX_SAMPLES}], got {v}")
     return v
+
+
+def _check_total(n: float, what: str) -> None:
+    """Refuse a record of more than MAX_SAMPLES samples before anything is allocated."""
+    if not n <= MAX_SAMPLES:  # also catches inf and NaN
+        raise ValueError(f"{what} need {n:.4g} samples; at most {MAX_SAMPLES} are generated")
 
 
 def _check_nyquist(f: np.ndarray, fs: float, name: str) -> None:
@@ -168,7 +189,22 @@ def _check_nyquist(f: np.ndarray, fs: float, name: str) -> None:
 
 def _settle_count(settle_cycles: int, settle_s: float, f: float) -> int:
     # whole cycles covering both the requested cycles and the requested time
-    return max(settle_cycles, int(math.ceil(settle_s * f - 1e-9)))
+    x = settle_s * f - 1e-9
+    if not x <= MAX_SAMPLES:
+        raise ValueError(f"settle_s: {settle_s!r} s is {settle_s * f:.4g} cycles at {f!r} Hz; at most {MAX_SAMPLES} are generated")
+    return max(settle_cycles, int(math.ceil(x)))
+
+
+def _steps_total(amps: np.ndarray, freqs: np.ndarray, fs: float, cycles: int, settle_cycles: int, settle_s: float) -> None:
+    """Check the record length of `_steps` over the pairs (amps[k], freqs[k]) without building it."""
+    sc = np.array([_settle_count(settle_cycles, settle_s, float(f)) for f in freqs], dtype=np.float64)
+    with np.errstate(over="ignore"):
+        n = float(np.sum(np.round((cycles + sc) * fs / freqs)))
+    _check_total(
+        n * amps.shape[0],
+        f"fs={fs!r} Hz, cycles={cycles}, settle_cycles={settle_cycles}, settle_s={settle_s!r} over "
+        f"{amps.shape[0] * freqs.shape[0]} steps",
+    )
 
 
 def _steps(pairs: Sequence[tuple], fs: float, cycles: int, settle_cycles: int, offset: float, kind: str, settle_s: float = 0.0) -> Excitation:
@@ -251,6 +287,7 @@ def stepped_sine(
     settle_s = _real(settle_s, "settle_s")
     if settle_s < 0:
         raise ValueError(f"settle_s: must be >= 0, got {settle_s!r}")
+    _steps_total(amps, freqs, fs, cycles, settle_cycles, settle_s)
     if order == "amplitude":
         pairs = [(a, f) for a in amps for f in freqs]
     elif order == "frequency":
@@ -310,6 +347,7 @@ def alternating(
     cycles = _cycles(cycles, "cycles", minimum=1)
     settle_cycles = _cycles(settle_cycles, "settle_cycles", minimum=0)
     offset = _real(offset, "offset")
+    _steps_total(np.ones(1), freqs, fs, cycles, settle_cycles, 0.0)
     return _steps(list(zip(amps, freqs)), fs, cycles, settle_cycles, offset, "alternating")
 
 
@@ -365,6 +403,11 @@ def log_sweep(
     T = _positive(duration_s, "duration_s")
     settle_cycles = _cycles(settle_cycles, "settle_cycles", minimum=0)
     offset = _real(offset, "offset")
+    _check_total(T * fs, f"duration_s={T!r} s at fs={fs!r} Hz")
+    _check_total(
+        amps.shape[0] * (T * fs + settle_cycles * fs / f0),
+        f"{amps.shape[0]} sweeps of duration_s={T!r} s and settle_cycles={settle_cycles} at fs={fs!r} Hz",
+    )
     n_sw = int(round(T * fs))
     if n_sw < 8:
         raise ValueError(f"duration_s: {T!r} s gives only {n_sw} samples at fs={fs!r} Hz")

@@ -223,7 +223,15 @@ def check_time(t: Any, *, name: str = "t", jitter: float = 0.01) -> float:
     >>> io.check_time([0.0, 0.1, 0.2, 0.3])
     10.0
     """
-    a = np.asarray(t, dtype=np.float64)
+    if not isinstance(name, str):
+        raise TypeError(f"name: expected a column name (str), got {type(name).__name__}")
+    jitter = _positive(jitter, "jitter")
+    if t is None or isinstance(t, (str, bytes)):
+        raise TypeError(f"t: expected an array of time stamps, got {type(t).__name__}")
+    try:
+        a = np.asarray(t, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"t: expected an array of time stamps ({exc})") from None
     if a.ndim != 1 or a.shape[0] < 2:
         raise ValueError(f"column {name!r}: expected at least 2 time stamps, got shape {a.shape}")
     bad = ~np.isfinite(a)

@@ -27,6 +27,9 @@ from ._validate import as_1d, integer, positive
 
 __all__ = ["Loop", "loop_length", "loop_distance", "loops", "performance"]
 
+# Segments per path of M_a (eq. 21) above this are refused: each costs a few float64 per point.
+MAX_SEGMENTS = 1_000_000
+
 
 def _pair(u: Any, y: Any, min_len: int = 2) -> tuple[np.ndarray, np.ndarray]:
     uu = as_1d(u, "u", min_len=min_len)
@@ -138,6 +141,8 @@ def loop_distance(u: Any, y: Any, n: int = 100, *, mean: bool = False, pairing: 
     """
     uu, yy = _pair(u, y, min_len=3)
     nn = integer(n, "n", minimum=1)
+    if nn > MAX_SEGMENTS:
+        raise ValueError(f"n: must lie in [1, {MAX_SEGMENTS}] (segments per path), got {nn}")
     if pairing not in ("time", "input"):
         raise ValueError(f"pairing: expected 'time' or 'input', got {pairing!r}")
     if uu.shape[0] < 3:

@@ -34,7 +34,7 @@ from typing import Any, Optional, Sequence, Union
 
 import numpy as np
 
-from ._validate import as_1d, positive, real
+from ._validate import as_1d, integer, positive, real
 
 __all__ = ["Effect", "FitResult", "EFFECTS", "fit"]
 
@@ -278,6 +278,7 @@ def _fit(
     margin = real(margin, "margin")
     if not 0.0 <= margin < 1.0:
         raise ValueError(f"margin: must lie in [0, 1), got {margin!r}")
+    max_effects = integer(max_effects, "max_effects", minimum=0)
 
     T = u.shape[0]
     n_fit = int(round(T * (1.0 - holdout)))

@@ -13,6 +13,36 @@ import numpy as np
 
 __all__ = ["bode_set", "phase_lag"]
 
+_RESPONSE_ATTRS = ("f_hz", "magnitude", "magnitude_db", "phase", "phase_std")
+_LAG_ATTRS = ("amplitudes", "phi_deg", "phi_std_deg")
+
+
+def _need(obj: Any, attrs: tuple, name: str, what: str) -> None:
+    """TypeError naming `name` when `obj` lacks one of `attrs` (the fields read from it)."""
+    missing = [a for a in attrs if not hasattr(obj, a)]
+    if obj is None or isinstance(obj, (str, bytes)) or missing:
+        raise TypeError(f"{name}: expected {what}, got {type(obj).__name__}")
+
+
+def _responses(bs: Any) -> list:
+    """The responses of a BodeSet or of a sequence of FrequencyResponse, checked."""
+    if hasattr(bs, "responses"):
+        responses = bs.responses
+        name = "bs.responses"
+    else:
+        responses = bs
+        name = "bs"
+    if responses is None or isinstance(responses, (str, bytes)) or not hasattr(responses, "__iter__"):
+        raise TypeError(
+            f"bs: expected an identify.BodeSet or a sequence of identify.FrequencyResponse, got {type(bs).__name__}"
+        )
+    out = list(responses)
+    if not out:
+        raise ValueError(f"{name}: no responses to plot (empty)")
+    for i, r in enumerate(out):
+        _need(r, _RESPONSE_ATTRS, f"{name}[{i}]", "an identify.FrequencyResponse")
+    return out
+
 
 def bode_set(bs: Any, *, axes: Optional[Any] = None, db: bool = True, flat: Any = None) -> Any:
     """Magnitude and phase of every response of a `BodeSet`, one line per amplitude.
@@ -38,7 +68,11 @@ def bode_set(bs: Any, *, axes: Optional[Any] = None, db: bool = True, flat: Any 
     """
     import matplotlib.pyplot as plt
 
-    responses = list(bs.responses) if hasattr(bs, "responses") else list(bs)
+    responses = _responses(bs)
+    if flat is not None:
+        _need(flat, ("phi_deg", "f_lo_hz", "f_hi_hz", "__len__"), "flat", "an identify.PhaseLag or None")
+    if not hasattr(bs, "amplitudes"):
+        _need(responses[0], ("amplitude",), "bs[0]", "an identify.FrequencyResponse")
     amps = np.asarray(bs.amplitudes) if hasattr(bs, "amplitudes") else np.array([np.median(r.amplitude) for r in responses])
     if axes is None:
         fig, axes = plt.subplots(2, 1, sharex=True, figsize=(6.4, 5.6))
@@ -90,6 +124,7 @@ def phase_lag(lag: Any, *, ax: Optional[Any] = None, label: Optional[str] = None
     """
     import matplotlib.pyplot as plt
 
+    _need(lag, _LAG_ATTRS, "lag", "an identify.PhaseLag")
     if ax is None:
         _, ax = plt.subplots(figsize=(6.4, 4.0))
     kw: dict = {"marker": "o", "ms": 3}

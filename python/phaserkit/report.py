@@ -16,6 +16,8 @@ from typing import Any, Mapping, Optional, Sequence, Union
 
 import numpy as np
 
+from ._validate import positive, real
+
 __all__ = [
     "Section",
     "loops_figure",
@@ -38,6 +40,30 @@ def _figure(nrows: int = 1, ncols: int = 1, size: tuple[float, float] = (6.4, 4.
     return fig, axes
 
 
+def _mapping(m: Any, name: str, what: str) -> Mapping:
+    if not isinstance(m, Mapping):
+        raise TypeError(f"{name}: expected a mapping of {what}, got {type(m).__name__}")
+    return m
+
+
+def _text(v: Any, name: str) -> str:
+    if not isinstance(v, str):
+        raise TypeError(f"{name}: expected a str, got {type(v).__name__}")
+    return v
+
+
+def _pair(v: Any, name: str, *, finite: bool = True) -> tuple:
+    """A (first, second) pair; with `finite`, of finite real numbers."""
+    if v is None or isinstance(v, (str, bytes, Mapping)) or not hasattr(v, "__len__"):
+        raise TypeError(f"{name}: expected a pair (2 values), got {type(v).__name__}")
+    if len(v) != 2:
+        raise ValueError(f"{name}: expected a pair (2 values), got {len(v)} values")
+    a, b = v[0], v[1]
+    if finite:
+        a, b = real(a, f"{name}[0]"), real(b, f"{name}[1]")
+    return a, b
+
+
 def loops_figure(
     panels: Sequence[tuple[str, Mapping[str, tuple[np.ndarray, np.ndarray]]]],
     *,
@@ -55,6 +81,16 @@ def loops_figure(
     --------
     >>> fig = loops_figure([("demo", {"line": (np.arange(3.0), np.arange(3.0))})])   # doctest: +SKIP
     """
+    if panels is None or isinstance(panels, (str, bytes, Mapping)) or not hasattr(panels, "__len__"):
+        raise TypeError(f"panels: expected a sequence of (title, {{label: (x, y)}}), got {type(panels).__name__}")
+    panels = list(panels)
+    for k, panel in enumerate(panels):
+        title, curves = _pair(panel, f"panels[{k}]", finite=False)
+        _text(title, f"panels[{k}][0]")
+        for label, xy in _mapping(curves, f"panels[{k}][1]", "label -> (x, y)").items():
+            _pair(xy, f"panels[{k}][1][{label!r}]", finite=False)
+    _text(xlabel, "xlabel")
+    _text(ylabel, "ylabel")
     n = max(len(panels), 1)
     cols = min(n, 3)
     rows = (n + cols - 1) // cols
@@ -85,6 +121,10 @@ def bode_figure(
     ``responses`` maps a label to complex values at `f_hz` (or to a ``(f_hz, values)`` pair
     when curves have their own frequencies).
     """
+    _mapping(responses, "responses", "label -> complex response")
+    _text(title, "title")
+    if band_hz is not None:
+        band_hz = _pair(band_hz, "band_hz")
     fig, axes = _figure(2, 1, (6.4, 5.2))
     ag, ap = axes[0][0], axes[1][0]
     for label, resp in responses.items():
@@ -120,6 +160,12 @@ def phi_figure(
     ``lag_deg`` maps a label (for example a frequency) to the lag in degrees at each amplitude
     (positive = lag); ``fixed_deg`` is the fixed phaser's lead and ``variable`` its schedule.
     """
+    _mapping(lag_deg, "lag_deg", "label -> lag (deg) per amplitude")
+    _text(title, "title")
+    if fixed_deg is not None:
+        fixed_deg = real(fixed_deg, "fixed_deg")
+    if variable is not None:
+        variable = _pair(variable, "variable", finite=False)
     fig, axes = _figure(1, 1)
     ax = axes[0][0]
     for label, lag in lag_deg.items():
@@ -146,6 +192,9 @@ def phaser_figure(
     title: str = "",
 ) -> Any:
     """A designed phaser's phase and gain over (and around) its band."""
+    band_hz = _pair(band_hz, "band_hz")
+    if phi_deg is not None:
+        phi_deg = real(phi_deg, "phi_deg")
     fig = bode_figure(f_hz, responses, title=title, band_hz=band_hz)
     if phi_deg is not None:
         ax = fig.axes[1]
@@ -158,6 +207,11 @@ def phaser_figure(
 
 def save_png(fig: Any, path: Union[str, Path], dpi: int = 110) -> Path:
     """Write `fig` as PNG and release it."""
+    if not hasattr(fig, "savefig"):
+        raise TypeError(f"fig: expected a matplotlib Figure, got {type(fig).__name__}")
+    d = positive(dpi, "dpi")
+    if not 10 <= d <= 2400:
+        raise ValueError(f"dpi: must lie in [10, 2400], got {d!r}")
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(p, dpi=dpi)
@@ -188,6 +242,13 @@ def write_html(path: Union[str, Path], title: str, sections: Sequence[Section]) 
     --------
     >>> write_html("/tmp/r.html", "demo", [Section("s", ["text"])])   # doctest: +SKIP
     """
+    _text(title, "title")
+    if sections is None or isinstance(sections, (str, bytes)) or not hasattr(sections, "__iter__"):
+        raise TypeError(f"sections: expected a sequence of report.Section, got {type(sections).__name__}")
+    sections = list(sections)
+    for k, sec in enumerate(sections):
+        if not isinstance(sec, Section):
+            raise TypeError(f"sections[{k}]: expected a report.Section, got {type(sec).__name__}")
     out = [
         "<!DOCTYPE html>",
         "<html><head><meta charset='utf-8'>",

@@ -713,6 +713,8 @@ impl Stack<'_> {
         // sample.)
         self.s[PAD + t] = top;
         let (vp, top_max) = (top.val, t % 2 == 1);
+        // The row table holds addresses into `rec` (see `GridKernel::row`).
+        debug_assert_eq!(g.row[0], g.rec.as_ptr() as usize);
         assert!(t < cap && nb + t + 1 < cap && u.len() >= nb && y.len() >= nb);
         // SAFETY: the bounds asserted above (see the loops).
         let (m, t) = unsafe {
