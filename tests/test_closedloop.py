@@ -400,3 +400,44 @@ def test_target_line_through_the_tips(plant: RelayPlant) -> None:
     empty = dataclasses.replace(tr, loop=None)
     with pytest.raises(ValueError, match="no loop"):
         cl.target_line(empty)
+
+
+# ---------------------------------------------------------------- bad arguments name themselves
+
+
+@pytest.mark.parametrize("bad", [None, "abc", 1.5])
+def test_objects_of_the_wrong_type_raise_typeerror_naming_them(plant: RelayPlant, bad: object) -> None:
+    r = cl.sine(0.8, F, FS, periods=2)
+    with pytest.raises(TypeError, match="controller"):
+        cl.evaluate(plant, bad, 0.8, F, periods=2)  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match="plant"):
+        cl.evaluate(bad, cl.Controller(), 0.8, F, fs=FS)
+    with pytest.raises(TypeError, match="controller"):
+        cl.grid(plant, bad, [0.8], [F], workers=1, progress=False)  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match="traces"):
+        cl.target_line(bad)  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match="cases"):
+        cl.run_cases(bad, workers=1, progress=False)  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match=r"cases\[0\]\.controller"):
+        cl.run_cases([cl.Case(plant, bad, 0.8, F)], workers=1, progress=False)  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match=r"cases\[0\]\.plant"):
+        cl.run_cases([cl.Case(bad, cl.Controller(), 0.8, F, fs=FS)], workers=1, progress=False)
+    with pytest.raises(TypeError, match="u_limits"):
+        cl.tandem(plant, SosPhaser(lead_sos(20.0, 0.05, 5.0, FS)), r, u_limits=1.5)  # type: ignore[arg-type]
+
+
+def test_huge_sizes_raise_valueerror_before_allocating(plant: RelayPlant) -> None:
+    r = cl.sine(0.8, F, FS, periods=2)
+    for n in (10**9, 2**70):
+        with pytest.raises(ValueError, match="n: must lie in"):
+            cl.simulate(plant, cl.Controller(), r, n=n)
+        with pytest.raises(ValueError, match="n: must lie in"):
+            cl.evaluate(plant, cl.Controller(), 0.8, F, periods=2, n=n)
+        with pytest.raises(ValueError, match="n: must lie in"):
+            cl.grid(plant, cl.Controller(), [0.8], [F], n=n, workers=1, progress=False)
+    with pytest.raises(ValueError, match="freq_hz"):
+        cl.sine(1.0, 1e-300, 1e300)  # inf samples per period: was OverflowError
+    with pytest.raises(ValueError, match="freq_hz"):
+        cl.sine(1.0, 1e-10, 100.0)  # 1e12 samples
+    with pytest.raises(ValueError, match="u_limits"):
+        cl.Controller(u_limits=(0.0, 1.0, 2.0))  # type: ignore[arg-type]

@@ -293,3 +293,22 @@ def test_line_has_zero_distance_whatever_the_sampling(n_samples):
     dense = measures.loop_distance(-np.cos(np.linspace(0, 2 * np.pi, 20001)), -np.cos(np.linspace(0, 2 * np.pi, 20001) - 0.3), mean=True)
     if n_samples >= 400:
         assert measures.loop_distance(-np.cos(t), -np.cos(t - 0.3), mean=True) == pytest.approx(dense, rel=2e-3)
+
+
+def test_bad_arguments_name_themselves() -> None:
+    t = np.linspace(0, 2 * np.pi, 201)
+    u, y = -np.cos(t), -np.cos(t - 0.3)
+    for n in (10**9, 2**70):
+        with pytest.raises(ValueError, match="n: must lie in"):
+            measures.loop_distance(u, y, n)  # was MemoryError / a multi-GB allocation
+    with pytest.raises(TypeError, match="filter"):
+        measures.loop_length(u, y, filter="abc")
+    with pytest.raises(ValueError, match="filter"):
+        measures.loop_length(u, y, filter=np.full((1, 6), np.nan))
+    with pytest.raises(ValueError, match="filter"):
+        measures.loop_length(u, y, filter=np.array([[1.0, 0, 0, 2.0, 0, 0]]))
+    for bad in (None, "abc", [1j], [[1.0], [1.0, 2.0]]):
+        with pytest.raises(TypeError, match="measure"):
+            measures.performance(bad)
+    with pytest.raises(TypeError, match="measure"):
+        measures.performance(lambda a, f: None, amplitudes=[1.0], freqs_hz=[1.0])

@@ -184,6 +184,10 @@ class Controller:
         if self.gain < 0:
             raise ValueError(f"gain: must be >= 0, got {self.gain!r}")
         if self.u_limits is not None:
+            if isinstance(self.u_limits, (str, bytes)) or not hasattr(self.u_limits, "__len__"):
+                raise TypeError(f"u_limits: expected (lo, hi), got {type(self.u_limits).__name__}")
+            if len(self.u_limits) != 2:
+                raise ValueError(f"u_limits: expected (lo, hi), got {len(self.u_limits)} values")
             lo, hi = (real(v, "u_limits") for v in self.u_limits)
             if not lo < hi:
                 raise ValueError(f"u_limits: expected (lo, hi) with lo < hi, got {self.u_limits!r}")
@@ -235,7 +239,7 @@ def sine(
     p = integer(periods, "periods", minimum=1)
     if start not in ("offset", "min"):
         raise ValueError(f"start: expected 'offset' or 'min', got {start!r}")
-    per = int(round(rate / f))
+    per = _period_samples(rate, f)
     if per < 8:
         raise ValueError(f"freq_hz: {f} Hz leaves {per} samples per period at fs={rate}; at least 8 are needed")
     if p * per > MAX_SINE_SAMPLES:
@@ -246,6 +250,16 @@ def sine(
     lead = per / 4.0 if start == "offset" else 0.0
     k = np.arange(p * per + int(round(lead)) + 1, dtype=np.float64) - round(lead)
     return real(offset, "offset") - a * np.cos(2.0 * np.pi * k / per)
+
+
+def _period_samples(rate: float, f: float) -> int:
+    """round(rate / f), refusing a period longer than MAX_SINE_SAMPLES before converting."""
+    ratio = rate / f
+    if not ratio <= MAX_SINE_SAMPLES:  # also inf
+        raise ValueError(
+            f"freq_hz: {f} Hz at fs={rate} is {ratio:.4g} samples per period; at most {MAX_SINE_SAMPLES} are simulated"
+        )
+    return int(round(ratio))
 
 
 def _fresh(obj: Any, name: str, reset: bool) -> tuple[Any, Any]:
@@ -687,7 +701,7 @@ def _sine_run(plant: Any, ctl: Controller, amplitude: float, freq_hz: float, rat
               start: str = "offset") -> Traces:
     """Simulate a sine of whole periods, run on by the phaser's delay so the delayed reference's
     last period is complete."""
-    per = int(round(rate / positive(freq_hz, "freq_hz")))
+    per = _period_samples(rate, positive(freq_hz, "freq_hz"))
     ph = _streaming(ctl.phaser, rate)
     d = _phaser_delay(ph)
     extra = -(-d // per) if d else 0  # whole periods to cover the delay
@@ -701,7 +715,7 @@ def _sine_run(plant: Any, ctl: Controller, amplitude: float, freq_hz: float, rat
 def _parallel(fn: Any, jobs: list, workers: Optional[int], progress: bool, desc: str) -> list:
     """Map `fn` over `jobs` in worker processes (in order), with an optional progress bar."""
     nw = workers if workers is not None else min(os.cpu_count() or 1, max(len(jobs), 1))
-    nw = integer(nw, "workers", minimum=1)
+    nw = min(integer(nw, "workers", minimum=1), max(len(jobs), 1))  # no more processes than jobs
     bar = None
     if progress:
         from tqdm.auto import tqdm  # type: ignore[import-untyped]

@@ -18,12 +18,13 @@ Reference: Cruz-Hernandez and Hayward, IEEE TCST 9(1), 2001, Section VII.
 from __future__ import annotations
 
 import copy
+import numbers
 from dataclasses import dataclass
 from typing import Any, Callable, Optional, Sequence
 
 import numpy as np
 
-from ._validate import as_1d, integer, positive
+from ._validate import as_1d, as_2d, integer, positive
 
 __all__ = ["Loop", "loop_length", "loop_distance", "loops", "performance"]
 
@@ -52,12 +53,22 @@ def _apply_filter(filt: Any, x: np.ndarray) -> np.ndarray:
         if out.shape != x.shape:
             raise ValueError(f"filter: a callable filter must keep the shape {x.shape}, got {out.shape}")
         return out
-    sos = np.asarray(filt, dtype=np.float64)
+    if isinstance(filt, (str, bytes)):
+        raise TypeError(f"filter: expected an (n, 6) SOS array, an object with process(), or a callable; got {type(filt).__name__}")
+    try:
+        sos = np.asarray(filt, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"filter: expected an (n, 6) SOS array, an object with process(), or a callable ({exc})") from None
     if sos.ndim != 2 or sos.shape[1] != 6:
         raise ValueError(
             "filter: expected an (n, 6) SOS array, an object with process(), or a callable; "
             f"got an array of shape {sos.shape}"
         )
+    sos = as_2d(sos, "filter", cols=6)  # finite values only
+    bad = np.nonzero(sos[:, 3] != 1.0)[0]
+    if bad.size:
+        i = int(bad[0])
+        raise ValueError(f"filter[{i}, 3] is {float(sos[i, 3])!r}; SOS sections are normalised to a0 = 1")
     from scipy.signal import sosfilt  # type: ignore[import-untyped]
 
     return np.asarray(sosfilt(sos, x), dtype=np.float64)
@@ -418,9 +429,24 @@ def performance(
             raise ValueError("amplitudes and freqs_hz are required when measure is a callable")
         amps = as_1d(amplitudes, "amplitudes", min_len=1)
         fs = as_1d(freqs_hz, "freqs_hz", min_len=1)
-        grid = np.array([[float(measure(float(a), float(f))) for f in fs] for a in amps])
+        grid = np.empty((amps.size, fs.size))
+        for i, a in enumerate(amps):
+            for j, f in enumerate(fs):
+                v = measure(float(a), float(f))
+                if isinstance(v, (bool, np.bool_)) or not isinstance(v, (numbers.Real, np.ndarray)) or np.ndim(v) != 0:
+                    raise TypeError(f"measure: the callable must return a real number, got {type(v).__name__} at "
+                                    f"amplitude {float(a)!r}, frequency {float(f)!r} Hz")
+                grid[i, j] = float(v)
     else:
-        grid = np.asarray(measure, dtype=np.float64)
+        if measure is None or isinstance(measure, (str, bytes)):
+            raise TypeError(f"measure: expected an array of measures or a callable, got {type(measure).__name__}")
+        try:
+            raw = np.asarray(measure)
+            if raw.dtype.kind in "cUSV":
+                raise TypeError(f"dtype {raw.dtype}")
+            grid = raw.astype(np.float64)
+        except (TypeError, ValueError) as exc:
+            raise TypeError(f"measure: expected an array of real measures or a callable ({exc})") from None
     if grid.size == 0:
         raise ValueError("measure: no values to take the worst of")
     if np.all(np.isnan(grid)):
