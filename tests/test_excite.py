@@ -128,3 +128,38 @@ def test_alternating_defaults_follow_the_paper():
 def test_errors_name_the_parameter(call, err, match):
     with pytest.raises(err, match=match):
         call()
+
+
+# ---------------------------------------------------------------- sizes and degenerate segments
+
+
+def test_huge_records_are_refused_before_allocating() -> None:
+    with pytest.raises(ValueError, match="samples"):
+        excite.stepped_sine(1.0, 1e-10, 100.0)  # 1.2e13 samples
+    with pytest.raises(ValueError, match="cycles"):
+        excite.stepped_sine(1.0, 1.0, 100.0, cycles=2**70)
+    with pytest.raises(ValueError, match="settle_cycles"):
+        excite.alternating((1.0,), (1.0,), 100.0, settle_cycles=10**9)
+    with pytest.raises(ValueError, match="settle_s"):
+        excite.stepped_sine(1.0, 1.0, 100.0, settle_s=1e300)  # was OverflowError
+    with pytest.raises(ValueError, match="duration_s"):
+        excite.log_sweep(1.0, 1.0, 2.0, 1e300, 1e300)  # was OverflowError
+    with pytest.raises(ValueError, match="duration_s"):
+        excite.log_sweep(1.0, 1.0, 2.0, 1e12, 100.0)  # was MemoryError
+
+
+def test_segment_phase_checks_its_arguments() -> None:
+    with pytest.raises(ValueError, match="fs"):
+        excite.Segment(0, 10, 2, 1.0, 1.0, 1.0).phase(0.0)
+    with pytest.raises(ValueError, match="fs"):
+        excite.Segment(0, 10, 2, 1.0, 1.0, 1.0).phase(math.nan)
+    with pytest.raises(ValueError, match="f_hz"):
+        excite.Segment(0, 10, 2, 1.0, 0.0, 2.0, "sweep").phase(100.0)  # was ZeroDivisionError
+    with pytest.raises(ValueError, match="f_end_hz"):
+        excite.Segment(0, 10, 2, 1.0, 1.0, 0.0, "sweep").phase(100.0)
+    with pytest.raises(ValueError, match="stop"):
+        excite.Segment(0, 10**12, 0, 1.0, 1.0, 1.0).phase(100.0)
+    with pytest.raises(TypeError, match="start"):
+        excite.Segment(math.nan, 10, 2, 1.0, 1.0, 1.0).phase(100.0)  # type: ignore[arg-type]
+    # an empty analysed part of a sweep: no samples, no division by its zero length
+    assert excite.Segment(0, 10, 10, 1.0, 1.0, 2.0, "sweep").phase(100.0).shape == (0,)

@@ -236,3 +236,54 @@ def test_round_trip_any_format(tmp_path_factory, n, fs, t0, seed, fmt):
     r = io.load(p, columns=("time", "in", "out"))
     assert np.array_equal(r.u, u) and np.array_equal(r.y, y) and np.array_equal(r.t, t)
     assert r.fs == pytest.approx(fs, rel=1e-6)
+
+
+def test_check_time_refuses_nonfinite_jitter_and_wrong_types() -> None:
+    t = [0.0, 0.1, 0.2, 0.3]
+    for bad in (float("nan"), float("inf"), 0.0, -0.1):
+        with pytest.raises(ValueError, match="jitter"):
+            io.check_time(t, jitter=bad)
+    with pytest.raises(TypeError, match="t: "):
+        io.check_time(None)
+    with pytest.raises(TypeError, match="t: "):
+        io.check_time("abc")
+    with pytest.raises(TypeError, match="t: "):
+        io.check_time(np.array([0.0, 1.0]) * 1j)
+    with pytest.raises(TypeError, match="name"):
+        io.check_time(t, name=None)  # type: ignore[arg-type]
+
+
+def test_paths_and_columns_of_the_wrong_type_name_themselves(tmp_path) -> None:
+    f = tmp_path / "r.csv"
+    f.write_text("t,u,y\n" + "".join(f"{i / 10},{i % 3},{i % 2}\n" for i in range(20)))
+    with pytest.raises(TypeError, match="path"):
+        io.load(None)  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match="columns"):
+        io.load(f, columns=None)  # type: ignore[arg-type]
+    assert len(io.load(f)) == 20
+    from phaserkit.closedloop import LoopMeasures
+
+    for write in (io.save_json, io.save_csv):
+        with pytest.raises(TypeError, match="path"):
+            write(LoopMeasures(1.0, 2.0, 0.5, 3), None)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("bad", [None, "abc", 1.5, np.ones((2, 2))])
+def test_plots_and_reports_raise_typeerror_naming_the_argument(bad, tmp_path) -> None:
+    pytest.importorskip("matplotlib")
+    from phaserkit import plots, report
+
+    with pytest.raises(TypeError, match="lag"):
+        plots.phase_lag(bad)
+    with pytest.raises(TypeError, match="bs"):
+        plots.bode_set(bad)
+    with pytest.raises(TypeError, match="responses"):
+        report.bode_figure([1.0], bad)
+    with pytest.raises(TypeError, match="lag_deg"):
+        report.phi_figure([1.0], bad)
+    with pytest.raises(TypeError, match="fig"):
+        report.save_png(bad, tmp_path / "x.png")
+    with pytest.raises(TypeError, match="sections"):
+        report.write_html(tmp_path / "x.html", "t", bad)
+    with pytest.raises(TypeError, match=r"sections\[0\]\.title"):
+        report.write_html(tmp_path / "x.html", "t", [report.Section(None)])  # type: ignore[arg-type]

@@ -169,8 +169,10 @@ def _cycles(x: Any, name: str, *, minimum: int) -> int:
     if isinstance(x, bool) or not isinstance(x, numbers.Integral):
         raise TypeError(f"{name}: expected a whole number of cycles (int), got {type(x).__name__}")
     v = int(x)
-    if not minimum <= v <= MAX_SAMPLES:
-        raise ValueError(f"{name}: must lie in [{minimum}, {MAX_SAMPLES}], got {v}")
+    if v < minimum:
+        raise ValueError(f"{name}: must be >= {minimum}, got {v}")
+    if v > MAX_SAMPLES:
+        raise ValueError(f"{name}: must be <= {MAX_SAMPLES} (more cycles than samples allowed in a record), got {v}")
     return v
 
 

@@ -65,6 +65,12 @@ class Record:
         return len(self) / self.fs
 
 
+def _path(path: Any) -> Path:
+    if not isinstance(path, (str, Path)) and not hasattr(path, "__fspath__"):
+        raise TypeError(f"path: expected a str or pathlib.Path, got {type(path).__name__}")
+    return Path(path)
+
+
 def load(
     path: PathLike,
     *,
@@ -120,9 +126,11 @@ def load(
     >>> rec = io.load("rig.csv", columns=("time_s", "volts", "um"))   # doctest: +SKIP
     >>> rec = io.load("bh.npz", columns=("H_Apm", "B_T"), fs=1280.0, key=15)   # doctest: +SKIP
     """
-    p = Path(path)
+    p = _path(path)
     if not p.exists():
         raise FileNotFoundError(f"path: no such file {str(p)!r}")
+    if columns is None or isinstance(columns, (str, bytes)) or not hasattr(columns, "__iter__"):
+        raise TypeError(f"columns: expected a sequence of 2 or 3 column names, got {type(columns).__name__}")
     names = tuple(columns)
     if len(names) not in (2, 3) or not all(isinstance(c, str) for c in names):
         raise ValueError(f"columns: expected 2 names (u, y) or 3 names (t, u, y), got {columns!r}")
@@ -229,9 +237,12 @@ def check_time(t: Any, *, name: str = "t", jitter: float = 0.01) -> float:
     if t is None or isinstance(t, (str, bytes)):
         raise TypeError(f"t: expected an array of time stamps, got {type(t).__name__}")
     try:
-        a = np.asarray(t, dtype=np.float64)
+        a = np.asarray(t)
+        if a.dtype.kind in "cUSV":  # complex (numpy would drop the imaginary part) or text
+            raise TypeError(f"dtype {a.dtype}")
+        a = a.astype(np.float64, copy=False)
     except (TypeError, ValueError) as exc:
-        raise TypeError(f"t: expected an array of time stamps ({exc})") from None
+        raise TypeError(f"t: expected an array of real time stamps ({exc})") from None
     if a.ndim != 1 or a.shape[0] < 2:
         raise ValueError(f"column {name!r}: expected at least 2 time stamps, got shape {a.shape}")
     bad = ~np.isfinite(a)
@@ -482,8 +493,9 @@ def save_json(result: Any, path: PathLike) -> Path:
     --------
     >>> io.save_json(identify.quasistatic_phase(bs), "phi.json")   # doctest: +SKIP
     """
-    p = Path(path)
-    p.write_text(json.dumps(to_dict(result), indent=2) + "\n", encoding="utf-8")
+    d = to_dict(result)
+    p = _path(path)
+    p.write_text(json.dumps(d, indent=2) + "\n", encoding="utf-8")
     return p
 
 
@@ -498,8 +510,8 @@ def save_csv(result: Any, path: PathLike) -> Path:
     --------
     >>> io.save_csv(identify.bode_set(plant, [0.5, 1.0], [0.1, 1.0], fs=100.0), "bode.csv")   # doctest: +SKIP
     """
-    p = Path(path)
     d = to_dict(result)
+    p = _path(path)
     tables = []
     nested = [k for k, v in d.items() if isinstance(v, list) and v and isinstance(v[0], dict)]
     if nested:

@@ -249,6 +249,23 @@ def write_html(path: Union[str, Path], title: str, sections: Sequence[Section]) 
     for k, sec in enumerate(sections):
         if not isinstance(sec, Section):
             raise TypeError(f"sections[{k}]: expected a report.Section, got {type(sec).__name__}")
+        _text(sec.title, f"sections[{k}].title")
+        for field_name in ("paragraphs", "pre", "images"):
+            items = getattr(sec, field_name)
+            if isinstance(items, (str, bytes)) or not hasattr(items, "__iter__"):
+                raise TypeError(f"sections[{k}].{field_name}: expected a sequence of str, got {type(items).__name__}")
+            for m, item in enumerate(items if hasattr(items, "__len__") else ()):  # never consume an iterator
+                _text(item, f"sections[{k}].{field_name}[{m}]")
+        if isinstance(sec.tables, (str, bytes)) or not hasattr(sec.tables, "__iter__"):
+            raise TypeError(f"sections[{k}].tables: expected a sequence of (header, rows), got {type(sec.tables).__name__}")
+        for m, table in enumerate(sec.tables if hasattr(sec.tables, "__len__") else ()):
+            header, rows = _pair(table, f"sections[{k}].tables[{m}]", finite=False)
+            for what, v in (("header", header), ("rows", rows)):
+                if isinstance(v, (str, bytes)) or not hasattr(v, "__iter__"):
+                    raise TypeError(f"sections[{k}].tables[{m}] {what}: expected a sequence, got {type(v).__name__}")
+            for q, row in enumerate(rows if hasattr(rows, "__len__") else ()):
+                if isinstance(row, (str, bytes)) or not hasattr(row, "__iter__"):
+                    raise TypeError(f"sections[{k}].tables[{m}] rows[{q}]: expected a sequence of cells, got {type(row).__name__}")
     out = [
         "<!DOCTYPE html>",
         "<html><head><meta charset='utf-8'>",
