@@ -214,3 +214,16 @@ def test_large_input_offset_changes_nothing() -> None:
     a = model.fit(u, y, 100.0, effects="none")
     b = model.fit(u + 1e6, y, 100.0, effects="none")
     np.testing.assert_allclose(a.y_base, b.y_base, atol=1e-6)
+
+
+def test_fit_argument_types_and_limits_name_themselves() -> None:
+    u, y = _record()
+    for bad in (None, 5):
+        with pytest.raises(TypeError, match="effects"):
+            model.fit(u, y, 100.0, effects=bad)  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match="max_effects"):
+        model.fit(u, y, 100.0, max_effects=float("nan"))  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="max_effects"):
+        model.fit(u, y, 100.0, max_effects=-1)
+    with pytest.raises(ValueError, match=r"u\[1\]"):
+        model.fit(1e300 * np.sin(np.arange(600) / 10), np.sin(np.arange(600) / 10), 100.0, effects="none")

@@ -416,3 +416,26 @@ def test_bad_state_changes_nothing():
     with pytest.raises(TypeError):
         p.set_state("state")
     np.testing.assert_array_equal(p.process(u[50:]), twin.process(u[50:]))
+
+
+def test_bad_linear_parts_and_intervals_name_themselves() -> None:
+    with pytest.raises(ValueError, match="linear den"):
+        Plant(100.0, linear=([1.0], np.ones(10**5)))  # the core would allocate order**2 matrices
+    with pytest.raises(TypeError, match="linear zeros"):
+        Plant(100.0, linear=("a", [-1.0], 1.0))
+    with pytest.raises(TypeError, match="input_saturation"):
+        Plant(100.0, linear=1.0, input_saturation={"lo": -1, "hi": 1})  # was KeyError
+    with pytest.raises(TypeError, match="output_deadband"):
+        Plant(100.0, linear=1.0, output_deadband={"lo": -1, "hi": 1})
+
+
+def test_linear_freqresp_on_a_pole_is_infinite_without_errors() -> None:
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        p = Plant(100.0, linear=([1.0], [1.0, 0.0]), method="zoh")  # an integrator, pole at z = 1
+        h = p.linear_freqresp([0.0, 1.0], discrete=True)  # was LinAlgError
+        assert not np.isfinite(h[0]) and np.isfinite(h[1])
+        hc = Plant(100.0, linear=([1.0], [1.0, 0.0])).linear_freqresp([0.0, 1.0])  # was a RuntimeWarning
+        assert not np.isfinite(hc[0]) and np.isfinite(hc[1])

@@ -449,3 +449,37 @@ def test_nothing_a_caller_sends_panics(a, b, c, d):
         except (ValueError, TypeError):  # anything else (or a panic) propagates and fails the test
             outcomes.append("refused")
     assert len(outcomes) == len(calls)
+
+
+def test_huge_grids_are_refused_before_allocating() -> None:
+    from phaserkit import preisach
+
+    for n in (10**9, 2**70):
+        with pytest.raises(ValueError, match="n: must lie in"):
+            Preisach.gaussian(-1.0, 1.0, n)
+        with pytest.raises(ValueError, match="n: must lie in"):
+            Preisach.uniform(-1.0, 1.0, n)
+        with pytest.raises(ValueError, match="n: must lie in"):
+            preisach.relay_basis([0.0], n, -1.0, 1.0)  # 2**70 was OverflowError
+    with pytest.raises(ValueError, match="n: "):
+        preisach.relay_basis(np.zeros(100), 4000, -1.0, 1.0)  # an 800M-entry basis
+    with pytest.raises(ValueError, match="subdivisions"):
+        preisach.gaussian_weights(-1.0, 1.0, 10, subdivisions=10**9)
+
+
+def test_gaussian_weights_blockwise_equals_the_full_broadcast() -> None:
+    # the weights are built a block of rows at a time; the reference is the one-shot
+    # n x s x n x s broadcast it replaced
+    from phaserkit import preisach
+
+    n, s, lo, hi = 37, 5, -1.0, 2.0
+    w, _ = preisach.gaussian_weights(lo, hi, n, subdivisions=s, coercive_dist="normal", coercive_mean=0.3,
+                                     coercive_std=0.4, interaction_mean=0.2, interaction_std=0.5)
+    pts = lo + (hi - lo) / n * (np.arange(n)[:, None] + (np.arange(s)[None, :] + 0.5) / s)
+    a, b = pts[:, :, None, None], pts[None, None, :, :]
+    c, m = (a - b) / 2, (a + b) / 2
+    dens = np.where(c >= 0, np.exp(-0.5 * ((np.maximum(c, 0) - 0.3) / 0.4) ** 2), 0.0)
+    dens = dens * np.exp(-0.5 * ((m - 0.2) / 0.5) ** 2) * np.where(c > 0, 1.0, np.where(c == 0, 0.5, 0.0))
+    ref = np.tril(dens.sum(axis=(1, 3)))
+    ref *= 1.0 / ref.sum()
+    np.testing.assert_allclose(w, ref, rtol=1e-12, atol=0)

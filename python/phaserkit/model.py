@@ -40,6 +40,8 @@ __all__ = ["Effect", "FitResult", "EFFECTS", "fit"]
 
 EFFECTS = ("creep", "drift", "rate_dependence", "dead_time", "resonance", "saturation")
 MIN_SAMPLES = 200
+# Largest magnitude of a sample: squares and Gram matrices of the record must stay finite.
+MAX_MAGNITUDE = 1e100
 
 
 @dataclass(frozen=True)
@@ -174,6 +176,11 @@ def _check_inputs(u: Any, y: Any, fs: Any, holdout: Any) -> tuple[np.ndarray, np
     holdout = real(holdout, "holdout")
     if y.shape[0] != u.shape[0]:
         raise ValueError(f"y: expected {u.shape[0]} samples like u, got {y.shape[0]}")
+    for name, a in (("u", u), ("y", y)):
+        big = np.abs(a) > MAX_MAGNITUDE
+        if big.any():
+            i = int(np.argmax(big))
+            raise ValueError(f"{name}[{i}] is {float(a[i])!r}; values must lie within +-{MAX_MAGNITUDE:g} (rescale the record)")
     if not 0.0 < holdout < 0.9:
         raise ValueError(f"holdout: must lie in (0, 0.9), got {holdout!r}")
     if u.shape[0] < MIN_SAMPLES:
@@ -269,6 +276,10 @@ def _fit(
         else:
             raise ValueError(f"effects: expected 'auto', 'none' or names from {', '.join(EFFECTS)}; got {effects!r}")
     else:
+        if effects is None or isinstance(effects, bytes) or not hasattr(effects, "__iter__"):
+            raise TypeError(
+                f"effects: expected 'auto', 'none' or a sequence of names from {', '.join(EFFECTS)}; got {type(effects).__name__}"
+            )
         allowed = tuple(effects)
         for k, name in enumerate(allowed):
             if name not in EFFECTS:

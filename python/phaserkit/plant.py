@@ -20,7 +20,7 @@ from __future__ import annotations
 import copy
 import numbers
 from dataclasses import dataclass
-from typing import Any, Dict, Optional, Tuple
+from typing import Any, Dict, Mapping, Optional, Tuple
 
 import numpy as np
 
@@ -31,6 +31,9 @@ from .preisach import Preisach
 __all__ = ["Plant", "PlantState"]
 
 _METHODS = ("bilinear", "zoh")
+# Highest order of the linear part: the core builds order x order state matrices (and a
+# polynomial of such an order is numerically meaningless long before this).
+MAX_ORDER = 1000
 
 
 @dataclass(frozen=True)
@@ -59,7 +62,12 @@ def _copy_operator(h: Preisach) -> Preisach:
 
 
 def _poly_from_roots(roots: Any, name: str) -> np.ndarray:
-    r = np.atleast_1d(np.asarray(roots, dtype=np.complex128))
+    if roots is None or isinstance(roots, (str, bytes)):
+        raise TypeError(f"linear {name}: expected an array of roots, got {type(roots).__name__}")
+    try:
+        r = np.atleast_1d(np.asarray(roots, dtype=np.complex128))
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"linear {name}: expected an array of roots ({exc})") from None
     if r.ndim != 1:
         raise ValueError(f"linear {name}: expected a 1-D array of roots, got shape {r.shape}")
     if not np.all(np.isfinite(r)):
@@ -100,13 +108,19 @@ def _parse_linear(linear: Any) -> Optional[Tuple[np.ndarray, np.ndarray]]:
         raise ValueError(f"linear: expected (num, den) or (z, p, k), got a sequence of length {len(linear)}")
     if not np.any(den != 0.0):
         raise ValueError("linear den: must have a non-zero coefficient")
+    for name, c in (("linear num", num), ("linear den", den)):
+        if c.shape[0] > MAX_ORDER + 1:
+            raise ValueError(
+                f"{name}: {c.shape[0]} coefficients (order {c.shape[0] - 1}); at most order {MAX_ORDER} is "
+                "supported (give high orders as a product of low-order plants)"
+            )
     return num.copy(), den.copy()
 
 
 def _interval(v: Any, name: str) -> Optional[Tuple[float, float]]:
     if v is None:
         return None
-    if isinstance(v, (str, bytes)) or not hasattr(v, "__len__") or len(v) != 2:
+    if isinstance(v, (str, bytes, Mapping)) or not hasattr(v, "__len__") or len(v) != 2:
         raise TypeError(f"{name}: expected (lo, hi), got {v!r}")
     lo, hi = real(v[0], f"{name}[0]"), real(v[1], f"{name}[1]")
     if not lo < hi:
@@ -120,7 +134,7 @@ def _deadband(v: Any, name: str) -> Optional[Tuple[float, float]]:
     if isinstance(v, numbers.Real) and not isinstance(v, bool):
         d = positive(v, name, allow_zero=True)
         return -d, d
-    if isinstance(v, (str, bytes, bool)) or not hasattr(v, "__len__") or len(v) != 2:
+    if isinstance(v, (str, bytes, bool, Mapping)) or not hasattr(v, "__len__") or len(v) != 2:
         raise TypeError(f"{name}: expected a half-width d >= 0 or (lo, hi), got {v!r}")
     lo, hi = real(v[0], f"{name}[0]"), real(v[1], f"{name}[1]")
     if not lo <= hi:
@@ -393,7 +407,8 @@ class Plant:
         if not discrete:
             s = 2j * np.pi * f
             num, den = self._linear
-            return np.polyval(num, s) / np.polyval(den, s)
+            with np.errstate(divide="ignore", invalid="ignore"):  # at a pole: infinite, as it is
+                return np.polyval(num, s) / np.polyval(den, s)
         mats = self._native.discrete_linear()
         assert mats is not None  # a plant with a linear part always has its matrices
         a, b, c, d = mats
@@ -402,8 +417,19 @@ class Plant:
         if n == 0:
             return np.full(f.shape, d, dtype=np.complex128)
         m = z[:, None, None] * np.eye(n) - a[None, :, :]
-        xs = np.linalg.solve(m, np.broadcast_to(b.astype(np.complex128), (f.size, n))[..., None])[..., 0]
-        return xs @ c + d
+        rhs = np.broadcast_to(b.astype(np.complex128), (f.size, n))[..., None]
+        try:
+            return np.linalg.solve(m, rhs)[..., 0] @ c + d
+        except np.linalg.LinAlgError:
+            pass
+        # a frequency exactly on a pole of the discrete filter: the response is infinite there
+        out = np.full(f.shape, np.inf, dtype=np.complex128)
+        for k in range(f.size):
+            try:
+                out[k] = np.linalg.solve(m[k], rhs[k])[:, 0] @ c + d
+            except np.linalg.LinAlgError:
+                pass
+        return out
 
     # --- pickling ----------------------------------------------------------------------------
     def __reduce__(self) -> Any:

@@ -35,6 +35,11 @@ InitialLike = Union[str, Any]
 
 _KINDS = ("negative", "positive", "demagnetised", "demagnetized")
 _MAX_CAPACITY = 1 << 24  # as in the core (MAX_CAPACITY)
+# Largest grid size n built here (n x n cells; 4096 is 128 MB of weights) and the most entries
+# relay_basis returns (T x n(n+1)/2 float64; 2**28 is 2 GB): larger requests are refused.
+MAX_GRID = 4096
+MAX_BASIS_ENTRIES = 1 << 28
+_MAX_SUBDIVISIONS = 32
 
 
 def _initial_args(initial: InitialLike, demag_steps: Optional[int]) -> Tuple[str, Optional[np.ndarray], Optional[int]]:
@@ -508,6 +513,13 @@ def _check_range(u_min: float, u_max: float) -> Tuple[float, float]:
     return lo, hi
 
 
+def _grid_n(n: Any, name: str = "n") -> int:
+    v = integer(n, name, minimum=1)
+    if v > MAX_GRID:
+        raise ValueError(f"{name}: must lie in [1, {MAX_GRID}] (the grid has n x n cells), got {v}")
+    return v
+
+
 def _fraction(x: float, name: str) -> float:
     v = real(x, name)
     if not 0.0 <= v <= 1.0:
@@ -559,8 +571,10 @@ def gaussian_weights(
     (0.8, 0.2)
     """
     lo, hi = _check_range(u_min, u_max)
-    n = integer(n, "n", minimum=1)
+    n = _grid_n(n)
     s = integer(subdivisions, "subdivisions", minimum=1)
+    if s > _MAX_SUBDIVISIONS:
+        raise ValueError(f"subdivisions: must lie in [1, {_MAX_SUBDIVISIONS}], got {s}")
     rng = hi - lo
     cm = 0.1 * rng if coercive_mean is None else real(coercive_mean, "coercive_mean")
     cs = 0.05 * rng if coercive_std is None else real(coercive_std, "coercive_std")
@@ -601,16 +615,23 @@ def gaussian_weights(
         raise ValueError(f"coercive_dist: expected 'lognormal' or 'normal', got {coercive_dist!r}")
 
     pts = _sub_points(n, lo, hi, s)  # (n, s)
-    # a[i, p], b[j, q] -> density on (i, p, j, q)
-    a = pts[:, :, None, None]
-    b = pts[None, None, :, :]
-    c = (a - b) / 2.0
-    m = (a + b) / 2.0
+    # a[i, p], b[j, q] -> density on (i, p, j, q), a block of alpha rows at a time (only the
+    # columns j <= i the lower triangle keeps): about 2**20 sub-cells per block, so the
+    # temporaries stay a few MB instead of several n x s x n x s arrays
+    w = np.zeros((n, n))
+    rows = max(1, (1 << 20) // (s * s * n))
     # extreme parameters underflow to 0 (then "no mass" below) rather than warn
     with np.errstate(over="ignore", under="ignore", invalid="ignore", divide="ignore"):
-        dens = f_c(np.maximum(c, 0.0)) * _normal_pdf(m, mm, ms)
-        share = np.where(c > 0, 1.0, np.where(c == 0, 0.5, 0.0))
-        w = np.tril((dens * share).sum(axis=(1, 3)))
+        for i0 in range(0, n, rows):
+            i1 = min(i0 + rows, n)
+            a = pts[i0:i1, :, None, None]
+            b = pts[None, None, :i1, :]
+            c = (a - b) / 2.0
+            m = (a + b) / 2.0
+            dens = f_c(np.maximum(c, 0.0)) * _normal_pdf(m, mm, ms)
+            share = np.where(c > 0, 1.0, np.where(c == 0, 0.5, 0.0))
+            w[i0:i1, :i1] = (dens * share).sum(axis=(1, 3))
+    w = np.tril(w)
     if not np.all(np.isfinite(w)):
         raise ValueError("gaussian: the parameters give a non-finite density; check coercive_* and interaction_*")
     grid_total = tot * (1.0 - rev_frac)
@@ -641,7 +662,7 @@ def uniform_weights(
            [1. , 1. , 0.5]])
     """
     _check_range(u_min, u_max)
-    n = integer(n, "n", minimum=1)
+    n = _grid_n(n)
     rev_frac = _fraction(reversible, "reversible")
     tot = real(total, "total")
     if tot <= 0:
@@ -698,7 +719,13 @@ def relay_basis(
     True
     """
     x = as_1d(u, "u")
-    n = integer(n, "n", minimum=1)
+    n = _grid_n(n)
     lo, hi = _check_range(u_min, u_max)
+    entries = x.shape[0] * (n * (n + 1) // 2)
+    if entries > MAX_BASIS_ENTRIES:
+        raise ValueError(
+            f"n: {n} gives {n * (n + 1) // 2} cells, a {x.shape[0]} x {n * (n + 1) // 2} basis of {entries} "
+            f"entries; at most {MAX_BASIS_ENTRIES} are built (lower n or pass fewer samples u)"
+        )
     kind, points, steps = _initial_args(initial, demag_steps)
     return np.asarray(_native.relay_basis(x, n, lo, hi, kind, points, steps))
