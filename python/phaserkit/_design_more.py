@@ -20,7 +20,9 @@ from .design import (
     FORMAT_VERSION,
     Phaser,
     _band,
+    _check_response,
     _corners_for,
+    _design_band,
     _fs_for_band,
     _method,
     _normalised,
@@ -65,6 +67,12 @@ def _sos_pole_radius(sos: np.ndarray) -> float:
 
 # ---------------------------------------------------------------------------------------------
 # Hilbert FIR phaser (Section VI-A)
+
+# Longest FIR accepted (the streaming filter costs numtaps multiply-adds per sample; the report
+# evaluates thousands of frequencies): far beyond any use, refused before allocating.
+MAX_NUMTAPS = 100_001
+# Kaiser's beta above this overflows the Bessel function I0 (every weight would be NaN).
+MAX_KAISER_BETA = 700.0
 
 
 @dataclass(frozen=True)
@@ -129,7 +137,9 @@ class HilbertDesign:
             raise ValueError("spc: samples per cycle must be >= 2 (the Nyquist limit)")
         w = 2 * np.pi / spc
         k = np.arange(self.numtaps)
-        h = np.exp(-1j * np.outer(w, k)) @ self.taps
+        # in blocks of frequencies: the (frequencies x taps) matrix stays a few MB for long filters
+        rows = max(1, (1 << 18) // self.numtaps)
+        h = np.concatenate([np.exp(-1j * np.outer(w[i : i + rows], k)) @ self.taps for i in range(0, len(w), rows)]) if len(w) else np.zeros(0, complex)
         return h * np.exp(1j * w * self.delay_samples) if remove_delay else h
 
     def freqresp(self, f_hz: Any, fs: float) -> np.ndarray:
@@ -207,21 +217,33 @@ def hilbert_phaser(phi_deg: float, numtaps: int, window: Union[str, Tuple[Any, .
 
     phi = V.phi_deg(phi_deg)
     L = V.integer(numtaps, "numtaps", minimum=3)
+    if L > MAX_NUMTAPS:
+        raise ValueError(f"numtaps: must be an odd integer in [3, {MAX_NUMTAPS}], got {L}")
     if L % 2 == 0:
         raise ValueError(f"numtaps: must be odd (a type III Hilbert transformer), got {L}")
     if isinstance(window, list):
         window = tuple(window)  # from JSON
     if not isinstance(window, (str, tuple)):
         raise TypeError(f"window: expected a window name or a (name, parameter) tuple, got {type(window).__name__}")
+    if isinstance(window, tuple):
+        if len(window) == 0 or not isinstance(window[0], str):
+            raise ValueError(f"window: expected a window name or a (name, parameter, ...) tuple, got {window!r}")
+        for j, v in enumerate(window[1:], start=1):
+            V.real(v, f"window[{j}]")
+        if window[0] == "kaiser" and len(window) == 2 and not abs(window[1]) <= MAX_KAISER_BETA:
+            raise ValueError(f"window[1] (kaiser beta): must satisfy |beta| <= {MAX_KAISER_BETA}, got {window[1]!r}")
     try:
-        if window in ("hann", "hanning", "blackman"):
-            # these are zero at both ends: take the L interior points of L + 2, as
-            # phaserkit.filters.HilbertPhaser does, so that no tap is wasted
-            win = signal.get_window("hann" if window == "hanning" else window, L + 2, fftbins=False)[1:-1]
-        else:
-            win = signal.get_window(window, L, fftbins=False)
-    except (ValueError, TypeError) as exc:
+        with np.errstate(all="ignore"):
+            if window in ("hann", "hanning", "blackman"):
+                # these are zero at both ends: take the L interior points of L + 2, as
+                # phaserkit.filters.HilbertPhaser does, so that no tap is wasted
+                win = signal.get_window("hann" if window == "hanning" else window, L + 2, fftbins=False)[1:-1]
+            else:
+                win = signal.get_window(window, L, fftbins=False)
+    except (ValueError, TypeError, IndexError) as exc:
         raise ValueError(f"window: {exc}") from None
+    if not np.all(np.isfinite(win)):
+        raise ValueError(f"window: {window!r} gives non-finite weights (a window parameter out of range)")
     d = (L - 1) // 2
     k = np.arange(L) - d
     hil = np.zeros(L)
@@ -293,7 +315,10 @@ class PDDesign:
         """Complex response at `f_hz` (Hz)."""
         f = V.as_1d(f_hz, "f_hz")
         z, p, k = self.zpk
-        return _prod_resp(z, p, k, 2j * np.pi * f)
+        with np.errstate(all="ignore"):
+            h = _prod_resp(z, p, k, 2j * np.pi * f)
+        _check_response(h, f)
+        return h
 
     def report(self, f_hz: Any = None, bound_deg: float = 1.0) -> PDReport:
         """Phase error and gain at `f_hz` (default: f0 x [0.1, 0.5, 1, 2, 10]), and the band within `bound_deg`."""
@@ -445,7 +470,7 @@ class VariableDesign:
         if self.interp == "step":
             return tab[int(np.searchsorted(amps, a, side="right")) - 1].copy()
         if self.interp == "poly":
-            deg = min(int(poly_degree), len(amps) - 1)
+            deg = min(V.integer(poly_degree, "poly_degree", minimum=0), len(amps) - 1)
             flat = tab.reshape(len(amps), -1)
             coef = np.polyfit(amps, flat, deg)
             return np.array([np.polyval(coef[:, i], a) for i in range(flat.shape[1])]).reshape(tab.shape[1:])
@@ -489,11 +514,11 @@ def _amplitudes_phis(amplitudes: Any, phi_deg: Any) -> Tuple[np.ndarray, np.ndar
         raise ValueError(f"phi_deg: expected one phase per amplitude ({len(amps)} values), got {len(phis)}")
     if np.any(amps < 0):
         i = int(np.argmax(amps < 0))
-        raise ValueError(f"amplitudes[{i}] is {amps[i]!r}; amplitudes (half peak-to-peak) must be >= 0")
+        raise ValueError(f"amplitudes[{i}] is {float(amps[i])!r}; amplitudes (half peak-to-peak) must be >= 0")
     d = np.diff(amps)
     if np.any(d <= 0):
         i = int(np.argmax(d <= 0)) + 1
-        raise ValueError(f"amplitudes[{i}] is {amps[i]!r}; amplitudes must be strictly increasing (previous {amps[i - 1]!r})")
+        raise ValueError(f"amplitudes[{i}] is {float(amps[i])!r}; amplitudes must be strictly increasing (previous {float(amps[i - 1])!r})")
     for i, v in enumerate(phis):
         V.phi_deg(float(v), f"phi_deg[{i}]")
     return amps, phis
@@ -525,7 +550,7 @@ def variable_phaser(
     True
     """
     amps, phis = _amplitudes_phis(amplitudes, phi_deg)
-    band = _band(band_hz)
+    band = _design_band(band_hz)
     n = _order(order)
     method = _method(method)
     estimator = _estimator_name(estimator)
@@ -572,22 +597,27 @@ class PaperForm:
 
     def denominator(self, x: float) -> np.ndarray:
         """Denominator coefficients at amplitude x (clamped)."""
-        xc = float(np.clip(x, *self.x_range))
+        xc = float(np.clip(V.real(x, "x"), *self.x_range))
         return np.r_[1.0, [np.polyval(row, xc) for row in self.den_poly]]
 
     def freqresp(self, f_hz: Any, x: float) -> np.ndarray:
         """Complex response at `f_hz` for amplitude x (clamped)."""
-        s = 2j * np.pi * V.as_1d(f_hz, "f_hz")
-        return np.polyval(self.numerator, s) / np.polyval(self.denominator(x), s)
+        f = V.as_1d(f_hz, "f_hz")
+        den = self.denominator(x)
+        s = 2j * np.pi * f
+        with np.errstate(all="ignore"):
+            h = np.polyval(self.numerator, s) / np.polyval(den, s)
+        _check_response(h, f)
+        return h
 
     def phase_centre_deg(self, x: Any) -> np.ndarray:
         """Phase (degrees) at the band's geometric centre for each amplitude in `x`."""
         fc = np.sqrt(self.band_hz[0] * self.band_hz[1])
-        return np.array([np.degrees(np.angle(self.freqresp(fc, float(v))[0])) for v in np.atleast_1d(x)])
+        return np.array([np.degrees(np.angle(self.freqresp(fc, float(v))[0])) for v in V.as_1d(x, "x")])
 
     def max_pole_real(self, x: Any) -> np.ndarray:
         """Largest real part of the poles (rad/s) for each amplitude in `x`: < 0 means stable."""
-        return np.array([np.max(np.roots(self.denominator(float(v))).real) for v in np.atleast_1d(x)])
+        return np.array([np.max(np.roots(self.denominator(float(v))).real) for v in V.as_1d(x, "x")])
 
 
 def paper_eq25(x_max: float = 7.0) -> PaperForm:
@@ -621,7 +651,7 @@ def fit_paper_form(
     from scipy.optimize import least_squares
 
     amps, phis = _amplitudes_phis(amplitudes, phi_deg)
-    band = _band(band_hz)
+    band = _design_band(band_hz)
     n = _order(order)
     deg = V.integer(degree, "degree", minimum=0)
     w1, w2 = 2 * np.pi * band[0], 2 * np.pi * band[1]
@@ -911,8 +941,28 @@ def _roots_out(r: np.ndarray) -> list:
     return [[float(v.real), float(v.imag)] for v in r.astype(complex)]
 
 
+def _field(d: Any, key: str, where: str) -> Any:
+    """d[key] of a design file's object, or ValueError naming the missing field."""
+    if not isinstance(d, dict):
+        raise ValueError(f"{where}: expected a JSON object with the design's fields, got {type(d).__name__}")
+    if key not in d:
+        raise ValueError(f"{where}.{key}: missing from the design file (fields present: {', '.join(map(repr, d)) or 'none'})")
+    return d[key]
+
+
+def _text_field(d: Any, key: str, where: str) -> str:
+    v = _field(d, key, where)
+    if not isinstance(v, str):
+        raise TypeError(f"{where}.{key}: expected a string, got {type(v).__name__}")
+    return v
+
+
 def _roots_in(v: Any, name: str) -> np.ndarray:
-    a = np.asarray(v, dtype=float).reshape(-1, 2) if len(v) else np.zeros((0, 2))
+    if not isinstance(v, list) or not all(isinstance(r, list) and len(r) == 2 for r in v):
+        raise ValueError(f"{name}: expected a list of [real, imag] pairs, got {json.dumps(v)[:80]}")
+    a = np.zeros((len(v), 2))
+    for i, (re, im) in enumerate(v):
+        a[i] = V.real(re, f"{name}[{i}][0]"), V.real(im, f"{name}[{i}][1]")
     r = a[:, 0] + 1j * a[:, 1]
     return r.real.copy() if np.all(a[:, 1] == 0) else r
 
@@ -922,9 +972,13 @@ def _lead_dict(p: Phaser) -> dict:
             "zeros": _roots_out(p.zeros), "poles": _roots_out(p.poles)}
 
 
-def _lead_from(d: dict) -> Phaser:
-    return Phaser(float(d["phi_deg"]), tuple(d["band_hz"]), _roots_in(d["zeros"], "zeros"),
-                  _roots_in(d["poles"], "poles"), float(d["gain"]), str(d["method"]))
+def _lead_from(d: Any, where: str = "text") -> Phaser:
+    def f(k: str) -> Any:
+        return _field(d, k, where)
+
+    return Phaser(V.real(f("phi_deg"), f"{where}.phi_deg"), _band(f("band_hz"), f"{where}.band_hz"),
+                  _roots_in(f("zeros"), f"{where}.zeros"), _roots_in(f("poles"), f"{where}.poles"),
+                  V.real(f("gain"), f"{where}.gain"), _text_field(d, "method", where))
 
 
 def to_json(design: Any) -> str:
@@ -957,9 +1011,11 @@ def to_json(design: Any) -> str:
 
 def from_json(text: str) -> Any:
     """Read a design written by :func:`to_json` (checks the format name and version)."""
+    if not isinstance(text, (str, bytes, bytearray)):
+        raise TypeError(f"text: expected the JSON text of a design (str), got {type(text).__name__}")
     try:
         d = json.loads(text)
-    except json.JSONDecodeError as exc:
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ValueError(f"text: not a JSON design file ({exc})") from None
     if not isinstance(d, dict) or d.get("format") != FORMAT:
         raise ValueError(f"text: not a {FORMAT} file (format field {d.get('format') if isinstance(d, dict) else None!r})")
@@ -969,14 +1025,26 @@ def from_json(text: str) -> Any:
     if kind == "lead":
         return _lead_from(d)
     if kind == "variable":
-        return VariableDesign(_ro(d["amplitudes"]), _ro(d["phi_deg"]), (float(d["band_hz"][0]), float(d["band_hz"][1])),
-                              int(d["order"]), str(d["method"]), str(d["estimator"]), str(d["interp"]),
-                              tuple(_lead_from(p) for p in d["designs"]))
+        amps, phis = _amplitudes_phis(_field(d, "amplitudes", "text"), _field(d, "phi_deg", "text"))
+        band = _band(_field(d, "band_hz", "text"), "text.band_hz")
+        order = _order(_field(d, "order", "text"))
+        method = _method(_field(d, "method", "text"))
+        estimator = _estimator_name(_field(d, "estimator", "text"))
+        interp = _interp_name(_field(d, "interp", "text"))
+        items = _field(d, "designs", "text")
+        if not isinstance(items, list) or len(items) != len(amps):
+            got = f"{len(items)} designs" if isinstance(items, list) else type(items).__name__
+            raise ValueError(f"text.designs: expected a list of {len(amps)} designs (one per amplitude), got {got}")
+        designs = tuple(_lead_from(p, f"text.designs[{j}]") for j, p in enumerate(items))
+        for j, p in enumerate(designs):
+            if p.order != order:
+                raise ValueError(f"text.designs[{j}]: has {p.order} poles, the file's order is {order}")
+        return VariableDesign(_ro(amps), _ro(phis), band, order, method, estimator, interp, designs)
     if kind == "hilbert":
-        w = d["window"]
-        return hilbert_phaser(float(d["phi_deg"]), int(d["numtaps"]), window=tuple(w) if isinstance(w, list) else str(w))
+        w = _field(d, "window", "text")
+        return hilbert_phaser(_field(d, "phi_deg", "text"), _field(d, "numtaps", "text"), window=tuple(w) if isinstance(w, list) else w)
     if kind == "pd":
-        return pd_phaser(float(d["phi_deg"]), float(d["f0_hz"]), rolloff_hz=d["rolloff_hz"])
+        return pd_phaser(_field(d, "phi_deg", "text"), _field(d, "f0_hz", "text"), rolloff_hz=d.get("rolloff_hz"))
     raise ValueError(f"kind: unknown design kind {kind!r} (lead, variable, hilbert, pd)")
 
 

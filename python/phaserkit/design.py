@@ -91,6 +91,28 @@ def _band(band_hz: Any, name: str = "band_hz") -> Tuple[float, float]:
     f2 = V.real(band_hz[1], f"{name}[1]")
     if not 0 < f1 < f2:
         raise ValueError(f"{name}: must satisfy 0 < f1 < f2 (Hz), got ({f1!r}, {f2!r})")
+    decades = float(np.log10(f2) - np.log10(f1))
+    if decades > MAX_DECADES:
+        raise ValueError(
+            f"{name}: spans {decades:.4g} decades, at most {MAX_DECADES} are allowed, got ({f1!r}, {f2!r})"
+        )
+    return f1, f2
+
+
+# A band wider than this many decades overflows the products of the roots (and no phaser is
+# designed over it); a design band narrower than MIN_DESIGN_RATIO (f2 / f1) is a single frequency:
+# the placements degenerate (coincident corners) and the minimax solver's systems are singular.
+MAX_DECADES = 15
+MIN_DESIGN_RATIO = 1.0 + 1e-6
+
+
+def _design_band(band_hz: Any) -> Tuple[float, float]:
+    f1, f2 = _band(band_hz)
+    if f2 / f1 < MIN_DESIGN_RATIO:
+        raise ValueError(
+            f"band_hz: too narrow to design over, f2 / f1 = {f2 / f1!r} must be >= {MIN_DESIGN_RATIO!r} "
+            f"(a single frequency needs a PD phaser, design.pd_phaser), got ({f1!r}, {f2!r})"
+        )
     return f1, f2
 
 
@@ -135,8 +157,9 @@ def bode_bound_db(phi_deg: float, band_hz: Tuple[float, float]) -> float:
     >>> round(bode_bound_db(38.0, (0.01, 0.1)), 3)
     8.444
     """
+    phi = V.real(phi_deg, "phi_deg")
     f1, f2 = _band(band_hz)
-    return 20.0 * abs(float(phi_deg)) / 90.0 * float(np.log10(f2 / f1))
+    return 20.0 * abs(phi) / 90.0 * float(np.log10(f2 / f1))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -149,6 +172,33 @@ def _freeze(a: np.ndarray) -> np.ndarray:
         a = a.real.copy()
     a.setflags(write=False)
     return a
+
+
+def _roots(x: Any, name: str) -> np.ndarray:
+    """Roots as a 1-D complex array with finite values (TypeError / ValueError naming `name`)."""
+    if isinstance(x, (str, bytes)) or x is None:
+        raise TypeError(f"{name}: expected a 1-D array of roots (numbers), got {type(x).__name__}")
+    try:
+        r = np.atleast_1d(np.asarray(x, dtype=complex))
+    except TypeError as exc:
+        raise TypeError(f"{name}: expected a 1-D array of roots (numbers) ({exc})") from None
+    except ValueError as exc:
+        raise ValueError(f"{name}: expected a 1-D array of roots, not a nested or irregular list ({str(exc).splitlines()[0]})") from None
+    if r.ndim != 1:
+        raise ValueError(f"{name}: expected a 1-D array of roots, got shape {r.shape}")
+    bad = ~(np.isfinite(r.real) & np.isfinite(r.imag))
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise ValueError(f"{name}[{i}] is {r[i]!r}; only finite values are allowed")
+    return r
+
+
+def _check_response(h: np.ndarray, f: np.ndarray) -> None:
+    """A response that overflowed (NaN or Inf) names the first frequency where it did."""
+    bad = ~(np.isfinite(h.real) & np.isfinite(h.imag))
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise ValueError(f"f_hz[{i}] is {float(f[i])!r}; the response overflows there (a pole or a frequency too far out)")
 
 
 def _prod_resp(z: np.ndarray, p: np.ndarray, k: float, s: np.ndarray) -> np.ndarray:
@@ -220,12 +270,8 @@ class Phaser:
     order: int = field(default=0)
 
     def __post_init__(self) -> None:
-        zeros = np.atleast_1d(np.asarray(self.zeros, dtype=complex))
-        poles = np.atleast_1d(np.asarray(self.poles, dtype=complex))
-        for name, r in (("zeros", zeros), ("poles", poles)):
-            if r.ndim != 1:
-                raise ValueError(f"{name}: expected a 1-D array of roots, got shape {r.shape}")
-            V.check_finite(np.abs(r), name)
+        zeros = _roots(self.zeros, "zeros")
+        poles = _roots(self.poles, "poles")
         gain = V.real(self.gain, "gain")
         if gain == 0:
             raise ValueError("gain: must be non-zero")
@@ -283,7 +329,10 @@ class Phaser:
         1.0
         """
         f = V.as_1d(f_hz, "f_hz")
-        return _prod_resp(self.zeros, self.poles, self.gain, 2j * np.pi * f)
+        with np.errstate(all="ignore"):
+            h = _prod_resp(self.zeros, self.poles, self.gain, 2j * np.pi * f)
+        _check_response(h, f)
+        return h
 
     def report(self, band_hz: Optional[Tuple[float, float]] = None, n: int = _GRID) -> PhaserReport:
         """Phase error and gain range over the band (or another `band_hz`), with Bode's bound."""
@@ -364,8 +413,11 @@ def bilinear_sos(zeros: Any, poles: Any, gain: float, fs: float, f_warp_hz: floa
     >>> sos.shape
     (1, 6)
     """
-    z = np.atleast_1d(np.asarray(zeros, dtype=complex))
-    p = np.atleast_1d(np.asarray(poles, dtype=complex))
+    z = _roots(zeros, "zeros")
+    p = _roots(poles, "poles")
+    gain = V.real(gain, "gain")
+    fs = V.positive(fs, "fs")
+    f_warp_hz = V.positive(f_warp_hz, "f_warp_hz")
     if len(z) > len(p):
         raise ValueError(
             f"zeros: an improper transfer function ({len(z)} zeros, {len(p)} poles) has no bilinear discretisation; add poles"
@@ -376,9 +428,20 @@ def bilinear_sos(zeros: Any, poles: Any, gain: float, fs: float, f_warp_hz: floa
     K = w / np.tan(w / (2 * fs))
     if np.any(np.isclose(p, K)) or np.any(np.isclose(z, K)):
         raise ValueError("poles: a root at s = K maps to infinity under the bilinear transform")
-    kd = gain * np.prod(K - z) / np.prod(K - p)
+    with np.errstate(over="ignore", invalid="ignore"):
+        kd = gain * np.prod(K - z) / np.prod(K - p)
     zd = (K + z) / (K - z)
     pd = (K + p) / (K - p)
+    for name, r, rd in (("poles", p, pd), ("zeros", z, zd)):
+        lost = (rd == 1) & (r != 0)
+        if lost.any():
+            i = int(np.argmax(lost))
+            raise ValueError(
+                f"fs: {fs!r} Hz is too high for {name}[{i}] = {complex(r[i])!r} rad/s (it maps to z = 1 in double precision); "
+                "lower fs or the warping frequency"
+            )
+    if not np.isfinite(kd):
+        raise ValueError(f"gain: the discrete gain overflows ({gain!r} times the ratio of the root products); rescale the roots")
     zd = np.concatenate([zd, -np.ones(len(p) - len(z))])
     zw = np.exp(1j * w / fs)
     if np.all(z.imag == 0) and np.all(p.imag == 0):
@@ -407,6 +470,8 @@ def bilinear_sos(zeros: Any, poles: Any, gain: float, fs: float, f_warp_hz: floa
             sos[j, :3] /= g
             tot *= g
     sos[0, :3] *= tot.real
+    if not np.all(np.isfinite(sos)):
+        raise ValueError("gain: the sections overflow (non-finite coefficients); rescale the gain or the roots")
     return sos
 
 
@@ -488,7 +553,7 @@ def lead_phaser(
     True
     """
     phi_deg = V.phi_deg(phi_deg)
-    band = _band(band_hz)
+    band = _design_band(band_hz)
     n = _order(order)
     method = _method(method)
     if max_gain_range_db is not None:
@@ -546,15 +611,8 @@ def from_zpk(
     1
     """
     band = _band(band_hz)
-    try:
-        z = np.atleast_1d(np.asarray(zeros, dtype=complex))
-        p = np.atleast_1d(np.asarray(poles, dtype=complex))
-    except (TypeError, ValueError) as exc:
-        raise TypeError(f"zeros, poles: expected arrays of numbers ({exc})") from None
-    for name, r in (("zeros", z), ("poles", p)):
-        if r.ndim != 1:
-            raise ValueError(f"{name}: expected a 1-D array of roots, got shape {r.shape}")
-        V.check_finite(np.abs(r), name)
+    z = _roots(zeros, "zeros")
+    p = _roots(poles, "poles")
     k = V.real(gain, "gain")
     if k == 0:
         raise ValueError("gain: must be non-zero")
@@ -583,7 +641,16 @@ def from_ba(b: Any, a: Any, band_hz: Tuple[float, float], **kw: Any) -> Phaser:
     if len(nz) == 0:
         raise ValueError("b: all coefficients are zero")
     b = b[nz[0] :]
-    return from_zpk(np.roots(b), np.roots(a), b[0] / a[0], band_hz, **kw)
+    roots = []
+    for name, c in (("b", b), ("a", a)):
+        try:
+            with np.errstate(all="ignore"):
+                roots.append(np.roots(c))
+        except np.linalg.LinAlgError:
+            roots.append(None)
+        if roots[-1] is None or not np.all(np.isfinite(roots[-1])):
+            raise ValueError(f"{name}: the roots of these coefficients overflow (their ratios are too extreme), got {c.tolist()!r}"[:300])
+    return from_zpk(roots[0], roots[1], b[0] / a[0], band_hz, **kw)
 
 
 def from_sos(sos: Any, fs: float, band_hz: Tuple[float, float], **kw: Any) -> Phaser:
