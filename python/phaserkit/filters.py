@@ -54,6 +54,8 @@ class _Streaming:
 
     _native: Any
     _args: dict
+    #: the keyword arguments `_build` takes (what a pickle must hold)
+    _ARGS: tuple = ()
 
     def process(self, x: Any, out: Optional[np.ndarray] = None) -> np.ndarray:
         """Filter a block of samples, carrying the state across calls.
@@ -121,7 +123,19 @@ class _Streaming:
         return {"args": self._args, "state": self.state()}
 
     def __setstate__(self, d: dict) -> None:
-        self._build(**d["args"])
+        # a pickle is data from outside: check its layout before building anything
+        name = type(self).__name__
+        if not isinstance(d, dict) or set(d) != {"args", "state"}:
+            got = sorted(map(str, d)) if isinstance(d, dict) else type(d).__name__
+            raise ValueError(f"state: a {name} pickle holds a dict with keys 'args' and 'state', got {got}")
+        args = d["args"]
+        if not isinstance(args, dict):
+            raise ValueError(f"state: the 'args' of a {name} pickle must be a dict, got {type(args).__name__}")
+        expected = set(self._ARGS)
+        if set(args) != expected:
+            missing, extra = sorted(expected - set(args)), sorted(map(str, set(args) - expected))
+            raise ValueError(f"state: the 'args' of a {name} pickle are wrong (missing {missing}, unexpected {extra})")
+        self._build(**args)
         self.set_state(d["state"])
 
     def _build(self, **kwargs: Any) -> None:  # pragma: no cover - every concrete filter defines it
@@ -156,6 +170,8 @@ class SosFilter(_Streaming):
     >>> y.shape
     (4,)
     """
+
+    _ARGS = ("sos",)
 
     def __init__(self, sos: Any) -> None:
         self._build(sos=sos)
@@ -302,6 +318,9 @@ class VariablePhaser(_Streaming):
     True
     """
 
+    _ARGS = ("amplitudes", "sos_table", "estimator", "interp", "fs", "attack_s", "release_s", "initial_amplitude",
+             "poly_degree", "hysteresis", "structure")
+
     def __init__(
         self,
         amplitudes: Any,
@@ -336,7 +355,8 @@ class VariablePhaser(_Streaming):
         table = _sos_table(kw["sos_table"], amps.shape[0])
         interp = _choice(kw["interp"], "interp", INTERPS)
         structure = _choice(kw["structure"], "structure", STRUCTURES)
-        degree = integer(kw["poly_degree"], "poly_degree", minimum=0)
+        # the fit's degree is min(poly_degree, m - 1): clamped here, so that any int fits the native one
+        degree = min(integer(kw["poly_degree"], "poly_degree", minimum=0), max(amps.shape[0] - 1, 0))
         e = _estimator_args(
             kw["estimator"], amps, kw["fs"], kw["attack_s"], kw["release_s"], kw["hysteresis"], kw["initial_amplitude"]
         )
@@ -388,7 +408,13 @@ def _phi_schedule(phi_deg: Any, amplitudes: Any) -> tuple:
     amps = as_1d(amplitudes, "amplitudes", min_len=1)
     if callable(phi_deg):
         # A law phi(amplitude) in degrees, sampled on the grid (interpolated between points).
-        phi_deg = np.array([float(phi_deg(float(a))) for a in amps])
+        vals = []
+        for i, a in enumerate(amps):
+            v = phi_deg(float(a))
+            if isinstance(v, bool) or not isinstance(v, numbers.Real):
+                raise TypeError(f"phi_deg: the callable returned {type(v).__name__} at amplitudes[{i}] = {a!r}; expected a number (degrees)")
+            vals.append(float(v))
+        phi_deg = np.array(vals)
     if isinstance(phi_deg, numbers.Real) and not isinstance(phi_deg, bool):
         p = np.full(amps.shape[0], _phi_deg(phi_deg))
     else:
@@ -399,6 +425,11 @@ def _phi_schedule(phi_deg: Any, amplitudes: Any) -> tuple:
             if not -90.0 < v < 90.0:
                 raise ValueError(f"phi_deg[{i}]: must lie in (-90, 90) degrees, got {v!r}")
     return amps, np.ascontiguousarray(p)
+
+
+# Longest FIR accepted (numtaps multiply-adds per sample), refused before allocating anything.
+MAX_NUMTAPS = 100_001
+_MAX_KAISER_BETA = 700.0
 
 
 def _window(window: Any, numtaps: int) -> np.ndarray:
@@ -414,7 +445,11 @@ def _window(window: Any, numtaps: int) -> np.ndarray:
             return np.blackman(numtaps + 2)[1:-1]
         return np.ones(numtaps)
     if isinstance(window, tuple) and len(window) == 2 and window[0] == "kaiser":
-        return np.kaiser(numtaps, real(window[1], "window[1] (kaiser beta)"))
+        beta = real(window[1], "window[1] (kaiser beta)")
+        if not abs(beta) <= _MAX_KAISER_BETA:
+            # I0(beta) overflows beyond: every weight would be NaN
+            raise ValueError(f"window[1] (kaiser beta): must satisfy |beta| <= {_MAX_KAISER_BETA}, got {beta!r}")
+        return np.kaiser(numtaps, beta)
     w = as_1d(window, "window")
     if w.shape[0] != numtaps:
         raise ValueError(f"window: expected shape ({numtaps},) like numtaps, got {w.shape}")
@@ -460,6 +495,9 @@ class HilbertPhaser(_Streaming):
     20
     """
 
+    _ARGS = ("phi_deg", "numtaps", "window", "amplitudes", "estimator", "fs", "attack_s", "release_s", "hysteresis",
+             "initial_amplitude")
+
     def __init__(
         self,
         phi_deg: Any,
@@ -489,6 +527,8 @@ class HilbertPhaser(_Streaming):
 
     def _build(self, **kw: Any) -> None:
         L = integer(kw["numtaps"], "numtaps", minimum=3)
+        if L > MAX_NUMTAPS:
+            raise ValueError(f"numtaps: must be an odd integer in [3, {MAX_NUMTAPS}], got {L}")
         if L % 2 == 0:
             raise ValueError(f"numtaps: must be odd (the taps are centred on D = (L - 1) / 2), got {L}")
         amps, phis = _phi_schedule(kw["phi_deg"], kw["amplitudes"])
@@ -502,6 +542,8 @@ class HilbertPhaser(_Streaming):
             e["hysteresis"], e["initial_amplitude"],
         )
         self._args = dict(kw)
+        if callable(kw["phi_deg"]):
+            self._args["phi_deg"] = phis.copy()  # the sampled law: a callable may not pickle
         self.numtaps = L
         self.delay = int(self._native.delay)
         self.window = w
@@ -517,6 +559,11 @@ class HilbertPhaser(_Streaming):
     def taps(self) -> np.ndarray:
         """The quadrature FIR g (length numtaps), lag k at index k."""
         return np.asarray(self._native.quadrature_taps())
+
+
+# PDPhaser: f0_hz and rolloff_hz at least this fraction of fs (and rolloff_hz at most fs / it);
+# beyond, the discrete derivative's coefficients and the exact weights overflow or round to nothing.
+_PD_MIN_RATIO = 1e-12
 
 
 class PDPhaser(_Streaming):
@@ -554,6 +601,9 @@ class PDPhaser(_Streaming):
     True
     """
 
+    _ARGS = ("phi_deg", "f0_hz", "fs", "rolloff_hz", "amplitudes", "estimator", "attack_s", "release_s", "hysteresis",
+             "initial_amplitude", "exact")
+
     def __init__(
         self,
         phi_deg: Any,
@@ -588,7 +638,17 @@ class PDPhaser(_Streaming):
         f0 = positive(kw["f0_hz"], "f0_hz")
         if not f0 < fs / 2:
             raise ValueError(f"f0_hz: must lie in (0, fs/2) = (0, {fs / 2}), got {f0}")
+        if f0 < _PD_MIN_RATIO * fs:
+            raise ValueError(
+                f"f0_hz: must be >= {_PD_MIN_RATIO:g} * fs = {_PD_MIN_RATIO * fs!r} Hz (the derivative's response at f0 "
+                f"would be at rounding level), got {f0!r}"
+            )
         fr = 10.0 * f0 if kw["rolloff_hz"] is None else positive(kw["rolloff_hz"], "rolloff_hz")
+        if not _PD_MIN_RATIO * fs <= fr <= fs / _PD_MIN_RATIO:
+            raise ValueError(
+                f"rolloff_hz: must lie in [{_PD_MIN_RATIO:g} * fs, {1 / _PD_MIN_RATIO:g} * fs] = "
+                f"[{_PD_MIN_RATIO * fs!r}, {fs / _PD_MIN_RATIO!r}] Hz, got {fr!r}"
+            )
         if not isinstance(kw["exact"], (bool, np.bool_)):
             raise TypeError(f"exact: expected a bool, got {type(kw['exact']).__name__}")
         amps, phis = _phi_schedule(kw["phi_deg"], kw["amplitudes"])
@@ -600,7 +660,15 @@ class PDPhaser(_Streaming):
             f0, fs, fr, bool(kw["exact"]), amps, phis, e["estimator"] if amps.size else None,
             e["attack_s"], e["release_s"], e["hysteresis"], e["initial_amplitude"],
         )
+        for v in np.unique(phis):
+            if not np.all(np.isfinite(self._native.weights(float(v)))):
+                raise ValueError(
+                    f"f0_hz, rolloff_hz, fs: the weights for phi = {float(v)!r} deg are not finite with f0_hz={f0!r}, "
+                    f"rolloff_hz={fr!r}, fs={fs!r}; bring the three closer together"
+                )
         self._args = dict(kw)
+        if callable(kw["phi_deg"]):
+            self._args["phi_deg"] = phis.copy()  # the sampled law: a callable may not pickle
         self.fs = fs
         self.f0_hz = f0
         self.rolloff_hz = fr
