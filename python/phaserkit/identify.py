@@ -277,12 +277,36 @@ class PhaseLag:
 # ---------------------------------------------------------------------------- validation
 
 
+# Largest |sample| accepted: the fits sum squares of the data, which must stay finite.
+_MAX_ABS = 1e150
+
+
 def _pair(u: Any, y: Any, min_len: int = 4) -> tuple:
     uu = as_1d(u, "u", min_len=min_len)
     yy = as_1d(y, "y", min_len=min_len)
     if uu.shape != yy.shape:
         raise ValueError(f"u and y: expected the same length, got {uu.shape[0]} and {yy.shape[0]}")
+    for name, a in (("u", uu), ("y", yy)):
+        big = np.abs(a) > _MAX_ABS
+        if big.any():
+            i = int(np.argmax(big))
+            raise ValueError(f"{name}[{i}] is {float(a[i])!r}; |values| up to {_MAX_ABS:g} are allowed (rescale the data)")
+    if uu.shape[0] and np.all(uu == uu[0]):
+        raise ValueError(f"u: no component at f0 nor at any other frequency: the input is constant ({float(uu[0])!r} everywhere)")
     return uu, yy
+
+
+def _band_arg(band_hz: Any, name: str = "band_hz") -> tuple:
+    """A frequency band (lo, hi) in Hz with 0 <= lo < hi, both finite."""
+    if isinstance(band_hz, (str, bytes)) or not hasattr(band_hz, "__len__"):
+        raise TypeError(f"{name}: expected a pair (f_lo, f_hi) in Hz, got {type(band_hz).__name__}")
+    if len(band_hz) != 2:
+        raise ValueError(f"{name}: expected a pair (f_lo, f_hi) in Hz, got {len(band_hz)} values")
+    lo = _pos(band_hz[0], f"{name}[0]", allow_zero=True)
+    hi = _pos(band_hz[1], f"{name}[1]")
+    if not lo < hi:
+        raise ValueError(f"{name}: must satisfy f_lo < f_hi (Hz), got ({lo!r}, {hi!r})")
+    return lo, hi
 
 
 # ---------------------------------------------------------------------------- first harmonic
@@ -715,6 +739,8 @@ def bode(
     """
     fs = _pos(fs, "fs")
     uu, yy = _pair(u, y)
+    if band_hz is not None:
+        band_hz = _band_arg(band_hz)
     if method == "h1":
         return _bode_h1(uu, yy, fs, nperseg, band_hz)
     if method == "sliding":
@@ -729,10 +755,13 @@ def bode(
     if segments is None:
         if f_hz is None:
             raise ValueError("segments, f_hz: give the excitation's segments, a frequency f_hz, or method='h1'/'sliding'")
-        if np.ndim(f_hz) > 0 and np.size(f_hz) > 1:
-            segments = _stepped_layout(uu.shape[0], fs, f_hz, cycles, settle_cycles, settle_s)
-            return bode(uu, yy, fs, segments=segments, method=fh_method, **fh_kwargs)
-        f = _pos(float(np.asarray(f_hz, dtype=float).reshape(-1)[0]) if np.ndim(f_hz) else f_hz, "f_hz")
+        if np.ndim(f_hz) > 0:
+            fa = as_1d(f_hz, "f_hz", min_len=1)
+            if fa.shape[0] > 1:
+                segments = _stepped_layout(uu.shape[0], fs, fa, cycles, settle_cycles, settle_s)
+                return bode(uu, yy, fs, segments=segments, method=fh_method, **fh_kwargs)
+            f_hz = float(fa[0])
+        f = _pos(f_hz, "f_hz")
         fh = first_harmonic(uu, yy, fs, f, method=fh_method, **fh_kwargs)
         return _pack([{"f": f, "H": fh.response, "gs": fh.gain_std, "ps": fh.phase_std, "amp": fh.u_half_pp, "ua": fh.u_amplitude}], fh_method)
     points = []
@@ -776,6 +805,8 @@ def _bode_sliding(u, y, fs, seg, window_cycles, step_cycles, band_hz, fh_kwargs)
     wc = _pos(window_cycles, "window_cycles")
     sc = wc / 2 if step_cycles is None else _pos(step_cycles, "step_cycles")
     harmonics = fh_kwargs.get("harmonics", None)
+    if harmonics is not None:
+        harmonics = integer(harmonics, "harmonics", minimum=0)
     trend = integer(fh_kwargs.get("trend", 1), "trend", minimum=-1)
     n = u.shape[0]
     if seg is not None:
@@ -964,7 +995,7 @@ def _bode_set_sim(plant, amplitudes, f_hz, fs, cycles, settle_cycles, settle_s, 
         # the plant would run at its own rate while the analysis assumed another: every
         # frequency would be wrong, so refuse rather than resample
         raise ValueError(f"fs: {fs!r} Hz differs from the plant's fs = {float(plant_fs)!r} Hz; omit fs or build the plant at {fs!r} Hz")
-    amps = np.atleast_1d(np.asarray(amplitudes, dtype=float))
+    amps = as_1d(amplitudes, "amplitudes", min_len=1)
     if offset is None:
         rng_in = getattr(plant, "input_range", None)
         offset = 0.5 * (float(rng_in[0]) + float(rng_in[1])) if rng_in is not None else 0.0
@@ -1005,21 +1036,24 @@ def _bode_set_measured(source, amplitudes, f_hz, fs, segments, progress, method,
     if isinstance(source, dict):
         keys = list(source.keys())
         items = [source[k] for k in keys]
-        amps_given: Optional[np.ndarray] = np.asarray(keys, dtype=float)
+        amps_given: Optional[np.ndarray] = as_1d(keys, "source (the mapping's keys, the amplitudes)")
         if amplitudes is not None:
             raise ValueError("amplitudes: not allowed with a mapping {amplitude: record}, whose keys are the amplitudes")
     else:
         if isinstance(source, (str, bytes)) or not hasattr(source, "__len__"):
             raise TypeError(f"source: expected a plant, a callable, a sequence of records or a mapping, got {type(source).__name__}")
         items = list(source)
-        amps_given = None if amplitudes is None else np.atleast_1d(np.asarray(amplitudes, dtype=float))
+        amps_given = None if amplitudes is None else as_1d(amplitudes, "amplitudes")
     m = len(items)
     if m == 0:
         raise ValueError("source: no records given")
     if amps_given is not None and amps_given.shape[0] != m:
         raise ValueError(f"amplitudes: {amps_given.shape[0]} given for {m} records")
+    if amps_given is not None and np.any(amps_given <= 0):
+        i = int(np.argmax(amps_given <= 0))
+        raise ValueError(f"amplitudes[{i}] is {float(amps_given[i])!r}; amplitudes (half peak-to-peak) must be > 0")
     if f_hz is not None:
-        fa = np.atleast_1d(np.asarray(f_hz, dtype=float))
+        fa = as_1d(f_hz, "f_hz", min_len=1)
         if fa.shape[0] not in (1, m):
             raise ValueError(f"f_hz: expected one frequency or one per record ({m}), got {fa.shape[0]}")
         freqs = np.broadcast_to(fa, (m,))
