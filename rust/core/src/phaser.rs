@@ -347,8 +347,10 @@ impl VariablePhaser {
         self.estimator.amplitude()
     }
 
+    /// One sample, under the same floating-point mode as a block (see [`DenormalGuard`]).
     #[inline]
     pub fn process(&mut self, u: f64) -> f64 {
+        let _guard = DenormalGuard::new();
         let a = self.estimator.update(u);
         self.table.eval(a, &mut self.hint, &mut self.cur);
         match self.structure {
@@ -1218,8 +1220,15 @@ impl HilbertPhaser {
         self.estimator.as_ref().map_or(0.0, |e| e.amplitude())
     }
 
+    /// One sample, under the same floating-point mode as a block (see [`DenormalGuard`]).
     #[inline]
     pub fn process(&mut self, u: f64) -> f64 {
+        let _guard = DenormalGuard::new();
+        self.step(u)
+    }
+
+    #[inline(always)]
+    fn step(&mut self, u: f64) -> f64 {
         let l = self.numtaps;
         // Newest sample at buf[pos] (and its twin at pos + L); lag k lives at pos + k.
         self.pos = if self.pos == 0 { l - 1 } else { self.pos - 1 };
@@ -1253,8 +1262,9 @@ impl HilbertPhaser {
     }
 
     pub fn process_block(&mut self, x: &[f64], y: &mut [f64]) {
+        let _guard = DenormalGuard::new();
         for (xi, yi) in x.iter().zip(y.iter_mut()) {
-            *yi = self.process(*xi);
+            *yi = self.step(*xi);
         }
     }
 
@@ -1399,8 +1409,15 @@ impl PdPhaser {
         self.estimator.as_ref().map_or(0.0, |e| e.amplitude())
     }
 
+    /// One sample, under the same floating-point mode as a block (see [`DenormalGuard`]).
     #[inline]
     pub fn process(&mut self, u: f64) -> f64 {
+        let _guard = DenormalGuard::new();
+        self.step(u)
+    }
+
+    #[inline(always)]
+    fn step(&mut self, u: f64) -> f64 {
         let d = flush(self.g * (u - self.u1) - self.p * self.d1);
         self.u1 = u;
         self.d1 = d;
@@ -1417,8 +1434,9 @@ impl PdPhaser {
     }
 
     pub fn process_block(&mut self, x: &[f64], y: &mut [f64]) {
+        let _guard = DenormalGuard::new();
         for (xi, yi) in x.iter().zip(y.iter_mut()) {
-            *yi = self.process(*xi);
+            *yi = self.step(*xi);
         }
     }
 

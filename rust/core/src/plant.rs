@@ -26,6 +26,7 @@
 
 use crate::error::{check_finite, Error};
 use crate::preisach::{Preisach, PreisachState};
+use crate::sos::DenormalGuard;
 use nalgebra::{DMatrix, DVector};
 
 /// Discretisation of the continuous linear part.
@@ -423,9 +424,11 @@ impl Plant {
         self.hysteresis.as_ref()
     }
 
-    /// One sample (never fails, never allocates).
+    /// One sample (never fails, never allocates), under the same floating-point mode as a block
+    /// (see [`DenormalGuard`]: a decaying linear state never takes the slow subnormal path).
     #[inline]
     pub fn process(&mut self, u: f64) -> f64 {
+        let _guard = DenormalGuard::new();
         let mut v = u;
         if let Some(s) = &self.in_sat {
             v = s.clip(v);
@@ -454,6 +457,7 @@ impl Plant {
     /// operator gets whole blocks (its block loop keeps the top of its memory in registers),
     /// without allocating.
     pub fn process_block(&mut self, u: &[f64], y: &mut [f64]) {
+        let _guard = DenormalGuard::new();
         const CHUNK: usize = 256;
         let n = u.len().min(y.len());
         let mut v = [0.0f64; CHUNK];

@@ -16,24 +16,36 @@ use crate::error::Error;
 /// Number of values in one scipy SOS row.
 pub const ROW: usize = 6;
 
-/// Values below this are flushed to zero in the recursive states. A state this small carries no
-/// information for any signal of physical size, and letting it decay into the subnormal range
-/// (below 2.2e-308) slows most CPUs by one to two orders of magnitude.
+/// Values below this are flushed to zero in the recursive states where the processor has no
+/// flush-to-zero mode under our control (not x86-64). A state this small carries no information
+/// for any signal of physical size, and letting it decay into the subnormal range (below
+/// 2.2e-308) slows most CPUs by one to two orders of magnitude.
 pub const FLUSH: f64 = 1e-280;
 
-/// Flush a state value to zero when it is tiny (see [`FLUSH`]). Used per sample on the
-/// one-sample path and once per chunk of [`CHUNK`] samples on the block path.
+/// Flush a state value to zero when it is tiny (see [`FLUSH`]); on x86-64 the identity, since
+/// every path there runs under [`DenormalGuard`] (one sample or a block, so that the result of a
+/// decaying state does not depend on how the input was cut into calls). Elsewhere it is applied
+/// per sample on the one-sample path and once per chunk of [`CHUNK`] samples on the block path,
+/// so a response decaying through 1e-280 can differ at that level between chunkings.
 #[inline(always)]
 pub fn flush(v: f64) -> f64 {
-    if v.abs() < FLUSH {
-        0.0
-    } else {
+    #[cfg(target_arch = "x86_64")]
+    {
         v
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        if v.abs() < FLUSH {
+            0.0
+        } else {
+            v
+        }
     }
 }
 
-/// Block loops work in chunks of this many samples and flush tiny states between chunks: from
-/// 1e-280 a state needs a pole radius below ~1e-4 to reach the subnormal range within a chunk.
+/// Block loops work in chunks of this many samples (and, off x86-64, flush tiny states between
+/// chunks: from 1e-280 a state needs a pole radius below ~1e-4 to reach the subnormal range
+/// within a chunk).
 pub const CHUNK: usize = 256;
 
 /// While alive, the current thread runs with flush-to-zero and denormals-are-zero (x86-64
@@ -202,9 +214,11 @@ impl SosCascade {
         &self.coeffs
     }
 
-    /// One sample. Same operation order as scipy's `sosfilt` (so the two agree to rounding).
+    /// One sample. Same operation order as scipy's `sosfilt` (so the two agree to rounding), and
+    /// under the same floating-point mode as a block (see [`DenormalGuard`]).
     #[inline]
     pub fn process(&mut self, x: f64) -> f64 {
+        let _guard = DenormalGuard::new();
         let mut v = x;
         for (c, z) in self.coeffs.iter().zip(self.state.zi.iter_mut()) {
             let y = c.b0 * v + z[0];
