@@ -360,3 +360,82 @@ def test_lead_phaser_removes_measured_lag_of_real_piezo(shared_data):
     assert abs((pc - pu + 180) % 360 - 180) < 0.05
     # unit gain at the band centre (1 Hz); the band edges would be 4% off (0.67 dB range)
     assert ac == pytest.approx(ay, rel=1e-2)
+
+
+# ---------------------------------------------------------------------------------------------
+# bad inputs: ValueError / TypeError naming the argument (review findings)
+
+
+@pytest.mark.parametrize("band", [(1.0, 1.0 + 1e-15), (1.0, 1.0 + 1e-9)])
+@pytest.mark.parametrize("method", D.METHODS)
+def test_degenerate_band_is_a_value_error(band, method):
+    with pytest.raises(ValueError, match="band_hz: too narrow"):
+        D.lead_phaser(30.0, band, method=method)
+    with pytest.raises(ValueError, match="band_hz: too narrow"):
+        D.variable_phaser([1.0, 2.0], [1.0, 2.0], band, method=method)
+
+
+def test_band_of_too_many_decades_is_a_value_error():
+    with pytest.raises(ValueError, match="band_hz: spans 600 decades"):
+        D.lead_phaser(30.0, (1e-300, 1e300))
+    with pytest.raises(ValueError, match="band_hz: spans"):
+        D.bode_bound_db(38.0, (1e-300, 1e300))
+
+
+@pytest.mark.parametrize("band", [(1.0,), (), (1.0, 2.0, 3.0)])
+def test_band_of_wrong_length_names_band_hz(band):
+    with pytest.raises(ValueError, match="band_hz: expected a pair"):
+        D.lead_phaser(30.0, band)
+    with pytest.raises(ValueError, match="band_hz: expected a pair"):
+        D.bode_bound_db(30.0, band)
+
+
+@pytest.mark.parametrize("phi", [float("nan"), float("inf")])
+def test_bode_bound_db_refuses_non_finite_phi(phi):
+    with pytest.raises(ValueError, match="phi_deg: must be finite"):
+        D.bode_bound_db(phi, (1.0, 10.0))
+    with pytest.raises(TypeError, match="phi_deg"):
+        D.bode_bound_db("38", (1.0, 10.0))
+
+
+@pytest.mark.parametrize("arg, bad, err, name", [
+    (0, [[1.0], [2.0, 3.0]], ValueError, "zeros"),
+    (1, [[1.0], [2.0, 3.0]], ValueError, "poles"),
+    (1, [[-1.0, -2.0]], ValueError, "poles"),
+    (0, [float("nan")], ValueError, r"zeros\[0\]"),
+    (1, [float("inf")], ValueError, r"poles\[0\]"),
+    (2, float("nan"), ValueError, "gain"),
+    (3, float("inf"), ValueError, "fs"),
+    (3, None, TypeError, "fs"),
+    (4, float("nan"), ValueError, "f_warp_hz"),
+    (0, "abc", TypeError, "zeros"),
+])
+def test_bilinear_sos_bad_arguments(arg, bad, err, name):
+    args = [[-1.0], [-10.0], 10.0, 1000.0, 1.0]
+    args[arg] = bad
+    with pytest.raises(err, match=name):
+        D.bilinear_sos(*args)
+
+
+def test_bilinear_sos_fs_too_high_for_the_roots():
+    ph = D.lead_phaser(30.0, (1.0, 10.0), order=2)
+    with pytest.raises(ValueError, match="fs: .* too high"):
+        ph.sos(2.0**70)
+
+
+def test_phaser_nested_roots_name_the_argument():
+    with pytest.raises(ValueError, match="zeros: expected a 1-D array of roots"):
+        D.Phaser(30.0, (1.0, 10.0), [[1.0], [2.0, 3.0]], [-1.0], 1.0)
+    with pytest.raises(ValueError, match="poles: expected a 1-D array of roots"):
+        D.from_zpk([-1.0], [[1.0], [2.0, 3.0]], 1.0, (1.0, 10.0))
+
+
+def test_freqresp_overflow_names_the_frequency():
+    ph = D.lead_phaser(30.0, (1.0, 10.0), order=2)
+    with pytest.raises(ValueError, match=r"f_hz\[1\] is 1e\+300"):
+        ph.freqresp([1.0, 1e300])
+
+
+def test_from_ba_overflowing_roots_is_a_value_error():
+    with pytest.raises(ValueError, match="b: the roots"):
+        D.from_ba([1e-300, 1e300], [1.0, 2.0], (0.1, 0.2))

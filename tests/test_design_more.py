@@ -473,3 +473,97 @@ def test_c_header_bad_name():
         D.c_header(D.lead_phaser(10.0, (1.0, 10.0)), 100.0, name="my phaser")
     with pytest.raises(ValueError, match=r"fs.*Nyquist"):
         D.c_header(D.lead_phaser(10.0, (1.0, 10.0)), 15.0)
+
+
+# ---------------------------------------------------------------------------------------------
+# bad inputs: ValueError / TypeError naming the argument (review findings)
+
+
+@pytest.mark.parametrize("numtaps", [2**70 + 1, 10**12 + 1, 10**9 + 1])
+def test_hilbert_huge_numtaps_refused_before_allocating(numtaps):
+    with pytest.raises(ValueError, match=r"numtaps: must be an odd integer in \[3, 100001\]"):
+        D.hilbert_phaser(30.0, numtaps)
+
+
+@pytest.mark.parametrize("beta", [float("nan"), float("inf"), 1e12, 1e3])
+def test_hilbert_kaiser_beta_out_of_range(beta):
+    with pytest.raises(ValueError, match=r"window\[1\]"):
+        D.hilbert_phaser(30.0, 31, window=("kaiser", beta))
+
+
+def test_hilbert_empty_window_tuple():
+    with pytest.raises(ValueError, match="window"):
+        D.hilbert_phaser(30.0, 31, window=())
+
+
+def test_long_hilbert_report_stays_in_memory():
+    # the response is evaluated in blocks: 4000 frequencies x 100001 taps would be 6 GB at once
+    r = D.hilbert_phaser(30.0, 20001).report()
+    assert r.spc_min < 4 < r.spc_max
+
+
+@pytest.mark.parametrize("x", [float("nan"), float("inf"), "abc", None])
+def test_paper_form_refuses_bad_amplitudes(x):
+    f = D.paper_eq25()
+    err = ValueError if isinstance(x, float) else TypeError
+    with pytest.raises(err, match="x"):
+        f.denominator(x)
+    with pytest.raises(err, match="x"):
+        f.freqresp([1.0], x)
+    with pytest.raises(err, match="x"):
+        f.phase_centre_deg([1.0, x] if isinstance(x, float) else x)
+    with pytest.raises(err, match="x"):
+        f.max_pole_real([x] if isinstance(x, float) else x)
+
+
+def test_paper_form_overflowing_frequency():
+    with pytest.raises(ValueError, match=r"f_hz\[1\]"):
+        D.paper_eq25().freqresp([1.0, 1e300], 1.0)
+
+
+def test_sections_at_poly_degree_inf():
+    v = D.variable_phaser([1.0, 3.0], [1.5, 3.0], (0.05, 5.0), order=2, interp="poly")
+    with pytest.raises(TypeError, match="poly_degree"):
+        v.sections_at(2.0, 1000.0, poly_degree=float("inf"))
+
+
+def _json_without(obj, key):
+    import json
+
+    d = json.loads(D.to_json(obj))
+    del d[key]
+    return json.dumps(d)
+
+
+@pytest.mark.parametrize("obj, key", [
+    (lambda: D.lead_phaser(30.0, (1.0, 10.0), order=2), "phi_deg"),
+    (lambda: D.lead_phaser(30.0, (1.0, 10.0), order=2), "zeros"),
+    (lambda: D.lead_phaser(30.0, (1.0, 10.0), order=2), "gain"),
+    (lambda: D.lead_phaser(30.0, (1.0, 10.0), order=2), "method"),
+    (lambda: D.variable_phaser([1.0, 3.0], [1.5, 3.0], (0.05, 5.0), order=2), "designs"),
+    (lambda: D.variable_phaser([1.0, 3.0], [1.5, 3.0], (0.05, 5.0), order=2), "band_hz"),
+    (lambda: D.hilbert_phaser(30.0, 31), "numtaps"),
+    (lambda: D.pd_phaser(30.0, 1.0), "f0_hz"),
+])
+def test_from_json_missing_key_names_it(obj, key):
+    with pytest.raises(ValueError, match=rf"text\.{key}: missing"):
+        D.from_json(_json_without(obj(), key))
+
+
+def test_from_json_ill_typed_fields():
+    import json
+
+    d = json.loads(D.to_json(D.lead_phaser(30.0, (1.0, 10.0), order=2)))
+    with pytest.raises(ValueError, match=r"text\.zeros: expected a list of \[real, imag\] pairs"):
+        D.from_json(json.dumps({**d, "zeros": [[1, 2], [3]]}))
+    with pytest.raises(TypeError, match=r"text\.gain"):
+        D.from_json(json.dumps({**d, "gain": None}))
+    v = json.loads(D.to_json(D.variable_phaser([1.0, 3.0], [1.5, 3.0], (0.05, 5.0), order=2)))
+    with pytest.raises(ValueError, match=r"text\.designs: expected a list of 2 designs"):
+        D.from_json(json.dumps({**v, "designs": v["designs"][:1]}))
+    broken = {**v, "designs": [dict(v["designs"][0]), v["designs"][1]]}
+    del broken["designs"][0]["poles"]
+    with pytest.raises(ValueError, match=r"text\.designs\[0\]\.poles: missing"):
+        D.from_json(json.dumps(broken))
+    with pytest.raises(TypeError, match="text"):
+        D.from_json(None)

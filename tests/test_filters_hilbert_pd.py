@@ -255,3 +255,71 @@ def test_errors_name_the_argument():
         PDPhaser(10.0, 1.0, 100.0, rolloff_hz=0.0)
     with pytest.raises(ValueError, match="estimator"):
         PDPhaser([10.0, 20.0], 1.0, 100.0, amplitudes=[0.1, 1.0], estimator="magic")
+
+
+# ---------------------------------------------------------------------------------------------
+# bad inputs and pickles (review findings)
+
+
+@pytest.mark.parametrize("numtaps", [2**70 + 1, 10**12 + 1])
+def test_hilbert_huge_numtaps_refused(numtaps):
+    with pytest.raises(ValueError, match=r"numtaps: must be an odd integer in \[3, 100001\]"):
+        HilbertPhaser(30.0, numtaps)
+
+
+@pytest.mark.parametrize("beta", [1e3, 1e12])
+def test_hilbert_kaiser_beta_range(beta):
+    with pytest.raises(ValueError, match=r"window\[1\] \(kaiser beta\): must satisfy \|beta\| <= 700"):
+        HilbertPhaser(30.0, 31, window=("kaiser", beta))
+
+
+def test_callable_phi_pickles_as_its_table():
+    h = HilbertPhaser(lambda a: 10.0 * a, 31, amplitudes=[1.0, 2.0])
+    h.process(np.sin(np.arange(100) / 5.0))
+    h2 = pickle.loads(pickle.dumps(h))
+    np.testing.assert_array_equal(h2.phi_deg, [10.0, 20.0])
+    x = np.cos(np.arange(50) / 3.0)
+    np.testing.assert_array_equal(h2.process(x), h.process(x))
+    p = PDPhaser(lambda a: 10.0 * a, 1.0, 1000.0, amplitudes=[1.0, 2.0])
+    p2 = pickle.loads(pickle.dumps(p))
+    np.testing.assert_array_equal(p2.process(x), p.process(x))
+
+
+def test_callable_phi_returning_a_non_number():
+    with pytest.raises(TypeError, match="phi_deg: the callable returned str"):
+        HilbertPhaser(lambda a: "ten", 31, amplitudes=[1.0, 2.0])
+
+
+@pytest.mark.parametrize("kw, name", [
+    (dict(f0_hz=1e-300), "f0_hz"),
+    (dict(rolloff_hz=1e-300), "rolloff_hz"),
+    (dict(rolloff_hz=1e300), "rolloff_hz"),
+    (dict(fs=1e300), "f0_hz"),
+])
+def test_pd_extreme_time_constants(kw, name):
+    args = dict(phi_deg=30.0, f0_hz=1.0, fs=1000.0)
+    args.update(kw)
+    with pytest.raises(ValueError, match=name):
+        PDPhaser(**args)
+
+
+def test_pd_non_finite_weights_refused():
+    with pytest.raises(ValueError, match="f0_hz, rolloff_hz, fs: the weights"):
+        PDPhaser(30.0, 1e-301, 1e-300)
+
+
+@pytest.mark.parametrize("make", [lambda: HilbertPhaser(30.0, 31), lambda: PDPhaser(30.0, 1.0, 1000.0)])
+def test_tampered_pickle_state(make):
+    f = make()
+    st = f.__getstate__()
+    cls = type(f)
+    for bad, pattern in [
+        ({}, "keys 'args' and 'state'"),
+        ({"args": st["args"]}, "keys 'args' and 'state'"),
+        ({"args": None, "state": st["state"]}, "'args' of a .* must be a dict"),
+        ({"args": {}, "state": st["state"]}, "missing"),
+        ({"args": {**st["args"], "zz": 1}, "state": st["state"]}, "unexpected"),
+    ]:
+        g = object.__new__(cls)
+        with pytest.raises(ValueError, match=f"state: .*{pattern}"):
+            g.__setstate__(bad)

@@ -242,3 +242,12 @@ def test_gil_released_during_process():
     inside = sum(1 for s in stamps if t0 + margin < s < t1 - margin)
     # With the GIL held for the whole call, the main thread could not run inside the window.
     assert inside > 100, f"main thread ran {inside} times during a {t1 - t0:.3f} s call"
+
+
+def test_tampered_pickle_state_is_a_value_error():
+    f = SosFilter([[1, 0, 0, 1, 0.5, 0]])
+    g = object.__new__(SosFilter)
+    with pytest.raises(ValueError, match=r"state: the 'args' .*missing \['sos'\]"):
+        g.__setstate__({"args": {}, "state": f.state()})
+    with pytest.raises(ValueError, match="state: a SosFilter pickle holds a dict"):
+        g.__setstate__(None)

@@ -461,3 +461,21 @@ def test_random_tables_match_the_oracle(n_sections, m, interp, seed):
     ref = df1_loop(u, lambda n, x: oracle(amps, tab, abs(x)))
     y = np.concatenate([vp.process(u[:97]), vp.process(u[97:])])
     assert close(y, ref, 1e-9)
+
+
+def test_tampered_pickle_names_the_missing_args():
+    vp = VariablePhaser([1.0, 2.0], [[[1, 0, 0, 1, 0, 0]]] * 2)
+    st = vp.__getstate__()
+    args = dict(st["args"])
+    del args["sos_table"]
+    g = object.__new__(VariablePhaser)
+    with pytest.raises(ValueError, match=r"state: the 'args' .*missing \['sos_table'\]"):
+        g.__setstate__({"args": args, "state": st["state"]})
+
+
+def test_huge_poly_degree_is_clamped():
+    table = [[[1, 0, 0, 1, -0.5, 0]], [[1, 0, 0, 1, -0.4, 0]]]
+    a = VariablePhaser([1.0, 2.0], table, interp="poly", poly_degree=2**70, estimator="instantaneous")
+    b = VariablePhaser([1.0, 2.0], table, interp="poly", poly_degree=1, estimator="instantaneous")
+    x = np.sin(np.arange(200) / 7.0) * 2
+    np.testing.assert_array_equal(a.process(x), b.process(x))

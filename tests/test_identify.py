@@ -432,3 +432,79 @@ def test_longest_plateau_matches_window_by_window_search():
             ok[:] = True
         tol = float(rng.uniform(0.001, 0.05))
         assert _longest_plateau(ph, sd, ok, tol) == direct(ph, sd, ok, tol)
+
+
+# ---------------------------------------------------------------------------------------------
+# bad inputs: ValueError / TypeError naming the argument (review findings)
+
+
+def _sine_pair(n=2000, fs=1000.0, f0=5.0):
+    t = np.arange(n) / fs
+    return np.sin(2 * np.pi * f0 * t), 0.5 * np.sin(2 * np.pi * f0 * t - 0.3)
+
+
+def test_bode_empty_f_hz():
+    u, y = _sine_pair()
+    with pytest.raises(ValueError, match="f_hz: expected at least 1"):
+        identify.bode(u, y, 1000.0, f_hz=[])
+
+
+@pytest.mark.parametrize("method", ["h1", "sliding"])
+@pytest.mark.parametrize("band, err, pattern", [
+    ((1.0,), ValueError, "band_hz: expected a pair"),
+    ([], ValueError, "band_hz: expected a pair"),
+    ((1.0, 2.0, 3.0), ValueError, "band_hz: expected a pair"),
+    ("ab", TypeError, "band_hz"),
+    ((float("nan"), 1.0), ValueError, r"band_hz\[0\]"),
+    ((10.0, 1.0), ValueError, "band_hz: must satisfy"),
+])
+def test_bode_band_checked(method, band, err, pattern):
+    u, y = _sine_pair()
+    with pytest.raises(err, match=pattern):
+        identify.bode(u, y, 1000.0, method=method, band_hz=band)
+
+
+@pytest.mark.parametrize("method", ["lsq", "dft", "bandpass_xcorr"])
+def test_first_harmonic_constant_and_huge_inputs(method):
+    u, y = _sine_pair()
+    with pytest.raises(ValueError, match="u: no component at f0 nor at any other frequency"):
+        identify.first_harmonic(np.ones(2000), y, 1000.0, 5.0, method=method)
+    with pytest.raises(ValueError, match=r"u\[1\] is .*e\+306; \|values\| up to 1e\+150"):
+        identify.first_harmonic(u * 1e308, y, 1000.0, 5.0, method=method)
+    with pytest.raises(ValueError, match=r"y\[1\]"):
+        identify.first_harmonic(u, u * 1e308, 1000.0, 5.0, method=method)
+
+
+def test_bode_constant_input_h1():
+    with pytest.raises(ValueError, match="u: no component"):
+        identify.bode(np.ones(2000), np.ones(2000), 1000.0, method="h1")
+
+
+@pytest.mark.parametrize("amp, pattern", [
+    (float("nan"), r"amplitudes\[0\] is nan"),
+    (float("inf"), r"amplitudes\[0\] is inf"),
+    (-1.0, r"amplitudes\[0\] is -1.0; amplitudes .* must be > 0"),
+])
+def test_bode_set_measured_amplitudes_checked(amp, pattern):
+    u, y = _sine_pair()
+    with pytest.raises(ValueError, match=pattern):
+        identify.bode_set([(u, y)], amplitudes=[amp], f_hz=5.0, fs=1000.0)
+
+
+def test_bode_set_mapping_keys_checked():
+    u, y = _sine_pair()
+    with pytest.raises(ValueError, match="source .*mapping's keys"):
+        identify.bode_set({float("nan"): (u, y)}, f_hz=5.0, fs=1000.0)
+
+
+def test_bode_sliding_infinite_harmonics():
+    u = np.sin(np.linspace(0, 200, 2000))
+    with pytest.raises(TypeError, match="harmonics"):
+        identify.bode(u, u, 1000.0, method="sliding", harmonics=float("inf"))
+
+
+def test_bode_set_sim_amplitudes_type():
+    from phaserkit.filters import SosFilter
+
+    with pytest.raises(TypeError, match="amplitudes"):
+        identify.bode_set(SosFilter([[0.5, 0.5, 0, 1, 0, 0]]), "abc", [1.0], 1000.0)
