@@ -13,7 +13,9 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import re
 import sys
+import warnings
 from typing import NoReturn, Optional, Sequence
 
 _SUBCOMMANDS = ("demo", "identify", "design", "evaluate", "fit")
@@ -47,6 +49,21 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+# library argument names whose command-line option is spelled differently
+_OPTION_OF = {"band_hz": "band", "phi_deg": "phi_deg"}
+
+
+def _option_names(msg: str, args: argparse.Namespace) -> str:
+    """'band_hz: ...' -> '--band: ...' when the message names an option the user gave."""
+    m = re.match(r"([A-Za-z_][A-Za-z0-9_]*)(?=[:\[ ])", msg)
+    if m is None:
+        return msg
+    dest = _OPTION_OF.get(m.group(1), m.group(1))
+    if dest.startswith("_") or getattr(args, dest, None) is None or dest == "command":
+        return msg
+    return "--" + dest.replace("_", "-") + msg[m.end():]
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -54,10 +71,17 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         parser.print_help(sys.stderr)
         return 2
     try:
-        return int(args._run(args) or 0)
+        # numpy's RuntimeWarnings on bad data would print before the one-line error: hold them,
+        # and show them only when the command succeeds
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", RuntimeWarning)
+            rc = int(args._run(args) or 0)
+        for w in caught:
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+        return rc
     except (UserError, ValueError, TypeError, OSError, KeyError, MemoryError) as exc:
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        print(f"phaserkit {args.command}: error: {msg}", file=sys.stderr)
+        print(f"phaserkit {args.command}: error: {_option_names(msg, args)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"phaserkit {args.command}: interrupted", file=sys.stderr)
