@@ -433,7 +433,10 @@ def performance(
         for i, a in enumerate(amps):
             for j, f in enumerate(fs):
                 v = measure(float(a), float(f))
-                if isinstance(v, (bool, np.bool_)) or not isinstance(v, (numbers.Real, np.ndarray)) or np.ndim(v) != 0:
+                ok = isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_))
+                if isinstance(v, np.ndarray):
+                    ok = v.ndim == 0 and v.dtype.kind in "fiu"
+                if not ok:
                     raise TypeError(f"measure: the callable must return a real number, got {type(v).__name__} at "
                                     f"amplitude {float(a)!r}, frequency {float(f)!r} Hz")
                 grid[i, j] = float(v)
