@@ -641,14 +641,15 @@ def from_ba(b: Any, a: Any, band_hz: Tuple[float, float], **kw: Any) -> Phaser:
     if len(nz) == 0:
         raise ValueError("b: all coefficients are zero")
     b = b[nz[0] :]
-    roots = []
+    roots: list = []
     for name, c in (("b", b), ("a", a)):
         try:
             with np.errstate(all="ignore"):
-                roots.append(np.roots(c))
+                r: Optional[np.ndarray] = np.roots(c)
         except np.linalg.LinAlgError:
-            roots.append(None)
-        if roots[-1] is None or not np.all(np.isfinite(roots[-1])):
+            r = None
+        roots.append(r)
+        if r is None or not np.all(np.isfinite(r)):
             raise ValueError(f"{name}: the roots of these coefficients overflow (their ratios are too extreme), got {c.tolist()!r}"[:300])
     return from_zpk(roots[0], roots[1], b[0] / a[0], band_hz, **kw)
 
