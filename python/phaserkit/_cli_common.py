@@ -37,6 +37,82 @@ def load(path: str, args: argparse.Namespace) -> Any:
     return io.load(path, columns=columns(args.columns), fs=args.fs, key=args.key)
 
 
+def record_loops(u: np.ndarray, y: np.ndarray, min_excursion: Any = None, tol: float = 0.05) -> list[Any]:
+    """The loops of a recording (:func:`phaserkit.measures.loops`). Where that finds none (it
+    never cuts at the record's ends), two shapes of short lab exports still hold whole loops:
+    a record that starts or ends at its minimum (within `tol` of the swing: a quasi-static ramp
+    programme from rest) is cut with its ends as minima; a record of a single cycle (one period of
+    a triangle or a sine: one maximum, one minimum, and ends that meet within `tol` of the swing)
+    is one loop, its samples rotated to run from the minimum back to it."""
+    from . import measures
+
+    lps = measures.loops(u, y, min_excursion=min_excursion)
+    if lps:
+        return lps
+    u, y = np.asarray(u, dtype=float), np.asarray(y, dtype=float)
+    lps = _end_loops(u, y, min_excursion, tol)
+    if lps:
+        return lps
+    one = _single_cycle(u, y, min_excursion, tol)
+    return [] if one is None else [one]
+
+
+def _threshold(u: np.ndarray, min_excursion: Any) -> float:
+    # as measures.loops: 10 % of the robust range unless given
+    return 0.1 * float(np.subtract(*np.percentile(u, [99.0, 1.0]))) if min_excursion is None else float(min_excursion)
+
+
+def _end_loops(u: np.ndarray, y: np.ndarray, min_excursion: Any, tol: float) -> list[Any]:
+    from . import measures
+
+    n = u.shape[0]
+    lo, hi = float(np.min(u)), float(np.max(u))
+    thr = _threshold(u, min_excursion)
+    if n < 8 or not (hi - lo >= thr > 0):
+        return []
+    rev = measures._refine(measures._median_smooth(u, 5), measures._reversals(measures._median_smooth(u, 5), thr), 0.25 * thr)
+    near_min = tol * (hi - lo)
+    if u[0] <= lo + near_min and (not rev or rev[0][1] == 1):
+        rev.insert(0, (0, -1))
+    if u[-1] <= lo + near_min and (not rev or rev[-1][1] == 1):
+        rev.append((n - 1, -1))
+    out = []
+    for (i0, k0), (i1, _), (i2, _) in zip(rev, rev[1:], rev[2:]):
+        if k0 == -1:
+            seg = u[i0 : i2 + 1]
+            out.append(measures.Loop(start=i0, stop=i2, turn=i1, u=seg.copy(), y=y[i0 : i2 + 1].copy(),
+                                     amplitude=0.5 * float(np.ptp(seg))))
+    return out
+
+
+def _single_cycle(u: np.ndarray, y: np.ndarray, min_excursion: Any, tol: float) -> Optional[Any]:
+    from . import measures
+
+    n = u.shape[0]
+    if n < 8:
+        return None
+    lo, hi = float(np.min(u)), float(np.max(u))
+    swing = hi - lo
+    thr = _threshold(u, min_excursion)
+    if not (swing > 0 and thr > 0 and swing >= thr) or abs(u[-1] - u[0]) > tol * swing:
+        return None
+    rev = measures._reversals(measures._median_smooth(u, 5), thr)
+    if len(rev) > 2:
+        return None  # more than one cycle: not a single period
+    # Either the last sample closes the period begun at u[0] (period n - 1) or it is the last one
+    # before the wrap (period n: one more step along the input's slope lands on u[0]).
+    p = n if abs(2 * u[-1] - u[-2] - u[0]) < abs(u[-1] - u[0]) else n - 1
+    imin = int(np.argmin(u[:p]))
+    # the cycle u[0:p], rotated to start at its minimum and closed there
+    ur = np.concatenate([u[imin:p], u[: imin + 1]])
+    yr = np.concatenate([y[imin:p], y[: imin + 1]])
+    turn = int(np.argmax(ur))
+    if turn in (0, p):
+        return None  # no maximum inside: the input only ran one way
+    # start/stop span one period of the record (stop = n when the period is the whole record)
+    return measures.Loop(start=0, stop=p, turn=turn, u=ur, y=yr, amplitude=0.5 * float(np.ptp(ur)))
+
+
 def group_loops(lps: Sequence[Any], fs: float, tol: float = 0.1) -> list[list[Any]]:
     """Consecutive loops of similar amplitude and period (within `tol`, relative) form one group.
 

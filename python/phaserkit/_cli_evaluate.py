@@ -63,7 +63,7 @@ def _data(args: argparse.Namespace) -> dict:
     all_ma = []
     for path in args.data:
         rec = common.load(path, args)
-        lps = measures.loops(rec.u, rec.y, min_excursion=args.min_excursion)
+        lps = common.record_loops(rec.u, rec.y, args.min_excursion)
         if not lps:
             from .cli import UserError
 
@@ -184,7 +184,7 @@ def run(args: argparse.Namespace) -> int:
         panels = []
         for path in args.data:
             rec = common.load(path, args)
-            lps = measures.loops(rec.u, rec.y, min_excursion=args.min_excursion)[:4]
+            lps = common.record_loops(rec.u, rec.y, args.min_excursion)[:4]
             panels.append((Path(path).name, {f"loop {i}": (lp.u, lp.y) for i, lp in enumerate(lps)}))
         img = report.save_png(report.loops_figure(panels, xlabel="u", ylabel="y"), out / "loops.png")
         page = report.write_html(out / "index.html", "phaserkit evaluate",

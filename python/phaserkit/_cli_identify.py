@@ -49,7 +49,7 @@ def identify_record(rec: Any, min_excursion: Any = None) -> tuple[list[dict], li
     from . import identify, measures
     from .cli import UserError
 
-    lps = measures.loops(rec.u, rec.y, min_excursion=min_excursion)
+    lps = common.record_loops(rec.u, rec.y, min_excursion)
     if not lps:
         raise UserError(
             f"{rec.source}: no complete loop found (the input needs at least two reversals of the "
