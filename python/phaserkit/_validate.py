@@ -133,3 +133,15 @@ def phi_deg(x: Any, name: str = "phi_deg") -> float:
     if not -90.0 < v < 90.0:
         raise ValueError(f"{name}: must lie in (-90, 90) degrees, got {v!r}")
     return v
+
+
+def sequence_of(x: Any, cls: type, name: str, what: str) -> list:
+    """`x` as a list whose items are all `cls` instances (`what` names the type in messages); a
+    string, a non-iterable or a wrong item raises TypeError naming `name` (and the item's index)."""
+    if isinstance(x, (str, bytes)) or not hasattr(x, "__iter__"):
+        raise TypeError(f"{name}: expected a sequence of {what}, got {type(x).__name__}")
+    items = list(x)
+    for k, item in enumerate(items):
+        if not isinstance(item, cls):
+            raise TypeError(f"{name}[{k}]: expected a {what}, got {type(item).__name__}")
+    return items

@@ -60,7 +60,7 @@ from typing import Any, Optional, Sequence
 import numpy as np
 
 from . import measures as _measures
-from ._validate import as_1d, integer, positive, real
+from ._validate import as_1d, integer, positive, real, sequence_of
 
 __all__ = [
     "Controller",
@@ -765,12 +765,8 @@ def run_cases(
     --------
     >>> out = run_cases([Case(plant, Controller(), 0.5, 0.1)], workers=1)   # doctest: +SKIP
     """
-    if isinstance(cases, (str, bytes)) or not hasattr(cases, "__iter__"):
-        raise TypeError(f"cases: expected a sequence of closedloop.Case, got {type(cases).__name__}")
-    cases = list(cases)
+    cases = sequence_of(cases, Case, "cases", "closedloop.Case")
     for i, c in enumerate(cases):
-        if not isinstance(c, Case):
-            raise TypeError(f"cases[{i}]: expected a closedloop.Case, got {type(c).__name__}")
         _check_plant(c.plant, f"cases[{i}].plant")
         _check_controller(c.controller, f"cases[{i}].controller")
     return _parallel(_run_case, list(cases), workers, progress, desc)

@@ -16,7 +16,7 @@ from typing import Any, Mapping, Optional, Sequence, Union
 
 import numpy as np
 
-from ._validate import positive, real
+from ._validate import positive, real, sequence_of
 
 __all__ = [
     "Section",
@@ -243,12 +243,8 @@ def write_html(path: Union[str, Path], title: str, sections: Sequence[Section]) 
     >>> write_html("/tmp/r.html", "demo", [Section("s", ["text"])])   # doctest: +SKIP
     """
     _text(title, "title")
-    if sections is None or isinstance(sections, (str, bytes)) or not hasattr(sections, "__iter__"):
-        raise TypeError(f"sections: expected a sequence of report.Section, got {type(sections).__name__}")
-    sections = list(sections)
+    sections = sequence_of(sections, Section, "sections", "report.Section")
     for k, sec in enumerate(sections):
-        if not isinstance(sec, Section):
-            raise TypeError(f"sections[{k}]: expected a report.Section, got {type(sec).__name__}")
         _text(sec.title, f"sections[{k}].title")
         for field_name in ("paragraphs", "pre", "images"):
             items = getattr(sec, field_name)
