@@ -14,7 +14,8 @@ def add_data_options(p: argparse.ArgumentParser) -> None:
     """Options that say how to read a recording (see :func:`phaserkit.io.load`)."""
     p.add_argument("--columns", default="t,u,y", metavar="T,U,Y",
                    help="column (or array) names for time, input and output; 'U,Y' with --fs when "
-                        "there is no time column (default t,u,y)")
+                        "there is no time column; 'TU,U,TY,Y' when the input has its own, faster "
+                        "clock (averaged onto the output's) (default t,u,y)")
     p.add_argument("--fs", type=float, default=None, help="sample rate in Hz when the file has no time column")
     p.add_argument("--key", default=None, help="variable or row to read inside a MAT/NPZ file")
     p.add_argument("--min-excursion", type=float, default=None, metavar="X",
@@ -26,8 +27,8 @@ def columns(text: str) -> tuple[str, ...]:
     from .cli import UserError
 
     cols = tuple(c.strip() for c in text.split(",") if c.strip())
-    if len(cols) not in (2, 3):
-        raise UserError(f"--columns: expected 'T,U,Y' or 'U,Y', got {text!r}")
+    if len(cols) not in (2, 3, 4):
+        raise UserError(f"--columns: expected 'T,U,Y', 'U,Y' or 'TU,U,TY,Y' (input on its own clock), got {text!r}")
     return cols
 
 

@@ -38,7 +38,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument(
         "--columns",
         default=None,
-        help="names of the time, input and output columns/keys (default t,u,y; with --fs and no t column: u,y)",
+        help="names of the time, input and output columns/keys (default t,u,y; with --fs and no t column: u,y; "
+        "'tu,u,ty,y' when the input has its own, faster clock: averaged onto the output's)",
     )
     p.add_argument("--key", default=None, help="MAT/NPZ variable prefix, when the file holds several records")
     p.add_argument("--effects", default="auto", help="'auto', 'none' or a comma-separated list of effects")
@@ -53,8 +54,12 @@ def _load(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray, float]:
     from .cli import UserError
 
     cols = tuple(c.strip() for c in (args.columns or "t,u,y").split(","))
-    if len(cols) not in (2, 3) or not all(cols):
-        raise UserError(f"--columns: expected 't,u,y' or 'u,y' (then --fs), got {args.columns!r}")
+    if len(cols) not in (2, 3, 4) or not all(cols):
+        raise UserError(
+            f"--columns: expected 't,u,y', 'u,y' (then --fs) or 'tu,u,ty,y' (input on its own clock), got {args.columns!r}"
+        )
+    if len(cols) == 4 and args.fs is not None:
+        raise UserError("--fs: not taken with four columns (tu,u,ty,y): both clocks come from the file")
     if args.fs is not None and not (np.isfinite(args.fs) and args.fs > 0):
         raise UserError(f"--fs: must be > 0 and finite, got {args.fs!r}")
     path = Path(args.data)

@@ -5,6 +5,9 @@ careful engineer would before trusting a phase estimate to a hundredth of a degr
 a strictly increasing and uniform time base, no gaps, enough samples. Every complaint names the
 column and the row. Nothing is ever resampled or interpolated: a record that is not uniformly
 sampled is refused, because silently regridding it would move the phase we are trying to measure.
+The one exception is asked for by name: an input logged on its own, faster clock (four columns,
+``(t_u, u, t_y, y)``) is averaged over a window centred on each output sample, which delays
+nothing.
 
 `save_json` and `save_csv` write any result of `phaserkit.identify` (frozen dataclasses with
 array fields) in a form other tools can read back.
@@ -46,7 +49,7 @@ class Record:
     source : str
         Where the data came from (file, columns, key), for reports.
     columns : tuple of str
-        The column names read, in the order (t, u, y) or (u, y).
+        The column names read, in the order (t, u, y), (u, y) or (t_u, u, t_y, y).
     """
 
     t: np.ndarray
@@ -90,7 +93,11 @@ def load(
         archive, one array per column) or ``.mat`` (MATLAB, one variable per column).
     columns : sequence of str
         Names of the (time, input, output) columns, or of (input, output) only, in which case
-        `fs` is required. Default ``("t", "u", "y")``.
+        `fs` is required. Default ``("t", "u", "y")``. Four names ``(t_u, u, t_y, y)``: the input
+        on its own clock (uniform and at least as fast as the output's), averaged over the window
+        of one output period centred on each output time (no delay added; clipped to the input's
+        span at the ends); the record is then on the output's clock. Output times outside the
+        input's span are refused.
     fs : float, optional
         Sample rate in Hz. Required without a time column; with one, it must agree with it.
     key : str or int, optional
@@ -130,10 +137,10 @@ def load(
     if not p.exists():
         raise FileNotFoundError(f"path: no such file {str(p)!r}")
     if columns is None or isinstance(columns, (str, bytes)) or not hasattr(columns, "__iter__"):
-        raise TypeError(f"columns: expected a sequence of 2 or 3 column names, got {type(columns).__name__}")
+        raise TypeError(f"columns: expected a sequence of 2, 3 or 4 column names, got {type(columns).__name__}")
     names = tuple(columns)
-    if len(names) not in (2, 3) or not all(isinstance(c, str) for c in names):
-        raise ValueError(f"columns: expected 2 names (u, y) or 3 names (t, u, y), got {columns!r}")
+    if len(names) not in (2, 3, 4) or not all(isinstance(c, str) for c in names):
+        raise ValueError(f"columns: expected 2 names (u, y), 3 names (t, u, y) or 4 (t_u, u, t_y, y), got {columns!r}")
     if len(set(names)) != len(names):
         raise ValueError(f"columns: names must be distinct, got {names!r}")
     if fs is not None:
@@ -156,6 +163,11 @@ def load(
         if key is not None:
             raise ValueError(f"key: only meaningful for NPZ and MAT files, got {key!r} for {p.name}")
         return _read_csv(p, cols, delimiter)
+
+    if len(names) == 4:
+        if fs is not None:
+            raise ValueError("fs: not taken with four columns (t_u, u, t_y, y): both clocks come from the file")
+        return _two_clocks(read(names), names, p, key, min_samples, jitter)
 
     try:
         raw = read(names)
@@ -201,6 +213,59 @@ def load(
         u, y = raw[names[0]], raw[names[1]]
     src = f"{p} [{', '.join(names)}]" + (f" key={key!r}" if key is not None else "")
     return Record(t=t, u=u, y=y, fs=float(fs_out), source=src, columns=names)
+
+
+def _finite_column(a: np.ndarray, name: str) -> None:
+    bad = ~np.isfinite(a)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise ValueError(f"column {name!r}, row {i}: value {float(a[i])!r} is not finite ({int(bad.sum())} such rows)")
+
+
+def _two_clocks(raw: dict, names: tuple, p: Path, key: Any, min_samples: int, jitter: float) -> Record:
+    """(t_u, u, t_y, y): u averaged over one output period centred on each t_y."""
+    tu, u, ty, y = (raw[c] for c in names)
+    for a, b in ((names[0], names[1]), (names[2], names[3])):
+        if raw[a].shape[0] != raw[b].shape[0]:
+            raise ValueError(f"column {b!r} has {raw[b].shape[0]} samples but its time column {a!r} has {raw[a].shape[0]}")
+    for c in names:
+        _finite_column(raw[c], c)
+    if ty.shape[0] < min_samples:
+        raise ValueError(f"record too short: {ty.shape[0]} output samples in {p.name}, at least min_samples={min_samples} needed")
+    if tu.shape[0] < 2:
+        raise ValueError(f"column {names[1]!r}: at least 2 input samples needed, got {tu.shape[0]}")
+    fs_u = check_time(tu, name=names[0], jitter=jitter)
+    fs_y = check_time(ty, name=names[2], jitter=jitter)
+    if fs_u < fs_y * (1 - jitter):
+        raise ValueError(
+            f"column {names[0]!r}: the input's clock ({fs_u:.6g} Hz) is slower than the output's ({fs_y:.6g} Hz); "
+            "four columns average a faster input onto the output's clock"
+        )
+    half = 0.5 / fs_y
+    du = 0.5 / fs_u  # each input sample holds for its own period, centred on its time
+    lo_t, hi_t = tu[0] - du, tu[-1] + du
+    # an output time must lie inside the input's span; its window is clipped to the span (the
+    # first and last samples of records that start and end together)
+    outside = (ty < lo_t) | (ty > hi_t)
+    if outside.any():
+        i = int(np.argmax(outside))
+        raise ValueError(
+            f"column {names[2]!r}, row {i}: output time {float(ty[i])!r} s has no input around it "
+            f"({names[0]!r} spans {float(tu[0])!r} to {float(tu[-1])!r} s); trim the record"
+        )
+    # Exact average of the piecewise-constant input over [t - half, t + half]: the integral of the
+    # hold signal from its running sum, evaluated at both window ends.
+    edges = np.concatenate([[lo_t], 0.5 * (tu[1:] + tu[:-1]), [hi_t]])
+    area = np.concatenate([[0.0], np.cumsum(u * np.diff(edges))])
+
+    def integral(x: np.ndarray) -> np.ndarray:
+        k = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, u.shape[0] - 1)
+        return area[k] + u[k] * (x - edges[k])
+
+    a, b = np.maximum(ty - half, lo_t), np.minimum(ty + half, hi_t)
+    ua = (integral(b) - integral(a)) / (b - a)
+    src = f"{p} [{', '.join(names)}]" + (f" key={key!r}" if key is not None else "")
+    return Record(t=ty.copy(), u=ua, y=y, fs=float(fs_y), source=src, columns=names)
 
 
 def check_time(t: Any, *, name: str = "t", jitter: float = 0.01) -> float:
