@@ -57,8 +57,17 @@ def _phi_from(path: str) -> tuple[np.ndarray, np.ndarray]:
         lag = np.asarray(phi["lag_deg"], dtype=float)
     except (KeyError, TypeError, ValueError) as exc:
         raise UserError(f"{path}: phi needs 'amplitudes' and 'lag_deg' lists ({exc})") from None
-    if amps.size == 0 or amps.shape != lag.shape:
-        raise UserError(f"{path}: phi has {amps.size} amplitudes and {lag.size} lags; need as many, at least one")
+    if amps.ndim != 1 or amps.size == 0 or amps.shape != lag.shape:
+        raise UserError(f"{path}: phi has {amps.size} amplitudes and {lag.size} lags; need two lists as long, at least one")
+    for name, a in (("amplitudes", amps), ("lag_deg", lag)):
+        bad = ~np.isfinite(a)
+        if bad.any():
+            raise UserError(f"{path}: phi.{name}[{int(np.argmax(bad))}] is not finite")
+    if np.any(amps <= 0) or np.any(np.diff(amps) <= 0):
+        raise UserError(f"{path}: phi.amplitudes must be positive and increasing, got {amps.tolist()}")
+    if np.any(np.abs(lag) >= 90):
+        k = int(np.argmax(np.abs(lag) >= 90))
+        raise UserError(f"{path}: phi.lag_deg[{k}] = {lag[k]!r} lies outside (-90, 90) degrees")
     return amps, lag
 
 
@@ -71,6 +80,8 @@ def build(args: argparse.Namespace) -> tuple[Any, float]:
     if args.variable:
         if args.from_ is None:
             raise UserError("--variable needs --from FILE (phi at several amplitudes)")
+        if args.amplitude is not None:
+            raise UserError("--amplitude: a variable phaser covers the whole of phi(A); drop --amplitude or --variable")
         amps, lag = _phi_from(args.from_)
         if amps.size < 2:
             raise UserError(f"{args.from_}: a variable phaser needs phi at two amplitudes or more, got {amps.size}")
@@ -78,9 +89,16 @@ def build(args: argparse.Namespace) -> tuple[Any, float]:
         return d, float(np.median(lag))
     if args.from_ is not None:
         amps, lag = _phi_from(args.from_)
+        if args.amplitude is not None and not amps[0] <= args.amplitude <= amps[-1]:
+            raise UserError(
+                f"--amplitude: {args.amplitude:g} lies outside the identified amplitudes "
+                f"[{amps[0]:g}, {amps[-1]:g}] of {args.from_} (phi(A) is not extrapolated)"
+            )
         phi = (float(np.interp(args.amplitude, amps, lag)) if args.amplitude is not None
                else float(0.5 * (lag.min() + lag.max())))
     else:
+        if args.amplitude is not None:
+            raise UserError("--amplitude: picks phi from phi(A) and needs --from FILE")
         phi = float(args.phi_deg)
     return design.lead_phaser(phi, band, order=args.order, method=args.method), phi
 

@@ -154,6 +154,17 @@ def run(args: argparse.Namespace) -> int:
 
     if not args.data and args.plant is None:
         raise UserError("give recordings (DATA...) or --plant with --design")
+    if args.plant is None:
+        # simulation options without a plant to simulate would be ignored silently
+        given = [name for name, v, default in (
+            ("--design", args.design, None), ("--amplitude", args.amplitude, None), ("--freq", args.freq, None),
+            ("--gain", args.gain, 0.0), ("--integral-hz", args.integral_hz, None),
+            ("--rolloff-hz", args.rolloff_hz, None), ("--placement", args.placement, "outside"),
+            ("--periods", args.periods, 4)) if v != default]
+        if given:
+            raise UserError(f"{', '.join(given)}: simulation options, used only with --plant")
+    elif not args.data and args.lowpass_hz is not None:
+        raise UserError("--lowpass-hz: filters recordings (DATA...) before M_l; the simulation does not use it")
     if args.n < 1:
         raise UserError(f"--n: must be >= 1, got {args.n}")
     if args.n > 100_000:

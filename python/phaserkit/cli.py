@@ -64,6 +64,34 @@ def _option_names(msg: str, args: argparse.Namespace) -> str:
     return "--" + dest.replace("_", "-") + msg[m.end():]
 
 
+def _check_outputs(args: argparse.Namespace) -> None:
+    """Output paths are checked before any work, so that a long run does not end in a path
+    error: a file's folder must exist and be writable, a report folder must be a folder (or be
+    creatable in a writable one)."""
+    from pathlib import Path
+
+    for opt in ("json", "predictions"):
+        f = getattr(args, opt, None)
+        if not f:
+            continue
+        p = Path(f)
+        if p.is_dir():
+            raise UserError(f"--{opt}: {f!r} is a folder; give a file name")
+        parent = p.parent if str(p.parent) else Path(".")
+        if not parent.is_dir():
+            raise UserError(f"--{opt}: the folder {str(parent)!r} does not exist")
+        if not os.access(parent, os.W_OK) or (p.exists() and not os.access(p, os.W_OK)):
+            raise UserError(f"--{opt}: cannot write {f!r} (permission denied)")
+    d = getattr(args, "out", None)
+    if d:
+        p = Path(d)
+        if p.exists() and not p.is_dir():
+            raise UserError(f"--out: {d!r} exists and is not a folder")
+        base = p if p.exists() else next((q for q in p.parents if q.exists()), Path("."))
+        if not os.access(base, os.W_OK):
+            raise UserError(f"--out: cannot write into {str(base)!r} (permission denied)")
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -73,6 +101,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     try:
         # numpy's RuntimeWarnings on bad data would print before the one-line error: hold them,
         # and show them only when the command succeeds
+        _check_outputs(args)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", RuntimeWarning)
             rc = int(args._run(args) or 0)
