@@ -92,3 +92,17 @@ def test_pzt_triangles_lag_grows_with_amplitude(tmp_path: Path, shared_data: Pat
     assert len(phi["amplitudes"]) == 4
     assert np.all(np.diff(phi["lag_deg"]) > 5.0)  # 34 -> 44 -> 54 -> 60 deg (SOURCE.md: 32-57)
     assert 25.0 < phi["lag_deg"][0] < 40.0 and 50.0 < phi["lag_deg"][-1] < 65.0
+
+
+@pytest.mark.parametrize("start", [0.0, math.pi / 2, -math.pi / 2, math.pi, 2.0])
+@pytest.mark.parametrize("n", [40, 200])
+@pytest.mark.parametrize("repeat", [False, True])
+def test_single_period_from_any_phase_has_its_exact_length(tmp_path: Path, start: float, n: int, repeat: bool) -> None:
+    # one period of n samples from any phase, turning points included, with or without the
+    # sample that repeats the first: the loop must span exactly n samples (one short moves the lag)
+    m = n + int(repeat)
+    th = 2 * np.pi * np.arange(m) / n + start
+    d = _identify(tmp_path, _csv(tmp_path / "p.csv", np.sin(th), 0.7 * np.sin(th - math.radians(20.0)), float(n)))
+    (seg,) = d["segments"]
+    assert seg["freq_hz"] == pytest.approx(1.0, rel=1e-9)
+    assert seg["lag_deg"] == pytest.approx(20.0, abs=1e-6)

@@ -79,3 +79,24 @@ def test_sma_ramp_reads_on_the_position_clock(shared_data: Path) -> None:
     assert len(rec) == z["t_out_s"].shape[0]
     duty = z["duty"].astype(float)
     assert duty.min() - 1e-12 <= rec.u.min() and rec.u.max() <= duty.max() + 1e-12  # means stay in range
+
+
+def test_csv_with_a_shorter_output_clock_column(tmp_path: Path) -> None:
+    # one table, two clocks: the slower pair's cells are blank after it ends
+    t_u = np.arange(400) / 1000.0
+    t_y = np.arange(1, 39) / 100.0
+    lines = ["tu,u,ty,y"]
+    for k in range(t_u.shape[0]):
+        ty = f"{float(t_y[k])!r},{float(np.cos(t_y[k]))!r}" if k < t_y.shape[0] else ","
+        lines.append(f"{float(t_u[k])!r},{float(np.cos(t_u[k]))!r},{ty}")
+    p = tmp_path / "two.csv"
+    p.write_text("\n".join(lines) + "\n")
+    rec = io.load(p, columns=("tu", "u", "ty", "y"))
+    assert len(rec) == t_y.shape[0] and rec.fs == pytest.approx(100.0)
+    np.testing.assert_allclose(rec.u, np.cos(t_y), atol=2e-5)  # a 10 ms box average of cos
+    # a blank inside a column is still an error naming it
+    bad = lines.copy()
+    bad[5] = bad[5].split(",", 2)[0] + ",," + bad[5].split(",", 2)[2]
+    p.write_text("\n".join(bad) + "\n")
+    with pytest.raises(ValueError, match="'u', row 4"):
+        io.load(p, columns=("tu", "u", "ty", "y"))

@@ -58,6 +58,16 @@ def record_loops(u: np.ndarray, y: np.ndarray, min_excursion: Any = None, tol: f
     return [] if one is None else [one]
 
 
+def _wraps_after_last(u: np.ndarray) -> bool:
+    """Whether a periodic record's last sample is the one before the wrap (period n) rather than
+    a repeat of the first (period n - 1): a quadratic extrapolation one step past the end lands
+    nearer u[0] than u[-1] is (quadratic, so that a record starting at a turning point, where the
+    slope is nil, is told apart too)."""
+    if u.shape[0] < 4:
+        return False
+    return bool(abs(3 * u[-1] - 3 * u[-2] + u[-3] - u[0]) < abs(u[-1] - u[0]))
+
+
 def _threshold(u: np.ndarray, min_excursion: Any) -> float:
     # as measures.loops: 10 % of the robust range unless given
     return 0.1 * float(np.subtract(*np.percentile(u, [99.0, 1.0]))) if min_excursion is None else float(min_excursion)
@@ -75,13 +85,17 @@ def _end_loops(u: np.ndarray, y: np.ndarray, min_excursion: Any, tol: float) -> 
     near_min = tol * (hi - lo)
     if u[0] <= lo + near_min and (not rev or rev[0][1] == 1):
         rev.insert(0, (0, -1))
+    # A record of whole periods from its minimum whose last sample precedes the wrap closes at
+    # the virtual sample n (the first one's value): otherwise its last loop is one sample short.
+    wraps = bool(rev) and rev[0][0] == 0 and abs(u[-1] - u[0]) <= near_min and _wraps_after_last(u)
     if u[-1] <= lo + near_min and (not rev or rev[-1][1] == 1):
-        rev.append((n - 1, -1))
+        rev.append((n if wraps else n - 1, -1))
+    uc, yc = (np.append(u, u[0]), np.append(y, y[0])) if wraps else (u, y)
     out = []
     for (i0, k0), (i1, _), (i2, _) in zip(rev, rev[1:], rev[2:]):
         if k0 == -1:
-            seg = u[i0 : i2 + 1]
-            out.append(measures.Loop(start=i0, stop=i2, turn=i1, u=seg.copy(), y=y[i0 : i2 + 1].copy(),
+            seg = uc[i0 : i2 + 1]
+            out.append(measures.Loop(start=i0, stop=i2, turn=i1, u=seg.copy(), y=yc[i0 : i2 + 1].copy(),
                                      amplitude=0.5 * float(np.ptp(seg))))
     return out
 
@@ -95,14 +109,17 @@ def _single_cycle(u: np.ndarray, y: np.ndarray, min_excursion: Any, tol: float) 
     lo, hi = float(np.min(u)), float(np.max(u))
     swing = hi - lo
     thr = _threshold(u, min_excursion)
-    if not (swing > 0 and thr > 0 and swing >= thr) or abs(u[-1] - u[0]) > tol * swing:
+    # the ends meet: within tol of the swing, plus the step at the ends (a short period's last
+    # sample may sit one step before the first)
+    gap = tol * swing + 1.5 * max(abs(u[1] - u[0]), abs(u[-1] - u[-2]))
+    if not (swing > 0 and thr > 0 and swing >= thr) or abs(u[-1] - u[0]) > gap:
         return None
     rev = measures._reversals(measures._median_smooth(u, 5), thr)
     if len(rev) > 2:
         return None  # more than one cycle: not a single period
     # Either the last sample closes the period begun at u[0] (period n - 1) or it is the last one
-    # before the wrap (period n: one more step along the input's slope lands on u[0]).
-    p = n if abs(2 * u[-1] - u[-2] - u[0]) < abs(u[-1] - u[0]) else n - 1
+    # before the wrap (period n).
+    p = n if _wraps_after_last(u) else n - 1
     imin = int(np.argmin(u[:p]))
     # the cycle u[0:p], rotated to start at its minimum and closed there
     ur = np.concatenate([u[imin:p], u[: imin + 1]])

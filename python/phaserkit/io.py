@@ -224,6 +224,14 @@ def _finite_column(a: np.ndarray, name: str) -> None:
 
 def _two_clocks(raw: dict, names: tuple, p: Path, key: Any, min_samples: int, jitter: float) -> Record:
     """(t_u, u, t_y, y): u averaged over one output period centred on each t_y."""
+    raw = dict(raw)
+    for a, b in ((names[0], names[1]), (names[2], names[3])):
+        # In a CSV the slower pair's columns end early, their cells blank (NaN): drop the
+        # trailing rows where both the time and the value are missing (and only those).
+        have = np.isfinite(raw[a]) | np.isfinite(raw[b]) if raw[a].shape == raw[b].shape else None
+        if have is not None and not have.all():
+            last = int(np.nonzero(have)[0][-1]) + 1 if have.any() else 0
+            raw[a], raw[b] = raw[a][:last], raw[b][:last]
     tu, u, ty, y = (raw[c] for c in names)
     for a, b in ((names[0], names[1]), (names[2], names[3])):
         if raw[a].shape[0] != raw[b].shape[0]:
