@@ -51,10 +51,17 @@ def record_loops(u: np.ndarray, y: np.ndarray, min_excursion: Any = None, tol: f
     if lps:
         return lps
     u, y = np.asarray(u, dtype=float), np.asarray(y, dtype=float)
-    lps = _end_loops(u, y, min_excursion, tol)
+    lo, hi = float(np.min(u)), float(np.max(u))
+    # the threshold of measures.loops: 10 % of the robust range unless given
+    thr = 0.1 * float(np.subtract(*np.percentile(u, [99.0, 1.0]))) if min_excursion is None else float(min_excursion)
+    if u.shape[0] < 8 or not (hi - lo >= thr > 0):
+        return []
+    sm = measures._median_smooth(u, 5)
+    rev = measures._refine(sm, measures._reversals(sm, thr), 0.25 * thr)
+    lps = _end_loops(u, y, list(rev), tol * (hi - lo))
     if lps:
         return lps
-    one = _single_cycle(u, y, min_excursion, tol)
+    one = _single_cycle(u, y, len(rev), tol * (hi - lo))
     return [] if one is None else [one]
 
 
@@ -68,27 +75,18 @@ def _wraps_after_last(u: np.ndarray) -> bool:
     return bool(abs(3 * u[-1] - 3 * u[-2] + u[-3] - u[0]) < abs(u[-1] - u[0]))
 
 
-def _threshold(u: np.ndarray, min_excursion: Any) -> float:
-    # as measures.loops: 10 % of the robust range unless given
-    return 0.1 * float(np.subtract(*np.percentile(u, [99.0, 1.0]))) if min_excursion is None else float(min_excursion)
-
-
-def _end_loops(u: np.ndarray, y: np.ndarray, min_excursion: Any, tol: float) -> list[Any]:
+def _end_loops(u: np.ndarray, y: np.ndarray, rev: list, near: float) -> list[Any]:
+    """Min-to-min loops with the record's ends as minima when they lie within `near` of the
+    minimum (`rev`: the confirmed reversals, modified)."""
     from . import measures
 
-    n = u.shape[0]
-    lo, hi = float(np.min(u)), float(np.max(u))
-    thr = _threshold(u, min_excursion)
-    if n < 8 or not (hi - lo >= thr > 0):
-        return []
-    rev = measures._refine(measures._median_smooth(u, 5), measures._reversals(measures._median_smooth(u, 5), thr), 0.25 * thr)
-    near_min = tol * (hi - lo)
-    if u[0] <= lo + near_min and (not rev or rev[0][1] == 1):
+    n, lo = u.shape[0], float(np.min(u))
+    if u[0] <= lo + near and (not rev or rev[0][1] == 1):
         rev.insert(0, (0, -1))
     # A record of whole periods from its minimum whose last sample precedes the wrap closes at
     # the virtual sample n (the first one's value): otherwise its last loop is one sample short.
-    wraps = bool(rev) and rev[0][0] == 0 and abs(u[-1] - u[0]) <= near_min and _wraps_after_last(u)
-    if u[-1] <= lo + near_min and (not rev or rev[-1][1] == 1):
+    wraps = bool(rev) and rev[0][0] == 0 and abs(u[-1] - u[0]) <= near and _wraps_after_last(u)
+    if u[-1] <= lo + near and (not rev or rev[-1][1] == 1):
         rev.append((n if wraps else n - 1, -1))
     uc, yc = (np.append(u, u[0]), np.append(y, y[0])) if wraps else (u, y)
     out = []
@@ -100,23 +98,16 @@ def _end_loops(u: np.ndarray, y: np.ndarray, min_excursion: Any, tol: float) -> 
     return out
 
 
-def _single_cycle(u: np.ndarray, y: np.ndarray, min_excursion: Any, tol: float) -> Optional[Any]:
+def _single_cycle(u: np.ndarray, y: np.ndarray, n_rev: int, near: float) -> Optional[Any]:
+    """The record as one loop when it is a single period (at most two confirmed reversals, ends
+    within `near` of each other plus the step at the ends)."""
     from . import measures
 
     n = u.shape[0]
-    if n < 8:
-        return None
-    lo, hi = float(np.min(u)), float(np.max(u))
-    swing = hi - lo
-    thr = _threshold(u, min_excursion)
-    # the ends meet: within tol of the swing, plus the step at the ends (a short period's last
-    # sample may sit one step before the first)
-    gap = tol * swing + 1.5 * max(abs(u[1] - u[0]), abs(u[-1] - u[-2]))
-    if not (swing > 0 and thr > 0 and swing >= thr) or abs(u[-1] - u[0]) > gap:
-        return None
-    rev = measures._reversals(measures._median_smooth(u, 5), thr)
-    if len(rev) > 2:
-        return None  # more than one cycle: not a single period
+    # a short period's last sample may sit one step before the first
+    gap = near + 1.5 * max(abs(u[1] - u[0]), abs(u[-1] - u[-2]))
+    if n_rev > 2 or abs(u[-1] - u[0]) > gap:
+        return None  # more than one cycle, or the ends do not meet
     # Either the last sample closes the period begun at u[0] (period n - 1) or it is the last one
     # before the wrap (period n).
     p = n if _wraps_after_last(u) else n - 1

@@ -188,10 +188,7 @@ def load(
                 f"column {name!r} has {a.shape[0]} samples but column {names[0]!r} has {n}; "
                 "all columns must have the same length"
             )
-        bad = ~np.isfinite(a)
-        if bad.any():
-            i = int(np.argmax(bad))
-            raise ValueError(f"column {name!r}, row {i}: value {float(a[i])!r} is not finite ({int(bad.sum())} such rows)")
+        _finite_column(a, name)
     assert n is not None
     if n < min_samples:
         raise ValueError(f"record too short: {n} samples in {p.name}, at least min_samples={min_samples} needed")

@@ -716,21 +716,14 @@ impl Stack<'_> {
         // The row table holds addresses into `rec` (see `GridKernel::row`).
         debug_assert_eq!(g.row[0], g.rec.as_ptr() as usize);
         assert!(t < cap && nb + t + 1 < cap && u.len() >= nb && y.len() >= nb);
+        let (s, lim) = (self.s.as_mut_ptr(), (self.lo, self.hi));
         // SAFETY: the bounds asserted above (see the loops).
         let (m, t) = unsafe {
-            let s = self.s.as_mut_ptr().add(PAD);
-            let (u, y) = (u.as_ptr(), y.as_mut_ptr());
-            #[cfg(target_arch = "x86_64")]
-            {
-                if portable_only() {
-                    noisy_loop(g, s, t, vp, top_max, (self.lo, self.hi), u, y, nb)
-                } else {
-                    noisy_loop_x86(g, s, t, vp, top_max, (self.lo, self.hi), u, y, nb)
-                }
-            }
-            #[cfg(not(target_arch = "x86_64"))]
-            {
-                noisy_loop(g, s, t, vp, top_max, (self.lo, self.hi), u, y, nb)
+            let (s, u, y) = (s.add(PAD), u.as_ptr(), y.as_mut_ptr());
+            match () {
+                #[cfg(target_arch = "x86_64")]
+                () if !portable_only() => noisy_loop_x86(g, s, t, vp, top_max, lim, u, y, nb),
+                () => noisy_loop(g, s, t, vp, top_max, lim, u, y, nb),
             }
         };
         if m > 0 {
@@ -818,7 +811,7 @@ unsafe fn noisy_loop(
     (m, t)
 }
 
-/// The tests run the Rust loop in place of the x86-64 one when this is set (per thread).
+// The tests run the Rust loop in place of the x86-64 one when this is set (per thread).
 #[cfg(all(test, target_arch = "x86_64"))]
 thread_local! {
     static PORTABLE_ONLY: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
