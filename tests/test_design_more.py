@@ -17,6 +17,8 @@ from scipy import signal
 
 from phaserkit import design as D
 
+from _tolerance import assert_close_to_peak  # noqa: E402
+
 
 def harmonic_phase_deg(y, n, spc):
     """Phase (deg) of the first harmonic of y at spc samples per cycle, over the samples n."""
@@ -423,12 +425,17 @@ def test_c_header_fixed_matches_python(tmp_path):
     x = np.random.default_rng(7).standard_normal(3000)
     y_c = compile_and_run(tmp_path, D.c_header(ph, fs, name="gen"), FIXED_MAIN, "\n".join(repr(float(v)) for v in x))
     y_ref = signal.sosfilt(ph.sos(fs), x)
-    assert np.allclose(y_c, y_ref, rtol=1e-11, atol=1e-12)
+    # The C step, sosfilt and the Rust stream round in different orders (gcc contracts a*b+c into
+    # FMA on aarch64, not on x86-64). The poles sit ~3e-3 inside the unit circle (0.01 Hz at 20 Hz),
+    # so each section's rounding error is amplified by ~1/(1-|p|) ~ 300 over five sections: 1e-10
+    # of the output's peak (~4.5e5 eps) holds on any IEEE double machine; a wrong coefficient
+    # or a state update in the wrong order is off by more than 1e-3 of the peak.
+    assert_close_to_peak(y_c, y_ref, 1e-10, what="C header vs sosfilt:")
     try:
         from phaserkit import filters  # noqa: F401
     except ImportError:
         return  # the stream is checked against sosfilt in test_design.py once filters lands
-    assert np.allclose(y_c, ph.stream(fs).process(x), rtol=1e-11, atol=1e-12)
+    assert_close_to_peak(y_c, ph.stream(fs).process(x), 1e-10, what="C header vs stream:")
 
 
 @needs_cc
@@ -454,7 +461,9 @@ def test_c_header_variable_matches_reference(tmp_path, vdesign):
             st[i] = [v, st[i, 0], out, st[i, 2]]
             v = out
         y_ref[t] = v
-    assert np.allclose(y_c, y_ref, rtol=1e-11, atol=1e-12)
+    # different rounding order in C (FMA contraction on aarch64) and in numpy: 1e-10 of the peak
+    # (see test_c_header_fixed_matches_python); interpolating the wrong coefficient is off by >1e-3
+    assert_close_to_peak(y_c, y_ref, 1e-10, what="C header vs reference:")
     try:
         from phaserkit import filters
     except ImportError:
@@ -465,7 +474,7 @@ def test_c_header_variable_matches_reference(tmp_path, vdesign):
                            "\n".join(f"{abs(float(v))!r} {float(v)!r}" for v in x2))
     s = filters.VariablePhaser(vdesign.amplitudes, tab, estimator="instantaneous", interp="linear")
     y_s = s.process(x2)
-    assert np.allclose(y_c2, y_s, rtol=1e-10, atol=1e-10 * np.max(np.abs(y_s)))
+    assert_close_to_peak(y_c2, y_s, 1e-10, what="C header vs stream:")
 
 
 def test_c_header_bad_name():
