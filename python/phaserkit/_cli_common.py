@@ -38,88 +38,12 @@ def load(path: str, args: argparse.Namespace) -> Any:
     return io.load(path, columns=columns(args.columns), fs=args.fs, key=args.key)
 
 
-def record_loops(u: np.ndarray, y: np.ndarray, min_excursion: Any = None, tol: float = 0.05) -> list[Any]:
-    """The loops of a recording (:func:`phaserkit.measures.loops`). Where that finds none (it
-    never cuts at the record's ends), two shapes of short lab exports still hold whole loops:
-    a record that starts or ends at its minimum (within `tol` of the swing: a quasi-static ramp
-    programme from rest) is cut with its ends as minima; a record of a single cycle (one period of
-    a triangle or a sine: one maximum, one minimum, and ends that meet within `tol` of the swing)
-    is one loop, its samples rotated to run from the minimum back to it."""
+def record_loops(u: np.ndarray, y: np.ndarray, min_excursion: Any = None) -> list[Any]:
+    """The loops of a recording: :func:`phaserkit.measures.loops` (short records included, the
+    start-up part-loop marked), the one cutter every subcommand uses."""
     from . import measures
 
-    lps = measures.loops(u, y, min_excursion=min_excursion)
-    if lps:
-        return lps
-    u, y = np.asarray(u, dtype=float), np.asarray(y, dtype=float)
-    lo, hi = float(np.min(u)), float(np.max(u))
-    # the threshold of measures.loops: 10 % of the robust range unless given
-    thr = 0.1 * float(np.subtract(*np.percentile(u, [99.0, 1.0]))) if min_excursion is None else float(min_excursion)
-    if u.shape[0] < 8 or not (hi - lo >= thr > 0):
-        return []
-    sm = measures._median_smooth(u, 5)
-    rev = measures._refine(sm, measures._reversals(sm, thr), 0.25 * thr)
-    lps = _end_loops(u, y, list(rev), tol * (hi - lo))
-    if lps:
-        return lps
-    one = _single_cycle(u, y, len(rev), tol * (hi - lo))
-    return [] if one is None else [one]
-
-
-def _wraps_after_last(u: np.ndarray) -> bool:
-    """Whether a periodic record's last sample is the one before the wrap (period n) rather than
-    a repeat of the first (period n - 1): a quadratic extrapolation one step past the end lands
-    nearer u[0] than u[-1] is (quadratic, so that a record starting at a turning point, where the
-    slope is nil, is told apart too)."""
-    if u.shape[0] < 4:
-        return False
-    return bool(abs(3 * u[-1] - 3 * u[-2] + u[-3] - u[0]) < abs(u[-1] - u[0]))
-
-
-def _end_loops(u: np.ndarray, y: np.ndarray, rev: list, near: float) -> list[Any]:
-    """Min-to-min loops with the record's ends as minima when they lie within `near` of the
-    minimum (`rev`: the confirmed reversals, modified)."""
-    from . import measures
-
-    n, lo = u.shape[0], float(np.min(u))
-    if u[0] <= lo + near and (not rev or rev[0][1] == 1):
-        rev.insert(0, (0, -1))
-    # A record of whole periods from its minimum whose last sample precedes the wrap closes at
-    # the virtual sample n (the first one's value): otherwise its last loop is one sample short.
-    wraps = bool(rev) and rev[0][0] == 0 and abs(u[-1] - u[0]) <= near and _wraps_after_last(u)
-    if u[-1] <= lo + near and (not rev or rev[-1][1] == 1):
-        rev.append((n if wraps else n - 1, -1))
-    uc, yc = (np.append(u, u[0]), np.append(y, y[0])) if wraps else (u, y)
-    out = []
-    for (i0, k0), (i1, _), (i2, _) in zip(rev, rev[1:], rev[2:]):
-        if k0 == -1:
-            seg = uc[i0 : i2 + 1]
-            out.append(measures.Loop(start=i0, stop=i2, turn=i1, u=seg.copy(), y=yc[i0 : i2 + 1].copy(),
-                                     amplitude=0.5 * float(np.ptp(seg))))
-    return out
-
-
-def _single_cycle(u: np.ndarray, y: np.ndarray, n_rev: int, near: float) -> Optional[Any]:
-    """The record as one loop when it is a single period (at most two confirmed reversals, ends
-    within `near` of each other plus the step at the ends)."""
-    from . import measures
-
-    n = u.shape[0]
-    # a short period's last sample may sit one step before the first
-    gap = near + 1.5 * max(abs(u[1] - u[0]), abs(u[-1] - u[-2]))
-    if n_rev > 2 or abs(u[-1] - u[0]) > gap:
-        return None  # more than one cycle, or the ends do not meet
-    # Either the last sample closes the period begun at u[0] (period n - 1) or it is the last one
-    # before the wrap (period n).
-    p = n if _wraps_after_last(u) else n - 1
-    imin = int(np.argmin(u[:p]))
-    # the cycle u[0:p], rotated to start at its minimum and closed there
-    ur = np.concatenate([u[imin:p], u[: imin + 1]])
-    yr = np.concatenate([y[imin:p], y[: imin + 1]])
-    turn = int(np.argmax(ur))
-    if turn in (0, p):
-        return None  # no maximum inside: the input only ran one way
-    # start/stop span one period of the record (stop = n when the period is the whole record)
-    return measures.Loop(start=0, stop=p, turn=turn, u=ur, y=yr, amplitude=0.5 * float(np.ptp(ur)))
+    return measures.loops(u, y, min_excursion=min_excursion)
 
 
 def group_loops(lps: Sequence[Any], fs: float, tol: float = 0.1) -> list[list[Any]]:
@@ -131,6 +55,8 @@ def group_loops(lps: Sequence[Any], fs: float, tol: float = 0.1) -> list[list[An
     """
     groups: list[list[Any]] = []
     for lp in lps:
+        if lp.startup:
+            continue  # the start-up part-loop (measures.loops marks it) is no steady segment
         # a loop whose two ends differ by more than `tol` of its swing spans an amplitude step:
         # it belongs to no steady segment
         if abs(lp.u[-1] - lp.u[0]) > tol * 2.0 * lp.amplitude:

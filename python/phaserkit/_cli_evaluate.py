@@ -39,7 +39,8 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     common.add_data_options(p)
     p.add_argument("--n", type=int, default=100, help="segments per path for M_a (default 100)")
     p.add_argument("--lowpass-hz", type=float, default=None,
-                   help="filter u and y with the same 2nd-order low-pass before M_l (the paper's remedy for noise)")
+                   help="filter u and y of the whole record with the same zero-phase low-pass (2nd-order "
+                        "Butterworth, forward and backward) before cutting loops (the paper's remedy for noise in M_l)")
     sim = p.add_argument_group("simulation of a design on a preset plant")
     sim.add_argument("--plant", choices=("sma", "piezo"), help="preset plant to simulate")
     sim.add_argument("--design", metavar="FILE", help="design file from 'phaserkit design --json'")
@@ -56,42 +57,82 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     return p
 
 
+def _lowpassed(rec: Any, f_hz: float) -> tuple[np.ndarray, np.ndarray]:
+    """u and y of the whole record through the same zero-phase low-pass (a 2nd-order Butterworth
+    run forward and backward), before any loop is cut: filtering each loop from rest would add the
+    filter's start-up jump to every loop, and a one-way filter would shift y against u."""
+    from scipy.signal import butter, sosfiltfilt  # type: ignore[import-untyped]
+
+    if not (math.isfinite(f_hz) and 0 < f_hz < rec.fs / 2):
+        raise ValueError(f"--lowpass-hz: must lie in (0, {rec.fs / 2:g}) Hz (below half the sample rate), got {f_hz}")
+    sos = butter(2, f_hz, fs=rec.fs, output="sos")
+    if len(rec) <= 3 * (2 * sos.shape[0] + 1):
+        raise ValueError(f"{rec.source}: too short ({len(rec)} samples) for --lowpass-hz")
+    return sosfiltfilt(sos, rec.u), sosfiltfilt(sos, rec.y)
+
+
+def _record(args: argparse.Namespace, path: str) -> tuple[Any, np.ndarray, np.ndarray, list]:
+    """A recording, its (filtered) u and y, and its loops."""
+    rec = common.load(path, args)
+    u, y = (rec.u, rec.y) if args.lowpass_hz is None else _lowpassed(rec, args.lowpass_hz)
+    lps = common.record_loops(u, y, args.min_excursion)
+    if not lps:
+        from .cli import UserError
+
+        raise UserError(f"{rec.source}: no complete loop found (see --min-excursion)")
+    return rec, u, y, lps
+
+
 def _data(args: argparse.Namespace) -> dict:
     from . import measures
 
     results = []
     all_ma = []
     for path in args.data:
-        rec = common.load(path, args)
-        lps = common.record_loops(rec.u, rec.y, args.min_excursion)
-        if not lps:
-            from .cli import UserError
-
-            raise UserError(f"{rec.source}: no complete loop found (see --min-excursion)")
-        filt = None
-        if args.lowpass_hz is not None:
-            from scipy.signal import butter  # type: ignore[import-untyped]
-
-            if not 0 < args.lowpass_hz < rec.fs / 2:
-                raise ValueError(f"--lowpass-hz: must lie in (0, {rec.fs / 2}) Hz, got {args.lowpass_hz}")
-            filt = butter(2, args.lowpass_hz, fs=rec.fs, output="sos")
+        rec, _, _, lps = _record(args, path)
         rows = []
         for lp in lps:
-            ml = measures.loop_length(lp.u, lp.y, filter=filt) if filt is not None else lp.length()
-            ma = measures.loop_distance(lp.u, lp.y, args.n)
+            ma = lp.distance(args.n)
             rows.append({"start_s": lp.start / rec.fs, "stop_s": lp.stop / rec.fs, "amplitude": lp.amplitude,
-                         "freq_hz": rec.fs / (lp.stop - lp.start), "M_l": ml, "M_a": ma,
-                         "M_a_mean": ma / (args.n + 1)})
-            all_ma.append(ma / (args.n + 1))
-        results.append({"source": rec.source, "loops": rows,
-                        "P_C": measures.performance([r["M_a_mean"] for r in rows])})
-        print(f"{rec.source}: {len(rows)} loops")
+                         "freq_hz": rec.fs / (lp.stop - lp.start), "M_l": lp.length(), "M_a": ma,
+                         "M_a_mean": ma / (args.n + 1), "startup": lp.startup})
+        steady = [r["M_a_mean"] for r in rows if not r["startup"]]
+        all_ma.extend(steady)
+        # P_C over the steady loops: the start-up part-loop measures the excitation's onset
+        pc = measures.performance(steady) if steady else None
+        results.append({"source": rec.source, "loops": rows, "P_C": pc})
+        n_start = len(rows) - len(steady)
+        print(f"{rec.source}: {len(steady)} loops" + (" (and a start-up part-loop, left out of P_C)" if n_start else ""))
         print(f"  {'start s':>9} {'ampl':>10} {'freq Hz':>9} {'M_l':>10} {'M_a mean':>10}")
         for r in rows:
             print(f"  {r['start_s']:9.3f} {r['amplitude']:10.4g} {r['freq_hz']:9.4g} {r['M_l']:10.4g} "
-                  f"{r['M_a_mean']:10.4g}")
-        print(f"  P_C (worst M_a mean) = {results[-1]['P_C']:.4g}")
-    return {"records": results, "P_C": measures.performance(all_ma)}
+                  f"{r['M_a_mean']:10.4g}" + ("  start-up" if r["startup"] else ""))
+        print(f"  P_C (worst M_a mean of the steady loops) = " + (f"{pc:.4g}" if pc is not None else "none (no steady loop)"))
+    return {"records": results, "P_C": measures.performance(all_ma) if all_ma else None}
+
+
+# A variable design may be scheduled a little inside the amplitudes it is run at (phi(A) is
+# identified at amplitudes estimated from loops, within a few per cent of the nominal ones); beyond
+# this its table would be clamped far outside what was identified.
+_SCHEDULE_SLACK = 0.05
+
+
+def _check_schedule(d: Any, args: argparse.Namespace) -> None:
+    """Refuse a variable design whose scheduling range does not cover the simulated amplitudes
+    (a design made for another plant, or in other units, would run clamped at one end)."""
+    from .cli import UserError
+
+    amps = getattr(d, "amplitudes", None)
+    if amps is None or len(amps) < 2:
+        return  # a fixed phaser is not scheduled
+    lo, hi = float(amps[0]), float(amps[-1])
+    want_lo, want_hi = min(args.amplitude), max(args.amplitude)
+    if want_lo < lo * (1 - _SCHEDULE_SLACK) or want_hi > hi * (1 + _SCHEDULE_SLACK):
+        raise UserError(
+            f"--design: {args.design} is scheduled on amplitudes {lo:.4g}-{hi:.4g}, which do not cover "
+            f"--amplitude {want_lo:.4g}-{want_hi:.4g} of the {args.plant} plant (a design for another plant or "
+            "other units?); design it from phi(A) identified on this plant"
+        )
 
 
 def _simulate(args: argparse.Namespace) -> tuple[dict, list]:
@@ -112,6 +153,7 @@ def _simulate(args: argparse.Namespace) -> tuple[dict, list]:
     for a in args.amplitude:
         if not 0 < a <= 0.5 * (hi - lo):
             raise ValueError(f"--amplitude: {a} is outside (0, {0.5 * (hi - lo)}] for the {args.plant} plant")
+    _check_schedule(d, args)
     ph = d.stream(plant.fs)
     ctl_open = cl.Controller(bias=bias)
     if args.gain > 0:
@@ -164,7 +206,7 @@ def run(args: argparse.Namespace) -> int:
         if given:
             raise UserError(f"{', '.join(given)}: simulation options, used only with --plant")
     elif not args.data and args.lowpass_hz is not None:
-        raise UserError("--lowpass-hz: filters recordings (DATA...) before M_l; the simulation does not use it")
+        raise UserError("--lowpass-hz: filters recordings (DATA...) before cutting loops; the simulation does not use it")
     if args.n < 1:
         raise UserError(f"--n: must be >= 1, got {args.n}")
     if args.n > 100_000:
@@ -194,8 +236,8 @@ def run(args: argparse.Namespace) -> int:
         out = Path(args.out)
         panels = []
         for path in args.data:
-            rec = common.load(path, args)
-            lps = common.record_loops(rec.u, rec.y, args.min_excursion)[:4]
+            _, _, _, lps = _record(args, path)
+            lps = lps[:4]
             panels.append((Path(path).name, {f"loop {i}": (lp.u, lp.y) for i, lp in enumerate(lps)}))
         img = report.save_png(report.loops_figure(panels, xlabel="u", ylabel="y"), out / "loops.png")
         page = report.write_html(out / "index.html", "phaserkit evaluate",

@@ -106,16 +106,22 @@ def run(args: argparse.Namespace) -> int:
         rec = common.load(path, args)
         segs, lps = identify_record(rec, args.min_excursion)
         segments.extend(segs)
-        loops_by_file.append((rec.source, lps))
+        loops_by_file.append((rec.source, lps, rec.fs))
     phi = phi_curve(segments)
+    # the start-up part-loops measures.loops marked (left out of every segment, as of evaluate's P_C)
+    startup = [{"source": src, "start_s": lp.start / fs, "stop_s": lp.stop / fs}
+               for src, lps, fs in loops_by_file for lp in lps if lp.startup]
     print(f"{'source':<40} {'freq Hz':>9} {'ampl':>10} {'loops':>5} {'lag deg':>8} {'gain':>9} {'M_l':>9} {'M_a':>9}")
     for s in segments:
         src = s["source"] if len(s["source"]) <= 40 else "..." + s["source"][-37:]
         print(f"{src:<40} {s['freq_hz']:9.4g} {s['amplitude']:10.4g} {s['loops']:5d} {s['lag_deg']:8.3f} "
               f"{s['gain']:9.4g} {s['M_l']:9.4g} {s['M_a']:9.4g}")
-    common.write_json(args.json, {"format": FORMAT, "version": VERSION, "segments": segments, "phi": phi})
+    for st in startup:
+        print(f"start-up part-loop left out: {st['source']} {st['start_s']:.4g}-{st['stop_s']:.4g} s")
+    common.write_json(args.json, {"format": FORMAT, "version": VERSION, "segments": segments, "phi": phi,
+                                  "startup_loops": startup})
     if args.out:
-        _report(Path(args.out), segments, phi, loops_by_file)
+        _report(Path(args.out), segments, phi, [(src, lps) for src, lps, _ in loops_by_file])
     return 0
 
 

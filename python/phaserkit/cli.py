@@ -64,6 +64,16 @@ def _option_names(msg: str, args: argparse.Namespace) -> str:
     return "--" + dest.replace("_", "-") + msg[m.end():]
 
 
+def _need_matplotlib() -> None:
+    """--out draws figures: without matplotlib (the plain wheel) say so before any work and before
+    any folder is made, rather than fail at the end of the job."""
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        raise UserError("--out: the HTML report needs matplotlib; install it with "
+                        "pip install 'phaserkit[plot]' (or run without --out)") from None
+
+
 def _check_outputs(args: argparse.Namespace) -> None:
     """Output paths are checked before any work, so that a long run does not end in a path
     error: a file's folder must exist and be writable, a report folder must be a folder (or be
@@ -84,6 +94,7 @@ def _check_outputs(args: argparse.Namespace) -> None:
             raise UserError(f"--{opt}: cannot write {f!r} (permission denied)")
     d = getattr(args, "out", None)
     if d:
+        _need_matplotlib()
         p = Path(d)
         if p.exists() and not p.is_dir():
             raise UserError(f"--out: {d!r} exists and is not a folder")

@@ -328,6 +328,12 @@ def _last_loop(
             raise ValueError(f"period: {period} samples is longer than the record ({r.shape[0]} samples)")
         # the reference's last period ends `delay` samples before the record does
         sl = slice(r.shape[0] - period - 1, r.shape[0])
+        # Cut by the one loop cutter, like every recording: a min-to-min period is one loop from
+        # end to end (measures.loops' short-record rule), so this only confirms the slice; a
+        # reference that is not min-to-min there is measured over the period as given.
+        got = _measures.loops(r[sl], y[sl], median=1)
+        if len(got) == 1 and got[0].start == 0 and got[0].stop == period:
+            sl = slice(sl.start + got[0].start, sl.start + got[0].stop + 1)
     else:
         got = _measures.loops(r, y, median=1)
         if not got:

@@ -9,7 +9,8 @@ compensator collapses them into one curve. The paper measures this in two ways:
 * ``loop_distance`` (M_a, eq. 21): the sum of distances between time-matched points of the two
   paths. It is zero exactly when the paths overlap.
 
-``loops`` cuts a long record into single loops at the input's reversals, and ``performance`` is
+``loops`` cuts a record into single loops at the input's reversals (the one loop cutter every
+command uses; a start-up part-loop is marked and ``steady`` leaves it out), and ``performance`` is
 eq. (22): the worst measure over a grid of amplitudes and frequencies.
 
 Reference: Cruz-Hernandez and Hayward, IEEE TCST 9(1), 2001, Section VII.
@@ -19,14 +20,14 @@ from __future__ import annotations
 
 import copy
 import numbers
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Callable, Optional, Sequence
 
 import numpy as np
 
 from ._validate import as_1d, as_2d, integer, positive
 
-__all__ = ["Loop", "loop_length", "loop_distance", "loops", "performance"]
+__all__ = ["Loop", "loop_length", "loop_distance", "loops", "steady", "performance"]
 
 # Segments per path of M_a (eq. 21) above this are refused: each costs a few float64 per point.
 MAX_SEGMENTS = 1_000_000
@@ -222,6 +223,11 @@ class Loop:
         The loop's samples (``u[start:stop + 1]``).
     amplitude : float
         Half of the input's peak-to-peak over the loop.
+    startup : bool
+        The record's first loop, begun from rest, that does not close on itself (its input or
+        output ends further apart than ``close_tol`` of the swing: the start-up transient, a
+        virgin curve, the jump at the onset of the excitation). It is returned so that every
+        caller sees the same loops, and left out of P_C and of phi(A) (see :func:`steady`).
     """
 
     start: int
@@ -230,6 +236,7 @@ class Loop:
     u: np.ndarray
     y: np.ndarray
     amplitude: float
+    startup: bool = False
 
     def length(self, **kw: Any) -> float:
         """M_l of this loop (see :func:`loop_length`)."""
@@ -325,8 +332,14 @@ def loops(
     relative: float = 0.1,
     start: str = "min",
     median: int = 5,
+    short_records: bool = True,
+    close_tol: float = 0.1,
 ) -> list[Loop]:
-    """Cut a long record into loops at the input's reversals.
+    """Cut a record into loops at the input's reversals: the one loop cutter of phaserkit.
+
+    ``phaserkit identify``, ``evaluate``, ``fit`` and ``demo`` (through
+    :mod:`phaserkit.closedloop`) all cut their loops here, so one record gives the same loops
+    everywhere.
 
     A reversal (a maximum or a minimum of the input) counts only when the input then moves away
     from it by at least ``min_excursion``; noise, plateaus and glitches below that size never cut a
@@ -334,6 +347,17 @@ def loops(
     glitches), and on a plateau at its middle. Each returned loop runs from one reversal of the
     ``start`` kind to the next, through one reversal of the other kind; partial loops at the ends
     of the record are dropped.
+
+    Short lab exports often hold no loop between two interior reversals; with ``short_records``
+    (min-to-min loops only) two shapes are still cut: a record that starts or ends at its minimum
+    (within 5 % of the swing: a quasi-static ramp programme from rest) is cut with its ends as
+    minima, and a record of a single cycle (one period of a triangle or a sine: ends that meet) is
+    one loop, its samples rotated to run from the minimum back to it.
+
+    The first loop is marked ``startup`` when it does not close: its input ends, or its output
+    ends, lie further apart than ``close_tol`` of the loop's swing (the excitation began inside it,
+    or the output left a rest state on a virgin curve). Later loops are never marked: one that
+    spans a change of amplitude is a transition, not a start-up. Use :func:`steady` to drop it.
 
     Parameters
     ----------
@@ -348,6 +372,11 @@ def loops(
         Loops from minimum to minimum (up then down, the paper's convention) or max to max.
     median : int, default 5
         Width of the median filter used to locate reversals (1 disables it).
+    short_records : bool, default True
+        Cut single cycles and ramp programmes from rest when no interior loop is found.
+    close_tol : float, default 0.1
+        How far apart (a fraction of the loop's input and output swings) the first loop's ends
+        may lie before it is marked ``startup``.
 
     Returns
     -------
@@ -360,11 +389,17 @@ def loops(
     >>> u = np.sin(2 * np.pi * t) + 0.01 * np.random.default_rng(0).standard_normal(t.size)
     >>> [round(lp.start / 1000, 2) for lp in loops(u, u)]
     [0.75, 1.75]
+    >>> u = np.where(t < 0.9, 0.0, np.sin(2 * np.pi * t))   # at rest, then a sine from 0.9 s
+    >>> [(round(lp.start / 1000, 2), lp.startup) for lp in loops(u, u)]
+    [(0.91, True), (1.75, False)]
     """
     uu, yy = _pair(u, y, min_len=3)
     if start not in ("min", "max"):
         raise ValueError(f"start: expected 'min' or 'max', got {start!r}")
+    if not isinstance(short_records, (bool, np.bool_)):
+        raise TypeError(f"short_records: expected True or False, got {type(short_records).__name__}")
     w = integer(median, "median", minimum=1)
+    tol = positive(close_tol, "close_tol")
     if min_excursion is None:
         lo, hi = np.percentile(uu, [1.0, 99.0])
         thr = positive(relative, "relative") * float(hi - lo)
@@ -375,23 +410,94 @@ def loops(
     sm = _median_smooth(uu, w)
     rev = _refine(sm, _reversals(sm, thr), 0.25 * thr)
     want = -1 if start == "min" else 1
-    result: list[Loop] = []
-    for j in range(len(rev) - 2):
-        (i0, k0), (i1, k1), (i2, k2) = rev[j], rev[j + 1], rev[j + 2]
-        if k0 != want:
-            continue
-        seg_u = uu[i0 : i2 + 1]
-        result.append(
-            Loop(
-                start=i0,
-                stop=i2,
-                turn=i1,
-                u=seg_u.copy(),
-                y=yy[i0 : i2 + 1].copy(),
-                amplitude=0.5 * float(np.max(seg_u) - np.min(seg_u)),
-            )
-        )
+    result = [_loop(uu, yy, i0, i1, i2) for (i0, k0), (i1, _), (i2, _) in zip(rev, rev[1:], rev[2:]) if k0 == want]
+    if not result and short_records and start == "min":
+        result = _short_record_loops(uu, yy, list(rev), thr)
+    if result and _opens(result[0], tol):
+        result[0] = replace(result[0], startup=True)
     return result
+
+
+def steady(lps: Sequence[Loop]) -> list[Loop]:
+    """The loops of :func:`loops` without the start-up part-loop (the ones P_C is taken over)."""
+    return [lp for lp in lps if not lp.startup]
+
+
+def _loop(u: np.ndarray, y: np.ndarray, i0: int, i1: int, i2: int) -> Loop:
+    seg = u[i0 : i2 + 1]
+    return Loop(start=i0, stop=i2, turn=i1, u=seg.copy(), y=y[i0 : i2 + 1].copy(),
+                amplitude=0.5 * float(np.max(seg) - np.min(seg)))
+
+
+def _opens(lp: Loop, tol: float) -> bool:
+    """Whether a loop's input or output ends lie more than `tol` of its swing apart."""
+    su, sy = float(np.ptp(lp.u)), float(np.ptp(lp.y))
+    gap_u, gap_y = abs(float(lp.u[-1] - lp.u[0])), abs(float(lp.y[-1] - lp.y[0]))
+    return bool(gap_u > tol * su or (sy > 0 and gap_y > tol * sy))
+
+
+# a record's end counts as its minimum within this fraction of the swing (short records)
+_END_TOL = 0.05
+
+
+def _short_record_loops(u: np.ndarray, y: np.ndarray, rev: list, thr: float) -> list[Loop]:
+    """Loops of a record too short for two interior minima (see :func:`loops`)."""
+    lo, hi = float(np.min(u)), float(np.max(u))
+    if u.shape[0] < 8 or not (hi - lo >= thr > 0):
+        return []
+    near = _END_TOL * (hi - lo)
+    got = _end_loops(u, y, list(rev), near)
+    if got:
+        return got
+    one = _single_cycle(u, y, len(rev), near)
+    return [] if one is None else [one]
+
+
+def _wraps_after_last(u: np.ndarray) -> bool:
+    """Whether a periodic record's last sample is the one before the wrap (period n) rather than
+    a repeat of the first (period n - 1): a quadratic extrapolation one step past the end lands
+    nearer u[0] than u[-1] is (quadratic, so that a record starting at a turning point, where the
+    slope is nil, is told apart too)."""
+    if u.shape[0] < 4:
+        return False
+    return bool(abs(3 * u[-1] - 3 * u[-2] + u[-3] - u[0]) < abs(u[-1] - u[0]))
+
+
+def _end_loops(u: np.ndarray, y: np.ndarray, rev: list, near: float) -> list[Loop]:
+    """Min-to-min loops with the record's ends as minima when they lie within `near` of the
+    minimum (`rev`: the confirmed reversals, modified)."""
+    n, lo = u.shape[0], float(np.min(u))
+    if u[0] <= lo + near and (not rev or rev[0][1] == 1):
+        rev.insert(0, (0, -1))
+    # A record of whole periods from its minimum whose last sample precedes the wrap closes at
+    # the virtual sample n (the first one's value): otherwise its last loop is one sample short.
+    wraps = bool(rev) and rev[0][0] == 0 and abs(u[-1] - u[0]) <= near and _wraps_after_last(u)
+    if u[-1] <= lo + near and (not rev or rev[-1][1] == 1):
+        rev.append((n if wraps else n - 1, -1))
+    uc, yc = (np.append(u, u[0]), np.append(y, y[0])) if wraps else (u, y)
+    return [_loop(uc, yc, i0, i1, i2) for (i0, k0), (i1, _), (i2, _) in zip(rev, rev[1:], rev[2:]) if k0 == -1]
+
+
+def _single_cycle(u: np.ndarray, y: np.ndarray, n_rev: int, near: float) -> Optional[Loop]:
+    """The record as one loop when it is a single period (at most two confirmed reversals, ends
+    within `near` of each other plus the step at the ends)."""
+    n = u.shape[0]
+    # a short period's last sample may sit one step before the first
+    gap = near + 1.5 * max(abs(u[1] - u[0]), abs(u[-1] - u[-2]))
+    if n_rev > 2 or abs(u[-1] - u[0]) > gap:
+        return None  # more than one cycle, or the ends do not meet
+    # Either the last sample closes the period begun at u[0] (period n - 1) or it is the last one
+    # before the wrap (period n).
+    p = n if _wraps_after_last(u) else n - 1
+    imin = int(np.argmin(u[:p]))
+    # the cycle u[0:p], rotated to start at its minimum and closed there
+    ur = np.concatenate([u[imin:p], u[: imin + 1]])
+    yr = np.concatenate([y[imin:p], y[: imin + 1]])
+    turn = int(np.argmax(ur))
+    if turn in (0, p):
+        return None  # no maximum inside: the input only ran one way
+    # start/stop span one period of the record (stop = n when the period is the whole record)
+    return Loop(start=0, stop=p, turn=turn, u=ur, y=yr, amplitude=0.5 * float(np.ptp(ur)))
 
 
 def performance(
