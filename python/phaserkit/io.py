@@ -356,8 +356,8 @@ def _column_1d(a: Any, name: str, key: Any, source: str) -> np.ndarray:
         arr = np.asarray(a, dtype=np.float64)
     except (TypeError, ValueError):
         raise ValueError(f"column {name!r} in {source}: not numeric (dtype {np.asarray(a).dtype})") from None
-    if arr.ndim == 2 and 1 in arr.shape and key is None:
-        arr = arr.reshape(-1)
+    if arr.ndim == 2 and 1 in arr.shape:
+        arr = arr.reshape(-1)  # a row or column vector (MATLAB's n x 1): one recording, whatever the key
     elif arr.ndim == 2:
         if isinstance(key, bool) or not isinstance(key, numbers.Integral):
             raise ValueError(
@@ -371,6 +371,36 @@ def _column_1d(a: Any, name: str, key: Any, source: str) -> np.ndarray:
     elif arr.ndim != 1:
         raise ValueError(f"column {name!r} in {source}: expected 1-D data, got shape {arr.shape}")
     return np.ascontiguousarray(arr, dtype=np.float64)
+
+
+def _has_rows(a: Any) -> bool:
+    """Whether a column holds one row per recording (2-D, neither dimension 1)."""
+    shape = np.shape(a)
+    return len(shape) == 2 and min(shape) > 1
+
+
+def _row_key_used(key: Any, columns: dict, source: str) -> None:
+    """A row index with no column of rows to index is a mistake, not something to ignore."""
+    if isinstance(key, numbers.Integral) and not isinstance(key, bool) and not any(_has_rows(a) for a in columns.values()):
+        raise ValueError(
+            f"key: row {int(key)}: the columns read from {source} hold a single recording each "
+            "(none has one row per recording), there is no row to choose"
+        )
+
+
+def _holds(names: Iterable[str]) -> str:
+    return ", ".join(names) or "nothing"
+
+
+def _describe(v: Any) -> str:
+    """One MAT variable for a listing: 'run1 (struct: t, u, y)', 'u (1 x 800)'."""
+    s = v
+    while isinstance(s, np.ndarray) and s.dtype == object and s.size == 1:
+        s = s.reshape(-1)[0]
+    if hasattr(s, "_fieldnames"):
+        return f"struct: {_holds(s._fieldnames)}"
+    shape = np.shape(s)
+    return " x ".join(str(d) for d in shape) if shape else "a number"
 
 
 def _missing(name: str, available: Sequence[str], source: str) -> ValueError:
@@ -396,7 +426,13 @@ def _read_npz(p: Path, names: Sequence[str], key: Any) -> dict:
         raise ValueError(f"path: {p.name} holds a single .npy array, not an NPZ archive of named columns")
     with archive as z:
         files = list(z.files)
-        out = {}
+        if key is not None and (isinstance(key, bool) or not isinstance(key, numbers.Integral)):
+            # an NPZ file has no containers: its key can only be a row index
+            raise ValueError(
+                f"key: no array {key!r} in {p.name} (in an NPZ file it can only be a row number, for columns "
+                f"holding one row per recording); the file holds: {_holds(files)}"
+            )
+        out, shapes = {}, {}
         for name in names:
             if name not in files:
                 raise _missing(name, files, p.name)
@@ -405,6 +441,8 @@ def _read_npz(p: Path, names: Sequence[str], key: Any) -> dict:
             except ValueError as exc:  # object arrays (they would need pickle)
                 raise ValueError(f"column {name!r} in {p.name}: not a numeric array ({exc})") from None
             out[name] = _column_1d(a, name, key, p.name)
+            shapes[name] = a
+        _row_key_used(key, shapes, p.name)
     return out
 
 
@@ -425,20 +463,34 @@ def _read_mat(p: Path, names: Sequence[str], key: Any) -> dict:
     if isinstance(key, str) and key not in container and key.strip().lstrip("-").isdigit():
         row_key = key = int(key)
     if isinstance(key, str):
+        listing = "; ".join(f"{k} ({_describe(v)})" for k, v in sorted(container.items()))
         if key not in container:
-            raise ValueError(f"key: variable {key!r} not found in {p.name}; available: {sorted(container)}")
+            raise ValueError(f"key: variable {key!r} not found in {p.name}; the file holds: {listing or 'nothing'}")
         s = container[key]
         while isinstance(s, np.ndarray) and s.dtype == object and s.size == 1:
             s = s.reshape(-1)[0]
         if not hasattr(s, "_fieldnames"):
-            raise ValueError(f"key: variable {key!r} in {p.name} is not a struct (it is {type(s).__name__})")
+            structs = [k for k, v in sorted(container.items()) if _describe(v).startswith("struct")]
+            raise ValueError(
+                f"key: variable {key!r} in {p.name} is not a struct of columns (it is {_describe(s)}); "
+                + (f"its structs: {_holds(structs)}" if structs else
+                   "the file has no struct: name its variables as columns, without a key")
+            )
         container = {f: getattr(s, f) for f in s._fieldnames}
         row_key = None
     out = {}
     for name in names:
         if name not in container:
-            raise _missing(name, sorted(container), p.name)
+            exc = _missing(name, sorted(container), p.name)
+            nested = [k for k, v in sorted(container.items()) if _describe(v).startswith("struct")]
+            if nested:
+                # a struct's fields are read with key=<its name>; a struct inside one is not
+                exc = ValueError(f"{exc}; " + "; ".join(f"{k} is a struct ({_describe(container[k])[8:]})" for k in nested)
+                                 + (", read with its name as key" if key is None else
+                                    ", nested inside the struct: nested structs are not read, save one level"))
+            raise exc
         out[name] = _column_1d(container[name], name, row_key, p.name)
+    _row_key_used(row_key, {n: container[n] for n in names}, p.name)
     return out
 
 
