@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import errno
 import json
+import math
+import os
 from pathlib import Path
 from typing import Any, Optional, Sequence
 
@@ -23,6 +26,42 @@ def add_data_options(p: argparse.ArgumentParser) -> None:
                         "(default 10%% of the input's range)")
 
 
+def file_problem(path: Any, exc: Optional[OSError] = None) -> str:
+    """The one wording of a file that cannot be read: '<path>: no such file', '<path>: is a
+    folder, not a file', '<path>: cannot be read (permission denied)'. From the path itself, or
+    from the OSError an open raised."""
+    p = Path(path)
+    code = exc.errno if exc is not None else None
+    if code == errno.ENOENT or (exc is None and not p.exists()):
+        return f"{path}: no such file" + (" (a broken link)" if p.is_symlink() else "")
+    if code == errno.EISDIR or (exc is None and p.is_dir()):
+        return f"{path}: is a folder, not a file"
+    if code in (errno.EACCES, errno.EPERM) or (exc is None and not os.access(p, os.R_OK)):
+        return f"{path}: cannot be read (permission denied)"
+    if exc is not None:
+        why = (exc.strerror or "").strip().lower() or "input/output error"
+        return f"{path}: cannot be read ({why})"
+    return ""
+
+
+def check_file(path: Any, option: Optional[str] = None) -> str:
+    """Refuse, before reading it, a file that is missing, a folder, or unreadable (one wording for
+    every subcommand, see :func:`file_problem`); `option` ('--design', ...) prefixes the message
+    when the path is an option's value. Returns `path`."""
+    from .cli import UserError
+
+    problem = file_problem(path)
+    if not problem:
+        try:
+            with open(path, "rb"):
+                pass
+        except OSError as exc:
+            problem = file_problem(path, exc)
+    if problem:
+        raise UserError(f"{option}: {problem}" if option else problem)
+    return str(path)
+
+
 def columns(text: str) -> tuple[str, ...]:
     from .cli import UserError
 
@@ -32,10 +71,25 @@ def columns(text: str) -> tuple[str, ...]:
     return cols
 
 
+def check_fs(fs: Optional[float]) -> Optional[float]:
+    """--fs: positive and finite, and below 1 THz (a larger rate is a typing mistake, and rates
+    near the float range's end break the arithmetic of the time base)."""
+    from .cli import UserError
+
+    if fs is None:
+        return None
+    if not (math.isfinite(fs) and fs > 0):
+        raise UserError(f"--fs: must be > 0 and finite, got {fs!r}")
+    if fs > 1e12:
+        raise UserError(f"--fs: must be at most 1e12 Hz, got {fs!r}")
+    return fs
+
+
 def load(path: str, args: argparse.Namespace) -> Any:
     from . import io
 
-    return io.load(path, columns=columns(args.columns), fs=args.fs, key=args.key)
+    check_file(path)
+    return io.load(path, columns=columns(args.columns), fs=check_fs(args.fs), key=args.key)
 
 
 def record_loops(u: np.ndarray, y: np.ndarray, min_excursion: Any = None, tol: float = 0.05) -> list[Any]:
@@ -167,13 +221,34 @@ def _plain(v: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(v).__name__}")
 
 
-def read_json(path: str, what: str) -> dict:
+def read_text(path: str, what: str, option: Optional[str] = None) -> str:
+    """The text of a file given to `option`, checked by :func:`check_file`; a file that is not
+    UTF-8 text is refused as not being a `what` file."""
     from .cli import UserError
 
+    check_file(path, option)
+    lead = f"{option}: " if option else ""
     try:
-        d = json.loads(Path(path).read_text(encoding="utf-8"))
+        return Path(path).read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise UserError(f"{lead}{path}: not a {what} file (byte {exc.start} is not UTF-8 text)") from None
+    except OSError as exc:
+        raise UserError(lead + file_problem(path, exc)) from None
+
+
+def read_json(path: str, what: str, option: Optional[str] = None) -> dict:
+    from .cli import UserError
+
+    lead = f"{option}: " if option else ""
+    text = read_text(path, f"JSON {what}", option)
+    try:
+        d = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise UserError(f"{path}: not a JSON {what} file ({exc})") from None
+        raise UserError(f"{lead}{path}: not a JSON {what} file ({exc})") from None
     if not isinstance(d, dict):
-        raise UserError(f"{path}: not a JSON {what} file (top level is {type(d).__name__})")
+        raise UserError(f"{lead}{path}: not a JSON {what} file (top level is a JSON {_json_kind(d)})")
     return d
+
+
+def _json_kind(v: Any) -> str:
+    return {list: "list", str: "string", bool: "true/false", type(None): "null"}.get(type(v), "number")

@@ -48,26 +48,26 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
 def _phi_from(path: str) -> tuple[np.ndarray, np.ndarray]:
     from .cli import UserError
 
-    d = common.read_json(path, "identify")
+    d = common.read_json(path, "identify", "--from")
     phi = d.get("phi")
     if d.get("format") != "phaserkit-identify" or not isinstance(phi, dict):
-        raise UserError(f"{path}: not a 'phaserkit identify --json' file (format {d.get('format')!r})")
+        raise UserError(f"--from: {path}: not a 'phaserkit identify --json' file (format {d.get('format')!r})")
     try:
         amps = np.asarray(phi["amplitudes"], dtype=float)
         lag = np.asarray(phi["lag_deg"], dtype=float)
     except (KeyError, TypeError, ValueError) as exc:
-        raise UserError(f"{path}: phi needs 'amplitudes' and 'lag_deg' lists ({exc})") from None
+        raise UserError(f"--from: {path}: phi needs 'amplitudes' and 'lag_deg' lists ({exc})") from None
     if amps.ndim != 1 or amps.size == 0 or amps.shape != lag.shape:
-        raise UserError(f"{path}: phi has {amps.size} amplitudes and {lag.size} lags; need two lists as long, at least one")
+        raise UserError(f"--from: {path}: phi has {amps.size} amplitudes and {lag.size} lags; need two lists as long, at least one")
     for name, a in (("amplitudes", amps), ("lag_deg", lag)):
         bad = ~np.isfinite(a)
         if bad.any():
-            raise UserError(f"{path}: phi.{name}[{int(np.argmax(bad))}] is not finite")
+            raise UserError(f"--from: {path}: phi.{name}[{int(np.argmax(bad))}] is not finite")
     if np.any(amps <= 0) or np.any(np.diff(amps) <= 0):
-        raise UserError(f"{path}: phi.amplitudes must be positive and increasing, got {amps.tolist()}")
+        raise UserError(f"--from: {path}: phi.amplitudes must be positive and increasing, got {amps.tolist()}")
     if np.any(np.abs(lag) >= 90):
         k = int(np.argmax(np.abs(lag) >= 90))
-        raise UserError(f"{path}: phi.lag_deg[{k}] = {lag[k]!r} lies outside (-90, 90) degrees")
+        raise UserError(f"--from: {path}: phi.lag_deg[{k}] = {lag[k]!r} lies outside (-90, 90) degrees")
     return amps, lag
 
 
@@ -77,6 +77,8 @@ def build(args: argparse.Namespace) -> tuple[Any, float]:
     from .cli import UserError
 
     band = (float(args.band[0]), float(args.band[1]))
+    if args.amplitude is not None and not (np.isfinite(args.amplitude) and args.amplitude > 0):
+        raise UserError(f"--amplitude: must be > 0 and finite, got {args.amplitude!r}")
     if args.variable:
         if args.from_ is None:
             raise UserError("--variable needs --from FILE (phi at several amplitudes)")
@@ -84,7 +86,7 @@ def build(args: argparse.Namespace) -> tuple[Any, float]:
             raise UserError("--amplitude: a variable phaser covers the whole of phi(A); drop --amplitude or --variable")
         amps, lag = _phi_from(args.from_)
         if amps.size < 2:
-            raise UserError(f"{args.from_}: a variable phaser needs phi at two amplitudes or more, got {amps.size}")
+            raise UserError(f"--from: {args.from_}: a variable phaser needs phi at two amplitudes or more, got {amps.size}")
         d = design.variable_phaser(amps, lag, band, order=args.order, method=args.method)
         return d, float(np.median(lag))
     if args.from_ is not None:

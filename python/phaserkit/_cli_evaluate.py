@@ -106,13 +106,24 @@ def _simulate(args: argparse.Namespace) -> tuple[dict, list]:
     if args.periods < 2:
         raise UserError(f"--periods: must be >= 2, got {args.periods}")
     plant = getattr(plants, args.plant)()
-    d = design.load(args.design)
+    d = _design_file(args.design)
     lo, hi = plant.input_range
     bias = 0.5 * (lo + hi)
     for a in args.amplitude:
         if not 0 < a <= 0.5 * (hi - lo):
-            raise ValueError(f"--amplitude: {a} is outside (0, {0.5 * (hi - lo)}] for the {args.plant} plant")
-    ph = d.stream(plant.fs)
+            raise UserError(f"--amplitude: {a} is outside (0, {0.5 * (hi - lo)}] for the {args.plant} plant")
+    _check_sine_grid(args, plant.fs)
+    for opt, v in (("--integral-hz", args.integral_hz), ("--rolloff-hz", args.rolloff_hz)):
+        # pi_filter's corners: positive and below the plant's Nyquist frequency (the integral
+        # corner above it would give NaN sections)
+        if v is not None and math.isfinite(v) and v >= plant.fs / 2:
+            raise UserError(f"{opt}: must be below the {args.plant} plant's Nyquist frequency {plant.fs / 2:g} Hz, got {v!r}")
+    try:
+        ph = d.stream(plant.fs)
+    except ValueError as exc:
+        # the design's band must fit under the plant's Nyquist frequency: a property of the file
+        why = str(exc).split(": ", 1)[-1].replace("fs/2 = ", "")
+        raise UserError(f"--design: {args.design}: cannot run on the {args.plant} plant ({plant.fs:g} Hz): {why}") from None
     ctl_open = cl.Controller(bias=bias)
     if args.gain > 0:
         # the target line through the tips of the open loop at the largest amplitude
@@ -147,6 +158,44 @@ def _simulate(args: argparse.Namespace) -> tuple[dict, list]:
         print(f"  {o['amplitude']:8.4g} {o['freq_hz']:8.4g} {o['M_a_mean']:10.4g} {c['M_a_mean']:10.4g} {down:6.1f}x")
     print(f"  P_C open {out['open_loop']['P_C']:.4g}, compensated {out['compensated']['P_C']:.4g}")
     return out, traces
+
+
+def _design_file(path: str) -> Any:
+    """The design file given to --design, with file and format problems named as its own."""
+    from . import design
+    from .cli import UserError
+
+    text = common.read_text(path, "JSON design", "--design")
+    try:
+        return design.from_json(text)
+    except (ValueError, TypeError) as exc:
+        msg = str(exc)
+        # from_json names its argument 'text' (and 'text.designs[0]' ...); here that is the file
+        where, _, why = msg.partition(": ")
+        field = where[len("text."):] if where.startswith("text.") else "" if where == "text" else where
+        raise UserError(f"--design: {path}: " + (f"field {field}: " if field else "") + why) from None
+
+
+def _check_sine_grid(args: argparse.Namespace, fs: float) -> None:
+    """--freq and --periods against the plant's sample rate, before any simulation (the limits
+    of :func:`phaserkit.closedloop.sine`)."""
+    from . import closedloop as cl
+    from .cli import UserError
+
+    for f in args.freq:
+        if not (math.isfinite(f) and f > 0):
+            raise UserError(f"--freq: must be > 0 and finite, got {f!r}")
+        per = fs / f
+        if per <= cl.MAX_SINE_SAMPLES and round(per) < 8:
+            raise UserError(f"--freq: {f!r} Hz leaves {per:.3g} samples per period on the {args.plant} plant "
+                            f"({fs:g} Hz); at most {fs / 8:g} Hz")
+        if per > cl.MAX_SINE_SAMPLES:
+            raise UserError(f"--freq: {f!r} Hz is {per:.4g} samples per period on the {args.plant} plant "
+                            f"({fs:g} Hz); at most {cl.MAX_SINE_SAMPLES} are simulated")
+    per = round(fs / min(args.freq))
+    if args.periods * per > cl.MAX_SINE_SAMPLES:
+        raise UserError(f"--periods: {args.periods} periods at {min(args.freq):g} Hz need {args.periods * per:.4g} "
+                        f"samples on the {args.plant} plant; at most {cl.MAX_SINE_SAMPLES} are simulated")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -14,6 +14,8 @@ from typing import Any
 
 import numpy as np
 
+from . import _cli_common as common
+
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
@@ -41,7 +43,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         help="names of the time, input and output columns/keys (default t,u,y; with --fs and no t column: u,y; "
         "'tu,u,ty,y' when the input has its own, faster clock: averaged onto the output's)",
     )
-    p.add_argument("--key", default=None, help="MAT/NPZ variable prefix, when the file holds several records")
+    p.add_argument("--key", default=None, help="variable or row to read inside a MAT/NPZ file")
     p.add_argument("--effects", default="auto", help="'auto', 'none' or a comma-separated list of effects")
     p.add_argument("--n-grid", type=int, default=16, help="Preisach grid size (default 16)")
     p.add_argument("--json", required=True, metavar="REPORT", help="JSON report to write")
@@ -60,11 +62,8 @@ def _load(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray, float]:
         )
     if len(cols) == 4 and args.fs is not None:
         raise UserError("--fs: not taken with four columns (tu,u,ty,y): both clocks come from the file")
-    if args.fs is not None and not (np.isfinite(args.fs) and args.fs > 0):
-        raise UserError(f"--fs: must be > 0 and finite, got {args.fs!r}")
-    path = Path(args.data)
-    if not path.is_file():
-        raise UserError(f"DATA: no such file {str(path)!r}")
+    common.check_fs(args.fs)
+    path = Path(common.check_file(args.data))
     try:
         from . import io as pio
 
