@@ -133,8 +133,8 @@ def test_damaged_files_exit_2_naming_the_file(tmp_path: Path, capsys, name, comm
 @pytest.mark.parametrize(
     "extra,needle",
     [
-        (["--freq", "0"], "freq_hz"),
-        (["--freq", "nan"], "freq_hz"),
+        (["--freq", "0"], "--freq:"),
+        (["--freq", "nan"], "--freq:"),
         (["--freq", "1e-9"], "at most"),
         (["--freq", "0.1", "--gain", "-1"], "--gain"),
         (["--freq", "0.1", "--gain", "nan"], "--gain"),

@@ -27,6 +27,8 @@ class UserError(Exception):
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:  # argparse's own usage errors: one line, exit 2
+        # 'argument --fs: invalid float value' -> '--fs: invalid float value', as our own messages
+        message = re.sub(r"^argument ([^:]+): ", r"\1: ", message)
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
@@ -64,19 +66,75 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-# library argument names whose command-line option is spelled differently
-_OPTION_OF = {"band_hz": "band", "phi_deg": "phi_deg"}
+# The library argument names that messages start with ('fs: ...', 'band_hz[0]: ...'), and the
+# option of each subcommand that feeds them; "" drops the name (a path: the message names the file
+# next). A message starting with a name not listed here is left as it is.
+_DATA = {"path": "", "fs": "--fs", "columns": "--columns", "key": "--key", "min_excursion": "--min-excursion"}
+_OPTION_OF: dict[str, dict[str, str]] = {
+    "demo": {"workers": "--workers", "plant": "--plant"},
+    "identify": dict(_DATA),
+    "design": {"phi_deg": "--phi-deg", "phi": "--phi-deg", "band_hz": "--band", "band": "--band",
+               "order": "--order", "numtaps": "--order", "method": "--method", "amplitude": "--amplitude"},
+    "evaluate": {**_DATA, "n": "--n", "lowpass_hz": "--lowpass-hz", "freq_hz": "--freq", "freqs_hz": "--freq",
+                 "amplitude": "--amplitude", "amplitudes": "--amplitude", "gain": "--gain",
+                 "integral_hz": "--integral-hz", "rolloff_hz": "--rolloff-hz", "periods": "--periods",
+                 "placement": "--placement"},
+    "fit": {**_DATA, "holdout": "--holdout", "effects": "--effects", "n_grid": "--n-grid"},
+}
+
+# Library wording inside a message, for the command line: (pattern, replacement); applied after
+# the leading name is translated.
+_PHRASES = (
+    (re.compile(r"\bpass key=<row index>"), "choose one with --key ROW"),
+    (re.compile(r", read with its name as key\b"), ", read with --key NAME"),
+    (re.compile(r"^column ('[^']*') not found in"), r"--columns: column \1 not found in"),
+    (re.compile(r"\bat least min_samples=(\d+) needed"), r"at least \1 needed"),
+    (re.compile(r"\bby more than jitter=([^ ]+) of it"), r"by more than \1 of it"),
+    (re.compile(r"\bcolumns \(([^)]*)\) name no"), lambda m: "--columns " + repr(",".join(
+        c.strip().strip("'\"") for c in m.group(1).split(",") if c.strip())) + " names no"),
+)
+
+def _nth(k: int) -> str:
+    return ("1st", "2nd", "3rd")[k] if k < 3 else f"{k + 1}th"
 
 
 def _option_names(msg: str, args: argparse.Namespace) -> str:
-    """'band_hz: ...' -> '--band: ...' when the message names an option the user gave."""
-    m = re.match(r"([A-Za-z_][A-Za-z0-9_]*)(?=[:\[ ])", msg)
-    if m is None:
-        return msg
-    dest = _OPTION_OF.get(m.group(1), m.group(1))
-    if dest.startswith("_") or getattr(args, dest, None) is None or dest == "command":
-        return msg
-    return "--" + dest.replace("_", "-") + msg[m.end():]
+    """A library message for the command line: 'band_hz[0]: ...' -> '--band (1st value): ...',
+    'fs: ...' -> '--fs: ...', 'path: x.csv ...' -> 'x.csv ...' (see _OPTION_OF, _PHRASES)."""
+    table = _OPTION_OF.get(getattr(args, "command", None) or "", {})
+    m = re.match(r"([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d+)\])?(?=[:\[ ])", msg)
+    if m is not None and (m.group(1) in table or m.group(1) == "path"):
+        opt = table.get(m.group(1), "")
+        if not opt:
+            msg = msg[m.end():].lstrip(": ")
+        else:
+            msg = opt + (f" ({_nth(int(m.group(2)))} value)" if m.group(2) is not None else "") + msg[m.end():]
+    # an option followed by an index, as a subcommand's own check may write it ('--band[0]: ...')
+    msg = re.sub(r"^(--[a-z][a-z-]*)\[(\d+)\]", lambda q: f"{q.group(1)} ({_nth(int(q.group(2)))} value)", msg)
+    for pat, rep in _PHRASES:
+        msg = pat.sub(rep, msg)
+    return msg
+
+
+def _os_message(exc: OSError) -> str:
+    """An OSError in the one wording of file problems (no '[Errno 21]')."""
+    from ._cli_common import file_problem
+
+    if exc.filename is not None:
+        return file_problem(exc.filename, exc)
+    return (exc.strerror or str(exc) or "input/output error").strip()
+
+
+def _message(exc: BaseException) -> str:
+    """The first line of an exception's message, never its class name."""
+    if isinstance(exc, OSError) and not isinstance(exc, UserError):
+        return _os_message(exc)
+    if isinstance(exc, MemoryError):
+        return "not enough memory for this data (" + (str(exc).strip().splitlines() or ["try a shorter record"])[0] + ")"
+    if isinstance(exc, KeyError) and len(exc.args) == 1:
+        return f"{exc.args[0]!r} not found"
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else "invalid input"
 
 
 def _check_outputs(args: argparse.Namespace) -> None:
@@ -107,9 +165,20 @@ def _check_outputs(args: argparse.Namespace) -> None:
             raise UserError(f"--out: cannot write into {str(base)!r} (permission denied)")
 
 
+def _subparser(parser: argparse.ArgumentParser, name: Optional[str]) -> Optional[argparse.ArgumentParser]:
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction) and name in action.choices:
+            return action.choices[name]
+    return None
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:
+        # reported by the subcommand's parser, so that the message names it ('phaserkit design: ...')
+        sub = _subparser(parser, getattr(args, "command", None))
+        (sub or parser).error(f"unrecognized arguments: {' '.join(extra)}")
     if getattr(args, "_run", None) is None:
         parser.print_help(sys.stderr)
         return 2
@@ -124,8 +193,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             warnings.showwarning(w.message, w.category, w.filename, w.lineno)
         return rc
     except (UserError, ValueError, TypeError, OSError, KeyError, MemoryError) as exc:
-        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        print(f"phaserkit {args.command}: error: {_option_names(msg, args)}", file=sys.stderr)
+        print(f"phaserkit {args.command}: error: {_option_names(_message(exc), args)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"phaserkit {args.command}: interrupted", file=sys.stderr)
