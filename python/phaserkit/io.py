@@ -481,14 +481,14 @@ def _read_mat(p: Path, names: Sequence[str], key: Any) -> dict:
     out = {}
     for name in names:
         if name not in container:
-            exc = _missing(name, sorted(container), p.name)
+            err = _missing(name, sorted(container), p.name)
             nested = [k for k, v in sorted(container.items()) if _describe(v).startswith("struct")]
             if nested:
                 # a struct's fields are read with key=<its name>; a struct inside one is not
-                exc = ValueError(f"{exc}; " + "; ".join(f"{k} is a struct ({_describe(container[k])[8:]})" for k in nested)
+                err = ValueError(f"{err}; " + "; ".join(f"{k} is a struct ({_describe(container[k])[8:]})" for k in nested)
                                  + (", read with its name as key" if key is None else
                                     ", nested inside the struct: nested structs are not read, save one level"))
-            raise exc
+            raise err
         out[name] = _column_1d(container[name], name, row_key, p.name)
     _row_key_used(row_key, {n: container[n] for n in names}, p.name)
     return out
