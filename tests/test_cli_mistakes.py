@@ -225,9 +225,12 @@ CASES = [pytest.param(cmd, argv, needle, id=f"{cmd}:{' '.join(argv) or '(nothing
 
 
 @pytest.mark.parametrize("cmd,argv,needle", CASES)
-def test_mistake_is_one_line_exit_2(files, capsys, cmd, argv, needle) -> None:
+def test_mistake_is_one_line_exit_2(files, capsys, monkeypatch, cmd, argv, needle) -> None:
     if "{locked.csv}" in argv and os.geteuid() == 0:
-        pytest.skip("running as root: root reads a chmod 000 file, so it is not unreadable")
+        # root reads a chmod 000 file: let the permission check see what a user's process would
+        locked = _fill("{locked.csv}", files)
+        real_access = os.access
+        monkeypatch.setattr(os, "access", lambda p, mode, *a, **k: False if str(p) == locked else real_access(p, mode, *a, **k))
     argv = [cmd] + [_fill(a, files) for a in argv]
     rc, out, err = _run(argv, capsys)
     assert rc == 2, (rc, out, err)
