@@ -15,9 +15,15 @@ from hypothesis import strategies as st
 from phaserkit.filters import SosFilter
 from test_filters_oracles import lead_sos, normalise, phase_gain, random_stable_sos
 
+from _tolerance import EPS, assert_close_to_peak  # noqa: E402
 
-def rel_err(y, ref):
-    return float(np.max(np.abs(y - ref)) / np.max(np.abs(ref)))
+#: SosFilter against scipy's sosfilt: both are direct form II transposed but round in their own
+#: order (Rust may contract a*b+c to FMA, and vectorise differently from scipy's C). Rounding of
+#: one section is a few eps of the peak, amplified by ~1/(1-|p|) <= 20 for the random poles (radius
+#: <= 0.95) and ~100 for butter(8, 0.02), over up to 8 sections: 1e-12 of the output's peak (~4500
+#: eps) holds on any IEEE double machine (bitwise equal on x86-64 here); a wrong coefficient or state
+#: update is off by more than 1e-3 of the peak.
+REL_SCIPY = 1e-12
 
 
 @pytest.mark.parametrize("seed", range(5))
@@ -26,7 +32,7 @@ def test_equals_scipy_sosfilt(seed, n_sections):
     rng = np.random.default_rng(seed)
     sos = random_stable_sos(rng, n_sections)
     u = rng.normal(size=5000)
-    assert rel_err(SosFilter(sos).process(u), ss.sosfilt(sos, u)) <= 1e-12
+    assert_close_to_peak(SosFilter(sos).process(u), ss.sosfilt(sos, u), REL_SCIPY)
 
 
 def test_normalises_by_a0():
@@ -35,15 +41,17 @@ def test_normalises_by_a0():
     scaled = sos * np.array([2.0, -0.5, 4.0])[:, None]  # a0 = 2, -0.5, 4
     u = rng.normal(size=1000)
     f = SosFilter(scaled)
-    assert rel_err(f.process(u), ss.sosfilt(normalise(scaled), u)) <= 1e-12
-    assert np.allclose(f.sos[:, 3], 1.0)
+    assert_close_to_peak(f.process(u), ss.sosfilt(normalise(scaled), u), REL_SCIPY)
+    # a0 / a0 is 1 to an ulp (the quantity is 1, so this tolerance is relative to it); a row left
+    # unnormalised would read 2, -0.5 or 4
+    assert np.allclose(f.sos[:, 3], 1.0, rtol=0.0, atol=4 * EPS)
 
 
 def test_butterworth_designs():
     u = np.random.default_rng(0).normal(size=20000)
     for order, wn in [(4, 0.1), (8, 0.02), (6, [0.05, 0.2])]:
         sos = ss.butter(order, wn, btype="band" if isinstance(wn, list) else "low", output="sos")
-        assert rel_err(SosFilter(sos).process(u), ss.sosfilt(sos, u)) <= 1e-12
+        assert_close_to_peak(SosFilter(sos).process(u), ss.sosfilt(sos, u), REL_SCIPY)
 
 
 def test_state_is_scipys_zf_and_zi():
@@ -53,12 +61,13 @@ def test_state_is_scipys_zf_and_zi():
     f = SosFilter(sos)
     f.process(u[:250])
     _, zf = ss.sosfilt(sos, u[:250], zi=np.zeros((3, 2)))
-    assert np.allclose(f.state(), zf, rtol=1e-12, atol=1e-14)
+    # the state is a running sum of the same products as the output: same bound, relative to its peak
+    assert_close_to_peak(f.state(), zf, REL_SCIPY, what="state vs zf:")
     zi = ss.sosfilt_zi(sos) * 0.7
     g = SosFilter(sos)
     g.set_state(zi)
     y_ref, _ = ss.sosfilt(sos, u, zi=zi)
-    assert rel_err(g.process(u), y_ref) <= 1e-12
+    assert_close_to_peak(g.process(u), y_ref, REL_SCIPY)
 
 
 @settings(max_examples=30, deadline=None)
@@ -90,7 +99,7 @@ def test_one_sample_path_matches_blocks():
     u = rng.normal(size=200)
     f = SosFilter(sos)
     y = np.array([f.process_sample(v) for v in u])
-    assert rel_err(y, ss.sosfilt(sos, u)) <= 1e-12
+    assert_close_to_peak(y, ss.sosfilt(sos, u), REL_SCIPY)
 
 
 def test_state_round_trip_reset_and_copies():
@@ -144,7 +153,8 @@ def test_in_place_out_equals_x():
     ref = ss.sosfilt(sos, u)
     x = u.copy()
     r = SosFilter(sos).process(x, out=x)
-    assert r is x and rel_err(x, ref) <= 1e-12
+    assert r is x
+    assert_close_to_peak(x, ref, REL_SCIPY)
 
 
 def test_native_out_aliasing_is_an_error_not_a_panic():
@@ -159,7 +169,7 @@ def test_native_out_aliasing_is_an_error_not_a_panic():
 def test_empty_and_list_input():
     f = SosFilter([[1.0, 0.5, 0.0, 1.0, -0.5, 0.0]])
     assert f.process([]).shape == (0,)
-    assert np.allclose(f.process([1.0, 0.0]), ss.sosfilt([[1.0, 0.5, 0.0, 1.0, -0.5, 0.0]], [1.0, 0.0]))
+    assert_close_to_peak(f.process([1.0, 0.0]), ss.sosfilt([[1.0, 0.5, 0.0, 1.0, -0.5, 0.0]], [1.0, 0.0]), REL_SCIPY)
 
 
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
@@ -205,6 +215,10 @@ def test_sign_lead_filter_leads():
     y = SosFilter(sos).process(np.sin(w * n))
     ph, g = phase_gain(y, w, 2000, 4000)
     assert ph > 30.0, "a lead network must lead"
+    # Read by least squares over 10 cycles after 2000 samples (the poles at 0.963 have decayed by
+    # 1e-32) and the fit is exact for a pure sinusoid, so the phase (deg) and the gain (1 at f0 by
+    # construction) agree to rounding, far below 1e-6 (measured 8e-12 deg, 2e-14); a filter with a
+    # wrong coefficient is off by more than 0.01 deg.
     assert abs(ph - expected) < 1e-6 and abs(g - 1.0) < 1e-6
 
 

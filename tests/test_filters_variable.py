@@ -22,6 +22,8 @@ from test_filters_oracles import (
     random_stable_sos,
 )
 
+from _tolerance import EPS, assert_close_to_peak  # noqa: E402
+
 FS, F0 = 200.0, 1.0
 W = 2 * np.pi * F0 / FS
 AMPS = np.array([0.5, 1.0, 2.0])
@@ -32,9 +34,18 @@ def table3():
     return [lead_sos(p, F0, FS) for p in (10.0, 25.0, 45.0)]
 
 
-def close(y, ref, tol=1e-10):
-    scale = max(1.0, float(np.max(np.abs(ref))))
-    return float(np.max(np.abs(y - ref))) <= tol * scale
+def assert_close(y, ref, rel=1e-10):
+    """``y`` equals ``ref`` to ``rel`` of the reference's peak (tests/_tolerance.py).
+
+    Rust and scipy / the NumPy oracle round in their own order (FMA contraction, SIMD kernels);
+    the coefficients themselves are interpolated (np.interp) or least-squares fitted (np.polyfit,
+    whose rounding depends on the LAPACK build) separately from the Rust code, a relative error of
+    a few hundred eps at most on 3-5 well-spread amplitudes. The poles (radius <= 0.963) amplify
+    that by ~1/(1-|p|) <= 30 per section. 1e-10 of the peak (~5e5 eps) holds on any IEEE double
+    machine (measured <= 1.1e-12 here, with poly); a wrong or mis-interpolated coefficient is off
+    by > 1e-4.
+    """
+    assert_close_to_peak(y, ref, rel)
 
 
 def held(amplitude, **kw):
@@ -52,21 +63,21 @@ def test_equal_designs_equal_the_fixed_cascade(interp, estimator):
     sos = random_stable_sos(rng, 3)
     u = 3 * rng.normal(size=3000)
     vp = VariablePhaser([0.1, 1.0, 5.0], [sos, sos, sos], estimator=estimator, interp=interp, fs=100.0)
-    assert close(vp.process(u), ss.sosfilt(sos, u))
+    assert_close(vp.process(u), ss.sosfilt(sos, u))
 
 
 @pytest.mark.parametrize("a", [0.5, 0.8, 1.0, 1.7, 2.0])
 def test_held_amplitude_equals_fixed_design_linear(a):
     u = np.random.default_rng(1).normal(size=2000)
     y = held(a).process(u)
-    assert close(y, ss.sosfilt(interp_linear(AMPS, table3(), a), u))
+    assert_close(y, ss.sosfilt(interp_linear(AMPS, table3(), a), u))
 
 
 @pytest.mark.parametrize("a", [0.5, 0.8, 1.0, 1.7, 2.0])
 def test_held_amplitude_equals_fixed_design_poly(a):
     u = np.random.default_rng(2).normal(size=2000)
     y = held(a, interp="poly").process(u)
-    assert close(y, ss.sosfilt(interp_poly(AMPS, table3(), a), u))
+    assert_close(y, ss.sosfilt(interp_poly(AMPS, table3(), a), u))
 
 
 def test_poly_least_squares_with_more_designs_than_degree():
@@ -76,21 +87,21 @@ def test_poly_least_squares_with_more_designs_than_degree():
     u = np.random.default_rng(3).normal(size=1500)
     for a in (0.2, 0.7, 2.0):
         vp = VariablePhaser(amps, tab, estimator="reversal", hysteresis=1e9, initial_amplitude=a, interp="poly")
-        assert close(vp.process(u), ss.sosfilt(interp_poly(amps, tab, a, 2), u))
+        assert_close(vp.process(u), ss.sosfilt(interp_poly(amps, tab, a, 2), u))
 
 
 @pytest.mark.parametrize("a", [0.5, 0.8, 1.0, 1.999, 2.0])
 def test_held_amplitude_equals_fixed_design_step(a):
     u = np.random.default_rng(4).normal(size=2000)
     y = held(a, interp="step").process(u)
-    assert close(y, ss.sosfilt(interp_step(AMPS, table3(), a), u))
+    assert_close(y, ss.sosfilt(interp_step(AMPS, table3(), a), u))
 
 
 def test_design_amplitude_gives_that_design():
     u = np.random.default_rng(5).normal(size=1000)
     for j, a in enumerate(AMPS):
         for interp in ("linear", "step"):
-            assert close(held(a, interp=interp).process(u), ss.sosfilt(normalise(table3()[j]), u))
+            assert_close(held(a, interp=interp).process(u), ss.sosfilt(normalise(table3()[j]), u))
 
 
 def test_per_sample_linear_interpolation_matches_oracle():
@@ -99,7 +110,7 @@ def test_per_sample_linear_interpolation_matches_oracle():
     tab = table3()
     y = VariablePhaser(AMPS, tab, estimator="instantaneous").process(u)
     ref = df1_loop(u, lambda n, x: interp_linear(AMPS, tab, abs(x)))
-    assert close(y, ref)
+    assert_close(y, ref)
 
 
 def test_per_sample_poly_matches_oracle():
@@ -108,7 +119,7 @@ def test_per_sample_poly_matches_oracle():
     tab = table3()
     y = VariablePhaser(AMPS, tab, estimator="instantaneous", interp="poly").process(u)
     ref = df1_loop(u, lambda n, x: interp_poly(AMPS, tab, abs(x)))
-    assert close(y, ref)
+    assert_close(y, ref)
 
 
 def test_step_with_two_designs_is_the_two_level_phaser_of_eq6():
@@ -118,7 +129,7 @@ def test_step_with_two_designs_is_the_two_level_phaser_of_eq6():
     r = 2.0 * np.sin(np.arange(3000) * W) * np.linspace(0.2, 1.0, 3000)
     y = VariablePhaser([0.0, s], [lead1, lag2], estimator="instantaneous", interp="step").process(r)
     ref = df1_loop(r, lambda n, x: normalise(lead1) if abs(x) < s else normalise(lag2))
-    assert close(y, ref)
+    assert_close(y, ref)
     assert np.any(np.abs(r) > s) and np.any(np.abs(r) < s)
 
 
@@ -128,7 +139,7 @@ def test_every_structure_equals_scipy_for_equal_designs(structure):
     sos = random_stable_sos(rng, 3)
     u = rng.normal(size=2000)
     vp = VariablePhaser([0.1, 1.0], [sos, sos], estimator="instantaneous", structure=structure)
-    assert close(vp.process(u), ss.sosfilt(sos, u))
+    assert_close(vp.process(u), ss.sosfilt(sos, u))
 
 
 def unit_dc_sections(phi):
@@ -152,6 +163,8 @@ def test_df1_memory_keeps_a_steady_state_across_a_coefficient_change(structure):
     b.set_state(np.concatenate([b.state()[:5], a.state()[5:]]))
     assert b.amplitude == 2.0
     dev = np.max(np.abs(b.process(np.ones(200)) - 1.0))
+    # The output level is 1, so these bounds are relative to it: direct form I keeps it to the
+    # rounding of the unit-DC normalisation (measured 4e-13); the other forms jump by > 1e-2.
     if structure == "df1":
         assert dev < 1e-9
     else:
@@ -186,7 +199,9 @@ def test_peak_estimator_matches_its_definition():
     u = 1.5 * np.sin(np.arange(800) * 0.07) + 0.3 + 0.05 * rng.normal(size=800)
     vp = VariablePhaser(AMPS, table3(), estimator="peak", fs=100.0, attack_s=0.02, release_s=0.5, initial_amplitude=0.1)
     est = amplitudes_of(vp, u)
-    assert np.allclose(est, peak_oracle(u, 100.0, 0.02, 0.5, 0.1), rtol=1e-12, atol=1e-12)
+    # hi += k (x - hi) contracts errors (0 < k <= 1), so Rust and the Python loop agree to a few eps
+    # of the envelope's peak (measured 7e-16 of it); a wrong attack/release constant is off by > 1e-3
+    assert_close_to_peak(est, peak_oracle(u, 100.0, 0.02, 0.5, 0.1), 1e-12, what="peak estimate:")
 
 
 def test_reversal_estimator_reads_half_peak_to_peak():
@@ -194,10 +209,15 @@ def test_reversal_estimator_reads_half_peak_to_peak():
     tri = 3.0 + 0.8 * ss.sawtooth(2 * np.pi * np.arange(2000) / 200.0, 0.5)
     vp = VariablePhaser(AMPS, table3(), estimator="reversal", hysteresis=0.01)
     est = amplitudes_of(vp, tri)
+    # The triangle is sampled at its corners, so the estimate is 0.8 to rounding (measured 1e-15);
+    # 1e-3 (of the amplitude) only leaves room for the hysteresis; a mis-read reversal is off by
+    # a sample's step, 0.016.
     assert abs(est[-1] - 0.8) < 1e-3
     # An amplitude change is seen after the next two reversals.
     tri2 = 3.0 + 1.6 * ss.sawtooth(2 * np.pi * np.arange(2000, 2600) / 200.0, 0.5)
     est2 = amplitudes_of(vp, tri2)
+    # 2e-2 is about one sample's step of the new triangle (0.032): the estimate is then exact to
+    # rounding (measured 2e-15); the old amplitude would read 0.8 or 1.2.
     assert abs(est2[-1] - 1.6) < 2e-2
 
 
@@ -233,6 +253,10 @@ def test_convex_combination_of_stable_denominators_is_stable(r1, t1, r2, t2, rea
     d2 = np.array([1.0, -(r2 - r1 * 0.5), -r2 * r1 * 0.5]) if real else np.array([1.0, -2 * r2 * np.cos(t2), r2 * r2])
     assert np.all(np.abs(np.roots(d1)) < 1) and np.all(np.abs(np.roots(d2)) < 1)
     mix = (1 - lam) * d1 + lam * d2
+    # The stability triangle is convex, so the mix is strictly stable; np.roots (LAPACK eigvals)
+    # perturbs a double root by ~sqrt(eps) = 1.5e-8, far inside the 1e-3 the radius bound 0.999
+    # leaves, so 1e-12 of slack beyond the unit circle (the quantity is a radius, ~1) is safe; an
+    # unstable mix would be outside by the order of the coefficients.
     assert np.all(np.abs(np.roots(mix)) < 1 + 1e-12)
 
 
@@ -249,6 +273,9 @@ def test_amplitudes_outside_the_range_are_clamped_and_stable(interp):
         # Once the estimate has settled, the output is that of the end design (a transient apart).
         fixed = {"linear": interp_linear, "poly": interp_poly, "step": interp_step}[interp](AMPS, table3(), a_ref)
         ref = ss.sosfilt(fixed, u)
+        # relative to the input amplitude: the start-up transient has decayed (poles 0.963 over
+        # 5000 samples) and what is left is rounding (measured 1.4e-12 of scale with poly, whose
+        # fit rounds with the LAPACK build); a design that is not the end one is off by > 1e-2
         assert np.max(np.abs(y[-1000:] - ref[-1000:])) < 1e-6 * scale
     # Random noise far beyond the range: bounded.
     u = 1e3 * rng.normal(size=n)
@@ -262,9 +289,14 @@ def test_constant_amplitude_sine_settles_to_the_fixed_design():
     u = 1.4 * np.sin(2 * np.pi * n / 200.0)
     vp = VariablePhaser(AMPS, table3(), estimator="reversal")
     y = vp.process(u)
+    # sin is flat at its peaks, so the argument's rounding does not reach the estimate: 1.4 to an
+    # ulp or so (measured exact); the bound is relative to the amplitude, 1.4.
     assert abs(vp.amplitude - 1.4) < 1e-12
     ref = ss.sosfilt(interp_linear(AMPS, table3(), 1.4), u)
-    assert np.max(np.abs(y[-2000:] - ref[-2000:])) < 1e-8
+    # once settled the two differ by rounding of the interpolated design (measured 4e-14 of the
+    # peak); 1e-8 of the peak leaves room for the transient of the first estimates (decayed by
+    # 0.963^6000) and a wrongly interpolated design is off by > 1e-3
+    assert_close_to_peak(y[-2000:], ref[-2000:], 1e-8, what="settled output:")
 
 
 # Sign -------------------------------------------------------------------------------------
@@ -282,6 +314,8 @@ def test_sign_positive_phi_leads(interp, estimator):
     ph, g = phase_gain(y, W, 3000, 6000)
     _, h = ss.sosfreqz(table3()[2], worN=[F0], fs=FS)
     assert ph > 0
+    # phase in degrees read by least squares over 15 settled cycles: the 45-degree design to
+    # rounding (measured 1e-11 deg); the 25-degree neighbour would be 20 deg off
     assert abs(ph - np.degrees(np.angle(h[0]))) < 0.05
     # and negative phi lags
     lag = [lead_sos(-p, F0, FS) for p in (10.0, 25.0, 45.0)]
@@ -289,6 +323,7 @@ def test_sign_positive_phi_leads(interp, estimator):
         0.3 * np.sin(W * n)
     )
     ph, _ = phase_gain(y, W, 3000, 6000)
+    # lead_sos(-10) lags by about 10 deg (measured 10 - 3e-8); 1 deg apart from the 25-degree design
     assert ph < 0 and abs(ph + 10.0) < 1.0
 
 
@@ -320,8 +355,9 @@ def test_one_sample_calls_match_blocks(estimator):
     whole = VariablePhaser(AMPS, table3(), **kw).process(u)
     vp = VariablePhaser(AMPS, table3(), **kw)
     one = np.array([vp.process_sample(x) for x in u])
-    # The block kernel may use fused multiply-adds: equal to rounding.
-    assert close(one, whole, 1e-12)
+    # The block kernel may use fused multiply-adds, the one-sample path not: equal to rounding, a
+    # few eps of the peak per section amplified by 1/(1-|p|) ~ 30 (1e-12 ~ 4500 eps)
+    assert_close(one, whole, 1e-12)
 
 
 @pytest.mark.parametrize("estimator", ["instantaneous", "peak", "reversal"])
@@ -352,7 +388,7 @@ def test_out_buffer_and_attributes():
     vp = VariablePhaser(AMPS, np.stack(table3()))
     assert vp.process(u, out=out) is out
     assert np.array_equal(out, VariablePhaser(AMPS, table3()).process(u))
-    assert vp.sos_table.shape == (3, 2, 6) and np.allclose(vp.sos_table[:, :, 3], 1.0)
+    assert vp.sos_table.shape == (3, 2, 6) and np.allclose(vp.sos_table[:, :, 3], 1.0, rtol=0.0, atol=4 * EPS)
     assert vp.n_sections == 2 and vp.interp == "linear" and vp.estimator == "reversal"
 
 
@@ -435,7 +471,7 @@ def test_single_design_is_a_fixed_filter():
     sos = lead_sos(20.0, F0, FS)
     u = np.random.default_rng(3).normal(size=500)
     for interp in ("linear", "poly", "step"):
-        assert close(VariablePhaser([1.0], [sos], interp=interp).process(u), SosFilter(sos).process(u))
+        assert_close(VariablePhaser([1.0], [sos], interp=interp).process(u), SosFilter(sos).process(u))
 
 
 @settings(max_examples=15, deadline=None)
@@ -460,7 +496,9 @@ def test_random_tables_match_the_oracle(n_sections, m, interp, seed):
     oracle = {"linear": interp_linear, "poly": interp_poly, "step": interp_step}[interp]
     ref = df1_loop(u, lambda n, x: oracle(amps, tab, abs(x)))
     y = np.concatenate([vp.process(u[:97]), vp.process(u[97:])])
-    assert close(y, ref, 1e-9)
+    # up to 7 sections with random poles up to 0.95 and up to 4 designs fitted by np.polyfit:
+    # 10x the bound of assert_close for the extra sections and the fit's conditioning
+    assert_close(y, ref, 1e-9)
 
 
 def test_tampered_pickle_names_the_missing_args():
