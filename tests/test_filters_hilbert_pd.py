@@ -13,6 +13,8 @@ from hypothesis import strategies as st
 from phaserkit.filters import HilbertPhaser, PDPhaser
 from test_filters_oracles import phase_gain
 
+from _tolerance import assert_close_to_peak  # noqa: E402
+
 # Hilbert ----------------------------------------------------------------------------------
 
 
@@ -40,7 +42,10 @@ def hilbert_oracle_taps(L, window):
 def test_taps_are_the_windowed_ideal_taps(window, w):
     L = 31
     h = HilbertPhaser(20.0, L, window=window)
-    assert np.allclose(h.taps, hilbert_oracle_taps(L, w(L)), rtol=1e-12, atol=1e-15)
+    # The windows are computed in Rust and by numpy/scipy with their own cos/Bessel routines (a
+    # libm may differ by an ulp or two): 1e-13 of the largest tap (~450 eps; measured <= 3e-17 of
+    # it); a wrong window or tap is off by > 1e-3 of it.
+    assert_close_to_peak(h.taps, hilbert_oracle_taps(L, w(L)), 1e-13, what="taps:")
     assert h.delay == 15
 
 
@@ -56,7 +61,9 @@ def test_output_is_the_documented_sum():
         np.cos(np.radians(phi)) * up[L + n - D] + np.sin(np.radians(phi)) * sum(g[k] * up[L + n - k] for k in range(L))
         for n in range(len(u))
     ])
-    assert np.allclose(h.process(u), ref, rtol=0, atol=1e-12)
+    # a 21-tap sum in another order (SIMD, FMA): ~21 eps of the terms' size, 1e-13 of the output's
+    # peak leaves > 10x (measured 1.4e-16 of it); a tap or delay off by one is off by > 1e-2
+    assert_close_to_peak(h.process(u), ref, 1e-13, what="output vs the sum:")
 
 
 @pytest.mark.parametrize("phi", [-60.0, -15.0, 10.0, 45.0, 80.0])
@@ -69,6 +76,9 @@ def test_sign_output_leads_the_delayed_input_by_phi(phi, window):
     y = h.process(np.sin(w * n))
     ph, g = phase_gain(y, w, 400, 3200, delay=h.delay)
     assert np.sign(ph) == np.sign(phi)
+    # Degrees and gain: what is left is the ripple of a 101-tap windowed Hilbert transformer at 1/16
+    # of fs, not rounding (measured <= 0.047 deg and 0.0016 with hamming); a sign or delay error
+    # is off by 2 phi or by a sample (22.5 deg).
     assert abs(ph - phi) < 0.2 and abs(g - 1.0) < 0.01
 
 
@@ -84,6 +94,7 @@ def test_eq9_sign_is_a_lag():
     ud = np.concatenate([np.zeros(D), u[:-D]])
     paper = np.cos(np.radians(phi)) * ud + np.sin(np.radians(phi)) * hu
     ph, _ = phase_gain(paper, w, 400, 3200, delay=D)
+    # the same transformer ripple as above (measured 0.041 deg); the other sign is 60 deg off
     assert abs(ph + phi) < 0.2
 
 
@@ -93,9 +104,12 @@ def test_amplitude_dependent_phi_held_equals_fixed():
     u = np.random.default_rng(1).normal(size=800)
     for a, phi in ((0.5, 10.0), (0.75, 20.0), (1.5, 40.0), (9.0, 50.0), (0.1, 10.0)):
         h = HilbertPhaser(phis, L, amplitudes=amps, estimator="reversal", hysteresis=1e9, initial_amplitude=a)
-        assert np.allclose(h.process(u), HilbertPhaser(phi, L).process(u), rtol=0, atol=1e-12)
+        # phi interpolated (20 = 10 + 0.25 * 40 may round differently from 20.0) then cos/sin:
+        # a few eps of the output's peak (measured 1.3e-16 of it); the neighbouring design is off
+        # by > 1e-2 of it
+        assert_close_to_peak(h.process(u), HilbertPhaser(phi, L).process(u), 1e-13, what=f"held {a}:")
     law = HilbertPhaser(lambda a: 10.0 + 20.0 * a, L, amplitudes=[0.0, 2.0], hysteresis=1e9, initial_amplitude=1.0)
-    assert np.allclose(law.process(u), HilbertPhaser(30.0, L).process(u), rtol=0, atol=1e-12)
+    assert_close_to_peak(law.process(u), HilbertPhaser(30.0, L).process(u), 1e-13, what="law:")
 
 
 def test_amplitude_dependent_phi_follows_the_input():
@@ -105,6 +119,8 @@ def test_amplitude_dependent_phi_follows_the_input():
     h = HilbertPhaser([10.0, 40.0], L, amplitudes=[0.5, 2.0], estimator="reversal")
     y = h.process(1.25 * np.sin(w * n))
     ph, _ = phase_gain(y, w, 1000, 4000, delay=h.delay)
+    # the amplitude (relative to 1.25) is read at the sampled peaks (measured exact); the phase
+    # (deg) carries the 61-tap ripple (measured 0.043 deg), and the end designs are 15 deg off
     assert abs(h.amplitude - 1.25) < 0.01
     assert abs(ph - 25.0) < 0.5
 
@@ -130,7 +146,10 @@ def pd_oracle(u, phi_deg, f0, fs, fr, exact=True):
 def test_pd_equals_its_definition(exact):
     u = np.random.default_rng(2).normal(size=1000)
     p = PDPhaser(25.0, 2.0, 500.0, rolloff_hz=30.0, exact=exact)
-    assert np.allclose(p.process(u), pd_oracle(u, 25.0, 2.0, 500.0, 30.0, exact), rtol=0, atol=1e-10)
+    # the derivative filter (pole 0.68) and the weights, in Rust and in scipy's lfilter/freqz:
+    # rounding of a few eps of the output's peak (~23, measured 3e-16 of it); 1e-12 of it keeps
+    # > 1000x margin, and a wrong weight or roll-off is off by > 1e-3 of it
+    assert_close_to_peak(p.process(u), pd_oracle(u, 25.0, 2.0, 500.0, 30.0, exact), 1e-12, what="PD:")
 
 
 @pytest.mark.parametrize("phi", [-45.0, -5.0, 5.0, 30.0, 70.0])
@@ -142,6 +161,9 @@ def test_pd_sign_and_exact_angle_at_f0(phi):
     y = p.process(np.sin(w * n))
     ph, g = phase_gain(y, w, 2000, 6000)
     assert np.sign(ph) == np.sign(phi)
+    # The exact weights give phi and unit gain at f0 by construction; the least-squares read of
+    # a settled pure sinusoid only adds rounding (measured <= 1.2e-13 deg, 1.3e-15); the paper
+    # weights are off by degrees.
     assert abs(ph - phi) < 1e-6 and abs(g - 1.0) < 1e-6
 
 
@@ -149,6 +171,8 @@ def test_pd_paper_weights_are_close_but_not_exact():
     fs, f0 = 1000.0, 3.0
     p = PDPhaser(30.0, f0, fs, exact=False)
     alpha, beta = p.weights(30.0)
+    # relative 1e-6 (pytest.approx): the same formula in Rust, to a few ulps; the exact weights
+    # differ from these by 6% and 1%
     assert alpha == pytest.approx(np.cos(np.radians(30.0)))
     assert beta == pytest.approx(np.sin(np.radians(30.0)) / (2 * np.pi * f0))
     w = 2 * np.pi * f0 / fs
@@ -164,6 +188,9 @@ def test_pd_amplitude_dependent_phi():
     p = PDPhaser([5.0, 45.0], f0, fs, amplitudes=[0.2, 1.0], estimator="peak", release_s=100.0)
     y = p.process(0.6 * np.sin(w * n))
     ph, g = phase_gain(y, w, 3000, 6000)
+    # the peak envelope droops between peaks (release 100 s: measured 1e-3 below 0.6), which moves
+    # phi by 50 deg/0.8 per unit (measured 0.044 deg) and the gain by its residual (measured 6e-5);
+    # the end designs are 20 deg off
     assert abs(p.amplitude - 0.6) < 0.01
     assert abs(ph - 25.0) < 0.6 and abs(g - 0.6) < 1e-3
 
@@ -209,7 +236,8 @@ def test_state_round_trip_pickle_reset_sample(which):
     f.reset()
     assert np.array_equal(f.process(u), make().process(u))
     one = make()
-    assert np.allclose([one.process_sample(x) for x in u], make().process(u), rtol=0, atol=1e-12)
+    # the block kernel may use FMA, the one-sample path not: a few eps of the peak (measured equal)
+    assert_close_to_peak([one.process_sample(x) for x in u], make().process(u), 1e-13, what="one sample:")
     out = np.empty(300)
     assert make().process(u, out=out) is out
 

@@ -118,12 +118,17 @@ def test_df1_loop_equals_sosfilt():
     u = rng.normal(size=300)
     y = df1_loop(u, lambda n, x: sos)
     ref = ss.sosfilt(sos, u)
+    # direct form I in Python vs scipy's transposed form II: rounding of a few eps of the peak
+    # amplified by 1/(1-|p|) <= 20 over 3 sections (measured 5e-16 of the peak); 1e-12 of it is
+    # machine-independent and a wrong recursion is off by > 1e-2 of it
     assert np.max(np.abs(y - ref)) <= 1e-12 * np.max(np.abs(ref))
 
 
 def test_lead_sos_has_the_lead():
     sos = lead_sos(40.0, 1.0, 200.0)
     _, h = ss.sosfreqz(sos, worN=[1.0], fs=200.0)
+    # the gain was normalised to 1 at f0 from this same freqz: rounding of the division and of
+    # the re-evaluation, relative to 1 (measured 2e-14)
     assert abs(abs(h[0]) - 1.0) < 1e-12
     assert 35.0 < np.degrees(np.angle(h[0])) < 45.0
 
@@ -132,4 +137,6 @@ def test_phase_gain_reads_a_known_lead():
     n = np.arange(2000)
     w = 2 * np.pi / 50
     ph, g = phase_gain(0.7 * np.sin(w * n + np.radians(25.0)), w, 0, 2000)
+    # exact data, well-conditioned 3-column least squares over 40 cycles: rounding only (measured
+    # 2e-13 deg, 8e-16 on 0.7), whatever the LAPACK build; a wrong sign or scale is off by degrees
     assert abs(ph - 25.0) < 1e-9 and abs(g - 0.7) < 1e-12
