@@ -17,7 +17,7 @@ EPS = float(np.finfo(np.float64).eps)
 
 def peak(x) -> float:
     """Largest magnitude of ``x`` (the scale of its rounding errors)."""
-    a = np.asarray(x, dtype=float)
+    a = np.asarray(x)
     return float(np.max(np.abs(a))) if a.size else 0.0
 
 
@@ -27,8 +27,10 @@ def assert_close_to_peak(actual, expected, rel: float, *, scale: float | None = 
     The message gives the error, the scale and their ratio, so a failure says how far it is from
     the bound rather than which sample crossed it.
     """
-    a = np.asarray(actual, dtype=float)
-    e = np.asarray(expected, dtype=float)
+    # complex values (frequency responses) are compared by the modulus of the difference
+    dt = complex if np.iscomplexobj(actual) or np.iscomplexobj(expected) else float
+    a = np.asarray(actual, dtype=dt)
+    e = np.asarray(expected, dtype=dt)
     assert a.shape == e.shape, f"{what} shapes differ: {a.shape} vs {e.shape}"
     assert np.array_equal(np.isfinite(a), np.isfinite(e)), f"{what} non-finite entries differ"
     s = peak(e[np.isfinite(e)]) if scale is None else float(scale)

@@ -15,6 +15,8 @@ from scipy import signal
 
 from phaserkit import design as D
 
+from _tolerance import assert_close_to_peak  # noqa: E402
+
 SMA = dict(phi_deg=38.0, band_hz=(0.01, 0.1))  # paper eq. (23)
 PIEZO = dict(phi_deg=3.0, band_hz=(0.05, 5.0))  # paper eq. (24)
 
@@ -38,12 +40,15 @@ def scores(b, a, phi, band, n=6001):
 def test_paper_numbers_reproduce():
     e23, g23 = scores([1, 1.9373, 0.9641, 0.1405, 0.0047], [1, 3.5034, 3.2466, 0.7243, 0.0560], 38.0, (0.01, 0.1))
     e24, g24 = scores([1, 39.87, 277.65, 373.28, 73.05], [1, 42.88, 314.89, 447.95, 94.81], 3.0, (0.05, 5.0))
+    # the paper prints these to 3-4 digits: half a unit of the last printed digit (measured
+    # 0.0017, 4e-5, 4e-4 and 2.6e-4 off, on a 6001-point grid; not rounding-dependent)
     assert e23 == pytest.approx(2.71, abs=0.005) and g23 == pytest.approx(9.25, abs=0.005)
     assert e24 == pytest.approx(0.108, abs=0.001) and g24 == pytest.approx(1.415, abs=0.001)
     # eq. (23) read with its band in rad/s is far off: the band must be Hz
     ph, _ = phase_gain([1, 1.9373, 0.9641, 0.1405, 0.0047], [1, 3.5034, 3.2466, 0.7243, 0.0560], (0.01 / 6.2832, 0.1 / 6.2832))
     assert np.max(np.abs(ph - 38.0)) > 20
     r = D.paper_phaser(23).report()
+    # the report's own grid (deg, dB) against the 6001-point one: measured 1e-14 apart
     assert r.max_phase_error_deg == pytest.approx(e23, abs=1e-3)
     assert r.gain_range_db == pytest.approx(g23, abs=1e-3)
 
@@ -64,6 +69,8 @@ def test_minimax_targets(case, err_max, paper_gain, sign):
     # Bode: a phase held this close to phi costs at least about 20*phi/90 dB per decade
     assert gr >= 0.99 * 20 * abs(phi) / 90 * np.log10(case["band_hz"][1] / case["band_hz"][0])
     rep = ph.report()
+    # the report samples the band on its own grid: the peak error it finds is within 2% of this
+    # grid's (measured 5e-7 relative); the gain range is flat at its extremes (measured 2e-15)
     assert rep.max_phase_error_deg == pytest.approx(err, rel=0.02, abs=1e-6)
     assert rep.gain_range_db == pytest.approx(gr, rel=1e-3)
     assert rep.max_phase_error == pytest.approx(np.radians(rep.max_phase_error_deg))
@@ -78,9 +85,14 @@ def test_lead_structure_real_interlaced_unit_centre():
     assert kinds == ["z", "p"] * 5  # zeros below poles, interlaced
     wc = 2 * np.pi * np.sqrt(0.01 * 0.1)
     _, h = signal.freqs_zpk(z, p, k, worN=[wc])
+    # the gain is normalised to 1 at the centre: rounding, relative to that 1 (measured exact)
     assert abs(h[0]) == pytest.approx(1.0, abs=1e-12)
     lag = D.lead_phaser(-38.0, (0.01, 0.1), order=5)
-    assert np.allclose(np.sort(lag.zeros), np.sort(ph.poles)) and np.allclose(np.sort(lag.poles), np.sort(ph.zeros))
+    # a lag is the lead's mirror (measured equal); the corners span two decades, so each is compared
+    # relative to itself (the default atol=1e-8 of allclose is dropped); rtol 1e-5 allows an
+    # optimiser that converges separately for -phi, and a wrong corner is off by > 1e-2
+    np.testing.assert_allclose(np.sort(lag.zeros), np.sort(ph.poles), rtol=1e-5, atol=0)
+    np.testing.assert_allclose(np.sort(lag.poles), np.sort(ph.zeros), rtol=1e-5, atol=0)
 
 
 def test_minimax_is_equiripple():
@@ -94,6 +106,7 @@ def test_minimax_is_equiripple():
     ext = e[idx]
     assert len(ext) == 2 * n + 1
     assert np.all(np.sign(ext[1:]) != np.sign(ext[:-1]))
+    # relative to the ripple's size: the minimax converges to equal extrema (measured 1.4e-7 apart)
     assert np.ptp(np.abs(ext)) < 0.01 * np.max(np.abs(ext))
 
 
@@ -109,7 +122,9 @@ def test_minimax_beats_every_other_method(case):
 def test_other_methods_are_reasonable_leads(method, order):
     ph = D.lead_phaser(**PIEZO, order=order, method=method)
     err, _ = scores(*ph.ba, 3.0, PIEZO["band_hz"])
-    assert err < 1.5  # each is a usable approximation of a 3 deg lead
+    # each is a usable approximation of a 3 deg lead; closed-form designs, not rounding-dependent
+    # (worst measured: paper order 2, 1.32 deg)
+    assert err < 1.5
     assert np.all(ph.poles.real < 0) and np.all(ph.zeros.real < 0)
 
 
@@ -122,6 +137,8 @@ def test_gain_cap():
     free = D.lead_phaser(**SMA, order=4).report()
     capped = D.lead_phaser(**SMA, order=4, max_gain_range_db=8.5).report()
     assert free.gain_range_db > 8.5
+    # dB: the cap is met to the optimiser's constraint tolerance (measured 1.6e-13 below it); the
+    # capped design's error is 0.0166 deg
     assert capped.gain_range_db <= 8.5 + 1e-6
     assert free.max_phase_error_deg < capped.max_phase_error_deg < 0.1
     # far below Bode's estimate the cap holds, at the price of the phase
@@ -144,8 +161,11 @@ def test_minimax_general(phi, f1, decades, order):
     err, _ = scores(*ph.ba, phi, band, n=2001)
     # never worse than Oustaloup's distribution, and a real lead/lag
     ref = D.lead_phaser(phi, band, order=order, method="oustaloup")
+    # deg: 1e-9 absorbs the rounding of the two scores when the designs coincide (order 1;
+    # errors of at most tens of degrees round at ~1e-14)
     assert err <= scores(*ref.ba, phi, band, n=2001)[0] + 1e-9
     assert np.all(ph.poles.real < 0) and np.all(ph.zeros.real < 0)
+    # unit gain at the centre by normalisation, relative to that 1
     assert abs(ph.freqresp(ph.centre_hz)[0]) == pytest.approx(1.0, rel=1e-9)
 
 
@@ -153,7 +173,9 @@ def test_zero_phase_is_identity_with_structure():
     ph = D.lead_phaser(0.0, (1.0, 10.0), order=3)
     assert ph.order == 3
     h = ph.freqresp(np.geomspace(0.1, 100, 50))
-    assert np.allclose(h, 1.0)
+    # zeros equal to the poles: each factor is 1 to rounding, a few eps of the gain 1 (measured
+    # 7e-16); any phase left would be > 1e-3
+    assert_close_to_peak(h, np.ones_like(h), 1e-12, what="zero-phase response:")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -164,10 +186,16 @@ def test_ba_and_freqresp_agree_with_scipy():
     ph = D.lead_phaser(**PIEZO, order=4)
     f = np.geomspace(0.01, 50, 40)
     _, h = signal.freqs(*ph.ba, worN=2 * np.pi * f)
-    assert np.allclose(ph.freqresp(f), h, rtol=1e-9)
+    # Products of factors against scipy's polynomial evaluation: positive real coefficients, no
+    # cancellation on the j-axis, so a few eps of the response's peak (measured 9e-16 of it); the
+    # allclose default atol=1e-8 was larger than its rtol on this gain ~1.
+    assert_close_to_peak(ph.freqresp(f), h, 1e-9, what="freqresp vs freqs:")
     z, p, k = ph.zpk
     b2, a2 = signal.zpk2tf(z, p, k)
-    assert np.allclose(ph.ba[0], b2) and np.allclose(ph.ba[1], a2)
+    # the polynomial expansion of the same roots (measured equal); a wrong root moves a
+    # coefficient by > 1e-3 of the largest
+    assert_close_to_peak(ph.ba[0], b2, 1e-12, what="b:")
+    assert_close_to_peak(ph.ba[1], a2, 1e-12, what="a:")
 
 
 @pytest.mark.parametrize("case,fs", [(SMA, 10.0), (PIEZO, 200.0), (PIEZO, 12.0)])
@@ -182,8 +210,11 @@ def test_sos_is_prewarped_bilinear(case, fs):
     f = np.geomspace(case["band_hz"][0], case["band_hz"][1], 30)
     _, h_ref = signal.freqz_zpk(zd, pd, kd, worN=f, fs=fs)
     _, h = signal.sosfreqz(sos, worN=f, fs=fs)
-    assert np.allclose(h, h_ref, rtol=1e-8)
-    # exact at the warping frequency
+    # At fs = 200 Hz the band starts at 0.05 Hz: the poles sit ~1.6e-3 inside z = 1, so the
+    # rounding of the section coefficients is amplified by ~1/(1-|p|)^2 in the response (measured
+    # 2.1e-11 of its peak; 1e-13 at fs = 12); a wrong prewarp is off by > 1e-4.
+    assert_close_to_peak(h, h_ref, 1e-8, what="sosfreqz vs bilinear_zpk:")
+    # exact at the warping frequency (relative; measured 2e-12)
     _, hc = signal.sosfreqz(sos, worN=[fc], fs=fs)
     assert hc[0] == pytest.approx(ph.freqresp(fc)[0], rel=1e-9)
     assert np.all(np.abs(signal.sos2zpk(sos)[1]) < 1)
@@ -199,7 +230,10 @@ def test_sos_odd_order_and_stream_matches_sosfilt():
     s = ph.stream(100.0)
     assert isinstance(s, filters.SosFilter)
     y = np.concatenate([s.process(x[:777]), s.process(x[777:])])
-    assert np.allclose(y, y_ref, rtol=1e-10, atol=1e-12)
+    # Rust and sosfilt round in their own order (FMA on aarch64); the poles sit ~3e-3 inside z = 1
+    # (0.05 Hz at 100 Hz), amplifying rounding by ~300: 1e-10 of the peak, as in
+    # test_design_more.test_c_header_fixed_matches_python (measured equal here)
+    assert_close_to_peak(y, y_ref, 1e-10, what="stream vs sosfilt:")
 
 
 def test_sos_steady_state_phase_in_time():
@@ -212,6 +246,7 @@ def test_sos_steady_state_phase_in_time():
     # least-squares first harmonic of the tail
     M = np.column_stack([np.sin(2 * np.pi * f0 * t[tail]), np.cos(2 * np.pi * f0 * t[tail])])
     c, *_ = np.linalg.lstsq(M, y[tail], rcond=None)
+    # deg: the design's own phase error at 0.5 Hz is 0.0165 (measured), within its 0.03 minimax bound
     assert np.degrees(np.arctan2(c[1], c[0])) == pytest.approx(3.0, abs=0.05)
 
 
@@ -222,16 +257,24 @@ def test_sos_steady_state_phase_in_time():
 def test_scipy_round_trips():
     ph = D.lead_phaser(**SMA, order=4)
     back = D.from_zpk(*ph.zpk, ph.band_hz, phi_deg=38.0)
-    assert np.allclose(back.freqresp([0.03]), ph.freqresp([0.03]))
+    # the same roots back: equal to rounding of the response's peak (measured equal)
+    assert_close_to_peak(back.freqresp([0.03]), ph.freqresp([0.03]), 1e-12, what="from_zpk:")
     ba = D.from_ba(*ph.ba, ph.band_hz)
+    # relative 1e-6 (pytest.approx): the phase at the centre of the same response (measured 3e-16)
     assert ba.phi_deg == pytest.approx(np.degrees(np.angle(ph.freqresp(ph.centre_hz)[0])))
-    assert np.allclose(ba.freqresp([0.01, 0.1]), ph.freqresp([0.01, 0.1]), rtol=1e-8)
+    # from_ba finds the roots again (LAPACK eigenvalues, whose rounding depends on the build; the
+    # roots are simple and well separated): 1e-8 of the response's peak (measured 1.9e-15)
+    assert_close_to_peak(ba.freqresp([0.01, 0.1]), ph.freqresp([0.01, 0.1]), 1e-8, what="from_ba:")
     fs = 5.0
     s = D.from_sos(ph.sos(fs), fs, ph.band_hz)
-    assert np.allclose(np.sort(s.poles.real), np.sort(ph.poles.real), rtol=1e-8)
-    assert np.allclose(s.freqresp([0.02, 0.07]), ph.freqresp([0.02, 0.07]), rtol=1e-8)
+    # Inverting the bilinear map near z = 1 amplifies rounding by ~1/(1-|z|) ~ 100; the poles span
+    # two decades, so each is compared relative to itself (measured 5e-13; the default atol=1e-8
+    # is dropped); a wrong prewarp moves them by > 1e-4.
+    np.testing.assert_allclose(np.sort(s.poles.real), np.sort(ph.poles.real), rtol=1e-8, atol=0)
+    assert_close_to_peak(s.freqresp([0.02, 0.07]), ph.freqresp([0.02, 0.07]), 1e-8, what="from_sos:")
     lti = ph.to_lti()
     _, h = signal.freqresp(lti, w=[2 * np.pi * 0.05])
+    # relative 1e-6 (pytest.approx): scipy's polynomial evaluation (measured 7e-17)
     assert h[0] == pytest.approx(ph.freqresp([0.05])[0])
     # odd order: a first-order section survives the trip
     ph3 = D.lead_phaser(**PIEZO, order=3)
@@ -249,9 +292,11 @@ def test_complex_poles_discretise_and_round_trip():
     f = np.geomspace(0.01, 0.1, 9)
     _, h_ref = signal.freqz_zpk(zd, pd, kd, worN=f, fs=fs)
     _, h = signal.sosfreqz(sos, worN=f, fs=fs)
-    assert np.allclose(h, h_ref, rtol=1e-9)
+    # poles ~6e-3 inside z = 1 at fs = 10: rounding amplified as above (measured 5.8e-13 and
+    # 7.4e-13 of the peak); a mis-paired complex section is off by > 1e-3
+    assert_close_to_peak(h, h_ref, 1e-9, what="sosfreqz vs bilinear_zpk:")
     back = D.from_sos(sos, fs, ph.band_hz)
-    assert np.allclose(back.freqresp(f), ph.freqresp(f), rtol=1e-9)
+    assert_close_to_peak(back.freqresp(f), ph.freqresp(f), 1e-9, what="from_sos:")
 
 
 def test_python_control_round_trip():
@@ -260,9 +305,11 @@ def test_python_control_round_trip():
     tf = ph.to_control()
     assert isinstance(tf, control.TransferFunction)
     w = 2 * np.pi * 0.5
+    # python-control evaluates the polynomials itself: relative, a few eps (measured 1.2e-16)
     assert complex(tf(1j * w)) == pytest.approx(ph.freqresp([0.5])[0], rel=1e-9)
     back = D.from_control(tf, PIEZO["band_hz"])
-    assert np.allclose(back.freqresp([0.1, 1.0]), ph.freqresp([0.1, 1.0]), rtol=1e-8)
+    # roots found again by LAPACK (build-dependent rounding): 1e-8 of the peak (measured 2.6e-15)
+    assert_close_to_peak(back.freqresp([0.1, 1.0]), ph.freqresp([0.1, 1.0]), 1e-8, what="from_control:")
 
 
 def test_json_round_trip_is_identical(tmp_path):
@@ -357,8 +404,10 @@ def test_lead_phaser_removes_measured_lag_of_real_piezo(shared_data):
     # a linear filter after the transducer adds its phase to the first harmonic: the lead cancels the lag
     yc = signal.sosfilt(ph.sos(fs), y - y[0])
     pc, ac = _h1_phase_deg(yc[tail], t[tail], 1.0)
+    # deg: the design error at 1 Hz plus the fit's noise (measured 6e-4); the uncompensated lag is 7.7
     assert abs((pc - pu + 180) % 360 - 180) < 0.05
     # unit gain at the band centre (1 Hz); the band edges would be 4% off (0.67 dB range)
+    # (measured 4.6e-3 off: the design's gain ripple; physical, not rounding)
     assert ac == pytest.approx(ay, rel=1e-2)
 
 
