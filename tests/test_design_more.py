@@ -47,6 +47,8 @@ def test_hilbert_phase_in_time_domain(phi):
         ph, _ = harmonic_phase_deg(y[tail], tail, spc)
         # remove the causal delay (paper: compensated by delaying the reference)
         err = (ph + 360 * h.delay_samples / spc - phi + 180) % 360 - 180
+        # the report's 1-degree band, read back in time (measured 0.60 inside at 0.9 spc_max, 2.3
+        # outside at 1.3 spc_max): FIR ripple, not rounding
         assert (abs(err) <= 1.0) == inside, (spc, err)
 
 
@@ -71,11 +73,15 @@ def test_hilbert_stream_matches_convolution(window):
     s = h.stream()
     assert isinstance(s, filters.HilbertPhaser)
     x = np.random.default_rng(3).standard_normal(500)
-    assert np.allclose(s.process(x), np.convolve(x, h.taps)[:500], atol=1e-12)
+    # a 31-tap sum in another order (SIMD, FMA) than np.convolve: a few tens of eps of the output's
+    # peak; 1e-13 of it (~450 eps) leaves > 100x (measured 4e-16 of it); a wrong tap or window is
+    # off by > 1e-3 of it
+    ref = np.convolve(x, h.taps)[:500]
+    assert_close_to_peak(s.process(x), ref, 1e-13, what="stream vs convolution:")
     # the window names mean the same as in filters.HilbertPhaser
     if isinstance(window, str):
         named = filters.HilbertPhaser(-25.0, 31, window=window)
-        assert np.allclose(named.process(x), np.convolve(x, h.taps)[:500], atol=1e-12)
+        assert_close_to_peak(named.process(x), ref, 1e-13, what="named window vs convolution:")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -89,11 +95,17 @@ def test_pd_closed_form(phi):
     f = np.array([0.2, 1.0, 2.0, 4.0, 20.0])
     r = pd.report(f_hz=f, bound_deg=1.0)
     t = np.tan(np.radians(phi))
-    assert np.allclose(r.phase_error_deg, np.degrees(np.arctan(t * f / f0)) - phi, atol=1e-9)
-    assert np.allclose(r.gain_db, 10 * np.log10(np.cos(np.radians(phi)) ** 2 + (np.sin(np.radians(phi)) * f / f0) ** 2))
+    # the closed forms against the report's complex response (np.angle, abs): a few eps of each
+    # array's peak (50 deg, 14 dB; measured 0 and 1.4e-16 of it); the old atol=1e-9 came with
+    # allclose's rtol=1e-5, 5e-4 deg here. A wrong weight is off by > 1e-3 of the peak.
+    assert_close_to_peak(r.phase_error_deg, np.degrees(np.arctan(t * f / f0)) - phi, 1e-12, what="phase error:")
+    gain_db = 10 * np.log10(np.cos(np.radians(phi)) ** 2 + (np.sin(np.radians(phi)) * f / f0) ** 2)
+    assert_close_to_peak(r.gain_db, gain_db, 1e-12, what="gain:")
+    # exact at f0 by construction: rounding of phi (30 deg) is ~1e-14 deg (measured 3.6e-15)
     assert r.phase_error_deg[2] == pytest.approx(0.0, abs=1e-9)
     # band edges: atan(tan(phi) r) = phi -/+ 1 deg
     lo, hi = sorted(np.tan(np.radians([phi - np.sign(phi), phi + np.sign(phi)])) / t)
+    # relative 1e-6: the edges the report solves for (measured equal to 1e-16)
     assert r.f_lo_hz == pytest.approx(lo * f0, rel=1e-6)
     assert r.f_hi_hz == pytest.approx(hi * f0, rel=1e-6)
 
@@ -101,6 +113,7 @@ def test_pd_closed_form(phi):
 def test_pd_rolloff_and_bad_input():
     pd = D.pd_phaser(30.0, 1.0, rolloff_hz=50.0)
     z, p, k = pd.zpk
+    # relative 1e-6 (pytest.approx): closed forms, equal to rounding (measured 0 and 5e-17)
     assert len(p) == 1 and p[0] == pytest.approx(-2 * np.pi * 50)
     _, h = signal.freqs_zpk(z, p, k, worN=[2 * np.pi])
     assert h[0] == pytest.approx(pd.freqresp([1.0])[0])
@@ -130,12 +143,18 @@ def test_variable_designs_hit_each_phase(vdesign):
     assert len(vdesign.designs) == 3
     for d, phi in zip(vdesign.designs, PHIS):
         _, h = signal.freqs(*d.ba, worN=2 * np.pi * np.geomspace(*PIEZO_BAND, 2001))
+        # deg: the order-4 minimax optimum over two decades errs by 0.0055 deg per degree of phi
+        # (measured 0.0082, 0.0165, 0.0219 for 1.5, 3, 4 deg): a property of the optimum, not of
+        # rounding or the optimiser's path; a design off target is off by > 0.1 deg
         assert np.max(np.abs(np.degrees(np.angle(h)) - phi)) < 0.03
     rep = vdesign.report(200.0, n=101)
     at_table = np.searchsorted(rep.amplitudes, AMPS)
-    assert np.allclose(rep.phase_centre_deg[at_table], PHIS, atol=0.03)
+    # deg, the same design errors read at the centre (measured <= 0.022); rtol=0 so the bound is
+    # the stated one (allclose's default rtol=1e-5 added 4e-5 deg)
+    assert np.allclose(rep.phase_centre_deg[at_table], PHIS, rtol=0, atol=0.03)
     assert rep.stable and np.all(rep.max_pole_radius < 1)
-    # between designs the phase moves monotonically with the amplitude here
+    # between designs the phase moves monotonically with the amplitude here (deg; the smallest
+    # step is 0.015, so -1e-9 only absorbs rounding of equal neighbours)
     assert np.all(np.diff(rep.phase_centre_deg) > -1e-9)
 
 
@@ -148,7 +167,9 @@ def test_variable_sections_matched_and_stable_when_interpolated(vdesign):
         for i in range(2):
             pa = np.sort(np.roots(tab[j, i, 3:]).real)
             pb = np.sort(np.roots(tab[j + 1, i, 3:]).real)
-            assert np.allclose(pa, pb, atol=0.02)
+            # pole radii (~0.8-1, the quantity's own scale): neighbours' matched poles move
+            # by <= 0.0033 (measured); a mis-paired section would pair 0.82 with 0.99
+            assert np.allclose(pa, pb, rtol=0, atol=0.02)
     # dense-grid stability of hand-interpolated denominators
     grid = np.linspace(AMPS[0], AMPS[-1], 301)
     for a in grid:
@@ -156,14 +177,17 @@ def test_variable_sections_matched_and_stable_when_interpolated(vdesign):
             den = [1.0] + [np.interp(a, AMPS, tab[:, i, 3 + c]) for c in (1, 2)]
             assert np.max(np.abs(np.roots(den))) < 1
     mid = vdesign.sections_at(2.0, fs)
-    assert np.allclose(mid, 0.5 * (tab[0] + tab[1]))
-    assert np.allclose(vdesign.sections_at(100.0, fs), tab[-1])
+    # halfway by linear interpolation, in whatever order it is written: a few eps of the largest
+    # coefficient (~2; measured equal); the other table rows differ by > 1e-3 of it
+    assert_close_to_peak(mid, 0.5 * (tab[0] + tab[1]), 1e-13, what="interpolated sections:")
+    assert_close_to_peak(vdesign.sections_at(100.0, fs), tab[-1], 1e-13, what="clamped sections:")
 
 
 def test_variable_mixed_signs_and_poly_interp():
     v = D.variable_phaser([1.0, 3.0, 7.0], [2.0, 0.0, -3.0], PIEZO_BAND, interp="poly")
     rep = v.report(100.0, n=61)
     assert rep.stable
+    # deg: the end designs' own minimax errors (measured 0.011 and 0.0165, 0.0055 deg per degree)
     assert rep.phase_centre_deg[0] == pytest.approx(2.0, abs=0.03)
     assert rep.phase_centre_deg[-1] == pytest.approx(-3.0, abs=0.03)
 
@@ -179,6 +203,8 @@ def test_variable_stream():
     y = s.process(x)
     y_ref = signal.sosfilt(v.sos_table(200.0)[1], x)
     tail = slice(len(t) // 2, None)
+    # relative to the amplitude 3: the instantaneous estimate's settling and the design's
+    # interpolation (measured 1.3e-4 of it); the 1.5 or 4 deg designs would be > 2e-2 off
     assert np.max(np.abs(y[tail] - y_ref[tail])) < 0.01 * 3.0
 
 
@@ -191,6 +217,7 @@ def test_variable_non_monotonic_phi_many_amplitudes():
     f = np.geomspace(0.02, 2.0, 801)
     for d, phi in zip(v.designs, phis):
         _, h = signal.freqs(*d.ba, worN=2 * np.pi * f)
+        # deg: order-5 minimax errors up to 46 deg of phi (measured worst 0.030)
         assert np.max(np.abs(np.degrees(np.angle(h)) - phi)) < 0.1
         assert len(d.poles) == 5 and np.all(np.isreal(d.poles))
     rep = v.report(100.0, n=301)
@@ -199,6 +226,7 @@ def test_variable_non_monotonic_phi_many_amplitudes():
     for j in range(len(amps) - 1):
         seg = (rep.amplitudes >= amps[j]) & (rep.amplitudes <= amps[j + 1])
         lo, hi = sorted(phis[j : j + 2])
+        # deg: the interpolated sections overshoot their end designs by <= 0.0032 (measured)
         assert np.all(rep.phase_centre_deg[seg] > lo - 0.5) and np.all(rep.phase_centre_deg[seg] < hi + 0.5)
 
 
@@ -222,7 +250,10 @@ def test_variable_report_reference_matches_stream(interp):
             st[i] = [xv, st[i, 0], out, st[i, 2]]
             xv = out
         y_ref[t] = xv
-    assert np.allclose(y, y_ref, rtol=1e-9, atol=1e-9 * np.max(np.abs(y_ref)))
+    # Rust and this loop round in their own order; poles ~1.6e-3 inside z = 1 (0.05 Hz at 200 Hz)
+    # amplify rounding by ~600 per section: 1e-9 of the peak; interpolating the wrong way is off
+    # by > 1e-3 of it
+    assert_close_to_peak(y, y_ref, 1e-9, what="stream vs sections_at loop:")
 
 
 @pytest.mark.parametrize(
@@ -268,7 +299,9 @@ def test_eq25_peaks_near_seven_and_clamps():
     assert 6.3 <= x_peak <= 7.5  # the quadratics' vertices lie at 6.5 to 7.0
     assert raw[-1] < raw.max() - 1.0  # unclamped, the phase falls again
     clamped = eq.phase_centre_deg(xs)
-    assert np.allclose(clamped[xs <= 7.0], raw[xs <= 7.0], atol=1e-9)
+    # the same quartics evaluated by scipy's freqs and by the library: a few eps of the phase's
+    # peak (3.6 deg; measured 2e-15 of it); the allclose default rtol=1e-5 made this 3.6e-5 deg
+    assert_close_to_peak(clamped[xs <= 7.0], raw[xs <= 7.0], 1e-10, what="eq. (25) phase:")
     assert np.all(clamped[xs > 7.0] == clamped[xs == 7.0][0])
     assert np.all(eq.max_pole_real(xs) < 0)
 
@@ -276,8 +309,9 @@ def test_eq25_peaks_near_seven_and_clamps():
 def test_fit_paper_form_reproduces_phases():
     form = D.fit_paper_form(AMPS, PHIS, PIEZO_BAND, order=4, degree=2)
     assert form.numerator.shape == (5,) and form.den_poly.shape == (4, 3)
-    assert np.allclose(form.phase_centre_deg(AMPS), PHIS, atol=0.05)
-    # clamped beyond the fitted range, stable over it
+    # deg: the least-squares quadratic form plus the designs' own errors (measured <= 0.021)
+    assert np.allclose(form.phase_centre_deg(AMPS), PHIS, rtol=0, atol=0.05)
+    # clamped beyond the fitted range (measured equal; relative 1e-6), stable over it
     assert form.phase_centre_deg([20.0])[0] == pytest.approx(form.phase_centre_deg([7.0])[0])
     assert np.all(form.max_pole_real(np.linspace(0, 10, 41)) < 0)
 
@@ -293,7 +327,8 @@ def third_order(f, fp=1.0):
 def test_loop_gain_margin_closed_form():
     f = np.geomspace(0.01, 100, 2000)
     lg = D.loop_gain((f, third_order(f)), None, margin_deg=45.0)
-    # -3 atan(w/wp) = -135 deg at w = wp, where |P| = 2**-1.5
+    # -3 atan(w/wp) = -135 deg at w = wp, where |P| = 2**-1.5; the loop gain is read off a
+    # 2000-point log grid (relative step 4.6e-3, interpolated: measured 4e-6, 0 deg, 0 Hz, 4e-5 dB)
     assert lg.gain == pytest.approx(2**1.5, rel=1e-3)
     assert lg.limited_by == "margin"
     assert lg.phase_margin_deg == pytest.approx(45.0, abs=0.1)
@@ -303,6 +338,7 @@ def test_loop_gain_margin_closed_form():
     assert lg.gain_margin_db == pytest.approx(gm, abs=0.05)
     # other ways to pass the plant
     obj = types.SimpleNamespace(f_hz=f, response=third_order(f))
+    # the same numbers by other routes: relative, measured equal
     assert D.loop_gain(obj, None, 45.0).gain == pytest.approx(lg.gain)
     assert D.loop_gain(third_order, None, 45.0, f_hz=f).gain == pytest.approx(lg.gain)
     # modelled plants from scipy and python-control (s in rad/s)
@@ -329,6 +365,7 @@ def test_loop_gain_with_phaser_and_authority():
     def peak(k):
         return np.max(np.abs(k * L / (1 + k * L * P)))
 
+    # relative: the authority limit solved to its tolerance (measured 1e-16); 1.01 x exceeds it by 1%
     assert peak(lg.gain) == pytest.approx(cap, rel=1e-6)
     assert peak(1.01 * lg.gain) > cap
     assert lg.command_peak == pytest.approx(cap, rel=1e-6)
@@ -337,6 +374,7 @@ def test_loop_gain_with_phaser_and_authority():
     assert sat.gain == pytest.approx(lg.gain, rel=1e-9)
     # a modelled plant without f_hz: evaluated around the phaser's band
     modelled = D.loop_gain(third_order, ph, 45.0)
+    # on its own frequency grid: relative 2e-3, a grid step (measured 3.8e-6)
     assert modelled.gain == pytest.approx(lead.gain, rel=2e-3)
 
 
@@ -346,6 +384,7 @@ def test_loop_gain_limited_by_the_data():
     P = 1 / (1 + 1j * f)
     lg = D.loop_gain((f, P), None, 45.0)
     assert lg.limited_by == "data"
+    # crossover at the last point: |k P| = 1 to rounding (measured 3e-16)
     assert abs(lg.gain * P[-1]) == pytest.approx(1.0, rel=1e-6)
     assert lg.phase_margin_deg > 90
 
