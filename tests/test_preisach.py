@@ -14,6 +14,15 @@ from hypothesis import strategies as st
 from phaserkit import Preisach
 from reference import RelayGrid
 
+from _tolerance import assert_close_to_peak  # noqa: E402
+
+#: The output is a sum of relay weights, |y| <= W = sum(w): its rounding scales with W, not with
+#: each sample (a sample near 0 is a difference of masses of size W). Rust builds it from the
+#: masses of the memory's rectangles (prefix sums over the classes) and RelayGrid as a dot product
+#: (BLAS, its own order): each rounds to ~k eps of W for k relays or cells, far below 1e-12 W for
+#: the sizes here; a relay in the wrong state moves y by 2 w_k, > 1e-3 W.
+REL = 1e-12
+
 LEVELS = np.linspace(-1.0, 1.0, 9)
 
 
@@ -38,8 +47,9 @@ def tie_input(rng: np.random.Generator, t: int, levels=LEVELS):
     return np.repeat(u, runs)[:t]
 
 
-def tol(w):
-    return 1e-12 * max(float(np.sum(w)), 1e-300)
+def weight(w):
+    """The scale of the outputs, W = sum(w) (1e-300 when every weight is 0: then exact)."""
+    return max(float(np.sum(w)), 1e-300)
 
 
 @settings(max_examples=60, deadline=None)
@@ -50,7 +60,7 @@ def test_relays_equal_reference_in_one_call(seed, k, t):
     u = tie_input(rng, t)
     y = Preisach.from_relays(a, b, w).process(u)
     ref = RelayGrid(a, b, w).process(u)
-    np.testing.assert_allclose(y, ref, rtol=0, atol=tol(w))
+    assert_close_to_peak(y, ref, REL, scale=weight(w))
 
 
 @settings(max_examples=40, deadline=None)
@@ -75,9 +85,9 @@ def test_relays_equal_reference_in_chunks_state_pickle_reset(seed, k, t):
             p = pickle.loads(pickle.dumps(p))
         ys.append(p.process(piece))
     y = np.concatenate(ys)
-    np.testing.assert_allclose(y, ref, rtol=0, atol=tol(w))
+    assert_close_to_peak(y, ref, REL, scale=weight(w))
     p.reset()
-    np.testing.assert_allclose(p.process(u), ref, rtol=0, atol=tol(w))
+    assert_close_to_peak(p.process(u), ref, REL, scale=weight(w))
 
 
 def test_relays_at_thresholds_hand_checked():
@@ -105,7 +115,7 @@ def test_many_relays_blocked_table_matches_reference():
     a, b, w = np.maximum(x, y), np.minimum(x, y), rng.random(k)
     u = np.concatenate([rng.uniform(-1.1, 1.1, 200), a[:50], b[:50]])
     rng.shuffle(u)
-    np.testing.assert_allclose(Preisach.from_relays(a, b, w).process(u), RelayGrid(a, b, w).process(u), rtol=0, atol=tol(w))
+    assert_close_to_peak(Preisach.from_relays(a, b, w).process(u), RelayGrid(a, b, w).process(u), REL, scale=weight(w))
 
 
 # ----------------------------------------------------------------------------- contract
@@ -173,6 +183,7 @@ def test_grid_ranges_whose_keys_overflow_are_refused(lo, hi):
         return
     # a narrow range that is still representable must run and stay bounded
     y = p.process(np.array([lo, hi, lo, hi]))
+    # |y| <= W, up to the rounding of the sum of masses (relative to W)
     assert np.all(np.abs(y) <= p.total_weight * (1 + 1e-12))
 
 
@@ -211,7 +222,8 @@ def test_saturation_clamps_inputs():
     u = np.array([3.0, -7.0, 0.4, 1e300, -0.2, -1e300])
     np.testing.assert_array_equal(p.process(u), q.process(np.clip(u, -1, 1)))
     W = p.total_weight
-    assert np.isclose(Preisach.from_density(w, -1.0, 1.0).process([2.0])[0], W, rtol=1e-13)
+    # positive saturation is W, the same masses summed in another order: relative to W
+    assert np.isclose(Preisach.from_density(w, -1.0, 1.0).process([2.0])[0], W, rtol=1e-13, atol=0)
     assert p.input_range == (-1.0, 1.0)
     # relays: beyond [min beta, max alpha] nothing changes
     a, b, wr = [0.5, 0.2], [-0.5, 0.1], [1.0, 2.0]
@@ -235,7 +247,9 @@ def test_initial_states():
     dem = Preisach.from_density(sym, -1.0, 1.0, initial="demagnetised")
     W = neg.total_weight
     assert neg.output == -W
-    assert np.isclose(pos.output, W, rtol=1e-13)
+    # relative to W: positive saturation to rounding; a demagnetised state of a density symmetric
+    # about alpha = -beta sits near 0 up to its staircase's last steps (physical)
+    assert np.isclose(pos.output, W, rtol=1e-13, atol=0)
     assert abs(dem.output) < 0.05 * W
     assert len(dem.memory()) > 10
     pts = Preisach.from_density(sym, -1.0, 1.0, initial=[0.8, -0.4, 0.3])
@@ -259,10 +273,10 @@ def test_uniform_major_loop_is_the_analytic_parabola():
     W = 3.0
     p = Preisach.uniform(-1.0, 1.0, n=7, total=W)
     u = np.linspace(-1, 1, 201)
-    np.testing.assert_allclose(p.process(u), -W + 2 * W * ((u + 1) / 2) ** 2, rtol=0, atol=1e-12 * W)
+    assert_close_to_peak(p.process(u), -W + 2 * W * ((u + 1) / 2) ** 2, REL, scale=W)
     # descending from positive saturation: y = W - 2 W ((1 - u) / 2)^2
     d = u[::-1]
-    np.testing.assert_allclose(p.process(d), W - 2 * W * ((1 - d) / 2) ** 2, rtol=0, atol=1e-12 * W)
+    assert_close_to_peak(p.process(d), W - 2 * W * ((1 - d) / 2) ** 2, REL, scale=W)
 
 
 def test_reversible_part_has_no_memory():
@@ -276,16 +290,17 @@ def test_reversible_part_has_no_memory():
     x = np.clip((u + 1) / 2 * n, 0, n)
     i = np.minimum(x.astype(int), n - 1)
     expect = -rev.sum() + 2 * (cum[i] + (x - i) * rev[i])
-    np.testing.assert_allclose(y, expect, rtol=0, atol=1e-12 * rev.sum())
+    assert_close_to_peak(y, expect, REL, scale=rev.sum())
 
 
 def test_gaussian_and_uniform_weights():
     p = Preisach.gaussian(-2.0, 2.0, n=25, total=4.0, reversible=0.25)
-    assert np.isclose(p.total_weight, 4.0)
+    # totals normalised to the requested value: rounding of a sum of 325-625 weights, relative
+    assert np.isclose(p.total_weight, 4.0, rtol=1e-12, atol=0)
     h = Preisach.gaussian(-2.0, 2.0, n=25, coercive_mean=0.0, coercive_std=0.3, coercive_dist="normal")
-    assert np.isclose(h.total_weight, 1.0)
+    assert np.isclose(h.total_weight, 1.0, rtol=1e-12, atol=0)
     u = Preisach.uniform(0.0, 1.0, n=5)
-    assert u.grid_size == 5 and np.isclose(u.total_weight, 1.0)
+    assert u.grid_size == 5 and np.isclose(u.total_weight, 1.0, rtol=1e-12, atol=0)
     # hysteresis: the ascending and descending branches differ at u = 0
     asc = p.process(np.linspace(-2, 0, 100))[-1]
     p.process(np.array([2.0]))
@@ -306,13 +321,14 @@ def test_chatter_tolerance_and_capacity_bound_the_stack():
         y = merged.process(u)
         assert len(merged.memory()) <= 2 * 2.0 / tol_ + 3
         errs[tol_] = np.max(np.abs(y - y_exact))
+    # physical: merging loops narrower than tol changes y by about the mass they hold, relative to W
     assert errs[3e-3] < errs[1e-2] < 0.05 * W
     cap_errs = []
     for cap in (8, 144, 1000):
         small = Preisach.from_density(w, -1.0, 1.0, capacity=cap)
         y = small.process(u)
         assert len(small.memory()) <= cap - 1 and small.capacity == cap
-        assert np.all(np.abs(y) <= W * (1 + 1e-12))
+        assert np.all(np.abs(y) <= W * (1 + 1e-12))  # |y| <= W up to rounding, relative to W
         cap_errs.append(np.max(np.abs(y - y_exact)))
     assert cap_errs[2] < cap_errs[1] < cap_errs[0]
     assert cap_errs[1] < 0.02 * W  # the default capacity for n = 20 is 144
@@ -482,4 +498,7 @@ def test_gaussian_weights_blockwise_equals_the_full_broadcast() -> None:
     dens = dens * np.exp(-0.5 * ((m - 0.2) / 0.5) ** 2) * np.where(c > 0, 1.0, np.where(c == 0, 0.5, 0.0))
     ref = np.tril(dens.sum(axis=(1, 3)))
     ref *= 1.0 / ref.sum()
+    # every weight is a sum of 25 positive terms scaled to total 1, in blocks or at once: relative
+    # error a few eps per weight, so each is compared relative to itself (all are > 0 where the
+    # reference is; zeros above the diagonal are exact)
     np.testing.assert_allclose(w, ref, rtol=1e-12, atol=0)

@@ -11,6 +11,13 @@ from phaserkit import Preisach
 from phaserkit.preisach import relay_basis
 from reference import RelayGrid, subdivided_relays
 
+from _tolerance import assert_close_to_peak  # noqa: E402
+
+#: Outputs are sums of weights, |y| <= W = total weight, so their rounding scales with W (see
+#: test_preisach.REL): two routes to the same state agree to ~k eps of W for k cells or relays
+#: (k <= 625 here); a relay in the wrong state moves y by 2 w_k, far above 1e-12 W.
+REL = 1e-12
+
 seeds = st.integers(0, 2**32 - 1)
 
 
@@ -40,7 +47,7 @@ def same_state(p, q, rng, kind):
     if kind != "relays":
         np.testing.assert_array_equal(p.memory(), q.memory())
     more = rng.uniform(-1.2, 1.2, 50)
-    np.testing.assert_allclose(p.copy().process(more), q.copy().process(more), rtol=0, atol=1e-12 * max(q.total_weight, 1e-300))
+    assert_close_to_peak(p.copy().process(more), q.copy().process(more), REL, scale=max(q.total_weight, 1e-300))
 
 
 @settings(max_examples=60, deadline=None)
@@ -61,7 +68,7 @@ def test_wiping_out(seed, kind):
     bottom = float(rng.uniform(-1.2, history.min() - 1e-9))
     z = p.process(np.append(history, bottom))[-1]
     zq = q.process(np.array([bottom]))[-1]
-    assert abs(z - zq) <= 1e-12 * max(q.total_weight, 1e-300)
+    assert abs(z - zq) <= REL * max(q.total_weight, 1e-300)
     same_state(p, q, rng, kind)
 
 
@@ -88,10 +95,10 @@ def test_minor_loops_are_closed_and_congruent(seed, kind):
         y1 = q.process(cycle)
         y2 = q.process(cycle)
         W = max(q.total_weight, 1e-300)
-        assert abs(y1[-1] - y0) <= 1e-12 * W  # closed
-        np.testing.assert_allclose(y2, y1, rtol=0, atol=1e-12 * W)  # repeats itself
+        assert abs(y1[-1] - y0) <= REL * W  # closed
+        assert_close_to_peak(y2, y1, REL, scale=W)  # repeats itself
         paths.append(y1 - y0)
-    np.testing.assert_allclose(paths[0], paths[1], rtol=0, atol=1e-12 * W)  # congruent
+    assert_close_to_peak(paths[0], paths[1], REL, scale=W)  # congruent
 
 
 @settings(max_examples=50, deadline=None)
@@ -115,7 +122,7 @@ def test_rate_independence(seed, kind, factor):
         prev = x
     z = p.copy().process(np.array(fine))
     W = max(p.total_weight, 1e-300)
-    np.testing.assert_allclose(z[ends], y, rtol=0, atol=1e-12 * W)
+    assert_close_to_peak(z[ends], y, REL, scale=W)
 
 
 @settings(max_examples=15, deadline=None)
@@ -134,7 +141,9 @@ def test_density_converges_to_subdivided_relays(seed, n):
     W = w.sum()
     # first-order convergence in the sub-cell width h / m: the error shrinks about 4x, and is
     # at most about the mass of one sub-cell row and column (doubled: y = 2 mu - W)
-    assert errs[1] <= 0.5 * errs[0] + 1e-12 * W
+    # (REL * W absorbs rounding when both errors are ~0, e.g. a model whose mass sits on cells
+    # the input never splits)
+    assert errs[1] <= 0.5 * errs[0] + REL * W
     line = max(w[i, :].sum() + w[:, i].sum() for i in range(n))
     assert errs[1] <= 4.0 * line / 16
 
@@ -148,9 +157,10 @@ def test_relay_basis_reproduces_from_density(seed, n, initial):
     u = np.concatenate([rng.uniform(-1.2, 1.2, 80), 0.9 * np.sin(np.linspace(0, 12, 300))])
     B = relay_basis(u, n, -1.0, 1.0, initial=init)
     assert B.shape == (u.size, n * (n + 1) // 2)
-    assert np.all(np.abs(B) <= 1 + 1e-12)
+    assert np.all(np.abs(B) <= 1 + 1e-12)  # unit cells: +-1 up to rounding of the cell's mass
     y = Preisach.from_density(w, -1.0, 1.0, initial=init).process(u)
-    np.testing.assert_allclose(B @ w[np.tril_indices(n)], y, rtol=0, atol=1e-12 * max(w.sum(), 1.0))
+    # scale W (was floored at 1.0, an absolute 1e-12 for light densities; W = 0 means y = 0 exactly)
+    assert_close_to_peak(B @ w[np.tril_indices(n)], y, REL, scale=w.sum())
 
 
 def test_relay_basis_columns_are_unit_cells():
@@ -163,4 +173,6 @@ def test_relay_basis_columns_are_unit_cells():
         w[i, j] = 1.0
         a, b, ww = subdivided_relays(w, -1.0, 1.0, 40)
         ref = RelayGrid(a, b, ww).process(u)
+        # a unit cell against 40 x 40 subdivided relays: the first-order discretisation error of
+        # the sub-cell rows (physical, relative to the cell's unit mass)
         assert np.max(np.abs(B[:, c] - ref)) < 0.06
