@@ -17,6 +17,8 @@ from scipy import signal
 from phaserkit import Plant, Preisach
 from phaserkit.plant import PlantState
 
+from _tolerance import EPS, assert_close_to_peak  # noqa: E402
+
 FS = 200.0
 
 
@@ -35,6 +37,10 @@ def relay_reference(alpha, beta, weight, u):
 def linear_reference(num, den, fs, method, u):
     b, a, _ = signal.cont2discrete((num, den), 1.0 / fs, method=method)
     return signal.lfilter(np.ravel(b), np.ravel(a), u)
+
+
+def peak_of(x):
+    return float(np.max(np.abs(x)))
 
 
 def deadband_reference(v, lo, hi):
@@ -94,6 +100,9 @@ def test_linear_only_equals_scipy(method, order, proper):
     # same scipy discretisation is the sharper oracle.
     assert np.max(np.abs(y - ref)) <= (1e-10 if order <= 2 else 1e-8) * scale
     ref_ss = linear_reference_ss(num, den, FS, method, u)
+    # state space against state space: rounding of a few eps of the peak per step, amplified by
+    # ~1/(1-|p|) <= 400 for discrete poles up to exp(-0.5/FS) = 0.9975: 1e-12 of the peak (~4500
+    # eps; measured <= 5.6e-15 of it); a wrong discretisation is off by > 1e-4 of it
     assert np.max(np.abs(y - ref_ss)) <= 1e-12 * scale
 
 
@@ -107,8 +116,11 @@ def test_zpk_equals_num_den(method):
     y1 = Plant(FS, linear=(z, p, k), method=method).process(u)
     y2 = Plant(FS, linear=(num, den), method=method).process(u)
     ref = linear_reference(num, den, FS, method, u)
-    np.testing.assert_allclose(y1, y2, rtol=0, atol=1e-12 * np.max(np.abs(ref)))
-    np.testing.assert_allclose(y1, ref, rtol=0, atol=1e-10 * np.max(np.abs(ref)))
+    # zpk and its polynomial form give the same discretisation to rounding of the expansion; lfilter
+    # on (b, a) loses digits as in test_linear_only_equals_scipy (order 3, a lightly damped pair):
+    # 1e-12 and 1e-10 of the peak; a wrong pole is off by > 1e-3 of it
+    assert_close_to_peak(y1, y2, 1e-12, scale=np.max(np.abs(ref)), what="zpk vs num/den:")
+    assert_close_to_peak(y1, ref, 1e-10, what="zpk vs lfilter:")
 
 
 @pytest.mark.parametrize("method", ["bilinear", "zoh"])
@@ -118,20 +130,24 @@ def test_integrator_and_unstable_pole(method):
     for num, den in (([2.0], [1.0, 0.0]), ([1.0, 1.0], [1.0, -0.5])):
         y = Plant(FS, linear=(num, den), method=method).process(u)
         ref = linear_reference(num, den, FS, method, u)
+        # relative to the peak (the unstable pole grows by e over the record): lfilter's (b, a)
+        # rounding, as above
         assert np.max(np.abs(y - ref)) <= 1e-10 * np.max(np.abs(ref))
 
 
 def test_pure_gain_in_every_form():
     u = np.linspace(-1, 1, 7)
     for lin in (2.5, ([2.5], [1.0]), ([5.0], [2.0]), ([], [], 2.5), ([0.0, 2.5], [1.0])):
-        np.testing.assert_allclose(Plant(FS, linear=lin).process(u), 2.5 * u, rtol=0, atol=1e-15)
+        # one product (5/2 is exact): an ulp of the peak, 2.5
+        assert_close_to_peak(Plant(FS, linear=lin).process(u), 2.5 * u, 4 * EPS, what=f"{lin}:")
 
 
 def test_scipy_lti_accepted():
     sys = signal.lti([1.0, 2.0], [1.0, 3.0, 5.0])
     u = np.random.default_rng(2).normal(size=300)
     ref = linear_reference([1.0, 2.0], [1.0, 3.0, 5.0], FS, "bilinear", u)
-    np.testing.assert_allclose(Plant(FS, linear=sys).process(u), ref, rtol=0, atol=1e-10 * np.abs(ref).max())
+    # lfilter's (b, a) form, as in test_linear_only_equals_scipy: 1e-10 of the peak
+    assert_close_to_peak(Plant(FS, linear=sys).process(u), ref, 1e-10, what="lti:")
 
 
 def test_improper_raises():
@@ -149,12 +165,17 @@ def test_linear_freqresp():
     for method in ("bilinear", "zoh"):
         p = Plant(FS, linear=(num, den), method=method)
         _, h = signal.freqs(num, den, worN=2 * np.pi * f)
-        np.testing.assert_allclose(p.linear_freqresp(f), h, rtol=1e-12)
+        # the same polynomials evaluated by scipy: a few eps of the response's peak (resonance
+        # at 1.59 Hz; measured below 1e-15 of it); a wrong coefficient is off by > 1e-3
+        assert_close_to_peak(p.linear_freqresp(f), h, 1e-12, what="continuous response:")
         b, a, _ = signal.cont2discrete((num, den), 1 / FS, method=method)
         _, hd = signal.freqz(np.ravel(b), np.ravel(a), worN=f, fs=FS)
-        np.testing.assert_allclose(p.linear_freqresp(f, discrete=True), hd, rtol=1e-9)
+        # discrete: poles 1 - 0.4/FS... near z = 1 and (b, a) from cont2discrete (its own
+        # matrix exponential for zoh) amplify rounding by ~1e3: 1e-9 of the peak
+        assert_close_to_peak(p.linear_freqresp(f, discrete=True), hd, 1e-9, what="discrete response:")
     pa = Plant(FS, Preisach.from_relays([0.5], [-0.5], [1.0]))
     assert np.all(pa.linear_freqresp(f) == 0)
+    # a pure gain: 2 exactly up to rounding (relative, rtol 1e-7, atol 0)
     np.testing.assert_allclose(Plant(FS, linear=2.0).linear_freqresp(f, discrete=True), 2.0)
 
 
@@ -164,8 +185,9 @@ def test_preisach_only_equals_the_operator_and_the_relays():
     a, b, w = relays(rng)
     u = signal_with_plateau(rng)
     y = Plant(FS, Preisach.from_relays(a, b, w)).process(u)
-    np.testing.assert_allclose(y, Preisach.from_relays(a, b, w).process(u), rtol=0, atol=1e-12 * w.sum())
-    np.testing.assert_allclose(y, relay_reference(a, b, w, u), rtol=0, atol=1e-12 * w.sum())
+    # |y| <= sum(w): sums of weights round relative to it (see test_preisach.REL)
+    assert_close_to_peak(y, Preisach.from_relays(a, b, w).process(u), 1e-12, scale=w.sum(), what="operator:")
+    assert_close_to_peak(y, relay_reference(a, b, w, u), 1e-12, scale=w.sum(), what="relays:")
 
 
 @pytest.mark.parametrize("shift", [0.0, 0.4])
@@ -176,7 +198,8 @@ def test_parallel_sum(shift):
     u = signal_with_plateau(rng)
     y = Plant(FS, Preisach.from_relays(a, b, w), (num, den)).process(u)
     ref = relay_reference(a, b, w, u) + linear_reference(num, den, FS, "bilinear", u)
-    np.testing.assert_allclose(y, ref, rtol=0, atol=1e-10 * np.abs(ref).max())
+    # the linear part's lfilter rounding (order 2, 1e-10 of the peak as above) dominates
+    assert_close_to_peak(y, ref, 1e-10, what="parallel sum:")
 
 
 def test_offset_density_gives_asymmetric_loop():
@@ -186,7 +209,8 @@ def test_offset_density_gives_asymmetric_loop():
     w = np.ones(3)
     u = 1.0 * np.sin(np.linspace(0, 4 * np.pi, 401))
     y = Plant(FS, Preisach.from_relays(a, b, w)).process(u)
-    np.testing.assert_allclose(y, relay_reference(a, b, w, u), atol=1e-12)
+    # sums of three unit weights: exact to rounding of sum(w) = 3 (atol was tied to nothing)
+    assert_close_to_peak(y, relay_reference(a, b, w, u), 1e-12, scale=w.sum(), what="relays:")
     # Switch-up happens late (u >= 0.6..0.8), switch-down early (u <= 0.3..-0.1).
     up = np.argmax(y[200:] > 0) + 200
     assert u[up] >= 0.6
@@ -209,9 +233,10 @@ def test_output_saturation():
 @pytest.mark.parametrize("db,lo,hi", [(0.5, -0.5, 0.5), ((-0.2, 0.7), -0.2, 0.7), (0.0, 0.0, 0.0)])
 def test_deadbands(db, lo, hi):
     y = Plant(FS, linear=1.0, input_deadband=db).process(U)
-    np.testing.assert_allclose(y, deadband_reference(U, lo, hi), atol=1e-15)
+    # one subtraction (and a gain), maybe in another order: an ulp or two of the peak (3 and 9)
+    assert_close_to_peak(y, deadband_reference(U, lo, hi), 4 * EPS, scale=peak_of(U), what="input dead-band:")
     y = Plant(FS, linear=3.0, output_deadband=db).process(U)
-    np.testing.assert_allclose(y, deadband_reference(3.0 * U, lo, hi), atol=1e-15)
+    assert_close_to_peak(y, deadband_reference(3.0 * U, lo, hi), 4 * EPS, scale=3 * peak_of(U), what="output dead-band:")
 
 
 def test_stage_order_with_both_branches():
@@ -231,7 +256,9 @@ def test_stage_order_with_both_branches():
     v = deadband_reference(np.clip(u, -1.5, 1.2), -0.1, 0.2)  # what both branches see
     s = relay_reference(a, b, w, v) + linear_reference(num, den, FS, "bilinear", v)
     ref = np.clip(deadband_reference(s, -0.3, 0.3), -4.0, 3.0)
-    np.testing.assert_allclose(p.process(u), ref, rtol=0, atol=1e-10)
+    # the linear branch's lfilter rounding (1e-10 of the peak, as above) passes through the static
+    # stages (slopes 0 or 1); the absolute 1e-10 was tied to nothing
+    assert_close_to_peak(p.process(u), ref, 1e-10, scale=peak_of(s), what="stage order:")
     assert p.input_saturation == (-1.5, 1.2) and p.output_deadband == (-0.3, 0.3)
 
 

@@ -44,16 +44,19 @@ def piezo():
 def test_sma_quasistatic_lag_about_38_deg(sma):
     a = sma.nominal_amplitude
     lag = lag_deg(sma, a, 0.01)
+    # deg, the preset's documented ~38 (measured 38.39); physics of the preset, not rounding
     assert 35.0 <= lag <= 41.0
     # Mostly hysteretic: nearly the same at a tenth of the frequency (the linear path is slow
     # and small), and the helper agrees with this oracle.
+    # deg: the slow linear path adds 0.66 deg at 0.01 Hz (measured); the two fits of the same
+    # record agree to rounding (measured 2e-14 deg), 0.05 allows another fit window's leakage
     assert abs(lag_deg(sma, a, 0.001) - lag) < 2.0
     assert abs(_first_harmonic_lag_deg(sma, a, 0.01) - lag) < 0.05
 
 
 def test_sma_lag_stays_large_over_its_range(sma):
     lags = [lag_deg(sma, a, 0.02) for a in (0.5, 0.6, 0.7, 0.8, 0.9)]
-    assert min(lags) > 30.0 and max(lags) < 45.0
+    assert min(lags) > 30.0 and max(lags) < 45.0  # deg (measured 37.4 to 40.7)
 
 
 def test_sma_ranges_saturation_and_deadband(sma):
@@ -64,16 +67,19 @@ def test_sma_ranges_saturation_and_deadband(sma):
     sma.reset()
     y = sma.process(3.0 * np.sin(2 * np.pi * 0.01 * t))
     s_lo, s_hi = sma.output_saturation
+    # clipped at the stops: equal (relative 1e-6 via pytest.approx; measured exact)
     assert y.max() == pytest.approx(s_hi) and y.min() == pytest.approx(s_lo)
     # Dead-band: after the slow linear path settles, inputs inside the band leave y constant.
     sma.reset()
     sma.process(np.full(int(200 * sma.fs), 0.0))
     d = sma.input_deadband[1]
     y = sma.process(0.9 * d * np.sin(2 * np.pi * 0.05 * t[:2000]))
+    # y ~ 0.15 held constant (measured ptp 0): 1e-9 leaves only the settled linear path's tail
+    # (relative to y, ~7e-9); outside the band it moves by 0.076
     assert np.ptp(y) < 1e-9
     # ...while the same wiggle just outside the band moves it.
     y = sma.process((d + 0.2) * np.sin(2 * np.pi * 0.05 * t[:2000]))
-    assert np.ptp(y) > 0.05
+    assert np.ptp(y) > 0.05  # physical, measured 0.076: 0.2 beyond the band, through the slope
     sma.reset()
 
 
@@ -82,7 +88,7 @@ def test_sma_loop_is_asymmetric(sma):
     sma.reset()
     y = sma.process(0.8 * np.sin(2 * np.pi * 0.01 * t))[int(100 * sma.fs) :]
     sma.reset()
-    assert abs(y.max() + y.min()) > 0.02  # not odd-symmetric about 0
+    assert abs(y.max() + y.min()) > 0.02  # not odd-symmetric about 0 (measured 0.105)
 
 
 # --- piezo -----------------------------------------------------------------------------------
@@ -90,6 +96,7 @@ def test_piezo_lag_grows_with_amplitude(piezo):
     amps = [0.5, 1.0, 2.0, 3.0, 4.5, 6.5, 7.0]
     lags = np.array([lag_deg(piezo, a, 1.0) for a in amps])
     assert np.all(np.diff(lags) > 0), lags
+    # deg, the preset's documented lags (measured 1.57, 4.05, 0.95; physics, not rounding)
     assert 1.0 <= lags[1] <= 2.0  # amplitude 1
     assert 3.4 <= lags[-1] <= 4.6  # amplitude 7 (a 1:7 ratio, as in the paper's Fig. 19)
     assert lags[0] > 0.3
@@ -105,12 +112,13 @@ def test_piezo_is_rate_independent_in_its_band():
     p = plants.piezo(fs=200.0, resonance_hz=60.0)  # cheaper, same hysteresis
     l_slow = lag_deg(p, 3.0, 0.05)
     l_mid = lag_deg(p, 3.0, 1.0)
-    assert abs(l_slow - l_mid) < 0.1
+    assert abs(l_slow - l_mid) < 0.1  # deg (measured 0.033: the linear part's phase at 1 Hz)
 
 
 def test_piezo_flat_then_sharp_resonance(piezo):
     f = np.array([0.05, 1.0, 5.0])
     h = piezo.linear_freqresp(f)
+    # flat band: |h| = 1 within 1% (relative, measured 2.5e-3 at 5 Hz, the resonance's skirt)
     np.testing.assert_allclose(np.abs(h), 1.0, rtol=0.01)
     ff = np.linspace(20, 400, 3801)
     mag = np.abs(piezo.linear_freqresp(ff))
@@ -122,7 +130,7 @@ def test_piezo_flat_then_sharp_resonance(piezo):
     piezo.reset()
     y = piezo.process(0.05 * np.sin(2 * np.pi * f_peak * t))
     piezo.reset()
-    assert np.abs(y[len(y) // 2 :]).max() > 0.05 * 8
+    assert np.abs(y[len(y) // 2 :]).max() > 0.05 * 8  # measured 1.5 x this (ringing still builds)
 
 
 # --- both ------------------------------------------------------------------------------------
@@ -154,6 +162,8 @@ def test_piezo_options():
     p = plants.piezo(resonance_hz=200.0, damping=0.1)
     f = np.linspace(100, 300, 2001)
     mag = np.abs(p.linear_freqresp(f))
+    # Hz: the grid step is 0.1 (measured 0.01 off); the peak of a second-order resonance,
+    # relative, flat at its top (measured 1.3e-7)
     assert abs(f[np.argmax(mag)] - 200.0 * np.sqrt(1 - 2 * 0.1**2)) < 0.5
     assert mag.max() == pytest.approx(1 / (2 * 0.1 * np.sqrt(1 - 0.1**2)), rel=1e-3)
     for bad in ({"resonance_hz": -1.0}, {"damping": 0.0}):
