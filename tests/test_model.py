@@ -12,6 +12,8 @@ from scipy.optimize import nnls
 from phaserkit import model
 from phaserkit._model_basis import _fallback_relay_basis, nnls_gram, relay_matrix, smoothness_operator
 
+from _tolerance import assert_close_to_peak  # noqa: E402
+
 
 def _record(n: int = 3000, fs: float = 100.0, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     rng = np.random.default_rng(seed)
@@ -75,7 +77,11 @@ def test_gram_nnls_matches_scipy_nnls(seed: int) -> None:
     ref, _ = nnls(A, b)
     got = nnls_gram(A.T @ A, A.T @ b)
     assert np.all(got >= 0)
-    np.testing.assert_allclose(got, ref, atol=1e-7)
+    # A is well conditioned (cond ~2.2, so ~5 for the Gram matrix) and the NNLS optimum unique: any
+    # correct solver (scipy's version or ours) lands on it to a few eps of the solution's peak
+    # (measured 1e-15 of it); 1e-8 of it leaves room for scipy's stopping rule, and a wrong active
+    # set moves a coefficient by > 1e-2
+    assert_close_to_peak(got, ref, 1e-8, what="nnls_gram vs scipy nnls:")
 
 
 def _relay_cell_average_oracle(u: np.ndarray, n: int, lo: float, hi: float, m: int) -> np.ndarray:
@@ -109,7 +115,9 @@ def test_fallback_basis_matches_relay_loop() -> None:
     lo, hi = u.min() - 1e-9, u.max() + 1e-9
     got = _fallback_relay_basis(u, 4, lo, hi, m=3)
     ref = _relay_cell_average_oracle(u, 4, lo, hi, 3)
-    np.testing.assert_allclose(got, ref, atol=1e-12)
+    # columns are averages of +-1 relay states: scale 1, rounding of the averaging (measured 4e-16);
+    # a relay in the wrong state moves its column by 2/9
+    assert_close_to_peak(got, ref, 1e-12, scale=1.0, what="fallback basis:")
 
 
 def test_basis_is_a_cell_average() -> None:
@@ -121,7 +129,8 @@ def test_basis_is_a_cell_average() -> None:
     assert A.min() >= -1 - 1e-12 and A.max() <= 1 + 1e-12
     ii, jj = np.tril_indices(8)
     top = (ii == 7) & (jj == 7)  # alpha, beta in [0.75, 1]: never switched by |u| <= 0.5
-    np.testing.assert_allclose(A[:, top], -1.0, atol=1e-12)
+    # a cell never switched keeps -1 (scale 1; measured exact)
+    assert_close_to_peak(A[:, top], np.full(A[:, top].shape, -1.0), 1e-12, scale=1.0, what="untouched cell:")
     # intermediate values occur: the output is not quantised to +-1 per cell
     inside = (np.abs(A) < 0.99).mean()
     assert inside > 0.02
@@ -130,8 +139,9 @@ def test_basis_is_a_cell_average() -> None:
 def test_smoothness_operator_differences_neighbours() -> None:
     D = smoothness_operator(3)
     assert D.shape[1] == 6
-    assert np.allclose(D.sum(axis=1), 0.0)
-    assert np.allclose(D @ np.ones(6), 0.0)
+    # differences of neighbours: sums of +-(entries of size 1) cancel to rounding (measured exact)
+    assert_close_to_peak(D.sum(axis=1), np.zeros(D.shape[0]), 1e-12, scale=np.abs(D).max(), what="row sums:")
+    assert_close_to_peak(D @ np.ones(6), np.zeros(D.shape[0]), 1e-12, scale=np.abs(D).max(), what="D 1:")
 
 
 # --- the fit ------------------------------------------------------------------------------------
@@ -193,7 +203,9 @@ def test_holdout_is_not_seen_by_the_fit() -> None:
     y2 = y.copy()
     y2[r1.holdout_start :] += 5.0
     r2 = model.fit(u, y2, 100.0, effects="none")
-    np.testing.assert_allclose(r1.y_base, r2.y_base, atol=1e-9)
+    # the fit does not see the held-out part: equal (measured bitwise), 1e-9 of the prediction's
+    # peak allows a reordered sum; a leak of the +5 shift would move predictions by > 1e-2
+    assert_close_to_peak(r1.y_base, r2.y_base, 1e-9, what="held-out change:")
 
 
 def test_effects_argument_restricts_the_candidates() -> None:
@@ -213,7 +225,10 @@ def test_large_input_offset_changes_nothing() -> None:
     u, y = _record()
     a = model.fit(u, y, 100.0, effects="none")
     b = model.fit(u + 1e6, y, 100.0, effects="none")
-    np.testing.assert_allclose(a.y_base, b.y_base, atol=1e-6)
+    # u + 1e6 rounds u to ulp(1e6) = 1.2e-10 (1.2e-10 of its peak 1), which the fitted model
+    # passes on to y (measured 1.5e-10 of y's peak); 1e-6 of the peak leaves margin for a sample
+    # that switches a relay one step later, and an offset not removed ruins the fit entirely
+    assert_close_to_peak(a.y_base, b.y_base, 1e-6, what="offset input:")
 
 
 def test_fit_argument_types_and_limits_name_themselves() -> None:
