@@ -17,6 +17,8 @@ from _loop_standins import RelayPlant, SosPhaser, VariableGainPhaser, lead_sos  
 from phaserkit import closedloop as cl  # noqa: E402
 from phaserkit import measures  # noqa: E402
 
+from _tolerance import assert_close_to_peak, peak  # noqa: E402
+
 FS = 100.0
 F = 0.5
 PER = int(FS / F)
@@ -40,7 +42,9 @@ def test_sine_ends_with_whole_min_to_min_periods() -> None:
     s = cl.sine(2.0, 0.5, 100.0, periods=2, offset=1.0)  # starts at the offset, no step
     assert s.shape == (451,)
     assert s[0] == pytest.approx(1.0) and s[1] < s[0] and s[50] == pytest.approx(-1.0)
-    np.testing.assert_allclose(s[-401:], r, atol=1e-12)  # the same whole periods at the end
+    # the same whole periods at the end; sin of arguments up to 14 rad computed from another
+    # sample index rounds to ~14 eps of the amplitude: 1e-12 of the peak (3) leaves > 100x
+    assert_close_to_peak(s[-401:], r, 1e-12, what="whole periods:")
     with pytest.raises(ValueError, match="samples per period"):
         cl.sine(1.0, 40.0, 100.0)
     with pytest.raises(ValueError, match="amplitude"):
@@ -53,7 +57,8 @@ def test_open_loop_is_the_plant_alone(plant: RelayPlant) -> None:
     r = cl.sine(0.8, F, FS, periods=2)
     tr = cl.open_loop(plant, r, period=PER)
     fresh = RelayPlant(FS, -1.0, 1.0, n=12, linear=0.3)
-    np.testing.assert_allclose(tr.y, fresh.process(r), rtol=0, atol=1e-12)
+    # the same plant code on the same input: rounding at most, relative to the output's peak
+    assert_close_to_peak(tr.y, fresh.process(r), 1e-12, what="open loop:")
     np.testing.assert_array_equal(tr.u, r)
     assert tr.structure == "open"
     # measures on the last period, by the measures module itself
@@ -69,8 +74,10 @@ def test_tandem_equals_phaser_then_plant(plant: RelayPlant) -> None:
     tr = cl.tandem(plant, SosPhaser(sos), r, bias=0.1, period=PER)
     u = 0.1 + SosPhaser(sos).process(r - 0.1)
     y = RelayPlant(FS, -1.0, 1.0, n=12, linear=0.3).process(u)
-    np.testing.assert_allclose(tr.u, u, atol=1e-12)
-    np.testing.assert_allclose(tr.y, y, atol=1e-12)
+    # the bias is subtracted and added back, maybe in another order: an ulp or so of the peak;
+    # 1e-12 of it (a relay at a threshold would flip only for an input exactly on it)
+    assert_close_to_peak(tr.u, u, 1e-12, what="tandem u:")
+    assert_close_to_peak(tr.y, y, 1e-12, what="tandem y:")
     assert tr.structure == "tandem"
 
 
@@ -110,7 +117,8 @@ def test_feedback_matches_the_written_out_loop(plant: RelayPlant, k, bias, y_bia
                      loop_filter=lf, placement=placement)
     ref = slow_feedback(RelayPlant(FS, -1.0, 1.0, n=12, linear=0.3), SosPhaser(sos), r, k, bias, y_bias, g,
                         (-0.9, 0.9), SosPhaser(lf_sos) if pi else None, placement == "inside")
-    np.testing.assert_allclose(tr.y, ref, atol=1e-12)
+    # the same equations in another order (bias, gain, PI filter): rounding, relative to the peak
+    assert_close_to_peak(tr.y, ref, 1e-12, what="feedback vs written-out loop:")
     assert tr.structure == "feedback"
     assert np.all(tr.u >= -0.9) and np.all(tr.u <= 0.9)
 
@@ -148,13 +156,25 @@ class Gain:
         return y
 
 
+def no_loop(r: np.ndarray) -> float:
+    """Bound on M_a for a loop without hysteresis (was abs=1e-9, tied to nothing).
+
+    M_a sums the distances of 101 point pairs (u, y) of the loop (measures.loop_distance, n = 100);
+    without hysteresis each pair coincides up to the rounding of its interpolation, a few eps of
+    the loop's size (the input's peak; y = 0.5 u here). 1e-12 x 101 x that size (measured
+    7.3e-14 for amplitude 1, i.e. 1e-3 of the bound); a one-sample delay gives M_a > 1.
+    """
+    return 1e-12 * 101 * peak(r)
+
+
 def test_linear_plant_has_no_loop_open_or_closed() -> None:
     # a static gain with no hysteresis: M_a is zero open loop and stays zero in feedback
     r = cl.sine(1.0, F, FS, periods=2)
-    assert cl.open_loop(Gain(), r, period=PER).measures.M_a == pytest.approx(0.0, abs=1e-9)
+    assert cl.open_loop(Gain(), r, period=PER).measures.M_a <= no_loop(r)
     tr = cl.feedback(Gain(), None, r, 1.0, model_gain=0.5, period=PER)
-    assert tr.measures.M_a == pytest.approx(0.0, abs=1e-9)
-    np.testing.assert_allclose(tr.y, 0.5 * r, atol=1e-9)  # feedforward: y* reached exactly
+    assert tr.measures.M_a <= no_loop(r)
+    # feedforward: y* reached exactly (measured equal); relative to the output's peak
+    assert_close_to_peak(tr.y, 0.5 * r, 1e-12, what="feedforward:")
 
 
 def test_any_streaming_phaser_works(plant: RelayPlant) -> None:
@@ -367,16 +387,16 @@ class PureDelay:
 def test_phaser_delay_is_compensated_on_the_reference() -> None:
     d = PureDelay(7)
     m = cl.evaluate(Gain(), cl.Controller(phaser=d), 1.0, F, periods=2)
-    assert m.M_a == pytest.approx(0.0, abs=1e-9)  # delay removed: a line
+    assert m.M_a <= no_loop(cl.sine(1.0, F, FS, periods=2))  # delay removed: a line
     raw = cl.simulate(Gain(), cl.Controller(phaser=d), cl.sine(1.0, F, FS, periods=2), period=PER, delay=0)
     assert raw.measures.M_a > 1.0  # uncompensated, the delay opens a loop
     tr = cl.run_cases([cl.Case(Gain(), cl.Controller(phaser=d), 1.0, F, periods=2)], workers=1, progress=False)[0]
     assert tr.delay == 7
     r, y = tr.loop_ry()
-    np.testing.assert_allclose(y, 0.5 * r, atol=1e-12)
+    assert_close_to_peak(y, 0.5 * r, 1e-12, what="delayed loop:")  # measured equal
     # in feedback the target follows the delayed reference: a linear plant stays on it exactly
     fb = cl.evaluate(Gain(), cl.Controller(phaser=d, gain=0.5, model_gain=0.5), 1.0, F, periods=2)
-    assert fb.M_a == pytest.approx(0.0, abs=1e-9)
+    assert fb.M_a <= no_loop(cl.sine(1.0, F, FS, periods=2))
 
 
 def test_hilbert_phaser_in_tandem_reduces_hysteresis(plant: RelayPlant) -> None:
@@ -395,8 +415,9 @@ def test_target_line_through_the_tips(plant: RelayPlant) -> None:
     y_bias, g = cl.target_line(tr)
     # the line meets the loop at its two extremes
     i, k = int(np.argmin(r)), int(np.argmax(r))
-    assert y_bias + g * (r[k] - 0.1) == pytest.approx(y.max(), abs=1e-9)
-    assert y_bias + g * (r[i] - 0.1) == pytest.approx(y.min(), abs=1e-9)
+    # a line through two points, evaluated at them: rounding of the output's size (measured exact)
+    assert y_bias + g * (r[k] - 0.1) == pytest.approx(y.max(), abs=1e-12 * peak(y))
+    assert y_bias + g * (r[i] - 0.1) == pytest.approx(y.min(), abs=1e-12 * peak(y))
     empty = dataclasses.replace(tr, loop=None)
     with pytest.raises(ValueError, match="no loop"):
         cl.target_line(empty)
