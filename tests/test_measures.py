@@ -101,23 +101,35 @@ def test_distance_of_ellipse_closed_form(n: int, phi: float) -> None:
     assert measures.loop_distance(u, y, n, mean=True) == pytest.approx(expected / (n + 1), rel=1e-5)
 
 
+def no_loop(u, y, shift: float = 0.0) -> float:
+    """Bound on M_a for a loop without hysteresis (was abs=1e-9, tied to nothing).
+
+    M_a (n = 100) sums 101 distances between points of the two paths; on one curve each is the
+    rounding of the interpolated points, a few eps of the loop's size (its largest |u| or |y|,
+    plus any offset added to both). 1e-12 x 101 x size: measured <= 3e-16 x 101 x size here, and a
+    loop with any lag (an ellipse with 0.05 rad) has M_a > 1e-2 of its size.
+    """
+    return 1e-12 * 101 * (max(float(np.max(np.abs(u))), float(np.max(np.abs(y)))) + abs(shift))
+
+
 def test_distance_of_straight_line_is_zero() -> None:
     u, _ = ellipse(1.0, 1.0, 0.0)
-    assert measures.loop_distance(u, 3.0 * u - 1.0) == pytest.approx(0.0, abs=1e-9)
+    assert measures.loop_distance(u, 3.0 * u - 1.0) <= no_loop(u, 3.0 * u - 1.0)
     # a triangle wave through a static nonlinearity: still one curve, no hysteresis
     tri = np.concatenate([np.linspace(-1, 1, 501), np.linspace(1, -1, 501)[1:]])
-    assert measures.loop_distance(tri, np.tanh(3 * tri)) == pytest.approx(0.0, abs=1e-9)
+    assert measures.loop_distance(tri, np.tanh(3 * tri)) <= no_loop(tri, np.tanh(3 * tri))
 
 
 def test_distance_of_clipped_loop_without_hysteresis_is_zero() -> None:
     # a clipped sine holds its maximum for a while: the split goes through the plateau's middle
     t = np.linspace(0.0, 2.0 * math.pi, 4001)
     u = np.clip(-1.5 * np.cos(t), -1.0, 1.0)
-    assert measures.loop_distance(u, np.tanh(2 * u)) == pytest.approx(0.0, abs=1e-9)
+    assert measures.loop_distance(u, np.tanh(2 * u)) <= no_loop(u, np.tanh(2 * u))
 
 
 def test_distance_starting_at_maximum_is_mirror() -> None:
     u, y = ellipse(1.0, 1.0, 0.4)
+    # the same distances in mirrored order: relative, rounding of the sum (a wrong split is > 1e-2 off)
     assert measures.loop_distance(-u, -y) == pytest.approx(measures.loop_distance(u, y), rel=1e-9)
 
 
@@ -126,6 +138,8 @@ def test_distance_input_pairing_ignores_asymmetric_speed() -> None:
     down = np.cos(np.linspace(0, np.pi, 901))[1:]  # slower, and sine-shaped, on the way down
     u = np.concatenate([up, down])
     y = u**3
+    # abs 1e-3 on a loop of size 1: interpolation of a cubic between samples (physical, not rounding);
+    # time pairing gives > 1
     assert measures.loop_distance(u, y, pairing="input") == pytest.approx(0.0, abs=1e-3)
     assert measures.loop_distance(u, y, pairing="time") > 1.0  # eq. 21 pairs by time
 
@@ -145,8 +159,10 @@ def test_distance_grows_with_lag() -> None:
 def test_distance_invariant_to_offset_and_proportional_to_scale(a: float, b: float, phi: float, shift: float) -> None:
     u, y = ellipse(a, b, phi, n=1001)
     base = measures.loop_distance(u, y)
-    assert measures.loop_distance(u + shift, y - shift) == pytest.approx(base, rel=1e-9, abs=1e-9)
-    assert measures.loop_distance(2 * u, 2 * y) == pytest.approx(2 * base, rel=1e-9, abs=1e-9)
+    # relative 1e-9 for a real loop; for phi ~ 0 base is itself rounding, bounded by no_loop (the
+    # shift enters the points' size); measured <= 2.4e-16 x 101 x size
+    assert measures.loop_distance(u + shift, y - shift) == pytest.approx(base, rel=1e-9, abs=no_loop(u, y, shift))
+    assert measures.loop_distance(2 * u, 2 * y) == pytest.approx(2 * base, rel=1e-9, abs=no_loop(2 * u, 2 * y))
 
 
 def test_measures_reject_bad_input() -> None:
@@ -288,7 +304,7 @@ def test_line_has_zero_distance_whatever_the_sampling(n_samples):
     """The turn between two samples (an even count around a sine's peak) must not fake hysteresis."""
     t = np.linspace(0.0, 2.0 * np.pi, n_samples)
     for u in (-np.cos(t), np.cos(t)):
-        assert measures.loop_distance(u, 2.0 * u + 1.0) < 1e-9
+        assert measures.loop_distance(u, 2.0 * u + 1.0) <= no_loop(u, 2.0 * u + 1.0)
     # and a lagging ellipse keeps its distance, independent of the sample count
     dense = measures.loop_distance(-np.cos(np.linspace(0, 2 * np.pi, 20001)), -np.cos(np.linspace(0, 2 * np.pi, 20001) - 0.3), mean=True)
     if n_samples >= 400:
