@@ -9,7 +9,11 @@ file names beside it).
 
 from __future__ import annotations
 
+import datetime
 import html
+import re
+import shlex
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence, Union
@@ -19,8 +23,14 @@ import numpy as np
 from ._validate import positive, real, sequence_of
 
 __all__ = [
+    "Cell",
     "Section",
+    "axis_label",
+    "label_unit",
+    "tip_line",
+    "command_line",
     "loops_figure",
+    "ladder_figure",
     "bode_figure",
     "phi_figure",
     "phaser_figure",
@@ -64,18 +74,131 @@ def _pair(v: Any, name: str, *, finite: bool = True) -> tuple:
     return a, b
 
 
+# -- axis labels --------------------------------------------------------------------------------
+
+# a unit: atoms (an SI prefix and a unit symbol, with an optional power) joined by / * . or nothing
+# ("uCcm2", "A/m", "m/s^2", "1/s"); case-sensitive, so "max" or "base" never read as units
+_PREFIX = "[YZEPTGMkhdcmunpfa\u00b5\u03bc]?"
+_SYMBOL = "(?:Hz|Pa|Wb|Oe|ohm|Ohm|rad|degC|deg|dB|mol|bar|psi|rpm|min|V|A|m|s|T|N|W|C|K|g|F|H|J|L|h)"
+_ATOM = f"(?:{_PREFIX}{_SYMBOL}(?:\\^?-?\\d+)?|%|percent|ppm)"
+_UNIT = re.compile(f"(?:1/)?{_ATOM}(?:[/*.]?{_ATOM})*")
+# names that are a unit word: the quantity and its symbol
+_WORDS = {
+    "volt": ("voltage", "V"), "volts": ("voltage", "V"), "voltage": ("voltage", "V"),
+    "amp": ("current", "A"), "amps": ("current", "A"), "ampere": ("current", "A"), "amperes": ("current", "A"),
+    "second": ("time", "s"), "seconds": ("time", "s"), "sec": ("time", "s"), "secs": ("time", "s"),
+    "hertz": ("frequency", "Hz"), "metre": ("position", "m"), "metres": ("position", "m"),
+    "meter": ("position", "m"), "meters": ("position", "m"), "micron": ("position", "um"),
+    "microns": ("position", "um"), "newton": ("force", "N"), "newtons": ("force", "N"),
+    "tesla": ("flux density", "T"), "degrees": ("angle", "deg"), "percent": ("fraction", "%"),
+}
+# units of the preset plants (phaserkit.plants): (input, output)
+PRESET_UNITS = {"sma": ("normalised drive", "mm"), "piezo": ("V", "um")}
+
+
+def _split_name(name: str) -> tuple[str, Optional[str]]:
+    """(quantity name, unit or None) of a column name."""
+    s = name.strip()
+    m = re.fullmatch(r"(.+?)\s*(?:\((.+)\)|\[(.+)\]|\{(.+)\})", s)  # "B (T)", "B[T]"
+    if m:
+        return m.group(1).strip(), next(g for g in m.groups()[1:] if g).strip()
+    m = re.fullmatch(r"(.+?)\s+(?:/|in)\s+(\S+)", s)  # "B / T", "B in T"
+    if m:
+        return m.group(1), m.group(2)
+    if "_" in s.strip("_"):
+        head, _, tail = s.rpartition("_")
+        if head and _UNIT.fullmatch(tail):  # "u_V", "y_um", "H_A/m", "t_in_s"
+            return head, tail
+    word = _WORDS.get(s.lower())
+    if word is not None:
+        return word[0], word[1]
+    return s, None
+
+
+def axis_label(name: Optional[str], *, unit: Optional[str] = None, quantity: Optional[str] = None) -> str:
+    """An axis label from a column name: ``"u_V"`` -> ``"u (V)"``.
+
+    Units are read from the conventions ``name_unit`` (``u_V``, ``y_um``, ``position_m``,
+    ``H_A/m``), ``name (unit)``, ``name [unit]``, ``name / unit`` and unit words (``volts`` ->
+    ``voltage (V)``). A name without a unit takes `unit` when given (a preset's units), else it is
+    prefixed by `quantity` (``axis_label("u", quantity="input")`` -> ``"input u"``). No name at
+    all gives the quantity (with `unit`).
+
+    Examples
+    --------
+    >>> axis_label("y_um"), axis_label("B (T)"), axis_label("u", quantity="input")
+    ('y (um)', 'B (T)', 'input u')
+    """
+    if name is not None and not isinstance(name, str):
+        raise TypeError(f"name: expected a str or None, got {type(name).__name__}")
+    if not name or not name.strip():
+        base = quantity or "value"
+        return f"{base} ({unit})" if unit else base
+    bare, found = _split_name(name)
+    if found is None:
+        found = unit
+    if found:
+        return f"{bare} ({found})"
+    return f"{quantity} {bare}" if quantity and quantity != bare else bare
+
+
+def label_unit(label: str) -> tuple[str, Optional[str]]:
+    """Split an axis label ``"y (um)"`` into ``("y", "um")`` (``(label, None)`` without a unit)."""
+    m = re.fullmatch(r"(.*\S)\s*\(([^()]+)\)", _text(label, "label").strip())
+    return (m.group(1), m.group(2)) if m else (label, None)
+
+
+def tip_line(u: Any, y: Any, *, window: float = 0.01) -> tuple[float, float]:
+    """``(offset, slope)`` of the line through a loop's tips: the points at the input's minimum
+    and maximum, where a hysteresis loop's branches meet (the ideal, hysteresis-free line, as
+    :func:`phaserkit.closedloop.target_line`). Each tip is the mean of the samples within
+    `window` (a fraction of the input's swing) of the extreme, so that one noisy sample does not
+    tilt the line.
+
+    Examples
+    --------
+    >>> tip_line([0.0, 1.0, 2.0, 1.0, 0.0], [0.0, 1.5, 2.0, 0.5, 0.0])
+    (0.0, 1.0)
+    """
+    uu, yy = np.asarray(u, dtype=float).ravel(), np.asarray(y, dtype=float).ravel()
+    if uu.shape != yy.shape:
+        raise ValueError(f"u, y: expected the same length, got {uu.size} and {yy.size}")
+    ok = np.isfinite(uu) & np.isfinite(yy)
+    uu, yy = uu[ok], yy[ok]
+    if uu.size < 2 or float(np.ptp(uu)) == 0.0:
+        raise ValueError("u: no input swing to draw a line through")
+    lo, hi = float(uu.min()), float(uu.max())
+    w = float(window) * (hi - lo)
+    a, b = uu <= lo + w, uu >= hi - w
+    u0, y0, u1, y1 = uu[a].mean(), yy[a].mean(), uu[b].mean(), yy[b].mean()
+    slope = float((y1 - y0) / (u1 - u0))
+    return float(y0 - slope * u0), slope
+
+
+def _residual_label(ylabel: str) -> str:
+    name, unit = label_unit(ylabel)
+    return f"{name} \u2212 tip line" + (f" ({unit})" if unit else "")
+
+
 def loops_figure(
-    panels: Sequence[tuple[str, Mapping[str, tuple[np.ndarray, np.ndarray]]]],
+    panels: Sequence[Any],
     *,
     xlabel: str = "input (r or u)",
     ylabel: str = "output y",
+    residual: Union[bool, str] = False,
 ) -> Any:
     """Input-output loops, one panel per condition, several curves per panel.
 
     Parameters
     ----------
-    panels : sequence of (title, {label: (x, y)})
-        For example ``[("0.01 Hz", {"open loop": (u, y), "fixed phaser": (r, y)})]``.
+    panels : sequence of (title, {label: (x, y)}) or (title, {label: (x, y)}, (xlabel, ylabel))
+        For example ``[("0.01 Hz", {"open loop": (u, y), "fixed phaser": (r, y)})]``; the third
+        item, when given, labels that panel's axes instead of `xlabel` and `ylabel`.
+    residual : bool or "each" or "first"
+        Draw beside each loop its residual from the ideal line, y minus the line through the
+        loop's tips (:func:`tip_line`), against x: on nearly straight loops the opening (and its
+        reduction) is visible there. ``True`` or ``"each"``: every curve against its own tips'
+        line; ``"first"``: every curve against the first curve's (a measurement and its models).
 
     Examples
     --------
@@ -83,29 +206,118 @@ def loops_figure(
     """
     if panels is None or isinstance(panels, (str, bytes, Mapping)) or not hasattr(panels, "__len__"):
         raise TypeError(f"panels: expected a sequence of (title, {{label: (x, y)}}), got {type(panels).__name__}")
-    panels = list(panels)
+    _text(xlabel, "xlabel")
+    _text(ylabel, "ylabel")
+    if residual is True:
+        residual = "each"
+    if residual not in (False, "each", "first"):
+        raise ValueError(f"residual: expected a bool, 'each' or 'first', got {residual!r}")
+    checked = []
     for k, panel in enumerate(panels):
-        title, curves = _pair(panel, f"panels[{k}]", finite=False)
+        if panel is None or isinstance(panel, (str, bytes, Mapping)) or not hasattr(panel, "__len__"):
+            raise TypeError(f"panels[{k}]: expected (title, curves[, labels]), got {type(panel).__name__}")
+        if len(panel) not in (2, 3):
+            raise ValueError(f"panels[{k}]: expected (title, curves[, labels]), got {len(panel)} values")
+        title, curves = panel[0], panel[1]
         _text(title, f"panels[{k}][0]")
         for label, xy in _mapping(curves, f"panels[{k}][1]", "label -> (x, y)").items():
             _pair(xy, f"panels[{k}][1][{label!r}]", finite=False)
-    _text(xlabel, "xlabel")
-    _text(ylabel, "ylabel")
-    n = max(len(panels), 1)
-    cols = min(n, 3)
+        labels = (xlabel, ylabel)
+        if len(panel) == 3:
+            labels = _pair(panel[2], f"panels[{k}][2]", finite=False)
+            _text(labels[0], f"panels[{k}][2][0]")
+            _text(labels[1], f"panels[{k}][2][1]")
+        checked.append((title, curves, labels))
+    n = max(len(checked), 1)
+    per = 2 if residual else 1  # axes per panel
+    cols = min(n, 2 if residual else 3)
     rows = (n + cols - 1) // cols
-    fig, axes = _figure(rows, cols, (4.2 * cols, 3.6 * rows))
-    for k, (title, curves) in enumerate(panels):
-        ax = axes[k // cols][k % cols]
+    fig, axes = _figure(rows, cols * per, ((4.2 if per == 1 else 3.9) * cols * per, 3.6 * rows))
+    for k, (title, curves, (xl, yl)) in enumerate(checked):
+        r, c = k // cols, (k % cols) * per
+        ax = axes[r][c]
         for label, (x, y) in curves.items():
             ax.plot(x, y, lw=1.0, label=label)
         ax.set_title(title, fontsize=10)
-        ax.set_xlabel(xlabel)
-        ax.set_ylabel(ylabel)
+        ax.set_xlabel(xl)
+        ax.set_ylabel(yl)
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8)
-    for k in range(len(panels), rows * cols):
-        axes[k // cols][k % cols].set_visible(False)
+        if not residual:
+            continue
+        ar = axes[r][c + 1]
+        line = None
+        for m, (label, (x, y)) in enumerate(curves.items()):
+            xx, yy = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+            try:
+                if line is None or residual == "each":
+                    line = tip_line(xx, yy)
+            except ValueError:  # no swing: nothing to draw a line through
+                continue
+            ar.plot(xx, yy - (line[0] + line[1] * xx), lw=1.0, color=f"C{m % 10}", label=label)
+        ar.axhline(0.0, color="0.5", lw=0.8)
+        first = next(iter(curves), "")
+        ar.set_title("residual: y \u2212 line through the loop's tips" if residual == "each"
+                     else f"residual: y \u2212 line through the tips of '{first}'", fontsize=8)
+        ar.set_xlabel(xl)
+        ar.set_ylabel(_residual_label(yl))
+        ar.grid(True, alpha=0.3)
+    for k in range(len(checked), rows * cols):
+        for j in range(per):
+            axes[k // cols][(k % cols) * per + j].set_visible(False)
+    return fig
+
+
+def ladder_figure(
+    gains: Sequence[float],
+    m_l: Sequence[float],
+    unstable: Sequence[bool],
+    *,
+    open_m_l: Optional[float] = None,
+    threshold: Optional[float] = None,
+    chosen: Optional[float] = None,
+    title: str = "",
+    xlabel: str = "loop gain K",
+    ylabel: str = "loop length M_l",
+) -> Any:
+    """Loop length M_l against loop gain for a ladder of gains; unstable gains marked.
+
+    ``unstable[i]`` marks gain ``i`` as oscillating or diverged (a red cross; a diverged run, M_l
+    infinite, is drawn at the top of the axis); `open_m_l` and `threshold` draw the open loop's
+    M_l and the limit beyond which a loop counts as oscillating, `chosen` the gain used.
+    """
+    g = np.asarray(gains, dtype=float).ravel()
+    ml = np.asarray(m_l, dtype=float).ravel()
+    bad = np.asarray(unstable, dtype=bool).ravel()
+    if not (g.size == ml.size == bad.size) or g.size == 0:
+        raise ValueError(f"gains, m_l, unstable: expected the same non-zero length, got {g.size}, {ml.size}, {bad.size}")
+    _text(title, "title")
+    fig, axes = _figure(1, 1, (6.4, 3.8))
+    ax = axes[0][0]
+    fin = np.isfinite(ml)
+    refs = [v for v in (open_m_l, threshold) if v is not None and np.isfinite(v)]
+    top = float(max([*ml[fin], *refs], default=1.0))
+    ax.semilogx(g[fin], ml[fin], "-", color="0.6", lw=1)
+    ok = fin & ~bad
+    ax.semilogx(g[ok], ml[ok], "o", color="C0", ms=6, label="stable")
+    if np.any(bad):
+        shown = np.where(fin, ml, 1.08 * top)
+        ax.semilogx(g[bad], shown[bad], "X", color="red", ms=11, label="UNSTABLE (oscillating or diverged)")
+        for gi, yi, f in zip(g[bad], shown[bad], fin[bad]):
+            ax.annotate("unstable" if f else "diverged", (gi, yi), textcoords="offset points", xytext=(6, 6),
+                        color="red", fontsize=8)
+    if open_m_l is not None:
+        ax.axhline(float(open_m_l), color="k", ls="--", lw=1, label=f"open loop M_l = {float(open_m_l):.4g}")
+    if threshold is not None:
+        ax.axhline(float(threshold), color="red", ls=":", lw=1, label=f"oscillation limit {float(threshold):.4g}")
+    if chosen is not None:
+        ax.axvline(float(chosen), color="C2", ls="-.", lw=1, label=f"chosen K = {float(chosen):.3g}")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    if title:
+        ax.set_title(title, fontsize=10)
     return fig
 
 
@@ -140,6 +352,7 @@ def bode_figure(
         ax.grid(True, which="both", alpha=0.3)
     ag.set_ylabel("gain (dB)")
     ap.set_ylabel("phase (deg)")
+    ag.set_xlabel("frequency (Hz)")
     ap.set_xlabel("frequency (Hz)")
     ag.legend(fontsize=8)
     if title:
@@ -154,6 +367,7 @@ def phi_figure(
     fixed_deg: Optional[float] = None,
     variable: Optional[tuple[np.ndarray, np.ndarray]] = None,
     title: str = "",
+    xlabel: str = "amplitude (half peak-to-peak, input units)",
 ) -> Any:
     """Identified hysteresis lag against amplitude, and the lead the phasers provide.
 
@@ -174,7 +388,7 @@ def phi_figure(
         ax.axhline(fixed_deg, color="k", ls="--", lw=1, label=f"fixed phaser lead {fixed_deg:.2f} deg")
     if variable is not None:
         ax.plot(variable[0], variable[1], "s:", color="C3", label="variable phaser lead")
-    ax.set_xlabel("amplitude (half peak-to-peak, input units)")
+    ax.set_xlabel(_text(xlabel, "xlabel"))
     ax.set_ylabel("phase (deg)")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
@@ -220,7 +434,11 @@ def save_png(fig: Any, path: Union[str, Path], dpi: int = 110) -> Path:
 
 @dataclass(frozen=True)
 class Section:
-    """One part of an HTML report: a heading, paragraphs, tables and images (file names)."""
+    """One part of an HTML report: a heading, paragraphs, tables and images (file names).
+
+    Table cells are numbers (shown to 4 significant digits), strings (long file paths shortened,
+    the whole path in the cell's tooltip) or :class:`Cell`.
+    """
 
     title: str
     paragraphs: Sequence[str] = ()
@@ -229,14 +447,80 @@ class Section:
     pre: Sequence[str] = field(default=())
 
 
+@dataclass(frozen=True)
+class Cell:
+    """A table cell with a tooltip (`title`) and a style: ``kind="bad"`` marks it (red, bold)."""
+
+    text: str
+    title: Optional[str] = None
+    kind: Optional[str] = None
+
+
+_PATH_CELL = 40  # strings with a path longer than this show the file name only
+
+
+def _short(text: str) -> str:
+    """A long ``path [columns]`` string shortened to ``.../name [columns]``."""
+    if len(text) <= _PATH_CELL or ("/" not in text and "\\" not in text):
+        return text
+    m = re.match(r"(\S*[/\\])([^/\\\s]+)(.*)", text)
+    return f"\u2026/{m.group(2)}{m.group(3)}" if m else text
+
+
+def _num(v: float) -> str:
+    if np.isnan(v):
+        return "\u2014"
+    if np.isinf(v):
+        return "\u221e" if v > 0 else "\u2212\u221e"
+    return f"{v:.4g}"
+
+
 def _cell(v: Any) -> str:
-    if isinstance(v, float):
-        return f"{v:.4g}" if abs(v) >= 1e-3 or v == 0 else f"{v:.3e}"
-    return html.escape(str(v))
+    if isinstance(v, Cell):
+        attrs = "" if v.title is None else f" title='{html.escape(v.title)}'"
+        if v.kind is not None:
+            attrs += f" class='{html.escape(v.kind)}'"
+        return f"<td{attrs}>{html.escape(v.text)}</td>"
+    if isinstance(v, (bool, np.bool_)):
+        return f"<td class='t'>{'yes' if v else 'no'}</td>"
+    if isinstance(v, (float, np.floating)):
+        return f"<td>{_num(float(v))}</td>"
+    if isinstance(v, (int, np.integer)):
+        return f"<td>{int(v)}</td>"
+    text = str(v)
+    short = _short(text)
+    attrs = "" if short == text else f" title='{html.escape(text)}'"
+    return f"<td class='t'{attrs}>{html.escape(short)}</td>"
 
 
-def write_html(path: Union[str, Path], title: str, sections: Sequence[Section]) -> Path:
+def command_line(argv: Optional[Sequence[str]] = None) -> str:
+    """The command as run, for a report's footer: ``shlex.join(["phaserkit", *argv])``
+    (`argv` without the program name; ``sys.argv[1:]`` by default)."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    return shlex.join(["phaserkit", *(str(a) for a in args)])
+
+
+_CSS = (
+    "body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;line-height:1.4}"
+    ".tbl{max-width:100%;overflow-x:auto}"
+    "table{border-collapse:collapse;margin:1em 0;font-size:0.85em;max-width:100%}"
+    "td,th{border:1px solid #bbb;padding:2px 6px;text-align:right;overflow-wrap:anywhere}"
+    "td.t{text-align:left}th{background:#eee}tr:nth-child(even) td{background:#f7f7f7}"
+    "td.bad{color:#b00;font-weight:bold;background:#fdd}"
+    "img{max-width:100%;margin:0.5em 0}"
+    "pre{background:#f6f6f6;padding:0.6em;white-space:pre-wrap;overflow-wrap:anywhere;font-size:0.85em}"
+    "footer{margin-top:2em;border-top:1px solid #bbb;padding-top:0.5em;font-size:0.85em;color:#444}"
+    "footer code{white-space:pre-wrap;overflow-wrap:anywhere}"
+)
+
+
+def write_html(path: Union[str, Path], title: str, sections: Sequence[Section], *,
+               command: Union[None, str, Sequence[str]] = None) -> Path:
     """Write a plain HTML page of `sections` (images are linked by relative file name).
+
+    The footer gives the command as run (`command`: a string, or the arguments after the
+    program name; :func:`command_line` of ``sys.argv`` by default), the phaserkit version and
+    the date.
 
     Examples
     --------
@@ -266,10 +550,7 @@ def write_html(path: Union[str, Path], title: str, sections: Sequence[Section]) 
         "<!DOCTYPE html>",
         "<html><head><meta charset='utf-8'>",
         f"<title>{html.escape(title)}</title>",
-        "<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto;line-height:1.4}"
-        "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #bbb;padding:3px 8px;"
-        "text-align:right}th{background:#eee}img{max-width:100%;margin:0.5em 0}"
-        "pre{background:#f6f6f6;padding:0.6em;overflow-x:auto}</style>",
+        f"<style>{_CSS}</style>",
         "</head><body>",
         f"<h1>{html.escape(title)}</h1>",
     ]
@@ -280,12 +561,24 @@ def write_html(path: Union[str, Path], title: str, sections: Sequence[Section]) 
         for block in s.pre:
             out.append(f"<pre>{html.escape(block)}</pre>")
         for header, rows in s.tables:
-            out.append("<table><tr>" + "".join(f"<th>{html.escape(str(h))}</th>" for h in header) + "</tr>")
+            out.append("<div class='tbl'><table><tr>" + "".join(f"<th>{html.escape(str(h))}</th>" for h in header)
+                       + "</tr>")
             for row in rows:
-                out.append("<tr>" + "".join(f"<td>{_cell(v)}</td>" for v in row) + "</tr>")
-            out.append("</table>")
+                out.append("<tr>" + "".join(_cell(v) for v in row) + "</tr>")
+            out.append("</table></div>")
         for img in s.images:
             out.append(f"<img src='{html.escape(img)}' alt='{html.escape(img)}'>")
+    if command is None:
+        cmd = command_line()
+    elif isinstance(command, str):
+        cmd = command
+    else:
+        cmd = command_line(command)
+    from . import __version__
+
+    when = datetime.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z")
+    out.append(f"<footer>phaserkit {html.escape(__version__)} &middot; {html.escape(when)} &middot; "
+               f"command: <code>{html.escape(cmd)}</code></footer>")
     out.append("</body></html>")
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
