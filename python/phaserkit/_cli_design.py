@@ -134,6 +134,7 @@ def run(args: argparse.Namespace) -> int:
                                                    title="phaser over its band (shaded)"), out / "phaser.png")
         page = report.write_html(out / "index.html", "phaserkit design",
                                  [report.Section("Phaser", [f"band {d.band_hz} Hz, phi {phi:.3f} deg"],
-                                                 images=[img.name])])
+                                                 images=[img.name])],
+                                 command=getattr(args, "_argv", None))
         print(f"wrote {page}", file=sys.stderr)
     return 0

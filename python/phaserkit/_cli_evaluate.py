@@ -176,29 +176,59 @@ def run(args: argparse.Namespace) -> int:
     if args.plant is not None:
         payload["simulation"], traces = _simulate(args)
     common.write_json(args.json, payload)
-    if args.out and traces:
-        from . import report
+    if args.out:
+        _report(Path(args.out), args, payload, traces)
+    return 0
 
-        out = Path(args.out)
-        panels = []
-        for k, cs in enumerate(traces[0][1]):
-            curves = {label: got[k].loop_ry() for label, _, got in traces}
-            panels.append((f"A = {cs.amplitude:g}, {cs.freq_hz:g} Hz", curves))
-        img = report.save_png(report.loops_figure(panels, xlabel="r", ylabel="y"), out / "loops.png")
-        page = report.write_html(out / "index.html", "phaserkit evaluate",
-                                 [report.Section("Loops", images=[img.name])])
-        print(f"wrote {page}", file=sys.stderr)
-    elif args.out:
-        from . import measures, report
 
-        out = Path(args.out)
+_CAPTION = ("Left: loops; right: the residual y minus the line through each loop's tips (the points at the input's "
+            "minimum and maximum, the hysteresis-free line of phaserkit.closedloop.target_line), where the loop's "
+            "opening and its reduction show even when the loops look straight.")
+
+
+def _report(out: Path, args: argparse.Namespace, payload: dict, traces: list) -> None:
+    from . import report
+
+    command = getattr(args, "_argv", None)
+    sections = []
+    if args.data:
         panels = []
-        for path in args.data:
+        rows = []
+        units = set()
+        for path, res in zip(args.data, payload["data"]["records"]):
             rec = common.load(path, args)
             lps = common.record_loops(rec.u, rec.y, args.min_excursion)[:4]
-            panels.append((Path(path).name, {f"loop {i}": (lp.u, lp.y) for i, lp in enumerate(lps)}))
-        img = report.save_png(report.loops_figure(panels, xlabel="u", ylabel="y"), out / "loops.png")
-        page = report.write_html(out / "index.html", "phaserkit evaluate",
-                                 [report.Section("Loops", images=[img.name])])
-        print(f"wrote {page}", file=sys.stderr)
-    return 0
+            labels = report.column_labels(tuple(getattr(rec, "columns", ())))
+            units.add(report.label_unit(labels[0])[1] or "input units")
+            panels.append((Path(path).name, {f"loop {i}": (lp.u, lp.y) for i, lp in enumerate(lps)}, labels))
+            rows += [[res["source"], r["start_s"], r["amplitude"], r["freq_hz"], r["M_l"], r["M_a_mean"]]
+                     for r in res["loops"]]
+        img = report.save_png(report.loops_figure(panels, residual=True), out / "loops.png")
+        sections.append(report.Section(
+            "Loops", paragraphs=[_CAPTION, f"P_C (worst mean M_a over all loops) = {payload['data']['P_C']:.4g}."],
+            tables=[(["source", "start (s)", f"amplitude ({units.pop() if len(units) == 1 else 'input units'})", "freq (Hz)", "M_l", "M_a (mean)"], rows)],
+            images=[img.name]))
+    if traces:
+        sim = payload["simulation"]
+        u_unit, y_unit = report.PRESET_UNITS.get(args.plant, (None, None))
+        labels = (report.axis_label("r", unit=u_unit, quantity="reference"),
+                  report.axis_label("y", unit=y_unit, quantity="output"))
+        panels = []
+        for k, cs in enumerate(traces[0][1]):
+            curves = {label.replace("_", " "): got[k].loop_ry() for label, _, got in traces}
+            panels.append((f"A = {cs.amplitude:g}, {cs.freq_hz:g} Hz", curves))
+        name = "sim_loops.png" if args.data else "loops.png"
+        img = report.save_png(report.loops_figure(panels, xlabel=labels[0], ylabel=labels[1], residual=True),
+                              out / name)
+        rows = [[o["amplitude"], o["freq_hz"], o["M_l"], c["M_l"], o["M_a_mean"], c["M_a_mean"],
+                 o["M_a_mean"] / c["M_a_mean"] if c["M_a_mean"] > 0 else float("inf")]
+                for o, c in zip(sim["open_loop"]["points"], sim["compensated"]["points"])]
+        sections.append(report.Section(
+            f"Simulation: {args.plant} plant, design {args.design}, loop gain {args.gain:g}",
+            paragraphs=[_CAPTION + " Open loop: u against y; compensated: r against y.",
+                        f"P_C open loop {sim['open_loop']['P_C']:.4g}, compensated {sim['compensated']['P_C']:.4g}."],
+            tables=[([f"amplitude ({u_unit or 'input units'})", "freq (Hz)", "open M_l", "comp. M_l", "open M_a", "comp. M_a", "M_a down (x)"],
+                     rows)],
+            images=[img.name]))
+    page = report.write_html(out / "index.html", "phaserkit evaluate", sections, command=command)
+    print(f"wrote {page}", file=sys.stderr)

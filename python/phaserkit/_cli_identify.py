@@ -106,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
         rec = common.load(path, args)
         segs, lps = identify_record(rec, args.min_excursion)
         segments.extend(segs)
-        loops_by_file.append((rec.source, lps))
+        loops_by_file.append((rec.source, lps, tuple(getattr(rec, "columns", ()))))
     phi = phi_curve(segments)
     print(f"{'source':<40} {'freq Hz':>9} {'ampl':>10} {'loops':>5} {'lag deg':>8} {'gain':>9} {'M_l':>9} {'M_a':>9}")
     for s in segments:
@@ -115,26 +115,38 @@ def run(args: argparse.Namespace) -> int:
               f"{s['gain']:9.4g} {s['M_l']:9.4g} {s['M_a']:9.4g}")
     common.write_json(args.json, {"format": FORMAT, "version": VERSION, "segments": segments, "phi": phi})
     if args.out:
-        _report(Path(args.out), segments, phi, loops_by_file)
+        _report(Path(args.out), segments, phi, loops_by_file, command=getattr(args, "_argv", None))
     return 0
 
 
-def _report(out: Path, segments: list[dict], phi: dict, loops_by_file: list) -> None:
+def _report(out: Path, segments: list[dict], phi: dict, loops_by_file: list, command: Any = None) -> None:
     from . import report
 
     out.mkdir(parents=True, exist_ok=True)
     panels = []
-    for source, lps in loops_by_file:
+    units = set()
+    for source, lps, cols in loops_by_file:
         pick = lps[:: max(1, len(lps) // 4)][:4]
         curves = {f"loop {i} (A = {lp.amplitude:.3g})": (lp.u, lp.y) for i, lp in enumerate(pick)}
-        panels.append((Path(source.split(" ")[0]).name, curves))
-    imgs = [report.save_png(report.loops_figure(panels, xlabel="u", ylabel="y"), out / "loops.png").name]
+        labels = report.column_labels(cols)
+        units.add(labels[0])
+        panels.append((Path(source.split(" ")[0]).name, curves, labels))
+    u_label = units.pop() if len(units) == 1 else "input u"
+    imgs = [report.save_png(report.loops_figure(panels, residual=True), out / "loops.png").name]
     amps = np.array(phi["amplitudes"])
     imgs.append(report.save_png(report.phi_figure(amps, {"first harmonic": np.array(phi["lag_deg"])},
-                                                  title="phase lag against amplitude"), out / "phi.png").name)
+                                                  title="phase lag against amplitude",
+                                                  xlabel=report.amplitude_label(u_label)), out / "phi.png").name)
     rows = [[s["source"], s["freq_hz"], s["amplitude"], s["loops"], s["lag_deg"], s["gain"], s["M_l"], s["M_a"]]
             for s in segments]
-    sec = report.Section("Segments", tables=[(["source", "freq (Hz)", "amplitude", "loops", "lag (deg)", "gain",
-                                               "M_l", "M_a"], rows)], images=imgs)
-    page = report.write_html(out / "index.html", "phaserkit identify", [sec])
+    unit = report.label_unit(u_label)[1]
+    sec = report.Section(
+        "Segments",
+        paragraphs=["Left: loops (y against u); right: the residual y minus the line through each loop's tips (the "
+                    "points at the input's minimum and maximum, the hysteresis-free line of "
+                    "phaserkit.closedloop.target_line), where the loop's opening shows even when the loop looks straight."],
+        tables=[(["source", "freq (Hz)", f"amplitude ({unit or 'input units'})", "loops", "lag (deg)", "gain",
+                  "M_l", "M_a"], rows)],
+        images=imgs)
+    page = report.write_html(out / "index.html", "phaserkit identify", [sec], command=command)
     print(f"wrote {page}", file=sys.stderr)

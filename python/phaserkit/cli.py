@@ -95,6 +95,7 @@ def _check_outputs(args: argparse.Namespace) -> None:
 def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    args._argv = list(sys.argv[1:] if argv is None else argv)  # the command as run, for report footers
     if getattr(args, "_run", None) is None:
         parser.print_help(sys.stderr)
         return 2

@@ -26,6 +26,8 @@ __all__ = [
     "Cell",
     "Section",
     "axis_label",
+    "column_labels",
+    "amplitude_label",
     "label_unit",
     "tip_line",
     "command_line",
@@ -140,6 +142,24 @@ def axis_label(name: Optional[str], *, unit: Optional[str] = None, quantity: Opt
     if found:
         return f"{bare} ({found})"
     return f"{quantity} {bare}" if quantity and quantity != bare else bare
+
+
+def column_labels(columns: Sequence[str], units: Optional[tuple[Optional[str], Optional[str]]] = None) -> tuple[str, str]:
+    """Axis labels ``(input, output)`` from a record's column names (:attr:`phaserkit.io.Record.columns`:
+    ``(t, u, y)``, ``(u, y)`` or ``(t_u, u, t_y, y)``), with `units` (input, output) for names
+    that carry none."""
+    cols = [str(c) for c in columns] if columns is not None else []
+    un, yn = {4: (1, 3), 3: (1, 2), 2: (0, 1)}.get(len(cols), (None, None))
+    uu, yu = units if units is not None else (None, None)
+    return (axis_label(cols[un] if un is not None else None, unit=uu, quantity="input u" if un is None else "input"),
+            axis_label(cols[yn] if yn is not None else None, unit=yu, quantity="output y" if yn is None else "output"))
+
+
+def amplitude_label(input_label: str) -> str:
+    """The amplitude axis of an input labelled `input_label`: ``"u (V)"`` -> ``"u amplitude, half
+    peak-to-peak (V)"``."""
+    name, unit = label_unit(input_label)
+    return f"{name} amplitude, half peak-to-peak" + (f" ({unit})" if unit else " (input units)")
 
 
 def label_unit(label: str) -> tuple[str, Optional[str]]:
