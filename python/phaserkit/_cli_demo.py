@@ -134,6 +134,7 @@ class PlantResult:
     bode_before: Optional[np.ndarray] = None  # open loop, u to y
     seconds: float = 0.0
     calibration: Optional["Calibration"] = None
+    ladder_open_M_l: Optional[float] = None  # the open loop's M_l at the ladder's check condition
 
 
 _NOTES: set[str] = set()
@@ -400,7 +401,7 @@ def run_plant(name: str, *, workers: int = 2, progress: bool = True,
         + (f" ({len(reused)} runs reused from the calibration)" if reused else ""))
     got = _run(cases + bode_cases, workers, progress, f"{name}: evaluate")
     res = PlantResult(st, fs, bias, gain_fh, phase_deg, lag, fixed_phi, fixed, variable, model_gain, y_bias, k,
-                      ladder, calibration=calibration)
+                      ladder, calibration=calibration, ladder_open_M_l=float(ref_open.measures.M_l))
     done = dict(zip(keys, got[: len(cases)]))
     done.update(reused)
     for i, (f, a, _) in enumerate(st.conditions):
@@ -456,14 +457,88 @@ def format_table(res: PlantResult) -> str:
     return "\n".join(lines)
 
 
-def write_report(out: Path, results: list[PlantResult], tables: list[str], seconds: float) -> Path:
-    """PNG figures and index.html for the demo's results."""
+def ladder_status(ladder: list[tuple[float, float, float]], open_M_l: Optional[float],
+                  chatter: float = _CHATTER) -> list[str]:
+    """Per gain of the ladder: "diverged" (the run blew up: M_l infinite), "oscillating" (M_l more
+    than `chatter` times the open loop's, the test that stops the ladder) or "stable"."""
+    out = []
+    for _, ml, _ in ladder:
+        if not np.isfinite(ml):
+            out.append("diverged")
+        elif open_M_l is not None and ml > chatter * open_M_l:
+            out.append("oscillating")
+        else:
+            out.append("stable")
+    return out
+
+
+def ladder_table(ladder: list[tuple[float, float, float]], open_M_l: Optional[float], model_gain: float,
+                 chosen: float) -> tuple[list[str], list[list[Any]]]:
+    """The gain ladder as an HTML table (header, rows): unstable gains marked in the status column."""
+    from . import report
+
+    rows: list[list[Any]] = []
+    for (kk, ml, ma), status in zip(ladder, ladder_status(ladder, open_M_l)):
+        if status == "stable":
+            mark: Any = "stable"
+        elif status == "diverged":
+            mark = report.Cell("\u2716 UNSTABLE: diverged", title="the simulation diverged", kind="bad")
+        else:
+            mark = report.Cell(f"\u2716 UNSTABLE: oscillating (M_l > {_CHATTER:g} \u00d7 open loop)",
+                               title=f"M_l {ml:.4g} > {_CHATTER:g} x open-loop M_l {open_M_l:.4g}", kind="bad")
+        rows.append([float(kk), float(kk * model_gain), float(ml), float(ma), mark])
+    rows.append([report.Cell(f"{chosen:.4g}", title="the gain used: the largest stable gain, halved", kind=None),
+                 float(chosen * model_gain), "", "", "chosen (largest stable gain, halved)"])
+    return ["K", "K \u00d7 plant gain", "M_l", "M_a (mean)", "status"], rows
+
+
+def ladder_plot(ladder: list[tuple[float, float, float]], open_M_l: Optional[float], chosen: float,
+                title: str = "") -> Any:
+    """The gain ladder's M_l against K (report.ladder_figure), unstable gains marked."""
+    from . import report
+
+    status = ladder_status(ladder, open_M_l)
+    return report.ladder_figure([g for g, _, _ in ladder], [ml for _, ml, _ in ladder],
+                                [s != "stable" for s in status], open_m_l=open_M_l,
+                                threshold=None if open_M_l is None else _CHATTER * open_M_l, chosen=chosen,
+                                title=title)
+
+
+def paper_table(res: PlantResult) -> tuple[list[str], list[list[Any]]]:
+    """The measures of :func:`format_table` as an HTML table (header, rows)."""
+    st = res.setup
+    by_cond = {(r["freq_hz"], r["amplitude"], r["condition"]): r for r in res.rows}
+    rows: list[list[Any]] = []
+    for f, a, key in st.conditions:
+        base = by_cond[(f, a, "open_loop")]["M_a"]
+        p_base = _paper(st.name, key, "open_loop")[1]
+        for cond in CONDITIONS:
+            row = by_cond.get((f, a, cond))
+            if row is None:
+                continue
+            pl, pa = _paper(st.name, key, cond)
+            amp = f"{key[1]:g} pp" if isinstance(key, tuple) else f"{a:g}"
+            down = "" if cond == "open_loop" else f"{base / row['M_a']:.1f}x" if row["M_a"] > 0 else "inf"
+            pdown = "" if cond == "open_loop" or pa is None or p_base is None else f"{p_base / pa:.1f}x"
+            rows.append([float(f), amp, _LABEL[cond], float(row["M_l"]), float(row["M_a"]), down,
+                         "" if pl is None else float(pl), "" if pa is None else float(pa), pdown])
+    from .report import PRESET_UNITS
+
+    unit = PRESET_UNITS.get(st.name, (None, None))[0]
+    return (["freq (Hz)", f"amplitude ({unit})" if unit else "amplitude", "condition", "M_l", "M_a", "M_a down",
+             "paper M_l", "paper M_a", "paper down"], rows)
+
+
+def write_report(out: Path, results: list[PlantResult], tables: list[str], seconds: float,
+                 command: Any = None) -> Path:
+    """PNG figures and index.html for the demo's results (`command`: the arguments as run)."""
     from . import report
 
     out.mkdir(parents=True, exist_ok=True)
     sections = []
     for res, table in zip(results, tables):
         st, name = res.setup, res.setup.name
+        u_unit, y_unit = report.PRESET_UNITS.get(name, (None, None))
         imgs = []
         panels = []
         for i, (f, a, key) in enumerate(st.conditions):
@@ -474,7 +549,8 @@ def write_report(out: Path, results: list[PlantResult], tables: list[str], secon
                     curves[_LABEL[cond]] = tr.loop_ry()
             amp = f"{key[1]:g} V pp" if isinstance(key, tuple) else f"A = {a:g}"
             panels.append((f"{name}: {f:g} Hz, {amp}", curves))
-        fig = report.loops_figure(panels, xlabel="r (open loop: u)", ylabel="y")
+        fig = report.loops_figure(panels, xlabel=report.axis_label("r, open loop u", unit=u_unit),
+                                  ylabel=report.axis_label("y", unit=y_unit), residual=True)
         imgs.append(report.save_png(fig, out / f"{name}_loops.png").name)
         freqs = np.array(st.ident_freqs_hz)
         bf = res.bode_f if res.bode_f is not None else freqs
@@ -488,7 +564,8 @@ def write_report(out: Path, results: list[PlantResult], tables: list[str], secon
         lagmap = {f"{f:g} Hz": -res.ident_phase_deg[:, k] for k, f in enumerate(freqs)}
         var = (amps, np.asarray(res.variable.phi_deg)) if res.variable is not None else None
         fig = report.phi_figure(amps, lagmap, fixed_deg=res.fixed_phi_deg, variable=var,
-                                title=f"{name}: hysteresis lag phi(A)")
+                                title=f"{name}: hysteresis lag phi(A)",
+                                xlabel=report.amplitude_label(report.axis_label("u", unit=u_unit)))
         imgs.append(report.save_png(fig, out / f"{name}_phi.png").name)
         fband = np.geomspace(st.band_hz[0] / 10, st.band_hz[1] * 10, 300)
         curves = {f"fixed, {res.fixed_phi_deg:.2f} deg": res.fixed.freqresp(fband)}
@@ -498,23 +575,35 @@ def write_report(out: Path, results: list[PlantResult], tables: list[str], secon
         fig = report.phaser_figure(fband, curves, band_hz=st.band_hz, phi_deg=res.fixed_phi_deg,
                                    title=f"{name}: designed phaser over its band (shaded)")
         imgs.append(report.save_png(fig, out / f"{name}_phaser.png").name)
-        ladder = [(f"{k:.3g}", ml, ma) for k, ml, ma in res.ladder]
+        fig = ladder_plot(res.ladder, res.ladder_open_M_l, res.gain,
+                          title=f"{name}: loop gain ladder (fixed phaser at the top of the band)")
+        imgs.append(report.save_png(fig, out / f"{name}_ladder.png").name)
+        status = ladder_status(res.ladder, res.ladder_open_M_l)
+        n_bad = sum(s != "stable" for s in status)
         sections.append(report.Section(
             title=f"{name}: {'Table I' if name == 'sma' else 'Table II'}",
             paragraphs=[st.amplitude_note + ".",
-                        f"Loop gain chosen K = {res.gain:.3g}; the ladder checked at the top of the band is below."]
+                        "Loops: left, r (open loop: u) against y; right, the residual y minus the line through "
+                        "each loop's tips (the points at the input's minimum and maximum, the hysteresis-free "
+                        "line of phaserkit.closedloop.target_line), where the loop's opening and its reduction "
+                        "show even when the loops look straight.",
+                        f"Loop gain chosen K = {res.gain:.3g}; the ladder checked at the top of the band is below"
+                        + (f" ({n_bad} unstable gain{'s' if n_bad > 1 else ''} marked \u2716 UNSTABLE: the loop "
+                           f"oscillates, M_l above {_CHATTER:g} times the open loop's, or diverges)." if n_bad else
+                           " (every gain of it was stable).")]
             + ([f"Phasers calibrated on closed-loop M_a ({res.calibration.runs} runs): fixed phi = "
                 f"{res.calibration.fixed_phi_deg:.3f} deg (smallest P_C, the worst M_a relative to the open loop's); "
                 "variable phi " + ", ".join(f"{v:.3f} deg at A = {a:g}" for a, v in
                                             sorted(res.calibration.variable_phi_deg.items()))
                 + " (smallest M_a at each amplitude, the fixed lead among the candidates)."]
-               if res.calibration is not None else []),
-            pre=[table],
-            tables=[(["K", "M_l", "M_a (mean)"], ladder)],
+               if res.calibration is not None else [])
+            + [table.splitlines()[0] + ". " + " ".join(table.splitlines()[-2:])],
+            tables=[paper_table(res), ladder_table(res.ladder, res.ladder_open_M_l, res.model_gain, res.gain)],
             images=imgs,
         ))
-    sections.append(report.Section("Run", [f"Total time {seconds:.1f} s. Command: phaserkit demo --out DIR"]))
-    return report.write_html(out / "index.html", "phaserkit demo: hysteresis reduction by phase control", sections)
+    sections.append(report.Section("Run", [f"Total time {seconds:.1f} s."]))
+    return report.write_html(out / "index.html", "phaserkit demo: hysteresis reduction by phase control", sections,
+                             command=command)
 
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
@@ -564,6 +653,6 @@ def run(args: argparse.Namespace) -> int:
         Path(args.json).write_text(json.dumps({"tables": rows}, indent=2) + "\n", encoding="utf-8")
         log(f"wrote {args.json}")
     if args.out:
-        page = write_report(Path(args.out), results, tables, seconds)
+        page = write_report(Path(args.out), results, tables, seconds, command=getattr(args, "_argv", None))
         log(f"wrote {page}")
     return 0

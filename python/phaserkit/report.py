@@ -324,16 +324,26 @@ def ladder_figure(
         shown = np.where(fin, ml, 1.08 * top)
         ax.semilogx(g[bad], shown[bad], "X", color="red", ms=11, label="UNSTABLE (oscillating or diverged)")
         for gi, yi, f in zip(g[bad], shown[bad], fin[bad]):
-            ax.annotate("unstable" if f else "diverged", (gi, yi), textcoords="offset points", xytext=(6, 6),
-                        color="red", fontsize=8)
+            ax.annotate("unstable" if f else "diverged", (gi, yi), textcoords="offset points", xytext=(-8, 8),
+                        ha="right", color="red", fontsize=9, fontweight="bold")
     if open_m_l is not None:
         ax.axhline(float(open_m_l), color="k", ls="--", lw=1, label=f"open loop M_l = {float(open_m_l):.4g}")
     if threshold is not None:
         ax.axhline(float(threshold), color="red", ls=":", lw=1, label=f"oscillation limit {float(threshold):.4g}")
     if chosen is not None:
         ax.axvline(float(chosen), color="C2", ls="-.", lw=1, label=f"chosen K = {float(chosen):.3g}")
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel(ylabel)
+    from matplotlib.ticker import FuncFormatter, NullFormatter
+
+    shown_all = [*ml[fin], *refs]
+    if shown_all and min(shown_all) > 0 and max(shown_all) > 20 * min(shown_all):
+        ax.set_yscale("log")  # an oscillating loop is often orders of magnitude longer
+        ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+        ax.yaxis.set_minor_formatter(NullFormatter())
+
+    ax.set_xticks(g, [f"{v:.3g}" for v in g])
+    ax.xaxis.set_minor_formatter(NullFormatter())
+    ax.set_xlabel(_text(xlabel, "xlabel"))
+    ax.set_ylabel(_text(ylabel, "ylabel"))
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     if title:
