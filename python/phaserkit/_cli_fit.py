@@ -147,9 +147,12 @@ def run(args: argparse.Namespace) -> int:
     table = np.column_stack([res.t, res.y, res.y_base, res.y_model])
     np.savetxt(args.predictions, table, delimiter=",", header="t,y,y_base,y_model", comments="", fmt="%.10g")
     if args.out:
+        from . import report as rep
         from ._model_report import write_html
 
-        write_html(res, args.out, title=Path(args.data).name)
+        cols = tuple(c.strip() for c in (args.columns or "t,u,y").split(","))
+        write_html(res, args.out, title=Path(args.data).name, labels=rep.column_labels(cols),
+                   command=getattr(args, "_argv", None))
     names = ", ".join(res.effect_names) or "none"
     print(
         f"effects: {names}; held-out RMSE {res.rmse_before:.4g} -> {res.rmse_after:.4g} "
