@@ -17,6 +17,8 @@ from . import _lead
 from . import _validate as V
 from .design import (
     FORMAT,
+    _g,
+    _text_table,
     FORMAT_VERSION,
     Phaser,
     _band,
@@ -97,6 +99,19 @@ class HilbertReport:
     spc_max: float
     max_gain_error_db: float
     delay_samples: float
+
+    def __str__(self) -> str:
+        return _text_table(
+            f"HilbertReport: phi = {_g(self.phi_deg)} deg, {self.numtaps} taps, window {self.window!r}",
+            [
+                ("phi (target phase)", f"{_g(self.phi_deg)} deg"),
+                ("taps / window", f"{self.numtaps} / {self.window!r}"),
+                (f"|phase error| <= {_g(self.bound_deg)} deg",
+                 f"from {_g(self.spc_min)} to {_g(self.spc_max)} samples per cycle"),
+                ("max gain error there", f"{_g(self.max_gain_error_db)} dB"),
+                ("delay", f"{_g(self.delay_samples)} samples (360 * delay / N deg at N samples per cycle)"),
+            ],
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -279,6 +294,22 @@ class PDReport:
     phase_error_deg: np.ndarray
     gain_db: np.ndarray
 
+    def __str__(self) -> str:
+        f = np.atleast_1d(self.f_hz)
+        rows = [
+            ("phi (target phase)", f"{_g(self.phi_deg)} deg at f0 = {_g(self.f0_hz)} Hz"),
+            (f"|phase error| <= {_g(self.bound_deg)} deg", f"{_g(self.f_lo_hz)} - {_g(self.f_hi_hz)} Hz"),
+        ]
+        notes = []
+        if f.size:
+            notes.append(f"{'f (Hz)':>10} {'phase error (deg)':>18} {'gain (dB)':>10}")
+            pick = np.unique(np.linspace(0, f.size - 1, min(f.size, 12)).round().astype(int))
+            notes += [f"{_g(f[i]):>10} {_g(np.atleast_1d(self.phase_error_deg)[i]):>18} "
+                      f"{_g(np.atleast_1d(self.gain_db)[i]):>10}" for i in pick]
+            if pick.size < f.size:
+                notes.append(f"({pick.size} of {f.size} frequencies shown)")
+        return _text_table("PDReport: PD phaser (exact phase and gain at f0 only)", rows, notes)
+
 
 @dataclass(frozen=True)
 class PDDesign:
@@ -410,6 +441,34 @@ class VariableReport:
     gain_range_db: np.ndarray
     max_pole_radius: np.ndarray
     stable: bool
+
+    def __str__(self) -> str:
+        a = np.atleast_1d(self.amplitudes)
+        err = np.atleast_1d(self.max_phase_error_deg)
+        gr = np.atleast_1d(self.gain_range_db)
+        rad = np.atleast_1d(self.max_pole_radius)
+        rows = [
+            ("fs / interpolation", f"{_g(self.fs)} Hz / {self.interp}"),
+            ("stable", "yes (every pole inside the unit circle)" if self.stable else "NO: a pole on or outside the unit circle"),
+        ]
+        if a.size:
+            rows += [
+                ("amplitudes", f"{_g(a[0])} to {_g(a[-1])} ({a.size} checked)"),
+                ("max phase error", f"{_g(np.max(err))} deg (at A = {_g(a[int(np.argmax(err))])})"),
+                ("gain range", f"{_g(np.min(gr))} to {_g(np.max(gr))} dB"),
+                ("max pole radius", f"{np.max(rad):.6f}"),
+            ]
+        notes = []
+        if a.size:
+            notes.append(f"{'A':>10} {'phi target':>11} {'phase at centre':>16} {'max err':>9} {'gain range':>11} "
+                         f"{'pole radius':>12}")
+            pick = np.unique(np.linspace(0, a.size - 1, min(a.size, 9)).round().astype(int))
+            notes += [f"{_g(a[i]):>10} {_g(np.atleast_1d(self.phi_target_deg)[i]):>11} "
+                      f"{_g(np.atleast_1d(self.phase_centre_deg)[i]):>16} {_g(err[i]):>9} {_g(gr[i]):>11} "
+                      f"{rad[i]:>12.6f}" for i in pick]
+            notes.append("(degrees and dB; " + (f"{pick.size} of {a.size} amplitudes shown)" if pick.size < a.size
+                                               else "every amplitude shown)"))
+        return _text_table("VariableReport: interpolated variable phaser", rows, notes)
 
 
 @dataclass(frozen=True, eq=False)

@@ -30,7 +30,7 @@ True
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Optional, Tuple
+from typing import Any, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -210,6 +210,17 @@ def _prod_resp(z: np.ndarray, p: np.ndarray, k: float, s: np.ndarray) -> np.ndar
     return h
 
 
+def _text_table(title: str, rows: Sequence[Tuple[str, str]], notes: Sequence[str] = ()) -> str:
+    """A report's readable form: a title line, then "name   value" lines aligned, then notes."""
+    w = max((len(k) for k, _ in rows), default=0)
+    return "\n".join([title, *(f"  {k:<{w}}  {v}" for k, v in rows), *(f"  {n}" for n in notes)])
+
+
+def _g(v: float, digits: int = 4) -> str:
+    v = float(v)
+    return "0" if v != 0 and abs(v) < 1e-12 else f"{v:.{digits}g}"  # rounding noise of a nil value
+
+
 @dataclass(frozen=True)
 class PhaserReport:
     """How close a rational phaser comes to a constant phase over its band.
@@ -236,6 +247,23 @@ class PhaserReport:
     gain_range_db: float
     bode_bound_db: float
     centre_gain_db: float
+
+    def __str__(self) -> str:
+        f1, f2 = self.band_hz
+        decades = float(np.log10(f2 / f1)) if f1 > 0 and f2 > f1 else float("nan")
+        return _text_table(
+            f"PhaserReport: phi = {_g(self.phi_deg)} deg over {_g(f1)}-{_g(f2)} Hz",
+            [
+                ("phi (target phase)", f"{_g(self.phi_deg)} deg"),
+                ("band", f"{_g(f1)} - {_g(f2)} Hz ({decades:.3g} decade{'' if decades == 1 else 's'})"),
+                ("max phase error", f"{_g(self.max_phase_error_deg)} deg ({_g(self.max_phase_error)} rad)"),
+                ("phase range", f"{self.phase_min_deg:.4f} to {self.phase_max_deg:.4f} deg"),
+                ("gain min / max", f"{_g(self.gain_min_db)} / {_g(self.gain_max_db)} dB"),
+                ("gain range", f"{_g(self.gain_range_db)} dB"),
+                ("Bode bound", f"{_g(self.bode_bound_db)} dB (least gain range possible for phi over the band)"),
+                ("centre gain", f"{_g(self.centre_gain_db)} dB (at {_g(float(np.sqrt(f1 * f2)))} Hz)"),
+            ],
+        )
 
 
 @dataclass(frozen=True, eq=False)
