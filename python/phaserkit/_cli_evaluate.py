@@ -192,7 +192,7 @@ def _report(out: Path, args: argparse.Namespace, payload: dict, traces: list) ->
     command = getattr(args, "_argv", None)
     sections = []
     if args.data:
-        panels = []
+        panels: list = []
         rows = []
         units = set()
         for path, res in zip(args.data, payload["data"]["records"]):
