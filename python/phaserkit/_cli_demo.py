@@ -557,7 +557,8 @@ def write_report(out: Path, results: list[PlantResult], tables: list[str], secon
         before = res.bode_before if res.bode_before is not None else np.full(bf.size, np.nan)
         after = res.bode_after if res.bode_after is not None else np.full(bf.size, np.nan)
         fig = report.bode_figure(bf, {"open loop (u to y)": before, "fixed phaser, closed loop (r to y)": after},
-                                 title=f"{name}: first-harmonic response at A = {st.design_amplitude:g}",
+                                 title=f"{name}: first-harmonic response at A = {st.design_amplitude:g}"
+                                       + (f" {u_unit}" if u_unit == "V" else f" ({u_unit})" if u_unit else ""),
                                  band_hz=st.band_hz)
         imgs.append(report.save_png(fig, out / f"{name}_bode.png").name)
         amps = np.array(st.ident_amplitudes)

@@ -277,8 +277,8 @@ def loops_figure(
             ar.plot(xx, yy - (line[0] + line[1] * xx), lw=1.0, color=f"C{m % 10}", label=label)
         ar.axhline(0.0, color="0.5", lw=0.8)
         first = next(iter(curves), "")
-        ar.set_title("residual: y \u2212 line through the loop's tips" if residual == "each"
-                     else f"residual: y \u2212 line through the tips of '{first}'", fontsize=8)
+        ar.set_title("residual from the line through the loop's tips" if residual == "each"
+                     else f"residual from the line through the tips of '{first}'", fontsize=8)
         ar.set_xlabel(xl)
         ar.set_ylabel(_residual_label(yl))
         ar.grid(True, alpha=0.3)
