@@ -190,6 +190,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         # reported by the subcommand's parser, so that the message names it ('phaserkit design: ...')
         sub = _subparser(parser, getattr(args, "command", None))
         (sub or parser).error(f"unrecognized arguments: {' '.join(extra)}")
+    args._argv = list(sys.argv[1:] if argv is None else argv)  # the command as run, for report footers
     if getattr(args, "_run", None) is None:
         parser.print_help(sys.stderr)
         return 2
