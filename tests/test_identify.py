@@ -16,6 +16,8 @@ from hypothesis import strategies as st
 import phaserkit as pk
 from phaserkit import excite, identify
 
+from _tolerance import assert_close_to_peak, peak  # noqa: E402
+
 
 # ---------------------------------------------------------------------------- oracles and helpers
 
@@ -58,9 +60,17 @@ def test_lsq_exact_on_sine_with_drift_and_nonwhole_cycles(gain, phase_deg, cycle
     u = np.sin(2 * np.pi * f0 * t)
     y = gain * np.sin(2 * np.pi * f0 * t + math.radians(phase_deg)) + drift * t + 0.3
     r = identify.first_harmonic(u, y, fs, f0)
-    assert r.gain == pytest.approx(gain, rel=1e-8)
-    assert r.phase_deg == pytest.approx(phase_deg, abs=1e-7)
-    assert r.phase == pytest.approx(math.radians(phase_deg), abs=1e-9)
+    # exact up to rounding, and the rounding is that of the record's peak (drift and offset reach
+    # 700x a gain of 0.01), not of the fundamental: the fitted phasor is within 1e-12 of peak(y)
+    # (measured 11 eps = 2.4e-15 of it over 300 draws including the extremes, 400x below; a
+    # one-sample misalignment moves it by ~4e-2 of the gain). Gain (relative) and phase (rad)
+    # inherit that bound divided by the gain.
+    tol = 1e-12 * peak(y)
+    assert_close_to_peak(r.gain * np.exp(1j * r.phase), gain * np.exp(1j * math.radians(phase_deg)), 1e-12,
+                         scale=peak(y), what="phasor:")
+    assert r.gain == pytest.approx(gain, rel=tol / gain, abs=0)
+    assert r.phase_deg == pytest.approx(phase_deg, rel=0, abs=math.degrees(tol / gain))
+    assert r.phase == pytest.approx(math.radians(phase_deg), rel=0, abs=tol / gain)
 
 
 def test_lsq_unbiased_with_strong_harmonics_nonwhole_cycles_and_drift():
@@ -73,10 +83,13 @@ def test_lsq_unbiased_with_strong_harmonics_nonwhole_cycles_and_drift():
     phi = math.radians(-37.0)
     y = np.sin(w * t + phi) + 0.3 * np.sin(3 * (w * t) + 0.4) + 0.1 * np.sin(5 * w * t - 1.0) + 0.1 * np.cos(2 * w * t) + 0.5 * t
     good = identify.first_harmonic(u, y, fs, f0)
-    assert good.phase_deg == pytest.approx(-37.0, abs=1e-8)
+    # with the harmonics and the trend in the model the fit is exact up to rounding of the record's
+    # peak (the fundamental has amplitude 1): 1e-12 x peak(y) in radians (measured 1.4e-14 deg,
+    # 8e-5 of the bound; the biased fit below is off by 0.14 deg)
+    assert good.phase_deg == pytest.approx(-37.0, rel=0, abs=math.degrees(1e-12 * peak(y)))
     # the warning, shown: a trend without enough harmonics absorbs them and biases phi
     bad = identify.first_harmonic(u, y, fs, f0, harmonics=0)
-    assert abs(bad.phase_deg + 37.0) > 0.05
+    assert abs(bad.phase_deg + 37.0) > 0.05  # a modelling bias, in degrees (measured 0.14)
     trimmed = identify.first_harmonic(u, y, fs, f0, harmonics=0, trend=-1, trim=True)
     assert trimmed.cycles == pytest.approx(7.0)
 
@@ -96,7 +109,9 @@ def test_noise_limit_and_reported_std():
         est.append(r.phase_deg)
         rep.append(r.phase_std_deg)
     bound = math.degrees(sigma * math.sqrt(2.0 / n))
-    assert bound == pytest.approx(0.02, rel=0.05)
+    assert bound == pytest.approx(0.02, rel=0.05)  # the comment's arithmetic (0.0203)
+    # statistical: a sample std of 150 draws scatters by 1/sqrt(2 x 150) = 5.8 %, so 0.2 is 3.4
+    # sigma (measured +5.8 % and -5.5 %); the mean's bound is 4 standard errors (measured 0.016 of it)
     assert np.std(est) == pytest.approx(bound, rel=0.2)
     assert np.mean(rep) == pytest.approx(np.std(est), rel=0.2)
     assert abs(np.mean(est) - math.degrees(-0.5)) < 4 * bound / math.sqrt(draws)
@@ -113,6 +128,8 @@ def test_gain_std_is_calibrated():
         r = identify.first_harmonic(u + 0.01 * rng.standard_normal(n), y0 + 0.05 * rng.standard_normal(n), fs, f0)
         g.append(r.gain)
         s.append(r.gain_std)
+    # statistical: the sample std of 120 draws scatters by 1/sqrt(240) = 6.5 %, 0.25 is 3.9 sigma
+    # (measured -2.5 %)
     assert np.mean(s) == pytest.approx(np.std(g), rel=0.25)
 
 
@@ -121,10 +138,16 @@ def test_dft_and_bandpass_xcorr_on_a_clean_long_record():
     n = int(40 * fs / f0)
     u = sine(n, fs, f0, 2.0)
     y = sine(n, fs, f0, 1.0, math.radians(-25.0))
-    assert identify.first_harmonic(u, y, fs, f0, method="dft").phase_deg == pytest.approx(-25.0, abs=1e-9)
+    # whole cycles, no drift: the DFT is exact up to rounding; the phase in radians is the relative
+    # error of the phasors (both signals are their fundamental, so that is relative to their peaks):
+    # 1e-12 rad (measured 1.7e-13 deg = 3e-15 rad, 300x below; 16000-sample sums, pairwise or not)
+    dft = identify.first_harmonic(u, y, fs, f0, method="dft")
+    assert dft.phase_deg == pytest.approx(-25.0, rel=0, abs=math.degrees(1e-12))
     bp = identify.first_harmonic(u, y, fs, f0, method="bandpass_xcorr")
+    # the paper's estimator's own bias (filter edges, parabolic peak), in degrees: measured -0.198,
+    # deterministic (rounding moves it by ~1e-12 deg), so the documented 0.2 deg bound is kept
     assert bp.phase_deg == pytest.approx(-25.0, abs=0.2)
-    assert bp.gain == pytest.approx(0.5, rel=0.01)
+    assert bp.gain == pytest.approx(0.5, rel=0.01)  # RMS ratio after the band-pass (measured 5e-4)
     assert math.isnan(bp.phase_std)
 
 
@@ -156,6 +179,7 @@ def test_preisach_phase_rms_error_under_noise_drift_nonwhole_cycles():
         yy = y_clean + 0.10 * span * np.linspace(0.0, 1.0, n) + 0.01 * span * rng.standard_normal(n)
         errs.append(identify.first_harmonic(uu, yy, fs, f0).phase - truth)
     rms_deg = math.degrees(math.sqrt(np.mean(np.square(errs))))
+    # the requirement, in degrees; noise-limited (measured 0.027 with this seed)
     assert rms_deg <= 0.05, rms_deg
     # the truth is a real lag, so the test is not vacuous
     assert math.degrees(truth) < -5.0
@@ -168,7 +192,8 @@ def test_bode_set_recovers_amplitude_dependence_of_phi():
     freqs = [0.25, 0.5, 1.0]  # 400, 200, 100 samples per cycle: whole, so the DFT oracle is exact
     bs = identify.bode_set(pr, amps, freqs, fs, cycles=6, settle_cycles=2, progress=False)
     lag = identify.quasistatic_phase(bs)
-    assert np.allclose(lag.amplitudes, amps)
+    # the simulated amplitudes are the ones asked for (measured equal); relative to the largest
+    assert_close_to_peak(lag.amplitudes, amps, 1e-12, what="amplitudes:")
     truth = np.zeros((len(amps), len(freqs)))
     for i, a in enumerate(amps):
         for j, f in enumerate(freqs):
@@ -179,8 +204,12 @@ def test_bode_set_recovers_amplitude_dependence_of_phi():
             truth[i, j] = -np.angle(dft_phasor(y[2 * spc :], spc, 6) / dft_phasor(u[2 * spc :], spc, 6))
     truth_deg = np.degrees(truth)
     measured = -np.array([fr.phase_deg for fr in bs])
+    # degrees: the fit (with harmonics) against the DFT over the same whole cycles; the relay output
+    # is a staircase whose harmonics the fit models only up to its order (measured 6.4e-4 deg, 16x
+    # below 0.01; lags are 10.7 deg and more)
     assert np.max(np.abs(measured - truth_deg)) < 0.01
-    # phi is the flat-range mean: inside the spread of the per-frequency truths
+    # phi is the flat-range mean: inside the spread of the per-frequency truths (0.01 deg is the
+    # slack of the line above; measured 0.021 deg inside without it)
     assert np.all(lag.phi_deg >= truth_deg.min(axis=1) - 0.01)
     assert np.all(lag.phi_deg <= truth_deg.max(axis=1) + 0.01)
     assert np.ptp(truth_deg.mean(axis=1)) > 3.0  # the amplitude dependence is there to recover
@@ -204,6 +233,7 @@ def test_quasistatic_range_stops_where_linear_dynamics_add_lag():
     freqs = [0.05, 0.1, 0.2, 0.5, 5.0, 10.0]
     bs = identify.bode_set(plant, [0.5], freqs, fs, cycles=4, settle_cycles=2, progress=False)
     lag = identify.quasistatic_phase(bs, tol_deg=0.5)
+    # grid frequencies picked, not computed: rel=0.01 only tells 0.05 from 0.1 and 0.5 from 5
     assert lag.f_lo_hz[0] == pytest.approx(0.05, rel=0.01)
     assert lag.f_hi_hz[0] == pytest.approx(0.5, rel=0.01)
     assert lag.n_points[0] == 4
@@ -219,6 +249,8 @@ def test_quasistatic_phase_on_a_constructed_response():
         amplitude=np.full(7, 0.5), u_amplitude=np.full(7, 0.5),
     )
     lag = identify.quasistatic_phase([fr], tol_deg=0.5)
+    # the equal-weight mean of -9.9, -10, -10.1, -10 (measured 10 - 1e-14); 0.05 deg is a tenth of
+    # the spread, so a plateau of the wrong length fails
     assert lag.phi_deg[0] == pytest.approx(10.0, abs=0.05)
     assert lag.phase[0] == pytest.approx(-lag.phi[0])
     assert (lag.f_lo_hz[0], lag.f_hi_hz[0], lag.n_points[0]) == (0.01, 0.3, 4)
@@ -247,8 +279,12 @@ def test_bode_stepped_sine_matches_freqz():
     fr = identify.bode(ex.u, y, fs, segments=ex)
     _, h = signal.freqz(b, a, worN=fr.f_hz, fs=fs)
     assert len(fr) == 10
-    assert np.allclose(fr.response, h, atol=2e-4)
-    assert np.allclose(fr.amplitude, np.repeat([0.5, 2.0], 5))
+    # the stepped sine's error is the transient left after 3 settle cycles, relative to the
+    # response's peak (|h| <= 1): measured 1.3e-5 of it at 15 Hz (1e-15 below 7 Hz), 2e-4 leaves 16x;
+    # a one-sample delay would give 0.9 at 15 Hz
+    assert_close_to_peak(fr.response, h, 2e-4, what="stepped sine vs freqz:")
+    # the excitation's amplitudes, carried over (measured equal): relative to the largest
+    assert_close_to_peak(fr.amplitude, np.repeat([0.5, 2.0], 5), 1e-12, what="amplitudes:")
 
 
 def test_bode_log_sweep_sliding_matches_freqz():
@@ -262,9 +298,11 @@ def test_bode_log_sweep_sliding_matches_freqz():
         _, h = signal.freqz(b, a, worN=fr.f_hz, fs=fs)
         assert len(fr) > 20
         assert fr.f_hz.min() < 1.0 and fr.f_hz.max() > 15.0
+        # the sweep's own bias (the frequency changes inside a window), not rounding: degrees
+        # (measured 0.08 and 0.43) and a relative gain error (measured 0.0018 and 0.021)
         err = np.abs(np.degrees(np.angle(fr.response / h)))
         assert np.max(err) < 1.0, np.max(err)
-        assert np.allclose(np.abs(fr.response), np.abs(h), rtol=0.03)
+        assert np.allclose(np.abs(fr.response), np.abs(h), rtol=0.03, atol=0)
 
 
 def test_bode_h1_with_coherence():
@@ -278,7 +316,9 @@ def test_bode_h1_with_coherence():
     fr = identify.bode(u, y, fs, method="h1", nperseg=512, band_hz=(0.5, 20.0))
     _, h = signal.freqz(b, a, worN=fr.f_hz, fs=fs)
     assert fr.coherence is not None and np.all(fr.coherence > 0.95)
-    assert np.max(np.abs(fr.response - h)) < 0.02
+    # noise-limited (1 % output noise, 117 averages), relative to the response's peak (|h| <= 1):
+    # measured 2.9e-3 of it
+    assert_close_to_peak(fr.response, h, 0.02, what="H1 vs freqz:")
     assert np.all(fr.phase_std < 0.05)
 
 
@@ -295,15 +335,19 @@ def test_bode_set_measured_pairs_mapping_and_records():
         items.append((u, y))
         truths.append(-0.1 * (i + 1))
     bs = identify.bode_set(items, f_hz=f0, fs=fs)
-    assert np.allclose(bs.amplitudes, sorted(amps), rtol=1e-3)
+    # fitted amplitudes of clean sines (measured 2e-16 relative); rtol, no absolute floor
+    assert np.allclose(bs.amplitudes, sorted(amps), rtol=1e-3, atol=0)
     lag = identify.quasistatic_phase(bs)
     order = np.argsort(amps)
-    assert np.allclose(lag.phi, -np.asarray(truths)[order], atol=1e-9)
+    # clean sines: the phase in radians is the relative error of the phasor, rounding only
+    # (measured 6e-16 rad; 1e-12 leaves 1600x)
+    assert np.allclose(lag.phi, -np.asarray(truths)[order], rtol=0, atol=1e-12)
     bs2 = identify.bode_set(dict(zip(amps, items)), f_hz=f0, fs=fs)
     assert np.array_equal(bs2.amplitudes, np.sort(amps))
     ex = excite.stepped_sine(1.0, [0.5, 2.0], fs)
     bs3 = identify.bode_set([(ex.u, 2 * ex.u, ex)], fs=fs)
-    assert len(bs3[0]) == 2 and np.allclose(bs3[0].magnitude, 2.0)
+    # y = 2u: doubling is exact in binary, so the ratio is 2 up to rounding (measured exactly 2)
+    assert len(bs3[0]) == 2 and np.allclose(bs3[0].magnitude, 2.0, rtol=1e-12, atol=0)
 
 
 def test_progress_bar_shown_and_suppressed(capsys):
@@ -385,7 +429,10 @@ def test_bode_with_frequency_list_infers_the_stepped_layout_and_settle_s():
     y = signal.lfilter(b, a, ex.u)
     fr = identify.bode(ex.u, y, fs, f_hz=freqs, cycles=5, settle_cycles=1, settle_s=0.5)
     ref = identify.bode(ex.u, y, fs, excitation=ex)
-    assert np.allclose(fr.response, ref.response) and np.allclose(fr.amplitude, [1, 1, 1, 0.5, 0.5, 0.5], rtol=1e-3)
+    # the same segments through the same code (measured equal): rounding at most, relative to the
+    # peak; the amplitudes are estimated from the record (measured 1.2e-5 relative)
+    assert_close_to_peak(fr.response, ref.response, 1e-12, what="inferred layout:")
+    assert np.allclose(fr.amplitude, [1, 1, 1, 0.5, 0.5, 0.5], rtol=1e-3, atol=0)
     with pytest.raises(ValueError, match=r"f_hz: a stepped sine over these 3 frequencies .* but the record has"):
         identify.bode(ex.u[:-3], y[:-3], fs, f_hz=freqs, cycles=5, settle_cycles=1, settle_s=0.5)
     with pytest.raises(ValueError, match=r"segments, excitation: give one"):
@@ -398,6 +445,7 @@ def test_quasistatic_phase_ignores_the_plateau_beyond_a_resonance():
     n = f.shape[0]
     fr = identify.FrequencyResponse(f, np.exp(1j * ph), np.full(n, 1e-3), np.full(n, 1e-4), np.ones(n), np.ones(n))
     lag = identify.quasistatic_phase(fr)
+    # the mean of 5, 5.1, 5 is 5.033 (measured); 0.05 deg tells it from the plateau with 20 deg in
     assert lag.phi_deg[0] == pytest.approx(5.03, abs=0.05)
     assert (lag.f_lo_hz[0], lag.f_hi_hz[0]) == (0.1, 1.0)
 
