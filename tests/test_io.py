@@ -126,12 +126,17 @@ def test_npz_1d_and_2d_with_key(tmp_path):
     p = tmp_path / "a.npz"
     np.savez(p, time=t, drive=u.astype(np.float32), resp=y)
     r = io.load(p, columns=("time", "drive", "resp"))
-    assert r.u.dtype == np.float64 and np.allclose(r.u, u, atol=1e-7)
+    # float32 -> float64 is exact: the loader must return the stored float32 values bit for bit
+    # (was atol=1e-7, which is float32 rounding of a unit-size signal only); and those are u to
+    # float32's unit roundoff 2^-24 of its peak (measured 0.4 of it)
+    assert r.u.dtype == np.float64 and np.array_equal(r.u, u.astype(np.float32).astype(np.float64))
+    assert np.max(np.abs(r.u - u)) <= 2.0**-24 * np.max(np.abs(u))
     levels = np.vstack([u, 2 * u, 3 * u])
     q = tmp_path / "levels.npz"
     np.savez(q, H=levels, B=levels * 0.5)
     r2 = io.load(q, columns=("H", "B"), fs=100.0, key=2)
-    assert np.allclose(r2.u, 3 * u) and "key=2" in r2.source
+    # float64 stored and read back: bitwise, like the CLI-text key below (measured equal)
+    assert np.array_equal(r2.u, 3 * u) and "key=2" in r2.source
     assert np.array_equal(io.load(q, columns=("H", "B"), fs=100.0, key="1").u, 2 * u)  # CLI text
     with pytest.raises(ValueError, match=r"column 'H' in levels.npz is 2-D with shape \(3, 50\).*key=<row index>"):
         io.load(q, columns=("H", "B"), fs=100.0)
@@ -154,9 +159,10 @@ def test_mat_variables_and_struct(tmp_path):
     p = tmp_path / "a.mat"
     savemat(p, {"Vplus": u.reshape(-1, 1), "Disp": y.reshape(-1, 1), "rig": {"time": t, "v": u, "d": y}})
     r = io.load(p, columns=("Vplus", "Disp"), fs=100.0)
-    assert np.allclose(r.y, y)
+    # MAT stores float64 as is: the round trip is bitwise (as in test_round_trip_any_format)
+    assert np.array_equal(r.y, y)
     r2 = io.load(p, columns=("time", "v", "d"), key="rig")
-    assert np.allclose(r2.u, u) and r2.fs == pytest.approx(100.0)
+    assert np.array_equal(r2.u, u) and r2.fs == pytest.approx(100.0)  # fs from the time column: rel 1e-6
     with pytest.raises(ValueError, match=r"column 'x' not found in a.mat; available: 'd', 'time', 'v'"):
         io.load(p, columns=("time", "v", "x"), key="rig")
     with pytest.raises(ValueError, match=r"key: variable 'nope' not found"):
@@ -175,18 +181,20 @@ def test_save_json_and_csv_round_trip(tmp_path):
     pj = io.save_json(lag, tmp_path / "lag.json")
     d = json.loads(pj.read_text())
     assert d["type"] == "PhaseLag"
-    assert np.allclose(d["phi_deg"], lag.phi_deg) and np.allclose(d["amplitudes"], lag.amplitudes)
+    # JSON and CSV write floats by repr, which reads back to the same float64: bitwise round trips
+    # (measured equal; allclose's default atol=1e-8 would have hidden a writer that rounds)
+    assert np.array_equal(d["phi_deg"], lag.phi_deg) and np.array_equal(d["amplitudes"], lag.amplitudes)
     pc = io.save_csv(lag, tmp_path / "lag.csv")
     back = np.genfromtxt(pc, delimiter=",", names=True, dtype=None, encoding="utf-8")
-    assert np.allclose(back["phi"], lag.phi) and np.allclose(back["f_lo_hz"], lag.f_lo_hz)
+    assert np.array_equal(back["phi"], lag.phi) and np.array_equal(back["f_lo_hz"], lag.f_lo_hz)
     pb = io.save_csv(bs, tmp_path / "bode.csv")
     back = np.genfromtxt(pb, delimiter=",", names=True, dtype=None, encoding="utf-8")
     assert back.shape == (2,)
-    assert np.allclose(back["response_real"] + 1j * back["response_imag"], [fr.response[0] for fr in bs])
+    assert np.array_equal(back["response_real"] + 1j * back["response_imag"], [fr.response[0] for fr in bs])
     fh = identify.first_harmonic(items[0][0], items[0][1], fs, 1.0, method="bandpass_xcorr")
     d = io.to_dict(fh)
     assert d["phase_std"] is None  # NaN becomes null
-    assert d["phase_deg"] == pytest.approx(fh.phase_deg)
+    assert d["phase_deg"] == fh.phase_deg  # the same float, not a recomputation (measured equal)
     json.dumps(d)
     with pytest.raises(TypeError, match=r"result: expected a result dataclass"):
         io.to_dict({"a": 1})
