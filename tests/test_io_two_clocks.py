@@ -15,6 +15,8 @@ import pytest
 
 from phaserkit import cli, identify, io
 
+from _tolerance import EPS, assert_close_to_peak, peak  # noqa: E402
+
 
 def _npz(path: Path, **cols: np.ndarray) -> Path:
     np.savez(path, **cols)
@@ -37,7 +39,10 @@ def test_input_is_averaged_onto_the_output_clock(tmp_path: Path) -> None:
     # each value is the mean of the held input over the window: 19 whole holds and two halves
     k = int(np.argmin(np.abs(t_u - t_y[10])))
     want = (0.5 * u[k - 10] + u[k - 9 : k + 10].sum() + 0.5 * u[k + 10]) / 20
-    np.testing.assert_allclose(rec.u[10], want, rtol=0, atol=1e-12)
+    # the loader takes the difference of a running integral, the oracle sums the window: rounding,
+    # relative to the input's peak (measured 1.1e-16 of it; a window one input sample off moves
+    # the mean by ~1e-3)
+    assert_close_to_peak(rec.u[10], want, 1e-12, scale=peak(u), what="window mean:")
 
 
 @pytest.mark.parametrize("lag", [5.0, 30.0, 60.0])
@@ -45,7 +50,8 @@ def test_averaging_moves_no_phase(tmp_path: Path, lag: float) -> None:
     p, *_ = _record(tmp_path, lag_deg=lag)
     rec = io.load(p, columns=("tu", "u", "ty", "y"))
     fh = identify.first_harmonic(rec.u, rec.y, rec.fs, 0.5)
-    # a window ending at each output time would add 360 f T / 2 = 1.8 deg of lag here
+    # a window ending at each output time would add 360 f T / 2 = 1.8 deg of lag here; a centred
+    # one adds none, so 0.02 deg (degrees: a physical bound) is 90x below that (measured 4e-14 deg)
     assert -fh.phase_deg == pytest.approx(lag, abs=0.02)
 
 
@@ -78,7 +84,15 @@ def test_sma_ramp_reads_on_the_position_clock(shared_data: Path) -> None:
     assert rec.fs == pytest.approx(100.0, rel=1e-9)
     assert len(rec) == z["t_out_s"].shape[0]
     duty = z["duty"].astype(float)
-    assert duty.min() - 1e-12 <= rec.u.min() and rec.u.max() <= duty.max() + 1e-12  # means stay in range
+    # means stay in range, up to rounding. Each mean is the difference of a running integral over
+    # the whole record divided by the window: each of the ~fs_u/fs_y + 2 additions inside a window
+    # rounds at eps x the integral's size (A = 7 duty-seconds here), so the bound is that
+    # count x eps x A / window, not a fixed 1e-12 (which a longer record would exceed). Measured
+    # 1.5e-14 above the top (a mean of values <= max exceeding it), 0.008 of the bound (1.9e-12).
+    fs_u = 1.0 / float(np.median(np.diff(z["t_in_s"])))
+    area = float(np.sum(np.abs(duty))) / fs_u
+    tol = (fs_u / rec.fs + 2) * EPS * area * rec.fs
+    assert duty.min() - tol <= rec.u.min() and rec.u.max() <= duty.max() + tol
 
 
 def test_csv_with_a_shorter_output_clock_column(tmp_path: Path) -> None:
@@ -93,7 +107,9 @@ def test_csv_with_a_shorter_output_clock_column(tmp_path: Path) -> None:
     p.write_text("\n".join(lines) + "\n")
     rec = io.load(p, columns=("tu", "u", "ty", "y"))
     assert len(rec) == t_y.shape[0] and rec.fs == pytest.approx(100.0)
-    np.testing.assert_allclose(rec.u, np.cos(t_y), atol=2e-5)  # a 10 ms box average of cos
+    # a 10 ms box average of cos is cos x sin(T/2)/(T/2), 1 - T^2/24 = 4.2e-6 of the peak below it
+    # (measured 4.25e-6, 0.21 of the bound); a window one input sample (1 ms) off moves it by ~2e-4
+    assert_close_to_peak(rec.u, np.cos(t_y), 2e-5, what="box average:")
     # a blank inside a column is still an error naming it
     bad = lines.copy()
     bad[5] = bad[5].split(",", 2)[0] + ",," + bad[5].split(",", 2)[2]
