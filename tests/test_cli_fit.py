@@ -44,10 +44,16 @@ def test_fit_writes_report_predictions_and_html(tmp_path: Path, capsys: pytest.C
     assert rows[0] == ["t", "y", "y_base", "y_model"]
     assert len(rows) == t.size + 1
     arr = np.array(rows[1:], dtype=float)
-    np.testing.assert_allclose(arr[:, 0], t, atol=1e-9)
-    np.testing.assert_allclose(arr[:, 1], y, rtol=1e-9, atol=1e-9)
-    # the report's held-out errors are those of the written predictions
-    h = arr[:, 0] >= d["holdout_start_s"] - 1e-12
+    # the predictions file holds 10 significant digits (%.10g) of values read from 12 (%.12g): each
+    # value within 5e-10 + 5e-12 of itself, relative to itself, so rtol=1e-9 and no absolute floor
+    # (measured 4.75e-10 for y, times exact; the old atol=1e-9 let a near-zero y be off by 1e-9)
+    np.testing.assert_allclose(arr[:, 0], t, rtol=1e-9, atol=0)
+    np.testing.assert_allclose(arr[:, 1], y, rtol=1e-9, atol=0)
+    # the report's held-out errors are those of the written predictions (the slack is the text
+    # rounding of a time, relative to it; a sample is 0.01 s)
+    h = arr[:, 0] >= d["holdout_start_s"] * (1 - 1e-9)
+    # RMSEs of predictions written to 10 digits: at worst 5e-10 x their peak (1.33) / rmse_after
+    # (0.023) = 2.9e-8 relative; 1e-6 keeps 30x (measured 2.6e-10 and 2.4e-11)
     assert math.isclose(float(np.sqrt(np.mean((arr[h, 1] - arr[h, 3]) ** 2))), d["rmse_after"], rel_tol=1e-6)
     assert math.isclose(float(np.sqrt(np.mean((arr[h, 1] - arr[h, 2]) ** 2))), d["rmse_before"], rel_tol=1e-6)
     html = (out / "index.html").read_text()
