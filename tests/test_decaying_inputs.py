@@ -60,8 +60,15 @@ def test_decaying_response_is_the_same_for_any_chunking(name):
     y3 = np.array([step(float(v)) for v in x])
     np.testing.assert_array_equal(y1, y2)
     if name == "variable":
-        # process_sample is plain arithmetic, the block path fused (docs/filters.md): to rounding
-        np.testing.assert_allclose(y3, y1, rtol=1e-11, atol=0)
+        # process_sample is plain arithmetic, the block path fused (docs/filters.md): to rounding.
+        # The rounding is relative to the state's size, i.e. the recent outputs, not to each sample
+        # (a per-sample rtol fails at a zero crossing; a peak-relative one sees nothing of the tail):
+        # 1e-12 of the largest |y| over the last 64 samples (measured 4.1e-15 of it, 0.004 of the
+        # bound; where that is 0 the paths must agree exactly)
+        w = 64
+        env = np.max(np.lib.stride_tricks.sliding_window_view(np.pad(np.abs(y1), (w, 0)), w + 1), axis=1)
+        err = np.abs(y3 - y1)
+        assert np.all(err <= 1e-12 * env), f"{name}: max error / local peak {np.max(err[env > 0] / env[env > 0]):.3g}"
     else:
         np.testing.assert_array_equal(y1, y3)
     assert pickle.dumps(one.state()) == pickle.dumps(chunked.state())
