@@ -134,8 +134,11 @@ def test_calibration_finds_the_m_a_optimal_leads_and_variable_contains_fixed() -
     # the variable phaser's lead at each amplitude is never worse than the fixed lead there ...
     assert np.all(var <= fixed), (var, fixed)
     # ... and is close to the best lead of the sweep there; the fixed lead close to the sweep's minimax
+    # (2 %: the sweep's step in phi against the calibration's own search; measured 1.0023 and 0.976)
     assert np.all(var <= 1.02 * brute.min(axis=0)), (var, brute.min(axis=0))
     assert np.max(fixed / open_ma) <= 1.02 * np.min(np.max(brute / open_ma, axis=1))
     # the calibration's table is the simulation it claims to be
     i = int(np.argmin(np.abs(cal.phi_deg - cal.fixed_phi_deg)))
-    assert np.allclose(cal.M_a[i], fixed, rtol=1e-9)
+    # the same simulation (measured equal): relative, no absolute floor (allclose's default
+    # atol=1e-8 was 1e-6 of the smaller M_a, 0.0106)
+    assert np.allclose(cal.M_a[i], fixed, rtol=1e-9, atol=0)

@@ -35,8 +35,9 @@ def test_bode_set_and_phase_lag_plots():
     ax_m, ax_p = plots.bode_set(bs, flat=lag)
     assert len(ax_m.get_lines()) == 3 and len(ax_p.get_lines()) == 3
     ydata = ax_p.get_lines()[2].get_ydata()
-    assert ydata[0] == pytest.approx(np.degrees(-0.2))
+    assert ydata[0] == pytest.approx(np.degrees(-0.2), rel=1e-9)  # a clean fit, relative (measured 5e-15)
     ax = plots.phase_lag(lag, label="x")
     line = ax.get_lines()[0]
-    assert np.allclose(line.get_xdata(), lag.amplitudes) and np.allclose(line.get_ydata(), lag.phi_deg)
+    # the plot holds the values it was given, bit for bit (measured equal; no rounding between)
+    assert np.array_equal(line.get_xdata(), lag.amplitudes) and np.array_equal(line.get_ydata(), lag.phi_deg)
     plt.close("all")

@@ -47,8 +47,10 @@ def test_piezo_single_loop(shared_data):
     assert fh.cycles == pytest.approx(5.74, abs=0.01)  # not a whole number of cycles
     lag = -fh.phase_deg
     assert 7.0 < lag < 8.0  # "lag about 7.5 deg" (data/README)
+    # degrees: two fits of one noisy record with different models (the oracle's 40 harmonics, no
+    # trend) differ by their modelling, not by rounding (measured 1.5e-5 deg)
     assert lag == pytest.approx(oracle_lag_deg(t, u, y, 1.0), abs=0.1)
-    assert fh.gain == pytest.approx(0.1305, rel=0.01)
+    assert fh.gain == pytest.approx(0.1305, rel=0.01)  # the data's value to its 4 digits (measured 6e-5)
     assert fh.phase_std_deg < 0.01
 
 
@@ -70,8 +72,10 @@ def test_bh_steel_lag_against_amplitude(shared_data, name, levels):
     # amplitudes are half peak-to-peak of the input's periodic part; the samples' own half
     # peak-to-peak is larger by the noise on H (about 0.7 A/m)
     assert np.all(np.diff(lag.amplitudes) > 0)
+    # (A/m, the data's noise: measured 0.45 to 0.99 A/m larger, amplitudes from 16 A/m up)
     assert np.allclose(lag.amplitudes, half_pp[order], rtol=0.01, atol=1.5)
     exp = lags[order]
+    # degrees, model against model as above (measured 0.0029 and 0.0044)
     assert np.max(np.abs(lag.phi_deg - exp)) < 0.1
     # Rayleigh region, steep switching, saturation: the lag rises then falls
     k = int(np.argmax(lag.phi_deg))
@@ -86,10 +90,12 @@ def test_pzt_lag_800_to_1400_V(shared_data):
         rec = io.load(shared_data / "pzt_aixacct" / f"{name}.npz", columns=("t_s", "Vplus_V", "P_uCcm2"))
         assert rec.fs == pytest.approx(400.0)
         fh = identify.first_harmonic(rec.u, rec.y, rec.fs, 1.0)
+        # degrees, model against model (measured at most 0.005)
         assert -fh.phase_deg == pytest.approx(oracle_lag_deg(rec.t, rec.u, rec.y, 1.0), abs=0.1)
         lags.append(-fh.phase_deg)
         amps.append(0.5 * np.ptp(rec.u))
     # measured drive amplitudes sit near the commanded 800 ... 1400 V
-    assert np.allclose(amps, [800, 1000, 1200, 1400], rtol=0.06)
+    # the rig's own accuracy, relative (measured 0.3 to 0.4 % below); no absolute floor
+    assert np.allclose(amps, [800, 1000, 1200, 1400], rtol=0.06, atol=0)
     assert np.all(np.diff(lags) > 3.0)
     assert 25.0 < lags[0] < 40.0 and 50.0 < lags[-1] < 65.0

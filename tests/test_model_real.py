@@ -71,7 +71,9 @@ def test_extended_model_never_worse_than_base(name: str, shared_data: Path) -> N
     res = model.fit(u, y, fs)
     assert res.rmse_after <= res.rmse_before
     h = slice(res.holdout_start, None)
-    assert np.isclose(res.rmse_after, np.sqrt(np.mean((res.y[h] - res.y_model[h]) ** 2)))
+    # the reported RMSE is this formula on these arrays (measured equal): relative, with no
+    # absolute floor (isclose's default atol=1e-8 is tied to no unit of y)
+    assert np.isclose(res.rmse_after, np.sqrt(np.mean((res.y[h] - res.y_model[h]) ** 2)), rtol=1e-12, atol=0)
     for e in res.effects:  # every effect kept paid for itself on the held-out part
         assert e.evidence["holdout_rmse_after"] < e.evidence["holdout_rmse_before"]
     if name == "pzt_creep04":
