@@ -104,5 +104,8 @@ def test_single_period_from_any_phase_has_its_exact_length(tmp_path: Path, start
     th = 2 * np.pi * np.arange(m) / n + start
     d = _identify(tmp_path, _csv(tmp_path / "p.csv", np.sin(th), 0.7 * np.sin(th - math.radians(20.0)), float(n)))
     (seg,) = d["segments"]
-    assert seg["freq_hz"] == pytest.approx(1.0, rel=1e-9)
-    assert seg["lag_deg"] == pytest.approx(20.0, abs=1e-6)
+    assert seg["freq_hz"] == pytest.approx(1.0, rel=1e-9)  # n samples at fs = n: measured exact
+    # a clean whole period: exact up to rounding, and the phase in radians is the phasor's relative
+    # error: 1e-10 rad (measured 8.6e-15 rad over these 20 cases; a fit with many harmonics on 40
+    # samples is not well conditioned, hence the room); one sample short moves the lag by degrees
+    assert seg["lag_deg"] == pytest.approx(20.0, rel=0, abs=math.degrees(1e-10))
