@@ -144,9 +144,11 @@ def test_dft_and_bandpass_xcorr_on_a_clean_long_record():
     dft = identify.first_harmonic(u, y, fs, f0, method="dft")
     assert dft.phase_deg == pytest.approx(-25.0, rel=0, abs=math.degrees(1e-12))
     bp = identify.first_harmonic(u, y, fs, f0, method="bandpass_xcorr")
-    # the paper's estimator's own bias (filter edges, parabolic peak), in degrees: measured -0.198,
-    # deterministic (rounding moves it by ~1e-12 deg), so the documented 0.2 deg bound is kept
-    assert bp.phase_deg == pytest.approx(-25.0, abs=0.2)
+    # the paper's estimator's own bias (filter edges, parabolic peak of the cross-correlation), in
+    # degrees: measured -0.198. One sample of lag is 360/400 = 0.9 deg here and the parabolic
+    # peak places the lag to a fraction of a sample, so a third of a sample (0.3 deg) bounds it
+    # without sitting on the value scipy's band-pass of the day gives (0.2 did, within 1 %)
+    assert bp.phase_deg == pytest.approx(-25.0, abs=0.3)
     assert bp.gain == pytest.approx(0.5, rel=0.01)  # RMS ratio after the band-pass (measured 5e-4)
     assert math.isnan(bp.phase_std)
 
