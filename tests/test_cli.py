@@ -43,8 +43,10 @@ def test_identify_recovers_lag_per_amplitude(tmp_path: Path, capsys) -> None:
     phi = d["phi"]
     assert len(phi["amplitudes"]) == 2
     np.testing.assert_allclose(phi["amplitudes"], [1.0, 2.0], rtol=0.01)
+    # degrees, not rounding: the segments' whole cycles are cut at detected minima, so the period
+    # may be off by a sample; 0.05 deg is a fifth of the first harmonic's phase resolution there
     np.testing.assert_allclose(phi["lag_deg"], [10.0, 20.0], atol=0.05)
-    np.testing.assert_allclose(phi["freq_hz"], [2.0, 2.0], rtol=0.01)
+    np.testing.assert_allclose(phi["freq_hz"], [2.0, 2.0], rtol=0.01)  # one sample of a period
     for s in d["segments"]:
         assert s["gain"] == pytest.approx(0.5, rel=0.01)
     assert "lag deg" in capsys.readouterr().out
@@ -66,6 +68,8 @@ def test_identify_on_real_piezo(shared_data: Path, tmp_path: Path) -> None:
     cu = np.linalg.lstsq(basis, d["u_V"][a:b].astype(float), rcond=None)[0]
     cy = np.linalg.lstsq(basis, d["y_um"][a:b].astype(float), rcond=None)[0]
     lag = math.degrees(math.atan2(cu[1], cu[0]) - math.atan2(cy[1], cy[0]))
+    # two estimators of one noisy record (0.05 um rms noise; measured 0.002 deg apart): the
+    # DFT's harmonics against a 1 Hz-only fit; 0.1 deg leaves the other harmonics' leakage room
     assert steady["lag_deg"] == pytest.approx(lag, abs=0.1)
     assert 7.0 < steady["lag_deg"] < 8.0  # the folder's note: about 7.5 deg
 
@@ -192,7 +196,7 @@ def test_design_files_round_trip(tmp_path: Path) -> None:
     assert cli.main(["identify", str(rec), "--json", str(phi)]) == 0
     mid = tmp_path / "mid.json"
     assert cli.main(["design", "--from", str(phi), "--band", "0.5", "5", "--json", str(mid)]) == 0
-    assert design.load(mid).phi_deg == pytest.approx(15.0, abs=0.05)
+    assert design.load(mid).phi_deg == pytest.approx(15.0, abs=0.05)  # phi(A)'s own accuracy, above
     var = tmp_path / "var.json"
     assert cli.main(["design", "--from", str(phi), "--band", "0.5", "5", "--variable", "--json", str(var),
                      "--out", str(tmp_path / "rep")]) == 0
@@ -213,8 +217,10 @@ def test_evaluate_recording_json(tmp_path: Path) -> None:
     # an ellipse u = sin, y = 0.5 sin(. - 15 deg): M_a has a closed form (see test_measures)
     expected = sum(2 * 0.5 * math.sin(math.radians(15)) * math.sin(i * math.pi / 100) for i in range(101)) / 101
     for lp in loops:
+        # the closed form is for a continuous ellipse: sampling and the cut at a detected minimum
+        # (a sample either side) move M_a by ~1 %
         assert lp["M_a_mean"] == pytest.approx(expected, rel=0.02)
-    assert d["P_C"] == pytest.approx(max(lp["M_a_mean"] for lp in loops))
+    assert d["P_C"] == pytest.approx(max(lp["M_a_mean"] for lp in loops), rel=1e-12)  # the same numbers
     del measures
 
 
