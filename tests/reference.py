@@ -71,3 +71,57 @@ def cell_relays(n: int, u_min: float, u_max: float, m: int):
             w[i, j] = 1.0
             out.append(subdivided_relays(w, u_min, u_max, m))
     return out
+
+
+def reversals_by_sample(u: np.ndarray, threshold: float) -> list[tuple[int, int]]:
+    """measures._reversals written sample by sample (the form it had before its blocks): the
+    reference the blocked form must equal exactly.
+
+    Indices of confirmed extrema as (index, +1 for a maximum / -1 for a minimum).
+
+    A reversal is confirmed only once the input has moved `threshold` away from the running
+    extremum, so noise and small wiggles below the threshold never cut a loop. On a plateau the
+    extremum is placed at the plateau's middle.
+    """
+    out: list[tuple[int, int]] = []
+    direction = 0
+    ext_i = 0
+    ext_v = u[0]
+    ext_last = 0  # last index still at the extremum value (for plateaus)
+    lo_i, lo_v, hi_i, hi_v = 0, u[0], 0, u[0]
+    for i in range(1, u.shape[0]):
+        v = u[i]
+        if direction == 0:
+            if v < lo_v:
+                lo_i, lo_v = i, v
+            if v > hi_v:
+                hi_i, hi_v = i, v
+            if v - lo_v >= threshold and lo_i < i:
+                direction, ext_i, ext_v, ext_last = 1, i, v, i
+                # the first extremum is a reversal only if the input came down to it from
+                # at least `threshold` above (not the record's start or a rest plateau)
+                if np.max(u[: lo_i + 1]) - lo_v >= threshold:
+                    out.append((lo_i, -1))
+                hi_i, hi_v = i, v
+            elif hi_v - v >= threshold and hi_i < i:
+                direction, ext_i, ext_v, ext_last = -1, i, v, i
+                if hi_v - np.min(u[: hi_i + 1]) >= threshold:
+                    out.append((hi_i, 1))
+            continue
+        if direction == 1:
+            if v > ext_v:
+                ext_i, ext_v, ext_last = i, v, i
+            elif v == ext_v:
+                ext_last = i
+            elif ext_v - v >= threshold:
+                out.append(((ext_i + ext_last) // 2, 1))
+                direction, ext_i, ext_v, ext_last = -1, i, v, i
+        else:
+            if v < ext_v:
+                ext_i, ext_v, ext_last = i, v, i
+            elif v == ext_v:
+                ext_last = i
+            elif v - ext_v >= threshold:
+                out.append(((ext_i + ext_last) // 2, -1))
+                direction, ext_i, ext_v, ext_last = 1, i, v, i
+    return out

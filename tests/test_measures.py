@@ -328,3 +328,34 @@ def test_bad_arguments_name_themselves() -> None:
             measures.performance(bad)
     with pytest.raises(TypeError, match="measure"):
         measures.performance(lambda a, f: None, amplitudes=[1.0], freqs_hz=[1.0])
+
+
+# --- the reversal finder's blocks against the sample-by-sample form ---------------------------
+
+
+def _signals(rng: np.random.Generator, n: int) -> list[np.ndarray]:
+    t = np.linspace(0, rng.uniform(1, 12), n)
+    out = [
+        rng.standard_normal(n),                                          # a reversal nearly every sample
+        np.sin(2 * np.pi * t) + 0.05 * rng.standard_normal(n),
+        np.round(3 * np.sin(2 * np.pi * t * rng.uniform(0.5, 3)), 1),    # quantised: plateaus, exact ties
+        np.clip(1.5 * np.sin(2 * np.pi * t), -1, 1),                     # clipped: long plateaus
+        np.cumsum(rng.standard_normal(n)),                               # random walk
+        np.where(t < t[n // 3], 0.0, np.sin(2 * np.pi * t + rng.uniform(0, 6))),  # rest, then a sine
+        np.repeat(rng.integers(-3, 4, max(1, n // 50)).astype(float), 50)[:n],    # steps
+    ]
+    return [x for x in out if x.shape[0] == n]
+
+
+def test_reversals_in_blocks_equal_the_sample_by_sample_form() -> None:
+    from reference import reversals_by_sample
+
+    rng = np.random.default_rng(2027)
+    checked = 0
+    for n in (3, 10, 255, 256, 257, 1000, 5000, 70000):
+        for x in _signals(rng, n):
+            span = float(np.ptp(x))
+            for thr in (1e-3 * span or 1.0, 0.1 * span or 1.0, 0.5 * span or 1.0, 2.0 * span or 1.0):
+                assert measures._reversals(x, thr) == reversals_by_sample(x, thr), (n, thr)
+                checked += 1
+    assert checked > 150

@@ -261,50 +261,72 @@ def _reversals(u: np.ndarray, threshold: float) -> list[tuple[int, int]]:
 
     A reversal is confirmed only once the input has moved `threshold` away from the running
     extremum, so noise and small wiggles below the threshold never cut a loop. On a plateau the
-    extremum is placed at the plateau's middle.
+    extremum is placed at the plateau's middle (between the first and the last sample at the
+    extreme value).
+
+    Each swing is found with whole-array operations (:func:`_track`), so a long smooth record
+    costs a few numpy calls per reversal rather than a Python step per sample (the closed loop
+    cuts every period it measures). tests/reference.py keeps the sample-by-sample form; the two
+    agree exactly.
     """
     out: list[tuple[int, int]] = []
-    direction = 0
-    ext_i = 0
-    ext_v = u[0]
-    ext_last = 0  # last index still at the extremum value (for plateaus)
-    lo_i, lo_v, hi_i, hi_v = 0, u[0], 0, u[0]
-    for i in range(1, u.shape[0]):
-        v = u[i]
-        if direction == 0:
-            if v < lo_v:
-                lo_i, lo_v = i, v
-            if v > hi_v:
-                hi_i, hi_v = i, v
-            if v - lo_v >= threshold and lo_i < i:
-                direction, ext_i, ext_v, ext_last = 1, i, v, i
-                # the first extremum is a reversal only if the input came down to it from
-                # at least `threshold` above (not the record's start or a rest plateau)
-                if np.max(u[: lo_i + 1]) - lo_v >= threshold:
-                    out.append((lo_i, -1))
-                hi_i, hi_v = i, v
-            elif hi_v - v >= threshold and hi_i < i:
-                direction, ext_i, ext_v, ext_last = -1, i, v, i
-                if hi_v - np.min(u[: hi_i + 1]) >= threshold:
-                    out.append((hi_i, 1))
-            continue
-        if direction == 1:
-            if v > ext_v:
-                ext_i, ext_v, ext_last = i, v, i
-            elif v == ext_v:
-                ext_last = i
-            elif ext_v - v >= threshold:
-                out.append(((ext_i + ext_last) // 2, 1))
-                direction, ext_i, ext_v, ext_last = -1, i, v, i
-        else:
-            if v < ext_v:
-                ext_i, ext_v, ext_last = i, v, i
-            elif v == ext_v:
-                ext_last = i
-            elif v - ext_v >= threshold:
-                out.append(((ext_i + ext_last) // 2, -1))
-                direction, ext_i, ext_v, ext_last = 1, i, v, i
-    return out
+    # the start: the first sample `threshold` above the running minimum or below the running
+    # maximum sets the first direction (a rise wins a tie, as the scan did)
+    run_min, run_max = np.minimum.accumulate(u), np.maximum.accumulate(u)
+    rise, fall = u - run_min >= threshold, run_max - u >= threshold
+    first = np.flatnonzero(rise | fall)
+    if not first.size:
+        return out
+    i = int(first[0])
+    if rise[i]:
+        direction, lo_i = 1, int(np.argmin(u[: i + 1]))  # the first sample at the minimum
+        # the first extremum is a reversal only if the input came down to it from at least
+        # `threshold` above (not the record's start or a rest plateau)
+        if np.max(u[: lo_i + 1]) - u[lo_i] >= threshold:
+            out.append((lo_i, -1))
+    else:
+        direction, hi_i = -1, int(np.argmax(u[: i + 1]))
+        if u[hi_i] - np.min(u[: hi_i + 1]) >= threshold:
+            out.append((hi_i, 1))
+    i += 1
+    # follow maxima of u (direction 1) or of -u (direction -1): one tracker for both kinds
+    w = {1: u, -1: -u}
+    ext_i = ext_last = i - 1
+    while True:
+        j, ext_i, ext_last = _track(w[direction], i, ext_i, ext_last, threshold)
+        if j < 0:
+            return out
+        out.append(((ext_i + ext_last) // 2, direction))
+        direction = -direction
+        ext_i = ext_last = j
+        i = j + 1
+
+
+def _track(w: np.ndarray, i: int, ext_i: int, ext_last: int, threshold: float) -> tuple[int, int, int]:
+    """From sample `i` on, follow the running maximum of `w` (reached first at `ext_i`, last at
+    `ext_last`) until a sample lies `threshold` below it: returns that sample's index (-1 when the
+    record ends first) and the maximum's first and last index. Blocks grow from 256 samples, so a
+    swing of m samples costs O(log m) numpy calls."""
+    n = w.shape[0]
+    ext_v = w[ext_i]
+    k = 256
+    while i < n:
+        seg = w[i : i + k]
+        run = np.maximum(np.maximum.accumulate(seg), ext_v)
+        hit = np.flatnonzero(run - seg >= threshold)
+        end = int(hit[0]) if hit.size else seg.shape[0]
+        if end > 0:
+            m = run[end - 1]
+            eq = np.flatnonzero(seg[:end] == m)
+            if m > ext_v:  # a new maximum: its first and last sample
+                ext_v, ext_i, ext_last = m, i + int(eq[0]), i + int(eq[-1])
+            elif eq.size:  # the maximum again (a plateau, or a return to it)
+                ext_last = i + int(eq[-1])
+        if hit.size:
+            return i + end, ext_i, ext_last
+        i += seg.shape[0]
+        k = min(2 * k, 1 << 16)
+    return -1, ext_i, ext_last
 
 
 def _refine(u: np.ndarray, rev: list[tuple[int, int]], band: float) -> list[tuple[int, int]]:
