@@ -314,3 +314,18 @@ def test_subprocess_version_and_one_line() -> None:
     assert ok.returncode == 0 and ok.stdout.startswith("phaserkit ")
     bad = subprocess.run([sys.executable, "-m", "phaserkit", "identify", "."], capture_output=True, text=True, env=env)
     assert bad.returncode == 2 and bad.stderr == "phaserkit identify: error: .: is a folder, not a file\n"
+
+
+def test_held_back_warnings_are_shown_once_with_their_count(tmp_path, capsys, recwarn) -> None:
+    # a loop gain that overflows warns at every sample: the result is printed, then each
+    # distinct warning once with its count (it printed 17,000 identical pairs of lines)
+    from phaserkit import design
+
+    d = tmp_path / "v.json"
+    design.save(design.variable_phaser([0.5, 1.5, 3.25], [1.0, 2.0, 3.0], (0.05, 5.0)), d)
+    rc = cli.main(["evaluate", "--plant", "piezo", "--design", str(d), "--amplitude", "0.5", "--freq", "0.5",
+                   "--gain", "1e308", "--periods", "2"])
+    assert rc == 0 and "P_C" in capsys.readouterr().out
+    # under pytest, showwarning records rather than prints: what would be printed is recwarn
+    shown = [str(w.message) for w in recwarn if issubclass(w.category, RuntimeWarning)]
+    assert 1 <= len(shown) <= 3 and "times)" in shown[0], shown[:5]

@@ -183,6 +183,18 @@ def _subparser(parser: argparse.ArgumentParser, name: Optional[str]) -> Optional
     return None
 
 
+def _show_once(caught: list) -> None:
+    """The warnings a successful command held back, each once with its count: a diverging
+    simulation warns at every sample, and thousands of identical lines would bury the result."""
+    counts: dict = {}
+    for w in caught:
+        key = (w.category, str(w.message), w.filename, w.lineno)
+        counts[key] = counts.get(key, 0) + 1
+    for (category, message, filename, lineno), n in counts.items():
+        text = message if n == 1 else f"{message} ({n} times)"
+        warnings.showwarning(category(text), category, filename, lineno)
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = build_parser()
     args, extra = parser.parse_known_args(argv)
@@ -201,8 +213,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", RuntimeWarning)
             rc = int(args._run(args) or 0)
-        for w in caught:
-            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+        _show_once(caught)
         return rc
     except (UserError, ValueError, TypeError, OSError, KeyError, MemoryError) as exc:
         print(f"phaserkit {args.command}: error: {_option_names(_message(exc), args)}", file=sys.stderr)
