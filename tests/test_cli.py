@@ -242,3 +242,21 @@ def test_subprocess_exit_codes(tmp_path: Path) -> None:
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2
     assert bad.stderr.strip().count("\n") == 0 and "Traceback" not in bad.stderr
+
+
+def test_evaluate_marks_an_oscillating_loop_gain(tmp_path: Path, capsys) -> None:
+    # a loop gain far above the demo's ladder makes the SMA loop oscillate: M_a falls to ~0 while
+    # M_l grows 300x; evaluate marks the point instead of reporting a 1e14x reduction
+    ph = tmp_path / "p.json"
+    assert cli.main(["design", "--phi-deg", "38", "--band", "0.01", "0.1", "--json", str(ph)]) == 0
+    out = tmp_path / "e.json"
+    argv = ["evaluate", "--plant", "sma", "--design", str(ph), "--amplitude", "0.5", "--freq", "0.05",
+            "--periods", "2", "--json", str(out)]
+    assert cli.main(argv + ["--gain", "50"]) == 0
+    comp = json.loads(out.read_text())["simulation"]["compensated"]
+    assert comp["oscillating_points"] == 1 and comp["points"][0]["oscillating"]
+    assert "UNSTABLE" in capsys.readouterr().out
+    # a gain the ladder accepts is not marked
+    assert cli.main(argv + ["--gain", "1"]) == 0
+    comp = json.loads(out.read_text())["simulation"]["compensated"]
+    assert comp["oscillating_points"] == 0 and "UNSTABLE" not in capsys.readouterr().out

@@ -53,7 +53,7 @@ def test_lowpass_without_recordings_is_refused(tmp_path, capsys) -> None:
 def test_outputs_are_checked_before_the_work(tmp_path, capsys) -> None:
     missing_data = str(tmp_path / "no_such_file.csv")
     rc, err = _run(capsys, ["identify", missing_data, "--json", str(tmp_path / "nope" / "phi.json")])
-    assert rc == 2 and "--json" in err and "does not exist" in err  # not the missing data file
+    assert rc == 2 and "--json" in err and "no such folder" in err  # not the missing data file
     rc, err = _run(capsys, ["identify", str(_rec(tmp_path)), "--json", str(tmp_path)])
     assert rc == 2 and "--json" in err and "folder" in err
     afile = tmp_path / "plain.txt"

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -62,6 +63,28 @@ def test_closed_first_loops_are_not_marked() -> None:
         assert len(lps) >= 4 and not any(lp.startup for lp in lps), phase
 
 
+def test_drift_opens_every_loop_alike_and_marks_none() -> None:
+    # a steady record with output drift: every loop's ends are ~14 % apart, the first no more
+    t = np.arange(0, 6, 0.01)
+    u = np.sin(2 * np.pi * t)
+    y = np.sin(2 * np.pi * t - 0.3) + 0.3 * t
+    lps = measures.loops(u, y)
+    assert len(lps) == 5 and not any(lp.startup for lp in lps)
+
+
+def test_a_records_only_loop_is_never_marked() -> None:
+    # one quasi-static cycle from rest (0 -> 1 -> 0) through a play operator: its ends are 11 %
+    # of the swing apart, but it is the whole measurement
+    u = np.concatenate([np.linspace(0, 1, 101), np.linspace(1, 0, 101)[1:]])
+    y = np.empty_like(u)
+    state, r = 0.0, 0.1
+    for i, v in enumerate(u):
+        state = min(max(state, v - r), v + r)
+        y[i] = state
+    lps = measures.loops(u, y)
+    assert len(lps) == 1 and abs(y[-1] - y[0]) > 0.1 * np.ptp(y) and not lps[0].startup
+
+
 def test_close_tol_is_validated() -> None:
     u = np.sin(np.linspace(0, 20, 500))
     with pytest.raises(ValueError, match="close_tol"):
@@ -107,8 +130,14 @@ def test_identify_evaluate_fit_cut_the_same_loops(tmp_path: Path, capsys, monkey
     assert cli.main(["fit", str(f), "--effects", "none", "--json", str(tmp_path / "f.json"),
                      "--predictions", str(tmp_path / "p.csv")]) == 0
     assert len(cuts) > n_before
-    hl = json.loads((tmp_path / "f.json").read_text())["holdout_loops"]
-    assert hl["loops"] >= 1 and hl["M_a_measured"] > 0
+    rep = json.loads((tmp_path / "f.json").read_text())
+    hl, h = rep["holdout_loops"], int(rep["holdout_start"])
+    # the held-out part's loops are the cutter's on that part, and their measured M_a its
+    _, uf, yf = np.loadtxt(f, delimiter=",", skiprows=1).T  # what fit read (12 digits)
+    held = measures.steady(orig(uf[h:], yf[h:]))
+    assert cuts[n_before] == [(lp.start, lp.stop, lp.startup) for lp in orig(uf[h:], yf[h:])]
+    assert hl["loops"] == len(held) >= 1
+    assert hl["M_a_measured"] == pytest.approx(float(np.median([lp.distance(mean=True) for lp in held])), rel=1e-9)
 
 
 def test_closed_loop_measures_the_loop_the_cutter_gives(monkeypatch) -> None:
@@ -122,10 +151,17 @@ def test_closed_loop_measures_the_loop_the_cutter_gives(monkeypatch) -> None:
     tr = closedloop.simulate(p, closedloop.Controller(bias=bias), r, period=int(round(p.fs / 0.5)))
     assert seen and len(seen[-1]) == 1
     lp = seen[-1][0]
-    r, yy = tr.loop_ry()
-    assert lp.u.shape == r.shape and np.array_equal(lp.u, r) and np.array_equal(lp.y, yy)
+    rr, yy = tr.loop_ry()
+    assert lp.u.shape == rr.shape and np.array_equal(lp.u, rr) and np.array_equal(lp.y, yy)
     total = measures.loop_distance(lp.u, lp.y, 100)
     assert tr.measures.M_a == pytest.approx(total, rel=1e-12)
+    # the measures are taken on the cutter's loop: a cutter that tilted y would move them
+    tilt = lambda *a, **k: [replace(g, y=g.y + np.linspace(0, 0.5, g.y.size)) for g in orig(*a, **k)]  # noqa: E731
+    monkeypatch.setattr(measures, "loops", tilt)
+    tr2 = closedloop.simulate(p, closedloop.Controller(bias=bias), r, period=int(round(p.fs / 0.5)))
+    tilted = replace(lp, y=lp.y + np.linspace(0, 0.5, lp.y.size))
+    assert tr2.measures.M_a == pytest.approx(measures.loop_distance(tilted.u, tilted.y, 100), rel=1e-12)
+    assert abs(tr2.measures.M_a - tr.measures.M_a) > 0.1 * tr.measures.M_a
 
 
 def test_lowpass_filters_the_whole_record_with_zero_phase(tmp_path: Path) -> None:

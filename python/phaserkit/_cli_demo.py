@@ -35,6 +35,8 @@ from typing import Any, Callable, Optional
 
 import numpy as np
 
+from .closedloop import OSCILLATION_RATIO
+
 # The paper's Tables I and II: (M_l, M_a) per condition. Piezo amplitudes are peak-to-peak.
 PAPER_SMA: dict[float, dict[str, tuple[float, float]]] = {
     0.01: {"open_loop": (1.5920, 0.1818), "fixed_phaser": (1.1250, 0.0076)},
@@ -54,7 +56,8 @@ PAPER_PIEZO: dict[tuple[float, float], dict[str, tuple[float, float]]] = {
 CONDITIONS = ("open_loop", "fixed_phaser", "variable_phaser")
 _LABEL = {"open_loop": "open loop", "fixed_phaser": "fixed phaser", "variable_phaser": "variable phaser"}
 _GAIN_LADDER = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0)  # loop gain times the plant's gain
-_CHATTER = 1.2  # a loop longer than this times the open loop's is oscillating
+# a loop longer than this times the open loop's is oscillating (one definition, in closedloop)
+_CHATTER = OSCILLATION_RATIO
 
 
 @dataclass(frozen=True)

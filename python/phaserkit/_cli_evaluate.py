@@ -128,9 +128,10 @@ def _check_schedule(d: Any, args: argparse.Namespace) -> None:
     lo, hi = float(amps[0]), float(amps[-1])
     want_lo, want_hi = min(args.amplitude), max(args.amplitude)
     if want_lo < lo * (1 - _SCHEDULE_SLACK) or want_hi > hi * (1 + _SCHEDULE_SLACK):
+        want = f"{want_lo:.4g}" if want_lo == want_hi else f"{want_lo:.4g}-{want_hi:.4g}"
         raise UserError(
             f"--design: {args.design} is scheduled on amplitudes {lo:.4g}-{hi:.4g}, which do not cover "
-            f"--amplitude {want_lo:.4g}-{want_hi:.4g} of the {args.plant} plant (a design for another plant or "
+            f"--amplitude {want} of the {args.plant} plant (a design for another plant or "
             "other units?); design it from phi(A) identified on this plant"
         )
 
@@ -193,12 +194,24 @@ def _simulate(args: argparse.Namespace) -> tuple[dict, list]:
                          "M_a_mean": m.M_a_mean})
         out[label] = {"points": rows, "P_C": float(max(r["M_a_mean"] for r in rows))}
         traces.append((label, cases, got))
+    # a loop gain that makes the loop oscillate shrinks M_a to nothing while M_l explodes: mark it
+    # (the demo's test, closedloop.OSCILLATION_RATIO), rather than report a huge reduction
+    n_osc = 0
+    for o, c in zip(out["open_loop"]["points"], out["compensated"]["points"]):
+        c["oscillating"] = bool(not math.isfinite(c["M_l"]) or c["M_l"] > cl.OSCILLATION_RATIO * o["M_l"])
+        n_osc += c["oscillating"]
+    out["compensated"]["oscillating_points"] = n_osc
     print(f"{args.plant} plant, design {args.design}, loop gain {args.gain:g}")
     print(f"  {'ampl':>8} {'freq Hz':>8} {'open M_a':>10} {'comp M_a':>10} {'down':>7}")
     for o, c in zip(out["open_loop"]["points"], out["compensated"]["points"]):
         down = o["M_a_mean"] / c["M_a_mean"] if c["M_a_mean"] > 0 else float("inf")
-        print(f"  {o['amplitude']:8.4g} {o['freq_hz']:8.4g} {o['M_a_mean']:10.4g} {c['M_a_mean']:10.4g} {down:6.1f}x")
+        tail = (f"  UNSTABLE: oscillating (M_l {c['M_l']:.4g} > {cl.OSCILLATION_RATIO:g} x open loop {o['M_l']:.4g})"
+                if c["oscillating"] else f" {down:6.1f}x")
+        print(f"  {o['amplitude']:8.4g} {o['freq_hz']:8.4g} {o['M_a_mean']:10.4g} {c['M_a_mean']:10.4g}{tail}")
     print(f"  P_C open {out['open_loop']['P_C']:.4g}, compensated {out['compensated']['P_C']:.4g}")
+    if n_osc:
+        print(f"  the loop oscillates at {n_osc} of {len(out['compensated']['points'])} points: lower --gain "
+              "(or add --rolloff-hz); M_a there does not measure hysteresis")
     return out, traces
 
 
@@ -278,6 +291,7 @@ _CAPTION = ("Left: loops; right: the residual y minus the line through each loop
 
 
 def _report(out: Path, args: argparse.Namespace, payload: dict, traces: list) -> None:
+    from . import closedloop as cl
     from . import report
 
     command = getattr(args, "_argv", None)
@@ -317,6 +331,9 @@ def _report(out: Path, args: argparse.Namespace, payload: dict, traces: list) ->
         img = report.save_png(report.loops_figure(panels, xlabel=labels[0], ylabel=labels[1], residual=True),
                               out / name)
         rows = [[o["amplitude"], o["freq_hz"], o["M_l"], c["M_l"], o["M_a_mean"], c["M_a_mean"],
+                 report.Cell("\u2716 UNSTABLE: oscillating", kind="bad",
+                             title=f"M_l {c['M_l']:.4g} > {cl.OSCILLATION_RATIO:g} x open-loop M_l {o['M_l']:.4g}")
+                 if c.get("oscillating") else
                  o["M_a_mean"] / c["M_a_mean"] if c["M_a_mean"] > 0 else float("inf")]
                 for o, c in zip(sim["open_loop"]["points"], sim["compensated"]["points"])]
         sections.append(report.Section(

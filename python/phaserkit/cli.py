@@ -159,10 +159,10 @@ def _check_outputs(args: argparse.Namespace) -> None:
             continue
         p = Path(f)
         if p.is_dir():
-            raise UserError(f"--{opt}: {f!r} is a folder; give a file name")
+            raise UserError(f"--{opt}: {f}: is a folder, not a file (give a file name)")
         parent = p.parent if str(p.parent) else Path(".")
         if not parent.is_dir():
-            raise UserError(f"--{opt}: the folder {str(parent)!r} does not exist")
+            raise UserError(f"--{opt}: {parent}: no such folder (the file's folder must exist)")
         if not os.access(parent, os.W_OK) or (p.exists() and not os.access(p, os.W_OK)):
             raise UserError(f"--{opt}: cannot write {f!r} (permission denied)")
     d = getattr(args, "out", None)
@@ -170,7 +170,7 @@ def _check_outputs(args: argparse.Namespace) -> None:
         _need_matplotlib()
         p = Path(d)
         if p.exists() and not p.is_dir():
-            raise UserError(f"--out: {d!r} exists and is not a folder")
+            raise UserError(f"--out: {d}: is a file, not a folder")
         base = p if p.exists() else next((q for q in p.parents if q.exists()), Path("."))
         if not os.access(base, os.W_OK):
             raise UserError(f"--out: cannot write into {str(base)!r} (permission denied)")

@@ -214,6 +214,11 @@ class Controller:
 # A sine longer than this (10^8 samples, 800 MB per signal) is refused rather than allocated.
 MAX_SINE_SAMPLES = 100_000_000
 
+#: A compensated loop whose length M_l exceeds this times the open loop's at the same condition is
+#: oscillating (or diverging): its M_a no longer measures hysteresis, however small it is. The demo
+#: refuses such a loop gain; ``phaserkit evaluate`` marks such points.
+OSCILLATION_RATIO = 1.2
+
 
 def sine(
     amplitude: float, freq_hz: float, fs: float, *, periods: int = 3, offset: float = 0.0, start: str = "offset"
@@ -328,18 +333,20 @@ def _last_loop(
             raise ValueError(f"period: {period} samples is longer than the record ({r.shape[0]} samples)")
         # the reference's last period ends `delay` samples before the record does
         sl = slice(r.shape[0] - period - 1, r.shape[0])
-        # Cut by the one loop cutter, like every recording: a min-to-min period is one loop from
-        # end to end (measures.loops' short-record rule), so this only confirms the slice; a
-        # reference that is not min-to-min there is measured over the period as given.
+        # Cut by the one loop cutter, like every recording: the last min-to-min period is one
+        # loop from end to end (measures.loops' short-record rule) and its samples are measured;
+        # a reference that is not min-to-min there is measured over the period as given.
         got = _measures.loops(r[sl], y[sl], median=1)
         if len(got) == 1 and got[0].start == 0 and got[0].stop == period:
-            sl = slice(sl.start + got[0].start, sl.start + got[0].stop + 1)
+            lu, ly = got[0].u, got[0].y
+        else:
+            lu, ly = r[sl], y[sl]
     else:
         got = _measures.loops(r, y, median=1)
         if not got:
             return None, None
         sl = slice(got[-1].start, got[-1].stop + 1)
-    lu, ly = r[sl], y[sl]
+        lu, ly = got[-1].u, got[-1].y
     total = _measures.loop_distance(lu, ly, n)
     return sl, LoopMeasures(M_l=_measures.loop_length(lu, ly), M_a=total, M_a_mean=total / (n + 1), n=n)
 

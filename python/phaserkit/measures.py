@@ -224,10 +224,15 @@ class Loop:
     amplitude : float
         Half of the input's peak-to-peak over the loop.
     startup : bool
-        The record's first loop, begun from rest, that does not close on itself (its input or
-        output ends further apart than ``close_tol`` of the swing: the start-up transient, a
-        virgin curve, the jump at the onset of the excitation). It is returned so that every
+        The record's first loop when it does not close while the loops after it do: the
+        excitation was switched on inside it (a jump at the onset), or the output left a rest
+        state on a virgin curve (see :func:`loops` for the rule). It is returned so that every
         caller sees the same loops, and left out of P_C and of phi(A) (see :func:`steady`).
+
+    For a record holding a single cycle (see :func:`loops`, ``short_records``) ``u`` and ``y`` are
+    that cycle rotated to start at its minimum, not ``u[start:stop + 1]``; ``start`` and ``stop``
+    then span the period, and ``stop`` may equal the record's length (the period closes on the
+    first sample again).
     """
 
     start: int
@@ -368,7 +373,7 @@ def loops(
     loop. Reversals are located on a median-smoothed copy of the input (which removes isolated
     glitches), and on a plateau at its middle. Each returned loop runs from one reversal of the
     ``start`` kind to the next, through one reversal of the other kind; partial loops at the ends
-    of the record are dropped.
+    of the record are dropped (except in the short records below).
 
     Short lab exports often hold no loop between two interior reversals; with ``short_records``
     (min-to-min loops only) two shapes are still cut: a record that starts or ends at its minimum
@@ -376,10 +381,13 @@ def loops(
     minima, and a record of a single cycle (one period of a triangle or a sine: ends that meet) is
     one loop, its samples rotated to run from the minimum back to it.
 
-    The first loop is marked ``startup`` when it does not close: its input ends, or its output
-    ends, lie further apart than ``close_tol`` of the loop's swing (the excitation began inside it,
-    or the output left a rest state on a virgin curve). Later loops are never marked: one that
-    spans a change of amplitude is a transition, not a start-up. Use :func:`steady` to drop it.
+    The first loop is marked ``startup`` when it does not close while the later ones do: its
+    input ends, or its output ends, lie further apart than ``close_tol`` of the loop's swing, and
+    more than twice as far apart (relative to the swing) as the median of the later loops' (the
+    excitation began inside it, or the output left a rest state on a virgin curve). A drift that
+    opens every loop alike marks none, and a record's only loop is never marked (nothing steady
+    to compare it with: it is the measurement). Later loops are never marked: one that spans a
+    change of amplitude is a transition, not a start-up. Use :func:`steady` to drop it.
 
     Parameters
     ----------
@@ -435,8 +443,10 @@ def loops(
     result = [_loop(uu, yy, i0, i1, i2) for (i0, k0), (i1, _), (i2, _) in zip(rev, rev[1:], rev[2:]) if k0 == want]
     if not result and short_records and start == "min":
         result = _short_record_loops(uu, yy, list(rev), thr)
-    if result and _opens(result[0], tol):
-        result[0] = replace(result[0], startup=True)
+    if len(result) >= 2:
+        first, later = _gap(result[0]), float(np.median([_gap(lp) for lp in result[1:]]))
+        if first > tol and first > 2.0 * later:
+            result[0] = replace(result[0], startup=True)
     return result
 
 
@@ -451,11 +461,13 @@ def _loop(u: np.ndarray, y: np.ndarray, i0: int, i1: int, i2: int) -> Loop:
                 amplitude=0.5 * float(np.max(seg) - np.min(seg)))
 
 
-def _opens(lp: Loop, tol: float) -> bool:
-    """Whether a loop's input or output ends lie more than `tol` of its swing apart."""
+def _gap(lp: Loop) -> float:
+    """How far a loop is from closing: the larger of its input's and its output's end-to-end
+    distance, each relative to its swing."""
     su, sy = float(np.ptp(lp.u)), float(np.ptp(lp.y))
-    gap_u, gap_y = abs(float(lp.u[-1] - lp.u[0])), abs(float(lp.y[-1] - lp.y[0]))
-    return bool(gap_u > tol * su or (sy > 0 and gap_y > tol * sy))
+    gap_u = abs(float(lp.u[-1] - lp.u[0])) / su if su > 0 else 0.0
+    gap_y = abs(float(lp.y[-1] - lp.y[0])) / sy if sy > 0 else 0.0
+    return max(gap_u, gap_y)
 
 
 # a record's end counts as its minimum within this fraction of the swing (short records)
