@@ -426,15 +426,26 @@ def _paper(name: str, key: Any, cond: str) -> tuple[Optional[float], Optional[fl
     return table.get(key, {}).get(cond, (None, None))
 
 
-def format_table(res: PlantResult) -> str:
-    """The measures in the layout of the paper's Table I (SMA) or II (piezo)."""
+@dataclass(frozen=True)
+class _Entry:
+    """One condition of one line of Table I/II: our measures beside the paper's."""
+
+    first: bool  # the first condition at this frequency and amplitude
+    freq_hz: float
+    amplitude: float
+    key: Any  # the paper's table key (a frequency, or (frequency, peak-to-peak amplitude))
+    condition: str
+    row: dict
+    paper: tuple  # the paper's (M_l, M_a), None where it gives none
+    down: str  # M_a reduction against the open loop ("" for the open loop)
+    paper_down: str
+
+
+def _paper_entries(res: PlantResult) -> list[_Entry]:
+    """The table's entries in order, for the text table and the HTML one alike."""
     st = res.setup
-    title = ("Table I - SMA actuator (plants.sma())" if st.name == "sma"
-             else "Table II - piezoceramic actuator (plants.piezo())")
-    head = (f"{'Freq':>6} {'Amp':>6} {'Condition':<16} {'M_l':>9} {'M_a':>8} {'M_a down':>8}"
-            f" | {'paper M_l':>9} {'paper M_a':>9} {'down':>6}")
-    lines = [title, head, "-" * len(head)]
     by_cond = {(r["freq_hz"], r["amplitude"], r["condition"]): r for r in res.rows}
+    out: list[_Entry] = []
     for f, a, key in st.conditions:
         base = by_cond[(f, a, "open_loop")]["M_a"]
         p_base = _paper(st.name, key, "open_loop")[1]
@@ -443,14 +454,28 @@ def format_table(res: PlantResult) -> str:
             if row is None:
                 continue
             pl, pa = _paper(st.name, key, cond)
-            amp = f"{key[1]:g}pp" if isinstance(key, tuple) else f"{a:g}"
             down = "" if cond == "open_loop" else f"{base / row['M_a']:.1f}x" if row["M_a"] > 0 else "inf"
             pdown = "" if cond == "open_loop" or pa is None or p_base is None else f"{p_base / pa:.1f}x"
-            lines.append(
-                f"{(f'{f:g}' if j == 0 else ''):>6} {(amp if j == 0 else ''):>6} {_LABEL[cond]:<16} "
-                f"{row['M_l']:9.4f} {row['M_a']:8.4f} {down:>8} | "
-                f"{'' if pl is None else f'{pl:9.4f}':>9} {'' if pa is None else f'{pa:9.4f}':>9} {pdown:>6}"
-            )
+            out.append(_Entry(j == 0, f, a, key, cond, row, (pl, pa), down, pdown))
+    return out
+
+
+def format_table(res: PlantResult) -> str:
+    """The measures in the layout of the paper's Table I (SMA) or II (piezo)."""
+    st = res.setup
+    title = ("Table I - SMA actuator (plants.sma())" if st.name == "sma"
+             else "Table II - piezoceramic actuator (plants.piezo())")
+    head = (f"{'Freq':>6} {'Amp':>6} {'Condition':<16} {'M_l':>9} {'M_a':>8} {'M_a down':>8}"
+            f" | {'paper M_l':>9} {'paper M_a':>9} {'down':>6}")
+    lines = [title, head, "-" * len(head)]
+    for e in _paper_entries(res):
+        amp = f"{e.key[1]:g}pp" if isinstance(e.key, tuple) else f"{e.amplitude:g}"
+        pl, pa = e.paper
+        lines.append(
+            f"{(f'{e.freq_hz:g}' if e.first else ''):>6} {(amp if e.first else ''):>6} {_LABEL[e.condition]:<16} "
+            f"{e.row['M_l']:9.4f} {e.row['M_a']:8.4f} {e.down:>8} | "
+            f"{'' if pl is None else f'{pl:9.4f}':>9} {'' if pa is None else f'{pa:9.4f}':>9} {e.paper_down:>6}"
+        )
     lines.append(
         f"M_a is the mean distance (eq. 21 / (n + 1), n = 100), the scale of the paper's values; "
         f"loops are r (input units) against y. Loop gain K = {res.gain:.3g}; fixed phaser phi = "
@@ -510,21 +535,12 @@ def ladder_plot(ladder: list[tuple[float, float, float]], open_M_l: Optional[flo
 def paper_table(res: PlantResult) -> tuple[list[str], list[list[Any]]]:
     """The measures of :func:`format_table` as an HTML table (header, rows)."""
     st = res.setup
-    by_cond = {(r["freq_hz"], r["amplitude"], r["condition"]): r for r in res.rows}
     rows: list[list[Any]] = []
-    for f, a, key in st.conditions:
-        base = by_cond[(f, a, "open_loop")]["M_a"]
-        p_base = _paper(st.name, key, "open_loop")[1]
-        for cond in CONDITIONS:
-            row = by_cond.get((f, a, cond))
-            if row is None:
-                continue
-            pl, pa = _paper(st.name, key, cond)
-            amp = f"{key[1]:g} pp" if isinstance(key, tuple) else f"{a:g}"
-            down = "" if cond == "open_loop" else f"{base / row['M_a']:.1f}x" if row["M_a"] > 0 else "inf"
-            pdown = "" if cond == "open_loop" or pa is None or p_base is None else f"{p_base / pa:.1f}x"
-            rows.append([float(f), amp, _LABEL[cond], float(row["M_l"]), float(row["M_a"]), down,
-                         "" if pl is None else float(pl), "" if pa is None else float(pa), pdown])
+    for e in _paper_entries(res):
+        amp = f"{e.key[1]:g} pp" if isinstance(e.key, tuple) else f"{e.amplitude:g}"
+        pl, pa = e.paper
+        rows.append([float(e.freq_hz), amp, _LABEL[e.condition], float(e.row["M_l"]), float(e.row["M_a"]), e.down,
+                     "" if pl is None else float(pl), "" if pa is None else float(pa), e.paper_down])
     from .report import PRESET_UNITS
 
     unit = PRESET_UNITS.get(st.name, (None, None))[0]
