@@ -92,14 +92,6 @@ def load(path: str, args: argparse.Namespace) -> Any:
     return io.load(path, columns=columns(args.columns), fs=check_fs(args.fs), key=args.key)
 
 
-def record_loops(u: np.ndarray, y: np.ndarray, min_excursion: Any = None) -> list[Any]:
-    """The loops of a recording: :func:`phaserkit.measures.loops` (short records included, the
-    start-up part-loop marked), the one cutter every subcommand uses."""
-    from . import measures
-
-    return measures.loops(u, y, min_excursion=min_excursion)
-
-
 def group_loops(lps: Sequence[Any], fs: float, tol: float = 0.1) -> list[list[Any]]:
     """Consecutive loops of similar amplitude and period (within `tol`, relative) form one group.
 

@@ -603,10 +603,7 @@ def write_report(out: Path, results: list[PlantResult], tables: list[str], secon
         sections.append(report.Section(
             title=f"{name}: {'Table I' if name == 'sma' else 'Table II'}",
             paragraphs=[st.amplitude_note + ".",
-                        "Loops: left, r (open loop: u) against y; right, the residual y minus the line through "
-                        "each loop's tips (the points at the input's minimum and maximum, the hysteresis-free "
-                        "line of phaserkit.closedloop.target_line), where the loop's opening and its reduction "
-                        "show even when the loops look straight.",
+                        f"Loops: left, r (open loop: u) against y; right, {report.RESIDUAL_CAPTION}.",
                         f"Loop gain chosen K = {res.gain:.3g}; the ladder checked at the top of the band is below"
                         + (f" ({n_bad} unstable gain{'s' if n_bad > 1 else ''} marked \u2716 UNSTABLE: the loop "
                            f"oscillates, M_l above {_CHATTER:g} times the open loop's, or diverges)." if n_bad else

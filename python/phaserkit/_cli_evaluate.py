@@ -75,7 +75,9 @@ def _record(args: argparse.Namespace, path: str) -> tuple[Any, np.ndarray, np.nd
     """A recording, its (filtered) u and y, and its loops."""
     rec = common.load(path, args)
     u, y = (rec.u, rec.y) if args.lowpass_hz is None else _lowpassed(rec, args.lowpass_hz)
-    lps = common.record_loops(u, y, args.min_excursion)
+    from . import measures
+
+    lps = measures.loops(u, y, min_excursion=args.min_excursion)
     if not lps:
         from .cli import UserError
 
@@ -83,13 +85,17 @@ def _record(args: argparse.Namespace, path: str) -> tuple[Any, np.ndarray, np.nd
     return rec, u, y, lps
 
 
-def _data(args: argparse.Namespace) -> dict:
+def _data(args: argparse.Namespace) -> tuple[dict, list]:
+    """The measures of each recording, and the (record, loops) pairs they came from (the report
+    draws those loops: the records are read and cut once)."""
     from . import measures
 
     results = []
     all_ma = []
+    loaded = []
     for path in args.data:
         rec, _, _, lps = _record(args, path)
+        loaded.append((rec, lps))
         rows = []
         for lp in lps:
             ma = lp.distance(args.n)
@@ -108,7 +114,7 @@ def _data(args: argparse.Namespace) -> dict:
             print(f"  {r['start_s']:9.3f} {r['amplitude']:10.4g} {r['freq_hz']:9.4g} {r['M_l']:10.4g} "
                   f"{r['M_a_mean']:10.4g}" + ("  start-up" if r["startup"] else ""))
         print(f"  P_C (worst M_a mean of the steady loops) = " + (f"{pc:.4g}" if pc is not None else "none (no steady loop)"))
-    return {"records": results, "P_C": measures.performance(all_ma) if all_ma else None}
+    return {"records": results, "P_C": measures.performance(all_ma) if all_ma else None}, loaded
 
 
 # A variable design may be scheduled a little inside the amplitudes it is run at (phi(A) is
@@ -275,34 +281,30 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--n: must be <= 100000 segments per path, got {args.n}")
     payload: dict = {}
     traces: list = []
+    loaded: list = []
     if args.data:
-        payload["data"] = _data(args)
+        payload["data"], loaded = _data(args)
     if args.plant is not None:
         payload["simulation"], traces = _simulate(args)
     common.write_json(args.json, payload)
     if args.out:
-        _report(Path(args.out), args, payload, traces)
+        _report(Path(args.out), args, payload, traces, loaded)
     return 0
 
 
-_CAPTION = ("Left: loops; right: the residual y minus the line through each loop's tips (the points at the input's "
-            "minimum and maximum, the hysteresis-free line of phaserkit.closedloop.target_line), where the loop's "
-            "opening and its reduction show even when the loops look straight.")
-
-
-def _report(out: Path, args: argparse.Namespace, payload: dict, traces: list) -> None:
+def _report(out: Path, args: argparse.Namespace, payload: dict, traces: list, loaded: list) -> None:
     from . import closedloop as cl
     from . import report
 
+    caption = f"Left: loops; right: {report.RESIDUAL_CAPTION}."
     command = getattr(args, "_argv", None)
     sections = []
     if args.data:
         panels: list = []
         rows = []
         units = set()
-        for path, res in zip(args.data, payload["data"]["records"]):
-            rec, _, _, lps = _record(args, path)  # the loops measured (filtered with --lowpass-hz)
-            lps = lps[:4]
+        for path, res, (rec, lps) in zip(args.data, payload["data"]["records"], loaded):
+            lps = lps[:4]  # the loops measured (filtered with --lowpass-hz)
             labels = report.column_labels(tuple(getattr(rec, "columns", ())))
             units.add(report.label_unit(labels[0])[1] or "input units")
             panels.append((Path(path).name, {f"loop {i}" + (" (start-up)" if lp.startup else ""): (lp.u, lp.y)
@@ -313,7 +315,7 @@ def _report(out: Path, args: argparse.Namespace, payload: dict, traces: list) ->
         img = report.save_png(report.loops_figure(panels, residual=True), out / "loops.png")
         pc = payload["data"]["P_C"]
         sections.append(report.Section(
-            "Loops", paragraphs=[_CAPTION, "P_C (worst mean M_a over the steady loops) = "
+            "Loops", paragraphs=[caption, "P_C (worst mean M_a over the steady loops) = "
                                  + (f"{pc:.4g}." if pc is not None else "none (no steady loop).")],
             tables=[(["source", "start (s)", f"amplitude ({units.pop() if len(units) == 1 else 'input units'})",
                       "freq (Hz)", "M_l", "M_a (mean)", "note"], rows)],
@@ -338,7 +340,7 @@ def _report(out: Path, args: argparse.Namespace, payload: dict, traces: list) ->
                 for o, c in zip(sim["open_loop"]["points"], sim["compensated"]["points"])]
         sections.append(report.Section(
             f"Simulation: {args.plant} plant, design {args.design}, loop gain {args.gain:g}",
-            paragraphs=[_CAPTION + " Open loop: u against y; compensated: r against y.",
+            paragraphs=[caption + " Open loop: u against y; compensated: r against y.",
                         f"P_C open loop {sim['open_loop']['P_C']:.4g}, compensated {sim['compensated']['P_C']:.4g}."],
             tables=[([f"amplitude ({u_unit or 'input units'})", "freq (Hz)", "open M_l", "comp. M_l", "open M_a", "comp. M_a", "M_a down (x)"],
                      rows)],

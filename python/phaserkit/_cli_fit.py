@@ -176,13 +176,14 @@ def holdout_loops(res: Any, n: int = 100) -> dict:
     u = np.asarray(res.u[h], float)
     if u.shape[0] < 3:
         return {"loops": 0, "startup": 0}
-    lps = measures.loops(u, np.asarray(res.y[h], float))
-    keep = [i for i, lp in enumerate(lps) if not lp.startup]
-    out: dict = {"loops": len(keep), "startup": len(lps) - len(keep)}
+    # the cuts depend on u alone: the same loops for every output (a short record's single cycle
+    # is rotated, so its samples come from the cutter, not by index); the measured output's marks
+    # the start-up loop
+    cut = {key: measures.loops(u, np.asarray(y[h], float))
+           for key, y in (("M_a_measured", res.y), ("M_a_base", res.y_base), ("M_a_model", res.y_model))}
+    keep = [i for i, lp in enumerate(cut["M_a_measured"]) if not lp.startup]
+    out: dict = {"loops": len(keep), "startup": len(cut["M_a_measured"]) - len(keep)}
     if keep:
-        for key, y in (("M_a_measured", res.y), ("M_a_base", res.y_base), ("M_a_model", res.y_model)):
-            # the cuts depend on u alone: the same loops for every output (a short record's
-            # single cycle is rotated, so its samples come from the cutter, not by index)
-            got = measures.loops(u, np.asarray(y[h], float))
+        for key, got in cut.items():
             out[key] = float(np.median([got[i].distance(n, mean=True) for i in keep]))
     return out

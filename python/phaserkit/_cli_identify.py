@@ -49,7 +49,7 @@ def identify_record(rec: Any, min_excursion: Any = None) -> tuple[list[dict], li
     from . import identify, measures
     from .cli import UserError
 
-    lps = common.record_loops(rec.u, rec.y, min_excursion)
+    lps = measures.loops(rec.u, rec.y, min_excursion=min_excursion)
     if not lps:
         raise UserError(
             f"{rec.source}: no complete loop found (the input needs at least two reversals of the "
@@ -149,9 +149,7 @@ def _report(out: Path, segments: list[dict], phi: dict, loops_by_file: list, com
     unit = report.label_unit(u_label)[1]
     sec = report.Section(
         "Segments",
-        paragraphs=["Left: loops (y against u); right: the residual y minus the line through each loop's tips (the "
-                    "points at the input's minimum and maximum, the hysteresis-free line of "
-                    "phaserkit.closedloop.target_line), where the loop's opening shows even when the loop looks straight."],
+        paragraphs=[f"Left: loops (y against u); right: {report.RESIDUAL_CAPTION}."],
         tables=[(["source", "freq (Hz)", f"amplitude ({unit or 'input units'})", "loops", "lag (deg)", "gain",
                   "M_l", "M_a"], rows)],
         images=imgs)

@@ -195,6 +195,12 @@ def tip_line(u: Any, y: Any, *, window: float = 0.01) -> tuple[float, float]:
     return float(y0 - slope * u0), slope
 
 
+#: What the residual panel beside a loop shows, for the pages that carry one.
+RESIDUAL_CAPTION = ("the residual y minus the line through each loop's tips (the points at the input's minimum and "
+                    "maximum, the hysteresis-free line of phaserkit.closedloop.target_line), where the loop's "
+                    "opening and its reduction show even when the loops look straight")
+
+
 def _residual_label(ylabel: str) -> str:
     name, unit = label_unit(ylabel)
     return f"{name} \u2212 tip line" + (f" ({unit})" if unit else "")
