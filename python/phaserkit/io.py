@@ -392,11 +392,20 @@ def _holds(names: Iterable[str]) -> str:
     return ", ".join(names) or "nothing"
 
 
+def _unwrap(v: Any) -> Any:
+    """A MAT variable without the 1 x 1 object arrays scipy wraps structs in."""
+    while isinstance(v, np.ndarray) and v.dtype == object and v.size == 1:
+        v = v.reshape(-1)[0]
+    return v
+
+
+def _is_struct(v: Any) -> bool:
+    return hasattr(_unwrap(v), "_fieldnames")
+
+
 def _describe(v: Any) -> str:
     """One MAT variable for a listing: 'run1 (struct: t, u, y)', 'u (1 x 800)'."""
-    s = v
-    while isinstance(s, np.ndarray) and s.dtype == object and s.size == 1:
-        s = s.reshape(-1)[0]
+    s = _unwrap(v)
     if hasattr(s, "_fieldnames"):
         return f"struct: {_holds(s._fieldnames)}"
     shape = np.shape(s)
@@ -466,11 +475,9 @@ def _read_mat(p: Path, names: Sequence[str], key: Any) -> dict:
         listing = "; ".join(f"{k} ({_describe(v)})" for k, v in sorted(container.items()))
         if key not in container:
             raise ValueError(f"key: variable {key!r} not found in {p.name}; the file holds: {listing or 'nothing'}")
-        s = container[key]
-        while isinstance(s, np.ndarray) and s.dtype == object and s.size == 1:
-            s = s.reshape(-1)[0]
+        s = _unwrap(container[key])
         if not hasattr(s, "_fieldnames"):
-            structs = [k for k, v in sorted(container.items()) if _describe(v).startswith("struct")]
+            structs = [k for k, v in sorted(container.items()) if _is_struct(v)]
             raise ValueError(
                 f"key: variable {key!r} in {p.name} is not a struct of columns (it is {_describe(s)}); "
                 + (f"its structs: {_holds(structs)}" if structs else
@@ -482,7 +489,7 @@ def _read_mat(p: Path, names: Sequence[str], key: Any) -> dict:
     for name in names:
         if name not in container:
             err = _missing(name, sorted(container), p.name)
-            nested = [k for k, v in sorted(container.items()) if _describe(v).startswith("struct")]
+            nested = [k for k, v in sorted(container.items()) if _is_struct(v)]
             if nested:
                 # a struct's fields are read with key=<its name>; a struct inside one is not
                 err = ValueError(f"{err}; " + "; ".join(f"{k} is a struct ({_describe(container[k])[8:]})" for k in nested)
