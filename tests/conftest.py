@@ -3,11 +3,18 @@
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
 import pytest
 
 _REPO = Path(__file__).resolve().parents[1]
+
+# Tests live in one folder per package area (tests/design/, tests/model/, ...); the shared helpers
+# (_tolerance, reference, _loop_standins) stay here, so this folder is put on the path for all of them.
+_TESTS = str(Path(__file__).resolve().parent)
+if _TESTS not in sys.path:
+    sys.path.insert(0, _TESTS)
 
 
 def data_dir() -> Path | None:
