@@ -21,7 +21,7 @@ def _best(f, repeat: int = 3) -> float:  # type: ignore[no-untyped-def]
 
 def main() -> None:
     from phaserkit import _native
-    from phaserkit._model_basis import _fallback_relay_basis
+    from phaserkit.model.basis import fallback_relay_basis as _fallback_relay_basis
 
     rng = np.random.default_rng(0)
     for T, n in ((10_000, 16), (50_000, 16), (20_000, 24)):

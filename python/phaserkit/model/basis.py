@@ -3,8 +3,9 @@
 The Preisach output is linear in the density, so a density on an n x n grid is fitted by NNLS on
 the matrix of cell outputs (one column per cell of the lower triangle). The cell outputs come from
 the native operator: `phaserkit.preisach.relay_basis` (or the binding `_native.relay_basis`
-behind it) when it exists; otherwise a private fallback runs one native `Preisach.from_relays` per cell with a small lattice of sub-relays, which
-approximates the cell average (quantised to 1/m^2 of a cell, m sub-relays per side).
+behind it) when it exists; otherwise `fallback_relay_basis` runs one native
+`Preisach.from_relays` per cell with a small lattice of sub-relays, which approximates the cell
+average (quantised to 1/m^2 of a cell, m sub-relays per side).
 """
 
 from __future__ import annotations
@@ -14,25 +15,39 @@ from typing import Any, Optional
 
 import numpy as np
 
+__all__ = [
+    "relay_matrix",
+    "fallback_relay_basis",
+    "uses_native_basis",
+    "smoothness_operator",
+    "LinearSolution",
+    "Gram",
+    "nnls_gram",
+    "LAMBDAS",
+    "gram_blocks",
+    "solve",
+    "blas_single_thread",
+]
+
 
 def _native_relay_basis() -> Any:
     """The native cell basis: the public wrapper if it exists, else the binding itself."""
     try:
-        from . import preisach as _p
+        from .. import preisach as _p
 
         f = getattr(_p, "relay_basis", None)
         if f is not None:
             return f
     except ImportError:  # pragma: no cover - the package always ships preisach.py
         pass
-    from . import _native
+    from .. import _native
 
     return getattr(_native, "relay_basis", None)
 
 
-def _fallback_relay_basis(u: np.ndarray, n: int, u_min: float, u_max: float, m: int = 4) -> np.ndarray:
+def fallback_relay_basis(u: np.ndarray, n: int, u_min: float, u_max: float, m: int = 4) -> np.ndarray:
     """Cell-averaged relay outputs from one native relay Preisach per cell (sub-relay lattice)."""
-    from . import _native
+    from .. import _native
 
     h = (u_max - u_min) / n
     off = (np.arange(m) + 0.5) / m  # sub-relay positions inside a cell, in cell units
@@ -56,7 +71,7 @@ def relay_matrix(u: np.ndarray, n: int, u_min: float, u_max: float) -> np.ndarra
     u = np.ascontiguousarray(u, dtype=np.float64)
     if native is not None:
         return np.ascontiguousarray(native(u, n, u_min, u_max))
-    return _fallback_relay_basis(u, n, u_min, u_max)
+    return fallback_relay_basis(u, n, u_min, u_max)
 
 
 def uses_native_basis() -> bool:

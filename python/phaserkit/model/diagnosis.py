@@ -15,6 +15,8 @@ from typing import Any, Optional
 
 import numpy as np
 
+__all__ = ["ResidualTest", "noise_std", "n_effective", "diagnose"]
+
 
 @dataclass(frozen=True)
 class ResidualTest:

@@ -1,0 +1,142 @@
+"""What `phaserkit.model.fit` returns: the effects added and the fit's outcome, JSON-safe.
+
+`Effect` and `FitResult` are re-exported as ``phaserkit.model.Effect`` and
+``phaserkit.model.FitResult``; `jsonable` turns a report (nested dicts, NumPy scalars and arrays,
+infinities) into values `json.dump` accepts with ``allow_nan=False``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+__all__ = ["Effect", "FitResult", "jsonable"]
+
+
+@dataclass(frozen=True)
+class Effect:
+    """An effect added to the base model.
+
+    Attributes
+    ----------
+    name : str
+        One of `EFFECTS`; an Effect compares equal to its name.
+    params : dict
+        Its fitted parameters (units in the key names: ``_s``, ``_hz``).
+    evidence : dict
+        What picked it: the test(s) that fired (statistic, threshold), its inner-validation RMSE
+        and the held-out RMSE before and after adding it.
+    """
+
+    name: str
+    params: dict[str, Any]
+    evidence: dict[str, Any]
+
+    def __eq__(self, other: object) -> bool:
+        # an Effect compares equal to its name, so `res.effects[0] == "drift"` reads naturally
+        if isinstance(other, str):
+            return self.name == other
+        if isinstance(other, Effect):
+            return (self.name, self.params, self.evidence) == (other.name, other.params, other.evidence)
+        return NotImplemented
+
+    def __hash__(self) -> int:
+        return hash(self.name)
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """Outcome of `fit`.
+
+    Attributes
+    ----------
+    effects : tuple of Effect
+        Effects added, in order.
+    rmse_before, rmse_after : float
+        Held-out RMSE of the base model and of the final model.
+    holdout_start : int
+        First sample of the held-out part; ``holdout_start_s`` is its time from the first sample.
+    fs : float
+    t, u, y, y_base, y_model : ndarray
+        Time from 0, input, measured output and both models' predictions at every sample.
+    noise_std : float
+        Noise level estimated from the base residual's differences.
+    tests_before, tests_after : tuple of ResidualTest
+        Residual tests on the base and on the final model (fit part only).
+    rounds : tuple of dict
+        Every candidate tried in every round with its scores (JSON-safe).
+    base : dict
+        The base model: grid size, input range, gain sign, penalty, offset, reversible gain,
+        density weights (lower triangle, row-major) and their sum.
+    uses_native_basis : bool
+        Whether the cell basis came from ``phaserkit.preisach.relay_basis``.
+    """
+
+    effects: tuple[Effect, ...]
+    rmse_before: float
+    rmse_after: float
+    holdout_start: int
+    holdout_start_s: float
+    fs: float
+    t: np.ndarray = field(repr=False)
+    u: np.ndarray = field(repr=False)
+    y: np.ndarray = field(repr=False)
+    y_base: np.ndarray = field(repr=False)
+    y_model: np.ndarray = field(repr=False)
+    noise_std: float = 0.0
+    tests_before: tuple[Any, ...] = field(default=(), repr=False)
+    tests_after: tuple[Any, ...] = field(default=(), repr=False)
+    rounds: tuple[dict[str, Any], ...] = field(default=(), repr=False)
+    base: dict[str, Any] = field(default_factory=dict, repr=False)
+    uses_native_basis: bool = False
+
+    @property
+    def effect_names(self) -> tuple[str, ...]:
+        """Names of the effects added, in order."""
+        return tuple(e.name for e in self.effects)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-safe report (no per-sample arrays)."""
+        return jsonable(
+            {
+                "effects": list(self.effect_names),
+                "rmse_before": self.rmse_before,
+                "rmse_after": self.rmse_after,
+                "improvement_ratio": self.rmse_before / self.rmse_after if self.rmse_after > 0 else math.inf,
+                "holdout_start_s": self.holdout_start_s,
+                "holdout_start": self.holdout_start,
+                "fs": self.fs,
+                "n_samples": int(self.y.size),
+                "noise_std": self.noise_std,
+                "effect_details": [{"name": e.name, "params": e.params, "evidence": e.evidence} for e in self.effects],
+                "parameters": {e.name: e.params for e in self.effects},
+                "evidence": {e.name: e.evidence for e in self.effects},
+                "tests": {tt.name: tt.to_dict() for tt in self.tests_before},
+                "tests_before": {tt.name: tt.to_dict() for tt in self.tests_before},
+                "tests_after": {tt.name: tt.to_dict() for tt in self.tests_after},
+                "rounds": list(self.rounds),
+                "base": self.base,
+                "uses_native_basis": self.uses_native_basis,
+            }
+        )
+
+
+def jsonable(x: Any) -> Any:
+    """`x` with NumPy values made plain, dict keys made str and infinities spelt 'inf'/'-inf' (NaN: None)."""
+    if isinstance(x, dict):
+        return {str(k): jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return [jsonable(v) for v in x.tolist()]
+    if isinstance(x, (np.floating, float)):
+        v = float(x)
+        return v if math.isfinite(v) else (None if math.isnan(v) else ("inf" if v > 0 else "-inf"))
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x

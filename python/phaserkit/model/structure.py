@@ -1,0 +1,221 @@
+"""Model structure of `phaserkit.model`: the base Preisach model and the effects added to it.
+
+The fitted model is, from input u to output y::
+
+    v = delay_d( LP_tau(u) )                      rate_dependence (LP_tau), dead_time (d)
+    h = s * Gamma_W[v] + r * v + offset           base: density W >= 0 (NNLS), reversible r, sign s
+    y = M_{f,zeta}[h] + sum_k c_k (LP_tk(u) - u)   resonance (M, unit DC gain), creep bank
+        + sum_j a_j ((t - t_c) / T)^j             drift
+
+Every linear coefficient (W, r, offset, creep c_k, drift a_j) is refitted jointly by one penalised
+NNLS each time the structure changes; the nonlinear parameters of an effect (tau, d, f, zeta) are
+found by a one-dimensional search scored on the inner validation part (the tail of the fit part),
+so the final holdout is never seen by any fit.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Optional
+
+import numpy as np
+
+from .basis import LinearSolution, gram_blocks, relay_matrix, smoothness_operator, solve
+
+__all__ = ["Spec", "Evaluation", "Engine", "lowpass1", "resonance_sos", "apply_sos", "shift_rows"]
+
+
+@dataclass(frozen=True)
+class Spec:
+    """Structure of a model: which effects and their nonlinear parameters."""
+
+    rate_tau_s: Optional[float] = None
+    delay: int = 0
+    creep_taus_s: tuple[float, ...] = ()
+    drift_degree: int = 0
+    resonance: Optional[tuple[float, float]] = None  # (f_hz, zeta)
+    saturation: Optional[tuple[float, float]] = None  # output limits (lo, hi) of a smooth clip
+
+    def effects(self) -> tuple[str, ...]:
+        out = []
+        if self.creep_taus_s:
+            out.append("creep")
+        if self.drift_degree:
+            out.append("drift")
+        if self.rate_tau_s is not None:
+            out.append("rate_dependence")
+        if self.delay:
+            out.append("dead_time")
+        if self.resonance is not None:
+            out.append("resonance")
+        if self.saturation is not None:
+            out.append("saturation")
+        return tuple(out)
+
+
+def lowpass1(x: np.ndarray, tau_s: float, fs: float) -> np.ndarray:
+    """First-order lag (exact for a held input), starting at rest on x[0]; works along axis 0."""
+    from scipy.signal import lfilter
+
+    a = math.exp(-1.0 / (tau_s * fs))
+    zi = a * np.asarray(x[0], dtype=float)[None, ...]
+    y, _ = lfilter([1.0 - a], [1.0, -a], x, axis=0, zi=zi)
+    return np.asarray(y)
+
+
+def resonance_sos(f_hz: float, zeta: float, fs: float) -> np.ndarray:
+    """Unit-DC-gain lightly damped mode w^2 / (s^2 + 2 zeta w s + w^2), bilinear, prewarped at f."""
+    from scipy.signal import bilinear_zpk, zpk2sos
+
+    f_hz = min(f_hz, 0.45 * fs)
+    w = 2 * math.pi * f_hz
+    p = w * (-zeta + 1j * math.sqrt(max(1 - zeta * zeta, 0.0)))
+    # prewarp so the discrete mode rings at f exactly
+    wp = 2 * fs * math.tan(w / (2 * fs))
+    scale = wp / w
+    z, pd, k = bilinear_zpk([], [p * scale, np.conj(p) * scale], (wp) ** 2, fs)
+    sos = zpk2sos(z, pd, k)
+    dc = np.prod([np.sum(s[:3]) / np.sum(s[3:]) for s in sos])
+    sos[0, :3] /= dc
+    return np.asarray(sos)
+
+
+def apply_sos(sos: np.ndarray, x: np.ndarray) -> np.ndarray:
+    from scipy.signal import sosfilt, sosfilt_zi
+
+    zi = sosfilt_zi(sos)
+    x0 = np.asarray(x[0], dtype=float)
+    zi = zi.reshape(zi.shape + (1,) * x0.ndim) * x0[None, None, ...]
+    y, _ = sosfilt(sos, x, axis=0, zi=zi)
+    return np.asarray(y)
+
+
+def shift_rows(x: np.ndarray, d: int) -> np.ndarray:
+    """x delayed by d samples, the first rows held at x[0] (the record started from rest)."""
+    if d <= 0:
+        return x
+    out = np.empty_like(x)
+    out[d:] = x[:-d]
+    out[:d] = x[0]
+    return out
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """One fitted model structure: prediction on the whole record and its inner score."""
+
+    spec: Spec
+    y_hat: np.ndarray
+    inner_rmse: float
+    solution: LinearSolution
+    sign: float
+    u_min: float
+    u_max: float
+    columns: tuple[str, ...]
+
+
+class Engine:
+    """Holds the record and caches relay bases; evaluates model structures."""
+
+    def __init__(self, u: np.ndarray, y: np.ndarray, fs: float, n_fit: int, n_grid: int) -> None:
+        self.u, self.y, self.fs, self.n_fit, self.n_grid = u, y, fs, n_fit, n_grid
+        self.T = u.shape[0]
+        self.t = np.arange(self.T) / fs
+        self.D = smoothness_operator(n_grid)
+        self._basis: dict[Optional[float], tuple[np.ndarray, np.ndarray, float, float]] = {}
+        self.sign: Optional[float] = None
+        self.lam: Optional[float] = None
+        self._gram: dict[tuple[Any, ...], tuple[np.ndarray, np.ndarray]] = {}
+        # rows of the fit part that enter the least squares: all of them up to ~5000, else every
+        # k-th (columns are always computed at the full rate, so the dynamics are not aliased;
+        # fewer equations only cost a little noise averaging and make every fit k times cheaper)
+        self.row_step = max(1, int(math.ceil(n_fit / 5000)))
+        self.rows = np.arange(0, n_fit, self.row_step)
+
+    def pre_input(self, tau: Optional[float]) -> np.ndarray:
+        return self.u if tau is None else lowpass1(self.u, tau, self.fs)
+
+    def basis(self, tau: Optional[float]) -> tuple[np.ndarray, np.ndarray, float, float]:
+        key = None if tau is None else float(tau)
+        if key not in self._basis:
+            # bounded cache (a basis is T x n(n+1)/2 floats): a search visits each tau once, so
+            # keep the base one and the few most recent
+            while len(self._basis) > 3:
+                self._basis.pop(next(k for k in self._basis if k is not None))
+            v = self.pre_input(tau)
+            lo, hi = float(v.min()), float(v.max())
+            pad = 1e-9 * max(hi - lo, 1e-300)
+            A = relay_matrix(v, self.n_grid, lo - pad, hi + pad)
+            self._basis[key] = (A, v, lo - pad, hi + pad)
+        return self._basis[key]
+
+    def design(self, spec: Spec) -> tuple[np.ndarray, np.ndarray, tuple[str, ...], float, float]:
+        A, v, lo, hi = self.basis(spec.rate_tau_s)
+        A = shift_rows(A, spec.delay)
+        v = shift_rows(v, spec.delay)
+        hyst_free = [v]
+        names = ["reversible"]
+        if spec.resonance is not None:
+            sos = resonance_sos(spec.resonance[0], spec.resonance[1], self.fs)
+            A = apply_sos(sos, A)
+            hyst_free = [apply_sos(sos, v)]
+        cols = [np.ones(self.T)] + hyst_free
+        names = ["offset"] + names
+        if spec.creep_taus_s:
+            u = self.u
+            for tau in spec.creep_taus_s:
+                cols.append(lowpass1(u, tau, self.fs) - u)
+                names.append(f"creep_{tau:.4g}s")
+        if spec.drift_degree:
+            tc = 0.5 * self.t[self.n_fit - 1]
+            x = (self.t - tc) / max(self.t[self.n_fit - 1], 1e-300)
+            for j in range(1, spec.drift_degree + 1):
+                cols.append(x**j)
+                names.append(f"drift_t^{j}")
+        F = np.stack(cols, axis=1)
+        return A, F, tuple(names), lo, hi
+
+    def evaluate(self, spec: Spec, *, lam: Any = None) -> Evaluation:
+        """Fit all linear coefficients of `spec`; `lam` None: the engine's penalty ("search": pick)."""
+        A, F, names, lo, hi = self.design(spec)
+        y = self.y
+        if spec.saturation is not None:
+            # fit through the inverse of the smooth clip: the model is linear before it
+            y = _unclip(y, *spec.saturation)
+        if self.sign is None:
+            # the sign of the hysteresis gain: that of the input-output covariance
+            c = np.cov(self.u[: self.n_fit], self.y[: self.n_fit])[0, 1]
+            self.sign = 1.0 if c >= 0 else -1.0
+        s = self.sign
+        # A'A depends only on the pre-/post-hysteresis structure: creep, drift and saturation
+        # fits reuse it (the sign does not change A'A)
+        key = (spec.rate_tau_s, spec.delay, spec.resonance)
+        rows = self.rows
+        Ar = A[rows]
+        if key not in self._gram:
+            if len(self._gram) > 64:
+                self._gram.pop(next(iter(self._gram)))
+            self._gram[key] = gram_blocks(Ar, rows.size)
+        lam_use = self.lam if lam is None else (None if lam == "search" else lam)
+        sol, score = solve(s * Ar, F[rows], y[rows], rows.size, self.D, lam=lam_use, AA=self._gram[key])
+        y_hat = s * (A @ sol.w) + F @ sol.c
+        if spec.saturation is not None:
+            y_hat = _clip(y_hat, *spec.saturation)
+            n_tr = int(round(self.n_fit * 0.75))
+            score = float(np.sqrt(np.mean((self.y[n_tr : self.n_fit] - y_hat[n_tr : self.n_fit]) ** 2)))
+        return Evaluation(spec, y_hat, score, sol, s, lo, hi, names)
+
+
+# --- saturation of the sensor / of the output: a smooth clip whose inverse exists inside (lo, hi)
+
+
+def _clip(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    c, h = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    return c + h * np.tanh((x - c) / h)
+
+
+def _unclip(y: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    c, h = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    z = np.clip((y - c) / h, -0.999, 0.999)
+    return c + h * np.arctanh(z)
