@@ -89,7 +89,7 @@ RECORDS: dict[str, tuple[str, Callable[[Path], tuple[np.ndarray, np.ndarray, flo
 
 def main(argv: list[str]) -> int:
     from phaserkit import model
-    from phaserkit._model_report import plot_loops, plot_residuals
+    from phaserkit.report.fit import plot_loops, plot_residuals
 
     d = Path(argv[1]) if len(argv) > 1 else Path(os.environ.get("PHASERKIT_DATA", HERE.parents[1] / "shared" / "data"))
     if not d.is_dir():

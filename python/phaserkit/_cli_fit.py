@@ -148,10 +148,10 @@ def run(args: argparse.Namespace) -> int:
     np.savetxt(args.predictions, table, delimiter=",", header="t,y,y_base,y_model", comments="", fmt="%.10g")
     if args.out:
         from . import report as rep
-        from ._model_report import write_html
+        from .report import fit_report
 
         cols = tuple(c.strip() for c in (args.columns or "t,u,y").split(","))
-        write_html(res, args.out, title=Path(args.data).name, labels=rep.column_labels(cols),
+        fit_report(res, args.out, title=Path(args.data).name, labels=rep.column_labels(cols),
                    command=getattr(args, "_argv", None))
     names = ", ".join(res.effect_names) or "none"
     print(

@@ -1,8 +1,9 @@
 """Identification plots: Bode per amplitude, phase lag against amplitude.
 
 matplotlib is imported inside each function, so importing this module (or phaserkit) never pulls
-it in. Functions draw into axes they are given, or into a new figure, and return the axes; they
-never change global defaults. Degrees appear here only, never in results.
+it in. Functions draw into axes they are given, or into a new pyplot figure from the reports' figure
+helper (:func:`phaserkit.report.new_figure` with ``pyplot=True``), and return the axes; they never
+change global defaults. Degrees appear here only, never in results.
 """
 
 from __future__ import annotations
@@ -10,6 +11,8 @@ from __future__ import annotations
 from typing import Any, Optional
 
 import numpy as np
+
+from .report.figure import new_figure
 
 __all__ = ["bode_set", "phase_lag"]
 
@@ -66,8 +69,6 @@ def bode_set(bs: Any, *, axes: Optional[Any] = None, db: bool = True, flat: Any 
     >>> from phaserkit import plots
     >>> ax_mag, ax_ph = plots.bode_set(bs)            # doctest: +SKIP
     """
-    import matplotlib.pyplot as plt
-
     responses = _responses(bs)
     if flat is not None:
         _need(flat, ("phi_deg", "f_lo_hz", "f_hi_hz", "__len__"), "flat", "an identify.PhaseLag or None")
@@ -75,7 +76,8 @@ def bode_set(bs: Any, *, axes: Optional[Any] = None, db: bool = True, flat: Any 
         _need(responses[0], ("amplitude",), "bs[0]", "an identify.FrequencyResponse")
     amps = np.asarray(bs.amplitudes) if hasattr(bs, "amplitudes") else np.array([np.median(r.amplitude) for r in responses])
     if axes is None:
-        fig, axes = plt.subplots(2, 1, sharex=True, figsize=(6.4, 5.6))
+        _, grid = new_figure(2, 1, (6.4, 5.6), sharex=True, pyplot=True)
+        axes = (grid[0][0], grid[1][0])
     ax_m, ax_p = axes
     for i, (a, r) in enumerate(zip(amps, responses)):
         order = np.argsort(r.f_hz)
@@ -122,11 +124,10 @@ def phase_lag(lag: Any, *, ax: Optional[Any] = None, label: Optional[str] = None
     >>> from phaserkit import plots
     >>> ax = plots.phase_lag(identify.quasistatic_phase(bs))   # doctest: +SKIP
     """
-    import matplotlib.pyplot as plt
-
     _need(lag, _LAG_ATTRS, "lag", "an identify.PhaseLag")
     if ax is None:
-        _, ax = plt.subplots(figsize=(6.4, 4.0))
+        _, grid = new_figure(1, 1, (6.4, 4.0), pyplot=True)
+        ax = grid[0][0]
     kw: dict = {"marker": "o", "ms": 3}
     kw.update(line_kw)
     (line,) = ax.plot(lag.amplitudes, lag.phi_deg, label=label, **kw)

@@ -15,7 +15,6 @@ pytest.importorskip("matplotlib")
 
 from phaserkit import __version__, cli, design, report  # noqa: E402
 from phaserkit import _cli_demo as demo  # noqa: E402
-from phaserkit import _model_report as model_report  # noqa: E402
 
 
 # -- helpers ------------------------------------------------------------------------------------
@@ -34,15 +33,20 @@ def unlabelled_axes(fig: Any) -> list[str]:
 
 @pytest.fixture
 def saved_figures(monkeypatch: pytest.MonkeyPatch) -> dict:
-    """Every figure written through report.save_png, by file name."""
+    """Every figure written (report.save_png and whatever calls it), by file name.
+
+    Caught where every report's figure ends, matplotlib's savefig, so that it does not matter
+    through which module's name a report reaches save_png."""
+    from matplotlib.figure import Figure
+
     figs: dict = {}
-    original = report.save_png
+    original = Figure.savefig
 
-    def keep(fig: Any, path: Any, dpi: int = 110) -> Path:
+    def keep(fig: Any, path: Any, *args: Any, **kwargs: Any) -> Any:
         figs[Path(path).name] = fig
-        return original(fig, path, dpi=dpi)
+        return original(fig, path, *args, **kwargs)
 
-    monkeypatch.setattr(report, "save_png", keep)
+    monkeypatch.setattr(Figure, "savefig", keep)
     return figs
 
 
@@ -197,8 +201,8 @@ def test_fit_report_figures_are_labelled(tmp_path: Path, saved_figures: dict) ->
     u = np.sin(2 * np.pi * 0.5 * t)
     y = np.tanh(2 * u) + 0.01 * rng.standard_normal(t.size)
     res = model.fit(u, y, 100.0, effects="none", n_grid=8)
-    page = model_report.write_html(res, tmp_path / "fit", title="rec", labels=("u (V)", "y (um)"),
-                                   command=["fit", "rec.csv", "--out", "fit"])
+    page = report.fit_report(res, tmp_path / "fit", title="rec", labels=("u (V)", "y (um)"),
+                             command=["fit", "rec.csv", "--out", "fit"])
     assert {"series.png", "residuals.png", "loops.png"} <= set(saved_figures)
     for name, fig in saved_figures.items():
         assert unlabelled_axes(fig) == [], name

@@ -1,8 +1,9 @@
-"""Plots and the HTML report of `phaserkit.model.fit` (matplotlib is imported here only).
+"""The report of `phaserkit.model.fit`: its figures and its page (`fit_report`).
 
-Figures and the page are drawn with :mod:`phaserkit.report`'s helpers (one style for every
-report). `labels` are the axis labels ``(input, output)``, for example ``("u (V)", "y (um)")``
-from :func:`phaserkit.report.column_labels`.
+Figures are made and saved by :mod:`.figure` and the page written by :mod:`.page`, as every other
+report's; matplotlib is imported only when a figure is drawn. `res` is a
+:class:`phaserkit.model.FitResult`; `labels` are the axis labels ``(input, output)``, for example
+``("u (V)", "y (um)")`` from :func:`phaserkit.report.column_labels`.
 """
 
 from __future__ import annotations
@@ -13,18 +14,26 @@ from typing import Any, Optional
 
 import numpy as np
 
-from . import report
+from .charts import loops_figure
+from .figure import new_figure, save_png
+from .labels import label_unit
+from .page import Section, write_html
+
+__all__ = ["fit_report", "plot_series", "plot_residuals", "holdout_loops_figure", "plot_loops", "plot_test"]
 
 _LABELS = ("input u", "output y")
+_DPI = 90  # the fit page holds a dozen figures: lighter than the other reports' 110
 
 
-def _fig(figsize: tuple[float, float] = (8.0, 3.2)) -> Any:
-    fig, axes = report._figure(1, 1, figsize)
+def _axes(size: tuple[float, float]) -> tuple[Any, Any]:
+    """A new one-axes figure (`new_figure`) and its axes."""
+    fig, axes = new_figure(1, 1, size)
     return fig, axes[0][0]
 
 
 def _save(fig: Any, path: Path) -> str:
-    return report.save_png(fig, path, dpi=90).name
+    """Write `fig` (`save_png`) and return the file name the page links."""
+    return save_png(fig, path, dpi=_DPI).name
 
 
 def _thin(n: int, target: int = 6000) -> slice:
@@ -33,13 +42,13 @@ def _thin(n: int, target: int = 6000) -> slice:
 
 def _unit(label: str) -> str:
     """`` (unit)`` of an axis label, or nothing."""
-    u = report.label_unit(label)[1]
+    u = label_unit(label)[1]
     return f" ({u})" if u else ""
 
 
 def plot_residuals(res: Any, path: Path, labels: tuple[str, str] = _LABELS) -> str:
     """Residual of the base and of the final model against time; the holdout shaded."""
-    fig, ax = _fig((9.0, 3.4))
+    fig, ax = _axes((9.0, 3.4))
     s = _thin(res.t.size)
     ax.plot(res.t[s], (res.y - res.y_base)[s], lw=0.5, label="base model")
     ax.plot(res.t[s], (res.y - res.y_model)[s], lw=0.5, label="final model")
@@ -51,7 +60,8 @@ def plot_residuals(res: Any, path: Path, labels: tuple[str, str] = _LABELS) -> s
 
 
 def plot_series(res: Any, path: Path, labels: tuple[str, str] = _LABELS) -> str:
-    fig, ax = _fig((9.0, 3.4))
+    """Measured output and both models' predictions against time; the holdout's start marked."""
+    fig, ax = _axes((9.0, 3.4))
     s = _thin(res.t.size)
     ax.plot(res.t[s], res.y[s], lw=0.6, color="k", label="measured")
     ax.plot(res.t[s], res.y_base[s], lw=0.6, label="base")
@@ -63,15 +73,15 @@ def plot_series(res: Any, path: Path, labels: tuple[str, str] = _LABELS) -> str:
     return _save(fig, path)
 
 
-def loops_figure(res: Any, labels: tuple[str, str] = _LABELS) -> Any:
+def holdout_loops_figure(res: Any, labels: tuple[str, str] = _LABELS) -> Any:
     """Output against input on the held-out part (measured, base and final model), and beside it
     the residual from the line through the measured loop's tips."""
     h = slice(res.holdout_start, None)
     u = res.u[h]
     s = _thin(u.size, 5000)
     curves = {"measured": (u[s], res.y[h][s]), "base": (u[s], res.y_base[h][s]), "final": (u[s], res.y_model[h][s])}
-    fig = report.loops_figure([("loops on the held-out part", curves)], xlabel=labels[0], ylabel=labels[1],
-                              residual="first")
+    fig = loops_figure([("loops on the held-out part", curves)], xlabel=labels[0], ylabel=labels[1],
+                       residual="first")
     # points, not lines: the held-out part may hold many loops of different amplitudes
     for ax in fig.axes:
         for k, line in enumerate(ax.get_lines()):
@@ -86,16 +96,16 @@ def loops_figure(res: Any, labels: tuple[str, str] = _LABELS) -> Any:
 
 def plot_loops(res: Any, path: Path, labels: tuple[str, str] = _LABELS) -> str:
     """Output against input on the held-out part, and the residual from the measured tips' line."""
-    return _save(loops_figure(res, labels), path)
+    return _save(holdout_loops_figure(res, labels), path)
 
 
 def plot_test(test: Any, path: Path, labels: tuple[str, str] = _LABELS) -> str:
     """The plot of one residual test."""
-    fig, ax = _fig((5.5, 3.2))
+    fig, ax = _axes((5.5, 3.2))
     p = test.plot
     n = test.name
-    yu = report.label_unit(labels[1])[1]
-    uu = report.label_unit(labels[0])[1]
+    yu = label_unit(labels[1])[1]
+    uu = label_unit(labels[0])[1]
     ry = f"residual{_unit(labels[1])}"
     if n == "drift" and p:
         ax.plot(p["t"], p["r"], "o-", ms=3)
@@ -139,7 +149,7 @@ def plot_test(test: Any, path: Path, labels: tuple[str, str] = _LABELS) -> str:
     return _save(fig, path)
 
 
-def write_html(res: Any, out_dir: str | Path, *, title: str = "record", labels: tuple[str, str] = _LABELS,
+def fit_report(res: Any, out_dir: str | Path, *, title: str = "record", labels: tuple[str, str] = _LABELS,
                command: Optional[Any] = None) -> Path:
     """Write ``index.html`` and its PNG plots into `out_dir`; returns the HTML path.
 
@@ -157,19 +167,19 @@ def write_html(res: Any, out_dir: str | Path, *, title: str = "record", labels: 
     ratio = res.rmse_before / res.rmse_after if res.rmse_after > 0 else float("inf")
     unit = _unit(labels[1])
     sections = [
-        report.Section("Record", [
+        Section("Record", [
             f"{res.y.size} samples at {res.fs:.6g} Hz; held out from t = {res.holdout_start_s:.4g} s. Noise level "
             f"(from differences of the base residual): {res.noise_std:.4g}{unit}.",
             f"Held-out RMSE{unit}: base {res.rmse_before:.4g}, final {res.rmse_after:.4g} ({ratio:.2f}x)."]),
-        report.Section("Effects added (in order)", effects),
-        report.Section("Measured and modelled", [
+        Section("Effects added (in order)", effects),
+        Section("Measured and modelled", [
             "Loops: right, the residual y minus the line through the measured loop's tips (the points at the "
             "input's minimum and maximum, the hysteresis-free line), for the measurement and both models."],
             images=imgs),
-        report.Section("Residual tests on the base model (fit part)",
+        Section("Residual tests on the base model (fit part)",
                        tables=[(["test", "statistic", "threshold", "fires", "points to"],
                                 [[t.name, float(t.statistic), float(t.threshold), bool(t.significant),
                                   str(t.candidate)] for t in res.tests_before])],
                        images=test_imgs),
     ]
-    return report.write_html(out / "index.html", f"phaserkit fit: {title}", sections, command=command)
+    return write_html(out / "index.html", f"phaserkit fit: {title}", sections, command=command)

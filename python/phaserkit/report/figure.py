@@ -1,0 +1,69 @@
+"""The house figure: every report's and plot's figure is made and saved here.
+
+matplotlib is imported inside the functions only, so importing this module (or phaserkit) never
+pulls it in.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Union
+
+from .._validate import positive
+
+__all__ = ["new_figure", "save_png"]
+
+
+def new_figure(
+    nrows: int = 1,
+    ncols: int = 1,
+    size: tuple[float, float] = (6.4, 4.2),
+    *,
+    sharex: bool = False,
+    pyplot: bool = False,
+) -> tuple[Any, Any]:
+    """A new figure and its grid of axes (always 2-D: ``axes[row][column]``).
+
+    Parameters
+    ----------
+    nrows, ncols : int
+        Grid of axes.
+    size : (float, float)
+        Figure size in inches.
+    sharex : bool
+        Axes share their x axis.
+    pyplot : bool
+        False (reports): a figure of its own with constrained layout, drawn by Agg, that no
+        pyplot state holds (written by `save_png`, then dropped). True (the interactive plots of
+        :mod:`phaserkit.plots`): a pyplot figure on the current backend with pyplot's defaults,
+        shown by ``plt.show()`` and kept until closed.
+
+    Returns
+    -------
+    (Figure, ndarray of Axes)
+    """
+    if pyplot:
+        import matplotlib.pyplot as plt
+
+        return plt.subplots(nrows, ncols, sharex=sharex, figsize=size, squeeze=False)
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)  # no display needed; a no-op when a backend is already active
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=size, layout="constrained")
+    axes = fig.subplots(nrows, ncols, sharex=sharex, squeeze=False)
+    return fig, axes
+
+
+def save_png(fig: Any, path: Union[str, Path], dpi: int = 110) -> Path:
+    """Write `fig` as PNG and release it."""
+    if not hasattr(fig, "savefig"):
+        raise TypeError(f"fig: expected a matplotlib Figure, got {type(fig).__name__}")
+    d = positive(dpi, "dpi")
+    if not 10 <= d <= 2400:
+        raise ValueError(f"dpi: must lie in [10, 2400], got {d!r}")
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(p, dpi=dpi)
+    return p
