@@ -427,9 +427,12 @@ def _phi_schedule(phi_deg: Any, amplitudes: Any) -> tuple:
     return amps, np.ascontiguousarray(p)
 
 
-# Longest FIR accepted (numtaps multiply-adds per sample), refused before allocating anything.
+# Longest FIR accepted (numtaps multiply-adds per sample; a design's report evaluates thousands of
+# frequencies), refused before allocating anything. Defined here only: phaserkit.design's Hilbert
+# designs check the same limits.
 MAX_NUMTAPS = 100_001
-_MAX_KAISER_BETA = 700.0
+# Kaiser's beta above this overflows the Bessel function I0 (every weight would be NaN).
+MAX_KAISER_BETA = 700.0
 
 
 def _window(window: Any, numtaps: int) -> np.ndarray:
@@ -446,9 +449,9 @@ def _window(window: Any, numtaps: int) -> np.ndarray:
         return np.ones(numtaps)
     if isinstance(window, tuple) and len(window) == 2 and window[0] == "kaiser":
         beta = real(window[1], "window[1] (kaiser beta)")
-        if not abs(beta) <= _MAX_KAISER_BETA:
+        if not abs(beta) <= MAX_KAISER_BETA:
             # I0(beta) overflows beyond: every weight would be NaN
-            raise ValueError(f"window[1] (kaiser beta): must satisfy |beta| <= {_MAX_KAISER_BETA}, got {beta!r}")
+            raise ValueError(f"window[1] (kaiser beta): must satisfy |beta| <= {MAX_KAISER_BETA}, got {beta!r}")
         return np.kaiser(numtaps, beta)
     w = as_1d(window, "window")
     if w.shape[0] != numtaps:

@@ -1,6 +1,8 @@
 """Placement of the real poles and zeros of a rational (lead) phaser.
 
-Private numerics behind :func:`phaserkit.design.lead_phaser`. Everything here works on *corner
+Private numerics behind :func:`phaserkit.design.lead_phaser` (and the variable phaser's designs,
+one per amplitude): :func:`corners_for` picks the placement of a method, :func:`normalised_roots`
+turns the corners into roots with unit gain at the band's centre. Everything here works on *corner
 frequencies* in rad/s: a pair (z, p) stands for the factor (s + z) / (s + p), whose phase at
 angular frequency w is atan(w/z) - atan(w/p). A lead has z < p. Positions are handled as natural
 logarithms, because the phase of a pair is a function of log(w) - log(corner) only: the problem is
@@ -12,9 +14,27 @@ whose phase error is the same with the opposite sign.
 
 from __future__ import annotations
 
-from typing import Callable, Optional, Tuple
+from typing import Optional, Tuple
 
 import numpy as np
+
+from .._search import golden_section
+from ._response import zpk_response
+
+__all__ = [
+    "Corners",
+    "corners_for",
+    "normalised_roots",
+    "pair_phase",
+    "pair_log_gain",
+    "max_phase_error",
+    "oustaloup_corners",
+    "oustaloup",
+    "paper_like",
+    "matsuda",
+    "valid",
+    "minimax",
+]
 
 Corners = Tuple[np.ndarray, np.ndarray]  # (zeros, poles) as positive corner frequencies, rad/s
 
@@ -72,24 +92,6 @@ def oustaloup_corners(alpha: float, wb: float, wh: float, n: int) -> Corners:
     return np.exp(lz), np.exp(lp)
 
 
-def _golden(fun: Callable[[float], float], lo: float, hi: float, iters: int = 60) -> float:
-    # derivative-free 1-D minimisation on a bracket; the objectives here are unimodal enough
-    g = (np.sqrt(5.0) - 1) / 2
-    a, b = lo, hi
-    c, d = b - g * (b - a), a + g * (b - a)
-    fc, fd = fun(c), fun(d)
-    for _ in range(iters):
-        if fc < fd:
-            b, d, fd = d, c, fc
-            c = b - g * (b - a)
-            fc = fun(c)
-        else:
-            a, c, fc = c, d, fd
-            d = a + g * (b - a)
-            fd = fun(d)
-    return 0.5 * (a + b)
-
-
 def oustaloup(phi: float, w1: float, w2: float, n: int, widen: Optional[float] = None) -> Corners:
     """Oustaloup placement over the band widened by `widen` on each side.
 
@@ -105,7 +107,7 @@ def oustaloup(phi: float, w1: float, w2: float, n: int, widen: Optional[float] =
         wid = np.exp(lwid)
         return max_phase_error(oustaloup_corners(alpha, w1 / wid, w2 * wid, n), phi, w1, w2, 801)
 
-    lwid = _golden(err, 0.0, np.log(100.0))
+    lwid = golden_section(err, 0.0, np.log(100.0)).midpoint
     wid = float(np.exp(lwid))
     return oustaloup_corners(alpha, w1 / wid, w2 * wid, n)
 
@@ -126,7 +128,7 @@ def paper_like(phi: float, w1: float, w2: float, n: int) -> Corners:
     def err(lrho: float) -> float:
         return max_phase_error((z, np.exp(lz + lrho)), phi, w1, w2, 801)
 
-    lrho = _golden(err, 0.0, np.log(1e4) + 2 * np.log(w2 / w1))
+    lrho = golden_section(err, 0.0, np.log(1e4) + 2 * np.log(w2 / w1)).midpoint
     lw = np.linspace(np.log(w1), np.log(w2), 40 * n)
     res = least_squares(lambda lp: pair_phase(lw, lz, lp) - phi, lz + lrho, xtol=1e-12, ftol=1e-12)
     lp = np.sort(res.x)
@@ -161,6 +163,60 @@ def matsuda(phi: float, w1: float, w2: float, n: int) -> Corners:
         return nan, nan  # not a real lead: callers check with valid()
     zr, pr = np.sort(-zr.real), np.sort(-pr.real)
     return zr * wc, pr * wc
+
+
+# ---------------------------------------------------------------------------------------------
+# the placement of a method, and the roots it gives
+
+
+def corners_for(
+    phi: float, w1: float, w2: float, n: int, method: str, max_gain_range_db: Optional[float],
+    start: Optional[Corners] = None,
+) -> Corners:
+    """Corners (zeros, poles) of a lead for |phi| (rad) over [w1, w2] (rad/s) by `method`.
+
+    phi = 0 gives coincident zeros and poles (the structure kept, for interpolation). "minimax"
+    starts from the better of Oustaloup and Matsuda (and `start`, a neighbouring design, if given).
+    """
+    if phi == 0.0:
+        # no phase wanted: coincident poles and zeros keep the structure (for interpolation)
+        z, _ = oustaloup_corners(0.0, w1, w2, n)
+        return z, z.copy()
+    if method == "oustaloup":
+        return oustaloup(phi, w1, w2, n)
+    if method == "matsuda":
+        c = matsuda(phi, w1, w2, n)
+        if valid(c) is None:
+            raise ValueError(
+                f"method: Matsuda's continued fraction has non-real or right-half-plane roots for phi = "
+                f"{np.degrees(phi):.4g} deg over this band at order {n}; use 'minimax' or 'oustaloup'"
+            )
+        return c
+    if method == "paper":
+        return paper_like(phi, w1, w2, n)
+    cands = [oustaloup(phi, w1, w2, n), matsuda(phi, w1, w2, n)]
+    if start is not None:
+        cands.append(start)
+    ok = [c for c in cands if valid(c) is not None]
+    st = min(ok, key=lambda c: max_phase_error(c, phi, w1, w2, 801))
+    return minimax(phi, w1, w2, n, st, max_gain_range_db)
+
+
+def normalised_roots(
+    phi_deg: float, band: Tuple[float, float], zc: np.ndarray, pc: np.ndarray
+) -> Tuple[np.ndarray, np.ndarray, float]:
+    """(zeros, poles, gain) in s of the corners `zc`, `pc` (rad/s), unit gain at the band's centre.
+
+    Roots are sorted in decreasing order (the smallest corner last); a lag (phi_deg < 0) is the
+    reciprocal of the lead, zeros and poles swapped.
+    """
+    # corners are positive numbers: roots are at s = -corner. Lead for phi >= 0, reciprocal for a lag.
+    z, p = -np.asarray(zc, dtype=float), -np.asarray(pc, dtype=float)
+    if phi_deg < 0:
+        z, p = p, z
+    wc = 2 * np.pi * np.sqrt(band[0] * band[1])
+    k = 1.0 / abs(zpk_response(z, p, 1.0, np.array([1j * wc]))[0])
+    return np.sort(z)[::-1], np.sort(p)[::-1], k
 
 
 # ---------------------------------------------------------------------------------------------
