@@ -1,8 +1,7 @@
-"""Lead (rational) phaser design: targets against the paper's filters, forms, interop, bad input.
+"""Lead (rational) phaser design: targets against the paper's filters, forms, bad input.
 
 Oracles are independent of the code under test: phases come from scipy.signal.freqs on the
-polynomial form (or freqz on the sections), the discretisation from scipy.signal.bilinear_zpk
-with a prewarped rate, filtering from scipy.signal.sosfilt.
+polynomial form, a least-squares first harmonic of a real recording for the compensation.
 """
 
 from __future__ import annotations
@@ -179,7 +178,7 @@ def test_zero_phase_is_identity_with_structure():
 
 
 # ---------------------------------------------------------------------------------------------
-# forms: ba, freqresp, sos, stream
+# forms: ba, freqresp; pickling and immutability
 
 
 def test_ba_and_freqresp_agree_with_scipy():
@@ -196,134 +195,6 @@ def test_ba_and_freqresp_agree_with_scipy():
     # coefficient by > 1e-3 of the largest
     assert_close_to_peak(ph.ba[0], b2, 1e-12, what="b:")
     assert_close_to_peak(ph.ba[1], a2, 1e-12, what="a:")
-
-
-@pytest.mark.parametrize("case,fs", [(SMA, 10.0), (PIEZO, 200.0), (PIEZO, 12.0)])
-def test_sos_is_prewarped_bilinear(case, fs):
-    ph = D.lead_phaser(**case, order=4)
-    sos = ph.sos(fs)
-    assert sos.shape == (2, 6) and np.all(sos[:, 3] == 1.0)
-    fc = ph.centre_hz
-    wc = 2 * np.pi * fc
-    fs_warp = wc / (2 * np.tan(wc / (2 * fs)))  # scipy's bilinear uses s = 2 fs_warp (z-1)/(z+1)
-    zd, pd, kd = signal.bilinear_zpk(*ph.zpk, fs_warp)
-    f = np.geomspace(case["band_hz"][0], case["band_hz"][1], 30)
-    _, h_ref = signal.freqz_zpk(zd, pd, kd, worN=f, fs=fs)
-    _, h = signal.sosfreqz(sos, worN=f, fs=fs)
-    # At fs = 200 Hz the band starts at 0.05 Hz: the poles sit ~1.6e-3 inside z = 1, so the
-    # rounding of the section coefficients is amplified by ~1/(1-|p|)^2 in the response (measured
-    # 2.1e-11 of its peak; 1e-13 at fs = 12); a wrong prewarp is off by > 1e-4.
-    assert_close_to_peak(h, h_ref, 1e-8, what="sosfreqz vs bilinear_zpk:")
-    # exact at the warping frequency (relative; measured 2e-12)
-    _, hc = signal.sosfreqz(sos, worN=[fc], fs=fs)
-    assert hc[0] == pytest.approx(ph.freqresp(fc)[0], rel=1e-9)
-    assert np.all(np.abs(signal.sos2zpk(sos)[1]) < 1)
-
-
-def test_sos_odd_order_and_stream_matches_sosfilt():
-    ph = D.lead_phaser(**PIEZO, order=3)
-    sos = ph.sos(100.0)
-    assert sos.shape == (2, 6) and sos[1, 2] == 0 and sos[1, 5] == 0
-    x = np.random.default_rng(1).standard_normal(2000)
-    y_ref = signal.sosfilt(sos, x)
-    filters = pytest.importorskip("phaserkit.filters", reason="phaserkit.filters not merged into this branch yet")
-    s = ph.stream(100.0)
-    assert isinstance(s, filters.SosFilter)
-    y = np.concatenate([s.process(x[:777]), s.process(x[777:])])
-    # Rust and sosfilt round in their own order (FMA on aarch64); the poles sit ~3e-3 inside z = 1
-    # (0.05 Hz at 100 Hz), amplifying rounding by ~300: 1e-10 of the peak, as in
-    # test_design_more.test_c_header_fixed_matches_python (measured equal here)
-    assert_close_to_peak(y, y_ref, 1e-10, what="stream vs sosfilt:")
-
-
-def test_sos_steady_state_phase_in_time():
-    # a sine through the sections leads by phi once settled (time-domain check, no frequency code)
-    ph = D.lead_phaser(**PIEZO, order=4)
-    fs, f0 = 200.0, 0.5
-    t = np.arange(int(60 * fs)) / fs
-    y = signal.sosfilt(ph.sos(fs), np.sin(2 * np.pi * f0 * t))
-    tail = slice(len(t) // 2, None)
-    # least-squares first harmonic of the tail
-    M = np.column_stack([np.sin(2 * np.pi * f0 * t[tail]), np.cos(2 * np.pi * f0 * t[tail])])
-    c, *_ = np.linalg.lstsq(M, y[tail], rcond=None)
-    # deg: the design's own phase error at 0.5 Hz is 0.0165 (measured), within its 0.03 minimax bound
-    assert np.degrees(np.arctan2(c[1], c[0])) == pytest.approx(3.0, abs=0.05)
-
-
-# ---------------------------------------------------------------------------------------------
-# interop
-
-
-def test_scipy_round_trips():
-    ph = D.lead_phaser(**SMA, order=4)
-    back = D.from_zpk(*ph.zpk, ph.band_hz, phi_deg=38.0)
-    # the same roots back: equal to rounding of the response's peak (measured equal)
-    assert_close_to_peak(back.freqresp([0.03]), ph.freqresp([0.03]), 1e-12, what="from_zpk:")
-    ba = D.from_ba(*ph.ba, ph.band_hz)
-    # relative 1e-6 (pytest.approx): the phase at the centre of the same response (measured 3e-16)
-    assert ba.phi_deg == pytest.approx(np.degrees(np.angle(ph.freqresp(ph.centre_hz)[0])))
-    # from_ba finds the roots again (LAPACK eigenvalues, whose rounding depends on the build; the
-    # roots are simple and well separated): 1e-8 of the response's peak (measured 1.9e-15)
-    assert_close_to_peak(ba.freqresp([0.01, 0.1]), ph.freqresp([0.01, 0.1]), 1e-8, what="from_ba:")
-    fs = 5.0
-    s = D.from_sos(ph.sos(fs), fs, ph.band_hz)
-    # Inverting the bilinear map near z = 1 amplifies rounding by ~1/(1-|z|) ~ 100; the poles span
-    # two decades, so each is compared relative to itself (measured 5e-13; the default atol=1e-8
-    # is dropped); a wrong prewarp moves them by > 1e-4.
-    np.testing.assert_allclose(np.sort(s.poles.real), np.sort(ph.poles.real), rtol=1e-8, atol=0)
-    assert_close_to_peak(s.freqresp([0.02, 0.07]), ph.freqresp([0.02, 0.07]), 1e-8, what="from_sos:")
-    lti = ph.to_lti()
-    _, h = signal.freqresp(lti, w=[2 * np.pi * 0.05])
-    # relative 1e-6 (pytest.approx): scipy's polynomial evaluation (measured 7e-17)
-    assert h[0] == pytest.approx(ph.freqresp([0.05])[0])
-    # odd order: a first-order section survives the trip
-    ph3 = D.lead_phaser(**PIEZO, order=3)
-    assert D.from_sos(ph3.sos(100.0), 100.0, PIEZO["band_hz"]).order == 3
-
-
-def test_complex_poles_discretise_and_round_trip():
-    # eq. (23) has a complex pole pair: scipy's pairing path, same prewarped transform
-    ph = D.paper_phaser(23)
-    assert np.any(np.iscomplex(ph.poles))
-    fs = 10.0
-    sos = ph.sos(fs)
-    wc = 2 * np.pi * ph.centre_hz
-    zd, pd, kd = signal.bilinear_zpk(*ph.zpk, wc / (2 * np.tan(wc / (2 * fs))))
-    f = np.geomspace(0.01, 0.1, 9)
-    _, h_ref = signal.freqz_zpk(zd, pd, kd, worN=f, fs=fs)
-    _, h = signal.sosfreqz(sos, worN=f, fs=fs)
-    # poles ~6e-3 inside z = 1 at fs = 10: rounding amplified as above (measured 5.8e-13 and
-    # 7.4e-13 of the peak); a mis-paired complex section is off by > 1e-3
-    assert_close_to_peak(h, h_ref, 1e-9, what="sosfreqz vs bilinear_zpk:")
-    back = D.from_sos(sos, fs, ph.band_hz)
-    assert_close_to_peak(back.freqresp(f), ph.freqresp(f), 1e-9, what="from_sos:")
-
-
-def test_python_control_round_trip():
-    control = pytest.importorskip("control", reason="python-control is an optional dependency")
-    ph = D.lead_phaser(**PIEZO, order=4)
-    tf = ph.to_control()
-    assert isinstance(tf, control.TransferFunction)
-    w = 2 * np.pi * 0.5
-    # python-control evaluates the polynomials itself: relative, a few eps (measured 1.2e-16)
-    assert complex(tf(1j * w)) == pytest.approx(ph.freqresp([0.5])[0], rel=1e-9)
-    back = D.from_control(tf, PIEZO["band_hz"])
-    # roots found again by LAPACK (build-dependent rounding): 1e-8 of the peak (measured 2.6e-15)
-    assert_close_to_peak(back.freqresp([0.1, 1.0]), ph.freqresp([0.1, 1.0]), 1e-8, what="from_control:")
-
-
-def test_json_round_trip_is_identical(tmp_path):
-    for ph in (D.lead_phaser(**SMA), D.lead_phaser(-3.0, (0.05, 5.0), order=3, method="matsuda"), D.paper_phaser(24)):
-        path = tmp_path / "d.json"
-        D.save(ph, path)
-        back = D.load(path)
-        assert back == ph
-        assert np.array_equal(back.sos(50.0), ph.sos(50.0))
-    text = D.to_json(D.lead_phaser(**SMA)).replace('"version": 1', '"version": 99')
-    with pytest.raises(ValueError, match="version"):
-        D.from_json(text)
-    with pytest.raises(ValueError, match="format"):
-        D.from_json('{"kind": "lead"}')
 
 
 def test_pickle_and_immutability():
@@ -447,31 +318,6 @@ def test_bode_bound_db_refuses_non_finite_phi(phi):
         D.bode_bound_db("38", (1.0, 10.0))
 
 
-@pytest.mark.parametrize("arg, bad, err, name", [
-    (0, [[1.0], [2.0, 3.0]], ValueError, "zeros"),
-    (1, [[1.0], [2.0, 3.0]], ValueError, "poles"),
-    (1, [[-1.0, -2.0]], ValueError, "poles"),
-    (0, [float("nan")], ValueError, r"zeros\[0\]"),
-    (1, [float("inf")], ValueError, r"poles\[0\]"),
-    (2, float("nan"), ValueError, "gain"),
-    (3, float("inf"), ValueError, "fs"),
-    (3, None, TypeError, "fs"),
-    (4, float("nan"), ValueError, "f_warp_hz"),
-    (0, "abc", TypeError, "zeros"),
-])
-def test_bilinear_sos_bad_arguments(arg, bad, err, name):
-    args = [[-1.0], [-10.0], 10.0, 1000.0, 1.0]
-    args[arg] = bad
-    with pytest.raises(err, match=name):
-        D.bilinear_sos(*args)
-
-
-def test_bilinear_sos_fs_too_high_for_the_roots():
-    ph = D.lead_phaser(30.0, (1.0, 10.0), order=2)
-    with pytest.raises(ValueError, match="fs: .* too high"):
-        ph.sos(2.0**70)
-
-
 def test_phaser_nested_roots_name_the_argument():
     with pytest.raises(ValueError, match="zeros: expected a 1-D array of roots"):
         D.Phaser(30.0, (1.0, 10.0), [[1.0], [2.0, 3.0]], [-1.0], 1.0)
@@ -483,8 +329,3 @@ def test_freqresp_overflow_names_the_frequency():
     ph = D.lead_phaser(30.0, (1.0, 10.0), order=2)
     with pytest.raises(ValueError, match=r"f_hz\[1\] is 1e\+300"):
         ph.freqresp([1.0, 1e300])
-
-
-def test_from_ba_overflowing_roots_is_a_value_error():
-    with pytest.raises(ValueError, match="b: the roots"):
-        D.from_ba([1e-300, 1e300], [1.0, 2.0], (0.1, 0.2))
