@@ -13,6 +13,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from .._search import golden_section
 from .structure import Engine, Evaluation, Spec
 
 __all__ = ["EFFECTS", "Search", "screen_effect", "fit_effect", "effect_params"]
@@ -21,22 +22,6 @@ EFFECTS = ("creep", "drift", "rate_dependence", "dead_time", "resonance", "satur
 
 
 # --- one-dimensional searches over an effect's nonlinear parameter
-
-
-def _golden(f: Callable[[float], float], a: float, b: float, n: int) -> tuple[float, float]:
-    g = (math.sqrt(5) - 1) / 2
-    c, d = b - g * (b - a), a + g * (b - a)
-    fc, fd = f(c), f(d)
-    for _ in range(n):
-        if fc < fd:
-            b, d, fd = d, c, fc
-            c = b - g * (b - a)
-            fc = f(c)
-        else:
-            a, c, fc = c, d, fd
-            d = a + g * (b - a)
-            fd = f(d)
-    return (c, fc) if fc < fd else (d, fd)
 
 
 @dataclass
@@ -62,7 +47,7 @@ def _int_search(S: "Search", make: Callable[[int], Spec], lo: int, hi: int) -> N
     sc = [S.score(make(int(d))) for d in grid]
     k = int(np.argmin(sc))
     a, b = int(grid[max(k - 1, 0)]), int(grid[min(k + 1, len(grid) - 1)])
-    while b - a > 12:  # golden steps on integers until the bracket is small
+    while b - a > 12:  # ternary steps on integers (integer lags; the float searches are golden) until the bracket is small
         m1, m2 = a + (b - a) // 3, b - (b - a) // 3
         if S.score(make(m1)) < S.score(make(m2)):
             b = m2
@@ -131,7 +116,7 @@ def fit_effect(engine: Engine, current: Spec, name: str, hint: dict[str, Any]) -
         sc = [S.score(replace(current, rate_tau_s=float(math.exp(x)))) for x in grid]
         k = int(np.argmin(sc))
         a, b = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
-        _golden(lambda x: S.score(replace(current, rate_tau_s=float(math.exp(x)))), a, b, 5)
+        golden_section(lambda x: S.score(replace(current, rate_tau_s=float(math.exp(x)))), a, b, 5)
     elif name == "dead_time":
         dmax = max(2, engine.n_fit // 8, int(hint.get("max_lag", 0) or 0))
         dmax = min(dmax, engine.n_fit // 4)
@@ -150,13 +135,13 @@ def fit_effect(engine: Engine, current: Spec, name: str, hint: dict[str, Any]) -
                 S.score(replace(current, resonance=(float(f0), z)))
         f0, z0 = S.best().spec.resonance or (freqs[0], 0.1)
         width = max(3 * z0, 0.02)
-        f1, _ = _golden(lambda x: S.score(replace(current, resonance=(float(x), z0))), f0 * (1 - width), f0 * (1 + width), 4)
-        zl, _ = _golden(
+        f1 = golden_section(lambda x: S.score(replace(current, resonance=(float(x), z0))), f0 * (1 - width), f0 * (1 + width), 4).x
+        zl = golden_section(
             lambda x: S.score(replace(current, resonance=(f1, float(math.exp(x))))), math.log(0.003), math.log(0.7), 5
-        )
+        ).x
         z1 = float(math.exp(zl))
         width = max(2 * z1, 0.005)
-        _golden(lambda x: S.score(replace(current, resonance=(float(x), z1))), f1 * (1 - width), f1 * (1 + width), 3)
+        golden_section(lambda x: S.score(replace(current, resonance=(float(x), z1))), f1 * (1 - width), f1 * (1 + width), 3)
     elif name == "saturation":
         y = engine.y[: engine.n_fit]
         lo, hi = float(y.min()), float(y.max())
