@@ -14,7 +14,7 @@ import pytest
 pytest.importorskip("matplotlib")
 
 from phaserkit import __version__, cli, design, report  # noqa: E402
-from phaserkit import _cli_demo as demo  # noqa: E402
+from phaserkit.cli import demo  # noqa: E402
 from phaserkit import _model_report as model_report  # noqa: E402
 
 

@@ -89,16 +89,13 @@ def test_demo_bad_usage() -> None:
 
 def test_calibration_finds_the_m_a_optimal_leads_and_variable_contains_fixed() -> None:
     """`_calibrate` on a stand-in Preisach plant in tandem, against a brute-force sweep of leads."""
-    import sys
-
     import numpy as np
 
-    from phaserkit import _cli_demo as demo
+    from phaserkit.cli import demo
     from phaserkit import closedloop as cl
     from phaserkit import design
 
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from _loop_standins import RelayPlant
+    from _loop_standins import RelayPlant  # tests/ is on the path (tests/conftest.py)
 
     fs = 100.0
     plant = RelayPlant(fs, -1.0, 1.0, n=40, linear=0.3)

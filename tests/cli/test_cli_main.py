@@ -165,12 +165,12 @@ def test_design_order_and_segments_are_bounded(tmp_path: Path, capsys) -> None:
 
 def test_unexpected_errors_are_one_line(monkeypatch, capsys) -> None:
     """A failure the checks do not know still prints one line (exit 1), no traceback."""
-    from phaserkit import _cli_design
+    from phaserkit.cli import design as cli_design
 
     def boom(args):
         raise ZeroDivisionError("division by zero somewhere")
 
-    monkeypatch.setattr(_cli_design, "run", boom)
+    monkeypatch.setattr(cli_design, "run", boom)
     monkeypatch.delenv("PHASERKIT_TRACEBACK", raising=False)
     assert cli.main(["design", "--phi-deg", "38", "--band", "0.01", "0.1"]) == 1
     err = capsys.readouterr().err

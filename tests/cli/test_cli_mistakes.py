@@ -267,16 +267,18 @@ def test_translation_of_library_messages() -> None:
     """The central translation itself: leading library names become options, indices ordinals."""
     import argparse
 
+    from phaserkit.cli import dispatch
+
     ns = argparse.Namespace(command="evaluate")
-    assert cli._option_names("freq_hz: must be > 0, got 0.0", ns) == "--freq: must be > 0, got 0.0"
-    assert cli._option_names("path: x.npz is not a readable NPZ file", ns) == "x.npz is not a readable NPZ file"
-    assert cli._option_names("fs: required when columns ('u', 'y') name no time column", ns) == (
+    assert dispatch._option_names("freq_hz: must be > 0, got 0.0", ns) == "--freq: must be > 0, got 0.0"
+    assert dispatch._option_names("path: x.npz is not a readable NPZ file", ns) == "x.npz is not a readable NPZ file"
+    assert dispatch._option_names("fs: required when columns ('u', 'y') name no time column", ns) == (
         "--fs: required when --columns 'u,y' names no time column")
     ns = argparse.Namespace(command="design")
-    assert cli._option_names("band_hz[1]: must be finite", ns) == "--band (2nd value): must be finite"
-    assert cli._option_names("phi_deg: must lie in (-90, 90)", ns) == "--phi-deg: must lie in (-90, 90)"
+    assert dispatch._option_names("band_hz[1]: must be finite", ns) == "--band (2nd value): must be finite"
+    assert dispatch._option_names("phi_deg: must lie in (-90, 90)", ns) == "--phi-deg: must lie in (-90, 90)"
     # a name the subcommand has no option for is left alone (not turned into a made-up option)
-    assert cli._option_names("holdout: bad", ns) == "holdout: bad"
+    assert dispatch._option_names("holdout: bad", ns) == "holdout: bad"
 
 
 def test_version(capsys) -> None:
@@ -289,7 +291,7 @@ def test_version(capsys) -> None:
 
 
 def test_version_matches_pyproject() -> None:
-    text = (Path(__file__).resolve().parents[1] / "pyproject.toml").read_text(encoding="utf-8")
+    text = (Path(__file__).resolve().parents[2] / "pyproject.toml").read_text(encoding="utf-8")
     m = re.search(r'^\[project\][^\[]*?^version\s*=\s*"([^"]+)"', text, re.M | re.S)
     assert m is not None
     assert phaserkit.__version__ == m.group(1)

@@ -35,7 +35,8 @@ from typing import Any, Callable, Optional
 
 import numpy as np
 
-from .closedloop import OSCILLATION_RATIO
+from ..closedloop import OSCILLATION_RATIO
+from .errors import UserError
 
 # The paper's Tables I and II: (M_l, M_a) per condition. Piezo amplitudes are peak-to-peak.
 PAPER_SMA: dict[float, dict[str, tuple[float, float]]] = {
@@ -146,7 +147,7 @@ _NOTES: set[str] = set()
 def _run(cases: list, workers: int, progress: bool, desc: str) -> list:
     import warnings
 
-    from . import closedloop as cl
+    from .. import closedloop as cl
 
     # a plant that cannot be pickled runs in this process: say so once, as a note, not a warning
     with warnings.catch_warnings(record=True) as caught:
@@ -161,7 +162,7 @@ def _run(cases: list, workers: int, progress: bool, desc: str) -> list:
 
 
 def _first_harmonic(tr: Any, fs: float, f: float) -> complex:
-    from . import identify
+    from .. import identify
 
     r, y = tr.loop_ry()
     # the simulated sine has a whole number of samples per period: use its exact frequency
@@ -210,8 +211,8 @@ def _calibrate(plant: Any, st: Setup, make_ctl: Callable[[Any], Any], fs: float,
       contains the fixed design as a special case and is at least as good wherever it was
       calibrated.
     """
-    from . import closedloop as cl
-    from . import design
+    from .. import closedloop as cl
+    from .. import design
 
     conds = st.conditions
     nc = len(conds)
@@ -288,8 +289,8 @@ def _calibrate(plant: Any, st: Setup, make_ctl: Callable[[Any], Any], fs: float,
 def run_plant(name: str, *, workers: int = 2, progress: bool = True,
               log: Callable[[str], None] = print) -> PlantResult:
     """The whole procedure on one preset; returns the tables' rows and what the report needs."""
-    from . import closedloop as cl
-    from . import design, plants
+    from .. import closedloop as cl
+    from .. import design, plants
 
     t0 = time.perf_counter()
     plant = getattr(plants, name)()
@@ -503,7 +504,7 @@ def ladder_status(ladder: list[tuple[float, float, float]], open_M_l: Optional[f
 def ladder_table(ladder: list[tuple[float, float, float]], open_M_l: Optional[float], model_gain: float,
                  chosen: float) -> tuple[list[str], list[list[Any]]]:
     """The gain ladder as an HTML table (header, rows): unstable gains marked in the status column."""
-    from . import report
+    from .. import report
 
     rows: list[list[Any]] = []
     for (kk, ml, ma), status in zip(ladder, ladder_status(ladder, open_M_l)):
@@ -523,7 +524,7 @@ def ladder_table(ladder: list[tuple[float, float, float]], open_M_l: Optional[fl
 def ladder_plot(ladder: list[tuple[float, float, float]], open_M_l: Optional[float], chosen: float,
                 title: str = "") -> Any:
     """The gain ladder's M_l against K (report.ladder_figure), unstable gains marked."""
-    from . import report
+    from .. import report
 
     status = ladder_status(ladder, open_M_l)
     return report.ladder_figure([g for g, _, _ in ladder], [ml for _, ml, _ in ladder],
@@ -541,7 +542,7 @@ def paper_table(res: PlantResult) -> tuple[list[str], list[list[Any]]]:
         pl, pa = e.paper
         rows.append([float(e.freq_hz), amp, _LABEL[e.condition], float(e.row["M_l"]), float(e.row["M_a"]), e.down,
                      "" if pl is None else float(pl), "" if pa is None else float(pa), e.paper_down])
-    from .report import PRESET_UNITS
+    from ..report import PRESET_UNITS
 
     unit = PRESET_UNITS.get(st.name, (None, None))[0]
     return (["freq (Hz)", f"amplitude ({unit})" if unit else "amplitude", "condition", "M_l", "M_a", "M_a down",
@@ -551,7 +552,7 @@ def paper_table(res: PlantResult) -> tuple[list[str], list[list[Any]]]:
 def write_report(out: Path, results: list[PlantResult], tables: list[str], seconds: float,
                  command: Any = None) -> Path:
     """PNG figures and index.html for the demo's results (`command`: the arguments as run)."""
-    from . import report
+    from .. import report
 
     out.mkdir(parents=True, exist_ok=True)
     sections = []
@@ -648,8 +649,6 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .cli import UserError
-
     if args.workers < 1:
         raise UserError(f"--workers: must be >= 1, got {args.workers}")
     names = ("sma", "piezo") if args.plant == "both" else (args.plant,)

@@ -14,7 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from . import _cli_common as common
+from . import files
+from .errors import UserError
 
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
@@ -46,9 +47,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
 
 
 def _phi_from(path: str) -> tuple[np.ndarray, np.ndarray]:
-    from .cli import UserError
-
-    d = common.read_json(path, "identify", "--from")
+    d = files.read_json(path, "identify", "--from")
     phi = d.get("phi")
     if d.get("format") != "phaserkit-identify" or not isinstance(phi, dict):
         raise UserError(f"--from: {path}: not a 'phaserkit identify --json' file (format {d.get('format')!r})")
@@ -73,8 +72,7 @@ def _phi_from(path: str) -> tuple[np.ndarray, np.ndarray]:
 
 def build(args: argparse.Namespace) -> tuple[Any, float]:
     """The design asked for, and the phi (deg) it was made for (the middle one for a variable)."""
-    from . import design
-    from .cli import UserError
+    from .. import design
 
     band = (float(args.band[0]), float(args.band[1]))
     if args.amplitude is not None and not (np.isfinite(args.amplitude) and args.amplitude > 0):
@@ -106,7 +104,7 @@ def build(args: argparse.Namespace) -> tuple[Any, float]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from . import design
+    from .. import design
 
     d, phi = build(args)
     if hasattr(d, "designs"):
@@ -125,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
         design.save(d, args.json)
         print(f"wrote {args.json}", file=sys.stderr)
     if args.out:
-        from . import report
+        from .. import report
 
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)

@@ -1,6 +1,6 @@
-"""Command line interface: ``phaserkit demo`` and the subcommands on user data.
+"""The dispatcher of the command line: the parser of every subcommand, and errors as exit codes.
 
-Each subcommand lives in its own private module ``phaserkit._cli_<name>`` exposing
+Each subcommand lives in its own module ``phaserkit.cli.<name>`` exposing
 ``add_parser(subparsers)`` and ``run(args) -> int``; this module only dispatches. Subcommands call
 the library and nothing else.
 
@@ -11,18 +11,22 @@ Exit codes: 0 on success, 2 on bad usage or bad data (one line on stderr, never 
 from __future__ import annotations
 
 import argparse
-import importlib
 import os
 import re
 import sys
 import warnings
 from typing import NoReturn, Optional, Sequence
 
-_SUBCOMMANDS = ("demo", "identify", "design", "evaluate", "fit")
+# the subcommand modules import numpy and the standard library only at module level (the library's
+# heavy modules inside their functions), so that `phaserkit --help` stays quick
+from . import demo, design, evaluate, fit, identify
+from .errors import UserError
+from .files import file_problem
 
+__all__ = ["build_parser", "main", "version"]
 
-class UserError(Exception):
-    """A mistake of the caller (bad file, bad option value): reported in one line, exit 2."""
+# in the order of `phaserkit --help`
+_SUBCOMMANDS = (demo, identify, design, evaluate, fit)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -40,7 +44,7 @@ def version() -> str:
 
         return _dist_version("phaserkit")
     except (ImportError, PackageNotFoundError):
-        from . import __version__
+        from .. import __version__
 
         return __version__
 
@@ -54,13 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"phaserkit {version()}",
                         help="print the version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    for name in _SUBCOMMANDS:
-        try:
-            mod = importlib.import_module(f"phaserkit._cli_{name}")
-        except ModuleNotFoundError as exc:  # a subcommand not built yet
-            if exc.name != f"phaserkit._cli_{name}":
-                raise
-            continue
+    for mod in _SUBCOMMANDS:
         p = mod.add_parser(sub)
         p.set_defaults(_run=mod.run)
     return parser
@@ -118,8 +116,6 @@ def _option_names(msg: str, args: argparse.Namespace) -> str:
 
 def _os_message(exc: OSError) -> str:
     """An OSError in the one wording of file problems (no '[Errno 21]')."""
-    from ._cli_common import file_problem
-
     if exc.filename is not None:
         return file_problem(exc.filename, exc)
     return (exc.strerror or str(exc) or "input/output error").strip()
@@ -234,10 +230,3 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         )
         return 1
 
-
-if __name__ == "__main__":
-    # Run through the package module so that subcommands and this dispatcher share one UserError
-    # class (as __main__, this file's classes would be distinct objects).
-    from phaserkit.cli import main as _main
-
-    sys.exit(_main())

@@ -17,7 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from . import _cli_common as common
+from . import files
+from .errors import UserError
 
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
@@ -36,7 +37,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("data", nargs="*", metavar="DATA", help="recordings (CSV, NPZ or MAT)")
-    common.add_data_options(p)
+    files.add_data_options(p)
     p.add_argument("--n", type=int, default=100, help="segments per path for M_a (default 100)")
     p.add_argument("--lowpass-hz", type=float, default=None,
                    help="filter u and y of the whole record with the same zero-phase low-pass (2nd-order "
@@ -73,14 +74,12 @@ def _lowpassed(rec: Any, f_hz: float) -> tuple[np.ndarray, np.ndarray]:
 
 def _record(args: argparse.Namespace, path: str) -> tuple[Any, np.ndarray, np.ndarray, list]:
     """A recording, its (filtered) u and y, and its loops."""
-    rec = common.load(path, args)
+    rec = files.load(path, args)
     u, y = (rec.u, rec.y) if args.lowpass_hz is None else _lowpassed(rec, args.lowpass_hz)
-    from . import measures
+    from .. import measures
 
     lps = measures.loops(u, y, min_excursion=args.min_excursion)
     if not lps:
-        from .cli import UserError
-
         raise UserError(f"{rec.source}: no complete loop found (see --min-excursion)")
     return rec, u, y, lps
 
@@ -88,7 +87,7 @@ def _record(args: argparse.Namespace, path: str) -> tuple[Any, np.ndarray, np.nd
 def _data(args: argparse.Namespace) -> tuple[dict, list]:
     """The measures of each recording, and the (record, loops) pairs they came from (the report
     draws those loops: the records are read and cut once)."""
-    from . import measures
+    from .. import measures
 
     results = []
     all_ma = []
@@ -126,8 +125,6 @@ _SCHEDULE_SLACK = 0.05
 def _check_schedule(d: Any, args: argparse.Namespace) -> None:
     """Refuse a variable design whose scheduling range does not cover the simulated amplitudes
     (a design made for another plant, or in other units, would run clamped at one end)."""
-    from .cli import UserError
-
     amps = getattr(d, "amplitudes", None)
     if amps is None or len(amps) < 2:
         return  # a fixed phaser is not scheduled
@@ -143,9 +140,8 @@ def _check_schedule(d: Any, args: argparse.Namespace) -> None:
 
 
 def _simulate(args: argparse.Namespace) -> tuple[dict, list]:
-    from . import closedloop as cl
-    from . import design, plants
-    from .cli import UserError
+    from .. import closedloop as cl
+    from .. import design, plants
 
     if args.design is None or args.amplitude is None or args.freq is None:
         raise UserError("--plant needs --design FILE, --amplitude A... and --freq F...")
@@ -223,10 +219,9 @@ def _simulate(args: argparse.Namespace) -> tuple[dict, list]:
 
 def _design_file(path: str) -> Any:
     """The design file given to --design, with file and format problems named as its own."""
-    from . import design
-    from .cli import UserError
+    from .. import design
 
-    text = common.read_text(path, "JSON design", "--design")
+    text = files.read_text(path, "JSON design", "--design")
     try:
         return design.from_json(text)
     except (ValueError, TypeError) as exc:
@@ -240,8 +235,7 @@ def _design_file(path: str) -> Any:
 def _check_sine_grid(args: argparse.Namespace, fs: float) -> None:
     """--freq and --periods against the plant's sample rate, before any simulation (the limits
     of :func:`phaserkit.closedloop.sine`)."""
-    from . import closedloop as cl
-    from .cli import UserError
+    from .. import closedloop as cl
 
     for f in args.freq:
         if not (math.isfinite(f) and f > 0):
@@ -260,8 +254,6 @@ def _check_sine_grid(args: argparse.Namespace, fs: float) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .cli import UserError
-
     if not args.data and args.plant is None:
         raise UserError("give recordings (DATA...) or --plant with --design")
     if args.plant is None:
@@ -286,15 +278,15 @@ def run(args: argparse.Namespace) -> int:
         payload["data"], loaded = _data(args)
     if args.plant is not None:
         payload["simulation"], traces = _simulate(args)
-    common.write_json(args.json, payload)
+    files.write_json(args.json, payload)
     if args.out:
         _report(Path(args.out), args, payload, traces, loaded)
     return 0
 
 
 def _report(out: Path, args: argparse.Namespace, payload: dict, traces: list, loaded: list) -> None:
-    from . import closedloop as cl
-    from . import report
+    from .. import closedloop as cl
+    from .. import report
 
     caption = f"Left: loops; right: {report.RESIDUAL_CAPTION}."
     command = getattr(args, "_argv", None)

@@ -12,6 +12,8 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 
+from .errors import UserError
+
 
 def add_data_options(p: argparse.ArgumentParser) -> None:
     """Options that say how to read a recording (see :func:`phaserkit.io.load`)."""
@@ -48,8 +50,6 @@ def check_file(path: Any, option: Optional[str] = None) -> str:
     """Refuse, before reading it, a file that is missing, a folder, or unreadable (one wording for
     every subcommand, see :func:`file_problem`); `option` ('--design', ...) prefixes the message
     when the path is an option's value. Returns `path`."""
-    from .cli import UserError
-
     problem = file_problem(path)
     if not problem:
         try:
@@ -63,8 +63,6 @@ def check_file(path: Any, option: Optional[str] = None) -> str:
 
 
 def columns(text: str) -> tuple[str, ...]:
-    from .cli import UserError
-
     cols = tuple(c.strip() for c in text.split(",") if c.strip())
     if len(cols) not in (2, 3, 4):
         raise UserError(f"--columns: expected 'T,U,Y', 'U,Y' or 'TU,U,TY,Y' (input on its own clock), got {text!r}")
@@ -74,8 +72,6 @@ def columns(text: str) -> tuple[str, ...]:
 def check_fs(fs: Optional[float]) -> Optional[float]:
     """--fs: positive and finite, and below 1 THz (a larger rate is a typing mistake, and rates
     near the float range's end break the arithmetic of the time base)."""
-    from .cli import UserError
-
     if fs is None:
         return None
     if not (math.isfinite(fs) and fs > 0):
@@ -86,7 +82,7 @@ def check_fs(fs: Optional[float]) -> Optional[float]:
 
 
 def load(path: str, args: argparse.Namespace) -> Any:
-    from . import io
+    from .. import io
 
     check_file(path)
     return io.load(path, columns=columns(args.columns), fs=check_fs(args.fs), key=args.key)
@@ -142,8 +138,6 @@ def _plain(v: Any) -> Any:
 def read_text(path: str, what: str, option: Optional[str] = None) -> str:
     """The text of a file given to `option`, checked by :func:`check_file`; a file that is not
     UTF-8 text is refused as not being a `what` file."""
-    from .cli import UserError
-
     check_file(path, option)
     lead = f"{option}: " if option else ""
     try:
@@ -155,8 +149,6 @@ def read_text(path: str, what: str, option: Optional[str] = None) -> str:
 
 
 def read_json(path: str, what: str, option: Optional[str] = None) -> dict:
-    from .cli import UserError
-
     lead = f"{option}: " if option else ""
     text = read_text(path, f"JSON {what}", option)
     try:

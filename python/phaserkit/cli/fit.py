@@ -14,7 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from . import _cli_common as common
+from . import files
+from .errors import UserError
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -53,8 +54,6 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def _load(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray, float]:
-    from .cli import UserError
-
     cols = tuple(c.strip() for c in (args.columns or "t,u,y").split(","))
     if len(cols) not in (2, 3, 4) or not all(cols):
         raise UserError(
@@ -62,10 +61,10 @@ def _load(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray, float]:
         )
     if len(cols) == 4 and args.fs is not None:
         raise UserError("--fs: not taken with four columns (tu,u,ty,y): both clocks come from the file")
-    common.check_fs(args.fs)
-    path = Path(common.check_file(args.data))
+    files.check_fs(args.fs)
+    path = Path(files.check_file(args.data))
     try:
-        from . import io as pio
+        from .. import io as pio
 
         loader = getattr(pio, "load", None)
     except ImportError:
@@ -83,8 +82,6 @@ def _load(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray, float]:
 
 def _load_fallback(path: Path, cols: tuple[str, ...], fs: Any) -> tuple[np.ndarray, np.ndarray, float]:
     """Minimal reader used when `phaserkit.io.load` is missing (CSV with header, NPZ)."""
-    from .cli import UserError
-
     if len(cols) == 2:
         cols = ("", *cols)
 
@@ -127,8 +124,7 @@ def _load_fallback(path: Path, cols: tuple[str, ...], fs: Any) -> tuple[np.ndarr
 
 
 def run(args: argparse.Namespace) -> int:
-    from . import model
-    from .cli import UserError
+    from .. import model
 
     if not 0.0 < args.holdout < 0.9:
         raise UserError(f"--holdout: must lie in (0, 0.9), got {args.holdout!r}")
@@ -147,8 +143,8 @@ def run(args: argparse.Namespace) -> int:
     table = np.column_stack([res.t, res.y, res.y_base, res.y_model])
     np.savetxt(args.predictions, table, delimiter=",", header="t,y,y_base,y_model", comments="", fmt="%.10g")
     if args.out:
-        from . import report as rep
-        from ._model_report import write_html
+        from .. import report as rep
+        from .._model_report import write_html
 
         cols = tuple(c.strip() for c in (args.columns or "t,u,y").split(","))
         write_html(res, args.out, title=Path(args.data).name, labels=rep.column_labels(cols),
@@ -170,7 +166,7 @@ def holdout_loops(res: Any, n: int = 100) -> dict:
     them) and the median M_a of the measured, base and final model outputs over the same loops:
     how open the models' loops are against the measured ones. Reported only; the fit never sees
     it (the held-out part decides nothing)."""
-    from . import measures
+    from .. import measures
 
     h = slice(res.holdout_start, None)
     u = np.asarray(res.u[h], float)

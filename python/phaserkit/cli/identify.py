@@ -16,7 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from . import _cli_common as common
+from . import files
+from .errors import UserError
 
 FORMAT = "phaserkit-identify"
 VERSION = 1
@@ -38,7 +39,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("data", nargs="+", metavar="DATA", help="recordings (CSV, NPZ or MAT)")
-    common.add_data_options(p)
+    files.add_data_options(p)
     p.add_argument("--json", metavar="FILE", help="write the results as JSON")
     p.add_argument("--out", metavar="DIR", help="write an HTML report with PNG figures")
     return p
@@ -46,8 +47,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
 
 def identify_record(rec: Any, min_excursion: Any = None) -> tuple[list[dict], list[Any]]:
     """Segments of one record: frequency, amplitude, gain, phase and measures per segment."""
-    from . import identify, measures
-    from .cli import UserError
+    from .. import identify, measures
 
     lps = measures.loops(rec.u, rec.y, min_excursion=min_excursion)
     if not lps:
@@ -56,7 +56,7 @@ def identify_record(rec: Any, min_excursion: Any = None) -> tuple[list[dict], li
             "same kind larger than --min-excursion)"
         )
     out = []
-    groups = common.group_loops(lps, rec.fs)
+    groups = files.group_loops(lps, rec.fs)
     if not groups:
         raise UserError(f"{rec.source}: no loop closes on itself (every loop spans a change of amplitude)")
     for grp in groups:
@@ -103,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
     segments: list[dict] = []
     loops_by_file = []
     for path in args.data:
-        rec = common.load(path, args)
+        rec = files.load(path, args)
         segs, lps = identify_record(rec, args.min_excursion)
         segments.extend(segs)
         loops_by_file.append((rec.source, lps, rec.fs, tuple(getattr(rec, "columns", ()))))
@@ -118,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
               f"{s['gain']:9.4g} {s['M_l']:9.4g} {s['M_a']:9.4g}")
     for st in startup:
         print(f"start-up part-loop left out: {st['source']} {st['start_s']:.4g}-{st['stop_s']:.4g} s")
-    common.write_json(args.json, {"format": FORMAT, "version": VERSION, "segments": segments, "phi": phi,
+    files.write_json(args.json, {"format": FORMAT, "version": VERSION, "segments": segments, "phi": phi,
                                   "startup_loops": startup})
     if args.out:
         _report(Path(args.out), segments, phi, [(src, lps, cols) for src, lps, _, cols in loops_by_file],
@@ -127,7 +127,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _report(out: Path, segments: list[dict], phi: dict, loops_by_file: list, command: Any = None) -> None:
-    from . import report
+    from .. import report
 
     out.mkdir(parents=True, exist_ok=True)
     panels = []
