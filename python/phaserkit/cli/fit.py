@@ -63,64 +63,15 @@ def _load(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray, float]:
         raise UserError("--fs: not taken with four columns (tu,u,ty,y): both clocks come from the file")
     files.check_fs(args.fs)
     path = Path(files.check_file(args.data))
-    try:
-        from .. import io as pio
+    from .. import io
 
-        loader = getattr(pio, "load", None)
-    except ImportError:
-        loader = None
-    if loader is not None:
-        kw: dict[str, Any] = {"columns": cols, "fs": args.fs}
-        if args.key is not None:
-            kw["key"] = args.key
-        # A record without a time column takes the rate given with --fs (io.load drops a
-        # missing time column then); a time column that is present is always checked.
-        rec = loader(str(path), **kw)
-        return np.asarray(rec.u, float), np.asarray(rec.y, float), float(rec.fs)
-    return _load_fallback(path, cols, args.fs)
-
-
-def _load_fallback(path: Path, cols: tuple[str, ...], fs: Any) -> tuple[np.ndarray, np.ndarray, float]:
-    """Minimal reader used when `phaserkit.io.load` is missing (CSV with header, NPZ)."""
-    if len(cols) == 2:
-        cols = ("", *cols)
-
-    suffix = path.suffix.lower()
-    if suffix == ".npz":
-        with np.load(path) as z:
-            missing = [c for c in cols[1:] if c not in z]
-            if missing:
-                raise UserError(f"DATA: no key {missing[0]!r} in {path.name}; keys: {', '.join(z.files)}")
-            t = np.asarray(z[cols[0]], float).ravel() if cols[0] in z else None
-            u, y = np.asarray(z[cols[1]], float).ravel(), np.asarray(z[cols[2]], float).ravel()
-    elif suffix in (".csv", ".txt"):
-        with open(path, encoding="utf-8") as fh:
-            header = [h.strip() for h in fh.readline().strip().split(",")]
-        missing = [c for c in cols[1:] if c not in header]
-        if missing:
-            raise UserError(f"DATA: no column {missing[0]!r} in the header of {path.name} ({', '.join(header)})")
-        try:
-            data = np.genfromtxt(path, delimiter=",", skip_header=1, dtype=float, ndmin=2)
-        except ValueError as exc:
-            raise UserError(f"DATA: cannot parse {path.name}: {exc}") from None
-        if data.shape[1] != len(header):
-            raise UserError(f"DATA: expected {len(header)} columns like the header, got {data.shape[1]}")
-        t = data[:, header.index(cols[0])] if cols[0] in header else None
-        u, y = data[:, header.index(cols[1])], data[:, header.index(cols[2])]
-    else:
-        raise UserError(f"DATA: unsupported file type {suffix!r} (expected .csv, .npz)")
-    if fs is None:
-        if t is None or t.size < 2:
-            raise UserError("--fs: not given and DATA has no time column to infer it from")
-        dt = np.diff(t)
-        if not np.all(np.isfinite(dt)) or dt.min() <= 0:
-            k = int(np.argmax(~np.isfinite(dt) | (dt <= 0)))
-            raise UserError(f"DATA: time column not increasing at row {k + 1}")
-        if np.ptp(dt) > 1e-3 * np.median(dt):
-            k = int(np.argmax(np.abs(dt - np.median(dt))))
-            raise UserError(f"DATA: non-uniform sampling at row {k + 1}; resample or give --fs")
-        fs = 1.0 / float(np.median(dt))
-    return u, y, float(fs)
+    kw: dict[str, Any] = {"columns": cols, "fs": args.fs}
+    if args.key is not None:
+        kw["key"] = args.key
+    # A record without a time column takes the rate given with --fs (io.load drops a
+    # missing time column then); a time column that is present is always checked.
+    rec = io.load(str(path), **kw)
+    return np.asarray(rec.u, float), np.asarray(rec.y, float), float(rec.fs)
 
 
 def run(args: argparse.Namespace) -> int:
