@@ -14,7 +14,7 @@ import pytest
 pytest.importorskip("matplotlib")
 
 from phaserkit import __version__, cli, design, report  # noqa: E402
-from phaserkit.cli import demo  # noqa: E402
+from phaserkit import procedure as demo  # noqa: E402
 from phaserkit import _model_report as model_report  # noqa: E402
 
 
@@ -290,7 +290,7 @@ def test_demo_report_figures_tables_and_marks(tmp_path: Path, saved_figures: dic
     """write_report on a stand-in result (the full demo is tests/test_demo.py's, slow)."""
     from phaserkit import plants
 
-    st = demo._setup("sma", plants.sma())
+    st = demo.paper_setup("sma", plants.sma())
     n_a, n_f = len(st.ident_amplitudes), len(st.ident_freqs_hz)
     res = demo.PlantResult(
         st, 20.0, 0.0, np.ones((n_a, n_f)), -38.0 * np.ones((n_a, n_f)), 38.0 * np.ones(n_a), 38.0,

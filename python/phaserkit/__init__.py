@@ -42,6 +42,7 @@ _MODULES = (
     "closedloop",
     "model",
     "plots",
+    "procedure",
     "report",
 )
 

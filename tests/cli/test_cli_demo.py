@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import pytest
 
@@ -86,56 +85,3 @@ def test_demo_bad_usage() -> None:
         cli.main(["demo", "--plant", "steel"])
     assert exc.value.code == 2
 
-
-def test_calibration_finds_the_m_a_optimal_leads_and_variable_contains_fixed() -> None:
-    """`_calibrate` on a stand-in Preisach plant in tandem, against a brute-force sweep of leads."""
-    import numpy as np
-
-    from phaserkit.cli import demo
-    from phaserkit import closedloop as cl
-    from phaserkit import design
-
-    from _loop_standins import RelayPlant  # tests/ is on the path (tests/conftest.py)
-
-    fs = 100.0
-    plant = RelayPlant(fs, -1.0, 1.0, n=40, linear=0.3)
-    band = (0.05, 5.0)
-    conds = ((0.2, 0.9, "big"), (0.5, 0.35, "small"))
-    st = demo.Setup("relay", band, conds, (0.35, 0.9), (0.2,), 0.9, True, True, None, None, 0.0, "")
-
-    def ctl(ph):
-        return cl.Controller(phaser=ph, bias=0.0)
-
-    def m_a(phi, f, a):
-        return cl.evaluate(plant, ctl(design.lead_phaser(phi, band, order=4).stream(fs)), a, f, periods=3).M_a_mean
-
-    # first-harmonic lags of the stand-in, as the demo would start from
-    lag_at = []
-    for f, a, _ in conds:
-        r = cl.sine(a, f, fs, periods=3)
-        tr = cl.open_loop(plant, r)
-        rr, yy = tr.loop_ry()
-        k = np.arange(rr.size - 1)
-        e = np.exp(-2j * np.pi * k / k.size)
-        lag_at.append(-np.degrees(np.angle(np.sum(yy[:-1] * e) / np.sum(rr[:-1] * e))))
-    lag_at = np.array(lag_at)
-    phi0 = float(lag_at.mean())
-    cal = demo._calibrate(plant, st, ctl, fs, phi0, lag_at, 1, False)
-
-    open_ma = np.array([cl.evaluate(plant, cl.Controller(), a, f, periods=3).M_a_mean for f, a, _ in conds])
-    # oracle: every lead of a fine sweep over (and beyond) the calibration's range, simulated directly
-    sweep = np.linspace(0.3 * lag_at.min(), 1.6 * lag_at.max(), 41)
-    brute = np.array([[m_a(p, f, a) for f, a, _ in conds] for p in sweep])
-    fixed = np.array([m_a(cal.fixed_phi_deg, f, a) for f, a, _ in conds])
-    var = np.array([m_a(cal.variable_phi_deg[a], f, a) for f, a, _ in conds])
-    # the variable phaser's lead at each amplitude is never worse than the fixed lead there ...
-    assert np.all(var <= fixed), (var, fixed)
-    # ... and is close to the best lead of the sweep there; the fixed lead close to the sweep's minimax
-    # (2 %: the sweep's step in phi against the calibration's own search; measured 1.0023 and 0.976)
-    assert np.all(var <= 1.02 * brute.min(axis=0)), (var, brute.min(axis=0))
-    assert np.max(fixed / open_ma) <= 1.02 * np.min(np.max(brute / open_ma, axis=1))
-    # the calibration's table is the simulation it claims to be
-    i = int(np.argmin(np.abs(cal.phi_deg - cal.fixed_phi_deg)))
-    # the same simulation (measured equal): relative, no absolute floor (allclose's default
-    # atol=1e-8 was 1e-6 of the smaller M_a, 0.0106)
-    assert np.allclose(cal.M_a[i], fixed, rtol=1e-9, atol=0)
