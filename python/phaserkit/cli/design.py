@@ -17,8 +17,11 @@ import numpy as np
 from . import files
 from .errors import UserError
 
+__all__ = ["add_parser", "build", "run"]
+
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
+    """The ``design`` subcommand's parser, added to argparse's subparsers."""
     p = sub.add_parser(
         "design",
         help="design a fixed or variable phaser for a lag phi over a band",
@@ -104,6 +107,7 @@ def build(args: argparse.Namespace) -> tuple[Any, float]:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``phaserkit design`` with the parsed arguments; returns the exit code."""
     from .. import design
 
     d, phi = build(args)

@@ -50,6 +50,7 @@ def version() -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``phaserkit`` parser with every subcommand's (each sets ``_run``, its ``run``)."""
     parser = _Parser(
         prog="phaserkit",
         description="Hysteresis reduction by phase control: identify, design, compensate, prove.",
@@ -192,6 +193,11 @@ def _show_once(caught: list) -> None:
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Run the command line on `argv` (default ``sys.argv[1:]``); returns the exit code.
+
+    0 on success, 2 on a mistake of the caller (one line on stderr), 1 on an internal error,
+    130 when interrupted.
+    """
     parser = build_parser()
     args, extra = parser.parse_known_args(argv)
     if extra:

@@ -20,8 +20,11 @@ import numpy as np
 from . import files
 from .errors import UserError
 
+__all__ = ["add_parser", "run"]
+
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
+    """The ``evaluate`` subcommand's parser, added to argparse's subparsers."""
     p = sub.add_parser(
         "evaluate",
         help="loop measures M_l, M_a and P_C of recordings or of a design on a preset plant",
@@ -254,6 +257,7 @@ def _check_sine_grid(args: argparse.Namespace, fs: float) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``phaserkit evaluate`` with the parsed arguments; returns the exit code."""
     if not args.data and args.plant is None:
         raise UserError("give recordings (DATA...) or --plant with --design")
     if args.plant is None:

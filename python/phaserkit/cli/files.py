@@ -1,4 +1,6 @@
-"""Helpers shared by the CLI subcommands on user data (identify, design, evaluate)."""
+"""The users' files, for the subcommands on user data: the options that say how to read a
+recording, one wording for a file that cannot be read, checked reads of recordings and JSON
+files, and JSON writes that refuse NaN."""
 
 from __future__ import annotations
 
@@ -8,11 +10,14 @@ import json
 import math
 import os
 from pathlib import Path
-from typing import Any, Optional, Sequence
+from typing import Any, Optional
 
 import numpy as np
 
 from .errors import UserError
+
+__all__ = ["add_data_options", "check_file", "check_fs", "columns", "file_problem", "load", "read_json",
+           "read_text", "write_json"]
 
 
 def add_data_options(p: argparse.ArgumentParser) -> None:
@@ -86,32 +91,6 @@ def load(path: str, args: argparse.Namespace) -> Any:
 
     check_file(path)
     return io.load(path, columns=columns(args.columns), fs=check_fs(args.fs), key=args.key)
-
-
-def group_loops(lps: Sequence[Any], fs: float, tol: float = 0.1) -> list[list[Any]]:
-    """Consecutive loops of similar amplitude and period (within `tol`, relative) form one group.
-
-    A stepped-amplitude record (the paper's Fig. 18) becomes one group per step, each measured
-    at its own amplitude and frequency; loops that do not close (the one across a step) are left
-    out.
-    """
-    groups: list[list[Any]] = []
-    for lp in lps:
-        if lp.startup:
-            continue  # the start-up part-loop (measures.loops marks it) is no steady segment
-        # a loop whose two ends differ by more than `tol` of its swing spans an amplitude step:
-        # it belongs to no steady segment
-        if abs(lp.u[-1] - lp.u[0]) > tol * 2.0 * lp.amplitude:
-            continue
-        per = (lp.stop - lp.start) / fs
-        if groups:
-            ref = groups[-1][0]
-            rper = (ref.stop - ref.start) / fs
-            if abs(lp.amplitude - ref.amplitude) <= tol * ref.amplitude and abs(per - rper) <= tol * rper:
-                groups[-1].append(lp)
-                continue
-        groups.append([lp])
-    return groups
 
 
 def write_json(path: Optional[str], payload: dict) -> None:

@@ -17,8 +17,11 @@ import numpy as np
 from . import files
 from .errors import UserError
 
+__all__ = ["add_parser", "holdout_loops", "run"]
+
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """The ``fit`` subcommand's parser, added to argparse's subparsers."""
     p = subparsers.add_parser(
         "fit",
         help="fit a hysteresis model, diagnose the residual, add missing effects",
@@ -75,6 +78,7 @@ def _load(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray, float]:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``phaserkit fit`` with the parsed arguments; returns the exit code."""
     from .. import model
 
     if not 0.0 < args.holdout < 0.9:

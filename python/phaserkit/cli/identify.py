@@ -12,18 +12,21 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
 from . import files
 from .errors import UserError
 
+__all__ = ["FORMAT", "VERSION", "add_parser", "group_loops", "identify_record", "phi_curve", "run"]
+
 FORMAT = "phaserkit-identify"
 VERSION = 1
 
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
+    """The ``identify`` subcommand's parser, added to argparse's subparsers."""
     p = sub.add_parser(
         "identify",
         help="hysteresis phase lag phi(A) and loop measures from recordings",
@@ -45,6 +48,32 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     return p
 
 
+def group_loops(lps: Sequence[Any], fs: float, tol: float = 0.1) -> list[list[Any]]:
+    """Consecutive loops of similar amplitude and period (within `tol`, relative) form one group.
+
+    A stepped-amplitude record (the paper's Fig. 18) becomes one group per step, each measured
+    at its own amplitude and frequency; loops that do not close (the one across a step) are left
+    out.
+    """
+    groups: list[list[Any]] = []
+    for lp in lps:
+        if lp.startup:
+            continue  # the start-up part-loop (measures.loops marks it) is no steady segment
+        # a loop whose two ends differ by more than `tol` of its swing spans an amplitude step:
+        # it belongs to no steady segment
+        if abs(lp.u[-1] - lp.u[0]) > tol * 2.0 * lp.amplitude:
+            continue
+        per = (lp.stop - lp.start) / fs
+        if groups:
+            ref = groups[-1][0]
+            rper = (ref.stop - ref.start) / fs
+            if abs(lp.amplitude - ref.amplitude) <= tol * ref.amplitude and abs(per - rper) <= tol * rper:
+                groups[-1].append(lp)
+                continue
+        groups.append([lp])
+    return groups
+
+
 def identify_record(rec: Any, min_excursion: Any = None) -> tuple[list[dict], list[Any]]:
     """Segments of one record: frequency, amplitude, gain, phase and measures per segment."""
     from .. import identify, measures
@@ -56,7 +85,7 @@ def identify_record(rec: Any, min_excursion: Any = None) -> tuple[list[dict], li
             "same kind larger than --min-excursion)"
         )
     out = []
-    groups = files.group_loops(lps, rec.fs)
+    groups = group_loops(lps, rec.fs)
     if not groups:
         raise UserError(f"{rec.source}: no loop closes on itself (every loop spans a change of amplitude)")
     for grp in groups:
@@ -100,6 +129,7 @@ def phi_curve(segments: list[dict], tol: float = 0.02) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``phaserkit identify`` with the parsed arguments; returns the exit code."""
     segments: list[dict] = []
     loops_by_file = []
     for path in args.data:
