@@ -25,9 +25,11 @@ phaser shapes the reference, the loop gain closes around the plant; docs/demo.md
 From Python, :func:`run` gives the same numbers as ``phaserkit demo --json``::
 
     >>> from phaserkit import procedure
-    >>> res = procedure.run("sma", workers=2)                      # doctest: +SKIP
-    >>> print(res.tables[0])                                       # Table I, as the demo prints it  # doctest: +SKIP
-    >>> res.to_dict()["tables"][0]["M_a"]                          # the JSON's rows  # doctest: +SKIP
+    >>> res = procedure.run("sma", workers=2)   # doctest: +SKIP
+    >>> print(res.tables[0])                    # doctest: +SKIP
+    >>> res.to_dict()["tables"][0]["M_a"]       # doctest: +SKIP
+
+``res.tables[0]`` is Table I as the demo prints it, ``res.to_dict()`` the content of its JSON.
 
 :func:`write_report` writes the demo's HTML report (PNG figures, needs matplotlib).
 """
@@ -214,7 +216,7 @@ class PlantResult:
     ladder_open_M_l: Optional[float] = None  # the open loop's M_l at the ladder's check condition
 
 
-_Log = Optional[Callable[[str], None]]
+_Log = Optional[Callable[[str], None]]  # a callback for messages; None: no messages
 
 
 def _quiet(msg: str) -> None:
