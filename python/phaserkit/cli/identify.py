@@ -12,17 +12,21 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
-from . import _cli_common as common
+from . import files
+from .errors import UserError
+
+__all__ = ["FORMAT", "VERSION", "add_parser", "group_loops", "identify_record", "phi_curve", "run"]
 
 FORMAT = "phaserkit-identify"
 VERSION = 1
 
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
+    """The ``identify`` subcommand's parser, added to argparse's subparsers."""
     p = sub.add_parser(
         "identify",
         help="hysteresis phase lag phi(A) and loop measures from recordings",
@@ -38,16 +42,41 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("data", nargs="+", metavar="DATA", help="recordings (CSV, NPZ or MAT)")
-    common.add_data_options(p)
+    files.add_data_options(p)
     p.add_argument("--json", metavar="FILE", help="write the results as JSON")
     p.add_argument("--out", metavar="DIR", help="write an HTML report with PNG figures")
     return p
 
 
+def group_loops(lps: Sequence[Any], fs: float, tol: float = 0.1) -> list[list[Any]]:
+    """Consecutive loops of similar amplitude and period (within `tol`, relative) form one group.
+
+    A stepped-amplitude record (the paper's Fig. 18) becomes one group per step, each measured
+    at its own amplitude and frequency; loops that do not close (the one across a step) are left
+    out.
+    """
+    groups: list[list[Any]] = []
+    for lp in lps:
+        if lp.startup:
+            continue  # the start-up part-loop (measures.loops marks it) is no steady segment
+        # a loop whose two ends differ by more than `tol` of its swing spans an amplitude step:
+        # it belongs to no steady segment
+        if abs(lp.u[-1] - lp.u[0]) > tol * 2.0 * lp.amplitude:
+            continue
+        per = (lp.stop - lp.start) / fs
+        if groups:
+            ref = groups[-1][0]
+            rper = (ref.stop - ref.start) / fs
+            if abs(lp.amplitude - ref.amplitude) <= tol * ref.amplitude and abs(per - rper) <= tol * rper:
+                groups[-1].append(lp)
+                continue
+        groups.append([lp])
+    return groups
+
+
 def identify_record(rec: Any, min_excursion: Any = None) -> tuple[list[dict], list[Any]]:
     """Segments of one record: frequency, amplitude, gain, phase and measures per segment."""
-    from . import identify, measures
-    from .cli import UserError
+    from .. import identify, measures
 
     lps = measures.loops(rec.u, rec.y, min_excursion=min_excursion)
     if not lps:
@@ -56,7 +85,7 @@ def identify_record(rec: Any, min_excursion: Any = None) -> tuple[list[dict], li
             "same kind larger than --min-excursion)"
         )
     out = []
-    groups = common.group_loops(lps, rec.fs)
+    groups = group_loops(lps, rec.fs)
     if not groups:
         raise UserError(f"{rec.source}: no loop closes on itself (every loop spans a change of amplitude)")
     for grp in groups:
@@ -100,10 +129,11 @@ def phi_curve(segments: list[dict], tol: float = 0.02) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``phaserkit identify`` with the parsed arguments; returns the exit code."""
     segments: list[dict] = []
     loops_by_file = []
     for path in args.data:
-        rec = common.load(path, args)
+        rec = files.load(path, args)
         segs, lps = identify_record(rec, args.min_excursion)
         segments.extend(segs)
         loops_by_file.append((rec.source, lps, rec.fs, tuple(getattr(rec, "columns", ()))))
@@ -118,7 +148,7 @@ def run(args: argparse.Namespace) -> int:
               f"{s['gain']:9.4g} {s['M_l']:9.4g} {s['M_a']:9.4g}")
     for st in startup:
         print(f"start-up part-loop left out: {st['source']} {st['start_s']:.4g}-{st['stop_s']:.4g} s")
-    common.write_json(args.json, {"format": FORMAT, "version": VERSION, "segments": segments, "phi": phi,
+    files.write_json(args.json, {"format": FORMAT, "version": VERSION, "segments": segments, "phi": phi,
                                   "startup_loops": startup})
     if args.out:
         _report(Path(args.out), segments, phi, [(src, lps, cols) for src, lps, _, cols in loops_by_file],
@@ -127,7 +157,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _report(out: Path, segments: list[dict], phi: dict, loops_by_file: list, command: Any = None) -> None:
-    from . import report
+    from .. import report
 
     out.mkdir(parents=True, exist_ok=True)
     panels = []

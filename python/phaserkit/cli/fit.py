@@ -14,10 +14,14 @@ from typing import Any
 
 import numpy as np
 
-from . import _cli_common as common
+from . import files
+from .errors import UserError
+
+__all__ = ["add_parser", "holdout_loops", "run"]
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """The ``fit`` subcommand's parser, added to argparse's subparsers."""
     p = subparsers.add_parser(
         "fit",
         help="fit a hysteresis model, diagnose the residual, add missing effects",
@@ -53,8 +57,6 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def _load(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray, float]:
-    from .cli import UserError
-
     cols = tuple(c.strip() for c in (args.columns or "t,u,y").split(","))
     if len(cols) not in (2, 3, 4) or not all(cols):
         raise UserError(
@@ -62,73 +64,22 @@ def _load(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray, float]:
         )
     if len(cols) == 4 and args.fs is not None:
         raise UserError("--fs: not taken with four columns (tu,u,ty,y): both clocks come from the file")
-    common.check_fs(args.fs)
-    path = Path(common.check_file(args.data))
-    try:
-        from . import io as pio
+    files.check_fs(args.fs)
+    path = Path(files.check_file(args.data))
+    from .. import io
 
-        loader = getattr(pio, "load", None)
-    except ImportError:
-        loader = None
-    if loader is not None:
-        kw: dict[str, Any] = {"columns": cols, "fs": args.fs}
-        if args.key is not None:
-            kw["key"] = args.key
-        # A record without a time column takes the rate given with --fs (io.load drops a
-        # missing time column then); a time column that is present is always checked.
-        rec = loader(str(path), **kw)
-        return np.asarray(rec.u, float), np.asarray(rec.y, float), float(rec.fs)
-    return _load_fallback(path, cols, args.fs)
-
-
-def _load_fallback(path: Path, cols: tuple[str, ...], fs: Any) -> tuple[np.ndarray, np.ndarray, float]:
-    """Minimal reader used when `phaserkit.io.load` is missing (CSV with header, NPZ)."""
-    from .cli import UserError
-
-    if len(cols) == 2:
-        cols = ("", *cols)
-
-    suffix = path.suffix.lower()
-    if suffix == ".npz":
-        with np.load(path) as z:
-            missing = [c for c in cols[1:] if c not in z]
-            if missing:
-                raise UserError(f"DATA: no key {missing[0]!r} in {path.name}; keys: {', '.join(z.files)}")
-            t = np.asarray(z[cols[0]], float).ravel() if cols[0] in z else None
-            u, y = np.asarray(z[cols[1]], float).ravel(), np.asarray(z[cols[2]], float).ravel()
-    elif suffix in (".csv", ".txt"):
-        with open(path, encoding="utf-8") as fh:
-            header = [h.strip() for h in fh.readline().strip().split(",")]
-        missing = [c for c in cols[1:] if c not in header]
-        if missing:
-            raise UserError(f"DATA: no column {missing[0]!r} in the header of {path.name} ({', '.join(header)})")
-        try:
-            data = np.genfromtxt(path, delimiter=",", skip_header=1, dtype=float, ndmin=2)
-        except ValueError as exc:
-            raise UserError(f"DATA: cannot parse {path.name}: {exc}") from None
-        if data.shape[1] != len(header):
-            raise UserError(f"DATA: expected {len(header)} columns like the header, got {data.shape[1]}")
-        t = data[:, header.index(cols[0])] if cols[0] in header else None
-        u, y = data[:, header.index(cols[1])], data[:, header.index(cols[2])]
-    else:
-        raise UserError(f"DATA: unsupported file type {suffix!r} (expected .csv, .npz)")
-    if fs is None:
-        if t is None or t.size < 2:
-            raise UserError("--fs: not given and DATA has no time column to infer it from")
-        dt = np.diff(t)
-        if not np.all(np.isfinite(dt)) or dt.min() <= 0:
-            k = int(np.argmax(~np.isfinite(dt) | (dt <= 0)))
-            raise UserError(f"DATA: time column not increasing at row {k + 1}")
-        if np.ptp(dt) > 1e-3 * np.median(dt):
-            k = int(np.argmax(np.abs(dt - np.median(dt))))
-            raise UserError(f"DATA: non-uniform sampling at row {k + 1}; resample or give --fs")
-        fs = 1.0 / float(np.median(dt))
-    return u, y, float(fs)
+    kw: dict[str, Any] = {"columns": cols, "fs": args.fs}
+    if args.key is not None:
+        kw["key"] = args.key
+    # A record without a time column takes the rate given with --fs (io.load drops a
+    # missing time column then); a time column that is present is always checked.
+    rec = io.load(str(path), **kw)
+    return np.asarray(rec.u, float), np.asarray(rec.y, float), float(rec.fs)
 
 
 def run(args: argparse.Namespace) -> int:
-    from . import model
-    from .cli import UserError
+    """Run ``phaserkit fit`` with the parsed arguments; returns the exit code."""
+    from .. import model
 
     if not 0.0 < args.holdout < 0.9:
         raise UserError(f"--holdout: must lie in (0, 0.9), got {args.holdout!r}")
@@ -147,8 +98,8 @@ def run(args: argparse.Namespace) -> int:
     table = np.column_stack([res.t, res.y, res.y_base, res.y_model])
     np.savetxt(args.predictions, table, delimiter=",", header="t,y,y_base,y_model", comments="", fmt="%.10g")
     if args.out:
-        from . import report as rep
-        from .report import fit_report
+        from .. import report as rep
+        from ..report import fit_report
 
         cols = tuple(c.strip() for c in (args.columns or "t,u,y").split(","))
         fit_report(res, args.out, title=Path(args.data).name, labels=rep.column_labels(cols),
@@ -170,7 +121,7 @@ def holdout_loops(res: Any, n: int = 100) -> dict:
     them) and the median M_a of the measured, base and final model outputs over the same loops:
     how open the models' loops are against the measured ones. Reported only; the fit never sees
     it (the held-out part decides nothing)."""
-    from . import measures
+    from .. import measures
 
     h = slice(res.holdout_start, None)
     u = np.asarray(res.u[h], float)

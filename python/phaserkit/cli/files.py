@@ -1,4 +1,6 @@
-"""Helpers shared by the CLI subcommands on user data (identify, design, evaluate)."""
+"""The users' files, for the subcommands on user data: the options that say how to read a
+recording, one wording for a file that cannot be read, checked reads of recordings and JSON
+files, and JSON writes that refuse NaN."""
 
 from __future__ import annotations
 
@@ -8,9 +10,14 @@ import json
 import math
 import os
 from pathlib import Path
-from typing import Any, Optional, Sequence
+from typing import Any, Optional
 
 import numpy as np
+
+from .errors import UserError
+
+__all__ = ["add_data_options", "check_file", "check_fs", "columns", "file_problem", "load", "read_json",
+           "read_text", "write_json"]
 
 
 def add_data_options(p: argparse.ArgumentParser) -> None:
@@ -48,8 +55,6 @@ def check_file(path: Any, option: Optional[str] = None) -> str:
     """Refuse, before reading it, a file that is missing, a folder, or unreadable (one wording for
     every subcommand, see :func:`file_problem`); `option` ('--design', ...) prefixes the message
     when the path is an option's value. Returns `path`."""
-    from .cli import UserError
-
     problem = file_problem(path)
     if not problem:
         try:
@@ -63,8 +68,6 @@ def check_file(path: Any, option: Optional[str] = None) -> str:
 
 
 def columns(text: str) -> tuple[str, ...]:
-    from .cli import UserError
-
     cols = tuple(c.strip() for c in text.split(",") if c.strip())
     if len(cols) not in (2, 3, 4):
         raise UserError(f"--columns: expected 'T,U,Y', 'U,Y' or 'TU,U,TY,Y' (input on its own clock), got {text!r}")
@@ -74,8 +77,6 @@ def columns(text: str) -> tuple[str, ...]:
 def check_fs(fs: Optional[float]) -> Optional[float]:
     """--fs: positive and finite, and below 1 THz (a larger rate is a typing mistake, and rates
     near the float range's end break the arithmetic of the time base)."""
-    from .cli import UserError
-
     if fs is None:
         return None
     if not (math.isfinite(fs) and fs > 0):
@@ -86,36 +87,10 @@ def check_fs(fs: Optional[float]) -> Optional[float]:
 
 
 def load(path: str, args: argparse.Namespace) -> Any:
-    from . import io
+    from .. import io
 
     check_file(path)
     return io.load(path, columns=columns(args.columns), fs=check_fs(args.fs), key=args.key)
-
-
-def group_loops(lps: Sequence[Any], fs: float, tol: float = 0.1) -> list[list[Any]]:
-    """Consecutive loops of similar amplitude and period (within `tol`, relative) form one group.
-
-    A stepped-amplitude record (the paper's Fig. 18) becomes one group per step, each measured
-    at its own amplitude and frequency; loops that do not close (the one across a step) are left
-    out.
-    """
-    groups: list[list[Any]] = []
-    for lp in lps:
-        if lp.startup:
-            continue  # the start-up part-loop (measures.loops marks it) is no steady segment
-        # a loop whose two ends differ by more than `tol` of its swing spans an amplitude step:
-        # it belongs to no steady segment
-        if abs(lp.u[-1] - lp.u[0]) > tol * 2.0 * lp.amplitude:
-            continue
-        per = (lp.stop - lp.start) / fs
-        if groups:
-            ref = groups[-1][0]
-            rper = (ref.stop - ref.start) / fs
-            if abs(lp.amplitude - ref.amplitude) <= tol * ref.amplitude and abs(per - rper) <= tol * rper:
-                groups[-1].append(lp)
-                continue
-        groups.append([lp])
-    return groups
 
 
 def write_json(path: Optional[str], payload: dict) -> None:
@@ -142,8 +117,6 @@ def _plain(v: Any) -> Any:
 def read_text(path: str, what: str, option: Optional[str] = None) -> str:
     """The text of a file given to `option`, checked by :func:`check_file`; a file that is not
     UTF-8 text is refused as not being a `what` file."""
-    from .cli import UserError
-
     check_file(path, option)
     lead = f"{option}: " if option else ""
     try:
@@ -155,8 +128,6 @@ def read_text(path: str, what: str, option: Optional[str] = None) -> str:
 
 
 def read_json(path: str, what: str, option: Optional[str] = None) -> dict:
-    from .cli import UserError
-
     lead = f"{option}: " if option else ""
     text = read_text(path, f"JSON {what}", option)
     try:

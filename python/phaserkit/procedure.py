@@ -1,4 +1,4 @@
-"""``phaserkit demo``: the paper's design procedure end to end on the built-in plants.
+"""The paper's design procedure end to end on the built-in plants (what ``phaserkit demo`` runs).
 
 For each preset (``plants.sma()``, ``plants.piezo()``), with no data from the user:
 
@@ -13,7 +13,7 @@ For each preset (``plants.sma()``, ``plants.piezo()``), with no data from the us
    shows no oscillation at the top of the band (M_l stays within 20 % of the open loop's), then
    halved (a 6 dB gain margin found by simulation, since the plant is nonlinear);
    for the piezo plant, calibrate both phasers' phi on closed-loop M_a at the conditions
-   (:func:`_calibrate`): the fixed lead minimising P_C, the variable phaser's lead per amplitude
+   (:func:`calibrate`): the fixed lead minimising P_C, the variable phaser's lead per amplitude
    minimising M_a there among all simulated leads, the fixed one included, so that the variable
    phaser contains the fixed design and is never worse where it was calibrated;
 4. evaluate open loop, fixed phaser and variable phaser at the paper's conditions and print the
@@ -21,21 +21,50 @@ For each preset (``plants.sma()``, ``plants.piezo()``), with no data from the us
 
 The loop structure is :mod:`phaserkit.closedloop`'s feedback with ``placement="outside"`` (the
 phaser shapes the reference, the loop gain closes around the plant; docs/demo.md says why).
+
+From Python, :func:`run` gives the same numbers as ``phaserkit demo --json``::
+
+    >>> from phaserkit import procedure
+    >>> res = procedure.run("sma", workers=2)   # doctest: +SKIP
+    >>> print(res.tables[0])                    # doctest: +SKIP
+    >>> res.to_dict()["tables"][0]["M_a"]       # doctest: +SKIP
+
+``res.tables[0]`` is Table I as the demo prints it, ``res.to_dict()`` the content of its JSON.
+
+:func:`write_report` writes the demo's HTML report (PNG figures, needs matplotlib).
 """
 
 from __future__ import annotations
 
-import argparse
-import json
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Optional
+from typing import Any, Callable, Optional, Sequence, Union
 
 import numpy as np
 
 from .closedloop import OSCILLATION_RATIO
+
+__all__ = [
+    "CONDITIONS",
+    "PAPER_PIEZO",
+    "PAPER_SMA",
+    "PLANTS",
+    "Calibration",
+    "PlantResult",
+    "ProcedureResult",
+    "Setup",
+    "calibrate",
+    "format_table",
+    "ladder_plot",
+    "ladder_status",
+    "ladder_table",
+    "paper_setup",
+    "paper_table",
+    "run",
+    "run_plant",
+    "write_report",
+]
 
 # The paper's Tables I and II: (M_l, M_a) per condition. Piezo amplitudes are peak-to-peak.
 PAPER_SMA: dict[float, dict[str, tuple[float, float]]] = {
@@ -53,7 +82,10 @@ PAPER_PIEZO: dict[tuple[float, float], dict[str, tuple[float, float]]] = {
     (1.0, 1.0): {"open_loop": (4.7247, 0.5767), "fixed_phaser": (4.4669, 0.0662),
                  "variable_phaser": (4.4709, 0.0263)},
 }
+#: the controllers compared, in the order of the tables (the SMA has no variable phaser)
 CONDITIONS = ("open_loop", "fixed_phaser", "variable_phaser")
+#: the presets the procedure runs on (``plants.sma()``, ``plants.piezo()``)
+PLANTS = ("sma", "piezo")
 _LABEL = {"open_loop": "open loop", "fixed_phaser": "fixed phaser", "variable_phaser": "variable phaser"}
 _GAIN_LADDER = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0)  # loop gain times the plant's gain
 # a loop longer than this times the open loop's is oscillating (one definition, in closedloop)
@@ -62,7 +94,32 @@ _CHATTER = OSCILLATION_RATIO
 
 @dataclass(frozen=True)
 class Setup:
-    """What the demo does on one plant (see docs/demo.md for the choices)."""
+    """What the procedure does on one plant (see docs/demo.md for the choices).
+
+    Attributes
+    ----------
+    name : str
+        The preset's name (``"sma"``, ``"piezo"``).
+    band_hz : tuple of float
+        The phasers' band (low, high), Hz.
+    conditions : tuple
+        The paper's test conditions: (frequency Hz, amplitude in input units, key of the paper's
+        table: a frequency for Table I, (frequency, peak-to-peak amplitude) for Table II).
+    ident_amplitudes, ident_freqs_hz : tuple of float
+        The identification's stepped sines.
+    design_amplitude : float
+        Where the target line and the Bode plots are taken.
+    variable : bool
+        Whether a variable phaser is designed too.
+    calibrate : bool
+        Whether both phasers' phi are calibrated on closed-loop M_a (see :func:`calibrate`).
+    integral_hz, rolloff_hz : float or None
+        The loop filter's corners (:func:`phaserkit.closedloop.pi_filter`).
+    settle_s : float
+        Time the phasers' slowest poles need to settle: sets the periods of every run.
+    amplitude_note : str
+        How the amplitudes relate to the paper's (for the tables' footer).
+    """
 
     name: str
     band_hz: tuple[float, float]
@@ -80,7 +137,21 @@ class Setup:
     amplitude_note: str
 
 
-def _setup(name: str, plant: Any) -> Setup:
+def paper_setup(name: str, plant: Any) -> Setup:
+    """The procedure's choices for one preset: band, the paper's conditions, identification grid.
+
+    Parameters
+    ----------
+    name : str
+        ``"sma"`` (Table I) or anything else for the piezo plant's choices (Table II).
+    plant : Plant
+        The preset (``plants.sma()``, ``plants.piezo()``): its input range and nominal amplitude
+        set the amplitudes.
+
+    Returns
+    -------
+    Setup
+    """
     lo, hi = plant.input_range
     half = 0.5 * (hi - lo)
     nominal = float(getattr(plant, "nominal_amplitude", 0.8 * half))
@@ -115,7 +186,12 @@ def _periods(freq_hz: float, settle_s: float) -> int:
 
 @dataclass
 class PlantResult:
-    """Everything the demo learned on one plant (for the tables, the JSON and the report)."""
+    """Everything the procedure learned on one plant (for the tables, the JSON and the report).
+
+    ``rows`` holds one dict per condition and controller, with keys ``plant``, ``freq_hz``,
+    ``amplitude``, ``condition``, ``M_l`` and ``M_a`` (the rows of ``phaserkit demo --json``);
+    ``traces`` the closed-loop runs behind them, by (condition index, controller).
+    """
 
     setup: Setup
     fs: float
@@ -140,23 +216,24 @@ class PlantResult:
     ladder_open_M_l: Optional[float] = None  # the open loop's M_l at the ladder's check condition
 
 
-_NOTES: set[str] = set()
+_Log = Optional[Callable[[str], None]]  # a callback for messages; None: no messages
 
 
-def _run(cases: list, workers: int, progress: bool, desc: str) -> list:
+def _quiet(msg: str) -> None:
+    pass
+
+
+def _run(cases: list, workers: int, progress: bool, desc: str, note: Callable[[str], None]) -> list:
     import warnings
 
     from . import closedloop as cl
 
-    # a plant that cannot be pickled runs in this process: say so once, as a note, not a warning
+    # a plant that cannot be pickled runs in this process: a note for the caller, not a warning
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RuntimeWarning)
         out = cl.run_cases(cases, workers=workers, progress=progress, desc=desc)
     for w in caught:
-        msg = str(w.message)
-        if msg not in _NOTES:
-            _NOTES.add(msg)
-            print(f"note: {msg}", file=sys.stderr)
+        note(str(w.message))
     return out
 
 
@@ -174,7 +251,9 @@ class Calibration:
     """Closed-loop M_a of fixed leads at the conditions, and the phi each phaser takes from it.
 
     ``M_a[i, j]`` is the mean M_a at condition ``j`` with a fixed lead of ``phi_deg[i]`` (NaN
-    where not simulated); ``open_M_a[j]`` the open loop's there.
+    where not simulated); ``open_M_a[j]`` the open loop's there. ``fixed_phi_deg`` is the fixed
+    lead chosen, ``variable_phi_deg`` the variable phaser's lead per amplitude of the conditions,
+    ``runs`` the number of closed-loop simulations.
     """
 
     phi_deg: np.ndarray
@@ -193,8 +272,9 @@ _CAL_POINTS = 5  # leads of the first calibration grid (plus the first-harmonic 
 _CAL_STEPS = 2  # refinements on the spline model of M_a(phi)
 
 
-def _calibrate(plant: Any, st: Setup, make_ctl: Callable[[Any], Any], fs: float, phi0: float,
-               lag_at: np.ndarray, workers: int, progress: bool) -> Calibration:
+def calibrate(plant: Any, st: Setup, make_ctl: Callable[[Any], Any], fs: float, phi0: float,
+              lag_at: np.ndarray, workers: int = 2, progress: bool = False, *,
+              note: _Log = None) -> Calibration:
     """Choose the fixed lead and the variable phaser's phi per amplitude on closed-loop M_a.
 
     The first-harmonic lag is where a linear plant's phase would be undone, but M_a of the closed
@@ -209,14 +289,41 @@ def _calibrate(plant: Any, st: Setup, make_ctl: Callable[[Any], Any], fs: float,
       after one parabolic step on that amplitude's own curve. The variable phaser therefore
       contains the fixed design as a special case and is at least as good wherever it was
       calibrated.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant model the loops run on.
+    st : Setup
+        Its conditions, band and settling time (:func:`paper_setup`).
+    make_ctl : callable
+        ``make_ctl(stream)``: the closed-loop controller around a phaser's stream (``None``: no
+        phaser; its ``bias`` is the open loop's).
+    fs : float
+        Sample rate, Hz.
+    phi0 : float
+        The first-harmonic design's lead, degrees (simulated with the first grid).
+    lag_at : ndarray
+        The first-harmonic lag at each condition, degrees: sets the grid of leads.
+    workers : int
+        Worker processes for the simulations.
+    progress : bool
+        Progress bars.
+    note : callable, optional
+        Called with each note of the simulations (a plant run in this process); None drops them.
+
+    Returns
+    -------
+    Calibration
     """
+    note = note or _quiet
     from . import closedloop as cl
     from . import design
 
     conds = st.conditions
     nc = len(conds)
     open_runs = _run([cl.Case(plant, cl.Controller(bias=make_ctl(None).bias), a, f, periods=_periods(f, st.settle_s))
-                      for f, a, _ in conds], workers, False, "")
+                      for f, a, _ in conds], workers, False, "", note)
     base = np.array([max(tr.measures.M_a_mean, 1e-300) for tr in open_runs])
     lo_, hi_ = float(lag_at.min()), float(lag_at.max())
     span = max(hi_ - lo_, 0.1 * max(abs(hi_), 1e-3))
@@ -231,7 +338,7 @@ def _calibrate(plant: Any, st: Setup, make_ctl: Callable[[Any], Any], fs: float,
         streams = {p: design.lead_phaser(p, st.band_hz, order=4).stream(fs) for p in {p for p, _ in pairs}}
         cases = [cl.Case(plant, make_ctl(streams[p]), conds[j][1], conds[j][0],
                          periods=_periods(conds[j][0], st.settle_s)) for p, j in pairs]
-        for (p, j), tr in zip(pairs, _run(cases, workers, progress, desc)):
+        for (p, j), tr in zip(pairs, _run(cases, workers, progress, desc, note)):
             table.setdefault(p, np.full(nc, np.nan))[j] = tr.measures.M_a_mean
             kept[(p, j)] = tr
         runs += len(pairs)
@@ -285,18 +392,38 @@ def _calibrate(plant: Any, st: Setup, make_ctl: Callable[[Any], Any], fs: float,
                        traces, tuple(open_runs))
 
 
-def run_plant(name: str, *, workers: int = 2, progress: bool = True,
-              log: Callable[[str], None] = print) -> PlantResult:
-    """The whole procedure on one preset; returns the tables' rows and what the report needs."""
+def run_plant(name: str, *, workers: int = 2, progress: bool = False, log: _Log = None,
+              note: _Log = None) -> PlantResult:
+    """The whole procedure on one preset; returns the tables' rows and what the report needs.
+
+    Parameters
+    ----------
+    name : str
+        ``"sma"`` or ``"piezo"`` (see :data:`PLANTS`).
+    workers : int
+        Worker processes for the simulations (the numbers do not depend on it).
+    progress : bool
+        Progress bars (tqdm) on stderr.
+    log : callable, optional
+        Called with a line per step (what ``phaserkit demo`` prints on stderr); None: silent.
+    note : callable, optional
+        Called with each note of the simulations (a plant run in this process); None drops them.
+
+    Returns
+    -------
+    PlantResult
+    """
     from . import closedloop as cl
     from . import design, plants
 
+    log = log or _quiet
+    note = note or _quiet
     t0 = time.perf_counter()
     plant = getattr(plants, name)()
     fs = float(plant.fs)
     lo, hi = plant.input_range
     bias = 0.5 * (lo + hi)
-    st = _setup(name, plant)
+    st = paper_setup(name, plant)
     amps = np.array(st.ident_amplitudes)
     freqs = np.array(st.ident_freqs_hz)
 
@@ -304,7 +431,7 @@ def run_plant(name: str, *, workers: int = 2, progress: bool = True,
     log(f"[{name}] identify: {amps.size} amplitudes x {freqs.size} frequencies, fs = {fs:g} Hz")
     open_ctl = cl.Controller(bias=bias)
     cases = [cl.Case(plant, open_ctl, float(a), float(f), periods=_periods(f, st.settle_s)) for a in amps for f in freqs]
-    got = _run(cases, workers, progress, f"{name}: identify")
+    got = _run(cases, workers, progress, f"{name}: identify", note)
     resp = np.array([_first_harmonic(tr, fs, c.freq_hz) for tr, c in zip(got, cases)]).reshape(amps.size, freqs.size)
     gain_fh = np.abs(resp)
     phase_deg = np.degrees(np.angle(resp))
@@ -334,14 +461,14 @@ def run_plant(name: str, *, workers: int = 2, progress: bool = True,
     # 3. loop gain: largest non-oscillating gain of the ladder at the top of the band, halved
     f_chk = min(st.band_hz[1], max(c[0] for c in st.conditions) * 10.0, fs / 20.0)
     a_chk = max(c[1] for c in st.conditions)
-    ref_open = _run([cl.Case(plant, open_ctl, a_chk, f_chk, periods=_periods(f_chk, st.settle_s))], 1, False, "")[0]
+    ref_open = _run([cl.Case(plant, open_ctl, a_chk, f_chk, periods=_periods(f_chk, st.settle_s))], 1, False, "", note)[0]
     ladder_cases = [cl.Case(plant, controller(fixed_s, kg / model_gain), a_chk, f_chk,
                             periods=_periods(f_chk, st.settle_s)) for kg in _GAIN_LADDER]
     ladder: list[tuple[float, float, float]] = []
     k_ok = 0.0
     for kg, c in zip(_GAIN_LADDER, ladder_cases):
         try:
-            tr = _run([c], 1, False, "")[0]
+            tr = _run([c], 1, False, "", note)[0]
         except ValueError:  # diverged
             ladder.append((kg / model_gain, float("inf"), float("inf")))
             break
@@ -357,8 +484,8 @@ def run_plant(name: str, *, workers: int = 2, progress: bool = True,
     table_phi = np.clip(lag, -89.0, 89.0)
     calibration: Optional[Calibration] = None
     if st.calibrate:
-        calibration = _calibrate(plant, st, lambda ph: controller(ph, k), fs, fixed_phi, lag_at, workers,
-                                 progress)
+        calibration = calibrate(plant, st, lambda ph: controller(ph, k), fs, fixed_phi, lag_at, workers,
+                                progress, note=note)
         fixed_phi = calibration.fixed_phi_deg
         fixed = design.lead_phaser(float(np.clip(fixed_phi, -89.0, 89.0)), st.band_hz, order=4)
         fixed_s = fixed.stream(fs)
@@ -402,7 +529,7 @@ def run_plant(name: str, *, workers: int = 2, progress: bool = True,
                   for c in (open_ctl, ctls["fixed_phaser"]) for f in bode_f]
     log(f"[{name}] evaluate: {len(st.conditions)} conditions x {len(ctls)} controllers"
         + (f" ({len(reused)} runs reused from the calibration)" if reused else ""))
-    got = _run(cases + bode_cases, workers, progress, f"{name}: evaluate")
+    got = _run(cases + bode_cases, workers, progress, f"{name}: evaluate", note)
     res = PlantResult(st, fs, bias, gain_fh, phase_deg, lag, fixed_phi, fixed, variable, model_gain, y_bias, k,
                       ladder, calibration=calibration, ladder_open_M_l=float(ref_open.measures.M_l))
     done = dict(zip(keys, got[: len(cases)]))
@@ -419,6 +546,74 @@ def run_plant(name: str, *, workers: int = 2, progress: bool = True,
     res.bode_after = np.array(bode[bode_f.size :])
     res.seconds = time.perf_counter() - t0
     return res
+
+
+@dataclass(frozen=True)
+class ProcedureResult:
+    """The procedure on one or both presets: what ``phaserkit demo`` prints and writes.
+
+    Attributes
+    ----------
+    plants : list of PlantResult
+        One per preset, in the order run.
+    tables : list of str
+        The measures in the layout of the paper's Table I (SMA) or II (piezo), one per preset
+        (:func:`format_table`), as the demo prints them.
+    seconds : float
+        Wall time of the whole run.
+    """
+
+    plants: list[PlantResult]
+    tables: list[str]
+    seconds: float
+
+    @property
+    def rows(self) -> list[dict[str, Any]]:
+        """The measures, one dict per condition and controller, all presets in order."""
+        return [row for r in self.plants for row in r.rows]
+
+    def to_dict(self) -> dict[str, Any]:
+        """The content of ``phaserkit demo --json``: ``{"tables": rows}``."""
+        return {"tables": self.rows}
+
+
+def run(plant: Union[str, Sequence[str]] = "both", *, workers: int = 2, progress: bool = False,
+        log: _Log = None, note: _Log = None) -> ProcedureResult:
+    """The paper's procedure on the presets: identify, design, choose the gain, evaluate.
+
+    The same numbers as ``phaserkit demo --plant <plant> --json``.
+
+    Parameters
+    ----------
+    plant : str or sequence of str
+        ``"sma"``, ``"piezo"``, ``"both"`` (the two, SMA first) or a sequence of those names.
+    workers : int
+        Worker processes for the simulations, at least 1 (the numbers do not depend on it).
+    progress : bool
+        Progress bars (tqdm) on stderr.
+    log : callable, optional
+        Called with a line per step; None: silent.
+    note : callable, optional
+        Called with each note of the simulations; None drops them.
+
+    Returns
+    -------
+    ProcedureResult
+
+    Raises
+    ------
+    ValueError
+        An unknown plant name, or fewer than one worker.
+    """
+    names = PLANTS if plant == "both" else (plant,) if isinstance(plant, str) else tuple(plant)
+    for n in names:
+        if n not in PLANTS:
+            raise ValueError(f"plant: must be one of 'sma', 'piezo', 'both', got {n!r}")
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers: must be >= 1, got {workers}")
+    t0 = time.perf_counter()
+    results = [run_plant(n, workers=workers, progress=progress, log=log, note=note) for n in names]
+    return ProcedureResult(results, [format_table(r) for r in results], time.perf_counter() - t0)
 
 
 def _paper(name: str, key: Any, cond: str) -> tuple[Optional[float], Optional[float]]:
@@ -461,7 +656,17 @@ def _paper_entries(res: PlantResult) -> list[_Entry]:
 
 
 def format_table(res: PlantResult) -> str:
-    """The measures in the layout of the paper's Table I (SMA) or II (piezo)."""
+    """The measures in the layout of the paper's Table I (SMA) or II (piezo), the paper's beside.
+
+    Parameters
+    ----------
+    res : PlantResult
+
+    Returns
+    -------
+    str
+        The table as ``phaserkit demo`` prints it (title, header, rows, two lines of notes).
+    """
     st = res.setup
     title = ("Table I - SMA actuator (plants.sma())" if st.name == "sma"
              else "Table II - piezoceramic actuator (plants.piezo())")
@@ -488,7 +693,21 @@ def format_table(res: PlantResult) -> str:
 def ladder_status(ladder: list[tuple[float, float, float]], open_M_l: Optional[float],
                   chatter: float = _CHATTER) -> list[str]:
     """Per gain of the ladder: "diverged" (the run blew up: M_l infinite), "oscillating" (M_l more
-    than `chatter` times the open loop's, the test that stops the ladder) or "stable"."""
+    than `chatter` times the open loop's, the test that stops the ladder) or "stable".
+
+    Parameters
+    ----------
+    ladder : list of (K, M_l, M_a mean)
+        The gains tried (:attr:`PlantResult.ladder`).
+    open_M_l : float or None
+        The open loop's M_l at the ladder's condition; None: no oscillation test.
+    chatter : float
+        The oscillation threshold (:data:`phaserkit.closedloop.OSCILLATION_RATIO`).
+
+    Returns
+    -------
+    list of str
+    """
     out = []
     for _, ml, _ in ladder:
         if not np.isfinite(ml):
@@ -502,7 +721,22 @@ def ladder_status(ladder: list[tuple[float, float, float]], open_M_l: Optional[f
 
 def ladder_table(ladder: list[tuple[float, float, float]], open_M_l: Optional[float], model_gain: float,
                  chosen: float) -> tuple[list[str], list[list[Any]]]:
-    """The gain ladder as an HTML table (header, rows): unstable gains marked in the status column."""
+    """The gain ladder as an HTML table (header, rows): unstable gains marked in the status column.
+
+    Parameters
+    ----------
+    ladder, open_M_l
+        As for :func:`ladder_status`.
+    model_gain : float
+        The plant's gain (the column K times it).
+    chosen : float
+        The loop gain used (the last row).
+
+    Returns
+    -------
+    (list of str, list of list)
+        Header and rows for :class:`phaserkit.report.Section`'s tables.
+    """
     from . import report
 
     rows: list[list[Any]] = []
@@ -522,7 +756,21 @@ def ladder_table(ladder: list[tuple[float, float, float]], open_M_l: Optional[fl
 
 def ladder_plot(ladder: list[tuple[float, float, float]], open_M_l: Optional[float], chosen: float,
                 title: str = "") -> Any:
-    """The gain ladder's M_l against K (report.ladder_figure), unstable gains marked."""
+    """The gain ladder's M_l against K (report.ladder_figure), unstable gains marked.
+
+    Parameters
+    ----------
+    ladder, open_M_l
+        As for :func:`ladder_status`.
+    chosen : float
+        The loop gain used (marked).
+    title : str
+        The figure's title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     from . import report
 
     status = ladder_status(ladder, open_M_l)
@@ -533,7 +781,17 @@ def ladder_plot(ladder: list[tuple[float, float, float]], open_M_l: Optional[flo
 
 
 def paper_table(res: PlantResult) -> tuple[list[str], list[list[Any]]]:
-    """The measures of :func:`format_table` as an HTML table (header, rows)."""
+    """The measures of :func:`format_table` as an HTML table (header, rows).
+
+    Parameters
+    ----------
+    res : PlantResult
+
+    Returns
+    -------
+    (list of str, list of list)
+        Header and rows for :class:`phaserkit.report.Section`'s tables.
+    """
     st = res.setup
     rows: list[list[Any]] = []
     for e in _paper_entries(res):
@@ -550,7 +808,26 @@ def paper_table(res: PlantResult) -> tuple[list[str], list[list[Any]]]:
 
 def write_report(out: Path, results: list[PlantResult], tables: list[str], seconds: float,
                  command: Any = None) -> Path:
-    """PNG figures and index.html for the demo's results (`command`: the arguments as run)."""
+    """PNG figures and index.html for the procedure's results (``phaserkit demo --out``).
+
+    Parameters
+    ----------
+    out : Path
+        The report's folder (made if missing).
+    results : list of PlantResult
+        :attr:`ProcedureResult.plants`.
+    tables : list of str
+        Their text tables (:attr:`ProcedureResult.tables`).
+    seconds : float
+        The run's time, for the page's last section.
+    command : sequence of str, optional
+        The arguments as run, for the page's footer.
+
+    Returns
+    -------
+    Path
+        The page written (``out / "index.html"``).
+    """
     from . import report
 
     out.mkdir(parents=True, exist_ok=True)
@@ -622,54 +899,3 @@ def write_report(out: Path, results: list[PlantResult], tables: list[str], secon
     return report.write_html(out / "index.html", "phaserkit demo: hysteresis reduction by phase control", sections,
                              command=command)
 
-
-def add_parser(sub: Any) -> argparse.ArgumentParser:
-    p = sub.add_parser(
-        "demo",
-        help="the whole design procedure on the built-in SMA and piezo plants",
-        description=(
-            "Identify phi(A) on the preset plants, design fixed (and variable) phasers, choose the "
-            "loop gain, and evaluate the paper's loop measures at the conditions of its Tables I and II."
-        ),
-        epilog=(
-            "examples:\n"
-            "  phaserkit demo\n"
-            "  phaserkit demo --plant sma --json tables.json\n"
-            "  phaserkit demo --out report/        # HTML report with PNG figures\n"
-        ),
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    p.add_argument("--plant", choices=("sma", "piezo", "both"), default="both", help="which preset (default both)")
-    p.add_argument("--json", metavar="FILE", help="write the tables as JSON to FILE")
-    p.add_argument("--out", metavar="DIR", help="write an HTML report with PNG figures to DIR")
-    p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
-    return p
-
-
-def run(args: argparse.Namespace) -> int:
-    from .cli import UserError
-
-    if args.workers < 1:
-        raise UserError(f"--workers: must be >= 1, got {args.workers}")
-    names = ("sma", "piezo") if args.plant == "both" else (args.plant,)
-    t0 = time.perf_counter()
-
-    def log(msg: str) -> None:
-        print(f"{time.perf_counter() - t0:6.1f}s {msg}", file=sys.stderr, flush=True)
-
-    results = [run_plant(n, workers=args.workers, progress=not args.no_progress, log=log) for n in names]
-    tables = [format_table(r) for r in results]
-    seconds = time.perf_counter() - t0
-    for t in tables:
-        print(t)
-        print()
-    print(f"demo finished in {seconds:.1f} s ({args.workers} worker processes)")
-    if args.json:
-        rows = [row for r in results for row in r.rows]
-        Path(args.json).write_text(json.dumps({"tables": rows}, indent=2) + "\n", encoding="utf-8")
-        log(f"wrote {args.json}")
-    if args.out:
-        page = write_report(Path(args.out), results, tables, seconds, command=getattr(args, "_argv", None))
-        log(f"wrote {page}")
-    return 0
