@@ -5,14 +5,11 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import pickle
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _loop_standins import RelayPlant, SosPhaser, VariableGainPhaser, lead_sos  # noqa: E402
+from _loop_standins import RelayPlant, SosPhaser, VariableGainPhaser, lead_sos  # noqa: E402  (tests/ is on the path: conftest)
 
 from phaserkit import closedloop as cl  # noqa: E402
 from phaserkit import measures  # noqa: E402

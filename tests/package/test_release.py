@@ -11,7 +11,7 @@ from typing import Any
 import pytest
 import yaml
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 README = ROOT / "README.md"
 SCRIPT = ROOT / "scripts" / "build-wheel"
 CI_RUN = ROOT / ".ci" / "run"
