@@ -13,7 +13,7 @@ from typing import Any, Optional
 import numpy as np
 
 
-def _real_dtype(x: Any, name: str) -> Any:
+def real_dtype(x: Any, name: str) -> Any:
     """`x` as an array when its dtype holds real numbers; complex numbers and text (which numpy
     would cast, dropping the imaginary part or parsing the strings) raise TypeError."""
     try:
@@ -31,7 +31,7 @@ def as_1d(x: Any, name: str, *, min_len: int = 0, finite: bool = True) -> np.nda
     """Return `x` as a C-contiguous float64 1-D array (no copy when it already is one)."""
     if isinstance(x, (str, bytes)) or x is None:
         raise TypeError(f"{name}: expected an array of numbers, got {type(x).__name__}")
-    x = _real_dtype(x, name)
+    x = real_dtype(x, name)
     try:
         a = np.ascontiguousarray(x, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -53,7 +53,7 @@ def as_2d(x: Any, name: str, *, cols: Optional[int] = None, finite: bool = True)
     """Return `x` as a C-contiguous float64 2-D array, optionally with a fixed column count."""
     if isinstance(x, (str, bytes)) or x is None:
         raise TypeError(f"{name}: expected a 2-D array of numbers, got {type(x).__name__}")
-    x = _real_dtype(x, name)
+    x = real_dtype(x, name)
     try:
         a = np.ascontiguousarray(x, dtype=np.float64)
     except (TypeError, ValueError) as exc:

@@ -21,7 +21,7 @@ from typing import Any, Optional, Sequence
 import numpy as np
 
 from . import _native
-from ._validate import _real_dtype, as_1d, as_2d, integer, out_buffer, phi_deg as _phi_deg, positive, real
+from ._validate import real_dtype, as_1d, as_2d, integer, out_buffer, phi_deg as _phi_deg, positive, real
 
 __all__ = ["SosFilter", "VariablePhaser", "HilbertPhaser", "PDPhaser", "ESTIMATORS", "INTERPS", "STRUCTURES", "WINDOWS"]
 
@@ -117,7 +117,7 @@ class _Streaming:
 
     def set_state(self, s: Any) -> None:
         """Restore a memory returned by `state` (validated; a bad one leaves the state as it was)."""
-        self._native.set_state(as_1d(np.ravel(_real_dtype(s, "state")), "state"))
+        self._native.set_state(as_1d(np.ravel(real_dtype(s, "state")), "state"))
 
     def __getstate__(self) -> dict:
         return {"args": self._args, "state": self.state()}
@@ -198,7 +198,7 @@ class SosFilter(_Streaming):
 
     def set_state(self, s: Any) -> None:
         """Set the (n_sections, 2) state (e.g. scipy's ``sosfilt_zi(sos) * x0``)."""
-        a = as_1d(np.ravel(_real_dtype(s, "state")), "state")
+        a = as_1d(np.ravel(real_dtype(s, "state")), "state")
         if a.size != 2 * self.n_sections:
             raise ValueError(f"state: expected shape ({self.n_sections}, 2), got {a.shape}")
         super().set_state(a)
