@@ -1,4 +1,4 @@
-"""Regenerate docs/bh_phi_vs_amplitude.png and print the numbers quoted in docs/identify.md.
+"""Regenerate docs/images/bh_phi_vs_amplitude.png and print the numbers quoted in docs/identify.md.
 
 Usage: PHASERKIT_DATA=/path/to/shared/data python docs/make_identify_figures.py
 (defaults to ../shared/data beside the repository). Needs matplotlib.
@@ -15,12 +15,13 @@ import numpy as np
 
 from phaserkit import excite, identify, io, plots
 
-HERE = Path(__file__).resolve().parent
+HERE = Path(__file__).resolve().parent  # docs/scripts
+IMAGES = HERE.parent / "images"
 
 
 def data_dir() -> Path:
     env = os.environ.get("PHASERKIT_DATA")
-    for cand in ([Path(env)] if env else []) + [HERE.parent.parent / "shared" / "data", HERE.parents[2] / "shared" / "data"]:
+    for cand in ([Path(env)] if env else []) + [HERE.parents[2] / "shared" / "data"]:
         if cand.is_dir():
             return cand
     sys.exit("real recordings not found: set PHASERKIT_DATA")
@@ -53,7 +54,7 @@ def figure(d: Path) -> None:
     ax.set_xlabel("H amplitude (A/m, half peak-to-peak)")
     ax.set_title("1021 steel ring, 0.4 Hz: first-harmonic lag of B behind H")
     fig.tight_layout()
-    out = HERE / "bh_phi_vs_amplitude.png"
+    out = IMAGES / "bh_phi_vs_amplitude.png"
     fig.savefig(out, dpi=110)
     print("wrote", out)
 

@@ -1,7 +1,7 @@
 """Run `phaserkit.model.fit` on the real recordings and draw the plots of docs/model.md.
 
 Usage: ``python docs/model_real.py [DATA_DIR]`` (default: $PHASERKIT_DATA or ../shared/data).
-Writes docs/model_<record>_*.png and prints a Markdown table of the results. The data are read in
+Writes docs/images/model_<record>_*.png and prints a Markdown table of the results. The data are read in
 place and never copied into the repository.
 """
 
@@ -14,7 +14,8 @@ from typing import Callable
 
 import numpy as np
 
-HERE = Path(__file__).resolve().parent
+HERE = Path(__file__).resolve().parent  # docs/scripts
+IMAGES = HERE.parent / "images"
 
 
 def _block_mean(x: np.ndarray, k: int) -> np.ndarray:
@@ -91,7 +92,7 @@ def main(argv: list[str]) -> int:
     from phaserkit import model
     from phaserkit.report.fit import plot_loops, plot_residuals
 
-    d = Path(argv[1]) if len(argv) > 1 else Path(os.environ.get("PHASERKIT_DATA", HERE.parents[1] / "shared" / "data"))
+    d = Path(argv[1]) if len(argv) > 1 else Path(os.environ.get("PHASERKIT_DATA", HERE.parents[2] / "shared" / "data"))
     if not d.is_dir():
         print(f"no data at {d}", file=sys.stderr)
         return 2
@@ -100,8 +101,8 @@ def main(argv: list[str]) -> int:
     for key, (label, load) in RECORDS.items():
         u, y, fs = load(d)
         res = model.fit(u, y, fs)
-        plot_residuals(res, HERE / f"model_{key}_residuals.png")
-        plot_loops(res, HERE / f"model_{key}_loops.png")
+        plot_residuals(res, IMAGES / f"model_{key}_residuals.png")
+        plot_loops(res, IMAGES / f"model_{key}_loops.png")
         eff = ", ".join(
             f"{e.name} ({', '.join(f'{k}={v:.3g}' for k, v in e.params.items() if isinstance(v, (int, float)))})"
             for e in res.effects

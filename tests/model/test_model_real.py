@@ -1,7 +1,7 @@
 """`model.fit` on the real recordings (../shared/data): the extended model never loses to the base.
 
 Skips with a reason when the recordings are absent (see conftest's `shared_data`). The records
-and their preparation are those of docs/model.md (docs/model_real.py draws its plots).
+and their preparation are those of docs/model.md (docs/scripts/model_real.py draws its plots).
 """
 
 from __future__ import annotations
