@@ -348,3 +348,21 @@ def test_other_design_reports_print_tables() -> None:
     assert "samples per cycle" in texts[0]
     assert "phase error" in texts[1]
     assert "stable" in texts[2] and "max phase error" in texts[2]
+
+
+def test_report_figures_leave_the_users_pyplot_backend_alone(tmp_path):
+    """A report drawn from a session with an interactive backend must not switch it to Agg (an
+    earlier figure helper called matplotlib.use('Agg'), and matplotlib >= 3.x then switched
+    pyplot's backend under the user)."""
+    code = (
+        "import matplotlib; matplotlib.use('svg'); import matplotlib.pyplot as plt\n"
+        "from phaserkit import report\n"
+        "fig, ax = report.new_figure(); ax[0][0].plot([0, 1], [0, 1])\n"
+        f"p = report.save_png(fig, {str(tmp_path / 'f.png')!r})\n"
+        "print(matplotlib.get_backend(), open(p, 'rb').read(4) == b'\\x89PNG')\n"
+    )
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.split() == ["svg", "True"]

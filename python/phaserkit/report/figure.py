@@ -46,9 +46,8 @@ def new_figure(
         import matplotlib.pyplot as plt
 
         return plt.subplots(nrows, ncols, sharex=sharex, figsize=size, squeeze=False)
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)  # no display needed; a no-op when a backend is already active
+    # A bare Figure is not registered with pyplot and saves through its own Agg canvas: no
+    # matplotlib.use() here, which would switch a user's interactive pyplot backend to Agg.
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=size, layout="constrained")
