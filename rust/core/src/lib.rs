@@ -5,6 +5,9 @@
 //!   with a Preisach operator, with saturation and dead-band.
 //! * [`sos`] and [`phaser`]: streaming second-order-section cascades and the phasers built on them
 //!   (fixed, variable with per-sample interpolation, FIR-Hilbert and PD forms).
+//! * [`estimator`]: the amplitude estimators that drive the variable phasers.
+//! * [`denormal`]: how every recursive loop stays out of the slow subnormal range (the x86-64
+//!   flush-to-zero guard and the portable state flush).
 //!
 //! Conventions shared by every module:
 //! * Units: seconds and Hz at the interfaces; continuous transfer functions in s with s in rad/s.
@@ -15,6 +18,7 @@
 //!   `reset()`, `state()` / `set_state()`. State is carried across calls, so any chunking of the
 //!   input gives the same output.
 
+pub mod denormal;
 pub mod error;
 pub mod estimator;
 pub mod phaser;

@@ -15,7 +15,8 @@ use crate::error::Error;
 use crate::estimator::{Estimator, EstimatorKind, EstimatorState, Madd, Plain};
 #[cfg(target_arch = "x86_64")]
 use crate::estimator::Fused;
-use crate::sos::{flush, Biquad, DenormalGuard, CHUNK, ROW};
+use crate::denormal::{flush, DenormalGuard, CHUNK};
+use crate::sos::{Biquad, ROW};
 use std::f64::consts::PI;
 
 /// How section coefficients are obtained between the designed amplitudes.
@@ -490,7 +491,7 @@ unsafe fn run_df1_fma<const N: usize, const M5: usize>(p: &mut VariablePhaser, x
 mod avx {
     use super::{wave_masked, Interp, VariablePhaser, VariableTable};
     use crate::estimator::Fused;
-    use crate::sos::{flush, CHUNK};
+    use crate::denormal::{flush, CHUNK};
     use std::arch::x86_64::*;
 
     /// Coefficients of the 4 lanes at the amplitudes `w` (one per lane, not clamped).

@@ -26,7 +26,7 @@
 
 use crate::error::{check_finite, Error};
 use crate::preisach::{Preisach, PreisachState};
-use crate::sos::DenormalGuard;
+use crate::denormal::DenormalGuard;
 use nalgebra::{DMatrix, DVector};
 
 /// Discretisation of the continuous linear part.

@@ -16,80 +16,9 @@ use crate::error::Error;
 /// Number of values in one scipy SOS row.
 pub const ROW: usize = 6;
 
-/// Values below this are flushed to zero in the recursive states where the processor has no
-/// flush-to-zero mode under our control (not x86-64). A state this small carries no information
-/// for any signal of physical size, and letting it decay into the subnormal range (below
-/// 2.2e-308) slows most CPUs by one to two orders of magnitude.
-pub const FLUSH: f64 = 1e-280;
-
-/// Flush a state value to zero when it is tiny (see [`FLUSH`]); on x86-64 the identity, since
-/// every path there runs under [`DenormalGuard`] (one sample or a block, so that the result of a
-/// decaying state does not depend on how the input was cut into calls). Elsewhere it is applied
-/// per sample on the one-sample path and once per chunk of [`CHUNK`] samples on the block path,
-/// so a response decaying through 1e-280 can differ at that level between chunkings.
-#[inline(always)]
-pub fn flush(v: f64) -> f64 {
-    #[cfg(target_arch = "x86_64")]
-    {
-        v
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        if v.abs() < FLUSH {
-            0.0
-        } else {
-            v
-        }
-    }
-}
-
-/// Block loops work in chunks of this many samples (and, off x86-64, flush tiny states between
-/// chunks: from 1e-280 a state needs a pole radius below ~1e-4 to reach the subnormal range
-/// within a chunk).
-pub const CHUNK: usize = 256;
-
-/// While alive, the current thread runs with flush-to-zero and denormals-are-zero (x86-64
-/// MXCSR bits 15 and 6), so that no arithmetic of a block, not even on a decaying *input*, takes
-/// the slow subnormal path; the previous mode is restored on drop. Elsewhere it does nothing and
-/// the per-chunk state flush is what keeps states out of the subnormal range.
-pub struct DenormalGuard {
-    #[cfg(target_arch = "x86_64")]
-    saved: u32,
-}
-
-impl DenormalGuard {
-    #[inline]
-    #[allow(clippy::new_without_default)]
-    pub fn new() -> Self {
-        #[cfg(target_arch = "x86_64")]
-        {
-            let mut saved: u32 = 0;
-            // SAFETY: stmxcsr/ldmxcsr read and write the SSE control register of this thread
-            // only; the mode is restored in Drop.
-            unsafe {
-                core::arch::asm!("stmxcsr [{}]", in(reg) &mut saved as *mut u32, options(nostack, preserves_flags));
-                let mode = saved | 0x8040;
-                core::arch::asm!("ldmxcsr [{}]", in(reg) &mode as *const u32, options(nostack, preserves_flags, readonly));
-            }
-            DenormalGuard { saved }
-        }
-        #[cfg(not(target_arch = "x86_64"))]
-        {
-            DenormalGuard {}
-        }
-    }
-}
-
-impl Drop for DenormalGuard {
-    #[inline]
-    fn drop(&mut self) {
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: restores the mode saved in `new` on the same thread.
-        unsafe {
-            core::arch::asm!("ldmxcsr [{}]", in(reg) &self.saved as *const u32, options(nostack, preserves_flags, readonly));
-        }
-    }
-}
+// The subnormal guard and the state flush lived here before they got a module of their own;
+// these names stay importable from `sos`.
+pub use crate::denormal::{flush, DenormalGuard, CHUNK, FLUSH};
 
 /// One normalised second-order section (a0 = 1), scipy's sign convention.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]

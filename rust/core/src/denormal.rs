@@ -1,0 +1,110 @@
+//! Keeping recursive states out of the subnormal range: the one place that knows how.
+//!
+//! A decaying filter state, or a decaying input, ends up in the subnormal range (below
+//! 2.2e-308), where most CPUs slow down by one to two orders of magnitude. Two mechanisms keep
+//! the loops off that path, and every processor uses both the same way:
+//!
+//! * [`DenormalGuard`]: on x86-64 it switches the thread to flush-to-zero and
+//!   denormals-are-zero for the duration of one call (one sample or a block), so that no
+//!   arithmetic takes the slow path and a decaying state reaches exactly 0 whatever the chunking.
+//! * [`flush`]: where there is no such mode under our control (other targets, or the `portable`
+//!   build, which has no assembly), recursive states below [`FLUSH`] are set to 0, per sample on
+//!   the one-sample paths and once per chunk of [`CHUNK`] samples on the block paths. Under the
+//!   guard it is the identity.
+
+/// Values below this are flushed to zero in the recursive states where the processor has no
+/// flush-to-zero mode under our control (not x86-64). A state this small carries no information
+/// for any signal of physical size, and letting it decay into the subnormal range (below
+/// 2.2e-308) slows most CPUs by one to two orders of magnitude.
+pub const FLUSH: f64 = 1e-280;
+
+/// Flush a state value to zero when it is tiny (see [`FLUSH`]); on x86-64 the identity, since
+/// every path there runs under [`DenormalGuard`] (one sample or a block, so that the result of a
+/// decaying state does not depend on how the input was cut into calls). Elsewhere it is applied
+/// per sample on the one-sample path and once per chunk of [`CHUNK`] samples on the block path,
+/// so a response decaying through 1e-280 can differ at that level between chunkings.
+#[inline(always)]
+pub fn flush(v: f64) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        v
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        if v.abs() < FLUSH {
+            0.0
+        } else {
+            v
+        }
+    }
+}
+
+/// Block loops work in chunks of this many samples (and, off x86-64, flush tiny states between
+/// chunks: from 1e-280 a state needs a pole radius below ~1e-4 to reach the subnormal range
+/// within a chunk).
+pub const CHUNK: usize = 256;
+
+/// While alive, the current thread runs with flush-to-zero and denormals-are-zero (x86-64
+/// MXCSR bits 15 and 6), so that no arithmetic of a block, not even on a decaying *input*, takes
+/// the slow subnormal path; the previous mode is restored on drop. Elsewhere it does nothing and
+/// the per-chunk state flush is what keeps states out of the subnormal range.
+pub struct DenormalGuard {
+    #[cfg(target_arch = "x86_64")]
+    saved: u32,
+}
+
+impl DenormalGuard {
+    #[inline]
+    #[allow(clippy::new_without_default)]
+    pub fn new() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let saved = mxcsr::read();
+            mxcsr::write(saved | mxcsr::FTZ_DAZ);
+            DenormalGuard { saved }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            DenormalGuard {}
+        }
+    }
+}
+
+impl Drop for DenormalGuard {
+    #[inline]
+    fn drop(&mut self) {
+        #[cfg(target_arch = "x86_64")]
+        mxcsr::write(self.saved);
+    }
+}
+
+/// The SSE control and status register of the current thread (x86-64 only): the only
+/// assembly of the guard.
+#[cfg(target_arch = "x86_64")]
+mod mxcsr {
+    /// Flush-to-zero (bit 15) and denormals-are-zero (bit 6).
+    pub(super) const FTZ_DAZ: u32 = 0x8040;
+
+    #[inline(always)]
+    pub(super) fn read() -> u32 {
+        let mut saved: u32 = 0;
+        // SAFETY: stmxcsr stores the SSE control register of this thread (present on every
+        // x86-64 CPU) into `saved`, a live local u32; it touches no other memory and no stack.
+        unsafe {
+            core::arch::asm!("stmxcsr [{}]", in(reg) &mut saved as *mut u32, options(nostack, preserves_flags));
+        }
+        saved
+    }
+
+    /// Only ever called with a value read by [`read`], possibly with [`FTZ_DAZ`] added: valid
+    /// MXCSR contents (no reserved bit set), so ldmxcsr cannot fault.
+    #[inline(always)]
+    pub(super) fn write(mode: u32) {
+        // SAFETY: ldmxcsr loads the SSE control register of this thread from `mode`, a live local
+        // u32 it only reads. The value holds no reserved bit (see above). Changing the floating-point
+        // mode of this thread is what the guard is for; it restores the saved mode on drop.
+        unsafe {
+            core::arch::asm!("ldmxcsr [{}]", in(reg) &mode as *const u32, options(nostack, preserves_flags, readonly));
+        }
+    }
+}
