@@ -17,7 +17,8 @@
 use crate::error::Error;
 
 /// Multiply-add, fused (one rounding, one instruction) where the CPU has FMA, plain otherwise.
-/// The block kernels are compiled for both and chosen at run time (see `phaser::VariablePhaser`).
+/// The block kernels are compiled for both and chosen at run time (see `phaser::VariablePhaser`);
+/// the fused one lives with the FMA kernels (phaser/avx2.rs).
 pub(crate) trait Madd {
     fn madd(a: f64, b: f64, c: f64) -> f64;
 }
@@ -27,16 +28,6 @@ impl Madd for Plain {
     #[inline(always)]
     fn madd(a: f64, b: f64, c: f64) -> f64 {
         a * b + c
-    }
-}
-
-#[cfg(target_arch = "x86_64")]
-pub(crate) struct Fused;
-#[cfg(target_arch = "x86_64")]
-impl Madd for Fused {
-    #[inline(always)]
-    fn madd(a: f64, b: f64, c: f64) -> f64 {
-        a.mul_add(b, c)
     }
 }
 

@@ -1,0 +1,214 @@
+//! The variable phaser: the estimator, the interpolated coefficients and the cascade, sample
+//! by sample; the block paths choose a kernel (wavefront.rs, avx2.rs) by order and CPU.
+
+#[cfg(target_arch = "x86_64")]
+use super::avx2::{self, run_df1_fma};
+use super::table::VariableTable;
+use super::wavefront::run_df1_generic;
+use crate::denormal::{flush, DenormalGuard, CHUNK};
+use crate::error::Error;
+use crate::estimator::{Estimator, EstimatorState, Plain};
+
+/// Section structure of the variable cascade. Direct form I is the default: its memory is past
+/// inputs and outputs, which mean the same thing whatever the coefficients, so a coefficient
+/// change causes no jump of its own (docs/filters.md has the measurement).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Structure {
+    DirectForm1,
+    TransposedDirectForm2,
+    /// Direct form II (canonical): closest to the quasi-static output when the coefficients
+    /// sweep fast (instantaneous estimator), but not transient-free on a held steady state.
+    DirectForm2,
+}
+
+/// The memory of a variable phaser: the estimator and, per section, (x1, x2, y1, y2) in direct
+/// form I, (z0, z1, 0, 0) in transposed direct form II or (w1, w2, 0, 0) in direct form II.
+#[derive(Clone, Debug, PartialEq)]
+pub struct VariableState {
+    pub estimator: EstimatorState,
+    pub sections: Vec<[f64; 4]>,
+}
+
+impl VariableState {
+    /// Flat layout: 5 estimator values, then 4 per section.
+    pub fn to_vec(&self) -> Vec<f64> {
+        let mut v = self.estimator.to_array().to_vec();
+        v.extend(self.sections.iter().flatten());
+        v
+    }
+}
+
+/// A variable phaser: every sample, estimate the input amplitude, interpolate the section
+/// coefficients at that amplitude (clamped to the designed range) and filter the sample.
+#[derive(Clone, Debug)]
+pub struct VariablePhaser {
+    pub(super) table: VariableTable,
+    pub(super) structure: Structure,
+    pub(super) estimator: Estimator,
+    pub(super) sections: Vec<[f64; 4]>,
+    // Scratch, not state: current coefficients and the segment hint (outputs never depend on them).
+    pub(super) cur: Vec<[f64; 5]>,
+    pub(super) hint: usize,
+    // The CPU has FMA: the block kernels use the fused build.
+    pub(super) fma: bool,
+}
+
+impl VariablePhaser {
+    pub fn new(table: VariableTable, estimator: Estimator, structure: Structure) -> Self {
+        let n = table.n_sections();
+        #[cfg(target_arch = "x86_64")]
+        let fma = avx2::available();
+        #[cfg(not(target_arch = "x86_64"))]
+        let fma = false;
+        VariablePhaser { table, structure, estimator, sections: vec![[0.0; 4]; n], cur: vec![[0.0; 5]; n], hint: 0, fma }
+    }
+
+    pub fn table(&self) -> &VariableTable {
+        &self.table
+    }
+
+    pub fn structure(&self) -> Structure {
+        self.structure
+    }
+
+    /// The current amplitude estimate (not clamped).
+    pub fn amplitude(&self) -> f64 {
+        self.estimator.amplitude()
+    }
+
+    /// One sample, under the same floating-point mode as a block (see [`DenormalGuard`]).
+    #[inline]
+    pub fn process(&mut self, u: f64) -> f64 {
+        let _guard = DenormalGuard::new();
+        let a = self.estimator.update(u);
+        self.table.eval(a, &mut self.hint, &mut self.cur);
+        match self.structure {
+            Structure::DirectForm1 => df1_step(&self.cur, &mut self.sections, u),
+            Structure::TransposedDirectForm2 => tdf2_step(&self.cur, &mut self.sections, u),
+            Structure::DirectForm2 => df2_step(&self.cur, &mut self.sections, u),
+        }
+    }
+
+    pub fn process_block(&mut self, x: &[f64], y: &mut [f64]) {
+        let _guard = DenormalGuard::new();
+        // The order is fixed at compile time for the common cases (coefficients and states in
+        // registers, the interpolation vectorised), each built twice: with and without FMA.
+        match (self.structure, self.table.n_sections()) {
+            (Structure::DirectForm1, 1) => self.run_df1::<1, 5>(x, y),
+            (Structure::DirectForm1, 2) => self.run_df1::<2, 10>(x, y),
+            (Structure::DirectForm1, 3) => self.run_df1::<3, 15>(x, y),
+            (Structure::DirectForm1, 4) => self.run_df1::<4, 20>(x, y),
+            (Structure::DirectForm1, 5) => self.run_df1::<5, 25>(x, y),
+            (Structure::DirectForm1, 6) => self.run_df1::<6, 30>(x, y),
+            _ => self.run_any(x, y),
+        }
+    }
+
+    fn run_any(&mut self, x: &[f64], y: &mut [f64]) {
+        let mut amp = [0.0; CHUNK];
+        for (xc, yc) in x.chunks(CHUNK).zip(y.chunks_mut(CHUNK)) {
+            let a = &mut amp[..xc.len()];
+            self.estimator.update_block(xc, a);
+            for ((xi, ai), yi) in xc.iter().zip(a.iter()).zip(yc.iter_mut()) {
+                self.table.eval(*ai, &mut self.hint, &mut self.cur);
+                *yi = match self.structure {
+                    Structure::DirectForm1 => df1_step(&self.cur, &mut self.sections, *xi),
+                    Structure::TransposedDirectForm2 => tdf2_step(&self.cur, &mut self.sections, *xi),
+                    Structure::DirectForm2 => df2_step(&self.cur, &mut self.sections, *xi),
+                };
+            }
+            self.sections.iter_mut().flatten().for_each(|v| *v = flush(*v));
+        }
+    }
+
+    fn run_df1<const N: usize, const M5: usize>(&mut self, x: &[f64], y: &mut [f64]) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if self.fma {
+                // SAFETY: the CPU has FMA and AVX2 (checked at construction).
+                unsafe { run_df1_fma::<N, M5>(self, x, y) };
+                return;
+            }
+        }
+        run_df1_generic::<N, M5, Plain>(self, x, y);
+    }
+
+    pub fn reset(&mut self) {
+        self.estimator.reset();
+        self.sections.iter_mut().for_each(|s| *s = [0.0; 4]);
+        self.hint = 0;
+    }
+
+    pub fn state(&self) -> VariableState {
+        VariableState { estimator: self.estimator.state(), sections: self.sections.clone() }
+    }
+
+    pub fn set_state(&mut self, s: &VariableState) -> Result<(), Error> {
+        if s.sections.len() != self.sections.len() {
+            return Err(Error::shape(
+                "state",
+                format!("{} sections", self.sections.len()),
+                format!("{} sections", s.sections.len()),
+            ));
+        }
+        if let Some(i) = s.sections.iter().flatten().position(|v| !v.is_finite()) {
+            return Err(Error::NonFinite { arg: "state", index: EstimatorState::LEN + i });
+        }
+        // Re-validate the estimator part through its own parser.
+        let est = EstimatorState::from_slice(&s.estimator.to_array(), "state", 0)?;
+        self.estimator.set_state(est);
+        self.sections.copy_from_slice(&s.sections);
+        Ok(())
+    }
+
+    /// From the flat layout of [`VariableState::to_vec`].
+    pub fn set_state_vec(&mut self, v: &[f64]) -> Result<(), Error> {
+        let want = EstimatorState::LEN + 4 * self.sections.len();
+        if v.len() != want {
+            return Err(Error::shape("state", format!("({want},)"), format!("({},)", v.len())));
+        }
+        let est = EstimatorState::from_slice(v, "state", 0)?;
+        let sections: Vec<[f64; 4]> =
+            v[EstimatorState::LEN..].chunks_exact(4).map(|c| [c[0], c[1], c[2], c[3]]).collect();
+        self.set_state(&VariableState { estimator: est, sections })
+    }
+}
+
+/// One sample through a direct-form-I cascade with coefficients `c` (b0, b1, b2, a1, a2).
+#[inline(always)]
+fn df1_step(c: &[[f64; 5]], st: &mut [[f64; 4]], u: f64) -> f64 {
+    let mut v = u;
+    for (q, s) in c.iter().zip(st.iter_mut()) {
+        let y = flush(q[0] * v + q[1] * s[0] + q[2] * s[1] - q[3] * s[2] - q[4] * s[3]);
+        *s = [v, s[0], y, s[2]];
+        v = y;
+    }
+    v
+}
+
+/// One sample through a direct-form-II cascade (internal signal w[n-1], w[n-2] in s[0], s[1]).
+#[inline(always)]
+fn df2_step(c: &[[f64; 5]], st: &mut [[f64; 4]], u: f64) -> f64 {
+    let mut v = u;
+    for (q, s) in c.iter().zip(st.iter_mut()) {
+        let w = flush(v - q[3] * s[0] - q[4] * s[1]);
+        let y = q[0] * w + q[1] * s[0] + q[2] * s[1];
+        s[1] = s[0];
+        s[0] = w;
+        v = y;
+    }
+    v
+}
+
+/// One sample through a transposed-direct-form-II cascade (states in s[0], s[1]).
+#[inline(always)]
+fn tdf2_step(c: &[[f64; 5]], st: &mut [[f64; 4]], u: f64) -> f64 {
+    let mut v = u;
+    for (q, s) in c.iter().zip(st.iter_mut()) {
+        let y = q[0] * v + s[0];
+        s[0] = flush(q[1] * v - q[3] * y + s[1]);
+        s[1] = flush(q[2] * v - q[4] * y);
+        v = y;
+    }
+    v
+}
