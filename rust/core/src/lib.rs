@@ -18,6 +18,12 @@
 //!   `reset()`, `state()` / `set_state()`. State is carried across calls, so any chunking of the
 //!   input gives the same output.
 
+// Every unsafe operation sits in its own `unsafe` block with a `// SAFETY:` comment saying why it
+// holds, also inside unsafe functions, and every unsafe function documents its contract.
+#![deny(unsafe_op_in_unsafe_fn)]
+#![deny(clippy::undocumented_unsafe_blocks)]
+#![warn(clippy::missing_safety_doc)]
+
 pub mod denormal;
 pub mod error;
 pub mod estimator;

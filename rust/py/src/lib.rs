@@ -4,6 +4,12 @@
 //! Every heavy call borrows the numpy buffer read-only, validates it (so a bad block leaves the
 //! object untouched), releases the GIL and runs the core loop over the slice.
 
+// Every unsafe operation sits in its own `unsafe` block with a `// SAFETY:` comment saying why it
+// holds, also inside unsafe functions, and every unsafe function documents its contract.
+#![deny(unsafe_op_in_unsafe_fn)]
+#![deny(clippy::undocumented_unsafe_blocks)]
+#![warn(clippy::missing_safety_doc)]
+
 use pyo3::prelude::*;
 
 mod convert;

@@ -47,7 +47,8 @@ impl Stack<'_> {
         debug_assert_eq!(g.row[0], g.rec.as_ptr() as usize);
         assert!(t < cap && nb + t + 1 < cap && u.len() >= nb && y.len() >= nb);
         let (s, lim) = (self.s.as_mut_ptr(), (self.lo, self.hi));
-        // SAFETY: the bounds asserted above (see the loops).
+        // SAFETY: the asserts above are the contract of both loops: entry 0 of the stack at
+        // s + PAD, above PAD slots, and t + nb + 2 <= cap entries from it; nb values in u and y.
         let (m, t) = unsafe {
             let (s, u, y) = (s.add(PAD), u.as_ptr(), y.as_mut_ptr());
             match () {
@@ -90,52 +91,57 @@ pub(super) unsafe fn noisy_loop(
 ) -> (usize, usize) {
     let inv_h = g.inv_h;
     let mut m = 0;
-    while m < nb {
-        // Every slot index t + 1 and, for t >= 1, t - 4 >= -PAD lies in the stack (t grows by at
-        // most one per sample).
-        let u0 = *u.add(m);
-        let v = clamp(u0, lo, hi);
-        if u0.is_nan() || v == vp {
-            break;
-        }
-        let rising = v > vp;
-        let mi = rising as usize;
-        // After a sample the top is a maximum exactly when the input rose.
-        let reversal = rising != top_max;
-        let ctop = (*s.add(t)).cell;
-        let k = (v - lo) * inv_h;
-        // Picked by address from the static table: a local copy becomes a branch.
-        let kr = KIND[mi & 1];
-        let sk = k * kr[0];
-        let ck = trunc_i32(k);
-        let tn = t + reversal as usize;
-        let at = |i: usize| (*s.offset(i as isize - 4)).skey;
-        // Extrema of one kind are dominant (a deeper maximum is strictly higher, the padding and
-        // the sentinel are +inf), so a top that wipes the second pair below it wipes the first:
-        // two independent tests, each a conditional move on the chain of t from sample to sample.
-        let w1 = sk >= at(tn + 2);
-        let w2 = sk >= at(tn);
-        debug_assert!(w1 | !w2);
-        t = if w1 { tn - 2 } else { tn };
-        t = if w2 { tn - 4 } else { t };
-        if w2 {
-            while sk >= at(t + 2) {
-                t -= 2;
+    // SAFETY: by the contract, u and y hold nb values (m < nb indexes them) and the stack has
+    // PAD slots below entry 0 and t + nb + 2 entries from it. The index t grows by at most one
+    // per sample, so every slot a sample touches, t + 1 and, for t >= 1, down to t - 4 >= -PAD,
+    // lies in the stack; a wipe never goes below entry 1 (the sentinel and the padding have a
+    // signed key of +inf), so t - 1 >= 0 is an entry.
+    unsafe {
+        while m < nb {
+            let u0 = *u.add(m);
+            let v = clamp(u0, lo, hi);
+            if u0.is_nan() || v == vp {
+                break;
             }
-        }
-        let e = g.top_of_kind(mi, kr, k, ck, v, &*s.add(t - 1));
-        // Field by field: a whole-struct copy would also copy the padding.
-        let d = &mut *s.add(t);
-        (d.skey, d.val, d.key, d.y, d.z, d.cell) = (e.skey, e.val, e.key, e.y, e.z, e.cell);
-        *y.add(m) = e.y;
-        // The input moves on inside the top's cell: the in-cell fast path's case (its result is
-        // bitwise this one); the run ends after it. One integer test: LLVM turns
-        // `!reversal & (ck == ctop)` into a branch on the kind.
-        let stays = ((ck as i64 ^ ctop) | reversal as i64) == 0;
-        (vp, top_max) = (v, rising);
-        m += 1;
-        if stays {
-            break;
+            let rising = v > vp;
+            let mi = rising as usize;
+            // After a sample the top is a maximum exactly when the input rose.
+            let reversal = rising != top_max;
+            let ctop = (*s.add(t)).cell;
+            let k = (v - lo) * inv_h;
+            // Picked by address from the static table: a local copy becomes a branch.
+            let kr = KIND[mi & 1];
+            let sk = k * kr[0];
+            let ck = trunc_i32(k);
+            let tn = t + reversal as usize;
+            let at = |i: usize| (*s.offset(i as isize - 4)).skey;
+            // Extrema of one kind are dominant (a deeper maximum is strictly higher, the padding and
+            // the sentinel are +inf), so a top that wipes the second pair below it wipes the first:
+            // two independent tests, each a conditional move on the chain of t from sample to sample.
+            let w1 = sk >= at(tn + 2);
+            let w2 = sk >= at(tn);
+            debug_assert!(w1 | !w2);
+            t = if w1 { tn - 2 } else { tn };
+            t = if w2 { tn - 4 } else { t };
+            if w2 {
+                while sk >= at(t + 2) {
+                    t -= 2;
+                }
+            }
+            let e = g.top_of_kind(mi, kr, k, ck, v, &*s.add(t - 1));
+            // Field by field: a whole-struct copy would also copy the padding.
+            let d = &mut *s.add(t);
+            (d.skey, d.val, d.key, d.y, d.z, d.cell) = (e.skey, e.val, e.key, e.y, e.z, e.cell);
+            *y.add(m) = e.y;
+            // The input moves on inside the top's cell: the in-cell fast path's case (its result is
+            // bitwise this one); the run ends after it. One integer test: LLVM turns
+            // `!reversal & (ck == ctop)` into a branch on the kind.
+            let stays = ((ck as i64 ^ ctop) | reversal as i64) == 0;
+            (vp, top_max) = (v, rising);
+            m += 1;
+            if stays {
+                break;
+            }
         }
     }
     (m, t)
