@@ -7,10 +7,13 @@
 //! * [`DenormalGuard`]: on x86-64 it switches the thread to flush-to-zero and
 //!   denormals-are-zero for the duration of one call (one sample or a block), so that no
 //!   arithmetic takes the slow path and a decaying state reaches exactly 0 whatever the chunking.
-//! * [`flush`]: where there is no such mode under our control (other targets, or the `portable`
-//!   build, which has no assembly), recursive states below [`FLUSH`] are set to 0, per sample on
-//!   the one-sample paths and once per chunk of [`CHUNK`] samples on the block paths. Under the
-//!   guard it is the identity.
+//! * [`flush`]: where there is no such mode under our control (other targets, or a build with
+//!   the `portable` feature, which has no assembly), recursive states below [`FLUSH`] are set to
+//!   0, per sample on the one-sample paths and once per chunk of [`CHUNK`] samples on the block
+//!   paths. Where the guard works it is the identity.
+//!
+//! "x86-64" below means x86-64 without the `portable` feature; a portable build behaves as
+//! any other target.
 
 /// Values below this are flushed to zero in the recursive states where the processor has no
 /// flush-to-zero mode under our control (not x86-64). A state this small carries no information
@@ -25,11 +28,11 @@ pub const FLUSH: f64 = 1e-280;
 /// so a response decaying through 1e-280 can differ at that level between chunkings.
 #[inline(always)]
 pub fn flush(v: f64) -> f64 {
-    #[cfg(target_arch = "x86_64")]
+    #[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
     {
         v
     }
-    #[cfg(not(target_arch = "x86_64"))]
+    #[cfg(any(not(target_arch = "x86_64"), feature = "portable"))]
     {
         if v.abs() < FLUSH {
             0.0
@@ -49,7 +52,7 @@ pub const CHUNK: usize = 256;
 /// the slow subnormal path; the previous mode is restored on drop. Elsewhere it does nothing and
 /// the per-chunk state flush is what keeps states out of the subnormal range.
 pub struct DenormalGuard {
-    #[cfg(target_arch = "x86_64")]
+    #[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
     saved: u32,
 }
 
@@ -57,13 +60,13 @@ impl DenormalGuard {
     #[inline]
     #[allow(clippy::new_without_default)]
     pub fn new() -> Self {
-        #[cfg(target_arch = "x86_64")]
+        #[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
         {
             let saved = mxcsr::read();
             mxcsr::write(saved | mxcsr::FTZ_DAZ);
             DenormalGuard { saved }
         }
-        #[cfg(not(target_arch = "x86_64"))]
+        #[cfg(any(not(target_arch = "x86_64"), feature = "portable"))]
         {
             DenormalGuard {}
         }
@@ -73,14 +76,14 @@ impl DenormalGuard {
 impl Drop for DenormalGuard {
     #[inline]
     fn drop(&mut self) {
-        #[cfg(target_arch = "x86_64")]
+        #[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
         mxcsr::write(self.saved);
     }
 }
 
 /// The SSE control and status register of the current thread (x86-64 only): the only
 /// assembly of the guard.
-#[cfg(target_arch = "x86_64")]
+#[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
 mod mxcsr {
     /// Flush-to-zero (bit 15) and denormals-are-zero (bit 6).
     pub(super) const FTZ_DAZ: u32 = 0x8040;

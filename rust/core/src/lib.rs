@@ -9,6 +9,11 @@
 //! * [`denormal`]: how every recursive loop stays out of the slow subnormal range (the x86-64
 //!   flush-to-zero guard and the portable state flush).
 //!
+//! Architecture-specific code lives in files of its own beside the portable code it stands in
+//! for (`preisach/x86_64.rs`, `phaser/avx2.rs`, the `mxcsr` module of `denormal.rs`). The cargo
+//! feature `portable` leaves all of it out: no `asm!`, no `std::arch` intrinsic, no
+//! `#[target_feature]` function is compiled, and the portable loops run everywhere.
+//!
 //! Conventions shared by every module:
 //! * Units: seconds and Hz at the interfaces; continuous transfer functions in s with s in rad/s.
 //! * Filter coefficients use scipy's sign: y = b0 x0 + b1 x1 + b2 x2 - a1 y1 - a2 y2.

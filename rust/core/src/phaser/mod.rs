@@ -22,7 +22,7 @@
 // avx2.rs) and of the coefficient tables.
 #![allow(clippy::needless_range_loop)]
 
-#[cfg(target_arch = "x86_64")]
+#[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
 mod avx2;
 mod hilbert;
 mod pd;

@@ -1,7 +1,7 @@
 //! The variable phaser: the estimator, the interpolated coefficients and the cascade, sample
 //! by sample; the block paths choose a kernel (wavefront.rs, avx2.rs) by order and CPU.
 
-#[cfg(target_arch = "x86_64")]
+#[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
 use super::avx2::{self, run_df1_fma};
 use super::table::VariableTable;
 use super::wavefront::run_df1_generic;
@@ -49,18 +49,26 @@ pub struct VariablePhaser {
     // Scratch, not state: current coefficients and the segment hint (outputs never depend on them).
     pub(super) cur: Vec<[f64; 5]>,
     pub(super) hint: usize,
-    // The CPU has FMA: the block kernels use the fused build.
+    // The CPU has FMA and AVX2: the block kernels use the fused build (avx2.rs).
+    #[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
     pub(super) fma: bool,
 }
 
 impl VariablePhaser {
     pub fn new(table: VariableTable, estimator: Estimator, structure: Structure) -> Self {
         let n = table.n_sections();
-        #[cfg(target_arch = "x86_64")]
+        #[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
         let fma = avx2::available();
-        #[cfg(not(target_arch = "x86_64"))]
-        let fma = false;
-        VariablePhaser { table, structure, estimator, sections: vec![[0.0; 4]; n], cur: vec![[0.0; 5]; n], hint: 0, fma }
+        VariablePhaser {
+            table,
+            structure,
+            estimator,
+            sections: vec![[0.0; 4]; n],
+            cur: vec![[0.0; 5]; n],
+            hint: 0,
+            #[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
+            fma,
+        }
     }
 
     pub fn table(&self) -> &VariableTable {
@@ -122,7 +130,7 @@ impl VariablePhaser {
     }
 
     fn run_df1<const N: usize, const M5: usize>(&mut self, x: &[f64], y: &mut [f64]) {
-        #[cfg(target_arch = "x86_64")]
+        #[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
         {
             if self.fma {
                 // SAFETY: the CPU has FMA and AVX2 (checked at construction).

@@ -42,12 +42,12 @@ pub(super) fn tri(i: usize, j: usize) -> usize {
 /// `x` truncated towards zero, for x in i32 range: the saturating `as` (0 for NaN, i32::MIN for
 /// -inf). Keys of a grid lie in [0, n] (cell n holds the top edge alone). On x86-64 the bare
 /// conversion instruction takes its place (x86_64.rs), which gives the same for every key.
-#[cfg(not(target_arch = "x86_64"))]
+#[cfg(any(not(target_arch = "x86_64"), feature = "portable"))]
 #[inline(always)]
 pub(super) fn trunc_i32(x: f64) -> i32 {
     x as i32
 }
-#[cfg(target_arch = "x86_64")]
+#[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
 pub(super) use super::x86_64::trunc_i32;
 
 impl GridKernel {

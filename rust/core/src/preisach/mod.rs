@@ -92,7 +92,7 @@ mod relays;
 mod stack;
 #[cfg(test)]
 mod tests;
-#[cfg(target_arch = "x86_64")]
+#[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
 mod x86_64;
 
 use std::sync::Arc;

@@ -4,7 +4,7 @@
 
 use super::grid::{trunc_i32, GridKernel};
 use super::stack::{clamp, FastCache, Slot, Stack, KIND, PAD};
-#[cfg(target_arch = "x86_64")]
+#[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
 use super::x86_64::noisy_loop_x86;
 
 impl Stack<'_> {
@@ -52,7 +52,7 @@ impl Stack<'_> {
         let (m, t) = unsafe {
             let (s, u, y) = (s.add(PAD), u.as_ptr(), y.as_mut_ptr());
             match () {
-                #[cfg(target_arch = "x86_64")]
+                #[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
                 () if !portable_only() => noisy_loop_x86(g, s, t, vp, top_max, lim, u, y, nb),
                 () => noisy_loop(g, s, t, vp, top_max, lim, u, y, nb),
             }
@@ -148,17 +148,17 @@ pub(super) unsafe fn noisy_loop(
 }
 
 // The tests run the Rust loop in place of the x86-64 one when this is set (per thread).
-#[cfg(all(test, target_arch = "x86_64"))]
+#[cfg(all(test, target_arch = "x86_64", not(feature = "portable")))]
 thread_local! {
     pub(super) static PORTABLE_ONLY: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
 }
 
-#[cfg(all(test, target_arch = "x86_64"))]
+#[cfg(all(test, target_arch = "x86_64", not(feature = "portable")))]
 fn portable_only() -> bool {
     PORTABLE_ONLY.with(|c| c.get())
 }
 
-#[cfg(all(not(test), target_arch = "x86_64"))]
+#[cfg(all(not(test), target_arch = "x86_64", not(feature = "portable")))]
 #[inline(always)]
 fn portable_only() -> bool {
     false

@@ -1,5 +1,5 @@
 use super::*;
-#[cfg(target_arch = "x86_64")]
+#[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
 use noisy_run::PORTABLE_ONLY;
 
 /// Relay by relay, the obvious way.
@@ -35,13 +35,13 @@ impl Naive {
 #[test]
 fn noisy_runs_equal_sample_by_sample() {
     // On x86-64 the blocks take the hand-written loop, then the Rust one.
-    #[cfg(target_arch = "x86_64")]
+    #[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
     for portable in [false, true] {
         PORTABLE_ONLY.with(|c| c.set(portable));
         noisy_runs_case(5);
         noisy_runs_case(6);
     }
-    #[cfg(not(target_arch = "x86_64"))]
+    #[cfg(any(not(target_arch = "x86_64"), feature = "portable"))]
     {
         noisy_runs_case(5);
         noisy_runs_case(6);

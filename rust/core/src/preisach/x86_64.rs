@@ -32,7 +32,6 @@ pub(super) fn trunc_i32(x: f64) -> i32 {
 ///
 /// # Safety
 /// As for [`noisy_loop`](super::noisy_run::noisy_loop).
-#[cfg(target_arch = "x86_64")]
 #[allow(clippy::too_many_arguments)]
 #[inline(never)]
 pub(super) unsafe fn noisy_loop_x86(
