@@ -18,10 +18,10 @@
 //! * Units: seconds and Hz at the interfaces; continuous transfer functions in s with s in rad/s.
 //! * Filter coefficients use scipy's sign: y = b0 x0 + b1 x1 + b2 x2 - a1 y1 - a2 y2.
 //! * A positive phase phi is a phase *lead* of the output over the input.
-//! * Streaming contract: every processor has `new(..) -> Result<Self, Error>` (validation happens
-//!   there), `process(x) -> y` for one sample (never fails, never allocates), `process_block`,
-//!   `reset()`, `state()` / `set_state()`. State is carried across calls, so any chunking of the
-//!   input gives the same output.
+//! * Streaming contract, the trait [`Streaming`]: every processor has `new(..) -> Result<Self,
+//!   Error>` (validation happens there), `process(x) -> y` for one sample (never fails, never
+//!   allocates), `process_block`, `reset()`, `state()` / `set_state()`. State is carried across
+//!   calls, so any chunking of the input gives the same output.
 
 // Every unsafe operation sits in its own `unsafe` block with a `// SAFETY:` comment saying why it
 // holds, also inside unsafe functions, and every unsafe function documents its contract.
@@ -36,5 +36,7 @@ pub mod phaser;
 pub mod plant;
 pub mod preisach;
 pub mod sos;
+pub mod streaming;
 
 pub use error::Error;
+pub use streaming::Streaming;

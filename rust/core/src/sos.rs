@@ -12,6 +12,7 @@
 //! tolerates coefficients that change every sample; see docs/filters.md for the measurement.
 
 use crate::error::Error;
+use crate::streaming::Streaming;
 
 /// Number of values in one scipy SOS row.
 pub const ROW: usize = 6;
@@ -228,6 +229,35 @@ impl SosCascade {
     /// Complex response of the cascade at `w` rad/sample.
     pub fn response(&self, w: f64) -> (f64, f64) {
         cascade_response(&self.coeffs, w)
+    }
+}
+
+impl Streaming for SosCascade {
+    type State = SosState;
+
+    #[inline]
+    fn process(&mut self, x: f64) -> f64 {
+        SosCascade::process(self, x)
+    }
+
+    #[inline]
+    fn process_block(&mut self, x: &[f64], y: &mut [f64]) {
+        SosCascade::process_block(self, x, y)
+    }
+
+    #[inline]
+    fn reset(&mut self) {
+        SosCascade::reset(self)
+    }
+
+    #[inline]
+    fn state(&self) -> SosState {
+        SosCascade::state(self)
+    }
+
+    #[inline]
+    fn set_state(&mut self, state: &SosState) -> Result<(), Error> {
+        SosCascade::set_state(self, state)
     }
 }
 

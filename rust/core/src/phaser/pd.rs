@@ -4,6 +4,7 @@ use super::schedule::PhaseSchedule;
 use crate::denormal::{flush, DenormalGuard};
 use crate::error::Error;
 use crate::estimator::{Estimator, EstimatorState};
+use crate::streaming::Streaming;
 use std::f64::consts::PI;
 
 /// PD phaser (paper eqs. 13-15): y = alpha u + beta d, with d a band-limited derivative of u:
@@ -174,5 +175,34 @@ impl PdPhaser {
         self.u1 = v[5];
         self.d1 = v[6];
         Ok(())
+    }
+}
+
+impl Streaming for PdPhaser {
+    type State = Vec<f64>;
+
+    #[inline]
+    fn process(&mut self, x: f64) -> f64 {
+        PdPhaser::process(self, x)
+    }
+
+    #[inline]
+    fn process_block(&mut self, x: &[f64], y: &mut [f64]) {
+        PdPhaser::process_block(self, x, y)
+    }
+
+    #[inline]
+    fn reset(&mut self) {
+        PdPhaser::reset(self)
+    }
+
+    #[inline]
+    fn state(&self) -> Vec<f64> {
+        PdPhaser::state_vec(self)
+    }
+
+    #[inline]
+    fn set_state(&mut self, state: &Vec<f64>) -> Result<(), Error> {
+        PdPhaser::set_state_vec(self, state)
     }
 }

@@ -98,6 +98,7 @@ mod x86_64;
 use std::sync::Arc;
 
 use crate::error::{check_finite, Error};
+use crate::streaming::Streaming;
 use grid::{GridKernel, GridOps};
 use relays::{RelayKernel, RelayOps};
 use stack::{quad, FastCache, Slot, Stack, PAD};
@@ -514,5 +515,34 @@ impl Preisach {
             self.process(u);
         }
         Ok(())
+    }
+}
+
+impl Streaming for Preisach {
+    type State = PreisachState;
+
+    #[inline]
+    fn process(&mut self, u: f64) -> f64 {
+        Preisach::process(self, u)
+    }
+
+    #[inline]
+    fn process_block(&mut self, x: &[f64], y: &mut [f64]) {
+        Preisach::process_block(self, x, y)
+    }
+
+    #[inline]
+    fn reset(&mut self) {
+        Preisach::reset(self)
+    }
+
+    #[inline]
+    fn state(&self) -> PreisachState {
+        Preisach::state(self)
+    }
+
+    #[inline]
+    fn set_state(&mut self, state: &PreisachState) -> Result<(), Error> {
+        Preisach::set_state(self, state)
     }
 }
