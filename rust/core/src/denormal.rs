@@ -63,7 +63,8 @@ impl DenormalGuard {
         #[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
         {
             let saved = mxcsr::read();
-            mxcsr::write(saved | mxcsr::FTZ_DAZ);
+            let mode = saved | mxcsr::FTZ_DAZ;
+            mxcsr::write(&mode);
             DenormalGuard { saved }
         }
         #[cfg(any(not(target_arch = "x86_64"), feature = "portable"))]
@@ -77,7 +78,7 @@ impl Drop for DenormalGuard {
     #[inline]
     fn drop(&mut self) {
         #[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
-        mxcsr::write(self.saved);
+        mxcsr::write(&self.saved);
     }
 }
 
@@ -100,14 +101,15 @@ mod mxcsr {
     }
 
     /// Only ever called with a value read by [`read`], possibly with [`FTZ_DAZ`] added: valid
-    /// MXCSR contents (no reserved bit set), so ldmxcsr cannot fault.
+    /// MXCSR contents (no reserved bit set), so ldmxcsr cannot fault. By reference, so that the
+    /// instruction reads the guard's own copy (no extra store on the one-sample paths).
     #[inline(always)]
-    pub(super) fn write(mode: u32) {
-        // SAFETY: ldmxcsr loads the SSE control register of this thread from `mode`, a live local
-        // u32 it only reads. The value holds no reserved bit (see above). Changing the floating-point
+    pub(super) fn write(mode: &u32) {
+        // SAFETY: ldmxcsr loads the SSE control register of this thread from `mode`, a live u32
+        // it only reads. The value holds no reserved bit (see above). Changing the floating-point
         // mode of this thread is what the guard is for; it restores the saved mode on drop.
         unsafe {
-            core::arch::asm!("ldmxcsr [{}]", in(reg) &mode as *const u32, options(nostack, preserves_flags, readonly));
+            core::arch::asm!("ldmxcsr [{}]", in(reg) mode as *const u32, options(nostack, preserves_flags, readonly));
         }
     }
 }
