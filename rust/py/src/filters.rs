@@ -1,17 +1,20 @@
 //! Bindings of the streaming filters (`phaserkit._native.SosFilter`, `VariablePhaser`,
 //! `HilbertPhaser`, `PDPhaser`). Thin on purpose: the Python classes in `phaserkit.filters`
 //! carry the documentation, the argument handling and pickling, and pass flat float64 arrays.
+//! Each class's streaming verbs come from `streaming_pymethods!` (streaming.rs); only its
+//! constructor and accessors are written here.
 
-use crate::convert::{check_aligned, check_input, into_fresh, run, short_block, slice, to_py, LINEAR_MAX};
+use crate::convert::{check_aligned, check_input, into_fresh, run, short_block, slice, to_py};
 use numpy::{BorrowError, PyArray1, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
 use phaserkit_core::estimator::Estimator;
 use phaserkit_core::phaser::{
     estimator_kind, HilbertPhaser, Interp, PdPhaser, PhaseSchedule, Structure, VariablePhaser, VariableTable,
 };
-use phaserkit_core::sos::{SosCascade, SosState};
+use phaserkit_core::sos::SosCascade;
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::types::PyFloat;
 use pyo3::prelude::*;
+use crate::streaming::streaming_pymethods;
 
 /// `out` as a contiguous float64 array of length n. Wrong type, layout or a read-only buffer
 /// raise TypeError so that the Python wrapper coerces and checks it with its own messages.
@@ -124,49 +127,11 @@ pub struct PySosFilter {
     inner: SosCascade,
 }
 
-#[pymethods]
-impl PySosFilter {
+streaming_pymethods!(PySosFilter, state_doc = " Flat (n * 2) copy of scipy's zi.", {
     /// `sos` is the flat row-major (n, 6) array.
     #[new]
     fn new(sos: PyReadonlyArray1<'_, f64>) -> PyResult<Self> {
         Ok(PySosFilter { inner: SosCascade::new(slice(&sos, "sos")?).map_err(to_py)? })
-    }
-
-    /// A float or a 1-D C-contiguous float64 array; `out` may be the input (see `process_any`).
-    #[pyo3(signature = (x, out=None))]
-    fn process<'py>(
-        &mut self,
-        py: Python<'py>,
-        x: &Bound<'py, PyAny>,
-        out: Option<&Bound<'py, PyAny>>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let inner = &mut self.inner;
-        process_any(py, x, out, "x", LINEAR_MAX, |a, b| inner.process_block(a, b))
-    }
-
-    fn process_sample(&mut self, x: f64) -> PyResult<f64> {
-        check_input(&[x], "x", LINEAR_MAX)?;
-        Ok(self.inner.process(x))
-    }
-
-    fn reset(&mut self) {
-        self.inner.reset();
-    }
-
-    /// Flat (n * 2) copy of scipy's zi.
-    fn state<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        let v: Vec<f64> = self.inner.state().zi.iter().flatten().copied().collect();
-        PyArray1::from_vec(py, v)
-    }
-
-    fn set_state(&mut self, s: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
-        let v = slice(&s, "state")?;
-        let n = self.inner.n_sections();
-        if v.len() != 2 * n {
-            return Err(PyValueError::new_err(format!("state: expected shape ({n}, 2), got {} values", v.len())));
-        }
-        let zi = v.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
-        self.inner.set_state(&SosState { zi }).map_err(to_py)
     }
 
     /// Flat (n * 6) normalised coefficients.
@@ -179,7 +144,7 @@ impl PySosFilter {
     fn n_sections(&self) -> usize {
         self.inner.n_sections()
     }
-}
+});
 
 #[pyclass(module = "phaserkit._native", name = "VariablePhaser")]
 #[derive(Clone)]
@@ -187,8 +152,7 @@ pub struct PyVariablePhaser {
     inner: VariablePhaser,
 }
 
-#[pymethods]
-impl PyVariablePhaser {
+streaming_pymethods!(PyVariablePhaser, {
     /// `table` is the flat row-major (m, n_sections, 6) array.
     #[new]
     #[pyo3(signature = (amplitudes, table, n_sections, interp, poly_degree, estimator, fs, attack_s,
@@ -235,35 +199,6 @@ impl PyVariablePhaser {
         Ok(PyVariablePhaser { inner: VariablePhaser::new(tab, est, structure) })
     }
 
-    /// A float or a 1-D C-contiguous float64 array; `out` may be the input (see `process_any`).
-    #[pyo3(signature = (x, out=None))]
-    fn process<'py>(
-        &mut self,
-        py: Python<'py>,
-        x: &Bound<'py, PyAny>,
-        out: Option<&Bound<'py, PyAny>>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let inner = &mut self.inner;
-        process_any(py, x, out, "x", LINEAR_MAX, |a, b| inner.process_block(a, b))
-    }
-
-    fn process_sample(&mut self, x: f64) -> PyResult<f64> {
-        check_input(&[x], "x", LINEAR_MAX)?;
-        Ok(self.inner.process(x))
-    }
-
-    fn reset(&mut self) {
-        self.inner.reset();
-    }
-
-    fn state<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_vec(py, self.inner.state().to_vec())
-    }
-
-    fn set_state(&mut self, s: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
-        self.inner.set_state_vec(slice(&s, "state")?).map_err(to_py)
-    }
-
     #[getter]
     fn amplitude(&self) -> f64 {
         self.inner.amplitude()
@@ -278,7 +213,7 @@ impl PyVariablePhaser {
         let v: Vec<f64> = self.inner.table().design(j).iter().flat_map(|q| q.to_row()).collect();
         Ok(PyArray1::from_vec(py, v))
     }
-}
+});
 
 #[allow(clippy::too_many_arguments)]
 fn schedule(amplitudes: &[f64], phi_deg: &[f64]) -> PyResult<PhaseSchedule> {
@@ -291,8 +226,7 @@ pub struct PyHilbertPhaser {
     inner: HilbertPhaser,
 }
 
-#[pymethods]
-impl PyHilbertPhaser {
+streaming_pymethods!(PyHilbertPhaser, {
     /// `amplitudes` empty means a fixed phase (one value in `phi_deg`); `estimator` None then.
     #[new]
     #[pyo3(signature = (window, amplitudes, phi_deg, estimator, fs, attack_s, release_s, hysteresis,
@@ -315,35 +249,6 @@ impl PyHilbertPhaser {
         Ok(PyHilbertPhaser { inner })
     }
 
-    /// A float or a 1-D C-contiguous float64 array; `out` may be the input (see `process_any`).
-    #[pyo3(signature = (x, out=None))]
-    fn process<'py>(
-        &mut self,
-        py: Python<'py>,
-        x: &Bound<'py, PyAny>,
-        out: Option<&Bound<'py, PyAny>>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let inner = &mut self.inner;
-        process_any(py, x, out, "x", LINEAR_MAX, |a, b| inner.process_block(a, b))
-    }
-
-    fn process_sample(&mut self, x: f64) -> PyResult<f64> {
-        check_input(&[x], "x", LINEAR_MAX)?;
-        Ok(self.inner.process(x))
-    }
-
-    fn reset(&mut self) {
-        self.inner.reset();
-    }
-
-    fn state<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_vec(py, self.inner.state_vec())
-    }
-
-    fn set_state(&mut self, s: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
-        self.inner.set_state_vec(slice(&s, "state")?).map_err(to_py)
-    }
-
     #[getter]
     fn amplitude(&self) -> f64 {
         self.inner.amplitude()
@@ -357,7 +262,7 @@ impl PyHilbertPhaser {
     fn quadrature_taps<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         PyArray1::from_vec(py, self.inner.quadrature_taps())
     }
-}
+});
 
 #[pyclass(module = "phaserkit._native", name = "PDPhaser")]
 #[derive(Clone)]
@@ -365,8 +270,7 @@ pub struct PyPdPhaser {
     inner: PdPhaser,
 }
 
-#[pymethods]
-impl PyPdPhaser {
+streaming_pymethods!(PyPdPhaser, {
     #[new]
     #[pyo3(signature = (f0_hz, fs, rolloff_hz, exact, amplitudes, phi_deg, estimator, attack_s, release_s,
                         hysteresis, initial_amplitude))]
@@ -390,35 +294,6 @@ impl PyPdPhaser {
         Ok(PyPdPhaser { inner })
     }
 
-    /// A float or a 1-D C-contiguous float64 array; `out` may be the input (see `process_any`).
-    #[pyo3(signature = (x, out=None))]
-    fn process<'py>(
-        &mut self,
-        py: Python<'py>,
-        x: &Bound<'py, PyAny>,
-        out: Option<&Bound<'py, PyAny>>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let inner = &mut self.inner;
-        process_any(py, x, out, "x", LINEAR_MAX, |a, b| inner.process_block(a, b))
-    }
-
-    fn process_sample(&mut self, x: f64) -> PyResult<f64> {
-        check_input(&[x], "x", LINEAR_MAX)?;
-        Ok(self.inner.process(x))
-    }
-
-    fn reset(&mut self) {
-        self.inner.reset();
-    }
-
-    fn state<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_vec(py, self.inner.state_vec())
-    }
-
-    fn set_state(&mut self, s: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
-        self.inner.set_state_vec(slice(&s, "state")?).map_err(to_py)
-    }
-
     #[getter]
     fn amplitude(&self) -> f64 {
         self.inner.amplitude()
@@ -428,7 +303,7 @@ impl PyPdPhaser {
     fn weights(&self, phi_deg: f64) -> (f64, f64) {
         self.inner.weights(phi_deg.to_radians())
     }
-}
+});
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PySosFilter>()?;

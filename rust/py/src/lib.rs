@@ -16,6 +16,7 @@ mod convert;
 mod filters;
 mod plant;
 mod preisach;
+mod streaming;
 
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
