@@ -20,7 +20,7 @@ __version__: str
 
 _F64 = npt.NDArray[np.float64]
 
-# ---------------------------------------------------------------------------- Preisach
+# --- Preisach (rust/py/src/preisach.rs) ------------------------------------------------------
 @final
 class Preisach:
     @staticmethod
@@ -56,7 +56,7 @@ def relay_basis(
 ) -> npt.NDArray[np.float64]: ...
 
 
-# ==== Plant (rust/py/src/plant.rs) ============================================================
+# --- Plant (rust/py/src/plant.rs) -----------------------------------------------------------
 @final
 class Plant:
     def __new__(
@@ -93,9 +93,7 @@ class Plant:
     @property
     def has_hysteresis(self) -> bool: ...
 
-# ==== end Plant ===============================================================================
-
-# --- filters (rust/py/src/filters.rs) -------------------------------------------------------
+# --- filters (rust/py/src/filters.rs; their streaming verbs from rust/py/src/streaming.rs) ---
 # Flat float64 arrays in and out; the classes of phaserkit.filters do the shaping and checks.
 
 @final
@@ -194,4 +192,3 @@ class PDPhaser:
     @property
     def amplitude(self) -> float: ...
 
-# --- end filters -----------------------------------------------------------------------------
