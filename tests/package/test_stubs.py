@@ -23,7 +23,7 @@ def test_native_stub_matches_the_extension():
 def test_package_type_checks():
     """The package passes mypy with the project's configuration (pyproject.toml [tool.mypy])."""
     pytest.importorskip("mypy")
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     r = subprocess.run(
         [sys.executable, "-m", "mypy", "--no-incremental", str(root / "python" / "phaserkit")],
         capture_output=True, text=True, timeout=600, cwd=root,
