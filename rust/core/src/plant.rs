@@ -27,7 +27,7 @@
 use crate::error::{check_finite, Error};
 use crate::preisach::{Preisach, PreisachState};
 use crate::denormal::DenormalGuard;
-use crate::streaming::Streaming;
+use crate::streaming::forward_streaming;
 use nalgebra::{DMatrix, DVector};
 
 /// Discretisation of the continuous linear part.
@@ -542,34 +542,7 @@ impl Plant {
     }
 }
 
-impl Streaming for Plant {
-    type State = PlantState;
-
-    #[inline]
-    fn process(&mut self, u: f64) -> f64 {
-        Plant::process(self, u)
-    }
-
-    #[inline]
-    fn process_block(&mut self, x: &[f64], y: &mut [f64]) {
-        Plant::process_block(self, x, y)
-    }
-
-    #[inline]
-    fn reset(&mut self) {
-        Plant::reset(self)
-    }
-
-    #[inline]
-    fn state(&self) -> PlantState {
-        Plant::state(self)
-    }
-
-    #[inline]
-    fn set_state(&mut self, state: &PlantState) -> Result<(), Error> {
-        Plant::set_state(self, state)
-    }
-}
+forward_streaming!(Plant, PlantState);
 
 #[cfg(test)]
 mod tests {

@@ -12,7 +12,7 @@
 //! tolerates coefficients that change every sample; see docs/filters.md for the measurement.
 
 use crate::error::Error;
-use crate::streaming::Streaming;
+use crate::streaming::forward_streaming;
 
 /// Number of values in one scipy SOS row.
 pub const ROW: usize = 6;
@@ -232,34 +232,7 @@ impl SosCascade {
     }
 }
 
-impl Streaming for SosCascade {
-    type State = SosState;
-
-    #[inline]
-    fn process(&mut self, x: f64) -> f64 {
-        SosCascade::process(self, x)
-    }
-
-    #[inline]
-    fn process_block(&mut self, x: &[f64], y: &mut [f64]) {
-        SosCascade::process_block(self, x, y)
-    }
-
-    #[inline]
-    fn reset(&mut self) {
-        SosCascade::reset(self)
-    }
-
-    #[inline]
-    fn state(&self) -> SosState {
-        SosCascade::state(self)
-    }
-
-    #[inline]
-    fn set_state(&mut self, state: &SosState) -> Result<(), Error> {
-        SosCascade::set_state(self, state)
-    }
-}
+forward_streaming!(SosCascade, SosState);
 
 /// Product of the section responses at `w` rad/sample: (re, im).
 pub fn cascade_response(c: &[Biquad], w: f64) -> (f64, f64) {

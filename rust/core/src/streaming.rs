@@ -45,6 +45,47 @@ pub trait Streaming {
     fn set_state(&mut self, state: &Self::State) -> Result<(), Error>;
 }
 
+/// `impl Streaming for $ty` by forwarding each verb to the type's inherent method of the same
+/// name (`state` and `set_state` may be named otherwise, e.g. `state_vec`). Every processor keeps
+/// its inherent verbs (callers use them directly); this writes the forwarding once. Inherent
+/// methods take precedence over trait methods in `Type::verb(self, ..)`, so nothing recurses.
+macro_rules! forward_streaming {
+    ($ty:ty, $state:ty) => {
+        $crate::streaming::forward_streaming!($ty, $state, state, set_state);
+    };
+    ($ty:ty, $state:ty, $get:ident, $set:ident) => {
+        impl $crate::streaming::Streaming for $ty {
+            type State = $state;
+
+            #[inline]
+            fn process(&mut self, x: f64) -> f64 {
+                <$ty>::process(self, x)
+            }
+
+            #[inline]
+            fn process_block(&mut self, x: &[f64], y: &mut [f64]) {
+                <$ty>::process_block(self, x, y)
+            }
+
+            #[inline]
+            fn reset(&mut self) {
+                <$ty>::reset(self)
+            }
+
+            #[inline]
+            fn state(&self) -> $state {
+                <$ty>::$get(self)
+            }
+
+            #[inline]
+            fn set_state(&mut self, state: &$state) -> Result<(), $crate::error::Error> {
+                <$ty>::$set(self, state)
+            }
+        }
+    };
+}
+pub(crate) use forward_streaming;
+
 #[cfg(test)]
 mod tests {
     use super::Streaming;

@@ -4,7 +4,7 @@ use super::schedule::{PhaseCache, PhaseSchedule};
 use crate::denormal::DenormalGuard;
 use crate::error::Error;
 use crate::estimator::{Estimator, EstimatorState};
-use crate::streaming::Streaming;
+use crate::streaming::forward_streaming;
 use std::f64::consts::PI;
 
 /// FIR-Hilbert phaser (paper Section VI-A), a LEAD of phi:
@@ -170,31 +170,4 @@ impl HilbertPhaser {
     }
 }
 
-impl Streaming for HilbertPhaser {
-    type State = Vec<f64>;
-
-    #[inline]
-    fn process(&mut self, x: f64) -> f64 {
-        HilbertPhaser::process(self, x)
-    }
-
-    #[inline]
-    fn process_block(&mut self, x: &[f64], y: &mut [f64]) {
-        HilbertPhaser::process_block(self, x, y)
-    }
-
-    #[inline]
-    fn reset(&mut self) {
-        HilbertPhaser::reset(self)
-    }
-
-    #[inline]
-    fn state(&self) -> Vec<f64> {
-        HilbertPhaser::state_vec(self)
-    }
-
-    #[inline]
-    fn set_state(&mut self, state: &Vec<f64>) -> Result<(), Error> {
-        HilbertPhaser::set_state_vec(self, state)
-    }
-}
+forward_streaming!(HilbertPhaser, Vec<f64>, state_vec, set_state_vec);

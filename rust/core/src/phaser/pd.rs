@@ -4,7 +4,7 @@ use super::schedule::PhaseSchedule;
 use crate::denormal::{flush, DenormalGuard};
 use crate::error::Error;
 use crate::estimator::{Estimator, EstimatorState};
-use crate::streaming::Streaming;
+use crate::streaming::forward_streaming;
 use std::f64::consts::PI;
 
 /// PD phaser (paper eqs. 13-15): y = alpha u + beta d, with d a band-limited derivative of u:
@@ -178,31 +178,4 @@ impl PdPhaser {
     }
 }
 
-impl Streaming for PdPhaser {
-    type State = Vec<f64>;
-
-    #[inline]
-    fn process(&mut self, x: f64) -> f64 {
-        PdPhaser::process(self, x)
-    }
-
-    #[inline]
-    fn process_block(&mut self, x: &[f64], y: &mut [f64]) {
-        PdPhaser::process_block(self, x, y)
-    }
-
-    #[inline]
-    fn reset(&mut self) {
-        PdPhaser::reset(self)
-    }
-
-    #[inline]
-    fn state(&self) -> Vec<f64> {
-        PdPhaser::state_vec(self)
-    }
-
-    #[inline]
-    fn set_state(&mut self, state: &Vec<f64>) -> Result<(), Error> {
-        PdPhaser::set_state_vec(self, state)
-    }
-}
+forward_streaming!(PdPhaser, Vec<f64>, state_vec, set_state_vec);

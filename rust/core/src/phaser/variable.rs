@@ -8,7 +8,7 @@ use super::wavefront::run_df1_generic;
 use crate::denormal::{flush, DenormalGuard, CHUNK};
 use crate::error::Error;
 use crate::estimator::{Estimator, EstimatorState, Plain};
-use crate::streaming::Streaming;
+use crate::streaming::forward_streaming;
 
 /// Section structure of the variable cascade. Direct form I is the default: its memory is past
 /// inputs and outputs, which mean the same thing whatever the coefficients, so a coefficient
@@ -183,34 +183,7 @@ impl VariablePhaser {
     }
 }
 
-impl Streaming for VariablePhaser {
-    type State = VariableState;
-
-    #[inline]
-    fn process(&mut self, x: f64) -> f64 {
-        VariablePhaser::process(self, x)
-    }
-
-    #[inline]
-    fn process_block(&mut self, x: &[f64], y: &mut [f64]) {
-        VariablePhaser::process_block(self, x, y)
-    }
-
-    #[inline]
-    fn reset(&mut self) {
-        VariablePhaser::reset(self)
-    }
-
-    #[inline]
-    fn state(&self) -> VariableState {
-        VariablePhaser::state(self)
-    }
-
-    #[inline]
-    fn set_state(&mut self, state: &VariableState) -> Result<(), Error> {
-        VariablePhaser::set_state(self, state)
-    }
-}
+forward_streaming!(VariablePhaser, VariableState);
 
 /// One sample through a direct-form-I cascade with coefficients `c` (b0, b1, b2, a1, a2).
 #[inline(always)]

@@ -98,7 +98,7 @@ mod x86_64;
 use std::sync::Arc;
 
 use crate::error::{check_finite, Error};
-use crate::streaming::Streaming;
+use crate::streaming::forward_streaming;
 use grid::{GridKernel, GridOps};
 use relays::{RelayKernel, RelayOps};
 use stack::{quad, FastCache, Slot, Stack, PAD};
@@ -518,31 +518,4 @@ impl Preisach {
     }
 }
 
-impl Streaming for Preisach {
-    type State = PreisachState;
-
-    #[inline]
-    fn process(&mut self, u: f64) -> f64 {
-        Preisach::process(self, u)
-    }
-
-    #[inline]
-    fn process_block(&mut self, x: &[f64], y: &mut [f64]) {
-        Preisach::process_block(self, x, y)
-    }
-
-    #[inline]
-    fn reset(&mut self) {
-        Preisach::reset(self)
-    }
-
-    #[inline]
-    fn state(&self) -> PreisachState {
-        Preisach::state(self)
-    }
-
-    #[inline]
-    fn set_state(&mut self, state: &PreisachState) -> Result<(), Error> {
-        Preisach::set_state(self, state)
-    }
-}
+forward_streaming!(Preisach, PreisachState);
