@@ -5,6 +5,11 @@ the Bode plot of the transducer at several input amplitudes and read the phase l
 quasi-static range, where a rate-independent hysteresis shifts the whole low-frequency phase plot
 by a constant angle.
 
+From recordings cut into loops (what ``phaserkit identify`` runs): :func:`record_segments` groups
+each record's steady loops into segments of one amplitude and period and measures each segment's
+first harmonic and loop measures; :func:`phi_curve` merges segments into phi(A);
+:func:`from_recordings` does both for several records.
+
 Estimators of the first harmonic (`first_harmonic`):
 
 ``method="lsq"`` (default)
@@ -42,6 +47,7 @@ import numpy as np
 from ._validate import as_1d
 from ._validate import integer
 from ._validate import positive as _pos
+from ._validate import sequence_of as _seq_of
 
 __all__ = [
     "FirstHarmonic",
@@ -52,6 +58,16 @@ __all__ = [
     "bode",
     "bode_set",
     "quasistatic_phase",
+    "LOOPS_FORMAT",
+    "LOOPS_FORMAT_VERSION",
+    "LoopSegment",
+    "RecordSegments",
+    "PhiCurve",
+    "LoopIdentification",
+    "steady_groups",
+    "record_segments",
+    "phi_curve",
+    "from_recordings",
 ]
 
 _METHODS = ("lsq", "dft", "bandpass_xcorr")
@@ -1235,3 +1251,351 @@ def _wmean(x: np.ndarray, sd: np.ndarray) -> tuple:
         w = 1.0 / sd**2
         return float(np.sum(w * x) / np.sum(w)), float(1.0 / math.sqrt(np.sum(w)))
     return float(np.mean(x)), 0.0 if x.shape[0] == 1 else float(np.std(x, ddof=1) / math.sqrt(x.shape[0]))
+
+
+# ---------------------------------------------------------------------------- phi(A) from the loops of recordings
+
+# The JSON of :meth:`LoopIdentification.to_dict` (``phaserkit identify --json``), read back by
+# ``phaserkit design --from``.
+LOOPS_FORMAT = "phaserkit-identify"
+LOOPS_FORMAT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class LoopSegment:
+    """Consecutive steady loops of one amplitude and period in a record, and their first harmonic.
+
+    Attributes
+    ----------
+    source : str
+        The record it came from (:attr:`phaserkit.io.Record.source`).
+    start_s, stop_s : float
+        Its span in the record, in seconds from the first sample (whole loops).
+    loops : int
+        Number of loops in it.
+    freq_hz : float
+        1 / the mean loop period.
+    amplitude : float
+        Median amplitude (half of peak-to-peak) of its loops.
+    gain, phase_deg : float
+        First harmonic of y against u over the segment at `freq_hz` (:func:`first_harmonic`);
+        ``lag_deg = -phase_deg``, positive when y lags u.
+    M_l, M_a : float
+        Median over its loops of the loop length and of the mean loop distance
+        (:meth:`phaserkit.measures.Loop.length`, ``Loop.distance(mean=True)``).
+    """
+
+    source: str
+    start_s: float
+    stop_s: float
+    loops: int
+    freq_hz: float
+    amplitude: float
+    gain: float
+    phase_deg: float
+    lag_deg: float
+    M_l: float
+    M_a: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """The segment as plain JSON values (one entry of ``"segments"`` of ``phaserkit identify --json``)."""
+        return {"source": self.source, "start_s": self.start_s, "stop_s": self.stop_s, "loops": self.loops,
+                "freq_hz": self.freq_hz, "amplitude": self.amplitude, "gain": self.gain,
+                "phase_deg": self.phase_deg, "lag_deg": self.lag_deg, "M_l": self.M_l, "M_a": self.M_a}
+
+
+@dataclass(frozen=True)
+class RecordSegments:
+    """One record cut into loops, and the steady segments of :func:`record_segments`.
+
+    Attributes
+    ----------
+    source : str
+        The record's :attr:`~phaserkit.io.Record.source`.
+    fs : float
+        Its sample rate in Hz.
+    columns : tuple of str
+        The columns it was read from (for axis labels).
+    segments : tuple of LoopSegment
+        The steady segments, in the record's order.
+    loops : tuple of phaserkit.measures.Loop
+        Every loop cut (:func:`phaserkit.measures.loops`), the start-up part-loop included.
+    """
+
+    source: str
+    fs: float
+    columns: tuple[str, ...]
+    segments: tuple[LoopSegment, ...]
+    loops: tuple[Any, ...] = field(repr=False)
+
+    @property
+    def startup_loops(self) -> list[dict[str, Any]]:
+        """The start-up part-loops left out of every segment: ``{"source", "start_s", "stop_s"}``."""
+        return [{"source": self.source, "start_s": lp.start / self.fs, "stop_s": lp.stop / self.fs}
+                for lp in self.loops if lp.startup]
+
+
+@dataclass(frozen=True)
+class PhiCurve:
+    """phi(A) from loop segments (:func:`phi_curve`): lag per amplitude, increasing amplitude.
+
+    Attributes
+    ----------
+    amplitudes, lag_deg, freq_hz : tuple of float
+        Amplitude, lag (degrees, positive for a lag) and frequency of each point.
+    """
+
+    amplitudes: tuple[float, ...]
+    lag_deg: tuple[float, ...]
+    freq_hz: tuple[float, ...]
+
+    def __len__(self) -> int:
+        return len(self.amplitudes)
+
+    def to_dict(self) -> dict[str, list[float]]:
+        """``{"amplitudes", "lag_deg", "freq_hz"}`` as lists (``"phi"`` of ``phaserkit identify --json``)."""
+        return {"amplitudes": list(self.amplitudes), "lag_deg": list(self.lag_deg), "freq_hz": list(self.freq_hz)}
+
+
+@dataclass(frozen=True)
+class LoopIdentification:
+    """phi(A) and loop measures of several records (:func:`from_recordings`).
+
+    Attributes
+    ----------
+    records : tuple of RecordSegments
+        Each record's loops and segments, in the order given.
+    phi : PhiCurve
+        :func:`phi_curve` of all their segments.
+    """
+
+    records: tuple[RecordSegments, ...]
+    phi: PhiCurve
+
+    @property
+    def segments(self) -> list[LoopSegment]:
+        """Every record's segments, record after record."""
+        return [s for rec in self.records for s in rec.segments]
+
+    @property
+    def startup_loops(self) -> list[dict[str, Any]]:
+        """Every record's start-up part-loops (see :attr:`RecordSegments.startup_loops`)."""
+        return [st for rec in self.records for st in rec.startup_loops]
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON of ``phaserkit identify --json`` (format :data:`LOOPS_FORMAT`), which
+        ``phaserkit design --from`` reads."""
+        return {"format": LOOPS_FORMAT, "version": LOOPS_FORMAT_VERSION,
+                "segments": [s.to_dict() for s in self.segments], "phi": self.phi.to_dict(),
+                "startup_loops": self.startup_loops}
+
+
+def steady_groups(loops: Sequence[Any], fs: float, tol: float = 0.1) -> list[list[Any]]:
+    """Consecutive loops of similar amplitude and period (within `tol`, relative) form one group.
+
+    A stepped-amplitude record (the paper's Fig. 18) becomes one group per step, each measured
+    at its own amplitude and frequency. The start-up part-loop and the loops that do not close
+    (the one across a step: its ends differ by more than `tol` of its swing) are left out.
+
+    Parameters
+    ----------
+    loops : sequence of phaserkit.measures.Loop
+        Loops from :func:`phaserkit.measures.loops`, in the record's order.
+    fs : float
+        Sample rate in Hz.
+    tol : float
+        Relative tolerance on amplitude and period, > 0.
+
+    Returns
+    -------
+    list of list of Loop
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from phaserkit import identify, measures
+    >>> t = np.arange(4000) / 1000
+    >>> u = np.where(t < 2, 1.0, 2.0) * np.sin(2 * np.pi * 2 * t)
+    >>> [len(g) for g in identify.steady_groups(measures.loops(u, u), 1000.0)]
+    [3, 3]
+    """
+    from .measures import Loop
+
+    loops = _seq_of(loops, Loop, "loops", "phaserkit.measures.Loop")
+    fs = _pos(fs, "fs")
+    tol = _pos(tol, "tol")
+    groups: list[list[Any]] = []
+    for lp in loops:
+        if lp.startup:
+            continue  # the start-up part-loop (measures.loops marks it) is no steady segment
+        # a loop whose two ends differ by more than `tol` of its swing spans an amplitude step:
+        # it belongs to no steady segment
+        if abs(lp.u[-1] - lp.u[0]) > tol * 2.0 * lp.amplitude:
+            continue
+        per = (lp.stop - lp.start) / fs
+        if groups:
+            ref = groups[-1][0]
+            rper = (ref.stop - ref.start) / fs
+            if abs(lp.amplitude - ref.amplitude) <= tol * ref.amplitude and abs(per - rper) <= tol * rper:
+                groups[-1].append(lp)
+                continue
+        groups.append([lp])
+    return groups
+
+
+def record_segments(record: Any, *, min_excursion: Optional[float] = None) -> RecordSegments:
+    """Cut a record into loops, group the steady ones, and measure each group's first harmonic.
+
+    The record is cut at its input's reversals (:func:`phaserkit.measures.loops`, the one loop
+    cutter); consecutive loops of the same amplitude and period form a segment
+    (:func:`steady_groups`), and each segment gives one point of phi(A): the first harmonic of y
+    against u at the segment's frequency (:func:`first_harmonic` over its whole loops), with the
+    median loop measures M_l and M_a beside it. What ``phaserkit identify`` runs on each file.
+
+    Parameters
+    ----------
+    record : phaserkit.io.Record
+        The recording (from :func:`phaserkit.io.load`, or built from arrays).
+    min_excursion : float, optional
+        Smallest input swing that counts as a reversal (default: 10 % of the input's range).
+
+    Returns
+    -------
+    RecordSegments
+
+    Raises
+    ------
+    ValueError
+        When no complete loop is found, or when every loop spans a change of amplitude.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from phaserkit import identify, io
+    >>> t = np.arange(4000) / 1000
+    >>> u = np.sin(2 * np.pi * 2 * t)
+    >>> rec = io.Record(t, u, np.sin(2 * np.pi * 2 * t - np.radians(10)), 1000.0, "demo")
+    >>> [round(s.lag_deg, 3) for s in identify.record_segments(rec).segments]
+    [10.0]
+    """
+    from . import measures
+    from .io import Record
+
+    if not isinstance(record, Record):
+        raise TypeError(f"record: expected a phaserkit.io.Record, got {type(record).__name__}")
+    source = record.source or "record"
+    lps = measures.loops(record.u, record.y, min_excursion=min_excursion)
+    if not lps:
+        raise ValueError(
+            f"{source}: no complete loop found (the input needs at least two reversals of the "
+            "same kind larger than min_excursion)"
+        )
+    groups = steady_groups(lps, record.fs)
+    if not groups:
+        raise ValueError(f"{source}: no loop closes on itself (every loop spans a change of amplitude)")
+    out = []
+    for grp in groups:
+        a, b = grp[0].start, grp[-1].stop
+        per = float(np.mean([(lp.stop - lp.start) for lp in grp])) / record.fs
+        f0 = 1.0 / per
+        # whole loops only: the estimate then needs no trend to absorb partial cycles
+        fh = first_harmonic(record.u[a:b], record.y[a:b], record.fs, f0)
+        out.append(LoopSegment(
+            source=record.source,
+            start_s=a / record.fs,
+            stop_s=b / record.fs,
+            loops=len(grp),
+            freq_hz=f0,
+            amplitude=float(np.median([lp.amplitude for lp in grp])),
+            gain=float(fh.gain),
+            phase_deg=float(fh.phase_deg),
+            lag_deg=-float(fh.phase_deg),
+            M_l=float(np.median([lp.length() for lp in grp])),
+            M_a=float(np.median([lp.distance(mean=True) for lp in grp])),
+        ))
+    return RecordSegments(source=record.source, fs=float(record.fs), columns=tuple(record.columns),
+                          segments=tuple(out), loops=tuple(lps))
+
+
+def phi_curve(segments: Sequence[LoopSegment], tol: float = 0.02) -> PhiCurve:
+    """phi(A) from loop segments: sorted by amplitude, those within `tol` (relative) of each other averaged.
+
+    The average is weighted by the segments' numbers of loops (a start-up segment counts once, a
+    steady run many times).
+
+    Parameters
+    ----------
+    segments : sequence of LoopSegment
+        From :func:`record_segments` (of one or several records).
+    tol : float
+        Relative amplitude tolerance within which segments are merged, > 0.
+
+    Returns
+    -------
+    PhiCurve
+
+    Examples
+    --------
+    >>> from phaserkit import identify
+    >>> seg = lambda a, lag, n: identify.LoopSegment("x", 0, 1, n, 1.0, a, 1.0, -lag, lag, 1.0, 0.1)
+    >>> identify.phi_curve([seg(2.0, 20.0, 1), seg(1.0, 10.0, 3), seg(1.01, 14.0, 1)]).lag_deg
+    (11.0, 20.0)
+    """
+    segments = _seq_of(segments, LoopSegment, "segments", "identify.LoopSegment")
+    tol = _pos(tol, "tol")
+    groups: list[list[LoopSegment]] = []
+    for s in sorted(segments, key=lambda s: s.amplitude):
+        if groups and abs(s.amplitude - groups[-1][0].amplitude) <= tol * groups[-1][0].amplitude:
+            groups[-1].append(s)
+        else:
+            groups.append([s])
+
+    def mean(g: list[LoopSegment], k: str) -> float:
+        return float(np.average([getattr(m, k) for m in g], weights=[m.loops for m in g]))
+
+    return PhiCurve(amplitudes=tuple(mean(g, "amplitude") for g in groups),
+                    lag_deg=tuple(mean(g, "lag_deg") for g in groups),
+                    freq_hz=tuple(mean(g, "freq_hz") for g in groups))
+
+
+def from_recordings(records: Iterable[Any], *, min_excursion: Optional[float] = None) -> LoopIdentification:
+    """phi(A) and loop measures from recordings: :func:`record_segments` of each, :func:`phi_curve` of all.
+
+    What ``phaserkit identify DATA...`` computes; :meth:`LoopIdentification.to_dict` is its JSON,
+    the input of ``phaserkit design --from``.
+
+    Parameters
+    ----------
+    records : iterable of phaserkit.io.Record
+        One or more recordings (:func:`phaserkit.io.load`). Each is cut before the next is
+        taken, so a generator that reads files reports a mistake in the first file that has one.
+    min_excursion : float, optional
+        Smallest input swing that counts as a reversal (see :func:`record_segments`).
+
+    Returns
+    -------
+    LoopIdentification
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from phaserkit import identify, io
+    >>> t = np.arange(4000) / 1000
+    >>> u = np.where(t < 2, 1.0, 2.0) * np.sin(2 * np.pi * 2 * t)
+    >>> y = np.where(t < 2, 1.0, 2.0) * np.sin(2 * np.pi * 2 * t - np.where(t < 2, 0.1, 0.2))
+    >>> res = identify.from_recordings([io.Record(t, u, y, 1000.0, "demo")])
+    >>> [round(a, 2) for a in res.phi.amplitudes], [round(x, 2) for x in res.phi.lag_deg]
+    ([1.0, 2.0], [5.73, 11.46])
+    """
+    from .io import Record
+
+    if isinstance(records, (str, bytes, Record)) or not hasattr(records, "__iter__"):
+        raise TypeError(f"records: expected a sequence of phaserkit.io.Record, got {type(records).__name__}")
+    got = []
+    for k, rec in enumerate(records):
+        if not isinstance(rec, Record):
+            raise TypeError(f"records[{k}]: expected a phaserkit.io.Record, got {type(rec).__name__}")
+        got.append(record_segments(rec, min_excursion=min_excursion))
+    if not got:
+        raise ValueError("records: at least one record is needed")
+    return LoopIdentification(records=tuple(got), phi=phi_curve([s for g in got for s in g.segments]))
