@@ -17,7 +17,7 @@ import numpy as np
 from . import files
 from .errors import UserError
 
-__all__ = ["add_parser", "holdout_loops", "run"]
+__all__ = ["add_parser", "run"]
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -90,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
     res = model.fit(u, y, fs, holdout=args.holdout, effects=eff, n_grid=args.n_grid)
     report = res.to_dict()
     report["data"] = str(args.data)
-    report["holdout_loops"] = holdout_loops(res)
+    report["holdout_loops"] = res.holdout_loops().to_dict()
     Path(args.json).parent.mkdir(parents=True, exist_ok=True)
     with open(args.json, "w", encoding="utf-8") as fh:
         json.dump(report, fh, indent=2, allow_nan=False)
@@ -114,27 +114,3 @@ def run(args: argparse.Namespace) -> int:
         print(f"held-out loops: {hl['loops']} (M_a mean, median over loops: measured {hl['M_a_measured']:.4g}, "
               f"base {hl['M_a_base']:.4g}, final {hl['M_a_model']:.4g})")
     return 0
-
-
-def holdout_loops(res: Any, n: int = 100) -> dict:
-    """The held-out part's loops (cut by :func:`phaserkit.measures.loops`, as every command cuts
-    them) and the median M_a of the measured, base and final model outputs over the same loops:
-    how open the models' loops are against the measured ones. Reported only; the fit never sees
-    it (the held-out part decides nothing)."""
-    from .. import measures
-
-    h = slice(res.holdout_start, None)
-    u = np.asarray(res.u[h], float)
-    if u.shape[0] < 3:
-        return {"loops": 0, "startup": 0}
-    # the cuts depend on u alone: the same loops for every output (a short record's single cycle
-    # is rotated, so its samples come from the cutter, not by index); the measured output's marks
-    # the start-up loop
-    cut = {key: measures.loops(u, np.asarray(y[h], float))
-           for key, y in (("M_a_measured", res.y), ("M_a_base", res.y_base), ("M_a_model", res.y_model))}
-    keep = [i for i, lp in enumerate(cut["M_a_measured"]) if not lp.startup]
-    out: dict = {"loops": len(keep), "startup": len(cut["M_a_measured"]) - len(keep)}
-    if keep:
-        for key, got in cut.items():
-            out[key] = float(np.median([got[i].distance(n, mean=True) for i in keep]))
-    return out

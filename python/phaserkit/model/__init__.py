@@ -16,7 +16,8 @@ damped second-order mode after it) and ``saturation`` (a smooth clip of the outp
 The stages are modules of this package, called in this order by :func:`fit` (:mod:`.fitting`):
 :mod:`.structure` (the model and its fit engine) on :mod:`.basis` (relay basis, NNLS),
 :mod:`.diagnosis` (residual tests), :mod:`.effects` (each effect's parameter search) and
-:mod:`.selection` (which effects are kept); :mod:`.result` holds what `fit` returns.
+:mod:`.selection` (which effects are kept); :mod:`.result` holds what `fit` returns
+(:class:`FitResult`, whose :meth:`~FitResult.holdout_loops` measures the held-out loops).
 
 Example
 -------
@@ -36,6 +37,6 @@ from __future__ import annotations
 from .effects import EFFECTS
 # the record limits are not in __all__ (as before) but stay reachable as phaserkit.model.MIN_SAMPLES, ...
 from .fitting import MAX_MAGNITUDE, MIN_SAMPLES, fit  # noqa: F401
-from .result import Effect, FitResult
+from .result import Effect, FitResult, HoldoutLoops
 
-__all__ = ["Effect", "FitResult", "EFFECTS", "fit"]
+__all__ = ["Effect", "FitResult", "HoldoutLoops", "EFFECTS", "fit"]

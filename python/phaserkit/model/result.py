@@ -1,7 +1,7 @@
 """What `phaserkit.model.fit` returns: the effects added and the fit's outcome, JSON-safe.
 
-`Effect` and `FitResult` are re-exported as ``phaserkit.model.Effect`` and
-``phaserkit.model.FitResult``; `jsonable` turns a report (nested dicts, NumPy scalars and arrays,
+`Effect`, `FitResult` and `HoldoutLoops` (what :meth:`FitResult.holdout_loops` returns) are
+re-exported as ``phaserkit.model.Effect``, ... ; `jsonable` turns a report (nested dicts, NumPy scalars and arrays,
 infinities) into values `json.dump` accepts with ``allow_nan=False``.
 """
 
@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Optional
 
 import numpy as np
 
-__all__ = ["Effect", "FitResult", "jsonable"]
+from .._validate import integer
+
+__all__ = ["Effect", "FitResult", "HoldoutLoops", "jsonable"]
 
 
 @dataclass(frozen=True)
@@ -45,6 +47,36 @@ class Effect:
 
     def __hash__(self) -> int:
         return hash(self.name)
+
+
+@dataclass(frozen=True)
+class HoldoutLoops:
+    """The held-out part's loops and how open the models' loops are (:meth:`FitResult.holdout_loops`).
+
+    Attributes
+    ----------
+    loops : int
+        Steady loops cut from the held-out part (the start-up part-loop left out).
+    startup : int
+        Start-up part-loops left out (0 or 1).
+    M_a_measured, M_a_base, M_a_model : float or None
+        Median over those loops of the mean loop distance M_a of the measured output, of the
+        base model's and of the final model's; None when no steady loop was cut.
+    """
+
+    loops: int
+    startup: int
+    M_a_measured: Optional[float] = None
+    M_a_base: Optional[float] = None
+    M_a_model: Optional[float] = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """``{"loops", "startup"}`` and, when there are loops, the three medians (the
+        ``"holdout_loops"`` entry of ``phaserkit fit --json``)."""
+        out: dict[str, Any] = {"loops": self.loops, "startup": self.startup}
+        if self.loops:
+            out.update(M_a_measured=self.M_a_measured, M_a_base=self.M_a_base, M_a_model=self.M_a_model)
+        return out
 
 
 @dataclass(frozen=True)
@@ -98,8 +130,57 @@ class FitResult:
         """Names of the effects added, in order."""
         return tuple(e.name for e in self.effects)
 
+    def holdout_loops(self, n: int = 100) -> HoldoutLoops:
+        """The held-out part's loops and the median M_a of the measured, base and final outputs over them.
+
+        The loops are cut by :func:`phaserkit.measures.loops` (as every command cuts them) from
+        the held-out input; the same cuts serve each output, so the three medians compare how
+        open the models' loops are against the measured ones. Reported only: the fit never sees
+        it (the held-out part decides nothing).
+
+        Parameters
+        ----------
+        n : int
+            Segments per path for M_a (:func:`phaserkit.measures.loop_distance`), >= 1.
+
+        Returns
+        -------
+        HoldoutLoops
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from phaserkit import model
+        >>> t = np.arange(6000) / 200.0
+        >>> u = np.sin(2 * np.pi * 0.5 * t)
+        >>> hl = model.fit(u, np.tanh(2 * u), 200.0, effects="none").holdout_loops()
+        >>> hl.loops, hl.startup
+        (4, 0)
+        """
+        from .. import measures
+
+        n = integer(n, "n", minimum=1)
+        h = slice(self.holdout_start, None)
+        u = np.asarray(self.u[h], float)
+        if u.shape[0] < 3:
+            return HoldoutLoops(loops=0, startup=0)
+        # the cuts depend on u alone: the same loops for every output (a short record's single
+        # cycle is rotated, so its samples come from the cutter, not by index); the measured
+        # output's marks the start-up loop
+        measured, base, final = (measures.loops(u, np.asarray(y[h], float))
+                                 for y in (self.y, self.y_base, self.y_model))
+        keep = [i for i, lp in enumerate(measured) if not lp.startup]
+        if not keep:
+            return HoldoutLoops(loops=0, startup=len(measured))
+
+        def median(got: list) -> float:
+            return float(np.median([got[i].distance(n, mean=True) for i in keep]))
+
+        return HoldoutLoops(loops=len(keep), startup=len(measured) - len(keep), M_a_measured=median(measured),
+                            M_a_base=median(base), M_a_model=median(final))
+
     def to_dict(self) -> dict[str, Any]:
-        """JSON-safe report (no per-sample arrays)."""
+        """JSON-safe report (no per-sample arrays; see :meth:`holdout_loops` for the held-out loops)."""
         return jsonable(
             {
                 "effects": list(self.effect_names),
