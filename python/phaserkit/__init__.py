@@ -40,6 +40,7 @@ _MODULES = (
     "io",
     "measures",
     "closedloop",
+    "evaluation",
     "model",
     "plots",
     "procedure",

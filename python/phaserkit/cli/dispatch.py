@@ -89,6 +89,7 @@ _PHRASES = (
     (re.compile(r"^column ('[^']*') not found in"), r"--columns: column \1 not found in"),
     (re.compile(r"\bat least min_samples=(\d+) needed"), r"at least \1 needed"),
     (re.compile(r"\b(larger than|see) min_excursion\)"), r"\1 --min-excursion)"),
+    (re.compile(r"\) for lowpass_hz$"), ") for --lowpass-hz"),
     (re.compile(r"\bby more than jitter=([^ ]+) of it"), r"by more than \1 of it"),
     (re.compile(r"\bcolumns \(([^)]*)\) name no"), lambda m: "--columns " + repr(",".join(
         c.strip().strip("'\"") for c in m.group(1).split(",") if c.strip())) + " names no"),

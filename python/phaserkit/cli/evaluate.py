@@ -5,6 +5,10 @@
 * ``phaserkit evaluate --plant sma --design phaser.json --amplitude ... --freq ...``: simulate
   the preset plant open loop and with the phaser (tandem, or feedback with ``--gain``) on the
   grid of amplitudes and frequencies, and report the measures and P_C of each.
+
+The computations are :mod:`phaserkit.evaluation`'s (:func:`~phaserkit.evaluation.record_measures`,
+:func:`~phaserkit.evaluation.compare_on_plant`); this module parses, words the design file's
+problems as its own, prints the tables and writes the JSON and the HTML report.
 """
 
 from __future__ import annotations
@@ -14,8 +18,6 @@ import math
 import sys
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from . import files
 from .errors import UserError
@@ -61,151 +63,48 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     return p
 
 
-def _lowpassed(rec: Any, f_hz: float) -> tuple[np.ndarray, np.ndarray]:
-    """u and y of the whole record through the same zero-phase low-pass (a 2nd-order Butterworth
-    run forward and backward), before any loop is cut: filtering each loop from rest would add the
-    filter's start-up jump to every loop, and a one-way filter would shift y against u."""
-    from scipy.signal import butter, sosfiltfilt  # type: ignore[import-untyped]
-
-    if not (math.isfinite(f_hz) and 0 < f_hz < rec.fs / 2):
-        raise ValueError(f"--lowpass-hz: must lie in (0, {rec.fs / 2:g}) Hz (below half the sample rate), got {f_hz}")
-    sos = butter(2, f_hz, fs=rec.fs, output="sos")
-    if len(rec) <= 3 * (2 * sos.shape[0] + 1):
-        raise ValueError(f"{rec.source}: too short ({len(rec)} samples) for --lowpass-hz")
-    return sosfiltfilt(sos, rec.u), sosfiltfilt(sos, rec.y)
-
-
-def _record(args: argparse.Namespace, path: str) -> tuple[Any, np.ndarray, np.ndarray, list]:
-    """A recording, its (filtered) u and y, and its loops."""
-    rec = files.load(path, args)
-    u, y = (rec.u, rec.y) if args.lowpass_hz is None else _lowpassed(rec, args.lowpass_hz)
-    from .. import measures
-
-    lps = measures.loops(u, y, min_excursion=args.min_excursion)
-    if not lps:
-        raise UserError(f"{rec.source}: no complete loop found (see --min-excursion)")
-    return rec, u, y, lps
-
-
-def _data(args: argparse.Namespace) -> tuple[dict, list]:
-    """The measures of each recording, and the (record, loops) pairs they came from (the report
-    draws those loops: the records are read and cut once)."""
-    from .. import measures
+def _data(args: argparse.Namespace) -> Any:
+    """The measures of each recording (:func:`phaserkit.evaluation.record_measures`), printed as
+    each is measured."""
+    from .. import evaluation
 
     results = []
-    all_ma = []
-    loaded = []
     for path in args.data:
-        rec, _, _, lps = _record(args, path)
-        loaded.append((rec, lps))
-        rows = []
-        for lp in lps:
-            ma = lp.distance(args.n)
-            rows.append({"start_s": lp.start / rec.fs, "stop_s": lp.stop / rec.fs, "amplitude": lp.amplitude,
-                         "freq_hz": rec.fs / (lp.stop - lp.start), "M_l": lp.length(), "M_a": ma,
-                         "M_a_mean": ma / (args.n + 1), "startup": lp.startup})
-        steady = [r["M_a_mean"] for r in rows if not r["startup"]]
-        all_ma.extend(steady)
-        # P_C over the steady loops: the start-up part-loop measures the excitation's onset
-        pc = measures.performance(steady) if steady else None
-        results.append({"source": rec.source, "loops": rows, "P_C": pc})
-        n_start = len(rows) - len(steady)
-        print(f"{rec.source}: {len(steady)} loops" + (" (and a start-up part-loop, left out of P_C)" if n_start else ""))
+        res = evaluation.record_measures(files.load(path, args), n=args.n, lowpass_hz=args.lowpass_hz,
+                                         min_excursion=args.min_excursion)
+        results.append(res)
+        pc = res.P_C
+        n_start = len(res.loops) - len(res.steady)
+        print(f"{res.source}: {len(res.steady)} loops" + (" (and a start-up part-loop, left out of P_C)" if n_start else ""))
         print(f"  {'start s':>9} {'ampl':>10} {'freq Hz':>9} {'M_l':>10} {'M_a mean':>10}")
-        for r in rows:
-            print(f"  {r['start_s']:9.3f} {r['amplitude']:10.4g} {r['freq_hz']:9.4g} {r['M_l']:10.4g} "
-                  f"{r['M_a_mean']:10.4g}" + ("  start-up" if r["startup"] else ""))
+        for r in res.loops:
+            print(f"  {r.start_s:9.3f} {r.amplitude:10.4g} {r.freq_hz:9.4g} {r.M_l:10.4g} "
+                  f"{r.M_a_mean:10.4g}" + ("  start-up" if r.startup else ""))
         print(f"  P_C (worst M_a mean of the steady loops) = " + (f"{pc:.4g}" if pc is not None else "none (no steady loop)"))
-    return {"records": results, "P_C": measures.performance(all_ma) if all_ma else None}, loaded
+    return evaluation.RecordingsMeasures(records=tuple(results))
 
 
-# A variable design may be scheduled a little inside the amplitudes it is run at (phi(A) is
-# identified at amplitudes estimated from loops, within a few per cent of the nominal ones); beyond
-# this its table would be clamped far outside what was identified.
-_SCHEDULE_SLACK = 0.05
-
-
-def _check_schedule(d: Any, args: argparse.Namespace) -> None:
-    """Refuse a variable design whose scheduling range does not cover the simulated amplitudes
-    (a design made for another plant, or in other units, would run clamped at one end)."""
-    amps = getattr(d, "amplitudes", None)
-    if amps is None or len(amps) < 2:
-        return  # a fixed phaser is not scheduled
-    lo, hi = float(amps[0]), float(amps[-1])
-    want_lo, want_hi = min(args.amplitude), max(args.amplitude)
-    if want_lo < lo * (1 - _SCHEDULE_SLACK) or want_hi > hi * (1 + _SCHEDULE_SLACK):
-        want = f"{want_lo:.4g}" if want_lo == want_hi else f"{want_lo:.4g}-{want_hi:.4g}"
-        raise UserError(
-            f"--design: {args.design} is scheduled on amplitudes {lo:.4g}-{hi:.4g}, which do not cover "
-            f"--amplitude {want} of the {args.plant} plant (a design for another plant or "
-            "other units?); design it from phi(A) identified on this plant"
-        )
-
-
-def _simulate(args: argparse.Namespace) -> tuple[dict, list]:
+def _simulate(args: argparse.Namespace) -> Any:
+    """The design on the preset plant (:func:`phaserkit.evaluation.compare_on_plant`), printed."""
     from .. import closedloop as cl
-    from .. import design, plants
+    from .. import evaluation
 
     if args.design is None or args.amplitude is None or args.freq is None:
         raise UserError("--plant needs --design FILE, --amplitude A... and --freq F...")
+    # checked before the design file is read (the library checks them again)
     if not (math.isfinite(args.gain) and args.gain >= 0):
         raise UserError(f"--gain: must be finite and >= 0 (0: tandem), got {args.gain}")
     if args.periods < 2:
         raise UserError(f"--periods: must be >= 2, got {args.periods}")
-    plant = getattr(plants, args.plant)()
     d = _design_file(args.design)
-    lo, hi = plant.input_range
-    bias = 0.5 * (lo + hi)
-    for a in args.amplitude:
-        if not 0 < a <= 0.5 * (hi - lo):
-            raise UserError(f"--amplitude: {a} is outside (0, {0.5 * (hi - lo)}] for the {args.plant} plant")
-    _check_schedule(d, args)
-    _check_sine_grid(args, plant.fs)
-    for opt, v in (("--integral-hz", args.integral_hz), ("--rolloff-hz", args.rolloff_hz)):
-        # pi_filter's corners: positive and below the plant's Nyquist frequency (the integral
-        # corner above it would give NaN sections)
-        if v is not None and math.isfinite(v) and v >= plant.fs / 2:
-            raise UserError(f"{opt}: must be below the {args.plant} plant's Nyquist frequency {plant.fs / 2:g} Hz, got {v!r}")
     try:
-        ph = d.stream(plant.fs)
+        res = evaluation.compare_on_plant(args.plant, d, args.amplitude, args.freq, gain=args.gain,
+                                          integral_hz=args.integral_hz, rolloff_hz=args.rolloff_hz,
+                                          placement=args.placement, periods=args.periods, n=args.n,
+                                          design_name=args.design)
     except ValueError as exc:
-        # the design's band must fit under the plant's Nyquist frequency: a property of the file
-        why = str(exc).split(": ", 1)[-1].replace("fs/2 = ", "")
-        raise UserError(f"--design: {args.design}: cannot run on the {args.plant} plant ({plant.fs:g} Hz): {why}") from None
-    ctl_open = cl.Controller(bias=bias)
-    if args.gain > 0:
-        # the target line through the tips of the open loop at the largest amplitude
-        a_max, f_min = max(args.amplitude), min(args.freq)
-        tr = cl.run_cases([cl.Case(plant, ctl_open, a_max, f_min, periods=2)], workers=1, progress=False)[0]
-        y_bias, g = cl.target_line(tr)
-        lf = None
-        if args.integral_hz is not None or args.rolloff_hz is not None:
-            lf = cl.pi_filter(plant.fs, args.integral_hz, args.rolloff_hz)
-        ctl = cl.Controller(phaser=ph, gain=args.gain, bias=bias, y_bias=y_bias, model_gain=g, u_limits=(lo, hi),
-                            loop_filter=lf, placement=args.placement)
-    else:
-        ctl = cl.Controller(phaser=ph, bias=bias, u_limits=(lo, hi))
-    out: dict = {"plant": args.plant, "design": args.design, "gain": args.gain}
-    traces = []
-    for label, c in (("open_loop", ctl_open), ("compensated", ctl)):
-        cases = [cl.Case(plant, c, float(a), float(f), periods=args.periods, n=args.n)
-                 for a in args.amplitude for f in args.freq]
-        got = cl.run_cases(cases, workers=1, progress=False)
-        rows = []
-        for cs, tr in zip(cases, got):
-            m = tr.measures
-            assert m is not None  # a sine of whole periods always closes a loop
-            rows.append({"amplitude": cs.amplitude, "freq_hz": cs.freq_hz, "M_l": m.M_l, "M_a": m.M_a,
-                         "M_a_mean": m.M_a_mean})
-        out[label] = {"points": rows, "P_C": float(max(r["M_a_mean"] for r in rows))}
-        traces.append((label, cases, got))
-    # a loop gain that makes the loop oscillate shrinks M_a to nothing while M_l explodes: mark it
-    # (the demo's test, closedloop.OSCILLATION_RATIO), rather than report a huge reduction
-    n_osc = 0
-    for o, c in zip(out["open_loop"]["points"], out["compensated"]["points"]):
-        c["oscillating"] = bool(not math.isfinite(c["M_l"]) or c["M_l"] > cl.OSCILLATION_RATIO * o["M_l"])
-        n_osc += c["oscillating"]
-    out["compensated"]["oscillating_points"] = n_osc
+        raise _design_problem(exc, args.design) from None
+    out = res.to_dict()
     print(f"{args.plant} plant, design {args.design}, loop gain {args.gain:g}")
     print(f"  {'ampl':>8} {'freq Hz':>8} {'open M_a':>10} {'comp M_a':>10} {'down':>7}")
     for o, c in zip(out["open_loop"]["points"], out["compensated"]["points"]):
@@ -214,10 +113,23 @@ def _simulate(args: argparse.Namespace) -> tuple[dict, list]:
                 if c["oscillating"] else f" {down:6.1f}x")
         print(f"  {o['amplitude']:8.4g} {o['freq_hz']:8.4g} {o['M_a_mean']:10.4g} {c['M_a_mean']:10.4g}{tail}")
     print(f"  P_C open {out['open_loop']['P_C']:.4g}, compensated {out['compensated']['P_C']:.4g}")
+    n_osc = out["compensated"]["oscillating_points"]
     if n_osc:
         print(f"  the loop oscillates at {n_osc} of {len(out['compensated']['points'])} points: lower --gain "
               "(or add --rolloff-hz); M_a there does not measure hysteresis")
-    return out, traces
+    return res
+
+
+def _design_problem(exc: ValueError, path: str) -> Exception:
+    """The library's complaints about the design ('design: ...') as problems of the file given to
+    --design; any other error as it is (the dispatcher words its argument as an option)."""
+    msg = str(exc)
+    if not msg.startswith("design: "):
+        return exc
+    why = msg[len("design: "):]
+    if why.startswith("scheduled on"):
+        return UserError(f"--design: {path} is " + why.replace("do not cover the amplitudes ", "do not cover --amplitude ", 1))
+    return UserError(f"--design: {path}: {why}")
 
 
 def _design_file(path: str) -> Any:
@@ -233,27 +145,6 @@ def _design_file(path: str) -> Any:
         where, _, why = msg.partition(": ")
         field = where[len("text."):] if where.startswith("text.") else "" if where == "text" else where
         raise UserError(f"--design: {path}: " + (f"field {field}: " if field else "") + why) from None
-
-
-def _check_sine_grid(args: argparse.Namespace, fs: float) -> None:
-    """--freq and --periods against the plant's sample rate, before any simulation (the limits
-    of :func:`phaserkit.closedloop.sine`)."""
-    from .. import closedloop as cl
-
-    for f in args.freq:
-        if not (math.isfinite(f) and f > 0):
-            raise UserError(f"--freq: must be > 0 and finite, got {f!r}")
-        per = fs / f
-        if per <= cl.MAX_SINE_SAMPLES and round(per) < 8:
-            raise UserError(f"--freq: {f!r} Hz leaves {per:.3g} samples per period on the {args.plant} plant "
-                            f"({fs:g} Hz); at most {fs / 8:g} Hz")
-        if per > cl.MAX_SINE_SAMPLES:
-            raise UserError(f"--freq: {f!r} Hz is {per:.4g} samples per period on the {args.plant} plant "
-                            f"({fs:g} Hz); at most {cl.MAX_SINE_SAMPLES} are simulated")
-    per = round(fs / min(args.freq))
-    if args.periods * per > cl.MAX_SINE_SAMPLES:
-        raise UserError(f"--periods: {args.periods} periods at {min(args.freq):g} Hz need {args.periods * per:.4g} "
-                        f"samples on the {args.plant} plant; at most {cl.MAX_SINE_SAMPLES} are simulated")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -279,9 +170,14 @@ def run(args: argparse.Namespace) -> int:
     traces: list = []
     loaded: list = []
     if args.data:
-        payload["data"], loaded = _data(args)
+        data = _data(args)
+        payload["data"] = data.to_dict()
+        loaded = [(r, list(r.cut)) for r in data.records]
     if args.plant is not None:
-        payload["simulation"], traces = _simulate(args)
+        sim = _simulate(args)
+        payload["simulation"] = sim.to_dict()
+        traces = [(label, list(run.cases), list(run.traces))
+                  for label, run in (("open_loop", sim.open_loop), ("compensated", sim.compensated))]
     files.write_json(args.json, payload)
     if args.out:
         _report(Path(args.out), args, payload, traces, loaded)
@@ -301,7 +197,7 @@ def _report(out: Path, args: argparse.Namespace, payload: dict, traces: list, lo
         units = set()
         for path, res, (rec, lps) in zip(args.data, payload["data"]["records"], loaded):
             lps = lps[:4]  # the loops measured (filtered with --lowpass-hz)
-            labels = report.column_labels(tuple(getattr(rec, "columns", ())))
+            labels = report.column_labels(rec.columns)
             units.add(report.label_unit(labels[0])[1] or "input units")
             panels.append((Path(path).name, {f"loop {i}" + (" (start-up)" if lp.startup else ""): (lp.u, lp.y)
                                              for i, lp in enumerate(lps)}, labels))
