@@ -50,9 +50,11 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
 
 
 def _phi_from(path: str) -> tuple[np.ndarray, np.ndarray]:
+    from ..identify import LOOPS_FORMAT
+
     d = files.read_json(path, "identify", "--from")
     phi = d.get("phi")
-    if d.get("format") != "phaserkit-identify" or not isinstance(phi, dict):
+    if d.get("format") != LOOPS_FORMAT or not isinstance(phi, dict):
         raise UserError(f"--from: {path}: not a 'phaserkit identify --json' file (format {d.get('format')!r})")
     try:
         amps = np.asarray(phi["amplitudes"], dtype=float)
