@@ -7,6 +7,7 @@ import numpy.typing as npt
 
 __all__ = [
     "__version__",
+    "MAX_CAPACITY",
     "Preisach",
     "relay_basis",
     "Plant",
@@ -17,6 +18,8 @@ __all__ = [
 ]
 
 __version__: str
+# most extrema a Preisach stack may hold (the core's preisach::MAX_CAPACITY)
+MAX_CAPACITY: int
 
 _F64 = npt.NDArray[np.float64]
 

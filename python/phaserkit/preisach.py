@@ -34,7 +34,7 @@ __all__ = ["Preisach", "relay_basis", "gaussian_weights", "uniform_weights"]
 InitialLike = Union[str, Any]
 
 _KINDS = ("negative", "positive", "demagnetised", "demagnetized")
-_MAX_CAPACITY = 1 << 24  # as in the core (MAX_CAPACITY)
+_MAX_CAPACITY = _native.MAX_CAPACITY  # the core owns it (preisach::MAX_CAPACITY)
 # Largest grid size n built here (n x n cells; 4096 is 128 MB of weights) and the most entries
 # relay_basis returns (T x n(n+1)/2 float64; 2**28 is 2 GB): larger requests are refused.
 MAX_GRID = 4096

@@ -21,6 +21,8 @@ mod streaming;
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    // The core owns the limit; Python checks it before a call to word the refusal its own way.
+    m.add("MAX_CAPACITY", phaserkit_core::preisach::MAX_CAPACITY)?;
     preisach::register(m)?;
     plant::register(m)?;
     filters::register(m)?;

@@ -63,6 +63,11 @@ pub(super) unsafe fn noisy_loop_x86(
     // writes is an output or a clobber, it uses no stack (nostack) and keeps the direction flag.
     unsafe {
         std::arch::asm!(
+            // The loop head on a 32-byte boundary, so that its placement no longer moves with how
+            // the crate is split into modules and codegen units (after the split into preisach/
+            // the white-noise bench measured 3.6-3.7 ms per 2e5 samples where the old layout
+            // had runs at 3.0 and at 3.6). The padding runs once per call.
+            ".p2align 5",
             // One sample. Stop before a NaN or a repeated input (after the clamp).
             "2:",
             "movsd xmm0, qword ptr [r14 + 8*r15]",
