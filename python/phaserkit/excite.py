@@ -275,6 +275,7 @@ def stepped_sine(
 
     Examples
     --------
+    >>> from phaserkit import excite
     >>> ex = excite.stepped_sine([0.5, 1.0], [0.1, 1.0, 10.0], fs=1000.0)
     >>> len(ex.segments)
     6
@@ -336,6 +337,7 @@ def alternating(
 
     Examples
     --------
+    >>> from phaserkit import excite
     >>> ex = excite.alternating(fs=200.0)
     >>> [round(s.f_hz, 2) for s in ex.segments]
     [0.05, 0.1, 0.5, 1.0]
@@ -391,6 +393,7 @@ def log_sweep(
 
     Examples
     --------
+    >>> from phaserkit import excite
     >>> ex = excite.log_sweep(1.0, 0.1, 10.0, 60.0, fs=500.0)
     >>> ex.segments[0].kind
     'sweep'

@@ -375,6 +375,8 @@ def first_harmonic(
 
     Examples
     --------
+    >>> import numpy as np
+    >>> from phaserkit import identify
     >>> fs, f0 = 1000.0, 2.0
     >>> t = np.arange(5300) / fs
     >>> u = np.sin(2 * np.pi * f0 * t)
@@ -748,6 +750,7 @@ def bode(
 
     Examples
     --------
+    >>> from phaserkit import excite, identify
     >>> ex = excite.stepped_sine(1.0, [0.1, 1.0, 10.0], fs=200.0)
     >>> fr = identify.bode(ex.u, 2.0 * ex.u, ex.fs, segments=ex)
     >>> np.allclose(fr.magnitude, 2.0)

@@ -298,6 +298,7 @@ def check_time(t: Any, *, name: str = "t", jitter: float = 0.01) -> float:
 
     Examples
     --------
+    >>> from phaserkit import io
     >>> io.check_time([0.0, 0.1, 0.2, 0.3])
     10.0
     """

@@ -68,6 +68,7 @@ def check_file(path: Any, option: Optional[str] = None) -> str:
 
 
 def columns(text: str) -> tuple[str, ...]:
+    """The names given to --columns (2 to 4, comma-separated), refused otherwise."""
     cols = tuple(c.strip() for c in text.split(",") if c.strip())
     if len(cols) not in (2, 3, 4):
         raise UserError(f"--columns: expected 'T,U,Y', 'U,Y' or 'TU,U,TY,Y' (input on its own clock), got {text!r}")
@@ -87,6 +88,7 @@ def check_fs(fs: Optional[float]) -> Optional[float]:
 
 
 def load(path: str, args: argparse.Namespace) -> Any:
+    """The recording at `path` read with the data options of `args` (--fs, --columns, --key, ...)."""
     from .. import io
 
     check_file(path)
@@ -94,6 +96,7 @@ def load(path: str, args: argparse.Namespace) -> Any:
 
 
 def write_json(path: Optional[str], payload: dict) -> None:
+    """`payload` as indented JSON at `path` (nothing when `path` is empty); NaN is refused."""
     if path:
         try:
             text = json.dumps(payload, indent=2, default=_plain, allow_nan=False)
@@ -128,6 +131,7 @@ def read_text(path: str, what: str, option: Optional[str] = None) -> str:
 
 
 def read_json(path: str, what: str, option: Optional[str] = None) -> dict:
+    """The JSON object in `path`, with file and format problems named after `option`."""
     lead = f"{option}: " if option else ""
     text = read_text(path, f"JSON {what}", option)
     try:

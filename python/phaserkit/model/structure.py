@@ -82,6 +82,8 @@ def resonance_sos(f_hz: float, zeta: float, fs: float) -> np.ndarray:
 
 
 def apply_sos(sos: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """`x` (samples along axis 0, any columns) through `sos`, started in the steady state of x[0]
+    (the record starts from rest, so no start-up transient enters the fit)."""
     from scipy.signal import sosfilt, sosfilt_zi
 
     zi = sosfilt_zi(sos)
