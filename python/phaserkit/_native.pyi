@@ -8,6 +8,7 @@ import numpy.typing as npt
 __all__ = [
     "__version__",
     "MAX_CAPACITY",
+    "PORTABLE",
     "Preisach",
     "relay_basis",
     "Plant",
@@ -20,6 +21,8 @@ __all__ = [
 __version__: str
 # most extrema a Preisach stack may hold (the core's preisach::MAX_CAPACITY)
 MAX_CAPACITY: int
+# built with the `portable` cargo feature (portable loops only, no flush-to-zero guard)
+PORTABLE: bool
 
 _F64 = npt.NDArray[np.float64]
 

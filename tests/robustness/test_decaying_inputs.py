@@ -18,9 +18,12 @@ import scipy.signal as ss
 from phaserkit import Plant
 from phaserkit.filters import HilbertPhaser, PDPhaser, SosFilter, VariablePhaser
 
+from phaserkit import _native
+
 pytestmark = pytest.mark.skipif(
-    platform.machine().lower() not in ("x86_64", "amd64"),
-    reason="off x86-64 tiny states are flushed per block chunk (documented in docs/filters.md)",
+    platform.machine().lower() not in ("x86_64", "amd64") or _native.PORTABLE,
+    reason="off x86-64, and in a build with the `portable` feature, tiny states are flushed per "
+    "block chunk (no flush-to-zero guard; documented in docs/filters.md)",
 )
 
 FS, F0 = 200.0, 1.0
