@@ -91,8 +91,11 @@ def test_base_model_reproduces_a_preisach_plant_on_unseen_data() -> None:
 def test_negative_gain_is_fitted() -> None:
     u, y = _record()
     res = model.fit(u, -y, 100.0, effects="none")
-    assert res.base["sign"] == -1.0
+    pos = model.fit(u, y, 100.0, effects="none")
     assert res.rmse_before < 0.05
+    # both signs are tried on the selection part: the mirrored record gets the mirrored model
+    assert res.base["sign"] == -pos.base["sign"]
+    assert_close_to_peak(res.y_base, -pos.y_base, 1e-9, what="mirrored record:")
 
 
 def test_report_is_json_with_the_promised_keys() -> None:

@@ -26,9 +26,11 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "fit",
         help="fit a hysteresis model, diagnose the residual, add missing effects",
         description=(
-            "Fit a Preisach model (plus reversible part, gain, offset) on the first part of a record, "
-            "trace the residual to missing effects (creep, drift, rate dependence, dead time, "
-            "resonance, saturation), add those that lower the held-out error, report before/after."
+            "Fit a Preisach model (plus reversible part, gain, offset; loops of either orientation) on the "
+            "first part of a record, trace the residual to missing effects (creep, drift, rate dependence, "
+            "dead time, resonance, saturation), add those that lower the error on a selection part, model "
+            "what is left with structure-agnostic components, and give a verdict (explained/unexplained). "
+            "The held-out end of the record is read only to report the error."
         ),
         epilog=(
             "examples:\n"
@@ -107,10 +109,26 @@ def run(args: argparse.Namespace) -> int:
     names = ", ".join(res.effect_names) or "none"
     print(
         f"effects: {names}; held-out RMSE {res.rmse_before:.4g} -> {res.rmse_after:.4g} "
-        f"({res.rmse_before / res.rmse_after if res.rmse_after > 0 else float('inf'):.2f}x)"
+        f"({res.rmse_before / res.rmse_after if res.rmse_after > 0 else float('inf'):.2f}x); "
+        f"verdict: {_verdict_text(report)}"
     )
     hl = report["holdout_loops"]
     if hl["loops"]:
         print(f"held-out loops: {hl['loops']} (M_a mean, median over loops: measured {hl['M_a_measured']:.4g}, "
               f"base {hl['M_a_base']:.4g}, final {hl['M_a_model']:.4g})")
     return 0
+
+
+def _verdict_text(report: dict[str, Any]) -> str:
+    """``explained``, or ``unexplained (what is left)`` naming the tests, components and partial effects."""
+    if report["verdict"] == "explained":
+        return "explained"
+    left = []
+    for e in report["unexplained"]:
+        if "test" in e:
+            left.append(f"{e['test']} test {e['evidence']:.3g}x")
+        elif "component" in e:
+            left.append(f"{e['component']} component")
+        else:
+            left.append(f"{e['partial_effect']} partial")
+    return f"unexplained ({', '.join(left)})"

@@ -201,9 +201,9 @@ def _sse(g: Gram, s: LinearSolution) -> float:
 LAMBDAS = (1e-7, 1e-5, 1e-3, 1e-2, 1e-1, 1.0)
 
 
-def gram_blocks(A: np.ndarray, n_fit: int, val_frac: float = 0.25) -> tuple[np.ndarray, np.ndarray]:
-    """A'A over the inner train rows and over the inner validation rows (see `solve`)."""
-    n_tr = int(round(n_fit * (1 - val_frac)))
+def gram_blocks(A: np.ndarray, n_fit: int, val_frac: float = 0.25, *, n_train: Optional[int] = None) -> tuple[np.ndarray, np.ndarray]:
+    """A'A over the inner train rows and over the selection rows (see `solve`)."""
+    n_tr = int(round(n_fit * (1 - val_frac))) if n_train is None else n_train
     return A[:n_tr].T @ A[:n_tr], A[n_tr:n_fit].T @ A[n_tr:n_fit]
 
 
@@ -217,26 +217,31 @@ def solve(
     lam: Optional[float] = None,
     val_frac: float = 0.25,
     AA: Optional[tuple[np.ndarray, np.ndarray]] = None,
-) -> tuple[LinearSolution, float]:
+    n_train: Optional[int] = None,
+    train_solution: bool = False,
+) -> Any:
     """Fit ``y ~ A w + F c`` (w >= 0) on rows ``[0, n_fit)``; penalty chosen on the tail of that part.
 
-    Returns the solution refitted on all of ``[0, n_fit)`` and the inner-validation RMSE of the
-    chosen penalty (the score used to compare candidate models without touching the holdout).
-    `AA` optionally gives the two A'A blocks (inner train, inner validation) already computed.
+    The tail (the selection part) is the last `val_frac` of the rows, or the rows from `n_train`
+    on. Returns the solution refitted on all of ``[0, n_fit)`` and the selection RMSE of the
+    chosen penalty fitted on the train rows (the score used to compare candidate models without
+    touching the held-out part); with ``train_solution=True`` also that train-only solution.
+    `AA` optionally gives the two A'A blocks (train, selection) already computed.
     """
-    n_tr = int(round(n_fit * (1 - val_frac)))
+    n_tr = int(round(n_fit * (1 - val_frac))) if n_train is None else n_train
     aa_tr, aa_va = AA if AA is not None else (None, None)
     g_tr = Gram(A[:n_tr], F[:n_tr], y[:n_tr], aa_tr)
     g_va = Gram(A[n_tr:n_fit], F[n_tr:n_fit], y[n_tr:n_fit], aa_va)
     DD = D.T @ D
-    best = (np.inf, LAMBDAS[0])
+    best: tuple[float, float, Optional[LinearSolution]] = (np.inf, LAMBDAS[0], None)
     for lm in (LAMBDAS if lam is None else (lam,)):
         s = _solve_gram(g_tr, DD, lm)
         e = _sse(g_va, s)
-        if e < best[0]:
-            best = (e, lm)
+        if e < best[0] or best[2] is None:
+            best = (e, lm, s)
     s = _solve_gram(g_tr + g_va, DD, best[1])
-    return s, float(np.sqrt(best[0] / max(g_va.n, 1)))
+    score = float(np.sqrt(best[0] / max(g_va.n, 1)))
+    return (s, score, best[2]) if train_solution else (s, score)
 
 
 def blas_single_thread() -> Any:

@@ -57,6 +57,11 @@ def _int_search(S: "Search", make: Callable[[int], Spec], lo: int, hi: int) -> N
         S.score(make(d))
 
 
+def _with_mode(current: Spec, f_hz: float, zeta: float) -> Spec:
+    """`current` with one more resonance mode (f_hz, zeta) in cascade."""
+    return replace(current, modes=current.modes + ((f_hz, zeta),))
+
+
 def _creep_taus(fs: float, dur: float, k: int = 6) -> tuple[float, ...]:
     tmin = max(5.0 / fs, dur / 2000.0)
     return tuple(float(x) for x in np.geomspace(tmin, dur / 2.0, k))
@@ -89,7 +94,7 @@ def screen_effect(engine: Engine, current: Spec, name: str, hint: dict[str, Any]
         freqs = [f for f in hint.get("peaks_hz", []) if 0 < f < 0.45 * fs][:2] or [0.1 * fs]
         for f0 in freqs:
             for z in (0.03, 0.1):
-                S.score(replace(current, resonance=(float(f0), z)))
+                S.score(_with_mode(current, float(f0), z))
     elif name == "saturation":
         y = engine.y[: engine.n_fit]
         span = float(np.ptp(y))
@@ -132,16 +137,17 @@ def fit_effect(engine: Engine, current: Spec, name: str, hint: dict[str, Any]) -
             freqs = list(np.geomspace(max(2.0 / dur, 0.001 * fs), 0.4 * fs, 6))
         for f0 in freqs:
             for z in (0.01, 0.05, 0.2):
-                S.score(replace(current, resonance=(float(f0), z)))
-        f0, z0 = S.best().spec.resonance or (freqs[0], 0.1)
+                S.score(_with_mode(current, float(f0), z))
+        best_modes = S.best().spec.modes
+        f0, z0 = best_modes[-1] if len(best_modes) > len(current.modes) else (freqs[0], 0.1)
         width = max(3 * z0, 0.02)
-        f1 = golden_section(lambda x: S.score(replace(current, resonance=(float(x), z0))), f0 * (1 - width), f0 * (1 + width), 4).x
+        f1 = golden_section(lambda x: S.score(_with_mode(current, float(x), z0)), f0 * (1 - width), f0 * (1 + width), 4).x
         zl = golden_section(
-            lambda x: S.score(replace(current, resonance=(f1, float(math.exp(x))))), math.log(0.003), math.log(0.7), 5
+            lambda x: S.score(_with_mode(current, f1, float(math.exp(x)))), math.log(0.003), math.log(0.7), 5
         ).x
         z1 = float(math.exp(zl))
         width = max(2 * z1, 0.005)
-        golden_section(lambda x: S.score(replace(current, resonance=(float(x), z1))), f1 * (1 - width), f1 * (1 + width), 3)
+        golden_section(lambda x: S.score(_with_mode(current, float(x), z1)), f1 * (1 - width), f1 * (1 + width), 3)
     elif name == "saturation":
         y = engine.y[: engine.n_fit]
         lo, hi = float(y.min()), float(y.max())
@@ -176,7 +182,8 @@ def effect_params(ev: Evaluation, name: str, fs: float) -> dict[str, Any]:
     if name == "dead_time":
         return {"delay_samples": spec.delay, "delay_s": spec.delay / fs}
     if name == "resonance":
-        f, z = spec.resonance or (math.nan, math.nan)
+        # the mode this instance added: the newest one (an effect may be added more than once)
+        f, z = spec.modes[-1] if spec.modes else (math.nan, math.nan)
         return {"f_hz": f, "zeta": z}
     if name == "saturation":
         lo, hi = spec.saturation or (math.nan, math.nan)

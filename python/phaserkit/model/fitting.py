@@ -1,13 +1,19 @@
 """`fit`: check the record, fit the base model, add the effects the residual points to.
 
-The record is split once: the first ``1 - holdout`` of it is the fit part (its tail is the inner
-validation part that ranks candidates, see :mod:`.basis`), the last `holdout` fraction is seen by
-no fit and decides only whether an effect is kept (:mod:`.selection`).
+The record is split once into three parts, read in one direction:
+
+- the fit part, the first ``1 - holdout`` of the record, whose first three quarters (the train
+  part) fit every coefficient;
+- the selection part, the last quarter of the fit part, which scores every candidate: penalties,
+  loop orientation, effects and their parameters, the generic components and their orders, the
+  stopping rules (the final coefficients are then refitted on the whole fit part);
+- the held-out part, the last `holdout` fraction, which nothing that decides the model reads: its
+  error is computed once, at the end, for the report.
 """
 
 from __future__ import annotations
 
-from typing import Any, Sequence, Union
+from typing import Any, Optional, Sequence, Union
 
 import numpy as np
 
@@ -15,9 +21,11 @@ from .._validate import as_1d, integer, positive, real
 from .basis import blas_single_thread, uses_native_basis
 from .diagnosis import diagnose
 from .effects import EFFECTS
-from .result import FitResult, jsonable
-from .selection import rmse, select_effects
-from .structure import Engine, Spec
+from .generic import fit_generic
+from .result import Effect, FitResult, jsonable
+from .selection import Rival, rmse, select_effects
+from .structure import Engine, choose_sign
+from .verdict import judge, orientation
 
 __all__ = ["MIN_SAMPLES", "MAX_MAGNITUDE", "fit"]
 
@@ -65,6 +73,7 @@ def fit(
     n_grid: int = 16,
     margin: float = 0.05,
     max_effects: int = 4,
+    generic: bool = True,
 ) -> FitResult:
     """Fit the base model, then add the missing effects the residual points to.
 
@@ -77,14 +86,18 @@ def fit(
     holdout : float
         Fraction in (0, 0.9) kept at the end of the record for validation; no fit sees it.
     effects : "auto", "none" or sequence of str
-        Effects that may be added: all of `EFFECTS` ("auto"), none (base model only), or the given
-        subset.
+        Effects that may be added: all of `EFFECTS` ("auto"), none (base model only: no generic
+        stage either), or the given subset.
     n_grid : int
         Preisach grid size (n x n, n(n+1)/2 cells).
     margin : float
-        Relative drop of the held-out RMSE an effect must bring to be kept (0.05 = 5 %).
+        Relative drop of the selection RMSE an effect or a generic component must bring to enter
+        (0.05 = 5 %).
     max_effects : int
         Upper bound on the number of effects added.
+    generic : bool
+        Run the structure-agnostic stage (:mod:`.generic`) after the named effects, and let it
+        contest their names (ignored with ``effects="none"``).
 
     Returns
     -------
@@ -107,11 +120,12 @@ def fit(
     'drift'
     """
     with blas_single_thread():
-        return _fit(u, y, fs, holdout, effects, n_grid, margin, max_effects)
+        return _fit(u, y, fs, holdout, effects, n_grid, margin, max_effects, generic)
 
 
 def _fit(
-    u: Any, y: Any, fs: Any, holdout: Any, effects: Union[str, Sequence[str]], n_grid: int, margin: float, max_effects: int
+    u: Any, y: Any, fs: Any, holdout: Any, effects: Union[str, Sequence[str]], n_grid: int, margin: float,
+    max_effects: int, generic: bool,
 ) -> FitResult:
     u, y, fs, holdout = _check_inputs(u, y, fs, holdout)
     if isinstance(effects, str):
@@ -138,22 +152,48 @@ def _fit(
     if not 0.0 <= margin < 1.0:
         raise ValueError(f"margin: must lie in [0, 1), got {margin!r}")
     max_effects = integer(max_effects, "max_effects", minimum=0)
+    if not isinstance(generic, (bool, np.bool_)):
+        raise TypeError(f"generic: expected True or False, got {type(generic).__name__}")
+    use_generic = bool(generic) and not (isinstance(effects, str) and effects == "none")
 
     T = u.shape[0]
     n_fit = int(round(T * (1.0 - holdout)))
     # the model is invariant to an input offset (grid on the input range; offset and reversible
     # part are free): centre the input so that large offsets (1e6 + small swing) keep precision
-    u_centre = 0.5 * (float(u.min()) + float(u.max()))
+    u_centre = 0.5 * (float(u[:n_fit].min()) + float(u[:n_fit].max()))
     eng = Engine(u - u_centre, y, fs, n_fit, n_grid)
-    base = eng.evaluate(Spec())
-    eng.sign, eng.lam = base.sign, base.solution.lam
-    hold = slice(n_fit, T)
-    rmse_base = rmse(y[hold], base.y_hat[hold])
+    base = choose_sign(eng)
 
     sigma, tests_before = diagnose(u, y, base.y_hat, fs, n_fit)
-    sel = select_effects(eng, base, tests_before, u, allowed, margin=margin, max_effects=max_effects)
+    rival: Optional[Rival] = None
+    if use_generic:
+        def rival(y_train: np.ndarray) -> tuple[float, Optional[str]]:
+            # one generic component on the residual of a model fitted on the train part: its
+            # selection RMSE is out of sample, like the named candidates' inner RMSE
+            g = fit_generic(u, y, y_train, fs, eng.n_train, n_fit, margin=margin, max_components=1)
+            return g.selection_rmse_after, (g.components[0].name if g.components else None)
 
-    ii, jj = np.tril_indices(n_grid)
+    sel = select_effects(eng, base, tests_before, u, allowed, margin=margin, max_effects=max_effects, rival=rival)
+    tests_named = sel.tests
+    y_named = sel.final.y_hat
+    components: tuple[Any, ...] = ()
+    generic_rounds: tuple[dict[str, Any], ...] = ()
+    y_model = y_named
+    tests_after = tests_named
+    if use_generic:
+        gen = fit_generic(u, y, y_named, fs, eng.n_train, n_fit, margin=margin)
+        components, generic_rounds = gen.components, gen.rounds
+        if components:
+            y_model = y_named + gen.y_hat
+            _, tests_after = diagnose(u, y, y_model, fs, n_fit)
+    verdict, unexplained = judge(tests_named, tests_after, components, sel.partial, margin=margin)
+
+    # the held-out part, read once, for the report: nothing above saw it
+    hold = slice(n_fit, T)
+    rmse_base = rmse(y[hold], base.y_hat[hold])
+    rmse_after = rmse(y[hold], y_model[hold])
+    effects_out, partial_out = _trace_holdout(sel.effects, sel.partial, sel.stages, base.y_hat, y[hold], hold)
+
     base_info = {
         "n_grid": n_grid,
         "u_min": base.u_min + u_centre,
@@ -165,11 +205,12 @@ def _fit(
         "density_total": float(base.solution.w.sum()),
         "density": base.solution.w.tolist(),
         "inner_rmse": base.inner_rmse,
+        **orientation(base.sign, float(base.solution.w.sum()), u[:n_fit], base.y_hat[:n_fit]),
     }
     return FitResult(
-        effects=sel.effects,
+        effects=effects_out,
         rmse_before=rmse_base,
-        rmse_after=sel.holdout_rmse,
+        rmse_after=rmse_after,
         holdout_start=n_fit,
         holdout_start_s=n_fit / fs,
         fs=fs,
@@ -177,11 +218,33 @@ def _fit(
         u=u,
         y=y,
         y_base=base.y_hat,
-        y_model=sel.final.y_hat,
+        y_model=y_model,
         noise_std=sigma,
         tests_before=tests_before,
-        tests_after=sel.tests,
+        tests_after=tests_after,
         rounds=tuple(jsonable(r) for r in sel.rounds),
         base=base_info,
         uses_native_basis=uses_native_basis(),
+        verdict=verdict,
+        unexplained=tuple(jsonable(e) for e in unexplained),
+        partial_effects=partial_out,
+        components=components,
+        tests_named=tests_named,
+        generic_rounds=tuple(jsonable(r) for r in generic_rounds),
+        y_named=y_named,
     )
+
+
+def _trace_holdout(
+    effects: tuple[Effect, ...], partial: tuple[Effect, ...], stages: tuple[tuple[str, Any], ...],
+    y_base: np.ndarray, y_hold: np.ndarray, hold: slice,
+) -> tuple[tuple[Effect, ...], tuple[Effect, ...]]:
+    """The effects with the held-out RMSE before and after each entered, for the report only."""
+    before = rmse(y_hold, y_base[hold])
+    out: dict[int, Effect] = {}
+    pool = list(effects) + list(partial)
+    for (_, ev), eff in zip(stages, sorted(pool, key=lambda e: e.evidence["step"])):
+        after = rmse(y_hold, ev.y_hat[hold])
+        out[id(eff)] = Effect(eff.name, eff.params, {**eff.evidence, "holdout_rmse_before": before, "holdout_rmse_after": after})
+        before = after
+    return tuple(out[id(e)] for e in effects), tuple(out[id(e)] for e in partial)

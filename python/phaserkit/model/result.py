@@ -105,6 +105,22 @@ class FitResult:
         density weights (lower triangle, row-major) and their sum.
     uses_native_basis : bool
         Whether the cell basis came from ``phaserkit.preisach.relay_basis``.
+    verdict : str
+        ``"explained"`` when no residual test fires on the final model and the named effects
+        needed no help, ``"unexplained"`` otherwise (:func:`.verdict.judge`).
+    unexplained : tuple of dict
+        What is left: the tests that still fired after the named effects (statistic, threshold,
+        evidence, where), the generic components and the partial effects.
+    partial_effects : tuple of Effect
+        Effects in the model whose name the tests do not support (``evidence["reason"]``).
+    components : tuple of Component
+        Structure-agnostic components of the residual (:mod:`.generic`), in order.
+    tests_named : tuple of ResidualTest
+        Residual tests on the model with the named effects, before the generic stage.
+    generic_rounds : tuple of dict
+        Every generic candidate tried, per round (JSON-safe).
+    y_named : ndarray or None
+        The prediction of the model with the named effects only (`y_model` adds the components).
     """
 
     effects: tuple[Effect, ...]
@@ -124,6 +140,13 @@ class FitResult:
     rounds: tuple[dict[str, Any], ...] = field(default=(), repr=False)
     base: dict[str, Any] = field(default_factory=dict, repr=False)
     uses_native_basis: bool = False
+    verdict: str = "explained"
+    unexplained: tuple[dict[str, Any], ...] = field(default=(), repr=False)
+    partial_effects: tuple[Effect, ...] = ()
+    components: tuple[Any, ...] = ()
+    tests_named: tuple[Any, ...] = field(default=(), repr=False)
+    generic_rounds: tuple[dict[str, Any], ...] = field(default=(), repr=False)
+    y_named: Optional[np.ndarray] = field(default=None, repr=False)
 
     @property
     def effect_names(self) -> tuple[str, ...]:
@@ -201,6 +224,14 @@ class FitResult:
                 "rounds": list(self.rounds),
                 "base": self.base,
                 "uses_native_basis": self.uses_native_basis,
+                "verdict": self.verdict,
+                "unexplained": list(self.unexplained),
+                "orientation": self.base.get("orientation"),
+                "output": self.base.get("output"),
+                "partial_effects": [{"name": e.name, "params": e.params, "evidence": e.evidence} for e in self.partial_effects],
+                "generic": [c.to_dict() for c in self.components],
+                "tests_named": {tt.name: tt.to_dict() for tt in self.tests_named},
+                "generic_rounds": list(self.generic_rounds),
             }
         )
 

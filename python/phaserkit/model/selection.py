@@ -1,15 +1,28 @@
 """Forward selection of effects: which effect the residual tests point to is fitted, ranked and kept.
 
-Each round fits every effect a fired residual test points to, ranks them by their inner-validation
-error (the tail of the fit part) and keeps the best one only when it also lowers the held-out
-error by the margin; the residual tests are then run again on the extended model. Rounds stop when
-no test fires, no candidate pays off or `max_effects` are in.
+Each round fits every effect a fired residual test points to and ranks them by their error on
+the selection part (the tail of the fit part, fitted on the part before it); the best one that
+lowers that error by the margin enters the model. The residual tests are then run again on the
+extended model. Rounds stop when no test fires, no candidate pays off or `max_effects` are in.
+The held-out part is read by nothing here: it is scored once, at the end, by the caller.
+
+An effect that enters is *claimed* (named in the result) only when the name is honest:
+
+- its parameters make physical sense (`nonsense` says why not: such a candidate is dropped);
+- after adding it, the tests that pointed to it fall below their thresholds and no other test
+  starts firing;
+- no structure-agnostic component (the `rival`, fitted on the same train part) explains the
+  residual clearly better than it does.
+
+Otherwise it stays in the model as *partial*: reported under its name with the reason, not
+claimed, and the generic stage and the verdict take over what it leaves.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
-from typing import Any, Optional
+from typing import Any, Callable, Optional
 
 import numpy as np
 
@@ -18,12 +31,25 @@ from .effects import effect_params, fit_effect, screen_effect
 from .result import Effect
 from .structure import Engine, Evaluation
 
-__all__ = ["Selection", "rmse", "select_effects"]
+__all__ = ["Selection", "REPEATABLE", "RIVAL_TOLERANCE", "rmse", "fired_tests", "nonsense", "select_effects"]
+
+#: Effects that may enter more than once (a second structural mode).
+REPEATABLE = frozenset({"resonance"})
+#: A named effect is claimed only when its selection RMSE is within this factor of what the best
+#: structure-agnostic component reaches on the same residual.
+RIVAL_TOLERANCE = 1.2
+
+Rival = Callable[[np.ndarray], tuple[float, Optional[str]]]
 
 
 def rmse(a: np.ndarray, b: np.ndarray) -> float:
     """Root mean square of ``a - b``."""
     return float(np.sqrt(np.mean((a - b) ** 2)))
+
+
+def fired_tests(tests: tuple[ResidualTest, ...]) -> list[ResidualTest]:
+    """The tests that fire and count for a verdict (report-only tests left out)."""
+    return [tt for tt in tests if tt.significant and not tt.detail.get("report_only", False)]
 
 
 @dataclass(frozen=True)
@@ -34,21 +60,78 @@ class Selection:
     ----------
     final : Evaluation
         The final model (the base model when nothing was kept).
-    holdout_rmse : float
-        Its RMSE on the held-out part.
     effects : tuple of Effect
-        Effects kept, in order.
+        Effects claimed, in order.
+    partial : tuple of Effect
+        Effects in the model that could not be claimed (``evidence["reason"]`` says why).
     rounds : tuple of dict
         Every candidate tried in every round with its scores (not yet JSON-safe).
     tests : tuple of ResidualTest
         The residual tests on the final model (fit part only).
+    stages : tuple of (str, Evaluation)
+        Each effect that entered, in order, with the model it made (for the report's trace).
     """
 
     final: Evaluation
-    holdout_rmse: float
     effects: tuple[Effect, ...]
+    partial: tuple[Effect, ...]
     rounds: tuple[dict[str, Any], ...]
     tests: tuple[ResidualTest, ...]
+    stages: tuple[tuple[str, Evaluation], ...] = ()
+
+
+def _gain(u: np.ndarray, y_hat: np.ndarray) -> float:
+    """Least-squares slope of the model's output against the input (fit part)."""
+    du = u - u.mean()
+    return float(du @ (y_hat - y_hat.mean()) / max(float(du @ du), 1e-300))
+
+
+def nonsense(name: str, params: dict[str, Any], *, gain: float, span: float) -> Optional[str]:
+    """Why `params` of effect `name` make no physical sense, or None when they do.
+
+    Creep continues a step in its own direction and is a fraction of the static response: its
+    coefficients must sum to the gain's sign and stay below the gain. A drift must stay within
+    twice the output's span over the fit part.
+    """
+    if name == "creep":
+        total = float(sum(params["coefficients"]))
+        if total * gain <= 0:
+            return f"creep coefficients sum to {total:.3g} against a gain of {gain:.3g}: creep has the gain's sign"
+        if abs(total) > abs(gain):
+            return f"creep coefficients sum to {total / gain:.3g} times the gain: creep is a fraction of it"
+    if name == "drift":
+        x = np.linspace(-0.5, 0.5, 101)
+        trend = sum(a * x ** (j + 1) for j, a in enumerate(params["coefficients"]))
+        if float(np.ptp(trend)) > 2.0 * span:
+            return f"the drift spans {float(np.ptp(trend)) / span:.3g} times the output's span over the fit part"
+    return None
+
+
+def _fired_by_candidate(tests: tuple[ResidualTest, ...]) -> dict[str, list[ResidualTest]]:
+    fired: dict[str, list[ResidualTest]] = {}
+    for tt in tests:
+        if tt.significant and tt.candidate is not None:
+            fired.setdefault(tt.candidate, []).append(tt)
+    # a delay and a lag before the hysteresis leave the same first-order trace: test both
+    for a, b in (("rate_dependence", "dead_time"), ("dead_time", "rate_dependence")):
+        if a in fired and b not in fired:
+            fired[b] = list(fired[a])
+    return fired
+
+
+def _honesty(
+    own: list[ResidualTest], before: tuple[ResidualTest, ...], after: tuple[ResidualTest, ...]
+) -> Optional[str]:
+    """Why the tests after adding an effect do not support its name, or None."""
+    own_names = {tt.name for tt in own}
+    was = {tt.name for tt in fired_tests(before)}
+    still = [tt for tt in fired_tests(after) if tt.name in own_names]
+    if still:
+        return "its own test still fires: " + ", ".join(f"{tt.name} ({tt.evidence:.3g}x threshold)" for tt in still)
+    risen = [tt for tt in fired_tests(after) if tt.name not in was]
+    if risen:
+        return "another test starts firing: " + ", ".join(f"{tt.name} ({tt.evidence:.3g}x threshold)" for tt in risen)
+    return None
 
 
 def select_effects(
@@ -60,8 +143,9 @@ def select_effects(
     *,
     margin: float,
     max_effects: int,
+    rival: Optional[Rival] = None,
 ) -> Selection:
-    """Add effects to `base` round by round while they pay off on unseen data.
+    """Add effects to `base` round by round while they pay off on the selection part.
 
     Parameters
     ----------
@@ -74,28 +158,26 @@ def select_effects(
     allowed : tuple of str
         Effects that may be added.
     margin : float
-        Relative drop of the held-out RMSE an effect must bring to be kept.
+        Relative drop of the selection RMSE an effect must bring to enter.
     max_effects : int
-        Upper bound on the number of effects added.
+        Upper bound on the number of effects added (claimed and partial).
+    rival : callable, optional
+        ``rival(y_train) -> (rmse, name)``: the selection RMSE the best structure-agnostic
+        component reaches on top of a model whose train-part prediction is `y_train`, and its
+        name. None: no comparison.
     """
     y, fs, n_fit = engine.y, engine.fs, engine.n_fit
-    hold = slice(n_fit, engine.T)
-    rmse_base = rmse(y[hold], base.y_hat[hold])
+    uf = u[:n_fit]
+    span = float(np.ptp(y[:n_fit])) or 1.0
     current = base
-    cur_hold = rmse_base
     added: list[Effect] = []
+    partial: list[Effect] = []
     rounds: list[dict[str, Any]] = []
-    while len(added) < max_effects:
+    stages: list[tuple[str, Evaluation]] = []
+    while len(added) + len(partial) < max_effects:
         have = set(current.spec.effects())
-        fired: dict[str, list[Any]] = {}
-        for tt in tests:
-            if tt.significant and tt.candidate is not None:
-                fired.setdefault(tt.candidate, []).append(tt)
-        # a delay and a lag before the hysteresis leave the same first-order trace: test both
-        for a, b in (("rate_dependence", "dead_time"), ("dead_time", "rate_dependence")):
-            if a in fired and b not in fired:
-                fired[b] = list(fired[a])
-        cands = [c for c in allowed if c in fired and c not in have]
+        fired = _fired_by_candidate(tests)
+        cands = [c for c in allowed if c in fired and (c not in have or c in REPEATABLE)]
         if not cands:
             break
         hints: dict[str, Any] = {}
@@ -109,7 +191,7 @@ def select_effects(
         fits = dict(screens)
         best_screen = screens[order[0]].inner_rmse
         promising = [c for c in order if screens[c].inner_rmse <= 1.5 * best_screen][:3]
-        if added:
+        if added or partial:
             # after the first effect, search only what the screening already shows to pay off
             promising = [c for c in promising if screens[c].inner_rmse < current.inner_rmse * (1.0 - 0.5 * margin)]
         for c in promising:
@@ -117,46 +199,65 @@ def select_effects(
             if full.inner_rmse < fits[c].inner_rmse:
                 fits[c] = full
         ranked = sorted(cands, key=lambda c: fits[c].inner_rmse)
-        round_info: dict[str, Any] = {"candidates": {}, "chosen": None}
+        round_info: dict[str, Any] = {"candidates": {}, "chosen": None, "inner_rmse_before": current.inner_rmse}
+        gain = _gain(uf, current.y_hat[:n_fit])
         chosen: Optional[str] = None
+        new_tests: tuple[ResidualTest, ...] = ()
+        params: dict[str, Any] = {}
         for c in ranked:
             ev = fits[c]
-            h = rmse(y[hold], ev.y_hat[hold])
-            ok_inner = ev.inner_rmse < current.inner_rmse * (1.0 - 0.5 * margin)
-            ok_hold = h < cur_hold * (1.0 - margin)
-            round_info["candidates"][c] = {
+            info: dict[str, Any] = {
                 "screen_inner_rmse": screens[c].inner_rmse,
                 "inner_rmse": ev.inner_rmse,
-                "holdout_rmse": h,
                 "evidence": [tt.evidence for tt in fired[c]],
-                "kept": bool(ok_inner and ok_hold and chosen is None),
+                "kept": False,
             }
-            # rank order decides; the first that pays off on both checks is kept
-            if chosen is None and ok_inner and ok_hold:
-                chosen = c
+            round_info["candidates"][c] = info
+            if chosen is not None:
+                continue
+            if not ev.inner_rmse < current.inner_rmse * (1.0 - margin):
+                info["rejected"] = f"lowers the selection RMSE by less than {margin:.0%}"
+                continue
+            params = effect_params(ev, c, fs)
+            why = nonsense(c, params, gain=gain, span=span)
+            if why is not None:
+                info["rejected"] = why
+                continue
+            chosen = c
+            info["kept"] = True
         round_info["chosen"] = chosen
-        round_info["inner_rmse_before"] = current.inner_rmse
-        round_info["holdout_rmse_before"] = cur_hold
         rounds.append(round_info)
         if chosen is None:
             break
         ev = fits[chosen]
-        h = rmse(y[hold], ev.y_hat[hold])
-        evidence = {
+        _, new_tests = diagnose(u, y, ev.y_hat, fs, n_fit)
+        reason = _honesty(fired[chosen], tests, new_tests)
+        rival_rmse, rival_name = (math.nan, None)
+        if reason is None and rival is not None:
+            rival_rmse, rival_name = rival(engine.train_prediction(current))
+            if ev.inner_rmse > RIVAL_TOLERANCE * rival_rmse:
+                reason = (
+                    f"a structure-agnostic component ({rival_name}) explains the residual better: selection RMSE "
+                    f"{rival_rmse:.4g} against {ev.inner_rmse:.4g}"
+                )
+        evidence: dict[str, Any] = {
             "tests": {tt.name: tt.to_dict() for tt in fired[chosen]},
             "inner_rmse_before": current.inner_rmse,
             "inner_rmse_after": ev.inner_rmse,
-            "holdout_rmse_before": cur_hold,
-            "holdout_rmse_after": h,
             "rank": 1 + ranked.index(chosen),
+            "step": len(stages),
+            "tests_after": {tt.name: tt.to_dict() for tt in new_tests if tt.name in {x.name for x in fired[chosen]}},
         }
-        added.append(Effect(chosen, effect_params(ev, chosen, fs), evidence))
-        current, cur_hold = ev, h
-        _, tests = diagnose(u, y, current.y_hat, fs, n_fit)
+        if rival is not None and not math.isnan(rival_rmse):
+            evidence["rival"] = {"name": rival_name, "inner_rmse": rival_rmse}
+        round_info["claimed"] = reason is None
+        if reason is None:
+            added.append(Effect(chosen, params, evidence))
+        else:
+            evidence["reason"] = reason
+            round_info["reason"] = reason
+            partial.append(Effect(chosen, params, evidence))
+        current, tests = ev, new_tests
+        stages.append((chosen, ev))
 
-    # the extended model must never be worse than the base on the held-out part
-    if cur_hold > rmse_base:  # pragma: no cover - every kept effect lowered it; kept as a guard
-        current, cur_hold, added = base, rmse_base, []
-        _, tests = diagnose(u, y, current.y_hat, fs, n_fit)
-
-    return Selection(current, cur_hold, tuple(added), tuple(rounds), tests)
+    return Selection(current, tuple(added), tuple(partial), tuple(rounds), tests, tuple(stages))

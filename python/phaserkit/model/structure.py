@@ -4,13 +4,18 @@ The fitted model is, from input u to output y::
 
     v = delay_d( LP_tau(u) )                      rate_dependence (LP_tau), dead_time (d)
     h = s * Gamma_W[v] + r * v + offset           base: density W >= 0 (NNLS), reversible r, sign s
-    y = M_{f,zeta}[h] + sum_k c_k (LP_tk(u) - u)   resonance (M, unit DC gain), creep bank
+    y = M_1 ... M_m [h] + sum_k c_k (LP_tk(u) - u) resonance (modes M_i, unit DC gain), creep bank
         + sum_j a_j ((t - t_c) / T)^j             drift
+
+The sign s sets the loops' orientation: s = +1 gives loops that run counterclockwise in the
+(u, y) plane (the hysteretic part lags the input), s = -1 clockwise ones (it leads); the fit
+tries both (:func:`choose_sign`).
 
 Every linear coefficient (W, r, offset, creep c_k, drift a_j) is refitted jointly by one penalised
 NNLS each time the structure changes; the nonlinear parameters of an effect (tau, d, f, zeta) are
-found by a one-dimensional search scored on the inner validation part (the tail of the fit part),
-so the final holdout is never seen by any fit.
+found by a one-dimensional search scored on the selection part (the tail of the fit part), so
+the held-out part is never seen by any fit: the grid spans the fit part's input range (inputs
+beyond it saturate the relays) and only rows of the fit part enter the least squares.
 """
 
 from __future__ import annotations
@@ -23,7 +28,7 @@ import numpy as np
 
 from .basis import LinearSolution, gram_blocks, relay_matrix, smoothness_operator, solve
 
-__all__ = ["Spec", "Evaluation", "Engine", "lowpass1", "resonance_sos", "apply_sos", "shift_rows"]
+__all__ = ["Spec", "Evaluation", "Engine", "choose_sign", "lowpass1", "resonance_sos", "apply_sos", "shift_rows"]
 
 
 @dataclass(frozen=True)
@@ -34,7 +39,7 @@ class Spec:
     delay: int = 0
     creep_taus_s: tuple[float, ...] = ()
     drift_degree: int = 0
-    resonance: Optional[tuple[float, float]] = None  # (f_hz, zeta)
+    modes: tuple[tuple[float, float], ...] = ()  # resonances (f_hz, zeta), in cascade
     saturation: Optional[tuple[float, float]] = None  # output limits (lo, hi) of a smooth clip
 
     def effects(self) -> tuple[str, ...]:
@@ -47,8 +52,7 @@ class Spec:
             out.append("rate_dependence")
         if self.delay:
             out.append("dead_time")
-        if self.resonance is not None:
-            out.append("resonance")
+        out += ["resonance"] * len(self.modes)
         if self.saturation is not None:
             out.append("saturation")
         return tuple(out)
@@ -115,6 +119,7 @@ class Evaluation:
     u_min: float
     u_max: float
     columns: tuple[str, ...]
+    train_solution: Optional[LinearSolution] = None
 
 
 class Engine:
@@ -134,6 +139,9 @@ class Engine:
         # fewer equations only cost a little noise averaging and make every fit k times cheaper)
         self.row_step = max(1, int(math.ceil(n_fit / 5000)))
         self.rows = np.arange(0, n_fit, self.row_step)
+        # the train part [0, n_train) fits, the selection part [n_train, n_fit) scores
+        self.n_train = int(round(0.75 * n_fit))
+        self.n_train_rows = int(np.searchsorted(self.rows, self.n_train))
 
     def pre_input(self, tau: Optional[float]) -> np.ndarray:
         return self.u if tau is None else lowpass1(self.u, tau, self.fs)
@@ -146,7 +154,8 @@ class Engine:
             while len(self._basis) > 3:
                 self._basis.pop(next(k for k in self._basis if k is not None))
             v = self.pre_input(tau)
-            lo, hi = float(v.min()), float(v.max())
+            # the fit part's range: the held-out input decides nothing (beyond it relays saturate)
+            lo, hi = float(v[: self.n_fit].min()), float(v[: self.n_fit].max())
             pad = 1e-9 * max(hi - lo, 1e-300)
             A = relay_matrix(v, self.n_grid, lo - pad, hi + pad)
             self._basis[key] = (A, v, lo - pad, hi + pad)
@@ -158,8 +167,8 @@ class Engine:
         v = shift_rows(v, spec.delay)
         hyst_free = [v]
         names = ["reversible"]
-        if spec.resonance is not None:
-            sos = resonance_sos(spec.resonance[0], spec.resonance[1], self.fs)
+        if spec.modes:
+            sos = np.concatenate([resonance_sos(f, z, self.fs) for f, z in spec.modes])
             A = apply_sos(sos, A)
             hyst_free = [apply_sos(sos, v)]
         cols = [np.ones(self.T)] + hyst_free
@@ -186,27 +195,65 @@ class Engine:
             # fit through the inverse of the smooth clip: the model is linear before it
             y = _unclip(y, *spec.saturation)
         if self.sign is None:
-            # the sign of the hysteresis gain: that of the input-output covariance
-            c = np.cov(self.u[: self.n_fit], self.y[: self.n_fit])[0, 1]
-            self.sign = 1.0 if c >= 0 else -1.0
+            self.sign = self.covariance_sign()
         s = self.sign
         # A'A depends only on the pre-/post-hysteresis structure: creep, drift and saturation
         # fits reuse it (the sign does not change A'A)
-        key = (spec.rate_tau_s, spec.delay, spec.resonance)
+        key = (spec.rate_tau_s, spec.delay, spec.modes)
         rows = self.rows
         Ar = A[rows]
         if key not in self._gram:
             if len(self._gram) > 64:
                 self._gram.pop(next(iter(self._gram)))
-            self._gram[key] = gram_blocks(Ar, rows.size)
+            self._gram[key] = gram_blocks(Ar, rows.size, n_train=self.n_train_rows)
         lam_use = self.lam if lam is None else (None if lam == "search" else lam)
-        sol, score = solve(s * Ar, F[rows], y[rows], rows.size, self.D, lam=lam_use, AA=self._gram[key])
+        sol, score, sol_train = solve(
+            s * Ar, F[rows], y[rows], rows.size, self.D, lam=lam_use, AA=self._gram[key],
+            n_train=self.n_train_rows, train_solution=True,
+        )
         y_hat = s * (A @ sol.w) + F @ sol.c
         if spec.saturation is not None:
             y_hat = _clip(y_hat, *spec.saturation)
-            n_tr = int(round(self.n_fit * 0.75))
+            n_tr = self.n_train
             score = float(np.sqrt(np.mean((self.y[n_tr : self.n_fit] - y_hat[n_tr : self.n_fit]) ** 2)))
-        return Evaluation(spec, y_hat, score, sol, s, lo, hi, names)
+        return Evaluation(spec, y_hat, score, sol, s, lo, hi, names, sol_train)
+
+    def covariance_sign(self) -> float:
+        """The sign of the fit part's input-output covariance (+1 when it is zero)."""
+        c = np.cov(self.u[: self.n_fit], self.y[: self.n_fit])[0, 1]
+        return 1.0 if c >= 0 else -1.0
+
+    def train_prediction(self, ev: Evaluation) -> np.ndarray:
+        """`ev`'s structure with the coefficients fitted on the train part only, over the record.
+
+        Its error on the selection part is out of sample, like `Evaluation.inner_rmse`: what a
+        rival model fitted on the same train part is compared with.
+        """
+        sol = ev.train_solution or ev.solution
+        A, F, _, _, _ = self.design(ev.spec)
+        y_hat = ev.sign * (A @ sol.w) + F @ sol.c
+        if ev.spec.saturation is not None:
+            y_hat = _clip(y_hat, *ev.spec.saturation)
+        return np.asarray(y_hat)
+
+
+def choose_sign(engine: Engine) -> Evaluation:
+    """The base model with the loop orientation that predicts the selection part better.
+
+    Both signs of the hysteretic part are fitted (penalty searched for each); the other sign
+    than the covariance's must win by 1 % of the selection error, so that a plant with no
+    hysteresis keeps the covariance's sign. Sets the engine's sign and penalty.
+    """
+    first = engine.covariance_sign()
+    best: Optional[Evaluation] = None
+    for s in (first, -first):
+        engine.sign = s
+        ev = engine.evaluate(Spec(), lam="search")
+        if best is None or ev.inner_rmse < 0.99 * best.inner_rmse:
+            best = ev
+    assert best is not None
+    engine.sign, engine.lam = best.sign, best.solution.lam
+    return best
 
 
 # --- saturation of the sensor / of the output: a smooth clip whose inverse exists inside (lo, hi)

@@ -161,25 +161,84 @@ def fit_report(res: Any, out_dir: str | Path, *, title: str = "record", labels: 
     imgs = [plot_series(res, out / "series.png", labels), plot_residuals(res, out / "residuals.png", labels),
             plot_loops(res, out / "loops.png", labels)]
     test_imgs = [plot_test(t, out / f"test_{t.name}.png", labels) for t in res.tests_before]
-    details = res.to_dict()["effect_details"]
-    effects = [f"{e.name}: {json.dumps(details[k]['params'])}" for k, e in enumerate(res.effects)] or [
-        "none: the base model leaves nothing a component would remove on unseen data"]
+    d = res.to_dict()
+    effects = [f"{e.name}: {json.dumps(d['effect_details'][k]['params'])}" for k, e in enumerate(res.effects)] or [
+        "none claimed"]
+    effects += [f"{p['name']} (partial, not claimed: {p['evidence'].get('reason', '')}): {json.dumps(p['params'])}"
+                for p in d["partial_effects"]]
     ratio = res.rmse_before / res.rmse_after if res.rmse_after > 0 else float("inf")
     unit = _unit(labels[1])
+    orient = d.get("orientation") or "none"
     sections = [
         Section("Record", [
-            f"{res.y.size} samples at {res.fs:.6g} Hz; held out from t = {res.holdout_start_s:.4g} s. Noise level "
-            f"(from differences of the base residual): {res.noise_std:.4g}{unit}.",
-            f"Held-out RMSE{unit}: base {res.rmse_before:.4g}, final {res.rmse_after:.4g} ({ratio:.2f}x)."]),
-        Section("Effects added (in order)", effects),
+            f"{res.y.size} samples at {res.fs:.6g} Hz; held out from t = {res.holdout_start_s:.4g} s (read by no "
+            f"fit, no choice and no stopping rule). Noise level (robust, from the base residual): {res.noise_std:.4g}{unit}.",
+            f"Held-out RMSE{unit}: base {res.rmse_before:.4g}, final {res.rmse_after:.4g} ({ratio:.2f}x).",
+            f"Loops of the base model: {orient} (the output {d.get('output') or 'neither'} the input"
+            + ("; a phaser cancels that with a lead, phi > 0)." if d.get("output") == "lags" else
+               "; a phaser cancels that with a lag, phi < 0)." if d.get("output") == "leads" else ").")]),
+        _verdict_section(d),
+        Section("Named effects (in order)", effects),
+        _generic_section(d),
         Section("Measured and modelled", [
             "Loops: right, the residual y minus the line through the measured loop's tips (the points at the "
             "input's minimum and maximum, the hysteresis-free line), for the measurement and both models."],
             images=imgs),
-        Section("Residual tests on the base model (fit part)",
-                       tables=[(["test", "statistic", "threshold", "fires", "points to"],
-                                [[t.name, float(t.statistic), float(t.threshold), bool(t.significant),
-                                  str(t.candidate)] for t in res.tests_before])],
-                       images=test_imgs),
+        Section("Residual tests (fit part): on the base model, after the named effects, on the final model",
+                tables=[(["test", "base: evidence", "named: evidence", "final: evidence", "threshold (base)",
+                          "points to", "where"], _test_rows(res))],
+                images=test_imgs),
     ]
     return write_html(out / "index.html", f"phaserkit fit: {title}", sections, command=command)
+
+
+def _test_rows(res: Any) -> list[list[Any]]:
+    """One row per test: its evidence (statistic / threshold; above 1 it fires) at each stage."""
+    named = {t.name: t for t in res.tests_named}
+    final = {t.name: t for t in res.tests_after}
+    rows = []
+    for t in res.tests_before:
+        def ev(x: Any) -> str:
+            if x is None:
+                return "-"
+            mark = " (fires)" if x.significant and not x.detail.get("report_only", False) else ""
+            mark = " (report only)" if x.detail.get("report_only", False) and x.significant else mark
+            return f"{x.evidence:.3g}{mark}"
+        rows.append([t.name, ev(t), ev(named.get(t.name)), ev(final.get(t.name)), float(t.threshold),
+                     str(t.candidate), json.dumps(t.detail.get("where", {}))])
+    return rows
+
+
+def _verdict_section(d: dict[str, Any]) -> Section:
+    verdict = d["verdict"]
+    if verdict == "explained":
+        return Section("Verdict: explained", [
+            "No residual test fires on the final model and the named effects needed no help: nothing the tests can "
+            "see is left in the residual."])
+    rows = []
+    for e in d["unexplained"]:
+        if "test" in e:
+            after = e.get("after_generic", {})
+            rows.append([f"test {e['test']}", e["statistic"], e["threshold"], e["evidence"], json.dumps(e.get("where", {})),
+                         "still fires" if after.get("fires") else "removed by the generic stage" if after else ""])
+        elif "component" in e:
+            rows.append([f"component {e['component']}", e["statistic"], e["threshold"], e["evidence"],
+                         json.dumps(e.get("where", {})), e.get("structure", "")])
+        else:
+            rows.append([f"partial {e['partial_effect']}", "", "", "", "", e.get("reason", "")])
+    return Section("Verdict: unexplained", [
+        "Structure is left that no named effect accounts for. It is listed here with its evidence; where a "
+        "structure-agnostic component models it, the component is given below, with no physical claim."],
+        tables=[(["what", "statistic", "threshold", "evidence", "where", "status"], rows)])
+
+
+def _generic_section(d: dict[str, Any]) -> Section:
+    comps = d.get("generic", [])
+    if not comps:
+        return Section("Structure-agnostic components", ["none kept"])
+    rows = [[c["name"], c["structure"], c["share_removed"], c["selection_rmse_before"], c["selection_rmse_after"],
+             json.dumps(c["params"])[:400]] for c in comps]
+    return Section("Structure-agnostic components (no physical claim)", [
+        "Each was chosen and sized on the selection part (the tail of the fit part) and removed the share shown of the "
+        "selection part's mean square error."],
+        tables=[(["component", "structure", "share removed", "selection RMSE before", "after", "parameters"], rows)])
