@@ -99,6 +99,10 @@ def nonsense(name: str, params: dict[str, Any], *, gain: float, span: float) -> 
             return f"creep coefficients sum to {total:.3g} against a gain of {gain:.3g}: creep has the gain's sign"
         if abs(total) > abs(gain):
             return f"creep coefficients sum to {total / gain:.3g} times the gain: creep is a fraction of it"
+        spread = float(sum(abs(c) for c in params["coefficients"]))
+        if spread > 2.0 * abs(total):
+            # terms that cancel each other make a band filter, not a relaxation after a step
+            return f"creep terms cancel each other (sum of magnitudes {spread / abs(total):.3g} times the sum)"
     if name == "drift":
         x = np.linspace(-0.5, 0.5, 101)
         trend = sum(a * x ** (j + 1) for j, a in enumerate(params["coefficients"]))
@@ -119,18 +123,20 @@ def _fired_by_candidate(tests: tuple[ResidualTest, ...]) -> dict[str, list[Resid
     return fired
 
 
-def _honesty(
-    own: list[ResidualTest], before: tuple[ResidualTest, ...], after: tuple[ResidualTest, ...]
-) -> Optional[str]:
-    """Why the tests after adding an effect do not support its name, or None."""
-    own_names = {tt.name for tt in own}
-    was = {tt.name for tt in fired_tests(before)}
-    still = [tt for tt in fired_tests(after) if tt.name in own_names]
+def _honesty(own: set[str], risen: set[str], final: tuple[ResidualTest, ...]) -> Optional[str]:
+    """Why the final tests do not support an effect's name, or None.
+
+    `own`: the tests that pointed to the effect; `risen`: those that started firing when it
+    entered. Judged on the model with every named effect in, so that two effects that mask each
+    other's traces (two modes, creep and a delay) are judged together.
+    """
+    fires = fired_tests(final)
+    still = [tt for tt in fires if tt.name in own]
     if still:
         return "its own test still fires: " + ", ".join(f"{tt.name} ({tt.evidence:.3g}x threshold)" for tt in still)
-    risen = [tt for tt in fired_tests(after) if tt.name not in was]
-    if risen:
-        return "another test starts firing: " + ", ".join(f"{tt.name} ({tt.evidence:.3g}x threshold)" for tt in risen)
+    up = [tt for tt in fires if tt.name in risen]
+    if up:
+        return "another test started firing with it: " + ", ".join(f"{tt.name} ({tt.evidence:.3g}x threshold)" for tt in up)
     return None
 
 
@@ -174,7 +180,8 @@ def select_effects(
     partial: list[Effect] = []
     rounds: list[dict[str, Any]] = []
     stages: list[tuple[str, Evaluation]] = []
-    while len(added) + len(partial) < max_effects:
+    entered: list[tuple[str, dict[str, Any], dict[str, Any], set[str], set[str], Optional[str]]] = []
+    while len(stages) < max_effects:
         have = set(current.spec.effects())
         fired = _fired_by_candidate(tests)
         cands = [c for c in allowed if c in fired and (c not in have or c in REPEATABLE)]
@@ -191,7 +198,7 @@ def select_effects(
         fits = dict(screens)
         best_screen = screens[order[0]].inner_rmse
         promising = [c for c in order if screens[c].inner_rmse <= 1.5 * best_screen][:3]
-        if added or partial:
+        if stages:
             # after the first effect, search only what the screening already shows to pay off
             promising = [c for c in promising if screens[c].inner_rmse < current.inner_rmse * (1.0 - 0.5 * margin)]
         for c in promising:
@@ -231,12 +238,14 @@ def select_effects(
             break
         ev = fits[chosen]
         _, new_tests = diagnose(u, y, ev.y_hat, fs, n_fit)
-        reason = _honesty(fired[chosen], tests, new_tests)
+        was = {tt.name for tt in fired_tests(tests)}
+        risen = {tt.name for tt in fired_tests(new_tests)} - was
         rival_rmse, rival_name = (math.nan, None)
-        if reason is None and rival is not None:
+        beaten: Optional[str] = None
+        if rival is not None:
             rival_rmse, rival_name = rival(engine.train_prediction(current))
             if ev.inner_rmse > RIVAL_TOLERANCE * rival_rmse:
-                reason = (
+                beaten = (
                     f"a structure-agnostic component ({rival_name}) explains the residual better: selection RMSE "
                     f"{rival_rmse:.4g} against {ev.inner_rmse:.4g}"
                 )
@@ -246,18 +255,23 @@ def select_effects(
             "inner_rmse_after": ev.inner_rmse,
             "rank": 1 + ranked.index(chosen),
             "step": len(stages),
-            "tests_after": {tt.name: tt.to_dict() for tt in new_tests if tt.name in {x.name for x in fired[chosen]}},
         }
         if rival is not None and not math.isnan(rival_rmse):
             evidence["rival"] = {"name": rival_name, "inner_rmse": rival_rmse}
-        round_info["claimed"] = reason is None
-        if reason is None:
-            added.append(Effect(chosen, params, evidence))
-        else:
-            evidence["reason"] = reason
-            round_info["reason"] = reason
-            partial.append(Effect(chosen, params, evidence))
+        entered.append((chosen, params, evidence, {tt.name for tt in fired[chosen]}, risen, beaten))
         current, tests = ev, new_tests
         stages.append((chosen, ev))
+
+    # names are judged once every named effect is in (see `_honesty`)
+    for name, params, evidence, own, risen, beaten in entered:
+        reason = beaten or _honesty(own, risen, tests)
+        evidence["tests_after"] = {tt.name: tt.to_dict() for tt in tests if tt.name in own}
+        if reason is None:
+            added.append(Effect(name, params, evidence))
+        else:
+            partial.append(Effect(name, params, {**evidence, "reason": reason}))
+        rounds[evidence["step"]]["claimed"] = reason is None
+        if reason is not None:
+            rounds[evidence["step"]]["reason"] = reason
 
     return Selection(current, tuple(added), tuple(partial), tuple(rounds), tests, tuple(stages))
