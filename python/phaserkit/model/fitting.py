@@ -21,10 +21,10 @@ from .._validate import as_1d, integer, positive, real
 from .basis import blas_single_thread, uses_native_basis
 from .diagnosis import diagnose
 from .effects import EFFECTS
-from .generic import fit_generic
+from .generic import GENERIC_KINDS, fit_generic
 from .result import Effect, FitResult, jsonable
-from .selection import Rival, rmse, select_effects
-from .structure import Engine, choose_sign
+from .selection import Rival, Selection, rmse, select_effects
+from .structure import Engine, Evaluation, choose_sign
 from .verdict import judge, orientation
 
 __all__ = ["MIN_SAMPLES", "MAX_MAGNITUDE", "fit"]
@@ -161,38 +161,55 @@ def _fit(
     # the model is invariant to an input offset (grid on the input range; offset and reversible
     # part are free): centre the input so that large offsets (1e6 + small swing) keep precision
     u_centre = 0.5 * (float(u[:n_fit].min()) + float(u[:n_fit].max()))
-    eng = Engine(u - u_centre, y, fs, n_fit, n_grid)
-    base = choose_sign(eng)
 
-    sigma, tests_before = diagnose(u, y, base.y_hat, fs, n_fit)
-    rival: Optional[Rival] = None
-    if use_generic:
-        def rival(y_train: np.ndarray) -> tuple[float, Optional[str]]:
-            # one generic component on the residual of a model fitted on the train part: its
-            # selection RMSE is out of sample, like the named candidates' inner RMSE
-            g = fit_generic(u, y, y_train, fs, eng.n_train, n_fit, margin=margin, max_components=1)
-            return g.selection_rmse_after, (g.components[0].name if g.components else None)
+    def named_stage(y_used: np.ndarray) -> tuple[Engine, Evaluation, float, tuple[Any, ...], Selection]:
+        """Base model and named effects on the record with output `y_used`."""
+        eng = Engine(u - u_centre, y_used, fs, n_fit, n_grid)
+        base = choose_sign(eng)
+        sigma, tests = diagnose(u, y_used, base.y_hat, fs, n_fit)
+        rival: Optional[Rival] = None
+        if use_generic:
+            def rival(y_train: np.ndarray) -> tuple[float, Optional[str]]:
+                # one generic component on the residual of a model fitted on the train part: its
+                # selection RMSE is out of sample, like the named candidates' inner RMSE
+                g = fit_generic(u, y_used, y_train, fs, eng.n_train, n_fit, margin=margin, max_components=1)
+                return g.selection_rmse_after, (g.components[0].name if g.components else None)
+        sel = select_effects(eng, base, tests, u, allowed, margin=margin, max_effects=max_effects, rival=rival)
+        return eng, base, sigma, tests, sel
 
-    sel = select_effects(eng, base, tests_before, u, allowed, margin=margin, max_effects=max_effects, rival=rival)
-    tests_named = sel.tests
-    y_named = sel.final.y_hat
+    eng, base, sigma, tests_before, sel = named_stage(y)
+    y_base = base.y_hat
     components: tuple[Any, ...] = ()
     generic_rounds: tuple[dict[str, Any], ...] = ()
-    y_model = y_named
-    tests_after = tests_named
+    y_model = sel.final.y_hat
+    tests_after = sel.tests
     if use_generic:
-        gen = fit_generic(u, y, y_named, fs, eng.n_train, n_fit, margin=margin)
-        components, generic_rounds = gen.components, gen.rounds
+        gen = fit_generic(u, y, sel.final.y_hat, fs, eng.n_train, n_fit, margin=margin)
+        lines = [k for k, c in enumerate(gen.components) if c.name == "spectral_lines"]
+        if lines:
+            # lines the input does not carry are no part of the plant, but they disturb the named
+            # effects' searches (and the noise level): take them out and fit the plant again
+            y_lines = np.sum([gen.contributions[k] for k in lines], axis=0)
+            eng, _, sigma, _, sel = named_stage(y - y_lines)
+            rest = fit_generic(u, y - y_lines, sel.final.y_hat, fs, eng.n_train, n_fit, margin=margin,
+                               kinds=tuple(k for k in GENERIC_KINDS if k != "spectral_lines"))
+            components = tuple(gen.components[k] for k in lines) + rest.components
+            generic_rounds = gen.rounds + rest.rounds
+            y_model = sel.final.y_hat + y_lines + rest.y_hat
+        else:
+            components, generic_rounds = gen.components, gen.rounds
+            y_model = sel.final.y_hat + gen.y_hat
         if components:
-            y_model = y_named + gen.y_hat
             _, tests_after = diagnose(u, y, y_model, fs, n_fit)
+    tests_named = sel.tests
+    y_named = sel.final.y_hat
     verdict, unexplained = judge(tests_named, tests_after, components, sel.partial, margin=margin)
 
     # the held-out part, read once, for the report: nothing above saw it
     hold = slice(n_fit, T)
-    rmse_base = rmse(y[hold], base.y_hat[hold])
+    rmse_base = rmse(y[hold], y_base[hold])
     rmse_after = rmse(y[hold], y_model[hold])
-    effects_out, partial_out = _trace_holdout(sel.effects, sel.partial, sel.stages, base.y_hat, y[hold], hold)
+    effects_out, partial_out = _trace_holdout(sel.effects, sel.partial, sel.stages, y_base, y[hold], hold)
 
     base_info = {
         "n_grid": n_grid,
@@ -217,7 +234,7 @@ def _fit(
         t=np.arange(T) / fs,
         u=u,
         y=y,
-        y_base=base.y_hat,
+        y_base=y_base,
         y_model=y_model,
         noise_std=sigma,
         tests_before=tests_before,

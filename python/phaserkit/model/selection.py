@@ -94,15 +94,21 @@ def nonsense(name: str, params: dict[str, Any], *, gain: float, span: float) -> 
     twice the output's span over the fit part.
     """
     if name == "creep":
-        total = float(sum(params["coefficients"]))
-        if total * gain <= 0:
-            return f"creep coefficients sum to {total:.3g} against a gain of {gain:.3g}: creep has the gain's sign"
-        if abs(total) > abs(gain):
-            return f"creep coefficients sum to {total / gain:.3g} times the gain: creep is a fraction of it"
-        spread = float(sum(abs(c) for c in params["coefficients"]))
-        if spread > 2.0 * abs(total):
-            # terms that cancel each other make a band filter, not a relaxation after a step
-            return f"creep terms cancel each other (sum of magnitudes {spread / abs(total):.3g} times the sum)"
+        # after a unit step of the input the bank adds g(t) = sum_k c_k (1 - exp(-t / tau_k)):
+        # creep continues the step in the gain's direction, monotonically, by a fraction of it
+        c = np.asarray(params["coefficients"], float)
+        taus = np.asarray(params["time_constants_s"], float)
+        t = np.concatenate([[0.0], np.geomspace(taus.min() / 10.0, 2.0 * taus.max(), 400)])
+        g = (c[None, :] * -np.expm1(-t[:, None] / taus[None, :])).sum(axis=1) * np.sign(gain or 1.0)
+        total = float(g[-1])
+        if total <= 0:
+            return f"creep would move the output {abs(total):.3g} against the step's direction (gain {gain:.3g})"
+        if total > abs(gain):
+            return f"creep would add {total / abs(gain):.3g} times the static gain after a step: creep is a fraction of it"
+        back = float(np.sum(np.maximum(-np.diff(g), 0.0)))
+        if back > 0.25 * total:
+            # a bank whose terms cancel each other is a band filter, not a relaxation after a step
+            return f"the creep response after a step is not monotonic (it moves back {back / total:.3g} times its rise)"
     if name == "drift":
         x = np.linspace(-0.5, 0.5, 101)
         trend = sum(a * x ** (j + 1) for j, a in enumerate(params["coefficients"]))
