@@ -35,7 +35,7 @@ GENERIC_KINDS = ("spectral_lines", "input_dynamics", "output_dynamics", "static_
 
 # Rows per least-squares fit: the regressors are simulated at the full rate, the fits use every
 # k-th row beyond this many (the coefficients of a few smooth columns need no more).
-_MAX_ROWS = 20000
+_MAX_ROWS = 8000
 # A variant with more parameters must beat a simpler one of the same kind by this much (relative
 # selection RMSE) to be preferred: ties go to the simpler structure.
 _PARSIMONY = 0.005
@@ -45,7 +45,13 @@ _LINE_RATIO = 40.0
 _INPUT_LINE_RATIO = 40.0
 # Lines at up to this harmonic of one of the input's own lines belong to the model.
 _INPUT_HARMONICS = 10
+# An input line this far below the input's strongest one (power) carries nothing worth a model term.
+_INPUT_LEVEL = 1e-4
 _MAX_ORDER = 4
+# Least damping ratio of a filter pole (Q <= 100), and its slowest decay as a fraction of the
+# train part's duration (see `_stabilise`).
+_MIN_DAMPING = 0.005
+_MAX_DECAY_SHARE = 0.25
 
 
 # --------------------------------------------------------------------------- public results
@@ -182,8 +188,15 @@ class _Context:
         self.u, self.y_model, self.fs = u, y_model, fs
         self.T, self.n_train, self.n_fit = u.shape[0], n_train, n_fit
         self.step = max(1, -(-n_train // _MAX_ROWS))
-        self.rows = slice(0, n_train, self.step)
-        self._input_lines: Optional[tuple[np.ndarray, np.ndarray, np.ndarray]] = None
+        # one row drawn in each block of `step` (a fixed draw, independent of the data): a regular
+        # stride would alias a line at a multiple of fs / step onto a constant
+        jitter = np.random.default_rng(0).integers(0, self.step, size=-(-n_train // self.step))
+        rows = np.arange(0, n_train, self.step) + jitter
+        self.rows = rows[rows < n_train]
+        self.r0 = np.zeros(n_fit)
+        self._kept: Optional[np.ndarray] = None  # (p, n_fit) regressors of the kept components
+        self._kept_svd: Optional[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = None
+        self._input_lines: Optional[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = None
         self._bases: dict[tuple[str, bytes], np.ndarray] = {}
         self._rate: Optional[np.ndarray] = None
 
@@ -205,35 +218,66 @@ class _Context:
             self._bases[key] = _spline_basis(self.source(of), knots)
         return self._bases[key]
 
-    def score(self, cand: _Candidate, r: np.ndarray, *, all_rows: bool = False) -> _Candidate:
-        """Fit `cand`'s coefficients to `r` on the train part, score it on the selection part."""
+    def begin_round(self, r0: np.ndarray, kept: Optional[np.ndarray]) -> None:
+        """Score the next candidates against residual `r0` jointly with the kept regressors `kept`."""
+        self.r0, self._kept, self._kept_svd = r0, kept, None
+        if kept is not None:
+            K = kept[:, self.rows].T
+            sk = _col_scale(K)
+            U, sv, Vt = np.linalg.svd(K / sk, full_matrices=False)
+            keep = sv > sv[0] * 1e-10
+            self._kept_svd = (U[:, keep], sv[keep], Vt[keep], sk)
+
+    def score(self, cand: _Candidate) -> _Candidate:
+        """Fit `cand`'s coefficients (with the kept components' ones) to the residual on the train
+        part, score the fit on the selection part."""
         X = cand.build(self.n_fit)
-        rows = slice(0, self.n_train) if all_rows else self.rows
-        coef = _lstsq(X[:, rows].T, r[rows])
-        fitted = coef @ X
+        rows, r0 = self.rows, self.r0
+        C = X[:, rows].T
+        if self._kept is None or self._kept_svd is None:
+            coef = _lstsq(C, r0[rows])
+            fitted = coef @ X
+        else:
+            # Frisch-Waugh: fit the candidate to what the kept regressors cannot explain, then
+            # the kept coefficients to the rest
+            U, sv, Vt, sk = self._kept_svd
+            sc = _col_scale(C)
+            Cs = C / sc
+            rt = r0[rows]
+            Cp = Cs - U @ (U.T @ Cs)
+            rp = rt - U @ (U.T @ rt)
+            cs = np.linalg.lstsq(Cp, rp, rcond=1e-10)[0]
+            ks = Vt.T @ ((U.T @ (rt - Cs @ cs)) / sv)
+            coef = cs / sc
+            fitted = (ks / sk) @ self._kept + coef @ X
         sel = slice(self.n_train, self.n_fit)
-        cand.selection_rmse = _rms(r[sel] - fitted[sel])
+        cand.selection_rmse = _rms(r0[sel] - fitted[sel])
         cand.coef, cand.fitted = coef, fitted
         return cand
 
-    def input_lines(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The input's periodogram over its background on the train part, and its strong lines (Hz)."""
+    def input_lines(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The input's periodogram on the train part, its ratio to the local background, and its
+        strong lines (Hz)."""
         if self._input_lines is None:
-            freqs, ratio, _ = _spectrum_ratio(self.u[: self.n_train], self.fs)
+            freqs, ratio, P = _spectrum_ratio(self.u[: self.n_train], self.fs)
             peaks = _peaks(ratio, 2.5 * _INPUT_LINE_RATIO)
-            top = peaks[np.argsort(ratio[peaks])[::-1][:5]]
+            top = peaks[np.argsort(P[peaks])[::-1][:5]]
             logr = np.log(ratio + 1e-300)
             lines = np.array([_parabolic_freq(freqs, logr, int(p)) for p in top])
-            self._input_lines = (freqs, ratio, lines)
+            self._input_lines = (freqs, ratio, P, lines)
         return self._input_lines
 
     def input_carries(self, f: float) -> bool:
-        """Whether the input holds a line at `f`, or `f` is a low harmonic of one of its strong lines."""
-        freqs, ratio, lines = self.input_lines()
+        """Whether the input holds a line at `f` (standing out of its background and within
+        `_INPUT_LEVEL` of its strongest), or `f` is a low harmonic of one of its strongest lines."""
+        freqs, ratio, P, lines = self.input_lines()
         res = self.fs / self.n_train
         near = np.abs(freqs - f) <= 1.5 * res
-        if near.any() and float(ratio[near].max()) > _INPUT_LINE_RATIO:
-            return True
+        if near.any():
+            j = np.flatnonzero(near)[int(np.argmax(ratio[near]))]
+            # a periodic input has a comb of lines everywhere; far below its main content they carry nothing
+            if ratio[j] > _INPUT_LINE_RATIO and P[j] >= _INPUT_LEVEL * float(P.max()):
+                return True
         for f_in in lines:
             if f_in > 0:
                 k = round(f / f_in)
@@ -246,10 +290,16 @@ def _rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(x * x))) if x.size else 0.0
 
 
+def _col_scale(A: np.ndarray) -> np.ndarray:
+    """RMS of each column of `A` (1 for an all-zero column)."""
+    scale = np.sqrt(np.einsum("ij,ij->j", A, A) / max(A.shape[0], 1))
+    scale[~(scale > 0)] = 1.0
+    return scale
+
+
 def _lstsq(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Least squares with the columns scaled to unit RMS (the regressors differ in scale by decades)."""
-    scale = np.sqrt(np.mean(A * A, axis=0))
-    scale[~(scale > 0)] = 1.0
+    scale = _col_scale(A)
     coef = np.linalg.lstsq(A / scale, b, rcond=None)[0]
     return np.asarray(coef / scale)
 
@@ -264,7 +314,7 @@ def _pick(variants: list[_Candidate]) -> _Candidate:
 # --------------------------------------------------------------------------- spectral lines
 
 
-def _spectrum_ratio(x: np.ndarray, fs: float) -> tuple[np.ndarray, np.ndarray, int]:
+def _spectrum_ratio(x: np.ndarray, fs: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Hann periodogram of `x` (zero-padded 2x) over its local median: narrow lines stand out."""
     n = x.shape[0]
     nfft = 1 << max(4, int(math.ceil(math.log2(2 * n))))
@@ -279,7 +329,7 @@ def _spectrum_ratio(x: np.ndarray, fs: float) -> tuple[np.ndarray, np.ndarray, i
     bg = np.interp(np.arange(P.size), centres, med)
     floor = max(float(np.median(P)), 1e-300) * 1e-12
     freqs = np.fft.rfftfreq(nfft, 1.0 / fs)
-    return freqs, P / np.maximum(bg, floor), nfft
+    return freqs, P / np.maximum(bg, floor), P
 
 
 def _peaks(ratio: np.ndarray, threshold: float) -> np.ndarray:
@@ -393,10 +443,10 @@ def _spectral_lines(ctx: _Context, r: np.ndarray) -> Optional[_Candidate]:
     width = 0.5 * res / max(harmonics)
     g = golden_section(lambda f: -_line_energy(x, t, f, harmonics), f0 - width, f0 + width, iters=18)
     f0 = g.x
-    variants = [ctx.score(_lines_candidate(ctx, f0, harmonics), r, all_rows=True)]
+    variants = [ctx.score(_lines_candidate(ctx, f0, harmonics))]
     if len(harmonics) > 1:
         gk = golden_section(lambda f: -_line_energy(x, t, f, (1,)), f_top - 0.5 * res, f_top + 0.5 * res, iters=18)
-        variants.append(ctx.score(_lines_candidate(ctx, gk.x, (1,)), r, all_rows=True))
+        variants.append(ctx.score(_lines_candidate(ctx, gk.x, (1,))))
     best = _pick(variants)
     best.variants = [{"structure": v.structure, "selection_rmse": v.selection_rmse} for v in variants]
     return best
@@ -405,18 +455,24 @@ def _spectral_lines(ctx: _Context, r: np.ndarray) -> Optional[_Candidate]:
 # --------------------------------------------------------------------------- rational filters
 
 
-def _stabilise(a: np.ndarray) -> np.ndarray:
-    """Denominator with every pole inside the unit circle (unstable ones reflected, radius < 1 - 1e-5)."""
+def _stabilise(a: np.ndarray, fs: float, sigma_min: float) -> np.ndarray:
+    """Denominator with every pole stable and decaying: unstable poles reflected into the unit
+    circle, each continuous equivalent s = fs ln z given a decay rate of at least `sigma_min`
+    (1/s) and a damping ratio of at least `_MIN_DAMPING`.
+
+    A pole that decays slower than that is no filter: undamped it rings on whatever the input
+    holds at its frequency (that is a line, for `spectral_lines`), real and slow it is an
+    integrator (the integrator variant)."""
     if a.size <= 1:
         return a
-    p = np.roots(a)
-    mag = np.abs(p)
-    out = mag > 1.0
-    p[out] = 1.0 / np.conj(p[out])
-    mag = np.abs(p)
-    lim = 1.0 - 1e-5
-    p = np.where(mag > lim, p * (lim / np.maximum(mag, 1e-300)), p)
-    return np.real(np.poly(p))
+    p = np.roots(a).astype(complex)
+    p[np.abs(p) < 1e-300] = 1e-300
+    sp = fs * np.log(p)
+    w = np.abs(sp.imag)
+    floor = np.maximum(sigma_min, _MIN_DAMPING * w / math.sqrt(1.0 - _MIN_DAMPING**2))
+    sigma = np.maximum(np.abs(sp.real), floor)
+    p_new = np.exp((-sigma + 1j * sp.imag) / fs)
+    return np.real(np.poly(p_new))
 
 
 def _lags(x: np.ndarray, nb: int) -> np.ndarray:
@@ -428,19 +484,22 @@ def _lags(x: np.ndarray, nb: int) -> np.ndarray:
     return out
 
 
-def _steiglitz_mcbride(x: np.ndarray, r: np.ndarray, na: int, nb: int, step: int, iters: int = 6) -> np.ndarray:
+def _steiglitz_mcbride(
+    x: np.ndarray, r: np.ndarray, na: int, nb: int, rows: np.ndarray, fs: float, iters: int = 5
+) -> np.ndarray:
     """Denominator (na + 1 coefficients, z^-1) of r ~ B/A x + c by Steiglitz-McBride iterations on `rows`."""
     from scipy.signal import lfilter
 
     a = np.ones(1)
-    rows = np.arange(max(na, nb), x.shape[0], step)
+    rows = rows[rows >= max(na, nb)]
     for _ in range(iters):
         xf = lfilter([1.0], a, x)
         rf = lfilter([1.0], a, r)
         cols = [xf[rows - k] for k in range(nb)] + [-rf[rows - k] for k in range(1, na + 1)] + [np.ones(rows.size)]
         theta = _lstsq(np.array(cols).T, rf[rows])
-        a_new = _stabilise(np.concatenate([[1.0], theta[nb : nb + na]]))
-        done = np.max(np.abs(a_new - a)) < 1e-7 if a.size == a_new.size else False
+        sigma_min = 1.0 / (_MAX_DECAY_SHARE * x.shape[0] / fs)
+        a_new = _stabilise(np.concatenate([[1.0], theta[nb : nb + na]]), fs, sigma_min)
+        done = np.max(np.abs(a_new - a)) < 1e-6 if a.size == a_new.size else False
         a = a_new
         if done:
             break
@@ -515,11 +574,11 @@ def _dynamics(ctx: _Context, r: np.ndarray, kind: str) -> Optional[_Candidate]:
     xc = x[:n] - x[0]
     xi = np.cumsum(x[:n]) / ctx.fs
     for order in range(1, max_order + 1):
-        a = _steiglitz_mcbride(xc, r[:n], order, order + 1, ctx.step)
-        variants.append(ctx.score(_filter_candidate(ctx, kind, x, path, a, order + 1, False), r))
+        a = _steiglitz_mcbride(xc, r[:n], order, order + 1, ctx.rows, ctx.fs)
+        variants.append(ctx.score(_filter_candidate(ctx, kind, x, path, a, order + 1, False)))
         na = order - 1
-        a_i = _steiglitz_mcbride(xi, r[:n], na, order, ctx.step) if na > 0 else np.ones(1)
-        variants.append(ctx.score(_filter_candidate(ctx, kind, x, path, a_i, order, True), r))
+        a_i = _steiglitz_mcbride(xi, r[:n], na, order, ctx.rows, ctx.fs) if na > 0 else np.ones(1)
+        variants.append(ctx.score(_filter_candidate(ctx, kind, x, path, a_i, order, True)))
     best = _pick(variants)
     best.variants = [{"structure": v.structure, "selection_rmse": v.selection_rmse} for v in variants]
     return best
@@ -534,7 +593,8 @@ def _spline_basis(x: np.ndarray, knots: np.ndarray) -> np.ndarray:
 
     t = np.concatenate([[knots[0]] * 3, knots, [knots[-1]] * 3])
     xc = np.clip(x, knots[0], knots[-1])
-    return np.ascontiguousarray(BSpline.design_matrix(xc, t, 3).toarray().T)
+    k = t.size - 4
+    return np.ascontiguousarray(BSpline(t, np.eye(k), 3)(xc).T)
 
 
 def _breakpoints(x: np.ndarray, n_int: int) -> Optional[np.ndarray]:
@@ -612,28 +672,28 @@ def _static_map(ctx: _Context, r: np.ndarray, a_input: Optional[np.ndarray]) -> 
         def lag_score(log_tau: float, knots: np.ndarray = knots5, of: str = of) -> float:
             tau = float(math.exp(log_tau))
             if tau not in cache:
-                cache[tau] = ctx.score(_map_candidate(ctx, of, knots, {"kind": "lag", "tau_s": tau}), r)
+                cache[tau] = ctx.score(_map_candidate(ctx, of, knots, {"kind": "lag", "tau_s": tau}))
             return cache[tau].selection_rmse
 
         lo, hi = math.log(1.0 / fs), math.log(max(dur / 5.0, 2.0 / fs))
-        grid = np.linspace(lo, hi, 9)
+        grid = np.linspace(lo, hi, 8)
         sc = [lag_score(float(g)) for g in grid]
         k = int(np.argmin(sc))
-        golden_section(lag_score, float(grid[max(k - 1, 0)]), float(grid[min(k + 1, grid.size - 1)]), iters=7)
+        golden_section(lag_score, float(grid[max(k - 1, 0)]), float(grid[min(k + 1, grid.size - 1)]), iters=5)
         best_lag = min(cache.values(), key=lambda c: c.selection_rmse)
         filters: list[dict[str, Any]] = [{"kind": "none"}, {"kind": "integrator"}]
         if a_input is not None and a_input.size > 1:
             filters.append({"kind": "all_pole", "a": a_input.tolist()})
         mine.append(best_lag)
         for filt in filters:
-            mine.append(ctx.score(_map_candidate(ctx, of, knots5, filt), r))
+            mine.append(ctx.score(_map_candidate(ctx, of, knots5, filt)))
         # the knots for the best filter
         top = min(mine, key=lambda c: c.selection_rmse)
         filt = top.info["filter"]
         for n_int in (2, 3, 8):
             kn = _breakpoints(src[:n_fit], n_int)
             if kn is not None and kn.size != knots5.size:
-                mine.append(ctx.score(_map_candidate(ctx, of, kn, filt), r))
+                mine.append(ctx.score(_map_candidate(ctx, of, kn, filt)))
         variants += mine
     if not variants:
         return None
@@ -679,20 +739,20 @@ def _gain_candidate(ctx: _Context, form: str, tau_s: float = 0.0) -> _Candidate:
 def _gain_modulation(ctx: _Context, r: np.ndarray) -> Optional[_Candidate]:
     if float(np.ptp(ctx.y_model[: ctx.n_fit])) <= 0.0:
         return None
-    variants = [ctx.score(_gain_candidate(ctx, "linear"), r), ctx.score(_gain_candidate(ctx, "quadratic"), r)]
+    variants = [ctx.score(_gain_candidate(ctx, "linear")), ctx.score(_gain_candidate(ctx, "quadratic"))]
     dur = ctx.n_fit / ctx.fs
     cache: dict[float, _Candidate] = {}
 
     def exp_score(log_tau: float) -> float:
         tau = float(math.exp(log_tau))
         if tau not in cache:
-            cache[tau] = ctx.score(_gain_candidate(ctx, "exponential", tau), r)
+            cache[tau] = ctx.score(_gain_candidate(ctx, "exponential", tau))
         return cache[tau].selection_rmse
 
-    grid = np.linspace(math.log(dur / 50.0), math.log(2.0 * dur), 7)
+    grid = np.linspace(math.log(dur / 50.0), math.log(2.0 * dur), 6)
     sc = [exp_score(float(g)) for g in grid]
     k = int(np.argmin(sc))
-    golden_section(exp_score, float(grid[max(k - 1, 0)]), float(grid[min(k + 1, grid.size - 1)]), iters=6)
+    golden_section(exp_score, float(grid[max(k - 1, 0)]), float(grid[min(k + 1, grid.size - 1)]), iters=5)
     variants.append(min(cache.values(), key=lambda c: c.selection_rmse))
     best = _pick(variants)
     best.variants = [{"structure": v.structure, "selection_rmse": v.selection_rmse} for v in variants]
@@ -801,6 +861,22 @@ def fit_generic(
         return _fit_generic(u, y[:n_fit].copy(), y_model, fs, n_train, n_fit, margin, max_components, kinds)
 
 
+def _search(ctx: _Context, kind: str, cur: np.ndarray, a_input: Optional[np.ndarray]) -> Optional[_Candidate]:
+    """The best variant of `kind` for the current residual `cur` (None when it does not apply)."""
+    if kind == "spectral_lines":
+        return _spectral_lines(ctx, cur)
+    if kind in ("input_dynamics", "output_dynamics"):
+        return _dynamics(ctx, cur, kind)
+    if kind == "static_map_dynamics":
+        return _static_map(ctx, cur, a_input)
+    return _gain_modulation(ctx, cur)
+
+
+def _train_fit(ctx: _Context, X: np.ndarray, r0: np.ndarray) -> np.ndarray:
+    """Least-squares fit of `r0` by the rows of `X` on the train part, over the fit part."""
+    return np.asarray(_lstsq(X[:, ctx.rows].T, r0[ctx.rows]) @ X)
+
+
 def _fit_generic(
     u: np.ndarray, y_fit: np.ndarray, y_model: np.ndarray, fs: float, n_train: int, n_fit: int, margin: float, max_components: int, kinds: tuple[str, ...]
 ) -> GenericFit:
@@ -816,23 +892,17 @@ def _fit_generic(
         before = _rms(cur[sel])
         if not before > 0.0:
             break
+        ctx.begin_round(r0, np.vstack([c.build(n_fit) for c, _, _ in kept]) if kept else None)
         cands: list[_Candidate] = []
         a_input: Optional[np.ndarray] = None
         for kind in GENERIC_KINDS:  # a fixed order: the static map reuses the input filter's poles
             if kind not in kinds:
                 continue
-            if kind == "spectral_lines":
-                c = _spectral_lines(ctx, cur)
-            elif kind in ("input_dynamics", "output_dynamics"):
-                c = _dynamics(ctx, cur, kind)
-                if c is not None and kind == "input_dynamics":
-                    a_input = _plain_denominator(c)
-            elif kind == "static_map_dynamics":
-                c = _static_map(ctx, cur, a_input)
-            else:
-                c = _gain_modulation(ctx, cur)
+            c = _search(ctx, kind, cur, a_input)
             if c is not None:
                 cands.append(c)
+                if kind == "input_dynamics":
+                    a_input = _plain_denominator(c)
         record: dict[str, Any] = {
             "round": len(rounds) + 1,
             "selection_rmse_before": before,
@@ -849,10 +919,14 @@ def _fit_generic(
             break
         record["kept"] = best.kind
         kept.append((best, before, best.selection_rmse))
-        cur = cur - best.fitted
+        # the kept components refitted with it (train part): the next round's residual
+        cur = r0 - best.fitted
 
+    if len(kept) >= 2:
+        _backfit(ctx, kept, r0, rounds)
     if not kept:
         return GenericFit((), np.zeros(T), rmse0, rmse0, tuple(_plain(r) for r in rounds), ())
+    rmse_after = _rms((r0 - _train_fit(ctx, np.vstack([c.build(n_fit) for c, _, _ in kept]), r0))[sel])
     # joint refit of the linear coefficients on the whole fit part, nonlinear parameters fixed
     blocks = [c.build(T) for c, _, _ in kept]
     X = np.vstack(blocks)
@@ -864,10 +938,44 @@ def _fit_generic(
         ck = coef[i : i + k]
         i += k
         contribs.append(ck @ B)
-        share = 1.0 - (after * after) / (before * before)
+        share = 1.0 - (after * after) / (before * before) if before > 0 else 0.0
         comps.append(Component(c.kind, c.structure, _plain(c.describe(ck)), before, after, share))
     y_hat = np.sum(contribs, axis=0)
-    return GenericFit(tuple(comps), y_hat, rmse0, kept[-1][2], tuple(_plain(r) for r in rounds), tuple(contribs))
+    return GenericFit(tuple(comps), y_hat, rmse0, rmse_after, tuple(_plain(r) for r in rounds), tuple(contribs))
+
+
+def _backfit(ctx: _Context, kept: list[tuple[_Candidate, float, float]], r0: np.ndarray, rounds: list[dict[str, Any]]) -> None:
+    """One pass over the kept components: re-search each one's nonlinear parameters (same kind)
+    with the others in the model, and take the new variant when it lowers the selection RMSE.
+
+    Greedy order leaves traces: a component added while a later one was still in the residual
+    may have bent its poles or time constant towards it."""
+    sel = slice(ctx.n_train, ctx.n_fit)
+    n_fit = ctx.n_fit
+    now = _rms((r0 - _train_fit(ctx, np.vstack([c.build(n_fit) for c, _, _ in kept]), r0))[sel])
+    for i in range(len(kept)):
+        others = [c for j, (c, _, _) in enumerate(kept) if j != i]
+        Xo = np.vstack([c.build(n_fit) for c in others])
+        cur = r0 - _train_fit(ctx, Xo, r0)
+        before = _rms(cur[sel])
+        ctx.begin_round(r0, Xo)
+        a_input = next((_plain_denominator(c) for c in others if c.kind == "input_dynamics"), None)
+        c = _search(ctx, kept[i][0].kind, cur, a_input)
+        took = c is not None and c.selection_rmse < now * (1.0 - 1e-3)
+        rounds.append(
+            {
+                "refit_of": i + 1,
+                "kind": kept[i][0].kind,
+                "was": kept[i][0].structure,
+                "candidate": None if c is None else c.structure,
+                "selection_rmse_before": now,
+                "selection_rmse_candidate": None if c is None else c.selection_rmse,
+                "taken": took,
+            }
+        )
+        if took and c is not None:
+            kept[i] = (c, before, c.selection_rmse)
+            now = c.selection_rmse
 
 
 def _plain_denominator(c: _Candidate) -> Optional[np.ndarray]:
