@@ -719,21 +719,32 @@ def _gain_candidate(ctx: _Context, form: str, tau_s: float = 0.0) -> _Candidate:
         return [np.ones_like(s), 1.0 - np.exp(-t / tau_s)]
 
     def build(n: int) -> np.ndarray:
+        # m(t) (y_model - mean) + d(t), d of the same form as m: the gain's centre (the plant's
+        # zero) is unknown, and a gain modulated about another centre than the model's mean adds
+        # d(t) = m(t) (mean - centre)
         t = np.arange(n) / fs
         z = ctx.y_model[:n] - zmean
-        return np.array([m * z for m in shapes(t)])
+        m = shapes(t)
+        return np.array([mk * z for mk in m] + m)
 
     def describe(coef: np.ndarray) -> dict[str, Any]:
         ends = np.array([0.0, (n_fit - 1) / fs])
-        m = coef @ np.array(shapes(ends))
-        out: dict[str, Any] = {"form": form, "coefficients": coef.tolist(), "model_mean": zmean, "time_scale_s": t_fit}
+        k = coef.size // 2
+        m = coef[:k] @ np.array(shapes(ends))
+        out: dict[str, Any] = {
+            "form": form,
+            "coefficients": coef[:k].tolist(),
+            "offset_coefficients": coef[k:].tolist(),
+            "model_mean": zmean,
+            "time_scale_s": t_fit,
+        }
         if form == "exponential":
             out["tau_s"] = tau_s
         out["gain_change_over_fit_part"] = float(m[1] - m[0])
         return out
 
     label = {"linear": "linearly", "quadratic": "quadratically", "exponential": f"as 1 - exp(-t / {tau_s:.3g} s)"}[form]
-    return _Candidate("gain_modulation", f"model gain modulated {label} in time", build, describe, n_params=len(shapes(np.zeros(1))) + (1 if form == "exponential" else 0))
+    return _Candidate("gain_modulation", f"model gain modulated {label} in time", build, describe, n_params=2 * len(shapes(np.zeros(1))) + (1 if form == "exponential" else 0))
 
 
 def _gain_modulation(ctx: _Context, r: np.ndarray) -> Optional[_Candidate]:
@@ -762,7 +773,10 @@ def _gain_modulation(ctx: _Context, r: np.ndarray) -> Optional[_Candidate]:
 # --------------------------------------------------------------------------- the stage
 
 
-def _check(u: Any, y: Any, y_model: Any, fs: Any, n_train: Any, n_fit: Any, margin: Any, max_components: Any, kinds: Any) -> tuple:
+_Checked = tuple[np.ndarray, np.ndarray, np.ndarray, float, int, int, float, int, tuple[str, ...]]
+
+
+def _check(u: Any, y: Any, y_model: Any, fs: Any, n_train: Any, n_fit: Any, margin: Any, max_components: Any, kinds: Any) -> _Checked:
     u = as_1d(u, "u")
     T = u.shape[0]
     y = as_1d(y, "y", finite=False)
@@ -785,11 +799,11 @@ def _check(u: Any, y: Any, y_model: Any, fs: Any, n_train: Any, n_fit: Any, marg
     max_components = integer(max_components, "max_components", minimum=0)
     if isinstance(kinds, str) or not isinstance(kinds, Iterable):
         raise ValueError(f"kinds: expected a sequence of names from {', '.join(GENERIC_KINDS)}, got {kinds!r}")
-    kinds = tuple(kinds)
-    for i, k in enumerate(kinds):
+    names = tuple(kinds)
+    for i, k in enumerate(names):
         if k not in GENERIC_KINDS:
             raise ValueError(f"kinds[{i}]: unknown kind {k!r}; allowed: {', '.join(GENERIC_KINDS)}")
-    return u, y, y_model, fs, n_train, n_fit, margin, max_components, kinds
+    return u, y, y_model, fs, n_train, n_fit, margin, max_components, names
 
 
 def fit_generic(
@@ -854,11 +868,11 @@ def fit_generic(
     """
     from .basis import blas_single_thread
 
-    u, y, y_model, fs, n_train, n_fit, margin, max_components, kinds = _check(
-        u, y, y_model, fs, n_train, n_fit, margin, max_components, kinds
-    )
+    checked = _check(u, y, y_model, fs, n_train, n_fit, margin, max_components, kinds)
+    u_, y_, y_model_, fs_, n_train_, n_fit_, margin_, max_components_, kinds_ = checked
     with blas_single_thread():
-        return _fit_generic(u, y[:n_fit].copy(), y_model, fs, n_train, n_fit, margin, max_components, kinds)
+        # only the fit part of y goes further
+        return _fit_generic(u_, y_[:n_fit_].copy(), y_model_, fs_, n_train_, n_fit_, margin_, max_components_, kinds_)
 
 
 def _search(ctx: _Context, kind: str, cur: np.ndarray, a_input: Optional[np.ndarray]) -> Optional[_Candidate]:
