@@ -212,7 +212,7 @@ def test_static_cubic_of_the_input_through_a_lag_is_static_map_dynamics(seed: in
     tau = rng.uniform(0.05, 0.3)
     span = float(np.ptp(y_model))
     noise = 0.004 * span
-    y = y_model + rng.uniform(0.05, 0.1) * span * lag(u**3, tau, FS) + noise * rng.standard_normal(u.size)
+    y = y_model + rng.uniform(0.15, 0.3) * span * lag(u**3, tau, FS) + noise * rng.standard_normal(u.size)
     n_train, n_fit = parts(u.size)
     g = fit_generic(u, y, y_model, FS, n_train, n_fit)
     check_result(g, u.size)

@@ -195,7 +195,8 @@ class _Context:
         self.rows = rows[rows < n_train]
         self.r0 = np.zeros(n_fit)
         self._kept: Optional[np.ndarray] = None  # (p, n_fit) regressors of the kept components
-        self._kept_svd: Optional[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = None
+        self._kept_svd: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
+        self.all_rows = np.arange(n_train)
         self._input_lines: Optional[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = None
         self._bases: dict[tuple[str, bytes], np.ndarray] = {}
         self._rate: Optional[np.ndarray] = None
@@ -220,27 +221,35 @@ class _Context:
 
     def begin_round(self, r0: np.ndarray, kept: Optional[np.ndarray]) -> None:
         """Score the next candidates against residual `r0` jointly with the kept regressors `kept`."""
-        self.r0, self._kept, self._kept_svd = r0, kept, None
-        if kept is not None:
-            K = kept[:, self.rows].T
+        self.r0, self._kept = r0, kept
+        self._kept_svd = {}
+
+    def _svd_of_kept(self, rows: np.ndarray, key: str) -> Optional[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+        if self._kept is None:
+            return None
+        if key not in self._kept_svd:
+            K = self._kept[:, rows].T
             sk = _col_scale(K)
             U, sv, Vt = np.linalg.svd(K / sk, full_matrices=False)
             keep = sv > sv[0] * 1e-10
-            self._kept_svd = (U[:, keep], sv[keep], Vt[keep], sk)
+            self._kept_svd[key] = (U[:, keep], sv[keep], Vt[keep], sk)
+        return self._kept_svd[key]
 
-    def score(self, cand: _Candidate) -> _Candidate:
+    def score(self, cand: _Candidate, *, all_rows: bool = False) -> _Candidate:
         """Fit `cand`'s coefficients (with the kept components' ones) to the residual on the train
-        part, score the fit on the selection part."""
+        part (every row with `all_rows`, else the subsample), score the fit on the selection part."""
         X = cand.build(self.n_fit)
-        rows, r0 = self.rows, self.r0
+        rows = self.all_rows if all_rows else self.rows
+        r0 = self.r0
         C = X[:, rows].T
-        if self._kept is None or self._kept_svd is None:
+        svd = self._svd_of_kept(rows, "all" if all_rows else "sub")
+        if self._kept is None or svd is None:
             coef = _lstsq(C, r0[rows])
             fitted = coef @ X
         else:
             # Frisch-Waugh: fit the candidate to what the kept regressors cannot explain, then
             # the kept coefficients to the rest
-            U, sv, Vt, sk = self._kept_svd
+            U, sv, Vt, sk = svd
             sc = _col_scale(C)
             Cs = C / sc
             rt = r0[rows]
@@ -559,7 +568,7 @@ def _filter_candidate(ctx: _Context, kind: str, x: np.ndarray, path: str, a: np.
 
     what = "the input" if path == "input" else "the model output"
     structure = f"order-{order} rational filter from {what}" + (", with an integrator" if integrator else "")
-    return _Candidate(kind, structure, build, describe, n_params=nb + a.size)
+    return _Candidate(kind, structure, build, describe, n_params=nb + a.size + (1 if integrator else 0))
 
 
 def _dynamics(ctx: _Context, r: np.ndarray, kind: str) -> Optional[_Candidate]:
@@ -887,8 +896,9 @@ def _search(ctx: _Context, kind: str, cur: np.ndarray, a_input: Optional[np.ndar
 
 
 def _train_fit(ctx: _Context, X: np.ndarray, r0: np.ndarray) -> np.ndarray:
-    """Least-squares fit of `r0` by the rows of `X` on the train part, over the fit part."""
-    return np.asarray(_lstsq(X[:, ctx.rows].T, r0[ctx.rows]) @ X)
+    """Least-squares fit of `r0` by the rows of `X` on the whole train part, over the fit part."""
+    n = ctx.n_train
+    return np.asarray(_lstsq(X[:, :n].T, r0[:n]) @ X)
 
 
 def _fit_generic(
@@ -917,6 +927,10 @@ def _fit_generic(
                 cands.append(c)
                 if kind == "input_dynamics":
                     a_input = _plain_denominator(c)
+        # the kinds' best variants compared with their coefficients fitted on every train row (the
+        # searches use a subsample; an integrator extrapolates the subsample's coefficient error)
+        for c in cands:
+            ctx.score(c, all_rows=True)
         record: dict[str, Any] = {
             "round": len(rounds) + 1,
             "selection_rmse_before": before,
@@ -975,6 +989,8 @@ def _backfit(ctx: _Context, kept: list[tuple[_Candidate, float, float]], r0: np.
         ctx.begin_round(r0, Xo)
         a_input = next((_plain_denominator(c) for c in others if c.kind == "input_dynamics"), None)
         c = _search(ctx, kept[i][0].kind, cur, a_input)
+        if c is not None:
+            ctx.score(c, all_rows=True)
         took = c is not None and c.selection_rmse < now * (1.0 - 1e-3)
         rounds.append(
             {
