@@ -4,18 +4,27 @@ After the named effects, `fit_generic` models the residual ``r = y - y_model`` w
 components and makes no physical claim: narrow-band lines the input does not carry
 (``spectral_lines``), low-order rational filters from the input or from the model output
 (``input_dynamics``, ``output_dynamics``), a static map of the input or of its rate through a
-lag, an integrator or a rational filter (``static_map_dynamics``, Hammerstein form) and a slow
-modulation of the model's gain (``gain_modulation``).
+lag, an integrator or an all-pole filter (``static_map_dynamics``, Hammerstein form) and a slow
+modulation of the model's gain, ``m(t) (y_model - mean) + d(t)`` with d of the same form as m
+(the gain's centre is unknown) (``gain_modulation``).
 
 Each candidate has nonlinear parameters (frequencies, poles, time constants, knots, orders) and
 linear coefficients. Both are chosen on the fit part only: the coefficients by least squares on
 the train part ``[0, n_train)``, the nonlinear parameters and the variant by the RMSE on the
-selection part ``[n_train, n_fit)``. Selection is forward greedy: each round tries every kind
-(its best variant) on the current residual and keeps the best one only when it lowers the
-selection RMSE by the relative `margin`. At the end the kept components' coefficients are refitted
-jointly on ``[0, n_fit)`` with their nonlinear parameters fixed, and their contributions are
-computed over the whole record (filters simulated, lines continued, spline maps clamped to the
-fit part's range, modulations of low order). ``y[n_fit:]`` is never read.
+selection part ``[n_train, n_fit)``. Selection is forward greedy: each round searches every kind
+on the current residual, refits each kind's best variant together with the kept components (their
+nonlinear parameters fixed) on the train part, and keeps the best one only when it lowers the
+selection RMSE by the relative `margin`; among kinds within 0.5 % of the best the one with fewer
+parameters wins. One backfit pass then re-searches each kept component with the others in the
+model (a component added early may have bent towards a structure added later). At the end the
+kept components' coefficients are refitted jointly on ``[0, n_fit)`` with their nonlinear
+parameters fixed, and their contributions are computed over the whole record (filters simulated,
+lines continued, spline maps clamped to the fit part's range, modulations of low order).
+``y[n_fit:]`` is never read.
+
+Cost: about 0.6-1 s of one core per round on 100 000 samples (searches regress on at most
+8000 train rows; the filters run at the full rate); a call runs up to ``max_components + 1``
+rounds plus the backfit pass.
 """
 
 from __future__ import annotations
@@ -43,6 +52,8 @@ _PARSIMONY = 0.005
 _LINE_RATIO = 40.0
 # Peak of the input's periodogram over its local median that counts as a line the input carries.
 _INPUT_LINE_RATIO = 40.0
+# Fewest cycles a line makes in the train part.
+_MIN_LINE_CYCLES = 10
 # Lines at up to this harmonic of one of the input's own lines belong to the model.
 _INPUT_HARMONICS = 10
 # An input line this far below the input's strongest one (power) carries nothing worth a model term.
@@ -424,8 +435,9 @@ def _spectral_lines(ctx: _Context, r: np.ndarray) -> Optional[_Candidate]:
     freqs, ratio, _ = _spectrum_ratio(x, fs)
     res = fs / n
     peaks = _peaks(ratio, _LINE_RATIO)
-    # below a few resolution bins a "line" is a trend (drift, dynamics), near Nyquist it is aliasing
-    peaks = peaks[(freqs[peaks] > 3 * res) & (freqs[peaks] < 0.5 * fs - 3 * res)]
+    # a line makes at least `_MIN_LINE_CYCLES` cycles in the train part (slower, it is a trend:
+    # drift or slow dynamics, and it cannot be told from one); near Nyquist it is aliasing
+    peaks = peaks[(freqs[peaks] > _MIN_LINE_CYCLES * res) & (freqs[peaks] < 0.5 * fs - 3 * res)]
     if peaks.size == 0:
         return None
     peaks = peaks[np.argsort(ratio[peaks])[::-1][:24]]
