@@ -418,6 +418,9 @@ def _local_floor(p: np.ndarray, half: int) -> np.ndarray:
     return np.asarray(median_filter(p, size=2 * half + 1, mode="nearest"))
 
 
+_MAX_HARMONIC = 10
+
+
 def _test_lines(r: np.ndarray, u: np.ndarray, fs: float, sigma: float) -> ResidualTest:
     """Narrow-band lines in the residual that neither the input nor its harmonics carry.
 
@@ -426,7 +429,7 @@ def _test_lines(r: np.ndarray, u: np.ndarray, fs: float, sigma: float) -> Residu
     bins would by chance (one chance in 10^4 per record), when its amplitude (least squares at
     the peak) is worth modelling, when it persists (20 cycles at least, the same amplitude in both
     halves of the fit part), and when the input has no line at that frequency or at an integer
-    fraction of it (a periodic input leaves its harmonics in the misfit).
+    fraction of it up to the tenth (a periodic input leaves its harmonics in the misfit).
     """
     n = r.size
     w = np.hanning(n)
@@ -443,20 +446,15 @@ def _test_lines(r: np.ndarray, u: np.ndarray, fs: float, sigma: float) -> Residu
     cand = np.flatnonzero((z > z_needed) & (f > 0))
     # local maxima only
     cand = [int(i) for i in cand if z[i] >= z[max(i - 1, 0)] and z[i] >= z[min(i + 1, nb - 1)]]
-    u_lines = np.flatnonzero((zu > z_needed) & (f > 0))
+    u_lines = np.flatnonzero((zu > z_needed) & (f >= 20.0 / (n / fs)))
     lines: list[tuple[float, float]] = []
     t = np.arange(n) / fs
     t_fit = n / fs
     tol = 2  # bins; Hann's main lobe
     for i in sorted(cand, key=lambda i: -z[i])[:20]:
-        carried = False
-        for j in u_lines:
-            h = i / j
-            k = round(h)
-            if k >= 1 and abs(i - k * j) <= tol * max(1, k // 4):
-                carried = True
-                break
-        if carried:
+        # the input's line or one of its first harmonics (the bin of the input's line is known
+        # to half a bin, so the k-th harmonic to k/2 bins)
+        if any(1 <= round(i / j) <= _MAX_HARMONIC and abs(i - round(i / j) * j) <= tol + 0.5 * round(i / j) for j in u_lines):
             continue
         # amplitude at the refined frequency (parabolic interpolation of the log peak)
         a, b, c = (math.log(max(pr[max(i + d, 0) if i + d < nb else nb - 1], 1e-300)) for d in (-1, 0, 1))
