@@ -443,9 +443,9 @@ def _test_lines(r: np.ndarray, u: np.ndarray, fs: float, sigma: float) -> Residu
     zu = pu / np.maximum(floor_u, 1e-300)
     nb = pr.size
     z_needed = math.log(nb) + math.log(1e4)
-    cand = np.flatnonzero((z > z_needed) & (f > 0))
+    above = np.flatnonzero((z > z_needed) & (f > 0))
     # local maxima only
-    cand = [int(i) for i in cand if z[i] >= z[max(i - 1, 0)] and z[i] >= z[min(i + 1, nb - 1)]]
+    cand = [int(i) for i in above if z[i] >= z[max(i - 1, 0)] and z[i] >= z[min(i + 1, nb - 1)]]
     u_lines = np.flatnonzero((zu > z_needed) & (f >= 20.0 / (n / fs)))
     lines: list[tuple[float, float]] = []
     t = np.arange(n) / fs
