@@ -15,16 +15,19 @@ from __future__ import annotations
 
 from typing import Any, Optional, Sequence, Union
 
+import math
+from dataclasses import fields, replace
+
 import numpy as np
 
 from .._validate import as_1d, integer, positive, real
 from .basis import blas_single_thread, uses_native_basis
 from .diagnosis import diagnose
 from .effects import EFFECTS
-from .generic import GENERIC_KINDS, fit_generic
+from .generic import GENERIC_KINDS, Component, GenericFit, fit_generic
 from .result import Effect, FitResult, jsonable
-from .selection import Rival, Selection, rmse, select_effects
-from .structure import Engine, Evaluation, choose_sign
+from .selection import Rival, Selection, fired_tests, rmse, select_effects
+from .structure import Engine, Evaluation, Spec, choose_sign, either_sign
 from .verdict import judge, orientation
 
 __all__ = ["MIN_SAMPLES", "MAX_MAGNITUDE", "fit"]
@@ -183,22 +186,45 @@ def _fit(
     generic_rounds: tuple[dict[str, Any], ...] = ()
     y_model = sel.final.y_hat
     tests_after = sel.tests
+    def gen_kinds(lines_found: tuple[Component, ...]) -> tuple[str, ...]:
+        # once lines are taken out of the record, they are not searched again
+        return tuple(k for k in GENERIC_KINDS if not (lines_found and k == "spectral_lines"))
+
     if use_generic:
+        y_used, y_lines = y, np.zeros(T)
+        line_comps: tuple[Component, ...] = ()
         gen = fit_generic(u, y, sel.final.y_hat, fs, eng.n_train, n_fit, margin=margin)
         lines = [k for k, c in enumerate(gen.components) if c.name == "spectral_lines"]
         if lines:
             # lines the input does not carry are no part of the plant, but they disturb the named
             # effects' searches (and the noise level): take them out and fit the plant again
             y_lines = np.sum([gen.contributions[k] for k in lines], axis=0)
-            eng, _, sigma, _, sel = named_stage(y - y_lines)
-            rest = fit_generic(u, y - y_lines, sel.final.y_hat, fs, eng.n_train, n_fit, margin=margin,
-                               kinds=tuple(k for k in GENERIC_KINDS if k != "spectral_lines"))
-            components = tuple(gen.components[k] for k in lines) + rest.components
-            generic_rounds = gen.rounds + rest.rounds
-            y_model = sel.final.y_hat + y_lines + rest.y_hat
-        else:
-            components, generic_rounds = gen.components, gen.rounds
-            y_model = sel.final.y_hat + gen.y_hat
+            line_comps = tuple(gen.components[k] for k in lines)
+            generic_rounds = gen.rounds
+            y_used = y - y_lines
+            eng, _, sigma, _, sel = named_stage(y_used)
+            gen = fit_generic(u, y_used, sel.final.y_hat, fs, eng.n_train, n_fit, margin=margin,
+                              kinds=gen_kinds(line_comps))
+        routes = [(sel.final, gen)]
+        if sel.partial:
+            # the generic stage takes over what a partial effect claims: try the model without the
+            # partial effects too, and keep the better on the selection part
+            bare = eng.evaluate(_claimed_spec(sel), lam="search")
+            routes.append((bare, fit_generic(u, y_used, bare.y_hat, fs, eng.n_train, n_fit, margin=margin,
+                                             kinds=gen_kinds(line_comps))))
+        best_route: Optional[tuple[float, np.ndarray, GenericFit, tuple[Component, ...]]] = None
+        for core, g in routes:
+            option: tuple[float, np.ndarray, GenericFit, tuple[Component, ...]] = (_score(core, g), core.y_hat, g, ())
+            if fired_tests(sel.tests) or g.components:
+                # structure is left: dynamics after the hysteresis, fitted jointly with it
+                option = _joint_output(eng, core, g, u, y_used, fs, n_fit, margin)
+            if best_route is None or option[0] < best_route[0]:
+                best_route = option
+        assert best_route is not None
+        _, y_core, gen, joint = best_route
+        components = line_comps + joint + gen.components
+        generic_rounds = generic_rounds + gen.rounds
+        y_model = y_lines + y_core + gen.y_hat
         if components:
             _, tests_after = diagnose(u, y, y_model, fs, n_fit)
     tests_named = sel.tests
@@ -250,6 +276,117 @@ def _fit(
         generic_rounds=tuple(jsonable(r) for r in generic_rounds),
         y_named=y_named,
     )
+
+
+def _claimed_spec(sel: Selection) -> Spec:
+    """The final structure with only the claimed effects: the partial ones' changes undone."""
+    claimed = {e.evidence["step"] for e in sel.effects}
+    spec, prev = Spec(), Spec()
+    for step, (_, ev) in enumerate(sel.stages):
+        now = ev.spec
+        if step in claimed:
+            changes = {}
+            for f in fields(Spec):
+                a, b = getattr(prev, f.name), getattr(now, f.name)
+                if a == b:
+                    continue
+                if f.name == "modes":
+                    changes["modes"] = spec.modes + b[len(a):]
+                elif f.name == "delay":
+                    changes["delay"] = spec.delay + b - a
+                else:
+                    changes[f.name] = b
+            spec = replace(spec, **changes)
+        prev = now
+    return spec
+
+
+def _score(ev: Evaluation, gen: GenericFit) -> float:
+    """Selection RMSE of a named model plus its generic components (out of sample for the last stage)."""
+    return gen.selection_rmse_after if gen.components else ev.inner_rmse
+
+
+def _output_filter(params: dict[str, Any]) -> tuple[tuple[float, ...], ...]:
+    """The filter ``1 + B/A`` an output-dynamics component ``r = B/A [y_model]`` makes of the model."""
+    from scipy.signal import tf2sos
+
+    b, a = np.asarray(params["b"], float), np.asarray(params["a"], float)
+    n = max(a.size, b.size)
+    num = np.pad(a, (0, n - a.size)) + np.pad(b, (0, n - b.size))
+    return tuple(tuple(float(x) for x in row) for row in tf2sos(num, np.pad(a, (0, n - a.size))))
+
+
+def _first_order(kind: str, f_hz: float, fs: float) -> tuple[tuple[float, ...], ...]:
+    """A first-order high-pass or low-pass at `f_hz` (matched pole), as one second-order section."""
+    a = math.exp(-2.0 * math.pi * f_hz / fs)
+    if kind == "high_pass":
+        b = (0.5 * (1 + a), -0.5 * (1 + a), 0.0)
+    else:
+        b = (1.0 - a, 0.0, 0.0)
+    return ((*b, 1.0, -a, 0.0),)
+
+
+def _joint_output(
+    eng: Engine, named: Evaluation, gen: GenericFit, u: np.ndarray, y_used: np.ndarray, fs: float, n_fit: int,
+    margin: float,
+) -> tuple[float, np.ndarray, GenericFit, tuple[Component, ...]]:
+    """Linear dynamics after the hysteresis, fitted jointly with it (an output-error structure).
+
+    A filter found from the model output into the residual was fitted against a hysteresis that
+    had bent to mimic it (an AC-coupled sensor, a slow sensor, a second mode). Fitted jointly,
+    with the sign of the hysteretic part chosen again, the pair predicts what the two stages in
+    turn cannot. Candidates: a first-order high-pass and low-pass (corner searched) and the
+    filter ``1 + B/A`` of an output-dynamics component ``r = B/A [y_model]``. Kept only when it
+    lowers the named model's selection RMSE by the margin and, with the generic components
+    fitted again on top of it, beats the two stages in turn on the selection part. Returns the
+    selection score, the core model's prediction, the generic components on top of it and the
+    joint component (none when the stages in turn are kept).
+    """
+    from .._search import golden_section
+
+    dur = n_fit / fs
+    tried: dict[tuple[tuple[float, ...], ...], Evaluation] = {}
+
+    def score(post: tuple[tuple[float, ...], ...]) -> float:
+        if post not in tried:
+            tried[post] = either_sign(eng, replace(named.spec, post=named.spec.post + post))
+        return tried[post].inner_rmse
+
+    names: dict[tuple[tuple[float, ...], ...], str] = {}
+    lo, hi = math.log(max(0.5 / dur, 1e-6 * fs)), math.log(0.25 * fs)
+    for kind in ("high_pass", "low_pass"):
+        grid = np.linspace(lo, hi, 7)
+        sc = [score(_first_order(kind, math.exp(x), fs)) for x in grid]
+        k = int(np.argmin(sc))
+        found = golden_section(lambda x: score(_first_order(kind, math.exp(x), fs)),
+                               grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)], 6).x
+        post = _first_order(kind, math.exp(found), fs)
+        score(post)
+        names[post] = f"first-order {kind.replace('_', '-')} at {math.exp(found):.4g} Hz after the hysteresis"
+    for c in gen.components:
+        if c.name == "output_dynamics" and not c.params.get("integrator") and "b" in c.params:
+            post = _output_filter(c.params)
+            score(post)
+            names[post] = f"order-{2 * len(post)} rational filter after the hysteresis"
+    best_post = min(names, key=lambda p: tried[p].inner_rmse)
+    ev = tried[best_post]
+    keep: tuple[float, np.ndarray, GenericFit, tuple[Component, ...]] = (_score(named, gen), named.y_hat, gen, ())
+    if not ev.inner_rmse < named.inner_rmse * (1.0 - margin):
+        return keep
+    g2 = fit_generic(u, y_used, ev.y_hat, fs, eng.n_train, n_fit, margin=margin)
+    if not _score(ev, g2) < keep[0]:
+        return keep
+    before = named.inner_rmse
+    comp = Component(
+        name="output_dynamics",
+        structure=names[best_post] + ", fitted jointly with it",
+        params={"sos": [list(r) for r in best_post], "joint": True, "path": "after_hysteresis",
+                "sign": ev.sign},
+        selection_rmse_before=before,
+        selection_rmse_after=ev.inner_rmse,
+        share_removed=1.0 - (ev.inner_rmse / before) ** 2 if before > 0 else 0.0,
+    )
+    return _score(ev, g2), ev.y_hat, g2, (comp,)
 
 
 def _trace_holdout(

@@ -28,7 +28,9 @@ import numpy as np
 
 from .basis import LinearSolution, gram_blocks, relay_matrix, smoothness_operator, solve
 
-__all__ = ["Spec", "Evaluation", "Engine", "choose_sign", "lowpass1", "resonance_sos", "apply_sos", "shift_rows"]
+__all__ = [
+    "Spec", "Evaluation", "Engine", "choose_sign", "either_sign", "lowpass1", "resonance_sos", "apply_sos", "free_response", "shift_rows",
+]
 
 
 @dataclass(frozen=True)
@@ -41,6 +43,9 @@ class Spec:
     drift_degree: int = 0
     modes: tuple[tuple[float, float], ...] = ()  # resonances (f_hz, zeta), in cascade
     saturation: Optional[tuple[float, float]] = None  # output limits (lo, hi) of a smooth clip
+    # a structure-agnostic filter after the hysteresis (second-order sections, scipy's rows),
+    # fitted jointly with it: no named effect (see phaserkit.model.fitting)
+    post: tuple[tuple[float, ...], ...] = ()
 
     def effects(self) -> tuple[str, ...]:
         out = []
@@ -95,6 +100,23 @@ def apply_sos(sos: np.ndarray, x: np.ndarray) -> np.ndarray:
     zi = zi.reshape(zi.shape + (1,) * x0.ndim) * x0[None, None, ...]
     y, _ = sosfilt(sos, x, axis=0, zi=zi)
     return np.asarray(y)
+
+
+def free_response(sos: np.ndarray, n: int) -> list[np.ndarray]:
+    """Columns p^k (real and imaginary parts) for the distinct poles p of `sos`, k = 0..n-1."""
+    from scipy.signal import sos2zpk
+
+    _, poles, _ = sos2zpk(sos)
+    k = np.arange(n)
+    out: list[np.ndarray] = []
+    for p in poles:
+        if abs(p) >= 1.0 or p.imag < 0:
+            continue  # one column pair per conjugate pair; an undecaying pole is the offset's
+        z = np.power(complex(p), k)
+        out.append(z.real.copy())
+        if p.imag > 0:
+            out.append(z.imag.copy())
+    return out
 
 
 def shift_rows(x: np.ndarray, d: int) -> np.ndarray:
@@ -171,8 +193,17 @@ class Engine:
             sos = np.concatenate([resonance_sos(f, z, self.fs) for f, z in spec.modes])
             A = apply_sos(sos, A)
             hyst_free = [apply_sos(sos, v)]
+        if spec.post:
+            sos = np.asarray(spec.post, dtype=float)
+            A = apply_sos(sos, A)
+            hyst_free = [apply_sos(sos, hyst_free[0])]
         cols = [np.ones(self.T)] + hyst_free
         names = ["offset"] + names
+        if spec.post:
+            # the filter's free response: a record that did not start in its steady state
+            # (a sensor switched on with the record) leaves it, and it decays
+            cols += free_response(np.asarray(spec.post, dtype=float), self.T)
+            names += [f"post_start_{k}" for k in range(len(cols) - len(names))]
         if spec.creep_taus_s:
             u = self.u
             for tau in spec.creep_taus_s:
@@ -199,7 +230,7 @@ class Engine:
         s = self.sign
         # A'A depends only on the pre-/post-hysteresis structure: creep, drift and saturation
         # fits reuse it (the sign does not change A'A)
-        key = (spec.rate_tau_s, spec.delay, spec.modes)
+        key = (spec.rate_tau_s, spec.delay, spec.modes, spec.post)
         rows = self.rows
         Ar = A[rows]
         if key not in self._gram:
@@ -235,6 +266,21 @@ class Engine:
         if ev.spec.saturation is not None:
             y_hat = _clip(y_hat, *ev.spec.saturation)
         return np.asarray(y_hat)
+
+
+def either_sign(engine: Engine, spec: Spec) -> Evaluation:
+    """`spec` fitted with both signs of the hysteretic part (penalty searched); the better on the
+    selection part (the engine's sign wins ties within 1 %). The engine is left as it was."""
+    keep = engine.sign if engine.sign is not None else engine.covariance_sign()
+    best: Optional[Evaluation] = None
+    for s in (keep, -keep):
+        engine.sign = s
+        ev = engine.evaluate(spec, lam="search")
+        if best is None or ev.inner_rmse < 0.99 * best.inner_rmse:
+            best = ev
+    engine.sign = keep
+    assert best is not None
+    return best
 
 
 def choose_sign(engine: Engine) -> Evaluation:
