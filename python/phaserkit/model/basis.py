@@ -124,11 +124,14 @@ class Gram:
         return g
 
 
-def nnls_gram(H: np.ndarray, b: np.ndarray, maxiter: int = 0) -> np.ndarray:
+def nnls_gram(H: np.ndarray, b: np.ndarray, maxiter: int = 0, x0: Optional[np.ndarray] = None) -> np.ndarray:
     """min x'Hx - 2b'x subject to x >= 0, H symmetric positive definite (active set on the Gram).
 
     The Lawson-Hanson iteration written on the normal equations (Bro and de Jong's form), so a
-    T x p problem costs p x p work per step once the Gram matrix is formed.
+    T x p problem costs p x p work per step once the Gram matrix is formed. `x0`: a warm start
+    (the support of a nearby problem's solution, e.g. the previous penalty's): the iteration
+    starts from that passive set, made feasible, instead of from zero; the optimum is the same
+    (the problem is strictly convex), reached in far fewer steps.
     """
     from scipy.linalg import cho_factor, cho_solve
 
@@ -147,6 +150,24 @@ def nnls_gram(H: np.ndarray, b: np.ndarray, maxiter: int = 0) -> np.ndarray:
     tol = 1e-12 * max(float(np.abs(b).max()), 1e-300) * max(p, 1)
     grad = b.copy()
     maxiter = maxiter or 3 * p + 30
+    if x0 is not None and np.any(x0 > 0):
+        passive = np.asarray(x0 > 0).copy()
+        x = np.where(passive, x0, 0.0)
+        # make the start feasible: solve on the passive set, step back towards x0 while any
+        # weight would go negative, dropping those (as the inner loop below does)
+        while passive.any():
+            idx = np.flatnonzero(passive)
+            s = np.zeros(p)
+            s[idx] = sub_solve(idx)
+            if s[idx].min() > 0:
+                x = s
+                break
+            neg = idx[s[idx] <= 0]
+            alpha = float(np.min(x[neg] / np.maximum(x[neg] - s[neg], 1e-300)))
+            x = x + alpha * (s - x)
+            passive &= x > 1e-15 * max(float(x.max()), 1e-300)
+            x[~passive] = 0.0
+        grad = b - H @ x
     for _ in range(maxiter):
         free = ~passive & (grad > tol)
         if not free.any():
@@ -172,7 +193,7 @@ def nnls_gram(H: np.ndarray, b: np.ndarray, maxiter: int = 0) -> np.ndarray:
     return np.maximum(x, 0.0)
 
 
-def _solve_gram(g: Gram, DD: np.ndarray, lam: float) -> LinearSolution:
+def _solve_gram(g: Gram, DD: np.ndarray, lam: float, warm: Optional[np.ndarray] = None) -> LinearSolution:
     p, q = g.AA.shape[0], g.FF.shape[0]
     ridge_f = 1e-12 * (np.trace(g.FF) / max(q, 1) + 1e-300)
     FFi = np.linalg.inv(g.FF + ridge_f * np.eye(q)) if q else np.zeros((0, 0))
@@ -181,7 +202,7 @@ def _solve_gram(g: Gram, DD: np.ndarray, lam: float) -> LinearSolution:
     b = g.Ay - g.AF @ FFi @ g.Fy
     scale = np.trace(G) / max(p, 1) + 1e-300
     H = G + lam * scale * DD + 1e-9 * scale * np.eye(p)
-    w = nnls_gram(0.5 * (H + H.T), b)
+    w = nnls_gram(0.5 * (H + H.T), b, x0=warm)
     c = FFi @ (g.Fy - g.AF.T @ w) if q else np.zeros(0)
     return LinearSolution(w=w, c=c, lam=lam)
 
@@ -219,6 +240,7 @@ def solve(
     AA: Optional[tuple[np.ndarray, np.ndarray]] = None,
     n_train: Optional[int] = None,
     train_solution: bool = False,
+    warm: Optional[np.ndarray] = None,
 ) -> Any:
     """Fit ``y ~ A w + F c`` (w >= 0) on rows ``[0, n_fit)``; penalty chosen on the tail of that part.
 
@@ -226,7 +248,8 @@ def solve(
     on. Returns the solution refitted on all of ``[0, n_fit)`` and the selection RMSE of the
     chosen penalty fitted on the train rows (the score used to compare candidate models without
     touching the held-out part); with ``train_solution=True`` also that train-only solution.
-    `AA` optionally gives the two A'A blocks (train, selection) already computed.
+    `AA` optionally gives the two A'A blocks (train, selection) already computed; `warm` a
+    density to start the NNLS from (same answer, fewer steps).
     """
     n_tr = int(round(n_fit * (1 - val_frac))) if n_train is None else n_train
     aa_tr, aa_va = AA if AA is not None else (None, None)
@@ -234,12 +257,15 @@ def solve(
     g_va = Gram(A[n_tr:n_fit], F[n_tr:n_fit], y[n_tr:n_fit], aa_va)
     DD = D.T @ D
     best: tuple[float, float, Optional[LinearSolution]] = (np.inf, LAMBDAS[0], None)
+    prev = warm
     for lm in (LAMBDAS if lam is None else (lam,)):
-        s = _solve_gram(g_tr, DD, lm)
+        s = _solve_gram(g_tr, DD, lm, prev)
+        prev = s.w
         e = _sse(g_va, s)
         if e < best[0] or best[2] is None:
             best = (e, lm, s)
-    s = _solve_gram(g_tr + g_va, DD, best[1])
+    assert best[2] is not None
+    s = _solve_gram(g_tr + g_va, DD, best[1], best[2].w)
     score = float(np.sqrt(best[0] / max(g_va.n, 1)))
     return (s, score, best[2]) if train_solution else (s, score)
 

@@ -316,6 +316,29 @@ def _output_filter(params: dict[str, Any]) -> tuple[tuple[float, ...], ...]:
     return tuple(tuple(float(x) for x in row) for row in tf2sos(num, np.pad(a, (0, n - a.size))))
 
 
+class _FilterProxy:
+    """Selection RMSE of ``y ~ a F[inner] + b rest + c + F's free response``, fitted on the train
+    part: a cheap stand-in for refitting the whole model behind the filter F."""
+
+    def __init__(self, eng: Engine, inner: np.ndarray, rest: np.ndarray, post: tuple[tuple[float, ...], ...]) -> None:
+        self.eng, self.inner, self.rest, self.post = eng, inner, rest, post
+        step = max(1, eng.n_fit // 20000)
+        self.train = np.arange(0, eng.n_train, step)
+        self.sel = np.arange(eng.n_train, eng.n_fit, step)
+
+    def score(self, post: tuple[tuple[float, ...], ...]) -> float:
+        from .structure import apply_sos, free_response
+
+        sos = np.asarray(self.post + post, dtype=float)
+        n = self.eng.n_fit
+        cols = [apply_sos(sos, self.inner[:n]), self.rest[:n], np.ones(n)] + free_response(sos, n)
+        X = np.stack(cols, axis=1)
+        y = self.eng.y[:n]
+        coef = np.linalg.lstsq(X[self.train], y[self.train], rcond=None)[0]
+        e = y[self.sel] - X[self.sel] @ coef
+        return float(np.sqrt(np.mean(e * e)))
+
+
 def _first_order(kind: str, f_hz: float, fs: float) -> tuple[tuple[float, ...], ...]:
     """A first-order high-pass or low-pass at `f_hz` (matched pole), as one second-order section."""
     a = math.exp(-2.0 * math.pi * f_hz / fs)
@@ -347,26 +370,47 @@ def _joint_output(
     dur = n_fit / fs
     tried: dict[tuple[tuple[float, ...], ...], Evaluation] = {}
 
-    def score(post: tuple[tuple[float, ...], ...]) -> float:
+    def full(post: tuple[tuple[float, ...], ...]) -> Evaluation:
         if post not in tried:
             tried[post] = either_sign(eng, replace(named.spec, post=named.spec.post + post))
-        return tried[post].inner_rmse
+        return tried[post]
 
     names: dict[tuple[tuple[float, ...], ...], str] = {}
     lo, hi = math.log(max(0.5 / dur, 1e-6 * fs)), math.log(0.25 * fs)
     for kind in ("high_pass", "low_pass"):
-        grid = np.linspace(lo, hi, 7)
-        sc = [score(_first_order(kind, math.exp(x), fs)) for x in grid]
-        k = int(np.argmin(sc))
-        found = golden_section(lambda x: score(_first_order(kind, math.exp(x), fs)),
-                               grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)], 6).x
-        post = _first_order(kind, math.exp(found), fs)
-        score(post)
-        names[post] = f"first-order {kind.replace('_', '-')} at {math.exp(found):.4g} Hz after the hysteresis"
+        # the corner is searched on a one-column proxy (the filter acting on the current
+        # hysteretic output, coefficients refitted), then the whole model is refitted at it;
+        # twice, the second time on the hysteresis refitted behind the filter
+        cur = named
+        for _ in range(2):
+            inner, rest = eng.parts(cur)
+            proxy = _FilterProxy(eng, inner, rest, named.spec.post)
+            grid = np.linspace(lo, hi, 9)
+            sc = [proxy.score(_first_order(kind, math.exp(x), fs)) for x in grid]
+            k = int(np.argmin(sc))
+            found = golden_section(lambda x: proxy.score(_first_order(kind, math.exp(x), fs)),
+                                   grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)], 10).x
+            post = _first_order(kind, math.exp(found), fs)
+            cur = full(post)
+        # and the corner refined on the whole model near the proxy's, with the sign found there
+        corners: dict[tuple[tuple[float, ...], ...], float] = {post: found}
+
+        def refit(x: float, kind: str = kind, sign: float = cur.sign) -> float:
+            post = _first_order(kind, math.exp(x), fs)
+            corners[post] = x
+            if post not in tried:
+                keep_sign, eng.sign = eng.sign, sign
+                tried[post] = eng.evaluate(replace(named.spec, post=named.spec.post + post), lam="search")
+                eng.sign = keep_sign
+            return tried[post].inner_rmse
+
+        golden_section(refit, found - 0.5, found + 0.5, 5)
+        post = min(corners, key=lambda p: tried[p].inner_rmse)
+        names[post] = f"first-order {kind.replace('_', '-')} at {math.exp(corners[post]):.4g} Hz after the hysteresis"
     for c in gen.components:
         if c.name == "output_dynamics" and not c.params.get("integrator") and "b" in c.params:
             post = _output_filter(c.params)
-            score(post)
+            full(post)
             names[post] = f"order-{2 * len(post)} rational filter after the hysteresis"
     best_post = min(names, key=lambda p: tried[p].inner_rmse)
     ev = tried[best_post]

@@ -21,7 +21,7 @@ beyond it saturate the relays) and only rows of the fit part enter the least squ
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Optional
 
 import numpy as np
@@ -97,6 +97,11 @@ def apply_sos(sos: np.ndarray, x: np.ndarray) -> np.ndarray:
 
     zi = sosfilt_zi(sos)
     x0 = np.asarray(x[0], dtype=float)
+    if x.ndim == 2:
+        # filter each column as a contiguous row (scipy's strided axis-0 path copies per column)
+        xt = np.ascontiguousarray(x.T)
+        y, _ = sosfilt(sos, xt, axis=-1, zi=zi[:, None, :] * x0[None, :, None])
+        return np.ascontiguousarray(y.T)
     zi = zi.reshape(zi.shape + (1,) * x0.ndim) * x0[None, None, ...]
     y, _ = sosfilt(sos, x, axis=0, zi=zi)
     return np.asarray(y)
@@ -156,6 +161,8 @@ class Engine:
         self.sign: Optional[float] = None
         self.lam: Optional[float] = None
         self._gram: dict[tuple[Any, ...], tuple[np.ndarray, np.ndarray]] = {}
+        self._warm: dict[float, np.ndarray] = {}
+        self._pre_post: Optional[tuple[Spec, tuple[np.ndarray, np.ndarray]]] = None
         # rows of the fit part that enter the least squares: all of them up to ~5000, else every
         # k-th (columns are always computed at the full rate, so the dynamics are not aliased;
         # fewer equations only cost a little noise averaging and make every fit k times cheaper)
@@ -190,20 +197,21 @@ class Engine:
         hyst_free = [v]
         names = ["reversible"]
         if spec.modes:
-            sos = np.concatenate([resonance_sos(f, z, self.fs) for f, z in spec.modes])
-            A = apply_sos(sos, A)
-            hyst_free = [apply_sos(sos, v)]
+            pre = replace(spec, post=())
+            if self._pre_post is not None and self._pre_post[0] == pre:
+                A, hv = self._pre_post[1]
+            else:
+                sos = np.concatenate([resonance_sos(f, z, self.fs) for f, z in spec.modes])
+                A, hv = apply_sos(sos, A), apply_sos(sos, v)
+                # a search over the filter after the hysteresis keeps the modes: filter them once
+                self._pre_post = (pre, (A, hv))
+            hyst_free = [hv]
         if spec.post:
             sos = np.asarray(spec.post, dtype=float)
             A = apply_sos(sos, A)
             hyst_free = [apply_sos(sos, hyst_free[0])]
         cols = [np.ones(self.T)] + hyst_free
         names = ["offset"] + names
-        if spec.post:
-            # the filter's free response: a record that did not start in its steady state
-            # (a sensor switched on with the record) leaves it, and it decays
-            cols += free_response(np.asarray(spec.post, dtype=float), self.T)
-            names += [f"post_start_{k}" for k in range(len(cols) - len(names))]
         if spec.creep_taus_s:
             u = self.u
             for tau in spec.creep_taus_s:
@@ -215,6 +223,13 @@ class Engine:
             for j in range(1, spec.drift_degree + 1):
                 cols.append(x**j)
                 names.append(f"drift_t^{j}")
+        if spec.post:
+            # the filter's free response, last (the other columns are those of the structure
+            # without the filter, in order): a record that did not start in the filter's steady
+            # state (a sensor switched on with the record) leaves it, and it decays
+            start = free_response(np.asarray(spec.post, dtype=float), self.T)
+            cols += start
+            names += [f"post_start_{k}" for k in range(len(start))]
         F = np.stack(cols, axis=1)
         return A, F, tuple(names), lo, hi
 
@@ -240,14 +255,27 @@ class Engine:
         lam_use = self.lam if lam is None else (None if lam == "search" else lam)
         sol, score, sol_train = solve(
             s * Ar, F[rows], y[rows], rows.size, self.D, lam=lam_use, AA=self._gram[key],
-            n_train=self.n_train_rows, train_solution=True,
+            n_train=self.n_train_rows, train_solution=True, warm=self._warm.get(s),
         )
+        if s not in self._warm:
+            # the first density found for this sign (the base model's) starts every later NNLS:
+            # structures differ little in the density they need
+            self._warm[s] = sol.w
         y_hat = s * (A @ sol.w) + F @ sol.c
         if spec.saturation is not None:
             y_hat = _clip(y_hat, *spec.saturation)
             n_tr = self.n_train
             score = float(np.sqrt(np.mean((self.y[n_tr : self.n_fit] - y_hat[n_tr : self.n_fit]) ** 2)))
         return Evaluation(spec, y_hat, score, sol, s, lo, hi, names, sol_train)
+
+    def parts(self, ev: Evaluation) -> tuple[np.ndarray, np.ndarray]:
+        """(what `ev`'s filter after the hysteresis acts on, the rest of its prediction), both
+        computed without that filter: the hysteretic and reversible parts, and the offset, creep
+        and drift terms."""
+        A, F, names, _, _ = self.design(replace(ev.spec, post=()))
+        c = ev.solution.c[: len(names)]
+        inner = ev.sign * (A @ ev.solution.w) + F[:, 1] * c[1]
+        return inner, F @ c - F[:, 1] * c[1]
 
     def covariance_sign(self) -> float:
         """The sign of the fit part's input-output covariance (+1 when it is zero)."""
