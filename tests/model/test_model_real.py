@@ -77,8 +77,10 @@ def test_extended_model_never_worse_than_base(name: str, shared_data: Path) -> N
     for e in res.effects:  # every effect kept paid for itself on the held-out part
         assert e.evidence["holdout_rmse_after"] < e.evidence["holdout_rmse_before"]
     if name == "pzt_creep04":
-        # P integrates a leakage current over the 1355 s hold: a trend in time (SOURCE.md)
-        assert res.effect_names[:1] == ("drift",)
+        # P integrates a leakage current over the 1355 s hold: a trend in time (SOURCE.md) is
+        # the first effect to enter; a change of gain along the hold explains more than a pure
+        # trend (the generic stage's rival), so the name may stay partial
+        assert res.rounds[0]["chosen"] == "drift"
         assert res.rmse_before > 10 * res.rmse_after
     if name == "sma_Ramp02":
         # the wire's thermal lag and dead time (SOURCE.md) come before the hysteresis

@@ -117,7 +117,7 @@ def nonsense(name: str, params: dict[str, Any], *, gain: float, span: float) -> 
     return None
 
 
-def _fired_by_candidate(tests: tuple[ResidualTest, ...]) -> dict[str, list[ResidualTest]]:
+def _fired_by_candidate(tests: tuple[ResidualTest, ...], have: set[str]) -> dict[str, list[ResidualTest]]:
     fired: dict[str, list[ResidualTest]] = {}
     for tt in tests:
         if tt.significant and tt.candidate is not None:
@@ -126,6 +126,12 @@ def _fired_by_candidate(tests: tuple[ResidualTest, ...]) -> dict[str, list[Resid
     for a, b in (("rate_dependence", "dead_time"), ("dead_time", "rate_dependence")):
         if a in fired and b not in fired:
             fired[b] = list(fired[a])
+    # a second mode beside a fitted one leaves the trace of a lag or a delay (its phase), not a
+    # peak of its own: a dynamic test then points to another mode too
+    if "resonance" in have and "resonance" not in fired:
+        dyn = fired.get("rate_dependence", []) + [t for t in fired.get("dead_time", []) if t not in fired.get("rate_dependence", [])]
+        if dyn:
+            fired["resonance"] = dyn
     return fired
 
 
@@ -189,7 +195,7 @@ def select_effects(
     entered: list[tuple[str, dict[str, Any], dict[str, Any], set[str], set[str], Optional[str]]] = []
     while len(stages) < max_effects:
         have = set(current.spec.effects())
-        fired = _fired_by_candidate(tests)
+        fired = _fired_by_candidate(tests, have)
         cands = [c for c in allowed if c in fired and (c not in have or c in REPEATABLE)]
         if not cands:
             break
