@@ -96,8 +96,8 @@ def main(argv: list[str]) -> int:
     if not d.is_dir():
         print(f"no data at {d}", file=sys.stderr)
         return 2
-    print("| record | samples, fs | effects found (in order) | held-out RMSE base | final | ratio |")
-    print("|---|---|---|---|---|---|")
+    print("| record | samples, fs | loops | effects claimed (partial) | generic components | verdict | held-out RMSE base | final | ratio |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for key, (label, load) in RECORDS.items():
         u, y, fs = load(d)
         res = model.fit(u, y, fs)
@@ -107,9 +107,12 @@ def main(argv: list[str]) -> int:
             f"{e.name} ({', '.join(f'{k}={v:.3g}' for k, v in e.params.items() if isinstance(v, (int, float)))})"
             for e in res.effects
         ) or "none"
+        if res.partial_effects:
+            eff += " (" + ", ".join(e.name for e in res.partial_effects) + ")"
+        gen = "; ".join(c.structure for c in res.components) or "none"
         print(
-            f"| {label} | {u.size}, {fs:.4g} Hz | {eff} | {res.rmse_before:.4g} | {res.rmse_after:.4g} | "
-            f"{res.rmse_before / res.rmse_after:.2f} |",
+            f"| {label} | {u.size}, {fs:.4g} Hz | {res.base['orientation']} | {eff} | {gen} | {res.verdict} | "
+            f"{res.rmse_before:.4g} | {res.rmse_after:.4g} | {res.rmse_before / res.rmse_after:.2f} |",
             flush=True,
         )
     return 0

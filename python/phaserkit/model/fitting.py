@@ -190,6 +190,7 @@ def _fit(
         # once lines are taken out of the record, they are not searched again
         return tuple(k for k in GENERIC_KINDS if not (lines_found and k == "spectral_lines"))
 
+    tests_first: tuple[Any, ...] = ()  # tests on the named model before the lines were taken out
     if use_generic:
         y_used, y_lines = y, np.zeros(T)
         line_comps: tuple[Component, ...] = ()
@@ -199,6 +200,7 @@ def _fit(
             # lines the input does not carry are no part of the plant, but they disturb the named
             # effects' searches (and the noise level): take them out and fit the plant again
             y_lines = np.sum([gen.contributions[k] for k in lines], axis=0)
+            tests_first = sel.tests
             line_comps = tuple(gen.components[k] for k in lines)
             generic_rounds = gen.rounds
             y_used = y - y_lines
@@ -229,7 +231,7 @@ def _fit(
             _, tests_after = diagnose(u, y, y_model, fs, n_fit)
     tests_named = sel.tests
     y_named = sel.final.y_hat
-    verdict, unexplained = judge(tests_named, tests_after, components, sel.partial, margin=margin)
+    verdict, unexplained = judge(tests_first + tests_named, tests_after, components, sel.partial, margin=margin)
 
     # the held-out part, read once, for the report: nothing above saw it
     hold = slice(n_fit, T)

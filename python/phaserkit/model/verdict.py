@@ -73,7 +73,7 @@ def judge(
     out: list[dict[str, Any]] = []
     seen = set()
     for tt in tests_named:
-        if _fires(tt):
+        if _fires(tt) and tt.name not in seen:
             e = _test_entry(tt)
             f = final.get(tt.name)
             if f is not None:
