@@ -163,7 +163,7 @@ def _fit(
     n_fit = int(round(T * (1.0 - holdout)))
     # the model is invariant to an input offset (grid on the input range; offset and reversible
     # part are free): centre the input so that large offsets (1e6 + small swing) keep precision
-    u_centre = 0.5 * (float(u[:n_fit].min()) + float(u[:n_fit].max()))
+    u_centre = 0.5 * (float(u.min()) + float(u.max()))
 
     def named_stage(y_used: np.ndarray) -> tuple[Engine, Evaluation, float, tuple[Any, ...], Selection]:
         """Base model and named effects on the record with output `y_used`."""

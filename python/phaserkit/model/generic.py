@@ -306,6 +306,12 @@ class _Context:
         return False
 
 
+def _holds_on_both_halves(before: np.ndarray, after: np.ndarray, n_train: int, n_fit: int) -> bool:
+    """Whether the residual `after` is smaller than `before` on each half of the selection part."""
+    mid = (n_train + n_fit) // 2
+    return all(_rms(after[a:b]) < _rms(before[a:b]) for a, b in ((n_train, mid), (mid, n_fit)))
+
+
 def _rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(x * x))) if x.size else 0.0
 
@@ -956,6 +962,11 @@ def _fit_generic(
             break
         best = _pick(cands)
         if not best.selection_rmse <= (1.0 - margin) * before:
+            break
+        if not _holds_on_both_halves(cur, r0 - best.fitted, n_train, n_fit):
+            # a gain on one stretch of the selection part only (a transient fitted) is no
+            # structure that carries on past it
+            record["not_kept"] = f"{best.kind}: lowers the selection error on one half of the selection part only"
             break
         record["kept"] = best.kind
         kept.append((best, before, best.selection_rmse))

@@ -109,6 +109,12 @@ def nonsense(name: str, params: dict[str, Any], *, gain: float, span: float) -> 
         if back > 0.25 * total:
             # a bank whose terms cancel each other is a band filter, not a relaxation after a step
             return f"the creep response after a step is not monotonic (it moves back {back / total:.3g} times its rise)"
+    if name == "resonance":
+        z = float(params["zeta"])
+        if z > 0.5:
+            return f"a mode with damping {z:.3g} has no resonant peak: a lag, not a resonance"
+        if z <= 0.004:
+            return f"the mode's damping {z:.3g} sits at the search's bound: an undamped ringing fitted, not a mode"
     if name == "drift":
         x = np.linspace(-0.5, 0.5, 101)
         trend = sum(a * x ** (j + 1) for j, a in enumerate(params["coefficients"]))

@@ -14,8 +14,8 @@ tries both (:func:`choose_sign`).
 Every linear coefficient (W, r, offset, creep c_k, drift a_j) is refitted jointly by one penalised
 NNLS each time the structure changes; the nonlinear parameters of an effect (tau, d, f, zeta) are
 found by a one-dimensional search scored on the selection part (the tail of the fit part), so
-the held-out part is never seen by any fit: the grid spans the fit part's input range (inputs
-beyond it saturate the relays) and only rows of the fit part enter the least squares.
+the held-out part's output is never seen by any fit: only rows of the fit part enter the least
+squares (the grid spans the whole input, the known excitation).
 """
 
 from __future__ import annotations
@@ -61,6 +61,10 @@ class Spec:
         if self.saturation is not None:
             out.append("saturation")
         return tuple(out)
+
+
+#: Relative drop of the selection error the other loop orientation must bring to be chosen.
+SIGN_MARGIN = 0.05
 
 
 def lowpass1(x: np.ndarray, tau_s: float, fs: float) -> np.ndarray:
@@ -183,8 +187,10 @@ class Engine:
             while len(self._basis) > 3:
                 self._basis.pop(next(k for k in self._basis if k is not None))
             v = self.pre_input(tau)
-            # the fit part's range: the held-out input decides nothing (beyond it relays saturate)
-            lo, hi = float(v[: self.n_fit].min()), float(v[: self.n_fit].max())
+            # the grid spans the whole input: the input is the known excitation (not a
+            # measurement), and cells the held-out part alone reaches take their weights from
+            # the smoothness penalty, never from held-out outputs
+            lo, hi = float(v.min()), float(v.max())
             pad = 1e-9 * max(hi - lo, 1e-300)
             A = relay_matrix(v, self.n_grid, lo - pad, hi + pad)
             self._basis[key] = (A, v, lo - pad, hi + pad)
@@ -298,13 +304,14 @@ class Engine:
 
 def either_sign(engine: Engine, spec: Spec) -> Evaluation:
     """`spec` fitted with both signs of the hysteretic part (penalty searched); the better on the
-    selection part (the engine's sign wins ties within 1 %). The engine is left as it was."""
+    selection part (the engine's sign wins unless the other lowers the error by `SIGN_MARGIN`).
+    The engine is left as it was."""
     keep = engine.sign if engine.sign is not None else engine.covariance_sign()
     best: Optional[Evaluation] = None
     for s in (keep, -keep):
         engine.sign = s
         ev = engine.evaluate(spec, lam="search")
-        if best is None or ev.inner_rmse < 0.99 * best.inner_rmse:
+        if best is None or ev.inner_rmse < (1.0 - SIGN_MARGIN) * best.inner_rmse:
             best = ev
     engine.sign = keep
     assert best is not None
@@ -315,15 +322,16 @@ def choose_sign(engine: Engine) -> Evaluation:
     """The base model with the loop orientation that predicts the selection part better.
 
     Both signs of the hysteretic part are fitted (penalty searched for each); the other sign
-    than the covariance's must win by 1 % of the selection error, so that a plant with no
-    hysteresis keeps the covariance's sign. Sets the engine's sign and penalty.
+    than the covariance's must lower the selection error by `SIGN_MARGIN`, as any change of
+    structure must pay: a plant with no hysteresis, or a selection part too short to tell, keeps
+    the covariance's sign. Sets the engine's sign and penalty.
     """
     first = engine.covariance_sign()
     best: Optional[Evaluation] = None
     for s in (first, -first):
         engine.sign = s
         ev = engine.evaluate(Spec(), lam="search")
-        if best is None or ev.inner_rmse < 0.99 * best.inner_rmse:
+        if best is None or ev.inner_rmse < (1.0 - SIGN_MARGIN) * best.inner_rmse:
             best = ev
     assert best is not None
     engine.sign, engine.lam = best.sign, best.solution.lam
