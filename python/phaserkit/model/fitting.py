@@ -118,9 +118,11 @@ def fit(
     >>> from phaserkit import model
     >>> t = np.arange(4000) / 100.0
     >>> u = np.sin(2 * np.pi * 0.2 * t)
-    >>> y = u + 0.3 * t / t[-1]  # a drift in time
-    >>> model.fit(u, y, 100.0).effect_names[0]
-    'drift'
+    >>> noise = 0.002 * np.random.default_rng(0).standard_normal(t.size)
+    >>> y = u + 0.3 * t / t[-1] + noise  # a drift in time, measured with noise
+    >>> res = model.fit(u, y, 100.0)
+    >>> res.effect_names, res.verdict
+    (('drift',), 'explained')
     """
     with blas_single_thread():
         return _fit(u, y, fs, holdout, effects, n_grid, margin, max_effects, generic)
