@@ -186,3 +186,18 @@ def test_every_test_says_where_and_is_json_safe() -> None:
     assert by["drift"].significant  # the ramp is the strongest structure of that residual
     a, b = by["drift"].detail["where"]["time_span_s"]
     assert 0.0 <= a < b <= 2100 / fs + 1e-9
+
+
+def test_rate_map_test_sees_a_slew_limit() -> None:
+    """The rate_map test (odd powers of the model's rate) is the one aimed at a slew-rate limit:
+    on the calibration harness it fires on 13 of 30 slew records (the verdict tests together: 19,
+    12 without it) and on none of the 297 effect-free ones (those rarely fire at all: see
+    test_effect_free_records_rarely_fire, which counts it). Here: one of the four records."""
+    fired = []
+    for seed in range(4):
+        u, y, fs = _with_effect("slew_limit", seed)
+        res = model.fit(u, y, fs, effects="none")
+        test = next(t for t in res.tests_before if t.name == "rate_map")
+        fired.append(bool(test.significant))
+        assert "time_span_s" in test.detail["where"]
+    assert sum(fired) >= 1, fired

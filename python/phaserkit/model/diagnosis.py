@@ -411,6 +411,18 @@ def _test_saturation(r: np.ndarray, y_hat: np.ndarray, u: np.ndarray, sigma: flo
     return ResidualTest("saturation", stat, thr, stat > thr, "saturation", detail, {"y_model": y_hat[sub], "r": r[sub]})
 
 
+def _test_rate_map(r: np.ndarray, y_hat: np.ndarray, u: np.ndarray, fs: float, sigma: float) -> ResidualTest:
+    """Residual against odd nonlinear terms of the model's rate: a slew-rate limit (or any static
+    map of the rate) leaves an error that grows faster than the rate itself at the fast parts."""
+    dy = np.gradient(y_hat) * fs
+    x = dy / max(float(np.max(np.abs(dy))), 1e-300)
+    X = np.stack([np.ones_like(x), x, x**3, x**5], axis=1)
+    stat, thr, ne, comp, rest = _explained(r, X, slice(2, 4), sigma)
+    sub = slice(None, None, max(1, r.size // 4000))
+    detail = {"n_eff": ne, "structure_left": rest, "where": {"time_span_s": _time_span(comp, fs)}}
+    return ResidualTest("rate_map", stat, thr, stat > thr, None, detail, {"dy_dt": dy[sub], "r": r[sub]})
+
+
 def _local_floor(p: np.ndarray, half: int) -> np.ndarray:
     """Running median of `p` over +-half bins (the background a line stands out of)."""
     from scipy.ndimage import median_filter
@@ -519,6 +531,7 @@ def diagnose(u: np.ndarray, y: np.ndarray, y_hat: np.ndarray, fs: float, n_fit: 
         _test_xcorr(r, uf, fs, sigma),
         _test_resonance(r, hf, fs, sigma),
         _test_saturation(r, hf, uf, sigma),
+        _test_rate_map(r, hf, uf, fs, sigma),
         _test_lines(r, uf, fs, sigma),
         _test_whiteness(r, fs),
     )

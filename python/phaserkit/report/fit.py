@@ -138,6 +138,10 @@ def plot_test(test: Any, path: Path, labels: tuple[str, str] = _LABELS) -> str:
         ax.plot(p["y_model"], p["r"], ".", ms=1)
         ax.set_xlabel(f"model output{_unit(labels[1])}")
         ax.set_ylabel(ry)
+    elif n == "rate_map" and p:
+        ax.plot(p["dy_dt"], p["r"], ".", ms=1)
+        ax.set_xlabel(f"model output's rate ({yu}/s)" if yu else "model output's rate (output units/s)")
+        ax.set_ylabel(ry)
     elif n == "whiteness" and p:
         ax.stem(p["lag"], p["rho"])
         ax.set_xlabel("lag (samples)")
