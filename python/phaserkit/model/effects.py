@@ -92,12 +92,13 @@ def screen_effect(engine: Engine, current: Spec, name: str, hint: dict[str, Any]
             S.score(replace(current, delay=current.delay + int(d)))
     elif name == "resonance":
         freqs = [f for f in hint.get("peaks_hz", []) if 0 < f < 0.45 * fs][:2] or [0.1 * fs]
-        if current.modes:
-            # another mode beside a fitted one shows no peak of its own: look over the band
-            freqs += [float(f) for f in np.geomspace(max(2.0 / dur, 0.001 * fs), 0.4 * fs, 8)]
         for f0 in freqs:
             for z in (0.03, 0.1):
                 S.score(_with_mode(current, float(f0), z))
+        if current.modes:
+            # another mode beside a fitted one shows no peak of its own: look over the band
+            for f0 in np.geomspace(max(2.0 / dur, 0.001 * fs), 0.4 * fs, 6):
+                S.score(_with_mode(current, float(f0), 0.05))
     elif name == "saturation":
         y = engine.y[: engine.n_fit]
         span = float(np.ptp(y))
@@ -136,11 +137,16 @@ def fit_effect(engine: Engine, current: Spec, name: str, hint: dict[str, Any]) -
                     S.score(replace(current, delay=current.delay + d))
     elif name == "resonance":
         freqs = [f for f in hint.get("peaks_hz", []) if 0 < f < 0.45 * fs][:2]
-        if not freqs or current.modes:
-            freqs += list(np.geomspace(max(2.0 / dur, 0.001 * fs), 0.4 * fs, 8 if current.modes else 6))
+        band = list(np.geomspace(max(2.0 / dur, 0.001 * fs), 0.4 * fs, 6))
+        if not freqs:
+            freqs = band
         for f0 in freqs:
             for z in (0.01, 0.05, 0.2):
                 S.score(_with_mode(current, float(f0), z))
+        if current.modes:
+            # a further mode: one damping over the band, the golden sections below refine it
+            for f0 in band:
+                S.score(_with_mode(current, float(f0), 0.05))
         best_modes = S.best().spec.modes
         f0, z0 = best_modes[-1] if len(best_modes) > len(current.modes) else (freqs[0], 0.1)
         width = max(3 * z0, 0.02)

@@ -102,10 +102,12 @@ def apply_sos(sos: np.ndarray, x: np.ndarray) -> np.ndarray:
     zi = sosfilt_zi(sos)
     x0 = np.asarray(x[0], dtype=float)
     if x.ndim == 2:
-        # filter each column as a contiguous row (scipy's strided axis-0 path copies per column)
-        xt = np.ascontiguousarray(x.T)
+        # filter each column as a contiguous row: the engine keeps its bases column-major, so
+        # x.T is a contiguous view (scipy's strided axis-0 path copies every column), and the
+        # result comes back column-major too
+        xt = np.asfortranarray(x).T
         y, _ = sosfilt(sos, xt, axis=-1, zi=zi[:, None, :] * x0[None, :, None])
-        return np.ascontiguousarray(y.T)
+        return np.asarray(y).T
     zi = zi.reshape(zi.shape + (1,) * x0.ndim) * x0[None, None, ...]
     y, _ = sosfilt(sos, x, axis=0, zi=zi)
     return np.asarray(y)
@@ -166,7 +168,7 @@ class Engine:
         self.lam: Optional[float] = None
         self._gram: dict[tuple[Any, ...], tuple[np.ndarray, np.ndarray]] = {}
         self._warm: dict[float, np.ndarray] = {}
-        self._pre_post: Optional[tuple[Spec, tuple[np.ndarray, np.ndarray]]] = None
+        self._moded: Optional[tuple[tuple[Any, ...], tuple[np.ndarray, np.ndarray]]] = None
         # rows of the fit part that enter the least squares: all of them up to ~5000, else every
         # k-th (columns are always computed at the full rate, so the dynamics are not aliased;
         # fewer equations only cost a little noise averaging and make every fit k times cheaper)
@@ -192,26 +194,27 @@ class Engine:
             # the smoothness penalty, never from held-out outputs
             lo, hi = float(v.min()), float(v.max())
             pad = 1e-9 * max(hi - lo, 1e-300)
-            A = relay_matrix(v, self.n_grid, lo - pad, hi + pad)
+            # column-major: every filter of the structure runs along a column (see apply_sos)
+            A = np.asfortranarray(relay_matrix(v, self.n_grid, lo - pad, hi + pad))
             self._basis[key] = (A, v, lo - pad, hi + pad)
         return self._basis[key]
 
     def design(self, spec: Spec) -> tuple[np.ndarray, np.ndarray, tuple[str, ...], float, float]:
         A, v, lo, hi = self.basis(spec.rate_tau_s)
+        names = ["reversible"]
+        if spec.modes:
+            key = (spec.rate_tau_s, spec.modes)
+            if self._moded is not None and self._moded[0] == key:
+                A, v = self._moded[1]
+            else:
+                sos = np.concatenate([resonance_sos(f, z, self.fs) for f, z in spec.modes])
+                A, v = apply_sos(sos, A), apply_sos(sos, v)
+                # the searches that follow (a delay, a filter after the modes) keep the modes:
+                # filter once. A delay commutes with the modes (both start from rest on x[0])
+                self._moded = (key, (A, v))
         A = shift_rows(A, spec.delay)
         v = shift_rows(v, spec.delay)
         hyst_free = [v]
-        names = ["reversible"]
-        if spec.modes:
-            pre = replace(spec, post=())
-            if self._pre_post is not None and self._pre_post[0] == pre:
-                A, hv = self._pre_post[1]
-            else:
-                sos = np.concatenate([resonance_sos(f, z, self.fs) for f, z in spec.modes])
-                A, hv = apply_sos(sos, A), apply_sos(sos, v)
-                # a search over the filter after the hysteresis keeps the modes: filter them once
-                self._pre_post = (pre, (A, hv))
-            hyst_free = [hv]
         if spec.post:
             sos = np.asarray(spec.post, dtype=float)
             A = apply_sos(sos, A)
