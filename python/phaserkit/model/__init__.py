@@ -1,22 +1,30 @@
 """Fit a hysteresis model to measured data, trace the residual to missing effects, report.
 
-`fit` fits a base model -- a Preisach density on a grid by non-negative least squares on the
-cell-averaged relay outputs (from the native operator), a reversible part, a gain sign and an
-offset -- on the first part of the record and keeps the last `holdout` fraction unseen. It then
-runs residual tests (drift, creep, rate, frequency, cross-correlation, resonance, saturation,
-whiteness), fits each effect the tests point to, ranks them by the error they remove on the inner
-validation part (the tail of the fit part), adds the best one and keeps it only when the held-out
-RMSE drops by `margin`; it repeats until no test fires or no effect pays off.
+`fit` splits the record in three parts read one way: a train part that fits coefficients, a
+selection part (the tail of the fit part) that makes every choice, and the last `holdout`
+fraction, which nothing that decides the model reads; its error is computed once, for the report.
+It fits a base model -- a Preisach density on a grid by non-negative least squares on the
+cell-averaged relay outputs (from the native operator), a reversible part, an offset and the loop
+orientation (counterclockwise: the output lags; clockwise: it leads) -- then runs residual tests
+(drift, gain drift, creep, rate, frequency, cross-correlation, resonance, saturation, rate map,
+lines, whiteness), fits each effect the tests point to, adds the best one when it lowers the
+selection RMSE by `margin`, and repeats. A name is claimed only when the tests and its
+parameters support it (otherwise it is reported as partial). Structure-agnostic components
+(:mod:`.generic`: spectral lines, rational filters from the input or the model output or after
+the hysteresis, static maps, gain modulation) model what is left, and :mod:`.verdict` says
+whether the residual is ``"explained"`` or ``"unexplained"``.
 
 Effects: ``creep`` (a bank of slow first-order relaxations of the input), ``drift`` (a polynomial
 trend in time), ``rate_dependence`` (a first-order lag before the hysteresis: the loop widens with
 frequency), ``dead_time`` (a transport delay before the hysteresis), ``resonance`` (a lightly
-damped second-order mode after it) and ``saturation`` (a smooth clip of the output).
+damped second-order mode after it; may enter more than once) and ``saturation`` (a smooth clip
+of the output).
 
 The stages are modules of this package, called in this order by :func:`fit` (:mod:`.fitting`):
 :mod:`.structure` (the model and its fit engine) on :mod:`.basis` (relay basis, NNLS),
-:mod:`.diagnosis` (residual tests), :mod:`.effects` (each effect's parameter search) and
-:mod:`.selection` (which effects are kept); :mod:`.result` holds what `fit` returns
+:mod:`.diagnosis` (residual tests), :mod:`.effects` (each effect's parameter search),
+:mod:`.selection` (which effects enter and which names are claimed), :mod:`.generic` (the
+structure-agnostic stage) and :mod:`.verdict`; :mod:`.result` holds what `fit` returns
 (:class:`FitResult`, whose :meth:`~FitResult.holdout_loops` measures the held-out loops).
 
 Example

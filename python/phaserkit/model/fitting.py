@@ -163,6 +163,11 @@ def _fit(
 
     T = u.shape[0]
     n_fit = int(round(T * (1.0 - holdout)))
+    # a selection part over which the input only rises or only falls cannot tell a filter after
+    # the hysteresis from a bent hysteresis: the joint filters are searched only when it turns
+    turns = _selection_turns(u, n_fit)
+    skipped: tuple[dict[str, Any], ...] = () if turns else (
+        {"skipped": "filters after the hysteresis: the selection part holds no turn of the input to validate them on"},)
     # the model is invariant to an input offset (grid on the input range; offset and reversible
     # part are free): centre the input so that large offsets (1e6 + small swing) keep precision
     u_centre = 0.5 * (float(u.min()) + float(u.max()))
@@ -219,7 +224,7 @@ def _fit(
         best_route: Optional[tuple[float, np.ndarray, GenericFit, tuple[Component, ...]]] = None
         for core, g in routes:
             option: tuple[float, np.ndarray, GenericFit, tuple[Component, ...]] = (_score(core, g), core.y_hat, g, ())
-            if fired_tests(sel.tests) or g.components:
+            if turns and (fired_tests(sel.tests) or g.components):
                 # structure is left: dynamics after the hysteresis, fitted jointly with it
                 option = _joint_output(eng, core, g, u, y_used, fs, n_fit, margin)
             if best_route is None or option[0] < best_route[0]:
@@ -233,6 +238,7 @@ def _fit(
             _, tests_after = diagnose(u, y, y_model, fs, n_fit)
     tests_named = sel.tests
     y_named = sel.final.y_hat
+    generic_rounds = skipped + generic_rounds
     verdict, unexplained = judge(tests_first + tests_named, tests_after, components, sel.partial, margin=margin)
 
     # the held-out part, read once, for the report: nothing above saw it
@@ -280,6 +286,18 @@ def _fit(
         generic_rounds=tuple(jsonable(r) for r in generic_rounds),
         y_named=y_named,
     )
+
+
+def _selection_turns(u: np.ndarray, n_fit: int) -> bool:
+    """Whether the input turns inside the selection part (an extremum inside it, 5 % of the fit
+    part's input span beyond both of its ends)."""
+    n_train = int(round(0.75 * n_fit))
+    part = u[n_train:n_fit]
+    span = float(np.ptp(u[:n_fit]))
+    if part.size < 3 or span <= 0:
+        return False
+    ends = (float(part[0]), float(part[-1]))
+    return float(part.max()) - max(ends) > 0.05 * span or min(ends) - float(part.min()) > 0.05 * span
 
 
 def _claimed_spec(sel: Selection) -> Spec:
@@ -380,7 +398,10 @@ def _joint_output(
         return tried[post]
 
     names: dict[tuple[tuple[float, ...], ...], str] = {}
-    lo, hi = math.log(max(0.5 / dur, 1e-6 * fs)), math.log(0.25 * fs)
+    # the slowest corner whose time constant the selection part spans: a slower filter acts on
+    # the held-out part by extrapolation alone, which no part the fit reads can validate
+    sel_s = (n_fit - eng.n_train) / fs
+    lo, hi = math.log(max(1.0 / (2.0 * math.pi * sel_s), 0.5 / dur, 1e-6 * fs)), math.log(0.25 * fs)
     for kind in ("high_pass", "low_pass"):
         # the corner is searched on a one-column proxy (the filter acting on the current
         # hysteretic output, coefficients refitted), then the whole model is refitted at it;
@@ -408,7 +429,7 @@ def _joint_output(
                 eng.sign = keep_sign
             return tried[post].inner_rmse
 
-        golden_section(refit, found - 0.5, found + 0.5, 5)
+        golden_section(refit, max(found - 0.5, lo), found + 0.5, 5)
         post = min(corners, key=lambda p: tried[p].inner_rmse)
         names[post] = f"first-order {kind.replace('_', '-')} at {math.exp(corners[post]):.4g} Hz after the hysteresis"
     for c in gen.components:
@@ -421,6 +442,14 @@ def _joint_output(
     keep: tuple[float, np.ndarray, GenericFit, tuple[Component, ...]] = (_score(named, gen), named.y_hat, gen, ())
     if not ev.inner_rmse < named.inner_rmse * (1.0 - margin):
         return keep
+    # and on both halves of the selection part (train-part fits, out of sample): a filter that
+    # only bends one stretch of it carries on badly past it
+    y = eng.y
+    mid = (eng.n_train + n_fit) // 2
+    p_new, p_old = eng.train_prediction(ev), eng.train_prediction(named)
+    for a, b in ((eng.n_train, mid), (mid, n_fit)):
+        if not rmse(y[a:b], p_new[a:b]) < rmse(y[a:b], p_old[a:b]):
+            return keep
     g2 = fit_generic(u, y_used, ev.y_hat, fs, eng.n_train, n_fit, margin=margin)
     if not _score(ev, g2) < keep[0]:
         return keep
