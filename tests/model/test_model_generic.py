@@ -13,8 +13,7 @@ import math
 
 import numpy as np
 import pytest
-from scipy.signal import lfilter, sosfilt, sosfilt_zi, zpk2sos
-from test_model_synthetic import FS, excitation, hysteresis
+from test_model_synthetic import FS, _lag, _mode, excitation, hysteresis
 
 from phaserkit.model.generic import GENERIC_KINDS, Component, GenericFit, fit_generic
 
@@ -25,18 +24,7 @@ def parts(T: int, holdout: float = 0.3) -> tuple[int, int]:
     return int(round(0.75 * n_fit)), n_fit
 
 
-def lag(x: np.ndarray, tau: float, fs: float) -> np.ndarray:
-    a = math.exp(-1.0 / (tau * fs))
-    return np.asarray(lfilter([1 - a], [1, -a], x, zi=[a * x[0]])[0])
-
-
-def mode(x: np.ndarray, f: float, zeta: float, fs: float) -> np.ndarray:
-    """A second-order mode with unit gain at DC (impulse-invariant poles)."""
-    w = 2 * np.pi * f
-    p = np.exp((-zeta * w + 1j * w * np.sqrt(1 - zeta**2)) / fs)
-    sos = zpk2sos([], [p, np.conj(p)], 1.0)
-    sos[0, :3] *= np.sum(sos[0, 3:]) / np.sum(sos[0, :3])
-    return np.asarray(sosfilt(sos, x, zi=sosfilt_zi(sos) * x[0])[0])
+lag, mode = _lag, _mode  # the synthetic plants' lag and unit-DC-gain mode (impulse-invariant poles)
 
 
 def plant(seed: int) -> tuple[np.ndarray, np.ndarray, np.random.Generator]:

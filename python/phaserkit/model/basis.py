@@ -124,6 +124,18 @@ class Gram:
         return g
 
 
+def _step_back(x: np.ndarray, s: np.ndarray, idx: np.ndarray, passive: np.ndarray) -> np.ndarray:
+    """Lawson-Hanson's backtracking step: from `x` towards the unconstrained solution `s` of the
+    passive set `idx` as far as every weight stays >= 0; the weights that reach zero leave the
+    passive set (`passive` is updated in place)."""
+    neg = idx[s[idx] <= 0]
+    alpha = float(np.min(x[neg] / np.maximum(x[neg] - s[neg], 1e-300)))
+    x = x + alpha * (s - x)
+    passive &= x > 1e-15 * max(float(x.max()), 1e-300)
+    x[~passive] = 0.0
+    return x
+
+
 def nnls_gram(H: np.ndarray, b: np.ndarray, maxiter: int = 0, x0: Optional[np.ndarray] = None) -> np.ndarray:
     """min x'Hx - 2b'x subject to x >= 0, H symmetric positive definite (active set on the Gram).
 
@@ -162,11 +174,7 @@ def nnls_gram(H: np.ndarray, b: np.ndarray, maxiter: int = 0, x0: Optional[np.nd
             if s[idx].min() > 0:
                 x = s
                 break
-            neg = idx[s[idx] <= 0]
-            alpha = float(np.min(x[neg] / np.maximum(x[neg] - s[neg], 1e-300)))
-            x = x + alpha * (s - x)
-            passive &= x > 1e-15 * max(float(x.max()), 1e-300)
-            x[~passive] = 0.0
+            x = _step_back(x, s, idx, passive)
         grad = b - H @ x
     for _ in range(maxiter):
         free = ~passive & (grad > tol)
@@ -180,11 +188,7 @@ def nnls_gram(H: np.ndarray, b: np.ndarray, maxiter: int = 0, x0: Optional[np.nd
             s[idx] = sub_solve(idx)
             if s[idx].min() > 0:
                 break
-            neg = idx[s[idx] <= 0]
-            alpha = float(np.min(x[neg] / np.maximum(x[neg] - s[neg], 1e-300)))
-            x = x + alpha * (s - x)
-            passive &= x > 1e-15 * max(float(x.max()), 1e-300)
-            x[~passive] = 0.0
+            x = _step_back(x, s, idx, passive)
             if not passive.any():
                 s = np.zeros(p)
                 break
