@@ -27,7 +27,7 @@ from .effects import EFFECTS
 from .generic import GENERIC_KINDS, Component, GenericFit, fit_generic
 from .result import Effect, FitResult, jsonable
 from .selection import Rival, Selection, fired_tests, rmse, select_effects
-from .structure import Engine, Evaluation, Spec, choose_sign, either_sign
+from .structure import Engine, Evaluation, Spec, choose_sign, either_sign, train_end
 from .verdict import judge, orientation
 
 __all__ = ["MIN_SAMPLES", "MAX_MAGNITUDE", "fit"]
@@ -291,8 +291,7 @@ def _fit(
 def _selection_turns(u: np.ndarray, n_fit: int) -> bool:
     """Whether the input turns inside the selection part (an extremum inside it, 5 % of the fit
     part's input span beyond both of its ends)."""
-    n_train = int(round(0.75 * n_fit))
-    part = u[n_train:n_fit]
+    part = u[train_end(n_fit):n_fit]
     span = float(np.ptp(u[:n_fit]))
     if part.size < 3 or span <= 0:
         return False

@@ -29,7 +29,7 @@ import numpy as np
 from .basis import LinearSolution, gram_blocks, relay_matrix, smoothness_operator, solve
 
 __all__ = [
-    "Spec", "Evaluation", "Engine", "choose_sign", "either_sign", "lowpass1", "resonance_sos", "apply_sos", "free_response", "shift_rows",
+    "Spec", "Evaluation", "Engine", "choose_sign", "either_sign", "train_end", "lowpass1", "resonance_sos", "apply_sos", "free_response", "shift_rows",
 ]
 
 
@@ -65,6 +65,11 @@ class Spec:
 
 #: Relative drop of the selection error the other loop orientation must bring to be chosen.
 SIGN_MARGIN = 0.05
+
+
+def train_end(n_fit: int) -> int:
+    """End of the train part: the first 75 % of the fit part (the rest is the selection part)."""
+    return int(round(0.75 * n_fit))
 
 
 def lowpass1(x: np.ndarray, tau_s: float, fs: float) -> np.ndarray:
@@ -175,7 +180,7 @@ class Engine:
         self.row_step = max(1, int(math.ceil(n_fit / 5000)))
         self.rows = np.arange(0, n_fit, self.row_step)
         # the train part [0, n_train) fits, the selection part [n_train, n_fit) scores
-        self.n_train = int(round(0.75 * n_fit))
+        self.n_train = train_end(n_fit)
         self.n_train_rows = int(np.searchsorted(self.rows, self.n_train))
 
     def pre_input(self, tau: Optional[float]) -> np.ndarray:
