@@ -1,6 +1,6 @@
 """Type stubs of the private native module `phaserkit._native` (checked by mypy.stubtest)."""
 
-from typing import Optional, Tuple, final
+from typing import Optional, Tuple, Union, final
 
 import numpy as np
 import numpy.typing as npt
@@ -16,6 +16,8 @@ __all__ = [
     "VariablePhaser",
     "HilbertPhaser",
     "PDPhaser",
+    "LINEAR_MAX",
+    "feedback_loop",
 ]
 
 __version__: str
@@ -23,6 +25,8 @@ __version__: str
 MAX_CAPACITY: int
 # built with the `portable` cargo feature (portable loops only, no flush-to-zero guard)
 PORTABLE: bool
+# the largest input magnitude the linear filters and phasers take (convert::LINEAR_MAX)
+LINEAR_MAX: float
 
 _F64 = npt.NDArray[np.float64]
 
@@ -38,6 +42,7 @@ class Preisach:
     def set_chatter_tol(self, tol: float) -> None: ...
     def process(self, u: _F64, out: Optional[_F64] = None) -> _F64: ...
     def step(self, u: float) -> float: ...
+    def process_sample(self, u: float) -> float: ...
     def reset(self) -> None: ...
     def output(self) -> float: ...
     def total_weight(self) -> float: ...
@@ -80,6 +85,7 @@ class Plant:
     def process(
         self, u: npt.NDArray[np.float64], out: Optional[npt.NDArray[np.float64]] = None
     ) -> Optional[npt.NDArray[np.float64]]: ...
+    def process_sample(self, u: float) -> float: ...
     def reset(self) -> None: ...
     def state(self) -> Tuple[npt.NDArray[np.float64], Optional[npt.NDArray[np.float64]]]: ...
     def set_state(
@@ -198,3 +204,22 @@ class PDPhaser:
     @property
     def amplitude(self) -> float: ...
 
+
+# --- the feedback loop (rust/py/src/closedloop.rs) -------------------------------------------
+_Processor = Union[SosFilter, VariablePhaser, HilbertPhaser, PDPhaser, Plant, Preisach]
+
+def feedback_loop(
+    plant: _Processor,
+    compensator: Optional[_Processor],
+    loop_filter: Optional[_Processor],
+    reference: _F64,
+    target: _F64,
+    *,
+    gain: float,
+    bias: float,
+    feedforward: bool,
+    inside: bool,
+    lo: float,
+    hi: float,
+    bound: float,
+) -> Tuple[_F64, _F64, _F64, int]: ...

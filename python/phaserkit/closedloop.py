@@ -38,6 +38,12 @@ variable, Hilbert, PD) or a design object with ``.stream(fs)``. A phaser that de
 (a FIR-Hilbert phaser, attribute ``delay``) is compensated as in the paper (Section VI-A): the
 reference is delayed by as much where it is compared with ``y``.
 
+The feedback loop runs natively (rust/core/src/closedloop.rs, the GIL released) when the plant,
+the phaser and the loop filter are phaserkit's own processors (:class:`~phaserkit.Plant`,
+:class:`~phaserkit.Preisach`, the classes of :mod:`phaserkit.filters`); any other object makes it
+run one Python iteration per sample, the reference implementation, with the same numbers.
+``PHASERKIT_LOOP=python`` in the environment forces the Python loop (for comparisons).
+
 Example
 -------
 >>> from phaserkit import closedloop, design, plants           # doctest: +SKIP
@@ -59,6 +65,7 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 
+from . import _native
 from . import measures as _measures
 from ._validate import as_1d, integer, positive, real, sequence_of
 
@@ -458,50 +465,96 @@ def _phaser_delay(ph: Any) -> int:
 def _feedback_loop(
     pl: Any, ph: Any, lf: Any, ref: np.ndarray, c: Controller, lo: float, hi: float, delay: int = 0
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Sample-by-sample loop: one-sample calls, on preallocated buffers when there is no fast path.
+    """The loop of the module notes over the whole reference: natively when the plant, phaser
+    and loop filter are phaserkit's own processors, else one Python iteration per sample.
 
     The plant output depends on the present input, so the loop cannot be vectorised without
     solving an algebraic loop; a sample of measurement delay breaks it, as in a digital
-    controller. Each native call is about a microsecond, the Python overhead a few more.
+    controller. Both paths do the same arithmetic in the same order (the same numbers bitwise);
+    a loop that runs away (``|y|`` past a million times the target's scale, or a processor's
+    input out of its range) stops there, NaN from that sample on, reported by the caller.
     """
+    target = float(c.y_bias) + float(c.model_gain) * (_delayed(ref, delay) - float(c.bias))
+    bound = 1e6 * (1.0 + float(np.max(np.abs(target))))
+    handles = _native_handles(pl, ph, lf)
+    if handles is None or os.environ.get("PHASERKIT_LOOP") == "python":
+        return _python_loop(pl, ph, lf, ref, target, c, lo, hi, bound)
+    plant_h, phaser_h, filter_h = handles
+    u, y, v, _ = _native.feedback_loop(
+        plant_h, phaser_h, filter_h, ref, np.ascontiguousarray(target), gain=float(c.gain), bias=float(c.bias),
+        feedforward=bool(c.feedforward), inside=c.placement == "inside", lo=lo, hi=hi, bound=bound,
+    )
+    return u, y, v
+
+
+def _native_handles(*objs: Any) -> Optional[tuple[Any, ...]]:
+    """The native objects behind phaserkit's processors (None stays None), or None when any
+    object is of another type (a user's processor, or a subclass that may override a verb):
+    such a loop runs in Python."""
+    from . import filters, plant, preisach
+
+    own = (filters.SosFilter, filters.VariablePhaser, filters.HilbertPhaser, filters.PDPhaser, plant.Plant,
+           preisach.Preisach)
+    if any(o is not None and type(o) not in own for o in objs):
+        return None
+    return tuple(None if o is None else o._native for o in objs)
+
+
+def _python_loop(
+    pl: Any, ph: Any, lf: Any, ref: np.ndarray, target: np.ndarray, c: Controller, lo: float, hi: float,
+    bound: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The reference implementation of the native loop (rust/core/src/closedloop.rs), run for
+    processors that are not phaserkit's own: one-sample calls on preallocated buffers."""
     m = ref.shape[0]
     u = np.empty(m)
     y = np.empty(m)
     v = np.empty(m)
-    k, b, yb, g = float(c.gain), float(c.bias), float(c.y_bias), float(c.model_gain)
+    k, b = float(c.gain), float(c.bias)
     ff = 1.0 if c.feedforward else 0.0
     inside = c.placement == "inside"
-    target = yb + g * (_delayed(ref, delay) - b)
+    limit = _native.LINEAR_MAX
     y_prev = float(target[0])  # start as if on target: no kick at the first sample
     t_prev = y_prev
     step_p = _one_sample(ph)
     step_y = _one_sample(pl)
     step_f = _one_sample(lf)
-    bound = 1e6 * (1.0 + float(np.max(np.abs(target))))
     for i in range(m):
         e = t_prev - y_prev
-        t_prev = target[i]
-        corr = k * (step_f(e) if step_f is not None else e)
-        x = ff * (ref[i] - b)
-        if inside:
-            vi = x + corr
-            ui = b + (step_p(vi) if step_p is not None else vi)
+        t_prev = float(target[i])
+        if step_f is not None:
+            if not abs(e) <= limit:
+                break
+            corr = k * step_f(e)
         else:
-            vi = x
-            ui = b + (step_p(vi) if step_p is not None else vi) + corr
+            corr = k * e
+        x = ff * (float(ref[i]) - b)
+        vi = x + corr if inside else x
+        if step_p is not None:
+            if not abs(vi) <= limit:
+                break
+            shifted = step_p(vi)
+        else:
+            shifted = vi
+        ui = b + shifted if inside else b + shifted + corr
         if ui < lo:
             ui = lo
         elif ui > hi:
             ui = hi
         v[i] = vi
         u[i] = ui
+        if not abs(ui) < np.inf:
+            break
         y_prev = step_y(ui)
         y[i] = y_prev
-        if not abs(y_prev) < bound:  # diverging (or NaN): stop early, reported by the caller
-            y[i:] = np.nan
-            u[i:] = np.nan
-            v[i:] = np.nan
+        if not abs(y_prev) < bound:
             break
+    else:
+        return u, y, v
+    # ran away at sample i: NaN from there on, as the native loop
+    y[i:] = np.nan
+    u[i:] = np.nan
+    v[i:] = np.nan
     return u, y, v
 
 

@@ -97,15 +97,21 @@ class _Streaming:
     def process_sample(self, u: float) -> float:
         """Filter one sample and return one output (the low-latency path for control loops).
 
+        Any real scalar: a Python float or a numpy floating scalar goes straight to the native
+        call (the same cost for ``np.float64`` as for ``float``); others (ints, fractions) are
+        checked and converted first.
+
         Examples
         --------
         >>> f = SosFilter([[0.5, 0.5, 0.0, 1.0, 0.0, 0.0]])
-        >>> f.process_sample(1.0), f.process_sample(1.0)
+        >>> f.process_sample(1.0), f.process_sample(np.float32(1.0))
         (0.5, 1.0)
         """
-        if type(u) is not float:
-            u = real(u, "u")
-        return self._native.process_sample(u)
+        try:
+            return self._native.process_sample(u)  # type: ignore[no-any-return]
+        except TypeError:
+            pass  # not a floating scalar: checked below (outside the handler: no chained traceback)
+        return self._native.process_sample(real(u, "u"))  # type: ignore[no-any-return]
 
     def reset(self) -> None:
         """Back to the initial state (zero memory, initial amplitude estimate)."""

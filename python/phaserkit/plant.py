@@ -337,6 +337,26 @@ class Plant:
             x = x.copy()  # in place (out=u): read from a copy
         return self._native.process(x, buf)  # type: ignore[return-value]
 
+    def process_sample(self, u: float) -> float:
+        """One sample in, one out: the cheapest call for sample-by-sample loops.
+
+        Any real scalar: a Python float or a numpy floating scalar goes straight to the native
+        call; others (ints, fractions) are checked and converted first. NaN or Inf raises
+        ValueError and leaves the plant as it was.
+
+        Examples
+        --------
+        >>> from phaserkit import Plant
+        >>> p = Plant(100.0, linear=2.0, output_saturation=(-1.0, 1.0))
+        >>> p.process_sample(0.25), p.process_sample(np.float64(1.0))
+        (0.5, 1.0)
+        """
+        try:
+            return self._native.process_sample(u)  # type: ignore[no-any-return]
+        except TypeError:
+            pass  # not a floating scalar: checked below (outside the handler: no chained traceback)
+        return self._native.process_sample(real(u, "u"))  # type: ignore[no-any-return]
+
     def reset(self) -> None:
         """Back to the initial state: linear state zero, Preisach memory as handed in."""
         self._native.reset()

@@ -375,10 +375,25 @@ class Preisach:
         >>> Preisach.from_relays([0.0], [0.0], [1.0]).step(0.5)
         1.0
         """
-        if type(u) is float:
-            # Fast path: the native call refuses NaN/Inf itself (ValueError).
-            return self._native.step(u)  # type: ignore[no-any-return]
-        return float(self._native.step(real(u, "u")))
+        return self.process_sample(u)
+
+    def process_sample(self, u: float) -> float:
+        """One sample in, one out (the streaming vocabulary's name for :meth:`step`).
+
+        Any real scalar: a Python float or a numpy floating scalar goes straight to the native
+        call, which refuses NaN and Inf (ValueError); others (ints, fractions) are checked and
+        converted first.
+
+        Examples
+        --------
+        >>> Preisach.from_relays([0.0], [0.0], [1.0]).process_sample(np.float32(0.5))
+        1.0
+        """
+        try:
+            return self._native.process_sample(u)  # type: ignore[no-any-return]
+        except TypeError:
+            pass  # not a floating scalar: checked below (outside the handler: no chained traceback)
+        return self._native.process_sample(real(u, "u"))  # type: ignore[no-any-return]
 
     def reset(self) -> None:
         """Return to the initial state.

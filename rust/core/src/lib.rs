@@ -5,6 +5,7 @@
 //!   with a Preisach operator, with saturation and dead-band.
 //! * [`sos`] and [`phaser`]: streaming second-order-section cascades and the phasers built on them
 //!   (fixed, variable with per-sample interpolation, FIR-Hilbert and PD forms).
+//! * [`closedloop`]: the feedback loop of a plant, a compensator and a loop filter, per sample.
 //! * [`estimator`]: the amplitude estimators that drive the variable phasers.
 //! * [`denormal`]: how every recursive loop stays out of the slow subnormal range (the x86-64
 //!   flush-to-zero guard and the portable state flush).
@@ -29,6 +30,7 @@
 #![deny(clippy::undocumented_unsafe_blocks)]
 #![warn(clippy::missing_safety_doc)]
 
+pub mod closedloop;
 pub mod denormal;
 pub mod error;
 pub mod estimator;

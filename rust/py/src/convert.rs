@@ -144,3 +144,21 @@ where
         oa.clone()
     }))
 }
+
+/// One sample handed in from Python, at full speed for every floating scalar: a float (numpy's
+/// float64 is a subclass) is read directly, another numpy floating scalar (float32, float16,
+/// longdouble) after one type check. Anything else raises TypeError, the signal for the Python
+/// wrapper to check it with its own message and call again (the common case costs one call).
+pub(crate) fn sample_value(x: &Bound<'_, PyAny>, arg: &str) -> PyResult<f64> {
+    if let Ok(f) = x.downcast::<pyo3::types::PyFloat>() {
+        return Ok(f.value());
+    }
+    static FLOATING: pyo3::sync::GILOnceCell<Py<pyo3::types::PyType>> = pyo3::sync::GILOnceCell::new();
+    if x.is_instance(FLOATING.import(x.py(), "numpy", "floating")?)? {
+        return x.extract::<f64>();
+    }
+    Err(pyo3::exceptions::PyTypeError::new_err(format!(
+        "{arg}: expected a real number, got {}",
+        x.get_type().name()?
+    )))
+}

@@ -124,7 +124,7 @@ fn make_estimator(
 #[pyclass(module = "phaserkit._native", name = "SosFilter")]
 #[derive(Clone)]
 pub struct PySosFilter {
-    inner: SosCascade,
+    pub(crate) inner: SosCascade,
 }
 
 streaming_pymethods!(PySosFilter, state_doc = " Flat (n * 2) copy of scipy's zi.", {
@@ -149,7 +149,7 @@ streaming_pymethods!(PySosFilter, state_doc = " Flat (n * 2) copy of scipy's zi.
 #[pyclass(module = "phaserkit._native", name = "VariablePhaser")]
 #[derive(Clone)]
 pub struct PyVariablePhaser {
-    inner: VariablePhaser,
+    pub(crate) inner: VariablePhaser,
 }
 
 streaming_pymethods!(PyVariablePhaser, {
@@ -223,7 +223,7 @@ fn schedule(amplitudes: &[f64], phi_deg: &[f64]) -> PyResult<PhaseSchedule> {
 #[pyclass(module = "phaserkit._native", name = "HilbertPhaser")]
 #[derive(Clone)]
 pub struct PyHilbertPhaser {
-    inner: HilbertPhaser,
+    pub(crate) inner: HilbertPhaser,
 }
 
 streaming_pymethods!(PyHilbertPhaser, {
@@ -267,7 +267,7 @@ streaming_pymethods!(PyHilbertPhaser, {
 #[pyclass(module = "phaserkit._native", name = "PDPhaser")]
 #[derive(Clone)]
 pub struct PyPdPhaser {
-    inner: PdPhaser,
+    pub(crate) inner: PdPhaser,
 }
 
 streaming_pymethods!(PyPdPhaser, {

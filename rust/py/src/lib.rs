@@ -12,6 +12,7 @@
 
 use pyo3::prelude::*;
 
+mod closedloop;
 mod convert;
 mod filters;
 mod plant;
@@ -26,8 +27,11 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     // Built with the `portable` feature (no assembly, no intrinsics, no flush-to-zero guard):
     // tests of the x86-64 guard's behaviour skip on such a build.
     m.add("PORTABLE", cfg!(feature = "portable"))?;
+    // The largest input the linear filters take (a larger one would overflow their state).
+    m.add("LINEAR_MAX", convert::LINEAR_MAX)?;
     preisach::register(m)?;
     plant::register(m)?;
     filters::register(m)?;
+    closedloop::register(m)?;
     Ok(())
 }

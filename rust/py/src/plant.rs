@@ -1,7 +1,7 @@
 //! Bindings of the plant y = L[u] + Gamma[u]. The Python class `phaserkit.Plant` owns one of
 //! these and carries the docs, the zpk -> num/den conversion and pickling.
 
-use crate::convert::{slice, to_py};
+use crate::convert::{check_finite, sample_value, slice, to_py};
 use crate::filters::process_any;
 use crate::preisach::PyPreisach;
 use numpy::{PyArray1, PyArray2, PyReadonlyArray1};
@@ -59,6 +59,14 @@ impl PyPlant {
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let inner = &mut self.inner;
         process_any(py, u, out, "u", f64::INFINITY, |x, y| inner.process_block(x, y))
+    }
+
+    /// One sample (a float or a numpy floating scalar, finite) to one float: the cheapest call
+    /// for sample-by-sample loops.
+    fn process_sample(&mut self, u: &Bound<'_, PyAny>) -> PyResult<f64> {
+        let v = sample_value(u, "u")?;
+        check_finite(&[v], "u")?;
+        Ok(self.inner.process(v))
     }
 
     fn reset(&mut self) {

@@ -192,6 +192,12 @@ impl PyPreisach {
         Ok(self.inner.process(u))
     }
 
+    /// `step` under the streaming vocabulary's name, taking any numpy floating scalar too.
+    fn process_sample(&mut self, u: &Bound<'_, PyAny>) -> PyResult<f64> {
+        let v = crate::convert::sample_value(u, "u")?;
+        self.step(v)
+    }
+
     fn reset(&mut self) {
         self.inner.reset();
     }

@@ -3,12 +3,13 @@
 //! core's [`Streaming`] trait and the flat float64 state layout of [`FlatState`].
 //!
 //! Used by the four filter classes (filters.rs). Not by the other two streaming classes, whose
-//! Python verbs differ: `Plant.process` takes `u`, any finite value (its hysteresis branch needs
-//! no bound) and has no one-sample method, and its state is a pair (the linear state, the
+//! Python verbs differ: `Plant.process` and `Plant.process_sample` take `u`, any finite value
+//! (its hysteresis branch needs no bound), and its state is a pair (the linear state, the
 //! Preisach turning points or None) set by a two-argument `set_state`; `Preisach.process` takes
-//! arrays only, works from a copy when `out` is the input, its one-sample verb is `step` and its
-//! state is the turning points (`set_state(points)`). Both share the checks and the GIL handling
-//! through `crate::filters::process_any` (Plant) and `crate::convert` (both).
+//! arrays only, works from a copy when `out` is the input, its one-sample verbs are `step` and
+//! `process_sample`, and its state is the turning points (`set_state(points)`). Both share the
+//! checks and the GIL handling through `crate::filters::process_any` (Plant) and
+//! `crate::convert` (both).
 
 use crate::convert::to_py;
 use phaserkit_core::phaser::{HilbertPhaser, PdPhaser, VariablePhaser};
@@ -82,7 +83,8 @@ impl FlatState for PdPhaser {
 /// * `process(x, out=None)`: a float or a 1-D float64 array through
 ///   `crate::filters::process_any` (every check before the state changes, inputs up to
 ///   `LINEAR_MAX`, the GIL released for long blocks, `out` filled and returned);
-/// * `process_sample(x)`: one finite float (at most `LINEAR_MAX`) to one float;
+/// * `process_sample(x)`: one finite float or numpy floating scalar (at most `LINEAR_MAX`) to
+///   one float (`crate::convert::sample_value`);
 /// * `reset()`, `state()` (a new flat float64 array) and `set_state(s)`.
 ///
 /// `state_doc = "..."` gives `state` a docstring (pyo3 strips the leading space, as it does for
@@ -111,7 +113,8 @@ macro_rules! streaming_pymethods {
                 })
             }
 
-            fn process_sample(&mut self, x: f64) -> ::pyo3::PyResult<f64> {
+            fn process_sample(&mut self, x: &::pyo3::Bound<'_, ::pyo3::PyAny>) -> ::pyo3::PyResult<f64> {
+                let x = $crate::convert::sample_value(x, "x")?;
                 $crate::convert::check_input(&[x], "x", $crate::convert::LINEAR_MAX)?;
                 Ok(::phaserkit_core::Streaming::process(&mut self.inner, x))
             }

@@ -1,0 +1,119 @@
+//! Binding of the core's feedback loop: `phaserkit._native.feedback_loop`. The Python module
+//! `phaserkit.closedloop` owns the API (copies of the caller's objects, the target line, the
+//! measures); this runs its per-sample loop on the native objects behind its processors.
+
+use crate::convert::{check_finite, slice, to_py, LINEAR_MAX};
+use crate::filters::{PyHilbertPhaser, PyPdPhaser, PySosFilter, PyVariablePhaser};
+use crate::plant::PyPlant;
+use crate::preisach::PyPreisach;
+use numpy::{PyArray1, PyReadonlyArray1};
+use phaserkit_core::closedloop::{run, LoopConfig, LoopSignals, Sample};
+use pyo3::exceptions::{PyTypeError, PyValueError};
+use pyo3::prelude::*;
+
+/// A native processor borrowed mutably for the whole run: the borrow flag stays set while the
+/// GIL is released, so another thread using the same object meanwhile is refused ("Already
+/// borrowed") instead of racing on its memory. One object passed twice is refused the same way.
+enum Held<'py> {
+    Sos(PyRefMut<'py, PySosFilter>),
+    Variable(PyRefMut<'py, PyVariablePhaser>),
+    Hilbert(PyRefMut<'py, PyHilbertPhaser>),
+    Pd(PyRefMut<'py, PyPdPhaser>),
+    Plant(PyRefMut<'py, PyPlant>),
+    Preisach(PyRefMut<'py, PyPreisach>),
+}
+
+impl Held<'_> {
+    fn sample(&mut self) -> &mut (dyn Sample + Send) {
+        match self {
+            Held::Sos(r) => &mut r.inner,
+            Held::Variable(r) => &mut r.inner,
+            Held::Hilbert(r) => &mut r.inner,
+            Held::Pd(r) => &mut r.inner,
+            Held::Plant(r) => &mut r.inner,
+            Held::Preisach(r) => &mut r.inner,
+        }
+    }
+}
+
+fn hold<'py>(obj: &Bound<'py, PyAny>, arg: &str) -> PyResult<Held<'py>> {
+    macro_rules! try_class {
+        ($($variant:ident => $class:ty),*) => {
+            $(if let Ok(c) = obj.downcast::<$class>() {
+                return Ok(Held::$variant(c.try_borrow_mut()?));
+            })*
+        };
+    }
+    try_class!(Sos => PySosFilter, Variable => PyVariablePhaser, Hilbert => PyHilbertPhaser, Pd => PyPdPhaser,
+               Plant => PyPlant, Preisach => PyPreisach);
+    Err(PyTypeError::new_err(format!(
+        "{arg}: expected a native processor (SosFilter, VariablePhaser, HilbertPhaser, PDPhaser, Plant or Preisach), got {}",
+        obj.get_type().name()?
+    )))
+}
+
+/// The feedback loop of `phaserkit.closedloop` over the whole reference, the GIL released.
+///
+/// Returns `(u, y, v, done)`: the plant input and output, the compensator's input, and the
+/// samples run before the loop ran away (`len(reference)` when it did not; NaN from there on).
+/// `reference` and `target` are copied before they are checked, so no other thread can change
+/// them under the loop.
+#[pyfunction]
+#[pyo3(signature = (plant, compensator, loop_filter, reference, target, *, gain, bias, feedforward, inside, lo, hi, bound))]
+#[allow(clippy::too_many_arguments)]
+#[allow(clippy::type_complexity)]
+pub fn feedback_loop<'py>(
+    py: Python<'py>,
+    plant: &Bound<'py, PyAny>,
+    compensator: Option<&Bound<'py, PyAny>>,
+    loop_filter: Option<&Bound<'py, PyAny>>,
+    reference: PyReadonlyArray1<'py, f64>,
+    target: PyReadonlyArray1<'py, f64>,
+    gain: f64,
+    bias: f64,
+    feedforward: bool,
+    inside: bool,
+    lo: f64,
+    hi: f64,
+    bound: f64,
+) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>, usize)> {
+    let r = slice(&reference, "reference")?.to_vec();
+    let t = slice(&target, "target")?.to_vec();
+    if r.len() != t.len() {
+        return Err(PyValueError::new_err(format!(
+            "target: expected shape ({},) like the reference, got ({},)",
+            r.len(),
+            t.len()
+        )));
+    }
+    check_finite(&r, "reference")?;
+    check_finite(&t, "target")?;
+    let cfg = LoopConfig {
+        gain,
+        bias,
+        feedforward: if feedforward { 1.0 } else { 0.0 },
+        inside,
+        lo,
+        hi,
+        bound,
+        input_limit: LINEAR_MAX,
+    };
+    cfg.validate().map_err(to_py)?;
+    let mut p = hold(plant, "plant")?;
+    let mut c = compensator.map(|o| hold(o, "compensator")).transpose()?;
+    let mut f = loop_filter.map(|o| hold(o, "loop_filter")).transpose()?;
+    let n = r.len();
+    let (mut u, mut y, mut v) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    let (ps, cs, fs) = (p.sample(), c.as_mut().map(|h| h.sample()), f.as_mut().map(|h| h.sample()));
+    let done = py.allow_threads(|| {
+        let cs = cs.map(|s| s as &mut dyn Sample);
+        let fs = fs.map(|s| s as &mut dyn Sample);
+        run(&cfg, ps, cs, fs, LoopSignals { reference: &r, target: &t, u: &mut u, y: &mut y, v: &mut v })
+    });
+    Ok((PyArray1::from_vec(py, u), PyArray1::from_vec(py, y), PyArray1::from_vec(py, v), done))
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(feedback_loop, m)?)?;
+    Ok(())
+}
