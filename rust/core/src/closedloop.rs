@@ -32,13 +32,14 @@ use crate::streaming::Streaming;
 /// processor is one; the trait is object safe (it has no associated state type), so one loop
 /// runs any mix of plants, compensators and filters.
 pub trait Sample {
-    fn sample(&mut self, x: f64) -> f64;
+    /// One sample inside the loop's [`DenormalGuard`].
+    fn sample(&mut self, held: &DenormalGuard, x: f64) -> f64;
 }
 
 impl<T: Streaming> Sample for T {
     #[inline]
-    fn sample(&mut self, x: f64) -> f64 {
-        Streaming::process(self, x)
+    fn sample(&mut self, held: &DenormalGuard, x: f64) -> f64 {
+        Streaming::process_within(self, held, x)
     }
 }
 
@@ -72,10 +73,10 @@ impl LoopConfig {
         if self.lo.is_nan() || self.hi.is_nan() || self.lo >= self.hi {
             return Err(Error::invalid("u_limits", format!("needs lo < hi, got ({}, {})", self.lo, self.hi)));
         }
-        if !(self.bound > 0.0) {
+        if self.bound.is_nan() || self.bound <= 0.0 {
             return Err(Error::invalid("bound", format!("must be > 0, got {}", self.bound)));
         }
-        if !(self.input_limit > 0.0) {
+        if self.input_limit.is_nan() || self.input_limit <= 0.0 {
             return Err(Error::invalid("input_limit", format!("must be > 0, got {}", self.input_limit)));
         }
         Ok(())
@@ -102,8 +103,9 @@ pub fn run(
     mut filter: Option<&mut dyn Sample>,
     s: LoopSignals<'_>,
 ) -> usize {
-    // One flush-to-zero scope for the loop's own arithmetic (each processor guards its own).
-    let _guard = DenormalGuard::new();
+    // One flush-to-zero scope for the whole run: the processors run inside it (`process_within`)
+    // instead of switching the mode twice per call each.
+    let guard = DenormalGuard::new();
     let m = s.reference.len().min(s.target.len()).min(s.u.len()).min(s.y.len()).min(s.v.len());
     if m == 0 {
         return 0;
@@ -116,10 +118,10 @@ pub fn run(
         t_prev = s.target[i];
         let corr = match filter.as_deref_mut() {
             Some(f) => {
-                if !(e.abs() <= cfg.input_limit) {
+                if out_of(e, cfg.input_limit) {
                     return ran_away(i, s.u, s.y, s.v);
                 }
-                k * f.sample(e)
+                k * f.sample(&guard, e)
             }
             None => k * e,
         };
@@ -127,10 +129,10 @@ pub fn run(
         let vi = if cfg.inside { x + corr } else { x };
         let shifted = match compensator.as_deref_mut() {
             Some(c) => {
-                if !(vi.abs() <= cfg.input_limit) {
+                if out_of(vi, cfg.input_limit) {
                     return ran_away(i, s.u, s.y, s.v);
                 }
-                c.sample(vi)
+                c.sample(&guard, vi)
             }
             None => vi,
         };
@@ -145,13 +147,19 @@ pub fn run(
         if !ui.is_finite() {
             return ran_away(i, s.u, s.y, s.v);
         }
-        y_prev = plant.sample(ui);
+        y_prev = plant.sample(&guard, ui);
         s.y[i] = y_prev;
-        if !(y_prev.abs() < cfg.bound) {
+        if y_prev.is_nan() || y_prev.abs() >= cfg.bound {
             return ran_away(i, s.u, s.y, s.v);
         }
     }
     m
+}
+
+/// Whether `x` is NaN or larger in magnitude than `limit`.
+#[inline(always)]
+fn out_of(x: f64, limit: f64) -> bool {
+    x.is_nan() || x.abs() > limit
 }
 
 /// NaN from sample `i` on; returns `i`.

@@ -429,7 +429,14 @@ impl Plant {
     /// (see [`DenormalGuard`]: a decaying linear state never takes the slow subnormal path).
     #[inline]
     pub fn process(&mut self, u: f64) -> f64 {
-        let _guard = DenormalGuard::new();
+        let guard = DenormalGuard::new();
+        self.process_within(&guard, u)
+    }
+
+    /// One sample inside a [`DenormalGuard`] the caller holds (a loop over several processors
+    /// sets the mode once): the arithmetic of `process`, without setting the mode again.
+    #[inline]
+    pub fn process_within(&mut self, _held: &DenormalGuard, u: f64) -> f64 {
         let mut v = u;
         if let Some(s) = &self.in_sat {
             v = s.clip(v);

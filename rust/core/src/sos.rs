@@ -148,7 +148,14 @@ impl SosCascade {
     /// under the same floating-point mode as a block (see [`DenormalGuard`]).
     #[inline]
     pub fn process(&mut self, x: f64) -> f64 {
-        let _guard = DenormalGuard::new();
+        let guard = DenormalGuard::new();
+        self.process_within(&guard, x)
+    }
+
+    /// One sample inside a [`DenormalGuard`] the caller holds (a loop over several processors
+    /// sets the mode once): the arithmetic of `process`, without setting the mode again.
+    #[inline]
+    pub fn process_within(&mut self, _held: &DenormalGuard, x: f64) -> f64 {
         let mut v = x;
         for (c, z) in self.coeffs.iter().zip(self.state.zi.iter_mut()) {
             let y = c.b0 * v + z[0];

@@ -1,5 +1,6 @@
 //! The vocabulary every streaming processor of the core shares: [`Streaming`].
 
+use crate::denormal::DenormalGuard;
 use crate::error::Error;
 
 /// A processor that turns an input stream into an output stream, one sample or one block at a
@@ -27,6 +28,11 @@ pub trait Streaming {
 
     /// One sample: never fails, never allocates.
     fn process(&mut self, x: f64) -> f64;
+
+    /// One sample inside a [`DenormalGuard`] the caller holds: the same result as `process`,
+    /// without switching the floating-point mode per call (what a loop over several processors
+    /// calls, having set the mode once).
+    fn process_within(&mut self, held: &DenormalGuard, x: f64) -> f64;
 
     /// A block: `y[i]` is the output for `x[i]`, as `process` would give it sample by sample (to
     /// rounding for the variable phaser, whose block kernels order the arithmetic differently).
@@ -60,6 +66,11 @@ macro_rules! forward_streaming {
             #[inline]
             fn process(&mut self, x: f64) -> f64 {
                 <$ty>::process(self, x)
+            }
+
+            #[inline]
+            fn process_within(&mut self, held: &$crate::denormal::DenormalGuard, x: f64) -> f64 {
+                <$ty>::process_within(self, held, x)
             }
 
             #[inline]

@@ -120,6 +120,13 @@ impl PdPhaser {
         self.step(u)
     }
 
+    /// One sample inside a [`DenormalGuard`] the caller holds (a loop over several processors
+    /// sets the mode once): the arithmetic of `process`, without setting the mode again.
+    #[inline]
+    pub fn process_within(&mut self, _held: &DenormalGuard, u: f64) -> f64 {
+        self.step(u)
+    }
+
     #[inline(always)]
     fn step(&mut self, u: f64) -> f64 {
         let d = flush(self.g * (u - self.u1) - self.p * self.d1);

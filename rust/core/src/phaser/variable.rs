@@ -88,7 +88,14 @@ impl VariablePhaser {
     /// One sample, under the same floating-point mode as a block (see [`DenormalGuard`]).
     #[inline]
     pub fn process(&mut self, u: f64) -> f64 {
-        let _guard = DenormalGuard::new();
+        let guard = DenormalGuard::new();
+        self.process_within(&guard, u)
+    }
+
+    /// One sample inside a [`DenormalGuard`] the caller holds (a loop over several processors
+    /// sets the mode once): the arithmetic of `process`, without setting the mode again.
+    #[inline]
+    pub fn process_within(&mut self, _held: &DenormalGuard, u: f64) -> f64 {
         let a = self.estimator.update(u);
         self.table.eval(a, &mut self.hint, &mut self.cur);
         match self.structure {

@@ -387,6 +387,20 @@ impl Preisach {
     /// One sample: never fails, never allocates. NaN is ignored; other inputs are clamped.
     #[inline]
     pub fn process(&mut self, u: f64) -> f64 {
+        // The in-cell fast path of `Stack::step` (the same arithmetic), tested on the operator's
+        // own fields before the stack is assembled: on a slow input most samples end here, and
+        // assembling and taking apart the stack costs three times the step itself.
+        if let Kernel::Grid(k) = &*self.kern {
+            let x = k.coord(u);
+            let top = &mut self.st[PAD + self.len - 1];
+            if self.fc.continues(top.key, x) {
+                top.key = x;
+                top.val = u;
+                self.y = quad(&self.fc.y, x - self.fc.base);
+                top.y = self.y;
+                return self.y;
+            }
+        }
         let (mut st, kern) = self.stack();
         match kern {
             Kernel::Relays(k) => st.step(&RelayOps(k), u),
@@ -397,6 +411,13 @@ impl Preisach {
         self.y = y;
         self.fc = fc;
         y
+    }
+
+    /// `process` for a caller holding a [`DenormalGuard`] (the operator needs no mode of its own:
+    /// the same as `process`).
+    #[inline]
+    pub fn process_within(&mut self, _held: &crate::denormal::DenormalGuard, u: f64) -> f64 {
+        self.process(u)
     }
 
     /// A block; `y.len()` must equal `u.len()` (extra elements of the longer one are ignored).
