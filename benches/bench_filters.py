@@ -18,6 +18,7 @@ import time
 import numpy as np
 import scipy.signal as ss
 
+from phaserkit import Preisach
 from phaserkit.filters import HilbertPhaser, PDPhaser, SosFilter, VariablePhaser
 
 
@@ -125,8 +126,11 @@ def one_sample_calls(x: np.ndarray, repeat: int, k: int = 20000) -> None:
         "HilbertPhaser 31 taps": HilbertPhaser(30.0, 31),
         "PDPhaser": PDPhaser(30.0, 1.0, 1000.0),
         "Plant (2nd order linear)": Plant(1000.0, linear=([1.0], [1.0, 20.0, 400.0])),
+        "Preisach 100 x 100 density": Preisach.from_density(np.tril(np.ones((100, 100))), -4.0, 4.0),
     }
     xs = [float(v) for v in x[:k]]
+    xs64 = list(x[:k])  # numpy float64 scalars, what iterating over an array gives
+    xs32 = list(x[:k].astype(np.float32))
     one = [np.array([v]) for v in xs]
     o = np.empty(1)
 
@@ -135,15 +139,17 @@ def one_sample_calls(x: np.ndarray, repeat: int, k: int = 20000) -> None:
 
     base = per_call(lambda: [np.empty(1) for _ in xs])
     print(f"one-sample calls: us per call, best of {repeat} x {k} calls (in brackets: / np.empty(1) = {base:.3f} us)")
-    cols = ("process(float)", "process(arr1)", "process(arr1, out=)", "process_sample")
+    cols = ("process(float)", "process(arr1)", "process(arr1, out=)", "process_sample(float)",
+            "process_sample(f64)", "process_sample(f32)")
     print(f"  {'class':40s} " + " ".join(f"{c:>22s}" for c in cols))
     for label, f in objs.items():
+        scalar_ok = not isinstance(f, Preisach)  # Preisach.process takes arrays only
         cells = [
-            per_call(lambda: [f.process(v) for v in xs]),
+            per_call(lambda: [f.process(v) for v in xs]) if scalar_ok else float("nan"),
             per_call(lambda: [f.process(v) for v in one]),
             per_call(lambda: [f.process(v, out=o) for v in one]),
         ]
-        cells.append(per_call(lambda: [f.process_sample(v) for v in xs]) if hasattr(f, "process_sample") else float("nan"))
+        cells += [per_call(lambda: [f.process_sample(v) for v in vals]) for vals in (xs, xs64, xs32)]
         print(f"  {label:40s} " + " ".join(f"{c:13.3f} [{c / base:5.2f}]" if c == c else f"{'-':>22s}" for c in cells))
     zi = np.zeros((lo.shape[0], 2))
 
