@@ -3,6 +3,7 @@ the whole `phaserkit demo` with each loop, side by side in one process.
 
     python benches/bench_closedloop.py               # loop figures, then the demo twice (~4 min)
     python benches/bench_closedloop.py --no-demo     # loop figures only
+    python benches/bench_closedloop.py --baseline ../base   # also the demo of an earlier checkout
 
 Printed (process CPU time, best of the repeats, the implementations alternated so that a busy
 moment of this shared machine hits both):
@@ -14,7 +15,10 @@ moment of this shared machine hits both):
   at most 10x);
 * the tandem connection (vectorised block calls) for scale;
 * `procedure.run("both", workers=1)` (what `phaserkit demo` computes) with each loop, and the
-  ratio (the issue's bar: at least 5x).
+  ratio (the issue's bar: at least 5x);
+* with ``--baseline DIR`` (a checkout of an earlier phaserkit with its extension built in
+  DIR/python/phaserkit), the same computation in child processes, this package and the earlier
+  one alternately, twice: CPU time (user + system) of each.
 
 Nothing is asserted: the figures are for the README and the issue.
 """
@@ -23,7 +27,11 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 from scipy import signal
@@ -91,16 +99,46 @@ def demo_figures(plant: str) -> None:
     print(f"  Python loop   {t_py:8.1f} s   {t_py / t_nat:5.1f}x the native loop's time")
 
 
+def child_cpu(python_dir: Path, plant: str) -> float:
+    """CPU seconds (user + system) of `procedure.run(plant, workers=1)` in a fresh interpreter
+    importing phaserkit from `python_dir`."""
+    code = f"from phaserkit import procedure; procedure.run({plant!r}, workers=1, progress=False)"
+    env = {**os.environ, "PYTHONPATH": str(python_dir), "OMP_NUM_THREADS": "1"}
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    subprocess.run([sys.executable, "-c", code], env=env, check=True, cwd=python_dir)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
+def baseline_figures(baseline: Path, plant: str) -> None:
+    import phaserkit
+
+    here = Path(phaserkit.__file__).resolve().parents[1]
+    old_dir = baseline.resolve() / "python"
+    if not (old_dir / "phaserkit").is_dir():
+        raise SystemExit(f"--baseline: {baseline} has no python/phaserkit")
+    t_new = t_old = float("inf")
+    for _ in range(2):
+        t_old = min(t_old, child_cpu(old_dir, plant))
+        t_new = min(t_new, child_cpu(here, plant))
+    print(f"procedure.run({plant!r}, workers=1) in a fresh process, CPU time (best of 2, alternated)")
+    print(f"  this checkout ({here})      {t_new:8.1f} s")
+    print(f"  baseline ({old_dir})  {t_old:8.1f} s   {t_old / t_new:5.1f}x this checkout's time")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--periods", type=int, default=100, help="periods of the 1 Hz sine (2000 samples each)")
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--plant", default="both", choices=("both", "sma", "piezo"))
     ap.add_argument("--no-demo", action="store_true", help="skip the demo runs")
+    ap.add_argument("--baseline", type=Path, help="an earlier checkout (extension built) to time the demo of")
     args = ap.parse_args()
     loop_figures(args.periods, args.repeat)
     if not args.no_demo:
         demo_figures(args.plant)
+    if args.baseline is not None:
+        baseline_figures(args.baseline, args.plant)
 
 
 if __name__ == "__main__":

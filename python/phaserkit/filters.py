@@ -125,6 +125,19 @@ class _Streaming:
         """Restore a memory returned by `state` (validated; a bad one leaves the state as it was)."""
         self._native.set_state(as_1d(np.ravel(real_dtype(s, "state")), "state"))
 
+    def __copy__(self) -> Any:
+        # A native clone: rebuilding from the constructor arguments, as a pickle round trip
+        # does, redoes the design tables' checks for nothing.
+        new = object.__new__(type(self))
+        new.__dict__.update(self.__dict__)
+        new._native = self._native.copy()
+        return new
+
+    def __deepcopy__(self, memo: dict) -> Any:
+        # The other attributes (constructor arguments, delay) are never changed after
+        # construction, so sharing them is a deep copy.
+        return self.__copy__()
+
     def __getstate__(self) -> dict:
         return {"args": self._args, "state": self.state()}
 

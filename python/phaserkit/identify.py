@@ -586,8 +586,11 @@ def _fh_lsq(u: np.ndarray, y: np.ndarray, fs: float, f0: float, harmonics: Optio
 
 def _model_half_pp(a: np.ndarray, b: np.ndarray) -> float:
     """Half peak-to-peak over one period of sum_k a_k cos(k t) + b_k sin(k t)."""
-    th = np.linspace(0.0, 2.0 * np.pi, 64 * (a.shape[0] + 1), endpoint=False)
-    x = (np.exp(1j * np.outer(th, np.arange(1, a.shape[0] + 1))) @ (a - 1j * b)).real
+    # at 64 (K + 1) equispaced points: one inverse FFT (the direct sum is K times slower)
+    n = 64 * (a.shape[0] + 1)
+    spec = np.zeros(n, dtype=complex)
+    spec[1 : a.shape[0] + 1] = a - 1j * b
+    x = (np.fft.ifft(spec) * n).real
     return 0.5 * float(x.max() - x.min())
 
 

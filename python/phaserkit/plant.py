@@ -452,6 +452,18 @@ class Plant:
         return out
 
     # --- pickling ----------------------------------------------------------------------------
+    def __copy__(self) -> "Plant":
+        # The native clone shares the operator's tables (rebuilding them, as a pickle round trip
+        # does, costs milliseconds for a 100 x 100 density: more than a long simulation).
+        new = object.__new__(Plant)
+        new.__dict__.update(self.__dict__)
+        new._native = self._native.copy()
+        return new
+
+    def __deepcopy__(self, memo: dict) -> "Plant":
+        # Every other attribute is read-only after construction, so sharing it is a deep copy.
+        return self.__copy__()
+
     def __reduce__(self) -> Any:
         kwargs = dict(
             input_saturation=self._in_sat,

@@ -8,6 +8,10 @@ use crate::plant::PyPlant;
 use crate::preisach::PyPreisach;
 use numpy::{PyArray1, PyReadonlyArray1};
 use phaserkit_core::closedloop::{run, LoopConfig, LoopSignals, Sample};
+use phaserkit_core::phaser::{HilbertPhaser, PdPhaser, VariablePhaser};
+use phaserkit_core::plant::Plant;
+use phaserkit_core::preisach::Preisach;
+use phaserkit_core::sos::SosCascade;
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 
@@ -24,15 +28,61 @@ enum Held<'py> {
 }
 
 impl Held<'_> {
-    fn sample(&mut self) -> &mut (dyn Sample + Send) {
+    fn target(&mut self) -> Target<'_> {
         match self {
-            Held::Sos(r) => &mut r.inner,
-            Held::Variable(r) => &mut r.inner,
-            Held::Hilbert(r) => &mut r.inner,
-            Held::Pd(r) => &mut r.inner,
-            Held::Plant(r) => &mut r.inner,
-            Held::Preisach(r) => &mut r.inner,
+            Held::Sos(r) => Target::Sos(&mut r.inner),
+            Held::Variable(r) => Target::Variable(&mut r.inner),
+            Held::Hilbert(r) => Target::Hilbert(&mut r.inner),
+            Held::Pd(r) => Target::Pd(&mut r.inner),
+            Held::Plant(r) => Target::Plant(&mut r.inner),
+            Held::Preisach(r) => Target::Preisach(&mut r.inner),
         }
+    }
+}
+
+/// The core object behind a held processor (plain `&mut`, so the loop can run without the GIL).
+enum Target<'a> {
+    Sos(&'a mut SosCascade),
+    Variable(&'a mut VariablePhaser),
+    Hilbert(&'a mut HilbertPhaser),
+    Pd(&'a mut PdPhaser),
+    Plant(&'a mut Plant),
+    Preisach(&'a mut Preisach),
+}
+
+impl<'a> Target<'a> {
+    fn erased(self) -> &'a mut (dyn Sample + Send) {
+        match self {
+            Target::Sos(x) => x,
+            Target::Variable(x) => x,
+            Target::Hilbert(x) => x,
+            Target::Pd(x) => x,
+            Target::Plant(x) => x,
+            Target::Preisach(x) => x,
+        }
+    }
+}
+
+/// The core loop for these processors: monomorphic (their one-sample code inlined into the loop,
+/// a third of the time of calls through `dyn Sample`) for a `Plant` with any phaser or none and
+/// an `SosFilter` loop filter or none, what `closedloop` builds; through `dyn Sample` otherwise.
+fn run_on(cfg: &LoopConfig, p: Target<'_>, c: Option<Target<'_>>, f: Option<Target<'_>>, s: LoopSignals<'_>) -> usize {
+    macro_rules! with_compensator {
+        ($p:expr, $f:expr) => {
+            match c {
+                None => run(cfg, $p, None::<&mut SosCascade>, $f, s),
+                Some(Target::Sos(x)) => run(cfg, $p, Some(x), $f, s),
+                Some(Target::Variable(x)) => run(cfg, $p, Some(x), $f, s),
+                Some(Target::Hilbert(x)) => run(cfg, $p, Some(x), $f, s),
+                Some(Target::Pd(x)) => run(cfg, $p, Some(x), $f, s),
+                Some(other) => run(cfg, $p, Some(other.erased()), $f, s),
+            }
+        };
+    }
+    match (p, f) {
+        (Target::Plant(p), None) => with_compensator!(p, None::<&mut SosCascade>),
+        (Target::Plant(p), Some(Target::Sos(f))) => with_compensator!(p, Some(f)),
+        (p, f) => run(cfg, p.erased(), c.map(Target::erased), f.map(Target::erased), s),
     }
 }
 
@@ -104,11 +154,9 @@ pub fn feedback_loop<'py>(
     let mut f = loop_filter.map(|o| hold(o, "loop_filter")).transpose()?;
     let n = r.len();
     let (mut u, mut y, mut v) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-    let (ps, cs, fs) = (p.sample(), c.as_mut().map(|h| h.sample()), f.as_mut().map(|h| h.sample()));
+    let (pt, ct, ft) = (p.target(), c.as_mut().map(Held::target), f.as_mut().map(Held::target));
     let done = py.allow_threads(|| {
-        let cs = cs.map(|s| s as &mut dyn Sample);
-        let fs = fs.map(|s| s as &mut dyn Sample);
-        run(&cfg, ps, cs, fs, LoopSignals { reference: &r, target: &t, u: &mut u, y: &mut y, v: &mut v })
+        run_on(&cfg, pt, ct, ft, LoopSignals { reference: &r, target: &t, u: &mut u, y: &mut y, v: &mut v })
     });
     Ok((PyArray1::from_vec(py, u), PyArray1::from_vec(py, y), PyArray1::from_vec(py, v), done))
 }

@@ -73,6 +73,12 @@ impl PyPlant {
         self.inner.reset();
     }
 
+    /// An independent copy, memory included (the operator's Everett tables are shared, not
+    /// rebuilt: they never change).
+    fn copy(&self) -> Self {
+        self.clone()
+    }
+
     /// A copy of the state: the linear state vector (length `order`) and the Preisach memory
     /// as its turning points (None without hysteresis).
     fn state<'py>(&self, py: Python<'py>) -> (Bound<'py, PyArray1<f64>>, Option<Bound<'py, PyArray1<f64>>>) {

@@ -85,7 +85,7 @@ impl FlatState for PdPhaser {
 ///   `LINEAR_MAX`, the GIL released for long blocks, `out` filled and returned);
 /// * `process_sample(x)`: one finite float or numpy floating scalar (at most `LINEAR_MAX`) to
 ///   one float (`crate::convert::sample_value`);
-/// * `reset()`, `state()` (a new flat float64 array) and `set_state(s)`.
+/// * `reset()`, `copy()`, `state()` (a new flat float64 array) and `set_state(s)`.
 ///
 /// `state_doc = "..."` gives `state` a docstring (pyo3 strips the leading space, as it does for
 /// `///` comments).
@@ -121,6 +121,11 @@ macro_rules! streaming_pymethods {
 
             fn reset(&mut self) {
                 ::phaserkit_core::Streaming::reset(&mut self.inner);
+            }
+
+            /// An independent copy, memory included.
+            fn copy(&self) -> Self {
+                self.clone()
             }
 
             $(#[$state_attr])*
