@@ -318,11 +318,23 @@ def test_subprocess_version_and_one_line() -> None:
     assert bad.returncode == 2 and bad.stderr == "phaserkit identify: error: .: is a folder, not a file\n"
 
 
-def test_held_back_warnings_are_shown_once_with_their_count(tmp_path, capsys, recwarn) -> None:
-    # a loop gain that overflows warns at every sample: the result is printed, then each
-    # distinct warning once with its count (it printed 17,000 identical pairs of lines)
-    from phaserkit import design
+def test_held_back_warnings_are_shown_once_with_their_count(tmp_path, capsys, recwarn, monkeypatch) -> None:
+    # a computation that warns at every sample (a Python loop whose gain overflowed printed
+    # 17,000 identical pairs of lines): the result is printed, then each distinct warning once
+    # with its count. The loops run natively now and no longer warn, so the warnings come from a
+    # stand-in wrapped around the evaluation.
+    import warnings
 
+    from phaserkit import design, evaluation
+
+    real = evaluation.compare_on_plant
+
+    def warning_every_sample(*args, **kwargs):
+        for _ in range(17_000):
+            warnings.warn("overflow encountered in scalar multiply", RuntimeWarning, stacklevel=1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(evaluation, "compare_on_plant", warning_every_sample)
     d = tmp_path / "v.json"
     design.save(design.variable_phaser([0.5, 1.5, 3.25], [1.0, 2.0, 3.0], (0.05, 5.0)), d)
     rc = cli.main(["evaluate", "--plant", "piezo", "--design", str(d), "--amplitude", "0.5", "--freq", "0.5",

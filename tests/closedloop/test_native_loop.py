@@ -88,7 +88,8 @@ def test_plants_with_static_stages_and_a_bare_operator(monkeypatch) -> None:
     r = cl.sine(0.7, 1.0, 200.0, periods=3)
     ph = design.lead_phaser(15.0, (0.1, 10.0)).stream(200.0)
     for plant in (stage, Plant(200.0, hysteresis=h), h):
-        for lf in (None, cl.pi_filter(200.0, 0.2, 20.0)):
+        # an SosFilter loop filter runs the monomorphic loop, another processor the dyn one
+        for lf in (None, cl.pi_filter(200.0, 0.2, 20.0), design.pd_phaser(5.0, 2.0).stream(200.0)):
             ctl = cl.Controller(phaser=ph, gain=0.4, loop_filter=lf, u_limits=(-0.85, 0.85))
             _same(*_both(plant, ctl, r, monkeypatch, fs=200.0))
 
