@@ -6,6 +6,13 @@ the native operator: `phaserkit.preisach.relay_basis` (or the binding `_native.r
 behind it) when it exists; otherwise `fallback_relay_basis` runs one native
 `Preisach.from_relays` per cell with a small lattice of sub-relays, which approximates the cell
 average (quantised to 1/m^2 of a cell, m sub-relays per side).
+
+The fit reads the basis through `basis_rows` (the rows its least squares uses, of the basis
+filtered along time, computed in one native pass without the `T x cells` matrix) and solves the
+NNLS natively (`nnls_gram`: the active set's Cholesky factor updated, not refactorised). The
+dense path (today's until issue 19: the whole basis held and filtered in numpy, the NNLS
+refactorising its passive set at every step) stays behind the private switch
+`_reference_path()`, for the tests and benches/bench_fit.py that compare the two.
 """
 
 from __future__ import annotations
@@ -13,10 +20,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Optional
 
+import contextlib
+from collections.abc import Iterator
+
 import numpy as np
 
 __all__ = [
     "relay_matrix",
+    "basis_rows",
+    "uses_streamed_basis",
     "fallback_relay_basis",
     "uses_native_basis",
     "smoothness_operator",
@@ -72,6 +84,49 @@ def relay_matrix(u: np.ndarray, n: int, u_min: float, u_max: float) -> np.ndarra
     if native is not None:
         return np.ascontiguousarray(native(u, n, u_min, u_max))
     return fallback_relay_basis(u, n, u_min, u_max)
+
+
+#: The dense reference path instead of the streamed one (see `_reference_path`).
+_REFERENCE = False
+
+
+@contextlib.contextmanager
+def _reference_path() -> Iterator[None]:
+    """Run `model.fit` on the dense reference path inside the block: the whole basis held and
+    filtered in numpy, and the NNLS that refactorises its passive set at every step (the path
+    before issue 19, kept to check and time the streamed one against)."""
+    global _REFERENCE
+    keep, _REFERENCE = _REFERENCE, True
+    try:
+        yield
+    finally:
+        _REFERENCE = keep
+
+
+def uses_streamed_basis() -> bool:
+    """True when the fit reads the basis through `basis_rows` (native, not the reference path)."""
+    from .. import _native
+
+    return not _REFERENCE and hasattr(_native, "relay_basis_rows") and uses_native_basis()
+
+
+def basis_rows(
+    u: np.ndarray, n: int, u_min: float, u_max: float, rows: np.ndarray, sos: Optional[np.ndarray] = None
+) -> np.ndarray:
+    """Rows `rows` of ``apply_sos(sos, relay_matrix(u, n, u_min, u_max))``, without the matrix.
+
+    One native pass along `u` filters every cell's output by the cascade `sos` (scipy's rows;
+    each section started in the steady state of its first input, as `apply_sos` starts the
+    cascade) and keeps the rows asked for, so memory is ``len(rows) x cells``, not
+    ``T x cells``. `rows` may repeat and come in any order.
+    """
+    from .. import _native
+
+    rows = np.asarray(rows, dtype=np.int64)
+    uniq, inv = np.unique(rows, return_inverse=True)
+    cascade = None if sos is None or len(sos) == 0 else np.ascontiguousarray(sos, dtype=np.float64)
+    out = _native.relay_basis_rows(np.ascontiguousarray(u, dtype=np.float64), n, u_min, u_max, uniq, cascade)
+    return out if uniq.size == rows.size and np.array_equal(uniq, rows) else out[inv.reshape(-1)]
 
 
 def uses_native_basis() -> bool:
@@ -138,6 +193,28 @@ def _step_back(x: np.ndarray, s: np.ndarray, idx: np.ndarray, passive: np.ndarra
 
 def nnls_gram(H: np.ndarray, b: np.ndarray, maxiter: int = 0, x0: Optional[np.ndarray] = None) -> np.ndarray:
     """min x'Hx - 2b'x subject to x >= 0, H symmetric positive definite (active set on the Gram).
+
+    The native solver (`phaserkit._native.nnls_gram`: Lawson-Hanson on the Gram, the passive
+    set's Cholesky factor updated as indices enter and leave); the same steps as
+    `_nnls_gram_reference`, which runs instead on the reference path or when a passive set is
+    not numerically positive definite (it then solves that set by least squares). `x0`: a warm
+    start (the support of a nearby problem's solution, e.g. the previous penalty's).
+    """
+    from .. import _native
+
+    native = getattr(_native, "nnls_gram", None)
+    if native is not None and not _REFERENCE:
+        x = native(
+            np.ascontiguousarray(H, dtype=np.float64), np.ascontiguousarray(b, dtype=np.float64),
+            None if x0 is None else np.ascontiguousarray(x0, dtype=np.float64), maxiter,
+        )
+        if x is not None:
+            return np.asarray(x)
+    return _nnls_gram_reference(H, b, maxiter, x0)
+
+
+def _nnls_gram_reference(H: np.ndarray, b: np.ndarray, maxiter: int = 0, x0: Optional[np.ndarray] = None) -> np.ndarray:
+    """`nnls_gram` in numpy, its sub-problems refactorised at every step (the reference).
 
     The Lawson-Hanson iteration written on the normal equations (Bro and de Jong's form), so a
     T x p problem costs p x p work per step once the Gram matrix is formed. `x0`: a warm start

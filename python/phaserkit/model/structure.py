@@ -26,7 +26,8 @@ from typing import Any, Optional
 
 import numpy as np
 
-from .basis import LinearSolution, gram_blocks, relay_matrix, smoothness_operator, solve
+from . import basis as _basis
+from .basis import LinearSolution, basis_rows, gram_blocks, relay_matrix, smoothness_operator, solve
 
 __all__ = [
     "Spec", "Evaluation", "Engine", "choose_sign", "either_sign", "train_end", "lowpass1", "resonance_sos", "apply_sos", "free_response", "shift_rows",
@@ -161,7 +162,17 @@ class Evaluation:
 
 
 class Engine:
-    """Holds the record and caches relay bases; evaluates model structures."""
+    """Holds the record and caches relay bases; evaluates model structures.
+
+    The hysteretic columns of a structure are ``post(shift_d(modes(B_tau)))``, B_tau the relay
+    basis of the pre-filtered input. The least squares reads them only on `rows`, and the
+    prediction only needs them times the density, so the engine never holds them whole: the
+    rows come from one native pass that filters while it goes (`basis_rows`; a delay and
+    filters started in the steady state of the first sample commute, so the delay picks rows
+    ``r - d``), and the prediction is the density's own operator filtered as one column. The
+    dense path (the whole basis held and filtered in numpy) stays for the reference
+    (`basis._reference_path`).
+    """
 
     def __init__(self, u: np.ndarray, y: np.ndarray, fs: float, n_fit: int, n_grid: int) -> None:
         self.u, self.y, self.fs, self.n_fit, self.n_grid = u, y, fs, n_fit, n_grid
@@ -182,9 +193,64 @@ class Engine:
         # the train part [0, n_train) fits, the selection part [n_train, n_fit) scores
         self.n_train = train_end(n_fit)
         self.n_train_rows = int(np.searchsorted(self.rows, self.n_train))
+        self.streamed = _basis.uses_streamed_basis()
+        self._pre: dict[Optional[float], tuple[np.ndarray, float, float]] = {}
+        self._rows_cache: dict[tuple[Any, ...], np.ndarray] = {}
 
     def pre_input(self, tau: Optional[float]) -> np.ndarray:
         return self.u if tau is None else lowpass1(self.u, tau, self.fs)
+
+    def pre_range(self, tau: Optional[float]) -> tuple[np.ndarray, float, float]:
+        """The pre-filtered input and the grid's range on it (cached per tau)."""
+        key = None if tau is None else float(tau)
+        if key not in self._pre:
+            while len(self._pre) > 3:
+                self._pre.pop(next(k for k in self._pre if k is not None))
+            v = self.pre_input(tau)
+            # the grid spans the whole input: the input is the known excitation (not a
+            # measurement), and cells the held-out part alone reaches take their weights from
+            # the smoothness penalty, never from held-out outputs
+            lo, hi = float(v.min()), float(v.max())
+            pad = 1e-9 * max(hi - lo, 1e-300)
+            self._pre[key] = (v, lo - pad, hi + pad)
+        return self._pre[key]
+
+    def _cascade(self, spec: Spec) -> Optional[np.ndarray]:
+        """The filters on the hysteretic columns, modes first, as one cascade (None: none)."""
+        parts = [resonance_sos(f, z, self.fs) for f, z in spec.modes]
+        if spec.post:
+            parts.append(np.asarray(spec.post, dtype=float))
+        return np.concatenate(parts) if parts else None
+
+    def fit_rows(self, spec: Spec) -> np.ndarray:
+        """The hysteretic columns of `spec` on the engine's rows (streamed; a few kept)."""
+        key = (spec.rate_tau_s, spec.delay, spec.modes, spec.post)
+        if key not in self._rows_cache:
+            while len(self._rows_cache) > 2:
+                self._rows_cache.pop(next(iter(self._rows_cache)))
+            v, lo, hi = self.pre_range(spec.rate_tau_s)
+            self._rows_cache[key] = basis_rows(
+                v, self.n_grid, lo, hi, np.maximum(self.rows - spec.delay, 0), self._cascade(spec)
+            )
+        return self._rows_cache[key]
+
+    def hysteretic(self, spec: Spec, w: np.ndarray) -> np.ndarray:
+        """The hysteretic columns of `spec` times the density `w`, over the whole record."""
+        if not self.streamed:
+            return np.asarray(self.design(spec)[0] @ w)
+        from ..preisach import Preisach
+
+        v, lo, hi = self.pre_range(spec.rate_tau_s)
+        W = np.zeros((self.n_grid, self.n_grid))
+        W[np.tril_indices(self.n_grid)] = w
+        # the basis times w is the operator of the density w (same cells, same memory rules)
+        h = np.asarray(Preisach.from_density(W, lo, hi).process(v))
+        if spec.modes:
+            h = apply_sos(np.concatenate([resonance_sos(f, z, self.fs) for f, z in spec.modes]), h)
+        h = shift_rows(h, spec.delay)
+        if spec.post:
+            h = apply_sos(np.asarray(spec.post, dtype=float), h)
+        return h
 
     def basis(self, tau: Optional[float]) -> tuple[np.ndarray, np.ndarray, float, float]:
         key = None if tau is None else float(tau)
@@ -193,20 +259,15 @@ class Engine:
             # keep the base one and the few most recent
             while len(self._basis) > 3:
                 self._basis.pop(next(k for k in self._basis if k is not None))
-            v = self.pre_input(tau)
-            # the grid spans the whole input: the input is the known excitation (not a
-            # measurement), and cells the held-out part alone reaches take their weights from
-            # the smoothness penalty, never from held-out outputs
-            lo, hi = float(v.min()), float(v.max())
-            pad = 1e-9 * max(hi - lo, 1e-300)
+            v, lo, hi = self.pre_range(tau)
             # column-major: every filter of the structure runs along a column (see apply_sos)
-            A = np.asfortranarray(relay_matrix(v, self.n_grid, lo - pad, hi + pad))
-            self._basis[key] = (A, v, lo - pad, hi + pad)
+            A = np.asfortranarray(relay_matrix(v, self.n_grid, lo, hi))
+            self._basis[key] = (A, v, lo, hi)
         return self._basis[key]
 
     def design(self, spec: Spec) -> tuple[np.ndarray, np.ndarray, tuple[str, ...], float, float]:
+        """The dense design (hysteretic columns A over the whole record, free columns F)."""
         A, v, lo, hi = self.basis(spec.rate_tau_s)
-        names = ["reversible"]
         if spec.modes:
             key = (spec.rate_tau_s, spec.modes)
             if self._moded is not None and self._moded[0] == key:
@@ -218,14 +279,27 @@ class Engine:
                 # filter once. A delay commutes with the modes (both start from rest on x[0])
                 self._moded = (key, (A, v))
         A = shift_rows(A, spec.delay)
+        if spec.post:
+            A = apply_sos(np.asarray(spec.post, dtype=float), A)
+        F, names = self._free(spec, v)
+        return A, F, names, lo, hi
+
+    def free_columns(self, spec: Spec) -> tuple[np.ndarray, tuple[str, ...], float, float]:
+        """The free columns F of `spec` and their names, with the grid's range."""
+        v, lo, hi = self.pre_range(spec.rate_tau_s)
+        if spec.modes:
+            v = apply_sos(np.concatenate([resonance_sos(f, z, self.fs) for f, z in spec.modes]), v)
+        F, names = self._free(spec, v)
+        return F, names, lo, hi
+
+    def _free(self, spec: Spec, v: np.ndarray) -> tuple[np.ndarray, tuple[str, ...]]:
+        """The free columns, `v` the pre-filtered input after the modes."""
         v = shift_rows(v, spec.delay)
         hyst_free = [v]
         if spec.post:
-            sos = np.asarray(spec.post, dtype=float)
-            A = apply_sos(sos, A)
-            hyst_free = [apply_sos(sos, hyst_free[0])]
+            hyst_free = [apply_sos(np.asarray(spec.post, dtype=float), v)]
         cols = [np.ones(self.T)] + hyst_free
-        names = ["offset"] + names
+        names = ["offset", "reversible"]
         if spec.creep_taus_s:
             u = self.u
             for tau in spec.creep_taus_s:
@@ -244,12 +318,14 @@ class Engine:
             start = free_response(np.asarray(spec.post, dtype=float), self.T)
             cols += start
             names += [f"post_start_{k}" for k in range(len(start))]
-        F = np.stack(cols, axis=1)
-        return A, F, tuple(names), lo, hi
+        return np.stack(cols, axis=1), tuple(names)
 
     def evaluate(self, spec: Spec, *, lam: Any = None) -> Evaluation:
         """Fit all linear coefficients of `spec`; `lam` None: the engine's penalty ("search": pick)."""
-        A, F, names, lo, hi = self.design(spec)
+        if self.streamed:
+            F, names, lo, hi = self.free_columns(spec)
+        else:
+            A, F, names, lo, hi = self.design(spec)
         y = self.y
         if spec.saturation is not None:
             # fit through the inverse of the smooth clip: the model is linear before it
@@ -261,7 +337,7 @@ class Engine:
         # fits reuse it (the sign does not change A'A)
         key = (spec.rate_tau_s, spec.delay, spec.modes, spec.post)
         rows = self.rows
-        Ar = A[rows]
+        Ar = self.fit_rows(spec) if self.streamed else A[rows]
         if key not in self._gram:
             if len(self._gram) > 64:
                 self._gram.pop(next(iter(self._gram)))
@@ -275,7 +351,7 @@ class Engine:
             # the first density found for this sign (the base model's) starts every later NNLS:
             # structures differ little in the density they need
             self._warm[s] = sol.w
-        y_hat = s * (A @ sol.w) + F @ sol.c
+        y_hat = s * (self.hysteretic(spec, sol.w) if self.streamed else A @ sol.w) + F @ sol.c
         if spec.saturation is not None:
             y_hat = _clip(y_hat, *spec.saturation)
             n_tr = self.n_train
@@ -286,9 +362,10 @@ class Engine:
         """(what `ev`'s filter after the hysteresis acts on, the rest of its prediction), both
         computed without that filter: the hysteretic and reversible parts, and the offset, creep
         and drift terms."""
-        A, F, names, _, _ = self.design(replace(ev.spec, post=()))
+        bare = replace(ev.spec, post=())
+        F, names, _, _ = self.free_columns(bare)
         c = ev.solution.c[: len(names)]
-        inner = ev.sign * (A @ ev.solution.w) + F[:, 1] * c[1]
+        inner = ev.sign * self.hysteretic(bare, ev.solution.w) + F[:, 1] * c[1]
         return inner, F @ c - F[:, 1] * c[1]
 
     def covariance_sign(self) -> float:
@@ -303,8 +380,8 @@ class Engine:
         rival model fitted on the same train part is compared with.
         """
         sol = ev.train_solution or ev.solution
-        A, F, _, _, _ = self.design(ev.spec)
-        y_hat = ev.sign * (A @ sol.w) + F @ sol.c
+        F, _, _, _ = self.free_columns(ev.spec)
+        y_hat = ev.sign * self.hysteretic(ev.spec, sol.w) + F @ sol.c
         if ev.spec.saturation is not None:
             y_hat = _clip(y_hat, *ev.spec.saturation)
         return np.asarray(y_hat)

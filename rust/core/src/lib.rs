@@ -32,6 +32,7 @@
 pub mod denormal;
 pub mod error;
 pub mod estimator;
+pub mod nnls;
 pub mod phaser;
 pub mod plant;
 pub mod preisach;

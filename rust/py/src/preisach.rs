@@ -11,7 +11,12 @@ use numpy::ndarray::Array2;
 use numpy::{
     PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
 };
-use phaserkit_core::preisach::{relay_basis as core_relay_basis, Initial, Preisach, PreisachState};
+use phaserkit_core::nnls::{nnls_gram as core_nnls_gram, NnlsError};
+use phaserkit_core::preisach::{
+    relay_basis as core_relay_basis, relay_basis_rows as core_relay_basis_rows, Initial,
+    Preisach, PreisachState,
+};
+use phaserkit_core::sos::parse_sos;
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 
@@ -285,8 +290,102 @@ fn relay_basis<'py>(
     Ok(PyArray2::from_owned_array(py, arr))
 }
 
+/// Validates the grid and the initial state as `relay_basis` does; the number of cells.
+fn basis_setup(n: usize, u_min: f64, u_max: f64, kind: &str, points: Option<PyReadonlyArray1<'_, f64>>, steps: Option<usize>) -> PyResult<(usize, Initial)> {
+    if n == 0 {
+        return Err(PyValueError::new_err("n: must be >= 1, got 0"));
+    }
+    let cells = n
+        .checked_mul(n + 1)
+        .map(|c| c / 2)
+        .filter(|&c| c <= (1usize << 20))
+        .ok_or_else(|| PyValueError::new_err(format!("n: {n} gives more than 2^20 cells")))?;
+    let probe = Preisach::from_density(&vec![0.0; n * n], n, u_min, u_max).map_err(to_py)?;
+    let init = parse_initial(kind, points, steps, &probe)?;
+    probe.with_initial(&init).map_err(to_py)?;
+    Ok((cells, init))
+}
+
+/// Rows `rows` (increasing) of the relay basis with every column filtered by `sos` (see
+/// `phaserkit.model.basis.basis_rows`).
+#[pyfunction]
+#[pyo3(signature = (u, n, u_min, u_max, rows, sos=None, kind="negative", points=None, steps=None))]
+#[allow(clippy::too_many_arguments)]
+fn relay_basis_rows<'py>(
+    py: Python<'py>,
+    u: PyReadonlyArray1<'py, f64>,
+    n: usize,
+    u_min: f64,
+    u_max: f64,
+    rows: PyReadonlyArray1<'py, i64>,
+    sos: Option<PyReadonlyArray2<'py, f64>>,
+    kind: &str,
+    points: Option<PyReadonlyArray1<'py, f64>>,
+    steps: Option<usize>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let x = contiguous(&u, "u")?;
+    check_finite(x, "u")?;
+    let (cells, init) = basis_setup(n, u_min, u_max, kind, points, steps)?;
+    let r = rows.as_slice().map_err(|_| PyTypeError::new_err("rows: expected a C-contiguous int64 array"))?;
+    let mut idx = Vec::with_capacity(r.len());
+    for (k, &v) in r.iter().enumerate() {
+        if v < 0 {
+            return Err(PyValueError::new_err(format!("rows[{k}]: must be >= 0, got {v}")));
+        }
+        idx.push(v as usize);
+    }
+    if idx.len().checked_mul(cells).map_or(true, |t| t > (1usize << 28)) {
+        return Err(PyValueError::new_err(format!("rows: {} rows x {cells} cells exceed 2^28 values", idx.len())));
+    }
+    let sections = match &sos {
+        Some(a) => {
+            if a.shape()[1] != 6 {
+                return Err(PyValueError::new_err(format!("sos: expected shape (k, 6), got {:?}", a.shape())));
+            }
+            let flat = a.as_slice().map_err(|_| PyTypeError::new_err("sos: expected a C-contiguous float64 array"))?;
+            parse_sos(flat, "sos").map_err(to_py)?
+        }
+        None => Vec::new(),
+    };
+    let mut buf = vec![0.0; idx.len() * cells];
+    let res = py.allow_threads(|| core_relay_basis_rows(x, n, u_min, u_max, &init, &sections, &idx, &mut buf));
+    res.map_err(to_py)?;
+    let arr = Array2::from_shape_vec((idx.len(), cells), buf).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    Ok(PyArray2::from_owned_array(py, arr))
+}
+
+/// min x'Hx - 2b'x subject to x >= 0 (active set on the Gram, Cholesky factor updated); None
+/// when a passive set's sub-matrix is not positive definite (the caller falls back).
+#[pyfunction]
+#[pyo3(signature = (h, b, x0=None, maxiter=0))]
+fn nnls_gram<'py>(
+    py: Python<'py>,
+    h: PyReadonlyArray2<'py, f64>,
+    b: PyReadonlyArray1<'py, f64>,
+    x0: Option<PyReadonlyArray1<'py, f64>>,
+    maxiter: usize,
+) -> PyResult<Option<Bound<'py, PyArray1<f64>>>> {
+    let bv = contiguous(&b, "b")?;
+    let p = bv.len();
+    if h.shape() != [p, p] {
+        return Err(PyValueError::new_err(format!("h: expected shape ({p}, {p}) like b, got {:?}", h.shape())));
+    }
+    let hv = h.as_slice().map_err(|_| PyTypeError::new_err("h: expected a C-contiguous float64 array"))?;
+    let xv = match &x0 {
+        Some(a) => Some(contiguous(a, "x0")?),
+        None => None,
+    };
+    match py.allow_threads(|| core_nnls_gram(hv, bv, xv, maxiter)) {
+        Ok(x) => Ok(Some(PyArray1::from_vec(py, x))),
+        Err(NnlsError::NotPositiveDefinite) => Ok(None),
+        Err(NnlsError::Invalid(e)) => Err(to_py(e)),
+    }
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyPreisach>()?;
     m.add_function(wrap_pyfunction!(relay_basis, m)?)?;
+    m.add_function(wrap_pyfunction!(relay_basis_rows, m)?)?;
+    m.add_function(wrap_pyfunction!(nnls_gram, m)?)?;
     Ok(())
 }

@@ -1,9 +1,12 @@
 //! The per-cell outputs of a unit density along an input ([`relay_basis`]): the linear model
-//! behind the fit of a Preisach density.
+//! behind the fit of a Preisach density. [`relay_basis_rows`] gives the part of it a fit needs
+//! (the rows its least squares reads, of the basis filtered along time) without the `T x cells`
+//! matrix, which at 10^5 samples and 136 cells is 100 MB.
 
 use super::stack::PAD;
 use super::{Initial, Preisach};
 use crate::error::Error;
+use crate::sos::Biquad;
 
 /// Fraction of the mass of cell (i, j) (unit mass, uniform over its part with alpha >= beta)
 /// inside {alpha <= a, beta < b}, given the positions `pa = (a - lo)/h - i` and
@@ -21,23 +24,25 @@ fn cell_fraction(diagonal: bool, p: f64, q: f64) -> f64 {
     }
 }
 
-/// Output of every unit-mass cell of an `n x n` density grid along the input `u`: row t of
-/// `out` (length `u.len() * n (n + 1) / 2`, row-major) holds cells (i, j), i >= j, in row-major
-/// order of the lower triangle. `basis @ w_tri` equals `from_density(W).process_block(u)` (same
-/// memory rules, same defaults for the stack), up to rounding. Non-finite inputs must be
-/// refused by the caller (NaN would be skipped, as in `process`).
-pub fn relay_basis(
+/// Number of cells of an `n x n` grid's lower triangle.
+fn cell_count(n: usize) -> Result<usize, Error> {
+    n.checked_mul(n + 1).map(|x| x / 2).ok_or_else(|| Error::invalid("n", "too large"))
+}
+
+/// Runs the cell outputs along `u` and hands the rows `want(t)` asks for (cells in row-major
+/// order of the lower triangle) to `sink(t, row)`; the one pass behind every function of this
+/// module. The staircase sums are brought up to date only for the rows handed out: between two
+/// of them the stack moves, but only the entries from the lowest top it reached on are stale.
+fn for_each_row(
     u: &[f64],
     n: usize,
     u_min: f64,
     u_max: f64,
     initial: &Initial,
-    out: &mut [f64],
+    mut want: impl FnMut(usize) -> bool,
+    mut sink: impl FnMut(usize, &[f64]),
 ) -> Result<(), Error> {
-    let cells = n.checked_mul(n + 1).map(|x| x / 2).ok_or_else(|| Error::invalid("n", "too large"))?;
-    if out.len() != u.len().saturating_mul(cells) || u.len().checked_mul(cells).is_none() {
-        return Err(Error::shape("out", format!("({}, {cells})", u.len()), format!("{} values", out.len())));
-    }
+    let cells = cell_count(n)?;
     // The memory does not depend on the weights: run the operator on a zero density and read
     // its stack after every sample.
     let mut mem = Preisach::from_density(&vec![0.0; n * n], n, u_min, u_max)?.with_initial(initial)?;
@@ -47,9 +52,9 @@ pub fn relay_basis(
     let mut cp = vec![0.0; cap * cells];
     let mut fa = vec![0.0; n];
     let mut fb = vec![0.0; n];
+    let mut row = vec![0.0; cells];
     let pos = |v: f64, i: usize, inv: f64| ((v - u_min) * inv - i as f64).clamp(0.0, 1.0);
-    // Fill cp for entries 1..len of the current stack, bottom up (used at start and after
-    // every sample for the top entry only).
+    // Fill cp for stack entry t from entry t - 1.
     let fill = |cp: &mut [f64], fa: &mut [f64], fb: &mut [f64], val: &[f64], t: usize| {
         let (lower, upper) = cp.split_at_mut(t * cells);
         let dst = &mut upper[..cells];
@@ -66,58 +71,170 @@ pub fn relay_basis(
         }
         let mut c = 0;
         for i in 0..n {
-            for j in 0..=i {
-                dst[c] = src[c] + sign * cell_fraction(i == j, fa[i], fb[j]);
-                c += 1;
+            // off the diagonal the fraction is p q (a loop the compiler vectorises)
+            let sa = sign * fa[i];
+            for ((d, s), q) in dst[c..c + i].iter_mut().zip(&src[c..c + i]).zip(&fb[..i]) {
+                *d = s + sa * q;
             }
+            c += i;
+            dst[c] = src[c] + sign * cell_fraction(true, fa[i], fb[i]);
+            c += 1;
         }
     };
-    // The stack's values, sentinel included (refreshed after every sample: O(memory)).
+    // The stack's values, sentinel included (read when the sums are brought up to date).
     let mut val: Vec<f64> = Vec::with_capacity(cap);
     let read_vals = |p: &Preisach, v: &mut Vec<f64>| {
         v.clear();
         v.extend(p.st[PAD..PAD + p.len].iter().map(|e| e.val));
     };
-    let mut init_filled = 0usize;
+    // Entries stale_from.. of cp need a fill; the initial memory (entries 1..len) is all stale.
+    let mut stale_from = 1usize;
     for (t, &x) in u.iter().enumerate() {
-        if init_filled == 0 {
-            // The initial memory (entries 1..len) before the first sample.
-            read_vals(&mem, &mut val);
-            for k in 1..mem.len {
-                fill(&mut cp, &mut fa, &mut fb, &val, k);
-            }
-            init_filled = 1;
-        }
         mem.process(x);
         let top = mem.len - 1;
-        read_vals(&mem, &mut val);
-        if top >= 1 {
-            fill(&mut cp, &mut fa, &mut fb, &val, top);
-        }
-        let row = &mut out[t * cells..(t + 1) * cells];
-        if top == 0 {
-            row.iter_mut().for_each(|y| *y = -1.0);
+        stale_from = stale_from.min(top.max(1));
+        if !want(t) {
             continue;
         }
-        let base = &cp[top * cells..(top + 1) * cells];
-        if top % 2 == 1 {
-            // A live maximum adds H(val[top]) = G(val[top], u_max).
-            let a = val[top];
-            for i in 0..n {
-                fa[i] = pos(a, i, inv_h);
-            }
-            let mut c = 0;
-            for i in 0..n {
-                for j in 0..=i {
-                    row[c] = 2.0 * (base[c] + cell_fraction(i == j, fa[i], 1.0)) - 1.0;
+        read_vals(&mem, &mut val);
+        for k in stale_from..=top {
+            fill(&mut cp, &mut fa, &mut fb, &val, k);
+        }
+        stale_from = top + 1;
+        if top == 0 {
+            row.iter_mut().for_each(|y| *y = -1.0);
+        } else {
+            let base = &cp[top * cells..(top + 1) * cells];
+            if top % 2 == 1 {
+                // A live maximum adds H(val[top]) = G(val[top], u_max): p off the diagonal,
+                // p^2 on it.
+                let a = val[top];
+                let mut c = 0;
+                for i in 0..n {
+                    let p = pos(a, i, inv_h);
+                    for (r, b) in row[c..c + i].iter_mut().zip(&base[c..c + i]) {
+                        *r = 2.0 * (b + p) - 1.0;
+                    }
+                    c += i;
+                    row[c] = 2.0 * (base[c] + cell_fraction(true, p, 1.0)) - 1.0;
                     c += 1;
                 }
-            }
-        } else {
-            for c in 0..cells {
-                row[c] = 2.0 * base[c] - 1.0;
+            } else {
+                for (r, b) in row.iter_mut().zip(base) {
+                    *r = 2.0 * b - 1.0;
+                }
             }
         }
+        sink(t, &row);
     }
     Ok(())
+}
+
+/// Output of every unit-mass cell of an `n x n` density grid along the input `u`: row t of
+/// `out` (length `u.len() * n (n + 1) / 2`, row-major) holds cells (i, j), i >= j, in row-major
+/// order of the lower triangle. `basis @ w_tri` equals `from_density(W).process_block(u)` (same
+/// memory rules, same defaults for the stack), up to rounding. Non-finite inputs must be
+/// refused by the caller (NaN would be skipped, as in `process`).
+pub fn relay_basis(
+    u: &[f64],
+    n: usize,
+    u_min: f64,
+    u_max: f64,
+    initial: &Initial,
+    out: &mut [f64],
+) -> Result<(), Error> {
+    let cells = cell_count(n)?;
+    if out.len() != u.len().saturating_mul(cells) || u.len().checked_mul(cells).is_none() {
+        return Err(Error::shape("out", format!("({}, {cells})", u.len()), format!("{} values", out.len())));
+    }
+    for_each_row(u, n, u_min, u_max, initial, |_| true, |t, row| out[t * cells..(t + 1) * cells].copy_from_slice(row))
+}
+
+/// Rows `rows` (strictly increasing sample indices) of the basis with every column filtered
+/// by the cascade `sos` (transposed direct form II, the structure of `scipy.signal.sosfilt`),
+/// each section started in the steady state of its first input sample (scipy's
+/// `sosfilt_zi` scaled by it, section by section): row k of `out` (row-major,
+/// `rows.len() x cells`) is sample `rows[k]` of the filtered columns. Filtering and picking
+/// happen along the pass, so only the filter's state (two values per section and cell) is held.
+pub fn relay_basis_rows(
+    u: &[f64],
+    n: usize,
+    u_min: f64,
+    u_max: f64,
+    initial: &Initial,
+    sos: &[Biquad],
+    rows: &[usize],
+    out: &mut [f64],
+) -> Result<(), Error> {
+    let cells = cell_count(n)?;
+    if let Some(k) = rows.iter().position(|&r| r >= u.len()) {
+        return Err(Error::invalid_at("rows", k, format!("sample {} is past the input's {} samples", rows[k], u.len())));
+    }
+    if let Some(k) = rows.windows(2).position(|w| w[1] <= w[0]) {
+        return Err(Error::invalid_at("rows", k + 1, "rows must be strictly increasing"));
+    }
+    if out.len() != rows.len().saturating_mul(cells) || rows.len().checked_mul(cells).is_none() {
+        return Err(Error::shape("out", format!("({}, {cells})", rows.len()), format!("{} values", out.len())));
+    }
+    // z0, z1: the two state values of every section (section-major, then cell): separate
+    // arrays, so that the recursion, independent from cell to cell, runs in vector lanes.
+    let mut z0 = vec![0.0f64; sos.len() * cells];
+    let mut z1 = vec![0.0f64; sos.len() * cells];
+    let mut x = vec![0.0; cells];
+    let mut next = 0usize;
+    let last = match rows.last() {
+        Some(&r) => r,
+        None => return Ok(()),
+    };
+    let mut filt = |t: usize, x: &mut [f64]| {
+        for (s, q) in sos.iter().enumerate() {
+            let za = &mut z0[s * cells..(s + 1) * cells];
+            let zb = &mut z1[s * cells..(s + 1) * cells];
+            if t == 0 {
+                // Steady state for a held input x0: y = dc x0, z0 = (dc - b0) x0, z1 = (b2 - a2 dc) x0.
+                let dc = (q.b0 + q.b1 + q.b2) / (1.0 + q.a1 + q.a2);
+                let (c0, c1) = (dc - q.b0, q.b2 - q.a2 * dc);
+                for ((a, b), &xc) in za.iter_mut().zip(zb.iter_mut()).zip(x.iter()) {
+                    *a = c0 * xc;
+                    *b = c1 * xc;
+                }
+            }
+            for ((a, b), xc) in za.iter_mut().zip(zb.iter_mut()).zip(x.iter_mut()) {
+                let xi = *xc;
+                let y = q.b0 * xi + *a;
+                *a = q.b1 * xi - q.a1 * y + *b;
+                *b = q.b2 * xi - q.a2 * y;
+                *xc = y;
+            }
+        }
+    };
+    let upto = &u[..=last];
+    if sos.is_empty() {
+        // no filter: only the rows asked for are formed
+        let mut ask = 0usize;
+        return for_each_row(
+            upto,
+            n,
+            u_min,
+            u_max,
+            initial,
+            |t| {
+                let hit = ask < rows.len() && rows[ask] == t;
+                ask += usize::from(hit);
+                hit
+            },
+            |_, row| {
+                out[next * cells..(next + 1) * cells].copy_from_slice(row);
+                next += 1;
+            },
+        );
+    }
+    for_each_row(upto, n, u_min, u_max, initial, |_| true, |t, row| {
+        x.copy_from_slice(row);
+        filt(t, &mut x);
+        if next < rows.len() && rows[next] == t {
+            out[next * cells..(next + 1) * cells].copy_from_slice(&x);
+            next += 1;
+        }
+    })
 }
