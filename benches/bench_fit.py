@@ -1,13 +1,27 @@
-"""How `phaserkit.model.fit` (what `phaserkit fit` runs) grows with the record's length.
+"""How `phaserkit.model.fit` (what `phaserkit fit` runs) grows with the record's length, and how
+the streamed path compares with the dense reference path.
 
-Usage: python benches/bench_fit.py [--sizes 25000,50000,100000,200000] [--fs 1000]
+Usage: python benches/bench_fit.py [--sizes 25000,50000,100000] [--fs 1000] [--no-piezo]
+                                   [--no-memory] [--repeats 1]
 
-Each record is the same kind of plant at the same sample rate, made longer: a relay Preisach
-operator with a reversible part, a creep, a mains-hum line and white noise, excited by sines at
-several amplitudes and frequencies and by steps with holds. The fit runs in this process on one
-core (BLAS limited to one thread, as `fit` does itself). Printed: the process CPU time, seconds
-per 10^4 samples, what was found, and the growth exponent (the slope of log time against log
-samples: 1 is linear). Nothing is asserted: the figures are for the README and the issue.
+Each synthetic record is the same kind of plant at the same sample rate, made longer: a relay
+Preisach operator with a reversible part, a creep, a mains-hum line and white noise, excited by
+sines at several amplitudes and frequencies and by steps with holds. The piezo recording
+(../shared/data/piezo_tue_150V_1Hz, or $PHASERKIT_DATA) is fitted as `phaserkit fit --columns
+t_s,u_V,y_um` reads it (5 kHz, 50001 samples) and as tests/model/test_model_real.py prepares it
+(averaged to 500 Hz); it is skipped when absent.
+
+Every record is fitted by both paths in this process, alternately (the default streamed path:
+the relay basis read row by row as the least squares needs it, native NNLS with Cholesky
+up/down-dates; and the dense reference kept behind `model.basis._reference_path`: the whole
+T x cells basis held and filtered in numpy, the NNLS refactorising at every step), on one core
+(BLAS limited to one thread, as `fit` does itself). Printed: process CPU time of each (the
+smallest of `--repeats` runs), their ratio, the largest difference of the predictions y_model in
+units of the output's span, and the peak resident memory of each path measured in a fresh child
+process (VmHWM, ru_maxrss where there is no /proc; the child's resident size after its imports, before the fit, is printed too,
+since both paths share it). Then the growth exponent of the streamed path (slope of log time
+against log samples: 1 is linear). Nothing is asserted: the figures are for the README and the
+issue (the machine is shared, so only ratios measured side by side mean something).
 """
 
 from __future__ import annotations
@@ -15,7 +29,12 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import resource
+import subprocess
+import sys
 import time
+from pathlib import Path
+from typing import Any, Optional
 
 import numpy as np
 
@@ -23,6 +42,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from phaserkit import Preisach, model  # noqa: E402
+from phaserkit.model import basis as _basis  # noqa: E402
 
 
 def record(n: int, fs: float, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -52,25 +72,117 @@ def record(n: int, fs: float, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     return u, y + 0.004 * span * rng.standard_normal(n)
 
 
+def _piezo_file() -> Optional[Path]:
+    root = Path(os.environ.get("PHASERKIT_DATA", Path(__file__).resolve().parents[1] / ".." / "shared" / "data"))
+    f = root / "piezo_tue_150V_1Hz" / "piezo_150V_1Hz.npz"
+    return f if f.exists() else None
+
+
+def load(name: str, fs: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """The record `name`: 'synthetic:N', 'piezo_5kHz' or 'piezo_500Hz'."""
+    if name.startswith("synthetic:"):
+        u, y = record(int(name.split(":")[1]), fs)
+        return u, y, fs
+    f = _piezo_file()
+    assert f is not None
+    z = np.load(f)
+    u, y = z["u_V"].astype(float), z["y_um"].astype(float)
+    rate = 1.0 / float(np.median(np.diff(z["t_s"])))
+    if name == "piezo_500Hz":
+        # tests/model/test_model_real.py's preparation: 5 kHz averaged by 10
+        m = u.size // 10 * 10
+        return u[:m].reshape(-1, 10).mean(axis=1), y[:m].reshape(-1, 10).mean(axis=1), rate / 10
+    return u, y, rate
+
+
+def fit(u: np.ndarray, y: np.ndarray, fs: float, path: str) -> Any:
+    if path == "reference":
+        with _basis._reference_path():
+            return model.fit(u, y, fs)
+    return model.fit(u, y, fs)
+
+
+def _peak_kib() -> int:
+    """Peak resident size of this process (KiB): VmHWM on Linux, which starts afresh at exec
+    (ru_maxrss is carried over from the parent at fork, so a child of a big process reads the
+    parent's peak); ru_maxrss elsewhere."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1])
+    except OSError:
+        pass
+    return int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+
+
+def _child(name: str, fs: float, path: str) -> None:
+    """Fit `name` once by `path` and print the resident peak before and after (KiB)."""
+    u, y, rate = load(name, fs)
+    import scipy.signal  # noqa: F401  (the imports the fit makes, before the baseline is read)
+    import scipy.stats  # noqa: F401
+
+    before = _peak_kib()
+    fit(u, y, rate, path)
+    print(before, _peak_kib())
+
+
+def peak_rss_mb(name: str, fs: float, path: str) -> tuple[float, float]:
+    """(resident size after the imports, peak resident size) of a fresh process fitting `name`, MB."""
+    out = subprocess.run(
+        [sys.executable, __file__, "--child", name, "--path", path, "--fs", str(fs)],
+        check=True, capture_output=True, text=True, env={**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"},
+    ).stdout.split()
+    return int(out[-2]) / 1024, int(out[-1]) / 1024
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", default="25000,50000,100000,200000")
+    ap.add_argument("--sizes", default="25000,50000,100000")
     ap.add_argument("--fs", type=float, default=1000.0)
+    ap.add_argument("--repeats", type=int, default=1)
+    ap.add_argument("--no-piezo", action="store_true")
+    ap.add_argument("--no-memory", action="store_true")
+    ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--path", default="streamed", help=argparse.SUPPRESS)
     args = ap.parse_args()
-    sizes = [int(s) for s in args.sizes.split(",")]
-    print(f"{'samples':>8} {'CPU s':>8} {'s per 1e4':>10} {'effects':>20} {'generic':>40} verdict")
-    secs = []
-    for n in sizes:
-        u, y = record(n, args.fs)
-        t0 = time.process_time()
-        res = model.fit(u, y, args.fs)
-        dt = time.process_time() - t0
-        secs.append(dt)
-        gen = ",".join(c.name for c in res.components) or "-"
-        print(f"{n:>8} {dt:>8.2f} {dt / n * 1e4:>10.3f} {','.join(res.effect_names) or '-':>20} {gen:>40} {res.verdict}")
+    if args.child:
+        _child(args.child, args.fs, args.path)
+        return
+    names = [f"synthetic:{int(s)}" for s in args.sizes.split(",") if s]
+    if not args.no_piezo and _piezo_file() is not None:
+        names += ["piezo_500Hz", "piezo_5kHz"]
+    u0, y0 = record(3000, args.fs)
+    model.fit(u0, y0, args.fs)  # imports and first-call costs outside the measurements
+    print(f"{'record':>17} {'samples':>8} {'CPU new s':>10} {'CPU ref s':>10} {'ref/new':>8} {'dy/span':>9} "
+          f"{'RSS base MB':>11} {'peak new':>9} {'peak ref':>9} {'ref/new':>8}  effects (new | ref)")
+    sizes, secs = [], []
+    for name in names:
+        u, y, rate = load(name, args.fs)
+        t_new = t_ref = math.inf
+        for _ in range(max(1, args.repeats)):
+            t0 = time.process_time()
+            new = fit(u, y, rate, "streamed")
+            t1 = time.process_time()
+            ref = fit(u, y, rate, "reference")
+            t2 = time.process_time()
+            t_new, t_ref = min(t_new, t1 - t0), min(t_ref, t2 - t1)
+        span = float(np.ptp(ref.y_model)) or 1.0
+        dy = float(np.max(np.abs(new.y_model - ref.y_model))) / span
+        if args.no_memory:
+            mem = " " * 40
+        else:
+            base, m_new = peak_rss_mb(name, args.fs, "streamed")
+            _, m_ref = peak_rss_mb(name, args.fs, "reference")
+            mem = f"{base:>11.0f} {m_new:>9.0f} {m_ref:>9.0f} {m_ref / m_new:>8.2f}"
+        eff = f"{','.join(new.effect_names) or '-'} | {','.join(ref.effect_names) or '-'}"
+        print(f"{name.split(':')[0]:>17} {u.size:>8} {t_new:>10.2f} {t_ref:>10.2f} {t_ref / t_new:>8.2f} {dy:>9.1e} {mem}  {eff}")
+        if name.startswith("synthetic:"):
+            sizes.append(u.size)
+            secs.append(t_new)
     if len(sizes) > 1:
         slope = float(np.polyfit(np.log(sizes), np.log(secs), 1)[0])
-        print(f"growth exponent (log time against log samples): {slope:.2f}")
+        print(f"growth exponent of the streamed path (log time against log samples): {slope:.2f}")
 
 
 if __name__ == "__main__":

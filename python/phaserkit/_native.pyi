@@ -11,6 +11,8 @@ __all__ = [
     "PORTABLE",
     "Preisach",
     "relay_basis",
+    "relay_basis_rows",
+    "nnls_gram",
     "Plant",
     "SosFilter",
     "VariablePhaser",
@@ -60,6 +62,23 @@ def relay_basis(
     points: Optional[_F64] = None,
     steps: Optional[int] = None,
 ) -> npt.NDArray[np.float64]: ...
+def relay_basis_rows(
+    u: _F64,
+    n: int,
+    u_min: float,
+    u_max: float,
+    rows: npt.NDArray[np.int64],
+    sos: Optional[npt.NDArray[np.float64]] = None,
+    kind: str = "negative",
+    points: Optional[_F64] = None,
+    steps: Optional[int] = None,
+) -> npt.NDArray[np.float64]: ...
+def nnls_gram(
+    h: npt.NDArray[np.float64],
+    b: _F64,
+    x0: Optional[_F64] = None,
+    maxiter: int = 0,
+) -> Optional[npt.NDArray[np.float64]]: ...
 
 
 # --- Plant (rust/py/src/plant.rs) -----------------------------------------------------------

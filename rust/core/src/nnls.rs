@@ -53,7 +53,7 @@ impl<'a> Factor<'a> {
             self.l[k * p + i] = v;
             d -= v * v;
         }
-        if !(d > 0.0) || !d.is_finite() {
+        if d.is_nan() || d <= 0.0 || !d.is_finite() {
             return Err(NnlsError::NotPositiveDefinite);
         }
         self.l[k * p + k] = d.sqrt();
@@ -90,17 +90,12 @@ impl<'a> Factor<'a> {
         let (p, k) = (self.p, self.order.len());
         y.clear();
         for i in 0..k {
-            let mut s = b[self.order[i]];
-            for m in 0..i {
-                s -= self.l[i * p + m] * y[m];
-            }
+            let row = &self.l[i * p..i * p + i];
+            let s = b[self.order[i]] - row.iter().zip(y.iter()).map(|(l, v)| l * v).sum::<f64>();
             y.push(s / self.l[i * p + i]);
         }
         for i in (0..k).rev() {
-            let mut s = y[i];
-            for m in i + 1..k {
-                s -= self.l[m * p + i] * y[m];
-            }
+            let s = y[i] - (i + 1..k).map(|m| self.l[m * p + i] * y[m]).sum::<f64>();
             y[i] = s / self.l[i * p + i];
         }
         out.iter_mut().for_each(|v| *v = 0.0);

@@ -334,7 +334,7 @@ fn relay_basis_rows<'py>(
         }
         idx.push(v as usize);
     }
-    if idx.len().checked_mul(cells).map_or(true, |t| t > (1usize << 28)) {
+    if idx.len().checked_mul(cells).is_none_or(|t| t > (1usize << 28)) {
         return Err(PyValueError::new_err(format!("rows: {} rows x {cells} cells exceed 2^28 values", idx.len())));
     }
     let sections = match &sos {

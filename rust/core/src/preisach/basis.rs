@@ -156,6 +156,7 @@ pub fn relay_basis(
 /// `sosfilt_zi` scaled by it, section by section): row k of `out` (row-major,
 /// `rows.len() x cells`) is sample `rows[k]` of the filtered columns. Filtering and picking
 /// happen along the pass, so only the filter's state (two values per section and cell) is held.
+#[allow(clippy::too_many_arguments)]
 pub fn relay_basis_rows(
     u: &[f64],
     n: usize,

@@ -382,3 +382,27 @@ fn tiny_models_match_relay_by_relay() {
         }
     }
 }
+
+#[test]
+fn relay_basis_rows_are_rows_of_the_basis() {
+    use super::relay_basis_rows;
+    let u: Vec<f64> = (0..400).map(|k| (k as f64 * 0.07).sin() * (1.0 + 0.3 * (k as f64 * 0.011).cos())).collect();
+    let n = 5;
+    let cells = n * (n + 1) / 2;
+    let mut full = vec![0.0; u.len() * cells];
+    relay_basis(&u, n, -1.4, 1.4, &Initial::Negative, &mut full).unwrap();
+    let rows: Vec<usize> = (0..400).step_by(7).collect(); // 399, the last sample, included
+    let mut got = vec![0.0; rows.len() * cells];
+    relay_basis_rows(&u, n, -1.4, 1.4, &Initial::Negative, &[], &rows, &mut got).unwrap();
+    for (k, &r) in rows.iter().enumerate() {
+        assert_eq!(&got[k * cells..(k + 1) * cells], &full[r * cells..(r + 1) * cells]);
+    }
+    // an identity section changes nothing; rows out of order or past the end are refused
+    let id = [crate::sos::Biquad::IDENTITY];
+    relay_basis_rows(&u, n, -1.4, 1.4, &Initial::Negative, &id, &rows, &mut got).unwrap();
+    for (k, &r) in rows.iter().enumerate() {
+        assert_eq!(&got[k * cells..(k + 1) * cells], &full[r * cells..(r + 1) * cells]);
+    }
+    assert!(relay_basis_rows(&u, n, -1.4, 1.4, &Initial::Negative, &[], &[3, 2], &mut got[..2 * cells]).is_err());
+    assert!(relay_basis_rows(&u, n, -1.4, 1.4, &Initial::Negative, &[], &[400], &mut got[..cells]).is_err());
+}
