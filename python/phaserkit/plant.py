@@ -351,6 +351,8 @@ class Plant:
         >>> p.process_sample(0.25), p.process_sample(np.float64(1.0))
         (0.5, 1.0)
         """
+        # Written out in each class rather than shared: a helper function would double the
+        # cost of the call this path exists to make cheap.
         try:
             return self._native.process_sample(u)  # type: ignore[no-any-return]
         except TypeError:

@@ -389,6 +389,8 @@ class Preisach:
         >>> Preisach.from_relays([0.0], [0.0], [1.0]).process_sample(np.float32(0.5))
         1.0
         """
+        # Written out in each class rather than shared: a helper function would double the
+        # cost of the call this path exists to make cheap.
         try:
             return self._native.process_sample(u)  # type: ignore[no-any-return]
         except TypeError:

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import copy
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -17,6 +16,7 @@ import pytest
 from phaserkit import Plant, Preisach, closedloop as cl, design, filters, plants
 from phaserkit import _native
 
+from _gil import assert_main_thread_runs_during  # noqa: E402
 from _loop_standins import RelayPlant, SosPhaser  # noqa: E402
 from _tolerance import assert_close_to_peak  # noqa: E402
 
@@ -182,25 +182,10 @@ def test_the_loop_releases_the_gil() -> None:
     p = plants.piezo()
     r = cl.sine(1.0, 1.0, p.fs, periods=300)  # ~0.6 M samples: long enough to be seen
     ph = design.lead_phaser(20.0, (0.05, 5.0)).stream(p.fs)
-    window = {}
-
-    def work() -> None:
-        t0 = time.perf_counter()
-        _native.feedback_loop(p._native, ph._native, None, r, 0.1 * r, gain=0.01, bias=0.0, feedforward=True,
-                              inside=True, lo=-7.0, hi=7.0, bound=1e9)
-        window["t"] = (t0, time.perf_counter())
-
-    stamps = []
-    th = threading.Thread(target=work)
-    th.start()
-    while th.is_alive():
-        stamps.append(time.perf_counter())
-    th.join()
-    t0, t1 = window["t"]
-    margin = 0.1 * (t1 - t0)
-    inside = sum(1 for s in stamps if t0 + margin < s < t1 - margin)
-    # With the GIL held for the whole call, the main thread could not run inside the window.
-    assert inside > 100, f"main thread ran {inside} times during a {t1 - t0:.3f} s call"
+    assert_main_thread_runs_during(
+        lambda: _native.feedback_loop(p._native, ph._native, None, r, 0.1 * r, gain=0.01, bias=0.0, feedforward=True,
+                                      inside=True, lo=-7.0, hi=7.0, bound=1e9)
+    )
 
 
 def test_a_second_thread_cannot_use_a_processor_the_loop_holds() -> None:

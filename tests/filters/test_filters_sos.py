@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import pickle
-import threading
-import time
 
 import numpy as np
 import pytest
@@ -15,6 +13,7 @@ from hypothesis import strategies as st
 from phaserkit.filters import SosFilter
 from test_filters_oracles import lead_sos, normalise, phase_gain, random_stable_sos
 
+from _gil import assert_main_thread_runs_during  # noqa: E402
 from _tolerance import EPS, assert_close_to_peak  # noqa: E402
 
 #: SosFilter against scipy's sosfilt: both are direct form II transposed but round in their own
@@ -238,24 +237,7 @@ def test_gil_released_during_process():
     sos = ss.butter(8, 0.1, output="sos")
     u = np.random.default_rng(0).normal(size=4_000_000)
     f = SosFilter(sos)
-    window = {}
-
-    def work():
-        t0 = time.perf_counter()
-        f.process(u)
-        window["t"] = (t0, time.perf_counter())
-
-    stamps = []
-    th = threading.Thread(target=work)
-    th.start()
-    while th.is_alive():
-        stamps.append(time.perf_counter())
-    th.join()
-    t0, t1 = window["t"]
-    margin = 0.1 * (t1 - t0)
-    inside = sum(1 for s in stamps if t0 + margin < s < t1 - margin)
-    # With the GIL held for the whole call, the main thread could not run inside the window.
-    assert inside > 100, f"main thread ran {inside} times during a {t1 - t0:.3f} s call"
+    assert_main_thread_runs_during(lambda: f.process(u))
 
 
 def test_tampered_pickle_state_is_a_value_error():

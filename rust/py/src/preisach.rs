@@ -277,18 +277,10 @@ fn relay_basis<'py>(
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let x = contiguous(&u, "u")?;
     check_finite(x, "u")?;
-    if n == 0 {
-        return Err(PyValueError::new_err("n: must be >= 1, got 0"));
-    }
-    let cells = n
-        .checked_mul(n + 1)
-        .map(|c| c / 2)
-        .filter(|&c| x.len().checked_mul(c).map_or(false, |t| t <= (1usize << 28)))
+    let cells = cells_of(n)?
+        .filter(|&c| x.len().checked_mul(c).is_some_and(|t| t <= (1usize << 28)))
         .ok_or_else(|| PyValueError::new_err(format!("n: the basis ({} x n(n+1)/2 values) exceeds 2^28 values for n = {n}; use fewer samples or cells", x.len())))?;
-    // Build the operator once to validate the range and the initial state before the long run.
-    let probe = Preisach::from_density(&vec![0.0; n * n], n, u_min, u_max).map_err(to_py)?;
-    let init = parse_initial(kind, points, steps, &probe)?;
-    probe.with_initial(&init).map_err(to_py)?;
+    let init = checked_initial(n, u_min, u_max, kind, points, steps)?;
     let mut buf = vec![0.0; x.len() * cells];
     let res = py.allow_threads(|| core_relay_basis(x, n, u_min, u_max, &init, &mut buf));
     res.map_err(to_py)?;
@@ -296,20 +288,28 @@ fn relay_basis<'py>(
     Ok(PyArray2::from_owned_array(py, arr))
 }
 
-/// Validates the grid and the initial state as `relay_basis` does; the number of cells.
-fn basis_setup(n: usize, u_min: f64, u_max: f64, kind: &str, points: Option<PyReadonlyArray1<'_, f64>>, steps: Option<usize>) -> PyResult<(usize, Initial)> {
+/// The cells of an n x n grid, n(n+1)/2 (None when that overflows); n = 0 is refused.
+fn cells_of(n: usize) -> PyResult<Option<usize>> {
     if n == 0 {
         return Err(PyValueError::new_err("n: must be >= 1, got 0"));
     }
-    let cells = n
-        .checked_mul(n + 1)
-        .map(|c| c / 2)
-        .filter(|&c| c <= (1usize << 20))
-        .ok_or_else(|| PyValueError::new_err(format!("n: {n} gives more than 2^20 cells")))?;
+    Ok(n.checked_mul(n + 1).map(|c| c / 2))
+}
+
+/// The initial state, checked on an operator of this grid (range included) before the long run.
+fn checked_initial(n: usize, u_min: f64, u_max: f64, kind: &str, points: Option<PyReadonlyArray1<'_, f64>>, steps: Option<usize>) -> PyResult<Initial> {
     let probe = Preisach::from_density(&vec![0.0; n * n], n, u_min, u_max).map_err(to_py)?;
     let init = parse_initial(kind, points, steps, &probe)?;
     probe.with_initial(&init).map_err(to_py)?;
-    Ok((cells, init))
+    Ok(init)
+}
+
+/// Validates the grid and the initial state as `relay_basis` does; the number of cells.
+fn basis_setup(n: usize, u_min: f64, u_max: f64, kind: &str, points: Option<PyReadonlyArray1<'_, f64>>, steps: Option<usize>) -> PyResult<(usize, Initial)> {
+    let cells = cells_of(n)?
+        .filter(|&c| c <= (1usize << 20))
+        .ok_or_else(|| PyValueError::new_err(format!("n: {n} gives more than 2^20 cells")))?;
+    Ok((cells, checked_initial(n, u_min, u_max, kind, points, steps)?))
 }
 
 /// Rows `rows` (increasing) of the relay basis with every column filtered by `sos` (see
