@@ -4,6 +4,8 @@
 //! * `fixed`: the TDF2 cascade at orders 4 and 8;
 //! * `variable`: per-sample estimate + linear interpolation + DF1, orders 4 and 8, with the
 //!   instantaneous estimator (the coefficients change every sample) and the reversal estimator;
+//!   order 4 over 9 designs (the linear schedule `design.variable_phaser` gives for a measured
+//!   phi(A)) in every structure;
 //! * `decay`: the same filters on an input that stops (zeros after a burst), to show that the
 //!   subnormal range costs nothing;
 //! * `hilbert` and `pd`.
@@ -32,6 +34,14 @@ fn variable(n: usize, est: EstimatorKind) -> VariablePhaser {
     VariablePhaser::new(tab, Estimator::new(est, 0.5).unwrap(), Structure::DirectForm1)
 }
 
+/// Order `2 n` over `m` designs at amplitudes uniform in [0.5, 2.5] (their poles moving with it).
+fn variable_m(n: usize, m: usize, est: EstimatorKind, structure: Structure) -> VariablePhaser {
+    let amps: Vec<f64> = (0..m).map(|j| 0.5 + 2.0 * j as f64 / (m - 1) as f64).collect();
+    let t: Vec<f64> = (0..m).flat_map(|j| sections(n, 0.95 - 0.05 * j as f64 / (m - 1) as f64, 0.05 + 0.03 * j as f64 / (m - 1) as f64)).collect();
+    let tab = VariableTable::new(&amps, &t, n, Interp::Linear).unwrap();
+    VariablePhaser::new(tab, Estimator::new(est, 0.5).unwrap(), structure)
+}
+
 fn bench(c: &mut Criterion) {
     let u: Vec<f64> = (0..N).map(|k| 2.0 * (k as f64 * 1e-3).sin() + 0.3 * (k as f64 * 0.37).sin()).collect();
     let burst: Vec<f64> = (0..N).map(|k| if k < 100 { (k as f64 * 0.3).sin() } else { 0.0 }).collect();
@@ -53,6 +63,14 @@ fn bench(c: &mut Criterion) {
         let mut v = variable(order / 2, EstimatorKind::Reversal { hysteresis: 0.01 });
         g.bench_function(format!("order{order}_reversal"), |b| b.iter(|| v.process_block(&u, &mut y)));
     }
+    for (name, structure) in
+        [("df1", Structure::DirectForm1), ("df2", Structure::DirectForm2), ("tdf2", Structure::TransposedDirectForm2)]
+    {
+        let mut v = variable_m(2, 9, EstimatorKind::Reversal { hysteresis: 0.01 }, structure);
+        g.bench_function(format!("order4_m9_reversal_{name}"), |b| b.iter(|| v.process_block(&u, &mut y)));
+    }
+    let mut v = variable_m(2, 9, EstimatorKind::Instantaneous, Structure::DirectForm1);
+    g.bench_function("order4_m9_instantaneous_df1", |b| b.iter(|| v.process_block(&u, &mut y)));
     g.finish();
 
     let mut g = c.benchmark_group("decay");

@@ -2,7 +2,8 @@
 //!
 //! A 100 x 100 density (the size) on a slow sine (long monotone runs: the in-cell fast
 //! path) and on white noise (a reversal nearly every sample), and a relay model with 5050 relays
-//! (one per cell, the discrete counterpart) on the same inputs. `benches/bench_preisach.py`
+//! (one per cell, the discrete counterpart) on the same inputs (on the slow sine the relays skip
+//! the samples that stay inside a level), and on a slow ramp back and forth. `benches/bench_preisach.py`
 //! prints the ratios against scipy's sosfilt and a NumPy relay grid.
 use criterion::{black_box, criterion_group, criterion_main, Criterion, Throughput};
 use phaserkit_core::preisach::Preisach;
@@ -55,6 +56,8 @@ fn bench(c: &mut Criterion) {
     g.bench_function("density100_slow_sine", |bch| bch.iter(|| grid.process_block(black_box(&sine), &mut y)));
     g.bench_function("density100_white_noise", |bch| bch.iter(|| grid.process_block(black_box(&noise), &mut y)));
     g.bench_function("relays5050_slow_sine", |bch| bch.iter(|| relays.process_block(black_box(&sine), &mut y)));
+    let ramp: Vec<f64> = (0..T).map(|k| 1.8 * ((k as f64 / 50_000.0).fract() - 0.5).abs() * 2.0 - 0.9).collect();
+    g.bench_function("relays5050_slow_ramp", |bch| bch.iter(|| relays.process_block(black_box(&ramp), &mut y)));
     g.bench_function("relays5050_white_noise", |bch| bch.iter(|| relays.process_block(black_box(&noise), &mut y)));
     g.finish();
     let mut g = c.benchmark_group("preisach_one_sample");

@@ -27,6 +27,7 @@ mod avx2;
 mod hilbert;
 mod pd;
 mod schedule;
+mod segment;
 mod table;
 #[cfg(test)]
 mod tests;
@@ -65,8 +66,9 @@ pub fn check_amplitudes(x: &[f64], arg: &'static str) -> Result<(), Error> {
     Ok(())
 }
 
-/// Index j of the segment [x_j, x_{j+1}] holding `a` (already clamped), starting from `hint`.
-#[inline(always)]
+/// Index j of the segment [x_j, x_{j+1}] holding `a` (already clamped), by a linear search from
+/// `hint`: the search the schedules used before [`segment::SegmentIndex`], kept as its reference.
+#[cfg(test)]
 fn segment(x: &[f64], a: f64, hint: usize) -> usize {
     let last = x.len().saturating_sub(2);
     let mut j = hint.min(last);

@@ -34,7 +34,6 @@ pub struct PdPhaser {
     // Cache of the weights for the last amplitude.
     last_a: f64,
     weights: (f64, f64),
-    hint: usize,
 }
 
 impl PdPhaser {
@@ -85,7 +84,6 @@ impl PdPhaser {
             d1: 0.0,
             last_a: f64::NAN,
             weights: (1.0, 0.0),
-            hint: 0,
         })
     }
 
@@ -130,7 +128,7 @@ impl PdPhaser {
             None => 0.0,
         };
         if a != self.last_a {
-            let phi = self.schedule.phi(a, &mut self.hint);
+            let phi = self.schedule.phi(a);
             self.weights = self.weights(phi);
             self.last_a = a;
         }

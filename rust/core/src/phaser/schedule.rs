@@ -1,6 +1,7 @@
 //! The phase of the Hilbert and PD phasers: fixed, or piecewise-linear in the amplitude.
 
-use super::{check_amplitudes, segment};
+use super::check_amplitudes;
+use super::segment::SegmentIndex;
 use crate::error::Error;
 
 /// A phase that is fixed, or piecewise-linear in the amplitude estimate (clamped at the ends).
@@ -8,6 +9,7 @@ use crate::error::Error;
 pub struct PhaseSchedule {
     amplitudes: Vec<f64>,
     phi_rad: Vec<f64>,
+    index: SegmentIndex,
 }
 
 impl PhaseSchedule {
@@ -43,7 +45,8 @@ impl PhaseSchedule {
                 ));
             }
         }
-        Ok(PhaseSchedule { amplitudes: amplitudes.to_vec(), phi_rad: phi_deg.iter().map(|p| p.to_radians()).collect() })
+        let index = SegmentIndex::new(if amplitudes.is_empty() { &[0.0] } else { amplitudes });
+        Ok(PhaseSchedule { amplitudes: amplitudes.to_vec(), phi_rad: phi_deg.iter().map(|p| p.to_radians()).collect(), index })
     }
 
     pub fn is_fixed(&self) -> bool {
@@ -54,16 +57,15 @@ impl PhaseSchedule {
         &self.amplitudes
     }
 
-    /// Phase in radians at amplitude `a` (clamped to the grid), `hint` as in [`segment`].
+    /// Phase in radians at amplitude `a` (clamped to the grid); the segment in O(1).
     #[inline(always)]
-    pub fn phi(&self, a: f64, hint: &mut usize) -> f64 {
+    pub fn phi(&self, a: f64) -> f64 {
         let x = &self.amplitudes;
         if self.phi_rad.len() == 1 {
             return self.phi_rad[0];
         }
         let a = a.max(x[0]).min(x[x.len() - 1]);
-        let j = segment(x, a, *hint);
-        *hint = j;
+        let j = self.index.find(a);
         let t = (a - x[j]) / (x[j + 1] - x[j]);
         self.phi_rad[j] + t * (self.phi_rad[j + 1] - self.phi_rad[j])
     }
@@ -75,18 +77,17 @@ impl PhaseSchedule {
 pub(super) struct PhaseCache {
     a: f64,
     cs: (f64, f64),
-    hint: usize,
 }
 
 impl PhaseCache {
     pub(super) fn new() -> Self {
-        PhaseCache { a: f64::NAN, cs: (1.0, 0.0), hint: 0 }
+        PhaseCache { a: f64::NAN, cs: (1.0, 0.0) }
     }
 
     #[inline(always)]
     pub(super) fn get(&mut self, sched: &PhaseSchedule, a: f64) -> (f64, f64) {
         if a != self.a {
-            let p = sched.phi(a, &mut self.hint);
+            let p = sched.phi(a);
             let (s, c) = p.sin_cos();
             self.cs = (c, s);
             self.a = a;

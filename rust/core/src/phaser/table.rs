@@ -1,6 +1,7 @@
 //! The designs of a variable phaser and their interpolation between the designed amplitudes.
 
-use super::{check_amplitudes, segment};
+use super::check_amplitudes;
+use super::segment::SegmentIndex;
 use crate::error::Error;
 use crate::sos::{Biquad, ROW};
 
@@ -23,6 +24,8 @@ pub enum Interp {
 #[derive(Clone, Debug)]
 pub struct VariableTable {
     pub(super) amplitudes: Vec<f64>,
+    /// The segment of an amplitude in O(1) (linear and step).
+    pub(super) index: SegmentIndex,
     pub(super) n_sections: usize,
     pub(super) interp: Interp,
     /// designs[j * n + k]: section k of the design at amplitudes[j], as (b0, b1, b2, a1, a2).
@@ -91,6 +94,7 @@ impl VariableTable {
         }
         let mut t = VariableTable {
             amplitudes: amplitudes.to_vec(),
+            index: SegmentIndex::new(amplitudes),
             n_sections,
             interp,
             designs,
@@ -191,10 +195,15 @@ impl VariableTable {
         }
     }
 
-    /// Section coefficients at amplitude `a` (clamped) into `out` (length n). `hint` caches the
-    /// segment found last time; amplitude estimates move slowly, so the search is O(1).
+    /// The segment j (x_j <= a < x_{j+1}, the last one at a = x_m) of a clamped amplitude, O(1).
     #[inline(always)]
-    pub fn eval(&self, a: f64, hint: &mut usize, out: &mut [[f64; 5]]) {
+    pub(super) fn segment(&self, a: f64) -> usize {
+        self.index.find(a)
+    }
+
+    /// Section coefficients at amplitude `a` (clamped) into `out` (length n).
+    #[inline(always)]
+    pub fn eval(&self, a: f64, out: &mut [[f64; 5]]) {
         let n = self.n_sections;
         let x = &self.amplitudes;
         match self.interp {
@@ -204,8 +213,7 @@ impl VariableTable {
                     return;
                 }
                 let a = self.clamp(a);
-                let j = segment(x, a, *hint);
-                *hint = j;
+                let j = self.segment(a);
                 let dx = a - x[j];
                 let d = &self.designs[j * n..(j + 1) * n];
                 let s = &self.slopes[j * n..(j + 1) * n];
@@ -217,8 +225,7 @@ impl VariableTable {
             }
             Interp::Step => {
                 let a = self.clamp(a);
-                let mut j = if x.len() == 1 { 0 } else { segment(x, a, *hint) };
-                *hint = j;
+                let mut j = self.segment(a);
                 if a >= x[x.len() - 1] {
                     j = x.len() - 1;
                 }

@@ -2,9 +2,9 @@
 //! by sample; the block paths choose a kernel (wavefront.rs, avx2.rs) by order and CPU.
 
 #[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
-use super::avx2::{self, run_df1_fma};
+use super::avx2::{self, run_fma};
 use super::table::VariableTable;
-use super::wavefront::run_df1_generic;
+use super::wavefront::{run_generic, Df1, Df2, Form, Tdf2};
 use crate::denormal::{flush, DenormalGuard, CHUNK};
 use crate::error::Error;
 use crate::estimator::{Estimator, EstimatorState, Plain};
@@ -47,9 +47,8 @@ pub struct VariablePhaser {
     pub(super) structure: Structure,
     pub(super) estimator: Estimator,
     pub(super) sections: Vec<[f64; 4]>,
-    // Scratch, not state: current coefficients and the segment hint (outputs never depend on them).
+    // Scratch, not state: the current coefficients.
     pub(super) cur: Vec<[f64; 5]>,
-    pub(super) hint: usize,
     // The CPU has FMA and AVX2: the block kernels use the fused build (avx2.rs).
     #[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
     pub(super) fma: bool,
@@ -66,7 +65,6 @@ impl VariablePhaser {
             estimator,
             sections: vec![[0.0; 4]; n],
             cur: vec![[0.0; 5]; n],
-            hint: 0,
             #[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
             fma,
         }
@@ -90,7 +88,7 @@ impl VariablePhaser {
     pub fn process(&mut self, u: f64) -> f64 {
         let _guard = DenormalGuard::new();
         let a = self.estimator.update(u);
-        self.table.eval(a, &mut self.hint, &mut self.cur);
+        self.table.eval(a, &mut self.cur);
         match self.structure {
             Structure::DirectForm1 => df1_step(&self.cur, &mut self.sections, u),
             Structure::TransposedDirectForm2 => tdf2_step(&self.cur, &mut self.sections, u),
@@ -100,15 +98,23 @@ impl VariablePhaser {
 
     pub fn process_block(&mut self, x: &[f64], y: &mut [f64]) {
         let _guard = DenormalGuard::new();
-        // The order is fixed at compile time for the common cases (coefficients and states in
-        // registers, the interpolation vectorised), each built twice: with and without FMA.
-        match (self.structure, self.table.n_sections()) {
-            (Structure::DirectForm1, 1) => self.run_df1::<1, 5>(x, y),
-            (Structure::DirectForm1, 2) => self.run_df1::<2, 10>(x, y),
-            (Structure::DirectForm1, 3) => self.run_df1::<3, 15>(x, y),
-            (Structure::DirectForm1, 4) => self.run_df1::<4, 20>(x, y),
-            (Structure::DirectForm1, 5) => self.run_df1::<5, 25>(x, y),
-            (Structure::DirectForm1, 6) => self.run_df1::<6, 30>(x, y),
+        match self.structure {
+            Structure::DirectForm1 => self.run_form::<Df1>(x, y),
+            Structure::TransposedDirectForm2 => self.run_form::<Tdf2>(x, y),
+            Structure::DirectForm2 => self.run_form::<Df2>(x, y),
+        }
+    }
+
+    /// The order is fixed at compile time for the common cases (coefficients and states in
+    /// registers, the interpolation vectorised), each built twice: with and without FMA.
+    fn run_form<F: Form + FormFma>(&mut self, x: &[f64], y: &mut [f64]) {
+        match self.table.n_sections() {
+            1 => self.run::<1, F>(x, y),
+            2 => self.run::<2, F>(x, y),
+            3 => self.run::<3, F>(x, y),
+            4 => self.run::<4, F>(x, y),
+            5 => self.run::<5, F>(x, y),
+            6 => self.run::<6, F>(x, y),
             _ => self.run_any(x, y),
         }
     }
@@ -119,7 +125,7 @@ impl VariablePhaser {
             let a = &mut amp[..xc.len()];
             self.estimator.update_block(xc, a);
             for ((xi, ai), yi) in xc.iter().zip(a.iter()).zip(yc.iter_mut()) {
-                self.table.eval(*ai, &mut self.hint, &mut self.cur);
+                self.table.eval(*ai, &mut self.cur);
                 *yi = match self.structure {
                     Structure::DirectForm1 => df1_step(&self.cur, &mut self.sections, *xi),
                     Structure::TransposedDirectForm2 => tdf2_step(&self.cur, &mut self.sections, *xi),
@@ -130,22 +136,21 @@ impl VariablePhaser {
         }
     }
 
-    fn run_df1<const N: usize, const M5: usize>(&mut self, x: &[f64], y: &mut [f64]) {
+    fn run<const N: usize, F: Form + FormFma>(&mut self, x: &[f64], y: &mut [f64]) {
         #[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
         {
             if self.fma {
                 // SAFETY: the CPU has FMA and AVX2 (checked at construction).
-                unsafe { run_df1_fma::<N, M5>(self, x, y) };
+                unsafe { run_fma::<N, F>(self, x, y) };
                 return;
             }
         }
-        run_df1_generic::<N, M5, Plain>(self, x, y);
+        run_generic::<N, Plain, F>(self, x, y);
     }
 
     pub fn reset(&mut self) {
         self.estimator.reset();
         self.sections.iter_mut().for_each(|s| *s = [0.0; 4]);
-        self.hint = 0;
     }
 
     pub fn state(&self) -> VariableState {
@@ -184,6 +189,14 @@ impl VariablePhaser {
 }
 
 forward_streaming!(VariablePhaser, VariableState);
+
+/// The AVX2 kernels of a structure (avx2.rs); nothing to add in a portable build.
+#[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
+pub(super) use super::avx2::FormFma;
+#[cfg(any(not(target_arch = "x86_64"), feature = "portable"))]
+pub(super) trait FormFma {}
+#[cfg(any(not(target_arch = "x86_64"), feature = "portable"))]
+impl<F: Form> FormFma for F {}
 
 /// One sample through a direct-form-I cascade with coefficients `c` (b0, b1, b2, a1, a2).
 #[inline(always)]

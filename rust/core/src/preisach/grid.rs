@@ -162,7 +162,7 @@ impl Ops for GridOps<'_> {
         self.k.top(is_max as usize, k, trunc_i32(k), v, b)
     }
     #[inline(always)]
-    fn memoryless(&self, _v: f64) -> f64 {
+    fn memoryless(&self, _v: f64, _top: &Slot) -> f64 {
         0.0
     }
     #[inline(always)]

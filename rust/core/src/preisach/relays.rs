@@ -36,6 +36,44 @@ impl RelayKernel {
     pub(super) fn key_min(&self, v: f64) -> f64 {
         self.bu.partition_point(|&b| b < v) as f64
     }
+    /// Class of `v` among the memoryless thresholds: how many are <= v.
+    #[inline(always)]
+    pub(super) fn diag_class(&self, v: f64) -> usize {
+        if self.diag_t.is_empty() {
+            0
+        } else {
+            self.diag_t.partition_point(|&t| t <= v)
+        }
+    }
+
+    /// Where a top stops being a move within its level: a maximum of class `k` (input `v`,
+    /// memoryless class `d`) keeps its output while the input rises strictly below the returned
+    /// value (the next alpha, or the next memoryless threshold); a minimum while it falls
+    /// strictly above it (the previous beta, or just below the memoryless threshold under v).
+    /// Such samples switch no relay: the output stays bitwise, only the top's input moves.
+    #[inline(always)]
+    pub(super) fn level_end(&self, is_max: bool, k: f64, d: usize) -> f64 {
+        let k = k as usize;
+        if is_max {
+            let a = self.au.get(k).copied().unwrap_or(f64::INFINITY);
+            let t = self.diag_t.get(d).copied().unwrap_or(f64::INFINITY);
+            if a < t {
+                a
+            } else {
+                t
+            }
+        } else {
+            let b = if k == 0 { f64::NEG_INFINITY } else { self.bu[k - 1] };
+            // The memoryless class stays while v >= diag_t[d - 1], i.e. v > its next_down.
+            let t = if d == 0 { f64::NEG_INFINITY } else { self.diag_t[d - 1].next_down() };
+            if b > t {
+                b
+            } else {
+                t
+            }
+        }
+    }
+
     /// mu{alpha class < ia, beta class < jb}.
     #[inline(always)]
     pub(super) fn g(&self, ia: f64, jb: f64) -> f64 {
@@ -76,13 +114,14 @@ impl Ops for RelayOps<'_> {
         let e = if is_max { h(k) - r.g(k, b.key) } else { h(b.key) - r.g(b.key, k) };
         let mi = is_max as usize;
         let [s, s2, _, _] = KIND[mi];
-        Slot { skey: k * s, val: v, key: k, y: b.y + s2 * e, z: 0.0, cell: 0 }
+        let d = r.diag_class(v);
+        Slot { skey: k * s, val: v, key: k, y: b.y + s2 * e, z: r.level_end(is_max, k, d), cell: d as i64 }
     }
     #[inline(always)]
-    fn memoryless(&self, v: f64) -> f64 {
+    fn memoryless(&self, _v: f64, top: &Slot) -> f64 {
         let k = &self.0;
         match k.diag_cum.last() {
-            Some(&w) if !k.diag_t.is_empty() => 2.0 * k.diag_cum[k.diag_t.partition_point(|&t| t <= v)] - w,
+            Some(&w) if !k.diag_t.is_empty() => 2.0 * k.diag_cum[top.cell as usize] - w,
             _ => 0.0,
         }
     }

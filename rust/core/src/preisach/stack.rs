@@ -46,7 +46,11 @@ pub(super) struct Slot {
     /// Hysteretic output with the input at this turning point (the memoryless relays apart).
     pub(super) y: f64,
     /// Grid: the entry's fraction in its cell, measured in the orientation of its kind (see
-    /// [`GridKernel::top`](super::grid::GridKernel::top)), and the cell.
+    /// [`GridKernel::top`](super::grid::GridKernel::top)), and the cell. Relays: the input
+    /// beyond which the top leaves its level (see [`RelayKernel::level_end`]), and the class of
+    /// the input among the memoryless thresholds.
+    ///
+    /// [`RelayKernel::level_end`]: super::relays::RelayKernel::level_end
     pub(super) z: f64,
     pub(super) cell: i64,
 }
@@ -67,8 +71,9 @@ pub(super) trait Ops {
     /// The stack entry of a new top of kind `is_max` with key k (clamped input v) above entry b,
     /// its output included (see [`GridKernel::top`](super::grid::GridKernel::top)).
     fn top(&self, is_max: bool, k: f64, v: f64, b: &Slot) -> Slot;
-    /// Output of the memoryless relays at the (clamped) input v: `2 mu(up) - their weight`.
-    fn memoryless(&self, v: f64) -> f64;
+    /// Output of the memoryless relays at the (clamped) input v of the top built for it by
+    /// [`Ops::top`]: `2 mu(up) - their weight`.
+    fn memoryless(&self, v: f64, top: &Slot) -> f64;
     /// Whether `cache` may return a quadratic (and keys are affine in the input).
     const FAST: bool;
     /// The output as a quadratic in the top's key while it stays in its grid cell (see
@@ -208,7 +213,7 @@ impl Stack<'_> {
         }
         self.t = t;
         self.top = self.s[PAD + t];
-        self.y = self.top.y + ops.memoryless(self.top.val);
+        self.y = self.top.y + ops.memoryless(self.top.val, &self.top);
         self.fc = FastCache::OFF;
     }
 
@@ -280,7 +285,7 @@ impl Stack<'_> {
         self.t = t;
         let b = self.s[PAD + t - 1];
         self.top = ops.top(rising, k, v, &b);
-        self.y = self.top.y + ops.memoryless(v);
+        self.y = self.top.y + ops.memoryless(v, &self.top);
         self.fc = match ops.cache(rising, &self.top, &b, self.s[PAD + t - 2].skey) {
             Some(fc) => fc,
             None => FastCache::OFF,

@@ -382,3 +382,80 @@ fn tiny_models_match_relay_by_relay() {
         }
     }
 }
+
+/// The relays' in-level run of `process_block` (samples that switch no relay) against one sample
+/// at a time through `process` (the general step), bitwise, and against relay by relay: random
+/// relay sets with ties and memoryless relays, slow inputs (long runs inside levels), plateaus,
+/// thresholds hit exactly, inputs beyond the range, NaN, and noise; random chunks with state
+/// round trips between them.
+#[test]
+fn relay_level_runs_equal_sample_by_sample() {
+    let mut g = Lcg(29);
+    for trial in 0..60 {
+        let (mut a, mut b, w) = random_relays(&mut g, 1 + trial * 4);
+        // Some memoryless relays (alpha == beta), one at the lowest threshold at times.
+        for k in 0..a.len() {
+            if k % 7 == 3 {
+                b[k] = a[k];
+            }
+        }
+        let n = 3000;
+        let mut u = Vec::with_capacity(n);
+        let mut x = 0.0f64;
+        let mut vel = 0.0f64;
+        for i in 0..n {
+            let r = g.next();
+            match (i / 500) % 3 {
+                // slow, smooth wandering (a 16-level grid of thresholds: long in-level runs)
+                0 => {
+                    vel = (vel + (g.next() - 0.5) * 0.004).clamp(-0.02, 0.02);
+                    x = (x + vel).clamp(-1.3, 1.3);
+                }
+                // thresholds hit exactly, plateaus, NaN
+                1 => {
+                    if r < 0.3 {
+                        x = g.grid(16);
+                    } else if r < 0.35 {
+                        x = f64::NAN;
+                    } else if r < 0.5 {
+                        x = if x.is_nan() { 0.0 } else { x };
+                    } else {
+                        x = (if x.is_nan() { 0.0 } else { x }) + (g.next() - 0.5) * 0.05;
+                    }
+                }
+                // noise beyond the range
+                _ => x = (g.next() - 0.5) * 3.0,
+            }
+            u.push(x);
+        }
+        let mut p = Preisach::from_relays(&a, &b, &w).unwrap();
+        let mut naive = Naive::new(&a, &b, &w);
+        let tot: f64 = w.iter().sum();
+        let y1: Vec<f64> = u.iter().map(|&v| p.process(v)).collect();
+        for (i, &v) in u.iter().enumerate() {
+            if !v.is_nan() {
+                let yn = naive.step(v);
+                assert!((y1[i] - yn).abs() <= 1e-12 * tot.max(1e-300), "trial {trial} sample {i}: {} vs {yn}", y1[i]);
+            }
+        }
+        let mut q = Preisach::from_relays(&a, &b, &w).unwrap();
+        let mut y2 = vec![0.0; n];
+        let mut i = 0;
+        while i < n {
+            let len = 1 + (g.next() * 400.0) as usize;
+            let e = (i + len).min(n);
+            q.process_block(&u[i..e], &mut y2[i..e]);
+            if g.next() < 0.5 {
+                let s = q.state();
+                let mut r = Preisach::from_relays(&a, &b, &w).unwrap();
+                r.set_state(&s).unwrap();
+                q = r;
+            }
+            i = e;
+        }
+        for k in 0..n {
+            assert_eq!(y1[k].to_bits(), y2[k].to_bits(), "trial {trial} sample {k}: {} vs {}", y1[k], y2[k]);
+        }
+        assert_eq!(p.state(), q.state(), "trial {trial}");
+    }
+}
