@@ -101,7 +101,7 @@ use crate::error::{check_finite, Error};
 use crate::streaming::forward_streaming;
 use grid::{GridKernel, GridOps};
 use relays::{RelayKernel, RelayOps};
-use stack::{clamp, quad, FastCache, Slot, Stack, PAD};
+use stack::{quad, sign, FastCache, Slot, Stack, PAD};
 
 pub use basis::relay_basis;
 
@@ -407,43 +407,22 @@ impl Preisach {
         match kern {
             Kernel::Relays(k) => {
                 let ops = RelayOps(k);
-                let n = u.len().min(y.len());
-                let (u, y) = (&u[..n], &mut y[..n]);
                 let (lo, hi) = (st.lo, st.hi);
-                let mut i = 0;
-                while i < n {
-                    // A run of samples that continue the top inside its level (a slow input between
-                    // two thresholds): no relay switches, so the output stays and only the top's
-                    // input moves, as in `step` (which takes the same decisions, one at a time). A
-                    // NaN fails the first compare and goes to `step`, which ignores it.
-                    let end = st.top.z;
-                    let y0 = st.y;
-                    if st.t % 2 == 1 {
-                        while i < n {
-                            let ui = u[i];
-                            let v = clamp(ui, lo, hi);
-                            if !(ui > st.top.val && v < end) {
-                                break;
-                            }
-                            st.top.val = v;
-                            y[i] = y0;
-                            i += 1;
-                        }
-                    } else if st.t > 0 {
-                        while i < n {
-                            let ui = u[i];
-                            let v = clamp(ui, lo, hi);
-                            if !(ui < st.top.val && v > end) {
-                                break;
-                            }
-                            st.top.val = v;
-                            y[i] = y0;
-                            i += 1;
-                        }
-                    }
-                    if i < n {
-                        y[i] = st.step(&ops, u[i]);
-                        i += 1;
+                for (yi, &ui) in y.iter_mut().zip(u) {
+                    // A sample that continues the top inside its level (a slow input between two
+                    // thresholds) switches no relay: the output stays and only the top's input
+                    // moves, as `step` would do. Tested for both kinds at once with the top's
+                    // direction d (+1 maximum, -1 minimum; exact sign flips): d v > d val and
+                    // d v < end (the level's end times d), as one compare: the differences are
+                    // positive exactly when the compares hold, and min is NaN only when both are
+                    // (a NaN input stays NaN through this clamp). The sentinel never continues.
+                    let d = sign(st.t & 1);
+                    let v = if ui > hi { hi } else if ui < lo { lo } else { ui };
+                    if (d * v - d * st.top.val).min(st.top.z - d * v) > 0.0 {
+                        st.top.val = v;
+                        *yi = st.y;
+                    } else {
+                        *yi = st.step(&ops, ui);
                     }
                 }
             }

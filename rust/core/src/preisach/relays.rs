@@ -114,8 +114,9 @@ impl Ops for RelayOps<'_> {
         let e = if is_max { h(k) - r.g(k, b.key) } else { h(b.key) - r.g(b.key, k) };
         let mi = is_max as usize;
         let [s, s2, _, _] = KIND[mi];
+        // z: the level's end times the direction s (exact), so that one test serves both kinds.
         let d = r.diag_class(v);
-        Slot { skey: k * s, val: v, key: k, y: b.y + s2 * e, z: r.level_end(is_max, k, d), cell: d as i64 }
+        Slot { skey: k * s, val: v, key: k, y: b.y + s2 * e, z: s * r.level_end(is_max, k, d), cell: d as i64 }
     }
     #[inline(always)]
     fn memoryless(&self, _v: f64, top: &Slot) -> f64 {

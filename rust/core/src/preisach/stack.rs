@@ -47,8 +47,8 @@ pub(super) struct Slot {
     pub(super) y: f64,
     /// Grid: the entry's fraction in its cell, measured in the orientation of its kind (see
     /// [`GridKernel::top`](super::grid::GridKernel::top)), and the cell. Relays: the input
-    /// beyond which the top leaves its level (see [`RelayKernel::level_end`]), and the class of
-    /// the input among the memoryless thresholds.
+    /// beyond which the top leaves its level (see [`RelayKernel::level_end`]) times the top's
+    /// direction.
     ///
     /// [`RelayKernel::level_end`]: super::relays::RelayKernel::level_end
     pub(super) z: f64,

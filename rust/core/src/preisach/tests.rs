@@ -392,7 +392,7 @@ fn tiny_models_match_relay_by_relay() {
 fn relay_level_runs_equal_sample_by_sample() {
     let mut g = Lcg(29);
     for trial in 0..60 {
-        let (mut a, mut b, w) = random_relays(&mut g, 1 + trial * 4);
+        let (a, mut b, w) = random_relays(&mut g, 1 + trial * 4);
         // Some memoryless relays (alpha == beta), one at the lowest threshold at times.
         for k in 0..a.len() {
             if k % 7 == 3 {
