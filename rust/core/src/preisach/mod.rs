@@ -101,7 +101,7 @@ use crate::error::{check_finite, Error};
 use crate::streaming::forward_streaming;
 use grid::{GridKernel, GridOps};
 use relays::{RelayKernel, RelayOps};
-use stack::{quad, FastCache, Slot, Stack, PAD};
+use stack::{quad, sign, FastCache, Slot, Stack, PAD};
 
 pub use basis::{relay_basis, relay_basis_rows};
 
@@ -428,8 +428,23 @@ impl Preisach {
         match kern {
             Kernel::Relays(k) => {
                 let ops = RelayOps(k);
+                let (lo, hi) = (st.lo, st.hi);
                 for (yi, &ui) in y.iter_mut().zip(u) {
-                    *yi = st.step(&ops, ui);
+                    // A sample that continues the top inside its level (a slow input between two
+                    // thresholds) switches no relay: the output stays and only the top's input
+                    // moves, as `step` would do. Tested for both kinds at once with the top's
+                    // direction d (+1 maximum, -1 minimum; exact sign flips): d v > d val and
+                    // d v < end (the level's end times d), as one compare: the differences are
+                    // positive exactly when the compares hold, and min is NaN only when both are
+                    // (a NaN input stays NaN through this clamp). The sentinel never continues.
+                    let d = sign(st.t & 1);
+                    let v = if ui > hi { hi } else if ui < lo { lo } else { ui };
+                    if (d * v - d * st.top.val).min(st.top.z - d * v) > 0.0 {
+                        st.top.val = v;
+                        *yi = st.y;
+                    } else {
+                        *yi = st.step(&ops, ui);
+                    }
                 }
             }
             Kernel::Grid(k) => {
