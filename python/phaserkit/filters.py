@@ -311,7 +311,8 @@ class VariablePhaser(_Streaming):
         Reversal threshold of ``"reversal"`` in input units (default 1% of x_m).
     structure : {"df1", "df2", "tdf2"}
         Section structure. Direct form I (default) adds no transient of its own when the
-        coefficients change (a held steady state stays exact) and is the fastest; direct form II
+        coefficients change (a held steady state stays exact); all three run through the same
+        vectorised block kernels, at about the same speed (benches/bench_kernels.py); direct form II
         stays closer to the quasi-static output when the coefficients sweep within each period
         (the instantaneous estimator); transposed direct form II (scipy's) is kept for
         comparison. docs/filters.md has the measurement.
