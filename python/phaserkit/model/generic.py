@@ -187,9 +187,29 @@ class _Candidate:
     n_params: int
     selection_rmse: float = math.inf
     coef: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    fitted: np.ndarray = field(default_factory=lambda: np.zeros(0))  # contribution on [0, n_fit), train coefficients
     variants: list[dict[str, Any]] = field(default_factory=list)
     info: dict[str, Any] = field(default_factory=dict)  # nonlinear parameters a later search reuses
+    # the fit over [0, n_fit) (train coefficients) is only wanted for the few candidates kept:
+    # scoring computes it on the selection part and leaves how to build it here
+    _fitted: Optional[np.ndarray] = field(default=None, repr=False)
+    _fit_over: Optional[Callable[[], np.ndarray]] = field(default=None, repr=False)
+
+    @property
+    def fitted(self) -> np.ndarray:
+        """Contribution on [0, n_fit) (with the kept components' refitted part), train coefficients."""
+        if self._fitted is None:
+            if self._fit_over is None:
+                return np.zeros(0)
+            self._fitted = self._fit_over()
+            self._fit_over = None
+        return self._fitted
+
+    def release(self) -> None:
+        """Drop the fit over [0, n_fit) and what builds it (the kept regressors of its round)."""
+        self._fitted, self._fit_over = None, None
+
+
+_KeptSvd = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
 
 class _Context:
@@ -206,7 +226,7 @@ class _Context:
         self.rows = rows[rows < n_train]
         self.r0 = np.zeros(n_fit)
         self._kept: Optional[np.ndarray] = None  # (p, n_fit) regressors of the kept components
-        self._kept_svd: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._kept_svd: dict[str, _KeptSvd] = {}
         self.all_rows = np.arange(n_train)
         self._input_lines: Optional[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = None
         self._bases: dict[tuple[str, bytes], np.ndarray] = {}
@@ -223,27 +243,45 @@ class _Context:
             self._rate = d
         return self._rate
 
-    def basis(self, of: str, knots: np.ndarray) -> np.ndarray:
-        """(k, T) spline basis of `source(of)` over the whole record (pointwise: any prefix is the prefix's)."""
+    def basis(self, of: str, knots: np.ndarray, n: int) -> np.ndarray:
+        """(k, n) spline basis of `source(of)` on [0, n) (pointwise: any prefix is the prefix's).
+
+        The searches reuse the bases on the fit part (cached); only the final contributions
+        want them over the whole record (computed then, not kept)."""
+        if n > self.n_fit:
+            return _spline_basis(self.source(of)[:n], knots)
         key = (of, knots.tobytes())
         if key not in self._bases:
-            self._bases[key] = _spline_basis(self.source(of), knots)
-        return self._bases[key]
+            self._bases[key] = _spline_basis(self.source(of)[: self.n_fit], knots)
+        return self._bases[key][:, :n]
+
+    def end_rounds(self) -> None:
+        """Drop what only the searches use (the kept regressors, their SVDs, the cached bases)."""
+        self._kept, self._kept_svd = None, {}
+        self._bases = {}
 
     def begin_round(self, r0: np.ndarray, kept: Optional[np.ndarray]) -> None:
         """Score the next candidates against residual `r0` jointly with the kept regressors `kept`."""
         self.r0, self._kept = r0, kept
         self._kept_svd = {}
 
-    def _svd_of_kept(self, rows: np.ndarray, key: str) -> Optional[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    def _svd_of_kept(self, rows: np.ndarray, key: str) -> Optional[_KeptSvd]:
+        """SVD of the kept regressors (columns scaled) on `rows`, with the residual on them and
+        its part orthogonal to them: (U, sv, Vt, column scales, residual, projected residual)."""
         if self._kept is None:
             return None
         if key not in self._kept_svd:
             K = self._kept[:, rows].T
             sk = _col_scale(K)
-            U, sv, Vt = np.linalg.svd(K / sk, full_matrices=False)
+            K = K / sk
+            U, sv, Vt = _thin_svd(K)
+            del K
             keep = sv > sv[0] * 1e-10
-            self._kept_svd[key] = (U[:, keep], sv[keep], Vt[keep], sk)
+            if not keep.all():
+                U, sv, Vt = U[:, keep], sv[keep], Vt[keep]
+            # the residual's part the kept regressors cannot explain is the same for every candidate
+            rt = self.r0[rows]
+            self._kept_svd[key] = (U, sv, Vt, sk, rt, rt - U @ (U.T @ rt))
         return self._kept_svd[key]
 
     def score(self, cand: _Candidate, *, all_rows: bool = False) -> _Candidate:
@@ -254,25 +292,31 @@ class _Context:
         r0 = self.r0
         C = X[:, rows].T
         svd = self._svd_of_kept(rows, "all" if all_rows else "sub")
-        if self._kept is None or svd is None:
+        sel = slice(self.n_train, self.n_fit)
+        kept = self._kept
+        if kept is None or svd is None:
             coef = _lstsq(C, r0[rows])
-            fitted = coef @ X
+            fitted_sel = coef @ X[:, sel]
+            fit_over = _deferred_fit(coef, cand.build, self.n_fit, None, None)
+
         else:
             # Frisch-Waugh: fit the candidate to what the kept regressors cannot explain, then
             # the kept coefficients to the rest
-            U, sv, Vt, sk = svd
+            U, sv, Vt, sk, rt, rp = svd
             sc = _col_scale(C)
             Cs = C / sc
-            rt = r0[rows]
             Cp = Cs - U @ (U.T @ Cs)
-            rp = rt - U @ (U.T @ rt)
             cs = np.linalg.lstsq(Cp, rp, rcond=1e-10)[0]
             ks = Vt.T @ ((U.T @ (rt - Cs @ cs)) / sv)
             coef = cs / sc
-            fitted = (ks / sk) @ self._kept + coef @ X
-        sel = slice(self.n_train, self.n_fit)
-        cand.selection_rmse = _rms(r0[sel] - fitted[sel])
-        cand.coef, cand.fitted = coef, fitted
+            kc = ks / sk
+            fitted_sel = kc @ kept[:, sel] + coef @ X[:, sel]
+            fit_over = _deferred_fit(coef, cand.build, self.n_fit, kc, kept)
+
+        del X, C
+        cand.selection_rmse = _rms(r0[sel] - fitted_sel)
+        cand.coef = coef
+        cand._fitted, cand._fit_over = None, fit_over
         return cand
 
     def input_lines(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -306,6 +350,19 @@ class _Context:
         return False
 
 
+def _deferred_fit(
+    coef: np.ndarray, build: Callable[[int], np.ndarray], n: int, kept_coef: Optional[np.ndarray], kept: Optional[np.ndarray]
+) -> Callable[[], np.ndarray]:
+    """How to compute a scored candidate's fit on [0, n) (its regressors rebuilt: cheaper than
+    keeping every candidate's (k, n) matrix for the few that are kept)."""
+
+    def fit() -> np.ndarray:
+        own = coef @ build(n)
+        return np.asarray(own if kept is None or kept_coef is None else kept_coef @ kept + own)
+
+    return fit
+
+
 def _holds_on_both_halves(before: np.ndarray, after: np.ndarray, n_train: int, n_fit: int) -> bool:
     """Whether the residual `after` is smaller than `before` on each half of the selection part."""
     mid = (n_train + n_fit) // 2
@@ -328,6 +385,17 @@ def _lstsq(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     scale = _col_scale(A)
     coef = np.linalg.lstsq(A / scale, b, rcond=None)[0]
     return np.asarray(coef / scale)
+
+
+def _thin_svd(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Thin SVD of a tall `A` (m, p) through a QR first (the SVD of the (p, p) triangle)."""
+    m, p = A.shape
+    if m <= 2 * p:
+        U, sv, Vt = np.linalg.svd(A, full_matrices=False)
+        return U, sv, Vt
+    Q, R = np.linalg.qr(A)
+    Ur, sv, Vt = np.linalg.svd(R)
+    return Q @ Ur, sv, Vt
 
 
 def _pick(variants: list[_Candidate]) -> _Candidate:
@@ -645,7 +713,7 @@ def _map_candidate(ctx: _Context, of: str, knots: np.ndarray, filt: dict[str, An
     kind = filt["kind"]
 
     def build(n: int) -> np.ndarray:
-        B = ctx.basis(of, knots)[:, :n]
+        B = ctx.basis(of, knots, n)
         if kind == "none":
             return B
         if kind == "lag":
@@ -913,6 +981,23 @@ def _search(ctx: _Context, kind: str, cur: np.ndarray, a_input: Optional[np.ndar
     return _gain_modulation(ctx, cur)
 
 
+def _stack(builds: list[Callable[[int], np.ndarray]], n: int, sizes: Optional[list[int]] = None) -> np.ndarray:
+    """The regressors of several candidates on [0, n), stacked (each block freed once copied in)."""
+    blocks: list[np.ndarray] = []
+    for b in builds:
+        blocks.append(b(n))
+    out = np.empty((sum(B.shape[0] for B in blocks), n))
+    i = 0
+    while blocks:
+        B = blocks.pop(0)
+        out[i : i + B.shape[0]] = B
+        if sizes is not None:
+            sizes.append(B.shape[0])
+        i += B.shape[0]
+        del B
+    return out
+
+
 def _train_fit(ctx: _Context, X: np.ndarray, r0: np.ndarray) -> np.ndarray:
     """Least-squares fit of `r0` by the rows of `X` on the whole train part, over the fit part."""
     n = ctx.n_train
@@ -930,12 +1015,16 @@ def _fit_generic(
     rmse0 = _rms(r0[sel])
     kept: list[tuple[_Candidate, float, float]] = []
     rounds: list[dict[str, Any]] = []
+    cands: list[_Candidate] = []
     while len(kept) < max_components:
+        for old in cands:
+            # the last round's candidates hold its kept regressors (to build their fits)
+            old.release()
         before = _rms(cur[sel])
         if not before > 0.0:
             break
-        ctx.begin_round(r0, np.vstack([c.build(n_fit) for c, _, _ in kept]) if kept else None)
-        cands: list[_Candidate] = []
+        ctx.begin_round(r0, _stack([c.build for c, _, _ in kept], n_fit) if kept else None)
+        cands = []
         a_input: Optional[np.ndarray] = None
         for kind in GENERIC_KINDS:  # a fixed order: the static map reuses the input filter's poles
             if kind not in kinds:
@@ -972,23 +1061,26 @@ def _fit_generic(
         kept.append((best, before, best.selection_rmse))
         # the kept components refitted with it (train part): the next round's residual
         cur = r0 - best.fitted
+    for old in cands:
+        old.release()
+    del cands
 
     if len(kept) >= 2:
         _backfit(ctx, kept, r0, rounds)
+    ctx.end_rounds()
     if not kept:
         return GenericFit((), np.zeros(T), rmse0, rmse0, tuple(_plain(r) for r in rounds), ())
-    rmse_after = _rms((r0 - _train_fit(ctx, np.vstack([c.build(n_fit) for c, _, _ in kept]), r0))[sel])
+    rmse_after = _rms((r0 - _train_fit(ctx, _stack([c.build for c, _, _ in kept], n_fit), r0))[sel])
     # joint refit of the linear coefficients on the whole fit part, nonlinear parameters fixed
-    blocks = [c.build(T) for c, _, _ in kept]
-    X = np.vstack(blocks)
+    sizes: list[int] = []
+    X = _stack([c.build for c, _, _ in kept], T, sizes)
     coef = _lstsq(X[:, :n_fit].T, r0)
     comps, contribs = [], []
     i = 0
-    for (c, before, after), B in zip(kept, blocks):
-        k = B.shape[0]
+    for (c, before, after), k in zip(kept, sizes):
         ck = coef[i : i + k]
+        contribs.append(ck @ X[i : i + k])
         i += k
-        contribs.append(ck @ B)
         share = 1.0 - (after * after) / (before * before) if before > 0 else 0.0
         comps.append(Component(c.kind, c.structure, _plain(c.describe(ck)), before, after, share))
     y_hat = np.sum(contribs, axis=0)
@@ -1003,10 +1095,10 @@ def _backfit(ctx: _Context, kept: list[tuple[_Candidate, float, float]], r0: np.
     may have bent its poles or time constant towards it."""
     sel = slice(ctx.n_train, ctx.n_fit)
     n_fit = ctx.n_fit
-    now = _rms((r0 - _train_fit(ctx, np.vstack([c.build(n_fit) for c, _, _ in kept]), r0))[sel])
+    now = _rms((r0 - _train_fit(ctx, _stack([c.build for c, _, _ in kept], n_fit), r0))[sel])
     for i in range(len(kept)):
         others = [c for j, (c, _, _) in enumerate(kept) if j != i]
-        Xo = np.vstack([c.build(n_fit) for c in others])
+        Xo = _stack([c.build for c in others], n_fit)
         cur = r0 - _train_fit(ctx, Xo, r0)
         before = _rms(cur[sel])
         ctx.begin_round(r0, Xo)
@@ -1026,9 +1118,12 @@ def _backfit(ctx: _Context, kept: list[tuple[_Candidate, float, float]], r0: np.
                 "taken": took,
             }
         )
+        if c is not None:
+            c.release()
         if took and c is not None:
             kept[i] = (c, before, c.selection_rmse)
             now = c.selection_rmse
+        del Xo, cur
 
 
 def _plain_denominator(c: _Candidate) -> Optional[np.ndarray]:
