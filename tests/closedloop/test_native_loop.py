@@ -30,13 +30,17 @@ def _both(plant, ctl, r, monkeypatch, **kw):
     return native, python
 
 
-def _same(a: cl.Traces, b: cl.Traces) -> None:
+def _mismatches(a: cl.Traces, b: cl.Traces) -> list[str]:
+    """Signals and measures where two simulations differ by more than 1e-12 of the output span."""
     span = float(np.ptp(b.y))
+    out = []
     for name in ("u", "y", "v"):
         x, z = getattr(a, name), getattr(b, name)
-        assert x.shape == z.shape
-        assert np.max(np.abs(x - z)) <= 1e-12 * span, name
-    assert a.measures == b.measures
+        if x.shape != z.shape or not np.max(np.abs(x - z)) <= 1e-12 * span:
+            out.append(name)
+    if a.measures != b.measures:
+        out.append("measures")
+    return out
 
 
 def _phasers(fs: float, band: tuple[float, float], amplitude: float) -> dict:
@@ -73,12 +77,12 @@ def test_every_connection_matches_the_python_loop(preset, kind, placement, monke
         ctl = cl.Controller(phaser=ph, gain=0.5 / g, bias=bias, y_bias=y_bias, model_gain=g, feedforward=ff,
                             u_limits=(lo, hi), loop_filter=lf, placement=placement)
         native, python = _both(p, ctl, r, monkeypatch)
-        _same(native, python)
+        assert _mismatches(native, python) == [], (ff, kind)
     # no authority limit (and no loop filter on the slow plant: the piezo's fast linear part
     # needs the roll-off, else any gain oscillates)
     ctl = cl.Controller(phaser=ph, gain=0.3 / g, bias=bias, y_bias=y_bias, model_gain=g, placement=placement,
                         loop_filter=lf if preset == "piezo" else None)
-    _same(*_both(p, ctl, r, monkeypatch))
+    assert _mismatches(*_both(p, ctl, r, monkeypatch)) == []
 
 
 def test_plants_with_static_stages_and_a_bare_operator(monkeypatch) -> None:
@@ -91,7 +95,7 @@ def test_plants_with_static_stages_and_a_bare_operator(monkeypatch) -> None:
         # an SosFilter loop filter runs the monomorphic loop, another processor the dyn one
         for lf in (None, cl.pi_filter(200.0, 0.2, 20.0), design.pd_phaser(5.0, 2.0).stream(200.0)):
             ctl = cl.Controller(phaser=ph, gain=0.4, loop_filter=lf, u_limits=(-0.85, 0.85))
-            _same(*_both(plant, ctl, r, monkeypatch, fs=200.0))
+            assert _mismatches(*_both(plant, ctl, r, monkeypatch, fs=200.0)) == [], (type(plant).__name__, lf)
 
 
 def test_a_user_processor_runs_in_python_with_the_same_numbers(monkeypatch) -> None:

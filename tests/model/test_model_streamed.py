@@ -125,36 +125,48 @@ def test_native_nnls_validates_and_falls_back() -> None:
     assert np.array_equal(B.nnls_gram(H, b), B._nnls_gram_reference(H, b))
 
 
-def _same_fit(u: np.ndarray, y: np.ndarray, fs: float) -> None:
+def _fit_mismatches(u: np.ndarray, y: np.ndarray, fs: float) -> list[str]:
+    """Where the streamed fit and the dense reference path differ (empty when they agree: the
+    same effects and components, parameters, predictions and density within 1e-9 of the span)."""
     new = model.fit(u, y, fs)
     with B._reference_path():
         ref = model.fit(u, y, fs)
-    assert new.uses_native_basis and ref.uses_native_basis
     span = float(np.ptp(ref.y_model)) or 1.0
-    assert new.effect_names == ref.effect_names
-    assert [c.name for c in new.components] == [c.name for c in ref.components]
-    assert np.max(np.abs(new.y_model - ref.y_model)) <= 1e-9 * span
-    assert np.max(np.abs(new.y_base - ref.y_base)) <= 1e-9 * span
+    out = []
+    if not (new.uses_native_basis and ref.uses_native_basis):
+        out.append("a fit did not use the native basis")
+    if new.effect_names != ref.effect_names:
+        out.append(f"effects {new.effect_names} vs {ref.effect_names}")
+    if [c.name for c in new.components] != [c.name for c in ref.components]:
+        out.append("components differ")
+    for name in ("y_model", "y_base"):
+        d = float(np.max(np.abs(getattr(new, name) - getattr(ref, name))))
+        if not d <= 1e-9 * span:
+            out.append(f"{name} differs by {d / span:.3g} of the span")
     for a, b in zip(new.effects, ref.effects):
         for k, v in a.params.items():
             w = b.params[k]
             if isinstance(v, (int, float)) or (isinstance(v, list) and v and isinstance(v[0], (int, float))):
-                assert np.allclose(np.asarray(v, float), np.asarray(w, float), rtol=1e-9, atol=1e-9 * span), k
+                ok = np.allclose(np.asarray(v, float), np.asarray(w, float), rtol=1e-9, atol=1e-9 * span)
             else:
-                assert v == w, k
+                ok = v == w
+            if not ok:
+                out.append(f"{a.name}.{k}: {v!r} vs {w!r}")
     # the density, in units of the output (each cell moves the output by twice its weight)
-    assert np.max(np.abs(np.subtract(new.base["density"], ref.base["density"]))) <= 1e-9 * span
+    if not np.max(np.abs(np.subtract(new.base["density"], ref.base["density"]))) <= 1e-9 * span:
+        out.append("density differs")
+    return out
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("effect,seed", [("none", 1), ("dead_time", 2), ("resonance", 3), ("creep", 4)])
 def test_streamed_fit_equals_the_reference(effect: str, seed: int) -> None:
     u, y, _ = make_case(effect, seed)
-    _same_fit(u, y, FS)
+    assert _fit_mismatches(u, y, FS) == []
 
 
 @pytest.mark.slow
 def test_streamed_fit_equals_the_reference_on_the_piezo(shared_data: Path) -> None:
     from test_model_real import _piezo
 
-    _same_fit(*_piezo(shared_data))
+    assert _fit_mismatches(*_piezo(shared_data)) == []
