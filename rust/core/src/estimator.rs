@@ -197,29 +197,45 @@ impl Estimator {
                     i += 1;
                 }
                 // With a known direction the running extreme is a max (rising) or a min
-                // (falling); a reversal is rare, so both branches are well predicted.
+                // (falling). A reversal is rare, so each direction runs its own tight loop
+                // (a max or min, a compare, a store) until the next reversal; one loop with the
+                // direction tested per sample took about 6 cycles a sample.
                 let s = &mut self.state;
                 let (mut ext, mut last, mut d, mut amp) = (s.hi, s.lo, s.direction, s.amplitude);
-                for (ui, ai) in u[i..].iter().zip(a[i..].iter_mut()) {
-                    let x = *ui;
+                let (u, a) = (&u[i..], &mut a[i..]);
+                let n = u.len().min(a.len());
+                let mut k = 0;
+                while k < n {
                     if d > 0.0 {
-                        ext = if x > ext { x } else { ext };
-                        if ext - x > hysteresis {
-                            amp = 0.5 * (ext - last).abs();
-                            last = ext;
-                            ext = x;
-                            d = -1.0;
+                        while k < n {
+                            let x = u[k];
+                            ext = if x > ext { x } else { ext };
+                            if ext - x > hysteresis {
+                                break;
+                            }
+                            a[k] = amp;
+                            k += 1;
                         }
                     } else {
-                        ext = if x < ext { x } else { ext };
-                        if x - ext > hysteresis {
-                            amp = 0.5 * (ext - last).abs();
-                            last = ext;
-                            ext = x;
-                            d = 1.0;
+                        while k < n {
+                            let x = u[k];
+                            ext = if x < ext { x } else { ext };
+                            if x - ext > hysteresis {
+                                break;
+                            }
+                            a[k] = amp;
+                            k += 1;
                         }
                     }
-                    *ai = amp;
+                    if k < n {
+                        // The extreme at `ext` is confirmed by sample k.
+                        amp = 0.5 * (ext - last).abs();
+                        last = ext;
+                        ext = u[k];
+                        d = if d > 0.0 { -1.0 } else { 1.0 };
+                        a[k] = amp;
+                        k += 1;
+                    }
                 }
                 s.hi = ext;
                 s.lo = last;
@@ -345,5 +361,44 @@ mod tests {
             a = e.update(-2.0);
         }
         assert!(a > 1.4 && a < 1.5, "{a}");
+    }
+
+    /// The block estimate is the per-sample one, bit for bit, however the samples are cut into
+    /// blocks (the reversal block loop runs a tight loop per direction).
+    #[test]
+    fn block_estimate_equals_per_sample_bitwise() {
+        let mut seed = 7u64;
+        let mut next = move || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let u: Vec<f64> = (0..6000)
+            .map(|i| {
+                let env = 1.0 + 0.8 * (i as f64 * 0.003).sin();
+                env * (i as f64 * 0.04).sin() + 0.02 * (next() - 0.5) + if i % 997 < 3 { 0.5 } else { 0.0 }
+            })
+            .collect();
+        let kinds = [
+            EstimatorKind::Instantaneous,
+            EstimatorKind::Reversal { hysteresis: 0.01 },
+            EstimatorKind::Reversal { hysteresis: 0.0 },
+            EstimatorKind::Peak { attack_samples: 3.0, release_samples: 400.0 },
+        ];
+        for kind in kinds {
+            let mut a = Estimator::new(kind, 0.3).unwrap();
+            let want: Vec<f64> = u.iter().map(|v| a.update(*v)).collect();
+            let mut b = Estimator::new(kind, 0.3).unwrap();
+            let mut got = vec![0.0; u.len()];
+            let mut i = 0;
+            while i < u.len() {
+                let e = (i + 1 + (next() * 700.0) as usize).min(u.len());
+                b.update_block_with::<Plain>(&u[i..e], &mut got[i..e]);
+                i = e;
+            }
+            for k in 0..u.len() {
+                assert_eq!(want[k].to_bits(), got[k].to_bits(), "{kind:?} sample {k}");
+            }
+            assert_eq!(a.state(), b.state(), "{kind:?}");
+        }
     }
 }

@@ -1,8 +1,9 @@
 //! Explicit AVX2 kernels for cascades of up to 4 sections: the wavefront of
-//! [`wave`](super::wavefront::wave) with the cascade padded to 4 lanes by identity sections
-//! (y = v; they change nothing but the skew, which the masked fill and drain steps undo). Lane l
-//! holds padded section 3 - l; a1 and a2 are stored negated. Same arithmetic, lane for lane, as
-//! [`run_generic`] with [`Fused`], for every section structure ([`FormFma`]).
+//! [`wave`](super::wavefront::wave) with the cascade padded by identity sections (y = v; they
+//! change nothing but the skew, which the masked fill and drain steps undo) to 4 lanes, or to 2
+//! for up to 2 sections in the row kernel ([`Lanes`]). Lane l holds padded section L - 1 - l;
+//! a1 and a2 are stored negated. Same arithmetic, lane for lane, as [`run_generic`] with
+//! [`Fused`], for every section structure ([`FormFma`]).
 //!
 //! Every `std::arch` intrinsic of the phasers is here; on x86-64 the kernels run when the CPU has
 //! AVX2 and FMA ([`available`]), and the module is left out of a build with the `portable`
@@ -29,24 +30,144 @@ impl Madd for Fused {
     }
 }
 
-/// A section structure on 4 lanes at once: [`Form::step`] with [`Fused`], as vectors (the same
+/// The lane vectors of the kernels: 4 lanes of AVX (`__m256d`), or 2 lanes of SSE2 (`__m128d`)
+/// for cascades of up to 2 sections, whose padding lanes would be work for nothing (and on CPUs
+/// that split 256-bit operations in two, AMD's Zen 1 among them, twice the time). Lane l holds
+/// section `L - 1 - l`; the operations are the scalar ones lane by lane, so both widths give the
+/// bits of the portable kernels.
+pub(crate) trait Lanes: Copy {
+    /// # Safety (every method)
+    /// The CPU must have AVX2 and FMA (the methods are inlined into the kernels, which have
+    /// them); `load` and `store` touch `L` f64 at the pointer.
+    unsafe fn splat(v: f64) -> Self;
+    unsafe fn load(p: *const f64) -> Self;
+    unsafe fn store(self, p: *mut f64);
+    unsafe fn add(self, b: Self) -> Self;
+    unsafe fn sub(self, b: Self) -> Self;
+    unsafe fn mul(self, b: Self) -> Self;
+    /// `self * b + c`, one rounding.
+    unsafe fn fmadd(self, b: Self, c: Self) -> Self;
+    /// Lane 0.
+    unsafe fn first(self) -> f64;
+    /// `[self[1], .., self[L - 1], x]`: each lane takes the next lane's last output, the last
+    /// lane (the first section) the new input.
+    unsafe fn shift_in(self, x: f64) -> Self;
+}
+
+impl Lanes for __m256d {
+    #[inline(always)]
+    unsafe fn splat(v: f64) -> Self {
+        // SAFETY: the CPU has AVX (the trait's contract); no memory is touched.
+        unsafe { _mm256_set1_pd(v) }
+    }
+    #[inline(always)]
+    unsafe fn load(p: *const f64) -> Self {
+        // SAFETY: p points to 4 readable f64 (the trait's contract); the load is unaligned.
+        unsafe { _mm256_loadu_pd(p) }
+    }
+    #[inline(always)]
+    unsafe fn store(self, p: *mut f64) {
+        // SAFETY: p points to 4 writable f64 (the trait's contract); the store is unaligned.
+        unsafe { _mm256_storeu_pd(p, self) }
+    }
+    #[inline(always)]
+    unsafe fn add(self, b: Self) -> Self {
+        // SAFETY: the CPU has AVX (the trait's contract); no memory is touched.
+        unsafe { _mm256_add_pd(self, b) }
+    }
+    #[inline(always)]
+    unsafe fn sub(self, b: Self) -> Self {
+        // SAFETY: as in `add`.
+        unsafe { _mm256_sub_pd(self, b) }
+    }
+    #[inline(always)]
+    unsafe fn mul(self, b: Self) -> Self {
+        // SAFETY: as in `add`.
+        unsafe { _mm256_mul_pd(self, b) }
+    }
+    #[inline(always)]
+    unsafe fn fmadd(self, b: Self, c: Self) -> Self {
+        // SAFETY: the CPU has FMA (the trait's contract); no memory is touched.
+        unsafe { _mm256_fmadd_pd(self, b, c) }
+    }
+    #[inline(always)]
+    unsafe fn first(self) -> f64 {
+        // SAFETY: as in `add`.
+        unsafe { _mm256_cvtsd_f64(self) }
+    }
+    #[inline(always)]
+    unsafe fn shift_in(self, x: f64) -> Self {
+        // SAFETY: the CPU has AVX2 (the trait's contract); no memory is touched.
+        unsafe { _mm256_blend_pd::<0b1000>(_mm256_permute4x64_pd::<0b11_11_10_01>(self), _mm256_set1_pd(x)) }
+    }
+}
+
+impl Lanes for __m128d {
+    #[inline(always)]
+    unsafe fn splat(v: f64) -> Self {
+        // SAFETY: the CPU has SSE2 (the trait's contract); no memory is touched.
+        unsafe { _mm_set1_pd(v) }
+    }
+    #[inline(always)]
+    unsafe fn load(p: *const f64) -> Self {
+        // SAFETY: p points to 2 readable f64 (the trait's contract); the load is unaligned.
+        unsafe { _mm_loadu_pd(p) }
+    }
+    #[inline(always)]
+    unsafe fn store(self, p: *mut f64) {
+        // SAFETY: p points to 2 writable f64 (the trait's contract); the store is unaligned.
+        unsafe { _mm_storeu_pd(p, self) }
+    }
+    #[inline(always)]
+    unsafe fn add(self, b: Self) -> Self {
+        // SAFETY: the CPU has SSE2 (the trait's contract); no memory is touched.
+        unsafe { _mm_add_pd(self, b) }
+    }
+    #[inline(always)]
+    unsafe fn sub(self, b: Self) -> Self {
+        // SAFETY: as in `add`.
+        unsafe { _mm_sub_pd(self, b) }
+    }
+    #[inline(always)]
+    unsafe fn mul(self, b: Self) -> Self {
+        // SAFETY: as in `add`.
+        unsafe { _mm_mul_pd(self, b) }
+    }
+    #[inline(always)]
+    unsafe fn fmadd(self, b: Self, c: Self) -> Self {
+        // SAFETY: the CPU has FMA (the trait's contract); no memory is touched.
+        unsafe { _mm_fmadd_pd(self, b, c) }
+    }
+    #[inline(always)]
+    unsafe fn first(self) -> f64 {
+        // SAFETY: as in `add`.
+        unsafe { _mm_cvtsd_f64(self) }
+    }
+    #[inline(always)]
+    unsafe fn shift_in(self, x: f64) -> Self {
+        // SAFETY: as in `add`.
+        unsafe { _mm_unpackhi_pd(self, _mm_set1_pd(x)) }
+    }
+}
+
+/// A section structure on all lanes at once: [`Form::step`] with [`Fused`], as vectors (the same
 /// operations in the same order, so a lane gives the bits of the scalar step).
 pub(crate) trait FormFma: Form {
     /// One step: coefficients `c` (b0, b1, b2, -a1, -a2), input `v`, memory `h` (updated).
     ///
     /// # Safety
     /// The CPU must have AVX2 and FMA (inlined into the kernels, which run under them).
-    unsafe fn vstep(c: &[__m256d; 5], v: __m256d, h: &mut [__m256d; 4]) -> __m256d;
+    unsafe fn vstep<V: Lanes>(c: &[V; 5], v: V, h: &mut [V; 4]) -> V;
 }
 
 impl FormFma for Df1 {
     #[inline(always)]
-    unsafe fn vstep(c: &[__m256d; 5], v: __m256d, h: &mut [__m256d; 4]) -> __m256d {
+    unsafe fn vstep<V: Lanes>(c: &[V; 5], v: V, h: &mut [V; 4]) -> V {
         // SAFETY: the CPU has AVX2 and FMA (this function's contract); no memory is touched.
         unsafe {
             let [x1, x2, y1, y2] = *h;
-            let rest = _mm256_fmadd_pd(c[1], x1, _mm256_fmadd_pd(c[2], x2, _mm256_mul_pd(c[4], y2)));
-            let y = _mm256_fmadd_pd(c[0], v, _mm256_fmadd_pd(c[3], y1, rest));
+            let rest = c[1].fmadd(x1, c[2].fmadd(x2, c[4].mul(y2)));
+            let y = c[0].fmadd(v, c[3].fmadd(y1, rest));
             *h = [v, x1, y, y1];
             y
         }
@@ -55,12 +176,12 @@ impl FormFma for Df1 {
 
 impl FormFma for Tdf2 {
     #[inline(always)]
-    unsafe fn vstep(c: &[__m256d; 5], v: __m256d, h: &mut [__m256d; 4]) -> __m256d {
+    unsafe fn vstep<V: Lanes>(c: &[V; 5], v: V, h: &mut [V; 4]) -> V {
         // SAFETY: the CPU has AVX2 and FMA (this function's contract); no memory is touched.
         unsafe {
-            let y = _mm256_fmadd_pd(c[0], v, h[0]);
-            h[0] = _mm256_fmadd_pd(c[3], y, _mm256_fmadd_pd(c[1], v, h[1]));
-            h[1] = _mm256_fmadd_pd(c[4], y, _mm256_mul_pd(c[2], v));
+            let y = c[0].fmadd(v, h[0]);
+            h[0] = c[3].fmadd(y, c[1].fmadd(v, h[1]));
+            h[1] = c[4].fmadd(y, c[2].mul(v));
             y
         }
     }
@@ -68,14 +189,14 @@ impl FormFma for Tdf2 {
 
 impl FormFma for Df2 {
     #[inline(always)]
-    unsafe fn vstep(c: &[__m256d; 5], v: __m256d, h: &mut [__m256d; 4]) -> __m256d {
+    unsafe fn vstep<V: Lanes>(c: &[V; 5], v: V, h: &mut [V; 4]) -> V {
         // SAFETY: the CPU has AVX2 and FMA (this function's contract); no memory is touched.
         unsafe {
             let (w1, w2) = (h[0], h[1]);
-            let w = _mm256_add_pd(v, _mm256_fmadd_pd(c[3], w1, _mm256_mul_pd(c[4], w2)));
+            let w = v.add(c[3].fmadd(w1, c[4].mul(w2)));
             h[0] = w;
             h[1] = w1;
-            _mm256_fmadd_pd(c[0], w, _mm256_fmadd_pd(c[1], w1, _mm256_mul_pd(c[2], w2)))
+            c[0].fmadd(w, c[1].fmadd(w1, c[2].mul(w2)))
         }
     }
 }
@@ -96,6 +217,9 @@ pub(super) unsafe fn run_fma<const N: usize, F: FormFma>(p: &mut VariablePhaser,
         // they are.
         unsafe {
             match t.interp {
+                // Up to 2 sections: the 2-lane row kernel (one row for m = 2), whatever the
+                // estimate.
+                Interp::Linear if N <= 2 && m == 2 => return kernels::run_segments::<N, F>(p, x, y),
                 Interp::Linear if m == 2 => {
                     let f = kernels::LinearTwo::new::<N>(t);
                     return kernels::run::<N, F, _>(p, x, y, &f);
@@ -120,7 +244,7 @@ pub(super) unsafe fn run_fma<const N: usize, F: FormFma>(p: &mut VariablePhaser,
 /// module boundary is also a boundary of the compiler's code-generation units, and the loops
 /// are measured as compiled that way (inlined into `run_df1_fma`, they come out differently).
 mod kernels {
-    use super::{FormFma, Fused};
+    use super::{FormFma, Fused, Lanes};
     use crate::denormal::{flush, CHUNK};
     use crate::phaser::table::{Interp, VariableTable};
     use crate::phaser::variable::VariablePhaser;
@@ -283,11 +407,12 @@ mod kernels {
         }
     }
 
-    /// Lane arrays of design `j` of `rows` (n sections per design), as [`lanes`] loads them.
-    fn lane_rows<const N: usize>(rows: &[[f64; 5]], j: usize, identity: bool) -> [[f64; 4]; 5] {
-        let mut c = [[0.0f64; 4]; 5];
-        for l in 0..4 {
-            let k = 3 - l;
+    /// Lane arrays (L lanes) of design `j` of `rows` (n sections per design), as [`lanes`]
+    /// loads them for 4.
+    fn lane_rows<const N: usize, const L: usize>(rows: &[[f64; 5]], j: usize, identity: bool) -> [[f64; L]; 5] {
+        let mut c = [[0.0f64; L]; 5];
+        for l in 0..L {
+            let k = L - 1 - l;
             if k < N {
                 for m in 0..5 {
                     let v = rows[j * N + k][m];
@@ -300,21 +425,21 @@ mod kernels {
         c
     }
 
-    /// Load the 4-lane memory of the cascade from the sections (padding lanes: zeros).
-    fn load_hist<const N: usize>(p: &VariablePhaser) -> [[f64; 4]; 4] {
-        let mut h = [[0.0f64; 4]; 4];
+    /// Load the L-lane memory of the cascade from the sections (padding lanes: zeros).
+    fn load_hist<const N: usize, const L: usize>(p: &VariablePhaser) -> [[f64; L]; 4] {
+        let mut h = [[0.0f64; L]; 4];
         for k in 0..N {
             for q in 0..4 {
-                h[q][3 - k] = p.sections[k][q];
+                h[q][L - 1 - k] = p.sections[k][q];
             }
         }
         h
     }
 
-    fn store_hist<const N: usize>(p: &mut VariablePhaser, h: &[[f64; 4]; 4]) {
+    fn store_hist<const N: usize, const L: usize>(p: &mut VariablePhaser, h: &[[f64; L]; 4]) {
         for k in 0..N {
             for q in 0..4 {
-                p.sections[k][q] = h[q][3 - k];
+                p.sections[k][q] = h[q][L - 1 - k];
             }
         }
     }
@@ -323,46 +448,47 @@ mod kernels {
     /// (always on in this path) already keeps the states out of the subnormal range.
     const LONG: usize = 8 * CHUNK;
 
-    /// The interior steps s (from <= s < to, 3 <= from) of a chunk in registers: `coeffs(s)`
-    /// gives the lane coefficients of step s, or None to stop there; memory and the last outputs
-    /// go in and out through `hist`, `prev`. Returns the step it stopped at.
+    /// The interior steps s (from <= s < to, L - 1 <= from) of a chunk in registers, on L lanes
+    /// of `V`: `coeffs(s)` gives the lane coefficients of step s, or None to stop there; memory
+    /// and the last outputs go in and out through `hist`, `prev`. Returns the step it stopped at.
     ///
     /// # Safety
-    /// The CPU must have AVX2 and FMA; `coeffs` must be safe to call for 3 <= s < len.
+    /// The CPU must have AVX2 and FMA; `V` must hold L lanes; `coeffs` must be safe to call for
+    /// L - 1 <= s < len.
     #[inline(always)]
-    unsafe fn interior<F: FormFma, C: FnMut(usize) -> Option<[__m256d; 5]>>(
+    unsafe fn interior<V: Lanes, const L: usize, F: FormFma, C: FnMut(usize) -> Option<[V; 5]>>(
         xc: &[f64],
         yc: &mut [f64],
         from: usize,
         to: usize,
-        hist: &mut [[f64; 4]; 4],
-        prev: &mut [f64; 4],
+        hist: &mut [[f64; L]; 4],
+        prev: &mut [f64; L],
         mut coeffs: C,
     ) -> usize {
-        debug_assert!(3 <= from && to <= xc.len() && to <= yc.len());
+        debug_assert!(L - 1 <= from && to <= xc.len() && to <= yc.len());
         let mut s = from;
         // SAFETY: the CPU has AVX2 and FMA (this function's contract); every load and store
-        // touches 4 f64 of a [f64; 4]; 3 <= s < to <= len, so xc[s] and yc[s - 3] are in bounds.
+        // touches the L f64 of a [f64; L]; L - 1 <= s < to <= len, so xc[s] and yc[s + 1 - L]
+        // are in bounds.
         unsafe {
-            let mut h = [_mm256_setzero_pd(); 4];
+            let mut h = [V::splat(0.0); 4];
             for q in 0..4 {
-                h[q] = _mm256_loadu_pd(hist[q].as_ptr());
+                h[q] = V::load(hist[q].as_ptr());
             }
-            let mut vprev = _mm256_loadu_pd(prev.as_ptr());
+            let mut vprev = V::load(prev.as_ptr());
             while s < to {
                 let Some(c) = coeffs(s) else { break };
-                // v = [prev1, prev2, prev3, x[s]]: lane l takes lane l + 1's last output.
-                let shifted = _mm256_permute4x64_pd::<0b11_11_10_01>(vprev);
-                let v = _mm256_blend_pd::<0b1000>(shifted, _mm256_set1_pd(*xc.get_unchecked(s)));
+                // v = [prev1, .., prev(L-1), x[s]]: lane l takes lane l + 1's last output.
+                let v = vprev.shift_in(*xc.get_unchecked(s));
                 let out = F::vstep(&c, v, &mut h);
                 vprev = out;
-                *yc.get_unchecked_mut(s - 3) = _mm256_cvtsd_f64(out);
+                *yc.get_unchecked_mut(s + 1 - L) = out.first();
                 s += 1;
             }
             for q in 0..4 {
-                _mm256_storeu_pd(hist[q].as_mut_ptr(), h[q]);
+                h[q].store(hist[q].as_mut_ptr());
             }
-            _mm256_storeu_pd(prev.as_mut_ptr(), vprev);
+            vprev.store(prev.as_mut_ptr());
         }
         s
     }
@@ -373,7 +499,7 @@ mod kernels {
     /// The CPU must have AVX2 and FMA.
     #[target_feature(enable = "fma,avx2")]
     pub(super) unsafe fn run<const N: usize, F: FormFma, L: LaneFill>(p: &mut VariablePhaser, x: &[f64], y: &mut [f64], f: &L) {
-        let mut hist = load_hist::<N>(p);
+        let mut hist = load_hist::<N, 4>(p);
         // The masked fill/drain steps take the coefficients as arrays.
         let mut fill = |w: &[f64; 4], c: &mut [[f64; 4]; 5]| {
             // SAFETY: the CPU has AVX2 and FMA (this function's contract, what `fill` needs); `w`
@@ -403,7 +529,7 @@ mod kernels {
                 // reads) is in bounds.
                 unsafe {
                     let ap = a.as_ptr();
-                    interior::<F, _>(xc, yc, 3, len, &mut hist, &mut prev, |s| Some(f.fill(_mm256_loadu_pd(ap.add(s - 3)))));
+                    interior::<__m256d, 4, F, _>(xc, yc, 3, len, &mut hist, &mut prev, |s| Some(f.fill(_mm256_loadu_pd(ap.add(s - 3)))));
                 }
             }
             for s in head.max(len)..steps {
@@ -411,21 +537,21 @@ mod kernels {
             }
             hist.iter_mut().flatten().for_each(|v| *v = flush(*v));
         }
-        store_hist::<N>(p, &hist);
+        store_hist::<N, 4>(p, &hist);
     }
 
-    /// The lane tables of a linear or step schedule: rows of designs (and slopes, linear), and
-    /// the amplitudes where each row holds, `[lower, upper)`.
-    struct Rows<'a> {
+    /// The lane tables (L lanes) of a linear or step schedule: rows of designs (and slopes,
+    /// linear), and the amplitudes where each row holds, `[lower, upper)`.
+    struct Rows<'a, const L: usize> {
         t: &'a VariableTable,
         linear: bool,
-        d: Vec<[[f64; 4]; 5]>,
-        s: Vec<[[f64; 4]; 5]>,
+        d: Vec<[[f64; L]; 5]>,
+        s: Vec<[[f64; L]; 5]>,
         lower: Vec<f64>,
         upper: Vec<f64>,
     }
 
-    impl<'a> Rows<'a> {
+    impl<'a, const L: usize> Rows<'a, L> {
         fn new<const N: usize>(t: &'a VariableTable) -> Self {
             let xs = &t.amplitudes;
             let m = xs.len();
@@ -437,8 +563,8 @@ mod kernels {
             Rows {
                 t,
                 linear,
-                d: (0..m).map(|j| lane_rows::<N>(&t.designs, j, true)).collect(),
-                s: if linear { (0..m - 1).map(|j| lane_rows::<N>(&t.slopes, j, false)).collect() } else { Vec::new() },
+                d: (0..m).map(|j| lane_rows::<N, L>(&t.designs, j, true)).collect(),
+                s: if linear { (0..m - 1).map(|j| lane_rows::<N, L>(&t.slopes, j, false)).collect() } else { Vec::new() },
                 lower: xs[..rows].to_vec(),
                 upper,
             }
@@ -457,8 +583,8 @@ mod kernels {
 
         /// Lanes at clamped amplitudes av, each from its own row.
         #[inline(always)]
-        fn per_lane(&self, av: &[f64; 4], c: &mut [[f64; 4]; 5]) {
-            for l in 0..4 {
+        fn per_lane(&self, av: &[f64; L], c: &mut [[f64; L]; 5]) {
+            for l in 0..L {
                 let j = self.row(av[l]);
                 let d = &self.d[j];
                 if self.linear {
@@ -475,110 +601,140 @@ mod kernels {
         }
     }
 
-    /// Linear (any m >= 3) and step (any m >= 2) schedules, the segment found in O(1). The 4
-    /// lanes hold 4 consecutive samples: while their amplitudes share a segment (two compares
-    /// per step tell), the coefficients are one multiply-add per vector from that segment's
-    /// lane tables, kept in registers for the run (an amplitude estimate changes segment
-    /// rarely); across a change, each lane takes its own segment's row. Both give, lane for
-    /// lane, the bits of the portable kernel's per-lane evaluation.
+    /// Linear (any m >= 2) and step (any m >= 2) schedules, the segment found in O(1). The
+    /// lanes hold consecutive samples: while their amplitudes share a row, the coefficients are
+    /// one multiply-add per vector from that row's lane tables, read-only for the run (an
+    /// amplitude estimate changes row rarely); a step whose window spans a change takes each
+    /// lane's own row. Both give, lane for lane, the bits of the portable kernel's per-lane
+    /// evaluation. Cascades of up to 2 sections run on 2 lanes, longer ones on 4.
     ///
     /// # Safety
     /// The CPU must have AVX2 and FMA.
     #[target_feature(enable = "fma,avx2")]
     pub(super) unsafe fn run_segments<const N: usize, F: FormFma>(p: &mut VariablePhaser, x: &[f64], y: &mut [f64]) {
+        let linear = p.table.interp == Interp::Linear;
+        // SAFETY: the CPU has AVX2 and FMA (this function's contract); __m128d holds 2 lanes,
+        // __m256d 4.
+        unsafe {
+            match (N <= 2, linear) {
+                (true, true) => run_rows::<N, __m128d, 2, F, true>(p, x, y),
+                (true, false) => run_rows::<N, __m128d, 2, F, false>(p, x, y),
+                (false, true) => run_rows::<N, __m256d, 4, F, true>(p, x, y),
+                (false, false) => run_rows::<N, __m256d, 4, F, false>(p, x, y),
+            }
+        }
+    }
+
+    /// [`run_segments`] on L lanes of `V` for a linear (`LINEAR`) or step schedule: a const, so
+    /// that the run's loop carries no test of it and its tables stay loop invariants.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2 and FMA; `V` must hold L lanes, and N <= L.
+    #[target_feature(enable = "fma,avx2")]
+    unsafe fn run_rows<const N: usize, V: Lanes, const L: usize, F: FormFma, const LINEAR: bool>(
+        p: &mut VariablePhaser,
+        x: &[f64],
+        y: &mut [f64],
+    ) {
+        debug_assert!(N <= L);
         let t = &p.table;
         let xs = &t.amplitudes[..];
         let m = xs.len();
-        debug_assert!(m >= 2 && matches!(t.interp, Interp::Linear | Interp::Step));
-        let rows = Rows::new::<N>(t);
-        let (vlo, vhi) = (_mm256_set1_pd(xs[0]), _mm256_set1_pd(xs[m - 1]));
-        let clamp4 = |w: &[f64; 4]| -> [f64; 4] {
-            let mut av = [0.0f64; 4];
-            // SAFETY: the CPU has AVX2 and FMA (this function's contract); the load and the store
-            // touch the 4 f64 of a [f64; 4].
-            unsafe { _mm256_storeu_pd(av.as_mut_ptr(), clamp(_mm256_loadu_pd(w.as_ptr()), vlo, vhi)) };
-            av
+        debug_assert!(m >= 2 && LINEAR == (t.interp == Interp::Linear));
+        let rows = Rows::<L>::new::<N>(t);
+        let (lo, hi) = (xs[0], xs[m - 1]);
+        // Amplitudes clamped as `clamp` does it lane by lane (max then min, x86's operand
+        // order). The chunk's are clamped once, in place, before the runs read them; the
+        // masked fill and drain steps clamp what they pass (idempotent on clamped values).
+        let clamp1 = |v: f64| {
+            let w = if v > lo { v } else { lo };
+            if w < hi {
+                w
+            } else {
+                hi
+            }
         };
-        let mut fill = |w: &[f64; 4], c: &mut [[f64; 4]; 5]| rows.per_lane(&clamp4(w), c);
-        let mut hist = load_hist::<N>(p);
+        let mut fill = |w: &[f64; L], c: &mut [[f64; L]; 5]| rows.per_lane(&w.map(clamp1), c);
+        let mut hist = load_hist::<N, L>(p);
         let mut amp = [0.0; LONG];
-        let mut prev = [0.0f64; 4];
-        let mut c5 = [[0.0f64; 4]; 5];
+        let mut prev = [0.0f64; L];
+        let mut c5 = [[0.0f64; L]; 5];
+        let lag = L - 1;
         for (xc, yc) in x.chunks(LONG).zip(y.chunks_mut(LONG)) {
             let len = xc.len();
             let a = &mut amp[..len];
             p.estimator.update_block_with::<Fused>(xc, a);
-            let steps = len + 3;
-            let head = 3.min(steps);
-            for s in 0..head {
-                wave_masked::<4, Fused, F, _>(s, xc, a, &mut fill, &mut hist, &mut prev, &mut c5, yc);
+            for v in a.iter_mut() {
+                *v = clamp1(*v);
             }
-            if len > 3 {
+            let steps = len + lag;
+            let head = lag.min(steps);
+            for s in 0..head {
+                wave_masked::<L, Fused, F, _>(s, xc, a, &mut fill, &mut hist, &mut prev, &mut c5, yc);
+            }
+            let ap = a.as_ptr();
+            let mut s = lag;
+            while s < len {
+                // A run in the row of the newest lane: the steps whose lanes all hold
+                // amplitudes of that row, found by a scalar scan before the run, so that the
+                // run's loop does no test (with the tests and the row switch in the loop, the
+                // compiler kept the cascade's memory on the stack: about 4 cycles a step).
+                let j = rows.row(a[s]);
+                let (lower, upper) = (rows.lower[j], rows.upper[j]);
+                let inside = |v: f64| v >= lower && v < upper;
+                let end = if a[s - lag..s].iter().all(|v| inside(*v)) {
+                    let mut e = s + 1;
+                    while e < len && inside(a[e]) {
+                        e += 1;
+                    }
+                    e
+                } else {
+                    s
+                };
+                let (d, sv) = (&rows.d[j], if LINEAR { &rows.s[j] } else { &rows.d[j] });
                 // SAFETY: the CPU has AVX2 and FMA (this function's contract, what `interior`
-                // needs); for 3 <= s < len, a[s - 3 ..= s] is in bounds; the other loads and
-                // stores touch the 4 f64 of a [f64; 4].
+                // needs); each load reads the L f64 of a [f64; L]; for lag <= s < len,
+                // a[s - lag ..= s] (what the closures' loads read) is in bounds.
                 unsafe {
-                    let ap = a.as_ptr();
-                    let linear = rows.linear;
-                    // The row of the current run and its lane tables (registers while it lasts).
-                    let load_row = |j: usize| {
-                        let (d, sv) = (&rows.d[j], if linear { rows.s[j] } else { [[0.0; 4]; 5] });
-                        let mut vd = [_mm256_setzero_pd(); 5];
-                        let mut vs = [_mm256_setzero_pd(); 5];
+                    if end > s {
+                        let mut vd = [V::splat(0.0); 5];
+                        let mut vs = [V::splat(0.0); 5];
                         for q in 0..5 {
-                            vd[q] = _mm256_loadu_pd(d[q].as_ptr());
-                            vs[q] = _mm256_loadu_pd(sv[q].as_ptr());
+                            vd[q] = V::load(d[q].as_ptr());
+                            vs[q] = V::load(sv[q].as_ptr());
                         }
-                        (vd, vs, _mm256_set1_pd(rows.lower[j]), _mm256_set1_pd(rows.upper[j]))
-                    };
-                    let (mut vd, mut vs, mut lower, mut upper) = load_row(rows.row(clamp4(&[a[3]; 4])[0]));
-                    interior::<F, _>(xc, yc, 3, len, &mut hist, &mut prev, |s| {
-                        let av = clamp(_mm256_loadu_pd(ap.add(s - 3)), vlo, vhi);
-                        let inside = _mm256_and_pd(_mm256_cmp_pd::<_CMP_GE_OQ>(av, lower), _mm256_cmp_pd::<_CMP_LT_OQ>(av, upper));
-                        let eval = |vd: &[__m256d; 5], vs: &[__m256d; 5], lower: __m256d| {
-                            if linear {
-                                let dx = _mm256_sub_pd(av, lower);
-                                let mut c = [_mm256_setzero_pd(); 5];
-                                for q in 0..5 {
-                                    c[q] = _mm256_fmadd_pd(dx, vs[q], vd[q]);
-                                }
-                                c
-                            } else {
-                                *vd
+                        let vlower = V::splat(lower);
+                        s = interior::<V, L, F, _>(xc, yc, s, end, &mut hist, &mut prev, |s| {
+                            if !LINEAR {
+                                return Some(vd);
                             }
-                        };
-                        if _mm256_movemask_pd(inside) == 0b1111 {
-                            // All 4 lanes in the run's row.
-                            return Some(eval(&vd, &vs, lower));
-                        }
-                        // The window spans a change of row. The newest lane's row is the next
-                        // run's candidate; lanes in neither row (rare) take their own.
-                        let mut w = [0.0f64; 4];
-                        _mm256_storeu_pd(w.as_mut_ptr(), av);
-                        let old = eval(&vd, &vs, lower);
-                        (vd, vs, lower, upper) = load_row(rows.row(w[3]));
-                        let inside_new = _mm256_and_pd(_mm256_cmp_pd::<_CMP_GE_OQ>(av, lower), _mm256_cmp_pd::<_CMP_LT_OQ>(av, upper));
-                        let mut c = eval(&vd, &vs, lower);
-                        if _mm256_movemask_pd(_mm256_or_pd(inside, inside_new)) == 0b1111 {
+                            let dx = V::load(ap.add(s - lag)).sub(vlower);
+                            let mut c = [V::splat(0.0); 5];
                             for q in 0..5 {
-                                c[q] = _mm256_blendv_pd(old[q], c[q], inside_new);
+                                c[q] = dx.fmadd(vs[q], vd[q]);
                             }
-                        } else {
-                            let mut cl = [[0.0f64; 4]; 5];
-                            rows.per_lane(&w, &mut cl);
+                            Some(c)
+                        });
+                    }
+                    if s < len && end < len {
+                        // The window spans a change of row: each lane from its own.
+                        s = interior::<V, L, F, _>(xc, yc, s, s + 1, &mut hist, &mut prev, |s| {
+                            let mut cl = [[0.0f64; L]; 5];
+                            rows.per_lane(&*(ap.add(s - lag) as *const [f64; L]), &mut cl);
+                            let mut c = [V::splat(0.0); 5];
                             for q in 0..5 {
-                                c[q] = _mm256_loadu_pd(cl[q].as_ptr());
+                                c[q] = V::load(cl[q].as_ptr());
                             }
-                        }
-                        Some(c)
-                    });
+                            Some(c)
+                        });
+                    }
                 }
             }
             for s in head.max(len)..steps {
-                wave_masked::<4, Fused, F, _>(s, xc, a, &mut fill, &mut hist, &mut prev, &mut c5, yc);
+                wave_masked::<L, Fused, F, _>(s, xc, a, &mut fill, &mut hist, &mut prev, &mut c5, yc);
             }
             hist.iter_mut().flatten().for_each(|v| *v = flush(*v));
         }
-        store_hist::<N>(p, &hist);
+        store_hist::<N, L>(p, &hist);
     }
 }
