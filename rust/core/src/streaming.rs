@@ -10,7 +10,8 @@ use crate::error::Error;
 /// Implemented by [`SosCascade`](crate::sos::SosCascade),
 /// [`VariablePhaser`](crate::phaser::VariablePhaser),
 /// [`HilbertPhaser`](crate::phaser::HilbertPhaser), [`PdPhaser`](crate::phaser::PdPhaser),
-/// [`Preisach`](crate::preisach::Preisach) and [`Plant`](crate::plant::Plant). Each keeps
+/// [`Preisach`](crate::preisach::Preisach), its inverse
+/// [`InversePreisach`](crate::preisach::InversePreisach) and [`Plant`](crate::plant::Plant). Each keeps
 /// inherent methods of the same names (callers need not import the trait) and the trait forwards
 /// to them. Two types with a similar shape are not processors in this sense:
 /// [`Estimator`](crate::estimator::Estimator) returns an estimate, not a signal (its verb is
@@ -145,6 +146,7 @@ mod tests {
         let w = [1.0, 0.0, 0.5, 2.0];
         let preisach = Preisach::from_density(&w, 2, -1.0, 1.0).unwrap();
         chunked_with_state_round_trip(preisach.clone(), "preisach");
+        chunked_with_state_round_trip(preisach.inverse(0.5).unwrap(), "inverse preisach");
         let plant = Plant::new(1000.0, Some(preisach), Some((&[1.0], &[1.0, 30.0])), Method::Bilinear, Stages::default());
         chunked_with_state_round_trip(plant.unwrap(), "plant");
     }

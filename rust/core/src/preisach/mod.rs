@@ -87,6 +87,7 @@
 
 mod basis;
 mod grid;
+mod inverse;
 mod noisy_run;
 mod relays;
 mod stack;
@@ -104,6 +105,7 @@ use relays::{RelayKernel, RelayOps};
 use stack::{quad, sign, FastCache, Slot, Stack, PAD};
 
 pub use basis::{relay_basis, relay_basis_rows};
+pub use inverse::{InversePreisach, REACH_SLACK};
 
 /// Above this many (alpha class x beta class) entries, the relay table keeps only every B-th
 /// alpha row (and sums the remaining relays one by one) so memory stays bounded.

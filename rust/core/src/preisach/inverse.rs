@@ -1,0 +1,866 @@
+//! The inverse of the Preisach operator: for each target `y` the input `u` at which the output
+//! branch from the current memory reaches `y = P(u) + g u` (`g >= 0`, the linear gain), fed to
+//! an own copy of the operator so that the memory follows the inputs produced.
+//!
+//! # The branch
+//! From the current memory a move of the input in one direction follows a monotone branch: a
+//! rising input (target above the current output) builds a maximum above a base entry, the
+//! dominant minimum below it, and `P(u) = y(base) + 2 E(base, u)`; each time it reaches the
+//! previous maximum, the pair wipes out and the base becomes the minimum below it (falling:
+//! mirrored). The output is continuous across a wipe, and at the wiped maximum it is the output
+//! stored with that entry (each entry holds the output at its turning point, computed from the
+//! entry below it, which is the base after the wipe): the segment holding the target is found
+//! by comparing it with those stored outputs, for free. The branch always ends in saturation
+//! (`P(u_max) = W`, `P(u_min) = -W`), so the reachable outputs are `[-W + g u_min, W + g u_max]`
+//! whatever the memory; a target beyond them (by more than `1e-12` of that span) is clamped to
+//! the input range's end and counted. A target within `1e-12` of the span of the current output
+//! does not move the input (rounding alone would otherwise leave tiny loops in the memory).
+//!
+//! # Densities
+//! Inside a segment the base is fixed and the output is, cell by cell along the moving key, the
+//! grid kernel's quadratic (see `GridKernel::top`), plus the linear part. The cell holding the
+//! target is found by galloping over the cell edges from the current key (one or two
+//! evaluations for a small move, `O(log)` for a large one), then the quadratic is solved in the
+//! form without cancellation, `w = 2 r / (A + sqrt(A^2 + 4 B r))`, for the fraction `w >= 0`
+//! moved into the cell. Cells without mass are plateaus: the first point reaching the target is
+//! taken, the smallest move. While the
+//! input stays in the top's cell the forward operator's in-cell quadratic (`FastCache`) is the
+//! same one, and a sample is solved from it directly.
+//!
+//! # Relays
+//! The output is a step function of the input: it changes only at thresholds (a rising input
+//! switches relays at `u >= alpha`, a falling one at `u <= beta`; memoryless relays at their
+//! threshold, and just below it when falling). The knots are those values; the first knot (in
+//! the direction of motion) whose output reaches the target within the slack is the smallest
+//! input reaching it (bisected after galloping, each evaluation the forward step's own
+//! arithmetic, wipes included). With a linear gain the output rises inside a level too and the
+//! target is met there exactly when it lies below the next jump.
+//!
+//! # Exactness
+//! The input found is committed through the operator copy's own sample step (`Stack::step`, what
+//! `Preisach::process` runs), so the memory is bitwise what a forward operator fed the same
+//! inputs holds, in any chunking, and the output error is rounding (the
+//! quadratic's root and the conversion between keys and inputs). A chatter tolerance or a full
+//! stack (compaction) change the memory at a reversal after the fact; the inverse does not
+//! model them, and their error shows in `P(u)` (they are off by default: exact).
+
+use std::sync::Arc;
+
+use super::grid::{tri, trunc_i32, GridKernel, GridOps};
+use super::relays::{RelayKernel, RelayOps};
+use super::stack::{quad, FastCache, Ops, Slot, Stack, KIND, PAD};
+use super::{Kernel, Preisach, PreisachState};
+use crate::error::Error;
+use crate::streaming::forward_streaming;
+
+/// Targets within this fraction of the output span beyond what a branch reaches are reached at
+/// its end (not clamped), targets within it of the current output do not move the input, and
+/// for relays a level within it of the target reaches the target: sums of weights formed along
+/// different memories differ by rounding.
+pub const REACH_SLACK: f64 = 1e-12;
+
+/// The streaming inverse of a [`Preisach`] operator (see the module docs). Cloning shares the
+/// operator's tables.
+#[derive(Clone, Debug)]
+pub struct InversePreisach {
+    op: Preisach,
+    gain: f64,
+    /// Absolute slack: [`REACH_SLACK`] times the output span.
+    slack: f64,
+    clamped: u64,
+    /// Relays: the inputs where the output can change, rising and falling (empty for a grid).
+    knots: Arc<Knots>,
+}
+
+#[derive(Debug, Default)]
+struct Knots {
+    /// Inputs where a rising input switches relays up: the alpha values, the memoryless
+    /// thresholds and the range's end, ascending and distinct.
+    up: Vec<f64>,
+    /// Inputs where a falling input switches relays down: the beta values, the largest input
+    /// below each memoryless threshold and the range's start, ascending and distinct.
+    down: Vec<f64>,
+}
+
+impl Knots {
+    fn of(k: &RelayKernel, lo: f64, hi: f64) -> Self {
+        let tidy = |mut v: Vec<f64>| {
+            v.retain(|&x| (lo..=hi).contains(&x));
+            v.sort_by(|a, b| a.total_cmp(b));
+            v.dedup_by(|a, b| a == b);
+            v
+        };
+        let mut up: Vec<f64> = k.au.iter().chain(&k.diag_t).copied().collect();
+        up.push(hi);
+        let mut down: Vec<f64> = k.bu.iter().copied().chain(k.diag_t.iter().map(|t| t.next_down())).collect();
+        down.push(lo);
+        Knots { up: tidy(up), down: tidy(down) }
+    }
+}
+
+/// The memory as the solver reads it: the stack's slots, its live top (cell data brought up
+/// to date: the in-cell fast path moves the key alone) and the output; and where the branch
+/// starts, the current input (`u_min` in negative saturation) and the output
+/// with the linear part.
+struct View<'a> {
+    s: &'a [Slot],
+    t: usize,
+    top: Slot,
+    y: f64,
+    lo: f64,
+    hi: f64,
+    u0: f64,
+    g0: f64,
+}
+
+impl<'a> View<'a> {
+    #[inline(always)]
+    fn of(st: &'a Stack<'_>, kern: &Kernel, gain: f64) -> View<'a> {
+        let mut top = st.top;
+        if st.t >= 1 {
+            if let Kernel::Grid(k) = kern {
+                k.refresh(st.t % 2, &mut top);
+            }
+        }
+        let u0 = if st.t == 0 { st.lo } else { top.val };
+        View { s: st.s, t: st.t, top, y: st.y, lo: st.lo, hi: st.hi, u0, g0: st.y + gain * u0 }
+    }
+
+    /// Stack entry `i` (the top is the refreshed copy).
+    #[inline(always)]
+    fn entry(&self, i: usize) -> Slot {
+        if i == self.t {
+            self.top
+        } else {
+            self.s[PAD + i]
+        }
+    }
+
+    /// Entry `i - 1` as stored; for `i = 0` the padding below the sentinel (`skey = +inf`, as the
+    /// sentinel's: neither is ever wiped).
+    #[inline(always)]
+    fn below(&self, i: usize) -> &Slot {
+        &self.s[PAD + i - 1]
+    }
+
+    /// Index of the base entry of a move in direction `rising` (the top itself on a reversal).
+    /// Not for a falling move from negative saturation (there is none).
+    #[inline(always)]
+    fn base(&self, rising: bool) -> usize {
+        let top_is_max = self.t % 2 == 1;
+        if top_is_max == rising {
+            self.t - 1
+        } else {
+            self.t
+        }
+    }
+}
+
+/// The first `j` in `0..m` for which `reached(j)` holds (`m` when none does), for a predicate
+/// that is monotone in `j`: by galloping from 0 (so a short move costs one or two calls), then
+/// bisecting.
+#[inline(always)]
+fn first_reaching(m: usize, mut reached: impl FnMut(usize) -> bool) -> usize {
+    let (mut lo, mut step) = (0usize, 1usize);
+    let mut hi = m;
+    while lo < m {
+        let j = (lo + step - 1).min(m - 1);
+        if reached(j) {
+            hi = j;
+            break;
+        }
+        lo = j + 1;
+        step *= 2;
+    }
+    while lo < hi {
+        let mid = lo + (hi - lo) / 2;
+        if reached(mid) {
+            hi = mid;
+        } else {
+            lo = mid + 1;
+        }
+    }
+    lo
+}
+
+/// `x` limited to `[a, b]` (a <= b) without the panics of `f64::clamp`.
+#[inline(always)]
+fn limit(x: f64, a: f64, b: f64) -> f64 {
+    if x < a {
+        a
+    } else if x > b {
+        b
+    } else {
+        x
+    }
+}
+
+/// The smallest `w >= 0` with `a w + b w^2 = r` (`a, b >= 0`): the root without cancellation;
+/// 0 for `r <= 0`, infinity on a plateau (`a = b = 0`) that never reaches `r > 0`.
+#[inline(always)]
+fn root(a: f64, b: f64, r: f64) -> f64 {
+    if r > 0.0 {
+        let d = a + (a * a + 4.0 * b * r).sqrt();
+        if d > 0.0 {
+            2.0 * r / d
+        } else {
+            f64::INFINITY
+        }
+    } else {
+        0.0
+    }
+}
+
+/// The ceiling of a key (keys are >= 0, so truncation is the floor; `f64::ceil` is a library
+/// call on baseline x86-64).
+#[inline(always)]
+fn key_ceil(x: f64) -> f64 {
+    let f = trunc_i32(x) as f64;
+    if f < x {
+        f + 1.0
+    } else {
+        f
+    }
+}
+
+impl InversePreisach {
+    /// The inverse of `op` on its current memory (copied), for `y = P(u) + linear_gain u`.
+    /// `reset` returns to `op`'s initial state (the one `op.reset()` returns to).
+    pub fn new(op: &Preisach, linear_gain: f64) -> Result<Self, Error> {
+        if !(linear_gain >= 0.0 && linear_gain.is_finite()) {
+            return Err(Error::invalid("linear_gain", format!("must be finite and >= 0, got {linear_gain}")));
+        }
+        let (lo, hi) = op.input_range();
+        let span = 2.0 * op.total_weight() + linear_gain * (hi - lo);
+        let knots = match &*op.kern {
+            Kernel::Relays(k) => Knots::of(k, lo, hi),
+            Kernel::Grid(_) => Knots::default(),
+        };
+        Ok(InversePreisach { op: op.clone(), gain: linear_gain, slack: REACH_SLACK * span, clamped: 0, knots: Arc::new(knots) })
+    }
+
+    /// The linear gain g of `y = P(u) + g u`.
+    pub fn linear_gain(&self) -> f64 {
+        self.gain
+    }
+
+    /// The operator copy the inverse drives (its memory follows the inputs produced).
+    pub fn operator(&self) -> &Preisach {
+        &self.op
+    }
+
+    /// Targets reachable from any memory: `[-W + g u_min, W + g u_max]`.
+    pub fn output_range(&self) -> (f64, f64) {
+        let (lo, hi) = self.op.input_range();
+        let w = self.op.total_weight();
+        (-w + self.gain * lo, w + self.gain * hi)
+    }
+
+    /// Samples whose target lay beyond the reachable outputs (since construction or `reset`).
+    pub fn clamped(&self) -> u64 {
+        self.clamped
+    }
+
+    /// Set the clamped count (restoring a copy).
+    pub fn set_clamped(&mut self, n: u64) {
+        self.clamped = n;
+    }
+
+    /// The current input (the last one produced; `u_min` in negative saturation).
+    pub fn input(&self) -> f64 {
+        if self.op.len == 1 {
+            self.op.lo
+        } else {
+            self.op.st[PAD + self.op.len - 1].val
+        }
+    }
+
+    /// One target: the input reaching it (clamped to the input range when out of reach), which
+    /// is also fed to the operator copy. Never fails, never allocates. NaN counts as a target at
+    /// the current output (the Python layer refuses it before any state changes).
+    #[inline]
+    pub fn process(&mut self, y: f64) -> f64 {
+        let mut u = [0.0];
+        self.process_block(&[y], &mut u);
+        u[0]
+    }
+
+    /// `process` for a caller holding a [`DenormalGuard`](crate::denormal::DenormalGuard).
+    #[inline]
+    pub fn process_within(&mut self, _held: &crate::denormal::DenormalGuard, y: f64) -> f64 {
+        self.process(y)
+    }
+
+    /// A block of targets; `u.len()` should equal `y.len()` (the shorter one is processed).
+    /// Each input is found on the memory the previous ones left and committed through the
+    /// operator's own sample step (`Stack::step`), so a forward operator fed `u` holds the same
+    /// memory bitwise, in any chunking.
+    pub fn process_block(&mut self, y: &[f64], u: &mut [f64]) {
+        let n = y.len().min(u.len());
+        let (y, u) = (&y[..n], &mut u[..n]);
+        let (gain, slack) = (self.gain, self.slack);
+        let mut clamped = 0u64;
+        let (mut st, kern) = self.op.stack();
+        match kern {
+            Kernel::Grid(k) => {
+                let ops = GridOps { k };
+                let mut i = 0;
+                while i < n {
+                    let (done, general) = in_cell_run(&mut st, k, gain, slack, &y[i..], &mut u[i..]);
+                    i += done;
+                    if general && i < n {
+                        let (ui, out) = solve_grid(&View::of(&st, kern, gain), k, gain, slack, y[i]);
+                        clamped += out as u64;
+                        st.step(&ops, ui);
+                        u[i] = ui;
+                        i += 1;
+                    }
+                }
+            }
+            Kernel::Relays(k) => {
+                let ops = RelayOps(k);
+                for (ui, &yi) in u.iter_mut().zip(y) {
+                    let (v, out) = solve_relays(&View::of(&st, kern, gain), k, &self.knots, gain, slack, yi);
+                    clamped += out as u64;
+                    st.step(&ops, v);
+                    *ui = v;
+                }
+            }
+        }
+        let (len, yv, fc) = Preisach::finish(st);
+        self.op.len = len;
+        self.op.y = yv;
+        self.op.fc = fc;
+        self.clamped += clamped;
+    }
+
+    /// Back to the operator's initial state; the clamped count back to 0.
+    pub fn reset(&mut self) {
+        self.op.reset();
+        self.clamped = 0;
+    }
+
+    /// The memory: the operator copy's turning points ([`Preisach::state`]).
+    pub fn state(&self) -> PreisachState {
+        self.op.state()
+    }
+
+    /// Restore a memory ([`Preisach::set_state`]'s checks; refused: unchanged). The clamped
+    /// count is kept.
+    pub fn set_state(&mut self, s: &PreisachState) -> Result<(), Error> {
+        self.op.set_state(s)
+    }
+}
+
+forward_streaming!(InversePreisach, PreisachState);
+
+impl Preisach {
+    /// The streaming inverse on the current memory (see [`InversePreisach`]).
+    pub fn inverse(&self, linear_gain: f64) -> Result<InversePreisach, Error> {
+        InversePreisach::new(self, linear_gain)
+    }
+}
+
+/// The forward operator's in-cell quadratic (`FastCache`) solved for targets: while the top
+/// continues in its direction short of the cache's limit, the output with the linear part is
+/// `c0 + f (a + f c2)` in `f = x - base`, i.e. `c0 + s (a w + b w^2)` in the move
+/// `w = s f >= 0` (s the direction, `b = s c2 >= 0`).
+struct CellRoot {
+    c0: f64,
+    a: f64,
+    b: f64,
+    base: f64,
+    lo: f64,
+    hu: f64,
+    /// The input at the limit and the output (with the linear part) there.
+    ul: f64,
+    gl: f64,
+}
+
+impl CellRoot {
+    #[inline(always)]
+    fn of(fc: &FastCache, k: &GridKernel, lo: f64, hi: f64, gain: f64) -> CellRoot {
+        let hu = (hi - lo) / k.n as f64;
+        // Key n maps back to u_max only up to rounding: inputs stay inside the range.
+        let ul = limit(lo + fc.lim * hu, lo, hi);
+        CellRoot {
+            c0: fc.y[0] + gain * (lo + fc.base * hu),
+            a: fc.y[1] + gain * hu,
+            b: fc.dir * fc.y[2],
+            base: fc.base,
+            lo,
+            hu,
+            ul,
+            gl: quad(&fc.y, fc.lim - fc.base) + gain * ul,
+        }
+    }
+}
+
+/// Targets met inside the top's cell, from the start of `y`, committed with the forward fast
+/// path's arithmetic (`Stack::step`'s first branch) and the top kept in registers, one loop per
+/// direction (`UP`: a rising maximum). A target the cell holds (beyond the current output by more
+/// than the slack, strictly short of the output at the cache's limit) is solved on the cache's quadratic; should its
+/// input leave the fast path after all (rounding at the limit), it is committed through
+/// `Stack::step` and the run ends. Returns the samples done, and whether the run stopped at a
+/// target the cell does not hold (the general search takes it). Every target the cell holds is
+/// solved here, whatever the chunking, so the input found depends only on the memory.
+#[inline(always)]
+fn in_cell_loop<const UP: bool>(st: &mut Stack<'_>, k: &GridKernel, gain: f64, slack: f64, y: &[f64], u: &mut [f64]) -> (usize, bool) {
+    let fc = st.fc;
+    let cr = CellRoot::of(&fc, k, st.lo, st.hi, gain);
+    let (lo, inv_h) = (k.lo, k.inv_h);
+    let (mut tk, mut u0, mut p) = (st.top.key, st.top.val, st.y);
+    let mut g0 = p + gain * u0;
+    let mut i = 0;
+    // The same operations as the generic form c0 + s (a w + b w^2) with u = lo + (base + s w) hu
+    // (the factors s are exact sign flips), never behind the current input nor past the limit.
+    let solve = |yi: f64, u0: f64| {
+        if UP {
+            limit(cr.lo + (cr.base + root(cr.a, cr.b, yi - cr.c0)) * cr.hu, u0, cr.ul)
+        } else {
+            limit(cr.lo + (cr.base - root(cr.a, cr.b, cr.c0 - yi)) * cr.hu, cr.ul, u0)
+        }
+    };
+    let mut general = false;
+    while i < y.len() {
+        let yi = y[i];
+        let holds = if UP { yi - g0 > slack && yi < cr.gl } else { g0 - yi > slack && yi > cr.gl };
+        if !holds {
+            general = true;
+            break;
+        }
+        let ui = solve(yi, u0);
+        let x = (ui - lo) * inv_h;
+        let fast = if UP { x > tk && x < fc.lim } else { x < tk && x > fc.lim };
+        if !fast {
+            break;
+        }
+        tk = x;
+        u0 = ui;
+        p = quad(&fc.y, x - fc.base);
+        g0 = p + gain * ui;
+        u[i] = ui;
+        i += 1;
+    }
+    if i > 0 {
+        st.top.key = tk;
+        st.top.val = u0;
+        st.top.y = p;
+        st.y = p;
+    }
+    if !general && i < y.len() {
+        // Rounding took the input out of the fast path: the general step commits it.
+        let ui = solve(y[i], u0);
+        st.step(&GridOps { k }, ui);
+        u[i] = ui;
+        i += 1;
+    }
+    (i, general)
+}
+
+/// [`in_cell_loop`] in the direction of the cache; without a cache, or for a first target
+/// against the top's direction (a reversal: the common case on noise, tested before anything
+/// is set up), the general search runs.
+#[inline(never)]
+fn in_cell_run(st: &mut Stack<'_>, k: &GridKernel, gain: f64, slack: f64, y: &[f64], u: &mut [f64]) -> (usize, bool) {
+    let ahead = match y.first() {
+        Some(&y0) => st.fc.dir * (y0 - (st.y + gain * st.top.val)) > 0.0,
+        None => return (0, false),
+    };
+    if st.t == 0 || !ahead {
+        // dir = 0 (no cache) fails `ahead` too.
+        (0, true)
+    } else if st.fc.dir > 0.0 {
+        in_cell_loop::<true>(st, k, gain, slack, y, u)
+    } else {
+        in_cell_loop::<false>(st, k, gain, slack, y, u)
+    }
+}
+
+/// A density: `(u, out_of_reach)` for target `y`, by the general search (a target the top's
+/// cell holds never gets here: `in_cell_run` takes it).
+fn solve_grid(v: &View<'_>, k: &GridKernel, gain: f64, slack: f64, y: f64) -> (f64, bool) {
+    let moves = (y - v.g0).abs() > slack;
+    if !moves {
+        // Within the slack of the current output (or NaN): no move.
+        return (v.u0, false);
+    }
+    let rising = y > v.g0;
+    let (lo, hi) = (v.lo, v.hi);
+    if v.t == 0 && !rising {
+        // Negative saturation: nothing lies below.
+        return (lo, v.g0 - y > slack);
+    }
+    let sg = if rising { 1.0 } else { -1.0 };
+    let n = k.n as f64;
+    let hu = (hi - lo) / n;
+    let mi = rising as usize;
+    let mut bi = v.base(rising);
+    let mut xs = if v.t == 0 { 0.0 } else { v.top.key };
+    // The segment holding the target: its end key and input.
+    let (xe, ue) = loop {
+        if bi >= 2 {
+            let w = v.below(bi);
+            if sg * (w.y + gain * w.val - y) >= 0.0 {
+                break (w.key, w.val);
+            }
+            xs = w.key;
+            bi -= 2;
+        } else {
+            let (xe, ue) = if rising { (n, hi) } else { (0.0, lo) };
+            let b = v.entry(bi);
+            let g_end = k.top(mi, xe, trunc_i32(xe), ue, &b).y + gain * ue;
+            if sg * (g_end - y) < 0.0 {
+                return (ue, sg * (y - g_end) > slack);
+            }
+            break (xe, ue);
+        }
+    };
+    let b = v.entry(bi);
+    let s2 = KIND[mi][1];
+    // Cell edges strictly between xs and xe in the direction of motion: knot j is key
+    // `first + d j`. At an edge the top's fraction in the cell ahead of it is 0 (rising: the
+    // cell above the edge; falling: the one below), so the output there is the record's
+    // constant term alone; that cell is never the base's (the base lies behind xs).
+    let (first, m, d) = if rising {
+        let f = trunc_i32(xs) + 1;
+        (f, (key_ceil(xe) as i32 - f).max(0), 1)
+    } else {
+        let f = key_ceil(xs) as i32 - 1;
+        (f, (f - trunc_i32(xe)).max(0), -1)
+    };
+    let cell_ahead = if rising { 0 } else { -1 };
+    let at = |j: usize| {
+        let key = first + d * j as i32;
+        let (a0, _, _) = k.pair_terms(mi, (key + cell_ahead) as usize, &b);
+        (b.y + s2 * a0) + gain * (lo + key as f64 * hu)
+    };
+    let knot = |j: usize| (first + d * j as i32) as f64;
+    let m = m as usize;
+    let j = first_reaching(m, |j| sg * (at(j) - y) >= 0.0);
+    let a = if j == 0 { xs } else { knot(j - 1) };
+    let e = if j == m { xe } else { knot(j) };
+    let x = solve_cell(k, &b, mi, gain, hu, lo, y, a, e);
+    let u = if x == xe { ue } else { lo + x * hu };
+    // Rounding must neither reverse the move nor pass the segment's end.
+    let u = if rising { limit(u, v.u0, ue) } else { limit(u, ue, v.u0) };
+    (u, false)
+}
+
+/// The key in `[a, e]` (from `a` in the direction of motion) where the output of a top of kind
+/// `mi` above base `b`, plus the linear part, reaches `y`; `a` and `e` lie in one cell.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn solve_cell(k: &GridKernel, b: &Slot, mi: usize, gain: f64, hu: f64, lo: f64, y: f64, a: f64, e: f64) -> f64 {
+    if a == e {
+        return a;
+    }
+    let [s, s2, edge, _] = KIND[mi];
+    let c = trunc_i32(0.5 * (a + e)) as usize;
+    // P = y_ref + s2 w (p1 + w p2) with w = s (x - x_ref) >= 0 the move into the cell.
+    let (x_ref, y_ref, p1, p2) = if c as i64 == b.cell {
+        let r = &k.rec[tri(c, c)].0;
+        (b.key, b.y, r[1], r[0])
+    } else {
+        let (a0, a1, dm) = k.pair_terms(mi, c, b);
+        (c as f64 + edge, b.y + s2 * a0, a1, dm)
+    };
+    // With u = lo + x hu the whole output is c0 + s (A w + B w^2).
+    let c0 = y_ref + gain * (lo + x_ref * hu);
+    let w = root(2.0 * p1 + gain * hu, 2.0 * p2, s * (y - c0));
+    let (wa, we) = (s * (a - x_ref), s * (e - x_ref));
+    x_ref + s * limit(w, wa, we)
+}
+
+/// Relays: `(u, out_of_reach)` for target `y`.
+fn solve_relays(v: &View<'_>, k: &RelayKernel, knots: &Knots, gain: f64, slack: f64, y: f64) -> (f64, bool) {
+    let moves = (y - v.g0).abs() > slack;
+    if !moves {
+        // Within the slack of the current output (or NaN): no move.
+        return (v.u0, false);
+    }
+    let rising = y > v.g0;
+    if v.t == 0 && !rising {
+        return (v.lo, true);
+    }
+    let sg = if rising { 1.0 } else { -1.0 };
+    let bi = v.base(rising);
+    let ops = RelayOps(k);
+    // The output at input x on the branch: the forward step's arithmetic (wipes included).
+    let level = |x: f64| {
+        let kk = if rising { k.key_max(x) } else { k.key_min(x) };
+        let sk = kk * sg;
+        let mut i = bi;
+        // The padding below the sentinel and the sentinel itself never wipe (skey = +inf).
+        while sk >= v.below(i).skey {
+            i -= 2;
+        }
+        let top = ops.top(rising, kk, x, &v.entry(i));
+        top.y + ops.memoryless(x, &top)
+    };
+    let (list, m) = if rising {
+        let i0 = knots.up.partition_point(|&x| x <= v.u0);
+        (&knots.up[i0..], knots.up.len() - i0)
+    } else {
+        let i1 = knots.down.partition_point(|&x| x < v.u0);
+        (&knots.down[..i1], i1)
+    };
+    let knot = |j: usize| if rising { list[j] } else { list[m - 1 - j] };
+    let j = first_reaching(m, |j| sg * (level(knot(j)) + gain * knot(j) - y) >= -slack);
+    if j == m {
+        let ue = if rising { v.hi } else { v.lo };
+        return (ue, true);
+    }
+    let tau = knot(j);
+    if gain > 0.0 {
+        // The level before the jump at tau rises with the linear part: met there first?
+        let (x0, p0) = if j == 0 { (v.u0, v.y) } else { (knot(j - 1), level(knot(j - 1))) };
+        let x = (y - p0) / gain;
+        if sg * (tau - x) > 0.0 {
+            return (if sg * (x - x0) > 0.0 { x } else { x0 }, false);
+        }
+    }
+    (tau, false)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    struct Lcg(u64);
+    impl Lcg {
+        fn next(&mut self) -> f64 {
+            self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (self.0 >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
+    /// A random density on an n x n grid over [-1, 1], with whole zero rows/columns and zero
+    /// cells (plateaus), sometimes a reversible part.
+    fn density(g: &mut Lcg, n: usize, case: usize) -> Preisach {
+        let zero_row = (g.next() * n as f64) as usize;
+        let w: Vec<f64> = (0..n * n)
+            .map(|k| {
+                let (i, j) = (k / n, k % n);
+                if j > i || i == zero_row || g.next() < 0.3 {
+                    0.0
+                } else {
+                    g.next()
+                }
+            })
+            .collect();
+        let rev: Vec<f64> = (0..n).map(|_| if case.is_multiple_of(3) { g.next() * 0.2 } else { 0.0 }).collect();
+        Preisach::from_density_with(&w, Some(&rev), n, -1.0, 1.0).unwrap()
+    }
+
+    fn drive(p: &mut Preisach, g: &mut Lcg, steps: usize) {
+        for _ in 0..steps {
+            p.process(2.4 * g.next() - 1.2);
+        }
+    }
+
+    /// Densities: P(inverse(y)) + g u == y within 1e-9 of the span for random targets inside the
+    /// range, on random memories, and the forward operator fed the inputs keeps the same memory.
+    #[test]
+    fn density_inverse_is_exact() {
+        let mut g = Lcg(11);
+        let mut worst: f64 = 0.0;
+        for case in 0..60 {
+            let n = [1, 2, 3, 5, 8, 20][case % 6];
+            let mut p = density(&mut g, n, case);
+            drive(&mut p, &mut g, case % 7);
+            let gain = if case % 4 == 3 { g.next() * 2.0 } else { 0.0 };
+            let mut inv = p.inverse(gain).unwrap();
+            let mut fwd = p.clone();
+            let (ylo, yhi) = inv.output_range();
+            let span = yhi - ylo;
+            for i in 0..400 {
+                // Targets: random, small steps, repeats and the range's ends.
+                let y = match i % 5 {
+                    0 => ylo,
+                    1 => yhi,
+                    _ => ylo + span * g.next(),
+                };
+                let u = inv.process(y);
+                let got = fwd.process(u) + gain * u;
+                let err = (got - y).abs() / span.max(1e-300);
+                worst = worst.max(err);
+                assert!(err <= 1e-9, "case {case} n {n} sample {i}: target {y}, got {got} at u = {u}");
+                assert_eq!(fwd.memory(), inv.operator().memory());
+            }
+            assert_eq!(inv.clamped(), 0, "case {case}");
+        }
+        eprintln!("worst relative error {worst:e}");
+    }
+
+    /// Slow targets (the in-cell path) and a plateau: exact, and a target at a plateau's value
+    /// takes the smallest move.
+    #[test]
+    fn plateaus_take_the_smallest_move() {
+        // Mass only in cell (3, 0) and (3, 3): rising from -1 the output is flat until the
+        // alpha row 3 begins at u = 0.5.
+        let n = 4;
+        let mut w = vec![0.0; n * n];
+        w[3 * n] = 1.0;
+        w[3 * n + 3] = 1.0;
+        let p = Preisach::from_density(&w, n, -1.0, 1.0).unwrap();
+        let mut inv = p.inverse(0.0).unwrap();
+        // -W = -2 at u_min; the same target: no move.
+        assert_eq!(inv.process(-2.0), -1.0);
+        // A target just above -2 lies just past u = 0.5.
+        let u = inv.process(-2.0 + 1e-9);
+        assert!((0.5..0.5 + 1e-6).contains(&u), "{u}");
+        // The top of the range, then down: the diagonal cell (3, 3) switches off between 1 and
+        // 0.5, leaving 0 on a plateau down to -0.5, where column 0 begins. Target 0: the
+        // plateau's near end, 0.5; again 0: no move.
+        assert_eq!(inv.process(2.0), 1.0);
+        let u = inv.process(0.0);
+        assert!((u - 0.5).abs() < 1e-12, "{u}");
+        assert_eq!(inv.process(0.0), u);
+        // Rising again to 2 needs u = 1 again (the diagonal cell switched off), a plateau
+        // crossed in the other direction.
+        assert_eq!(inv.process(2.0), 1.0);
+    }
+
+    /// Relays: the smallest input reaching the target, exactly a threshold (steps), and the
+    /// largest one falling; out-of-range targets clamp and count.
+    #[test]
+    fn relays_smallest_input_and_clamping() {
+        let mut g = Lcg(5);
+        for case in 0..40 {
+            let k = 1 + case % 9;
+            let mut a = Vec::new();
+            let mut b = Vec::new();
+            let mut w = Vec::new();
+            for _ in 0..k {
+                let x = (g.next() * 8.0).floor() / 4.0 - 1.0;
+                let z = if case % 3 == 0 { x } else { (g.next() * 8.0).floor() / 4.0 - 1.0 };
+                a.push(x.max(z));
+                b.push(x.min(z));
+                w.push(if g.next() < 0.2 { 0.0 } else { g.next() });
+            }
+            let mut p = Preisach::from_relays(&a, &b, &w).unwrap();
+            for _ in 0..case % 5 {
+                p.process(2.4 * g.next() - 1.2);
+            }
+            let gain = if case % 4 == 1 { 0.5 } else { 0.0 };
+            let mut inv = p.inverse(gain).unwrap();
+            let mut fwd = p.clone();
+            let (lo, hi) = p.input_range();
+            let mut clamped = 0;
+            for _ in 0..200 {
+                // A target that some input reaches: the output of a probe at a random input.
+                let mut probe = fwd.clone();
+                let v = lo - 0.1 + (hi - lo + 0.2) * g.next();
+                let v = v.clamp(lo, hi);
+                let y = probe.process(v) + gain * v;
+                let before = fwd.clone();
+                let u = inv.process(y);
+                let got = fwd.process(u) + gain * u;
+                assert!((got - y).abs() <= 1e-9 * (1.0 + y.abs()), "case {case}: target {y} got {got} at u {u}");
+                // Smallest move: no input strictly between the start and u reaches the target.
+                let u0 = if before.memory().is_empty() { lo } else { *before.memory().last().unwrap() };
+                for f in [0.25, 0.5, 0.75, 0.999] {
+                    let mid = u0 + f * (u - u0);
+                    if mid != u && mid != u0 {
+                        let mut q = before.clone();
+                        let ym = q.process(mid) + gain * mid;
+                        assert!((ym - y).abs() > 1e-12 || gain > 0.0, "case {case}: {mid} between {u0} and {u} reaches {y}");
+                    }
+                }
+                if g.next() < 0.1 {
+                    let (ylo, yhi) = inv.output_range();
+                    let far = if g.next() < 0.5 { ylo - 1.0 } else { yhi + 1.0 };
+                    let u = inv.process(far);
+                    fwd.process(u);
+                    assert_eq!(u, if far > 0.0 { hi } else { lo });
+                    clamped += 1;
+                }
+                assert_eq!(fwd.memory(), inv.operator().memory());
+            }
+            assert_eq!(inv.clamped(), clamped);
+        }
+    }
+
+    /// Through the trait: chunked blocks with a state round trip equal one block bitwise, and
+    /// reset starts over (counts included).
+    #[test]
+    fn chunks_and_state_round_trips_are_bitwise() {
+        let mut g = Lcg(3);
+        let p = density(&mut g, 10, 1);
+        let relays = Preisach::from_relays(&[0.5, 0.0, 0.2], &[-0.5, 0.0, -0.7], &[1.0, 2.0, 0.5]).unwrap();
+        for op in [p, relays] {
+            let y: Vec<f64> =
+                (0..900).map(|i| 1.2 * (i as f64 * 0.013).sin() * op.total_weight() + 0.3 * (g.next() - 0.5)).collect();
+            let mut whole = op.inverse(0.3).unwrap();
+            let mut u = vec![0.0; y.len()];
+            whole.process_block(&y, &mut u);
+            let mut first = op.inverse(0.3).unwrap();
+            let mut v = vec![0.0; y.len()];
+            first.process_block(&y[..333], &mut v[..333]);
+            let mut second = op.inverse(0.3).unwrap();
+            second.set_state(&first.state()).unwrap();
+            second.process_block(&y[333..], &mut v[333..]);
+            assert_eq!(u, v);
+            assert!(whole.clamped() > 0);
+            whole.reset();
+            assert_eq!(whole.clamped(), 0);
+            let mut again = vec![0.0; y.len()];
+            whole.process_block(&y, &mut again);
+            assert_eq!(u, again);
+            // One sample at a time, and in chunks of varying length.
+            let mut single = op.inverse(0.3).unwrap();
+            let one: Vec<f64> = y.iter().map(|&t| single.process(t)).collect();
+            assert_eq!(u, one);
+            let mut chunked = op.inverse(0.3).unwrap();
+            let mut w = vec![0.0; y.len()];
+            let mut i = 0;
+            for len in (1..).map(|k| 1 + (k * 7) % 23) {
+                let e = (i + len).min(y.len());
+                chunked.process_block(&y[i..e], &mut w[i..e]);
+                i = e;
+                if i == y.len() {
+                    break;
+                }
+            }
+            assert_eq!(u, w);
+        }
+    }
+
+    /// Slow targets, mostly met inside the top's cell (the in-cell loop), on a fine grid with a
+    /// linear gain: exact, and the same bitwise sample by sample as in one block.
+    #[test]
+    fn slow_targets_are_exact_in_the_cell() {
+        let mut g = Lcg(8);
+        for case in 0..6 {
+            let mut p = density(&mut g, 60, case);
+            drive(&mut p, &mut g, 3);
+            let gain = [0.0, 0.7][case % 2];
+            let mut inv = p.inverse(gain).unwrap();
+            let (ylo, yhi) = inv.output_range();
+            let span = yhi - ylo;
+            let y: Vec<f64> = (0..5000)
+                .map(|i| 0.5 * (ylo + yhi) + 0.45 * span * ((i as f64 * 0.004).sin() + 0.1 * (i as f64 * 0.031).sin()))
+                .collect();
+            let mut u = vec![0.0; y.len()];
+            inv.process_block(&y, &mut u);
+            let mut fwd = p.clone();
+            for i in 0..y.len() {
+                let got = fwd.process(u[i]) + gain * u[i];
+                assert!((got - y[i]).abs() <= 1e-9 * span, "case {case} sample {i}: {got} vs {}", y[i]);
+            }
+            let mut single = p.inverse(gain).unwrap();
+            for i in 0..y.len() {
+                assert_eq!(single.process(y[i]), u[i], "case {case} sample {i}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_negative_gain_is_refused() {
+        let p = Preisach::from_density(&[1.0], 1, 0.0, 1.0).unwrap();
+        assert!(p.inverse(-1.0).is_err());
+        assert!(p.inverse(f64::NAN).is_err());
+        assert!(p.inverse(f64::INFINITY).is_err());
+    }
+}
