@@ -125,3 +125,32 @@ def reversals_by_sample(u: np.ndarray, threshold: float) -> list[tuple[int, int]
                 out.append(((ext_i + ext_last) // 2, -1))
                 direction, ext_i, ext_v, ext_last = 1, i, v, i
     return out
+
+
+def relay_inverse(grid: RelayGrid, u0: float, y: float, lo: float, hi: float, slack: float) -> float:
+    """The smallest move of a relay model's input from ``u0`` that brings its output to ``y``,
+    by trying every input where the output can change, in order (``grid`` is left as it was).
+
+    Rising (``y`` above the current output by more than ``slack``): the output changes only where
+    a relay switches up, at an ``alpha``; the answer is the first such input above ``u0`` (or
+    ``hi``) whose output is ``>= y - slack``. Falling: relays switch down at ``u <= beta``, and a
+    relay with ``alpha == beta`` (up exactly when ``u >= alpha``) just below its threshold; the
+    answer is the first of those below ``u0`` (or ``lo``) whose output is ``<= y + slack``. Out of
+    reach: ``hi`` or ``lo``. Within ``slack`` of the current output: ``u0``.
+    """
+    y0 = float(grid.weight @ grid.r)
+    if abs(y - y0) <= slack:
+        return u0
+    rising = y > y0
+    if rising:
+        cands = sorted({float(a) for a in grid.alpha if a > u0} | {hi})
+    else:
+        memoryless = grid.alpha == grid.beta
+        downs = {float(b) for b in grid.beta[~memoryless]} | {float(np.nextafter(a, -np.inf)) for a in grid.alpha[memoryless]}
+        cands = sorted({c for c in downs if lo <= c < u0} | {lo}, reverse=True)
+    for c in cands:
+        probe = RelayGrid(grid.alpha, grid.beta, grid.weight, grid.r)
+        out = float(probe.process([c])[-1])
+        if (out >= y - slack) if rising else (out <= y + slack):
+            return c
+    return hi if rising else lo

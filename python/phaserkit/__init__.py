@@ -25,6 +25,7 @@ __version__ = "0.1.0"
 # public name -> module that defines it
 _CLASSES = {
     "Preisach": "phaserkit.preisach",
+    "InversePreisach": "phaserkit.preisach",
     "Plant": "phaserkit.plant",
     "SosFilter": "phaserkit.filters",
     "VariablePhaser": "phaserkit.filters",

@@ -27,9 +27,9 @@ from typing import Any, Optional, Tuple, Union
 import numpy as np
 
 from . import _native
-from ._validate import as_1d, as_2d, integer, out_buffer, real
+from ._validate import as_1d, as_2d, integer, out_buffer, positive, real
 
-__all__ = ["Preisach", "relay_basis", "gaussian_weights", "uniform_weights"]
+__all__ = ["Preisach", "InversePreisach", "relay_basis", "gaussian_weights", "uniform_weights"]
 
 InitialLike = Union[str, Any]
 
@@ -476,6 +476,38 @@ class Preisach:
         """Chatter tolerance (input units); always 0 for relays."""
         return float(self._native.chatter_tol())
 
+    # ------------------------------------------------------------------ inverse
+    def inverse(self, linear_gain: float = 0.0) -> "InversePreisach":
+        """The streaming inverse of ``y = P(u) + linear_gain * u`` on the current memory.
+
+        The operator is copied with its memory as it is now; the inverse then drives its own
+        copy with the inputs it produces (see :class:`InversePreisach`).
+
+        Parameters
+        ----------
+        linear_gain : float, optional
+            Gain g >= 0 of a linear part in parallel (default 0: the operator alone).
+
+        Returns
+        -------
+        InversePreisach
+
+        Raises
+        ------
+        ValueError
+            ``linear_gain`` negative or not finite.
+
+        Examples
+        --------
+        >>> p = Preisach.uniform(-1.0, 1.0, n=20)
+        >>> inv = p.inverse()
+        >>> u = inv.process([0.5, -0.2])
+        >>> bool(np.allclose(p.process(u), [0.5, -0.2], atol=1e-12))
+        True
+        """
+        g = positive(linear_gain, "linear_gain", allow_zero=True)
+        return InversePreisach(_native.InversePreisach(self._native, g), self._spec)
+
     # ------------------------------------------------------------------ copies and pickling
     def copy(self) -> "Preisach":
         """An independent copy (same model, same memory)."""
@@ -519,6 +551,202 @@ def _rebuild(spec: dict, extra: dict, state: np.ndarray) -> Preisach:
         nat.set_initial("points", init, None)
     nat.set_state(np.ascontiguousarray(state, dtype=np.float64))
     return Preisach(nat, spec)
+
+
+class InversePreisach:
+    """Streaming inverse of a Preisach operator: the input that makes ``P(u) + g u`` a target.
+
+    Made by :meth:`Preisach.inverse`. For each target ``y`` it returns the input ``u`` at which
+    the output branch leaving the current memory (rising for a target above the current
+    output, falling below it) reaches ``y = P(u) + g u``, and feeds that ``u`` to its own copy
+    of the operator, so its memory follows the inputs it produced: a forward operator fed the
+    returned inputs holds the same memory, bitwise, across any chunking. The streaming
+    contract: ``process(y_target, out=None)`` carries the memory across calls (any chunking
+    gives the same output bitwise), ``process_sample``, ``reset``, ``state`` / ``set_state``
+    (copies), pickling; long blocks release the GIL.
+
+    Notes
+    -----
+    * Densities (:meth:`Preisach.from_density`, continuous output): exact, ``P(u) + g u``
+      equals the target to rounding (well within 1e-9 of the output span) for every target in
+      :attr:`output_range`. On a plateau (cells without mass) the nearest input reaching the
+      target is taken; a target at the current output does not move the input.
+    * Relays (:meth:`Preisach.from_relays`, steps in the output): the smallest move reaching the
+      target: rising, the smallest input with ``P(u) + g u >= y``; falling, the largest with
+      ``P(u) + g u <= y`` (a threshold, or with ``g > 0`` a point inside a level). Levels within
+      ``1e-12`` of the output span of the target count as reaching it.
+    * Reachable targets: every branch ends in saturation, so from any memory the outputs
+      reachable are :attr:`output_range` ``= [-W + g lo, W + g hi]`` with ``(lo, hi)`` the
+      operator's :attr:`Preisach.input_range` (the grid limits, or the relay thresholds' range);
+      with ``g > 0`` inputs stay in that range too. A target beyond it by more than ``1e-12`` of
+      the span is clamped to the end of the input range in its direction and counted in
+      :attr:`clamped`.
+    * :meth:`reset` returns to the operator's initial state (where :meth:`Preisach.reset`
+      returns, not the memory the inverse was made on) and zeroes :attr:`clamped`.
+    * An operator with a chatter tolerance, or whose stack fills up (compaction), changes its
+      memory at a reversal in ways the inverse does not model; the inverse stays in step with
+      the forward operator, but its outputs are then off by those approximations.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> p = Preisach.gaussian(-1.0, 1.0, n=40)
+    >>> _ = p.process([0.8, -0.3])               # some memory
+    >>> inv = p.inverse()
+    >>> y = 0.4 * np.sin(np.linspace(0, 6, 200))
+    >>> u = inv.process(y)
+    >>> float(np.max(np.abs(p.process(u) - y))) < 1e-12
+    True
+    """
+
+    __slots__ = ("_native", "_spec")
+
+    def __init__(self, native: Any, spec: Optional[dict] = None) -> None:
+        # Private: use Preisach.inverse(). `spec` is the operator's, for pickling.
+        if not isinstance(native, _native.InversePreisach):
+            raise TypeError("InversePreisach: use Preisach.inverse()")
+        self._native = native
+        self._spec = spec
+
+    def process(self, y_target: Any, out: Optional[np.ndarray] = None) -> np.ndarray:
+        """The inputs reaching a block of targets; the memory is carried to the next call.
+
+        Parameters
+        ----------
+        y_target : array_like, shape (T,)
+            Targets (finite). Those outside :attr:`output_range` are clamped.
+        out : ndarray, shape (T,), float64, optional
+            Buffer for the inputs (may be ``y_target`` itself); returned.
+
+        Returns
+        -------
+        ndarray, shape (T,)
+            The inputs, inside :attr:`input_range`.
+
+        Raises
+        ------
+        ValueError
+            NaN or Inf in ``y_target`` (naming the first bad index); the state is then unchanged.
+
+        Examples
+        --------
+        >>> inv = Preisach.uniform(-1.0, 1.0, n=10).inverse()
+        >>> inv.process([2.0, 1.0]).tolist(), inv.clamped
+        ([1.0, 1.0], 1)
+        """
+        try:
+            # Fast path: a float or a contiguous float64 1-D array goes straight to Rust, which
+            # checks finiteness and `out` before touching the state.
+            return self._native.process(y_target, out)  # type: ignore[no-any-return]
+        except TypeError:
+            pass
+        except ValueError:
+            # Native refuses out=y_target (two distinct buffers needed); copy below.
+            if out is None or not isinstance(out, np.ndarray) or not np.may_share_memory(y_target, out):
+                raise
+        a = as_1d(y_target, "y_target")
+        buf = out_buffer(out, a.shape[0])
+        if buf is not None and np.may_share_memory(a, buf):
+            a = a.copy()
+        return self._native.process(a, buf)  # type: ignore[no-any-return]
+
+    def process_sample(self, y_target: float) -> float:
+        """One target in, one input out (any real scalar; NaN and Inf raise ValueError).
+
+        Examples
+        --------
+        >>> inv = Preisach.uniform(-1.0, 1.0, n=10).inverse()
+        >>> inv.process_sample(1.0)
+        1.0
+        """
+        try:
+            return self._native.process_sample(y_target)  # type: ignore[no-any-return]
+        except TypeError:
+            pass  # not a floating scalar: checked below (outside the handler: no chained traceback)
+        return self._native.process_sample(real(y_target, "y_target"))  # type: ignore[no-any-return]
+
+    def reset(self) -> None:
+        """Back to the operator's initial state; :attr:`clamped` back to 0."""
+        self._native.reset()
+
+    def state(self) -> np.ndarray:
+        """A copy of the memory: the operator copy's turning points (as :meth:`Preisach.state`).
+
+        A forward operator's state is accepted by :meth:`set_state` and vice versa.
+        """
+        return np.asarray(self._native.state())
+
+    def set_state(self, s: Any) -> None:
+        """Restore a memory (copied; validated as :meth:`Preisach.set_state` does).
+
+        :attr:`clamped` is kept. A refused state raises ValueError naming ``state`` and leaves
+        the inverse as it was.
+        """
+        self._native.set_state(as_1d(s, "state"))
+
+    def operator(self) -> Preisach:
+        """A copy of the operator the inverse drives, memory included.
+
+        Examples
+        --------
+        >>> inv = Preisach.uniform(-1.0, 1.0, n=10).inverse()
+        >>> u = inv.process([0.3]); round(inv.operator().output, 12)
+        0.3
+        """
+        return Preisach(self._native.operator(), self._spec)
+
+    @property
+    def clamped(self) -> int:
+        """Targets out of reach (clamped) since construction or :meth:`reset`."""
+        return int(self._native.clamped)
+
+    @property
+    def linear_gain(self) -> float:
+        """The gain g of ``y = P(u) + g u``."""
+        return float(self._native.linear_gain)
+
+    @property
+    def input(self) -> float:
+        """The current input (the last one produced; the lower input limit in negative saturation)."""
+        return float(self._native.input)
+
+    @property
+    def input_range(self) -> Tuple[float, float]:
+        """The operator's input range; every input produced lies in it."""
+        lo, hi = self._native.input_range()
+        return float(lo), float(hi)
+
+    @property
+    def output_range(self) -> Tuple[float, float]:
+        """Targets reachable from any memory: ``(-W + g lo, W + g hi)``."""
+        lo, hi = self._native.output_range()
+        return float(lo), float(hi)
+
+    def copy(self) -> "InversePreisach":
+        """An independent copy (same memory and count)."""
+        return InversePreisach(self._native.copy(), self._spec)
+
+    def __copy__(self) -> "InversePreisach":
+        return self.copy()
+
+    def __deepcopy__(self, memo: dict) -> "InversePreisach":
+        return self.copy()
+
+    def __reduce__(self) -> Tuple[Any, Tuple[Any, ...]]:
+        # The operator pickles itself (model, settings, initial state, memory).
+        return (_rebuild_inverse, (self.operator(), self.linear_gain, self.clamped))
+
+    def __repr__(self) -> str:
+        return f"InversePreisach(of {self.operator()!r}, linear_gain={self.linear_gain:g}, clamped={self.clamped})"
+
+
+def _rebuild_inverse(op: Preisach, linear_gain: float, clamped: int) -> InversePreisach:
+    """Unpickle: the inverse of the rebuilt operator (its memory is the inverse's), its count."""
+    if not isinstance(op, Preisach):
+        raise TypeError(f"state: an InversePreisach pickle holds a Preisach, got {type(op).__name__}")
+    inv = op.inverse(linear_gain)
+    inv._native.set_clamped(integer(clamped, "clamped", minimum=0))
+    return inv
 
 
 # ---------------------------------------------------------------------- densities

@@ -15,6 +15,7 @@ use pyo3::prelude::*;
 mod closedloop;
 mod convert;
 mod filters;
+mod inverse;
 mod plant;
 mod preisach;
 mod streaming;
@@ -30,6 +31,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     // The largest input the linear filters take (a larger one would overflow their state).
     m.add("LINEAR_MAX", convert::LINEAR_MAX)?;
     preisach::register(m)?;
+    inverse::register(m)?;
     plant::register(m)?;
     filters::register(m)?;
     closedloop::register(m)?;
