@@ -583,9 +583,10 @@ class InversePreisach:
       :attr:`clamped`.
     * :meth:`reset` returns to the operator's initial state (where :meth:`Preisach.reset`
       returns, not the memory the inverse was made on) and zeroes :attr:`clamped`.
-    * An operator with a chatter tolerance, or whose stack fills up (compaction), changes its
-      memory at a reversal in ways the inverse does not model; the inverse stays in step with
-      the forward operator, but its outputs are then off by those approximations.
+    * With a chatter tolerance the inverse follows the operator's merges of near-equal extrema
+      (exact as well). A stack that fills up (compaction: far above the default capacity's use)
+      changes the memory at a reversal in a way the inverse does not model; it stays in step
+      with the forward operator, but is then off by that approximation.
 
     Examples
     --------

@@ -101,6 +101,23 @@ def test_density_inverse_is_exact(seed, gain):
     np.testing.assert_array_equal(inv.state(), p.state())
 
 
+@settings(max_examples=30, deadline=None)
+@given(seed=seeds)
+def test_chatter_merges_are_followed_exactly(seed):
+    """With a chatter tolerance, reversals near an earlier extremum merge loops (the output
+    jumps against the move); the inverse solves on the merged branch: exact, in step."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(5, 30))
+    p = Preisach.from_density(random_density(rng, n), -1.0, 1.0, chatter_tol=float(rng.uniform(0.01, 0.1)))
+    inv = p.inverse()
+    lo, hi = inv.output_range
+    t = np.arange(1500)
+    y = 0.5 * (lo + hi) + 0.4 * (hi - lo) * np.sin(0.07 * t) * np.exp(-t / 700) + 0.01 * (hi - lo) * rng.normal(size=t.size)
+    u = inv.process(np.clip(y, lo, hi))
+    assert np.max(np.abs(p.process(u) - np.clip(y, lo, hi))) <= EXACT * (hi - lo)
+    np.testing.assert_array_equal(inv.state(), p.state())
+
+
 def test_plateaus_take_the_smallest_move():
     """Mass in cells (3, 0) and (3, 3) of a 4 x 4 grid on [-1, 1]: the output is flat over
     whole cells. A target at the current output does not move the input; a target on a plateau

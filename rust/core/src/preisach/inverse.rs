@@ -40,9 +40,11 @@
 //! The input found is committed through the operator copy's own sample step (`Stack::step`, what
 //! `Preisach::process` runs), so the memory is bitwise what a forward operator fed the same
 //! inputs holds, in any chunking, and the output error is rounding (the
-//! quadratic's root and the conversion between keys and inputs). A chatter tolerance or a full
-//! stack (compaction) change the memory at a reversal after the fact; the inverse does not
-//! model them, and their error shows in `P(u)` (they are off by default: exact).
+//! quadratic's root and the conversion between keys and inputs). A chatter tolerance merges the
+//! top into the extremum before it at a reversal: the branch then leaves that extremum (the
+//! output jumps against the move first), which the inverse follows, exact too. A full stack (compaction, rare: the default capacity is far
+//! above what ordinary signals need) changes the memory at a reversal after the fact; that the
+//! inverse does not model, and its error shows in `P(u)`.
 
 use std::sync::Arc;
 
@@ -109,6 +111,8 @@ struct View<'a> {
     y: f64,
     lo: f64,
     hi: f64,
+    /// The chatter tolerance in keys (0: none).
+    tol: f64,
     u0: f64,
     g0: f64,
 }
@@ -123,7 +127,7 @@ impl<'a> View<'a> {
             }
         }
         let u0 = if st.t == 0 { st.lo } else { top.val };
-        View { s: st.s, t: st.t, top, y: st.y, lo: st.lo, hi: st.hi, u0, g0: st.y + gain * u0 }
+        View { s: st.s, t: st.t, top, y: st.y, lo: st.lo, hi: st.hi, tol: st.tol, u0, g0: st.y + gain * u0 }
     }
 
     /// Stack entry `i` (the top is the refreshed copy).
@@ -497,6 +501,17 @@ fn solve_grid(v: &View<'_>, k: &GridKernel, gain: f64, slack: f64, y: f64) -> (f
     let mi = rising as usize;
     let mut bi = v.base(rising);
     let mut xs = if v.t == 0 { 0.0 } else { v.top.key };
+    if bi == v.t && v.t >= 3 && v.tol > 0.0 {
+        // A reversal from a top within the chatter tolerance of the previous extremum of its
+        // kind merges them (`Stack::step_slow`): the top and the entry below it go, and the
+        // branch leaves that earlier extremum, from the current key. The merge keeps the
+        // relays that the dropped loop had switched back, so the output first jumps against
+        // the move and the merged branch still passes the target: solved on it, exact.
+        let a = v.s[PAD + v.t - 2].key;
+        if if rising { v.top.key - a <= v.tol } else { a - v.top.key <= v.tol } {
+            bi = v.t - 2;
+        }
+    }
     // The segment holding the target: its end key and input.
     let (xe, ue) = loop {
         if bi >= 2 {
@@ -853,6 +868,30 @@ mod tests {
             for i in 0..y.len() {
                 assert_eq!(single.process(y[i]), u[i], "case {case} sample {i}");
             }
+        }
+    }
+
+    /// With a chatter tolerance a reversal near the previous extremum merges the two (a jump in
+    /// the output, against the move): the inverse follows the merged branch and stays exact
+    /// (solving on the unmerged branch misses by far more than 1e-9 of the span).
+    #[test]
+    fn chatter_merges_are_followed() {
+        let mut g = Lcg(21);
+        for case in 0..8 {
+            let p = density(&mut g, 25, case).with_chatter_tolerance(0.05).unwrap();
+            let mut inv = p.inverse(0.0).unwrap();
+            let mut fwd = p.clone();
+            let (ylo, yhi) = inv.output_range();
+            let span = yhi - ylo;
+            for i in 0..3000 {
+                // a decaying oscillation with noise: many reversals near earlier extrema
+                let y = 0.5 * (ylo + yhi) + 0.4 * span * (i as f64 * 0.05).sin() * (-(i as f64) / 1500.0).exp()
+                    + 0.01 * span * (g.next() - 0.5);
+                let u = inv.process(y);
+                let got = fwd.process(u);
+                assert!((got - y).abs() <= 1e-9 * span, "case {case} sample {i}: {got} vs {y}");
+            }
+            assert_eq!(fwd.memory(), inv.operator().memory());
         }
     }
 
