@@ -1,7 +1,7 @@
 """How `phaserkit.model.fit` (what `phaserkit fit` runs) grows with the record's length, and how
 the streamed path compares with the dense reference path.
 
-Usage: python benches/bench_fit.py [--sizes 25000,50000,100000] [--fs 1000] [--no-piezo]
+Usage: python benches/bench_fit.py [--sizes 25000,50000,100000] [--fs 1000] [--no-piezo] [--baseline DIR]
                                    [--no-memory] [--repeats 1]
 
 Each synthetic record is the same kind of plant at the same sample rate, made longer: a relay
@@ -116,24 +116,67 @@ def _peak_kib() -> int:
     return int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
 
 
-def _child(name: str, fs: float, path: str) -> None:
-    """Fit `name` once by `path` and print the resident peak before and after (KiB)."""
+def _child(name: str, fs: float, path: str, save: Optional[str] = None) -> None:
+    """Fit `name` once by `path`; print the resident peak before and after (KiB) and the fit's
+    process CPU time (s); with `save`, write y_model there (.npy)."""
     u, y, rate = load(name, fs)
     import scipy.signal  # noqa: F401  (the imports the fit makes, before the baseline is read)
     import scipy.stats  # noqa: F401
 
     before = _peak_kib()
-    fit(u, y, rate, path)
-    print(before, _peak_kib())
+    t0 = time.process_time()
+    res = fit(u, y, rate, path)
+    cpu = time.process_time() - t0
+    if save:
+        np.save(save, np.asarray(res.y_model, float))
+    print(before, _peak_kib(), f"{cpu:.4f}", ",".join(res.effect_names) or "-")
+
+
+def _run_child(name: str, fs: float, path: str, python_dir: Optional[str] = None,
+               save: Optional[str] = None) -> list[str]:
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+    if python_dir is not None:
+        env["PYTHONPATH"] = python_dir
+    cmd = [sys.executable, __file__, "--child", name, "--path", path, "--fs", str(fs)]
+    if save:
+        cmd += ["--save", save]
+    return subprocess.run(cmd, check=True, capture_output=True, text=True, env=env).stdout.split()
 
 
 def peak_rss_mb(name: str, fs: float, path: str) -> tuple[float, float]:
     """(resident size after the imports, peak resident size) of a fresh process fitting `name`, MB."""
-    out = subprocess.run(
-        [sys.executable, __file__, "--child", name, "--path", path, "--fs", str(fs)],
-        check=True, capture_output=True, text=True, env={**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"},
-    ).stdout.split()
-    return int(out[-2]) / 1024, int(out[-1]) / 1024
+    out = _run_child(name, fs, path)
+    return int(out[-4]) / 1024, int(out[-3]) / 1024
+
+
+def against_baseline(names: list[str], fs: float, baseline: str, repeats: int) -> None:
+    """Each record fitted by the checkout at `baseline` (its python/ with its own built
+    extension) and by this one, each in a fresh process, taking turns: CPU time of the fit,
+    peak resident size (VmHWM) and its rise above the size after the imports, the predictions'
+    largest difference in units of the span, and the effects each found."""
+    import tempfile
+
+    here = str(Path(__file__).resolve().parents[1] / "python")
+    there = str(Path(baseline).resolve() / "python")
+    print(f"baseline: {there}\nthis:     {here}")
+    print(f"{'record':>12} {'CPU base s':>10} {'CPU this s':>10} {'base/this':>9} {'peak base':>9} {'peak this':>9} "
+          f"{'ratio':>6} {'rise base':>9} {'rise this':>9} {'ratio':>6} {'dy/span':>8}  effects (base | this)")
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in names:
+            best: dict[str, list[float]] = {"base": [math.inf] * 3, "this": [math.inf] * 3}
+            eff = {}
+            for _ in range(max(1, repeats)):
+                for who, d in (("base", there), ("this", here)):
+                    out = _run_child(name, fs, "streamed", d, os.path.join(tmp, f"{who}.npy"))
+                    before, peak, cpu = int(out[-4]) / 1024, int(out[-3]) / 1024, float(out[-2])
+                    eff[who] = out[-1]
+                    b = best[who]
+                    best[who] = [min(b[0], cpu), min(b[1], peak), min(b[2], peak - before)]
+            yb, yt = np.load(os.path.join(tmp, "base.npy")), np.load(os.path.join(tmp, "this.npy"))
+            dy = float(np.max(np.abs(yb - yt))) / (float(np.ptp(yb)) or 1.0)
+            (cb, pb, rb), (ct, pt, rt) = best["base"], best["this"]
+            print(f"{name.split(':')[0]:>12} {cb:>10.2f} {ct:>10.2f} {cb / ct:>9.2f} {pb:>9.0f} {pt:>9.0f} {pt / pb:>6.2f} "
+                  f"{rb:>9.0f} {rt:>9.0f} {rt / rb:>6.2f} {dy:>8.1e}  {eff['base']} | {eff['this']}")
 
 
 def main() -> None:
@@ -145,13 +188,19 @@ def main() -> None:
     ap.add_argument("--no-memory", action="store_true")
     ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--path", default="streamed", help=argparse.SUPPRESS)
+    ap.add_argument("--save", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--baseline", default=None, metavar="DIR",
+                    help="a checkout (with its extension built into DIR/python) to compare against, process by process")
     args = ap.parse_args()
     if args.child:
-        _child(args.child, args.fs, args.path)
+        _child(args.child, args.fs, args.path, args.save)
         return
     names = [f"synthetic:{int(s)}" for s in args.sizes.split(",") if s]
     if not args.no_piezo and _piezo_file() is not None:
         names += ["piezo_500Hz", "piezo_5kHz"]
+    if args.baseline:
+        against_baseline(names, args.fs, args.baseline, args.repeats)
+        return
     u0, y0 = record(3000, args.fs)
     model.fit(u0, y0, args.fs)  # imports and first-call costs outside the measurements
     print(f"{'record':>17} {'samples':>8} {'CPU new s':>10} {'CPU ref s':>10} {'ref/new':>8} {'dy/span':>9} "
