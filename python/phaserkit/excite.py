@@ -16,6 +16,11 @@ what frequency it carries:
 
 Every step starts and ends at the offset (sine phase 0), so the signal is continuous. Amplitudes
 are half of peak-to-peak, frequencies in Hz.
+
+A fourth signal is not a sine at all: `band_limited_random`, the reference a user really sends a
+tracking system (a random-phase multisine or filtered noise over a band), peak-limited, so that a
+compensator can be judged on it with `phaserkit.measures.tracking`. Its one segment carries a band,
+not a frequency, so `identify.bode` refuses it (use ``method="h1"`` there).
 """
 
 from __future__ import annotations
@@ -32,7 +37,7 @@ from ._validate import positive as _positive
 from ._validate import real as _real
 from .closedloop import MAX_SINE_SAMPLES as MAX_SAMPLES
 
-__all__ = ["Segment", "Excitation", "stepped_sine", "log_sweep", "alternating"]
+__all__ = ["Segment", "Excitation", "stepped_sine", "log_sweep", "alternating", "band_limited_random"]
 
 
 @dataclass(frozen=True)
@@ -48,11 +53,14 @@ class Segment:
     amplitude : float
         Half of peak-to-peak of the input in this segment.
     f_hz : float
-        Frequency in Hz (the start frequency of a sweep).
+        Frequency in Hz (the start frequency of a sweep, the band's lower edge for a random
+        segment).
     f_end_hz : float
-        End frequency of a sweep; equal to `f_hz` for a steady step.
+        End frequency of a sweep (the band's upper edge for a random segment); equal to `f_hz`
+        for a steady step.
     kind : str
-        ``"step"`` or ``"sweep"``.
+        ``"step"`` or ``"sweep"``; ``"multisine"`` or ``"noise"`` for the one segment of
+        `band_limited_random` (a band of frequencies: `phase` is not defined for it).
     """
 
     start: int
@@ -110,9 +118,9 @@ class Excitation:
     segments : tuple of Segment
         In time order; contiguous.
     kind : str
-        ``"stepped_sine"``, ``"log_sweep"`` or ``"alternating"``.
+        ``"stepped_sine"``, ``"log_sweep"``, ``"alternating"`` or ``"band_limited_random"``.
     offset : float
-        The input value around which the sine oscillates.
+        The input value around which the sine (or the random signal) oscillates.
     """
 
     t: np.ndarray
@@ -434,3 +442,215 @@ def log_sweep(
         pos += n_settle + n_sw
     u = np.concatenate(pieces)
     return Excitation(t=np.arange(u.shape[0]) / fs, u=u, fs=fs, segments=tuple(segs), kind="log_sweep", offset=offset)
+
+
+# ---------------------------------------------------------------------------- random references
+
+_RANDOM_KINDS = ("multisine", "noise")
+# Crest-factor reduction of the multisine: clip the signal at a fraction of its peak, keep the
+# phases the clipped signal has at the band's lines, restore flat line amplitudes, and repeat,
+# the fraction rising from 0.4 to 0.95 over the rounds (hard clipping first moves the phases far,
+# light clipping then polishes: over 10 to 20 000 lines a fixed 0.8 reached 1.67-1.68 in 100
+# rounds, this 1.52-1.58 in 50).
+_CLIP_FIRST, _CLIP_LAST = 0.4, 0.95
+_CREST_ROUNDS = 40
+_SEARCH_SAMPLES_PER_CYCLE = 16
+_FEW_LINES = 64
+# Order of the Butterworth band-pass whose zero-phase (forward and back) response shapes the noise.
+_NOISE_ORDER = 4
+
+
+def _band_edges(band_hz: Any, fs: float) -> tuple[float, float]:
+    from ._validate import as_1d
+
+    b = as_1d(band_hz, "band_hz")
+    if b.shape[0] != 2:
+        raise ValueError(f"band_hz: expected (lo, hi) in Hz, got {b.shape[0]} values")
+    lo, hi = float(b[0]), float(b[1])
+    if not lo > 0.0:
+        raise ValueError(f"band_hz[0] = {lo!r} Hz: the band must lie inside (0, fs/2) = (0, {fs / 2!r}) Hz")
+    if not hi < fs / 2:
+        raise ValueError(f"band_hz[1] = {hi!r} Hz: the band must lie inside (0, fs/2) = (0, {fs / 2!r}) Hz")
+    if not lo < hi:
+        raise ValueError(f"band_hz: the lower edge must be below the upper one, got ({lo!r}, {hi!r}) Hz")
+    return lo, hi
+
+
+def _seed(seed: Any) -> Any:
+    if seed is None or isinstance(seed, np.random.Generator):
+        return seed
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral):
+        raise TypeError(f"seed: expected None, a non-negative integer or a numpy Generator, got {type(seed).__name__}")
+    if int(seed) < 0:
+        raise ValueError(f"seed: must be a non-negative integer, got {int(seed)}")
+    return int(seed)
+
+
+def _line_signal(n: int, k: np.ndarray, phasor: np.ndarray) -> np.ndarray:
+    """Sum of cosines at the grid lines `k` (cycles per record) with the given unit phasors."""
+    spec = np.zeros(n // 2 + 1, dtype=np.complex128)
+    spec[k] = phasor
+    return np.fft.irfft(spec, n)
+
+
+def _crest(x: np.ndarray) -> float:
+    return float(np.max(np.abs(x)) / np.sqrt(np.mean(x * x)))
+
+
+def _low_crest_multisine(n: int, k: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """A flat multisine on lines `k` with random start phases and a reduced crest factor."""
+    phasors = np.exp(1j * rng.uniform(0.0, 2.0 * np.pi, (_starts(k.shape[0]), k.shape[0])))
+    if k.shape[0] == 1:
+        return _line_signal(n, k, phasors[0])  # a sine: nothing to reduce
+    # The phases are searched on a coarser period of m samples, 16 or more per cycle of the top
+    # line (the signal is band-limited, so m samples hold it exactly; its peak between them is
+    # at most 1 - cos(pi / 16) = 2 % higher): the cost follows the band, not the record's length.
+    m = min(n, 1 << int(math.ceil(math.log2(_SEARCH_SAMPLES_PER_CYCLE * int(k[-1])))))
+    best, best_cf = phasors[0], math.inf
+    for start in phasors:
+        x = _line_signal(m, k, start)
+        for frac in np.linspace(_CLIP_FIRST, _CLIP_LAST, _CREST_ROUNDS):
+            level = frac * float(np.max(np.abs(x)))
+            lines = np.fft.rfft(np.clip(x, -level, level))[k]
+            mag = np.abs(lines)
+            # a line the clipped signal lost entirely keeps phase 0 (a measure-zero case)
+            start = np.where(mag > 0, lines / np.where(mag > 0, mag, 1.0), 1.0)
+            x = _line_signal(m, k, start)
+            cf = _crest(x)
+            if cf < best_cf:
+                best, best_cf = start, cf
+    return _line_signal(n, k, best)
+
+
+def _starts(n_lines: int) -> int:
+    # with few lines the clipping rounds can stall on a symmetric signal (two lines in phase
+    # stay in phase): the best of a few random starts avoids it, cheaply, since such a band is
+    # searched on a short period
+    return 4 if n_lines <= _FEW_LINES else 1
+
+
+def _bandpass_noise(n: int, fs: float, lo: float, hi: float, rng: np.random.Generator) -> np.ndarray:
+    """White Gaussian noise through a zero-phase Butterworth band-pass, filtered circularly."""
+    f = np.arange(n // 2 + 1) * (fs / n)
+    gain = np.zeros_like(f)
+    pos = f > 0
+    # the analog band-pass Butterworth magnitude |H|^2 = 1 / (1 + x^(2 order)) with
+    # x = (f^2 - lo hi) / (f (hi - lo)): |H| = 1/sqrt(2) at both edges; applied forward and back
+    # (|H|^2, zero phase) as sosfiltfilt would, but on the record's own frequency grid, so the
+    # record is one period of the filtered noise's steady state: no start-up transient to discard
+    x = (f[pos] ** 2 - lo * hi) / (f[pos] * (hi - lo))
+    with np.errstate(over="ignore"):
+        gain[pos] = 1.0 / (1.0 + x ** (2 * _NOISE_ORDER))
+    return np.fft.irfft(np.fft.rfft(rng.standard_normal(n)) * gain, n)
+
+
+def band_limited_random(
+    duration_s: float,
+    fs: float,
+    band_hz: Any,
+    amplitude: float,
+    seed: Any = None,
+    kind: str = "multisine",
+    *,
+    offset: float = 0.0,
+) -> Excitation:
+    """A band-limited random reference, peak-limited to `amplitude`.
+
+    The record holds ``n = round(duration_s * fs)`` samples; its frequency grid has a line every
+    ``fs / n`` Hz (one cycle per record), and the band's lines are those ``k fs / n`` with
+    ``lo <= k fs / n <= hi``.
+
+    - ``kind="multisine"``: equal-amplitude cosines on every line of the band with random phases
+      (drawn from `seed`), then a crest-factor reduction that keeps the random character: clip
+      the signal (at 40 % of its peak at first, rising to 95 % over 40 rounds), keep the phases
+      the clipped signal has at the band's lines, make the line amplitudes equal again, and keep
+      the lowest crest factor met (the best of 4 random starts for 64 lines or fewer). Nothing is
+      added outside the band: the spectrum there is zero to rounding, and the record is exactly
+      periodic (it repeats without a seam). Crest factor (peak / RMS, over 20 seeds at fs = 1 kHz,
+      10 s): a band starting at its first lines holds 1.43-1.62 with 4 to 1000 lines; a band far
+      from 0 Hz and narrow against its centre (a carrier under an envelope, at least sqrt(2) times
+      the envelope's crest factor) 1.6-1.9; bands reaching towards fs / 2 about 1.3; two lines
+      1.76-1.9 (2 far from 0 Hz, where they beat); one line is a sine (1.41). It is never above
+      2. The random draws it starts from have 1.8-4.9. A Schroeder-phase start would reach as low
+      but is a chirp (its reversals all have one amplitude, no nested minor loops), which is not
+      what a random reference is meant to test. Cost: about 80 FFTs of a period of the record (of
+      16 samples per cycle of the band's top line when that is shorter): 0.02-0.09 s for 10^5
+      samples, 2.6 s for 10^6 samples with 4 * 10^5 lines.
+    - ``kind="noise"``: white Gaussian noise (from `seed`) through a zero-phase band-pass, the
+      magnitude of an order-4 Butterworth band-pass with its -3 dB points at the band's edges,
+      applied forward and back (so -6 dB at the edges, as ``scipy.signal.sosfiltfilt`` would),
+      on the record's own frequency grid: the record is one period of the filtered noise's steady
+      state, with no start-up transient to discard. Its skirts leave a few per cent of the power
+      outside the band (1.7-3.3 % measured with 90 to 20 000 lines); its crest factor is that of
+      Gaussian noise, 3 to 5.5 with 100 lines or more (growing like ``sqrt(2 ln n)``), so at the
+      same peak its RMS is about a third of the multisine's.
+
+    Either kind is then scaled so that its largest sample is exactly at the limit:
+    ``max |u - offset| == amplitude`` (to the rounding of adding `offset`); ``u`` has no line at
+    0 Hz, so its mean is `offset`.
+
+    Parameters
+    ----------
+    duration_s : float
+        Length in seconds, > 0 (at least 8 samples); sets the frequency resolution ``1 /
+        duration_s`` Hz.
+    fs : float
+        Sample rate in Hz.
+    band_hz : (float, float)
+        ``(lo, hi)`` in Hz, ``0 < lo < hi < fs / 2``, holding at least one line of the grid.
+    amplitude : float
+        The peak limit (half of the peak-to-peak a sine of that peak would have), > 0.
+    seed : int, numpy Generator or None
+        Same seed, same signal (bit for bit with the same numpy); None draws a fresh one.
+    kind : {"multisine", "noise"}
+    offset : float
+        The value the signal moves around.
+
+    Returns
+    -------
+    Excitation
+        ``kind="band_limited_random"``, one `Segment` over the whole record with ``settle = 0``,
+        ``amplitude``, ``f_hz, f_end_hz = band_hz`` and ``kind`` the signal's kind.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from phaserkit import excite
+    >>> ex = excite.band_limited_random(20.0, 100.0, (0.5, 5.0), 2.0, seed=1)
+    >>> len(ex.u), float(np.max(np.abs(ex.u)))
+    (2000, 2.0)
+    >>> bool(np.max(np.abs(ex.u)) / np.std(ex.u) < 1.8)     # crest factor
+    True
+    >>> np.array_equal(ex.u, excite.band_limited_random(20.0, 100.0, (0.5, 5.0), 2.0, seed=1).u)
+    True
+    """
+    T = _positive(duration_s, "duration_s")
+    fs = _positive(fs, "fs")
+    lo, hi = _band_edges(band_hz, fs)
+    amplitude = _positive(amplitude, "amplitude")
+    seed = _seed(seed)
+    if not isinstance(kind, str) or kind not in _RANDOM_KINDS:
+        raise ValueError(f"kind: expected 'multisine' or 'noise', got {kind!r}")
+    offset = _real(offset, "offset")
+    _check_total(T * fs, f"duration_s={T!r} s at fs={fs!r} Hz")
+    n = int(round(T * fs))
+    if n < 8:
+        raise ValueError(f"duration_s: {T!r} s gives only {n} samples at fs={fs!r} Hz; at least 8 are needed")
+    df = fs / n
+    # the grid's lines inside [lo, hi], edges on a line included (slack: a billionth of a line);
+    # never the Nyquist line, which hi < fs / 2 excludes
+    k_lo = max(1, int(math.ceil(lo / df - 1e-9)))
+    k_hi = min((n - 1) // 2, int(math.floor(hi / df + 1e-9)))
+    if k_hi < k_lo:
+        raise ValueError(
+            f"band_hz: ({lo!r}, {hi!r}) Hz holds no line of the record's frequency grid (a line every "
+            f"fs / n = 1 / duration_s = {df!r} Hz); widen the band or lengthen duration_s"
+        )
+    rng = np.random.default_rng(seed)
+    if kind == "multisine":
+        x = _low_crest_multisine(n, np.arange(k_lo, k_hi + 1), rng)
+    else:
+        x = _bandpass_noise(n, fs, lo, hi, rng)
+    u = offset + x * (amplitude / float(np.max(np.abs(x))))
+    seg = Segment(0, n, 0, amplitude, lo, hi, kind)
+    return Excitation(t=np.arange(n) / fs, u=u, fs=fs, segments=(seg,), kind="band_limited_random", offset=offset)

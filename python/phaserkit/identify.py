@@ -674,6 +674,13 @@ def _segments_of(segments: Any, n: int, fs: float) -> list:
                     raise TypeError(f"segments[{i}]: expected a Segment or a (start, stop, f_hz) tuple, got {s!r}") from None
                 segs.append(Segment(int(start), int(stop), int(start), math.nan, float(f), float(f), "step"))
     for i, s in enumerate(segs):
+        if s.kind not in ("step", "sweep"):
+            # a band-limited random segment carries a band, not a sine: a first harmonic at its
+            # lower edge would be a wrong answer given silently
+            raise ValueError(
+                f"segments[{i}]: a {s.kind!r} segment carries the band {s.f_hz!r}-{s.f_end_hz!r} Hz, not a "
+                "sine; estimate its response with method='h1' (band_hz=...)"
+            )
         if not 0 <= s.start <= s.settle < s.stop <= n:
             raise ValueError(f"segments[{i}]: samples [{s.settle}, {s.stop}) outside the record of {n} samples")
     return segs
