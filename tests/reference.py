@@ -7,6 +7,7 @@ for alpha[k] == beta[k] == u), and keeps its state otherwise; y = sum_k weight[k
 
 from __future__ import annotations
 
+import math
 from typing import Optional, Tuple
 
 import numpy as np
@@ -124,4 +125,42 @@ def reversals_by_sample(u: np.ndarray, threshold: float) -> list[tuple[int, int]
             elif v - ext_v >= threshold:
                 out.append(((ext_i + ext_last) // 2, -1))
                 direction, ext_i, ext_v, ext_last = 1, i, v, i
+    return out
+
+
+def half_loop_sums(r: np.ndarray, y: np.ndarray, reversals: list[tuple[int, int]], n: int) -> list[tuple[int, float, float]]:
+    """measures.tracking's half-loop M_a written out level by level, sample by sample.
+
+    For each interior reversal (index i1 between i0 and i2): both branches are walked outward
+    from the turn; a level's value on a branch is y interpolated between the sample before and
+    the sample at which the branch first gets that far from the turn's input. The levels are
+    span * (1 - cos(pi j / n)) / 2, j = 0..n, span the nearer far end; the sum is over
+    |y_in - y_out|. Returns (i1, span, sum) per half-loop.
+    """
+    out = []
+    for (i0, _), (i1, kind), (i2, _) in zip(reversals, reversals[1:], reversals[2:]):
+        paths = []
+        for far in (i0, i2):
+            step = 1 if far > i1 else -1
+            ks = list(range(i1, far + step, step))
+            paths.append(([(r[i1] - r[k]) * kind for k in ks], [y[k] for k in ks]))
+        span = min(max(w) for w, _ in paths)
+        if not span > 0:
+            continue
+        total = 0.0
+        for j in range(n + 1):
+            level = span * 0.5 * (1.0 - math.cos(math.pi * j / n))
+            vals = []
+            for w, yy in paths:
+                m = 0
+                while w[m] < level:
+                    m += 1
+                if m == 0:
+                    vals.append(yy[0])
+                else:
+                    frac = (level - w[m - 1]) / (w[m] - w[m - 1]) if w[m] > w[m - 1] else 1.0
+                    frac = min(max(frac, 0.0), 1.0)
+                    vals.append(yy[m - 1] + frac * (yy[m] - yy[m - 1]))
+            total += abs(vals[0] - vals[1])
+        out.append((i1, span, total))
     return out

@@ -13,12 +13,18 @@ compensator collapses them into one curve. The paper measures this in two ways:
 command uses; a start-up part-loop is marked and ``steady`` leaves it out), and ``performance`` is
 eq. (22): the worst measure over a grid of amplitudes and frequencies.
 
+``tracking`` measures how well an output follows any reference, periodic or not: RMS and peak
+error after the best static gain and offset, the error's share below, inside and above the
+reference's band, and M_a over the half-loops that the reference's reversals cut (for a sine it is
+``loop_distance``'s M_a; for a random reference it is still defined).
+
 Reference: Cruz-Hernandez and Hayward, IEEE TCST 9(1), 2001, Section VII.
 """
 
 from __future__ import annotations
 
 import copy
+import math
 import numbers
 from dataclasses import dataclass, replace
 from typing import Any, Callable, Optional, Sequence
@@ -27,7 +33,8 @@ import numpy as np
 
 from ._validate import as_1d, as_2d, integer, positive
 
-__all__ = ["Loop", "loop_length", "loop_distance", "loops", "steady", "performance"]
+__all__ = ["Loop", "loop_length", "loop_distance", "loops", "steady", "performance", "TrackingMeasures", "tracking",
+           "TRACKING_BANDS"]
 
 # Segments per path of M_a (eq. 21) above this are refused: each costs a few float64 per point.
 MAX_SEGMENTS = 1_000_000
@@ -601,3 +608,346 @@ def performance(
 
 
 MeasureFn = Callable[[float, float], float]
+
+
+# ---------------------------------------------------------------------------- tracking
+
+#: The three bands of `TrackingMeasures.band_rms`, in order.
+TRACKING_BANDS = ("below", "inside", "above")
+
+# The reference's band, when not given: the bins between these quantiles of its (Hann-windowed)
+# power, so that a tone's band is its own bin and its neighbours, and a multisine's its lines.
+_BAND_QUANTILE = 1e-3
+
+
+@dataclass(frozen=True)
+class TrackingMeasures:
+    """How well an output follows a reference (:func:`tracking`).
+
+    Attributes
+    ----------
+    rms_error, peak_error : float
+        RMS and largest magnitude of the error ``e = y - (gain * r + offset)``, in output units.
+    gain, offset : float
+        The best static map from reference to output: least squares of ``y`` on ``gain * r +
+        offset``.
+    raw_rms_error, raw_peak_error : float
+        The same of ``y - r``, nothing removed (for a loop meant to give ``y == r``).
+    band_edges_hz : ndarray, shape (4,)
+        ``[0, lo, hi, fs / 2]``: the bands ``below`` (0 to lo), ``inside`` (lo to hi) and
+        ``above`` (hi to fs / 2) the reference's band.
+    band_rms : ndarray, shape (3,)
+        The RMS error in each of those bands (see :data:`TRACKING_BANDS`); their squares sum to
+        ``rms_error ** 2``.
+    M_a : float
+        The reversal-cut M_a: eq. (21)'s sum over ``n + 1`` points per half-loop, averaged over the
+        half-loops weighted by their input span (NaN when the reference has fewer than three
+        reversals).
+    M_a_mean : float
+        ``M_a / (n + 1)``, the scale of the paper's tables (and of ``phaserkit demo``'s M_a).
+    n_loops : int
+        Number of half-loops measured (one per interior reversal).
+    loop_turns : ndarray of int
+        The sample of each half-loop's reversal.
+    loop_spans : ndarray
+        Each half-loop's common input span (its weight in `M_a`).
+    loop_M_a : ndarray
+        Each half-loop's eq. (21) sum.
+    n : int
+        Segments per path (``n + 1`` points per half-loop).
+    """
+
+    rms_error: float
+    peak_error: float
+    gain: float
+    offset: float
+    raw_rms_error: float
+    raw_peak_error: float
+    band_edges_hz: np.ndarray
+    band_rms: np.ndarray
+    M_a: float
+    M_a_mean: float
+    n_loops: int
+    loop_turns: np.ndarray
+    loop_spans: np.ndarray
+    loop_M_a: np.ndarray
+    n: int
+
+    def to_dict(self) -> dict[str, Any]:
+        """The measures as plain JSON values (arrays as lists, NaN as None)."""
+        def num(v: float) -> Optional[float]:
+            return None if not np.isfinite(v) else float(v)
+
+        return {
+            "rms_error": num(self.rms_error), "peak_error": num(self.peak_error), "gain": num(self.gain),
+            "offset": num(self.offset), "raw_rms_error": num(self.raw_rms_error),
+            "raw_peak_error": num(self.raw_peak_error), "band_edges_hz": [float(v) for v in self.band_edges_hz],
+            "bands": list(TRACKING_BANDS), "band_rms": [float(v) for v in self.band_rms],
+            "M_a": num(self.M_a), "M_a_mean": num(self.M_a_mean), "n_loops": self.n_loops,
+            "loop_turns": [int(v) for v in self.loop_turns], "loop_spans": [float(v) for v in self.loop_spans],
+            "loop_M_a": [float(v) for v in self.loop_M_a], "n": self.n,
+        }
+
+
+def _hann_power(x: np.ndarray) -> np.ndarray:
+    """One-sided power per bin of the Hann-windowed record (relative values only)."""
+    # the periodic Hann window: a tone on a bin stays in that bin and its two neighbours
+    w = 0.5 - 0.5 * np.cos(2.0 * np.pi * np.arange(x.shape[0]) / x.shape[0])
+    return np.abs(np.fft.rfft(x * w)) ** 2
+
+
+def _reference_band(r: np.ndarray, fs: float) -> tuple[float, float]:
+    p = _hann_power(r - np.mean(r))
+    cum = np.cumsum(p)
+    total = float(cum[-1])
+    df = fs / r.shape[0]
+    if not total > 0.0:
+        return 0.0, fs / 2
+    k_lo = int(np.searchsorted(cum, _BAND_QUANTILE * total))
+    k_hi = int(np.searchsorted(cum, (1.0 - _BAND_QUANTILE) * total))
+    # half a bin beyond the outer bins, so that the edges fall between bins
+    return max(0.0, (k_lo - 0.5) * df), min(fs / 2, (k_hi + 0.5) * df)
+
+
+def _pow2_scale(x: np.ndarray) -> float:
+    """A power of two within a factor 2 of max |x| (1 for an all-zero x)."""
+    top = float(np.max(np.abs(x)))
+    return math.ldexp(1.0, math.frexp(top)[1] - 1) if top > 0.0 else 1.0
+
+
+def _tracking_band(band_hz: Any, fs: float) -> tuple[float, float]:
+    b = as_1d(band_hz, "band_hz")
+    if b.shape[0] != 2:
+        raise ValueError(f"band_hz: expected (lo, hi) in Hz, got {b.shape[0]} values")
+    lo, hi = float(b[0]), float(b[1])
+    if not 0.0 <= lo < hi <= fs / 2:
+        raise ValueError(f"band_hz: expected 0 <= lo < hi <= fs/2 = {fs / 2!r} Hz, got ({lo!r}, {hi!r})")
+    return lo, hi
+
+
+# Half-loops are measured in batches of at most this many samples of branch (two complex and a
+# few float arrays each), so that a long record costs time, not memory.
+_BATCH_SAMPLES = 1 << 22
+
+
+def _outward(
+    r: np.ndarray, y: np.ndarray, turn: np.ndarray, far: np.ndarray, kind: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The branches from each `turn` to its `far` reversal, read outward from the turn, end to end.
+
+    Returns (first sample of each branch in the arrays, the reading's distance from the turn's
+    input ``w >= 0``, y along it, segment keys ``h + 1j * max(w so far)``). The keys hold each
+    branch's running maximum of w without a loop: numpy orders complex numbers by real part, then
+    imaginary part, so a running maximum over ``h + 1j * w`` restarts at every branch and
+    ``searchsorted`` on it finds, exactly, a level's first passage in a given branch.
+    """
+    length = np.abs(far - turn) + 1
+    first = np.concatenate(([0], np.cumsum(length)[:-1]))
+    h = np.repeat(np.arange(turn.shape[0]), length)
+    step = np.arange(h.shape[0]) - first[h]
+    idx = turn[h] + step * np.sign(far - turn)[h]
+    w = (r[turn][h] - r[idx]) * kind[h]
+    keys = np.maximum.accumulate(h + 1j * w)
+    return first, w, y[idx], keys
+
+
+def _first_passage(first: np.ndarray, w: np.ndarray, y: np.ndarray, keys: np.ndarray, levels: np.ndarray) -> np.ndarray:
+    """y where each branch first reaches each of its levels (`levels`: shape (branches, points),
+    each row within its branch's reach), linearly interpolated between the two samples around the
+    crossing. A branch that wiggles (a reversal smaller than the cut's hysteresis) is read at its
+    first passage: the wiggle's return is not a second value of the branch."""
+    h = np.repeat(np.arange(levels.shape[0]), levels.shape[1])
+    lv = levels.ravel()
+    last = np.append(first[1:], w.shape[0]) - 1
+    k = np.minimum(np.searchsorted(keys, h + 1j * lv, side="left"), last[h])
+    km = np.maximum(k - 1, first[h])
+    dw = w[k] - w[km]
+    frac = np.divide(lv - w[km], dw, out=np.ones_like(lv), where=dw > 0)
+    return (y[km] + np.clip(frac, 0.0, 1.0) * (y[k] - y[km])).reshape(levels.shape)
+
+
+def _half_loops(r: np.ndarray, y: np.ndarray, rev: list[tuple[int, int]], n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each interior reversal's half-loop: (turn index, common span, eq. (21) sum)."""
+    if len(rev) < 3:
+        empty = np.zeros(0)
+        return empty.astype(np.int64), empty, empty
+    idx = np.array([i for i, _ in rev], dtype=np.int64)
+    kind = np.array([k for _, k in rev], dtype=np.float64)
+    # points spaced as a sine sweeping the span visits them in equal time steps, so that for a
+    # sine this is eq. (21)'s time-wise pairing itself
+    shape = 0.5 * (1.0 - np.cos(np.pi * np.arange(n + 1) / n))
+    turns, spans, sums = [], [], []
+    t = 1
+    while t < idx.shape[0] - 1:
+        # a batch of turns t .. u - 1 holding at most _BATCH_SAMPLES samples of branch
+        cost = np.cumsum(idx[t + 1 :] - idx[t - 1 : -2])
+        u = t + max(1, int(np.searchsorted(cost, _BATCH_SAMPLES, side="right")))
+        turn, k = idx[t:u], kind[t:u]
+        back = _outward(r, y, turn, idx[t - 1 : u - 1], k)  # the branch arriving, read backwards
+        fwd = _outward(r, y, turn, idx[t + 1 : u + 1], k)  # the branch leaving
+        span = np.minimum(np.maximum.reduceat(back[1], back[0]), np.maximum.reduceat(fwd[1], fwd[0]))
+        levels = span[:, None] * shape[None, :]
+        d = np.abs(_first_passage(*back, levels) - _first_passage(*fwd, levels))
+        keep = span > 0.0
+        turns.append(turn[keep])
+        spans.append(span[keep])
+        sums.append(np.sum(d, axis=1)[keep])
+        t = u
+    return np.concatenate(turns), np.concatenate(spans), np.concatenate(sums)
+
+
+def tracking(
+    r: Any,
+    y: Any,
+    fs: float,
+    *,
+    band_hz: Any = None,
+    n: int = 100,
+    min_excursion: Optional[float] = None,
+    relative: float = 0.02,
+) -> TrackingMeasures:
+    """Tracking measures of output `y` against reference `r`, for any reference.
+
+    **Error.** The best static gain and offset are removed first: ``gain`` and ``offset`` are
+    the least-squares fit ``y ~ gain * r + offset`` and the error is ``e = y - (gain * r +
+    offset)``, in output units. The fit goes this way (output on reference) because the reference
+    is known exactly and the output carries the error: least squares puts the residual on the
+    variable that has it. Fitting ``r ~ y`` instead would shrink the gain by the error's
+    variance (regression dilution) and report part of the error as a gain. What is left is what
+    no static calibration can remove: lag (no time shift is removed, a lag is tracking error and
+    what a phaser takes away), hysteresis, dynamics and noise. ``raw_rms_error`` and
+    ``raw_peak_error`` keep the error ``y - r`` with nothing removed.
+
+    **Bands.** The error's power is split between three bands: below, inside and above the
+    reference's band. ``band_hz`` gives that band; by default it is estimated from `r`: the bins
+    between the 0.1 % and 99.9 % quantiles of its power, widened by half a bin (a sine's band is
+    its bin and the two beside it; a multisine's, its lines). The shares come from a
+    Hann-windowed periodogram of ``e``, which keeps a tone's power within two bins of it (a
+    rectangular window leaks 1/f tails across the bands); they are scaled so that the squares of
+    ``band_rms`` sum to ``rms_error ** 2``. The window weights the middle of the record more than
+    its ends, so the shares undercount an error confined to its first or last few per cent (its
+    RMS is still in ``rms_error``).
+
+    **M_a on reversal-cut loops.** :func:`loop_distance` measures one closed loop of a periodic
+    input, split at its turn. A random reference has no closed loops, but each of its reversals
+    still turns one branch into the next; this measure is taken there:
+
+    1. The reversals of ``r`` are its extrema confirmed by a move of at least ``min_excursion``
+       away from them (a hysteresis of the cut; default ``relative`` times the reference's
+       1st-99th percentile range), as in :func:`loops` but on ``r`` itself, not median-smoothed
+       (a reference is noise-free). Branches run from one reversal to the next; the record's
+       ends are not reversals, so the part before the first and after the last is left out.
+    2. At each interior reversal the branch arriving and the branch leaving form a half-loop.
+       Both are read outward from the turn over their common input span (from the turn's input
+       to the nearer of the two far reversals), at ``n + 1`` input levels spaced as a sine
+       sweeping that span in equal time steps. A branch that wiggles below the cut's hysteresis
+       is read where it first reaches each level.
+    3. The half-loop's value is eq. (21)'s sum of the output distances at those levels (the
+       paths are paired at equal input, so the distance is the output difference).
+    4. ``M_a`` is the mean of the half-loops' values weighted by their spans (a small reversal
+       of a random reference weighs little, as its thin minor loop deserves); ``M_a_mean`` divides
+       by ``n + 1``. With fewer than three reversals there is no half-loop and both are NaN.
+
+    For a sine the levels are exactly the input values of eq. (21)'s time-wise points and every
+    half-loop is a loop split at its turn, so ``M_a`` is :func:`loop_distance`'s: to rounding when
+    a half period holds a multiple of ``n`` samples; where the points fall between samples the two
+    interpolate differently (this one at a level's crossing, eq. (21) at a fraction of the time),
+    and at coarse sampling, where the output near a turn is far from linear in the input, eq.
+    (21)'s points are the nearer to the continuous value: on a lagging ellipse this M_a is 1.3e-3
+    (relative) below it at 100 samples per period and 5.8e-3 at 50, eq. (21) 2.5e-4 and 1.2e-3
+    (the two differ by 1.1e-3 and 4.6e-3). When a period is not a whole number of samples, the
+    loops that
+    :func:`loops` cuts start up to half a sample from the true minimum, which eq. (21)'s
+    time-wise pairing reads as hysteresis (measured on a lagging ellipse: +2.9 % at 137.3 samples
+    per period, +0.1 % at 1000.7); reading from the turn in input, this measure stays within
+    4e-4 of the continuous value there. M_a is measured on ``y`` as given, not on the
+    gain-corrected output, like the loop measures.
+
+    Cost: a few numpy passes over the record plus one per batch of half-loops; 0.07-0.16 s for
+    10^5 samples with 400-3800 reversals, 3.3 s for 10^6 samples with 75 000, a third of that
+    finding the reversals.
+
+    Parameters
+    ----------
+    r, y : array_like, shape (N,)
+        Reference and output, N >= 3, same length, finite; ``r`` not constant.
+    fs : float
+        Sample rate in Hz.
+    band_hz : (float, float), optional
+        The reference's band, ``0 <= lo < hi <= fs / 2``; default: estimated from ``r``.
+    n : int, default 100
+        Segments per path (``n + 1`` points per half-loop), as in :func:`loop_distance`.
+    min_excursion : float, optional
+        The reversals' hysteresis in reference units (> 0).
+    relative : float, default 0.02
+        Used when ``min_excursion`` is not given: that fraction of the reference's robust range.
+
+    Returns
+    -------
+    TrackingMeasures
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = np.arange(4000) / 1000.0
+    >>> r = np.sin(2 * np.pi * t)
+    >>> m = tracking(r, 2.0 * r + 1.0, 1000.0)
+    >>> round(m.gain, 12), round(m.offset, 12), m.rms_error < 1e-12
+    (2.0, 1.0, True)
+    >>> m = tracking(r, np.sin(2 * np.pi * t - 0.3), 1000.0)      # a lagging ellipse
+    >>> round(m.M_a_mean, 3), m.n_loops
+    (0.373, 6)
+    """
+    rr = as_1d(r, "r", min_len=3)
+    yy = as_1d(y, "y", min_len=3)
+    if rr.shape != yy.shape:
+        raise ValueError(f"r and y must have the same length, got {rr.shape[0]} and {yy.shape[0]}")
+    rate = positive(fs, "fs")
+    nn = integer(n, "n", minimum=1)
+    if nn > MAX_SEGMENTS:
+        raise ValueError(f"n: must lie in [1, {MAX_SEGMENTS}] (segments per path), got {nn}")
+    if np.ptp(rr) == 0.0:
+        raise ValueError("r: the reference is constant; tracking needs a reference that moves")
+    rel = positive(relative, "relative")
+    excursion = None if min_excursion is None else positive(min_excursion, "min_excursion")
+
+    # A power-of-two scale for each signal: exact, and no square, sum or difference below can
+    # overflow or underflow whatever their sizes; the results are scaled back.
+    sr, sy = _pow2_scale(rr), _pow2_scale(yy)
+    rs, ys = rr / sr, yy / sy
+    lo, hi = _reference_band(rs, rate) if band_hz is None else _tracking_band(band_hz, rate)
+    if excursion is None:
+        lo_p, hi_p = np.percentile(rs, [1.0, 99.0])
+        thr = rel * float(hi_p - lo_p)
+    else:
+        thr = excursion / sr
+
+    # the static map, on centred signals (one pass, no normal equations to lose digits in)
+    dr, dy = rs - np.mean(rs), ys - np.mean(ys)
+    g = float(np.dot(dr, dy) / np.dot(dr, dr))
+    gain = g * (sy / sr)
+    offset = (float(np.mean(ys)) - g * float(np.mean(rs))) * sy
+    e = dy - g * dr
+    rms = float(np.sqrt(np.mean(e * e)))
+    s = max(sr, sy)
+    raw = ys * (sy / s) - rs * (sr / s)
+
+    p = _hann_power(e)
+    f = np.arange(p.shape[0]) * (rate / rr.shape[0])
+    parts = np.array([np.sum(p[f < lo]), np.sum(p[(f >= lo) & (f <= hi)]), np.sum(p[f > hi])])
+    total = float(np.sum(parts))
+    band_rms = rms * np.sqrt(parts / total) if total > 0.0 else np.zeros(3)
+
+    rev = _reversals(rs, thr) if thr > 0.0 else []
+    turns, spans, sums = _half_loops(rs, ys, rev, nn)
+    m_a = float(np.dot(spans, sums) / np.sum(spans)) * sy if spans.size else float("nan")
+    with np.errstate(over="ignore"):  # an eq. (21) sum of outputs near 1e308 is inf, honestly
+        loop_sums = sums * sy
+    return TrackingMeasures(
+        rms_error=rms * sy, peak_error=float(np.max(np.abs(e))) * sy, gain=gain, offset=offset,
+        raw_rms_error=float(np.sqrt(np.mean(raw * raw))) * s,
+        raw_peak_error=float(np.max(np.abs(raw))) * s,
+        band_edges_hz=np.array([0.0, lo, hi, rate / 2]), band_rms=band_rms * sy, M_a=m_a,
+        M_a_mean=m_a / (nn + 1), n_loops=int(turns.shape[0]), loop_turns=turns, loop_spans=spans * sr,
+        loop_M_a=loop_sums, n=nn,
+    )
