@@ -573,9 +573,10 @@ def band_limited_random(
       1.76-1.9 (2 far from 0 Hz, where they beat); one line is a sine (1.41). It is never above
       2. The random draws it starts from have 1.8-4.9. A Schroeder-phase start would reach as low
       but is a chirp (its reversals all have one amplitude, no nested minor loops), which is not
-      what a random reference is meant to test. Cost: about 80 FFTs of a period of the record (of
-      16 samples per cycle of the band's top line when that is shorter): 0.02-0.09 s for 10^5
-      samples, 2.6 s for 10^6 samples with 4 * 10^5 lines.
+      what a random reference is meant to test. Cost: 80 FFTs (4 x 80 with 64 lines or fewer) of
+      a period that holds 16 to 32 samples per cycle of the band's top line, or of the record
+      when that is shorter, then one of the record: 0.02-0.09 s for 10^5 samples, 2.6 s for
+      10^6 samples with 4 * 10^5 lines.
     - ``kind="noise"``: white Gaussian noise (from `seed`) through a zero-phase band-pass, the
       magnitude of an order-4 Butterworth band-pass with its -3 dB points at the band's edges,
       applied forward and back (so -6 dB at the edges, as ``scipy.signal.sosfiltfilt`` would),
