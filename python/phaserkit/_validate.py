@@ -15,7 +15,18 @@ import numpy as np
 
 def real_dtype(x: Any, name: str) -> Any:
     """`x` as an array when its dtype holds real numbers; complex numbers and text (which numpy
-    would cast, dropping the imaginary part or parsing the strings) raise TypeError."""
+    would cast, dropping the imaginary part or parsing the strings) raise TypeError, a masked array
+    with masked values (whose mask numpy would drop, using the values under it) ValueError."""
+    if isinstance(x, np.ma.MaskedArray):
+        masked = np.ma.getmaskarray(x)
+        if masked.any():
+            first = np.unravel_index(int(np.argmax(masked)), masked.shape)
+            where = first[0] if len(first) == 1 else tuple(int(i) for i in first)
+            raise ValueError(
+                f"{name}: a masked array with {int(masked.sum())} masked values"
+                + (f" (the first at index {where})" if masked.ndim else "") + "; "
+                f"masked values are not dropped or filled silently: pass {name}.filled(value) or an array without them"
+            )
     try:
         a = np.asarray(x)
     except (TypeError, ValueError) as exc:

@@ -77,6 +77,8 @@ class _Streaming:
         ValueError
             If `x` holds NaN or Inf (naming the first index); the state is then unchanged.
         """
+        if isinstance(x, np.ma.MaskedArray):  # the fast path would read the values under the mask
+            x = as_1d(x, "x", finite=False)
         try:
             # Fast path, one native call: a float or a C-contiguous float64 1-D array goes
             # straight to Rust, which checks `out` and finiteness before touching the state.

@@ -319,6 +319,8 @@ class Plant:
         >>> p.process([0.25, 1.0]).tolist()
         [0.5, 1.0]
         """
+        if isinstance(u, np.ma.MaskedArray):  # the fast path would read the values under the mask
+            u = as_1d(u, "u", finite=False)
         try:
             # Fast path, one native call: a float or a C-contiguous float64 1-D array goes
             # straight to Rust, which checks `out` and every sample (naming the first non-finite

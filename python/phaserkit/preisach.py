@@ -357,6 +357,8 @@ class Preisach:
         >>> y1.shape, y2.shape
         ((2,), (1,))
         """
+        if isinstance(u, np.ma.MaskedArray):  # the fast path would read the values under the mask
+            u = as_1d(u, "u", finite=False)
         try:
             # Fast path: a contiguous float64 1-D array goes straight to Rust, which checks
             # finiteness and the `out` buffer before touching the state.
