@@ -43,7 +43,11 @@ def saved_figures(monkeypatch: pytest.MonkeyPatch) -> dict:
     original = Figure.savefig
 
     def keep(fig: Any, path: Any, *args: Any, **kwargs: Any) -> Any:
-        figs[Path(path).name] = fig
+        # save_png hands savefig the file object of its temporary, '.<name>.<8 hex>.tmp' beside
+        # the target (phaserkit._atomic): the figure is kept under the target's name
+        name = Path(getattr(path, "name", path)).name
+        m = re.fullmatch(r"\.(.+)\.[0-9a-f]{8}\.tmp", name)
+        figs[m.group(1) if m else name] = fig
         return original(fig, path, *args, **kwargs)
 
     monkeypatch.setattr(Figure, "savefig", keep)

@@ -15,6 +15,7 @@ from typing import Any, Union
 
 import numpy as np
 
+from .. import _atomic
 from .. import _validate as V
 from ._arguments import check_amplitudes_phis as _amplitudes_phis
 from ._arguments import check_band as _band
@@ -154,8 +155,9 @@ def from_json(text: str) -> Any:
 
 
 def save(design: Any, path: Union[str, Path]) -> None:
-    """Write :func:`to_json` of `design` to `path`."""
-    Path(path).write_text(to_json(design) + "\n", encoding="utf-8")
+    """Write :func:`to_json` of `design` to `path` (whole: an interrupted write leaves the earlier
+    file, see :mod:`phaserkit._atomic`)."""
+    _atomic.write_text(path, to_json(design) + "\n")
 
 
 def load(path: Union[str, Path]) -> Any:

@@ -9,6 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Union
 
+from .. import _atomic
 from .._validate import positive
 
 __all__ = ["new_figure", "save_png"]
@@ -56,7 +57,7 @@ def new_figure(
 
 
 def save_png(fig: Any, path: Union[str, Path], dpi: int = 110) -> Path:
-    """Write `fig` as PNG and release it."""
+    """Write `fig` as PNG (whole: an interrupted write leaves the earlier file) and release it."""
     if not hasattr(fig, "savefig"):
         raise TypeError(f"fig: expected a matplotlib Figure, got {type(fig).__name__}")
     d = positive(dpi, "dpi")
@@ -64,5 +65,7 @@ def save_png(fig: Any, path: Union[str, Path], dpi: int = 110) -> Path:
         raise ValueError(f"dpi: must lie in [10, 2400], got {d!r}")
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(p, dpi=dpi)
+    with _atomic.replacing(p, "wb") as fh:
+        # the format from the name, as savefig(path) takes it (a file object has no name to read)
+        fig.savefig(fh, dpi=dpi, format=p.suffix[1:].lower() or None)
     return p

@@ -13,6 +13,7 @@ from typing import Any, Optional, Sequence, Union
 
 import numpy as np
 
+from .. import _atomic
 from .._validate import sequence_of
 from ._arguments import as_pair, as_text
 
@@ -169,5 +170,5 @@ def write_html(path: Union[str, Path], title: str, sections: Sequence[Section], 
     out.append("</body></html>")
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    p.write_text("\n".join(out), encoding="utf-8")
+    _atomic.write_text(p, "\n".join(out))  # whole or not at all (an interrupt leaves the earlier page)
     return p
