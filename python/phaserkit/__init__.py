@@ -17,8 +17,11 @@ Names are imported lazily so that ``import phaserkit`` stays cheap (no scipy, no
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+# Nothing is imported at the top (not even typing): `import phaserkit.cli` runs this file before
+# the command line takes over Ctrl-C, and the less it does the smaller that window.
+TYPE_CHECKING = False
+if TYPE_CHECKING:
+    from typing import Any
 
 __version__ = "0.1.0"
 
@@ -51,6 +54,8 @@ __all__ = sorted([*_CLASSES, *_MODULES, "__version__"])
 
 
 def __getattr__(name: str) -> Any:
+    import importlib
+
     if name in _CLASSES:
         value = getattr(importlib.import_module(_CLASSES[name]), name)
     elif name in _MODULES:

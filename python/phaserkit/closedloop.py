@@ -778,6 +778,15 @@ def _sine_run(plant: Any, ctl: Controller, amplitude: float, freq_hz: float, rat
                     period=per, delay=d)
 
 
+def _quiet_worker() -> None:
+    """The start of a worker process of `_parallel`: Ctrl-C is its parent's to handle."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
 def _parallel(fn: Any, jobs: list, workers: Optional[int], progress: bool, desc: str) -> list:
     """Map `fn` over `jobs` in worker processes (in order), with an optional progress bar."""
     nw = workers if workers is not None else min(os.cpu_count() or 1, max(len(jobs), 1))
@@ -805,14 +814,33 @@ def _parallel(fn: Any, jobs: list, workers: Optional[int], progress: bool, desc:
                 if bar is not None:
                     bar.update(1)
         else:
+            import signal
             from concurrent.futures import ProcessPoolExecutor, as_completed
 
-            with ProcessPoolExecutor(max_workers=nw) as pool:
-                futs = {pool.submit(fn, job): i for i, job in enumerate(jobs)}
+            # A Ctrl-C in a terminal reaches every process of its group: the workers ignore it
+            # (_quiet_worker) and this process stops the pool. They start with SIGINT blocked (a
+            # signal mask passes through fork and exec) until they ignore it, so that one arriving
+            # while they start cannot print a traceback either.
+            masked = hasattr(signal, "pthread_sigmask")
+            blocked = masked and signal.SIGINT in signal.pthread_sigmask(signal.SIG_BLOCK, [])
+            pool = ProcessPoolExecutor(max_workers=nw, initializer=_quiet_worker)
+            try:
+                try:
+                    if masked:
+                        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+                    futs = {pool.submit(fn, job): i for i, job in enumerate(jobs)}
+                finally:
+                    if masked and not blocked:
+                        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
                 for fut in as_completed(futs):
                     out[futs[fut]] = fut.result()
                     if bar is not None:
                         bar.update(1)
+            except BaseException:
+                # interrupted, or a case failed: the cases not started are dropped, not run first
+                pool.shutdown(wait=True, cancel_futures=True)
+                raise
+            pool.shutdown(wait=True)
     finally:
         if bar is not None:
             bar.close()

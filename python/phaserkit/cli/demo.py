@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from . import files
 from .errors import UserError
 
 __all__ = ["add_parser", "run"]
@@ -68,11 +69,14 @@ def run(args: argparse.Namespace) -> int:
         print(t)
         print()
     print(f"demo finished in {seconds:.1f} s ({args.workers} worker processes)")
+    with files.outputs() as out:  # both files in place together, whole, once written
+        if args.json:
+            out.write_text(args.json, json.dumps(res.to_dict(), indent=2) + "\n")
+        if args.out:
+            page = procedure.write_report(out.folder(args.out), res.plants, res.tables, seconds,
+                                          command=getattr(args, "_argv", None))
     if args.json:
-        Path(args.json).write_text(json.dumps(res.to_dict(), indent=2) + "\n", encoding="utf-8")
         log(f"wrote {args.json}")
     if args.out:
-        page = procedure.write_report(Path(args.out), res.plants, res.tables, seconds,
-                                      command=getattr(args, "_argv", None))
-        log(f"wrote {page}")
+        log(f"wrote {Path(args.out) / page.name}")
     return 0

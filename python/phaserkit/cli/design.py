@@ -125,22 +125,24 @@ def run(args: argparse.Namespace) -> int:
               f"{d.band_hz[0]:g}-{d.band_hz[1]:g} Hz")
         print(f"  max phase error {r.max_phase_error_deg:.4g} deg; gain range {r.gain_range_db:.3f} dB "
               f"(Bode's bound {r.bode_bound_db:.3f} dB)")
+    with files.outputs() as out:  # the design file and the report in place together, whole
+        if args.json:
+            out.write_text(args.json, design.to_json(d) + "\n")  # what design.save writes
+        if args.out:
+            from .. import report
+
+            folder = out.folder(args.out)
+            fb = np.geomspace(d.band_hz[0] / 10, d.band_hz[1] * 10, 300)
+            curves = ({f"A = {a:g}": one.freqresp(fb) for a, one in zip(d.amplitudes, d.designs)}
+                      if hasattr(d, "designs") else {f"phi = {phi:.2f} deg": d.freqresp(fb)})
+            img = report.save_png(report.phaser_figure(fb, curves, band_hz=d.band_hz, phi_deg=phi,
+                                                       title="phaser over its band (shaded)"), folder / "phaser.png")
+            page = report.write_html(folder / "index.html", "phaserkit design",
+                                     [report.Section("Phaser", [f"band {d.band_hz} Hz, phi {phi:.3f} deg"],
+                                                     images=[img.name])],
+                                     command=getattr(args, "_argv", None))
     if args.json:
-        design.save(d, args.json)
         print(f"wrote {args.json}", file=sys.stderr)
     if args.out:
-        from .. import report
-
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        fb = np.geomspace(d.band_hz[0] / 10, d.band_hz[1] * 10, 300)
-        curves = ({f"A = {a:g}": one.freqresp(fb) for a, one in zip(d.amplitudes, d.designs)}
-                  if hasattr(d, "designs") else {f"phi = {phi:.2f} deg": d.freqresp(fb)})
-        img = report.save_png(report.phaser_figure(fb, curves, band_hz=d.band_hz, phi_deg=phi,
-                                                   title="phaser over its band (shaded)"), out / "phaser.png")
-        page = report.write_html(out / "index.html", "phaserkit design",
-                                 [report.Section("Phaser", [f"band {d.band_hz} Hz, phi {phi:.3f} deg"],
-                                                 images=[img.name])],
-                                 command=getattr(args, "_argv", None))
-        print(f"wrote {page}", file=sys.stderr)
+        print(f"wrote {Path(args.out) / page.name}", file=sys.stderr)
     return 0

@@ -5,7 +5,7 @@ Each subcommand lives in its own module ``phaserkit.cli.<name>`` exposing
 the library and nothing else.
 
 Exit codes: 0 on success, 2 on bad usage or bad data (one line on stderr, never a traceback),
-1 on an unexpected internal error.
+1 on an unexpected internal error, 130 when interrupted (:mod:`.interrupt`).
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from typing import NoReturn, Optional, Sequence
 
 # the subcommand modules import numpy and the standard library only at module level (the library's
 # heavy modules inside their functions), so that `phaserkit --help` stays quick
-from . import demo, design, evaluate, fit, identify
+from . import demo, design, evaluate, fit, identify, interrupt
 from .errors import UserError
 from .files import file_problem
 
@@ -38,14 +38,18 @@ class _Parser(argparse.ArgumentParser):
 
 def version() -> str:
     """The installed distribution's version; the package's own when not installed (a source tree)."""
+    from .. import __version__
+
     try:
         from importlib.metadata import PackageNotFoundError
         from importlib.metadata import version as _dist_version
-
+    except ImportError:
+        return __version__
+    # (imported before the try that names them: an interrupt during the import must not leave
+    # the except clause naming an unbound exception class)
+    try:
         return _dist_version("phaserkit")
-    except (ImportError, PackageNotFoundError):
-        from .. import __version__
-
+    except PackageNotFoundError:
         return __version__
 
 
@@ -124,6 +128,24 @@ def _os_message(exc: OSError) -> str:
     return (exc.strerror or str(exc) or "input/output error").strip()
 
 
+# A message is cut to this many characters: a file's content echoed in it (a header of 200 MB, a
+# listing of thousands of names) would otherwise fill the terminal.
+MAX_MESSAGE = 200
+
+# A number of 21 digits or more before or after the point: the full decimal expansion the native
+# extension prints (1e300 as 301 digits). Python's repr never writes one (it switches to an
+# exponent first), so the messages of the Python layer are left as they are.
+_LONG_NUMBER = re.compile(r"(?<![\w.])-?(?:\d{21,}(?:\.\d*)?|\d*\.\d{21,})(?:[eE][-+]?\d+)?(?![\w.])")
+
+
+def _readable(msg: str) -> str:
+    """`msg` with long numbers in %g and cut to MAX_MESSAGE characters (ending in '...')."""
+    msg = _LONG_NUMBER.sub(lambda m: f"{float(m.group()):g}", msg)
+    if len(msg) > MAX_MESSAGE:
+        msg = msg[: MAX_MESSAGE - 3].rstrip() + "..."
+    return msg
+
+
 def _message(exc: BaseException) -> str:
     """The first line of an exception's message, never its class name."""
     if isinstance(exc, OSError) and not isinstance(exc, UserError):
@@ -198,8 +220,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     """Run the command line on `argv` (default ``sys.argv[1:]``); returns the exit code.
 
     0 on success, 2 on a mistake of the caller (one line on stderr), 1 on an internal error,
-    130 when interrupted.
+    130 when interrupted. The same as :func:`phaserkit.cli.main`, which opens the run that turns
+    Ctrl-C into one line (:mod:`.interrupt`); called directly, this goes through it.
     """
+    run = interrupt.current()
+    if run is None:
+        from . import main as guarded
+
+        return guarded(argv)
     parser = build_parser()
     args, extra = parser.parse_known_args(argv)
     if extra:
@@ -217,22 +245,33 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", RuntimeWarning)
             rc = int(args._run(args) or 0)
+        if run.interrupted:  # a Ctrl-C whose KeyboardInterrupt was swallowed on the way (see .interrupt)
+            return run.stop(args.command)
         _show_once(caught)
         return rc
     except (UserError, ValueError, TypeError, OSError, KeyError, MemoryError) as exc:
-        print(f"phaserkit {args.command}: error: {_option_names(_message(exc), args)}", file=sys.stderr)
+        if run.interrupted:  # a Ctrl-C that came back as another exception (see phaserkit.cli.main)
+            return run.stop(args.command)
+        run.finishing()  # the outputs' temporaries are removed; a Ctrl-C now adds no second line
+        print(f"phaserkit {args.command}: error: {_readable(_option_names(_message(exc), args))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"phaserkit {args.command}: interrupted", file=sys.stderr)
-        return 130
-    except Exception as exc:
+        return run.stop(args.command)
+    except BaseException as exc:
         # Not a mistake the checks above know: still one line (exit 1, an internal error); the
-        # traceback on request.
+        # traceback on request. The native extension's panics derive from BaseException (pyo3's
+        # PanicException); rust-numpy raises one when a Ctrl-C interrupts its first look-up of
+        # numpy's API, which is an interrupt like any other.
+        if isinstance(exc, (SystemExit, GeneratorExit)):
+            raise
+        if run.interrupted or (not isinstance(exc, Exception) and "KeyboardInterrupt" in str(exc)):
+            return run.stop(args.command)
+        run.finishing()
         if os.environ.get("PHASERKIT_TRACEBACK"):
             raise
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
         print(
-            f"phaserkit {args.command}: internal error: {type(exc).__name__}: {msg} "
+            f"phaserkit {args.command}: internal error: {type(exc).__name__}: {_readable(msg)} "
             "(set PHASERKIT_TRACEBACK=1 for the traceback)",
             file=sys.stderr,
         )

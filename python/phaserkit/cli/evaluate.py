@@ -178,13 +178,16 @@ def run(args: argparse.Namespace) -> int:
         payload["simulation"] = sim.to_dict()
         traces = [(label, list(run.cases), list(run.traces))
                   for label, run in (("open_loop", sim.open_loop), ("compensated", sim.compensated))]
-    files.write_json(args.json, payload)
+    with files.outputs() as batch:  # the JSON and the report in place together, whole
+        files.write_json(args.json, payload, batch)
+        if args.out:
+            page = _report(batch.folder(args.out), args, payload, traces, loaded)
     if args.out:
-        _report(Path(args.out), args, payload, traces, loaded)
+        print(f"wrote {Path(args.out) / page.name}", file=sys.stderr)
     return 0
 
 
-def _report(out: Path, args: argparse.Namespace, payload: dict, traces: list, loaded: list) -> None:
+def _report(out: Path, args: argparse.Namespace, payload: dict, traces: list, loaded: list) -> Path:
     from .. import closedloop as cl
     from .. import report
 
@@ -237,5 +240,4 @@ def _report(out: Path, args: argparse.Namespace, payload: dict, traces: list, lo
             tables=[([f"amplitude ({u_unit or 'input units'})", "freq (Hz)", "open M_l", "comp. M_l", "open M_a", "comp. M_a", "M_a down (x)"],
                      rows)],
             images=[img.name]))
-    page = report.write_html(out / "index.html", "phaserkit evaluate", sections, command=command)
-    print(f"wrote {page}", file=sys.stderr)
+    return report.write_html(out / "index.html", "phaserkit evaluate", sections, command=command)

@@ -1,6 +1,7 @@
 """The users' files, for the subcommands on user data: the options that say how to read a
 recording, one wording for a file that cannot be read, checked reads of recordings and JSON
-files, and JSON writes that refuse NaN."""
+files, JSON writes that refuse NaN, and the batch that puts a command's outputs in place whole
+(:func:`outputs`, :mod:`phaserkit._atomic`)."""
 
 from __future__ import annotations
 
@@ -14,10 +15,15 @@ from typing import Any, Optional
 
 import numpy as np
 
+from .. import _atomic
 from .errors import UserError
 
-__all__ = ["add_data_options", "check_file", "check_fs", "columns", "file_problem", "load", "read_json",
-           "read_text", "write_json"]
+__all__ = ["MAX_JSON_BYTES", "add_data_options", "check_file", "check_fs", "columns", "file_problem", "load",
+           "outputs", "read_json", "read_text", "write_json"]
+
+#: The largest JSON file read (--from, --design): those files hold a few kilobytes; reading a
+#: file of gigabytes whole only to refuse it would take that much memory.
+MAX_JSON_BYTES = 64 << 20
 
 
 def add_data_options(p: argparse.ArgumentParser) -> None:
@@ -95,8 +101,17 @@ def load(path: str, args: argparse.Namespace) -> Any:
     return io.load(path, columns=columns(args.columns), fs=check_fs(args.fs), key=args.key)
 
 
-def write_json(path: Optional[str], payload: dict) -> None:
-    """`payload` as indented JSON at `path` (nothing when `path` is empty); NaN is refused."""
+def outputs() -> _atomic.Batch:
+    """The batch of a command's outputs: ``with files.outputs() as out:`` then ``out.open(path)``,
+    ``out.write_text(path, text)``, ``out.folder(path)``; every one is written to a temporary name
+    beside its target and all are put in place together when the block ends (none on an error or
+    a Ctrl-C). See :mod:`phaserkit._atomic` for what happens to an existing report folder."""
+    return _atomic.Batch()
+
+
+def write_json(path: Optional[str], payload: dict, batch: Optional[_atomic.Batch] = None) -> None:
+    """`payload` as indented JSON at `path` (nothing when `path` is empty); NaN is refused. Put
+    in place with `batch` (:func:`outputs`), else on its own, whole either way."""
     if path:
         try:
             text = json.dumps(payload, indent=2, default=_plain, allow_nan=False)
@@ -106,7 +121,10 @@ def write_json(path: Optional[str], payload: dict) -> None:
                 f"{path}: the results hold NaN or infinite values (the data could not be analysed); "
                 "nothing written"
             ) from None
-        Path(path).write_text(text + "\n", encoding="utf-8")
+        if batch is not None:
+            batch.write_text(path, text + "\n")
+        else:
+            _atomic.write_text(path, text + "\n")
 
 
 def _plain(v: Any) -> Any:
@@ -119,10 +137,15 @@ def _plain(v: Any) -> Any:
 
 def read_text(path: str, what: str, option: Optional[str] = None) -> str:
     """The text of a file given to `option`, checked by :func:`check_file`; a file that is not
-    UTF-8 text is refused as not being a `what` file."""
+    UTF-8 text, or is larger than MAX_JSON_BYTES (the files read as text are the JSON files), is
+    refused as not being a `what` file."""
     check_file(path, option)
     lead = f"{option}: " if option else ""
     try:
+        size = os.path.getsize(path)
+        if size > MAX_JSON_BYTES:  # only the JSON files (--from, --design) are read whole as text
+            raise UserError(f"{lead}{path}: {size / 2**20:.0f} MiB is too large for a {what} file "
+                            f"(at most {MAX_JSON_BYTES >> 20} MiB)")
         return Path(path).read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:
         raise UserError(f"{lead}{path}: not a {what} file (byte {exc.start} is not UTF-8 text)") from None
@@ -138,6 +161,8 @@ def read_json(path: str, what: str, option: Optional[str] = None) -> dict:
         d = json.loads(text)
     except json.JSONDecodeError as exc:
         raise UserError(f"{lead}{path}: not a JSON {what} file ({exc})") from None
+    except RecursionError:  # lists or objects nested thousands deep: no file of ours is
+        raise UserError(f"{lead}{path}: not a JSON {what} file (nested too deeply to read)") from None
     if not isinstance(d, dict):
         raise UserError(f"{lead}{path}: not a JSON {what} file (top level is a JSON {_json_kind(d)})")
     return d

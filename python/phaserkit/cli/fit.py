@@ -93,19 +93,23 @@ def run(args: argparse.Namespace) -> int:
     report = res.to_dict()
     report["data"] = str(args.data)
     report["holdout_loops"] = res.holdout_loops().to_dict()
-    Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-    with open(args.json, "w", encoding="utf-8") as fh:
-        json.dump(report, fh, indent=2, allow_nan=False)
-    Path(args.predictions).parent.mkdir(parents=True, exist_ok=True)
     table = np.column_stack([res.t, res.y, res.y_base, res.y_model])
-    np.savetxt(args.predictions, table, delimiter=",", header="t,y,y_base,y_model", comments="", fmt="%.10g")
-    if args.out:
-        from .. import report as rep
-        from ..report import fit_report
+    # the report, the predictions and the HTML report appear together, each whole, when all are
+    # written (an interrupt or an error leaves the earlier ones)
+    with files.outputs() as out:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        with out.open(args.json) as fh:
+            json.dump(report, fh, indent=2, allow_nan=False)
+        Path(args.predictions).parent.mkdir(parents=True, exist_ok=True)
+        with out.open(args.predictions) as fh:
+            np.savetxt(fh, table, delimiter=",", header="t,y,y_base,y_model", comments="", fmt="%.10g")
+        if args.out:
+            from .. import report as rep
+            from ..report import fit_report
 
-        cols = tuple(c.strip() for c in (args.columns or "t,u,y").split(","))
-        fit_report(res, args.out, title=Path(args.data).name, labels=rep.column_labels(cols),
-                   command=getattr(args, "_argv", None))
+            cols = tuple(c.strip() for c in (args.columns or "t,u,y").split(","))
+            fit_report(res, out.folder(args.out), title=Path(args.data).name, labels=rep.column_labels(cols),
+                       command=getattr(args, "_argv", None))
     names = ", ".join(res.effect_names) or "none"
     print(
         f"effects: {names}; held-out RMSE {res.rmse_before:.4g} -> {res.rmse_after:.4g} "

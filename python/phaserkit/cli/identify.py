@@ -60,17 +60,20 @@ def run(args: argparse.Namespace) -> int:
               f"{s['gain']:9.4g} {s['M_l']:9.4g} {s['M_a']:9.4g}")
     for st in startup:
         print(f"start-up part-loop left out: {st['source']} {st['start_s']:.4g}-{st['stop_s']:.4g} s")
-    files.write_json(args.json, out)
+    with files.outputs() as batch:  # the JSON and the report in place together, whole
+        files.write_json(args.json, out, batch)
+        if args.out:
+            page = _report(batch.folder(args.out), segments, phi,
+                           [(r.source, list(r.loops), r.columns) for r in res.records],
+                           command=getattr(args, "_argv", None))
     if args.out:
-        _report(Path(args.out), segments, phi, [(r.source, list(r.loops), r.columns) for r in res.records],
-                command=getattr(args, "_argv", None))
+        print(f"wrote {Path(args.out) / page.name}", file=sys.stderr)
     return 0
 
 
-def _report(out: Path, segments: list[dict], phi: dict, loops_by_file: list, command: Any = None) -> None:
+def _report(out: Path, segments: list[dict], phi: dict, loops_by_file: list, command: Any = None) -> Path:
     from .. import report
 
-    out.mkdir(parents=True, exist_ok=True)
     panels = []
     units = set()
     for source, lps, cols in loops_by_file:
@@ -94,5 +97,4 @@ def _report(out: Path, segments: list[dict], phi: dict, loops_by_file: list, com
         tables=[(["source", "freq (Hz)", f"amplitude ({unit or 'input units'})", "loops", "lag (deg)", "gain",
                   "M_l", "M_a"], rows)],
         images=imgs)
-    page = report.write_html(out / "index.html", "phaserkit identify", [sec], command=command)
-    print(f"wrote {page}", file=sys.stderr)
+    return report.write_html(out / "index.html", "phaserkit identify", [sec], command=command)
