@@ -15,6 +15,7 @@ array fields) in a form other tools can read back.
 
 from __future__ import annotations
 
+import array
 import csv
 import dataclasses
 import json
@@ -23,15 +24,28 @@ import numbers
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Optional, Sequence, Union
+from typing import Any, Iterable, Iterator, Optional, Sequence, Union
 
 import numpy as np
 
+from . import _atomic
 from ._validate import positive as _positive
 
 __all__ = ["Record", "load", "check_time", "save_json", "save_csv", "to_dict"]
 
 PathLike = Union[str, Path]
+
+#: The longest line of a CSV file read, in characters: a record's line holds a few numbers, and a
+#: file with no line break (or a line of gigabytes) is refused rather than read whole.
+MAX_CSV_LINE = 1 << 20
+# names listed when a column is not found
+_LISTED = 12
+#: An NPZ archive's columns are read only if they unpack to at most NPZ_EXPANSION times the
+#: file's size, or to MAX_NPZ_UNPACKED bytes (whichever is larger): checked from the zip directory
+#: and the arrays' headers before anything is unpacked, so that a small, highly compressed file
+#: cannot take gigabytes of memory. Real records compress a few times at most.
+NPZ_EXPANSION = 100
+MAX_NPZ_UNPACKED = 256 << 20
 
 
 @dataclass(frozen=True)
@@ -414,8 +428,11 @@ def _describe(v: Any) -> str:
 
 
 def _missing(name: str, available: Sequence[str], source: str) -> ValueError:
-    avail = ", ".join(repr(a) for a in available) or "none"
-    return ValueError(f"column {name!r} not found in {source}; available: {avail}")
+    # a header row of thousands of names (or one name of megabytes) is not echoed whole
+    shown = [_shown(str(a)) for a in available[:_LISTED]]
+    more = f" and {len(available) - _LISTED} more" if len(available) > _LISTED else ""
+    avail = ", ".join(shown) + more or "none"
+    return ValueError(f"column {_shown(name)} not found in {source}; available: {avail}")
 
 
 def _unreadable(p: Path, kind: str, exc: BaseException) -> ValueError:
@@ -442,10 +459,20 @@ def _read_npz(p: Path, names: Sequence[str], key: Any) -> dict:
                 f"key: no array {key!r} in {p.name} (in an NPZ file it can only be a row number, for columns "
                 f"holding one row per recording); the file holds: {_holds(files)}"
             )
-        out, shapes = {}, {}
         for name in names:
             if name not in files:
                 raise _missing(name, files, p.name)
+        # every column's size from the headers, before any is unpacked
+        size = p.stat().st_size
+        unpacked = sum(_npz_member_cost(z.zip, name, p) for name in names)
+        if unpacked > max(MAX_NPZ_UNPACKED, NPZ_EXPANSION * size):
+            raise ValueError(
+                f"path: {p.name}: the columns {', '.join(map(repr, names))} would unpack to {unpacked / 2**20:.0f} MiB "
+                f"from a {size / 2**20:.1f} MiB file, refused before unpacking (at most {NPZ_EXPANSION}x the file's "
+                f"size or {MAX_NPZ_UNPACKED >> 20} MiB)"
+            )
+        out, shapes = {}, {}
+        for name in names:
             try:
                 a = z[name]
             except ValueError as exc:  # object arrays (they would need pickle)
@@ -454,6 +481,35 @@ def _read_npz(p: Path, names: Sequence[str], key: Any) -> dict:
             shapes[name] = a
         _row_key_used(key, shapes, p.name)
     return out
+
+
+def _npz_member_cost(archive: zipfile.ZipFile, name: str, p: Path) -> int:
+    """The bytes that reading column `name` of an NPZ archive takes (as float64), from the zip
+    directory and the array's .npy header alone, before anything is unpacked. An array whose
+    header claims more data than its member holds is refused (numpy would allocate it first)."""
+    members = set(archive.namelist())
+    member = f"{name}.npy" if f"{name}.npy" in members else name
+    info = archive.getinfo(member)
+    try:
+        with archive.open(info) as fh:
+            if fh.read(6) != b"\x93NUMPY":
+                return info.file_size  # not .npy data: numpy reads the member as bytes
+            fh.seek(0)
+            version = np.lib.format.read_magic(fh)
+            read_header = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+            shape, _, dtype = read_header(fh)
+            header = fh.tell()
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
+        raise _unreadable(p, "NPZ", exc) from None
+    if dtype.hasobject:
+        return 0  # refused by numpy without pickle, before any allocation
+    count = math.prod(shape)
+    if count * dtype.itemsize > info.file_size - header:
+        raise ValueError(
+            f"column {name!r} in {p.name}: its header claims shape {shape} of {dtype} ({count * dtype.itemsize} "
+            f"bytes), more than the archive holds for it ({info.file_size - header} bytes): a damaged file"
+        )
+    return count * max(dtype.itemsize, 8)  # converted to float64 when read
 
 
 def _read_mat(p: Path, names: Sequence[str], key: Any) -> dict:
@@ -511,46 +567,85 @@ def _read_csv(p: Path, names: Sequence[str], delimiter: Optional[str]) -> dict:
 
 def _read_csv_text(p: Path, names: Sequence[str], delimiter: Optional[str]) -> dict:
     with open(p, newline="", encoding="utf-8-sig") as fh:
-        header_line = fh.readline()
+        lines = _bounded_lines(fh, p)
+        header_line = next(lines, "")
         line_no = 1
         # leading comment lines (instrument exports often start with some) precede the header
         while header_line.lstrip().startswith("#"):
-            header_line = fh.readline()
+            header_line = next(lines, "")
             line_no += 1
         if not header_line.strip():
             raise ValueError(f"{p.name}: empty file or empty header row; a header row of column names is required")
         if delimiter is None:
             delimiter = _guess_delimiter(header_line)
-        rows: Iterable[list]
-        if delimiter == " ":
-            header = header_line.split()
-            rows = (line.split() for line in fh)
-        else:
-            header = next(csv.reader([header_line], delimiter=delimiter))
-            rows = csv.reader(fh, delimiter=delimiter)
+        rows: Any
+        try:
+            if delimiter == " ":
+                header = header_line.split()
+                rows = (line.split() for line in lines)
+            else:
+                header = next(csv.reader([header_line], delimiter=delimiter))
+                rows = csv.reader(lines, delimiter=delimiter)
+        except csv.Error as exc:
+            raise ValueError(f"{p.name}, line {line_no}: not readable as a CSV header row ({exc})") from None
         header = [h.strip() for h in header]
         idx = {}
         for name in names:
             if name not in header:
                 raise _missing(name, header, p.name)
             idx[name] = header.index(name)
-        cols: dict = {name: [] for name in names}
-        for k, row in enumerate(rows):
-            line = line_no + 1 + k
-            if not row or all(not c.strip() for c in row):
-                continue  # blank lines carry no sample; a missing sample shows in the time check
-            r = len(cols[names[0]])  # data row index: the index into the returned arrays
-            for name in names:
-                j = idx[name]
-                if j >= len(row):
-                    raise ValueError(f"column {name!r}, row {r} (line {line}): missing value (row has {len(row)} fields)")
-                cell = row[j].strip()
-                try:
-                    v = float(cell) if cell else math.nan
-                except ValueError:
-                    raise ValueError(f"column {name!r}, row {r} (line {line}): cannot parse {cell!r} as a number") from None
-                cols[name].append(v)
-    return {name: np.asarray(v, dtype=np.float64) for name, v in cols.items()}
+        # values kept as packed doubles (8 bytes each, not a Python float object per value), so
+        # that memory stays near the size of the columns read
+        cols: dict = {name: array.array("d") for name in names}
+        k = -1
+        try:
+            for k, row in enumerate(rows):
+                line = line_no + 1 + k
+                if not row or all(not c.strip() for c in row):
+                    continue  # blank lines carry no sample; a missing sample shows in the time check
+                r = len(cols[names[0]])  # data row index: the index into the returned arrays
+                if len(row) > len(header):
+                    raise ValueError(
+                        f"row {r} (line {line}) of {p.name}: {len(row)} fields, but the header row names {len(header)} "
+                        "columns (a value with no column)"
+                    )
+                for name in names:
+                    j = idx[name]
+                    if j >= len(row):
+                        raise ValueError(f"column {name!r}, row {r} (line {line}): missing value (row has {len(row)} fields)")
+                    cell = row[j].strip()
+                    try:
+                        v = float(cell) if cell else math.nan
+                    except ValueError:
+                        raise ValueError(
+                            f"column {name!r}, row {r} (line {line}): cannot parse {_shown(cell)} as a number"
+                        ) from None
+                    cols[name].append(v)
+        except csv.Error as exc:  # a quoted field left open, or one larger than csv's field limit
+            raise ValueError(f"{p.name}, line {line_no + 2 + k}: not readable as CSV ({exc})") from None
+    return {name: np.frombuffer(v, dtype=np.float64) if len(v) else np.zeros(0) for name, v in cols.items()}
+
+
+def _bounded_lines(fh: Any, p: Path) -> Iterator[str]:
+    """The lines of `fh`, refusing one longer than MAX_CSV_LINE characters before it is read
+    whole (a file without line breaks, a sparse file of zero bytes)."""
+    n = 0
+    while True:
+        line = fh.readline(MAX_CSV_LINE + 1)
+        if not line:
+            return
+        n += 1
+        if len(line) > MAX_CSV_LINE:
+            raise ValueError(
+                f"{p.name}, line {n}: more than {MAX_CSV_LINE} characters without a line break "
+                "(a CSV record has one row of values a line)"
+            )
+        yield line
+
+
+def _shown(text: str, limit: int = 40) -> str:
+    """`text` quoted for a message, cut to `limit` characters (a cell may be a megabyte long)."""
+    return repr(text) if len(text) <= limit else repr(text[: limit - 3] + "...")
 
 
 def _guess_delimiter(line: str) -> str:
@@ -625,7 +720,7 @@ def save_json(result: Any, path: PathLike) -> Path:
     """
     d = to_dict(result)
     p = _path(path)
-    p.write_text(json.dumps(d, indent=2) + "\n", encoding="utf-8")
+    _atomic.write_text(p, json.dumps(d, indent=2) + "\n")
     return p
 
 
@@ -670,7 +765,7 @@ def save_csv(result: Any, path: PathLike) -> Path:
             header = cols
         for i in range(n):
             rows.append([extra[c] if c in extra else arrays[c][i] if c in arrays else scalars.get(c) for c in header])
-    with open(p, "w", newline="", encoding="utf-8") as fh:
+    with _atomic.replacing(p, "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
         w.writerow(header)
         for row in rows:

@@ -123,6 +123,8 @@ def from_json(text: str) -> Any:
         d = json.loads(text)
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ValueError(f"text: not a JSON design file ({exc})") from None
+    except RecursionError:  # arrays or objects nested thousands deep: no design file is
+        raise ValueError("text: not a JSON design file (nested too deeply to read)") from None
     if not isinstance(d, dict) or d.get("format") != FORMAT:
         raise ValueError(f"text: not a {FORMAT} file (format field {d.get('format') if isinstance(d, dict) else None!r})")
     if d.get("version") != FORMAT_VERSION:
