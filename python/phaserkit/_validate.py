@@ -34,6 +34,9 @@ def as_1d(x: Any, name: str, *, min_len: int = 0, finite: bool = True) -> np.nda
     x = real_dtype(x, name)
     try:
         a = np.ascontiguousarray(x, dtype=np.float64)
+    except OverflowError:
+        # a Python int of 400 digits: a number, but not a finite float
+        raise ValueError(f"{name}: holds a number beyond the float range (|x| > 1.8e308); only finite values are allowed") from None
     except (TypeError, ValueError) as exc:
         raise TypeError(f"{name}: expected an array of numbers ({exc})") from None
     if a.ndim == 0:
@@ -56,6 +59,9 @@ def as_2d(x: Any, name: str, *, cols: Optional[int] = None, finite: bool = True)
     x = real_dtype(x, name)
     try:
         a = np.ascontiguousarray(x, dtype=np.float64)
+    except OverflowError:
+        # a Python int of 400 digits: a number, but not a finite float
+        raise ValueError(f"{name}: holds a number beyond the float range (|x| > 1.8e308); only finite values are allowed") from None
     except (TypeError, ValueError) as exc:
         raise TypeError(f"{name}: expected a 2-D array of numbers ({exc})") from None
     if not a.flags.aligned:
@@ -97,11 +103,20 @@ def out_buffer(out: Any, n: int, name: str = "out") -> Optional[np.ndarray]:
     return out
 
 
+def _float(x: Any, name: str) -> float:
+    """float(x) for a real number; one beyond the float range (an int or Fraction of 400 digits,
+    which float() refuses with OverflowError) is a ValueError like any other non-finite value."""
+    try:
+        return float(x)
+    except OverflowError:
+        raise ValueError(f"{name}: must be finite, got {type(x).__name__} beyond the float range (|x| > 1.8e308)") from None
+
+
 def positive(x: Any, name: str, *, allow_zero: bool = False) -> float:
     """A finite real number > 0 (or >= 0)."""
     if isinstance(x, bool) or not isinstance(x, numbers.Real):
         raise TypeError(f"{name}: expected a real number, got {type(x).__name__}")
-    v = float(x)
+    v = _float(x, name)
     if not np.isfinite(v) or (v < 0 if allow_zero else v <= 0):
         raise ValueError(f"{name}: must be {'>= 0' if allow_zero else '> 0'} and finite, got {v!r}")
     return v
@@ -111,7 +126,7 @@ def real(x: Any, name: str) -> float:
     """A finite real number."""
     if isinstance(x, bool) or not isinstance(x, numbers.Real):
         raise TypeError(f"{name}: expected a real number, got {type(x).__name__}")
-    v = float(x)
+    v = _float(x, name)
     if not np.isfinite(v):
         raise ValueError(f"{name}: must be finite, got {v!r}")
     return v

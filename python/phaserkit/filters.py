@@ -86,11 +86,12 @@ class _Streaming:
             pass
         except ValueError:
             # Native refuses out=x (two distinct buffers needed); copy below. Others are real.
-            if out is None or not isinstance(out, np.ndarray) or not np.may_share_memory(x, out):
+            # (numpy says empty views share no memory; the native borrow check may still see one)
+            if out is None or not isinstance(out, np.ndarray) or not (out.size == 0 or np.may_share_memory(x, out)):
                 raise
         a = as_1d(x, "x", finite=False)
         buf = out_buffer(out, a.shape[0])
-        if buf is not None and np.may_share_memory(a, buf):
+        if buf is not None and (buf.size == 0 or np.may_share_memory(a, buf)):
             a = a.copy()  # in place (out=x): read from a copy
         return self._native.process(a, buf)  # type: ignore[no-any-return]
 

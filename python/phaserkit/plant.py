@@ -329,11 +329,12 @@ class Plant:
             pass
         except ValueError:
             # Native refuses out=u (two distinct buffers needed); copy below. Others are real.
-            if out is None or not isinstance(out, np.ndarray) or not np.may_share_memory(u, out):
+            # (numpy says empty views share no memory; the native borrow check may still see one)
+            if out is None or not isinstance(out, np.ndarray) or not (out.size == 0 or np.may_share_memory(u, out)):
                 raise
         x = as_1d(u, "u", finite=False)
         buf = out_buffer(out, x.shape[0])
-        if buf is not None and np.may_share_memory(x, buf):
+        if buf is not None and (buf.size == 0 or np.may_share_memory(x, buf)):
             x = x.copy()  # in place (out=u): read from a copy
         return self._native.process(x, buf)  # type: ignore[return-value]
 

@@ -507,18 +507,37 @@ class Preisach:
 
 def _rebuild(spec: dict, extra: dict, state: np.ndarray) -> Preisach:
     """Unpickle: rebuild the model, its settings, its initial state, then its memory."""
-    if spec["kind"] == "relays":
+    # a pickle is data from outside: its layout is checked before anything is built (a corrupted
+    # one raised KeyError here)
+    kind = spec.get("kind") if isinstance(spec, dict) else None
+    keys = _SPEC_KEYS.get(kind) if isinstance(kind, str) else None
+    if keys is None or set(spec) != keys:
+        got = sorted(map(str, spec)) if isinstance(spec, dict) else type(spec).__name__
+        raise ValueError(f"state: a Preisach pickle's spec holds 'kind' ('relays' or 'density') and its arguments, got {got}")
+    if not isinstance(extra, dict) or set(extra) != _EXTRA_KEYS:
+        got = sorted(map(str, extra)) if isinstance(extra, dict) else type(extra).__name__
+        raise ValueError(f"state: a Preisach pickle's settings hold {sorted(_EXTRA_KEYS)}, got {got}")
+    if kind == "relays":
         nat = _native.Preisach.from_relays(spec["alpha"], spec["beta"], spec["weight"])
     else:
         nat = _native.Preisach.from_density(spec["weights"], spec["u_min"], spec["u_max"], spec["reversible"])
-    nat.set_capacity(int(extra["capacity"]))
-    if extra["chatter_tol"] > 0:
-        nat.set_chatter_tol(float(extra["chatter_tol"]))
-    init = np.ascontiguousarray(extra["initial_memory"], dtype=np.float64)
+    cap = integer(extra["capacity"], "capacity", minimum=8)
+    if cap > _MAX_CAPACITY:
+        raise ValueError(f"capacity: must lie in [8, {_MAX_CAPACITY}], got {cap}")
+    nat.set_capacity(cap)
+    tol = real(extra["chatter_tol"], "chatter_tol")
+    if tol > 0:
+        nat.set_chatter_tol(tol)
+    init = as_1d(extra["initial_memory"], "initial")
     if init.size:
         nat.set_initial("points", init, None)
-    nat.set_state(np.ascontiguousarray(state, dtype=np.float64))
+    nat.set_state(as_1d(state, "state"))
     return Preisach(nat, spec)
+
+
+# what a pickle's spec and settings hold (Preisach.__reduce__ writes them)
+_SPEC_KEYS = {"relays": {"kind", "alpha", "beta", "weight"}, "density": {"kind", "weights", "u_min", "u_max", "reversible"}}
+_EXTRA_KEYS = {"capacity", "chatter_tol", "initial_memory"}
 
 
 # ---------------------------------------------------------------------- densities
