@@ -30,7 +30,7 @@ Properties checked on every call:
   ``process_sample`` agrees with ``process`` (bit for bit for the Preisach operator).
 
 The cases run in a child process: a crash (segfault, abort, a Rust panic that aborts) or a hang
-(one case running longer than 20 s) is a failed child, reported with the calls of the case that
+(nothing done for 60 s) is a failed child, reported with the calls of the case that
 was running, and the parent starts a new child for the rest of the budget. Each failure is
 printed with a standalone reproducer (the preamble below followed by the case's calls, which end
 in the ``assert`` that failed); the first occurrence of each kind is shrunk by Hypothesis and
@@ -219,7 +219,7 @@ MUST_REFUSE = {"2d", "c128", "str", "bigint"}
 PLAIN = {"c", "f32", "i64", "strided", "rev", "unaligned", "ro", "scalar", "np64", "0d", "list", "ld"}
 PROCESSORS = ["SosFilter", "VariablePhaser", "HilbertPhaser", "PDPhaser", "Preisach", "Plant"]
 LINEAR_MAX = 1e150  # phaserkit._native.LINEAR_MAX, read again at start-up
-CASE_TIMEOUT_S = 20.0
+CASE_TIMEOUT_S = 60.0
 SHRINK_SECONDS = 6.0
 ROUND_EXAMPLES = 150
 
@@ -308,6 +308,7 @@ class Stats:
         self.progress: Optional[Callable[[], None]] = None  # writes the counts for the parent
         self.kinds: list = []  # the case kinds drawn from, repeated by weight
         self.stopping = False  # a _StopRound was raised (Hypothesis may then complain instead)
+        self.shrink_s = SHRINK_SECONDS  # time given to Hypothesis to shrink a round's failures
 
 
 STATS = Stats()
@@ -1600,13 +1601,15 @@ WEIGHTS = {**{k: 13 for k in PROCESSORS}, "simulate": 6, "relay_basis": 4, "desi
 
 def run_case(data: Any, fd: Optional[int]) -> None:
     if time.monotonic() > STATS.deadline or (
-            STATS.round_failed_at is not None and time.monotonic() - STATS.round_failed_at > SHRINK_SECONDS):
+            STATS.round_failed_at is not None and time.monotonic() - STATS.round_failed_at > STATS.shrink_s):
         STATS.stopping = True
         raise _StopRound
     STATS.cases += 1
     if STATS.cases % 25 == 0 and STATS.progress is not None:
         STATS.progress()
     case = Case(fd)
+    # the watchdog, re-armed at every case and left armed between them: a stall anywhere (a call,
+    # Hypothesis between cases) ends the child with a traceback of where it was
     faulthandler.dump_traceback_later(CASE_TIMEOUT_S, exit=True)
     try:
         kind = STATS.kinds[data.draw(st.integers(0, len(STATS.kinds) - 1), label="case kind")]
@@ -1633,8 +1636,6 @@ def run_case(data: Any, fd: Optional[int]) -> None:
             return
         STATS.round_failed_at = STATS.round_failed_at or time.monotonic()
         raise
-    finally:
-        faulthandler.cancel_dump_traceback_later()
 
 
 def record(sig: tuple, message: str, lines: list) -> None:
@@ -1662,7 +1663,14 @@ def child_main(args: argparse.Namespace) -> int:
     if known.exists():
         for s in json.loads(known.read_text()):
             STATS.reported[tuple(s)] = 0
-    STATS.deadline = time.monotonic() + args.seconds
+    # modules the cases import lazily, imported before the clock starts (on a loaded machine the
+    # first scipy.signal import can take longer than the watchdog's limit)
+    import scipy.signal  # noqa: F401
+
+    design.lead_phaser(30.0, (0.1, 10.0), order=2)
+    closedloop.pi_filter(100.0, 1.0, 10.0)
+    STATS.deadline = time.monotonic() + max(0.0, args.until - time.time())
+    STATS.shrink_s = args.shrink_seconds
     only = WEIGHTS if args.only is None else args.only.split(",")
     STATS.kinds = [k for k in WEIGHTS if k in only for _ in range(WEIGHTS[k])]
 
@@ -1705,6 +1713,7 @@ def child_main(args: argparse.Namespace) -> int:
             findings.flush()
         write_progress()
         rnd += 1
+    faulthandler.cancel_dump_traceback_later()
     return 0
 
 
@@ -1734,13 +1743,14 @@ def parent_main(args: argparse.Namespace) -> int:
         for f in ("findings.jsonl", "progress.json", "case.py"):
             (work / f).unlink(missing_ok=True)
         cmd = [sys.executable, str(Path(__file__).resolve()), "--child", str(work), "--seed", str(seed + 7919 * children),
-               "--seconds", f"{left_s:.3f}", "--cases", str(left_cases), "--memory-gb", str(args.memory_gb)]
+               "--until", f"{time.time() + left_s:.3f}", "--cases", str(left_cases), "--memory-gb", str(args.memory_gb)]
         if args.only:
             cmd += ["--only", args.only]
+        cmd += ["--shrink-seconds", str(args.shrink_seconds)]
         children += 1
         try:
             proc = subprocess.run(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                  timeout=left_s + CASE_TIMEOUT_S + 60)
+                                  timeout=left_s + 2 * CASE_TIMEOUT_S + 60)
             rc, err = proc.returncode, proc.stderr
         except subprocess.TimeoutExpired as e:
             rc, err = None, (e.stderr or b"").decode(errors="replace") if isinstance(e.stderr, bytes) else (e.stderr or "")
@@ -1766,7 +1776,7 @@ def parent_main(args: argparse.Namespace) -> int:
         elif rc < 0:
             what = f"crash: signal {signal.Signals(-rc).name}"
         elif "Timeout (" in err:
-            what = f"hang: one case ran longer than {CASE_TIMEOUT_S:g} s"
+            what = f"hang: nothing done for {CASE_TIMEOUT_S:g} s"
         else:
             what = f"child exited with status {rc}"
         calls_run = [m.group(1) for m in (re.search(r"attempt\(lambda: ([\w.]+)\(", ln) for ln in lines) if m]
@@ -1812,10 +1822,13 @@ def main(argv: Optional[list] = None) -> int:
     p.add_argument("--cases", type=int, default=10**9, help="stop after this many cases (with --seed: reproducible)")
     p.add_argument("--seed", type=int, default=None, help="Hypothesis seed (default: random, printed)")
     p.add_argument("--save", default=None, help="folder for the reproducers (default: a new temporary folder)")
+    p.add_argument("--shrink-seconds", type=float, default=SHRINK_SECONDS,
+                   help=f"time to shrink each round's failures to small reproducers (default {SHRINK_SECONDS:g})")
     p.add_argument("--memory-gb", type=int, default=4, help="address-space limit of the child (GiB)")
     p.add_argument("--only", default=None, help="comma-separated case kinds (default: all): " + ", ".join(WEIGHTS))
     p.add_argument("--stats", action="store_true", help="print how many calls of each kind returned or raised what")
     p.add_argument("--child", default=None, help=argparse.SUPPRESS)
+    p.add_argument("--until", type=float, default=0.0, help=argparse.SUPPRESS)  # the child's deadline (epoch s)
     args = p.parse_args(argv)
     if args.only is not None:
         bad = [k for k in args.only.split(",") if k not in WEIGHTS]

@@ -16,7 +16,7 @@ import pytest
 
 FUZZ = Path(__file__).with_name("fuzz_native.py")
 SEED = 20240917
-# about 25 s on a loaded two-core machine of the CI's kind
+# about 15-20 s of CPU (each kind of failure adds up to 2 s of shrinking)
 CASES = 2000
 # a cap for a much slower machine: it then runs fewer cases (the count is printed), never fails for it
 SECONDS = 150.0
@@ -26,7 +26,7 @@ SECONDS = 150.0
 def test_fuzz_native_finds_nothing(tmp_path):
     proc = subprocess.run(
         [sys.executable, str(FUZZ), "--seed", str(SEED), "--cases", str(CASES), "--seconds", str(SECONDS),
-         "--save", str(tmp_path)],
+         "--shrink-seconds", "2", "--save", str(tmp_path)],
         capture_output=True, text=True, timeout=SECONDS + 180,
     )
     summary = [line for line in proc.stdout.splitlines() if " calls, " in line]
