@@ -2,11 +2,12 @@
 //! `phaserkit.closedloop` owns the API (copies of the caller's objects, the target line, the
 //! measures); this runs its per-sample loop on the native objects behind its processors.
 
+use crate::blocks::{readonly, without_gil};
 use crate::convert::{check_finite, slice, to_py, LINEAR_MAX};
 use crate::filters::{PyHilbertPhaser, PyPdPhaser, PySosFilter, PyVariablePhaser};
 use crate::plant::PyPlant;
 use crate::preisach::PyPreisach;
-use numpy::{PyArray1, PyReadonlyArray1};
+use numpy::PyArray1;
 use phaserkit_core::closedloop::{run, LoopConfig, LoopSignals, Sample};
 use phaserkit_core::phaser::{HilbertPhaser, PdPhaser, VariablePhaser};
 use phaserkit_core::plant::Plant;
@@ -117,8 +118,8 @@ pub fn feedback_loop<'py>(
     plant: &Bound<'py, PyAny>,
     compensator: Option<&Bound<'py, PyAny>>,
     loop_filter: Option<&Bound<'py, PyAny>>,
-    reference: PyReadonlyArray1<'py, f64>,
-    target: PyReadonlyArray1<'py, f64>,
+    reference: &Bound<'py, PyArray1<f64>>,
+    target: &Bound<'py, PyArray1<f64>>,
     gain: f64,
     bias: f64,
     feedforward: bool,
@@ -127,8 +128,9 @@ pub fn feedback_loop<'py>(
     hi: f64,
     bound: f64,
 ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>, usize)> {
-    let r = slice(&reference, "reference")?.to_vec();
-    let t = slice(&target, "target")?.to_vec();
+    // The loop reads copies only: no numpy borrow is left while the GIL is released.
+    let r = slice(&readonly(reference, "reference")?, "reference")?.to_vec();
+    let t = slice(&readonly(target, "target")?, "target")?.to_vec();
     if r.len() != t.len() {
         return Err(PyValueError::new_err(format!(
             "target: expected shape ({},) like the reference, got ({},)",
@@ -155,7 +157,7 @@ pub fn feedback_loop<'py>(
     let n = r.len();
     let (mut u, mut y, mut v) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     let (pt, ct, ft) = (p.target(), c.as_mut().map(Held::target), f.as_mut().map(Held::target));
-    let done = py.allow_threads(|| {
+    let done = without_gil(py, || {
         run_on(&cfg, pt, ct, ft, LoopSignals { reference: &r, target: &t, u: &mut u, y: &mut y, v: &mut v })
     });
     Ok((PyArray1::from_vec(py, u), PyArray1::from_vec(py, y), PyArray1::from_vec(py, v), done))

@@ -4,13 +4,15 @@
 //! Each class's streaming verbs come from `streaming_pymethods!` (streaming.rs); only its
 //! constructor and accessors are written here.
 
-use crate::convert::{check_aligned, check_input, into_fresh, run, short_block, slice, to_py};
-use numpy::{BorrowError, PyArray1, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
+use crate::blocks::{into_new, readonly, run_block, short_block, Input};
+use crate::convert::{check_aligned, slice, to_py};
+use numpy::{BorrowError, PyArray1, PyArrayMethods, PyUntypedArrayMethods};
 use phaserkit_core::estimator::Estimator;
 use phaserkit_core::phaser::{
     estimator_kind, HilbertPhaser, Interp, PdPhaser, PhaseSchedule, Structure, VariablePhaser, VariableTable,
 };
 use phaserkit_core::sos::SosCascade;
+use phaserkit_core::Streaming;
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::types::PyFloat;
 use pyo3::prelude::*;
@@ -35,7 +37,7 @@ fn not_writeable(e: BorrowError) -> PyErr {
     match e {
         BorrowError::NotWriteable => PyTypeError::new_err("out: array is read-only"),
         other => PyValueError::new_err(format!(
-            "out: cannot write into this array ({other}): it must not share memory with the input; pass a separate buffer"
+            "out: cannot write into this array ({other}): it must not share memory with the input, nor with an array another call is using; pass a separate buffer"
         )),
     }
 }
@@ -45,56 +47,56 @@ fn not_writeable(e: BorrowError) -> PyErr {
 /// `x` is a Python float (one sample) or a 1-D C-contiguous float64 array; `out` is None or a
 /// writeable C-contiguous float64 array of the same length not sharing memory with `x` (that
 /// raises ValueError naming `out`). Anything else raises TypeError, the signal for the Python
-/// wrapper to coerce and call again, so the common case costs one call. Every check, finiteness included, runs before `f` touches the
-/// state. Returns `out` when given, else a new array.
-pub(crate) fn process_any<'py, F>(
+/// wrapper to coerce and call again, so the common case costs one call. Every sample is checked
+/// on the copy that `p` processes, and a refused one leaves the state as it was
+/// (`crate::blocks::run_block`); arrays are borrowed through numpy's registry except on the
+/// short-block path, which takes them only when no borrow of this crate is live
+/// (`crate::blocks::short_block`). Returns `out` when given, else a new array.
+pub(crate) fn process_any<'py, P>(
     py: Python<'py>,
     x: &Bound<'py, PyAny>,
     out: Option<&Bound<'py, PyAny>>,
     arg: &'static str,
     limit: f64,
-    mut f: F,
+    p: &mut P,
 ) -> PyResult<Bound<'py, PyArray1<f64>>>
 where
-    F: FnMut(&[f64], &mut [f64]) + Send,
+    P: Streaming + Send,
 {
     if let Ok(v) = x.downcast::<PyFloat>() {
+        // One sample, copied out of the float: `xs` is this call's own.
         let xs = [v.value()];
         let Some(o) = out else {
-            check_input(&xs, arg, limit)?;
-            return into_fresh(py, &xs, &mut f);
+            return into_new(py, 1, |ys| run_block(py, Input::of(&xs), ys, arg, limit, p));
         };
         let oa = out_array(o, 1)?;
         check_aligned(&oa, "out")?;
         let mut rw = oa.try_readwrite().map_err(not_writeable)?;
-        check_input(&xs, arg, limit)?;
         let ys = rw.as_slice_mut().map_err(|_| PyTypeError::new_err("out: expected a C-contiguous float64 array"))?;
-        f(&xs, ys);
+        run_block(py, Input::of(&xs), ys, arg, limit, p)?;
         drop(rw);
         return Ok(oa);
     }
     let xa = x
         .downcast::<PyArray1<f64>>()
         .map_err(|_| PyTypeError::new_err(format!("{arg}: expected a 1-D float64 numpy array")))?;
-    if let Some(r) = short_block(py, xa, out, arg, limit, &mut f) {
+    if let Some(r) = short_block(py, xa, out, arg, limit, p) {
         return r;
     }
     check_aligned(xa, arg)?;
-    let ro = xa.try_readonly().map_err(|e| PyValueError::new_err(format!("{arg}: {e}")))?;
+    let ro = readonly(xa, arg)?;
     let xs = ro
         .as_slice()
         .map_err(|_| PyTypeError::new_err(format!("{arg}: expected a C-contiguous float64 array")))?;
     let Some(o) = out else {
-        check_input(xs, arg, limit)?;
-        return into_fresh(py, xs, &mut f);
+        return into_new(py, xs.len(), |ys| run_block(py, Input::of(xs), ys, arg, limit, p));
     };
     let oa = out_array(o, xs.len())?;
     check_aligned(&oa, "out")?;
     match oa.try_readwrite() {
         Ok(mut rw) => {
-            check_input(xs, arg, limit)?;
             let ys = rw.as_slice_mut().map_err(|_| PyTypeError::new_err("out: expected a C-contiguous float64 array"))?;
-            run(py, xs, ys, &mut f);
+            run_block(py, Input::of(xs), ys, arg, limit, p)?;
         }
         // `out` overlaps `x` (out=x): a ValueError, not a panic. The Python wrapper then copies
         // `x` and calls again, so in-place use works there without a copy on every call.
@@ -130,7 +132,8 @@ pub struct PySosFilter {
 streaming_pymethods!(PySosFilter, state_doc = " Flat (n * 2) copy of scipy's zi.", {
     /// `sos` is the flat row-major (n, 6) array.
     #[new]
-    fn new(sos: PyReadonlyArray1<'_, f64>) -> PyResult<Self> {
+    fn new(sos: &Bound<'_, PyArray1<f64>>) -> PyResult<Self> {
+        let sos = readonly(sos, "sos")?;
         Ok(PySosFilter { inner: SosCascade::new(slice(&sos, "sos")?).map_err(to_py)? })
     }
 
@@ -159,8 +162,8 @@ streaming_pymethods!(PyVariablePhaser, {
                         release_s, hysteresis, initial_amplitude, structure))]
     #[allow(clippy::too_many_arguments)]
     fn new(
-        amplitudes: PyReadonlyArray1<'_, f64>,
-        table: PyReadonlyArray1<'_, f64>,
+        amplitudes: &Bound<'_, PyArray1<f64>>,
+        table: &Bound<'_, PyArray1<f64>>,
         n_sections: usize,
         interp: &str,
         poly_degree: usize,
@@ -172,6 +175,7 @@ streaming_pymethods!(PyVariablePhaser, {
         initial_amplitude: f64,
         structure: &str,
     ) -> PyResult<Self> {
+        let (amplitudes, table) = (readonly(amplitudes, "amplitudes")?, readonly(table, "sos_table")?);
         let interp = match interp {
             "linear" => Interp::Linear,
             "poly" => Interp::Poly { degree: poly_degree },
@@ -233,9 +237,9 @@ streaming_pymethods!(PyHilbertPhaser, {
                         initial_amplitude))]
     #[allow(clippy::too_many_arguments)]
     fn new(
-        window: PyReadonlyArray1<'_, f64>,
-        amplitudes: PyReadonlyArray1<'_, f64>,
-        phi_deg: PyReadonlyArray1<'_, f64>,
+        window: &Bound<'_, PyArray1<f64>>,
+        amplitudes: &Bound<'_, PyArray1<f64>>,
+        phi_deg: &Bound<'_, PyArray1<f64>>,
         estimator: Option<&str>,
         fs: Option<f64>,
         attack_s: f64,
@@ -243,6 +247,7 @@ streaming_pymethods!(PyHilbertPhaser, {
         hysteresis: f64,
         initial_amplitude: f64,
     ) -> PyResult<Self> {
+        let (window, amplitudes, phi_deg) = (readonly(window, "window")?, readonly(amplitudes, "amplitudes")?, readonly(phi_deg, "phi_deg")?);
         let sched = schedule(slice(&amplitudes, "amplitudes")?, slice(&phi_deg, "phi_deg")?)?;
         let est = make_estimator(estimator, fs, attack_s, release_s, hysteresis, initial_amplitude)?;
         let inner = HilbertPhaser::new(slice(&window, "window")?, sched, est).map_err(to_py)?;
@@ -280,14 +285,15 @@ streaming_pymethods!(PyPdPhaser, {
         fs: f64,
         rolloff_hz: f64,
         exact: bool,
-        amplitudes: PyReadonlyArray1<'_, f64>,
-        phi_deg: PyReadonlyArray1<'_, f64>,
+        amplitudes: &Bound<'_, PyArray1<f64>>,
+        phi_deg: &Bound<'_, PyArray1<f64>>,
         estimator: Option<&str>,
         attack_s: f64,
         release_s: f64,
         hysteresis: f64,
         initial_amplitude: f64,
     ) -> PyResult<Self> {
+        let (amplitudes, phi_deg) = (readonly(amplitudes, "amplitudes")?, readonly(phi_deg, "phi_deg")?);
         let sched = schedule(slice(&amplitudes, "amplitudes")?, slice(&phi_deg, "phi_deg")?)?;
         let est = make_estimator(estimator, Some(fs), attack_s, release_s, hysteresis, initial_amplitude)?;
         let inner = PdPhaser::new(f0_hz, fs, rolloff_hz, exact, sched, est).map_err(to_py)?;

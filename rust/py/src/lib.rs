@@ -1,8 +1,12 @@
 //! phaserkit-py: the only crate that knows Python. It exposes `phaserkit._native`, a private
 //! module; the public classes, their docs and pickling live in `python/phaserkit`.
 //!
-//! Every heavy call borrows the numpy buffer read-only, validates it (so a bad block leaves the
-//! object untouched), releases the GIL and runs the core loop over the slice.
+//! Every call that takes numpy memory follows one rule (blocks.rs, docs/contracts.md "Native
+//! memory"): it checks the values it processes on a copy of its own (so neither a bad block
+//! nor another thread writing the input meanwhile can leave the object changed or let a
+//! refused value through), borrows arrays through numpy's registry (the short-block path skips
+//! it only while no borrow of this crate is live), and releases the GIL only through
+//! `blocks::without_gil`.
 
 // Every unsafe operation sits in its own `unsafe` block with a `// SAFETY:` comment saying why it
 // holds, also inside unsafe functions, and every unsafe function documents its contract.
@@ -12,6 +16,7 @@
 
 use pyo3::prelude::*;
 
+mod blocks;
 mod closedloop;
 mod convert;
 mod filters;

@@ -4,7 +4,8 @@
 use crate::convert::{check_finite, sample_value, slice, to_py};
 use crate::filters::process_any;
 use crate::preisach::PyPreisach;
-use numpy::{PyArray1, PyArray2, PyReadonlyArray1};
+use crate::blocks::readonly;
+use numpy::{PyArray1, PyArray2};
 use phaserkit_core::plant::{Method, Plant, PlantState, Stages};
 use phaserkit_core::preisach::PreisachState;
 use pyo3::exceptions::PyValueError;
@@ -48,8 +49,8 @@ impl PyPlant {
     }
 
     /// A float or a 1-D C-contiguous float64 array; `out` may be `u` itself. Shares the
-    /// filters' entry point: checks first, the GIL kept for short blocks, a fresh output array
-    /// without numpy's borrow registry (see `crate::filters::process_any`).
+    /// filters' entry point: every sample checked on the copy that is processed, the GIL kept
+    /// for short blocks (see `crate::filters::process_any`).
     #[pyo3(signature = (u, out=None))]
     fn process<'py>(
         &mut self,
@@ -57,8 +58,7 @@ impl PyPlant {
         u: &Bound<'py, PyAny>,
         out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let inner = &mut self.inner;
-        process_any(py, u, out, "u", f64::INFINITY, |x, y| inner.process_block(x, y))
+        process_any(py, u, out, "u", f64::INFINITY, &mut self.inner)
     }
 
     /// One sample (a float or a numpy floating scalar, finite) to one float: the cheapest call
@@ -90,7 +90,9 @@ impl PyPlant {
     /// Restore the linear state and the Preisach turning points (None without hysteresis).
     /// Checked in full before anything changes.
     #[pyo3(signature = (linear, hysteresis=None))]
-    fn set_state(&mut self, linear: PyReadonlyArray1<'_, f64>, hysteresis: Option<PyReadonlyArray1<'_, f64>>) -> PyResult<()> {
+    fn set_state(&mut self, linear: &Bound<'_, PyArray1<f64>>, hysteresis: Option<&Bound<'_, PyArray1<f64>>>) -> PyResult<()> {
+        let linear = readonly(linear, "state linear")?;
+        let hysteresis = hysteresis.map(|a| readonly(a, "state hysteresis")).transpose()?;
         let x = slice(&linear, "state linear")?.to_vec();
         let h = match &hysteresis {
             Some(a) => Some(PreisachState { points: slice(a, "state hysteresis")?.to_vec() }),

@@ -6,10 +6,11 @@
 //! `TypeError` so that the Python wrapper can coerce them and call again (its fast path for the
 //! common case costs one call).
 
-use crate::convert::{check_aligned, check_finite, into_fresh, run, short_block, to_py};
+use crate::blocks::{into_new, readonly, run_block, short_block, without_gil, Input};
+use crate::convert::{check_aligned, check_finite, to_py};
 use numpy::ndarray::Array2;
 use numpy::{
-    PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
+    PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods,
 };
 use phaserkit_core::nnls::{nnls_gram as core_nnls_gram, NnlsError};
 use phaserkit_core::preisach::{
@@ -29,12 +30,6 @@ pub struct PyPreisach {
 fn contiguous<'a>(a: &'a PyReadonlyArray1<'_, f64>, arg: &str) -> PyResult<&'a [f64]> {
     check_aligned(a, arg)?;
     a.as_slice().map_err(|_| PyTypeError::new_err(format!("{arg}: expected a C-contiguous float64 array")))
-}
-
-/// Run `p` over the finite-checked `x` into a new array (the GIL released for long blocks).
-fn into_new_array<'py>(py: Python<'py>, p: &mut Preisach, x: &[f64]) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    check_finite(x, "u")?;
-    into_fresh(py, x, &mut |x: &[f64], ys: &mut [f64]| p.process_block(x, ys))
 }
 
 fn parse_initial(kind: &str, points: Option<PyReadonlyArray1<'_, f64>>, steps: Option<usize>, p: &Preisach) -> PyResult<Initial> {
@@ -66,10 +61,11 @@ fn parse_initial(kind: &str, points: Option<PyReadonlyArray1<'_, f64>>, steps: O
 impl PyPreisach {
     #[staticmethod]
     fn from_relays(
-        alpha: PyReadonlyArray1<'_, f64>,
-        beta: PyReadonlyArray1<'_, f64>,
-        weight: PyReadonlyArray1<'_, f64>,
+        alpha: &Bound<'_, PyArray1<f64>>,
+        beta: &Bound<'_, PyArray1<f64>>,
+        weight: &Bound<'_, PyArray1<f64>>,
     ) -> PyResult<Self> {
+        let (alpha, beta, weight) = (readonly(alpha, "alpha")?, readonly(beta, "beta")?, readonly(weight, "weight")?);
         let inner = Preisach::from_relays(contiguous(&alpha, "alpha")?, contiguous(&beta, "beta")?, contiguous(&weight, "weight")?)
             .map_err(to_py)?;
         Ok(PyPreisach { inner })
@@ -78,11 +74,13 @@ impl PyPreisach {
     #[staticmethod]
     #[pyo3(signature = (weights, u_min, u_max, reversible=None))]
     fn from_density(
-        weights: PyReadonlyArray2<'_, f64>,
+        weights: &Bound<'_, PyArray2<f64>>,
         u_min: f64,
         u_max: f64,
-        reversible: Option<PyReadonlyArray1<'_, f64>>,
+        reversible: Option<&Bound<'_, PyArray1<f64>>>,
     ) -> PyResult<Self> {
+        let weights = readonly(weights, "weights")?;
+        let reversible = reversible.map(|a| readonly(a, "reversible")).transpose()?;
         let shape = weights.shape();
         if shape[0] != shape[1] {
             return Err(PyValueError::new_err(format!(
@@ -105,7 +103,8 @@ impl PyPreisach {
 
     /// Set the initial state (and go there). `kind` in negative/positive/demagnetised/points.
     #[pyo3(signature = (kind, points=None, steps=None))]
-    fn set_initial(&mut self, kind: &str, points: Option<PyReadonlyArray1<'_, f64>>, steps: Option<usize>) -> PyResult<()> {
+    fn set_initial(&mut self, kind: &str, points: Option<&Bound<'_, PyArray1<f64>>>, steps: Option<usize>) -> PyResult<()> {
+        let points = points.map(|a| readonly(a, "initial")).transpose()?;
         let init = parse_initial(kind, points, steps, &self.inner)?;
         self.inner = self.inner.clone().with_initial(&init).map_err(to_py)?;
         Ok(())
@@ -134,10 +133,10 @@ impl PyPreisach {
             .downcast::<PyArray1<f64>>()
             .map_err(|_| PyTypeError::new_err("u: expected a 1-D float64 numpy array"))?;
         let inner = &mut self.inner;
-        if let Some(r) = short_block(py, ua, out, "u", f64::INFINITY, &mut |x: &[f64], ys: &mut [f64]| inner.process_block(x, ys)) {
+        if let Some(r) = short_block(py, ua, out, "u", f64::INFINITY, inner) {
             return r;
         }
-        let ro = ua.try_readonly().map_err(|e| PyValueError::new_err(format!("u: {e}")))?;
+        let ro = readonly(ua, "u")?;
         let oa = match out {
             None => None,
             Some(o) => {
@@ -159,18 +158,19 @@ impl PyPreisach {
         };
         let oa = match oa {
             Some(oa) => oa,
-            None => return into_new_array(py, inner, contiguous(&ro, "u")?),
+            None => {
+                let x = contiguous(&ro, "u")?;
+                return into_new(py, x.len(), |ys| run_block(py, Input::of(x), ys, "u", f64::INFINITY, inner));
+            }
         };
-        let mut block = |x: &[f64], ys: &mut [f64]| inner.process_block(x, ys);
         check_aligned(&oa, "out")?;
         match oa.try_readwrite() {
             Ok(mut rw) => {
                 let x = contiguous(&ro, "u")?;
-                check_finite(x, "u")?;
                 let ys = rw
                     .as_slice_mut()
                     .map_err(|_| PyTypeError::new_err("out: expected a writeable C-contiguous float64 array"))?;
-                run(py, x, ys, &mut block);
+                run_block(py, Input::of(x), ys, "u", f64::INFINITY, inner)?;
             }
             Err(_) => {
                 // `out` overlaps `u` (in-place use) or is read-only: work from a copy of `u`.
@@ -179,11 +179,11 @@ impl PyPreisach {
                 drop(ro);
                 let mut rw = oa
                     .try_readwrite()
-                    .map_err(|e| PyValueError::new_err(format!("out: not writeable ({e})")))?;
+                    .map_err(|e| PyValueError::new_err(format!("out: cannot write into this array ({e})")))?;
                 let ys = rw
                     .as_slice_mut()
                     .map_err(|_| PyTypeError::new_err("out: expected a writeable C-contiguous float64 array"))?;
-                run(py, &xv, ys, &mut block);
+                run_block(py, Input::of(&xv), ys, "u", f64::INFINITY, inner)?;
             }
         }
         Ok(oa)
@@ -243,7 +243,8 @@ impl PyPreisach {
         PyArray1::from_vec(py, self.inner.state().points)
     }
 
-    fn set_state(&mut self, points: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
+    fn set_state(&mut self, points: &Bound<'_, PyArray1<f64>>) -> PyResult<()> {
+        let points = readonly(points, "state")?;
         let s = PreisachState { points: contiguous(&points, "state")?.to_vec() };
         self.inner.set_state(&s).map_err(to_py)
     }
@@ -267,22 +268,26 @@ impl PyPreisach {
 #[allow(clippy::too_many_arguments)]
 fn relay_basis<'py>(
     py: Python<'py>,
-    u: PyReadonlyArray1<'py, f64>,
+    u: &Bound<'py, PyArray1<f64>>,
     n: usize,
     u_min: f64,
     u_max: f64,
     kind: &str,
-    points: Option<PyReadonlyArray1<'py, f64>>,
+    points: Option<&Bound<'py, PyArray1<f64>>>,
     steps: Option<usize>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let x = contiguous(&u, "u")?;
-    check_finite(x, "u")?;
+    let (u, points) = (readonly(u, "u")?, points.map(|a| readonly(a, "initial")).transpose()?);
+    // Built from a copy, checked, with no borrow left while the GIL is released: a thread that
+    // writes into `u` meanwhile changes nothing (the copy is 1 / cells of the basis's size).
+    let x = contiguous(&u, "u")?.to_vec();
+    drop(u);
+    check_finite(&x, "u")?;
     let cells = cells_of(n)?
         .filter(|&c| x.len().checked_mul(c).is_some_and(|t| t <= (1usize << 28)))
         .ok_or_else(|| PyValueError::new_err(format!("n: the basis ({} x n(n+1)/2 values) exceeds 2^28 values for n = {n}; use fewer samples or cells", x.len())))?;
     let init = checked_initial(n, u_min, u_max, kind, points, steps)?;
     let mut buf = vec![0.0; x.len() * cells];
-    let res = py.allow_threads(|| core_relay_basis(x, n, u_min, u_max, &init, &mut buf));
+    let res = without_gil(py, || core_relay_basis(&x, n, u_min, u_max, &init, &mut buf));
     res.map_err(to_py)?;
     let arr = Array2::from_shape_vec((x.len(), cells), buf).map_err(|e| PyValueError::new_err(e.to_string()))?;
     Ok(PyArray2::from_owned_array(py, arr))
@@ -319,19 +324,25 @@ fn basis_setup(n: usize, u_min: f64, u_max: f64, kind: &str, points: Option<PyRe
 #[allow(clippy::too_many_arguments)]
 fn relay_basis_rows<'py>(
     py: Python<'py>,
-    u: PyReadonlyArray1<'py, f64>,
+    u: &Bound<'py, PyArray1<f64>>,
     n: usize,
     u_min: f64,
     u_max: f64,
-    rows: PyReadonlyArray1<'py, i64>,
-    sos: Option<PyReadonlyArray2<'py, f64>>,
+    rows: &Bound<'py, PyArray1<i64>>,
+    sos: Option<&Bound<'py, PyArray2<f64>>>,
     kind: &str,
-    points: Option<PyReadonlyArray1<'py, f64>>,
+    points: Option<&Bound<'py, PyArray1<f64>>>,
     steps: Option<usize>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let x = contiguous(&u, "u")?;
-    check_finite(x, "u")?;
+    let (u, rows) = (readonly(u, "u")?, readonly(rows, "rows")?);
+    let sos = sos.map(|a| readonly(a, "sos")).transpose()?;
+    let points = points.map(|a| readonly(a, "initial")).transpose()?;
+    // From copies, as `relay_basis`: `u` costs 8 bytes a sample beside the pass's own memory.
+    let x = contiguous(&u, "u")?.to_vec();
+    drop(u);
+    check_finite(&x, "u")?;
     let (cells, init) = basis_setup(n, u_min, u_max, kind, points, steps)?;
+    check_aligned(&rows, "rows")?;
     let r = rows.as_slice().map_err(|_| PyTypeError::new_err("rows: expected a C-contiguous int64 array"))?;
     let mut idx = Vec::with_capacity(r.len());
     for (k, &v) in r.iter().enumerate() {
@@ -348,13 +359,15 @@ fn relay_basis_rows<'py>(
             if a.shape()[1] != 6 {
                 return Err(PyValueError::new_err(format!("sos: expected shape (k, 6), got {:?}", a.shape())));
             }
+            check_aligned(a, "sos")?;
             let flat = a.as_slice().map_err(|_| PyTypeError::new_err("sos: expected a C-contiguous float64 array"))?;
             parse_sos(flat, "sos").map_err(to_py)?
         }
         None => Vec::new(),
     };
+    drop((rows, sos));
     let mut buf = vec![0.0; idx.len() * cells];
-    let res = py.allow_threads(|| core_relay_basis_rows(x, n, u_min, u_max, &init, &sections, &idx, &mut buf));
+    let res = without_gil(py, || core_relay_basis_rows(&x, n, u_min, u_max, &init, &sections, &idx, &mut buf));
     res.map_err(to_py)?;
     let arr = Array2::from_shape_vec((idx.len(), cells), buf).map_err(|e| PyValueError::new_err(e.to_string()))?;
     Ok(PyArray2::from_owned_array(py, arr))
@@ -366,22 +379,29 @@ fn relay_basis_rows<'py>(
 #[pyo3(signature = (h, b, x0=None, maxiter=0))]
 fn nnls_gram<'py>(
     py: Python<'py>,
-    h: PyReadonlyArray2<'py, f64>,
-    b: PyReadonlyArray1<'py, f64>,
-    x0: Option<PyReadonlyArray1<'py, f64>>,
+    h: &Bound<'py, PyArray2<f64>>,
+    b: &Bound<'py, PyArray1<f64>>,
+    x0: Option<&Bound<'py, PyArray1<f64>>>,
     maxiter: usize,
 ) -> PyResult<Option<Bound<'py, PyArray1<f64>>>> {
-    let bv = contiguous(&b, "b")?;
+    let (h, b) = (readonly(h, "h")?, readonly(b, "b")?);
+    let x0 = x0.map(|a| readonly(a, "x0")).transpose()?;
+    // The solver reads `h` again at every step: it works on copies, checked by the core, with no
+    // borrow left while the GIL is released (the copy of `h` costs a p x p matrix, against the
+    // solver's O(p^3) work).
+    let bv = contiguous(&b, "b")?.to_vec();
     let p = bv.len();
     if h.shape() != [p, p] {
         return Err(PyValueError::new_err(format!("h: expected shape ({p}, {p}) like b, got {:?}", h.shape())));
     }
-    let hv = h.as_slice().map_err(|_| PyTypeError::new_err("h: expected a C-contiguous float64 array"))?;
+    check_aligned(&h, "h")?;
+    let hv = h.as_slice().map_err(|_| PyTypeError::new_err("h: expected a C-contiguous float64 array"))?.to_vec();
     let xv = match &x0 {
-        Some(a) => Some(contiguous(a, "x0")?),
+        Some(a) => Some(contiguous(a, "x0")?.to_vec()),
         None => None,
     };
-    match py.allow_threads(|| core_nnls_gram(hv, bv, xv, maxiter)) {
+    drop((h, b, x0));
+    match without_gil(py, || core_nnls_gram(&hv, &bv, xv.as_deref(), maxiter)) {
         Ok(x) => Ok(Some(PyArray1::from_vec(py, x))),
         Err(NnlsError::NotPositiveDefinite) => Ok(None),
         Err(NnlsError::Invalid(e)) => Err(to_py(e)),

@@ -81,8 +81,9 @@ impl FlatState for PdPhaser {
 /// constructor and accessors), given in braces.
 ///
 /// * `process(x, out=None)`: a float or a 1-D float64 array through
-///   `crate::filters::process_any` (every check before the state changes, inputs up to
-///   `LINEAR_MAX`, the GIL released for long blocks, `out` filled and returned);
+///   `crate::filters::process_any` (inputs up to `LINEAR_MAX`, checked on the copy that is
+///   processed, a refused one leaving the state as it was; the GIL released for long blocks;
+///   `out` filled and returned);
 /// * `process_sample(x)`: one finite float or numpy floating scalar (at most `LINEAR_MAX`) to
 ///   one float (`crate::convert::sample_value`);
 /// * `reset()`, `copy()`, `state()` (a new flat float64 array) and `set_state(s)`.
@@ -107,10 +108,7 @@ macro_rules! streaming_pymethods {
                 x: &::pyo3::Bound<'py, ::pyo3::PyAny>,
                 out: ::std::option::Option<&::pyo3::Bound<'py, ::pyo3::PyAny>>,
             ) -> ::pyo3::PyResult<::pyo3::Bound<'py, ::numpy::PyArray1<f64>>> {
-                let inner = &mut self.inner;
-                $crate::filters::process_any(py, x, out, "x", $crate::convert::LINEAR_MAX, |a, b| {
-                    ::phaserkit_core::Streaming::process_block(&mut *inner, a, b)
-                })
+                $crate::filters::process_any(py, x, out, "x", $crate::convert::LINEAR_MAX, &mut self.inner)
             }
 
             fn process_sample(&mut self, x: &::pyo3::Bound<'_, ::pyo3::PyAny>) -> ::pyo3::PyResult<f64> {
@@ -133,7 +131,8 @@ macro_rules! streaming_pymethods {
                 ::numpy::PyArray1::from_vec(py, $crate::streaming::FlatState::flat_state(&self.inner))
             }
 
-            fn set_state(&mut self, s: ::numpy::PyReadonlyArray1<'_, f64>) -> ::pyo3::PyResult<()> {
+            fn set_state(&mut self, s: &::pyo3::Bound<'_, ::numpy::PyArray1<f64>>) -> ::pyo3::PyResult<()> {
+                let s = $crate::blocks::readonly(s, "state")?;
                 $crate::streaming::FlatState::set_flat_state(&mut self.inner, $crate::convert::slice(&s, "state")?)
             }
 
