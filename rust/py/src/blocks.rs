@@ -189,6 +189,17 @@ where
     let n = x.len.min(ys.len());
     let x = Input { ptr: x.ptr, len: n };
     let ys = &mut ys[..n];
+    if n == 1 {
+        // A control loop's one-sample call: the copy is a local (the chunk loop's memcpy call
+        // and buffer cost it some 20 ns).
+        // SAFETY: `x` points at one readable, aligned float64 value (see `Input::of`).
+        let v = unsafe { x.ptr.read() };
+        if !within(v, limit) {
+            return Err(refused(v, 0, arg, limit));
+        }
+        p.process_block(&[v], ys);
+        return Ok(());
+    }
     let saved = if n > CHUNK {
         // SAFETY: `x` points at n readable, aligned float64 values (see `Input::of`); the GIL
         // is held, and this view is dropped before it is released.
@@ -206,11 +217,7 @@ where
         chunks(x, ys, limit, p)
     };
     let Err((i, v)) = res else { return Ok(()) };
-    // The message a check before the call gives (the value as this call read it).
-    let err = match check_input_at(&[v], arg, limit, i) {
-        Err(e) => e,
-        Ok(()) => unreachable_refusal(arg, i),
-    };
+    let err = refused(v, i, arg, limit);
     if let (true, Some(s)) = (i >= CHUNK, &saved) {
         // A state `state()` gave is always taken back (the trait's contract); should a core bug
         // break that, the message says so rather than claim the state is untouched.
@@ -221,11 +228,16 @@ where
     Err(err)
 }
 
-/// `copy_chunk` refused a value `check_input_at` accepts: the two tests disagree (a bug), said
-/// plainly instead of a panic.
+/// The error for sample `i` of a block, `v` as this call read it: the message a check before the
+/// call gives.
 #[cold]
-fn unreachable_refusal(arg: &'static str, i: usize) -> PyErr {
-    PyValueError::new_err(format!("{arg}[{i}]: refused by the block check but not by the input check (a phaserkit bug)"))
+fn refused(v: f64, i: usize, arg: &'static str, limit: f64) -> PyErr {
+    match check_input_at(&[v], arg, limit, i) {
+        Err(e) => e,
+        // `within` refused a value `check_input_at` accepts: the two tests disagree (a bug),
+        // said plainly rather than a panic.
+        Ok(()) => PyValueError::new_err(format!("{arg}[{i}]: refused by the block check but not by the input check (a phaserkit bug)")),
+    }
 }
 
 /// `a` borrowed read-only through numpy's registry, or ValueError naming `arg` when another
