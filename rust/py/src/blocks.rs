@@ -34,6 +34,7 @@ use phaserkit_core::Streaming;
 use pyo3::exceptions::PyValueError;
 use pyo3::marker::Ungil;
 use pyo3::prelude::*;
+use std::marker::PhantomData;
 use std::mem::MaybeUninit;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -100,30 +101,36 @@ fn none_released() -> bool {
     RELEASED.load(Ordering::Relaxed) == 0
 }
 
-/// An input block as a pointer and a length: the loop reads it only by copying out of it, and
-/// holds no reference to memory a Python thread may be writing meanwhile.
+/// An input block as a pointer and a length, living no longer than the slice it was made from:
+/// the loop reads it only by copying out of it, and holds no reference to memory a Python thread
+/// may be writing meanwhile.
 #[derive(Clone, Copy)]
-pub(crate) struct Input {
+pub(crate) struct Input<'a> {
     ptr: *const f64,
     len: usize,
+    _of: PhantomData<&'a [f64]>,
 }
 
-// SAFETY: an `Input` is made from a slice whose memory outlives the call that uses it (a numpy
-// buffer the caller has borrowed, or the caller's own Vec), and it is only read from; sending it
-// to the thread-free part of the same call is what a `&[f64]` would allow.
-unsafe impl Send for Input {}
+// SAFETY: an `Input` points into a slice that outlives it (its lifetime) and is only read from;
+// sending it to the thread-free part of the same call is what a `&[f64]` would allow.
+unsafe impl Send for Input<'_> {}
 // SAFETY: as for `Send`: shared, it is still only read from.
-unsafe impl Sync for Input {}
+unsafe impl Sync for Input<'_> {}
 
-impl Input {
-    pub(crate) fn of(x: &[f64]) -> Self {
-        Input { ptr: x.as_ptr(), len: x.len() }
+impl<'a> Input<'a> {
+    pub(crate) fn of(x: &'a [f64]) -> Self {
+        Input { ptr: x.as_ptr(), len: x.len(), _of: PhantomData }
+    }
+
+    /// The first `n` values (n at most `len`).
+    fn first(self, n: usize) -> Self {
+        Input { len: n.min(self.len), ..self }
     }
 }
 
 /// Copy samples `start..start + m` of `x` into `buf` and check them there: Ok(the copy) or
 /// Err((the index in `x` of the first refused sample, its value as copied)).
-fn copy_chunk(x: Input, start: usize, buf: &mut [MaybeUninit<f64>], limit: f64) -> Result<&[f64], (usize, f64)> {
+fn copy_chunk<'b>(x: Input<'_>, start: usize, buf: &'b mut [MaybeUninit<f64>], limit: f64) -> Result<&'b [f64], (usize, f64)> {
     let m = buf.len();
     assert!(start <= x.len && m <= x.len - start, "a chunk inside the block");
     // SAFETY: `x` points at `x.len` readable, aligned float64 values (see `Input::of`) and
@@ -154,7 +161,7 @@ fn all_within(xs: &[f64], limit: f64) -> bool {
 
 /// `p` over the copy of `x`, chunk by chunk, into `ys` (at most `x.len` values): Err at the
 /// first refused sample, the chunks before it processed.
-fn chunks<P: Streaming>(x: Input, ys: &mut [f64], limit: f64, p: &mut P) -> Result<(), (usize, f64)> {
+fn chunks<P: Streaming>(x: Input<'_>, ys: &mut [f64], limit: f64, p: &mut P) -> Result<(), (usize, f64)> {
     // A one-sample call (a control loop's) copies into a buffer of a cache line or two: a 16 KiB
     // frame costs it tens of nanoseconds in stack probes and cold lines.
     if ys.len() <= SMALL {
@@ -166,7 +173,7 @@ fn chunks<P: Streaming>(x: Input, ys: &mut [f64], limit: f64, p: &mut P) -> Resu
 /// Blocks up to this long use a small copy buffer.
 const SMALL: usize = 16;
 
-fn chunks_in<const C: usize, P: Streaming>(x: Input, ys: &mut [f64], limit: f64, p: &mut P) -> Result<(), (usize, f64)> {
+fn chunks_in<const C: usize, P: Streaming>(x: Input<'_>, ys: &mut [f64], limit: f64, p: &mut P) -> Result<(), (usize, f64)> {
     let mut buf = [MaybeUninit::<f64>::uninit(); C];
     for (k, y) in ys.chunks_mut(C).enumerate() {
         let xs = copy_chunk(x, k * C, &mut buf[..y.len()], limit)?;
@@ -182,12 +189,12 @@ fn chunks_in<const C: usize, P: Streaming>(x: Input, ys: &mut [f64], limit: f64,
 /// raises before anything runs and `ys` stays untouched), and its state is saved: only when
 /// another thread changed `x` during the call can a later chunk be refused, and then the state
 /// is put back (`ys` holds the chunks before it).
-pub(crate) fn run_block<P>(py: Python<'_>, x: Input, ys: &mut [f64], arg: &'static str, limit: f64, p: &mut P) -> PyResult<()>
+pub(crate) fn run_block<P>(py: Python<'_>, x: Input<'_>, ys: &mut [f64], arg: &'static str, limit: f64, p: &mut P) -> PyResult<()>
 where
     P: Streaming + Send,
 {
     let n = x.len.min(ys.len());
-    let x = Input { ptr: x.ptr, len: n };
+    let x = x.first(n);
     let ys = &mut ys[..n];
     if n == 1 {
         // A control loop's one-sample call: the copy is a local (the chunk loop's memcpy call
