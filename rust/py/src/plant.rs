@@ -1,10 +1,10 @@
 //! Bindings of the plant y = L[u] + Gamma[u]. The Python class `phaserkit.Plant` owns one of
 //! these and carries the docs, the zpk -> num/den conversion and pickling.
 
+use crate::blocks::readonly;
 use crate::convert::{check_finite, sample_value, slice, to_py};
 use crate::filters::process_any;
 use crate::preisach::PyPreisach;
-use crate::blocks::readonly;
 use numpy::{PyArray1, PyArray2};
 use phaserkit_core::plant::{Method, Plant, PlantState, Stages};
 use phaserkit_core::preisach::PreisachState;
