@@ -24,6 +24,9 @@ from . import _native
 from ._validate import real_dtype, as_1d, as_2d, integer, out_buffer, phi_deg as _phi_deg, positive, real
 
 __all__ = ["SosFilter", "VariablePhaser", "HilbertPhaser", "PDPhaser", "ESTIMATORS", "INTERPS", "STRUCTURES", "WINDOWS"]
+# A masked array's fast path would read the values under its mask (checked as an exact type
+# first: an isinstance test of a plain ndarray against np.ma costs a one-sample call ~0.1 us).
+_MASKED = np.ma.MaskedArray
 
 #: Amplitude estimators accepted by the variable phasers.
 ESTIMATORS = ("instantaneous", "peak", "reversal")
@@ -77,7 +80,7 @@ class _Streaming:
         ValueError
             If `x` holds NaN or Inf (naming the first index); the state is then unchanged.
         """
-        if isinstance(x, np.ma.MaskedArray):  # the fast path would read the values under the mask
+        if type(x) is not np.ndarray and isinstance(x, _MASKED):
             x = as_1d(x, "x", finite=False)
         try:
             # Fast path, one native call: a float or a C-contiguous float64 1-D array goes

@@ -29,6 +29,9 @@ from ._validate import as_1d, out_buffer, positive, real
 from .preisach import Preisach
 
 __all__ = ["Plant", "PlantState"]
+# A masked array's fast path would read the values under its mask (checked as an exact type
+# first: an isinstance test of a plain ndarray against np.ma costs a one-sample call ~0.1 us).
+_MASKED = np.ma.MaskedArray
 
 _METHODS = ("bilinear", "zoh")
 # Highest order of the linear part: the core builds order x order state matrices (and a
@@ -319,7 +322,7 @@ class Plant:
         >>> p.process([0.25, 1.0]).tolist()
         [0.5, 1.0]
         """
-        if isinstance(u, np.ma.MaskedArray):  # the fast path would read the values under the mask
+        if type(u) is not np.ndarray and isinstance(u, _MASKED):
             u = as_1d(u, "u", finite=False)
         try:
             # Fast path, one native call: a float or a C-contiguous float64 1-D array goes

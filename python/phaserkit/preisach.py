@@ -30,6 +30,9 @@ from . import _native
 from ._validate import as_1d, as_2d, integer, out_buffer, real
 
 __all__ = ["Preisach", "relay_basis", "gaussian_weights", "uniform_weights"]
+# A masked array's fast path would read the values under its mask (checked as an exact type
+# first: an isinstance test of a plain ndarray against np.ma costs a one-sample call ~0.1 us).
+_MASKED = np.ma.MaskedArray
 
 InitialLike = Union[str, Any]
 
@@ -357,7 +360,7 @@ class Preisach:
         >>> y1.shape, y2.shape
         ((2,), (1,))
         """
-        if isinstance(u, np.ma.MaskedArray):  # the fast path would read the values under the mask
+        if type(u) is not np.ndarray and isinstance(u, _MASKED):
             u = as_1d(u, "u", finite=False)
         try:
             # Fast path: a contiguous float64 1-D array goes straight to Rust, which checks
