@@ -128,16 +128,16 @@ def test_a_row_with_an_extra_field_is_refused_naming_it(tmp_path: Path, capsys: 
 
 def test_native_messages_print_floats_in_g_and_are_cut(monkeypatch: pytest.MonkeyPatch,
                                                       capsys: pytest.CaptureFixture[str]) -> None:
-    """The extension prints floats in full decimal (1e300 in 301 digits: a 632-character
-    message); the command line writes them with %g."""
+    """The extension once printed floats in full decimal (1e300 in 301 digits: a 632-character
+    message); it writes them short now, and the command line writes any such number with %g."""
     from phaserkit import _native
     from phaserkit.cli import design as cli_design
 
-    try:
+    with pytest.raises(ValueError) as info:
         _native.Preisach.from_density(np.array([[1.0]]), 1e300, -1e300, None)
-    except ValueError as exc:
-        native = exc
-    assert len(str(native)) > 600
+    assert str(info.value) == "u_max: must be > u_min (-1e+300 <= 1e+300)"
+    # a message in the old form (another extension, an older build): the CLI still shortens it
+    native = ValueError("u_max: must be > u_min (-1" + "0" * 300 + " <= 1" + "0" * 300 + ")")
 
     def build(args: object) -> None:
         raise native
