@@ -675,14 +675,16 @@ def gaussian_weights(
     grid_total = tot * (1.0 - rev_frac)
     if w.sum() <= 0 and grid_total > 0:
         raise ValueError("gaussian: the density has no mass on the grid; widen the parameters or the range")
-    w = w * (grid_total / w.sum()) if w.sum() > 0 else w
+    # shares of the mass first, then the mass (grid_total / w.sum() overflows for a total near the
+    # float range or a density of little mass)
+    w = w / w.sum() * grid_total if w.sum() > 0 else w
     rev = np.zeros(n)
     if rev_frac > 0:
         with np.errstate(over="ignore", under="ignore"):
             rv = _normal_pdf(pts, mm, ms).sum(axis=1)
         if not rv.sum() > 0:
             raise ValueError("reversible: the interaction density has no mass on the grid; widen interaction_std")
-        rev = rv * (tot * rev_frac / rv.sum())
+        rev = rv / rv.sum() * (tot * rev_frac)
     return w, rev
 
 
@@ -706,7 +708,9 @@ def uniform_weights(
     if tot <= 0:
         raise ValueError(f"total: must be > 0, got {tot!r}")
     w = np.tril(np.ones((n, n))) - 0.5 * np.eye(n)
-    w *= tot * (1.0 - rev_frac) / w.sum()
+    # shares of the total first, then the total: total / w.sum() would overflow for a total near
+    # the float range (1.7e308 / 0.5 at n = 1)
+    w = w / w.sum() * (tot * (1.0 - rev_frac))
     rev = np.full(n, tot * rev_frac / n)
     return w, rev
 

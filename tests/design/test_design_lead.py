@@ -326,6 +326,12 @@ def test_phaser_nested_roots_name_the_argument():
 
 
 def test_freqresp_overflow_names_the_frequency():
+    # a zero's factor then a pole's: a lead's response far above its band is its high-frequency
+    # gain (|s|^2 at 1e300 Hz overflowed before the poles divided it down)
     ph = D.lead_phaser(30.0, (1.0, 10.0), order=2)
+    h = ph.freqresp([1.0, 1e300])
+    z, p, k = ph.zpk
+    assert abs(h[1]) == pytest.approx(abs(k))
+    two_zeros = D.from_zpk([-1.0, -2.0], [], 1.0, (1.0, 10.0))
     with pytest.raises(ValueError, match=r"f_hz\[1\] is 1e\+300"):
-        ph.freqresp([1.0, 1e300])
+        two_zeros.freqresp([1.0, 1e300])

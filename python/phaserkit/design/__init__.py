@@ -46,7 +46,7 @@ True
 from __future__ import annotations
 
 # the limits and the file format are not in __all__ but stay reachable here, as they always were
-from ._arguments import MAX_DECADES, MAX_ORDER, MIN_DESIGN_RATIO
+from ._arguments import MAX_BAND_HZ, MAX_DECADES, MAX_ORDER, MIN_BAND_HZ, MIN_DESIGN_RATIO
 from .bilinear import bilinear_sos
 from .conversions import from_ba, from_control, from_sos, from_zpk, paper_phaser
 from .export import FORMAT, FORMAT_VERSION, c_header, from_json, load, save, to_json

@@ -15,10 +15,13 @@ from .. import _validate as V
 __all__ = [
     "METHODS",
     "MAX_DECADES",
+    "MIN_BAND_HZ",
+    "MAX_BAND_HZ",
     "MIN_DESIGN_RATIO",
     "MAX_ORDER",
     "check_band",
     "check_design_band",
+    "check_frequency",
     "check_order",
     "check_method",
     "check_fs_for_band",
@@ -36,6 +39,14 @@ METHODS = ("minimax", "paper", "oustaloup", "matsuda")
 MAX_DECADES = 15
 MIN_DESIGN_RATIO = 1.0 + 1e-6
 
+# Every frequency a design is made for (band edges, a PD phaser's f0 and roll-off) lies in this
+# range, in Hz. The designs are scale invariant, but their products of roots, the band's centre
+# sqrt(f1 f2) and the report's walk of 40 octaves either way are computed in float64: within
+# 1e-12 to 1e12 Hz none of them can overflow or underflow at any order up to MAX_ORDER, far
+# outside it (1e300 Hz, 1e-300 Hz) they do. No instrument the designs are for runs outside it.
+MIN_BAND_HZ = 1e-12
+MAX_BAND_HZ = 1e12
+
 
 # Rational phasers above this order gain nothing measurable (docs/design.md: the error falls
 # geometrically and is at rounding level by order 16) and their design time and memory grow
@@ -44,7 +55,8 @@ MAX_ORDER = 64
 
 
 def check_band(band_hz: Any, name: str = "band_hz") -> Tuple[float, float]:
-    """A band (f1, f2) in Hz with 0 < f1 < f2, at most MAX_DECADES wide; errors name `name`."""
+    """A band (f1, f2) in Hz with 0 < f1 < f2, at most MAX_DECADES wide, both edges within
+    [MIN_BAND_HZ, MAX_BAND_HZ]; errors name `name`."""
     if isinstance(band_hz, (str, bytes)) or not hasattr(band_hz, "__len__"):
         raise TypeError(f"{name}: expected a pair (f1, f2) in Hz, got {type(band_hz).__name__}")
     if len(band_hz) != 2:
@@ -58,7 +70,19 @@ def check_band(band_hz: Any, name: str = "band_hz") -> Tuple[float, float]:
         raise ValueError(
             f"{name}: spans {decades:.4g} decades, at most {MAX_DECADES} are allowed, got ({f1!r}, {f2!r})"
         )
+    if not (MIN_BAND_HZ <= f1 and f2 <= MAX_BAND_HZ):
+        raise ValueError(
+            f"{name}: the band edges must lie in [{MIN_BAND_HZ:g}, {MAX_BAND_HZ:g}] Hz, got ({f1!r}, {f2!r})"
+        )
     return f1, f2
+
+
+def check_frequency(f_hz: Any, name: str) -> float:
+    """A design frequency (Hz) in [MIN_BAND_HZ, MAX_BAND_HZ]; errors name `name`."""
+    f = V.positive(f_hz, name)
+    if not MIN_BAND_HZ <= f <= MAX_BAND_HZ:
+        raise ValueError(f"{name}: must lie in [{MIN_BAND_HZ:g}, {MAX_BAND_HZ:g}] Hz, got {f!r}")
+    return f
 
 
 def check_design_band(band_hz: Any) -> Tuple[float, float]:

@@ -147,19 +147,26 @@ def matsuda(phi: float, w1: float, w2: float, n: int) -> Corners:
     alpha = phi / (np.pi / 2)
     wc = np.sqrt(w1 * w2)
     x = np.geomspace(w1 / wc, w2 / wc, 2 * n + 1)
-    # inverse differences: v_0 = f, v_{k+1}(x) = (x - x_k) / (v_k(x) - v_k(x_k))
+    nan = np.full(n, np.nan)
+    # inverse differences: v_0 = f, v_{k+1}(x) = (x - x_k) / (v_k(x) - v_k(x_k)). A phase so small
+    # that x**alpha rounds to 1 at two points (1e-14 deg over a decade) divides by zero: the
+    # fraction does not exist there, which callers see as NaN corners (not a warning).
     v = x**alpha
     a = np.empty(2 * n + 1)
-    for k in range(2 * n + 1):
-        a[k] = v[k]
-        v[k + 1 :] = (x[k + 1 :] - x[k]) / (v[k + 1 :] - a[k])
-    # fold the fraction from the bottom: R = a_k + (s - x_k) / R_{k+1}, as num/den polynomials
-    num, den = np.array([a[2 * n]]), np.array([1.0])
-    for k in range(2 * n - 1, -1, -1):
-        num, den = np.polyadd(a[k] * num, np.polymul([1.0, -x[k]], den)), num
+    with np.errstate(all="ignore"):
+        for k in range(2 * n + 1):
+            a[k] = v[k]
+            v[k + 1 :] = (x[k + 1 :] - x[k]) / (v[k + 1 :] - a[k])
+        if not np.all(np.isfinite(a)):
+            return nan, nan
+        # fold the fraction from the bottom: R = a_k + (s - x_k) / R_{k+1}, as num/den polynomials
+        num, den = np.array([a[2 * n]]), np.array([1.0])
+        for k in range(2 * n - 1, -1, -1):
+            num, den = np.polyadd(a[k] * num, np.polymul([1.0, -x[k]], den)), num
+    if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den)) and num[0] != 0 and den[0] != 0):
+        return nan, nan
     zr, pr = np.roots(num), np.roots(den)
     if np.any(np.abs(zr.imag) > 1e-9 * np.abs(zr)) or np.any(np.abs(pr.imag) > 1e-9 * np.abs(pr)):
-        nan = np.full(n, np.nan)
         return nan, nan  # not a real lead: callers check with valid()
     zr, pr = np.sort(-zr.real), np.sort(-pr.real)
     return zr * wc, pr * wc
@@ -198,6 +205,11 @@ def corners_for(
     if start is not None:
         cands.append(start)
     ok = [c for c in cands if valid(c) is not None]
+    if not ok:
+        # phi too small for float64 to hold a zero apart from its pole (1e-149 deg; 1e-5 deg over
+        # the narrowest band at order 64): Oustaloup's placement, the zeros on their poles, as
+        # method="oustaloup" gives; its phase error is phi itself
+        return cands[0]
     st = min(ok, key=lambda c: max_phase_error(c, phi, w1, w2, 801))
     return minimax(phi, w1, w2, n, st, max_gain_range_db)
 
@@ -215,8 +227,12 @@ def normalised_roots(
     if phi_deg < 0:
         z, p = p, z
     wc = 2 * np.pi * np.sqrt(band[0] * band[1])
-    k = 1.0 / abs(zpk_response(z, p, 1.0, np.array([1j * wc]))[0])
-    return np.sort(z)[::-1], np.sort(p)[::-1], k
+    g = abs(zpk_response(z, p, 1.0, np.array([1j * wc]))[0])
+    if not (np.isfinite(g) and g > 0):
+        # a zero and a pole per factor keep it near 1 for any band check_band allows
+        raise ValueError(f"band_hz: the design's gain at the band's centre is {g!r} in float64; "
+                         f"got ({band[0]!r}, {band[1]!r})")
+    return np.sort(z)[::-1], np.sort(p)[::-1], 1.0 / g
 
 
 # ---------------------------------------------------------------------------------------------

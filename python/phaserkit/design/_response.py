@@ -50,12 +50,19 @@ def check_response(h: np.ndarray, f: np.ndarray) -> None:
 
 
 def zpk_response(z: np.ndarray, p: np.ndarray, k: float, s: np.ndarray) -> np.ndarray:
-    """k * prod(s - z) / prod(s - p) at the complex frequencies s, factor by factor."""
+    """k * prod(s - z) / prod(s - p) at the complex frequencies s, factor by factor.
+
+    A zero's factor is followed by a pole's, so that a phaser's products stay near its gain (all
+    zeros first would reach |s|^n: 1e300 at 32 pairs around 1e9 Hz). Computed without warnings:
+    a response beyond the float range is inf (or NaN), for the caller to check.
+    """
     h = np.full(s.shape, complex(k))
-    for r in z:
-        h = h * (s - r)
-    for r in p:
-        h = h / (s - r)
+    with np.errstate(all="ignore"):
+        for i in range(max(len(z), len(p))):
+            if i < len(z):
+                h = h * (s - z[i])
+            if i < len(p):
+                h = h / (s - p[i])
     return h
 
 

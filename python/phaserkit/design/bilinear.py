@@ -43,14 +43,31 @@ def bilinear_sos(zeros: Any, poles: Any, gain: float, fs: float, f_warp_hz: floa
     w = 2 * np.pi * f_warp_hz
     if not 0 < w < np.pi * fs:
         raise ValueError(f"f_warp_hz: must lie in (0, fs/2) = (0, {fs / 2!r}) Hz, got {f_warp_hz!r}")
-    K = w / np.tan(w / (2 * fs))
-    if np.any(np.isclose(p, K)) or np.any(np.isclose(z, K)):
-        raise ValueError("poles: a root at s = K maps to infinity under the bilinear transform")
-    with np.errstate(over="ignore", invalid="ignore"):
+    # K = w / tan(w / 2 fs) is 2 fs to rounding below w / 2 fs = 1e-8 (the next term is
+    # (w / 2 fs)^2 / 3 relative), where w / 2 fs may also underflow to 0 (f_warp_hz / fs < 1e-308)
+    x = w / (2 * fs)
+    K = w / np.tan(x) if x >= 1e-8 else 2 * fs
+    if not np.isfinite(K):
+        raise ValueError(f"fs: 2 fs = {2 * fs!r} is beyond the float range (the bilinear transform's constant); "
+                         f"fs must be at most {np.finfo(float).max / 2:g} Hz")
+    # Every step below may overflow for roots near the float range or gains beyond it: each result
+    # is checked and refused naming its argument, not warned about.
+    with np.errstate(all="ignore"):
+        if np.any(np.isclose(p, K)) or np.any(np.isclose(z, K)):
+            raise ValueError("poles: a root at s = K maps to infinity under the bilinear transform")
         kd = gain * np.prod(K - z) / np.prod(K - p)
-    zd = (K + z) / (K - z)
-    pd = (K + p) / (K - p)
+        zd = (K + z) / (K - z)
+        pd = (K + p) / (K - p)
     for name, r, rd in (("poles", p, pd), ("zeros", z, zd)):
+        with np.errstate(all="ignore"):
+            both = np.stack([K + r, K - r, rd]) if len(r) else np.zeros((3, 0), complex)
+        bad = ~np.all(np.isfinite(both.real) & np.isfinite(both.imag), axis=0)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ValueError(
+                f"{name}[{i}]: {complex(r[i])!r} rad/s overflows the bilinear map (K + r) / (K - r) at K = {K:g} "
+                "(2 fs, prewarped); roots must lie within the float range's reach of K"
+            )
         lost = (rd == 1) & (r != 0)
         if lost.any():
             i = int(np.argmax(lost))
@@ -62,6 +79,12 @@ def bilinear_sos(zeros: Any, poles: Any, gain: float, fs: float, f_warp_hz: floa
         raise ValueError(f"gain: the discrete gain overflows ({gain!r} times the ratio of the root products); rescale the roots")
     zd = np.concatenate([zd, -np.ones(len(p) - len(z))])
     zw = np.exp(1j * w / fs)
+    with np.errstate(all="ignore"):
+        return _sections(z, p, zd, pd, kd, zw)
+
+
+def _sections(z: np.ndarray, p: np.ndarray, zd: np.ndarray, pd: np.ndarray, kd: Any, zw: complex) -> np.ndarray:
+    """The sections of the mapped roots, unit gain at `zw` each, the first carrying `kd`."""
     if np.all(z.imag == 0) and np.all(p.imag == 0):
         # order by the s-plane magnitude of the root (frequency of the corner); extra zeros at -1 last
         oz = np.concatenate([np.argsort(np.abs(z)), np.arange(len(z), len(zd))])

@@ -17,6 +17,7 @@ from ._arguments import check_fs_for_band as _fs_for_band
 from ._response import check_roots as _roots
 from ._response import zpk_response as _prod_resp
 from .lead import Phaser
+from .lead import centre_response as _centre_response
 
 __all__ = ["paper_phaser", "from_zpk", "from_ba", "from_sos", "from_control"]
 
@@ -72,8 +73,7 @@ def from_zpk(
     k = V.real(gain, "gain")
     if k == 0:
         raise ValueError("gain: must be non-zero")
-    wc = 2 * np.pi * np.sqrt(band[0] * band[1])
-    hc = _prod_resp(z, p, k, np.array([1j * wc]))[0]
+    hc = _centre_response(z, p, k, band)
     if normalise:
         k = k / abs(hc)
     if phi_deg is None:

@@ -148,6 +148,7 @@ class Phaser:
         object.__setattr__(self, "band_hz", _band(self.band_hz))
         object.__setattr__(self, "method", str(self.method))
         object.__setattr__(self, "order", int(len(poles)))
+        centre_response(zeros, poles, gain, self.band_hz)
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Phaser):
@@ -208,7 +209,9 @@ class Phaser:
         ph = np.degrees(np.unwrap(np.angle(h)))
         # unwrap keeps continuity; bring the curve's centre into (-180, 180]
         ph -= 360.0 * np.round((ph[len(ph) // 2] - self.phi_deg) / 360.0)
-        g = 20 * np.log10(np.abs(h))
+        with np.errstate(divide="ignore"):
+            # a zero on the axis inside the band: -inf dB there, as it is
+            g = 20 * np.log10(np.abs(h))
         err = float(np.max(np.abs(ph - self.phi_deg)))
         hc = self.freqresp(np.sqrt(band[0] * band[1]))[0]
         return PhaserReport(
@@ -262,6 +265,21 @@ class Phaser:
             raise ImportError("to_control needs python-control: pip install 'phaserkit[control]'") from exc
         b, a = self.ba
         return control.TransferFunction(b, a)
+
+def centre_response(zeros: np.ndarray, poles: np.ndarray, gain: float, band_hz: Tuple[float, float]) -> complex:
+    """The response k * prod(s - z) / prod(s - p) at the band's geometric centre, which every
+    Phaser is normalised, reported and pre-warped at: ValueError naming `gain` unless it is
+    finite and non-zero in float64 (a gain of 1e308 or 5e-324 over roots near the band)."""
+    wc = 2 * np.pi * np.sqrt(band_hz[0] * band_hz[1])
+    hc = complex(_prod_resp(zeros, poles, gain, np.array([1j * wc]))[0])
+    fc = float(np.sqrt(band_hz[0] * band_hz[1]))
+    if not (np.isfinite(hc.real) and np.isfinite(hc.imag) and hc != 0):
+        raise ValueError(
+            f"gain: {gain!r} gives a response of {hc!r} at the band's centre ({fc:g} Hz), which float64 cannot "
+            "hold; gain, zeros and poles must keep k * prod(s - z) / prod(s - p) there finite and non-zero"
+        )
+    return hc
+
 
 def lead_phaser(
     phi_deg: float,

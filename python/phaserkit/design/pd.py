@@ -12,11 +12,11 @@ import numpy as np
 
 from .. import _validate as V
 from ._arguments import check_fs_for_band as _fs_for_band
+from ._arguments import check_frequency as _frequency
 from ._report_text import short_number as _g
 from ._report_text import text_table as _text_table
 from ._response import check_response as _check_response
 from ._response import read_only as _ro
-from ._response import zpk_response as _prod_resp
 
 __all__ = ["PDDesign", "PDReport", "pd_phaser"]
 
@@ -75,26 +75,44 @@ class PDDesign:
     f0_hz: float
     rolloff_hz: Optional[float] = None
 
+    def __post_init__(self) -> None:
+        # the checks of pd_phaser, also for a PDDesign built directly (or unpickled)
+        object.__setattr__(self, "phi_deg", V.phi_deg(self.phi_deg))
+        object.__setattr__(self, "f0_hz", _frequency(self.f0_hz, "f0_hz"))
+        if self.rolloff_hz is not None:
+            object.__setattr__(self, "rolloff_hz", _frequency(self.rolloff_hz, "rolloff_hz"))
+
     @property
     def zpk(self) -> Tuple[np.ndarray, np.ndarray, float]:
-        """Zeros, poles and gain in s (rad/s)."""
+        """Zeros, poles and gain in s (rad/s).
+
+        The zero lies at -w0 / tan(phi): for a phase below about 1e-290 deg it is beyond the float
+        range (ValueError naming phi_deg); :meth:`freqresp` evaluates the sum form and needs none.
+        """
         phi = np.radians(self.phi_deg)
         w0 = 2 * np.pi * self.f0_hz
         if phi == 0:
             z, k = np.zeros(0), 1.0
         else:
-            z, k = np.array([-w0 / np.tan(phi)]), np.sin(phi) / w0
+            with np.errstate(over="ignore"):
+                z, k = np.array([-w0 / np.tan(phi)]), np.sin(phi) / w0
+            if not np.isfinite(z[0]):
+                raise ValueError(f"phi_deg: {self.phi_deg!r} deg puts the zero -w0 / tan(phi) beyond the float range; "
+                                 "the zpk form needs |phi| of at least about 1e-290 deg")
         if self.rolloff_hz is None:
             return z, np.zeros(0), k
         wr = 2 * np.pi * self.rolloff_hz
         return z, np.array([-wr]), k * wr
 
     def freqresp(self, f_hz: Any) -> np.ndarray:
-        """Complex response at `f_hz` (Hz)."""
+        """Complex response at `f_hz` (Hz): cos(phi) + sin(phi) j f / f0, over 1 + j f / f_r with a
+        roll-off (the sum form: no root to overflow for a phase near 0)."""
         f = V.as_1d(f_hz, "f_hz")
-        z, p, k = self.zpk
+        phi = np.radians(self.phi_deg)
         with np.errstate(all="ignore"):
-            h = _prod_resp(z, p, k, 2j * np.pi * f)
+            h = np.cos(phi) + np.sin(phi) * (1j * (f / self.f0_hz))
+            if self.rolloff_hz is not None:
+                h = h / (1.0 + 1j * (f / self.rolloff_hz))
         _check_response(h, f)
         return h
 
@@ -154,7 +172,4 @@ def pd_phaser(phi_deg: float, f0_hz: float, *, rolloff_hz: Optional[float] = Non
     >>> bool(r.f_lo_hz < 1.0 < r.f_hi_hz)
     True
     """
-    phi = V.phi_deg(phi_deg)
-    f0 = V.positive(f0_hz, "f0_hz")
-    fr = None if rolloff_hz is None else V.positive(rolloff_hz, "rolloff_hz")
-    return PDDesign(phi, f0, fr)
+    return PDDesign(phi_deg, f0_hz, rolloff_hz)
