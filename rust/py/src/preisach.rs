@@ -13,7 +13,7 @@ use numpy::{
 };
 use phaserkit_core::nnls::{nnls_gram as core_nnls_gram, NnlsError};
 use phaserkit_core::preisach::{
-    relay_basis as core_relay_basis, relay_basis_rows as core_relay_basis_rows, Initial,
+    basis_cells, relay_basis as core_relay_basis, relay_basis_rows as core_relay_basis_rows, Initial,
     Preisach, PreisachState,
 };
 use phaserkit_core::sos::parse_sos;
@@ -277,9 +277,14 @@ fn relay_basis<'py>(
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let x = contiguous(&u, "u")?;
     check_finite(x, "u")?;
-    let cells = cells_of(n)?
-        .filter(|&c| x.len().checked_mul(c).is_some_and(|t| t <= (1usize << 28)))
-        .ok_or_else(|| PyValueError::new_err(format!("n: the basis ({} x n(n+1)/2 values) exceeds 2^28 values for n = {n}; use fewer samples or cells", x.len())))?;
+    // the working arrays first (with checked arithmetic: any n is refused, never a panic)
+    let cells = basis_cells(n, None).map_err(to_py)?;
+    if x.len().checked_mul(cells).is_none_or(|t| t > (1usize << 28)) {
+        return Err(PyValueError::new_err(format!(
+            "n: the basis ({} x n(n+1)/2 values) exceeds 2^28 values for n = {n}; use fewer samples or cells",
+            x.len()
+        )));
+    }
     let init = checked_initial(n, u_min, u_max, kind, points, steps)?;
     let mut buf = vec![0.0; x.len() * cells];
     let res = py.allow_threads(|| core_relay_basis(x, n, u_min, u_max, &init, &mut buf));
@@ -288,15 +293,8 @@ fn relay_basis<'py>(
     Ok(PyArray2::from_owned_array(py, arr))
 }
 
-/// The cells of an n x n grid, n(n+1)/2 (None when that overflows); n = 0 is refused.
-fn cells_of(n: usize) -> PyResult<Option<usize>> {
-    if n == 0 {
-        return Err(PyValueError::new_err("n: must be >= 1, got 0"));
-    }
-    Ok(n.checked_mul(n + 1).map(|c| c / 2))
-}
-
-/// The initial state, checked on an operator of this grid (range included) before the long run.
+/// The initial state, checked on an operator of this grid (range included) before the long run;
+/// `n` has passed `basis_cells`, so the probe's n x n zeros fit.
 fn checked_initial(n: usize, u_min: f64, u_max: f64, kind: &str, points: Option<PyReadonlyArray1<'_, f64>>, steps: Option<usize>) -> PyResult<Initial> {
     let probe = Preisach::from_density(&vec![0.0; n * n], n, u_min, u_max).map_err(to_py)?;
     let init = parse_initial(kind, points, steps, &probe)?;
@@ -306,9 +304,10 @@ fn checked_initial(n: usize, u_min: f64, u_max: f64, kind: &str, points: Option<
 
 /// Validates the grid and the initial state as `relay_basis` does; the number of cells.
 fn basis_setup(n: usize, u_min: f64, u_max: f64, kind: &str, points: Option<PyReadonlyArray1<'_, f64>>, steps: Option<usize>) -> PyResult<(usize, Initial)> {
-    let cells = cells_of(n)?
-        .filter(|&c| c <= (1usize << 20))
-        .ok_or_else(|| PyValueError::new_err(format!("n: {n} gives more than 2^20 cells")))?;
+    let cells = basis_cells(n, None).map_err(to_py)?;
+    if cells > (1usize << 20) {
+        return Err(PyValueError::new_err(format!("n: {n} gives more than 2^20 cells")));
+    }
     Ok((cells, checked_initial(n, u_min, u_max, kind, points, steps)?))
 }
 

@@ -5,7 +5,7 @@
 
 use super::stack::PAD;
 use super::{Initial, Preisach};
-use crate::error::Error;
+use crate::error::{short_float, Error};
 use crate::sos::Biquad;
 
 /// Fraction of the mass of cell (i, j) (unit mass, uniform over its part with alpha >= beta)
@@ -26,7 +26,45 @@ fn cell_fraction(diagonal: bool, p: f64, q: f64) -> f64 {
 
 /// Number of cells of an `n x n` grid's lower triangle.
 fn cell_count(n: usize) -> Result<usize, Error> {
-    n.checked_mul(n + 1).map(|x| x / 2).ok_or_else(|| Error::invalid("n", "too large"))
+    n.checked_add(1).and_then(|m| n.checked_mul(m)).map(|x| x / 2).ok_or_else(|| Error::invalid("n", "too large"))
+}
+
+/// Most float64 values the pass behind [`relay_basis`] and [`relay_basis_rows`] may hold in its
+/// working arrays (2^28, 2 GiB), besides the output the caller allocates: the staircase sums
+/// alone are capacity x cells, about 2 n^3 for the default capacity 4 n + 64, a terabyte at n = 4096.
+pub const MAX_BASIS_WORK: usize = 1 << 28;
+
+/// The cells of an `n x n` grid, after checking that the pass fits in [`MAX_BASIS_WORK`] with a
+/// stack of `capacity` entries (None: the default capacity of a grid of n): the staircase sums
+/// (capacity x cells) and the zero density and Everett table of its probe operator (about
+/// 5 n^2). Checked with overflow-checked arithmetic before anything is allocated, so a caller can
+/// call it first with any n.
+pub fn basis_cells(n: usize, capacity: Option<usize>) -> Result<usize, Error> {
+    if n == 0 {
+        return Err(Error::invalid("n", "must be >= 1, got 0"));
+    }
+    let cap = capacity.unwrap_or_else(|| super::grid::default_capacity(n));
+    let cells = n.checked_add(1).and_then(|m| n.checked_mul(m)).map(|c| c / 2);
+    let probe = n.checked_mul(n).and_then(|nn| nn.checked_mul(5));
+    let work = cells.and_then(|c| cap.checked_mul(c)).and_then(|sums| probe.and_then(|p| sums.checked_add(p)));
+    match (cells, work) {
+        (Some(c), Some(w)) if w <= MAX_BASIS_WORK => Ok(c),
+        _ => {
+            let (nf, capf) = (n as f64, cap as f64);
+            let cellsf = nf * (nf + 1.0) / 2.0;
+            let values = capf * cellsf + 5.0 * nf * nf;
+            Err(Error::invalid(
+                "n",
+                format!(
+                    "the basis of a {n} x {n} grid needs {} working values ({} GiB: {cap} stack entries x {} cells); \
+                     at most 2^28 values (2 GiB) are allowed, use a smaller n",
+                    short_float(values),
+                    short_float(values * 8.0 / (1u64 << 30) as f64),
+                    cells.map_or_else(|| short_float(cellsf), |c| c.to_string()),
+                ),
+            ))
+        }
+    }
 }
 
 /// Runs the cell outputs along `u` and hands the rows `want(t)` asks for (cells in row-major
@@ -42,12 +80,15 @@ fn for_each_row(
     mut want: impl FnMut(usize) -> bool,
     mut sink: impl FnMut(usize, &[f64]),
 ) -> Result<(), Error> {
-    let cells = cell_count(n)?;
+    // Nothing is allocated before the working arrays are known to fit, with the default
+    // capacity and then with the one the initial memory gave the probe.
+    basis_cells(n, None)?;
     // The memory does not depend on the weights: run the operator on a zero density and read
     // its stack after every sample.
     let mut mem = Preisach::from_density(&vec![0.0; n * n], n, u_min, u_max)?.with_initial(initial)?;
     let inv_h = n as f64 / (u_max - u_min);
     let cap = mem.capacity();
+    let cells = basis_cells(n, Some(cap))?;
     // cp[k * cells + c]: running staircase sum of stack entry k for cell c.
     let mut cp = vec![0.0; cap * cells];
     let mut fa = vec![0.0; n];
@@ -176,6 +217,13 @@ pub fn relay_basis_rows(
     }
     if out.len() != rows.len().saturating_mul(cells) || rows.len().checked_mul(cells).is_none() {
         return Err(Error::shape("out", format!("({}, {cells})", rows.len()), format!("{} values", out.len())));
+    }
+    // The filter state, two values per section and cell, counts against the same budget.
+    if sos.len().checked_mul(cells).and_then(|v| v.checked_mul(2)).is_none_or(|v| v > MAX_BASIS_WORK) {
+        return Err(Error::invalid(
+            "sos",
+            format!("{} sections hold 2 x {} x {cells} values of filter state; at most 2^28 values (2 GiB) are allowed", sos.len(), sos.len()),
+        ));
     }
     // z0, z1: the two state values of every section (section-major, then cell): separate
     // arrays, so that the recursion, independent from cell to cell, runs in vector lanes.

@@ -39,6 +39,12 @@ pub(super) fn tri(i: usize, j: usize) -> usize {
     (i * (i + 1)) / 2 + j
 }
 
+/// The stack capacity of a grid of n cells a side unless set otherwise: `4 N + 64` entries
+/// (saturating: a grid that large is refused before anything is built for it).
+pub(super) fn default_capacity(n: usize) -> usize {
+    n.saturating_mul(4).saturating_add(64)
+}
+
 /// `x` truncated towards zero, for x in i32 range: the saturating `as` (0 for NaN, i32::MIN for
 /// -inf). Keys of a grid lie in [0, n] (cell n holds the top edge alone). On x86-64 the bare
 /// conversion instruction takes its place (x86_64.rs), which gives the same for every key.
@@ -287,6 +293,6 @@ impl Preisach {
         let total = weights.iter().sum::<f64>() + rev.iter().sum::<f64>();
         let row = (0..=n).map(|i| rec.as_ptr() as usize + tri(i, 0) * std::mem::size_of::<Record>()).collect();
         let kern = GridKernel { n, lo: u_min, inv_h: n as f64 / (u_max - u_min), rec, row };
-        Ok(Self::build(Kernel::Grid(kern), u_min, u_max, total, 4 * n + 64))
+        Ok(Self::build(Kernel::Grid(kern), u_min, u_max, total, default_capacity(n)))
     }
 }

@@ -103,7 +103,7 @@ use grid::{GridKernel, GridOps};
 use relays::{RelayKernel, RelayOps};
 use stack::{quad, sign, FastCache, Slot, Stack, PAD};
 
-pub use basis::{relay_basis, relay_basis_rows};
+pub use basis::{basis_cells, relay_basis, relay_basis_rows, MAX_BASIS_WORK};
 
 /// Above this many (alpha class x beta class) entries, the relay table keeps only every B-th
 /// alpha row (and sums the remaining relays one by one) so memory stays bounded.

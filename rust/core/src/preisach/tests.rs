@@ -407,6 +407,21 @@ fn relay_basis_rows_are_rows_of_the_basis() {
     assert!(relay_basis_rows(&u, n, -1.4, 1.4, &Initial::Negative, &[], &[400], &mut got[..cells]).is_err());
 }
 
+#[test]
+fn the_basis_refuses_working_arrays_beyond_its_budget_before_allocating() {
+    // n = 4096 asked for 1.1e12 bytes of staircase sums (an abort); sizes whose products
+    // overflow usize were a panic. Both are errors naming n, with no allocation.
+    for n in [4096, 1 << 31, 1 << 40, usize::MAX] {
+        let e = basis_cells(n, None).unwrap_err().to_string();
+        assert!(e.starts_with(&format!("n: the basis of a {n} x {n} grid needs ")), "{e}");
+        assert!(relay_basis(&[], n, 0.0, 1.0, &Initial::Negative, &mut []).is_err());
+        assert!(super::relay_basis_rows(&[0.0], n, 0.0, 1.0, &Initial::Negative, &[], &[0], &mut []).is_err());
+    }
+    assert_eq!(basis_cells(500, None), Ok(125250));
+    assert!(basis_cells(500, Some(4000)).is_err()); // a long initial memory counts too
+    assert!(basis_cells(0, None).is_err());
+}
+
 /// The relays' in-level run of `process_block` (samples that switch no relay) against one sample
 /// at a time through `process` (the general step), bitwise, and against relay by relay: random
 /// relay sets with ties and memoryless relays, slow inputs (long runs inside levels), plateaus,
