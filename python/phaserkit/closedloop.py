@@ -543,7 +543,7 @@ def _python_loop(
             ui = hi
         v[i] = vi
         u[i] = ui
-        if not abs(ui) < np.inf:
+        if not abs(ui) <= limit:
             break
         y_prev = step_y(ui)
         y[i] = y_prev

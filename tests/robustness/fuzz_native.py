@@ -630,6 +630,8 @@ def build_processor(case: Case, data: Any, kind: str) -> Optional[Obj]:
     out = case.call(code, make, ("constructor", kind), name=var)
     if not out.ok:
         return None
+    if kind == "Plant" and out.value.linear is not None:
+        limit = LINEAR_MAX  # a linear part takes what the linear filters take; hysteresis alone, any finite input
     return Obj(var, out.value, kind, bounded, limit)
 
 

@@ -21,7 +21,7 @@
 //! The arithmetic is written in the order of the Python reference loop
 //! (`phaserkit.closedloop._feedback_loop`), so both give the same numbers bitwise on the same
 //! processors. A loop that runs away stops: when `|y|` reaches `bound`, or a processor's input
-//! leaves its range (`input_limit` for the compensator and the filter, finite for the plant),
+//! leaves its range (`input_limit`, for the plant as for the compensator and the filter),
 //! the run ends there and every signal from that sample on is NaN.
 
 use crate::denormal::DenormalGuard;
@@ -57,7 +57,7 @@ pub struct LoopConfig {
     pub hi: f64,
     /// The run stops when `|y|` is not below this (a diverging loop).
     pub bound: f64,
-    /// The largest input magnitude the compensator and the loop filter take.
+    /// The largest input magnitude the plant, the compensator and the loop filter take.
     pub input_limit: f64,
 }
 
@@ -153,7 +153,7 @@ where
         }
         s.v[i] = vi;
         s.u[i] = ui;
-        if !ui.is_finite() {
+        if out_of(ui, cfg.input_limit) {
             return ran_away(i, s.u, s.y, s.v);
         }
         y_prev = plant.sample(&guard, ui);

@@ -24,7 +24,7 @@
 //! The discrete filter runs in state space (x[k+1] = A x[k] + B v[k], w = C x[k] + D v[k]);
 //! its state x is what `state()` returns next to the Preisach memory.
 
-use crate::error::{check_finite, Error};
+use crate::error::{check_finite, short_float, Error};
 use crate::preisach::{Preisach, PreisachState};
 use crate::denormal::DenormalGuard;
 use crate::streaming::forward_streaming;
@@ -69,6 +69,37 @@ pub struct Linear {
     x: Vec<f64>,
     /// Scratch for the state update, so that `process` never allocates.
     scratch: Vec<f64>,
+}
+
+/// The fastest pole (rad/s) the zero-order hold takes, relative to fs (Hz). Measured on a slow
+/// pole beside fast ones (companion form, fs = 10): the step response stays within 1e-8 of the
+/// slow pole's up to 1e8 fs, is 1e-5 off at 1e10 fs, 2e-2 at 1e15 fs and meaningless at 1e20 fs
+/// (the bilinear transform stays at rounding level throughout).
+pub const ZOH_MAX_POLE_RATIO: f64 = 1e9;
+
+/// Below this 1-norm nalgebra's `exp` is left to itself (its own scaling and squaring).
+const EXP_NORM_MAX: f64 = 4294967296.0; // 2^32
+
+/// exp(m), also for a huge norm: nalgebra chooses its squarings from the norms of powers of m up
+/// to the tenth, which overflow to inf beyond a norm of about 1e30 (a pole of 1e40 rad/s at
+/// fs = 1 Hz), and then squares u64::MAX times: a hang. A matrix beyond [`EXP_NORM_MAX`] is first
+/// scaled by 2^-k (exact) to within it and the result squared k times (k <= 1024 for any finite
+/// norm), the same identity exp(m) = exp(m / 2^k)^(2^k) nalgebra applies. None for a non-finite
+/// matrix.
+fn exp_scaled(m: DMatrix<f64>) -> Option<DMatrix<f64>> {
+    let norm = (0..m.ncols()).map(|j| m.column(j).iter().map(|v| v.abs()).sum::<f64>()).fold(0.0, f64::max);
+    if !norm.is_finite() {
+        return None;
+    }
+    if norm <= EXP_NORM_MAX {
+        return Some(m.exp());
+    }
+    let k = (norm / EXP_NORM_MAX).log2().ceil() as i32;
+    let mut e = (m * 2f64.powi(-k)).exp();
+    for _ in 0..k {
+        e = &e * &e;
+    }
+    Some(e)
 }
 
 /// Drop leading (highest-power) zeros; an all-zero polynomial becomes empty.
@@ -145,6 +176,21 @@ impl Linear {
                 (ad, bd, cd, dd)
             }
             Method::Zoh => {
+                // max |a_k / a_0|^(1/k) bounds the poles' magnitudes within a factor n (below) and
+                // 2 (above): a cheap measure of the fastest pole, without computing the roots.
+                let scale = (1..=n).map(|k| den_n[k].abs().powf(1.0 / k as f64)).fold(0.0, f64::max);
+                if !scale.is_finite() || scale > ZOH_MAX_POLE_RATIO * fs {
+                    return Err(Error::invalid(
+                        "linear",
+                        format!(
+                            "has poles of about {} rad/s, {} times fs; method='zoh' takes poles up to {ZOH_MAX_POLE_RATIO:e} fs \
+                             (such a pole decays within 1e-9 of a sample: it means nothing at this fs, and the matrix \
+                             exponential loses accuracy): leave it out or use method='bilinear'",
+                            short_float(scale),
+                            short_float(scale / fs)
+                        ),
+                    ));
+                }
                 // exp([[A, B], [0, 0]] T) = [[A_d, B_d], [0, I]].
                 let mut aug = DMatrix::<f64>::zeros(n + 1, n + 1);
                 for i in 0..n {
@@ -153,7 +199,9 @@ impl Linear {
                     }
                     aug[(i, n)] = b[i] * t;
                 }
-                let e = aug.exp();
+                let e = exp_scaled(aug).ok_or_else(|| {
+                    Error::invalid("linear", "discretisation overflowed (poles too fast for fs?)")
+                })?;
                 let ad = e.view((0, 0), (n, n)).into_owned();
                 let bd = e.view((0, n), (n, 1)).column(0).into_owned();
                 (ad, bd, c.clone(), d_c)
@@ -587,6 +635,47 @@ mod tests {
             let y = l.process(x);
             assert!((y - yref).abs() < 1e-14);
             yref = p * yref + (1.0 - p) * x;
+        }
+    }
+
+    #[test]
+    fn zoh_of_a_pole_far_beyond_nyquist_is_refused_never_a_hang() {
+        // H(s) = 1/(s + p) at fs = 1: A_d = e^-p = 0, B_d = (1 - e^-p)/p = 1/p up to the limit;
+        // poles from 1e35 to 1e60 took nalgebra's exp into 2^64 squarings (a hang, issue 17).
+        for p in [1e3, 1e9] {
+            let l = Linear::new(&[1.0], &[1.0, p], 1.0, Method::Zoh).unwrap();
+            let (a, b, _, _) = l.matrices();
+            assert_eq!(a, &[0.0][..], "pole {p}");
+            assert!((b[0] - 1.0 / p).abs() <= 1e-14 / p, "pole {p}: B_d = {}", b[0]);
+        }
+        for p in [2e9, 1e35, 1e40, 1e60, 1e300, -1e40] {
+            let e = Linear::new(&[1.0], &[1.0, p], 1.0, Method::Zoh).unwrap_err().to_string();
+            assert!(e.starts_with("linear: has poles of about ") && e.contains("method='bilinear'"), "{e}");
+        }
+        assert!(Linear::new(&[1.0], &[1.0, 1e40], 1.0, Method::Bilinear).is_ok());
+    }
+
+    #[test]
+    fn zoh_of_a_huge_companion_norm_is_scaled() {
+        // A pole at 100 rad/s beside three at 5e10..6e10 rad/s (6e7 fs, within the limit) at
+        // fs = 1e3: the companion matrix times T has a 1-norm of 2e31, where nalgebra's exp alone
+        // squares forever. The step response is the slow pole's zero-order hold, 1 - e^(-0.1 k),
+        // one sample late (the fast poles lag by 1e-11 s).
+        let p: [f64; 4] = [1e2, 5e10, 5.5e10, 6e10];
+        let mut den = vec![1.0];
+        for r in p {
+            let mut next = den.clone();
+            next.push(0.0);
+            for (i, c) in den.iter().enumerate() {
+                next[i + 1] += r * c;
+            }
+            den = next;
+        }
+        let mut l = Linear::new(&[p.iter().product::<f64>()], &den, 1e3, Method::Zoh).unwrap();
+        for k in 0..6 {
+            let want = 1.0 - (-0.1 * k as f64).exp();
+            let y = l.process(1.0);
+            assert!((y - want).abs() < 1e-6, "sample {k}: {y} vs {want}");
         }
     }
 

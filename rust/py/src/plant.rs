@@ -1,7 +1,7 @@
 //! Bindings of the plant y = L[u] + Gamma[u]. The Python class `phaserkit.Plant` owns one of
 //! these and carries the docs, the zpk -> num/den conversion and pickling.
 
-use crate::convert::{check_finite, sample_value, slice, to_py};
+use crate::convert::{check_input, sample_value, slice, to_py, LINEAR_MAX};
 use crate::filters::process_any;
 use crate::preisach::PyPreisach;
 use numpy::{PyArray1, PyArray2, PyReadonlyArray1};
@@ -14,6 +14,19 @@ use pyo3::prelude::*;
 #[derive(Clone)]
 pub struct PyPlant {
     pub inner: Plant,
+}
+
+impl PyPlant {
+    /// The largest input magnitude taken: a linear part takes what the linear filters take
+    /// (`LINEAR_MAX`: 1e308 through a gain of 3 would be inf); hysteresis alone clamps any finite
+    /// input to its range.
+    fn input_limit(&self) -> f64 {
+        if self.inner.linear().is_some() {
+            LINEAR_MAX
+        } else {
+            f64::INFINITY
+        }
+    }
 }
 
 #[pymethods]
@@ -57,15 +70,16 @@ impl PyPlant {
         u: &Bound<'py, PyAny>,
         out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let limit = self.input_limit();
         let inner = &mut self.inner;
-        process_any(py, u, out, "u", f64::INFINITY, |x, y| inner.process_block(x, y))
+        process_any(py, u, out, "u", limit, |x, y| inner.process_block(x, y))
     }
 
-    /// One sample (a float or a numpy floating scalar, finite) to one float: the cheapest call
-    /// for sample-by-sample loops.
+    /// One sample (a float or a numpy floating scalar, finite, within the input limit) to one
+    /// float: the cheapest call for sample-by-sample loops.
     fn process_sample(&mut self, u: &Bound<'_, PyAny>) -> PyResult<f64> {
         let v = sample_value(u, "u")?;
-        check_finite(&[v], "u")?;
+        check_input(&[v], "u", self.input_limit())?;
         Ok(self.inner.process(v))
     }
 
