@@ -184,10 +184,11 @@ class Controller:
     placement: str = "inside"
 
     def __post_init__(self) -> None:
-        real(self.gain, "gain")
-        real(self.bias, "bias")
-        real(self.y_bias, "y_bias")
-        real(self.model_gain, "model_gain")
+        for name in ("gain", "bias", "y_bias", "model_gain"):
+            v = real(getattr(self, name), name)
+            if v != 0 and abs(v) < _TINY:
+                # subnormal: zero, as the native loop's arithmetic reads it (docs/contracts.md)
+                object.__setattr__(self, name, v * 0.0)
         if self.gain < 0:
             raise ValueError(f"gain: must be >= 0, got {self.gain!r}")
         if self.u_limits is not None:
@@ -198,6 +199,11 @@ class Controller:
             lo, hi = (real(v, "u_limits") for v in self.u_limits)
             if not lo < hi:
                 raise ValueError(f"u_limits: expected (lo, hi) with lo < hi, got {self.u_limits!r}")
+            if _normal_or_zero(lo) != lo or _normal_or_zero(hi) != hi:
+                if not _normal_or_zero(lo) < _normal_or_zero(hi):
+                    raise ValueError(f"u_limits: expected (lo, hi) with lo < hi, got {self.u_limits!r} "
+                                     "(subnormal limits count as 0)")
+                object.__setattr__(self, "u_limits", (_normal_or_zero(lo), _normal_or_zero(hi)))
         if self.phaser is not None and not (hasattr(self.phaser, "process") or hasattr(self.phaser, "stream")):
             raise TypeError(
                 f"phaser: expected an object with process(x, out=None) or stream(fs), got {type(self.phaser).__name__}"
@@ -216,6 +222,25 @@ class Controller:
         if self.gain > 0:
             return "feedback"
         return "tandem" if self.phaser is not None else "open"
+
+
+# The smallest normal float. The native loop runs under flush-to-zero and denormals-are-zero
+# (x86-64, rust/core/src/denormal.rs): a subnormal operand or result is zero there. The Controller's
+# parameters and the loop's signals are taken the same way, and the Python loop flushes its own
+# arithmetic alike, so that both loops give the same numbers bitwise (not on a portable build,
+# where the native loop computes with subnormals as they are).
+_TINY = 0.0 if _native.PORTABLE else 2.2250738585072014e-308
+
+
+def _normal_or_zero(v: float) -> float:
+    """`v`, or a zero of its sign when it is subnormal (as flush-to-zero leaves it)."""
+    return v * 0.0 if -_TINY < v < _TINY else v
+
+
+def _flushed(x: np.ndarray) -> np.ndarray:
+    """`x` with subnormal values set to zeros of their sign (a copy only when there are any)."""
+    small = np.abs(x) < _TINY
+    return np.where(small, x * 0.0, x) if small.any() else x
 
 
 # A sine longer than this (10^8 samples, 800 MB per signal) is refused rather than allocated.
@@ -474,7 +499,8 @@ def _feedback_loop(
     a loop that runs away (``|y|`` past a million times the target's scale, or a processor's
     input out of its range) stops there, NaN from that sample on, reported by the caller.
     """
-    target = float(c.y_bias) + float(c.model_gain) * (_delayed(ref, delay) - float(c.bias))
+    target = _flushed(float(c.y_bias) + float(c.model_gain) * (_delayed(ref, delay) - float(c.bias)))
+    ref = _flushed(ref)
     bound = 1e6 * (1.0 + float(np.max(np.abs(target))))
     handles = _native_handles(pl, ph, lf)
     if handles is None or os.environ.get("PHASERKIT_LOOP") == "python":
@@ -519,8 +545,11 @@ def _python_loop(
     step_p = _one_sample(ph)
     step_y = _one_sample(pl)
     step_f = _one_sample(lf)
+    tiny = _TINY  # every result below it is a zero of its sign, as under flush-to-zero
     for i in range(m):
         e = t_prev - y_prev
+        if -tiny < e < tiny:
+            e *= 0.0
         t_prev = float(target[i])
         if step_f is not None:
             if not abs(e) <= limit:
@@ -528,15 +557,31 @@ def _python_loop(
             corr = k * step_f(e)
         else:
             corr = k * e
-        x = ff * (float(ref[i]) - b)
-        vi = x + corr if inside else x
+        if -tiny < corr < tiny:
+            corr *= 0.0
+        x = float(ref[i]) - b
+        if -tiny < x < tiny:
+            x *= 0.0
+        x = ff * x
+        if inside:
+            vi = x + corr
+            if -tiny < vi < tiny:
+                vi *= 0.0
+        else:
+            vi = x
         if step_p is not None:
             if not abs(vi) <= limit:
                 break
             shifted = step_p(vi)
         else:
             shifted = vi
-        ui = b + shifted if inside else b + shifted + corr
+        ui = b + shifted
+        if -tiny < ui < tiny:
+            ui *= 0.0
+        if not inside:
+            ui = ui + corr
+            if -tiny < ui < tiny:
+                ui *= 0.0
         if ui < lo:
             ui = lo
         elif ui > hi:

@@ -12,6 +12,9 @@
 //!   0, per sample on the one-sample paths and once per chunk of [`CHUNK`] samples on the block
 //!   paths. Where the guard works it is the identity.
 //!
+//! Parameters are taken with subnormal values flushed to zero ([`flush_subnormal`]), so that
+//! what the guarded arithmetic reads is what every other path reads.
+//!
 //! "x86-64" below means x86-64 without the `portable` feature; a portable build behaves as
 //! any other target.
 
@@ -40,6 +43,26 @@ pub fn flush(v: f64) -> f64 {
             v
         }
     }
+}
+
+/// Zero (of the same sign) for a subnormal `v`, else `v`: how the parameters a processor keeps
+/// are taken (the Preisach operator's thresholds, weights and range, the plant's saturation and
+/// dead-band bounds). Under [`DenormalGuard`] the arithmetic reads a subnormal operand as zero;
+/// a parameter flushed when it is taken is the same value on every path, also those that compare
+/// or replay outside the guard (a state's validation, a memory rebuilt by `set_state`), and on
+/// every target.
+#[inline]
+pub fn flush_subnormal(v: f64) -> f64 {
+    if v.is_subnormal() {
+        0.0f64.copysign(v)
+    } else {
+        v
+    }
+}
+
+/// [`flush_subnormal`] of every value.
+pub fn flushed(x: &[f64]) -> Vec<f64> {
+    x.iter().map(|&v| flush_subnormal(v)).collect()
 }
 
 /// Block loops work in chunks of this many samples (and, off x86-64, flush tiny states between

@@ -453,7 +453,16 @@ impl Plant {
         let in_db = iv("input_deadband", stages.input_deadband, false)?;
         let out_db = iv("output_deadband", stages.output_deadband, false)?;
         let out_sat = iv("output_saturation", stages.output_saturation, true)?;
+        let mut hysteresis = hysteresis;
         let hysteresis_initial = hysteresis.as_ref().map(|h| h.state());
+        if let (Some(h), Some(s0)) = (&mut hysteresis, &hysteresis_initial) {
+            // The operator's memory was built outside the guard: rebuilt under it, as `reset` and
+            // `set_state` rebuild it, so that every path starts from the same numbers.
+            let _guard = DenormalGuard::new();
+            h.set_state(s0).map_err(|e| {
+                Error::invalid("hysteresis", format!("its memory is not one the plant can restore under flush-to-zero ({e})"))
+            })?;
+        }
         Ok(Plant { fs, method, linear, hysteresis, hysteresis_initial, in_sat, in_db, out_db, out_sat })
     }
 
@@ -552,8 +561,10 @@ impl Plant {
         }
     }
 
-    /// Back to the initial state: linear state zero, Preisach memory as handed in.
+    /// Back to the initial state: linear state zero, Preisach memory as handed in. Like
+    /// `process`, under the [`DenormalGuard`] (the memory's outputs are recomputed).
     pub fn reset(&mut self) {
+        let _guard = DenormalGuard::new();
         if let Some(l) = &mut self.linear {
             l.reset();
         }
@@ -572,7 +583,11 @@ impl Plant {
 
     /// Restore a state taken from a plant of the same structure. Everything is checked before
     /// anything changes, so a refused state leaves the plant as it was.
+    /// Checked and replayed under the [`DenormalGuard`] as `process` runs, so that a state
+    /// `process` left is taken and continues bit for bit (a turning point the guarded arithmetic
+    /// clamped next to a subnormal bound, outputs of weights whose products underflow).
     pub fn set_state(&mut self, s: &PlantState) -> Result<(), Error> {
+        let _guard = DenormalGuard::new();
         let n = self.linear.as_ref().map_or(0, |l| l.order());
         if s.linear.len() != n {
             return Err(Error::shape("state linear", format!("({n},)"), format!("({},)", s.linear.len())));

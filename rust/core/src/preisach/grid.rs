@@ -3,6 +3,7 @@
 
 use super::stack::{FastCache, Ops, Slot, KIND};
 use super::{check_len, Kernel, Preisach};
+use crate::denormal::{flush_subnormal, flushed};
 use crate::error::{check_finite, Error};
 
 #[derive(Debug)]
@@ -201,6 +202,10 @@ impl Preisach {
         if n == 0 {
             return Err(Error::invalid("n", "must be >= 1"));
         }
+        // Subnormal weights and limits are taken as zero (`denormal::flush_subnormal`).
+        let (u_min, u_max) = (flush_subnormal(u_min), flush_subnormal(u_max));
+        let (weights, reversible) = (flushed(weights), reversible.map(flushed));
+        let (weights, reversible) = (&weights[..], reversible.as_deref());
         if !u_min.is_finite() {
             return Err(Error::invalid("u_min", format!("must be finite, got {u_min}")));
         }

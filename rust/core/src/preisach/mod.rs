@@ -213,6 +213,7 @@ impl Preisach {
         if !(tol >= 0.0 && tol.is_finite()) {
             return Err(Error::invalid("chatter_tol", format!("must be finite and >= 0, got {tol}")));
         }
+        let tol = crate::denormal::flush_subnormal(tol);
         if matches!(*self.kern, Kernel::Grid(_)) {
             self.tol = tol;
         }

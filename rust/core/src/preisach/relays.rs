@@ -3,6 +3,7 @@
 
 use super::stack::{Ops, Slot, KIND};
 use super::{check_len, Kernel, Preisach, RELAY_TABLE_LIMIT};
+use crate::denormal::flushed;
 use crate::error::{check_finite, Error};
 
 #[derive(Debug)]
@@ -133,6 +134,9 @@ impl Preisach {
     /// (`alpha[k] >= beta[k]`, `weight[k] >= 0`); output `sum_k weight[k] r_k`. Starts in
     /// negative saturation.
     pub fn from_relays(alpha: &[f64], beta: &[f64], weight: &[f64]) -> Result<Self, Error> {
+        // Subnormal thresholds and weights are taken as zero (`denormal::flush_subnormal`).
+        let (alpha, beta, weight) = (flushed(alpha), flushed(beta), flushed(weight));
+        let (alpha, beta, weight) = (&alpha[..], &beta[..], &weight[..]);
         check_len("beta", beta, alpha.len(), "alpha")?;
         check_len("weight", weight, alpha.len(), "alpha")?;
         check_finite("alpha", alpha)?;
