@@ -103,7 +103,7 @@ use grid::{GridKernel, GridOps};
 use relays::{RelayKernel, RelayOps};
 use stack::{quad, sign, FastCache, Slot, Stack, PAD};
 
-pub use basis::{relay_basis, relay_basis_rows};
+pub use basis::{basis_cells, relay_basis, relay_basis_rows, MAX_BASIS_WORK};
 
 /// Above this many (alpha class x beta class) entries, the relay table keeps only every B-th
 /// alpha row (and sums the remaining relays one by one) so memory stays bounded.
@@ -213,6 +213,7 @@ impl Preisach {
         if !(tol >= 0.0 && tol.is_finite()) {
             return Err(Error::invalid("chatter_tol", format!("must be finite and >= 0, got {tol}")));
         }
+        let tol = crate::denormal::flush_subnormal(tol);
         if matches!(*self.kern, Kernel::Grid(_)) {
             self.tol = tol;
         }
