@@ -7,6 +7,7 @@
 //!   (fixed, variable with per-sample interpolation, FIR-Hilbert and PD forms).
 //! * [`closedloop`]: the feedback loop of a plant, a compensator and a loop filter, per sample.
 //! * [`estimator`]: the amplitude estimators that drive the variable phasers.
+//! * [`headroom`]: the limits on inputs and restored states that keep every value finite.
 //! * [`denormal`]: how every recursive loop stays out of the slow subnormal range (the x86-64
 //!   flush-to-zero guard and the portable state flush).
 //!
@@ -34,6 +35,7 @@ pub mod closedloop;
 pub mod denormal;
 pub mod error;
 pub mod estimator;
+pub mod headroom;
 pub mod nnls;
 pub mod phaser;
 pub mod plant;
