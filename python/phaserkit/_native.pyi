@@ -10,6 +10,7 @@ import numpy.typing as npt
 __all__ = [
     "__version__",
     "MAX_CAPACITY",
+    "MAX_TOTAL_WEIGHT",
     "PORTABLE",
     "Preisach",
     "relay_basis",
@@ -27,6 +28,8 @@ __all__ = [
 __version__: str
 # most extrema a Preisach stack may hold (the core's preisach::MAX_CAPACITY)
 MAX_CAPACITY: int
+# largest total weight of a Preisach operator (the core's preisach::MAX_TOTAL_WEIGHT)
+MAX_TOTAL_WEIGHT: float
 # built with the `portable` cargo feature (portable loops only, no flush-to-zero guard)
 PORTABLE: bool
 # the largest input magnitude the linear filters and phasers take (convert::LINEAR_MAX)

@@ -35,6 +35,7 @@ InitialLike = Union[str, Any]
 
 _KINDS = ("negative", "positive", "demagnetised", "demagnetized")
 _MAX_CAPACITY = _native.MAX_CAPACITY  # the core owns it (preisach::MAX_CAPACITY)
+_MAX_TOTAL_WEIGHT = _native.MAX_TOTAL_WEIGHT  # likewise (preisach::MAX_TOTAL_WEIGHT)
 # Largest grid size n built here (n x n cells; 4096 is 128 MB of weights) and the most entries
 # relay_basis returns (T x n(n+1)/2 float64; 2**28 is 2 GB): larger requests are refused.
 MAX_GRID = 4096
@@ -537,6 +538,19 @@ def _grid_n(n: Any, name: str = "n") -> int:
     return v
 
 
+def _total(x: float) -> float:
+    """The total weight of a parametric density: > 0 and small enough that twice it is finite."""
+    tot = real(x, "total")
+    if tot <= 0:
+        raise ValueError(f"total: must be > 0, got {tot!r}")
+    if not tot <= _MAX_TOTAL_WEIGHT:
+        raise ValueError(
+            f"total: must be <= {_MAX_TOTAL_WEIGHT:.3g} (the output swings by twice the total weight when every relay "
+            f"switches, which must stay finite), got {tot!r}"
+        )
+    return tot
+
+
 def _fraction(x: float, name: str) -> float:
     v = real(x, name)
     if not 0.0 <= v <= 1.0:
@@ -602,9 +616,7 @@ def gaussian_weights(
     if ms <= 0:
         raise ValueError(f"interaction_std: must be > 0, got {ms!r}")
     rev_frac = _fraction(reversible, "reversible")
-    tot = real(total, "total")
-    if tot <= 0:
-        raise ValueError(f"total: must be > 0, got {tot!r}")
+    tot = _total(total)
     if coercive_dist == "lognormal":
         if cm <= 0:
             raise ValueError(f"coercive_mean: must be > 0 for a lognormal, got {cm!r}")
@@ -681,9 +693,7 @@ def uniform_weights(
     _check_range(u_min, u_max)
     n = _grid_n(n)
     rev_frac = _fraction(reversible, "reversible")
-    tot = real(total, "total")
-    if tot <= 0:
-        raise ValueError(f"total: must be > 0, got {tot!r}")
+    tot = _total(total)
     w = np.tril(np.ones((n, n))) - 0.5 * np.eye(n)
     w *= tot * (1.0 - rev_frac) / w.sum()
     rev = np.full(n, tot * rev_frac / n)

@@ -24,6 +24,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     // The core owns the limit; Python checks it before a call to word the refusal its own way.
     m.add("MAX_CAPACITY", phaserkit_core::preisach::MAX_CAPACITY)?;
+    m.add("MAX_TOTAL_WEIGHT", phaserkit_core::preisach::MAX_TOTAL_WEIGHT)?;
     // Built with the `portable` feature (no assembly, no intrinsics, no flush-to-zero guard):
     // tests of the x86-64 guard's behaviour skip on such a build.
     m.add("PORTABLE", cfg!(feature = "portable"))?;

@@ -2,7 +2,7 @@
 //! integral from one record per cell pair, and the constructor [`Preisach::from_density`].
 
 use super::stack::{FastCache, Ops, Slot, KIND};
-use super::{check_len, Kernel, Preisach};
+use super::{check_len, check_total, Kernel, Preisach, MAX_TOTAL_WEIGHT};
 use crate::error::{check_finite, Error};
 
 #[derive(Debug)]
@@ -247,6 +247,12 @@ impl Preisach {
             }
         };
         let (rev, rev_pre) = if rev.is_empty() { (vec![0.0; n], vec![0.0; n + 1]) } else { (rev, rev_pre) };
+        // The total below is the grid's sum plus the reversible sum, each in this order.
+        let grid_total = check_total("weights", weights, 0.0, "the cell masses")?;
+        let rev_total = check_total("reversible", &rev, 0.0, "the reversible masses")?;
+        if !crate::headroom::within(grid_total + rev_total, MAX_TOTAL_WEIGHT) {
+            check_total("reversible", &rev, grid_total, "the cell masses and then the reversible masses")?;
+        }
         let wt = |i: usize, j: usize| if i < n && j < n { weights[i * n + j] } else { 0.0 };
         // P[i][j]: mass of the whole cells i' < i, j' < j (2-D prefix, (n + 1) x (n + 1)).
         let s = n + 1;

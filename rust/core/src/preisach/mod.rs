@@ -113,6 +113,34 @@ pub const RELAY_TABLE_LIMIT: usize = 1 << 22;
 /// a request is far more likely a mistake than a need, and the allocation could abort.
 pub const MAX_CAPACITY: usize = 1 << 24;
 
+/// Largest total weight W accepted (a quarter of `f64::MAX`): the output swings by 2 W when
+/// every relay switches, and the Everett tables add two partial masses before subtracting, so
+/// every value the operator forms stays finite below it.
+pub const MAX_TOTAL_WEIGHT: f64 = f64::MAX / 4.0;
+
+/// `Err` naming `arg[k]` where the running sum of the (non-negative) masses `w`, started at
+/// `start`, first exceeds [`MAX_TOTAL_WEIGHT`]; the total otherwise.
+pub(super) fn check_total(arg: &'static str, w: &[f64], start: f64, what: &str) -> Result<f64, Error> {
+    let mut sum = start;
+    for (k, &x) in w.iter().enumerate() {
+        sum += x;
+        if !crate::headroom::within(sum, MAX_TOTAL_WEIGHT) {
+            return Err(Error::invalid_at(
+                arg,
+                k,
+                format!(
+                    "the running total of {what} reaches {} at this index; the total weight must be <= {} (the \
+                     output swings by twice it when every relay switches, which must stay finite), got {}",
+                    crate::headroom::short(sum),
+                    crate::headroom::short(MAX_TOTAL_WEIGHT),
+                    crate::headroom::short(x)
+                ),
+            ));
+        }
+    }
+    Ok(sum)
+}
+
 /// How the operator starts (and where `reset` returns to).
 #[derive(Clone, Debug, PartialEq)]
 pub enum Initial {

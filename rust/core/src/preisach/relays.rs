@@ -2,7 +2,7 @@
 //! over (alpha class, beta class), and the constructor [`Preisach::from_relays`].
 
 use super::stack::{Ops, Slot, KIND};
-use super::{check_len, Kernel, Preisach, RELAY_TABLE_LIMIT};
+use super::{check_len, check_total, Kernel, Preisach, RELAY_TABLE_LIMIT};
 use crate::error::{check_finite, Error};
 
 #[derive(Debug)]
@@ -150,6 +150,8 @@ impl Preisach {
                 return Err(Error::invalid_at("weight", k, format!("must be >= 0, got {}", weight[k])));
             }
         }
+        // The same order of additions as the total below, so the total passes too.
+        check_total("weight", weight, 0.0, "the weights")?;
         // Memoryless relays (alpha == beta) apart; the staircase holds the others.
         let mut dg: Vec<(f64, f64)> =
             (0..alpha.len()).filter(|&k| alpha[k] == beta[k]).map(|k| (alpha[k], weight[k])).collect();

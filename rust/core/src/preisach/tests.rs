@@ -483,3 +483,19 @@ fn relay_level_runs_equal_sample_by_sample() {
         assert_eq!(p.state(), q.state(), "trial {trial}");
     }
 }
+
+#[test]
+fn totals_whose_double_overflows_are_refused() {
+    // The examples: one weight of 1e308, two of 1.7e308 (their total is inf).
+    let e = Preisach::from_relays(&[1.0], &[0.0], &[1e308]).unwrap_err();
+    assert!(e.to_string().starts_with("weight[0]: the running total of the weights reaches 1e+308"), "{e}");
+    let e = Preisach::from_relays(&[1.0, 2.0], &[0.0, 0.0], &[4e307, 1.7e308]).unwrap_err();
+    assert!(e.to_string().starts_with("weight[1]: the running total of the weights reaches inf"), "{e}");
+    let e = Preisach::from_density_with(&[3e307, 0.0, 0.0, 0.0], Some(&[1e307, 1e307]), 2, 0.0, 1.0).unwrap_err();
+    assert!(e.to_string().starts_with("reversible[1]: the running total of the cell masses and then"), "{e}");
+    // At the limit, the largest swing stays finite.
+    let mut p = Preisach::from_relays(&[1.0, 2.0], &[0.0, -1.0], &[MAX_TOTAL_WEIGHT / 2.0, MAX_TOTAL_WEIGHT / 2.0]).unwrap();
+    for u in [3.0, -3.0, 1.5, -0.5, 3.0] {
+        assert!(p.process(u).is_finite());
+    }
+}
