@@ -31,7 +31,7 @@ fn variable(n: usize, est: EstimatorKind) -> VariablePhaser {
     let mut t = sections(n, 0.95, 0.05);
     t.extend(sections(n, 0.9, 0.08));
     let tab = VariableTable::new(&[0.5, 2.5], &t, n, Interp::Linear).unwrap();
-    VariablePhaser::new(tab, Estimator::new(est, 0.5).unwrap(), Structure::DirectForm1)
+    VariablePhaser::new(tab, Estimator::new(est, 0.5).unwrap(), Structure::DirectForm1).unwrap()
 }
 
 /// Order `2 n` over `m` designs at amplitudes uniform in [0.5, 2.5] (their poles moving with it).
@@ -39,7 +39,7 @@ fn variable_m(n: usize, m: usize, est: EstimatorKind, structure: Structure) -> V
     let amps: Vec<f64> = (0..m).map(|j| 0.5 + 2.0 * j as f64 / (m - 1) as f64).collect();
     let t: Vec<f64> = (0..m).flat_map(|j| sections(n, 0.95 - 0.05 * j as f64 / (m - 1) as f64, 0.05 + 0.03 * j as f64 / (m - 1) as f64)).collect();
     let tab = VariableTable::new(&amps, &t, n, Interp::Linear).unwrap();
-    VariablePhaser::new(tab, Estimator::new(est, 0.5).unwrap(), structure)
+    VariablePhaser::new(tab, Estimator::new(est, 0.5).unwrap(), structure).unwrap()
 }
 
 fn bench(c: &mut Criterion) {

@@ -122,7 +122,11 @@ class _Streaming:
         return np.asarray(self._native.state())
 
     def set_state(self, s: Any) -> None:
-        """Restore a memory returned by `state` (validated; a bad one leaves the state as it was)."""
+        """Restore a memory returned by `state` (validated; a bad one leaves the state as it was).
+
+        Each value is held to a limit derived from the coefficients, so that every later output
+        stays finite; a refusal states it (docs/filters.md, "What `set_state` accepts").
+        """
         self._native.set_state(as_1d(np.ravel(real_dtype(s, "state")), "state"))
 
     def __copy__(self) -> Any:

@@ -301,8 +301,9 @@ class Plant:
         Parameters
         ----------
         u : array_like
-            Input samples (1-D, finite). NaN or Inf raises ValueError naming the first bad
-            index, and the plant is left as it was.
+            Input samples (1-D, finite; at most 1e150 in magnitude when a linear part takes
+            them without an input saturation, as for the filters). NaN, Inf or a larger value
+            raises ValueError naming the first bad index, and the plant is left as it was.
         out : ndarray, optional
             A writeable C-contiguous float64 buffer of len(u) to write into (returned).
 
@@ -384,8 +385,10 @@ class Plant:
         """Restore a state from :meth:`state` of a plant of the same structure (a copy is taken).
 
         Raises ValueError (and changes nothing) when the state does not fit this plant: wrong
-        linear length, non-finite values, turning points that are not a memory of this operator,
-        or hysteresis present on one side only.
+        linear length, non-finite values, a linear state beyond what inputs can give it (the
+        limit, derived from the discretised coefficients, is in the message; docs/plant.md),
+        turning points that are not a memory of this operator, or hysteresis present on one side
+        only.
         """
         if not isinstance(s, PlantState):
             raise TypeError(f"s: expected a PlantState, got {type(s).__name__}")

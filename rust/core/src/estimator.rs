@@ -15,6 +15,7 @@
 //! first sample of the envelope) it reports `initial`.
 
 use crate::error::Error;
+use crate::headroom::{short, LINEAR_MAX, STATE_MARGIN};
 
 /// Multiply-add, fused (one rounding, one instruction) where the CPU has FMA, plain otherwise.
 /// The block kernels are compiled for both and chosen at run time (see `phaser::VariablePhaser`);
@@ -59,6 +60,11 @@ pub struct EstimatorState {
 impl EstimatorState {
     pub const LEN: usize = 5;
 
+    /// The largest |value| accepted for each value (see `from_slice`): the estimate and the two
+    /// envelopes or extremes are input-scale values, the direction and the flag are -1, 0 or 1.
+    pub const LIMITS: [f64; Self::LEN] =
+        [STATE_MARGIN * LINEAR_MAX, STATE_MARGIN * LINEAR_MAX, STATE_MARGIN * LINEAR_MAX, 1.0, 1.0];
+
     pub fn to_array(&self) -> [f64; Self::LEN] {
         [self.amplitude, self.hi, self.lo, self.direction, self.started]
     }
@@ -71,6 +77,25 @@ impl EstimatorState {
             return Err(Error::NonFinite { arg, index: offset + i });
         }
         let s = EstimatorState { amplitude: v[0], hi: v[1], lo: v[2], direction: v[3], started: v[4] };
+        // The estimate, the envelopes and the extremes are input values or half the distance of
+        // two: inputs up to LINEAR_MAX keep them there, and a box of STATE_MARGIN times that is
+        // kept by every update (convex combinations, maxima, half differences), so half their
+        // distance never overflows.
+        let limit = Self::LIMITS[0];
+        if let Some(i) = v[..3].iter().position(|x| x.abs() > limit) {
+            return Err(Error::invalid_at(
+                arg,
+                offset + i,
+                format!(
+                    "|value| must be <= {} (the amplitude estimate and its envelopes or extremes are on the scale of \
+                     the inputs, at most {}; {} times that is allowed), got {}",
+                    short(limit),
+                    short(LINEAR_MAX),
+                    short(STATE_MARGIN),
+                    short(v[i])
+                ),
+            ));
+        }
         if s.amplitude < 0.0 {
             return Err(Error::invalid_at(arg, offset, "the amplitude estimate must be >= 0"));
         }
@@ -100,6 +125,14 @@ impl Estimator {
     pub fn new(kind: EstimatorKind, initial: f64) -> Result<Self, Error> {
         if !(initial.is_finite() && initial >= 0.0) {
             return Err(Error::invalid("initial_amplitude", format!("must be >= 0 and finite, got {initial}")));
+        }
+        if initial > LINEAR_MAX {
+            // The peak envelopes start at u +- initial: an amplitude beyond the inputs' range
+            // could overflow their distance.
+            return Err(Error::invalid(
+                "initial_amplitude",
+                format!("must be <= {} (the largest input), got {}", short(LINEAR_MAX), short(initial)),
+            ));
         }
         let smoothing = |tau: f64, arg: &'static str| -> Result<f64, Error> {
             if !(tau.is_finite() && tau >= 0.0) {

@@ -25,6 +25,7 @@
 //! its state x is what `state()` returns next to the Preisach memory.
 
 use crate::error::{check_finite, Error};
+use crate::headroom::{linear_limits, short, Linearised, StateLimits, LINEAR_MAX};
 use crate::preisach::{Preisach, PreisachState};
 use crate::denormal::DenormalGuard;
 use crate::streaming::forward_streaming;
@@ -69,6 +70,9 @@ pub struct Linear {
     x: Vec<f64>,
     /// Scratch for the state update, so that `process` never allocates.
     scratch: Vec<f64>,
+    /// What `set_state` accepts (see [`crate::headroom`]), for inputs up to the bound the
+    /// filter was built for.
+    limits: StateLimits,
 }
 
 /// Drop leading (highest-power) zeros; an all-zero polynomial becomes empty.
@@ -81,6 +85,13 @@ impl Linear {
     /// Discretise num(s)/den(s) at `fs` Hz. `num` may be shorter than `den`; a numerator of
     /// higher degree than the denominator (an improper, non-causal L) is refused.
     pub fn new(num: &[f64], den: &[f64], fs: f64, method: Method) -> Result<Self, Error> {
+        Self::with_input_bound(num, den, fs, method, LINEAR_MAX)
+    }
+
+    /// [`new`](Self::new) for inputs up to `input_max` in magnitude (the plant's stages may
+    /// bound or shift them): the state limits follow from it, and a filter whose gain would
+    /// overflow on such inputs is refused.
+    pub fn with_input_bound(num: &[f64], den: &[f64], fs: f64, method: Method, input_max: f64) -> Result<Self, Error> {
         check_finite("linear num", num)?;
         check_finite("linear den", den)?;
         if !(fs.is_finite() && fs > 0.0) {
@@ -165,7 +176,7 @@ impl Linear {
                 av.push(ad[(i, j)]);
             }
         }
-        let lin = Linear {
+        let mut lin = Linear {
             n,
             a: av,
             b: bd.iter().copied().collect(),
@@ -173,12 +184,46 @@ impl Linear {
             d: dd,
             x: vec![0.0; n],
             scratch: vec![0.0; n],
+            limits: StateLimits::inputs(0, 0.0),
         };
         let all_finite = lin.a.iter().chain(&lin.b).chain(&lin.c).all(|v| v.is_finite()) && lin.d.is_finite();
         if !all_finite {
             return Err(Error::invalid("linear", "discretisation overflowed (poles too fast for fs?)"));
         }
+        lin.limits = lin.state_space_limits(input_max)?;
         Ok(lin)
+    }
+
+    /// The limits of the state space x' = A x + B v, w = C x + D v for inputs up to `u`; its
+    /// multiply-add chains are the rows of [A B] and [C D].
+    fn state_space_limits(&self, u: f64) -> Result<StateLimits, Error> {
+        let n = self.n;
+        // Operands: the states 0..n, the output n, the input n + 1.
+        let mut chains: Vec<Vec<(f64, usize)>> =
+            (0..n).map(|i| (0..n).map(|j| (self.a[i * n + j], j)).chain([(self.b[i], n + 1)]).collect()).collect();
+        chains.push((0..n).map(|i| (self.c[i], i)).chain([(self.d, n + 1)]).collect());
+        let sys = Linearised {
+            a: DMatrix::from_row_slice(n, n, &self.a),
+            b: DVector::from_column_slice(&self.b),
+            e: DMatrix::from_row_slice(1, n, &self.c),
+            f: DVector::from_element(1, self.d),
+            chains,
+        };
+        linear_limits(&[sys], u, "linear")
+    }
+
+    /// The largest |value| `set_state` accepts for each state variable.
+    pub fn state_limits(&self) -> &[f64] {
+        self.limits.max()
+    }
+
+    /// `set_state`'s checks without the change.
+    pub fn check_state(&self, x: &[f64]) -> Result<(), Error> {
+        if x.len() != self.n {
+            return Err(Error::shape("state linear", format!("({},)", self.n), format!("({},)", x.len())));
+        }
+        check_finite("state linear", x)?;
+        self.limits.check("state linear", 0, x)
     }
 
     /// Order of the filter (number of states).
@@ -297,10 +342,7 @@ impl Linear {
     }
 
     pub fn set_state(&mut self, x: &[f64]) -> Result<(), Error> {
-        if x.len() != self.n {
-            return Err(Error::shape("state linear", format!("({},)", self.n), format!("({},)", x.len())));
-        }
-        check_finite("state linear", x)?;
+        self.check_state(x)?;
         self.x.copy_from_slice(x);
         Ok(())
     }
@@ -317,6 +359,19 @@ impl Interval {
     fn new(arg: &'static str, lo: f64, hi: f64, strict: bool) -> Result<Self, Error> {
         if !(lo.is_finite() && hi.is_finite()) {
             return Err(Error::invalid(arg, format!("bounds must be finite, got ({lo}, {hi})")));
+        }
+        if lo.abs() > LINEAR_MAX || hi.abs() > LINEAR_MAX {
+            // A dead-band shifts its input by a bound and the linear part takes the result: with
+            // bounds within the inputs' range neither can overflow.
+            return Err(Error::invalid(
+                arg,
+                format!(
+                    "bounds must lie within +-{} (the largest input of a linear part), got ({}, {})",
+                    short(LINEAR_MAX),
+                    short(lo),
+                    short(hi)
+                ),
+            ));
         }
         if lo > hi || (strict && lo == hi) {
             let rel = if strict { "<" } else { "<=" };
@@ -396,15 +451,19 @@ impl Plant {
                 "a plant needs a linear part, a hysteresis operator or both (both are None)",
             ));
         }
-        let linear = match linear {
-            Some((num, den)) => Some(Linear::new(num, den, fs, method)?),
-            None => None,
-        };
         let iv = |arg, v: Option<(f64, f64)>, strict| v.map(|(lo, hi)| Interval::new(arg, lo, hi, strict)).transpose();
         let in_sat = iv("input_saturation", stages.input_saturation, true)?;
         let in_db = iv("input_deadband", stages.input_deadband, false)?;
         let out_db = iv("output_deadband", stages.output_deadband, false)?;
         let out_sat = iv("output_saturation", stages.output_saturation, true)?;
+        // What reaches the linear part: the input (up to LINEAR_MAX, see `input_limit`) or the
+        // saturation's bounds, shifted by at most the dead-band's larger bound.
+        let reach = |i: &Option<Interval>| i.map_or(0.0, |i| i.lo.abs().max(i.hi.abs()));
+        let v_max = in_sat.map_or(LINEAR_MAX, |s| reach(&Some(s))) + reach(&in_db);
+        let linear = match linear {
+            Some((num, den)) => Some(Linear::with_input_bound(num, den, fs, method, v_max)?),
+            None => None,
+        };
         let hysteresis_initial = hysteresis.as_ref().map(|h| h.state());
         Ok(Plant { fs, method, linear, hysteresis, hysteresis_initial, in_sat, in_db, out_db, out_sat })
     }
@@ -415,6 +474,17 @@ impl Plant {
 
     pub fn method(&self) -> Method {
         self.method
+    }
+
+    /// The largest input magnitude `process` may be given: [`LINEAR_MAX`] when a linear part
+    /// takes it unbounded (a larger one could overflow its state), any finite value otherwise (an
+    /// input saturation bounds what the linear part sees; the Preisach operator clamps).
+    pub fn input_limit(&self) -> f64 {
+        if self.linear.is_some() && self.in_sat.is_none() {
+            LINEAR_MAX
+        } else {
+            f64::INFINITY
+        }
     }
 
     pub fn linear(&self) -> Option<&Linear> {
@@ -530,6 +600,9 @@ impl Plant {
             return Err(Error::shape("state linear", format!("({n},)"), format!("({},)", s.linear.len())));
         }
         check_finite("state linear", &s.linear)?;
+        if let Some(l) = &self.linear {
+            l.check_state(&s.linear)?;
+        }
         match (&mut self.hysteresis, &s.hysteresis) {
             (Some(h), Some(hs)) => {
                 // Validate on a copy first: a Preisach set_state that failed half-way must not
@@ -731,6 +804,42 @@ mod tests {
         let bad = PlantState { linear: vec![0.0], hysteresis: None };
         assert!(p.set_state(&bad).is_err());
         assert_eq!(p.state(), before);
+    }
+
+    #[test]
+    fn huge_linear_states_and_inputs_are_bounded() {
+        let mut p = Plant::new(100.0, Some(relays()), Some((&[1.0, 2.0], &[0.01, 0.3, 1.0])), Method::Bilinear, Stages::default())
+            .unwrap();
+        assert_eq!(p.input_limit(), LINEAR_MAX);
+        p.process(0.4);
+        let before = p.state();
+        let mut bad = before.clone();
+        bad.linear[1] = 1e308;
+        let e = p.set_state(&bad).unwrap_err();
+        assert!(e.to_string().starts_with("state linear[1]: |value| must be <= "), "{e}");
+        assert_eq!(p.state(), before);
+        // The box's corner pulled in until it is accepted (the values also count together), then
+        // the largest inputs: finite.
+        let lim = p.linear().unwrap().state_limits().to_vec();
+        let mut c = 1.0;
+        let accepted = loop {
+            let ok = PlantState { linear: vec![c * lim[0], -c * lim[1]], hysteresis: before.hysteresis.clone() };
+            if p.set_state(&ok).is_ok() || c < 1e-6 {
+                break c >= 1e-6;
+            }
+            c *= 0.8;
+        };
+        assert!(accepted);
+        for i in 0..20_000 {
+            assert!(p.process(if (i / 13) % 2 == 0 { LINEAR_MAX } else { -LINEAR_MAX }).is_finite());
+        }
+        // Saturated: any finite input; stage bounds beyond the input range are refused.
+        let st = Stages { input_saturation: Some((-1.0, 1.0)), ..Stages::default() };
+        let q = Plant::new(100.0, None, Some((&[1.0], &[0.01, 1.0])), Method::Bilinear, st).unwrap();
+        assert_eq!(q.input_limit(), f64::INFINITY);
+        let st = Stages { output_deadband: Some((-1e200, 1e200)), ..Stages::default() };
+        let e = Plant::new(100.0, Some(relays()), None, Method::Bilinear, st).unwrap_err();
+        assert!(e.to_string().starts_with("output_deadband: bounds must lie within"), "{e}");
     }
 
     #[test]

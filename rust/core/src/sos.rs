@@ -12,6 +12,7 @@
 //! tolerates coefficients that change every sample; see docs/filters.md for the measurement.
 
 use crate::error::Error;
+use crate::headroom::{linear_limits, Linearised, StateLimits, LINEAR_MAX};
 use crate::streaming::forward_streaming;
 
 /// Number of values in one scipy SOS row.
@@ -119,6 +120,8 @@ pub struct SosState {
 pub struct SosCascade {
     coeffs: Vec<Biquad>,
     state: SosState,
+    /// What `set_state` accepts (from the coefficients, see [`crate::headroom`]), flat as `zi`.
+    limits: StateLimits,
 }
 
 impl SosCascade {
@@ -133,7 +136,14 @@ impl SosCascade {
             return Err(Error::shape("sos", "(n, 6) with n >= 1", "(0, 6)"));
         }
         let n = coeffs.len();
-        Ok(SosCascade { coeffs, state: SosState { zi: vec![[0.0; 2]; n] } })
+        let limits = tdf2_limits(&coeffs)?;
+        Ok(SosCascade { coeffs, state: SosState { zi: vec![[0.0; 2]; n] }, limits })
+    }
+
+    /// The largest |value| `set_state` accepts for each value of the flat `zi` (section by
+    /// section, z0 then z1).
+    pub fn state_limits(&self) -> &[f64] {
+        self.limits.max()
     }
 
     pub fn n_sections(&self) -> usize {
@@ -229,6 +239,8 @@ impl SosCascade {
         if let Some(i) = s.zi.iter().flatten().position(|v| !v.is_finite()) {
             return Err(Error::NonFinite { arg: "state", index: i });
         }
+        let flat: Vec<f64> = s.zi.iter().flatten().copied().collect();
+        self.limits.check("state", 0, &flat)?;
         self.state = s.clone();
         Ok(())
     }
@@ -240,6 +252,34 @@ impl SosCascade {
 }
 
 forward_streaming!(SosCascade, SosState);
+
+/// The state limits of a transposed-direct-form-II cascade (states z0, z1 per section; the
+/// section outputs are the other values its arithmetic forms; its chains are the three
+/// multiply-adds per section), with inputs up to
+/// [`LINEAR_MAX`]. Refuses (naming `sos`) a cascade whose gain overflows below that.
+fn tdf2_limits(coeffs: &[Biquad]) -> Result<StateLimits, Error> {
+    let n = coeffs.len();
+    // Operands: z0, z1 of section k at 2k, 2k + 1; its output at 2n + k; the input at 3n.
+    let mut chains = Vec::with_capacity(3 * n);
+    for (k, c) in coeffs.iter().enumerate() {
+        let v = if k == 0 { 3 * n } else { 2 * n + k - 1 };
+        let y = 2 * n + k;
+        chains.push(vec![(c.b0, v), (1.0, 2 * k)]);
+        chains.push(vec![(c.b1, v), (c.a1, y), (1.0, 2 * k + 1)]);
+        chains.push(vec![(c.b2, v), (c.a2, y)]);
+    }
+    let sys = Linearised::from_step(2 * n, n, chains, |z, u, out| {
+        let mut v = u;
+        for (k, c) in coeffs.iter().enumerate() {
+            let y = c.b0 * v + z[2 * k];
+            z[2 * k] = c.b1 * v - c.a1 * y + z[2 * k + 1];
+            z[2 * k + 1] = c.b2 * v - c.a2 * y;
+            out[k] = y;
+            v = y;
+        }
+    });
+    linear_limits(&[sys], LINEAR_MAX, "sos")
+}
 
 /// Product of the section responses at `w` rad/sample: (re, im).
 pub fn cascade_response(c: &[Biquad], w: f64) -> (f64, f64) {

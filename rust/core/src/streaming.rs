@@ -137,7 +137,7 @@ mod tests {
         table.extend([1.0, -0.4, 0.1, 1.0, -1.0, 0.4, 0.4, 0.2, 0.0, 1.0, -0.2, 0.0]);
         let est = Estimator::new(EstimatorKind::Reversal { hysteresis: 0.01 }, 0.2).unwrap();
         let tab = VariableTable::new(&[0.2, 1.0], &table, 2, Interp::Linear).unwrap();
-        chunked_with_state_round_trip(VariablePhaser::new(tab, est.clone(), Structure::DirectForm1), "variable");
+        chunked_with_state_round_trip(VariablePhaser::new(tab, est.clone(), Structure::DirectForm1).unwrap(), "variable");
         let sched = PhaseSchedule::new(&[0.2, 1.0], &[10.0, 40.0]).unwrap();
         let window = vec![1.0; 31];
         chunked_with_state_round_trip(HilbertPhaser::new(&window, sched.clone(), Some(est.clone())).unwrap(), "hilbert");

@@ -44,10 +44,9 @@ pub fn check_finite(x: &[f64], arg: &'static str) -> PyResult<()> {
     phaserkit_core::error::check_finite(arg, x).map_err(to_py)
 }
 
-/// The largest input magnitude the linear filters take: a finite 1e308 would overflow their
-/// state to inf and then NaN for good (inf - inf), so it is refused before the state changes.
-/// Far above any signal (the filters' gains would have to exceed 1e150 to overflow below it).
-pub const LINEAR_MAX: f64 = 1e150;
+/// The largest input magnitude the linear filters take (the core owns it, beside the state
+/// limits derived from it).
+pub use phaserkit_core::headroom::LINEAR_MAX;
 
 /// Finite values of magnitude at most `limit` (`f64::INFINITY`: finite values), else
 /// ValueError naming `arg` and the first bad index.

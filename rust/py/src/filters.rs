@@ -6,7 +6,7 @@
 
 use crate::convert::{check_aligned, check_input, into_fresh, run, short_block, slice, to_py};
 use numpy::{BorrowError, PyArray1, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
-use phaserkit_core::estimator::Estimator;
+use phaserkit_core::estimator::{Estimator, EstimatorState};
 use phaserkit_core::phaser::{
     estimator_kind, HilbertPhaser, Interp, PdPhaser, PhaseSchedule, Structure, VariablePhaser, VariableTable,
 };
@@ -144,7 +144,19 @@ streaming_pymethods!(PySosFilter, state_doc = " Flat (n * 2) copy of scipy's zi.
     fn n_sections(&self) -> usize {
         self.inner.n_sections()
     }
+
+    /// The largest |value| `set_state` accepts, per value of the flat state.
+    fn state_limits<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, self.inner.state_limits())
+    }
 });
+
+/// The estimator's limits, then the memory's: per value of a phaser's flat state.
+fn with_estimator<'py>(py: Python<'py>, memory: &[f64]) -> Bound<'py, PyArray1<f64>> {
+    let mut v = EstimatorState::LIMITS.to_vec();
+    v.extend_from_slice(memory);
+    PyArray1::from_vec(py, v)
+}
 
 #[pyclass(module = "phaserkit._native", name = "VariablePhaser")]
 #[derive(Clone)]
@@ -196,12 +208,17 @@ streaming_pymethods!(PyVariablePhaser, {
             .map_err(to_py)?;
         let est = make_estimator(Some(estimator), fs, attack_s, release_s, hysteresis, initial_amplitude)?
             .ok_or_else(|| PyValueError::new_err("estimator: required"))?;
-        Ok(PyVariablePhaser { inner: VariablePhaser::new(tab, est, structure) })
+        Ok(PyVariablePhaser { inner: VariablePhaser::new(tab, est, structure).map_err(to_py)? })
     }
 
     #[getter]
     fn amplitude(&self) -> f64 {
         self.inner.amplitude()
+    }
+
+    /// The largest |value| `set_state` accepts, per value of the flat state.
+    fn state_limits<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        with_estimator(py, self.inner.state_limits())
     }
 
     /// Flat (n * 6) normalised coefficients of design j.
@@ -254,6 +271,11 @@ streaming_pymethods!(PyHilbertPhaser, {
         self.inner.amplitude()
     }
 
+    /// The largest |value| `set_state` accepts, per value of the flat state.
+    fn state_limits<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        with_estimator(py, self.inner.state_limits())
+    }
+
     #[getter]
     fn delay(&self) -> usize {
         self.inner.delay()
@@ -297,6 +319,11 @@ streaming_pymethods!(PyPdPhaser, {
     #[getter]
     fn amplitude(&self) -> f64 {
         self.inner.amplitude()
+    }
+
+    /// The largest |value| `set_state` accepts, per value of the flat state.
+    fn state_limits<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        with_estimator(py, self.inner.state_limits())
     }
 
     /// (alpha, beta) output weights for a phase in degrees.

@@ -1,7 +1,7 @@
 //! Bindings of the plant y = L[u] + Gamma[u]. The Python class `phaserkit.Plant` owns one of
 //! these and carries the docs, the zpk -> num/den conversion and pickling.
 
-use crate::convert::{check_finite, sample_value, slice, to_py};
+use crate::convert::{check_input, sample_value, slice, to_py};
 use crate::filters::process_any;
 use crate::preisach::PyPreisach;
 use numpy::{PyArray1, PyArray2, PyReadonlyArray1};
@@ -47,7 +47,8 @@ impl PyPlant {
         Ok(PyPlant { inner })
     }
 
-    /// A float or a 1-D C-contiguous float64 array; `out` may be `u` itself. Shares the
+    /// A float or a 1-D C-contiguous float64 array (finite, within `input_limit`: inputs a
+    /// linear part takes unbounded are refused above LINEAR_MAX); `out` may be `u` itself. Shares the
     /// filters' entry point: checks first, the GIL kept for short blocks, a fresh output array
     /// without numpy's borrow registry (see `crate::filters::process_any`).
     #[pyo3(signature = (u, out=None))]
@@ -57,15 +58,16 @@ impl PyPlant {
         u: &Bound<'py, PyAny>,
         out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let limit = self.inner.input_limit();
         let inner = &mut self.inner;
-        process_any(py, u, out, "u", f64::INFINITY, |x, y| inner.process_block(x, y))
+        process_any(py, u, out, "u", limit, |x, y| inner.process_block(x, y))
     }
 
-    /// One sample (a float or a numpy floating scalar, finite) to one float: the cheapest call
-    /// for sample-by-sample loops.
+    /// One sample (a float or a numpy floating scalar, finite, within `input_limit`) to one
+    /// float: the cheapest call for sample-by-sample loops.
     fn process_sample(&mut self, u: &Bound<'_, PyAny>) -> PyResult<f64> {
         let v = sample_value(u, "u")?;
-        check_finite(&[v], "u")?;
+        check_input(&[v], "u", self.inner.input_limit())?;
         Ok(self.inner.process(v))
     }
 
@@ -124,6 +126,18 @@ impl PyPlant {
     #[getter]
     fn method(&self) -> &'static str {
         self.inner.method().name()
+    }
+
+    /// The largest |value| `set_state` accepts for each linear state variable.
+    fn state_limits<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, self.inner.linear().map_or(&[][..], |l| l.state_limits()))
+    }
+
+    /// The largest input magnitude `process` takes (LINEAR_MAX with a linear part and no input
+    /// saturation, else inf).
+    #[getter]
+    fn input_limit(&self) -> f64 {
+        self.inner.input_limit()
     }
 
     #[getter]

@@ -3,8 +3,8 @@
 //! core's [`Streaming`] trait and the flat float64 state layout of [`FlatState`].
 //!
 //! Used by the four filter classes (filters.rs). Not by the other two streaming classes, whose
-//! Python verbs differ: `Plant.process` and `Plant.process_sample` take `u`, any finite value
-//! (its hysteresis branch needs no bound), and its state is a pair (the linear state, the
+//! Python verbs differ: `Plant.process` and `Plant.process_sample` take `u` (any finite value
+//! up to the plant's `input_limit`: LINEAR_MAX when a linear part takes it unbounded), and its state is a pair (the linear state, the
 //! Preisach turning points or None) set by a two-argument `set_state`; `Preisach.process` takes
 //! arrays only, works from a copy when `out` is the input, its one-sample verbs are `step` and
 //! `process_sample`, and its state is the turning points (`set_state(points)`). Both share the

@@ -4,6 +4,7 @@ use super::schedule::{PhaseCache, PhaseSchedule};
 use crate::denormal::DenormalGuard;
 use crate::error::Error;
 use crate::estimator::{Estimator, EstimatorState};
+use crate::headroom::{short, within, StateLimits, HEADROOM, LINEAR_MAX};
 use crate::streaming::forward_streaming;
 use std::f64::consts::PI;
 
@@ -27,6 +28,9 @@ pub struct HilbertPhaser {
     buf: Vec<f64>,
     pos: usize,
     cache: PhaseCache,
+    /// What `set_state` accepts for the delay line (past inputs, as many as the output's
+    /// headroom allows through the taps).
+    limits: StateLimits,
 }
 
 impl HilbertPhaser {
@@ -53,6 +57,23 @@ impl HilbertPhaser {
                 lags.push(k);
             }
         }
+        // The output is cos(phi) u[n - D] + sin(phi) sum g_k u[n - k]: at most (1 + sum |g|) times
+        // the largest value in the delay line, partial sums included.
+        let gain = 1.0 + taps.iter().map(|t| t.abs()).sum::<f64>();
+        if !within(gain * LINEAR_MAX, HEADROOM) {
+            return Err(Error::invalid(
+                "window",
+                format!(
+                    "the taps add up to {} in magnitude: inputs up to {} could reach {} in the output, beyond {} \
+                     where arithmetic overflows; scale the window down",
+                    short(gain - 1.0),
+                    short(LINEAR_MAX),
+                    short(gain * LINEAR_MAX),
+                    short(HEADROOM)
+                ),
+            ));
+        }
+        let limits = StateLimits::inputs(l, HEADROOM / gain);
         Ok(HilbertPhaser {
             numtaps: l,
             taps,
@@ -62,7 +83,14 @@ impl HilbertPhaser {
             buf: vec![0.0; 2 * l],
             pos: 0,
             cache: PhaseCache::new(),
+            limits,
         })
+    }
+
+    /// The largest |value| `set_state` accepts for each delay-line value (after the 5 estimator
+    /// values of the flat state).
+    pub fn state_limits(&self) -> &[f64] {
+        self.limits.max()
     }
 
     pub fn numtaps(&self) -> usize {
@@ -166,6 +194,7 @@ impl HilbertPhaser {
         if let Some(i) = v.iter().position(|x| !x.is_finite()) {
             return Err(Error::NonFinite { arg: "state", index: i });
         }
+        self.limits.check("state", EstimatorState::LEN, &v[EstimatorState::LEN..])?;
         if let Some(e) = self.estimator.as_mut() {
             e.set_state(est);
         }

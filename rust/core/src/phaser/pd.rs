@@ -4,6 +4,7 @@ use super::schedule::PhaseSchedule;
 use crate::denormal::{flush, DenormalGuard};
 use crate::error::Error;
 use crate::estimator::{Estimator, EstimatorState};
+use crate::headroom::{linear_limits, short, Linearised, StateLimits, LINEAR_MAX};
 use crate::streaming::forward_streaming;
 use std::f64::consts::PI;
 
@@ -34,6 +35,8 @@ pub struct PdPhaser {
     // Cache of the weights for the last amplitude.
     last_a: f64,
     weights: (f64, f64),
+    /// What `set_state` accepts for (u[n-1], d[n-1]) (see [`crate::headroom`]).
+    limits: StateLimits,
 }
 
 impl PdPhaser {
@@ -68,6 +71,39 @@ impl PdPhaser {
         let (dr, di) = (1.0 + p * zr, p * zi);
         let den = dr * dr + di * di;
         let (d_re, d_im) = ((nr * dr + ni * di) / den, (ni * dr - nr * di) / den);
+        // Bounds on the weights over every phase in (-90, 90) degrees: |alpha| <= 1 + |d_r / d_i|
+        // and |beta| <= 1 / |d_i| with `exact`, 1 and 1 / w0 without. Both forms need the
+        // derivative's coefficients finite (without `exact` nothing else would notice).
+        let w0 = 2.0 * PI * f0_hz;
+        let (alpha_max, beta_max) = if exact { (1.0 + (d_re / d_im).abs(), 1.0 / d_im.abs()) } else { (1.0, 1.0 / w0) };
+        let coefficients = [g, p, alpha_max, beta_max];
+        if !coefficients.iter().all(|v| v.is_finite()) || (exact && !(d_re.is_finite() && d_im.is_finite())) {
+            return Err(Error::invalid(
+                "f0_hz, rolloff_hz, fs",
+                format!(
+                    "the weights (bounds {} and {} over the phases) or the derivative's coefficients (g = {}, p = {}) \
+                     are not finite with f0_hz={}, rolloff_hz={}, fs={}; bring the three closer together",
+                    short(alpha_max),
+                    short(beta_max),
+                    short(g),
+                    short(p),
+                    short(f0_hz),
+                    short(rolloff_hz),
+                    short(fs)
+                ),
+            ));
+        }
+        // The state (u[n-1], d[n-1]) of d[n] = g (u[n] - u[n-1]) - p d[n-1]; its chains are the
+        // derivative and the output alpha u + beta d (at the weights' bounds).
+        // Operands: u[n-1] 0, d[n-1] 1, d 2, u 3.
+        let chains = vec![vec![(g, 3), (g, 0), (p, 1)], vec![(alpha_max, 3), (beta_max, 2)]];
+        let sys = Linearised::from_step(2, 1, chains, |x, u, s| {
+            let d = g * (u - x[0]) - p * x[1];
+            x[0] = u;
+            x[1] = d;
+            s[0] = d;
+        });
+        let limits = linear_limits(&[sys], LINEAR_MAX, "f0_hz, rolloff_hz, fs")?;
         Ok(PdPhaser {
             f0_hz,
             fs,
@@ -77,14 +113,21 @@ impl PdPhaser {
             p,
             d_re,
             d_im,
-            w0: 2.0 * PI * f0_hz,
+            w0,
             schedule,
             estimator,
             u1: 0.0,
             d1: 0.0,
             last_a: f64::NAN,
             weights: (1.0, 0.0),
+            limits,
         })
+    }
+
+    /// The largest |value| `set_state` accepts for u[n-1] and d[n-1] (after the 5 estimator
+    /// values of the flat state).
+    pub fn state_limits(&self) -> &[f64] {
+        self.limits.max()
     }
 
     pub fn f0_hz(&self) -> f64 {
@@ -174,6 +217,7 @@ impl PdPhaser {
         if let Some(i) = v.iter().position(|x| !x.is_finite()) {
             return Err(Error::NonFinite { arg: "state", index: i });
         }
+        self.limits.check("state", EstimatorState::LEN, &v[EstimatorState::LEN..])?;
         if let Some(e) = self.estimator.as_mut() {
             e.set_state(est);
         }

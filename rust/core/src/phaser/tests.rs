@@ -14,7 +14,7 @@ fn equal_designs_equal_fixed_cascade() {
     t.extend(lead_rows(1.0));
     let tab = VariableTable::new(&[0.5, 2.0], &t, 2, Interp::Linear).unwrap();
     let est = Estimator::new(EstimatorKind::Instantaneous, 0.0).unwrap();
-    let mut v = VariablePhaser::new(tab, est, Structure::DirectForm1);
+    let mut v = VariablePhaser::new(tab, est, Structure::DirectForm1).unwrap();
     let mut f = SosCascade::new(&lead_rows(1.0)).unwrap();
     for i in 0..500 {
         let u = (i as f64 * 0.1).sin() * 3.0;
@@ -44,8 +44,8 @@ fn block_kernels_match_the_per_sample_path() {
                 for kind in [EstimatorKind::Instantaneous, EstimatorKind::Reversal { hysteresis: 0.01 }] {
                     let tab = VariableTable::new(&amps, &table, n, interp).unwrap();
                     let est = Estimator::new(kind, 0.5).unwrap();
-                    let mut a = VariablePhaser::new(tab.clone(), est.clone(), Structure::DirectForm1);
-                    let mut b = VariablePhaser::new(tab, est, Structure::DirectForm1);
+                    let mut a = VariablePhaser::new(tab.clone(), est.clone(), Structure::DirectForm1).unwrap();
+                    let mut b = VariablePhaser::new(tab, est, Structure::DirectForm1).unwrap();
                     let ya: Vec<f64> = u.iter().map(|v| a.process(*v)).collect();
                     let mut yb = vec![0.0; u.len()];
                     for (lo, hi) in [(0, 1), (1, 4), (4, 300), (300, 301), (301, 1500)] {
@@ -245,8 +245,8 @@ fn block_kernels_of_every_structure_match_the_per_sample_path() {
                 for kind in [EstimatorKind::Instantaneous, EstimatorKind::Reversal { hysteresis: 0.01 }] {
                     let tab = VariableTable::new(&x, &raw, n, interp).unwrap();
                     let est = Estimator::new(kind, x[0]).unwrap();
-                    let mut a = VariablePhaser::new(tab.clone(), est.clone(), structure);
-                    let mut b = VariablePhaser::new(tab, est, structure);
+                    let mut a = VariablePhaser::new(tab.clone(), est.clone(), structure).unwrap();
+                    let mut b = VariablePhaser::new(tab, est, structure).unwrap();
                     let ya: Vec<f64> = u.iter().map(|v| a.process(*v)).collect();
                     let mut yb = vec![0.0; u.len()];
                     for (lo, hi) in [(0, 1), (1, 4), (4, 300), (300, 301), (301, 1200)] {
@@ -285,8 +285,8 @@ fn avx2_kernels_equal_the_portable_ones_bitwise() {
         for kind in [EstimatorKind::Instantaneous, EstimatorKind::Reversal { hysteresis: 0.01 }] {
             let tab = VariableTable::new(&x, &raw, N, interp).unwrap();
             let est = Estimator::new(kind, x[0]).unwrap();
-            let mut a = VariablePhaser::new(tab.clone(), est.clone(), structure);
-            let mut b = VariablePhaser::new(tab, est, structure);
+            let mut a = VariablePhaser::new(tab.clone(), est.clone(), structure).unwrap();
+            let mut b = VariablePhaser::new(tab, est, structure).unwrap();
             let (mut ya, mut yb) = (vec![0.0; u.len()], vec![0.0; u.len()]);
             let mut i = 0;
             while i < u.len() {
@@ -312,6 +312,54 @@ fn avx2_kernels_equal_the_portable_ones_bitwise() {
             check::<4, Tdf2>(&mut g, Structure::TransposedDirectForm2, m, interp);
             check::<2, Df2>(&mut g, Structure::DirectForm2, m, interp);
             check::<4, Df2>(&mut g, Structure::DirectForm2, m, interp);
+        }
+    }
+}
+
+#[test]
+fn pd_coefficients_that_overflow_are_refused_with_or_without_exact() {
+    // The example: g = 2 fs w_r / (2 fs + w_r) overflows; exact=False used to pass.
+    let sched = PhaseSchedule::new(&[], &[45.0]).unwrap();
+    for exact in [true, false] {
+        let e = PdPhaser::new(4.995e299, 1e300, 4.995e300, exact, sched.clone(), None).unwrap_err();
+        assert!(e.to_string().starts_with("f0_hz, rolloff_hz, fs: the weights"), "{e}");
+    }
+}
+
+#[test]
+fn restored_memory_beyond_its_limit_is_refused_and_the_state_kept() {
+    let mut t = lead_rows(1.0);
+    t.extend(lead_rows(1.2));
+    for structure in [Structure::DirectForm1, Structure::TransposedDirectForm2, Structure::DirectForm2] {
+        let tab = VariableTable::new(&[0.5, 2.0], &t, 2, Interp::Linear).unwrap();
+        let est = Estimator::new(EstimatorKind::Reversal { hysteresis: 0.01 }, 0.5).unwrap();
+        let mut v = VariablePhaser::new(tab, est, structure).unwrap();
+        v.process(0.3);
+        let before = v.state().to_vec();
+        let mut s = before.clone();
+        s[5] = 1e308;
+        let e = v.set_state_vec(&s).unwrap_err();
+        assert!(e.to_string().starts_with("state[5]: |value| must be <= "), "{e}");
+        if structure != Structure::DirectForm1 {
+            let mut s = before.clone();
+            s[7] = 1.0;
+            let e = v.set_state_vec(&s).unwrap_err();
+            assert!(e.to_string().starts_with("state[7]: must be 0"), "{e}");
+        }
+        let mut s = before.clone();
+        s[1] = 1e300;
+        assert!(v.set_state_vec(&s).unwrap_err().to_string().starts_with("state[1]: |value| must be <= 1e+156"));
+        assert_eq!(v.state().to_vec(), before);
+        // Values at their limits, the largest inputs: finite.
+        let lim = v.state_limits().to_vec();
+        let mut s = before.clone();
+        for (k, l) in lim.iter().enumerate() {
+            s[5 + k] = if k % 2 == 0 { *l } else { -*l } * 0.5;
+        }
+        v.set_state_vec(&s).unwrap();
+        for i in 0..5000 {
+            let y = v.process(if (i / 7) % 2 == 0 { 1e150 } else { -1e150 });
+            assert!(y.is_finite(), "{structure:?} {i}");
         }
     }
 }

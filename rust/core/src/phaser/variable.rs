@@ -3,11 +3,12 @@
 
 #[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
 use super::avx2::{self, run_fma};
-use super::table::VariableTable;
+use super::table::{Interp, VariableTable};
 use super::wavefront::{run_generic, Df1, Df2, Form, Tdf2};
 use crate::denormal::{flush, DenormalGuard, CHUNK};
 use crate::error::Error;
 use crate::estimator::{Estimator, EstimatorState, Plain};
+use crate::headroom::{linear_limits, Linearised, StateLimits, LINEAR_MAX};
 use crate::streaming::forward_streaming;
 
 /// Section structure of the variable cascade. Direct form I is the default: its memory is past
@@ -47,6 +48,9 @@ pub struct VariablePhaser {
     pub(super) structure: Structure,
     pub(super) estimator: Estimator,
     pub(super) sections: Vec<[f64; 4]>,
+    /// What `set_state` accepts for the section values (flat, 4 per section; see
+    /// [`crate::headroom`]): the largest over the coefficient sets the schedule can take.
+    limits: StateLimits,
     // Scratch, not state: the current coefficients.
     pub(super) cur: Vec<[f64; 5]>,
     // The CPU has FMA and AVX2: the block kernels use the fused build (avx2.rs).
@@ -55,19 +59,29 @@ pub struct VariablePhaser {
 }
 
 impl VariablePhaser {
-    pub fn new(table: VariableTable, estimator: Estimator, structure: Structure) -> Self {
+    /// Refuses (naming `sos_table`) designs whose gain would overflow on inputs up to
+    /// [`LINEAR_MAX`].
+    pub fn new(table: VariableTable, estimator: Estimator, structure: Structure) -> Result<Self, Error> {
         let n = table.n_sections();
+        let limits = section_limits(&table, structure)?;
         #[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
         let fma = avx2::available();
-        VariablePhaser {
+        Ok(VariablePhaser {
             table,
             structure,
             estimator,
             sections: vec![[0.0; 4]; n],
+            limits,
             cur: vec![[0.0; 5]; n],
             #[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
             fma,
-        }
+        })
+    }
+
+    /// The largest |value| `set_state` accepts for each section value (4 per section, after the
+    /// 5 estimator values of the flat state); 0 for the values a structure does not use.
+    pub fn state_limits(&self) -> &[f64] {
+        self.limits.max()
     }
 
     pub fn table(&self) -> &VariableTable {
@@ -175,6 +189,8 @@ impl VariablePhaser {
         if let Some(i) = s.sections.iter().flatten().position(|v| !v.is_finite()) {
             return Err(Error::NonFinite { arg: "state", index: EstimatorState::LEN + i });
         }
+        let flat: Vec<f64> = s.sections.iter().flatten().copied().collect();
+        self.limits.check("state", EstimatorState::LEN, &flat)?;
         // Re-validate the estimator part through its own parser.
         let est = EstimatorState::from_slice(&s.estimator.to_array(), "state", 0)?;
         self.estimator.set_state(est);
@@ -196,6 +212,96 @@ impl VariablePhaser {
 }
 
 forward_streaming!(VariablePhaser, VariableState);
+
+/// The coefficient sets a schedule can take, sampled: every design and, between two designs,
+/// the point halfway (linear and polynomial interpolation; a step schedule takes the designs only).
+fn coefficient_sets(t: &VariableTable) -> Vec<Vec<[f64; 5]>> {
+    let x = t.amplitudes();
+    let mut amps = Vec::with_capacity(2 * x.len());
+    for j in 0..x.len() {
+        amps.push(x[j]);
+        if j + 1 < x.len() && t.interp() != Interp::Step {
+            amps.push(0.5 * (x[j] + x[j + 1]));
+        }
+    }
+    amps.iter()
+        .map(|&a| {
+            let mut c = vec![[0.0; 5]; t.n_sections()];
+            t.eval(a, &mut c);
+            c
+        })
+        .collect()
+}
+
+/// One step of the cascade in structure `F` (the block kernels' arithmetic, section by section),
+/// the section outputs in `out`.
+fn cascade_step<F: Form>(c: &[[f64; 5]], h: &mut [f64], u: f64, out: &mut [f64]) {
+    let mut v = u;
+    for (k, q) in c.iter().enumerate() {
+        let lane = [q[0], q[1], q[2], -q[3], -q[4]];
+        let (y, hn) = F::step::<Plain>(lane, v, [h[4 * k], h[4 * k + 1], h[4 * k + 2], h[4 * k + 3]]);
+        h[4 * k..4 * k + 4].copy_from_slice(&hn);
+        out[k] = y;
+        v = y;
+    }
+}
+
+/// The multiply-add chains of one step with coefficients `c` (see [`Linearised::chains`]): the
+/// four values of section k at 4k..4k + 3, its output at 4n + k, the input at 5n.
+fn chains(c: &[[f64; 5]], structure: Structure) -> Vec<Vec<(f64, usize)>> {
+    let n = c.len();
+    let mut out = Vec::with_capacity(3 * n);
+    for (k, q) in c.iter().enumerate() {
+        let [b0, b1, b2, a1, a2] = *q;
+        let (s, v, y) = (4 * k, if k == 0 { 5 * n } else { 4 * n + k - 1 }, 4 * n + k);
+        match structure {
+            // y = b0 v + b1 x1 + b2 x2 - a1 y1 - a2 y2, one chain
+            Structure::DirectForm1 => out.push(vec![(b0, v), (b1, s), (b2, s + 1), (a1, s + 2), (a2, s + 3)]),
+            Structure::TransposedDirectForm2 => {
+                out.push(vec![(b0, v), (1.0, s)]);
+                out.push(vec![(b1, v), (a1, y), (1.0, s + 1)]);
+                out.push(vec![(b2, v), (a2, y)]);
+            }
+            // w = v - a1 w1 - a2 w2 (the new w1), y = b0 w + b1 w1 + b2 w2
+            Structure::DirectForm2 => {
+                out.push(vec![(1.0, v), (a1, s), (a2, s + 1)]);
+                out.push(vec![(b0, s), (b1, s), (b2, s + 1)]);
+            }
+        }
+    }
+    out
+}
+
+/// The limits of the section values for every coefficient set of the table (see
+/// [`crate::headroom`]); the two values per section that the transposed and canonical direct
+/// forms do not use must be 0.
+fn section_limits(t: &VariableTable, structure: Structure) -> Result<StateLimits, Error> {
+    let n = t.n_sections();
+    let sets = coefficient_sets(t);
+    let systems: Vec<Linearised> = sets
+        .iter()
+        .map(|c| {
+            Linearised::from_step(4 * n, n, chains(c, structure), |h, u, out| match structure {
+                Structure::DirectForm1 => cascade_step::<Df1>(c, h, u, out),
+                Structure::TransposedDirectForm2 => cascade_step::<Tdf2>(c, h, u, out),
+                Structure::DirectForm2 => cascade_step::<Df2>(c, h, u, out),
+            })
+        })
+        .collect();
+    let mut lim = linear_limits(&systems, LINEAR_MAX, "sos_table")?;
+    let unused = match structure {
+        Structure::DirectForm1 => None,
+        Structure::TransposedDirectForm2 => Some("the tdf2 structure keeps z0, z1 in the first two values of a section; the other two are unused"),
+        Structure::DirectForm2 => Some("the df2 structure keeps w1, w2 in the first two values of a section; the other two are unused"),
+    };
+    if let Some(what) = unused {
+        for k in 0..n {
+            lim.set_unused(4 * k + 2, what);
+            lim.set_unused(4 * k + 3, what);
+        }
+    }
+    Ok(lim)
+}
 
 /// The AVX2 kernels of a structure (avx2.rs); nothing to add in a portable build.
 #[cfg(all(target_arch = "x86_64", not(feature = "portable")))]
