@@ -47,14 +47,19 @@ def test_the_fuzzers_findings_work_or_name_the_argument(expr, refusal) -> None:
 
 
 def test_uniform_and_gaussian_totals_near_the_float_range_normalise_without_overflow() -> None:
+    from phaserkit import preisach as P
+
+    big = 4.4e307  # just inside the bound: the output swings by twice the total
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        w, _ = __import__("phaserkit.preisach", fromlist=["x"]).uniform_weights(-1.0, 1.0, 1, total=1.7e308)
-        assert float(w.sum()) == 1.7e308
-        w, r = __import__("phaserkit.preisach", fromlist=["x"]).gaussian_weights(-1.0, 1.0, 4, total=1.7e308,
-                                                                              reversible=0.5)
+        w, _ = P.uniform_weights(-1.0, 1.0, 1, total=big)
+        assert float(w.sum()) == big
+        w, r = P.gaussian_weights(-1.0, 1.0, 4, total=big, reversible=0.5)
         assert np.all(np.isfinite(w)) and np.all(np.isfinite(r))
-        assert float(w.sum() + r.sum()) == pytest.approx(1.7e308, rel=1e-12)
+        assert float(w.sum() + r.sum()) == pytest.approx(big, rel=1e-12)
+    # beyond it, refused naming the argument and the bound
+    with pytest.raises(ValueError, match=r"total: must be <= 4.49e\+307"):
+        P.uniform_weights(-1.0, 1.0, 1, total=1.7e308)
     Preisach.uniform(-1.0, 1.0, 1, total=1.0)  # the ordinary case is unchanged
 
 

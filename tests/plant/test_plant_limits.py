@@ -24,8 +24,14 @@ def _plants():
     return {
         "gain": Plant(100.0, linear=3.0),
         "dynamic": Plant(100.0, h, ([1.0], [0.05, 1.0])),
-        "saturated": Plant(100.0, linear=([1.0], [0.05, 1.0]), input_saturation=(-1.0, 1.0)),
     }
+
+
+def test_an_input_saturation_bounds_what_the_linear_part_sees() -> None:
+    # the saturation comes first: 1e308 reaches the linear part as 1.0, so it is taken
+    p = Plant(100.0, linear=([1.0], [0.05, 1.0]), input_saturation=(-1.0, 1.0))
+    twin = copy.deepcopy(p)
+    np.testing.assert_array_equal(p.process(np.array([1e308, -1.7e308, 0.5])), twin.process(np.array([1.0, -1.0, 0.5])))
 
 
 @pytest.mark.parametrize("name", list(_plants()))

@@ -2,7 +2,7 @@
 //! these and carries the docs, the zpk -> num/den conversion and pickling.
 
 use crate::blocks::readonly;
-use crate::convert::{check_input, sample_value, slice, to_py, LINEAR_MAX};
+use crate::convert::{check_input, sample_value, slice, to_py};
 use crate::filters::process_any;
 use crate::preisach::PyPreisach;
 use numpy::{PyArray1, PyArray2};
@@ -15,19 +15,6 @@ use pyo3::prelude::*;
 #[derive(Clone)]
 pub struct PyPlant {
     pub inner: Plant,
-}
-
-impl PyPlant {
-    /// The largest input magnitude taken: a linear part takes what the linear filters take
-    /// (`LINEAR_MAX`: 1e308 through a gain of 3 would be inf); hysteresis alone clamps any finite
-    /// input to its range.
-    fn input_limit(&self) -> f64 {
-        if self.inner.linear().is_some() {
-            LINEAR_MAX
-        } else {
-            f64::INFINITY
-        }
-    }
 }
 
 #[pymethods]
@@ -61,8 +48,9 @@ impl PyPlant {
         Ok(PyPlant { inner })
     }
 
-    /// A float or a 1-D C-contiguous float64 array; `out` may be `u` itself. Shares the
-    /// filters' entry point: every sample checked on the copy that is processed, the GIL kept
+    /// A float or a 1-D C-contiguous float64 array (finite, within `input_limit`: inputs a
+    /// linear part takes unbounded are refused above LINEAR_MAX); `out` may be `u` itself. Shares
+    /// the filters' entry point: every sample checked on the copy that is processed, the GIL kept
     /// for short blocks (see `crate::filters::process_any`).
     #[pyo3(signature = (u, out=None))]
     fn process<'py>(
@@ -71,15 +59,15 @@ impl PyPlant {
         u: &Bound<'py, PyAny>,
         out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let limit = self.input_limit();
+        let limit = self.inner.input_limit();
         process_any(py, u, out, "u", limit, &mut self.inner)
     }
 
-    /// One sample (a float or a numpy floating scalar, finite, within the input limit) to one
+    /// One sample (a float or a numpy floating scalar, finite, within `input_limit`) to one
     /// float: the cheapest call for sample-by-sample loops.
     fn process_sample(&mut self, u: &Bound<'_, PyAny>) -> PyResult<f64> {
         let v = sample_value(u, "u")?;
-        check_input(&[v], "u", self.input_limit())?;
+        check_input(&[v], "u", self.inner.input_limit())?;
         Ok(self.inner.process(v))
     }
 
@@ -140,6 +128,18 @@ impl PyPlant {
     #[getter]
     fn method(&self) -> &'static str {
         self.inner.method().name()
+    }
+
+    /// The largest |value| `set_state` accepts for each linear state variable.
+    fn state_limits<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, self.inner.linear().map_or(&[][..], |l| l.state_limits()))
+    }
+
+    /// The largest input magnitude `process` takes (LINEAR_MAX with a linear part and no input
+    /// saturation, else inf).
+    #[getter]
+    fn input_limit(&self) -> f64 {
+        self.inner.input_limit()
     }
 
     #[getter]
