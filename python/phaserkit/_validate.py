@@ -15,7 +15,18 @@ import numpy as np
 
 def real_dtype(x: Any, name: str) -> Any:
     """`x` as an array when its dtype holds real numbers; complex numbers and text (which numpy
-    would cast, dropping the imaginary part or parsing the strings) raise TypeError."""
+    would cast, dropping the imaginary part or parsing the strings) raise TypeError, a masked array
+    with masked values (whose mask numpy would drop, using the values under it) ValueError."""
+    if isinstance(x, np.ma.MaskedArray):
+        masked = np.ma.getmaskarray(x)
+        if masked.any():
+            first = np.unravel_index(int(np.argmax(masked)), masked.shape)
+            where = first[0] if len(first) == 1 else tuple(int(i) for i in first)
+            raise ValueError(
+                f"{name}: a masked array with {int(masked.sum())} masked values"
+                + (f" (the first at index {where})" if masked.ndim else "") + "; "
+                f"masked values are not dropped or filled silently: pass {name}.filled(value) or an array without them"
+            )
     try:
         a = np.asarray(x)
     except (TypeError, ValueError) as exc:
@@ -34,6 +45,9 @@ def as_1d(x: Any, name: str, *, min_len: int = 0, finite: bool = True) -> np.nda
     x = real_dtype(x, name)
     try:
         a = np.ascontiguousarray(x, dtype=np.float64)
+    except OverflowError:
+        # a Python int of 400 digits: a number, but not a finite float
+        raise ValueError(f"{name}: holds a number beyond the float range (|x| > 1.8e308); only finite values are allowed") from None
     except (TypeError, ValueError) as exc:
         raise TypeError(f"{name}: expected an array of numbers ({exc})") from None
     if a.ndim == 0:
@@ -56,6 +70,9 @@ def as_2d(x: Any, name: str, *, cols: Optional[int] = None, finite: bool = True)
     x = real_dtype(x, name)
     try:
         a = np.ascontiguousarray(x, dtype=np.float64)
+    except OverflowError:
+        # a Python int of 400 digits: a number, but not a finite float
+        raise ValueError(f"{name}: holds a number beyond the float range (|x| > 1.8e308); only finite values are allowed") from None
     except (TypeError, ValueError) as exc:
         raise TypeError(f"{name}: expected a 2-D array of numbers ({exc})") from None
     if not a.flags.aligned:
@@ -97,11 +114,20 @@ def out_buffer(out: Any, n: int, name: str = "out") -> Optional[np.ndarray]:
     return out
 
 
+def _float(x: Any, name: str) -> float:
+    """float(x) for a real number; one beyond the float range (an int or Fraction of 400 digits,
+    which float() refuses with OverflowError) is a ValueError like any other non-finite value."""
+    try:
+        return float(x)
+    except OverflowError:
+        raise ValueError(f"{name}: must be finite, got {type(x).__name__} beyond the float range (|x| > 1.8e308)") from None
+
+
 def positive(x: Any, name: str, *, allow_zero: bool = False) -> float:
     """A finite real number > 0 (or >= 0)."""
     if isinstance(x, bool) or not isinstance(x, numbers.Real):
         raise TypeError(f"{name}: expected a real number, got {type(x).__name__}")
-    v = float(x)
+    v = _float(x, name)
     if not np.isfinite(v) or (v < 0 if allow_zero else v <= 0):
         raise ValueError(f"{name}: must be {'>= 0' if allow_zero else '> 0'} and finite, got {v!r}")
     return v
@@ -111,7 +137,7 @@ def real(x: Any, name: str) -> float:
     """A finite real number."""
     if isinstance(x, bool) or not isinstance(x, numbers.Real):
         raise TypeError(f"{name}: expected a real number, got {type(x).__name__}")
-    v = float(x)
+    v = _float(x, name)
     if not np.isfinite(v):
         raise ValueError(f"{name}: must be finite, got {v!r}")
     return v

@@ -24,6 +24,9 @@ from . import _native
 from ._validate import real_dtype, as_1d, as_2d, integer, out_buffer, phi_deg as _phi_deg, positive, real
 
 __all__ = ["SosFilter", "VariablePhaser", "HilbertPhaser", "PDPhaser", "ESTIMATORS", "INTERPS", "STRUCTURES", "WINDOWS"]
+# A masked array's fast path would read the values under its mask (checked as an exact type
+# first: an isinstance test of a plain ndarray against np.ma costs a one-sample call ~0.1 us).
+_MASKED = np.ma.MaskedArray
 
 #: Amplitude estimators accepted by the variable phasers.
 ESTIMATORS = ("instantaneous", "peak", "reversal")
@@ -77,6 +80,8 @@ class _Streaming:
         ValueError
             If `x` holds NaN or Inf (naming the first index); the state is then unchanged.
         """
+        if type(x) is not np.ndarray and isinstance(x, _MASKED):
+            x = as_1d(x, "x", finite=False)
         try:
             # Fast path, one native call: a float or a C-contiguous float64 1-D array goes
             # straight to Rust, which checks `out` and finiteness before touching the state.
@@ -86,11 +91,12 @@ class _Streaming:
             pass
         except ValueError:
             # Native refuses out=x (two distinct buffers needed); copy below. Others are real.
-            if out is None or not isinstance(out, np.ndarray) or not np.may_share_memory(x, out):
+            # (numpy says empty views share no memory; the native borrow check may still see one)
+            if out is None or not isinstance(out, np.ndarray) or not (out.size == 0 or np.may_share_memory(x, out)):
                 raise
         a = as_1d(x, "x", finite=False)
         buf = out_buffer(out, a.shape[0])
-        if buf is not None and np.may_share_memory(a, buf):
+        if buf is not None and (buf.size == 0 or np.may_share_memory(a, buf)):
             a = a.copy()  # in place (out=x): read from a copy
         return self._native.process(a, buf)  # type: ignore[no-any-return]
 
@@ -122,7 +128,11 @@ class _Streaming:
         return np.asarray(self._native.state())
 
     def set_state(self, s: Any) -> None:
-        """Restore a memory returned by `state` (validated; a bad one leaves the state as it was)."""
+        """Restore a memory returned by `state` (validated; a bad one leaves the state as it was).
+
+        Each value is held to a limit derived from the coefficients, so that every later output
+        stays finite; a refusal states it (docs/filters.md, "What `set_state` accepts").
+        """
         self._native.set_state(as_1d(np.ravel(real_dtype(s, "state")), "state"))
 
     def __copy__(self) -> Any:

@@ -29,6 +29,9 @@ from ._validate import as_1d, out_buffer, positive, real
 from .preisach import Preisach
 
 __all__ = ["Plant", "PlantState"]
+# A masked array's fast path would read the values under its mask (checked as an exact type
+# first: an isinstance test of a plain ndarray against np.ma costs a one-sample call ~0.1 us).
+_MASKED = np.ma.MaskedArray
 
 _METHODS = ("bilinear", "zoh")
 # Highest order of the linear part: the core builds order x order state matrices (and a
@@ -301,8 +304,9 @@ class Plant:
         Parameters
         ----------
         u : array_like
-            Input samples (1-D, finite). NaN or Inf raises ValueError naming the first bad
-            index, and the plant is left as it was.
+            Input samples (1-D, finite; at most 1e150 in magnitude when a linear part takes
+            them without an input saturation, as for the filters). NaN, Inf or a larger value
+            raises ValueError naming the first bad index, and the plant is left as it was.
         out : ndarray, optional
             A writeable C-contiguous float64 buffer of len(u) to write into (returned).
 
@@ -319,6 +323,8 @@ class Plant:
         >>> p.process([0.25, 1.0]).tolist()
         [0.5, 1.0]
         """
+        if type(u) is not np.ndarray and isinstance(u, _MASKED):
+            u = as_1d(u, "u", finite=False)
         try:
             # Fast path, one native call: a float or a C-contiguous float64 1-D array goes
             # straight to Rust, which checks `out` and every sample (naming the first non-finite
@@ -329,11 +335,12 @@ class Plant:
             pass
         except ValueError:
             # Native refuses out=u (two distinct buffers needed); copy below. Others are real.
-            if out is None or not isinstance(out, np.ndarray) or not np.may_share_memory(u, out):
+            # (numpy says empty views share no memory; the native borrow check may still see one)
+            if out is None or not isinstance(out, np.ndarray) or not (out.size == 0 or np.may_share_memory(u, out)):
                 raise
         x = as_1d(u, "u", finite=False)
         buf = out_buffer(out, x.shape[0])
-        if buf is not None and np.may_share_memory(x, buf):
+        if buf is not None and (buf.size == 0 or np.may_share_memory(x, buf)):
             x = x.copy()  # in place (out=u): read from a copy
         return self._native.process(x, buf)  # type: ignore[return-value]
 
@@ -384,8 +391,10 @@ class Plant:
         """Restore a state from :meth:`state` of a plant of the same structure (a copy is taken).
 
         Raises ValueError (and changes nothing) when the state does not fit this plant: wrong
-        linear length, non-finite values, turning points that are not a memory of this operator,
-        or hysteresis present on one side only.
+        linear length, non-finite values, a linear state beyond what inputs can give it (the
+        limit, derived from the discretised coefficients, is in the message; docs/plant.md),
+        turning points that are not a memory of this operator, or hysteresis present on one side
+        only.
         """
         if not isinstance(s, PlantState):
             raise TypeError(f"s: expected a PlantState, got {type(s).__name__}")

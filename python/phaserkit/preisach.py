@@ -30,11 +30,15 @@ from . import _native
 from ._validate import as_1d, as_2d, integer, out_buffer, positive, real
 
 __all__ = ["Preisach", "InversePreisach", "relay_basis", "gaussian_weights", "uniform_weights"]
+# A masked array's fast path would read the values under its mask (checked as an exact type
+# first: an isinstance test of a plain ndarray against np.ma costs a one-sample call ~0.1 us).
+_MASKED = np.ma.MaskedArray
 
 InitialLike = Union[str, Any]
 
 _KINDS = ("negative", "positive", "demagnetised", "demagnetized")
 _MAX_CAPACITY = _native.MAX_CAPACITY  # the core owns it (preisach::MAX_CAPACITY)
+_MAX_TOTAL_WEIGHT = _native.MAX_TOTAL_WEIGHT  # likewise (preisach::MAX_TOTAL_WEIGHT)
 # Largest grid size n built here (n x n cells; 4096 is 128 MB of weights) and the most entries
 # relay_basis returns (T x n(n+1)/2 float64; 2**28 is 2 GB): larger requests are refused.
 MAX_GRID = 4096
@@ -357,6 +361,8 @@ class Preisach:
         >>> y1.shape, y2.shape
         ((2,), (1,))
         """
+        if type(u) is not np.ndarray and isinstance(u, _MASKED):
+            u = as_1d(u, "u", finite=False)
         try:
             # Fast path: a contiguous float64 1-D array goes straight to Rust, which checks
             # finiteness and the `out` buffer before touching the state.
@@ -539,17 +545,31 @@ class Preisach:
 
 def _rebuild(spec: dict, extra: dict, state: np.ndarray) -> Preisach:
     """Unpickle: rebuild the model, its settings, its initial state, then its memory."""
-    if spec["kind"] == "relays":
+    # a pickle is data from outside: its layout is checked before anything is built (a corrupted
+    # one raised KeyError here)
+    kind = spec.get("kind") if isinstance(spec, dict) else None
+    keys = _SPEC_KEYS.get(kind) if isinstance(kind, str) else None
+    if keys is None or set(spec) != keys:
+        got = sorted(map(str, spec)) if isinstance(spec, dict) else type(spec).__name__
+        raise ValueError(f"state: a Preisach pickle's spec holds 'kind' ('relays' or 'density') and its arguments, got {got}")
+    if not isinstance(extra, dict) or set(extra) != _EXTRA_KEYS:
+        got = sorted(map(str, extra)) if isinstance(extra, dict) else type(extra).__name__
+        raise ValueError(f"state: a Preisach pickle's settings hold {sorted(_EXTRA_KEYS)}, got {got}")
+    if kind == "relays":
         nat = _native.Preisach.from_relays(spec["alpha"], spec["beta"], spec["weight"])
     else:
         nat = _native.Preisach.from_density(spec["weights"], spec["u_min"], spec["u_max"], spec["reversible"])
-    nat.set_capacity(int(extra["capacity"]))
-    if extra["chatter_tol"] > 0:
-        nat.set_chatter_tol(float(extra["chatter_tol"]))
-    init = np.ascontiguousarray(extra["initial_memory"], dtype=np.float64)
+    cap = integer(extra["capacity"], "capacity", minimum=8)
+    if cap > _MAX_CAPACITY:
+        raise ValueError(f"capacity: must lie in [8, {_MAX_CAPACITY}], got {cap}")
+    nat.set_capacity(cap)
+    tol = real(extra["chatter_tol"], "chatter_tol")
+    if tol > 0:
+        nat.set_chatter_tol(tol)
+    init = as_1d(extra["initial_memory"], "initial")
     if init.size:
         nat.set_initial("points", init, None)
-    nat.set_state(np.ascontiguousarray(state, dtype=np.float64))
+    nat.set_state(as_1d(state, "state"))
     return Preisach(nat, spec)
 
 
@@ -635,6 +655,8 @@ class InversePreisach:
         >>> inv.process([2.0, 1.0]).tolist(), inv.clamped
         ([1.0, 1.0], 1)
         """
+        if type(y_target) is not np.ndarray and isinstance(y_target, _MASKED):
+            y_target = as_1d(y_target, "y_target", finite=False)
         try:
             # Fast path: a float or a contiguous float64 1-D array goes straight to Rust, which
             # checks finiteness and `out` before touching the state.
@@ -750,6 +772,11 @@ def _rebuild_inverse(op: Preisach, linear_gain: float, clamped: int) -> InverseP
     return inv
 
 
+# what a pickle's spec and settings hold (Preisach.__reduce__ writes them)
+_SPEC_KEYS = {"relays": {"kind", "alpha", "beta", "weight"}, "density": {"kind", "weights", "u_min", "u_max", "reversible"}}
+_EXTRA_KEYS = {"capacity", "chatter_tol", "initial_memory"}
+
+
 # ---------------------------------------------------------------------- densities
 def _check_range(u_min: float, u_max: float) -> Tuple[float, float]:
     lo = real(u_min, "u_min")
@@ -764,6 +791,19 @@ def _grid_n(n: Any, name: str = "n") -> int:
     if v > MAX_GRID:
         raise ValueError(f"{name}: must lie in [1, {MAX_GRID}] (the grid has n x n cells), got {v}")
     return v
+
+
+def _total(x: float) -> float:
+    """The total weight of a parametric density: > 0 and small enough that twice it is finite."""
+    tot = real(x, "total")
+    if tot <= 0:
+        raise ValueError(f"total: must be > 0, got {tot!r}")
+    if not tot <= _MAX_TOTAL_WEIGHT:
+        raise ValueError(
+            f"total: must be <= {_MAX_TOTAL_WEIGHT:.3g} (the output swings by twice the total weight when every relay "
+            f"switches, which must stay finite), got {tot!r}"
+        )
+    return tot
 
 
 def _fraction(x: float, name: str) -> float:
@@ -831,9 +871,7 @@ def gaussian_weights(
     if ms <= 0:
         raise ValueError(f"interaction_std: must be > 0, got {ms!r}")
     rev_frac = _fraction(reversible, "reversible")
-    tot = real(total, "total")
-    if tot <= 0:
-        raise ValueError(f"total: must be > 0, got {tot!r}")
+    tot = _total(total)
     if coercive_dist == "lognormal":
         if cm <= 0:
             raise ValueError(f"coercive_mean: must be > 0 for a lognormal, got {cm!r}")
@@ -883,14 +921,16 @@ def gaussian_weights(
     grid_total = tot * (1.0 - rev_frac)
     if w.sum() <= 0 and grid_total > 0:
         raise ValueError("gaussian: the density has no mass on the grid; widen the parameters or the range")
-    w = w * (grid_total / w.sum()) if w.sum() > 0 else w
+    # shares of the mass first, then the mass (grid_total / w.sum() overflows for a total near the
+    # float range or a density of little mass)
+    w = w / w.sum() * grid_total if w.sum() > 0 else w
     rev = np.zeros(n)
     if rev_frac > 0:
         with np.errstate(over="ignore", under="ignore"):
             rv = _normal_pdf(pts, mm, ms).sum(axis=1)
         if not rv.sum() > 0:
             raise ValueError("reversible: the interaction density has no mass on the grid; widen interaction_std")
-        rev = rv * (tot * rev_frac / rv.sum())
+        rev = rv / rv.sum() * (tot * rev_frac)
     return w, rev
 
 
@@ -910,11 +950,11 @@ def uniform_weights(
     _check_range(u_min, u_max)
     n = _grid_n(n)
     rev_frac = _fraction(reversible, "reversible")
-    tot = real(total, "total")
-    if tot <= 0:
-        raise ValueError(f"total: must be > 0, got {tot!r}")
+    tot = _total(total)
     w = np.tril(np.ones((n, n))) - 0.5 * np.eye(n)
-    w *= tot * (1.0 - rev_frac) / w.sum()
+    # shares of the total first, then the total: total / w.sum() would overflow for a total near
+    # the float range (1.7e308 / 0.5 at n = 1)
+    w = w / w.sum() * (tot * (1.0 - rev_frac))
     rev = np.full(n, tot * rev_frac / n)
     return w, rev
 

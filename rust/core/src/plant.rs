@@ -24,7 +24,8 @@
 //! The discrete filter runs in state space (x[k+1] = A x[k] + B v[k], w = C x[k] + D v[k]);
 //! its state x is what `state()` returns next to the Preisach memory.
 
-use crate::error::{check_finite, Error};
+use crate::error::{check_finite, short_float, Error};
+use crate::headroom::{linear_limits, short, Linearised, StateLimits, LINEAR_MAX};
 use crate::preisach::{Preisach, PreisachState};
 use crate::denormal::DenormalGuard;
 use crate::streaming::forward_streaming;
@@ -69,6 +70,40 @@ pub struct Linear {
     x: Vec<f64>,
     /// Scratch for the state update, so that `process` never allocates.
     scratch: Vec<f64>,
+    /// What `set_state` accepts (see [`crate::headroom`]), for inputs up to the bound the
+    /// filter was built for.
+    limits: StateLimits,
+}
+
+/// The fastest pole (rad/s) the zero-order hold takes, relative to fs (Hz). Measured on a slow
+/// pole beside fast ones (companion form, fs = 10): the step response stays within 1e-8 of the
+/// slow pole's up to 1e8 fs, is 1e-5 off at 1e10 fs, 2e-2 at 1e15 fs and meaningless at 1e20 fs
+/// (the bilinear transform stays at rounding level throughout).
+pub const ZOH_MAX_POLE_RATIO: f64 = 1e9;
+
+/// Below this 1-norm nalgebra's `exp` is left to itself (its own scaling and squaring).
+const EXP_NORM_MAX: f64 = 4294967296.0; // 2^32
+
+/// exp(m), also for a huge norm: nalgebra chooses its squarings from the norms of powers of m up
+/// to the tenth, which overflow to inf beyond a norm of about 1e30 (a pole of 1e40 rad/s at
+/// fs = 1 Hz), and then squares u64::MAX times: a hang. A matrix beyond [`EXP_NORM_MAX`] is first
+/// scaled by 2^-k (exact) to within it and the result squared k times (k <= 1024 for any finite
+/// norm), the same identity exp(m) = exp(m / 2^k)^(2^k) nalgebra applies. None for a non-finite
+/// matrix.
+fn exp_scaled(m: DMatrix<f64>) -> Option<DMatrix<f64>> {
+    let norm = (0..m.ncols()).map(|j| m.column(j).iter().map(|v| v.abs()).sum::<f64>()).fold(0.0, f64::max);
+    if !norm.is_finite() {
+        return None;
+    }
+    if norm <= EXP_NORM_MAX {
+        return Some(m.exp());
+    }
+    let k = (norm / EXP_NORM_MAX).log2().ceil() as i32;
+    let mut e = (m * 2f64.powi(-k)).exp();
+    for _ in 0..k {
+        e = &e * &e;
+    }
+    Some(e)
 }
 
 /// Drop leading (highest-power) zeros; an all-zero polynomial becomes empty.
@@ -81,6 +116,13 @@ impl Linear {
     /// Discretise num(s)/den(s) at `fs` Hz. `num` may be shorter than `den`; a numerator of
     /// higher degree than the denominator (an improper, non-causal L) is refused.
     pub fn new(num: &[f64], den: &[f64], fs: f64, method: Method) -> Result<Self, Error> {
+        Self::with_input_bound(num, den, fs, method, LINEAR_MAX)
+    }
+
+    /// [`new`](Self::new) for inputs up to `input_max` in magnitude (the plant's stages may
+    /// bound or shift them): the state limits follow from it, and a filter whose gain would
+    /// overflow on such inputs is refused.
+    pub fn with_input_bound(num: &[f64], den: &[f64], fs: f64, method: Method, input_max: f64) -> Result<Self, Error> {
         check_finite("linear num", num)?;
         check_finite("linear den", den)?;
         if !(fs.is_finite() && fs > 0.0) {
@@ -145,6 +187,21 @@ impl Linear {
                 (ad, bd, cd, dd)
             }
             Method::Zoh => {
+                // max |a_k / a_0|^(1/k) bounds the poles' magnitudes within a factor n (below) and
+                // 2 (above): a cheap measure of the fastest pole, without computing the roots.
+                let scale = (1..=n).map(|k| den_n[k].abs().powf(1.0 / k as f64)).fold(0.0, f64::max);
+                if !scale.is_finite() || scale > ZOH_MAX_POLE_RATIO * fs {
+                    return Err(Error::invalid(
+                        "linear",
+                        format!(
+                            "has poles of about {} rad/s, {} times fs; method='zoh' takes poles up to {ZOH_MAX_POLE_RATIO:e} fs \
+                             (such a pole decays within 1e-9 of a sample: it means nothing at this fs, and the matrix \
+                             exponential loses accuracy): leave it out or use method='bilinear'",
+                            short_float(scale),
+                            short_float(scale / fs)
+                        ),
+                    ));
+                }
                 // exp([[A, B], [0, 0]] T) = [[A_d, B_d], [0, I]].
                 let mut aug = DMatrix::<f64>::zeros(n + 1, n + 1);
                 for i in 0..n {
@@ -153,7 +210,9 @@ impl Linear {
                     }
                     aug[(i, n)] = b[i] * t;
                 }
-                let e = aug.exp();
+                let e = exp_scaled(aug).ok_or_else(|| {
+                    Error::invalid("linear", "discretisation overflowed (poles too fast for fs?)")
+                })?;
                 let ad = e.view((0, 0), (n, n)).into_owned();
                 let bd = e.view((0, n), (n, 1)).column(0).into_owned();
                 (ad, bd, c.clone(), d_c)
@@ -165,7 +224,7 @@ impl Linear {
                 av.push(ad[(i, j)]);
             }
         }
-        let lin = Linear {
+        let mut lin = Linear {
             n,
             a: av,
             b: bd.iter().copied().collect(),
@@ -173,12 +232,46 @@ impl Linear {
             d: dd,
             x: vec![0.0; n],
             scratch: vec![0.0; n],
+            limits: StateLimits::inputs(0, 0.0),
         };
         let all_finite = lin.a.iter().chain(&lin.b).chain(&lin.c).all(|v| v.is_finite()) && lin.d.is_finite();
         if !all_finite {
             return Err(Error::invalid("linear", "discretisation overflowed (poles too fast for fs?)"));
         }
+        lin.limits = lin.state_space_limits(input_max)?;
         Ok(lin)
+    }
+
+    /// The limits of the state space x' = A x + B v, w = C x + D v for inputs up to `u`; its
+    /// multiply-add chains are the rows of [A B] and [C D].
+    fn state_space_limits(&self, u: f64) -> Result<StateLimits, Error> {
+        let n = self.n;
+        // Operands: the states 0..n, the output n, the input n + 1.
+        let mut chains: Vec<Vec<(f64, usize)>> =
+            (0..n).map(|i| (0..n).map(|j| (self.a[i * n + j], j)).chain([(self.b[i], n + 1)]).collect()).collect();
+        chains.push((0..n).map(|i| (self.c[i], i)).chain([(self.d, n + 1)]).collect());
+        let sys = Linearised {
+            a: DMatrix::from_row_slice(n, n, &self.a),
+            b: DVector::from_column_slice(&self.b),
+            e: DMatrix::from_row_slice(1, n, &self.c),
+            f: DVector::from_element(1, self.d),
+            chains,
+        };
+        linear_limits(&[sys], u, "linear")
+    }
+
+    /// The largest |value| `set_state` accepts for each state variable.
+    pub fn state_limits(&self) -> &[f64] {
+        self.limits.max()
+    }
+
+    /// `set_state`'s checks without the change.
+    pub fn check_state(&self, x: &[f64]) -> Result<(), Error> {
+        if x.len() != self.n {
+            return Err(Error::shape("state linear", format!("({},)", self.n), format!("({},)", x.len())));
+        }
+        check_finite("state linear", x)?;
+        self.limits.check("state linear", 0, x)
     }
 
     /// Order of the filter (number of states).
@@ -297,10 +390,7 @@ impl Linear {
     }
 
     pub fn set_state(&mut self, x: &[f64]) -> Result<(), Error> {
-        if x.len() != self.n {
-            return Err(Error::shape("state linear", format!("({},)", self.n), format!("({},)", x.len())));
-        }
-        check_finite("state linear", x)?;
+        self.check_state(x)?;
         self.x.copy_from_slice(x);
         Ok(())
     }
@@ -317,6 +407,19 @@ impl Interval {
     fn new(arg: &'static str, lo: f64, hi: f64, strict: bool) -> Result<Self, Error> {
         if !(lo.is_finite() && hi.is_finite()) {
             return Err(Error::invalid(arg, format!("bounds must be finite, got ({lo}, {hi})")));
+        }
+        if lo.abs() > LINEAR_MAX || hi.abs() > LINEAR_MAX {
+            // A dead-band shifts its input by a bound and the linear part takes the result: with
+            // bounds within the inputs' range neither can overflow.
+            return Err(Error::invalid(
+                arg,
+                format!(
+                    "bounds must lie within +-{} (the largest input of a linear part), got ({}, {})",
+                    short(LINEAR_MAX),
+                    short(lo),
+                    short(hi)
+                ),
+            ));
         }
         if lo > hi || (strict && lo == hi) {
             let rel = if strict { "<" } else { "<=" };
@@ -396,16 +499,29 @@ impl Plant {
                 "a plant needs a linear part, a hysteresis operator or both (both are None)",
             ));
         }
-        let linear = match linear {
-            Some((num, den)) => Some(Linear::new(num, den, fs, method)?),
-            None => None,
-        };
         let iv = |arg, v: Option<(f64, f64)>, strict| v.map(|(lo, hi)| Interval::new(arg, lo, hi, strict)).transpose();
         let in_sat = iv("input_saturation", stages.input_saturation, true)?;
         let in_db = iv("input_deadband", stages.input_deadband, false)?;
         let out_db = iv("output_deadband", stages.output_deadband, false)?;
         let out_sat = iv("output_saturation", stages.output_saturation, true)?;
+        // What reaches the linear part: the input (up to LINEAR_MAX, see `input_limit`) or the
+        // saturation's bounds, shifted by at most the dead-band's larger bound.
+        let reach = |i: &Option<Interval>| i.map_or(0.0, |i| i.lo.abs().max(i.hi.abs()));
+        let v_max = in_sat.map_or(LINEAR_MAX, |s| reach(&Some(s))) + reach(&in_db);
+        let linear = match linear {
+            Some((num, den)) => Some(Linear::with_input_bound(num, den, fs, method, v_max)?),
+            None => None,
+        };
+        let mut hysteresis = hysteresis;
         let hysteresis_initial = hysteresis.as_ref().map(|h| h.state());
+        if let (Some(h), Some(s0)) = (&mut hysteresis, &hysteresis_initial) {
+            // The operator's memory was built outside the guard: rebuilt under it, as `reset` and
+            // `set_state` rebuild it, so that every path starts from the same numbers.
+            let _guard = DenormalGuard::new();
+            h.set_state(s0).map_err(|e| {
+                Error::invalid("hysteresis", format!("its memory is not one the plant can restore under flush-to-zero ({e})"))
+            })?;
+        }
         Ok(Plant { fs, method, linear, hysteresis, hysteresis_initial, in_sat, in_db, out_db, out_sat })
     }
 
@@ -415,6 +531,17 @@ impl Plant {
 
     pub fn method(&self) -> Method {
         self.method
+    }
+
+    /// The largest input magnitude `process` may be given: [`LINEAR_MAX`] when a linear part
+    /// takes it unbounded (a larger one could overflow its state), any finite value otherwise (an
+    /// input saturation bounds what the linear part sees; the Preisach operator clamps).
+    pub fn input_limit(&self) -> f64 {
+        if self.linear.is_some() && self.in_sat.is_none() {
+            LINEAR_MAX
+        } else {
+            f64::INFINITY
+        }
     }
 
     pub fn linear(&self) -> Option<&Linear> {
@@ -504,8 +631,10 @@ impl Plant {
         }
     }
 
-    /// Back to the initial state: linear state zero, Preisach memory as handed in.
+    /// Back to the initial state: linear state zero, Preisach memory as handed in. Like
+    /// `process`, under the [`DenormalGuard`] (the memory's outputs are recomputed).
     pub fn reset(&mut self) {
+        let _guard = DenormalGuard::new();
         if let Some(l) = &mut self.linear {
             l.reset();
         }
@@ -524,12 +653,19 @@ impl Plant {
 
     /// Restore a state taken from a plant of the same structure. Everything is checked before
     /// anything changes, so a refused state leaves the plant as it was.
+    /// Checked and replayed under the [`DenormalGuard`] as `process` runs, so that a state
+    /// `process` left is taken and continues bit for bit (a turning point the guarded arithmetic
+    /// clamped next to a subnormal bound, outputs of weights whose products underflow).
     pub fn set_state(&mut self, s: &PlantState) -> Result<(), Error> {
+        let _guard = DenormalGuard::new();
         let n = self.linear.as_ref().map_or(0, |l| l.order());
         if s.linear.len() != n {
             return Err(Error::shape("state linear", format!("({n},)"), format!("({},)", s.linear.len())));
         }
         check_finite("state linear", &s.linear)?;
+        if let Some(l) = &self.linear {
+            l.check_state(&s.linear)?;
+        }
         match (&mut self.hysteresis, &s.hysteresis) {
             (Some(h), Some(hs)) => {
                 // Validate on a copy first: a Preisach set_state that failed half-way must not
@@ -587,6 +723,47 @@ mod tests {
             let y = l.process(x);
             assert!((y - yref).abs() < 1e-14);
             yref = p * yref + (1.0 - p) * x;
+        }
+    }
+
+    #[test]
+    fn zoh_of_a_pole_far_beyond_nyquist_is_refused_never_a_hang() {
+        // H(s) = 1/(s + p) at fs = 1: A_d = e^-p = 0, B_d = (1 - e^-p)/p = 1/p up to the limit;
+        // poles from 1e35 to 1e60 took nalgebra's exp into 2^64 squarings (a hang, issue 17).
+        for p in [1e3, 1e9] {
+            let l = Linear::new(&[1.0], &[1.0, p], 1.0, Method::Zoh).unwrap();
+            let (a, b, _, _) = l.matrices();
+            assert_eq!(a, &[0.0][..], "pole {p}");
+            assert!((b[0] - 1.0 / p).abs() <= 1e-14 / p, "pole {p}: B_d = {}", b[0]);
+        }
+        for p in [2e9, 1e35, 1e40, 1e60, 1e300, -1e40] {
+            let e = Linear::new(&[1.0], &[1.0, p], 1.0, Method::Zoh).unwrap_err().to_string();
+            assert!(e.starts_with("linear: has poles of about ") && e.contains("method='bilinear'"), "{e}");
+        }
+        assert!(Linear::new(&[1.0], &[1.0, 1e40], 1.0, Method::Bilinear).is_ok());
+    }
+
+    #[test]
+    fn zoh_of_a_huge_companion_norm_is_scaled() {
+        // A pole at 100 rad/s beside three at 5e10..6e10 rad/s (6e7 fs, within the limit) at
+        // fs = 1e3: the companion matrix times T has a 1-norm of 2e31, where nalgebra's exp alone
+        // squares forever. The step response is the slow pole's zero-order hold, 1 - e^(-0.1 k),
+        // one sample late (the fast poles lag by 1e-11 s).
+        let p: [f64; 4] = [1e2, 5e10, 5.5e10, 6e10];
+        let mut den = vec![1.0];
+        for r in p {
+            let mut next = den.clone();
+            next.push(0.0);
+            for (i, c) in den.iter().enumerate() {
+                next[i + 1] += r * c;
+            }
+            den = next;
+        }
+        let mut l = Linear::new(&[p.iter().product::<f64>()], &den, 1e3, Method::Zoh).unwrap();
+        for k in 0..6 {
+            let want = 1.0 - (-0.1 * k as f64).exp();
+            let y = l.process(1.0);
+            assert!((y - want).abs() < 1e-6, "sample {k}: {y} vs {want}");
         }
     }
 
@@ -731,6 +908,42 @@ mod tests {
         let bad = PlantState { linear: vec![0.0], hysteresis: None };
         assert!(p.set_state(&bad).is_err());
         assert_eq!(p.state(), before);
+    }
+
+    #[test]
+    fn huge_linear_states_and_inputs_are_bounded() {
+        let mut p = Plant::new(100.0, Some(relays()), Some((&[1.0, 2.0], &[0.01, 0.3, 1.0])), Method::Bilinear, Stages::default())
+            .unwrap();
+        assert_eq!(p.input_limit(), LINEAR_MAX);
+        p.process(0.4);
+        let before = p.state();
+        let mut bad = before.clone();
+        bad.linear[1] = 1e308;
+        let e = p.set_state(&bad).unwrap_err();
+        assert!(e.to_string().starts_with("state linear[1]: |value| must be <= "), "{e}");
+        assert_eq!(p.state(), before);
+        // The box's corner pulled in until it is accepted (the values also count together), then
+        // the largest inputs: finite.
+        let lim = p.linear().unwrap().state_limits().to_vec();
+        let mut c = 1.0;
+        let accepted = loop {
+            let ok = PlantState { linear: vec![c * lim[0], -c * lim[1]], hysteresis: before.hysteresis.clone() };
+            if p.set_state(&ok).is_ok() || c < 1e-6 {
+                break c >= 1e-6;
+            }
+            c *= 0.8;
+        };
+        assert!(accepted);
+        for i in 0..20_000 {
+            assert!(p.process(if (i / 13) % 2 == 0 { LINEAR_MAX } else { -LINEAR_MAX }).is_finite());
+        }
+        // Saturated: any finite input; stage bounds beyond the input range are refused.
+        let st = Stages { input_saturation: Some((-1.0, 1.0)), ..Stages::default() };
+        let q = Plant::new(100.0, None, Some((&[1.0], &[0.01, 1.0])), Method::Bilinear, st).unwrap();
+        assert_eq!(q.input_limit(), f64::INFINITY);
+        let st = Stages { output_deadband: Some((-1e200, 1e200)), ..Stages::default() };
+        let e = Plant::new(100.0, Some(relays()), None, Method::Bilinear, st).unwrap_err();
+        assert!(e.to_string().starts_with("output_deadband: bounds must lie within"), "{e}");
     }
 
     #[test]

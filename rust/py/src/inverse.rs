@@ -6,10 +6,11 @@
 //! entry points (`crate::filters::process_any`: every check before the state changes, the GIL
 //! released for long blocks, `out` filled and returned; `crate::convert::sample_value`).
 
+use crate::blocks::readonly;
 use crate::convert::{check_input, sample_value, slice, to_py};
 use crate::filters::process_any;
 use crate::preisach::PyPreisach;
-use numpy::{PyArray1, PyReadonlyArray1};
+use numpy::PyArray1;
 use phaserkit_core::preisach::{InversePreisach, PreisachState};
 use phaserkit_core::Streaming;
 use pyo3::prelude::*;
@@ -37,8 +38,7 @@ impl PyInversePreisach {
         y_target: &Bound<'py, PyAny>,
         out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let inner = &mut self.inner;
-        process_any(py, y_target, out, "y_target", f64::INFINITY, |a, b| inner.process_block(a, b))
+        process_any(py, y_target, out, "y_target", f64::INFINITY, &mut self.inner)
     }
 
     fn process_sample(&mut self, y_target: &Bound<'_, PyAny>) -> PyResult<f64> {
@@ -61,7 +61,8 @@ impl PyInversePreisach {
         PyArray1::from_vec(py, self.inner.state().points)
     }
 
-    fn set_state(&mut self, points: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
+    fn set_state(&mut self, points: &Bound<'_, PyArray1<f64>>) -> PyResult<()> {
+        let points = readonly(points, "state")?;
         let s = PreisachState { points: slice(&points, "state")?.to_vec() };
         self.inner.set_state(&s).map_err(to_py)
     }

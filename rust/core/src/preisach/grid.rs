@@ -2,7 +2,8 @@
 //! integral from one record per cell pair, and the constructor [`Preisach::from_density`].
 
 use super::stack::{FastCache, Ops, Slot, KIND};
-use super::{check_len, Kernel, Preisach};
+use super::{check_len, check_total, Kernel, Preisach, MAX_TOTAL_WEIGHT};
+use crate::denormal::{flush_subnormal, flushed};
 use crate::error::{check_finite, Error};
 
 #[derive(Debug)]
@@ -37,6 +38,12 @@ pub(super) struct Record(pub(super) [f64; 8]);
 #[inline(always)]
 pub(super) fn tri(i: usize, j: usize) -> usize {
     (i * (i + 1)) / 2 + j
+}
+
+/// The stack capacity of a grid of n cells a side unless set otherwise: `4 N + 64` entries
+/// (saturating: a grid that large is refused before anything is built for it).
+pub(super) fn default_capacity(n: usize) -> usize {
+    n.saturating_mul(4).saturating_add(64)
 }
 
 /// `x` truncated towards zero, for x in i32 range: the saturating `as` (0 for NaN, i32::MIN for
@@ -195,6 +202,10 @@ impl Preisach {
         if n == 0 {
             return Err(Error::invalid("n", "must be >= 1"));
         }
+        // Subnormal weights and limits are taken as zero (`denormal::flush_subnormal`).
+        let (u_min, u_max) = (flush_subnormal(u_min), flush_subnormal(u_max));
+        let (weights, reversible) = (flushed(weights), reversible.map(flushed));
+        let (weights, reversible) = (&weights[..], reversible.as_deref());
         if !u_min.is_finite() {
             return Err(Error::invalid("u_min", format!("must be finite, got {u_min}")));
         }
@@ -247,6 +258,12 @@ impl Preisach {
             }
         };
         let (rev, rev_pre) = if rev.is_empty() { (vec![0.0; n], vec![0.0; n + 1]) } else { (rev, rev_pre) };
+        // The total below is the grid's sum plus the reversible sum, each in this order.
+        let grid_total = check_total("weights", weights, 0.0, "the cell masses")?;
+        let rev_total = check_total("reversible", &rev, 0.0, "the reversible masses")?;
+        if !crate::headroom::within(grid_total + rev_total, MAX_TOTAL_WEIGHT) {
+            check_total("reversible", &rev, grid_total, "the cell masses and then the reversible masses")?;
+        }
         let wt = |i: usize, j: usize| if i < n && j < n { weights[i * n + j] } else { 0.0 };
         // P[i][j]: mass of the whole cells i' < i, j' < j (2-D prefix, (n + 1) x (n + 1)).
         let s = n + 1;
@@ -287,6 +304,6 @@ impl Preisach {
         let total = weights.iter().sum::<f64>() + rev.iter().sum::<f64>();
         let row = (0..=n).map(|i| rec.as_ptr() as usize + tri(i, 0) * std::mem::size_of::<Record>()).collect();
         let kern = GridKernel { n, lo: u_min, inv_h: n as f64 / (u_max - u_min), rec, row };
-        Ok(Self::build(Kernel::Grid(kern), u_min, u_max, total, 4 * n + 64))
+        Ok(Self::build(Kernel::Grid(kern), u_min, u_max, total, default_capacity(n)))
     }
 }

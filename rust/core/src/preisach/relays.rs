@@ -2,7 +2,8 @@
 //! over (alpha class, beta class), and the constructor [`Preisach::from_relays`].
 
 use super::stack::{Ops, Slot, KIND};
-use super::{check_len, Kernel, Preisach, RELAY_TABLE_LIMIT};
+use super::{check_len, check_total, Kernel, Preisach, RELAY_TABLE_LIMIT};
+use crate::denormal::flushed;
 use crate::error::{check_finite, Error};
 
 #[derive(Debug)]
@@ -133,6 +134,9 @@ impl Preisach {
     /// (`alpha[k] >= beta[k]`, `weight[k] >= 0`); output `sum_k weight[k] r_k`. Starts in
     /// negative saturation.
     pub fn from_relays(alpha: &[f64], beta: &[f64], weight: &[f64]) -> Result<Self, Error> {
+        // Subnormal thresholds and weights are taken as zero (`denormal::flush_subnormal`).
+        let (alpha, beta, weight) = (flushed(alpha), flushed(beta), flushed(weight));
+        let (alpha, beta, weight) = (&alpha[..], &beta[..], &weight[..]);
         check_len("beta", beta, alpha.len(), "alpha")?;
         check_len("weight", weight, alpha.len(), "alpha")?;
         check_finite("alpha", alpha)?;
@@ -150,6 +154,8 @@ impl Preisach {
                 return Err(Error::invalid_at("weight", k, format!("must be >= 0, got {}", weight[k])));
             }
         }
+        // The same order of additions as the total below, so the total passes too.
+        check_total("weight", weight, 0.0, "the weights")?;
         // Memoryless relays (alpha == beta) apart; the staircase holds the others.
         let mut dg: Vec<(f64, f64)> =
             (0..alpha.len()).filter(|&k| alpha[k] == beta[k]).map(|k| (alpha[k], weight[k])).collect();
