@@ -52,7 +52,13 @@ def makers() -> dict[str, Callable[[], Any]]:
         "PDPhaser": lambda: pk.PDPhaser(30.0, 1.0, 1000.0),
         "Plant": lambda: pk.plants.piezo(),
         "Preisach": lambda: pk.Preisach.gaussian(-1.0, 1.0, n=12),
+        "InversePreisach": lambda: pk.Preisach.gaussian(-1.0, 1.0, n=12).inverse(linear_gain=0.1),
     }
+
+
+def _input_name(name: str) -> str:
+    """What a processor's `process` calls its input (errors name it)."""
+    return {"Plant": "u", "Preisach": "u", "InversePreisach": "y_target"}.get(name, "x")
 
 
 MAKERS = makers()
@@ -130,7 +136,7 @@ def test_a_nan_flipped_during_calls_never_comes_through(name: str, n: int) -> No
     twin.process(warm)
     x, o = clean.copy(), np.empty(n)
     k = n - 1  # in the last chunk: read after the others ran
-    arg = "u" if name in ("Plant", "Preisach") else "x"
+    arg = _input_name(name)
     wrong, odd_errors = [], []
 
     def step(i: int) -> bool:
@@ -310,6 +316,7 @@ def _entry_points(v: Callable[..., np.ndarray]) -> dict[tuple[str, str, str], Ca
         ("Preisach", "from_density", "reversible"): lambda: _native.Preisach.from_density(np.eye(3), -1.0, 1.0, v(3)),
         ("Preisach", "set_initial", "points"): lambda: pre.set_initial("points", v(1)),
         ("Preisach", "set_state", "points"): lambda: pre.set_state(v(1)),
+        ("InversePreisach", "set_state", "points"): lambda: nat["InversePreisach"].set_state(v(1)),
         ("", "relay_basis", "u"): lambda: _native.relay_basis(v(10), 3, -1.0, 1.0),
         ("", "relay_basis", "points"): lambda: _native.relay_basis(r, 3, -1.0, 1.0, "points", v(1)),
         ("", "relay_basis_rows", "u"): lambda: _native.relay_basis_rows(v(10), 3, -1.0, 1.0, np.array([1])),
@@ -325,7 +332,7 @@ def _entry_points(v: Callable[..., np.ndarray]) -> dict[tuple[str, str, str], Ca
     for name in ("SosFilter", "VariablePhaser", "HilbertPhaser", "PDPhaser"):
         calls[(name, "set_state", "s")] = lambda q=nat[name]: q.set_state(v(q.state().size))
     for name, q in nat.items():
-        x = "u" if name in ("Plant", "Preisach") else "x"
+        x = _input_name(name)
         for n in (1, 100, 1000, 4096):
             calls[(name, "process", x, n)] = lambda q=q, n=n: q.process(v(n), None)  # type: ignore[index]
             calls[(name, "process", "out", n)] = lambda q=q, n=n: q.process(np.ones(n), v(n))  # type: ignore[index]
