@@ -264,7 +264,7 @@ class PDPhaser:
 
 
 # --- the feedback loop (rust/py/src/closedloop.rs) -------------------------------------------
-_Processor = Union[SosFilter, VariablePhaser, HilbertPhaser, PDPhaser, Plant, Preisach]
+_Processor = Union[SosFilter, VariablePhaser, HilbertPhaser, PDPhaser, Plant, Preisach, InversePreisach]
 
 def feedback_loop(
     plant: _Processor,
@@ -280,4 +280,5 @@ def feedback_loop(
     lo: float,
     hi: float,
     bound: float,
+    affine: Optional[Tuple[float, float, float]] = None,
 ) -> Tuple[_F64, _F64, _F64, int]: ...

@@ -85,6 +85,9 @@ __all__ = [
     "run_cases",
     "pi_filter",
     "target_line",
+    "InverseFeedforward",
+    "ReferenceCase",
+    "run_references",
 ]
 
 
@@ -379,6 +382,14 @@ def _last_loop(
             return None, None
         sl = slice(got[-1].start, got[-1].stop + 1)
         lu, ly = got[-1].u, got[-1].y
+        try:
+            total = _measures.loop_distance(lu, ly, n)
+        except ValueError:
+            # the cutter's last piece of a reference that is not periodic (a random one, say) need
+            # not run from an extremum to the other and back: no complete loop to measure
+            # (measures.tracking measures such references)
+            return None, None
+        return sl, LoopMeasures(M_l=_measures.loop_length(lu, ly), M_a=total, M_a_mean=total / (n + 1), n=n)
     total = _measures.loop_distance(lu, ly, n)
     return sl, LoopMeasures(M_l=_measures.loop_length(lu, ly), M_a=total, M_a_mean=total / (n + 1), n=n)
 
@@ -393,6 +404,7 @@ def simulate(
     n: int = 100,
     period: Optional[int] = None,
     delay: Optional[int] = None,
+    measure: bool = True,
 ) -> Traces:
     """Drive `plant` from reference `r` through `controller` and measure the last loop.
 
@@ -418,6 +430,10 @@ def simulate(
         compensated by delaying the reference: the loop is measured as ``(r[n - D], y[n])`` and
         the feedback's target uses the delayed reference. A record made for this should run D
         samples past its last period (:func:`evaluate` and :func:`run_cases` do).
+    measure : bool, default True
+        Find and measure the last loop. False skips it (``loop`` and ``measures`` None): for a
+        reference without loops to find, such as a random one, which
+        :func:`phaserkit.measures.tracking` measures instead (:func:`run_references`).
 
     Returns
     -------
@@ -433,6 +449,8 @@ def simulate(
     """
     _check_plant(plant)
     _check_controller(controller)
+    if not isinstance(measure, (bool, np.bool_)):
+        raise TypeError(f"measure: expected a bool, got {type(measure).__name__}")
     rate = _plant_fs(plant, fs)
     ref = as_1d(r, "r", min_len=2)
     nn = _segments(n)
@@ -467,7 +485,7 @@ def simulate(
         raise ValueError(f"gain: the loop diverged with gain={c.gain} (output not finite); lower the gain")
     t = np.arange(ref.shape[0]) / rate
     per = None if period is None else integer(period, "period", minimum=2)
-    loop, meas = _last_loop(_delayed(ref, d), y, nn, per, d)
+    loop, meas = _last_loop(_delayed(ref, d), y, nn, per, d) if measure else (None, None)
     return Traces(t=t, r=ref.copy(), u=u, y=y, v=v, fs=rate, structure=c.structure, loop=loop, measures=meas,
                   delay=d)
 
@@ -506,9 +524,12 @@ def _feedback_loop(
     if handles is None or os.environ.get("PHASERKIT_LOOP") == "python":
         return _python_loop(pl, ph, lf, ref, target, c, lo, hi, bound)
     plant_h, phaser_h, filter_h = handles
+    affine = None
+    if type(ph) is InverseFeedforward:
+        affine = (ph.target_offset, ph.target_scale, ph.input_offset)
     u, y, v, _ = _native.feedback_loop(
         plant_h, phaser_h, filter_h, ref, np.ascontiguousarray(target), gain=float(c.gain), bias=float(c.bias),
-        feedforward=bool(c.feedforward), inside=c.placement == "inside", lo=lo, hi=hi, bound=bound,
+        feedforward=bool(c.feedforward), inside=c.placement == "inside", lo=lo, hi=hi, bound=bound, affine=affine,
     )
     return u, y, v
 
@@ -520,7 +541,9 @@ def _native_handles(*objs: Any) -> Optional[tuple[Any, ...]]:
     from . import filters, plant, preisach
 
     own = (filters.SosFilter, filters.VariablePhaser, filters.HilbertPhaser, filters.PDPhaser, plant.Plant,
-           preisach.Preisach)
+           preisach.Preisach, preisach.InversePreisach)
+    # an inverse feedforward runs natively around phaserkit's own inverse (its maps passed apart)
+    objs = tuple(o.inverse if type(o) is InverseFeedforward else o for o in objs)
     if any(o is not None and type(o) not in own for o in objs):
         return None
     return tuple(None if o is None else o._native for o in objs)
@@ -761,6 +784,131 @@ class GridResult:
     P_l: float
     P_a: float
     structure: str = field(default="open")
+
+
+class InverseFeedforward:
+    """An inverse model of the plant in the compensator's place: the rival of the phasers.
+
+    ``process(x)`` returns ``inverse(target_offset + target_scale * x) - input_offset``, so that a
+    :class:`Controller` with ``phaser=InverseFeedforward(...)`` and ``placement="outside"`` drives
+    ``u = inverse(y*) + c``: the inverse of the hysteresis applied to the target
+    ``y* = y_bias + model_gain * (r - bias)`` (use ``target_offset = y_bias - model_offset``,
+    ``target_scale = model_gain``, ``input_offset = bias``, where the model reads
+    ``y = model_offset + P(u) + linear_gain * u`` and `inverse` inverts ``P(u) + linear_gain * u``),
+    plus the loop's correction ``c`` (none with ``gain = 0``: feedforward alone). This is inverse
+    feedforward as in Ge and Jouaneh, with the same feedback as the phasers get.
+
+    Parameters
+    ----------
+    inverse : InversePreisach
+        From :meth:`phaserkit.Preisach.inverse`, or anything with the streaming verbs.
+    target_offset, target_scale, input_offset : float
+        The affine maps around it (see above).
+    knows : str
+        What the compensator had to know (for reports): for example "the plant's own operator
+        (5050 cells)" or "a fitted model (136 cells, from a 400 s record)".
+
+    The streaming contract of the processors: ``process(x, out=None)``, ``process_sample``,
+    ``reset``, ``state``/``set_state`` (the inverse's), pickling and copies.
+    """
+
+    def __init__(self, inverse: Any, *, target_offset: float = 0.0, target_scale: float = 1.0,
+                 input_offset: float = 0.0, knows: str = "") -> None:
+        if not hasattr(inverse, "process"):
+            raise TypeError(f"inverse: expected an object with process(y, out=None), got {type(inverse).__name__}")
+        self.inverse = inverse
+        self.target_offset = real(target_offset, "target_offset")
+        self.target_scale = real(target_scale, "target_scale")
+        self.input_offset = real(input_offset, "input_offset")
+        if not isinstance(knows, str):
+            raise TypeError(f"knows: expected a str, got {type(knows).__name__}")
+        self.knows = knows
+
+    def process(self, x: Any, out: Optional[np.ndarray] = None) -> np.ndarray:
+        xa = as_1d(x, "x")
+        u = np.asarray(self.inverse.process(self.target_offset + self.target_scale * xa), dtype=np.float64)
+        u = u - self.input_offset
+        if out is None:
+            return u
+        if not isinstance(out, np.ndarray) or out.shape != u.shape or out.dtype != np.float64:
+            raise ValueError(f"out: expected a float64 array of shape {u.shape}")
+        out[...] = u
+        return out
+
+    def process_sample(self, x: float) -> float:
+        t = self.target_offset + self.target_scale * real(x, "x")
+        return float(self.inverse.process_sample(t)) - self.input_offset
+
+    def reset(self) -> None:
+        self.inverse.reset()
+
+    def state(self) -> Any:
+        return self.inverse.state()
+
+    def set_state(self, s: Any) -> None:
+        self.inverse.set_state(s)
+
+    @property
+    def clamped(self) -> int:
+        """Targets the inverse could not reach (clamped to its input range), since its reset."""
+        return int(getattr(self.inverse, "clamped", 0))
+
+    def __repr__(self) -> str:
+        return (f"InverseFeedforward({self.inverse!r}, target_offset={self.target_offset!r}, "
+                f"target_scale={self.target_scale!r}, input_offset={self.input_offset!r})")
+
+
+@dataclass(frozen=True)
+class ReferenceCase:
+    """One simulation for :func:`run_references`: `controller` on `plant` driven by the
+    reference `r` (any signal, in plant-input units: a band-limited random one, say).
+
+    The run's last ``len(r) - settle`` samples are what :func:`run_references` measures (the
+    samples before let the phaser's and the loop filter's slow poles settle); `band_hz`, the
+    reference's band when known, sets the bands of the error's spectrum. With ``keep_traces``
+    false only the measures come back (long references in many conditions: the traces would
+    all be sent back from the worker processes and held)."""
+
+    plant: Any
+    controller: Controller
+    r: np.ndarray
+    settle: int = 0
+    fs: Optional[float] = None
+    band_hz: Optional[tuple[float, float]] = None
+    keep_traces: bool = True
+
+
+def _run_reference(case: ReferenceCase) -> tuple[Optional[Traces], Any]:
+    tr = simulate(case.plant, case.controller, case.r, fs=case.fs, measure=False)
+    keep = slice(case.settle, None)
+    m = _measures.tracking(tr.r[keep], tr.y[keep], tr.fs, band_hz=case.band_hz)
+    return (tr if case.keep_traces else None), m
+
+
+def run_references(
+    cases: Sequence[ReferenceCase], *, workers: Optional[int] = None, progress: bool = True,
+    desc: str = "simulating",
+) -> list[tuple[Optional[Traces], Any]]:
+    """Run simulations on arbitrary references in parallel processes: for each case its
+    :class:`Traces` (None where the case does not keep them) and
+    :func:`phaserkit.measures.tracking` of ``(r, y)`` after ``settle`` samples, in the order of
+    `cases`.
+
+    Examples
+    --------
+    >>> from phaserkit import excite                                              # doctest: +SKIP
+    >>> r = 0.5 + excite.band_limited_random(100.0, p.fs, (0.02, 0.05), 0.3, seed=1)  # doctest: +SKIP
+    >>> tr, m = run_references([ReferenceCase(p, Controller(bias=0.5), r)], workers=1)[0]  # doctest: +SKIP
+    >>> m.rms_error                                                                # doctest: +SKIP
+    """
+    cases = sequence_of(cases, ReferenceCase, "cases", "closedloop.ReferenceCase")
+    for i, c in enumerate(cases):
+        _check_plant(c.plant, f"cases[{i}].plant")
+        _check_controller(c.controller, f"cases[{i}].controller")
+        n = as_1d(c.r, f"cases[{i}].r", min_len=2).shape[0]
+        if not 0 <= integer(c.settle, f"cases[{i}].settle", minimum=0) <= n - 2:
+            raise ValueError(f"cases[{i}].settle: must leave at least 2 samples of the {n}, got {c.settle}")
+    return _parallel(_run_reference, list(cases), workers, progress, desc)
 
 
 def _grid_case(args: tuple[Any, Controller, float, float, int, Optional[float], int]) -> LoopMeasures:

@@ -796,6 +796,31 @@ def _half_loops(r: np.ndarray, y: np.ndarray, rev: list[tuple[int, int]], n: int
     return np.concatenate(turns), np.concatenate(spans), np.concatenate(sums)
 
 
+# The reference's part of tracking (scale, reversal hysteresis, reversals) for the last
+# reference seen: a comparison of compensators measures many outputs against one reference,
+# and this part is a third of the cost. Reused only for an exactly equal reference.
+_LAST_REFERENCE: list[Any] = []
+
+
+def _reference_part(rr: np.ndarray, rel: float, excursion: Optional[float]) -> tuple[float, np.ndarray, float, list]:
+    key = (rel, excursion)
+    if _LAST_REFERENCE:
+        r0, key0, part = _LAST_REFERENCE
+        if key0 == key and r0.shape == rr.shape and np.array_equal(r0, rr):
+            return part  # type: ignore[no-any-return]
+    sr = _pow2_scale(rr)
+    rs = rr / sr
+    if excursion is None:
+        lo_p, hi_p = np.percentile(rs, [1.0, 99.0])
+        thr = rel * float(hi_p - lo_p)
+    else:
+        thr = excursion / sr
+    rev = _reversals(rs, thr) if thr > 0.0 else []
+    part = (sr, rs, thr, rev)
+    _LAST_REFERENCE[:] = [rr.copy(), key, part]
+    return part
+
+
 def tracking(
     r: Any,
     y: Any,
@@ -913,14 +938,10 @@ def tracking(
 
     # A power-of-two scale for each signal: exact, and no square, sum or difference below can
     # overflow or underflow whatever their sizes; the results are scaled back.
-    sr, sy = _pow2_scale(rr), _pow2_scale(yy)
-    rs, ys = rr / sr, yy / sy
+    sy = _pow2_scale(yy)
+    ys = yy / sy
+    sr, rs, thr, rev = _reference_part(rr, rel, excursion)
     lo, hi = _reference_band(rs, rate) if band_hz is None else _tracking_band(band_hz, rate)
-    if excursion is None:
-        lo_p, hi_p = np.percentile(rs, [1.0, 99.0])
-        thr = rel * float(hi_p - lo_p)
-    else:
-        thr = excursion / sr
 
     # the static map, on centred signals (one pass, no normal equations to lose digits in)
     dr, dy = rs - np.mean(rs), ys - np.mean(ys)
@@ -938,7 +959,6 @@ def tracking(
     total = float(np.sum(parts))
     band_rms = rms * np.sqrt(parts / total) if total > 0.0 else np.zeros(3)
 
-    rev = _reversals(rs, thr) if thr > 0.0 else []
     turns, spans, sums = _half_loops(rs, ys, rev, nn)
     m_a = float(np.dot(spans, sums) / np.sum(spans)) * sy if spans.size else float("nan")
     with np.errstate(over="ignore"):  # an eq. (21) sum of outputs near 1e308 is inf, honestly

@@ -214,6 +214,7 @@ class PlantResult:
     seconds: float = 0.0
     calibration: Optional["Calibration"] = None
     ladder_open_M_l: Optional[float] = None  # the open loop's M_l at the ladder's check condition
+    random: Optional[Any] = None  # Table III (rivals.RandomTable): random references, inverse feedforward
 
 
 _Log = Optional[Callable[[str], None]]  # a callback for messages; None: no messages
@@ -544,8 +545,61 @@ def run_plant(name: str, *, workers: int = 2, progress: bool = False, log: _Log 
     res.bode_f = bode_f
     res.bode_before = np.array(bode[: bode_f.size])
     res.bode_after = np.array(bode[bode_f.size :])
+    # 5. Table III: band-limited random references, the phasers against inverse feedforward
+    res.random = _random_table(name, plant, st, res, ctls, controller, workers, progress, log, note,
+                               float(freqs[0]), float(amps.max()))
     res.seconds = time.perf_counter() - t0
     return res
+
+
+def _random_table(name: str, plant: Any, st: Setup, res: PlantResult, ctls: dict[str, Any],
+                  controller: Callable[[Any, float], Any], workers: int, progress: bool, log: _Log,
+                  note: Callable[[str], None], f_id: float, a_id: float) -> Any:
+    """Table III on one preset (see :mod:`phaserkit.rivals`): the inverses from the plant, from a
+    fit on an identification record and from that fit aged, then every condition on every
+    random reference."""
+    from . import closedloop as cl
+    from . import rivals
+
+    log = log or _quiet
+    fs, bias, k = res.fs, res.bias, res.gain
+    lo, hi = plant.input_range
+    rs = rivals.random_setup(st.band_hz, st.design_amplitude, st.settle_s, fs)
+    u_id, y_id, fs_id = rivals.identification_record(plant, f_id, a_id, bias)
+    fitted, fit = rivals.fitted_inverse(u_id, y_id, fs_id)
+    inverses = [rivals.plant_inverse(plant), fitted, rivals.perturbed_inverse(fit)]
+    log(f"[{name}] random references: {len(rs.bands_hz)} bands x {len(rs.amplitudes)} amplitudes, "
+        f"{rs.duration_s:g} s each; inverse models: plant, fitted ({fit.base['n_grid']} x {fit.base['n_grid']} "
+        f"grid on a {u_id.size / fs_id:g} s record), perturbed")
+    present = {"open_loop": ctls["open_loop"], "feedback": controller(None, k), "fixed_phaser": ctls["fixed_phaser"]}
+    if "variable_phaser" in ctls:
+        present["variable_phaser"] = ctls["variable_phaser"]
+    loop = f"loop gain K = {k:.3g} and the loop filter's corners"
+    knows = {
+        "open_loop": "nothing",
+        "feedback": loop,
+        "fixed_phaser": f"one lead, phi = {res.fixed_phi_deg:.3g} deg (identified), and the {loop}",
+        "variable_phaser": (f"phi(A) at {len(st.ident_amplitudes)} amplitudes (identified), and the {loop}"),
+    }
+
+    def make(comp: Any, with_loop: bool) -> Any:
+        if with_loop:
+            return controller(comp, k)
+        return cl.Controller(phaser=comp, bias=bias, y_bias=res.y_bias, model_gain=res.model_gain,
+                             u_limits=(lo, hi), placement="outside")
+
+    def run(cases: list, desc: str) -> list:
+        import warnings
+
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", RuntimeWarning)
+            out = cl.run_references(cases, workers=workers, progress=progress, desc=desc)
+        for w in caught:
+            note(str(w.message))
+        return out
+
+    return rivals.run_random_table(name, plant, rs, present, inverses, make, knows, bias=bias, y_bias=res.y_bias,
+                                   model_gain=res.model_gain, run=run)
 
 
 @dataclass(frozen=True)
@@ -566,11 +620,13 @@ class ProcedureResult:
     plants: list[PlantResult]
     tables: list[str]
     seconds: float
+    random_tables: tuple[str, ...] = ()
 
     @property
     def rows(self) -> list[dict[str, Any]]:
-        """The measures, one dict per condition and controller, all presets in order."""
-        return [row for r in self.plants for row in r.rows]
+        """The measures, one dict per condition and controller, all presets in order: each
+        preset's sine rows (Tables I and II), then its random-reference rows (Table III)."""
+        return [row for r in self.plants for row in r.rows + (r.random.rows if r.random is not None else [])]
 
     def to_dict(self) -> dict[str, Any]:
         """The content of ``phaserkit demo --json``: ``{"tables": rows}``."""
@@ -612,8 +668,11 @@ def run(plant: Union[str, Sequence[str]] = "both", *, workers: int = 2, progress
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers: must be >= 1, got {workers}")
     t0 = time.perf_counter()
+    from .rivals import format_random_table
+
     results = [run_plant(n, workers=workers, progress=progress, log=log, note=note) for n in names]
-    return ProcedureResult(results, [format_table(r) for r in results], time.perf_counter() - t0)
+    random = tuple(format_random_table(r.setup.name, r.random) for r in results if r.random is not None)
+    return ProcedureResult(results, [format_table(r) for r in results], time.perf_counter() - t0, random)
 
 
 def _paper(name: str, key: Any, cond: str) -> tuple[Optional[float], Optional[float]]:
@@ -895,6 +954,12 @@ def write_report(out: Path, results: list[PlantResult], tables: list[str], secon
             tables=[paper_table(res), ladder_table(res.ladder, res.ladder_open_M_l, res.model_gain, res.gain)],
             images=imgs,
         ))
+    from .rivals import report_section
+
+    for res in results:
+        if res.random is not None:
+            u_unit, y_unit = report.PRESET_UNITS.get(res.setup.name, (None, None))
+            sections.append(report_section(res.setup.name, res.random, out, u_unit, y_unit))
     sections.append(report.Section("Run", [f"Total time {seconds:.1f} s."]))
     return report.write_html(out / "index.html", "phaserkit demo: hysteresis reduction by phase control", sections,
                              command=command)

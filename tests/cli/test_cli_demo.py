@@ -9,6 +9,8 @@ import pytest
 from phaserkit import cli, plants
 
 KEYS = {"plant", "freq_hz", "amplitude", "condition", "M_l", "M_a"}
+RANDOM_KEYS = {"plant", "reference", "band_hz", "amplitude", "condition", "model", "rms_error", "peak_error", "M_a"}
+CONDITIONS = ("open_loop", "feedback", "fixed_phaser", "variable_phaser", "inverse_feedforward", "inverse_feedback")
 
 
 @pytest.fixture(scope="module")
@@ -21,12 +23,23 @@ def demo(tmp_path_factory) -> dict:
 
 
 def rows_of(demo: dict, plant: str) -> dict:
-    return {(r["freq_hz"], r["amplitude"], r["condition"]): r for r in demo["rows"] if r["plant"] == plant}
+    """Tables I and II's rows of a preset (the sine references)."""
+    return {(r["freq_hz"], r["amplitude"], r["condition"]): r for r in demo["rows"]
+            if r["plant"] == plant and "reference" not in r}
+
+
+def random_rows(demo: dict, plant: str) -> dict:
+    """Table III's rows of a preset by (band, amplitude, condition, model)."""
+    return {(tuple(r["band_hz"]), r["amplitude"], r["condition"], r["model"]): r for r in demo["rows"]
+            if r["plant"] == plant and r.get("reference") == "random"}
 
 
 def test_json_has_exactly_the_schema(demo: dict) -> None:
     assert demo["rows"]
     for r in demo["rows"]:
+        if r.get("reference") == "random":
+            assert set(r) == RANDOM_KEYS
+            continue
         assert set(r) == KEYS
         assert r["plant"] in ("sma", "piezo")
         assert r["condition"] in ("open_loop", "fixed_phaser", "variable_phaser")
@@ -85,3 +98,43 @@ def test_demo_bad_usage() -> None:
         cli.main(["demo", "--plant", "steel"])
     assert exc.value.code == 2
 
+
+
+def test_table_iii_rows_cover_every_condition_and_model(demo: dict) -> None:
+    for plant, conds in (("sma", set(CONDITIONS) - {"variable_phaser"}), ("piezo", set(CONDITIONS))):
+        rows = random_rows(demo, plant)
+        bands = sorted({k[0] for k in rows})
+        amps = sorted({k[1] for k in rows})
+        assert len(bands) == 2 and len(amps) == 2 and bands[0][0] == bands[1][0] and bands[0][1] < bands[1][1]
+        for band in bands:
+            for a in amps:
+                got = {(k[2], k[3]) for k in rows if k[0] == band and k[1] == a}
+                want = {(c, None) for c in conds if not c.startswith("inverse")}
+                want |= {(c, m) for c in ("inverse_feedforward", "inverse_feedback") for m in ("plant", "fitted", "perturbed")}
+                assert got == want, (plant, band, a)
+        for r in rows.values():
+            assert r["rms_error"] > 0 and r["peak_error"] >= r["rms_error"] and r["M_a"] >= 0
+
+
+def test_table_iii_the_compensators_help_inside_the_band(demo: dict) -> None:
+    """Inside the design band every compensator with feedback beats the open loop, and the
+    plant's own inverse with the loop is the best (it knows the most); past the band the
+    phasers' lead no longer helps."""
+    for plant in ("sma", "piezo"):
+        rows = random_rows(demo, plant)
+        inside = min({k[0] for k in rows}, key=lambda b: b[1])
+        for a in {k[1] for k in rows}:
+            r = {(k[2], k[3]): v["rms_error"] for k, v in rows.items() if k[0] == inside and k[1] == a}
+            for cond in ("feedback", "fixed_phaser", "inverse_feedback"):
+                for key in [k for k in r if k[0] == cond]:
+                    assert r[key] < r[("open_loop", None)], (plant, a, key)
+            assert r[("inverse_feedback", "plant")] == min(r.values()), (plant, a)
+
+
+def test_the_report_shows_table_iii(demo: dict) -> None:
+    html = (demo["dir"] / "report" / "index.html").read_text()
+    assert "Table III" in html
+    for plant in ("sma", "piezo"):
+        for png in (f"{plant}_random_error.png", f"{plant}_random_bars.png"):
+            assert (demo["dir"] / "report" / png).stat().st_size > 5000
+            assert png in html

@@ -26,7 +26,12 @@ def test_run_gives_the_demo_json_exactly(sma: dict) -> None:
     """Every number of `phaserkit demo --plant sma --json`, exactly (the same simulations)."""
     lib, js = sma["lib"], sma["cli"]
     assert lib.to_dict() == js
-    assert lib.rows == js["tables"] and len(lib.rows) == 6
+    assert lib.rows == js["tables"]
+    sine = [r for r in lib.rows if "reference" not in r]
+    random = [r for r in lib.rows if r.get("reference") == "random"]
+    # Tables I/II: 3 conditions x 2 controllers; Table III: 2 bands x 2 amplitudes x (open loop,
+    # feedback, fixed phaser, and 2 inverse conditions x 3 models): the SMA has no variable phaser
+    assert len(sine) == 6 and len(random) == 4 * (3 + 2 * 3) and len(lib.rows) == len(sine) + len(random)
 
 
 def test_run_gives_the_demo_tables(sma: dict) -> None:
@@ -35,7 +40,7 @@ def test_run_gives_the_demo_tables(sma: dict) -> None:
     assert lib.tables == [procedure.format_table(r) for r in lib.plants]
     assert lib.tables[0].startswith("Table I - SMA actuator")
     assert [r.setup.name for r in lib.plants] == ["sma"]
-    assert lib.plants[0].rows == lib.rows
+    assert lib.plants[0].rows + lib.plants[0].random.rows == lib.rows
 
 
 def test_procedure_is_a_lazy_module_of_the_package() -> None:

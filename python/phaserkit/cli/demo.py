@@ -65,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
 
     res = procedure.run(args.plant, workers=args.workers, progress=not args.no_progress, log=log, note=note)
     seconds = time.perf_counter() - t0
-    for t in res.tables:
+    for t in (*res.tables, *res.random_tables):
         print(t)
         print()
     print(f"demo finished in {seconds:.1f} s ({args.workers} worker processes)")

@@ -249,6 +249,9 @@ def _fit(
 
     base_info = {
         "n_grid": n_grid,
+        # y_base = offset + reversible * (u - u_centre) + sign * P(u), P the density's operator
+        # on [u_min, u_max] (from_density, initial state "negative")
+        "u_centre": u_centre,
         "u_min": base.u_min + u_centre,
         "u_max": base.u_max + u_centre,
         "sign": base.sign,

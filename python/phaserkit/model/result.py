@@ -102,7 +102,9 @@ class FitResult:
         Every candidate tried in every round with its scores (JSON-safe).
     base : dict
         The base model: grid size, input range, gain sign, penalty, offset, reversible gain,
-        density weights (lower triangle, row-major) and their sum.
+        density weights (lower triangle, row-major) and their sum, and ``u_centre``:
+        ``y_base = offset + reversible * (u - u_centre) + sign * P(u)`` with ``P`` the operator
+        ``Preisach.from_density(W, u_min, u_max)`` of that density.
     uses_native_basis : bool
         Whether the cell basis came from ``phaserkit.preisach.relay_basis``.
     verdict : str

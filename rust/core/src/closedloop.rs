@@ -43,6 +43,23 @@ impl<T: Streaming> Sample for T {
     }
 }
 
+/// A compensator between two affine maps, `inner(offset + scale * x) - out_offset`: the inverse
+/// of a plant model in the phaser's place, fed the target line (the arithmetic, in this order, of
+/// `phaserkit.closedloop.InverseFeedforward`).
+pub struct Affine<'a, S: ?Sized> {
+    pub inner: &'a mut S,
+    pub offset: f64,
+    pub scale: f64,
+    pub out_offset: f64,
+}
+
+impl<S: Sample + ?Sized> Sample for Affine<'_, S> {
+    #[inline]
+    fn sample(&mut self, held: &DenormalGuard, x: f64) -> f64 {
+        self.inner.sample(held, self.offset + self.scale * x) - self.out_offset
+    }
+}
+
 /// The constants of the loop (see the module docs for where each enters).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LoopConfig {

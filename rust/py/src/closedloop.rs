@@ -5,13 +5,14 @@
 use crate::blocks::{readonly, without_gil};
 use crate::convert::{check_finite, slice, to_py, LINEAR_MAX};
 use crate::filters::{PyHilbertPhaser, PyPdPhaser, PySosFilter, PyVariablePhaser};
+use crate::inverse::PyInversePreisach;
 use crate::plant::PyPlant;
 use crate::preisach::PyPreisach;
 use numpy::PyArray1;
-use phaserkit_core::closedloop::{run, LoopConfig, LoopSignals, Sample};
+use phaserkit_core::closedloop::{run, Affine, LoopConfig, LoopSignals, Sample};
 use phaserkit_core::phaser::{HilbertPhaser, PdPhaser, VariablePhaser};
 use phaserkit_core::plant::Plant;
-use phaserkit_core::preisach::Preisach;
+use phaserkit_core::preisach::{InversePreisach, Preisach};
 use phaserkit_core::sos::SosCascade;
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
@@ -26,6 +27,7 @@ enum Held<'py> {
     Pd(PyRefMut<'py, PyPdPhaser>),
     Plant(PyRefMut<'py, PyPlant>),
     Preisach(PyRefMut<'py, PyPreisach>),
+    Inverse(PyRefMut<'py, PyInversePreisach>),
 }
 
 impl Held<'_> {
@@ -37,6 +39,7 @@ impl Held<'_> {
             Held::Pd(r) => Target::Pd(&mut r.inner),
             Held::Plant(r) => Target::Plant(&mut r.inner),
             Held::Preisach(r) => Target::Preisach(&mut r.inner),
+            Held::Inverse(r) => Target::Inverse(&mut r.inner),
         }
     }
 }
@@ -49,6 +52,7 @@ enum Target<'a> {
     Pd(&'a mut PdPhaser),
     Plant(&'a mut Plant),
     Preisach(&'a mut Preisach),
+    Inverse(&'a mut InversePreisach),
 }
 
 impl<'a> Target<'a> {
@@ -60,14 +64,43 @@ impl<'a> Target<'a> {
             Target::Pd(x) => x,
             Target::Plant(x) => x,
             Target::Preisach(x) => x,
+            Target::Inverse(x) => x,
         }
     }
 }
 
+/// The affine maps around an inverse in the compensator's place: `(offset, scale, out_offset)`,
+/// the compensator computing `inner(offset + scale * x) - out_offset` (see `Affine`).
+type AffineMap = (f64, f64, f64);
+
 /// The core loop for these processors: monomorphic (their one-sample code inlined into the loop,
-/// a third of the time of calls through `dyn Sample`) for a `Plant` with any phaser or none and
-/// an `SosFilter` loop filter or none, what `closedloop` builds; through `dyn Sample` otherwise.
-fn run_on(cfg: &LoopConfig, p: Target<'_>, c: Option<Target<'_>>, f: Option<Target<'_>>, s: LoopSignals<'_>) -> usize {
+/// a third of the time of calls through `dyn Sample`) for a `Plant` with any phaser, an inverse
+/// between its affine maps, or none, and an `SosFilter` loop filter or none, what `closedloop`
+/// builds; through `dyn Sample` otherwise.
+fn run_on(
+    cfg: &LoopConfig,
+    p: Target<'_>,
+    c: Option<Target<'_>>,
+    affine: Option<AffineMap>,
+    f: Option<Target<'_>>,
+    s: LoopSignals<'_>,
+) -> usize {
+    if let Some((offset, scale, out_offset)) = affine {
+        // an inverse feedforward: the compensator wrapped in its maps
+        let Some(inner) = c else { return run(cfg, p.erased(), None::<&mut SosCascade>, f.map(Target::erased), s) };
+        return match (p, inner, f) {
+            (Target::Plant(p), Target::Inverse(x), None) => {
+                run(cfg, p, Some(&mut Affine { inner: x, offset, scale, out_offset }), None::<&mut SosCascade>, s)
+            }
+            (Target::Plant(p), Target::Inverse(x), Some(Target::Sos(f))) => {
+                run(cfg, p, Some(&mut Affine { inner: x, offset, scale, out_offset }), Some(f), s)
+            }
+            (p, inner, f) => {
+                let mut a = Affine { inner: inner.erased(), offset, scale, out_offset };
+                run(cfg, p.erased(), Some(&mut a), f.map(Target::erased), s)
+            }
+        };
+    }
     macro_rules! with_compensator {
         ($p:expr, $f:expr) => {
             match c {
@@ -96,9 +129,10 @@ fn hold<'py>(obj: &Bound<'py, PyAny>, arg: &str) -> PyResult<Held<'py>> {
         };
     }
     try_class!(Sos => PySosFilter, Variable => PyVariablePhaser, Hilbert => PyHilbertPhaser, Pd => PyPdPhaser,
-               Plant => PyPlant, Preisach => PyPreisach);
+               Plant => PyPlant, Preisach => PyPreisach, Inverse => PyInversePreisach);
     Err(PyTypeError::new_err(format!(
-        "{arg}: expected a native processor (SosFilter, VariablePhaser, HilbertPhaser, PDPhaser, Plant or Preisach), got {}",
+        "{arg}: expected a native processor (SosFilter, VariablePhaser, HilbertPhaser, PDPhaser, Plant, Preisach or \
+         InversePreisach), got {}",
         obj.get_type().name()?
     )))
 }
@@ -107,10 +141,13 @@ fn hold<'py>(obj: &Bound<'py, PyAny>, arg: &str) -> PyResult<Held<'py>> {
 ///
 /// Returns `(u, y, v, done)`: the plant input and output, the compensator's input, and the
 /// samples run before the loop ran away (`len(reference)` when it did not; NaN from there on).
+/// `affine = (offset, scale, out_offset)` puts the compensator between two affine maps,
+/// `compensator(offset + scale * v) - out_offset` (`closedloop.InverseFeedforward`).
 /// `reference` and `target` are copied before they are checked, so no other thread can change
 /// them under the loop.
 #[pyfunction]
-#[pyo3(signature = (plant, compensator, loop_filter, reference, target, *, gain, bias, feedforward, inside, lo, hi, bound))]
+#[pyo3(signature = (plant, compensator, loop_filter, reference, target, *, gain, bias, feedforward, inside, lo, hi, bound,
+                    affine=None))]
 #[allow(clippy::too_many_arguments)]
 #[allow(clippy::type_complexity)]
 pub fn feedback_loop<'py>(
@@ -127,6 +164,7 @@ pub fn feedback_loop<'py>(
     lo: f64,
     hi: f64,
     bound: f64,
+    affine: Option<AffineMap>,
 ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>, usize)> {
     // The loop reads copies only: no numpy borrow is left while the GIL is released.
     let r = slice(&readonly(reference, "reference")?, "reference")?.to_vec();
@@ -151,6 +189,16 @@ pub fn feedback_loop<'py>(
         input_limit: LINEAR_MAX,
     };
     cfg.validate().map_err(to_py)?;
+    if let Some((offset, scale, out_offset)) = affine {
+        for (name, v) in [("offset", offset), ("scale", scale), ("out_offset", out_offset)] {
+            if !v.is_finite() {
+                return Err(PyValueError::new_err(format!("affine: {name} must be finite, got {v}")));
+            }
+        }
+        if compensator.is_none() {
+            return Err(PyValueError::new_err("affine: needs a compensator to wrap (compensator is None)"));
+        }
+    }
     let mut p = hold(plant, "plant")?;
     let mut c = compensator.map(|o| hold(o, "compensator")).transpose()?;
     let mut f = loop_filter.map(|o| hold(o, "loop_filter")).transpose()?;
@@ -158,7 +206,7 @@ pub fn feedback_loop<'py>(
     let (mut u, mut y, mut v) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     let (pt, ct, ft) = (p.target(), c.as_mut().map(Held::target), f.as_mut().map(Held::target));
     let done = without_gil(py, || {
-        run_on(&cfg, pt, ct, ft, LoopSignals { reference: &r, target: &t, u: &mut u, y: &mut y, v: &mut v })
+        run_on(&cfg, pt, ct, affine, ft, LoopSignals { reference: &r, target: &t, u: &mut u, y: &mut y, v: &mut v })
     });
     Ok((PyArray1::from_vec(py, u), PyArray1::from_vec(py, y), PyArray1::from_vec(py, v), done))
 }
