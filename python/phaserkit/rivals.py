@@ -137,15 +137,21 @@ def _dc_gain(plant: Any) -> float:
 
 
 def plant_inverse(plant: Any) -> InverseModel:
-    """The inverse built from the plant's own operator and the DC gain of its linear part."""
+    """The inverse built from the plant's own operator and the DC gain of its linear part (a
+    linear part with a negative DC gain is taken as none: ``P(u) + g u`` would not be monotone)."""
     h = getattr(plant, "hysteresis", None)
     if h is None:
         raise ValueError("plant: has no hysteresis operator to invert")
     g = _dc_gain(plant)
-    cells = int(getattr(h, "n_relays", 0) or 0)
-    what = f"{cells} cells" if cells else "every cell"
-    return InverseModel("plant", h.inverse(linear_gain=max(g, 0.0)), 0.0,
-                        f"the plant's own Preisach operator ({what}) and its linear part's DC gain", max(cells, 1) + 1)
+    n = h.grid_size
+    if n is not None:
+        cells = n * (n + 1) // 2
+        what = f"a {n} x {n} density grid: {cells} cells"
+    else:
+        cells = int(np.asarray(h.__reduce__()[1][0]["weight"]).size)
+        what = f"{cells} relays"
+    knows = f"the plant's own Preisach operator ({what}) and its linear part's DC gain ({g:.3g})"
+    return InverseModel("plant", h.inverse(linear_gain=max(g, 0.0)), 0.0, knows, cells + 1)
 
 
 def identification_record(plant: Any, freq_hz: float, amplitude: float, bias: float, periods: int = 6
