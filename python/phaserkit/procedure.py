@@ -578,8 +578,9 @@ def _random_table(name: str, plant: Any, st: Setup, res: PlantResult, ctls: dict
     knows = {
         "open_loop": "nothing",
         "feedback": loop,
-        "fixed_phaser": f"one lead, phi = {res.fixed_phi_deg:.3g} deg (identified), and the {loop}",
-        "variable_phaser": (f"phi(A) at {len(st.ident_amplitudes)} amplitudes (identified), and the {loop}"),
+        "fixed_phaser": f"1 identified parameter, the lead phi = {res.fixed_phi_deg:.3g} deg, and the {loop}",
+        "variable_phaser": (f"{len(st.ident_amplitudes)} identified parameters, phi(A) at {len(st.ident_amplitudes)} "
+                            f"amplitudes, and the {loop}"),
     }
 
     def make(comp: Any, with_loop: bool) -> Any:

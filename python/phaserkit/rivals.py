@@ -288,7 +288,7 @@ def run_random_table(name: str, plant: Any, setup: RandomSetup, controllers: dic
                         cases.append(cl.ReferenceCase(plant, make(comp, cond == "inverse_feedback"), r, settle, band_hz=band,
                                                       keep_traces=(bi, ai) == plotted and inv.name != "perturbed"))
                         loop = ", with the loop (K and its filter)" if cond == "inverse_feedback" else ""
-                        table.knows[(cond, inv.name)] = inv.knows + loop
+                        table.knows[(cond, inv.name)] = f"{inv.parameters} parameters: {inv.knows}{loop}"
                 elif cond in controllers:
                     keys.append((bi, ai, cond, None))
                     cases.append(cl.ReferenceCase(plant, controllers[cond], r, settle, band_hz=band,
