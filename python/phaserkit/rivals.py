@@ -185,10 +185,11 @@ def _density_inverse(base: dict[str, Any], scale: Optional[np.ndarray] = None) -
     if float(base["sign"]) < 0:
         raise ValueError("model: the fitted loops run clockwise (sign -1); an inverse of -P is not a Preisach inverse")
     op = Preisach.from_density(W, float(base["u_min"]), float(base["u_max"]))
-    rev = float(base["reversible"])
-    # y = offset + rev * (u - u_centre) + P(u): the constant part goes into the offset
+    # y = offset + rev * (u - u_centre) + P(u): the constant part goes into the offset. A negative
+    # reversible gain is taken as zero (fitted_inverse says so), here as in the inverse
+    rev = max(float(base["reversible"]), 0.0)
     offset = float(base["offset"]) - rev * float(base["u_centre"])
-    return op.inverse(linear_gain=max(rev, 0.0)), offset
+    return op.inverse(linear_gain=rev), offset
 
 
 def fitted_inverse(u: np.ndarray, y: np.ndarray, fs: float) -> tuple[InverseModel, Any]:

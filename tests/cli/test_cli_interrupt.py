@@ -117,6 +117,7 @@ class _Demo:
     """What phaserkit.procedure.run returns, for ``demo --json`` (the procedure is not tested)."""
 
     tables = ["Table I (stand-in)"]
+    random_tables = ("Table III (stand-in)",)
     plants: list = []
 
     def to_dict(self) -> dict:
