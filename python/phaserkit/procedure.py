@@ -224,7 +224,9 @@ def _quiet(msg: str) -> None:
     pass
 
 
-def _run(cases: list, workers: int, progress: bool, desc: str, note: Callable[[str], None]) -> list:
+def _run(cases: list, workers: int, progress: bool, desc: str, note: Callable[[str], None],
+         runner: Optional[Callable[..., list]] = None) -> list:
+    """`runner` (default closedloop.run_cases) on `cases`, its RuntimeWarnings passed to `note`."""
     import warnings
 
     from . import closedloop as cl
@@ -232,7 +234,7 @@ def _run(cases: list, workers: int, progress: bool, desc: str, note: Callable[[s
     # a plant that cannot be pickled runs in this process: a note for the caller, not a warning
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RuntimeWarning)
-        out = cl.run_cases(cases, workers=workers, progress=progress, desc=desc)
+        out = (runner or cl.run_cases)(cases, workers=workers, progress=progress, desc=desc)
     for w in caught:
         note(str(w.message))
     return out
@@ -590,14 +592,7 @@ def _random_table(name: str, plant: Any, st: Setup, res: PlantResult, ctls: dict
                              u_limits=(lo, hi), placement="outside")
 
     def run(cases: list, desc: str) -> list:
-        import warnings
-
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always", RuntimeWarning)
-            out = cl.run_references(cases, workers=workers, progress=progress, desc=desc)
-        for w in caught:
-            note(str(w.message))
-        return out
+        return _run(cases, workers, progress, desc, note, cl.run_references)
 
     return rivals.run_random_table(name, plant, rs, present, inverses, make, knows, bias=bias, y_bias=res.y_bias,
                                    model_gain=res.model_gain, run=run)
