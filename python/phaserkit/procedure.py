@@ -548,7 +548,12 @@ def run_plant(name: str, *, workers: int = 2, progress: bool = False, log: _Log 
     res.bode_before = np.array(bode[: bode_f.size])
     res.bode_after = np.array(bode[bode_f.size :])
     # 5. Table III: band-limited random references, the phasers against inverse feedforward
-    res.random = _random_table(name, plant, st, res, ctls, controller, workers, progress, log, note,
+    t3 = dict(ctls)
+    if "variable_phaser" not in t3:
+        # Tables I/II compare no variable phaser here (the paper's SMA table has none); Table III
+        # puts every compensator side by side, so one is designed from phi(A) as identified
+        t3["variable_phaser"] = controller(design.variable_phaser(amps, table_phi, st.band_hz, order=4).stream(fs), k)
+    res.random = _random_table(name, plant, st, res, t3, controller, workers, progress, log, note,
                                float(freqs[0]), float(amps.max()))
     res.seconds = time.perf_counter() - t0
     return res
@@ -573,9 +578,8 @@ def _random_table(name: str, plant: Any, st: Setup, res: PlantResult, ctls: dict
     log(f"[{name}] random references: {len(rs.bands_hz)} bands x {len(rs.amplitudes)} amplitudes, "
         f"{rs.duration_s:g} s each; inverse models: plant, fitted ({fit.base['n_grid']} x {fit.base['n_grid']} "
         f"grid on a {u_id.size / fs_id:g} s record), perturbed")
-    present = {"open_loop": ctls["open_loop"], "feedback": controller(None, k), "fixed_phaser": ctls["fixed_phaser"]}
-    if "variable_phaser" in ctls:
-        present["variable_phaser"] = ctls["variable_phaser"]
+    present = {"open_loop": ctls["open_loop"], "feedback": controller(None, k), "fixed_phaser": ctls["fixed_phaser"],
+               "variable_phaser": ctls["variable_phaser"]}
     loop = f"loop gain K = {k:.3g} and the loop filter's corners"
     knows = {
         "open_loop": "nothing",

@@ -101,7 +101,8 @@ def test_demo_bad_usage() -> None:
 
 
 def test_table_iii_rows_cover_every_condition_and_model(demo: dict) -> None:
-    for plant, conds in (("sma", set(CONDITIONS) - {"variable_phaser"}), ("piezo", set(CONDITIONS))):
+    for plant in ("sma", "piezo"):
+        conds = set(CONDITIONS)  # every compensator on each preset (Table I has no variable phaser; Table III has)
         rows = random_rows(demo, plant)
         bands = sorted({k[0] for k in rows})
         amps = sorted({k[1] for k in rows})

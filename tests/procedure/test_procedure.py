@@ -29,9 +29,10 @@ def test_run_gives_the_demo_json_exactly(sma: dict) -> None:
     assert lib.rows == js["tables"]
     sine = [r for r in lib.rows if "reference" not in r]
     random = [r for r in lib.rows if r.get("reference") == "random"]
-    # Tables I/II: 3 conditions x 2 controllers; Table III: 2 bands x 2 amplitudes x (open loop,
-    # feedback, fixed phaser, and 2 inverse conditions x 3 models): the SMA has no variable phaser
-    assert len(sine) == 6 and len(random) == 4 * (3 + 2 * 3) and len(lib.rows) == len(sine) + len(random)
+    # Tables I/II: 3 conditions x 2 controllers (the SMA's table has no variable phaser); Table III:
+    # 2 bands x 2 amplitudes x (open loop, feedback, fixed and variable phaser, and 2 inverse
+    # conditions x 3 models)
+    assert len(sine) == 6 and len(random) == 4 * (4 + 2 * 3) and len(lib.rows) == len(sine) + len(random)
 
 
 def test_run_gives_the_demo_tables(sma: dict) -> None:
