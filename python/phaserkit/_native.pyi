@@ -15,6 +15,7 @@ __all__ = [
     "relay_basis",
     "relay_basis_rows",
     "nnls_gram",
+    "lfilter_rows",
     "Plant",
     "SosFilter",
     "VariablePhaser",
@@ -86,6 +87,14 @@ def nnls_gram(
     x0: Optional[_F64] = None,
     maxiter: int = 0,
 ) -> Optional[npt.NDArray[np.float64]]: ...
+
+# --- row filter (rust/py/src/lfilter.rs): scipy.signal.lfilter's arithmetic, rows side by side ---
+def lfilter_rows(
+    b: _F64,
+    a: _F64,
+    x: npt.NDArray[np.float64],
+    zi: Optional[npt.NDArray[np.float64]] = None,
+) -> npt.NDArray[np.float64]: ...
 
 
 # --- Plant (rust/py/src/plant.rs) -----------------------------------------------------------

@@ -166,11 +166,12 @@ def _basis_calls() -> dict[str, tuple[Callable[[np.ndarray], Any], int]]:
         "relay_basis": (lambda u: _native.relay_basis(u, 4, -1.0, 1.0), 3000),
         "relay_basis_rows": (lambda u: _native.relay_basis_rows(u, 4, -1.0, 1.0, rows, sos), 3000),
         "nnls_gram": (lambda hv: _native.nnls_gram(hv.reshape(40, 40), b), 1600),
+        "lfilter_rows": (lambda x: _native.lfilter_rows(np.array([0.2, 0.1]), np.array([1.0, -0.7, 0.1]), x.reshape(3, 1000)), 3000),
         "feedback_loop": (lambda r: _native.feedback_loop(plant._native.copy(), None, None, r, 0.5 * np.ones(r.size), **kw)[:3], 5000),
     }
 
 
-@pytest.mark.parametrize("name", ["relay_basis", "relay_basis_rows", "nnls_gram", "feedback_loop"])
+@pytest.mark.parametrize("name", ["relay_basis", "relay_basis_rows", "nnls_gram", "lfilter_rows", "feedback_loop"])
 def test_a_nan_flipped_into_a_functions_input_never_comes_through(name: str) -> None:
     call, n = _basis_calls()[name]
     if name == "nnls_gram":
@@ -319,6 +320,10 @@ def _entry_points(v: Callable[..., np.ndarray]) -> dict[tuple[str, str, str], Ca
         ("", "nnls_gram", "h"): lambda: _native.nnls_gram(v(3, 3), b),
         ("", "nnls_gram", "b"): lambda: _native.nnls_gram(h, v(3)),
         ("", "nnls_gram", "x0"): lambda: _native.nnls_gram(h, b, v(3)),
+        ("", "lfilter_rows", "b"): lambda: _native.lfilter_rows(v(1), np.array([1.0, -0.5]), np.ones((2, 5))),
+        ("", "lfilter_rows", "a"): lambda: _native.lfilter_rows(np.ones(1), v(2), np.ones((2, 5))),
+        ("", "lfilter_rows", "x"): lambda: _native.lfilter_rows(np.ones(1), np.array([1.0, -0.5]), v(2, 5)),
+        ("", "lfilter_rows", "zi"): lambda: _native.lfilter_rows(np.ones(1), np.array([1.0, -0.5]), np.ones((2, 5)), v(2, 1)),
         ("", "feedback_loop", "reference"): lambda: _native.feedback_loop(nat["Plant"], None, None, v(50), r, **loop),
         ("", "feedback_loop", "target"): lambda: _native.feedback_loop(nat["Plant"], None, None, r, v(50), **loop),
     }

@@ -37,6 +37,7 @@ import numpy as np
 
 from .._search import golden_section
 from .._validate import as_1d, check_finite, integer, positive, real
+from .lfilter import lfilter
 
 __all__ = ["GENERIC_KINDS", "Component", "GenericFit", "fit_generic"]
 
@@ -583,13 +584,12 @@ def _steiglitz_mcbride(
     x: np.ndarray, r: np.ndarray, na: int, nb: int, rows: np.ndarray, fs: float, iters: int = 5
 ) -> np.ndarray:
     """Denominator (na + 1 coefficients, z^-1) of r ~ B/A x + c by Steiglitz-McBride iterations on `rows`."""
-    from scipy.signal import lfilter
-
     a = np.ones(1)
     rows = rows[rows >= max(na, nb)]
+    both = np.stack([x, r])
     for _ in range(iters):
-        xf = lfilter([1.0], a, x)
-        rf = lfilter([1.0], a, r)
+        # x and r through the same filter as two rows of one call (side by side natively)
+        xf, rf = lfilter([1.0], a, both)
         cols = [xf[rows - k] for k in range(nb)] + [-rf[rows - k] for k in range(1, na + 1)] + [np.ones(rows.size)]
         theta = _lstsq(np.array(cols).T, rf[rows])
         sigma_min = 1.0 / (_MAX_DECAY_SHARE * x.shape[0] / fs)
@@ -616,8 +616,6 @@ def _continuous(poles: np.ndarray, fs: float) -> tuple[list[float], list[float]]
 
 def _filter_candidate(ctx: _Context, kind: str, x: np.ndarray, path: str, a: np.ndarray, nb: int, integrator: bool) -> _Candidate:
     """r ~ B/A x + c (x - x[0] from rest: a steady start), or r ~ B/A' * integral(x) + c."""
-    from scipy.signal import lfilter
-
     fs = ctx.fs
     x0 = float(x[0])
     order = a.size - 1 + (1 if integrator else 0)
@@ -707,8 +705,6 @@ def _breakpoints(x: np.ndarray, n_int: int) -> Optional[np.ndarray]:
 
 
 def _map_candidate(ctx: _Context, of: str, knots: np.ndarray, filt: dict[str, Any]) -> _Candidate:
-    from scipy.signal import lfilter
-
     fs = ctx.fs
     kind = filt["kind"]
 
@@ -718,7 +714,7 @@ def _map_candidate(ctx: _Context, of: str, knots: np.ndarray, filt: dict[str, An
             return B
         if kind == "lag":
             a = math.exp(-1.0 / (filt["tau_s"] * fs))
-            return np.asarray(lfilter([1 - a], [1.0, -a], B, axis=-1, zi=a * B[:, :1])[0])
+            return lfilter([1 - a], [1.0, -a], B, zi=a * B[:, :1])
         if kind == "integrator":
             return np.vstack([np.cumsum(B, axis=-1) / fs, np.ones((1, n))])
         # an all-pole filter with unit gain at DC: the map's values stay steady-state values
@@ -726,7 +722,7 @@ def _map_candidate(ctx: _Context, of: str, knots: np.ndarray, filt: dict[str, An
         from scipy.signal import lfilter_zi
 
         zi = lfilter_zi([den.sum()], den)
-        return np.asarray(lfilter([den.sum()], den, B, axis=-1, zi=np.outer(B[:, 0], zi))[0])
+        return lfilter([den.sum()], den, B, zi=np.outer(B[:, 0], zi))
 
     def describe(coef: np.ndarray) -> dict[str, Any]:
         nk = knots.size + 2

@@ -75,12 +75,14 @@ def train_end(n_fit: int) -> int:
 
 def lowpass1(x: np.ndarray, tau_s: float, fs: float) -> np.ndarray:
     """First-order lag (exact for a held input), starting at rest on x[0]; works along axis 0."""
-    from scipy.signal import lfilter
+    from .lfilter import lfilter
 
     a = math.exp(-1.0 / (tau_s * fs))
-    zi = a * np.asarray(x[0], dtype=float)[None, ...]
-    y, _ = lfilter([1.0 - a], [1.0, -a], x, axis=0, zi=zi)
-    return np.asarray(y)
+    x = np.asarray(x, dtype=float)
+    # each column is a row of the native filter (the same steps as scipy's lfilter along axis 0)
+    rows = x.reshape(x.shape[0], -1).T
+    y = lfilter([1.0 - a], [1.0, -a], rows, zi=a * rows[:, :1])
+    return np.ascontiguousarray(y.T).reshape(x.shape)
 
 
 def resonance_sos(f_hz: float, zeta: float, fs: float) -> np.ndarray:

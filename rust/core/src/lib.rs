@@ -6,6 +6,8 @@
 //! * [`sos`] and [`phaser`]: streaming second-order-section cascades and the phasers built on them
 //!   (fixed, variable with per-sample interpolation, FIR-Hilbert and PD forms).
 //! * [`closedloop`]: the feedback loop of a plant, a compensator and a loop filter, per sample.
+//! * [`lfilter`]: rational filtering of many rows with scipy's lfilter arithmetic (the model's
+//!   generic stage).
 //! * [`estimator`]: the amplitude estimators that drive the variable phasers.
 //! * [`denormal`]: how every recursive loop stays out of the slow subnormal range (the x86-64
 //!   flush-to-zero guard and the portable state flush).
@@ -34,6 +36,7 @@ pub mod closedloop;
 pub mod denormal;
 pub mod error;
 pub mod estimator;
+pub mod lfilter;
 pub mod nnls;
 pub mod phaser;
 pub mod plant;

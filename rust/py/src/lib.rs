@@ -20,6 +20,7 @@ mod blocks;
 mod closedloop;
 mod convert;
 mod filters;
+mod lfilter;
 mod plant;
 mod preisach;
 mod streaming;
@@ -38,5 +39,6 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     plant::register(m)?;
     filters::register(m)?;
     closedloop::register(m)?;
+    lfilter::register(m)?;
     Ok(())
 }
