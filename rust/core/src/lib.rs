@@ -6,6 +6,8 @@
 //! * [`sos`] and [`phaser`]: streaming second-order-section cascades and the phasers built on them
 //!   (fixed, variable with per-sample interpolation, FIR-Hilbert and PD forms).
 //! * [`closedloop`]: the feedback loop of a plant, a compensator and a loop filter, per sample.
+//! * [`lfilter`]: rational filtering of many rows with scipy's lfilter arithmetic (the model's
+//!   generic stage).
 //! * [`estimator`]: the amplitude estimators that drive the variable phasers.
 //! * [`headroom`]: the limits on inputs and restored states that keep every value finite.
 //! * [`denormal`]: how every recursive loop stays out of the slow subnormal range (the x86-64
@@ -36,6 +38,7 @@ pub mod denormal;
 pub mod error;
 pub mod estimator;
 pub mod headroom;
+pub mod lfilter;
 pub mod nnls;
 pub mod phaser;
 pub mod plant;

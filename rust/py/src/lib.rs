@@ -21,6 +21,7 @@ mod closedloop;
 mod convert;
 mod filters;
 mod inverse;
+mod lfilter;
 mod plant;
 mod preisach;
 mod streaming;
@@ -41,5 +42,6 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     plant::register(m)?;
     filters::register(m)?;
     closedloop::register(m)?;
+    lfilter::register(m)?;
     Ok(())
 }
