@@ -18,6 +18,7 @@ __all__ = [
     "relay_basis_rows",
     "nnls_gram",
     "lfilter_rows",
+    "half_loops",
     "Plant",
     "SosFilter",
     "VariablePhaser",
@@ -120,6 +121,11 @@ def lfilter_rows(
     x: npt.NDArray[np.float64],
     zi: Optional[npt.NDArray[np.float64]] = None,
 ) -> npt.NDArray[np.float64]: ...
+
+# --- half-loops (rust/py/src/halfloops.rs): measures.tracking's M_a on reversal-cut loops ---
+def half_loops(
+    r: _F64, y: _F64, idx: npt.NDArray[np.int64], kind: _F64, shape: _F64
+) -> Tuple[_F64, _F64]: ...
 
 
 # --- Plant (rust/py/src/plant.rs) -----------------------------------------------------------

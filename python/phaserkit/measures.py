@@ -767,7 +767,27 @@ def _first_passage(first: np.ndarray, w: np.ndarray, y: np.ndarray, keys: np.nda
 
 
 def _half_loops(r: np.ndarray, y: np.ndarray, rev: list[tuple[int, int]], n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Each interior reversal's half-loop: (turn index, common span, eq. (21) sum)."""
+    """Each interior reversal's half-loop: (turn index, common span, eq. (21) sum), natively
+    (rust/core/src/halfloops.rs: each branch walked once, its first passages a merge with the
+    ascending levels; the same arithmetic per level as :func:`_half_loops_numpy`, the reference,
+    the sum over levels taken in order)."""
+    if len(rev) < 3:
+        empty = np.zeros(0)
+        return empty.astype(np.int64), empty, empty
+    from . import _native
+
+    idx = np.array([i for i, _ in rev], dtype=np.int64)
+    kind = np.array([k for _, k in rev], dtype=np.float64)
+    shape = 0.5 * (1.0 - np.cos(np.pi * np.arange(n + 1) / n))
+    spans, sums = _native.half_loops(np.ascontiguousarray(r), np.ascontiguousarray(y), idx, kind, shape)
+    keep = spans > 0.0
+    return idx[1:-1][keep], spans[keep], sums[keep]
+
+
+def _half_loops_numpy(r: np.ndarray, y: np.ndarray, rev: list[tuple[int, int]], n: int
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_half_loops` in numpy (whole-array operations per batch of half-loops): the
+    reference the native walk is tested against."""
     if len(rev) < 3:
         empty = np.zeros(0)
         return empty.astype(np.int64), empty, empty
@@ -888,9 +908,11 @@ def tracking(
     4e-4 of the continuous value there. M_a is measured on ``y`` as given, not on the
     gain-corrected output, like the loop measures.
 
-    Cost: a few numpy passes over the record plus one per batch of half-loops; 0.07-0.16 s for
-    10^5 samples with 400-3800 reversals, 3.3 s for 10^6 samples with 75 000, a third of that
-    finding the reversals.
+    Cost: a few numpy passes over the record, the reversals, and one native walk of the
+    half-loops' branches (rust/core/src/halfloops.rs); on 1.24e5 samples 18 ms with 231
+    reversals and 40 ms with 4664 (the numpy walk kept as the reference took 100 and 237 ms),
+    finding the reversals included only for a new reference: the reference's part is reused when
+    the next call measures another output against an equal reference.
 
     Parameters
     ----------
@@ -944,8 +966,10 @@ def tracking(
     lo, hi = _reference_band(rs, rate) if band_hz is None else _tracking_band(band_hz, rate)
 
     # the static map, on centred signals (one pass, no normal equations to lose digits in)
+    # (sums of products, not np.dot: a BLAS dot may start threads, which cost 10 ms per call on
+    # a loaded machine, and its result depends on the library's kernel and thread count)
     dr, dy = rs - np.mean(rs), ys - np.mean(ys)
-    g = float(np.dot(dr, dy) / np.dot(dr, dr))
+    g = float(np.sum(dr * dy) / np.sum(dr * dr))
     gain = g * (sy / sr)
     offset = (float(np.mean(ys)) - g * float(np.mean(rs))) * sy
     e = dy - g * dr
@@ -960,7 +984,7 @@ def tracking(
     band_rms = rms * np.sqrt(parts / total) if total > 0.0 else np.zeros(3)
 
     turns, spans, sums = _half_loops(rs, ys, rev, nn)
-    m_a = float(np.dot(spans, sums) / np.sum(spans)) * sy if spans.size else float("nan")
+    m_a = float(np.sum(spans * sums) / np.sum(spans)) * sy if spans.size else float("nan")
     with np.errstate(over="ignore"):  # an eq. (21) sum of outputs near 1e308 is inf, honestly
         loop_sums = sums * sy
     return TrackingMeasures(

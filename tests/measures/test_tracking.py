@@ -276,3 +276,42 @@ def test_bad_input_raises_value_error_naming_it(args, kw, message):
 def test_wrong_types_raise_type_error_naming_them(args, kw, name):
     with pytest.raises(TypeError, match=name):
         measures.tracking(*args, **kw)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_the_native_half_loops_are_the_numpy_reference(seed) -> None:
+    """measures._half_loops (rust/core/src/halfloops.rs) against _half_loops_numpy: the same turns
+    and spans bitwise, the sums to the summation order."""
+    from phaserkit import excite
+
+    rng = np.random.default_rng(seed)
+    band = [(0.5, 5.0), (0.5, 80.0), (0.1, 2.0), (1.0, 200.0)][seed]
+    r = excite.band_limited_random(6.0, 1000.0, band, 1.0, seed=seed, kind=("multisine", "noise")[seed % 2]).u
+    y = np.roll(r, 7) + 0.02 * rng.standard_normal(r.size)  # a lag, noise: wiggles below the cut
+    rev = measures._reversals(r, 0.02 * np.ptp(r))
+    for n in (1, 7, 100):
+        a = measures._half_loops(r, y, rev, n)
+        b = measures._half_loops_numpy(r, y, rev, n)
+        np.testing.assert_array_equal(a[0], b[0])
+        np.testing.assert_array_equal(a[1], b[1])
+        np.testing.assert_allclose(a[2], b[2], rtol=1e-13, atol=0)
+        assert a[0].size > 10
+
+
+def test_the_native_half_loops_refuse_what_they_cannot_walk() -> None:
+    from phaserkit import _native
+
+    r = np.sin(np.linspace(0, 12, 200))
+    idx, kind, shape = np.array([0, 50, 100], dtype=np.int64), np.array([-1.0, 1.0, -1.0]), np.linspace(0, 1, 5)
+    with pytest.raises(ValueError, match=r"^idx\[2\]: expected ascending"):
+        _native.half_loops(r, r, np.array([0, 50, 50]), kind, shape)
+    with pytest.raises(ValueError, match=r"^idx\[2\]: expected ascending sample indices in \[0, 200\)"):
+        _native.half_loops(r, r, np.array([0, 50, 200]), kind, shape)
+    with pytest.raises(ValueError, match=r"^y\[3\] is not finite"):
+        _native.half_loops(r, np.where(np.arange(200) == 3, np.nan, r), idx, kind, shape)
+    with pytest.raises(ValueError, match="^kind: "):
+        _native.half_loops(r, r, idx, kind[:2], shape)
+    with pytest.raises(ValueError, match="^shape: "):
+        _native.half_loops(r, r, idx, kind, np.array([0.0, 2.0]))
+    spans, sums = _native.half_loops(r, r, idx, kind, shape)
+    assert spans.shape == (1,) and abs(sums[0]) < 1e-15  # y follows r: no hysteresis (to rounding)

@@ -299,6 +299,7 @@ def _entry_points(v: Callable[..., np.ndarray]) -> dict[tuple[str, str, str], Ca
     h, b = np.eye(3), np.ones(3)
     loop = dict(gain=1.0, bias=0.0, feedforward=True, inside=True, lo=-1.0, hi=1.0, bound=1e3)
     pre = nat["Preisach"]
+    hl_idx, hl_kind, hl_shape = np.array([0, 20, 40]), np.array([-1.0, 1.0, -1.0]), np.linspace(0.0, 1.0, 3)
     calls: dict[tuple[str, str, str], Callable[[], Any]] = {
         ("SosFilter", "__new__", "sos"): lambda: _native.SosFilter(v(12)),
         ("VariablePhaser", "__new__", "amplitudes"): lambda: _native.VariablePhaser(v(2), tab, 2, "linear", 2, "instantaneous", None, *est, "df1"),
@@ -324,6 +325,11 @@ def _entry_points(v: Callable[..., np.ndarray]) -> dict[tuple[str, str, str], Ca
         ("", "relay_basis_rows", "rows"): lambda: _native.relay_basis_rows(r, 3, -1.0, 1.0, v(2).view(np.int64)),
         ("", "relay_basis_rows", "sos"): lambda: _native.relay_basis_rows(r, 3, -1.0, 1.0, np.array([1]), v(1, 6)),
         ("", "relay_basis_rows", "points"): lambda: _native.relay_basis_rows(r, 3, -1.0, 1.0, np.array([1]), None, "points", v(1)),
+        ("", "half_loops", "r"): lambda: _native.half_loops(v(50), r, hl_idx, hl_kind, hl_shape),
+        ("", "half_loops", "y"): lambda: _native.half_loops(r, v(50), hl_idx, hl_kind, hl_shape),
+        ("", "half_loops", "idx"): lambda: _native.half_loops(r, r, v(3).view(np.int64), hl_kind, hl_shape),
+        ("", "half_loops", "kind"): lambda: _native.half_loops(r, r, hl_idx, v(3), hl_shape),
+        ("", "half_loops", "shape"): lambda: _native.half_loops(r, r, hl_idx, hl_kind, v(3)),
         ("", "nnls_gram", "h"): lambda: _native.nnls_gram(v(3, 3), b),
         ("", "nnls_gram", "b"): lambda: _native.nnls_gram(h, v(3)),
         ("", "nnls_gram", "x0"): lambda: _native.nnls_gram(h, b, v(3)),

@@ -37,6 +37,7 @@ pub mod closedloop;
 pub mod denormal;
 pub mod error;
 pub mod estimator;
+pub mod halfloops;
 pub mod headroom;
 pub mod lfilter;
 pub mod nnls;

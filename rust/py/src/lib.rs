@@ -20,6 +20,7 @@ mod blocks;
 mod closedloop;
 mod convert;
 mod filters;
+mod halfloops;
 mod inverse;
 mod lfilter;
 mod plant;
@@ -43,5 +44,6 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     filters::register(m)?;
     closedloop::register(m)?;
     lfilter::register(m)?;
+    halfloops::register(m)?;
     Ok(())
 }
