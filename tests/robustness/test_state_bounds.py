@@ -336,3 +336,99 @@ def test_marginal_filters_keep_input_scale_states():
         s[0, 0] = 2e156
         with pytest.raises(ValueError, match=r"^state\[0\]: \|value\| must be <= 1e\+156 \(this filter is not stable"):
             f.set_state(s)
+
+
+# Found by the fuzz target after the bounds met the subnormal rule (seed 7). Designs with zero or
+# tiny coefficients (-7.6e-286, a chain nearly cut in two) were balanced to scales 1e190 apart,
+# the box of limits then looked like an overflow and shrank to 0 for values that carry inputs;
+# and a subnormal coefficient (1.3e-313, zero to the arithmetic) made the limits NaN.
+_FINDING_2_TABLE = bytes.fromhex(
+    "2c49f9ffdbff0440544a043f91d30c406a2fc32cee0a0140000000000000f03fc17ba99730e3e43f54ef31a1ecc2c42e"
+    "72b8e0a89e6812c0000000000000b03c32aff02a60d09b10000000000000f03f45d067ad6696d53f34188e2d679665be"
+    "5084bf4720aee1bf3374456434a1a09574924babbc100840000000000000f03fe85c1b27b462ba3fc022f852a879b605"
+    "3c8214bb52c7ff3fe72f9609dd7701c00079cacb33a1ed3f000000000000f03ff36764eab794041b0000000000000000"
+    "fc4ef616e161ff3f9418704e945ec71b000000000000d03f000000000000f03f01000000000000000000000000000000"
+    "08985677e3ec0b40e87474fb6267ebbff096870a19590f40000000000000f03ffd0dbe969e37e03f89d77dda8ee3c33f"
+    "79e9263108acac3ff10f13fdec3913c020a055b93bcbe8bf000000000000f03fd2d3ea8d6a5a9d160000000000000000"
+    "2fa3a131e20403c0000000000000f8bf0000000000001040000000000000f03f00292135b3b381bf157620bed467efbf"
+    "f89e67b3a014f2bf00000000000010c055f7d4c9761a9e83000000000000f03f0451a7d18178c33f456df006a9c690b4"
+    "2444227eb14b0740de68237a3322134006ff2275fb8200c0000000000000f03f86045a2dcebc32a60000000000000080"
+    "0d6a2e9008c16e1484c6e7e93db213c08c37c495af9a10c0000000000000f03fa9896cf22ffde5bf7eb556d2ffb9d53f"
+    "f568ab95015be99b101012cac9e0d1bf61d635d4a73ba3ad000000000000f03ff30cc36dc091eb3f12223483736603bd"
+    "bd38d8975904de16dc1ca61b5e4e0740840e564f7de8febf000000000000f03fd81684ee0cfffebfdc45fa5de4c2ee3f"
+    "000000000000f83fe6e8513338f511c000e377a3d2e4a0bf000000000000f03f2cb32453abd4ce3fc520108f0cf3c13f"
+    "fcdf3e103e530640592d3b29d9be02c0008095c1c81f79bf000000000000f03f0c2121d85629e3bff391eab5c14cb4bf"
+    "9dc8973ba9a20904ac6240e5777d0bc0422b93798ce51340000000000000f03f9f03777b241703800000000000000000"
+)
+
+
+def _phasers_with_tiny_coefficients():
+    tiny = [[[0.0, 0.0, 0.0, 1.0, -0.0, 0.0], [0.0, 0.0, -7.632938828445395e-286, 1.0, -0.0, 0.0]],
+            [[0.0, 0.0, 0.0, 1.0, -0.0, 0.0], [0.0, 0.0, 0.0, 1.0, -0.0, 0.0]]]
+    table = np.frombuffer(_FINDING_2_TABLE, dtype="<f8").reshape((4, 4, 6)).copy()
+    return [
+        VariablePhaser([0.0, 8.308145578291434], tiny, estimator="reversal", interp="linear", structure="df1"),
+        VariablePhaser([0.0, 0.9641, 5.448788592150016, 9.793226289171347], table, estimator="reversal", fs=100.0,
+                       attack_s=0.0, interp="linear", structure="df1"),
+    ]
+
+
+@pytest.mark.parametrize("which", [0, 1])
+def test_a_phaser_takes_back_its_own_state_whatever_its_coefficients(which):
+    f = _phasers_with_tiny_coefficients()[which]
+    f.process_sample(-95.0)
+    f.process(np.random.default_rng(0).standard_normal(2048))
+    s = f.state()
+    f.set_state(s)
+    np.testing.assert_array_equal(pickle.loads(pickle.dumps(f)).state(), s)
+    # a past input (x1 of the first section) is held to the input scale at least, not to 0
+    lim = np.asarray(f._native.state_limits())
+    assert np.all(np.isfinite(lim)) and lim[5] >= 1e156, lim[:9]
+    s[5] = 1e150
+    f.set_state(s)
+    y = f.process(np.full(200, U))
+    assert np.all(np.isfinite(y)) and np.all(np.isfinite(f.state()))
+
+
+_SUBNORMAL_SOS = [
+    [[0.0, 0.0, 0.0, 1.0, -0.0, 0.0], [0.0, 0.0, 0.0, 1.0, -0.6040139767035798, 1.34397570973e-313],
+     [-0.5, 0.0, 0.0, 1.0, -0.05908809930306258, 0.0], [0.0, 0.0, 0.0, 1.0, -0.0, 0.0], [0.0, 0.0, 0.0, 1.0, -0.0, 0.0]],
+    [[-1.3844679333874406, 1.6308174413651608, -1.906831490876702e-160, 1.0, -3.0371484069461875e-33, 2.3060676114539412e-66],
+     [-3.6347382049141874, 5.0, -1.2581607588331057e-213, 1.0, -0.6040139767035798, 1.34397570973e-313],
+     [-0.5, -1.1125369292536007e-308, 2.5835804704881005, 1.0, -0.9571525617135124, 0.05306492213546017],
+     [5.960464477539063e-08, 2.4735953403631052, -4.373090226581091, 1.0, -1.2044206050774728, 0.36265724848379643],
+     [-1.967957195102616, 2.220446049250313e-16, 2.022283912320332, 1.0, -0.597025007406027, 0.014145817227495132]],
+]
+
+
+@pytest.mark.parametrize("which", [0, 1])
+def test_a_subnormal_coefficient_counts_as_zero_in_the_limits(which):
+    sos = np.array(_SUBNORMAL_SOS[which])
+    f = SosFilter(sos)
+    zeroed = sos.copy()
+    zeroed[np.abs(zeroed) < 2.2250738585072014e-308] = 0.0
+    lim = np.asarray(f._native.state_limits())
+    assert np.all(np.isfinite(lim)) and np.all(lim >= 1e156), lim
+    np.testing.assert_array_equal(lim, np.asarray(SosFilter(zeroed)._native.state_limits()))
+    f.set_state(f.state())
+    f.process(np.random.default_rng(1).standard_normal(600) * 10.0)
+    np.testing.assert_array_equal(pickle.loads(pickle.dumps(f)).state(), f.state())
+    s = f.state()
+    s[0, 0] = 1e308
+    with pytest.raises(ValueError, match=r"^state\[0\]: \|value\| must be <= [0-9.]+e\+") as e:
+        f.set_state(s)
+    assert "nan" not in str(e.value).lower()
+
+
+@pytest.mark.parametrize("a2", [2.3e-308, 1e-300, 1e-200])
+def test_a_tiny_normal_coefficient_gives_finite_limits_too(a2):
+    # the same cascade with a2 just above the subnormal range: a coupling the balancing scales
+    # by 1e-154; the limits stay finite, hold the input scale, and a state there stays finite
+    sos = np.array(_SUBNORMAL_SOS[0])
+    sos[1, 5] = a2
+    f = SosFilter(sos)
+    lim = np.asarray(f._native.state_limits())
+    assert np.all(np.isfinite(lim)) and np.all(lim >= 1e156), lim
+    f.set_state(np.full((5, 2), 1e150))
+    for x in (np.full(300, U), U * np.sign(np.sin(np.arange(300.0)))):
+        assert np.all(np.isfinite(f.process(x))) and np.all(np.isfinite(f.state()))

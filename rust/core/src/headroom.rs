@@ -23,7 +23,17 @@
 //!
 //! All of it runs in balanced coordinates (a diagonal similarity by powers of 2 that evens out
 //! A's rows and columns), so that coefficients of very different sizes neither overflow the
-//! sums nor slow the contraction down to nothing.
+//! sums nor slow the contraction down to nothing. A matrix that is nearly reducible (a chain
+//! coupled through a coefficient like 1e-286) balances to scales up to 1e190 apart, and the
+//! ellipsoid is then so elongated against the limits that its bounds overflow where the true
+//! values are tiny; so the analysis is repeated with the scales held within 2^64 and with none
+//! ([`BALANCE_CAPS`]), each a valid bound of its own, and the first that holds every value to
+//! its target is used (else the one closest). A limit is never below what inputs can give the
+//! value, so a processor always takes back its own state: a variable phaser for which no
+//! balancing shows that is refused at construction.
+//!
+//! The coefficients are analysed as the processors compute with them: subnormal ones are zero
+//! (denormals-are-zero, see [`crate::denormal`]; the step is also evaluated under the guard).
 //!
 //! A processor that is not stable (a pole on or outside the unit circle, e.g. an integrator, or
 //! within [`NEAR_MARGINAL`] of it) has no such bound: inputs alone grow its state without limit. Its state is then held to
@@ -257,6 +267,8 @@ impl Linearised {
         chains: Vec<Vec<(f64, usize)>>,
         mut step: impl FnMut(&mut [f64], f64, &mut [f64]),
     ) -> Self {
+        // The step runs in the mode the processors run in (flush-to-zero, denormals-are-zero).
+        let _guard = crate::denormal::DenormalGuard::new();
         let mut a = DMatrix::zeros(n, n);
         let mut e = DMatrix::zeros(m, n);
         let mut x = vec![0.0; n];
@@ -320,9 +332,18 @@ struct Envelope {
     v_unit: f64,
 }
 
+/// How far the balancing may scale a state variable, as the largest |log2 d_i|, tried in this
+/// order (see [`linear_limits`]): free (up to 2^1000, for coefficients of any size), 2^64, and
+/// none. Balancing a matrix that is nearly reducible (a chain coupled through a coefficient like
+/// 1e-286) drifts to scales 1e190 apart; the ellipsoid is then so elongated against the box of
+/// limits that its bounds overflow where the true values are tiny. A scale kept closer to 1 (or
+/// none) gives a valid bound there too.
+const BALANCE_CAPS: [f64; 3] = [1000.0, 64.0, 0.0];
+
 /// D^-1 A D with D diagonal (powers of 2, so exact) evening out each state's row and column
-/// (Osborne's iteration on max-norms, which cannot overflow; a few sweeps suffice here), and D.
-fn balance(a: &DMatrix<f64>) -> (DMatrix<f64>, Vec<f64>) {
+/// (Osborne's iteration on max-norms, which cannot overflow; a few sweeps suffice here), and D,
+/// with every |log2 d_i| <= `cap`.
+fn balance(a: &DMatrix<f64>, cap: f64) -> (DMatrix<f64>, Vec<f64>) {
     let n = a.nrows();
     let mut m = a.clone();
     let mut d = vec![1.0f64; n];
@@ -336,10 +357,16 @@ fn balance(a: &DMatrix<f64>) -> (DMatrix<f64>, Vec<f64>) {
             }
             // f = 2^e with col f ~ row / f: scale column i by f, row i by 1 / f.
             let e = ((row / col).log2() / 2.0).round();
-            if e.abs() < 1.0 || !e.is_finite() {
+            if !e.is_finite() {
                 continue;
             }
-            let f = 2f64.powi(e.clamp(-500.0, 500.0) as i32);
+            // d_i stays within 2^-cap..2^cap (log2 of a power of 2 is exact).
+            let have = d[i].log2();
+            let e = e.clamp(-500.0, 500.0).clamp(-cap - have, cap - have);
+            if e.abs() < 1.0 {
+                continue;
+            }
+            let f = 2f64.powi(e as i32);
             if !(f.is_finite() && f > 0.0 && d[i] * f > 0.0 && (d[i] * f).is_finite()) {
                 continue;
             }
@@ -404,8 +431,8 @@ fn lyapunov_sum(m: &DMatrix<f64>) -> Option<(DMatrix<f64>, DMatrix<f64>, f64)> {
 /// With rho = |A^K|^(1/K) (at least the spectral radius) and gamma between rho and 1, the sum P
 /// of A / gamma makes |A x|_P <= gamma |x|_P whatever the scale of A's entries (a contraction
 /// read off P's largest eigenvalue alone would be as slow as the largest gain is large).
-fn envelope(sys: &Linearised, u: f64) -> Option<Envelope> {
-    let (a, d) = balance(&sys.a);
+fn envelope(sys: &Linearised, u: f64, cap: f64) -> Option<Envelope> {
+    let (a, d) = balance(&sys.a, cap);
     let (_, q, k) = lyapunov_sum(&a)?;
     // Below 1 since |A^K| <= 1/2. A decay slower than NEAR_MARGINAL per sample (an integrator
     // whose pole rounding put a hair inside the unit circle) proves nothing useful: such a
@@ -494,26 +521,80 @@ impl Envelope {
     }
 }
 
+impl Envelope {
+    /// The largest P-size of a state from which every value stays within HEADROOM with inputs
+    /// up to `u` (at least `v_in` once the zero state passes, see [`linear_limits`]); at most
+    /// `f64::MAX`, never NaN.
+    fn max_radius(&self, sys: &Linearised, u: f64) -> f64 {
+        let mut operands: Vec<(f64, f64)> = self.shares.iter().map(|&s| (s, 0.0)).collect();
+        operands.extend(self.signal_shares.iter().zip(sys.f.iter()).map(|(&s, f)| (s, f.abs() * u)));
+        operands.push((0.0, u));
+        let mut r = f64::MAX;
+        for (share, fixed) in sys.terms(&operands) {
+            if share > 0.0 {
+                let room = (HEADROOM - fixed).max(0.0) / share;
+                // (a NaN share or room counts as no room at all)
+                r = if room.is_nan() { 0.0 } else { r.min(room) };
+            }
+        }
+        r
+    }
+
+    /// The reach of each state variable: what inputs up to `u` can give it.
+    fn reach(&self) -> Vec<f64> {
+        self.shares.iter().map(|s| s * self.v_in).collect()
+    }
+}
+
+/// `s` with every subnormal coefficient taken as zero: what the processors compute with under
+/// [`crate::denormal::DenormalGuard`] (denormals-are-zero), so the bounds are of that arithmetic.
+fn flushed_system(s: &Linearised) -> Linearised {
+    let f = crate::denormal::flush_subnormal;
+    Linearised {
+        a: s.a.map(f),
+        b: s.b.map(f),
+        e: s.e.map(f),
+        f: s.f.map(f),
+        chains: s.chains.iter().map(|c| c.iter().map(|&(k, o)| (f(k), o)).collect()).collect(),
+    }
+}
+
 /// The limits of a processor's state when its coefficients are, at any time, one of `systems`
 /// (all of one order), with inputs up to `u`. Refuses (naming `arg`) coefficients for which
 /// inputs alone would overflow.
 ///
 /// One system (a fixed filter): the accepted states are those of P-size at most a radius
 /// (`STATE_MARGIN` times what inputs can give it, at least enough for every value alone to reach
-/// `STATE_MARGIN * u`), checked per value first (the ellipsoid's bounding box) and then as a
-/// whole. The contraction keeps processing inside, so every state the processor reaches from an
+/// `STATE_MARGIN * u`, less where a value would pass HEADROOM, never less than what inputs give
+/// it), checked per value first (the ellipsoid's bounding box) and then as a whole. The contraction keeps processing inside, so every state the processor reaches from an
 /// accepted one is accepted again. Several systems (a variable phaser): the box of the largest
 /// per-value limits, which processing may leave when the coefficients switch.
 pub fn linear_limits(systems: &[Linearised], u: f64, arg: &'static str) -> Result<StateLimits, Error> {
+    let systems: Vec<Linearised> = systems.iter().map(flushed_system).collect();
     let n = systems.first().map_or(0, |s| s.order());
-    let envs: Vec<Option<Envelope>> =
-        if n > MAX_ANALYSED { Vec::new() } else { systems.iter().map(|s| envelope(s, u)).collect() };
-    if envs.is_empty() || envs.iter().any(|e| e.is_none()) {
-        return unbounded_limits(systems, u, arg);
+    // Every system with each balancing of BALANCE_CAPS that works (the first, free balancing,
+    // decides whether the system counts as stable); each gives a valid bound of its own.
+    let mut envs: Vec<Vec<Envelope>> = Vec::with_capacity(systems.len());
+    if n <= MAX_ANALYSED {
+        for s in &systems {
+            match envelope(s, u, BALANCE_CAPS[0]) {
+                None => break,
+                Some(first) => {
+                    let mut all = vec![first];
+                    all.extend(BALANCE_CAPS[1..].iter().filter_map(|&cap| envelope(s, u, cap)));
+                    envs.push(all);
+                }
+            }
+        }
     }
-    let envs: Vec<Envelope> = envs.into_iter().flatten().collect();
+    if envs.len() != systems.len() || systems.is_empty() {
+        return unbounded_limits(&systems, u, arg);
+    }
+    // What inputs can give each state variable: the smallest of the valid bounds per system, the
+    // largest over the systems.
     let mut reach = vec![0.0f64; n];
-    for (sys, env) in systems.iter().zip(&envs) {
+    for (sys, cands) in systems.iter().zip(&envs) {
+        let env = &cands[0];
         let (peak, _) = env.peak(sys, 0.0, u);
         if !within(peak, HEADROOM) {
             let (gain, _) = env.peak_with(sys, 0.0, 1.0, env.v_unit);
@@ -530,29 +611,70 @@ pub fn linear_limits(systems: &[Linearised], u: f64, arg: &'static str) -> Resul
             ));
         }
         for (i, ri) in reach.iter_mut().enumerate() {
-            *ri = ri.max(env.shares[i] * env.v_in);
+            let least = cands.iter().map(|e| e.shares[i] * e.v_in).fold(f64::INFINITY, f64::min);
+            *ri = ri.max(least);
         }
     }
     let why = |lim: &[f64]| -> Vec<Why> {
         reach.iter().zip(lim).map(|(&ri, &l)| Why::Reach { reach: ri, factor: l / ri.max(u) }).collect()
     };
-    if let ([sys], [env]) = (systems, &envs[..]) {
-        let floor = env.shares.iter().map(|s| u / s.max(f64::MIN_POSITIVE)).fold(0.0, f64::max);
-        let mut radius = STATE_MARGIN * env.v_in.max(floor);
-        let (_, c) = env.peak(sys, radius, u);
-        radius *= c;
-        let max: Vec<f64> = env.shares.iter().map(|s| s * radius).collect();
-        let why = why(&max);
-        let p = env.p.iter().copied().collect();
-        return Ok(StateLimits { max, why, ellipsoid: Some(Ellipsoid { p, d: env.d.clone(), radius, v_in: env.v_in }) });
+    if let ([sys], [cands]) = (&systems[..], &envs[..]) {
+        // The ellipsoid of each balancing: P-size up to STATE_MARGIN times what inputs give it (at
+        // least enough for every value alone to reach STATE_MARGIN * u), less where some value
+        // would pass HEADROOM; never below v_in (the zero state passed above), so every state
+        // processing reaches is accepted. The first balancing that meets the target everywhere
+        // is kept, else the one closest to it.
+        let mut best: Option<(f64, StateLimits)> = None;
+        for env in cands {
+            let floor = env.shares.iter().map(|s| u / s.max(f64::MIN_POSITIVE)).fold(0.0, f64::max);
+            let radius = (STATE_MARGIN * env.v_in.max(floor)).min(env.max_radius(sys, u));
+            let max: Vec<f64> = env.shares.iter().map(|&s| if s == 0.0 { 0.0 } else { s * radius }).collect();
+            let score = max
+                .iter()
+                .zip(env.reach())
+                .map(|(m, r)| m / (STATE_MARGIN * r.max(u)))
+                .fold(f64::INFINITY, f64::min);
+            let p = env.p.iter().copied().collect();
+            let ellipsoid = Some(Ellipsoid { p, d: env.d.clone(), radius, v_in: env.v_in });
+            let lim = StateLimits { why: why(&max), max, ellipsoid };
+            let done = score >= 1.0;
+            if best.as_ref().map_or(true, |(b, _)| score > *b) {
+                best = Some((score, lim));
+            }
+            if done {
+                break;
+            }
+        }
+        let (_, lim) = best.expect("one balancing at least");
+        return Ok(lim);
     }
+    // Several systems: the box of STATE_MARGIN times the reach (at least the input scale), shrunk
+    // until every system keeps every value within HEADROOM from each of its states (per system,
+    // the balancing that allows the most).
     let mut lim: Vec<f64> = reach.iter().map(|ri| STATE_MARGIN * ri.max(u)).collect();
     let mut scale = 1.0f64;
-    for (sys, env) in systems.iter().zip(&envs) {
-        let (_, c) = env.peak(sys, env.box_size(&lim), u);
+    for (sys, cands) in systems.iter().zip(&envs) {
+        let c = cands.iter().map(|env| env.peak(sys, env.box_size(&lim), u).1).fold(0.0, f64::max);
         scale = scale.min(c);
     }
     lim.iter_mut().for_each(|l| *l *= scale);
+    // A box that no longer holds what inputs give each value would refuse the processor's own
+    // states: such designs are refused instead (their coefficients are too far apart in size
+    // for this analysis to bound them, or the gain too close to the overflow).
+    if let Some(i) = (0..n).find(|&i| !(lim[i] >= reach[i])) {
+        return Err(Error::invalid(
+            arg,
+            format!(
+                "state value {i} can reach {} on inputs up to {}, but the limit that keeps every value \
+                 within {} for all the coefficient sets is {}; scale the gain down or keep the \
+                 coefficients closer in size",
+                short(reach[i]),
+                short(u),
+                short(HEADROOM),
+                short(lim[i])
+            ),
+        ));
+    }
     let why = why(&lim);
     Ok(StateLimits { max: lim, why, ellipsoid: None })
 }
@@ -628,7 +750,7 @@ mod tests {
     fn reach_is_close_to_the_l1_norm_of_the_impulse_response() {
         for &a in &[0.0, 0.5, -0.9, 0.9999] {
             let sys = first_order(a, 2.0);
-            let env = envelope(&sys, 1.0).unwrap();
+            let env = envelope(&sys, 1.0, BALANCE_CAPS[0]).unwrap();
             let exact = 2.0 / (1.0 - f64::abs(a));
             let bound = env.shares[0] * env.v_in;
             assert!(bound >= exact && bound <= 4.0 * exact, "a = {a}: {bound} vs {exact}");
@@ -672,6 +794,46 @@ mod tests {
         // The box's corner is outside the ellipsoid.
         let err = lim.check("state", 5, &[m[0], -m[1]]).unwrap_err();
         assert!(err.to_string().starts_with("state: the values 5..6 are each within their limit"), "{err}");
+    }
+
+    /// x' = (u, x0, k x1, x2), s = k x1: a delay line cut nearly in two by a tiny coefficient.
+    fn cut_chain(k: f64) -> Linearised {
+        Linearised::from_step(4, 1, vec![vec![(k, 1)]], |x, u, s| {
+            let y = k * x[1];
+            let next = [u, x[0], y, x[2]];
+            x.copy_from_slice(&next);
+            s[0] = y;
+        })
+    }
+
+    #[test]
+    fn a_chain_cut_nearly_in_two_keeps_input_scale_limits() {
+        // Balanced freely, x1 and x2 end up 1e190 apart in scale and every bound through the
+        // ellipsoid overflows (the limits were 0); a balancing kept near 1 proves the input scale.
+        for systems in [vec![cut_chain(-7.6e-286)], vec![cut_chain(-7.6e-286), cut_chain(0.0)]] {
+            let lim = linear_limits(&systems, LINEAR_MAX, "sos").unwrap();
+            assert!(lim.max().iter().all(|&l| l.is_finite() && l >= STATE_MARGIN * LINEAR_MAX), "{:?}", lim.max());
+            lim.check("state", 0, &[LINEAR_MAX, -LINEAR_MAX, 1.0, 0.0]).unwrap();
+        }
+    }
+
+    #[test]
+    fn limits_are_never_nan() {
+        // z0' = 0.6 z0 + z1, z1' = -a z0: a coupling from the subnormal range up. The share of
+        // z1 underflowed, the wanted radius was inf, scaled by 0: NaN limits refused every state.
+        for a in [1.3e-313, 2.3e-308, 1e-300, 1e-200] {
+            let chains = vec![vec![(0.6, 0), (1.0, 1), (1.0, 3)], vec![(a, 0)]];
+            let sys = Linearised::from_step(2, 1, chains, |z, u, s| {
+                let y = z[0];
+                let next = [0.6 * z[0] + z[1] + u, -a * y];
+                z.copy_from_slice(&next);
+                s[0] = y;
+            });
+            let lim = linear_limits(&[sys], LINEAR_MAX, "sos").unwrap();
+            assert!(lim.max().iter().all(|&l| l.is_finite() && l >= STATE_MARGIN * LINEAR_MAX), "{a}: {:?}", lim.max());
+            lim.check("state", 0, &[0.0, 0.0]).unwrap();
+            lim.check("state", 0, &[LINEAR_MAX, LINEAR_MAX]).unwrap();
+        }
     }
 
     #[test]

@@ -49,7 +49,11 @@ impl Biquad {
         if a0 == 0.0 {
             return Err(Error::invalid_at(arg, index, "a0 (column 3) is 0; a section needs a0 != 0"));
         }
-        let q = Biquad { b0: row[0] / a0, b1: row[1] / a0, b2: row[2] / a0, a1: row[4] / a0, a2: row[5] / a0 };
+        // Subnormal coefficients are taken as zero: the filters compute under denormals-are-zero
+        // (`denormal::DenormalGuard`), so that is what they are to the arithmetic, and the state
+        // bounds (`headroom`) are derived from the same values on every target.
+        let f = crate::denormal::flush_subnormal;
+        let q = Biquad { b0: f(row[0] / a0), b1: f(row[1] / a0), b2: f(row[2] / a0), a1: f(row[4] / a0), a2: f(row[5] / a0) };
         if [q.b0, q.b1, q.b2, q.a1, q.a2].iter().any(|v| !v.is_finite()) {
             return Err(Error::invalid_at(arg, index, "normalising by a0 overflows; a0 is too small"));
         }
@@ -367,3 +371,4 @@ mod tests {
         assert!(c.state().zi.iter().flatten().all(|v| *v == 0.0));
     }
 }
+

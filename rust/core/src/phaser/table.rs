@@ -2,6 +2,7 @@
 
 use super::check_amplitudes;
 use super::segment::SegmentIndex;
+use crate::denormal::flush_subnormal;
 use crate::error::Error;
 use crate::sos::{Biquad, ROW};
 
@@ -87,7 +88,8 @@ impl VariableTable {
                 let (a, b) = (designs[j * n_sections + k], designs[(j + 1) * n_sections + k]);
                 let mut s = [0.0; 5];
                 for c in 0..5 {
-                    s[c] = (b[c] - a[c]) / dx;
+                    // (a subnormal slope is zero to the guarded arithmetic: taken so everywhere)
+                    s[c] = flush_subnormal((b[c] - a[c]) / dx);
                 }
                 slopes.push(s);
             }
@@ -128,7 +130,7 @@ impl VariableTable {
                 let b = nalgebra::DVector::from_fn(m, |i, _| self.designs[i * n + k][c]);
                 let sol = svd.solve(&b, 1e-14).map_err(|e| Error::invalid("poly_degree", e.to_string()))?;
                 for p in 0..=d {
-                    self.poly[(k * 5 + c) * (d + 1) + p] = sol[p];
+                    self.poly[(k * 5 + c) * (d + 1) + p] = flush_subnormal(sol[p]);
                 }
             }
         }

@@ -363,3 +363,23 @@ fn restored_memory_beyond_its_limit_is_refused_and_the_state_kept() {
         }
     }
 }
+
+/// Fuzz finding (seed 7): a design whose only nonzero coefficient is b2 = -7.6e-286 beside one of
+/// zeros. The past input x1 of section 0 got the limit 0 (its own state refused); now every value
+/// keeps the input scale, and the state the phaser reaches is taken back.
+#[test]
+fn tiny_coefficients_keep_input_scale_limits() {
+    let t = vec![
+        0.0, 0.0, 0.0, 1.0, -0.0, 0.0, 0.0, 0.0, -7.632938828445395e-286, 1.0, -0.0, 0.0, //
+        0.0, 0.0, 0.0, 1.0, -0.0, 0.0, 0.0, 0.0, 0.0, 1.0, -0.0, 0.0,
+    ];
+    let tab = VariableTable::new(&[0.0, 8.308145578291434], &t, 2, Interp::Linear).unwrap();
+    let est = Estimator::new(EstimatorKind::Reversal { hysteresis: 0.0 }, 0.0).unwrap();
+    let mut v = VariablePhaser::new(tab, est, Structure::DirectForm1).unwrap();
+    assert!(v.state_limits().iter().all(|&l| l.is_finite() && l >= 1e156), "{:?}", v.state_limits());
+    for i in 0..2048 {
+        v.process(((i * 7919) % 200) as f64 / 100.0 - 1.0);
+    }
+    let s = v.state();
+    v.set_state(&s).unwrap();
+}

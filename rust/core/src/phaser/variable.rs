@@ -224,6 +224,8 @@ fn coefficient_sets(t: &VariableTable) -> Vec<Vec<[f64; 5]>> {
             amps.push(0.5 * (x[j] + x[j + 1]));
         }
     }
+    // Evaluated in the mode the processor evaluates them in (denormals-are-zero).
+    let _guard = DenormalGuard::new();
     amps.iter()
         .map(|&a| {
             let mut c = vec![[0.0; 5]; t.n_sections()];
