@@ -630,8 +630,10 @@ def build_processor(case: Case, data: Any, kind: str) -> Optional[Obj]:
     out = case.call(code, make, ("constructor", kind), name=var)
     if not out.ok:
         return None
-    if kind == "Plant" and out.value.linear is not None:
-        limit = LINEAR_MAX  # a linear part takes what the linear filters take; hysteresis alone, any finite input
+    if kind == "Plant" and out.value.linear is not None and out.value.input_saturation is None:
+        # a linear part takes what the linear filters take; an input saturation (applied first)
+        # bounds what it sees, so any finite input is taken then, as by hysteresis alone
+        limit = LINEAR_MAX
     return Obj(var, out.value, kind, bounded, limit)
 
 
@@ -898,7 +900,7 @@ def op_roundtrip(case: Case, ob: Obj, data: Any) -> None:
     s = case.call(f"{ob.var}.state()", ob.v.state, ("state", ob.kind), name=st_name).value
     y1 = case.var("y")
     r1 = case.call(f"{ob.var}.process({x.c})", lambda: ob.v.process(x.v), ("process", ob.kind), name=y1)
-    r = case.call(f"{ob.var}.set_state({st_name})", lambda: ob.v.set_state(s), ("set_state", ob.kind))
+    r = case.call(f"{ob.var}.set_state({st_name})", lambda: ob.v.set_state(s), ("set_state", ob.kind), name="_")
     case.check(r.ok, f"not isinstance(_, Exception)  # set_state refused its own state: {_short(repr(r.exc), 100)}",
                ("own state refused", ob.kind, ob.where()), f"set_state(state()) refused: {r.exc!r}")
     y2 = case.var("y")
