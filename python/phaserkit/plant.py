@@ -398,6 +398,10 @@ class Plant:
         """
         if not isinstance(s, PlantState):
             raise TypeError(f"s: expected a PlantState, got {type(s).__name__}")
+        # A PlantState from a damaged pickle can lack its fields (its __dict__ is restored as
+        # stored): refused like any other state that does not fit.
+        if "linear" not in vars(s):
+            raise ValueError("state: a PlantState without its linear field (from a damaged pickle?)")
         x = as_1d(s.linear, "state linear")
         if x.shape[0] != self.order:
             raise ValueError(f"state linear: expected shape ({self.order},), got {x.shape}")

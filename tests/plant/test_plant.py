@@ -332,6 +332,17 @@ def test_pickling_mid_stream():
     np.testing.assert_array_equal(s.hysteresis, p.state().hysteresis)
 
 
+def test_a_pickle_whose_state_lost_a_field_is_refused():
+    # fuzz finding (seed 9): one flipped bit renamed the PlantState's "linear" in the pickle, and
+    # unpickling raised AttributeError from set_state; now a ValueError, as for any bad state
+    p = make_plant()
+    b = pickle.dumps(p, 5)
+    i = b.index(b"\x06linear")
+    bad = b[: i + 1] + b"n" + b[i + 2:]
+    with pytest.raises(ValueError, match=r"^state: a PlantState without its linear field"):
+        pickle.loads(bad)
+
+
 def test_linear_only_and_hysteresis_only_state():
     u = signal_with_plateau(np.random.default_rng(10))
     for p in (Plant(FS, linear=([1.0], [1.0, 1.0])), Plant(FS, Preisach.from_relays([0.3], [-0.2], [1.0]))):
