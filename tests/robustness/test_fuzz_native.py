@@ -22,22 +22,19 @@ CASES = 2000
 SECONDS = 150.0
 
 
-# Kinds of finding still open, each waiting for a named part of issue 17, as prefixes of the
-# finding's kind ("<property> / <object> / <when>"): the test fails on any other kind, on a crash
-# and on a hang (and prints these). Which kinds a fixed seed reaches varies with the machine's
-# speed (the budget), so the open ones are listed by what they are, not by the case that hit them.
-OPEN = {
-    "non-finite output / ": "issue 17 item 2: state, weight and parameter bounds (huge finite values overflow)",
-    "output beyond the total weight / Preisach": "issue 17 item 2: unpickled weights not bounded",
-    "chunking changes the output / Preisach": "subnormal weights (fuzz finding 7)",
-    "design / ": "extreme design arguments warn (fuzz finding 6; RuntimeWarning only)",
-    "constructor / Preisach / RuntimeWarning": "issue 17 item 2: Preisach.uniform with total near the float range",
-}
+# Kinds of finding still open, each with what it waits for, as prefixes of the finding's kind
+# ("<property> / <object> / <when>"): the test fails on any other kind, on a crash and on a hang
+# (and prints these). Which kinds a fixed seed reaches varies with the machine's speed (the
+# budget), so open ones are listed by what they are, not by the case that hit them. None is open:
+# the last (non-finite outputs, Preisach outputs beyond the total weight and chunkings with
+# subnormal weights, warnings from extreme design arguments and Preisach.uniform) were fixed by
+# issue 17 item 2's bounds and the subnormal rule, and seeds 7, 8, 9 and 20240917 (150 s each)
+# found none of them.
+OPEN: dict = {}
 
 
 def _is_open(kind: str) -> bool:
-    return any(kind.startswith(p) and (not p.startswith("design / ") or kind.endswith("RuntimeWarning"))
-               for p in OPEN)
+    return any(kind.startswith(p) for p in OPEN)
 
 
 def _kind(header: str) -> str:
