@@ -590,9 +590,10 @@ pub fn linear_limits(systems: &[Linearised], u: f64, arg: &'static str) -> Resul
     if envs.len() != systems.len() || systems.is_empty() {
         return unbounded_limits(&systems, u, arg);
     }
-    // What inputs can give each state variable: the smallest of the valid bounds per system, the
-    // largest over the systems.
+    // What inputs can give each state variable, the largest over the systems: through the free
+    // balancing (`reach`), and the smallest of the valid bounds per system (`least`).
     let mut reach = vec![0.0f64; n];
+    let mut least_reach = vec![0.0f64; n];
     for (sys, cands) in systems.iter().zip(&envs) {
         let env = &cands[0];
         let (peak, _) = env.peak(sys, 0.0, u);
@@ -610,12 +611,13 @@ pub fn linear_limits(systems: &[Linearised], u: f64, arg: &'static str) -> Resul
                 ),
             ));
         }
-        for (i, ri) in reach.iter_mut().enumerate() {
+        for i in 0..n {
+            reach[i] = reach[i].max(env.shares[i] * env.v_in);
             let least = cands.iter().map(|e| e.shares[i] * e.v_in).fold(f64::INFINITY, f64::min);
-            *ri = ri.max(least);
+            least_reach[i] = least_reach[i].max(least);
         }
     }
-    let why = |lim: &[f64]| -> Vec<Why> {
+    let why = |reach: &[f64], lim: &[f64]| -> Vec<Why> {
         reach.iter().zip(lim).map(|(&ri, &l)| Why::Reach { reach: ri, factor: l / ri.max(u) }).collect()
     };
     if let ([sys], [cands]) = (&systems[..], &envs[..]) {
@@ -636,8 +638,9 @@ pub fn linear_limits(systems: &[Linearised], u: f64, arg: &'static str) -> Resul
                 .fold(f64::INFINITY, f64::min);
             let p = env.p.iter().copied().collect();
             let ellipsoid = Some(Ellipsoid { p, d: env.d.clone(), radius, v_in: env.v_in });
-            let lim = StateLimits { why: why(&max), max, ellipsoid };
-            let done = score >= 1.0;
+            let lim = StateLimits { why: why(&env.reach(), &max), max, ellipsoid };
+            // (rounding leaves a met target a few ulps short of 1)
+            let done = score >= 1.0 - 1e-9;
             if best.as_ref().map_or(true, |(b, _)| score > *b) {
                 best = Some((score, lim));
             }
@@ -649,15 +652,32 @@ pub fn linear_limits(systems: &[Linearised], u: f64, arg: &'static str) -> Resul
         return Ok(lim);
     }
     // Several systems: the box of STATE_MARGIN times the reach (at least the input scale), shrunk
-    // until every system keeps every value within HEADROOM from each of its states (per system,
-    // the balancing that allows the most).
-    let mut lim: Vec<f64> = reach.iter().map(|ri| STATE_MARGIN * ri.max(u)).collect();
-    let mut scale = 1.0f64;
-    for (sys, cands) in systems.iter().zip(&envs) {
-        let c = cands.iter().map(|env| env.peak(sys, env.box_size(&lim), u).1).fold(0.0, f64::max);
-        scale = scale.min(c);
+    // until every system keeps every value within HEADROOM from each of its states. Through the
+    // free balancing first; where that shrinks the box, also with the least reach and, per
+    // system, the balancing that allows the most, and the box that keeps more is used.
+    let shrunk = |reach: &[f64], all: bool| -> Vec<f64> {
+        let mut lim: Vec<f64> = reach.iter().map(|ri| STATE_MARGIN * ri.max(u)).collect();
+        let mut scale = 1.0f64;
+        for (sys, cands) in systems.iter().zip(&envs) {
+            let cands = if all { &cands[..] } else { &cands[..1] };
+            let c = cands.iter().map(|env| env.peak(sys, env.box_size(&lim), u).1).fold(0.0, f64::max);
+            scale = scale.min(c);
+        }
+        lim.iter_mut().for_each(|l| *l *= scale);
+        lim
+    };
+    // how much of the target a box keeps (the least over the values), NaN counting as nothing
+    let kept = |lim: &[f64], reach: &[f64]| -> f64 {
+        lim.iter().zip(reach).map(|(l, r)| l / (STATE_MARGIN * r.max(u))).fold(f64::INFINITY, |m, k| if k.is_nan() { 0.0 } else { m.min(k) })
+    };
+    let mut lim = shrunk(&reach, false);
+    if kept(&lim, &reach) < 1.0 - 1e-9 {
+        let other = shrunk(&least_reach, true);
+        if kept(&other, &reach) > kept(&lim, &reach) {
+            lim = other;
+            reach = least_reach;
+        }
     }
-    lim.iter_mut().for_each(|l| *l *= scale);
     // A box that no longer holds what inputs give each value would refuse the processor's own
     // states: such designs are refused instead (their coefficients are too far apart in size
     // for this analysis to bound them, or the gain too close to the overflow).
@@ -675,7 +695,7 @@ pub fn linear_limits(systems: &[Linearised], u: f64, arg: &'static str) -> Resul
             ),
         ));
     }
-    let why = why(&lim);
+    let why = why(&reach, &lim);
     Ok(StateLimits { max: lim, why, ellipsoid: None })
 }
 
