@@ -664,12 +664,13 @@ class InversePreisach:
         except TypeError:
             pass
         except ValueError:
-            # Native refuses out=y_target (two distinct buffers needed); copy below.
-            if out is None or not isinstance(out, np.ndarray) or not np.may_share_memory(y_target, out):
+            # Native refuses out=y_target (two distinct buffers needed); copy below. (numpy says
+            # empty views share no memory; the native borrow check may still see one)
+            if out is None or not isinstance(out, np.ndarray) or not (out.size == 0 or np.may_share_memory(y_target, out)):
                 raise
-        a = as_1d(y_target, "y_target")
+        a = as_1d(y_target, "y_target", finite=False)
         buf = out_buffer(out, a.shape[0])
-        if buf is not None and np.may_share_memory(a, buf):
+        if buf is not None and (buf.size == 0 or np.may_share_memory(a, buf)):
             a = a.copy()
         return self._native.process(a, buf)  # type: ignore[no-any-return]
 

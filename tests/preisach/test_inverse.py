@@ -376,3 +376,18 @@ def test_gil_released_during_long_blocks():
     y = 0.9 * np.sin(np.linspace(0, 400, 1_500_000)) * p.total_weight
     inv = p.inverse()
     assert_main_thread_runs_during(lambda: inv.process(y))
+
+
+@pytest.mark.parametrize("n", [0, 1, 50, 3000])
+def test_in_place_targets_are_read_before_they_are_written(n) -> None:
+    # out=y_target, an empty view included (found by the fuzz target: numpy says empty views
+    # share no memory, the native borrow check still sees one)
+    p = Preisach.gaussian(-1.0, 1.0, n=20)
+    y = np.random.default_rng(n).uniform(-0.5, 0.5, n)
+    want = p.inverse().process(y.copy())
+    buf = y.copy()
+    got = p.inverse().process(buf, out=buf)
+    assert got is buf
+    np.testing.assert_array_equal(got, want)
+    b = np.zeros(4)
+    assert p.inverse().process(b[:0], out=b[0:0]).shape == (0,)

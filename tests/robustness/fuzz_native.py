@@ -91,6 +91,13 @@ from phaserkit.plant import PlantState
 nan, inf = float("nan"), float("inf")
 
 
+def inverse_of(op, g, warm):
+    """The inverse of operator `op` after `warm` short blocks of memory, linear gain `g`."""
+    if warm:
+        op.process(np.random.default_rng(warm).uniform(-2.0, 2.0, 7 * warm))
+    return op.inverse(linear_gain=g)
+
+
 def sig(kind, n, seed=0, scale=1.0, at=()):
     """n samples of peak |scale| (noise, sine, sweep, steps, ramp or zeros), then the
     (index, value) pairs of `at` written over them (index modulo n)."""
@@ -217,7 +224,9 @@ LAYOUTS = ["f32", "f16", "i64", "u8", "bool", "ld", "obj", "list", "strided", "r
 MUST_REFUSE = {"2d", "c128", "str", "bigint"}
 # the layouts whose refusal of finite values within bounds would be a mistake
 PLAIN = {"c", "f32", "i64", "strided", "rev", "unaligned", "ro", "scalar", "np64", "0d", "list", "ld"}
-PROCESSORS = ["SosFilter", "VariablePhaser", "HilbertPhaser", "PDPhaser", "Preisach", "Plant"]
+PROCESSORS = ["SosFilter", "VariablePhaser", "HilbertPhaser", "PDPhaser", "Preisach", "InversePreisach", "Plant"]
+# the processors whose state is a Preisach memory (turning points: no fixed shape, exact one-sample path)
+MEMORY_KINDS = ("Preisach", "InversePreisach")
 LINEAR_MAX = 1e150  # phaserkit._native.LINEAR_MAX, read again at start-up
 CASE_TIMEOUT_S = 60.0
 SHRINK_SECONDS = 6.0
@@ -623,6 +632,14 @@ def build_processor(case: Case, data: Any, kind: str) -> Optional[Obj]:
     elif kind == "Preisach":
         code, make = preisach_recipe(data, small=False)
         limit = float("inf")
+    elif kind == "InversePreisach":
+        # the inverse of an operator with some memory: targets of any finite size (clamped)
+        pcode, pmake = preisach_recipe(data, small=False)
+        g = pick(data, [0.0, 0.0, 1e-300, 0.1, 1.0, 1e6, 1e300])
+        warm = data.draw(st.integers(0, 3))
+        code = f"inverse_of({pcode}, {lit(g)}, {warm})"
+        make = lambda: inverse_of(pmake(), g, warm)  # noqa: E731
+        limit = float("inf")
     else:
         code, make, bounded = plant_recipe(data)
         limit = float("inf")
@@ -775,6 +792,11 @@ def check_output(case: Case, ob: Obj, y: Any, yname: str, n: int, what: str) -> 
     if ob.bounded:
         case.check(fin_state(ob.v), f"fin_state({ob.var})", ("non-finite output", ob.kind, ob.where()),
                    f"{ob.kind}.{what} ({ob.where()}): the state is no longer finite")
+    if ob.kind == "InversePreisach" and n:
+        lo, hi = ob.v.input_range
+        case.check(bool(np.all((y >= lo) & (y <= hi))), f"np.all(({yname} >= {ob.var}.input_range[0]) & "
+                   f"({yname} <= {ob.var}.input_range[1]))", ("inverse outside its input range", ob.kind, what),
+                   f"InversePreisach.{what}: inputs outside the operator's range {lo!r}..{hi!r}")
     if ob.kind == "Preisach":
         w = ob.v.total_weight
         if np.isfinite(w):
@@ -969,7 +991,7 @@ def op_set_state(case: Case, ob: Obj, data: Any) -> None:
         want = np.ravel(np.asarray(given, dtype=np.float64))
     # (a phaser with a fixed phi has no estimator: its 5 estimator values are taken and ignored)
     skip = 5 if ob.kind in ("HilbertPhaser", "PDPhaser") and ob.v.amplitudes is None else 0
-    if ob.kind != "Preisach" and want.shape == np.ravel(got).shape:
+    if ob.kind not in MEMORY_KINDS and want.shape == np.ravel(got).shape:
         case.check(same(np.ravel(got)[skip:], want[skip:]), f"same(np.ravel({ob.var}.state(){'.linear' if plant else ''}), "
                    f"np.ravel(np.asarray({code}{'.linear' if plant else ''}, dtype=float)))",
                    ("set_state then state differs", ob.kind), "state() is not what set_state took")
@@ -1012,7 +1034,7 @@ def continue_equal(case: Case, ob: Obj, other: Obj, data: Any, what: str) -> Non
 def op_copy(case: Case, ob: Obj, data: Any) -> None:
     if not require_finite_state(case, ob):
         return
-    how = pick(data, ["deepcopy", "copy"] + (["method"] if ob.kind == "Preisach" else []))
+    how = pick(data, ["deepcopy", "copy"] + (["method"] if ob.kind in MEMORY_KINDS else []))
     continue_equal(case, ob, clone(case, ob, how), data, f"{how}")
 
 
@@ -1183,7 +1205,7 @@ def op_chunks(case: Case, ob: Obj, data: Any) -> None:
         if ob.bounded:
             case.check(fin(ys_v), f"fin({ys})", ("non-finite output", ob.kind, ob.where()),
                        f"{ob.kind}.process_sample ({ob.where()}): non-finite output")
-        if ob.kind == "Preisach":
+        if ob.kind in MEMORY_KINDS:
             case.check(rb.ok and same(ys_v, rb.value), f"same({ys}, {yb})", ("one-sample path differs", ob.kind),
                        "process_sample differs from process")
         elif ob.bounded and rb.ok and len(ys_v):
