@@ -43,7 +43,8 @@ _LISTED = 12
 #: An NPZ archive's columns are read only if they unpack to at most NPZ_EXPANSION times the
 #: file's size, or to MAX_NPZ_UNPACKED bytes (whichever is larger): checked from the zip directory
 #: and the arrays' headers before anything is unpacked, so that a small, highly compressed file
-#: cannot take gigabytes of memory. Real records compress a few times at most.
+#: cannot take gigabytes of memory. Real records compress a few times at most. A MAT file's
+#: variables are held to the same bound (counted by inflating them in pieces first).
 NPZ_EXPANSION = 100
 MAX_NPZ_UNPACKED = 256 << 20
 
@@ -512,9 +513,59 @@ def _npz_member_cost(archive: zipfile.ZipFile, name: str, p: Path) -> int:
     return count * max(dtype.itemsize, 8)  # converted to float64 when read
 
 
+def _mat_unpacked(p: Path, limit: int) -> int:
+    """The bytes a MAT v5 file's data elements unpack to, counted up to just past `limit`: the
+    compressed ones (miCOMPRESSED, zlib) are inflated in pieces and counted, never held, so that
+    a small, highly compressed file is refused before scipy inflates it whole. 0 for files that
+    are not MAT v5 (v4 files are not compressed; scipy refuses the others)."""
+    import struct
+    import zlib
+
+    with open(p, "rb") as fh:
+        head = fh.read(128)
+        if len(head) < 128 or head[126:128] not in (b"IM", b"MI"):
+            return 0
+        order = "<" if head[126:128] == b"IM" else ">"
+        total = 0
+        while total <= limit:
+            tag = fh.read(8)
+            if len(tag) < 8:
+                break
+            kind, nbytes = struct.unpack(order + "II", tag)
+            if kind != 15:  # not compressed: its size is in the file already
+                total += nbytes
+                fh.seek(nbytes + (-nbytes) % 8, 1)
+                continue
+            inflate, left = zlib.decompressobj(), nbytes
+            while left > 0 and total <= limit:
+                piece = fh.read(min(left, 1 << 16))
+                if not piece:
+                    break
+                left -= len(piece)
+                data = inflate.decompress(piece, 1 << 16)
+                while data and total <= limit:
+                    total += len(data)
+                    data = inflate.decompress(inflate.unconsumed_tail, 1 << 16)
+            fh.seek(left, 1)
+    return total
+
+
 def _read_mat(p: Path, names: Sequence[str], key: Any) -> dict:
+    import zlib
+
     from scipy.io import loadmat  # type: ignore[import-untyped]  # scipy only when a MAT file is read
 
+    size = p.stat().st_size
+    limit = max(MAX_NPZ_UNPACKED, NPZ_EXPANSION * size)
+    try:
+        unpacked = _mat_unpacked(p, limit)
+    except (OSError, zlib.error) as exc:
+        raise _unreadable(p, "MAT", exc) from None
+    if unpacked > limit:
+        raise ValueError(
+            f"path: {p.name}: its variables unpack to more than {limit / 2**20:.0f} MiB from a {size / 2**20:.1f} MiB "
+            f"file, refused before unpacking (at most {NPZ_EXPANSION}x the file's size or {MAX_NPZ_UNPACKED >> 20} MiB)"
+        )
     try:
         m = loadmat(str(p), squeeze_me=False, struct_as_record=False)
     except NotImplementedError:

@@ -114,3 +114,26 @@ def test_an_npz_header_claiming_more_than_its_member_holds_is_refused(tmp_path: 
     with pytest.raises(ValueError, match=r"^column 't' in liar\.npz: its header claims shape \(1000000000000,\) "
                                          r"of float64 .* more than the archive holds for it \(80 bytes\)"):
         io.load(liar)
+
+
+def test_a_mat_bomb_is_refused_before_scipy_inflates_it(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from scipy.io import savemat
+
+    monkeypatch.setattr(io, "MAX_NPZ_UNPACKED", 1 << 20)  # 1 MiB floor: the bomb below can be small
+    z = np.zeros(400_000)
+    savemat(tmp_path / "bomb.mat", {"t": z, "u": z, "y": z}, do_compression=True)
+    assert (tmp_path / "bomb.mat").stat().st_size * io.NPZ_EXPANSION < 3 * 3_200_000
+    tracemalloc.start()
+    try:
+        with pytest.raises(ValueError, match=r"^path: bomb\.mat: its variables unpack to more than 1 MiB from a "
+                                             r"0\.0 MiB file, refused before unpacking"):
+            io.load(tmp_path / "bomb.mat")
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 1_000_000, peak  # inflated in pieces and counted, not held
+    # a real record, compressed or not, is read
+    t = np.arange(400_000) / 100.0
+    for compress in (False, True):
+        savemat(tmp_path / "real.mat", {"t": t, "u": np.sin(t), "y": np.cos(t)}, do_compression=compress)
+        assert len(io.load(tmp_path / "real.mat")) == 400_000
