@@ -12,15 +12,19 @@
 //! entry below it, which is the base after the wipe): the segment holding the target is found
 //! by comparing it with those stored outputs, for free. The branch always ends in saturation
 //! (`P(u_max) = W`, `P(u_min) = -W`), so the reachable outputs are `[-W + g u_min, W + g u_max]`
-//! whatever the memory; a target beyond them (by more than `1e-12` of that span) is clamped to
+//! whatever the memory (the saturated end is taken as `+-W`, not evaluated); a target beyond them (by more than `1e-12` of that span) is clamped to
 //! the input range's end and counted. A target within `1e-12` of the span of the current output
 //! does not move the input (rounding alone would otherwise leave tiny loops in the memory).
 //!
 //! # Densities
 //! Inside a segment the base is fixed and the output is, cell by cell along the moving key, the
 //! grid kernel's quadratic (see `GridKernel::top`), plus the linear part. The cell holding the
-//! target is found by galloping over the cell edges from the current key (one or two
-//! evaluations for a small move, `O(log)` for a large one), then the quadratic is solved in the
+//! target is found on the cell edges: for a small move (under 1/16 of the output span) by
+//! galloping from the current key (one or two evaluations); for a large one (noise) from a guess
+//! out of the branch table (`branch_table.rs`: where the branch from each edge reaches given
+//! fractions of its mass), checked on the two edges around it read together, then by the
+//! secant or bisection (about 1.1 rounds of two reads on white noise, where galloping took 7
+//! dependent reads). Both find the same edge. Then the quadratic is solved in the
 //! form without cancellation, `w = 2 r / (A + sqrt(A^2 + 4 B r))`, for the fraction `w >= 0`
 //! moved into the cell. Cells without mass are plateaus: the first point reaching the target is
 //! taken, the smallest move. While the
@@ -48,6 +52,7 @@
 
 use std::sync::Arc;
 
+use super::branch_table::BranchTable;
 use super::grid::{tri, trunc_i32, GridKernel, GridOps};
 use super::relays::{RelayKernel, RelayOps};
 use super::stack::{quad, FastCache, Ops, Slot, Stack, KIND, PAD};
@@ -61,6 +66,10 @@ use crate::streaming::forward_streaming;
 /// different memories differ by rounding.
 pub const REACH_SLACK: f64 = 1e-12;
 
+/// A move of the output by more than this fraction of its span is searched from the branch
+/// table's guess; a shorter one by galloping from its start.
+const LONG_MOVE: f64 = 1.0 / 16.0;
+
 /// The streaming inverse of a [`Preisach`] operator (see the module docs). Cloning shares the
 /// operator's tables.
 #[derive(Clone, Debug)]
@@ -72,6 +81,8 @@ pub struct InversePreisach {
     clamped: u64,
     /// Relays: the inputs where the output can change, rising and falling (empty for a grid).
     knots: Arc<Knots>,
+    /// A density: the first guesses of the search (empty for relays).
+    table: Arc<BranchTable>,
 }
 
 #[derive(Debug, Default)]
@@ -113,13 +124,17 @@ struct View<'a> {
     hi: f64,
     /// The chatter tolerance in keys (0: none).
     tol: f64,
+    /// The total weight W: the output in saturation is +-W.
+    total: f64,
+    /// The span of the outputs, `2 W + g (u_max - u_min)`.
+    span: f64,
     u0: f64,
     g0: f64,
 }
 
 impl<'a> View<'a> {
     #[inline(always)]
-    fn of(st: &'a Stack<'_>, kern: &Kernel, gain: f64) -> View<'a> {
+    fn of(st: &'a Stack<'_>, kern: &Kernel, total: f64, gain: f64) -> View<'a> {
         let mut top = st.top;
         if st.t >= 1 {
             if let Kernel::Grid(k) = kern {
@@ -127,7 +142,7 @@ impl<'a> View<'a> {
             }
         }
         let u0 = if st.t == 0 { st.lo } else { top.val };
-        View { s: st.s, t: st.t, top, y: st.y, lo: st.lo, hi: st.hi, tol: st.tol, u0, g0: st.y + gain * u0 }
+        View { s: st.s, t: st.t, top, y: st.y, lo: st.lo, hi: st.hi, tol: st.tol, total, span: 2.0 * total + gain * (st.hi - st.lo), u0, g0: st.y + gain * u0 }
     }
 
     /// Stack entry `i` (the top is the refreshed copy).
@@ -187,6 +202,62 @@ fn first_reaching(m: usize, mut reached: impl FnMut(usize) -> bool) -> usize {
     lo
 }
 
+/// The first `j` in `0..m` whose value `val(j)` is `reached` (`m` when none is), for values
+/// monotone in `j` between a start (position `p0` in `[-1, 0]`, value `f0`, not reached) and an
+/// end (position `pm` in `[m - 1, m]`, value `fm`, taken as reached), by interpolation: the
+/// crossing of the straight line through the bracket's ends gives an index `j`, and `j` and
+/// `j + 1` are evaluated together (two independent reads, so the processor overlaps them); when
+/// they straddle the target the search is over. On a smooth branch the first guess is usually
+/// right or one cell off, where galloping and bisection take `2 log2` of the move in dependent
+/// reads (about 7 for a jump across a 100-cell grid). A round that does not halve the bracket is
+/// followed by a bisection, so no branch costs more than about twice the rounds of bisection.
+/// For a monotone predicate the index is the one [`first_reaching`] finds.
+#[inline(always)]
+fn first_reaching_interpolated(
+    m: usize,
+    first_guess: impl Fn() -> f64,
+    (p0, f0): (f64, f64),
+    (pm, fm): (f64, f64),
+    y: f64,
+    val: impl Fn(usize) -> f64,
+    reached: impl Fn(f64) -> bool,
+) -> usize {
+    // Invariant: lo (-1: the start) is not reached, hi (m: the end) is.
+    let (mut lo, mut hi) = (-1isize, m as isize);
+    let (mut p_lo, mut f_lo, mut p_hi, mut f_hi) = (p0, f0, pm, fm);
+    // The pairs: first the two around the guess, then the secant's or the bisection's.
+    let mut round = 0;
+    let mut bisect = false;
+    while hi - lo > 1 {
+        let width = hi - lo;
+        round += 1;
+        let guess = if round == 1 {
+            first_guess() as isize
+        } else if bisect {
+            lo + width / 2
+        } else {
+            // Truncation is the floor wherever the clamp does not decide (p >= 0); NaN gives 0.
+            (p_lo + (y - f_lo) / (f_hi - f_lo) * (p_hi - p_lo)) as isize
+        };
+        let ja = guess.clamp(lo + 1, hi - 1);
+        let jb = ja + 1;
+        let fa = val(ja as usize);
+        let fb = if jb < hi { val(jb as usize) } else { f_hi };
+        if reached(fa) {
+            (hi, p_hi, f_hi) = (ja, ja as f64, fa);
+        } else if jb < hi && !reached(fb) {
+            (lo, p_lo, f_lo) = (jb, jb as f64, fb);
+        } else {
+            (lo, p_lo, f_lo) = (ja, ja as f64, fa);
+            if jb < hi {
+                (hi, p_hi, f_hi) = (jb, jb as f64, fb);
+            }
+        }
+        bisect = round > 1 && 2 * (hi - lo) > width;
+    }
+    hi as usize
+}
+
 /// `x` limited to `[a, b]` (a <= b) without the panics of `f64::clamp`.
 #[inline(always)]
 fn limit(x: f64, a: f64, b: f64) -> f64 {
@@ -236,11 +307,18 @@ impl InversePreisach {
         }
         let (lo, hi) = op.input_range();
         let span = 2.0 * op.total_weight() + linear_gain * (hi - lo);
-        let knots = match &*op.kern {
-            Kernel::Relays(k) => Knots::of(k, lo, hi),
-            Kernel::Grid(_) => Knots::default(),
+        let (knots, table) = match &*op.kern {
+            Kernel::Relays(k) => (Knots::of(k, lo, hi), BranchTable::default()),
+            Kernel::Grid(k) => (Knots::default(), BranchTable::of(k)),
         };
-        Ok(InversePreisach { op: op.clone(), gain: linear_gain, slack: REACH_SLACK * span, clamped: 0, knots: Arc::new(knots) })
+        Ok(InversePreisach {
+            op: op.clone(),
+            gain: linear_gain,
+            slack: REACH_SLACK * span,
+            clamped: 0,
+            knots: Arc::new(knots),
+            table: Arc::new(table),
+        })
     }
 
     /// The linear gain g of `y = P(u) + g u`.
@@ -302,18 +380,23 @@ impl InversePreisach {
     pub fn process_block(&mut self, y: &[f64], u: &mut [f64]) {
         let n = y.len().min(u.len());
         let (y, u) = (&y[..n], &mut u[..n]);
-        let (gain, slack) = (self.gain, self.slack);
+        let (gain, slack, total) = (self.gain, self.slack, self.op.total);
         let mut clamped = 0u64;
         let (mut st, kern) = self.op.stack();
         match kern {
             Kernel::Grid(k) => {
                 let ops = GridOps { k };
+                let hu = (st.hi - st.lo) / k.n as f64;
                 let mut i = 0;
                 while i < n {
-                    let (done, general) = in_cell_run(&mut st, k, gain, slack, &y[i..], &mut u[i..]);
+                    let (done, general) = if cell_holds(&st, gain, slack, hu, y[i]) {
+                        in_cell_run(&mut st, k, gain, slack, &y[i..], &mut u[i..])
+                    } else {
+                        (0, true)
+                    };
                     i += done;
                     if general && i < n {
-                        let (ui, out) = solve_grid(&View::of(&st, kern, gain), k, gain, slack, y[i]);
+                        let (ui, out) = solve_grid(&View::of(&st, kern, total, gain), k, &self.table, gain, slack, y[i]);
                         clamped += out as u64;
                         st.step(&ops, ui);
                         u[i] = ui;
@@ -324,7 +407,7 @@ impl InversePreisach {
             Kernel::Relays(k) => {
                 let ops = RelayOps(k);
                 for (ui, &yi) in u.iter_mut().zip(y) {
-                    let (v, out) = solve_relays(&View::of(&st, kern, gain), k, &self.knots, gain, slack, yi);
+                    let (v, out) = solve_relays(&View::of(&st, kern, total, gain), k, &self.knots, gain, slack, yi);
                     clamped += out as u64;
                     st.step(&ops, v);
                     *ui = v;
@@ -462,19 +545,28 @@ fn in_cell_loop<const UP: bool>(st: &mut Stack<'_>, k: &GridKernel, gain: f64, s
     (i, general)
 }
 
-/// [`in_cell_loop`] in the direction of the cache; without a cache, or for a first target
-/// against the top's direction (a reversal: the common case on noise, tested before anything
-/// is set up), the general search runs.
+/// Whether the top's cell holds target `y0` ([`in_cell_loop`]'s test for its first target, the
+/// same operations; `hu` the cell width in inputs, as [`CellRoot::of`] forms it). Tested before
+/// the loop is entered: on noise the answer is nearly always no, a branch the processor
+/// predicts, where the direction of the target alone (ahead of the top or behind it) is a coin
+/// toss.
+#[inline(always)]
+fn cell_holds(st: &Stack<'_>, gain: f64, slack: f64, hu: f64, y0: f64) -> bool {
+    let fc = &st.fc;
+    let g0 = st.y + gain * st.top.val;
+    let ul = limit(st.lo + fc.lim * hu, st.lo, st.hi);
+    let gl = quad(&fc.y, fc.lim - fc.base) + gain * ul;
+    // dir = 0 (no cache) fails both.
+    let up = (fc.dir > 0.0) & (y0 - g0 > slack) & (y0 < gl);
+    let down = (fc.dir < 0.0) & (g0 - y0 > slack) & (y0 > gl);
+    (st.t > 0) & (up | down)
+}
+
+/// [`in_cell_loop`] in the direction of the cache, for a first target the cell holds
+/// ([`cell_holds`]).
 #[inline(never)]
 fn in_cell_run(st: &mut Stack<'_>, k: &GridKernel, gain: f64, slack: f64, y: &[f64], u: &mut [f64]) -> (usize, bool) {
-    let ahead = match y.first() {
-        Some(&y0) => st.fc.dir * (y0 - (st.y + gain * st.top.val)) > 0.0,
-        None => return (0, false),
-    };
-    if st.t == 0 || !ahead {
-        // dir = 0 (no cache) fails `ahead` too.
-        (0, true)
-    } else if st.fc.dir > 0.0 {
+    if st.fc.dir > 0.0 {
         in_cell_loop::<true>(st, k, gain, slack, y, u)
     } else {
         in_cell_loop::<false>(st, k, gain, slack, y, u)
@@ -483,7 +575,7 @@ fn in_cell_run(st: &mut Stack<'_>, k: &GridKernel, gain: f64, slack: f64, y: &[f
 
 /// A density: `(u, out_of_reach)` for target `y`, by the general search (a target the top's
 /// cell holds never gets here: `in_cell_run` takes it).
-fn solve_grid(v: &View<'_>, k: &GridKernel, gain: f64, slack: f64, y: f64) -> (f64, bool) {
+fn solve_grid(v: &View<'_>, k: &GridKernel, bt: &BranchTable, gain: f64, slack: f64, y: f64) -> (f64, bool) {
     let moves = (y - v.g0).abs() > slack;
     if !moves {
         // Within the slack of the current output (or NaN): no move.
@@ -501,6 +593,9 @@ fn solve_grid(v: &View<'_>, k: &GridKernel, gain: f64, slack: f64, y: f64) -> (f
     let mi = rising as usize;
     let mut bi = v.base(rising);
     let mut xs = if v.t == 0 { 0.0 } else { v.top.key };
+    // The output (with the linear part) at xs, for the search's first guess (after a chatter
+    // merge the branch starts lower: the guess is then off, the search still exact).
+    let mut gs = v.g0;
     if bi == v.t && v.t >= 3 && v.tol > 0.0 {
         // A reversal from a top within the chatter tolerance of the previous extremum of its
         // kind merges them (`Stack::step_slow`): the top and the entry below it go, and the
@@ -513,22 +608,23 @@ fn solve_grid(v: &View<'_>, k: &GridKernel, gain: f64, slack: f64, y: f64) -> (f
         }
     }
     // The segment holding the target: its end key and input.
-    let (xe, ue) = loop {
+    let (xe, ue, ge) = loop {
         if bi >= 2 {
             let w = v.below(bi);
-            if sg * (w.y + gain * w.val - y) >= 0.0 {
-                break (w.key, w.val);
+            let gw = w.y + gain * w.val;
+            if sg * (gw - y) >= 0.0 {
+                break (w.key, w.val, gw);
             }
-            xs = w.key;
+            (xs, gs) = (w.key, gw);
             bi -= 2;
         } else {
+            // The branch ends in saturation, +-W whatever the memory (no evaluation needed).
             let (xe, ue) = if rising { (n, hi) } else { (0.0, lo) };
-            let b = v.entry(bi);
-            let g_end = k.top(mi, xe, trunc_i32(xe), ue, &b).y + gain * ue;
+            let g_end = sg * v.total + gain * ue;
             if sg * (g_end - y) < 0.0 {
                 return (ue, sg * (y - g_end) > slack);
             }
-            break (xe, ue);
+            break (xe, ue, g_end);
         }
     };
     let b = v.entry(bi);
@@ -552,7 +648,24 @@ fn solve_grid(v: &View<'_>, k: &GridKernel, gain: f64, slack: f64, y: f64) -> (f
     };
     let knot = |j: usize| (first + d * j as i32) as f64;
     let m = m as usize;
-    let j = first_reaching(m, |j| sg * (at(j) - y) >= 0.0);
+    let pos = |x: f64| d as f64 * (x - first as f64);
+    // The first guess from the branch table, on the mass the move must switch; with a linear
+    // part that mass depends on the input reached: one correction, at the input the mass alone
+    // would need.
+    let guess = || {
+        let m0 = 0.5 * sg * (y - b.y);
+        let xg = bt.guess(mi, b.key, m0);
+        pos(if gain > 0.0 { bt.guess(mi, b.key, m0 - 0.5 * gain * hu * sg * (xg - b.key)) } else { xg })
+    };
+    let reached = |f: f64| sg * (f - y) >= 0.0;
+    // A short move (a slow or band-limited target) ends within an edge or two of the start,
+    // where galloping needs one or two reads and nothing to compute first; a long one (noise)
+    // starts from the table's guess. Both find the same edge.
+    let j = if (y - v.g0).abs() < LONG_MOVE * v.span {
+        first_reaching(m, |j| reached(at(j)))
+    } else {
+        first_reaching_interpolated(m, guess, (pos(xs), gs), (pos(xe), ge), y, at, reached)
+    };
     let a = if j == 0 { xs } else { knot(j - 1) };
     let e = if j == m { xe } else { knot(j) };
     let x = solve_cell(k, &b, mi, gain, hu, lo, y, a, e);
@@ -892,6 +1005,59 @@ mod tests {
                 assert!((got - y).abs() <= 1e-9 * span, "case {case} sample {i}: {got} vs {y}");
             }
             assert_eq!(fwd.memory(), inv.operator().memory());
+        }
+    }
+
+    /// The search from a guess finds the edge galloping finds, for monotone values with
+    /// plateaus and steps, whatever the guess (far off, negative, infinite, NaN).
+    #[test]
+    fn the_guided_search_finds_the_galloping_edge() {
+        let mut g = Lcg(31);
+        for case in 0..3000 {
+            let m = case % 40;
+            let mut vals = Vec::with_capacity(m);
+            let mut f = 0.0;
+            for _ in 0..m {
+                // steps, plateaus and jumps
+                f += match (g.next() * 4.0) as usize {
+                    0 => 0.0,
+                    1 => g.next() * 1e-3,
+                    2 => g.next(),
+                    _ => g.next() * 10.0,
+                };
+                vals.push(f);
+            }
+            let end = f + g.next();
+            let y = if m > 0 && g.next() < 0.3 { vals[(g.next() * m as f64) as usize] } else { end * g.next() + 1e-9 };
+            let guess = [g.next() * m as f64, -3.0, 1e9, f64::INFINITY, f64::NAN, 0.0][case % 6];
+            let reached = |v: f64| v >= y;
+            let want = first_reaching(m, |j| reached(vals[j]));
+            let got = first_reaching_interpolated(m, || guess, (-0.5, 0.0), (m as f64, end), y, |j| vals[j], reached);
+            assert_eq!(got, want, "case {case}: m {m}, y {y}, guess {guess}, {vals:?}");
+        }
+    }
+
+    /// White-noise targets (a long move nearly every sample: the table's path) on fine random
+    /// densities with and without a linear gain: exact, and in step with the forward operator.
+    #[test]
+    fn long_moves_are_exact() {
+        let mut g = Lcg(41);
+        for case in 0..8 {
+            let p = density(&mut g, [40, 100][case % 2], case);
+            let gain = [0.0, 0.0, 0.4, 3.0][case % 4];
+            let mut inv = p.inverse(gain).unwrap();
+            let mut fwd = p.clone();
+            let (ylo, yhi) = inv.output_range();
+            let span = yhi - ylo;
+            let y: Vec<f64> = (0..3000).map(|_| ylo + span * (0.02 + 0.96 * g.next())).collect();
+            let mut u = vec![0.0; y.len()];
+            inv.process_block(&y, &mut u);
+            for i in 0..y.len() {
+                let got = fwd.process(u[i]) + gain * u[i];
+                assert!((got - y[i]).abs() <= 1e-9 * span, "case {case} sample {i}: {got} vs {}", y[i]);
+            }
+            assert_eq!(fwd.memory(), inv.operator().memory());
+            assert_eq!(inv.clamped(), 0);
         }
     }
 

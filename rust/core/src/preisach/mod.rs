@@ -83,9 +83,12 @@
 //! * `stack.rs`: the stack of extrema, its sample step and the in-cell fast path;
 //! * `noisy_run.rs`: runs of reversals (noise), the portable loop; `x86_64.rs`: the same loop
 //!   written in assembly, used on x86-64 unless the crate is built with the `portable` feature;
-//! * `basis.rs`: the per-cell outputs of a unit density ([`relay_basis`]).
+//! * `basis.rs`: the per-cell outputs of a unit density ([`relay_basis`]);
+//! * `inverse.rs`: the streaming inverse ([`InversePreisach`]); `branch_table.rs`: its first
+//!   guesses on a density.
 
 mod basis;
+mod branch_table;
 mod grid;
 mod inverse;
 mod noisy_run;
