@@ -27,7 +27,9 @@
 //! dependent reads). Both find the same edge. Then the quadratic is solved in the
 //! form without cancellation, `w = 2 r / (A + sqrt(A^2 + 4 B r))`, for the fraction `w >= 0`
 //! moved into the cell. Cells without mass are plateaus: the first point reaching the target is
-//! taken, the smallest move. While the
+//! taken, the smallest move. The direction of a general move is guessed from the previous
+//! target (known long before the output it met, which decides: a wrong guess solves again) so
+//! that the branch on it does not wait for the previous sample. While the
 //! input stays in the top's cell the forward operator's in-cell quadratic (`FastCache`) is the
 //! same one, and a sample is solved from it directly.
 //!
@@ -37,7 +39,8 @@
 //! threshold, and just below it when falling). The knots are those values; the first knot (in
 //! the direction of motion) whose output reaches the target within the slack is the smallest
 //! input reaching it (bisected after galloping, each evaluation the forward step's own
-//! arithmetic, wipes included). With a linear gain the output rises inside a level too and the
+//! arithmetic, wipes included, with each knot's relay class computed once). With a linear gain
+//! the output rises inside a level too and the
 //! target is met there exactly when it lies below the next jump.
 //!
 //! # Exactness
@@ -93,6 +96,10 @@ struct Knots {
     /// Inputs where a falling input switches relays down: the beta values, the largest input
     /// below each memoryless threshold and the range's start, ascending and distinct.
     down: Vec<f64>,
+    /// The keys (relay classes) of a maximum at each `up` knot and of a minimum at each `down`
+    /// knot: each evaluation of the search would otherwise pay a binary search for them.
+    up_key: Vec<f64>,
+    down_key: Vec<f64>,
 }
 
 impl Knots {
@@ -107,7 +114,10 @@ impl Knots {
         up.push(hi);
         let mut down: Vec<f64> = k.bu.iter().copied().chain(k.diag_t.iter().map(|t| t.next_down())).collect();
         down.push(lo);
-        Knots { up: tidy(up), down: tidy(down) }
+        let (up, down) = (tidy(up), tidy(down));
+        let up_key = up.iter().map(|&x| k.key_max(x)).collect();
+        let down_key = down.iter().map(|&x| k.key_min(x)).collect();
+        Knots { up, down, up_key, down_key }
     }
 }
 
@@ -396,7 +406,26 @@ impl InversePreisach {
                     };
                     i += done;
                     if general && i < n {
-                        let (ui, out) = solve_grid(&View::of(&st, kern, total, gain), k, &self.table, gain, slack, y[i]);
+                        let v = View::of(&st, kern, total, gain);
+                        // The previous target: the output it met, to rounding (or not, when it
+                        // was clamped; the first of a block has the output itself).
+                        let prev = if i > 0 { y[i - 1] } else { v.g0 };
+                        let table = &self.table;
+                        let up = y[i] > prev;
+                        let found = if up {
+                            solve_grid::<true>(&v, k, table, gain, slack, y[i])
+                        } else {
+                            solve_grid::<false>(&v, k, table, gain, slack, y[i])
+                        };
+                        let (ui, out) = found
+                            .or_else(|| {
+                                if up {
+                                    solve_grid::<false>(&v, k, table, gain, slack, y[i])
+                                } else {
+                                    solve_grid::<true>(&v, k, table, gain, slack, y[i])
+                                }
+                            })
+                            .unwrap_or((v.u0, false));
                         clamped += out as u64;
                         st.step(&ops, ui);
                         u[i] = ui;
@@ -575,17 +604,25 @@ fn in_cell_run(st: &mut Stack<'_>, k: &GridKernel, gain: f64, slack: f64, y: &[f
 
 /// A density: `(u, out_of_reach)` for target `y`, by the general search (a target the top's
 /// cell holds never gets here: `in_cell_run` takes it).
-fn solve_grid(v: &View<'_>, k: &GridKernel, bt: &BranchTable, gain: f64, slack: f64, y: f64) -> (f64, bool) {
+///
+/// Written for one direction of the move (`UP`: rising); `None` when the target lies the other
+/// way. The caller picks the direction from the previous target, known long before the output
+/// it met: the branch on the direction (a coin toss on noise) then resolves early, and a wrong
+/// pick (a target within rounding of the previous output, a clamped one) costs a second call.
+fn solve_grid<const UP: bool>(v: &View<'_>, k: &GridKernel, bt: &BranchTable, gain: f64, slack: f64, y: f64) -> Option<(f64, bool)> {
     let moves = (y - v.g0).abs() > slack;
     if !moves {
         // Within the slack of the current output (or NaN): no move.
-        return (v.u0, false);
+        return Some((v.u0, false));
     }
-    let rising = y > v.g0;
+    if (y > v.g0) != UP {
+        return None;
+    }
+    let rising = UP;
     let (lo, hi) = (v.lo, v.hi);
     if v.t == 0 && !rising {
         // Negative saturation: nothing lies below.
-        return (lo, v.g0 - y > slack);
+        return Some((lo, v.g0 - y > slack));
     }
     let sg = if rising { 1.0 } else { -1.0 };
     let n = k.n as f64;
@@ -622,7 +659,7 @@ fn solve_grid(v: &View<'_>, k: &GridKernel, bt: &BranchTable, gain: f64, slack: 
             let (xe, ue) = if rising { (n, hi) } else { (0.0, lo) };
             let g_end = sg * v.total + gain * ue;
             if sg * (g_end - y) < 0.0 {
-                return (ue, sg * (y - g_end) > slack);
+                return Some((ue, sg * (y - g_end) > slack));
             }
             break (xe, ue, g_end);
         }
@@ -672,7 +709,7 @@ fn solve_grid(v: &View<'_>, k: &GridKernel, bt: &BranchTable, gain: f64, slack: 
     let u = if x == xe { ue } else { lo + x * hu };
     // Rounding must neither reverse the move nor pass the segment's end.
     let u = if rising { limit(u, v.u0, ue) } else { limit(u, ue, v.u0) };
-    (u, false)
+    Some((u, false))
 }
 
 /// The key in `[a, e]` (from `a` in the direction of motion) where the output of a top of kind
@@ -714,9 +751,9 @@ fn solve_relays(v: &View<'_>, k: &RelayKernel, knots: &Knots, gain: f64, slack: 
     let sg = if rising { 1.0 } else { -1.0 };
     let bi = v.base(rising);
     let ops = RelayOps(k);
-    // The output at input x on the branch: the forward step's arithmetic (wipes included).
-    let level = |x: f64| {
-        let kk = if rising { k.key_max(x) } else { k.key_min(x) };
+    // The output at input x (key kk) on the branch: the forward step's arithmetic (wipes
+    // included).
+    let level = |x: f64, kk: f64| {
         let sk = kk * sg;
         let mut i = bi;
         // The padding below the sentinel and the sentinel itself never wipe (skey = +inf).
@@ -726,15 +763,17 @@ fn solve_relays(v: &View<'_>, k: &RelayKernel, knots: &Knots, gain: f64, slack: 
         let top = ops.top(rising, kk, x, &v.entry(i));
         top.y + ops.memoryless(x, &top)
     };
-    let (list, m) = if rising {
+    let (list, keys, m) = if rising {
         let i0 = knots.up.partition_point(|&x| x <= v.u0);
-        (&knots.up[i0..], knots.up.len() - i0)
+        (&knots.up[i0..], &knots.up_key[i0..], knots.up.len() - i0)
     } else {
         let i1 = knots.down.partition_point(|&x| x < v.u0);
-        (&knots.down[..i1], i1)
+        (&knots.down[..i1], &knots.down_key[..i1], i1)
     };
-    let knot = |j: usize| if rising { list[j] } else { list[m - 1 - j] };
-    let j = first_reaching(m, |j| sg * (level(knot(j)) + gain * knot(j) - y) >= -slack);
+    let at = |j: usize| if rising { j } else { m - 1 - j };
+    let knot = |j: usize| list[at(j)];
+    let level_at = |j: usize| level(list[at(j)], keys[at(j)]);
+    let j = first_reaching(m, |j| sg * (level_at(j) + gain * knot(j) - y) >= -slack);
     if j == m {
         let ue = if rising { v.hi } else { v.lo };
         return (ue, true);
@@ -742,7 +781,7 @@ fn solve_relays(v: &View<'_>, k: &RelayKernel, knots: &Knots, gain: f64, slack: 
     let tau = knot(j);
     if gain > 0.0 {
         // The level before the jump at tau rises with the linear part: met there first?
-        let (x0, p0) = if j == 0 { (v.u0, v.y) } else { (knot(j - 1), level(knot(j - 1))) };
+        let (x0, p0) = if j == 0 { (v.u0, v.y) } else { (knot(j - 1), level_at(j - 1)) };
         let x = (y - p0) / gain;
         if sg * (tau - x) > 0.0 {
             return (if sg * (x - x0) > 0.0 { x } else { x0 }, false);
@@ -1058,6 +1097,42 @@ mod tests {
             }
             assert_eq!(fwd.memory(), inv.operator().memory());
             assert_eq!(inv.clamped(), 0);
+        }
+    }
+
+    /// The direction of a move is guessed from the previous target; after a clamped target (or
+    /// one the output met only to rounding) the guess is wrong, and the answer must be the one
+    /// a block of one sample gives (where the guess is the output itself).
+    #[test]
+    fn a_wrong_direction_guess_changes_nothing() {
+        let mut g = Lcg(51);
+        for case in 0..6 {
+            let p = density(&mut g, 30, case);
+            let gain = [0.0, 0.5][case % 2];
+            let (ylo, yhi) = p.inverse(gain).unwrap().output_range();
+            let span = yhi - ylo;
+            let mut y = Vec::new();
+            for _ in 0..400 {
+                let r = g.next();
+                let prev = y.last().copied().unwrap_or(0.0);
+                y.push(match (g.next() * 5.0) as usize {
+                    // beyond the range, then less far beyond (rising from a clamped target)
+                    0 => ylo - span * (1.0 + r),
+                    1 => yhi + span * (1.0 + r),
+                    // within the slack of the previous target
+                    2 => prev + span * 1e-13 * (r - 0.5),
+                    _ => ylo + span * r,
+                });
+            }
+            let mut block = p.inverse(gain).unwrap();
+            let mut u = vec![0.0; y.len()];
+            block.process_block(&y, &mut u);
+            let mut single = p.inverse(gain).unwrap();
+            for (i, &t) in y.iter().enumerate() {
+                assert_eq!(single.process(t), u[i], "case {case} sample {i}");
+            }
+            assert_eq!(block.clamped(), single.clamped());
+            assert!(block.clamped() > 0);
         }
     }
 
