@@ -766,19 +766,30 @@ def _first_passage(first: np.ndarray, w: np.ndarray, y: np.ndarray, keys: np.nda
     return (y[km] + np.clip(frac, 0.0, 1.0) * (y[k] - y[km])).reshape(levels.shape)
 
 
+def _no_half_loops() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    empty = np.zeros(0)
+    return empty.astype(np.int64), empty, empty
+
+
+def _half_loop_grid(rev: list[tuple[int, int]], n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The reversals' indices and kinds as arrays, and the levels' shape: points spaced as a sine
+    sweeping the span visits them in equal time steps, so that for a sine this is eq. (21)'s
+    time-wise pairing itself."""
+    idx = np.array([i for i, _ in rev], dtype=np.int64)
+    kind = np.array([k for _, k in rev], dtype=np.float64)
+    return idx, kind, 0.5 * (1.0 - np.cos(np.pi * np.arange(n + 1) / n))
+
+
 def _half_loops(r: np.ndarray, y: np.ndarray, rev: list[tuple[int, int]], n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Each interior reversal's half-loop: (turn index, common span, eq. (21) sum), natively
     (rust/core/src/halfloops.rs: each branch walked once, its first passages a merge with the
     ascending levels; the same arithmetic per level as :func:`_half_loops_numpy`, the reference,
     the sum over levels taken in order)."""
     if len(rev) < 3:
-        empty = np.zeros(0)
-        return empty.astype(np.int64), empty, empty
+        return _no_half_loops()
     from . import _native
 
-    idx = np.array([i for i, _ in rev], dtype=np.int64)
-    kind = np.array([k for _, k in rev], dtype=np.float64)
-    shape = 0.5 * (1.0 - np.cos(np.pi * np.arange(n + 1) / n))
+    idx, kind, shape = _half_loop_grid(rev, n)
     spans, sums = _native.half_loops(np.ascontiguousarray(r), np.ascontiguousarray(y), idx, kind, shape)
     keep = spans > 0.0
     return idx[1:-1][keep], spans[keep], sums[keep]
@@ -789,13 +800,8 @@ def _half_loops_numpy(r: np.ndarray, y: np.ndarray, rev: list[tuple[int, int]], 
     """:func:`_half_loops` in numpy (whole-array operations per batch of half-loops): the
     reference the native walk is tested against."""
     if len(rev) < 3:
-        empty = np.zeros(0)
-        return empty.astype(np.int64), empty, empty
-    idx = np.array([i for i, _ in rev], dtype=np.int64)
-    kind = np.array([k for _, k in rev], dtype=np.float64)
-    # points spaced as a sine sweeping the span visits them in equal time steps, so that for a
-    # sine this is eq. (21)'s time-wise pairing itself
-    shape = 0.5 * (1.0 - np.cos(np.pi * np.arange(n + 1) / n))
+        return _no_half_loops()
+    idx, kind, shape = _half_loop_grid(rev, n)
     turns, spans, sums = [], [], []
     t = 1
     while t < idx.shape[0] - 1:
