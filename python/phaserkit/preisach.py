@@ -473,6 +473,23 @@ class Preisach:
         return None if g is None else int(g)
 
     @property
+    def n_cells(self) -> Optional[int]:
+        """The model's parameters: the relays of :meth:`from_relays`, the N (N + 1) / 2 cells of
+        a density; None for an operator built without a recorded model.
+
+        Examples
+        --------
+        >>> Preisach.uniform(-1.0, 1.0, n=4).n_cells
+        10
+        """
+        g = self.grid_size
+        if g is not None:
+            return g * (g + 1) // 2
+        if self._spec is None or "weight" not in self._spec:
+            return None
+        return int(np.asarray(self._spec["weight"]).size)
+
+    @property
     def capacity(self) -> int:
         """Stack capacity in entries (the bound on the memory length plus one)."""
         return int(self._native.capacity())

@@ -143,13 +143,8 @@ def plant_inverse(plant: Any) -> InverseModel:
     if h is None:
         raise ValueError("plant: has no hysteresis operator to invert")
     g = _dc_gain(plant)
-    n = h.grid_size
-    if n is not None:
-        cells = n * (n + 1) // 2
-        what = f"a {n} x {n} density grid: {cells} cells"
-    else:
-        cells = int(np.asarray(h.__reduce__()[1][0]["weight"]).size)
-        what = f"{cells} relays"
+    n, cells = h.grid_size, int(h.n_cells or 0)
+    what = f"a {n} x {n} density grid: {cells} cells" if n is not None else f"{cells} relays"
     knows = f"the plant's own Preisach operator ({what}) and its linear part's DC gain ({g:.3g})"
     return InverseModel("plant", h.inverse(linear_gain=max(g, 0.0)), 0.0, knows, cells + 1)
 

@@ -391,3 +391,9 @@ def test_in_place_targets_are_read_before_they_are_written(n) -> None:
     np.testing.assert_array_equal(got, want)
     b = np.zeros(4)
     assert p.inverse().process(b[:0], out=b[0:0]).shape == (0,)
+
+
+def test_n_cells_counts_the_models_parameters() -> None:
+    assert Preisach.uniform(-1.0, 1.0, n=4).n_cells == 10
+    assert Preisach.from_relays([0.5, 1.0, 1.5], [0.0, 0.0, 0.5], [1.0, 1.0, 1.0]).n_cells == 3
+    assert pickle.loads(pickle.dumps(Preisach.gaussian(-1.0, 1.0, n=7))).n_cells == 28
