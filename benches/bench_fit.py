@@ -19,7 +19,12 @@ T x cells basis held and filtered in numpy, the NNLS refactorising at every step
 smallest of `--repeats` runs), their ratio, the largest difference of the predictions y_model in
 units of the output's span, and the peak resident memory of each path measured in a fresh child
 process (VmHWM, ru_maxrss where there is no /proc; the child's resident size after its imports, before the fit, is printed too,
-since both paths share it). Then the growth exponent of the streamed path (slope of log time
+since both paths share it). With --baseline, each checkout runs every record in two fresh
+processes: a warm one that imports every scipy module either fit may use before the clock
+starts (its CPU time is the fit's alone) and a cold one that imports only numpy and
+phaserkit.model (its peak, VmHWM, is what a process fitting the record reaches, the imports the
+fit makes included; "rise" is that peak less the size before the fit). Making a record imports
+no scipy. Then the growth exponent of the streamed path (slope of log time
 against log samples: 1 is linear). Nothing is asserted: the figures are for the README and the
 issue (the machine is shared, so only ratios measured side by side mean something).
 """
@@ -64,12 +69,24 @@ def record(n: int, fs: float, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     t = np.arange(n) / fs
     # creep: a slow relaxation after every change of the input
     k = math.exp(-1.0 / (2.0 * fs))
-    from scipy.signal import lfilter
-
-    y = y + 0.08 * (lfilter([1 - k], [1, -k], u, zi=[k * u[0]])[0] - u)
+    y = y + 0.08 * (_lag(u, k) - u)
     span = float(np.ptp(y))
     y = y + 0.02 * span * np.sin(2 * np.pi * 50.0 * t + 0.3)
     return u, y + 0.004 * span * rng.standard_normal(n)
+
+
+def _lag(u: np.ndarray, k: float) -> np.ndarray:
+    """``scipy.signal.lfilter([1 - k], [1, -k], u, zi=[k * u[0]])[0]`` with scipy's operations
+    (direct form II transposed), so that making a record imports no scipy: the memory child
+    measures what the fit itself imports."""
+    b0, a1 = 1.0 - k, -k
+    out = np.empty(u.size)
+    z = k * float(u[0])
+    for i, x in enumerate(u.tolist()):
+        y = z + b0 * x
+        z = x * 0.0 - y * a1
+        out[i] = y
+    return out
 
 
 def _piezo_file() -> Optional[Path]:
@@ -116,12 +133,20 @@ def _peak_kib() -> int:
     return int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
 
 
-def _child(name: str, fs: float, path: str, save: Optional[str] = None) -> None:
+def _child(name: str, fs: float, path: str, save: Optional[str] = None, cold: bool = False) -> None:
     """Fit `name` once by `path`; print the resident peak before and after (KiB) and the fit's
-    process CPU time (s); with `save`, write y_model there (.npy)."""
+    process CPU time (s); with `save`, write y_model there (.npy).
+
+    Warm (the default): the modules either checkout's fit may import (scipy.signal, .stats,
+    .interpolate, .ndimage) are imported first, so the CPU time is the fit's alone. Cold: nothing
+    is imported beyond `phaserkit.model` and numpy, so the peak is what a fresh process fitting
+    the record reaches, imports the fit makes included (what `phaserkit fit` pays)."""
     u, y, rate = load(name, fs)
-    import scipy.signal  # noqa: F401  (the imports the fit makes, before the baseline is read)
-    import scipy.stats  # noqa: F401
+    if not cold:
+        import scipy.interpolate  # noqa: F401
+        import scipy.ndimage  # noqa: F401
+        import scipy.signal  # noqa: F401
+        import scipy.stats  # noqa: F401
 
     before = _peak_kib()
     t0 = time.process_time()
@@ -133,19 +158,21 @@ def _child(name: str, fs: float, path: str, save: Optional[str] = None) -> None:
 
 
 def _run_child(name: str, fs: float, path: str, python_dir: Optional[str] = None,
-               save: Optional[str] = None) -> list[str]:
+               save: Optional[str] = None, cold: bool = False) -> list[str]:
     env = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
     if python_dir is not None:
         env["PYTHONPATH"] = python_dir
     cmd = [sys.executable, __file__, "--child", name, "--path", path, "--fs", str(fs)]
     if save:
         cmd += ["--save", save]
+    if cold:
+        cmd += ["--cold"]
     return subprocess.run(cmd, check=True, capture_output=True, text=True, env=env).stdout.split()
 
 
 def peak_rss_mb(name: str, fs: float, path: str) -> tuple[float, float]:
     """(resident size after the imports, peak resident size) of a fresh process fitting `name`, MB."""
-    out = _run_child(name, fs, path)
+    out = _run_child(name, fs, path, cold=True)
     return int(out[-4]) / 1024, int(out[-3]) / 1024
 
 
@@ -168,8 +195,12 @@ def against_baseline(names: list[str], fs: float, baseline: str, repeats: int) -
             for _ in range(max(1, repeats)):
                 for who, d in (("base", there), ("this", here)):
                     out = _run_child(name, fs, "streamed", d, os.path.join(tmp, f"{who}.npy"))
-                    before, peak, cpu = int(out[-4]) / 1024, int(out[-3]) / 1024, float(out[-2])
+                    cpu = float(out[-2])
                     eff[who] = out[-1]
+                    cold = _run_child(name, fs, "streamed", d, cold=True)
+                    before, peak = int(cold[-4]) / 1024, int(cold[-3]) / 1024
+                    if cold[-1] != out[-1]:
+                        raise RuntimeError(f"{who}: the cold and warm runs found different effects")
                     b = best[who]
                     best[who] = [min(b[0], cpu), min(b[1], peak), min(b[2], peak - before)]
             yb, yt = np.load(os.path.join(tmp, "base.npy")), np.load(os.path.join(tmp, "this.npy"))
@@ -189,11 +220,12 @@ def main() -> None:
     ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--path", default="streamed", help=argparse.SUPPRESS)
     ap.add_argument("--save", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--cold", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--baseline", default=None, metavar="DIR",
                     help="a checkout (with its extension built into DIR/python) to compare against, process by process")
     args = ap.parse_args()
     if args.child:
-        _child(args.child, args.fs, args.path, args.save)
+        _child(args.child, args.fs, args.path, args.save, args.cold)
         return
     names = [f"synthetic:{int(s)}" for s in args.sizes.split(",") if s]
     if not args.no_piezo and _piezo_file() is not None:

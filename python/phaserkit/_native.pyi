@@ -18,6 +18,7 @@ __all__ = [
     "relay_basis_rows",
     "nnls_gram",
     "lfilter_rows",
+    "sosfilt_rows",
     "half_loops",
     "Plant",
     "SosFilter",
@@ -118,6 +119,11 @@ def nnls_gram(
 def lfilter_rows(
     b: _F64,
     a: _F64,
+    x: npt.NDArray[np.float64],
+    zi: Optional[npt.NDArray[np.float64]] = None,
+) -> npt.NDArray[np.float64]: ...
+def sosfilt_rows(
+    sos: npt.NDArray[np.float64],
     x: npt.NDArray[np.float64],
     zi: Optional[npt.NDArray[np.float64]] = None,
 ) -> npt.NDArray[np.float64]: ...

@@ -25,6 +25,8 @@ from typing import Any, Optional
 
 import numpy as np
 
+from .spectra import chi2_ppf, find_peaks, running_median, welch
+
 __all__ = ["ResidualTest", "STRUCTURE_SHARE", "WORTH_MODELLING", "RESONANCE_FLOOR", "noise_std", "n_effective", "diagnose"]
 
 # A test fires only when the RMS it explains exceeds this fraction of the structured RMS it leaves
@@ -331,9 +333,7 @@ def _test_xcorr(r: np.ndarray, u: np.ndarray, fs: float, sigma: float) -> Residu
     neg = c[::-1][:L] / norm
     k = int(np.argmax(np.abs(pos)))
     stat = float(abs(pos[k]))
-    from scipy.signal import find_peaks
-
-    pk, _ = find_peaks(np.abs(pos))
+    pk = find_peaks(np.abs(pos))
     pk = pk[np.argsort(np.abs(pos[pk]))[::-1]][:3]
     peaks = sorted({k, *(int(x) for x in pk)})
     # as an explained RMS: a correlation rho with the input rate explains rho * rms(r)
@@ -356,12 +356,10 @@ def _test_resonance(r: np.ndarray, y_hat: np.ndarray, fs: float, sigma: float) -
     the structured residual comparable to what the other bands hold (`STRUCTURE_SHARE`): the
     base model's misfit at fast edges shows broadband, a mode in a band.
     """
-    from scipy.signal import find_peaks, welch
-
     n = r.size
     nper = int(min(max(256, n // 8), 8192, n))
-    f, pr = welch(r, fs=fs, nperseg=nper)
-    _, ph = welch(y_hat - y_hat.mean(), fs=fs, nperseg=nper)
+    f, pr = welch(r, fs, nper)
+    _, ph = welch(y_hat - y_hat.mean(), fs, nper)
     df = float(f[1] - f[0])
     p_noise = 2.0 * sigma * sigma / fs
     ok = (ph > 10.0 * p_noise) & (f > 0)
@@ -372,7 +370,7 @@ def _test_resonance(r: np.ndarray, y_hat: np.ndarray, fs: float, sigma: float) -
     stat, peaks = 0.0, []
     band_rms = 0.0
     if ok.any():
-        idx, _ = find_peaks(np.concatenate([[0.0], ratio, [0.0]]))
+        idx = find_peaks(np.concatenate([[0.0], ratio, [0.0]]))
         idx = idx - 1
         idx = idx[np.argsort(ratio[idx])[::-1]]
         peaks = [float(f[i]) for i in idx[:3] if ratio[i] > 0]
@@ -425,9 +423,7 @@ def _test_rate_map(r: np.ndarray, y_hat: np.ndarray, u: np.ndarray, fs: float, s
 
 def _local_floor(p: np.ndarray, half: int) -> np.ndarray:
     """Running median of `p` over +-half bins (the background a line stands out of)."""
-    from scipy.ndimage import median_filter
-
-    return np.asarray(median_filter(p, size=2 * half + 1, mode="nearest"))
+    return running_median(p, 2 * half + 1)
 
 
 _MAX_HARMONIC = 10
@@ -501,14 +497,12 @@ def _test_lines(r: np.ndarray, u: np.ndarray, fs: float, sigma: float) -> Residu
 
 
 def _test_whiteness(r: np.ndarray, fs: float, lags: int = 20) -> ResidualTest:
-    from scipy.stats import chi2
-
     rr = r - r.mean()
     n = rr.size
     den = float(rr @ rr) or 1e-300
     rho = np.array([float(rr[k:] @ rr[:-k]) / den for k in range(1, lags + 1)])
     q = float(n * (n + 2) * np.sum(rho**2 / (n - np.arange(1, lags + 1))))
-    thr = float(chi2.ppf(0.99, lags))
+    thr = chi2_ppf(0.99, lags)
     k = int(np.argmax(np.abs(rho))) + 1
     # report-only: the base model's structured misfit makes the residual coloured on most
     # effect-free records (fired on 238 of 297), and it names no effect

@@ -37,7 +37,8 @@ import numpy as np
 
 from .._search import golden_section
 from .._validate import as_1d, check_finite, integer, positive, real
-from .lfilter import lfilter
+from .lfilter import lfilter, lfilter_zi
+from .spline import spline_basis
 
 __all__ = ["GENERIC_KINDS", "Component", "GenericFit", "fit_generic"]
 
@@ -681,13 +682,9 @@ def _dynamics(ctx: _Context, r: np.ndarray, kind: str) -> Optional[_Candidate]:
 
 
 def _spline_basis(x: np.ndarray, knots: np.ndarray) -> np.ndarray:
-    """(k, n) cubic B-spline basis on the breakpoints `knots`, `x` clamped to their range."""
-    from scipy.interpolate import BSpline
-
-    t = np.concatenate([[knots[0]] * 3, knots, [knots[-1]] * 3])
-    xc = np.clip(x, knots[0], knots[-1])
-    k = t.size - 4
-    return np.ascontiguousarray(BSpline(t, np.eye(k), 3)(xc).T)
+    """(k, n) cubic B-spline basis on the breakpoints `knots`, `x` clamped to their range
+    (scipy's BSpline numbers, computed without scipy: :mod:`.spline`)."""
+    return spline_basis(x, knots)
 
 
 def _breakpoints(x: np.ndarray, n_int: int) -> Optional[np.ndarray]:
@@ -719,8 +716,6 @@ def _map_candidate(ctx: _Context, of: str, knots: np.ndarray, filt: dict[str, An
             return np.vstack([np.cumsum(B, axis=-1) / fs, np.ones((1, n))])
         # an all-pole filter with unit gain at DC: the map's values stay steady-state values
         den = np.asarray(filt["a"], dtype=float)
-        from scipy.signal import lfilter_zi
-
         zi = lfilter_zi([den.sum()], den)
         return lfilter([den.sum()], den, B, zi=np.outer(B[:, 0], zi))
 

@@ -64,6 +64,9 @@ class Spec:
         return tuple(out)
 
 
+#: How many structures' A'A blocks an engine keeps (least recently used dropped).
+GRAM_CACHE = 8
+
 #: Relative drop of the selection error the other loop orientation must bring to be chosen.
 SIGN_MARGIN = 0.05
 
@@ -104,34 +107,76 @@ def resonance_sos(f_hz: float, zeta: float, fs: float) -> np.ndarray:
 
 def apply_sos(sos: np.ndarray, x: np.ndarray) -> np.ndarray:
     """`x` (samples along axis 0, any columns) through `sos`, started in the steady state of x[0]
-    (the record starts from rest, so no start-up transient enters the fit)."""
-    from scipy.signal import sosfilt, sosfilt_zi
+    (the record starts from rest, so no start-up transient enters the fit).
+
+    scipy.signal's sosfilt and sosfilt_zi, bit for bit, natively for 1-D and 2-D `x`
+    (:mod:`.lfilter`): the fit's process needs no import of scipy.signal for them."""
+    from .lfilter import sosfilt, sosfilt_zi
 
     zi = sosfilt_zi(sos)
     x0 = np.asarray(x[0], dtype=float)
+    if x.ndim == 1:
+        return sosfilt(sos, x, zi * x0)
     if x.ndim == 2:
         # filter each column as a contiguous row: the engine keeps its bases column-major, so
-        # x.T is a contiguous view (scipy's strided axis-0 path copies every column), and the
-        # result comes back column-major too
+        # x.T is a contiguous view, and the result comes back column-major too
         xt = np.asfortranarray(x).T
-        y, _ = sosfilt(sos, xt, axis=-1, zi=zi[:, None, :] * x0[None, :, None])
-        return np.asarray(y).T
+        return sosfilt(sos, xt, zi[:, None, :] * x0[None, :, None]).T
+    from scipy.signal import sosfilt as scipy_sosfilt
+
     zi = zi.reshape(zi.shape + (1,) * x0.ndim) * x0[None, None, ...]
-    y, _ = sosfilt(sos, x, axis=0, zi=zi)
+    y, _ = scipy_sosfilt(sos, x, axis=0, zi=zi)
     return np.asarray(y)
+
+
+def sos_poles(sos: np.ndarray) -> np.ndarray:
+    """The poles of `sos`, two slots per section, as ``scipy.signal.sos2zpk`` returns them (each
+    denominator stripped of leading zeros, made monic, its roots by ``numpy.roots``; a slot a
+    section leaves empty holds a pole at zero) -- without importing scipy.signal."""
+    sos = np.asarray(sos, dtype=float)
+    out = np.zeros(2 * sos.shape[0], dtype=complex)
+    for s, row in enumerate(sos):
+        den = row[3:]
+        nz = np.flatnonzero(den != 0.0)
+        if nz.size == 0:
+            raise ValueError(f"sos[{s}]: the denominator must have a nonzero coefficient")
+        den = den[nz[0]:]
+        den = den / den[0]
+        if den.size >= 2:
+            p = np.roots(den)
+            out[2 * s : 2 * s + p.size] = p
+    return out
+
+
+#: Powers below this exponent numpy's complex power forms by repeated multiplication; from it
+#: on it is libm's cpow, which is exp(k log p) (see `pole_powers`).
+_POWER_BY_MULTIPLICATION = 100
+
+
+def pole_powers(p: complex, n: int) -> np.ndarray:
+    """``numpy.power(p, arange(n))`` bit for bit, about 4x faster.
+
+    numpy forms a complex power with a small integer exponent by repeated multiplication and any
+    other by the C library's cpow, which is exp(k log p); the exponentials of ``k * log(p)`` are
+    the same numbers without a cpow call per sample (tests/model/test_fit_speed.py checks the
+    equality on this platform's numpy)."""
+    k = np.arange(n)
+    m = min(n, _POWER_BY_MULTIPLICATION)
+    if p == 0 or n <= m:
+        return np.power(complex(p), k)
+    out = np.empty(n, dtype=complex)
+    out[:m] = np.power(complex(p), k[:m])
+    np.exp(k[m:] * np.log(np.complex128(p)), out=out[m:])
+    return out
 
 
 def free_response(sos: np.ndarray, n: int) -> list[np.ndarray]:
     """Columns p^k (real and imaginary parts) for the distinct poles p of `sos`, k = 0..n-1."""
-    from scipy.signal import sos2zpk
-
-    _, poles, _ = sos2zpk(sos)
-    k = np.arange(n)
     out: list[np.ndarray] = []
-    for p in poles:
+    for p in sos_poles(sos):
         if abs(p) >= 1.0 or p.imag < 0:
             continue  # one column pair per conjugate pair; an undecaying pole is the offset's
-        z = np.power(complex(p), k)
+        z = pole_powers(complex(p), n)
         out.append(z.real.copy())
         if p.imag > 0:
             out.append(z.imag.copy())
@@ -340,8 +385,13 @@ class Engine:
         key = (spec.rate_tau_s, spec.delay, spec.modes, spec.post)
         rows = self.rows
         Ar = self.fit_rows(spec) if self.streamed else A[rows]
-        if key not in self._gram:
-            if len(self._gram) > 64:
+        if key in self._gram:
+            self._gram[key] = self._gram.pop(key)  # most recently used last
+        else:
+            # a few structures in use at a time (a block is cells^2 floats: 150 kB at n_grid 16;
+            # 64 of them held 19 MB of the piezo fit's peak), the least recently used dropped:
+            # one recomputed is the same numbers
+            while len(self._gram) >= GRAM_CACHE:
                 self._gram.pop(next(iter(self._gram)))
             self._gram[key] = gram_blocks(Ar, rows.size, n_train=self.n_train_rows)
         lam_use = self.lam if lam is None else (None if lam == "search" else lam)

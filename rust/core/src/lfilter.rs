@@ -191,6 +191,67 @@ fn run_any<const L: usize>(b: &[f64], a: &[f64], x: &mut [f64], n: usize, group:
     }
 }
 
+/// Filters each row of `x` (`rows` x `n`, row-major) in place through the second-order sections
+/// `sos` (`sections` x 6, scipy's rows `b0 b1 b2 a0 a1 a2`, every `a0` = 1), starting from the
+/// section states `zi` (`rows` x `sections` x 2) or from rest. Bitwise
+/// `scipy.signal.sosfilt(sos, x, axis=-1, zi=zi)[0]`: scipy's section step, per sample and
+/// section in order,
+///
+/// ```text
+/// y     = b0 x + z0
+/// z0    = (b1 x - a1 y) + z1
+/// z1    = b2 x - a2 y
+/// ```
+///
+/// (the output of a section is the input of the next). `phaserkit.model` filters its columns by
+/// it (a mode, a filter after the hysteresis), which is why it follows scipy and not
+/// [`crate::sos`]'s structures.
+pub fn sosfilt_rows(sos: &[f64], x: &mut [f64], n: usize, zi: Option<&[f64]>) -> Result<(), Error> {
+    if sos.is_empty() || sos.len() % 6 != 0 {
+        return Err(Error::shape("sos", "(sections >= 1, 6)", format!("{} values", sos.len())));
+    }
+    check_finite("sos", sos)?;
+    let sections = sos.len() / 6;
+    for s in 0..sections {
+        if sos[6 * s + 3] != 1.0 {
+            return Err(Error::invalid_at("sos", 6 * s + 3, "a0 of every section must be 1 (as scipy.signal.sosfilt requires)"));
+        }
+    }
+    if n == 0 {
+        if !x.is_empty() {
+            return Err(Error::shape("x", "(rows, 0)", format!("{} values", x.len())));
+        }
+    } else if x.len() % n != 0 {
+        return Err(Error::shape("x", format!("(rows, {n})"), format!("{} values", x.len())));
+    }
+    let rows = if n == 0 { 0 } else { x.len() / n };
+    if let Some(z) = zi {
+        if z.len() != rows * sections * 2 {
+            return Err(Error::shape("zi", format!("({rows}, {sections}, 2)"), format!("{} values", z.len())));
+        }
+        check_finite("zi", z)?;
+    }
+    check_finite("x", x)?;
+    let mut z = vec![0.0f64; sections * 2];
+    for r in 0..rows {
+        match zi {
+            Some(init) => z.copy_from_slice(&init[r * sections * 2..(r + 1) * sections * 2]),
+            None => z.iter_mut().for_each(|v| *v = 0.0),
+        }
+        for v in x[r * n..(r + 1) * n].iter_mut() {
+            let mut cur = *v;
+            for (c, st) in sos.chunks_exact(6).zip(z.chunks_exact_mut(2)) {
+                let y = c[0] * cur + st[0];
+                st[0] = (c[1] * cur - c[4] * y) + st[1];
+                st[1] = c[2] * cur - c[5] * y;
+                cur = y;
+            }
+            *v = cur;
+        }
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -243,5 +304,36 @@ mod tests {
         x[4] = f64::NAN;
         assert!(matches!(lfilter_rows(&[1.0], &[1.0, 0.5], &mut x, 3, None), Err(Error::NonFinite { arg: "x", index: 4 })));
         assert_eq!(x[0], 1.0, "a refused call leaves x as it was");
+    }
+
+    #[test]
+    fn sosfilt_rows_is_the_plain_section_step_and_refuses_bad_arguments() {
+        let sos = [0.2, 0.3, 0.1, 1.0, -0.5, 0.2, 1.0, -0.4, 0.0, 1.0, 0.3, 0.0];
+        let n = 50;
+        let x: Vec<f64> = (0..2 * n).map(|i| ((i * 31) % 17) as f64 / 8.0 - 1.0).collect();
+        let zi: Vec<f64> = (0..8).map(|i| i as f64 * 0.1 - 0.3).collect();
+        let mut got = x.clone();
+        sosfilt_rows(&sos, &mut got, n, Some(&zi)).unwrap();
+        for r in 0..2 {
+            let mut z = zi[r * 4..(r + 1) * 4].to_vec();
+            for t in 0..n {
+                let mut v = x[r * n + t];
+                for s in 0..2 {
+                    let c = &sos[6 * s..6 * s + 6];
+                    let y = c[0] * v + z[2 * s];
+                    z[2 * s] = (c[1] * v - c[4] * y) + z[2 * s + 1];
+                    z[2 * s + 1] = c[2] * v - c[5] * y;
+                    v = y;
+                }
+                assert_eq!(got[r * n + t].to_bits(), v.to_bits(), "row {r} sample {t}");
+            }
+        }
+        let mut x2 = x.clone();
+        assert!(matches!(sosfilt_rows(&sos[..5], &mut x2, n, None), Err(Error::Shape { arg: "sos", .. })));
+        let mut bad = sos;
+        bad[9] = 2.0;
+        assert!(matches!(sosfilt_rows(&bad, &mut x2, n, None), Err(Error::Invalid { arg: "sos", index: Some(9), .. })));
+        assert!(matches!(sosfilt_rows(&sos, &mut x2, n, Some(&zi[..3])), Err(Error::Shape { arg: "zi", .. })));
+        assert_eq!(x2, x, "a refused call leaves x as it was");
     }
 }
