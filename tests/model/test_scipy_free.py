@@ -4,6 +4,7 @@ them (tests/model/test_lfilter.py covers the row filter)."""
 
 from __future__ import annotations
 
+import math
 import os
 import subprocess
 import sys
@@ -20,7 +21,17 @@ from phaserkit.model import spectra
 from phaserkit.model.generic import _breakpoints
 from phaserkit.model.lfilter import lfilter_zi, sosfilt, sosfilt_zi
 from phaserkit.model.spline import spline_basis
-from phaserkit.model.structure import apply_sos, pole_powers, sos_poles
+from phaserkit.model.structure import apply_sos, pole_powers, resonance_sos, sos_poles
+
+
+def _same_bits(got: np.ndarray, want: np.ndarray) -> None:
+    """Equal bit for bit (signed zeros told apart, which assert_array_equal does not)."""
+    got, want = np.asarray(got), np.asarray(want)
+    assert got.shape == want.shape and got.dtype == want.dtype, (got.shape, got.dtype, want.shape, want.dtype)
+    if got.dtype.kind in "fc":
+        np.testing.assert_array_equal(np.ascontiguousarray(got).view(np.uint8), np.ascontiguousarray(want).view(np.uint8))
+    else:
+        np.testing.assert_array_equal(got, want)
 
 
 def _sos(rng: np.random.Generator, sections: int) -> np.ndarray:
@@ -33,22 +44,22 @@ def test_sosfilt_and_its_steady_start_are_scipys() -> None:
         sos = _sos(rng, int(rng.integers(1, 4)))
         if i % 4 == 0:
             sos[:, [2, 5]] = 0.0  # first-order sections, as the fit's filters after the hysteresis
-        np.testing.assert_array_equal(sosfilt_zi(sos), signal.sosfilt_zi(sos))
+        _same_bits(sosfilt_zi(sos), signal.sosfilt_zi(sos))
         x = rng.normal(size=int(rng.integers(1, 400))) * 10.0 ** rng.uniform(-5, 5)
         zi = signal.sosfilt_zi(sos) * x[0]
-        np.testing.assert_array_equal(sosfilt(sos, x, zi), signal.sosfilt(sos, x, zi=zi)[0])
-        np.testing.assert_array_equal(sosfilt(sos, x), signal.sosfilt(sos, x))
+        _same_bits(sosfilt(sos, x, zi), signal.sosfilt(sos, x, zi=zi)[0])
+        _same_bits(sosfilt(sos, x), signal.sosfilt(sos, x))
         X = rng.normal(size=(3, 50))
         Z = rng.normal(size=(sos.shape[0], 3, 2))
-        np.testing.assert_array_equal(sosfilt(sos, X, Z), signal.sosfilt(sos, X, axis=-1, zi=Z)[0])
+        _same_bits(sosfilt(sos, X, Z), signal.sosfilt(sos, X, axis=-1, zi=Z)[0])
         # the engine's columns (samples along axis 0), started in the steady state of x[0]
         cols = rng.normal(size=(60, 4))
         z0 = signal.sosfilt_zi(sos)
         want = signal.sosfilt(sos, cols.T, axis=-1, zi=z0[:, None, :] * cols[0][None, :, None])[0].T
-        np.testing.assert_array_equal(apply_sos(sos, cols), want)
+        _same_bits(apply_sos(sos, cols), want)
         den = np.concatenate([[rng.uniform(0.5, 2.0)], 0.3 * rng.normal(size=int(rng.integers(1, 5)))])
         for num in ([den.sum()], rng.normal(size=int(rng.integers(1, 6)))):
-            np.testing.assert_array_equal(lfilter_zi(num, den), signal.lfilter_zi(num, den))
+            _same_bits(lfilter_zi(num, den), signal.lfilter_zi(num, den))
     with pytest.raises(ValueError, match="sos"):
         sosfilt(np.array([[1.0, 0.0, 0.0, 2.0, 0.5, 0.0]]), np.ones(5))
 
@@ -61,16 +72,38 @@ def test_free_response_poles_and_powers_are_scipys_and_numpys() -> None:
             sos[0, 5] = 0.0
         if i % 7 == 0:
             sos[0, 3] = 0.0  # a leading zero: one pole less, its slot a pole at zero
-        np.testing.assert_array_equal(sos_poles(sos), signal.sos2zpk(sos)[1])
+        _same_bits(sos_poles(sos), signal.sos2zpk(sos)[1])
     k = np.arange(6000)
     for i in range(60):
         # decaying poles, the only ones free_response raises to powers
         r = rng.uniform(0.0, 0.99999) if i % 2 else rng.uniform(0.99, 1.0)
         th = rng.uniform(-3, 3) if i % 3 else 0.0
         p = complex(r * np.cos(th), r * np.sin(th))
-        np.testing.assert_array_equal(pole_powers(p, k.size), np.power(p, k))
-    np.testing.assert_array_equal(pole_powers(0j, 300), np.power(0j, np.arange(300)))
-    np.testing.assert_array_equal(pole_powers(0.5 + 0j, 50), np.power(0.5 + 0j, np.arange(50)))
+        _same_bits(pole_powers(p, k.size), np.power(p, k))
+    _same_bits(pole_powers(0j, 300), np.power(0j, np.arange(300)))
+    _same_bits(pole_powers(0.5 + 0j, 50), np.power(0.5 + 0j, np.arange(50)))
+
+
+def _scipy_mode(f_hz: float, zeta: float, fs: float) -> np.ndarray:
+    # resonance_sos's own parameters (math, as it computes them), then scipy's design
+    f_hz = min(f_hz, 0.45 * fs)
+    w = 2 * math.pi * f_hz
+    p = w * (-zeta + 1j * math.sqrt(max(1 - zeta * zeta, 0.0)))
+    wp = 2 * fs * math.tan(w / (2 * fs))
+    scale = wp / w
+    z, pd, k = signal.bilinear_zpk([], [p * scale, np.conj(p) * scale], (wp) ** 2, fs)
+    sos = signal.zpk2sos(z, pd, k)
+    sos[0, :3] /= np.prod([np.sum(s[:3]) / np.sum(s[3:]) for s in sos])
+    return np.asarray(sos)
+
+
+def test_a_resonance_is_designed_as_scipy_designs_it() -> None:
+    rng = np.random.default_rng(9)
+    for _ in range(400):
+        fs = float(rng.choice([100.0, 1000.0, 5000.0, 48000.0]))
+        zeta = float(rng.choice([rng.uniform(0.001, 0.999), rng.uniform(0.9, 1.2), 1.0, 0.0]))
+        f_hz = float(rng.uniform(0.01, 0.6) * fs)
+        _same_bits(resonance_sos(f_hz, zeta, fs), _scipy_mode(f_hz, zeta, fs))
 
 
 def test_periodogram_peaks_median_and_threshold_are_scipys() -> None:
@@ -79,18 +112,19 @@ def test_periodogram_peaks_median_and_threshold_are_scipys() -> None:
         x = np.cumsum(rng.normal(size=n))
         f1, p1 = signal.welch(x, fs=5000.0, nperseg=nper)
         f2, p2 = spectra.welch(x, 5000.0, nper)
-        np.testing.assert_array_equal(f2, f1)
-        np.testing.assert_array_equal(p2, p1)
+        _same_bits(f2, f1)
+        _same_bits(p2, p1)
     for _ in range(300):
-        # rounded values make plateaus and equal neighbours
-        x = np.round(rng.normal(size=int(rng.integers(0, 60))), int(rng.integers(0, 2)))
+        # rounded values make plateaus and equal neighbours (+ 0.0: no negative zero, which
+        # a periodogram never holds and whose order against +0 a median leaves open)
+        x = np.round(rng.normal(size=int(rng.integers(0, 60))), int(rng.integers(0, 2))) + 0.0
         want = signal.find_peaks(x)[0] if x.size else np.zeros(0, dtype=np.intp)
-        np.testing.assert_array_equal(spectra.find_peaks(x), want)
+        _same_bits(spectra.find_peaks(x), want)
         if x.size:
             size = 2 * int(rng.integers(0, 10)) + 1
-            np.testing.assert_array_equal(spectra.running_median(x, size), ndimage.median_filter(x, size=size, mode="nearest"))
+            _same_bits(spectra.running_median(x, size), ndimage.median_filter(x, size=size, mode="nearest"))
     x = rng.exponential(size=17501)
-    np.testing.assert_array_equal(spectra.running_median(x, 401), ndimage.median_filter(x, size=401, mode="nearest"))
+    _same_bits(spectra.running_median(x, 401), ndimage.median_filter(x, size=401, mode="nearest"))
     for (q, df), v in spectra._CHI2_PPF.items():
         assert v == float(chi2.ppf(q, df))
     assert spectra.chi2_ppf(0.95, 3) == float(chi2.ppf(0.95, 3))
@@ -106,15 +140,15 @@ def test_spline_basis_is_scipys_bspline() -> None:
                 continue
             t = np.concatenate([[knots[0]] * 3, knots, [knots[-1]] * 3])
             want = BSpline(t, np.eye(t.size - 4), 3)(np.clip(x, knots[0], knots[-1])).T
-            np.testing.assert_array_equal(spline_basis(x, knots), want)
+            _same_bits(spline_basis(x, knots), want)
             # the breakpoints themselves (the right end belongs to the last interval)
             want_k = BSpline(t, np.eye(t.size - 4), 3)(knots).T
-            np.testing.assert_array_equal(spline_basis(knots, knots), want_k)
+            _same_bits(spline_basis(knots, knots), want_k)
 
 
 def test_a_fit_imports_no_scipy_signal_stats_interpolate_or_ndimage() -> None:
-    # (a resonance or a filter taken from an output-dynamics component still imports
-    # scipy.signal for its design, when that path is taken: see docs/contracts.md)
+    # (a filter taken from an output-dynamics component still imports scipy.signal for its
+    # design, when that path is taken: see docs/contracts.md)
     code = textwrap.dedent(
         """
         import sys

@@ -86,7 +86,9 @@ def find_peaks(x: np.ndarray) -> np.ndarray:
 
 def running_median(x: np.ndarray, size: int) -> np.ndarray:
     """``scipy.ndimage.median_filter(x, size=size, mode="nearest")`` for a finite 1-D `x` and an
-    odd `size`: the median of an odd count is one of the samples, so it is the same number."""
+    odd `size`: the median of an odd count is one of the samples, so it is the same number (a
+    -0.0 against a +0.0 excepted, which compare equal; the periodograms it runs on hold neither
+    sign of zero but +0)."""
     x = np.asarray(x, dtype=float)
     if size < 1 or size % 2 == 0:
         raise ValueError(f"size: expected an odd positive integer, got {size}")

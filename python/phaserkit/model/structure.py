@@ -90,19 +90,56 @@ def lowpass1(x: np.ndarray, tau_s: float, fs: float) -> np.ndarray:
 
 def resonance_sos(f_hz: float, zeta: float, fs: float) -> np.ndarray:
     """Unit-DC-gain lightly damped mode w^2 / (s^2 + 2 zeta w s + w^2), bilinear, prewarped at f."""
-    from scipy.signal import bilinear_zpk, zpk2sos
-
     f_hz = min(f_hz, 0.45 * fs)
     w = 2 * math.pi * f_hz
     p = w * (-zeta + 1j * math.sqrt(max(1 - zeta * zeta, 0.0)))
     # prewarp so the discrete mode rings at f exactly
     wp = 2 * fs * math.tan(w / (2 * fs))
     scale = wp / w
-    z, pd, k = bilinear_zpk([], [p * scale, np.conj(p) * scale], (wp) ** 2, fs)
-    sos = zpk2sos(z, pd, k)
+    sos = _mode_sos(np.asarray([p * scale, np.conj(p) * scale]), (wp) ** 2, fs)
     dc = np.prod([np.sum(s[:3]) / np.sum(s[3:]) for s in sos])
     sos[0, :3] /= dc
     return np.asarray(sos)
+
+
+def _mode_sos(poles: np.ndarray, k: float, fs: float) -> np.ndarray:
+    """``zpk2sos(*bilinear_zpk([], poles, k, fs))`` for a pair of complex conjugate analog
+    poles, with scipy's operations in scipy's order (tests/model/test_scipy_free.py checks the
+    equality), so that a resonance's design imports no scipy.signal: the bilinear map
+    ``(2 fs + p) / (2 fs - p)``, the two zeros at -1, the gain ``k Re(1 / prod(2 fs - p))``;
+    one section, its pole the mean of the upper one and the lower one's conjugate, numerator
+    and denominator by convolution. Other poles (real ones: zeta >= 1) go to scipy."""
+    fs2 = 2.0 * fs
+    p_z = (fs2 + poles) / (fs2 - poles)
+    if poles.shape != (2,) or not (np.iscomplexobj(p_z) and np.all(p_z.imag != 0.0)):
+        from scipy.signal import bilinear_zpk, zpk2sos
+
+        return np.asarray(zpk2sos(*bilinear_zpk([], poles, k, fs)))
+    k_z = k * np.real(np.prod(fs2 - np.asarray([])) / np.prod(fs2 - poles))
+    # scipy's _cplxreal: the pair sorted by real part then |imag|, each conjugate pair averaged
+    z_sorted = p_z[np.lexsort((abs(p_z.imag), p_z.real))]
+    zp, zn = z_sorted[z_sorted.imag > 0], z_sorted[z_sorted.imag < 0]
+    if zp.size != 1 or zn.size != 1 or abs(zp - zn.conj())[0] > 100 * np.finfo(float).eps * abs(zn)[0]:
+        from scipy.signal import bilinear_zpk, zpk2sos
+
+        return np.asarray(zpk2sos(*bilinear_zpk([], poles, k, fs)))
+    p1 = ((zp + zn.conj()) / 2)[0]
+    # numerator: zeros (-1, -1); denominator: poles (p1, conj p1), as zpk2tf builds them
+    b = np.ones(1)
+    for zero in (np.float64(-1.0), np.float64(-1.0)):
+        b = np.convolve(b, np.stack((np.float64(1.0), -zero)), mode="full")
+    b = np.multiply(np.ones(1), b)
+    roots = np.asarray([p1, p1.conj()])
+    a = np.ones((1,), dtype=roots.dtype)
+    one = np.ones_like(roots[0])
+    for zero in roots:
+        a = np.convolve(a, np.stack((one, -zero)), mode="full")
+    a = np.asarray(np.real(a), copy=True)
+    sos = np.zeros((1, 6))
+    sos[0, 0:3] = b
+    sos[0, 3:6] = a
+    sos[0][:3] *= np.asarray(k_z).real
+    return sos
 
 
 def apply_sos(sos: np.ndarray, x: np.ndarray) -> np.ndarray:
