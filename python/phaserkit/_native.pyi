@@ -19,6 +19,8 @@ __all__ = [
     "nnls_gram",
     "lfilter_rows",
     "sosfilt_rows",
+    "bspline_basis",
+    "running_median",
     "half_loops",
     "Plant",
     "SosFilter",
@@ -127,6 +129,10 @@ def sosfilt_rows(
     x: npt.NDArray[np.float64],
     zi: Optional[npt.NDArray[np.float64]] = None,
 ) -> npt.NDArray[np.float64]: ...
+
+# --- the model's stand-ins for scipy routines (rust/py/src/standins.rs): scipy's numbers ---
+def bspline_basis(t: _F64, x: _F64) -> npt.NDArray[np.float64]: ...
+def running_median(x: _F64, size: int) -> _F64: ...
 
 # --- half-loops (rust/py/src/halfloops.rs): measures.tracking's M_a on reversal-cut loops ---
 def half_loops(

@@ -20,7 +20,7 @@ from scipy.stats import chi2
 from phaserkit.model import spectra
 from phaserkit.model.generic import _breakpoints
 from phaserkit.model.lfilter import lfilter_zi, sosfilt, sosfilt_zi
-from phaserkit.model.spline import spline_basis
+from phaserkit.model.spline import _spline_basis_numpy, spline_basis
 from phaserkit.model.structure import apply_sos, pole_powers, resonance_sos, sos_poles
 
 
@@ -122,9 +122,15 @@ def test_periodogram_peaks_median_and_threshold_are_scipys() -> None:
         _same_bits(spectra.find_peaks(x), want)
         if x.size:
             size = 2 * int(rng.integers(0, 10)) + 1
-            _same_bits(spectra.running_median(x, size), ndimage.median_filter(x, size=size, mode="nearest"))
+            want_m = ndimage.median_filter(x, size=size, mode="nearest")
+            _same_bits(spectra.running_median(x, size), want_m)
+            _same_bits(spectra._running_median_numpy(x, size), want_m)
     x = rng.exponential(size=17501)
     _same_bits(spectra.running_median(x, 401), ndimage.median_filter(x, size=401, mode="nearest"))
+    with pytest.raises(ValueError, match="size"):
+        spectra.running_median(x, 4)
+    with pytest.raises(ValueError, match="x"):
+        spectra.running_median(np.array([1.0, np.nan, 2.0]), 3)
     for (q, df), v in spectra._CHI2_PPF.items():
         assert v == float(chi2.ppf(q, df))
     assert spectra.chi2_ppf(0.95, 3) == float(chi2.ppf(0.95, 3))
@@ -141,6 +147,7 @@ def test_spline_basis_is_scipys_bspline() -> None:
             t = np.concatenate([[knots[0]] * 3, knots, [knots[-1]] * 3])
             want = BSpline(t, np.eye(t.size - 4), 3)(np.clip(x, knots[0], knots[-1])).T
             _same_bits(spline_basis(x, knots), want)
+            _same_bits(_spline_basis_numpy(x, knots), want)
             # the breakpoints themselves (the right end belongs to the last interval)
             want_k = BSpline(t, np.eye(t.size - 4), 3)(knots).T
             _same_bits(spline_basis(knots, knots), want_k)

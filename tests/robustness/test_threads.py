@@ -173,11 +173,16 @@ def _basis_calls() -> dict[str, tuple[Callable[[np.ndarray], Any], int]]:
         "relay_basis_rows": (lambda u: _native.relay_basis_rows(u, 4, -1.0, 1.0, rows, sos), 3000),
         "nnls_gram": (lambda hv: _native.nnls_gram(hv.reshape(40, 40), b), 1600),
         "lfilter_rows": (lambda x: _native.lfilter_rows(np.array([0.2, 0.1]), np.array([1.0, -0.7, 0.1]), x.reshape(3, 1000)), 3000),
+        "sosfilt_rows": (lambda x: _native.sosfilt_rows(sos, x.reshape(3, 1000)), 3000),
+        "running_median": (lambda x: _native.running_median(x, 7), 3000),
+        "bspline_basis": (lambda x: _native.bspline_basis(np.array([-1.0] * 4 + [0.0] + [1.0] * 4), x), 3000),
         "feedback_loop": (lambda r: _native.feedback_loop(plant._native.copy(), None, None, r, 0.5 * np.ones(r.size), **kw)[:3], 5000),
     }
 
 
-@pytest.mark.parametrize("name", ["relay_basis", "relay_basis_rows", "nnls_gram", "lfilter_rows", "feedback_loop"])
+@pytest.mark.parametrize(
+    "name", ["relay_basis", "relay_basis_rows", "nnls_gram", "lfilter_rows", "sosfilt_rows", "running_median", "bspline_basis", "feedback_loop"]
+)
 def test_a_nan_flipped_into_a_functions_input_never_comes_through(name: str) -> None:
     call, n = _basis_calls()[name]
     if name == "nnls_gram":
@@ -337,6 +342,12 @@ def _entry_points(v: Callable[..., np.ndarray]) -> dict[tuple[str, str, str], Ca
         ("", "lfilter_rows", "a"): lambda: _native.lfilter_rows(np.ones(1), v(2), np.ones((2, 5))),
         ("", "lfilter_rows", "x"): lambda: _native.lfilter_rows(np.ones(1), np.array([1.0, -0.5]), v(2, 5)),
         ("", "lfilter_rows", "zi"): lambda: _native.lfilter_rows(np.ones(1), np.array([1.0, -0.5]), np.ones((2, 5)), v(2, 1)),
+        ("", "sosfilt_rows", "sos"): lambda: _native.sosfilt_rows(v(1, 6), np.ones((2, 5))),
+        ("", "sosfilt_rows", "x"): lambda: _native.sosfilt_rows(np.array([[1.0, 0.0, 0.0, 1.0, -0.5, 0.0]]), v(2, 5)),
+        ("", "sosfilt_rows", "zi"): lambda: _native.sosfilt_rows(np.array([[1.0, 0.0, 0.0, 1.0, -0.5, 0.0]]), np.ones((2, 5)), v(2, 1, 2)),
+        ("", "bspline_basis", "t"): lambda: _native.bspline_basis(v(10), np.zeros(3)),
+        ("", "bspline_basis", "x"): lambda: _native.bspline_basis(np.array([0.0] * 4 + [1.0] * 4), v(5)),
+        ("", "running_median", "x"): lambda: _native.running_median(v(20), 3),
         ("", "feedback_loop", "reference"): lambda: _native.feedback_loop(nat["Plant"], None, None, v(50), r, **loop),
         ("", "feedback_loop", "target"): lambda: _native.feedback_loop(nat["Plant"], None, None, r, v(50), **loop),
     }

@@ -232,6 +232,7 @@ class _Context:
         self.all_rows = np.arange(n_train)
         self._input_lines: Optional[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = None
         self._bases: dict[tuple[str, bytes], np.ndarray] = {}
+        self._knots: dict[tuple[str, int], Optional[np.ndarray]] = {}
         self._rate: Optional[np.ndarray] = None
 
     def source(self, of: str) -> np.ndarray:
@@ -256,6 +257,15 @@ class _Context:
         if key not in self._bases:
             self._bases[key] = _spline_basis(self.source(of)[: self.n_fit], knots)
         return self._bases[key][:, :n]
+
+    def breakpoints(self, of: str, n_int: int) -> Optional[np.ndarray]:
+        """`_breakpoints` of `source(of)` on the fit part (cached: every round and the backfit
+        ask for the same few, and each is a sort of the fit part)."""
+        key = (of, n_int)
+        if key not in self._knots:
+            self._knots[key] = _breakpoints(self.source(of)[: self.n_fit], n_int)
+        k = self._knots[key]
+        return None if k is None else k.copy()
 
     def end_rounds(self) -> None:
         """Drop what only the searches use (the kept regressors, their SVDs, the cached bases)."""
@@ -748,8 +758,7 @@ def _static_map(ctx: _Context, r: np.ndarray, a_input: Optional[np.ndarray]) -> 
     dur = ctx.n_train / fs
     variants: list[_Candidate] = []
     for of in ("input", "input_rate"):
-        src = ctx.source(of)
-        knots5 = _breakpoints(src[:n_fit], 5)
+        knots5 = ctx.breakpoints(of, 5)
         if knots5 is None:
             continue
         mine: list[_Candidate] = []
@@ -777,7 +786,7 @@ def _static_map(ctx: _Context, r: np.ndarray, a_input: Optional[np.ndarray]) -> 
         top = min(mine, key=lambda c: c.selection_rmse)
         filt = top.info["filter"]
         for n_int in (2, 3, 8):
-            kn = _breakpoints(src[:n_fit], n_int)
+            kn = ctx.breakpoints(of, n_int)
             if kn is not None and kn.size != knots5.size:
                 mine.append(ctx.score(_map_candidate(ctx, of, kn, filt)))
         variants += mine

@@ -89,9 +89,21 @@ def running_median(x: np.ndarray, size: int) -> np.ndarray:
     odd `size`: the median of an odd count is one of the samples, so it is the same number (a
     -0.0 against a +0.0 excepted, which compare equal; the periodograms it runs on hold neither
     sign of zero but +0)."""
-    x = np.asarray(x, dtype=float)
+    from .. import _native
+
+    x = np.ascontiguousarray(x, dtype=float)
+    if x.ndim != 1:
+        raise ValueError(f"x: expected a 1-D array, got shape {x.shape}")
     if size < 1 or size % 2 == 0:
         raise ValueError(f"size: expected an odd positive integer, got {size}")
+    # natively: a sorted window slid along x (`_native.running_median`); `_running_median_numpy`
+    # selects the same samples by partitions
+    return np.asarray(_native.running_median(x, int(size)))
+
+
+def _running_median_numpy(x: np.ndarray, size: int) -> np.ndarray:
+    """`running_median` in numpy (the reference the tests hold the native one to)."""
+    x = np.asarray(x, dtype=float)
     half = size // 2
     padded = np.concatenate([np.full(half, x[0]), x, np.full(half, x[-1])]) if x.size else x
     out = np.empty_like(x)

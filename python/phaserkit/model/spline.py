@@ -21,7 +21,20 @@ _DEGREE = 3
 
 def spline_basis(x: np.ndarray, knots: np.ndarray) -> np.ndarray:
     """(len(knots) + 2, len(x)) cubic B-spline basis on the increasing breakpoints `knots`;
-    `x` is clamped to their range first."""
+    `x` is clamped to their range first (natively: `_native.bspline_basis`, the recursion below
+    in Rust, ~10x faster; `_spline_basis_numpy` is the same in numpy)."""
+    from .. import _native
+
+    knots = np.asarray(knots, dtype=float)
+    if knots.ndim != 1 or knots.size < 2 or not np.all(np.diff(knots) > 0):
+        raise ValueError(f"knots: expected at least two increasing breakpoints, got {knots!r}")
+    t = np.concatenate([[knots[0]] * _DEGREE, knots, [knots[-1]] * _DEGREE])
+    xc = np.ascontiguousarray(np.clip(np.asarray(x, dtype=float).ravel(), knots[0], knots[-1]))
+    return np.asarray(_native.bspline_basis(t, xc))
+
+
+def _spline_basis_numpy(x: np.ndarray, knots: np.ndarray) -> np.ndarray:
+    """`spline_basis` in numpy (the reference the tests hold the native one to)."""
     k = _DEGREE
     knots = np.asarray(knots, dtype=float)
     if knots.ndim != 1 or knots.size < 2 or not np.all(np.diff(knots) > 0):

@@ -8,6 +8,7 @@
 //! * [`closedloop`]: the feedback loop of a plant, a compensator and a loop filter, per sample.
 //! * [`lfilter`]: rational filtering of many rows with scipy's lfilter arithmetic (the model's
 //!   generic stage).
+//! * [`standins`]: the model's cubic B-spline basis and running median with scipy's numbers.
 //! * [`estimator`]: the amplitude estimators that drive the variable phasers.
 //! * [`headroom`]: the limits on inputs and restored states that keep every value finite.
 //! * [`denormal`]: how every recursive loop stays out of the slow subnormal range (the x86-64
@@ -45,6 +46,7 @@ pub mod phaser;
 pub mod plant;
 pub mod preisach;
 pub mod sos;
+pub mod standins;
 pub mod streaming;
 
 pub use error::Error;

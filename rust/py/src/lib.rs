@@ -23,6 +23,7 @@ mod filters;
 mod halfloops;
 mod inverse;
 mod lfilter;
+mod standins;
 mod plant;
 mod preisach;
 mod streaming;
@@ -44,6 +45,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     filters::register(m)?;
     closedloop::register(m)?;
     lfilter::register(m)?;
+    standins::register(m)?;
     halfloops::register(m)?;
     Ok(())
 }
