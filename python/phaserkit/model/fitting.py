@@ -347,8 +347,9 @@ class _FilterProxy:
     def __init__(self, eng: Engine, inner: np.ndarray, rest: np.ndarray, post: tuple[tuple[float, ...], ...]) -> None:
         self.eng, self.inner, self.rest, self.post = eng, inner, rest, post
         step = max(1, eng.n_fit // 20000)
-        self.train = np.arange(0, eng.n_train, step)
-        self.sel = np.arange(eng.n_train, eng.n_fit, step)
+        # every row (step 1): slices, the same rows without a gathered copy each score
+        self.train: Union[slice, np.ndarray] = slice(0, eng.n_train) if step == 1 else np.arange(0, eng.n_train, step)
+        self.sel: Union[slice, np.ndarray] = slice(eng.n_train, eng.n_fit) if step == 1 else np.arange(eng.n_train, eng.n_fit, step)
 
     def score(self, post: tuple[tuple[float, ...], ...]) -> float:
         from .structure import apply_sos, free_response
