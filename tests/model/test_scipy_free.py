@@ -129,8 +129,9 @@ def test_periodogram_peaks_median_and_threshold_are_scipys() -> None:
     _same_bits(spectra.running_median(x, 401), ndimage.median_filter(x, size=401, mode="nearest"))
     with pytest.raises(ValueError, match="size"):
         spectra.running_median(x, 4)
-    with pytest.raises(ValueError, match="x"):
-        spectra.running_median(np.array([1.0, np.nan, 2.0]), 3)
+    # a non-finite sample (no periodogram of a finite record holds one) is scipy's business
+    odd = np.array([1.0, np.nan, 2.0, 0.5, 3.0])
+    _same_bits(spectra.running_median(odd, 3), ndimage.median_filter(odd, size=3, mode="nearest"))
     for (q, df), v in spectra._CHI2_PPF.items():
         assert v == float(chi2.ppf(q, df))
     assert spectra.chi2_ppf(0.95, 3) == float(chi2.ppf(0.95, 3))

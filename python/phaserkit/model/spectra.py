@@ -96,6 +96,10 @@ def running_median(x: np.ndarray, size: int) -> np.ndarray:
         raise ValueError(f"x: expected a 1-D array, got shape {x.shape}")
     if size < 1 or size % 2 == 0:
         raise ValueError(f"size: expected an odd positive integer, got {size}")
+    if not np.isfinite(x).all():  # pragma: no cover - a periodogram of a finite record is finite
+        from scipy.ndimage import median_filter
+
+        return np.asarray(median_filter(x, size=size, mode="nearest"))
     # natively: a sorted window slid along x (`_native.running_median`); `_running_median_numpy`
     # selects the same samples by partitions
     return np.asarray(_native.running_median(x, int(size)))

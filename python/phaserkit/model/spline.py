@@ -30,6 +30,10 @@ def spline_basis(x: np.ndarray, knots: np.ndarray) -> np.ndarray:
         raise ValueError(f"knots: expected at least two increasing breakpoints, got {knots!r}")
     t = np.concatenate([[knots[0]] * _DEGREE, knots, [knots[-1]] * _DEGREE])
     xc = np.ascontiguousarray(np.clip(np.asarray(x, dtype=float).ravel(), knots[0], knots[-1]))
+    if not np.isfinite(xc).all():  # pragma: no cover - the fit's sources are finite
+        from scipy.interpolate import BSpline
+
+        return np.ascontiguousarray(BSpline(t, np.eye(t.size - _DEGREE - 1), _DEGREE)(xc).T)
     return np.asarray(_native.bspline_basis(t, xc))
 
 
