@@ -1,8 +1,9 @@
 """Cost of the Preisach inverse next to the forward operator, in one run (printed side by side).
 
-    python benches/bench_inverse.py [--samples 1000000] [--n 100] [--repeat 5]
+    python benches/bench_inverse.py [--samples 1000000] [--n 100 [50 200 ...]] [--repeat 5]
 
-The same 100 x 100 Gaussian density as bench_preisach.py. Two targets spanning 90 % of the
+The same 100 x 100 Gaussian density as bench_preisach.py (`--n` takes several grid sizes, one
+table each, so that the ratio is seen to hold beyond one size). Two targets spanning 90 % of the
 output range: a slow sine (period 20000 samples) and band-limited noise (white noise through a
 4th-order Butterworth low-pass at 0.02 of the sample rate); and, the hardest case, white noise
 (a reversal and a long move nearly every sample). The inverse turns each target into
@@ -45,10 +46,14 @@ def cpu(f) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=1_000_000)
-    ap.add_argument("--n", type=int, default=100)
+    ap.add_argument("--n", type=int, nargs="+", default=[100])
     ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args()
-    T, n = args.samples, args.n
+    for n in args.n:
+        run(n, args.samples, args.repeat)
+
+
+def run(n: int, T: int, repeat: int) -> None:
     p = Preisach.gaussian(-1.0, 1.0, n=n)
     w = p.total_weight
     t = np.arange(T)
@@ -60,7 +65,7 @@ def main() -> None:
         # beyond the issue's two: a jump across the range nearly every sample
         "white noise": rng.uniform(-0.9 * w, 0.9 * w, T),
     }
-    print(f"Preisach {n}x{n} density and its {n * (n + 1) // 2} relays, {T} samples (thread CPU time, best of {args.repeat})")
+    print(f"Preisach {n}x{n} density and its {n * (n + 1) // 2} relays, {T} samples (thread CPU time, best of {repeat})")
     print(f"  {'target':<28s} {'forward ns/sample':>18s} {'inverse ns/sample':>18s} {'ratio':>7s} {'max |P(u)-y|/span':>18s}")
     relays = relays_of(n)
     cases = [(name, p, y) for name, y in targets.items()]
@@ -69,7 +74,7 @@ def main() -> None:
         u = op.copy().inverse().process(y)
         out = np.empty(T)
         best_f, best_i = np.inf, np.inf
-        for _ in range(args.repeat):
+        for _ in range(repeat):
             fwd = op.copy()
             best_f = min(best_f, cpu(lambda: fwd.process(u, out=out)))  # noqa: B023 (called at once)
             inv = op.copy().inverse()
