@@ -85,12 +85,16 @@ impl BranchTable {
         let phi = xb - e0 as f64;
         let at = |e: usize| {
             let row = (mi & 1) * (n + 1) + e;
-            // Checked indexing (row < 2 (n + 1), q + 1 <= Q): a guess may be anything, an index not.
+            // r lies in [0, Q) (`min` and `max` drop a NaN), so its truncation is a bare
+            // conversion and q + 1 <= Q: the row's values q and q + 1 exist.
             let r = (m * self.scale[row]).min(Q as f64 - 1e-9).max(0.0);
-            let q = r as usize;
+            let q = trunc_i32(r) as usize;
             let f = r - q as f64;
-            let p = &self.pos[row * (Q + 1) + q..row * (Q + 1) + q + 2];
-            p[0] as f64 + f * (p[1] as f64 - p[0] as f64)
+            debug_assert!(q < Q && (row + 1) * (Q + 1) <= self.pos.len());
+            // SAFETY: row < 2 (n + 1) (mi & 1 <= 1, e <= n: `scale` has 2 (n + 1) entries and its
+            // index was checked), q + 1 <= Q, and `pos` holds Q + 1 values per row.
+            let (p0, p1) = unsafe { (*self.pos.get_unchecked(row * (Q + 1) + q), *self.pos.get_unchecked(row * (Q + 1) + q + 1)) };
+            p0 as f64 + f * (p1 as f64 - p0 as f64)
         };
         at(e0) + phi * (at(e1) - at(e0))
     }

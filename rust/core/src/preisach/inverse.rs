@@ -56,6 +56,7 @@
 use std::sync::Arc;
 
 use super::branch_table::BranchTable;
+use super::lean::LeanGrid;
 use super::grid::{tri, trunc_i32, GridKernel, GridOps};
 use super::relays::{RelayKernel, RelayOps};
 use super::stack::{quad, FastCache, Ops, Slot, Stack, KIND, PAD};
@@ -242,7 +243,8 @@ fn first_reaching_interpolated(
         let width = hi - lo;
         round += 1;
         let guess = if round == 1 {
-            first_guess() as isize
+            // The first guess is finite (a key off the branch table): the bare conversion.
+            trunc_i32(first_guess()) as isize
         } else if bisect {
             lo + width / 2
         } else {
@@ -397,6 +399,9 @@ impl InversePreisach {
             Kernel::Grid(k) => {
                 let ops = GridOps { k };
                 let hu = (st.hi - st.lo) / k.n as f64;
+                // The lean path takes the common samples (it needs no chatter tolerance).
+                let lean_ok = st.tol == 0.0;
+                let lean = LeanGrid { k, bt: &self.table, gain, slack, total, span: 2.0 * total + gain * (st.hi - st.lo), hu };
                 let mut i = 0;
                 while i < n {
                     let (done, general) = if cell_holds(&st, gain, slack, hu, y[i]) {
@@ -406,12 +411,22 @@ impl InversePreisach {
                     };
                     i += done;
                     if general && i < n {
-                        let v = View::of(&st, kern, total, gain);
                         // The previous target: the output it met, to rounding (or not, when it
                         // was clamped; the first of a block has the output itself).
-                        let prev = if i > 0 { y[i - 1] } else { v.g0 };
-                        let table = &self.table;
+                        let prev = if i > 0 { y[i - 1] } else { st.y + gain * if st.t == 0 { st.lo } else { st.top.val } };
                         let up = y[i] > prev;
+                        let quick = match (lean_ok, up) {
+                            (false, _) => None,
+                            (true, true) => lean.sample::<true>(&mut st, y[i]),
+                            (true, false) => lean.sample::<false>(&mut st, y[i]),
+                        };
+                        if let Some(ui) = quick {
+                            u[i] = ui;
+                            i += 1;
+                            continue;
+                        }
+                        let v = View::of(&st, kern, total, gain);
+                        let table = &self.table;
                         let found = if up {
                             solve_grid::<true>(&v, k, table, gain, slack, y[i])
                         } else {
@@ -627,7 +642,6 @@ fn solve_grid<const UP: bool>(v: &View<'_>, k: &GridKernel, bt: &BranchTable, ga
     let sg = if rising { 1.0 } else { -1.0 };
     let n = k.n as f64;
     let hu = (hi - lo) / n;
-    let mi = rising as usize;
     let mut bi = v.base(rising);
     let mut xs = if v.t == 0 { 0.0 } else { v.top.key };
     // The output (with the linear part) at xs, for the search's first guess (after a chatter
@@ -665,6 +679,45 @@ fn solve_grid<const UP: bool>(v: &View<'_>, k: &GridKernel, bt: &BranchTable, ga
         }
     };
     let b = v.entry(bi);
+    let seg = Segment { xs, gs, xe, ue, ge };
+    Some((solve_segment::<UP>(k, bt, &b, &seg, gain, lo, hu, v.u0, v.g0, v.span, y).0, false))
+}
+
+/// A segment of the branch from the current input: its start (key `xs`, output with the
+/// linear part `gs`; the current key, or a wiped extremum's) and its end (key, input and
+/// output: the first stored extremum whose output reaches the target, or saturation).
+#[derive(Clone, Copy)]
+pub(super) struct Segment {
+    pub(super) xs: f64,
+    pub(super) gs: f64,
+    pub(super) xe: f64,
+    pub(super) ue: f64,
+    pub(super) ge: f64,
+}
+
+/// The input where the branch above base `b` (fixed along the segment) reaches `y` inside
+/// `seg`, from the current input `u0` (output `g0`): the cell by the search on its edges, then
+/// the cell's quadratic (and the cell's terms, for the lean path's commit). One function for the general solver and the lean path (`lean.rs`),
+/// so that both decide alike to the bit.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub(super) fn solve_segment<const UP: bool>(
+    k: &GridKernel,
+    bt: &BranchTable,
+    b: &Slot,
+    seg: &Segment,
+    gain: f64,
+    lo: f64,
+    hu: f64,
+    u0: f64,
+    g0: f64,
+    span: f64,
+    y: f64,
+) -> (f64, CellTerms) {
+    let rising = UP;
+    let sg = if rising { 1.0 } else { -1.0 };
+    let mi = rising as usize;
+    let Segment { xs, gs, xe, ue, ge } = *seg;
     let s2 = KIND[mi][1];
     // Cell edges strictly between xs and xe in the direction of motion: knot j is key
     // `first + d j`. At an edge the top's fraction in the cell ahead of it is 0 (rising: the
@@ -680,7 +733,7 @@ fn solve_grid<const UP: bool>(v: &View<'_>, k: &GridKernel, bt: &BranchTable, ga
     let cell_ahead = if rising { 0 } else { -1 };
     let at = |j: usize| {
         let key = first + d * j as i32;
-        let (a0, _, _) = k.pair_terms(mi, (key + cell_ahead) as usize, &b);
+        let (a0, _, _) = k.pair_terms(mi, (key + cell_ahead) as usize, b);
         (b.y + s2 * a0) + gain * (lo + key as f64 * hu)
     };
     let knot = |j: usize| (first + d * j as i32) as f64;
@@ -689,52 +742,80 @@ fn solve_grid<const UP: bool>(v: &View<'_>, k: &GridKernel, bt: &BranchTable, ga
     // The first guess from the branch table, on the mass the move must switch; with a linear
     // part that mass depends on the input reached: one correction, at the input the mass alone
     // would need.
-    let guess = || {
-        let m0 = 0.5 * sg * (y - b.y);
-        let xg = bt.guess(mi, b.key, m0);
-        pos(if gain > 0.0 { bt.guess(mi, b.key, m0 - 0.5 * gain * hu * sg * (xg - b.key)) } else { xg })
-    };
+    // (Written out at its one call, not as a closure: LLVM kept the closure out of line.)
+    let guess = |xg: f64| pos(if gain > 0.0 { bt.guess(mi, b.key, 0.5 * sg * (y - b.y) - 0.5 * gain * hu * sg * (xg - b.key)) } else { xg });
     let reached = |f: f64| sg * (f - y) >= 0.0;
     // A short move (a slow or band-limited target) ends within an edge or two of the start,
     // where galloping needs one or two reads and nothing to compute first; a long one (noise)
     // starts from the table's guess. Both find the same edge.
-    let j = if (y - v.g0).abs() < LONG_MOVE * v.span {
+    let j = if (y - g0).abs() < LONG_MOVE * span {
         first_reaching(m, |j| reached(at(j)))
+    } else if m == 0 {
+        0
     } else {
-        first_reaching_interpolated(m, guess, (pos(xs), gs), (pos(xe), ge), y, at, reached)
+        // The search's first round written out (the common end of it: the guess or the edge
+        // after it is the first reached, or edge 0 is), the same reads and tests as its
+        // round 1, so the edge is the one it finds; otherwise the search from the start.
+        let g = guess(bt.guess(mi, b.key, 0.5 * sg * (y - b.y)));
+        let ja = (trunc_i32(g) as isize).clamp(0, m as isize - 1) as usize;
+        let jb = ja + 1;
+        let fa = at(ja);
+        let fb = if jb < m { at(jb) } else { ge };
+        let (ra, rb) = (reached(fa), jb == m || reached(fb));
+        if !ra & rb {
+            jb
+        } else if ra & (ja == 0) {
+            0
+        } else {
+            first_reaching_interpolated(m, || g, (pos(xs), gs), (pos(xe), ge), y, at, reached)
+        }
     };
     let a = if j == 0 { xs } else { knot(j - 1) };
     let e = if j == m { xe } else { knot(j) };
-    let x = solve_cell(k, &b, mi, gain, hu, lo, y, a, e);
+    let (x, terms) = solve_cell(k, b, mi, gain, hu, lo, y, a, e);
     let u = if x == xe { ue } else { lo + x * hu };
     // Rounding must neither reverse the move nor pass the segment's end.
-    let u = if rising { limit(u, v.u0, ue) } else { limit(u, ue, v.u0) };
-    Some((u, false))
+    (if rising { limit(u, u0, ue) } else { limit(u, ue, u0) }, terms)
 }
 
 /// The key in `[a, e]` (from `a` in the direction of motion) where the output of a top of kind
 /// `mi` above base `b`, plus the linear part, reaches `y`; `a` and `e` lie in one cell.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn solve_cell(k: &GridKernel, b: &Slot, mi: usize, gain: f64, hu: f64, lo: f64, y: f64, a: f64, e: f64) -> f64 {
+fn solve_cell(k: &GridKernel, b: &Slot, mi: usize, gain: f64, hu: f64, lo: f64, y: f64, a: f64, e: f64) -> (f64, CellTerms) {
     if a == e {
-        return a;
+        return (a, CellTerms::NONE);
     }
     let [s, s2, edge, _] = KIND[mi];
     let c = trunc_i32(0.5 * (a + e)) as usize;
     // P = y_ref + s2 w (p1 + w p2) with w = s (x - x_ref) >= 0 the move into the cell.
-    let (x_ref, y_ref, p1, p2) = if c as i64 == b.cell {
+    let (x_ref, y_ref, p1, p2, terms) = if c as i64 == b.cell {
         let r = &k.rec[tri(c, c)].0;
-        (b.key, b.y, r[1], r[0])
+        (b.key, b.y, r[1], r[0], CellTerms::NONE)
     } else {
         let (a0, a1, dm) = k.pair_terms(mi, c, b);
-        (c as f64 + edge, b.y + s2 * a0, a1, dm)
+        (c as f64 + edge, b.y + s2 * a0, a1, dm, CellTerms { cell: c as i64, a0, a1, dm })
     };
     // With u = lo + x hu the whole output is c0 + s (A w + B w^2).
     let c0 = y_ref + gain * (lo + x_ref * hu);
     let w = root(2.0 * p1 + gain * hu, 2.0 * p2, s * (y - c0));
     let (wa, we) = (s * (a - x_ref), s * (e - x_ref));
-    x_ref + s * limit(w, wa, we)
+    (x_ref + s * limit(w, wa, we), terms)
+}
+
+/// The terms of the Everett mass (`GridKernel::pair_terms`) of the cell a solve ended in, over
+/// its base: what the commit of a top landing in that cell over that base reads again (the lean
+/// path reuses them). `cell` is -1 when there are none (the cell is the base's own).
+#[derive(Clone, Copy, Debug)]
+pub(super) struct CellTerms {
+    pub(super) cell: i64,
+    pub(super) a0: f64,
+    pub(super) a1: f64,
+    pub(super) dm: f64,
+}
+
+impl CellTerms {
+    const NONE: CellTerms = CellTerms { cell: -1, a0: 0.0, a1: 0.0, dm: 0.0 };
 }
 
 /// Relays: `(u, out_of_reach)` for target `y`.
@@ -1134,6 +1215,83 @@ mod tests {
             assert_eq!(block.clamped(), single.clamped());
             assert!(block.clamped() > 0);
         }
+    }
+
+    /// One target on a copy of `inv`: by the lean path (`None` when it declines the sample, in
+    /// the direction of the move) or by the general solver, committed as `process_block` does.
+    fn one_target(inv: &InversePreisach, y: f64, lean: bool) -> (Option<f64>, InversePreisach) {
+        let mut c = inv.clone();
+        let (gain, slack, total) = (c.gain, c.slack, c.op.total);
+        let table = c.table.clone();
+        let (mut st, kern) = c.op.stack();
+        let Kernel::Grid(k) = kern else { panic!("a density") };
+        let g0 = st.y + gain * if st.t == 0 { st.lo } else { st.top.val };
+        let u = if lean {
+            let hu = (st.hi - st.lo) / k.n as f64;
+            let lg = LeanGrid { k, bt: &table, gain, slack, total, span: 2.0 * total + gain * (st.hi - st.lo), hu };
+            if y > g0 {
+                lg.sample::<true>(&mut st, y)
+            } else {
+                lg.sample::<false>(&mut st, y)
+            }
+        } else {
+            let v = View::of(&st, kern, total, gain);
+            let (u, _) = solve_grid::<true>(&v, k, &table, gain, slack, y)
+                .or_else(|| solve_grid::<false>(&v, k, &table, gain, slack, y))
+                .unwrap_or((v.u0, false));
+            st.step(&GridOps { k }, u);
+            Some(u)
+        };
+        let (len, yv, fc) = Preisach::finish(st);
+        (c.op.len, c.op.y, c.op.fc) = (len, yv, fc);
+        (u, c)
+    }
+
+    /// The lean path gives the general solver's input to the bit, and the memory after it is the
+    /// general solver's (slots, output and in-cell cache), over random densities (gains,
+    /// reversible parts, plateaus), memories and targets: noise, short moves, targets at the
+    /// outputs stored in the memory (segment ends) and near the range's ends. It takes most
+    /// noise targets (else it would test nothing).
+    #[test]
+    fn the_lean_path_is_the_general_solver() {
+        let mut g = Lcg(61);
+        let (mut taken, mut total_targets) = (0, 0);
+        for case in 0..40 {
+            let n = [3, 7, 20, 50][case % 4];
+            let mut p = density(&mut g, n, case);
+            drive(&mut p, &mut g, case % 9);
+            let gain = [0.0, 0.0, 0.3, 2.0][case % 4];
+            let mut inv = p.inverse(gain).unwrap();
+            let (ylo, yhi) = inv.output_range();
+            let span = yhi - ylo;
+            for i in 0..300 {
+                let st = &inv.op.st[PAD + 1..PAD + inv.op.len];
+                let y = match i % 6 {
+                    0 if !st.is_empty() => {
+                        let e = &st[(g.next() * st.len() as f64) as usize];
+                        e.y + gain * e.val
+                    }
+                    1 => ylo + span * (0.49 + 0.02 * g.next()),
+                    2 => ylo + span * (1e-9 + g.next() * 1e-3),
+                    _ => ylo + span * g.next(),
+                };
+                let (lean_u, lean_inv) = one_target(&inv, y, true);
+                let (gen_u, gen_inv) = one_target(&inv, y, false);
+                total_targets += 1;
+                if let Some(u) = lean_u {
+                    taken += 1;
+                    assert_eq!(u.to_bits(), gen_u.unwrap().to_bits(), "case {case} sample {i}: target {y}");
+                    let len = gen_inv.op.len;
+                    assert_eq!(lean_inv.op.len, len, "case {case} sample {i}");
+                    assert_eq!(lean_inv.op.st[..PAD + len], gen_inv.op.st[..PAD + len], "case {case} sample {i}");
+                    assert_eq!(lean_inv.op.y.to_bits(), gen_inv.op.y.to_bits(), "case {case} sample {i}");
+                    assert_eq!(lean_inv.op.fc, gen_inv.op.fc, "case {case} sample {i}");
+                }
+                // Move on along the general solver's memory.
+                inv = gen_inv;
+            }
+        }
+        assert!(taken * 2 > total_targets, "the lean path took {taken} of {total_targets}");
     }
 
     #[test]

@@ -91,6 +91,7 @@ mod basis;
 mod branch_table;
 mod grid;
 mod inverse;
+mod lean;
 mod noisy_run;
 mod relays;
 mod stack;

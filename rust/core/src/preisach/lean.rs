@@ -1,0 +1,144 @@
+//! The inverse's lean path on a density: one sample of the general solver (`solve_grid`), for
+//! the memory and target noise brings nearly every sample, read straight off the stack.
+//!
+//! The general solver reads the memory through a `View` (a copy of the stack's fields, built
+//! per sample), tries the direction the previous target suggests and, when that was wrong, the
+//! other, and returns its answer through an `Option` of a tuple; callgrind counted about 900
+//! instructions a white-noise sample on a 100 x 100 grid (the forward operator takes about 75).
+//! Here the cases that need none of that are taken first: a move of the output in the guessed
+//! direction, from a top (not negative saturation), without a chatter tolerance, to a target the
+//! branch reaches before saturation, with room on the stack for a reversal. The walk to the
+//! segment holding the target is the general one, and the segment is solved by the same
+//! function (`solve_segment`), so the input found is the general solver's to the bit; the input
+//! is committed through `Stack::step`, as there. Anything else returns `None` before the memory
+//! changes, and the general solver takes the sample.
+
+use super::branch_table::BranchTable;
+use super::grid::{trunc_i32, GridKernel, GridOps};
+use super::inverse::{solve_segment, CellTerms, Segment};
+use super::stack::{clamp, wipe, FastCache, Slot, Stack, KIND, PAD};
+
+/// What the lean path needs of the inverse, formed once per block.
+pub(super) struct LeanGrid<'a> {
+    pub(super) k: &'a GridKernel,
+    pub(super) bt: &'a BranchTable,
+    pub(super) gain: f64,
+    pub(super) slack: f64,
+    /// The total weight W (the output in saturation is +-W).
+    pub(super) total: f64,
+    /// The span of the outputs, `2 W + g (u_max - u_min)`, as `View::of` forms it.
+    pub(super) span: f64,
+    /// The cell width in inputs, as `solve_grid` forms it.
+    pub(super) hu: f64,
+}
+
+impl LeanGrid<'_> {
+    /// The input reaching target `y` by a move in direction `UP` (rising), committed to `st`;
+    /// `None`, with `st` untouched, when the sample is not one for the lean path. The stack's
+    /// chatter tolerance must be 0 (the caller checks it once a block).
+    #[inline(never)]
+    pub(super) fn sample<const UP: bool>(&self, st: &mut Stack<'_>, y: f64) -> Option<f64> {
+        let t = st.t;
+        // The sentinel alone (no top to move), or a reversal that might need compacting.
+        if t == 0 || t + 1 + PAD >= st.s.len() {
+            return None;
+        }
+        let (k, gain) = (self.k, self.gain);
+        let mut top = st.top;
+        // The in-cell fast path moves the key alone; recomputing the rest is exact either way.
+        k.refresh(t % 2, &mut top);
+        let u0 = top.val;
+        let g0 = st.y + gain * u0;
+        let sg = if UP { 1.0 } else { -1.0 };
+        // A move beyond the slack in this direction (NaN fails).
+        if !(sg * (y - g0) > self.slack) {
+            return None;
+        }
+        let top_is_max = t % 2 == 1;
+        let mut bi = if top_is_max == UP { t - 1 } else { t };
+        let (mut xs, mut gs) = (top.key, g0);
+        let s = &*st.s;
+        let (xe, ue, ge) = loop {
+            if bi >= 2 {
+                let w = &s[PAD + bi - 1];
+                let gw = w.y + gain * w.val;
+                if sg * (gw - y) >= 0.0 {
+                    break (w.key, w.val, gw);
+                }
+                (xs, gs) = (w.key, gw);
+                bi -= 2;
+            } else {
+                let (xe, ue) = if UP { (k.n as f64, st.hi) } else { (0.0, st.lo) };
+                let g_end = sg * self.total + gain * ue;
+                if sg * (g_end - y) < 0.0 {
+                    // Beyond the branch's end: clamped, the general solver counts it.
+                    return None;
+                }
+                break (xe, ue, g_end);
+            }
+        };
+        let b = if bi == t { &top } else { &s[PAD + bi] };
+        let seg = Segment { xs, gs, xe, ue, ge };
+        let (u, terms) = solve_segment::<UP>(k, self.bt, b, &seg, gain, st.lo, self.hu, u0, g0, self.span, y);
+        commit::<UP>(st, k, u, bi, &terms);
+        Some(u)
+    }
+}
+
+/// `st.step(u)` for an input found by a move in direction `UP` (a top of that kind) over the
+/// base at index `bi`, reusing the terms of the cell the solve ended in when the new top lands
+/// in that cell over that base (what `GridKernel::top` and `GridKernel::cache` would read
+/// again): the same operations on the same values, so the memory is the step's to the bit.
+/// Whatever differs from that case (the in-cell fast path, no move, another cell or base) goes
+/// through `Stack::step`. The stack's chatter tolerance is 0 and a reversal does not fill it
+/// (the lean path's preconditions).
+#[inline(always)]
+fn commit<const UP: bool>(st: &mut Stack<'_>, k: &GridKernel, u: f64, bi: usize, terms: &CellTerms) {
+    let x = k.coord(u);
+    if st.fc.continues(st.top.key, x) || u.is_nan() || u == st.top.val {
+        st.step(&GridOps { k }, u);
+        return;
+    }
+    let v = clamp(u, st.lo, st.hi);
+    if v == st.top.val || (v > st.top.val) != UP {
+        st.step(&GridOps { k }, u);
+        return;
+    }
+    let mi = UP as usize;
+    let t = st.t;
+    let reversal = UP != (t % 2 == 1);
+    let kk = k.coord(v);
+    if st.fc.valid() {
+        k.refresh(t % 2, &mut st.top);
+    }
+    debug_assert!(st.tol == 0.0 && PAD + t + 1 < st.s.len());
+    st.s[PAD + t] = st.top;
+    let [sd, s2, edge, _] = KIND[mi];
+    let t = wipe(st.s, t + reversal as usize, kk * sd);
+    st.t = t;
+    let b = &st.s[PAD + t - 1];
+    let ck = trunc_i32(kk);
+    let top = if (ck as i64 == terms.cell) & (t - 1 == bi) {
+        // `GridKernel::top_of_kind` for a cell other than the base's, on the solve's terms.
+        let xf = sd * (kk - (ck as f64 + edge));
+        let (a0, a1, dm) = (terms.a0, terms.a1, terms.dm);
+        let y = (b.y + s2 * a0) + s2 * (xf * (a1 + xf * dm));
+        let top = Slot { skey: kk * sd, val: v, key: kk, y, z: xf, cell: ck as i64 };
+        // `GridKernel::cache` (the top's cell is not the base's), on the same terms.
+        let base = top.cell as f64 + edge;
+        let c = top.cell as f64;
+        let e = if mi == 1 { (c + 1.0).min(k.n as f64) } else { c.next_down() };
+        let e = sd * e;
+        let sprev = st.s[PAD + t - 2].skey;
+        let lim = sd * if sprev < e { sprev } else { e };
+        st.fc = FastCache { base, y: [b.y + s2 * a0, 2.0 * a1, s2 * dm], lim, dir: sd };
+        top
+    } else {
+        let top = k.top(mi, kk, ck, v, b);
+        st.fc = k.cache(mi, &top, b, st.s[PAD + t - 2].skey).unwrap_or(FastCache::OFF);
+        top
+    };
+    st.top = top;
+    // `Stack::step_slow`'s output: the top's plus the memoryless relays' (none on a grid).
+    st.y = top.y + 0.0;
+}
