@@ -404,27 +404,27 @@ impl InversePreisach {
                 let lean = LeanGrid { k, bt: &self.table, gain, slack, total, span: 2.0 * total + gain * (st.hi - st.lo), hu };
                 let mut i = 0;
                 while i < n {
+                    if lean_ok {
+                        i = lean.run(&mut st, y, u, i);
+                        if i >= n {
+                            break;
+                        }
+                    }
                     let (done, general) = if cell_holds(&st, gain, slack, hu, y[i]) {
                         in_cell_run(&mut st, k, gain, slack, &y[i..], &mut u[i..])
                     } else {
                         (0, true)
                     };
                     i += done;
+                    if lean_ok && done > 0 {
+                        // The next target goes to the lean path first.
+                        continue;
+                    }
                     if general && i < n {
                         // The previous target: the output it met, to rounding (or not, when it
                         // was clamped; the first of a block has the output itself).
                         let prev = if i > 0 { y[i - 1] } else { st.y + gain * if st.t == 0 { st.lo } else { st.top.val } };
                         let up = y[i] > prev;
-                        let quick = match (lean_ok, up) {
-                            (false, _) => None,
-                            (true, true) => lean.sample::<true>(&mut st, y[i]),
-                            (true, false) => lean.sample::<false>(&mut st, y[i]),
-                        };
-                        if let Some(ui) = quick {
-                            u[i] = ui;
-                            i += 1;
-                            continue;
-                        }
                         let v = View::of(&st, kern, total, gain);
                         let table = &self.table;
                         let found = if up {
@@ -595,7 +595,7 @@ fn in_cell_loop<const UP: bool>(st: &mut Stack<'_>, k: &GridKernel, gain: f64, s
 /// predicts, where the direction of the target alone (ahead of the top or behind it) is a coin
 /// toss.
 #[inline(always)]
-fn cell_holds(st: &Stack<'_>, gain: f64, slack: f64, hu: f64, y0: f64) -> bool {
+pub(super) fn cell_holds(st: &Stack<'_>, gain: f64, slack: f64, hu: f64, y0: f64) -> bool {
     let fc = &st.fc;
     let g0 = st.y + gain * st.top.val;
     let ul = limit(st.lo + fc.lim * hu, st.lo, st.hi);

@@ -15,7 +15,7 @@
 
 use super::branch_table::BranchTable;
 use super::grid::{trunc_i32, GridKernel, GridOps};
-use super::inverse::{solve_segment, CellTerms, Segment};
+use super::inverse::{cell_holds, solve_segment, CellTerms, Segment};
 use super::stack::{clamp, wipe, FastCache, Slot, Stack, KIND, PAD};
 
 /// What the lean path needs of the inverse, formed once per block.
@@ -33,10 +33,41 @@ pub(super) struct LeanGrid<'a> {
 }
 
 impl LeanGrid<'_> {
+    /// The targets from `y[i]` on that the lean path takes, solved into `u` and committed to
+    /// `st`; returns the index of the first it does not take (`n` when it took them all): a
+    /// target the top's cell holds (`cell_holds`, tested first, as `process_block` does, so
+    /// the in-cell solver keeps those) or one `sample` declines. One loop out of line, with
+    /// the per-sample test and the direction's guess inside it: the general block loop around
+    /// it keeps many values live, and a call per sample paid for saving them.
+    #[inline(never)]
+    pub(super) fn run(&self, st: &mut Stack<'_>, y: &[f64], u: &mut [f64], mut i: usize) -> usize {
+        let n = y.len().min(u.len());
+        let (gain, slack, hu) = (self.gain, self.slack, self.hu);
+        if i >= n {
+            return i;
+        }
+        // The previous target (as `process_block` forms it): the output it met, to rounding.
+        let mut prev = if i > 0 { y[i - 1] } else { st.y + gain * if st.t == 0 { st.lo } else { st.top.val } };
+        while i < n {
+            // SAFETY: i < n <= y.len() and u.len().
+            let yi = unsafe { *y.get_unchecked(i) };
+            if cell_holds(st, gain, slack, hu, yi) {
+                break;
+            }
+            let got = if yi > prev { self.sample::<true>(st, yi) } else { self.sample::<false>(st, yi) };
+            let Some(ui) = got else { break };
+            // SAFETY: as above.
+            unsafe { *u.get_unchecked_mut(i) = ui };
+            prev = yi;
+            i += 1;
+        }
+        i
+    }
+
     /// The input reaching target `y` by a move in direction `UP` (rising), committed to `st`;
     /// `None`, with `st` untouched, when the sample is not one for the lean path. The stack's
     /// chatter tolerance must be 0 (the caller checks it once a block).
-    #[inline(never)]
+    #[inline(always)]
     pub(super) fn sample<const UP: bool>(&self, st: &mut Stack<'_>, y: f64) -> Option<f64> {
         let t = st.t;
         // The sentinel alone (no top to move), or a reversal that might need compacting.
