@@ -1229,11 +1229,15 @@ mod tests {
         let u = if lean {
             let hu = (st.hi - st.lo) / k.n as f64;
             let lg = LeanGrid { k, bt: &table, gain, slack, total, span: 2.0 * total + gain * (st.hi - st.lo), hu };
-            if y > g0 {
-                lg.sample::<true>(&mut st, y)
-            } else {
-                lg.sample::<false>(&mut st, y)
+            let got = if y > g0 { lg.sample::<true>(&mut st, y, false) } else { lg.sample::<false>(&mut st, y, false) };
+            if let Some((_, true)) = got {
+                // A top `commit` built is what a refresh gives back (`LeanGrid::run` then skips
+                // the refresh): the same bits.
+                let mut again = st.top;
+                k.refresh(st.t % 2, &mut again);
+                assert_eq!((again.z.to_bits(), again.skey.to_bits()), (st.top.z.to_bits(), st.top.skey.to_bits()));
             }
+            got.map(|r| r.0)
         } else {
             let v = View::of(&st, kern, total, gain);
             let (u, _) = solve_grid::<true>(&v, k, &table, gain, slack, y)

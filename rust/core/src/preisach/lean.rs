@@ -48,14 +48,17 @@ impl LeanGrid<'_> {
         }
         // The previous target (as `process_block` forms it): the output it met, to rounding.
         let mut prev = if i > 0 { y[i - 1] } else { st.y + gain * if st.t == 0 { st.lo } else { st.top.val } };
+        // Whether the top is one `commit` built itself (not moved by the in-cell fast path since).
+        let mut fresh = false;
         while i < n {
             // SAFETY: i < n <= y.len() and u.len().
             let yi = unsafe { *y.get_unchecked(i) };
             if cell_holds(st, gain, slack, hu, yi) {
                 break;
             }
-            let got = if yi > prev { self.sample::<true>(st, yi) } else { self.sample::<false>(st, yi) };
-            let Some(ui) = got else { break };
+            let got = if yi > prev { self.sample::<true>(st, yi, fresh) } else { self.sample::<false>(st, yi, fresh) };
+            let Some((ui, built)) = got else { break };
+            fresh = built;
             // SAFETY: as above.
             unsafe { *u.get_unchecked_mut(i) = ui };
             prev = yi;
@@ -66,9 +69,12 @@ impl LeanGrid<'_> {
 
     /// The input reaching target `y` by a move in direction `UP` (rising), committed to `st`;
     /// `None`, with `st` untouched, when the sample is not one for the lean path. The stack's
-    /// chatter tolerance must be 0 (the caller checks it once a block).
+    /// chatter tolerance must be 0 (the caller checks it once a block). `fresh`: the top is one
+    /// `commit` built (its fraction and signed key are then up to date: `GridKernel::refresh`
+    /// would recompute the same bits from its key and cell, the operations `top_of_kind` ran).
+    /// Also returns whether the top after the sample is again one `commit` built.
     #[inline(always)]
-    pub(super) fn sample<const UP: bool>(&self, st: &mut Stack<'_>, y: f64) -> Option<f64> {
+    pub(super) fn sample<const UP: bool>(&self, st: &mut Stack<'_>, y: f64, fresh: bool) -> Option<(f64, bool)> {
         let t = st.t;
         // The sentinel alone (no top to move), or a reversal that might need compacting.
         if t == 0 || t + 1 + PAD >= st.s.len() {
@@ -77,7 +83,9 @@ impl LeanGrid<'_> {
         let (k, gain) = (self.k, self.gain);
         let mut top = st.top;
         // The in-cell fast path moves the key alone; recomputing the rest is exact either way.
-        k.refresh(t % 2, &mut top);
+        if !fresh {
+            k.refresh(t % 2, &mut top);
+        }
         let u0 = top.val;
         let g0 = st.y + gain * u0;
         let sg = if UP { 1.0 } else { -1.0 };
@@ -111,9 +119,18 @@ impl LeanGrid<'_> {
         let b = if bi == t { &top } else { &s[PAD + bi] };
         let seg = Segment { xs, gs, xe, ue, ge };
         let (u, terms) = solve_segment::<UP>(k, self.bt, b, &seg, gain, st.lo, self.hu, u0, g0, self.span, y);
-        commit::<UP>(st, k, u, bi, &terms);
-        Some(u)
+        let built = commit::<UP>(st, k, u, bi, &terms, &top);
+        Some((u, built))
     }
+}
+
+/// `st.step(u)` kept out of the lean loop: the cases `commit` leaves to it are rare on noise,
+/// and four inlined copies of the general step (two directions, two cases) left the loop
+/// short of registers.
+#[cold]
+#[inline(never)]
+fn step_out_of_line(st: &mut Stack<'_>, k: &GridKernel, u: f64) {
+    st.step(&GridOps { k }, u);
 }
 
 /// `st.step(u)` for an input found by a move in direction `UP` (a top of that kind) over the
@@ -122,28 +139,27 @@ impl LeanGrid<'_> {
 /// again): the same operations on the same values, so the memory is the step's to the bit.
 /// Whatever differs from that case (the in-cell fast path, no move, another cell or base) goes
 /// through `Stack::step`. The stack's chatter tolerance is 0 and a reversal does not fill it
-/// (the lean path's preconditions).
+/// (the lean path's preconditions). `live` is the top refreshed (`GridKernel::refresh`), as
+/// `sample` read it. Returns whether the new top is one built here (not by `Stack::step`).
 #[inline(always)]
-fn commit<const UP: bool>(st: &mut Stack<'_>, k: &GridKernel, u: f64, bi: usize, terms: &CellTerms) {
+fn commit<const UP: bool>(st: &mut Stack<'_>, k: &GridKernel, u: f64, bi: usize, terms: &CellTerms, live: &Slot) -> bool {
     let x = k.coord(u);
     if st.fc.continues(st.top.key, x) || u.is_nan() || u == st.top.val {
-        st.step(&GridOps { k }, u);
-        return;
+        step_out_of_line(st, k, u);
+        return false;
     }
     let v = clamp(u, st.lo, st.hi);
     if v == st.top.val || (v > st.top.val) != UP {
-        st.step(&GridOps { k }, u);
-        return;
+        step_out_of_line(st, k, u);
+        return false;
     }
     let mi = UP as usize;
     let t = st.t;
     let reversal = UP != (t % 2 == 1);
     let kk = k.coord(v);
-    if st.fc.valid() {
-        k.refresh(t % 2, &mut st.top);
-    }
     debug_assert!(st.tol == 0.0 && PAD + t + 1 < st.s.len());
-    st.s[PAD + t] = st.top;
+    // `Stack::step_slow` refreshes the top when the cache is on (the refresh `sample` did).
+    st.s[PAD + t] = if st.fc.valid() { *live } else { st.top };
     let [sd, s2, edge, _] = KIND[mi];
     let t = wipe(st.s, t + reversal as usize, kk * sd);
     st.t = t;
@@ -172,4 +188,5 @@ fn commit<const UP: bool>(st: &mut Stack<'_>, k: &GridKernel, u: f64, bi: usize,
     st.top = top;
     // `Stack::step_slow`'s output: the top's plus the memoryless relays' (none on a grid).
     st.y = top.y + 0.0;
+    true
 }
