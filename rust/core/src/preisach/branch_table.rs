@@ -85,14 +85,21 @@ impl BranchTable {
         let phi = xb - e0 as f64;
         let at = |e: usize| {
             let row = (mi & 1) * (n + 1) + e;
-            // r lies in [0, Q) (`min` and `max` drop a NaN), so its truncation is a bare
-            // conversion and q + 1 <= Q: the row's values q and q + 1 exist.
-            let r = (m * self.scale[row]).min(Q as f64 - 1e-9).max(0.0);
+            // r lies in [0, Q) (a NaN goes to the cap, as `f64::min` would take it; plain
+            // comparisons, where `min` and `max` cost a NaN test each), so its truncation is a
+            // bare conversion and q + 1 <= Q: the row's values q and q + 1 exist. (A zero of
+            // either sign gives the same guess: `f` is then that zero and `p0 >= 0`.)
+            debug_assert!(row < self.scale.len());
+            // SAFETY: row < 2 (n + 1) = scale.len() (mi & 1 <= 1, e <= n).
+            let r = m * unsafe { *self.scale.get_unchecked(row) };
+            let cap = Q as f64 - 1e-9;
+            let r = if r < cap { r } else { cap };
+            let r = if r > 0.0 { r } else { 0.0 };
             let q = trunc_i32(r) as usize;
             let f = r - q as f64;
             debug_assert!(q < Q && (row + 1) * (Q + 1) <= self.pos.len());
-            // SAFETY: row < 2 (n + 1) (mi & 1 <= 1, e <= n: `scale` has 2 (n + 1) entries and its
-            // index was checked), q + 1 <= Q, and `pos` holds Q + 1 values per row.
+            // SAFETY: row < 2 (n + 1) (mi & 1 <= 1, e <= n), q + 1 <= Q, and `pos` holds Q + 1
+            // values per row.
             let (p0, p1) = unsafe { (*self.pos.get_unchecked(row * (Q + 1) + q), *self.pos.get_unchecked(row * (Q + 1) + q + 1)) };
             p0 as f64 + f * (p1 as f64 - p0 as f64)
         };

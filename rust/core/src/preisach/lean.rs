@@ -99,7 +99,8 @@ impl LeanGrid<'_> {
         let s = &*st.s;
         let (xe, ue, ge) = loop {
             if bi >= 2 {
-                let w = &s[PAD + bi - 1];
+                // SAFETY: 2 <= bi <= t and PAD + t + 1 < s.len() (checked above).
+                let w = unsafe { at(s, PAD + bi - 1) };
                 let gw = w.y + gain * w.val;
                 if sg * (gw - y) >= 0.0 {
                     break (w.key, w.val, gw);
@@ -116,12 +117,25 @@ impl LeanGrid<'_> {
                 break (xe, ue, g_end);
             }
         };
-        let b = if bi == t { &top } else { &s[PAD + bi] };
+        // SAFETY: bi <= t, as above.
+        let b = if bi == t { &top } else { unsafe { at(s, PAD + bi) } };
         let seg = Segment { xs, gs, xe, ue, ge };
         let (u, terms) = solve_segment::<UP>(k, self.bt, b, &seg, gain, st.lo, self.hu, u0, g0, self.span, y);
         let built = commit::<UP>(st, k, u, bi, &terms, &top);
         Some((u, built))
     }
+}
+
+/// Slot `i` of the stack without the bounds check, for indices the lean path has shown to lie
+/// in range (each call states why).
+///
+/// # Safety
+/// `i < s.len()`.
+#[inline(always)]
+unsafe fn at(s: &[Slot], i: usize) -> &Slot {
+    debug_assert!(i < s.len());
+    // SAFETY: the caller's.
+    unsafe { s.get_unchecked(i) }
 }
 
 /// `st.step(u)` kept out of the lean loop: the cases `commit` leaves to it are rare on noise,
@@ -159,11 +173,15 @@ fn commit<const UP: bool>(st: &mut Stack<'_>, k: &GridKernel, u: f64, bi: usize,
     let kk = k.coord(v);
     debug_assert!(st.tol == 0.0 && PAD + t + 1 < st.s.len());
     // `Stack::step_slow` refreshes the top when the cache is on (the refresh `sample` did).
-    st.s[PAD + t] = if st.fc.valid() { *live } else { st.top };
+    // SAFETY: PAD + t + 1 < s.len() (the lean path's precondition, asserted above).
+    unsafe { *st.s.get_unchecked_mut(PAD + t) = if st.fc.valid() { *live } else { st.top } };
     let [sd, s2, edge, _] = KIND[mi];
     let t = wipe(st.s, t + reversal as usize, kk * sd);
     st.t = t;
-    let b = &st.s[PAD + t - 1];
+    // The wipe leaves 1 <= t <= the old t + 1, so PAD + t - 2 >= 0 and PAD + t - 1 < s.len().
+    debug_assert!(t >= 1 && PAD + t < st.s.len());
+    // SAFETY: as just stated.
+    let b = unsafe { at(st.s, PAD + t - 1) };
     let ck = trunc_i32(kk);
     let top = if (ck as i64 == terms.cell) & (t - 1 == bi) {
         // `GridKernel::top_of_kind` for a cell other than the base's, on the solve's terms.
@@ -176,13 +194,16 @@ fn commit<const UP: bool>(st: &mut Stack<'_>, k: &GridKernel, u: f64, bi: usize,
         let c = top.cell as f64;
         let e = if mi == 1 { (c + 1.0).min(k.n as f64) } else { c.next_down() };
         let e = sd * e;
-        let sprev = st.s[PAD + t - 2].skey;
+        // SAFETY: PAD + t - 2 lies in range (see `b`).
+        let sprev = unsafe { at(st.s, PAD + t - 2) }.skey;
         let lim = sd * if sprev < e { sprev } else { e };
         st.fc = FastCache { base, y: [b.y + s2 * a0, 2.0 * a1, s2 * dm], lim, dir: sd };
         top
     } else {
         let top = k.top(mi, kk, ck, v, b);
-        st.fc = k.cache(mi, &top, b, st.s[PAD + t - 2].skey).unwrap_or(FastCache::OFF);
+        // SAFETY: PAD + t - 2 lies in range (see `b`).
+        let sprev = unsafe { at(st.s, PAD + t - 2) }.skey;
+        st.fc = k.cache(mi, &top, b, sprev).unwrap_or(FastCache::OFF);
         top
     };
     st.top = top;
