@@ -39,7 +39,9 @@
 //! threshold, and just below it when falling). The knots are those values; the first knot (in
 //! the direction of motion) whose output reaches the target within the slack is the smallest
 //! input reaching it (bisected after galloping, each evaluation the forward step's own
-//! arithmetic, wipes included, with each knot's relay class computed once). With a linear gain
+//! arithmetic, wipes included, with what belongs to the knot alone computed once: its relay
+//! class, the row total of a maximum there and the memoryless output; that halved the cost of
+//! white noise). With a linear gain
 //! the output rises inside a level too and the
 //! target is met there exactly when it lies below the next jump.
 //!
@@ -97,10 +99,27 @@ struct Knots {
     /// Inputs where a falling input switches relays down: the beta values, the largest input
     /// below each memoryless threshold and the range's start, ascending and distinct.
     down: Vec<f64>,
-    /// The keys (relay classes) of a maximum at each `up` knot and of a minimum at each `down`
-    /// knot: each evaluation of the search would otherwise pay a binary search for them.
-    up_key: Vec<f64>,
-    down_key: Vec<f64>,
+    /// Per knot, what an evaluation of the branch there needs besides the base entry (see
+    /// [`KnotAt`]), in the order of `up` and `down`.
+    up_at: Vec<KnotAt>,
+    down_at: Vec<KnotAt>,
+}
+
+/// A knot's share (the key of a maximum at each `up` knot and of a minimum at each `down` knot
+/// included: each evaluation of the search would otherwise pay a binary search for it) of the branch's output, computed once: the evaluation in [`solve_relays`]
+/// would otherwise convert the key, search the memoryless class and read the row total for
+/// every call. Each value is what `RelayOps::top` and `RelayOps::memoryless` compute at the
+/// knot, so the output is bitwise theirs.
+#[derive(Clone, Copy, Debug)]
+struct KnotAt {
+    /// The key (relay class) of a top at the knot, as `f64` (for the wipe tests) and as an index.
+    key: f64,
+    ku: usize,
+    /// For a maximum (an `up` knot): `g(key, bu.len())`, the weight of the relays with alpha
+    /// class below the key; unused for a minimum.
+    row: f64,
+    /// The memoryless relays' output at the knot.
+    mem: f64,
 }
 
 impl Knots {
@@ -116,9 +135,18 @@ impl Knots {
         let mut down: Vec<f64> = k.bu.iter().copied().chain(k.diag_t.iter().map(|t| t.next_down())).collect();
         down.push(lo);
         let (up, down) = (tidy(up), tidy(down));
-        let up_key = up.iter().map(|&x| k.key_max(x)).collect();
-        let down_key = down.iter().map(|&x| k.key_min(x)).collect();
-        Knots { up, down, up_key, down_key }
+        let up_key: Vec<f64> = up.iter().map(|&x| k.key_max(x)).collect();
+        let down_key: Vec<f64> = down.iter().map(|&x| k.key_min(x)).collect();
+        let ops = RelayOps(k);
+        let nb = k.bu.len() as f64;
+        let at = |x: f64, key: f64, row: f64| {
+            // The memoryless output as `Stack::step` computes it, from the top's class there.
+            let top = Slot { cell: k.diag_class(x) as i64, ..Slot::PAD };
+            KnotAt { key, ku: key as usize, row, mem: ops.memoryless(x, &top) }
+        };
+        let up_at = up.iter().zip(&up_key).map(|(&x, &key)| at(x, key, k.g(key, nb))).collect();
+        let down_at = down.iter().zip(&down_key).map(|(&x, &key)| at(x, key, 0.0)).collect();
+        Knots { up, down, up_at, down_at }
     }
 }
 
@@ -819,7 +847,77 @@ impl CellTerms {
 }
 
 /// Relays: `(u, out_of_reach)` for target `y`.
+#[inline(always)]
 fn solve_relays(v: &View<'_>, k: &RelayKernel, knots: &Knots, gain: f64, slack: f64, y: f64) -> (f64, bool) {
+    let moves = (y - v.g0).abs() > slack;
+    if !moves {
+        // Within the slack of the current output (or NaN): no move.
+        return (v.u0, false);
+    }
+    if y > v.g0 {
+        solve_relays_in::<true>(v, k, knots, gain, slack, y)
+    } else if v.t == 0 {
+        (v.lo, true)
+    } else {
+        solve_relays_in::<false>(v, k, knots, gain, slack, y)
+    }
+}
+
+/// [`solve_relays`] for a move in direction `UP`, out of line (one copy per direction): the
+/// search over the knots beyond the current input for the first whose output reaches `y`.
+#[inline(never)]
+fn solve_relays_in<const UP: bool>(v: &View<'_>, k: &RelayKernel, knots: &Knots, gain: f64, slack: f64, y: f64) -> (f64, bool) {
+    let sg = if UP { 1.0 } else { -1.0 };
+    let s2 = 2.0 * sg;
+    let bi = v.base(UP);
+    let nb = k.bu.len();
+    // The output at a knot on the branch: `RelayOps::top`'s sum and the memoryless output,
+    // the same operations in the same order, with the knot's share read from `KnotAt`.
+    let level = |a: &KnotAt| {
+        let sk = a.key * sg;
+        let mut i = bi;
+        // The padding below the sentinel and the sentinel itself never wipe (skey = +inf).
+        while sk >= v.below(i).skey {
+            i -= 2;
+        }
+        let b = if i == v.t { &v.top } else { &v.s[PAD + i] };
+        // Keys are class counts: integers in [0, 2^31) (exact in i32).
+        let bk = trunc_i32(b.key) as usize;
+        let e = if UP { a.row - k.g_at(a.ku, bk) } else { k.g_at(bk, nb) - k.g_at(bk, a.ku) };
+        (b.y + s2 * e) + a.mem
+    };
+    let (list, at_list) = if UP {
+        let i0 = knots.up.partition_point(|&x| x <= v.u0);
+        (&knots.up[i0..], &knots.up_at[i0..])
+    } else {
+        let i1 = knots.down.partition_point(|&x| x < v.u0);
+        (&knots.down[..i1], &knots.down_at[..i1])
+    };
+    let m = list.len();
+    let at = |j: usize| if UP { j } else { m - 1 - j };
+    let knot = |j: usize| list[at(j)];
+    let level_at = |j: usize| level(&at_list[at(j)]);
+    let j = first_reaching(m, |j| sg * (level_at(j) + gain * knot(j) - y) >= -slack);
+    if j == m {
+        let ue = if UP { v.hi } else { v.lo };
+        return (ue, true);
+    }
+    let tau = knot(j);
+    if gain > 0.0 {
+        // The level before the jump at tau rises with the linear part: met there first?
+        let (x0, p0) = if j == 0 { (v.u0, v.y) } else { (knot(j - 1), level_at(j - 1)) };
+        let x = (y - p0) / gain;
+        if sg * (tau - x) > 0.0 {
+            return (if sg * (x - x0) > 0.0 { x } else { x0 }, false);
+        }
+    }
+    (tau, false)
+}
+
+/// The relay solver before the per-knot data ([`KnotAt`]): each evaluation through
+/// `RelayOps::top`. Kept for the tests, which check [`solve_relays`] against it bitwise.
+#[cfg(test)]
+fn solve_relays_general(v: &View<'_>, k: &RelayKernel, knots: &Knots, gain: f64, slack: f64, y: f64) -> (f64, bool) {
     let moves = (y - v.g0).abs() > slack;
     if !moves {
         // Within the slack of the current output (or NaN): no move.
@@ -846,10 +944,10 @@ fn solve_relays(v: &View<'_>, k: &RelayKernel, knots: &Knots, gain: f64, slack: 
     };
     let (list, keys, m) = if rising {
         let i0 = knots.up.partition_point(|&x| x <= v.u0);
-        (&knots.up[i0..], &knots.up_key[i0..], knots.up.len() - i0)
+        (&knots.up[i0..], knots.up_at[i0..].iter().map(|a| a.key).collect::<Vec<_>>(), knots.up.len() - i0)
     } else {
         let i1 = knots.down.partition_point(|&x| x < v.u0);
-        (&knots.down[..i1], &knots.down_key[..i1], i1)
+        (&knots.down[..i1], knots.down_at[..i1].iter().map(|a| a.key).collect::<Vec<_>>(), i1)
     };
     let at = |j: usize| if rising { j } else { m - 1 - j };
     let knot = |j: usize| list[at(j)];
@@ -968,6 +1066,66 @@ mod tests {
         // Rising again to 2 needs u = 1 again (the diagonal cell switched off), a plateau
         // crossed in the other direction.
         assert_eq!(inv.process(2.0), 1.0);
+    }
+
+    /// The relay solver with the per-knot data is bitwise the general one, over random relay
+    /// sets (repeated and memoryless thresholds, zero weights, a set large enough for a blocked
+    /// table), memories, gains and targets (reachable levels, random values, repeats, beyond the
+    /// range).
+    #[test]
+    fn relay_knot_data_is_the_general_solver() {
+        let mut g = Lcg(29);
+        let mut compared = 0usize;
+        for case in 0..61 {
+            let k = if case == 60 { 3000 } else { 1 + (g.next() * 40.0) as usize };
+            let grid = [4.0, 16.0, 1e9][case % 3];
+            let q = |x: f64| (x * grid).floor() / grid;
+            let (mut a, mut b, mut w) = (Vec::new(), Vec::new(), Vec::new());
+            for _ in 0..k {
+                let x = q(2.0 * g.next() - 1.0);
+                let z = if g.next() < 0.2 { x } else { q(2.0 * g.next() - 1.0) };
+                a.push(x.max(z));
+                b.push(x.min(z));
+                w.push(if g.next() < 0.15 { 0.0 } else { g.next() });
+            }
+            let mut p = Preisach::from_relays(&a, &b, &w).unwrap();
+            for _ in 0..case % 6 {
+                p.process(2.4 * g.next() - 1.2);
+            }
+            let gain = [0.0, 0.0, 0.3, 2.0][case % 4];
+            let mut inv = p.inverse(gain).unwrap();
+            let (ylo, yhi) = inv.output_range();
+            let (lo, hi) = p.input_range();
+            let samples = if case == 60 { 300 } else { 400 };
+            let mut prev = 0.0;
+            for i in 0..samples {
+                let y = match i % 6 {
+                    0 => {
+                        let mut probe = inv.operator().clone();
+                        let v = lo + (hi - lo) * g.next();
+                        probe.process(v) + gain * v
+                    }
+                    1 => ylo + (yhi - ylo) * g.next(),
+                    2 => prev,
+                    3 if g.next() < 0.2 => if g.next() < 0.5 { ylo - 1.0 } else { yhi + 1.0 },
+                    _ => ylo + (yhi - ylo) * (1.2 * g.next() - 0.1),
+                };
+                prev = y;
+                {
+                    let (total, slack) = (inv.op.total, inv.slack);
+                    let knots = inv.knots.clone();
+                    let (st, kern) = inv.op.stack();
+                    let Kernel::Relays(kr) = kern else { unreachable!() };
+                    let v = View::of(&st, kern, total, gain);
+                    let (u1, o1) = solve_relays(&v, kr, &knots, gain, slack, y);
+                    let (u2, o2) = solve_relays_general(&v, kr, &knots, gain, slack, y);
+                    assert_eq!((u1.to_bits(), o1), (u2.to_bits(), o2), "case {case} sample {i}: target {y}");
+                }
+                inv.process(y);
+                compared += 1;
+            }
+        }
+        assert_eq!(compared, 60 * 400 + 300);
     }
 
     /// Relays: the smallest input reaching the target, exactly a threshold (steps), and the

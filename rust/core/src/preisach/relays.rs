@@ -78,8 +78,12 @@ impl RelayKernel {
     /// mu{alpha class < ia, beta class < jb}.
     #[inline(always)]
     pub(super) fn g(&self, ia: f64, jb: f64) -> f64 {
-        let ia = ia as usize;
-        let jb = jb as usize;
+        self.g_at(ia as usize, jb as usize)
+    }
+
+    /// [`RelayKernel::g`] on classes already converted (`ia <= au.len()`, `jb <= bu.len()`).
+    #[inline(always)]
+    pub(super) fn g_at(&self, ia: usize, jb: usize) -> f64 {
         if self.block == 1 {
             return self.table[ia * self.stride + jb];
         }
